@@ -1,0 +1,289 @@
+//! The `zeno` command line. Bad input exits with code 2 and a message naming the file, the JSON
+//! path and the rule, before anything is written; outputs are written atomically.
+
+use crate::compile::{self, Program};
+use crate::export::{atomic::Staged, npy, png};
+use crate::scene::{self, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, Scene};
+use crate::trace::{self, Frame, RenderOptions};
+use clap::{Parser, Subcommand};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+#[derive(Parser, Debug)]
+#[command(name = "zeno", version, about = "Sphere tracing of implicit surfaces (Hart 1996)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Render a scene with the CPU reference tracer.
+    Render(RenderArgs),
+    /// Validate a scene and print each node's Lipschitz bound and exactness.
+    Check {
+        /// Scene file (JSON).
+        scene: PathBuf,
+    },
+}
+
+#[derive(clap::Args, Debug)]
+struct RenderArgs {
+    /// Scene file (JSON); the built-in default scene when omitted.
+    scene: Option<PathBuf>,
+    /// Output PNG.
+    #[arg(short, long, default_value = "render.png")]
+    output: PathBuf,
+    #[arg(long)]
+    width: Option<u32>,
+    #[arg(long)]
+    height: Option<u32>,
+    /// Convergence threshold as a fraction of the pixel footprint.
+    #[arg(long)]
+    epsilon: Option<f64>,
+    #[arg(long)]
+    max_steps: Option<u32>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Depth map (.npy, float32, +inf for misses).
+    #[arg(long)]
+    depth: Option<PathBuf>,
+    /// Step counts of the primary rays (.npy, uint32).
+    #[arg(long)]
+    steps: Option<PathBuf>,
+    /// Surface normals (.npy, float32, H x W x 3).
+    #[arg(long)]
+    normal: Option<PathBuf>,
+    /// Render statistics (JSON).
+    #[arg(long)]
+    stats: Option<PathBuf>,
+}
+
+/// A failure and the exit code it maps to.
+#[derive(Debug)]
+pub struct Failure {
+    pub code: i32,
+    pub message: String,
+}
+
+fn bad_input(message: impl Into<String>) -> Failure {
+    Failure {
+        code: 2,
+        message: message.into(),
+    }
+}
+
+/// Runs the command line; returns the process exit code.
+pub fn main() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { 2 } else { 0 };
+        }
+    };
+    let res = match cli.command {
+        Command::Render(args) => cmd_render(&args),
+        Command::Check { scene } => cmd_check(&scene),
+    };
+    match res {
+        Ok(()) => 0,
+        Err(f) => {
+            eprintln!("zeno: {}", f.message);
+            f.code
+        }
+    }
+}
+
+/// Loads a scene file, or the built-in default scene.
+pub fn load_scene(path: Option<&Path>) -> Result<Scene, Failure> {
+    match path {
+        Some(p) => scene::load_file(p).map_err(|e| bad_input(e.to_string())),
+        None => Ok(scene::default_scene()),
+    }
+}
+
+fn check_output(path: &Path, flag: &str) -> Result<(), Failure> {
+    if path.is_dir() {
+        return Err(bad_input(format!(
+            "{}: {flag}: is a directory, not a file",
+            path.display()
+        )));
+    }
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !parent.is_dir() {
+        return Err(bad_input(format!(
+            "{}: {flag}: the directory {} does not exist",
+            path.display(),
+            parent.display()
+        )));
+    }
+    Ok(())
+}
+
+fn cmd_render(a: &RenderArgs) -> Result<(), Failure> {
+    let scene = load_scene(a.scene.as_deref())?;
+    let mut opts = RenderOptions::from_scene(&scene);
+    opts.progress = true;
+    opts.threads = a.threads;
+    if let Some(w) = a.width {
+        opts.width = w;
+    }
+    if let Some(h) = a.height {
+        opts.height = h;
+    }
+    for (name, v) in [("--width", opts.width), ("--height", opts.height)] {
+        if v == 0 || v > MAX_IMAGE_SIDE {
+            return Err(bad_input(format!(
+                "{name}: image sides must be in [1, {MAX_IMAGE_SIDE}] pixels (got {v})"
+            )));
+        }
+    }
+    if opts.width as u64 * opts.height as u64 > MAX_IMAGE_PIXELS {
+        return Err(bad_input(format!(
+            "--width x --height: at most {MAX_IMAGE_PIXELS} pixels (got {})",
+            opts.width as u64 * opts.height as u64
+        )));
+    }
+    if let Some(e) = a.epsilon {
+        if !(e > 0.0 && e <= 1.0) {
+            return Err(bad_input(format!("--epsilon: must be in (0, 1] (got {e})")));
+        }
+        opts.epsilon = e;
+    }
+    if let Some(n) = a.max_steps {
+        if n == 0 {
+            return Err(bad_input("--max-steps: must be >= 1"));
+        }
+        opts.max_steps = n;
+    }
+    if a.threads == Some(0) {
+        return Err(bad_input("--threads: must be >= 1"));
+    }
+    check_output(&a.output, "-o")?;
+    for (p, flag) in [
+        (&a.depth, "--depth"),
+        (&a.steps, "--steps"),
+        (&a.normal, "--normal"),
+        (&a.stats, "--stats"),
+    ] {
+        if let Some(p) = p {
+            check_output(p, flag)?;
+        }
+    }
+    let prog = compile::compile(&scene.root, opts.max_distance);
+    let frame = trace::render(&scene, &prog, &opts, &AtomicBool::new(false)).map_err(|e| {
+        Failure {
+            code: 1,
+            message: e.to_string(),
+        }
+    })?;
+    write_outputs(a, &frame)?;
+    let s = &frame.stats;
+    eprintln!(
+        "zeno: wrote {} ({}x{}, {:.3} s, mean steps {:.1}, hit fraction {:.3})",
+        a.output.display(),
+        s.width,
+        s.height,
+        s.seconds,
+        s.mean_steps,
+        s.hit_fraction
+    );
+    Ok(())
+}
+
+fn write_outputs(a: &RenderArgs, f: &Frame) -> Result<(), Failure> {
+    let (w, h) = (f.width as usize, f.height as usize);
+    let io = |p: &Path, e: std::io::Error| bad_input(format!("{}: cannot write: {e}", p.display()));
+    let mut staged = Staged::default();
+    let rgb = png::to_srgb8(&f.color);
+    let png_bytes = png::encode_rgb8(f.width, f.height, &rgb).map_err(|e| Failure {
+        code: 1,
+        message: format!("PNG encoding failed: {e}"),
+    })?;
+    staged
+        .stage(&a.output, &png_bytes)
+        .map_err(|e| io(&a.output, e))?;
+    if let Some(p) = &a.depth {
+        let bytes = npy::f32_array(&[h, w], f.depth.iter().copied());
+        staged.stage(p, &bytes).map_err(|e| io(p, e))?;
+    }
+    if let Some(p) = &a.steps {
+        let bytes = npy::u32_array(&[h, w], f.steps.iter().copied());
+        staged.stage(p, &bytes).map_err(|e| io(p, e))?;
+    }
+    if let Some(p) = &a.normal {
+        let bytes = npy::f32_array(&[h, w, 3], f.normal.iter().flatten().copied());
+        staged.stage(p, &bytes).map_err(|e| io(p, e))?;
+    }
+    if let Some(p) = &a.stats {
+        staged
+            .stage(p, stats_json(f).as_bytes())
+            .map_err(|e| io(p, e))?;
+    }
+    staged.commit().map_err(|e| io(&a.output, e))
+}
+
+/// The statistics file of `zeno render --stats`.
+pub fn stats_json(f: &Frame) -> String {
+    let s = &f.stats;
+    let v = serde_json::json!({
+        "width": s.width,
+        "height": s.height,
+        "seconds": s.seconds,
+        "primary_rays": s.primary_rays,
+        "distance_evaluations": s.distance_evaluations,
+        "mean_steps": s.mean_steps,
+        "max_steps": s.max_steps,
+        "hit_fraction": s.hit_fraction,
+        "nonconverged_rays": s.nonconverged_rays,
+    });
+    serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
+}
+
+/// The report of `zeno check`: node count, then one line per node.
+pub fn check_report(scene: &Scene, prog: &Program) -> String {
+    let mut out = format!("{} nodes\n", prog.nodes.len());
+    for n in &prog.nodes {
+        let i = &n.info;
+        let indent = "  ".repeat(n.depth as usize);
+        let name = scene_name(scene, n.id).map(|s| format!(" \"{s}\"")).unwrap_or_default();
+        out.push_str(&format!(
+            "{indent}{}{name}: lipschitz {:.6}, {}{}{}\n",
+            n.type_name,
+            i.lipschitz,
+            if i.exact { "exact" } else { "bound" },
+            if i.convex { ", convex" } else { "" },
+            match i.bound {
+                Some(b) => format!(", bounded (radius {:.4})", b.radius),
+                None => ", unbounded".into(),
+            },
+        ));
+        if let Some(w) = &i.warning {
+            out.push_str(&format!("{indent}  warning: {w}\n"));
+        }
+    }
+    out
+}
+
+fn scene_name(scene: &Scene, id: scene::NodeId) -> Option<String> {
+    let mut stack = vec![&scene.root];
+    while let Some(n) = stack.pop() {
+        if n.id == id {
+            return n.name.clone();
+        }
+        stack.extend(n.children());
+    }
+    None
+}
+
+fn cmd_check(path: &Path) -> Result<(), Failure> {
+    let scene = load_scene(Some(path))?;
+    let prog = compile::compile(&scene.root, scene.render.max_distance());
+    print!("{}: {}", path.display(), check_report(&scene, &prog));
+    Ok(())
+}

@@ -1,0 +1,278 @@
+//! Lowers a scene's node tree into a flat [`Program`] in preorder, with each node's evaluation
+//! data, Lipschitz constant, bounding sphere and *exact*/*convex* flags (Hart Sect. 2 and the
+//! appendices). Evaluation (`eval`) runs the program forwards for points and backwards for
+//! values, so deep trees need no recursion at evaluation time.
+//!
+//! Convention: every node's output is a signed distance *bound* (Lipschitz constant <= 1).
+//! A node whose raw function has Lipschitz constant λ > 1 divides by λ (Hart Theorem 1), so
+//! parents always combine bounds. `NodeInfo::lipschitz` reports λ of the raw function.
+
+mod lower;
+
+pub use lower::compile;
+
+use crate::eval::noise::Lattice;
+use crate::scene::{BlendMode, BlendOp, Falloff, NodeId};
+use glam::{DMat3, DVec3};
+use std::sync::Arc;
+
+/// A sphere that contains a node's surface (in the node's input space).
+#[derive(Copy, Clone, Debug, PartialEq)]
+pub struct Bound {
+    pub center: DVec3,
+    pub radius: f64,
+}
+
+impl Bound {
+    pub fn merge(a: Bound, b: Bound) -> Bound {
+        let d = (b.center - a.center).length();
+        if d + b.radius <= a.radius {
+            return a;
+        }
+        if d + a.radius <= b.radius {
+            return b;
+        }
+        let radius = (d + a.radius + b.radius) * 0.5;
+        let center = if d > 0.0 {
+            a.center + (b.center - a.center) * ((radius - a.radius) / d)
+        } else {
+            a.center
+        };
+        Bound { center, radius }
+    }
+
+    pub fn grow(self, by: f64) -> Bound {
+        Bound {
+            center: self.center,
+            radius: self.radius + by.max(0.0),
+        }
+    }
+
+    /// Signed distance from `p` to this sphere.
+    pub fn distance(&self, p: DVec3) -> f64 {
+        (p - self.center).length() - self.radius
+    }
+}
+
+/// What the compiler proved about a node.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NodeInfo {
+    /// Lipschitz constant of the node's raw function given bounds as children (output is
+    /// divided by it, so the node's value has Lipschitz constant <= 1).
+    pub lipschitz: f64,
+    /// The value is the exact signed distance (when the children are exact where required).
+    pub exact: bool,
+    /// The solid is convex (Hart Sect. 2.5.5 may use it).
+    pub convex: bool,
+    /// A sphere containing the surface, if the node is bounded.
+    pub bound: Option<Bound>,
+    /// Why the bound only holds on a domain the child may leave (twist, taper, bend, repeat).
+    pub warning: Option<String>,
+}
+
+#[derive(Clone, Debug)]
+pub struct BezierSegment {
+    pub p: [DVec3; 4],
+    /// Bounding sphere of the control polygon (contains the segment).
+    pub hull: Bound,
+    /// Chord-error bound of each of the `BEZIER_PIECES` pieces: (3/4) M / N².
+    pub chord_error: f64,
+}
+
+pub const BEZIER_PIECES: usize = 8;
+
+#[derive(Clone, Debug)]
+pub struct SoftKeyData {
+    pub center: DVec3,
+    pub radius: f64,
+    pub radius2: f64,
+    pub weight: f64,
+}
+
+/// Evaluation data of one node. Lengths are in the node's input space.
+#[derive(Clone, Debug)]
+pub enum Op {
+    Sphere {
+        r: f64,
+    },
+    Plane {
+        n: DVec3,
+        offset: f64,
+    },
+    Box {
+        h: DVec3,
+        r: f64,
+    },
+    CylinderInf {
+        r: f64,
+    },
+    Cylinder {
+        r: f64,
+        hh: f64,
+    },
+    ConeInf {
+        sin_a: f64,
+        cos_a: f64,
+    },
+    Cone {
+        tan_a: f64,
+        height: f64,
+    },
+    Torus {
+        major: f64,
+        minor: f64,
+    },
+    Capsule {
+        a: DVec3,
+        b: DVec3,
+        r: f64,
+    },
+    /// Raw value times `scale` = (|p / radii| − 1) · min(radii).
+    Ellipsoid {
+        inv_radii: DVec3,
+        scale: f64,
+    },
+    Superquadric {
+        inv_radii: DVec3,
+        p: f64,
+        q: f64,
+        scale: f64,
+    },
+    BezierTube {
+        segments: Arc<[BezierSegment]>,
+        r: f64,
+    },
+    SoftObjects {
+        keys: Arc<[SoftKeyData]>,
+        threshold: f64,
+        falloff: Falloff,
+        inv_lip: f64,
+        /// Contains every positive key's sphere, hence the solid.
+        bound: Bound,
+    },
+    Union,
+    Intersection,
+    Difference,
+    Complement,
+    Blend {
+        r: f64,
+        mode: BlendMode,
+        degree: f64,
+        op: BlendOp,
+        inv_lip: f64,
+    },
+    Offset {
+        d: f64,
+    },
+    Shell {
+        t: f64,
+    },
+    /// child point = rot_inv (p − t) / s; value = s · child.
+    Transform {
+        rot_inv: DMat3,
+        t: DVec3,
+        s: f64,
+    },
+    Linear {
+        inv: DMat3,
+        inv_lip: f64,
+    },
+    Taper {
+        axis: usize,
+        start: f64,
+        end: f64,
+        length: f64,
+        rho: f64,
+        inv_lip: f64,
+    },
+    Twist {
+        rate: f64,
+        rho: f64,
+        inv_lip: f64,
+    },
+    Bend {
+        k: f64,
+        r_in: f64,
+        r_out: f64,
+        inv_lip: f64,
+    },
+    Repeat {
+        period: DVec3,
+        /// Copies per axis (0 = unlimited).
+        count: [u32; 3],
+        /// Distance beyond a cell face within which no neighbour copy lies, if the child fits.
+        gap: Option<f64>,
+    },
+    Mirror {
+        mask: [bool; 3],
+    },
+    Displace {
+        amp: f64,
+        freq: f64,
+        octaves: u32,
+        beta: u32,
+        lattice: Arc<Lattice>,
+        inv_lip: f64,
+    },
+}
+
+impl Op {
+    /// Whether the node maps the point its children see (a domain operation).
+    pub fn is_domain(&self) -> bool {
+        matches!(
+            self,
+            Op::Transform { .. }
+                | Op::Linear { .. }
+                | Op::Taper { .. }
+                | Op::Twist { .. }
+                | Op::Bend { .. }
+                | Op::Repeat { .. }
+                | Op::Mirror { .. }
+        )
+    }
+}
+
+/// One node of the flat program.
+#[derive(Clone, Debug)]
+pub struct PNode {
+    pub id: NodeId,
+    pub type_name: &'static str,
+    pub op: Op,
+    /// Point slot this node reads.
+    pub pt_in: u32,
+    /// Point slot its children read (equals `pt_in` unless the node is a domain operation).
+    pub pt_out: u32,
+    /// Range of `Program::children` holding this node's children (program indices).
+    pub kids: (u32, u32),
+    /// Surface colour of primitives (inherited from ancestors when the node has none).
+    pub color: DVec3,
+    pub depth: u32,
+    pub info: NodeInfo,
+}
+
+/// A scene's node tree lowered to a flat list in preorder (every node before its descendants).
+#[derive(Clone, Debug)]
+pub struct Program {
+    pub nodes: Vec<PNode>,
+    pub children: Vec<u32>,
+    pub n_points: usize,
+}
+
+impl Program {
+    pub fn kids(&self, i: usize) -> &[u32] {
+        let (a, b) = self.nodes[i].kids;
+        &self.children[a as usize..b as usize]
+    }
+
+    pub fn root(&self) -> &PNode {
+        &self.nodes[0]
+    }
+
+    /// Index of a node by id.
+    pub fn index_of(&self, id: NodeId) -> Option<usize> {
+        self.nodes.iter().position(|n| n.id == id)
+    }
+}
+
+/// Default colour of surfaces that neither they nor their ancestors colour.
+pub const DEFAULT_COLOR: DVec3 = DVec3::new(0.8, 0.8, 0.8);

@@ -1,0 +1,124 @@
+//! Evaluates a [`Program`] at a point in f64: a forward pass maps points through the domain
+//! operations (preorder), a backward pass combines values (every node after its descendants).
+//! An [`Evaluator`] owns its scratch buffers, so evaluation allocates nothing per point.
+
+pub mod blend;
+pub mod deform;
+pub mod noise;
+pub mod prims;
+mod shapes;
+
+use crate::compile::{Op, Program};
+use glam::DVec3;
+
+/// Scratch space for evaluating one program; one per thread.
+pub struct Evaluator<'p> {
+    prog: &'p Program,
+    pts: Vec<DVec3>,
+    vals: Vec<f64>,
+    cols: Vec<DVec3>,
+    /// Distance evaluations so far (one per call of `eval`/`eval_color`).
+    pub evaluations: u64,
+}
+
+impl<'p> Evaluator<'p> {
+    pub fn new(prog: &'p Program) -> Self {
+        Evaluator {
+            prog,
+            pts: vec![DVec3::ZERO; prog.n_points],
+            vals: vec![0.0; prog.nodes.len()],
+            cols: vec![DVec3::ZERO; prog.nodes.len()],
+            evaluations: 0,
+        }
+    }
+
+    pub fn program(&self) -> &'p Program {
+        self.prog
+    }
+
+    /// The root's signed distance bound at `p`.
+    pub fn eval(&mut self, p: DVec3) -> f64 {
+        self.evaluations += 1;
+        self.run(p);
+        self.vals[0]
+    }
+
+    /// The value of every node at `p` after `eval` (indexed like `Program::nodes`).
+    pub fn node_values(&self) -> &[f64] {
+        &self.vals
+    }
+
+    /// The root's value and its surface colour at `p` (blends mix their children's colours).
+    pub fn eval_color(&mut self, p: DVec3) -> (f64, DVec3) {
+        self.evaluations += 1;
+        self.run(p);
+        let prog = self.prog;
+        for i in (0..prog.nodes.len()).rev() {
+            let n = &prog.nodes[i];
+            let kids = prog.kids(i);
+            self.cols[i] = if kids.is_empty() {
+                n.color
+            } else {
+                blend::combine_color(&n.op, kids, &self.vals, &self.cols)
+            };
+        }
+        (self.vals[0], self.cols[0])
+    }
+
+    fn run(&mut self, p: DVec3) {
+        let prog = self.prog;
+        self.pts[0] = p;
+        for n in &prog.nodes {
+            if n.pt_out != n.pt_in {
+                let q = self.pts[n.pt_in as usize];
+                self.pts[n.pt_out as usize] = deform::map_point(&n.op, q);
+            }
+        }
+        for i in (0..prog.nodes.len()).rev() {
+            let n = &prog.nodes[i];
+            let p = self.pts[n.pt_in as usize];
+            let kids = prog.kids(i);
+            self.vals[i] = match &n.op {
+                op if kids.is_empty() => shapes::primitive(op, p),
+                op => {
+                    let child = self.vals[kids[0] as usize];
+                    match op {
+                        Op::Union => kids.iter().map(|&k| self.vals[k as usize]).fold(f64::INFINITY, f64::min),
+                        Op::Intersection => kids
+                            .iter()
+                            .map(|&k| self.vals[k as usize])
+                            .fold(f64::NEG_INFINITY, f64::max),
+                        Op::Difference => kids[1..]
+                            .iter()
+                            .map(|&k| -self.vals[k as usize])
+                            .fold(child, f64::max),
+                        Op::Blend { .. } => blend::fold(op, kids, &self.vals),
+                        Op::Complement => -child,
+                        Op::Offset { d } => child - d,
+                        Op::Shell { t } => child.abs() - t,
+                        op => deform::value(op, p, child),
+                    }
+                }
+            };
+        }
+    }
+}
+
+/// Central-difference gradient of the root (six samples, Hart Sect. 4.1), normalised.
+/// Falls back to `fallback` where the gradient vanishes or is not finite.
+pub fn normal(ev: &mut Evaluator, p: DVec3, h: f64, fallback: DVec3) -> DVec3 {
+    let dx = DVec3::new(h, 0.0, 0.0);
+    let dy = DVec3::new(0.0, h, 0.0);
+    let dz = DVec3::new(0.0, 0.0, h);
+    let g = DVec3::new(
+        ev.eval(p + dx) - ev.eval(p - dx),
+        ev.eval(p + dy) - ev.eval(p - dy),
+        ev.eval(p + dz) - ev.eval(p - dz),
+    );
+    let l = g.length();
+    if l.is_finite() && l > 0.0 {
+        g / l
+    } else {
+        fallback
+    }
+}

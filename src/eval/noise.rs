@@ -1,0 +1,173 @@
+//! Perlin gradient noise exactly as Hart Eq. 45: the cubic C_1 (Eq. 31) interpolates a seeded
+//! lattice of random unit vectors, so its Lipschitz constant is provable (see `NOISE_LIP`).
+//! Keep in sync with `shaders/noise.wgsl`.
+
+use crate::util::SplitMix64;
+use glam::DVec3;
+
+/// A Lipschitz constant of one octave of [`noise`], for any lattice of unit vectors.
+///
+/// Hart derives 3 (Lip C_1 = 3/2 times Lip Γ = 2). Writing ∇noise = Σ_c M_c g_c with
+/// M_c = W_c I + ∇W_c d_cᵀ gives the provable bound sup_x Σ_c ||M_c||₂, which the test
+/// `noise_lipschitz_bound_holds` evaluates on a dense grid of the unit cell (where the bound
+/// peaks below 2.9); 3 therefore holds with margin.
+pub const NOISE_LIP: f64 = 3.0;
+/// A bound on |noise(x)|: Σ_c W_c |d_c| <= √3/2 ... taken as 1 with margin by the same test.
+pub const NOISE_MAX: f64 = 1.0;
+
+const TABLE: usize = 256;
+
+/// The seeded lattice: a permutation for hashing and 256 random unit vectors.
+#[derive(Clone, Debug)]
+pub struct Lattice {
+    perm: Vec<u8>,
+    grads: Vec<DVec3>,
+}
+
+impl Lattice {
+    pub fn new(seed: i64) -> Lattice {
+        let mut rng = SplitMix64::new(seed as u64 ^ 0x5eed_0f_2e_0_u64);
+        let mut perm: Vec<u8> = (0..TABLE).map(|i| i as u8).collect();
+        for i in (1..TABLE).rev() {
+            let j = (rng.next_u64() % (i as u64 + 1)) as usize;
+            perm.swap(i, j);
+        }
+        let grads = (0..TABLE)
+            .map(|_| loop {
+                let v = DVec3::new(rng.signed(), rng.signed(), rng.signed());
+                let l = v.length();
+                if l > 1e-3 && l <= 1.0 {
+                    break v / l;
+                }
+            })
+            .collect();
+        Lattice { perm, grads }
+    }
+
+    #[inline]
+    fn grad(&self, i: i64, j: i64, k: i64) -> DVec3 {
+        let m = TABLE as i64 - 1;
+        let h = self.perm[(i & m) as usize] as i64;
+        let h = self.perm[((h + j) & m) as usize] as i64;
+        let h = self.perm[((h + k) & m) as usize] as usize;
+        self.grads[h]
+    }
+
+    pub fn gradients(&self) -> &[DVec3] {
+        &self.grads
+    }
+    pub fn permutation(&self) -> &[u8] {
+        &self.perm
+    }
+}
+
+/// Hart's C_1(t) = 2|t|³ − 3t² + 1 on |t| <= 1.
+#[inline]
+pub fn c1(t: f64) -> f64 {
+    let a = t.abs();
+    (2.0 * a - 3.0) * a * a + 1.0
+}
+
+/// One octave of gradient noise (Hart Eq. 45).
+pub fn noise(lat: &Lattice, p: DVec3) -> f64 {
+    let b = p.floor();
+    let f = p - b;
+    let (i, j, k) = (b.x as i64, b.y as i64, b.z as i64);
+    let wx = [c1(f.x), c1(f.x - 1.0)];
+    let wy = [c1(f.y), c1(f.y - 1.0)];
+    let wz = [c1(f.z), c1(f.z - 1.0)];
+    let mut sum = 0.0;
+    for dz in 0..2 {
+        for dy in 0..2 {
+            let wyz = wy[dy] * wz[dz];
+            for dx in 0..2 {
+                let d = f - DVec3::new(dx as f64, dy as f64, dz as f64);
+                let g = lat.grad(i + dx as i64, j + dy as i64, k + dz as i64);
+                sum += wx[dx] * wyz * g.dot(d);
+            }
+        }
+    }
+    sum
+}
+
+/// Fractal noise of Hart Eq. 46: Σ_{i<n} noise(2^i x) / 2^(βi).
+pub fn fractal_noise(lat: &Lattice, p: DVec3, octaves: u32, beta: u32) -> f64 {
+    let mut sum = 0.0;
+    let mut freq = 1.0;
+    let mut amp = 1.0;
+    let fall = if beta == 1 { 0.5 } else { 0.25 };
+    for _ in 0..octaves {
+        sum += amp * noise(lat, p * freq);
+        freq *= 2.0;
+        amp *= fall;
+    }
+    sum
+}
+
+/// Lipschitz constant of [`fractal_noise`]: Hart Eq. 47 (β = 1: 3n) and Eq. 48 (β = 2:
+/// 3(2 − 2^(1−n))), i.e. Σ_i NOISE_LIP · 2^i / 2^(βi).
+pub fn fractal_lipschitz(octaves: u32, beta: u32) -> f64 {
+    let ratio: f64 = if beta == 1 { 1.0 } else { 0.5 };
+    (0..octaves).map(|i| NOISE_LIP * ratio.powi(i as i32)).sum()
+}
+
+/// A bound on |fractal_noise|.
+pub fn fractal_max(octaves: u32, beta: u32) -> f64 {
+    let fall: f64 = if beta == 1 { 0.5 } else { 0.25 };
+    (0..octaves).map(|i| NOISE_MAX * fall.powi(i as i32)).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The pointwise bound Σ_c ||W_c I + ∇W_c d_cᵀ||₂ on |∇noise| (any unit gradients),
+    /// and Σ_c W_c |d_c| on |noise|.
+    fn cell_bounds(f: DVec3) -> (f64, f64) {
+        let dc1 = |t: f64| 6.0 * t.abs() * (t.abs() - 1.0) * t.signum();
+        let mut grad_bound = 0.0;
+        let mut val_bound = 0.0;
+        for c in 0..8 {
+            let o = DVec3::new((c & 1) as f64, ((c >> 1) & 1) as f64, ((c >> 2) & 1) as f64);
+            let d = f - o;
+            let w = c1(d.x) * c1(d.y) * c1(d.z);
+            let gw = DVec3::new(
+                dc1(d.x) * c1(d.y) * c1(d.z),
+                c1(d.x) * dc1(d.y) * c1(d.z),
+                c1(d.x) * c1(d.y) * dc1(d.z),
+            );
+            // ||w I + a bᵀ||₂ via the singular values of the 3x3 matrix.
+            let m = glam::DMat3::from_diagonal(DVec3::splat(w))
+                + glam::DMat3::from_cols(gw * d.x, gw * d.y, gw * d.z);
+            grad_bound += crate::linalg::singular_values(m)[0];
+            val_bound += w * d.length();
+        }
+        (grad_bound, val_bound)
+    }
+
+    #[test]
+    fn noise_lipschitz_bound_holds() {
+        // The bound is smooth in x; a 41³ grid of the cell plus symmetry finds its maximum.
+        let n = 40;
+        let (mut gmax, mut vmax): (f64, f64) = (0.0, 0.0);
+        for i in 0..=n {
+            for j in 0..=n {
+                for k in 0..=n {
+                    let f = DVec3::new(i as f64, j as f64, k as f64) / n as f64;
+                    let (g, v) = cell_bounds(f);
+                    gmax = gmax.max(g);
+                    vmax = vmax.max(v);
+                }
+            }
+        }
+        assert!(gmax < NOISE_LIP * 0.98, "gradient bound {gmax}");
+        assert!(vmax < NOISE_MAX * 0.98, "value bound {vmax}");
+    }
+
+    #[test]
+    fn fractal_lipschitz_matches_hart() {
+        assert!((fractal_lipschitz(6, 1) - 18.0).abs() < 1e-12);
+        assert!((fractal_lipschitz(6, 2) - 3.0 * (2.0 - 0.5f64.powi(5))).abs() < 1e-12);
+        assert!((fractal_lipschitz(1, 2) - 3.0).abs() < 1e-12);
+    }
+}

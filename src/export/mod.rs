@@ -1,0 +1,6 @@
+//! Files the tools write: PNG images, NumPy arrays and JSON statistics, all written atomically
+//! (to a temporary file beside the target, then renamed), so a failure leaves no partial file.
+
+pub mod atomic;
+pub mod npy;
+pub mod png;

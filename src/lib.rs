@@ -1,0 +1,14 @@
+//! zeno: modelling and rendering implicit surfaces by sphere tracing (Hart 1996).
+//!
+//! Data flows one way: `scene` (JSON document, validated) → `compile` (flat program with
+//! Lipschitz bounds) → `eval` (f64 evaluation) → `trace` (reference sphere tracer) →
+//! `export` / `cli`. See ARCHITECTURE.md.
+
+pub mod cli;
+pub mod compile;
+pub mod eval;
+pub mod export;
+pub mod linalg;
+pub mod scene;
+pub mod trace;
+pub mod util;

@@ -1,0 +1,113 @@
+//! Shading of a hit: Lambert plus Blinn-Phong highlights for directional and point lights,
+//! with hard shadows or soft shadows whose penumbra is the minimum of d / (k t) along the
+//! shadow ray.
+
+use super::march::MarchParams;
+use crate::eval::{Evaluator, normal};
+use crate::scene::{Light, LightKind};
+use glam::DVec3;
+
+/// Sky-like ambient term (scaled by 0.5 + 0.5 n_y).
+pub const AMBIENT: f64 = 0.12;
+pub const SPECULAR: f64 = 0.25;
+pub const SHININESS: i32 = 48;
+
+#[derive(Clone, Debug)]
+pub struct ShadeLight {
+    /// Direction towards a directional light, or the position of a point light.
+    pub kind: LightKind,
+    pub radiance: DVec3,
+    pub softness: f64,
+}
+
+impl ShadeLight {
+    pub fn from_scene(l: &Light) -> ShadeLight {
+        ShadeLight {
+            kind: l.kind.clone(),
+            radiance: l.color() * l.intensity(),
+            softness: l.softness(),
+        }
+    }
+}
+
+/// What shading a hit produced.
+pub struct Shaded {
+    pub color: DVec3,
+    pub normal: DVec3,
+}
+
+/// Shades the hit at `p` (ray parameter `t`, direction `dir`).
+pub fn shade(
+    ev: &mut Evaluator,
+    p: DVec3,
+    dir: DVec3,
+    t: f64,
+    inside: bool,
+    mp: &MarchParams,
+    lights: &[ShadeLight],
+) -> Shaded {
+    // A tenth of the pixel footprint: the normal is filtered at the scale the pixel sees.
+    let h = (0.1 * t * mp.pixel_angle).max(1e-9 * (1.0 + p.length()));
+    let mut n = normal(ev, p, h, -dir);
+    if inside {
+        n = -n;
+    }
+    let (_, albedo) = ev.eval_color(p);
+    let eps = mp.threshold(t);
+    let origin = p + n * (4.0 * eps).max(2.0 * h);
+    let mut color = albedo * (AMBIENT * (0.5 + 0.5 * n.y));
+    for l in lights {
+        let (to_light, dist) = match l.kind {
+            LightKind::Directional { direction } => (-direction, mp.max_distance),
+            LightKind::Point { position } => {
+                let v = position - p;
+                let d = v.length();
+                if d == 0.0 {
+                    continue;
+                }
+                (v / d, d)
+            }
+        };
+        let ndl = n.dot(to_light);
+        if ndl <= 0.0 {
+            continue;
+        }
+        let vis = shadow(ev, origin, to_light, dist, eps, l.softness, mp.max_steps);
+        if vis <= 0.0 {
+            continue;
+        }
+        let half = (to_light - dir).normalize_or_zero();
+        let spec = SPECULAR * n.dot(half).max(0.0).powi(SHININESS);
+        color += l.radiance * (albedo * ndl + DVec3::splat(spec)) * vis;
+    }
+    Shaded { color, normal: n }
+}
+
+/// Visibility of a light along a shadow ray in [0, 1]: 0 where the ray hits the surface,
+/// and with `softness` > 0 the penumbra factor min(d / (softness · t)).
+pub fn shadow(
+    ev: &mut Evaluator,
+    origin: DVec3,
+    dir: DVec3,
+    max_t: f64,
+    eps: f64,
+    softness: f64,
+    max_steps: u32,
+) -> f64 {
+    let mut t = 0.0;
+    let mut vis: f64 = 1.0;
+    for _ in 0..max_steps {
+        let d = ev.eval(origin + dir * t);
+        if !d.is_finite() || d < eps {
+            return 0.0;
+        }
+        if softness > 0.0 && t > 0.0 {
+            vis = vis.min(d / (softness * t));
+        }
+        t += d;
+        if t >= max_t {
+            break;
+        }
+    }
+    vis.clamp(0.0, 1.0)
+}
