@@ -10,7 +10,11 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
 #[derive(Parser, Debug)]
-#[command(name = "zeno", version, about = "Sphere tracing of implicit surfaces (Hart 1996)")]
+#[command(
+    name = "zeno",
+    version,
+    about = "Sphere tracing of implicit surfaces (Hart 1996)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -176,12 +180,11 @@ fn cmd_render(a: &RenderArgs) -> Result<(), Failure> {
         }
     }
     let prog = compile::compile(&scene.root, opts.max_distance);
-    let frame = trace::render(&scene, &prog, &opts, &AtomicBool::new(false)).map_err(|e| {
-        Failure {
+    let frame =
+        trace::render(&scene, &prog, &opts, &AtomicBool::new(false)).map_err(|e| Failure {
             code: 1,
             message: e.to_string(),
-        }
-    })?;
+        })?;
     write_outputs(a, &frame)?;
     let s = &frame.stats;
     eprintln!(
@@ -251,7 +254,9 @@ pub fn check_report(scene: &Scene, prog: &Program) -> String {
     for n in &prog.nodes {
         let i = &n.info;
         let indent = "  ".repeat(n.depth as usize);
-        let name = scene_name(scene, n.id).map(|s| format!(" \"{s}\"")).unwrap_or_default();
+        let name = scene_name(scene, n.id)
+            .map(|s| format!(" \"{s}\""))
+            .unwrap_or_default();
         out.push_str(&format!(
             "{indent}{}{name}: lipschitz {:.6}, {}{}{}\n",
             n.type_name,

@@ -12,8 +12,10 @@ pub fn compile(root: &Node, fallback_radius: f64) -> Program {
     let mut cx = Lower {
         prog: Program {
             nodes: Vec::new(),
+            code: Vec::new(),
             children: Vec::new(),
             n_points: 1,
+            domain: Vec::new(),
         },
         fallback_radius: fallback_radius.max(1e-9),
     };
@@ -72,13 +74,18 @@ impl Lower {
         } else {
             pt_in
         };
-        self.prog.nodes.push(PNode {
-            id: node.id,
-            type_name: node.type_name(),
+        if pt_out != pt_in {
+            self.prog.domain.push(idx as u32);
+        }
+        self.prog.code.push(Instr {
             op: Op::Union,
             pt_in,
             pt_out,
             kids: (0, 0),
+        });
+        self.prog.nodes.push(PNode {
+            id: node.id,
+            type_name: node.type_name(),
             color,
             depth,
             info: info(1.0, false, false, None),
@@ -90,15 +97,14 @@ impl Lower {
             .collect();
         let start = self.prog.children.len() as u32;
         self.prog.children.extend_from_slice(&kids);
-        self.prog.nodes[idx].kids = (start, self.prog.children.len() as u32);
+        self.prog.code[idx].kids = (start, self.prog.children.len() as u32);
         let child_infos: Vec<NodeInfo> = kids
             .iter()
             .map(|&k| self.prog.nodes[k as usize].info.clone())
             .collect();
         let (op, info) = self.node_op(&node.kind, &child_infos);
-        let n = &mut self.prog.nodes[idx];
-        n.op = op;
-        n.info = info;
+        self.prog.code[idx].op = op;
+        self.prog.nodes[idx].info = info;
         idx
     }
 
@@ -106,7 +112,12 @@ impl Lower {
         use NodeKind as K;
         let all_exact = kids.iter().all(|k| k.exact);
         let child = kids.first();
-        let sphere_at = |c: DVec3, r: f64| Some(Bound { center: c, radius: r });
+        let sphere_at = |c: DVec3, r: f64| {
+            Some(Bound {
+                center: c,
+                radius: r,
+            })
+        };
         match kind {
             K::Sphere { radius } => (
                 Op::Sphere { r: *radius },
@@ -127,7 +138,12 @@ impl Lower {
                     h: *half_extents,
                     r: rounding.unwrap_or(0.0),
                 },
-                info(1.0, true, true, sphere_at(DVec3::ZERO, half_extents.length())),
+                info(
+                    1.0,
+                    true,
+                    true,
+                    sphere_at(DVec3::ZERO, half_extents.length()),
+                ),
             ),
             K::Cylinder {
                 radius,
@@ -201,7 +217,12 @@ impl Lower {
                         scale: min_r,
                     },
                     // Appendix E: |p / radii| has Lipschitz constant 1 / min(radii).
-                    info(1.0 / min_r, false, true, sphere_at(DVec3::ZERO, radii.max_element())),
+                    info(
+                        1.0 / min_r,
+                        false,
+                        true,
+                        sphere_at(DVec3::ZERO, radii.max_element()),
+                    ),
                 )
             }
             K::Superquadric { radii, p, q } => {
@@ -241,8 +262,18 @@ impl Lower {
                             .length()
                             .max((p[3] - 2.0 * p[2] + p[1]).length());
                         let n = BEZIER_PIECES as f64;
+                        let samples: [DVec3; BEZIER_PIECES + 1] =
+                            std::array::from_fn(|i| crate::eval::bezier_point(&p, i as f64 / n));
+                        let chords: [DVec3; BEZIER_PIECES] =
+                            std::array::from_fn(|i| samples[i + 1] - samples[i]);
                         BezierSegment {
                             p,
+                            samples,
+                            chords,
+                            inv_chord_len2: chords.map(|c| {
+                                let l2 = c.length_squared();
+                                if l2 > 0.0 { 1.0 / l2 } else { 0.0 }
+                            }),
                             hull: points_bound(&p),
                             chord_error: 0.75 * m / (n * n),
                         }
@@ -268,7 +299,10 @@ impl Lower {
                     Falloff::Wyvill => WYVILL_LIP_TIMES_R,
                 };
                 // Hart Theorem 5 generalised to weights: Lip = Σ |w_i| Lip C_{R_i}.
-                let lip: f64 = keys.iter().map(|key| key.weight.abs() * k / key.radius).sum();
+                let lip: f64 = keys
+                    .iter()
+                    .map(|key| key.weight.abs() * k / key.radius)
+                    .sum();
                 let positive: Vec<Bound> = keys
                     .iter()
                     .filter(|key| key.weight > 0.0)
@@ -308,7 +342,10 @@ impl Lower {
             K::Union { children } => {
                 let exact = all_exact && children.len() == 1;
                 let bound = merge_all(kids);
-                (Op::Union, info(1.0, exact, children.len() == 1 && kids[0].convex, bound))
+                (
+                    Op::Union,
+                    info(1.0, exact, children.len() == 1 && kids[0].convex, bound),
+                )
             }
             K::Intersection { .. } => {
                 let bound = kids
@@ -325,7 +362,12 @@ impl Lower {
                 let c = &kids[0];
                 (
                     Op::Difference,
-                    info(1.0, kids.len() == 1 && c.exact, kids.len() == 1 && c.convex, c.bound),
+                    info(
+                        1.0,
+                        kids.len() == 1 && c.exact,
+                        kids.len() == 1 && c.convex,
+                        c.bound,
+                    ),
                 )
             }
             K::Complement { .. } => {
@@ -401,14 +443,17 @@ impl Lower {
                     center: t + rot * (b.center * s),
                     radius: b.radius * s,
                 });
-                (
+                let op = if rotate.unwrap_or(DVec3::ZERO) == DVec3::ZERO && s == 1.0 {
+                    Op::Translate { t }
+                } else {
                     Op::Transform {
                         rot_inv: rot.transpose(),
                         t,
                         s,
-                    },
-                    info(1.0, c.exact, c.convex, bound),
-                )
+                        inv_s: 1.0 / s,
+                    }
+                };
+                (op, info(1.0, c.exact, c.convex, bound))
             }
             K::Linear { matrix, .. } => {
                 let c = child.unwrap();
@@ -646,7 +691,10 @@ impl Lower {
                         radius: b.radius + (b.center - center).length(),
                     }
                 });
-                (Op::Mirror { mask }, info(1.0, axes.is_empty() && c.exact, false, bound))
+                (
+                    Op::Mirror { mask },
+                    info(1.0, axes.is_empty() && c.exact, false, bound),
+                )
             }
             K::Displace {
                 amplitude,
@@ -747,7 +795,14 @@ mod tests {
     #[test]
     fn pq_lipschitz_is_the_maximum_on_the_unit_sphere() {
         let mut rng = crate::util::SplitMix64::new(7);
-        for &(p, q) in &[(1.0, 1.0), (1.5, 3.0), (3.0, 1.2), (2.0, 2.0), (8.0, 8.0), (1.0, 4.0)] {
+        for &(p, q) in &[
+            (1.0, 1.0),
+            (1.5, 3.0),
+            (3.0, 1.2),
+            (2.0, 2.0),
+            (8.0, 8.0),
+            (1.0, 4.0),
+        ] {
             let l = pq_norm_lipschitz(p, q);
             let mut best: f64 = 0.0;
             for _ in 0..200_000 {

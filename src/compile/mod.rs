@@ -73,6 +73,11 @@ pub struct NodeInfo {
 #[derive(Clone, Debug)]
 pub struct BezierSegment {
     pub p: [DVec3; 4],
+    /// The curve at t = i / BEZIER_PIECES: the chord end points of the pieces.
+    pub samples: [DVec3; BEZIER_PIECES + 1],
+    /// samples[i + 1] − samples[i], and 1 / its squared length (0 for a degenerate chord).
+    pub chords: [DVec3; BEZIER_PIECES],
+    pub inv_chord_len2: [f64; BEZIER_PIECES],
     /// Bounding sphere of the control polygon (contains the segment).
     pub hull: Bound,
     /// Chord-error bound of each of the `BEZIER_PIECES` pieces: (3/4) M / N².
@@ -172,6 +177,11 @@ pub enum Op {
         rot_inv: DMat3,
         t: DVec3,
         s: f64,
+        inv_s: f64,
+    },
+    /// A transform that only translates (the common case, kept cheap).
+    Translate {
+        t: DVec3,
     },
     Linear {
         inv: DMat3,
@@ -222,6 +232,7 @@ impl Op {
         matches!(
             self,
             Op::Transform { .. }
+                | Op::Translate { .. }
                 | Op::Linear { .. }
                 | Op::Taper { .. }
                 | Op::Twist { .. }
@@ -232,11 +243,9 @@ impl Op {
     }
 }
 
-/// One node of the flat program.
+/// The part of a node that evaluation reads, kept compact and apart from [`PNode`].
 #[derive(Clone, Debug)]
-pub struct PNode {
-    pub id: NodeId,
-    pub type_name: &'static str,
+pub struct Instr {
     pub op: Op,
     /// Point slot this node reads.
     pub pt_in: u32,
@@ -244,6 +253,13 @@ pub struct PNode {
     pub pt_out: u32,
     /// Range of `Program::children` holding this node's children (program indices).
     pub kids: (u32, u32),
+}
+
+/// What the compiler knows about one node of the flat program (indexed like `Program::code`).
+#[derive(Clone, Debug)]
+pub struct PNode {
+    pub id: NodeId,
+    pub type_name: &'static str,
     /// Surface colour of primitives (inherited from ancestors when the node has none).
     pub color: DVec3,
     pub depth: u32,
@@ -254,13 +270,16 @@ pub struct PNode {
 #[derive(Clone, Debug)]
 pub struct Program {
     pub nodes: Vec<PNode>,
+    pub code: Vec<Instr>,
     pub children: Vec<u32>,
     pub n_points: usize,
+    /// Indices of the domain operations, in preorder (the forward pass visits only these).
+    pub domain: Vec<u32>,
 }
 
 impl Program {
     pub fn kids(&self, i: usize) -> &[u32] {
-        let (a, b) = self.nodes[i].kids;
+        let (a, b) = self.code[i].kids;
         &self.children[a as usize..b as usize]
     }
 

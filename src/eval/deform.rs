@@ -42,7 +42,10 @@ fn bend_polar(p: DVec3, k: f64) -> (f64, f64, f64) {
 #[inline]
 pub fn map_point(op: &Op, p: DVec3) -> DVec3 {
     match op {
-        Op::Transform { rot_inv, t, s } => *rot_inv * (p - *t) / *s,
+        Op::Transform {
+            rot_inv, t, inv_s, ..
+        } => *rot_inv * (p - *t) * *inv_s,
+        Op::Translate { t } => p - *t,
         Op::Linear { inv, .. } => *inv * p,
         Op::Taper {
             axis,
@@ -115,8 +118,16 @@ fn face_distance(x: f64, period: f64, count: u32) -> f64 {
         return period * 0.5 - local.abs();
     }
     let half = (count as f64 - 1.0) * 0.5;
-    let lo = if k > -half { period * 0.5 + local } else { f64::INFINITY };
-    let hi = if k < half { period * 0.5 - local } else { f64::INFINITY };
+    let lo = if k > -half {
+        period * 0.5 + local
+    } else {
+        f64::INFINITY
+    };
+    let hi = if k < half {
+        period * 0.5 - local
+    } else {
+        f64::INFINITY
+    };
     lo.min(hi)
 }
 

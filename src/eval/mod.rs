@@ -8,6 +8,8 @@ pub mod noise;
 pub mod prims;
 mod shapes;
 
+pub use shapes::bezier as bezier_point;
+
 use crate::compile::{Op, Program};
 use glam::DVec3;
 
@@ -54,12 +56,11 @@ impl<'p> Evaluator<'p> {
         self.run(p);
         let prog = self.prog;
         for i in (0..prog.nodes.len()).rev() {
-            let n = &prog.nodes[i];
             let kids = prog.kids(i);
             self.cols[i] = if kids.is_empty() {
-                n.color
+                prog.nodes[i].color
             } else {
-                blend::combine_color(&n.op, kids, &self.vals, &self.cols)
+                blend::combine_color(&prog.code[i].op, kids, &self.vals, &self.cols)
             };
         }
         (self.vals[0], self.cols[0])
@@ -68,14 +69,13 @@ impl<'p> Evaluator<'p> {
     fn run(&mut self, p: DVec3) {
         let prog = self.prog;
         self.pts[0] = p;
-        for n in &prog.nodes {
-            if n.pt_out != n.pt_in {
-                let q = self.pts[n.pt_in as usize];
-                self.pts[n.pt_out as usize] = deform::map_point(&n.op, q);
-            }
+        for &i in &prog.domain {
+            let n = &prog.code[i as usize];
+            let q = self.pts[n.pt_in as usize];
+            self.pts[n.pt_out as usize] = deform::map_point(&n.op, q);
         }
-        for i in (0..prog.nodes.len()).rev() {
-            let n = &prog.nodes[i];
+        for i in (0..prog.code.len()).rev() {
+            let n = &prog.code[i];
             let p = self.pts[n.pt_in as usize];
             let kids = prog.kids(i);
             self.vals[i] = match &n.op {
@@ -83,7 +83,10 @@ impl<'p> Evaluator<'p> {
                 op => {
                     let child = self.vals[kids[0] as usize];
                     match op {
-                        Op::Union => kids.iter().map(|&k| self.vals[k as usize]).fold(f64::INFINITY, f64::min),
+                        Op::Union => kids
+                            .iter()
+                            .map(|&k| self.vals[k as usize])
+                            .fold(f64::INFINITY, f64::min),
                         Op::Intersection => kids
                             .iter()
                             .map(|&k| self.vals[k as usize])

@@ -33,11 +33,13 @@ impl Lattice {
             perm.swap(i, j);
         }
         let grads = (0..TABLE)
-            .map(|_| loop {
-                let v = DVec3::new(rng.signed(), rng.signed(), rng.signed());
-                let l = v.length();
-                if l > 1e-3 && l <= 1.0 {
-                    break v / l;
+            .map(|_| {
+                loop {
+                    let v = DVec3::new(rng.signed(), rng.signed(), rng.signed());
+                    let l = v.length();
+                    if l > 1e-3 && l <= 1.0 {
+                        break v / l;
+                    }
                 }
             })
             .collect();

@@ -39,7 +39,7 @@ pub fn primitive(op: &Op, p: DVec3) -> f64 {
 }
 
 #[inline]
-fn bezier(p: &[DVec3; 4], t: f64) -> DVec3 {
+pub fn bezier(p: &[DVec3; 4], t: f64) -> DVec3 {
     let u = 1.0 - t;
     p[0] * (u * u * u) + p[1] * (3.0 * u * u * t) + p[2] * (3.0 * u * t * t) + p[3] * (t * t * t)
 }
@@ -74,7 +74,12 @@ fn refine_piece(s: &BezierSegment, x: DVec3, t0: f64, t1: f64, a: DVec3, b: DVec
         if h <= 0.0 {
             break;
         }
-        t = (t - g / h).clamp(t0, t1);
+        let next = (t - g / h).clamp(t0, t1);
+        let done = (next - t).abs() < 1e-12;
+        t = next;
+        if done {
+            break;
+        }
     }
     let d = (bezier(&s.p, t) - x).length();
     d.min((a - x).length()).min((b - x).length())
@@ -85,50 +90,56 @@ fn refine_piece(s: &BezierSegment, x: DVec3, t0: f64, t1: f64, a: DVec3, b: DVec
 /// of the curve; only pieces whose lower bound beats the best distance so far are refined.
 pub fn sd_bezier_tube(x: DVec3, segments: &[BezierSegment], r: f64) -> f64 {
     let mut best = f64::INFINITY;
-    let n = BEZIER_PIECES;
-    for s in segments {
-        if s.hull.distance(x) > best {
-            continue;
+    // Visit segments nearest hull first; a hull farther than the best distance is skipped.
+    for chunk in segments.chunks(32) {
+        let mut order = [(0.0f64, 0usize); 32];
+        for (slot, (i, s)) in order.iter_mut().zip(chunk.iter().enumerate()) {
+            *slot = (s.hull.distance(x), i);
         }
-        let mut pts = [DVec3::ZERO; BEZIER_PIECES + 1];
-        for (i, q) in pts.iter_mut().enumerate() {
-            *q = bezier(&s.p, i as f64 / n as f64);
-        }
-        let mut lower = [0.0f64; BEZIER_PIECES];
-        for i in 0..n {
-            let (a, b) = (pts[i], pts[i + 1]);
-            let ab = b - a;
-            let l2 = ab.length_squared();
-            let t = if l2 > 0.0 {
-                ((x - a).dot(ab) / l2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            lower[i] = (x - a - ab * t).length() - s.chord_error;
-        }
-        loop {
-            let (i, lb) = lower
-                .iter()
-                .copied()
-                .enumerate()
-                .min_by(|a, b| a.1.total_cmp(&b.1))
-                .unwrap_or((0, f64::INFINITY));
-            if lb >= best {
+        let order = &mut order[..chunk.len()];
+        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        for &(hull_distance, i) in order.iter() {
+            if hull_distance >= best {
                 break;
             }
-            lower[i] = f64::INFINITY;
-            let d = refine_piece(
-                s,
-                x,
-                i as f64 / n as f64,
-                (i + 1) as f64 / n as f64,
-                pts[i],
-                pts[i + 1],
-            );
-            best = best.min(d);
+            best = segment_distance(&chunk[i], x, best);
         }
     }
     best - r
+}
+
+/// Distance from `x` to one segment, or at least `best` when the segment cannot beat it.
+fn segment_distance(s: &BezierSegment, x: DVec3, mut best: f64) -> f64 {
+    let n = BEZIER_PIECES;
+    let pts = &s.samples;
+    let mut lower = [0.0f64; BEZIER_PIECES];
+    for i in 0..n {
+        let a = pts[i];
+        let ab = s.chords[i];
+        let t = ((x - a).dot(ab) * s.inv_chord_len2[i]).clamp(0.0, 1.0);
+        lower[i] = (x - a - ab * t).length() - s.chord_error;
+    }
+    loop {
+        let (i, lb) = lower
+            .iter()
+            .copied()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or((0, f64::INFINITY));
+        if lb >= best {
+            return best;
+        }
+        lower[i] = f64::INFINITY;
+        let d = refine_piece(
+            s,
+            x,
+            i as f64 / n as f64,
+            (i + 1) as f64 / n as f64,
+            pts[i],
+            pts[i + 1],
+        );
+        best = best.min(d);
+    }
 }
 
 /// Soft objects, raw: T − Σ w_i C_{R_i}(|x − p_i|) (Hart Eq. 32).

@@ -40,7 +40,12 @@ pub fn decode(bytes: &[u8]) -> Option<(String, Vec<usize>, &[u8])> {
     }
     let hl = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
     let header = std::str::from_utf8(bytes.get(10..10 + hl)?).ok()?;
-    let descr = header.split("'descr': '").nth(1)?.split('\'').next()?.to_string();
+    let descr = header
+        .split("'descr': '")
+        .nth(1)?
+        .split('\'')
+        .next()?
+        .to_string();
     let shape = header.split("'shape': (").nth(1)?.split(')').next()?;
     let shape: Vec<usize> = shape
         .split(',')
@@ -56,13 +61,19 @@ mod tests {
 
     #[test]
     fn header_is_aligned_and_round_trips() {
-        let b = f32_array(&[2, 3], [1.0f32, 2.0, 3.0, 4.0, 5.0, f32::INFINITY].into_iter());
+        let b = f32_array(
+            &[2, 3],
+            [1.0f32, 2.0, 3.0, 4.0, 5.0, f32::INFINITY].into_iter(),
+        );
         let hl = u16::from_le_bytes([b[8], b[9]]) as usize;
         assert_eq!((10 + hl) % 64, 0);
         let (d, s, data) = decode(&b).unwrap();
         assert_eq!(d, "<f4");
         assert_eq!(s, vec![2, 3]);
         assert_eq!(data.len(), 24);
-        assert_eq!(f32::from_le_bytes(data[20..24].try_into().unwrap()), f32::INFINITY);
+        assert_eq!(
+            f32::from_le_bytes(data[20..24].try_into().unwrap()),
+            f32::INFINITY
+        );
     }
 }

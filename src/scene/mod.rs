@@ -5,6 +5,7 @@
 //! defaults of the format are applied by accessor methods, never by rewriting the document.
 
 mod parse;
+pub mod random;
 mod write;
 
 pub use parse::{LoadError, MAX_DEPTH, MAX_NODES, SceneError, from_json_str, load_file};
@@ -80,8 +81,12 @@ impl RenderSettings {
 #[derive(Clone, Debug, PartialEq)]
 pub enum LightKind {
     /// `direction` is the direction the light travels (normalised on load).
-    Directional { direction: DVec3 },
-    Point { position: DVec3 },
+    Directional {
+        direction: DVec3,
+    },
+    Point {
+        position: DVec3,
+    },
 }
 
 #[derive(Clone, Debug, PartialEq)]

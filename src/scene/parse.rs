@@ -223,15 +223,20 @@ impl Cx {
 
     fn int_value(&mut self, v: &Value, path: &str, min: i64, max: i64) -> Option<i64> {
         let n = match v {
-            Value::Number(n) => n
-                .as_i64()
-                .or_else(|| n.as_f64().filter(|f| f.fract() == 0.0 && f.abs() < 9e15).map(|f| f as i64)),
+            Value::Number(n) => n.as_i64().or_else(|| {
+                n.as_f64()
+                    .filter(|f| f.fract() == 0.0 && f.abs() < 9e15)
+                    .map(|f| f as i64)
+            }),
             _ => None,
         };
         match n {
             Some(n) if n >= min && n <= max => Some(n),
             Some(n) => {
-                self.err(path, format!("must be an integer in [{min}, {max}] (got {n})"));
+                self.err(
+                    path,
+                    format!("must be an integer in [{min}, {max}] (got {n})"),
+                );
                 None
             }
             None => {
@@ -312,7 +317,12 @@ impl Cx {
         self.color_value(v, &join(&o.path, key))
     }
 
-    fn string<'a>(&mut self, o: &mut Obj<'a>, key: &'static str, required: bool) -> Option<&'a str> {
+    fn string<'a>(
+        &mut self,
+        o: &mut Obj<'a>,
+        key: &'static str,
+        required: bool,
+    ) -> Option<&'a str> {
         let v = if required {
             self.req(o, key)?
         } else {
@@ -382,7 +392,9 @@ impl Cx {
             None => Some(RenderSettings::default()),
         };
         let extra = self.extra(&mut o, "extra");
-        let root = self.req(&mut o, "root").and_then(|v| self.node(v, "root".into(), 1));
+        let root = self
+            .req(&mut o, "root")
+            .and_then(|v| self.node(v, "root".into(), 1));
         self.finish(
             &o,
             "format, version, camera, background, lights, render, root, extra",
@@ -477,8 +489,13 @@ impl Cx {
         };
         let color = self.color(&mut o, "color");
         let intensity = self.f64_rule(&mut o, "intensity", false, |x| x >= 0.0, "must be >= 0");
-        let shadow_softness =
-            self.f64_rule(&mut o, "shadow_softness", false, |x| x >= 0.0, "must be >= 0");
+        let shadow_softness = self.f64_rule(
+            &mut o,
+            "shadow_softness",
+            false,
+            |x| x >= 0.0,
+            "must be >= 0",
+        );
         let allowed = match kind {
             Some(LightKind::Point { .. }) => "type, position, color, intensity, shadow_softness",
             _ => "type, direction, color, intensity, shadow_softness",
@@ -495,8 +512,12 @@ impl Cx {
     fn render(&mut self, v: &Value) -> Option<RenderSettings> {
         let mut o = self.obj(v, "render", "the render settings")?;
         let side = MAX_IMAGE_SIDE as i64;
-        let width = self.int_field(&mut o, "width", false, 1, side).map(|x| x as u32);
-        let height = self.int_field(&mut o, "height", false, 1, side).map(|x| x as u32);
+        let width = self
+            .int_field(&mut o, "width", false, 1, side)
+            .map(|x| x as u32);
+        let height = self
+            .int_field(&mut o, "height", false, 1, side)
+            .map(|x| x as u32);
         let max_steps = self
             .int_field(&mut o, "max_steps", false, 1, 10_000_000)
             .map(|x| x as u32);
@@ -563,7 +584,10 @@ impl Cx {
             return None;
         }
         if self.next_id as usize >= MAX_NODES {
-            self.err(path, format!("a document may hold at most {MAX_NODES} nodes"));
+            self.err(
+                path,
+                format!("a document may hold at most {MAX_NODES} nodes"),
+            );
             return None;
         }
         stacker::maybe_grow(64 * 1024, 16 << 20, || self.node_inner(v, path, depth))
@@ -643,9 +667,7 @@ impl Cx {
                 );
                 let height = self.positive(&mut o, "height", false);
                 (
-                    angle
-                        
-                        .map(|angle| NodeKind::Cone { angle, height }),
+                    angle.map(|angle| NodeKind::Cone { angle, height }),
                     "angle, height",
                 )
             }
@@ -653,10 +675,12 @@ impl Cx {
                 let major = self.positive(&mut o, "major_radius", true);
                 let minor = self.positive(&mut o, "minor_radius", true);
                 (
-                    major.zip(minor).map(|(major_radius, minor_radius)| NodeKind::Torus {
-                        major_radius,
-                        minor_radius,
-                    }),
+                    major
+                        .zip(minor)
+                        .map(|(major_radius, minor_radius)| NodeKind::Torus {
+                            major_radius,
+                            minor_radius,
+                        }),
                     "major_radius, minor_radius",
                 )
             }
@@ -665,9 +689,7 @@ impl Cx {
                 let b = self.vec3(&mut o, "b", false);
                 let radius = self.positive(&mut o, "radius", true);
                 (
-                    radius
-                        
-                        .map(|radius| NodeKind::Capsule { a, b, radius }),
+                    radius.map(|radius| NodeKind::Capsule { a, b, radius }),
                     "a, b, radius",
                 )
             }
@@ -720,7 +742,9 @@ impl Cx {
             }
             "soft_objects" => {
                 let threshold = self.positive(&mut o, "threshold", true);
-                let keys = self.req(&mut o, "keys").and_then(|v| self.soft_keys(v, &path));
+                let keys = self
+                    .req(&mut o, "keys")
+                    .and_then(|v| self.soft_keys(v, &path));
                 let falloff = self.choice(
                     &mut o,
                     "falloff",
@@ -820,7 +844,9 @@ impl Cx {
                 )
             }
             "linear" => {
-                let matrix = self.req(&mut o, "matrix").and_then(|v| self.matrix(v, &path));
+                let matrix = self
+                    .req(&mut o, "matrix")
+                    .and_then(|v| self.matrix(v, &path));
                 let child = self.child(&mut o, depth);
                 (
                     child
@@ -867,7 +893,9 @@ impl Cx {
                 let rate = self.f64_field(&mut o, "rate", true);
                 let child = self.child(&mut o, depth);
                 (
-                    child.zip(rate).map(|(child, rate)| NodeKind::Bend { child, rate }),
+                    child
+                        .zip(rate)
+                        .map(|(child, rate)| NodeKind::Bend { child, rate }),
                     "child, rate",
                 )
             }
@@ -885,7 +913,9 @@ impl Cx {
                     }
                     ok.then_some(p)
                 });
-                let count = self.get(&mut o, "count").map(|v| self.repeat_count(v, &path));
+                let count = self
+                    .get(&mut o, "count")
+                    .map(|v| self.repeat_count(v, &path));
                 let child = self.child(&mut o, depth);
                 let kind = match (child, period, count) {
                     (Some(child), Some(period), None) => Some(NodeKind::Repeat {
@@ -906,7 +936,9 @@ impl Cx {
                 let axes = self.req(&mut o, "axes").and_then(|v| self.axes(v, &path));
                 let child = self.child(&mut o, depth);
                 (
-                    child.zip(axes).map(|(child, axes)| NodeKind::Mirror { child, axes }),
+                    child
+                        .zip(axes)
+                        .map(|(child, axes)| NodeKind::Mirror { child, axes }),
                     "child, axes",
                 )
             }
@@ -926,20 +958,17 @@ impl Cx {
                     },
                     None => None,
                 };
-                let seed = self
-                    .int_field(&mut o, "seed", false, i64::MIN + 1, i64::MAX);
+                let seed = self.int_field(&mut o, "seed", false, i64::MIN + 1, i64::MAX);
                 let child = self.child(&mut o, depth);
                 let kind = match (child, amplitude, frequency) {
-                    (Some(child), Some(amplitude), Some(frequency)) => {
-                        Some(NodeKind::Displace {
-                            child,
-                            amplitude,
-                            frequency,
-                            octaves,
-                            beta,
-                            seed,
-                        })
-                    }
+                    (Some(child), Some(amplitude), Some(frequency)) => Some(NodeKind::Displace {
+                        child,
+                        amplitude,
+                        frequency,
+                        octaves,
+                        beta,
+                        seed,
+                    }),
                     _ => None,
                 };
                 (kind, "child, amplitude, frequency, octaves, beta, seed")
@@ -948,7 +977,10 @@ impl Cx {
                 let known: Vec<&str> = all_types().collect();
                 self.err(
                     join(&path, "type"),
-                    format!("unknown node type \"{other}\" (known: {})", known.join(", ")),
+                    format!(
+                        "unknown node type \"{other}\" (known: {})",
+                        known.join(", ")
+                    ),
                 );
                 return None;
             }
@@ -965,7 +997,10 @@ impl Cx {
 
     fn soft_keys(&mut self, v: &Value, path: &str) -> Option<Vec<SoftKey>> {
         let kp = join(path, "keys");
-        let Some(arr) = v.as_array().filter(|a| !a.is_empty() && a.len() <= MAX_LIST) else {
+        let Some(arr) = v
+            .as_array()
+            .filter(|a| !a.is_empty() && a.len() <= MAX_LIST)
+        else {
             self.err(
                 kp,
                 format!("must be a non-empty list of keys (at most {MAX_LIST})"),
@@ -1040,7 +1075,10 @@ impl Cx {
     fn axes(&mut self, v: &Value, path: &str) -> Option<Vec<Axis>> {
         let ap = join(path, "axes");
         let Some(arr) = v.as_array() else {
-            self.err(ap, "must be a list of distinct axes among \"x\", \"y\", \"z\"");
+            self.err(
+                ap,
+                "must be a list of distinct axes among \"x\", \"y\", \"z\"",
+            );
             return None;
         };
         let mut out: Vec<Axis> = Vec::new();

@@ -77,7 +77,11 @@ fn light(l: &Light) -> Value {
     }
     put(&mut m, "color", l.color.map(v3));
     put(&mut m, "intensity", l.intensity.map(|x| json!(x)));
-    put(&mut m, "shadow_softness", l.shadow_softness.map(|x| json!(x)));
+    put(
+        &mut m,
+        "shadow_softness",
+        l.shadow_softness.map(|x| json!(x)),
+    );
     Value::Object(m)
 }
 

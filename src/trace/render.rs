@@ -106,7 +106,9 @@ pub fn render(
     cancel: &AtomicBool,
 ) -> Result<Frame, Cancelled> {
     let pool = match opts.threads {
-        Some(n) => rayon::ThreadPoolBuilder::new().num_threads(n.max(1)).build(),
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n.max(1))
+            .build(),
         None => rayon::ThreadPoolBuilder::new().build(),
     };
     match pool {
@@ -153,7 +155,8 @@ fn render_in_pool(
                 evaluations.fetch_add(ev.evaluations, Ordering::Relaxed);
                 if opts.progress {
                     bar.inc(1);
-                    if start.elapsed() > Duration::from_secs(1) && !shown.swap(true, Ordering::Relaxed)
+                    if start.elapsed() > Duration::from_secs(1)
+                        && !shown.swap(true, Ordering::Relaxed)
                     {
                         bar.set_style(
                             indicatif::ProgressStyle::with_template(
