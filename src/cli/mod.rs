@@ -250,11 +250,20 @@ pub fn stats_json(f: &Frame) -> String {
 
 /// The report of `zeno check`: node count, then one line per node.
 pub fn check_report(scene: &Scene, prog: &Program) -> String {
+    let mut names = std::collections::HashMap::new();
+    let mut stack = vec![&scene.root];
+    while let Some(n) = stack.pop() {
+        if let Some(name) = &n.name {
+            names.insert(n.id, name.as_str());
+        }
+        stack.extend(n.children());
+    }
     let mut out = format!("{} nodes\n", prog.nodes.len());
     for n in &prog.nodes {
         let i = &n.info;
         let indent = "  ".repeat(n.depth as usize);
-        let name = scene_name(scene, n.id)
+        let name = names
+            .get(&n.id)
             .map(|s| format!(" \"{s}\""))
             .unwrap_or_default();
         out.push_str(&format!(
@@ -275,20 +284,16 @@ pub fn check_report(scene: &Scene, prog: &Program) -> String {
     out
 }
 
-fn scene_name(scene: &Scene, id: scene::NodeId) -> Option<String> {
-    let mut stack = vec![&scene.root];
-    while let Some(n) = stack.pop() {
-        if n.id == id {
-            return n.name.clone();
-        }
-        stack.extend(n.children());
-    }
-    None
-}
-
 fn cmd_check(path: &Path) -> Result<(), Failure> {
     let scene = load_scene(Some(path))?;
     let prog = compile::compile(&scene.root, scene.render.max_distance());
-    print!("{}: {}", path.display(), check_report(&scene, &prog));
+    use std::io::Write;
+    // A closed pipe (`zeno check … | head`) is not an error of the scene: stop quietly.
+    let _ = write!(
+        std::io::stdout().lock(),
+        "{}: {}",
+        path.display(),
+        check_report(&scene, &prog)
+    );
     Ok(())
 }

@@ -340,7 +340,8 @@ impl Lower {
                 )
             }
             K::Union { children } => {
-                let exact = all_exact && children.len() == 1;
+                // Outside the union, the distance is the least of the children's distances.
+                let exact = all_exact;
                 let bound = merge_all(kids);
                 (
                     Op::Union,
@@ -370,10 +371,8 @@ impl Lower {
                     ),
                 )
             }
-            K::Complement { .. } => {
-                let c = child.unwrap();
-                (Op::Complement, info(1.0, c.exact, false, None))
-            }
+            // Outside the complement is inside the child, where `exact` promises nothing.
+            K::Complement { .. } => (Op::Complement, info(1.0, false, false, None)),
             K::Blend {
                 children,
                 radius,
@@ -416,10 +415,12 @@ impl Lower {
             }
             K::Offset { distance, .. } => {
                 let c = child.unwrap();
-                let convex = c.convex && c.exact && *distance >= 0.0;
+                // Offsetting an exact distance outwards is a Minkowski sum with a ball: still
+                // exact outside, and convex when the child is.
+                let exact = c.exact && *distance >= 0.0;
                 (
                     Op::Offset { d: *distance },
-                    info(1.0, convex, convex, c.bound.map(|b| b.grow(*distance))),
+                    info(1.0, exact, exact && c.convex, c.bound.map(|b| b.grow(*distance))),
                 )
             }
             K::Shell { thickness, .. } => {

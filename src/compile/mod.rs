@@ -60,7 +60,8 @@ pub struct NodeInfo {
     /// Lipschitz constant of the node's raw function given bounds as children (output is
     /// divided by it, so the node's value has Lipschitz constant <= 1).
     pub lipschitz: f64,
-    /// The value is the exact signed distance (when the children are exact where required).
+    /// Where the value is positive (outside the solid) it equals the distance to the surface;
+    /// inside it is still a bound. Accelerations that need exact distances use this.
     pub exact: bool,
     /// The solid is convex (Hart Sect. 2.5.5 may use it).
     pub convex: bool,

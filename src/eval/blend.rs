@@ -156,7 +156,7 @@ mod tests {
     #[test]
     fn pseudonorm_degree_two_is_round() {
         // Inside the blend region: r − √((r − a)² + (r − b)²).
-        let (a, b, r) = (0.1, 0.2, 0.5);
+        let (a, b, r): (f64, f64, f64) = (0.1, 0.2, 0.5);
         let want = r - ((r - a).powi(2) + (r - b).powi(2)).sqrt();
         assert!((smin_pseudonorm(a, b, r, 2.0) - want).abs() < 1e-15);
     }
