@@ -79,7 +79,11 @@ fn every_kind_is_one_lipschitz_after_normalisation() {
         assert!(checked >= PAIRS_PER_KIND, "{ty}: only {checked} pairs");
         eprintln!("{ty:<14} worst slope {worst:.6}");
     }
-    assert!(failures.is_empty(), "{}", failures[..failures.len().min(20)].join("\n"));
+    assert!(
+        failures.is_empty(),
+        "{}",
+        failures[..failures.len().min(20)].join("\n")
+    );
 }
 
 /// Numerical gradient of the root (central differences, h small against the shapes).
@@ -163,7 +167,14 @@ fn exact_kinds_return_the_distance_to_their_surface() {
         }
     }
     for ty in [
-        "sphere", "plane", "box", "cylinder", "cone", "torus", "capsule", "bezier_tube",
+        "sphere",
+        "plane",
+        "box",
+        "cylinder",
+        "cone",
+        "torus",
+        "capsule",
+        "bezier_tube",
     ] {
         assert!(tested.contains(&ty), "{ty} was never tested as exact");
     }

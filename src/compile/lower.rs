@@ -124,8 +124,9 @@ impl Lower {
                 info(1.0, true, true, sphere_at(DVec3::ZERO, *radius)),
             ),
             K::Plane { normal, offset } => (
+                // The format normalises the normal on load; the document keeps it as written.
                 Op::Plane {
-                    n: *normal,
+                    n: normal.normalize(),
                     offset: *offset,
                 },
                 info(1.0, true, true, None),
@@ -420,7 +421,12 @@ impl Lower {
                 let exact = c.exact && *distance >= 0.0;
                 (
                     Op::Offset { d: *distance },
-                    info(1.0, exact, exact && c.convex, c.bound.map(|b| b.grow(*distance))),
+                    info(
+                        1.0,
+                        exact,
+                        exact && c.convex,
+                        c.bound.map(|b| b.grow(*distance)),
+                    ),
                 )
             }
             K::Shell { thickness, .. } => {

@@ -149,7 +149,11 @@ mod tests {
     /// (for fixed u the best g_c is M_cᵀu / |M_cᵀu|), by restarts of the fixed-point
     /// iteration u <- normalise(Σ_c M_c g_c(u)), which never decreases the objective.
     fn worst_gradient(m: &[glam::DMat3; 8]) -> f64 {
-        let objective = |u: DVec3| m.iter().map(|mc| (mc.transpose() * u).length()).sum::<f64>();
+        let objective = |u: DVec3| {
+            m.iter()
+                .map(|mc| (mc.transpose() * u).length())
+                .sum::<f64>()
+        };
         let mut best: f64 = 0.0;
         for start in 0..26 {
             let s = DVec3::new(

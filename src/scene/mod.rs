@@ -80,7 +80,7 @@ impl RenderSettings {
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum LightKind {
-    /// `direction` is the direction the light travels (normalised on load).
+    /// `direction` is the direction the light travels (as written; normalised where used).
     Directional {
         direction: DVec3,
     },
@@ -120,7 +120,7 @@ impl Scene {
             Some(l) => l.clone(),
             None => vec![Light {
                 kind: LightKind::Directional {
-                    direction: DVec3::new(-0.4, -1.0, -0.3).normalize(),
+                    direction: DVec3::new(-0.4, -1.0, -0.3),
                 },
                 color: None,
                 intensity: None,

@@ -465,9 +465,9 @@ impl Cx {
             Some("directional") => {
                 let d = self.vec3(&mut o, "direction", true);
                 match d {
-                    Some(d) if d.length() > 0.0 => Some(LightKind::Directional {
-                        direction: d.normalize(),
-                    }),
+                    Some(d) if d.length() > 0.0 && d.length().is_finite() => {
+                        Some(LightKind::Directional { direction: d })
+                    }
                     Some(_) => {
                         self.err(join(path, "direction"), "direction must be non-zero");
                         None
@@ -611,7 +611,7 @@ impl Cx {
                 let n = self.vec3(&mut o, "normal", true);
                 let offset = self.f64_field(&mut o, "offset", true);
                 let normal = match n {
-                    Some(n) if n.length() > 0.0 && n.length().is_finite() => Some(n.normalize()),
+                    Some(n) if n.length() > 0.0 && n.length().is_finite() => Some(n),
                     Some(_) => {
                         self.err(join(&path, "normal"), "normal must be non-zero");
                         None

@@ -22,8 +22,14 @@ pub struct ShadeLight {
 
 impl ShadeLight {
     pub fn from_scene(l: &Light) -> ShadeLight {
+        let kind = match l.kind {
+            LightKind::Directional { direction } => LightKind::Directional {
+                direction: direction.normalize(),
+            },
+            ref k => k.clone(),
+        };
         ShadeLight {
-            kind: l.kind.clone(),
+            kind,
             radiance: l.color() * l.intensity(),
             softness: l.softness(),
         }
