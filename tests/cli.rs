@@ -1,0 +1,297 @@
+//! The `zeno` binary: outputs as SCENE_FORMAT.md defines them, and bad input refused with exit
+//! code 2, a message naming the file, path and rule, and no output file.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use zeno::export::npy;
+
+fn zeno(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_zeno"))
+        .args(args)
+        .output()
+        .expect("run zeno")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("zeno-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn scene_path(name: &str) -> String {
+    format!("{}/assets/scenes/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn render_writes_png_and_auxiliary_outputs() {
+    let d = tmp("outputs");
+    let (png, depth, steps, normal, stats) = (
+        d.join("out.png"),
+        d.join("depth.npy"),
+        d.join("steps.npy"),
+        d.join("normal.npy"),
+        d.join("stats.json"),
+    );
+    let o = zeno(&[
+        "render",
+        &scene_path("nine-spheres.json"),
+        "-o",
+        s(&png),
+        "--width",
+        "40",
+        "--height",
+        "30",
+        "--threads",
+        "2",
+        "--depth",
+        s(&depth),
+        "--steps",
+        s(&steps),
+        "--normal",
+        s(&normal),
+        "--stats",
+        s(&stats),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (w, h, rgb) = zeno::export::png::decode_rgb8(&std::fs::read(&png).unwrap()).unwrap();
+    assert_eq!((w, h, rgb.len()), (40, 30, 40 * 30 * 3));
+
+    let bytes = std::fs::read(&depth).unwrap();
+    let (dtype, shape, data) = npy::decode(&bytes).unwrap();
+    assert_eq!((dtype.as_str(), shape), ("<f4", vec![30, 40]));
+    let depths: Vec<f32> = data
+        .chunks(4)
+        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    assert!(depths.iter().all(|d| *d > 0.0 && !d.is_nan()));
+
+    let bytes = std::fs::read(&steps).unwrap();
+    let (dtype, shape, data) = npy::decode(&bytes).unwrap();
+    assert_eq!((dtype.as_str(), shape), ("<u4", vec![30, 40]));
+    let steps: Vec<u32> = data
+        .chunks(4)
+        .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    assert!(steps.iter().all(|&s| (1..=512).contains(&s)));
+
+    let bytes = std::fs::read(&normal).unwrap();
+    let (dtype, shape, data) = npy::decode(&bytes).unwrap();
+    assert_eq!((dtype.as_str(), shape), ("<f4", vec![30, 40, 3]));
+    let n: Vec<f32> = data
+        .chunks(4)
+        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    for (px, d) in n.chunks(3).zip(&depths) {
+        let len = (px[0] * px[0] + px[1] * px[1] + px[2] * px[2]).sqrt();
+        if d.is_finite() {
+            assert!((len - 1.0).abs() < 1e-4, "normal length {len}");
+        } else {
+            assert_eq!(len, 0.0);
+        }
+    }
+
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    for key in [
+        "width",
+        "height",
+        "seconds",
+        "primary_rays",
+        "distance_evaluations",
+        "mean_steps",
+        "max_steps",
+        "hit_fraction",
+        "nonconverged_rays",
+    ] {
+        assert!(v.get(key).is_some(), "stats lack {key}");
+    }
+    assert_eq!(v["primary_rays"], 1200);
+    let total: u64 = steps.iter().map(|&s| s as u64).sum();
+    assert!((v["mean_steps"].as_f64().unwrap() - total as f64 / 1200.0).abs() < 1e-9);
+    assert!(
+        v["distance_evaluations"].as_u64().unwrap() > total,
+        "shadow rays are counted"
+    );
+    // No temporary files are left behind.
+    let names: Vec<_> = std::fs::read_dir(&d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 5, "{names:?}");
+}
+
+#[test]
+fn render_without_a_scene_uses_the_builtin_default() {
+    let d = tmp("default");
+    let png = d.join("default.png");
+    let o = zeno(&["render", "-o", s(&png), "--width", "32", "--height", "24"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(png.exists());
+}
+
+#[test]
+fn check_prints_node_count_and_bounds() {
+    let o = zeno(&["check", &scene_path("default.json")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(out.contains("18 nodes"), "{out}");
+    assert!(out.contains("twist: lipschitz 1.503"), "{out}");
+    assert!(
+        out.contains("sphere \"head\": lipschitz 1.000000, exact, convex"),
+        "{out}"
+    );
+}
+
+/// Runs a render that must be refused: exit code 2, the expected words, and no output file.
+#[track_caller]
+fn refused(args: &[&str], out: &Path, words: &[&str]) {
+    let o = zeno(args);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+    let err = stderr(&o);
+    for w in words {
+        assert!(err.contains(w), "{args:?}: stderr lacks {w:?}: {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!out.exists(), "{args:?} wrote {}", out.display());
+    if let Some(dir) = out.parent() {
+        let left: Vec<_> = std::fs::read_dir(dir)
+            .map(|r| r.map(|e| e.unwrap().file_name()).collect())
+            .unwrap_or_default();
+        assert!(
+            left.iter().all(|n| !n.to_string_lossy().contains(".tmp-")),
+            "temporary files left: {left:?}"
+        );
+    }
+}
+
+#[test]
+fn bad_input_is_refused_with_exit_code_2_and_no_output() {
+    let d = tmp("bad");
+    let out = d.join("out.png");
+    let o = s(&out);
+    let write = |name: &str, text: &str| {
+        let p = d.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let malformed = write("malformed.json", "{\"format\": \"zeno-scene\", ");
+    refused(
+        &["render", s(&malformed), "-o", o],
+        &out,
+        &["malformed.json", "invalid JSON"],
+    );
+    let unknown = write(
+        "unknown.json",
+        r#"{"format": "zeno-scene", "version": 1, "camera": {"eye": [0,0,5], "target": [0,0,0], "up": [0,1,0]},
+            "root": {"type": "union", "children": [{"type": "sphere", "radius": 1, "colour": [1,0,0]}]}}"#,
+    );
+    refused(
+        &["render", s(&unknown), "-o", o],
+        &out,
+        &["unknown.json", "root.children[0].colour", "unknown field"],
+    );
+    let negative = write(
+        "negative.json",
+        r#"{"format": "zeno-scene", "version": 1, "camera": {"eye": [0,0,5], "target": [0,0,0], "up": [0,1,0]},
+            "root": {"type": "sphere", "radius": -1}}"#,
+    );
+    refused(
+        &["render", s(&negative), "-o", o],
+        &out,
+        &["negative.json", "root.radius", "> 0"],
+    );
+    refused(&["check", s(&negative)], &out, &["root.radius"]);
+    let missing = d.join("missing.json");
+    refused(
+        &["render", s(&missing), "-o", o],
+        &out,
+        &["missing.json", "cannot read"],
+    );
+    let scene = scene_path("sphere.json");
+    refused(
+        &["render", &scene, "-o", s(&d.join("no/such/dir/out.png"))],
+        &d.join("no/such/dir/out.png"),
+        &["does not exist"],
+    );
+    refused(
+        &["render", &scene, "-o", s(&d)],
+        &d.join("nothing"),
+        &["is a directory"],
+    );
+    refused(
+        &["render", &scene, "-o", o, "--width", "100000"],
+        &out,
+        &["--width"],
+    );
+    refused(
+        &[
+            "render", &scene, "-o", o, "--width", "16000", "--height", "16000",
+        ],
+        &out,
+        &["pixels"],
+    );
+    refused(
+        &["render", &scene, "-o", o, "--epsilon", "0"],
+        &out,
+        &["--epsilon"],
+    );
+    refused(
+        &["render", &scene, "-o", o, "--max-steps", "0"],
+        &out,
+        &["--max-steps"],
+    );
+    refused(&["render", &scene, "-o", o, "--width", "-3"], &out, &[]);
+    refused(&["render", &scene, "-o", o, "--bogus"], &out, &[]);
+    // An unwritable auxiliary output: nothing at all is written, not even the PNG.
+    let depth_dir = d.join("depth-is-a-dir.npy");
+    std::fs::create_dir_all(&depth_dir).unwrap();
+    refused(
+        &[
+            "render",
+            &scene,
+            "-o",
+            o,
+            "--width",
+            "8",
+            "--height",
+            "8",
+            "--depth",
+            s(&depth_dir),
+        ],
+        &out,
+        &["--depth", "is a directory"],
+    );
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn a_failed_write_leaves_no_partial_output() {
+    // /proc accepts no new files, not even from root: the depth map fails to stage after the
+    // PNG was staged, and the PNG must not appear either.
+    let d = tmp("partial");
+    let out = d.join("out.png");
+    refused(
+        &[
+            "render",
+            &scene_path("sphere.json"),
+            "-o",
+            s(&out),
+            "--width",
+            "8",
+            "--height",
+            "8",
+            "--depth",
+            "/proc/zeno-depth.npy",
+        ],
+        &out,
+        &["/proc/zeno-depth.npy", "cannot write"],
+    );
+}
