@@ -5,6 +5,7 @@ use glam::{DMat3, DVec3};
 
 /// Singular values of `m`, largest first, from the eigenvalues of mᵀm by cyclic Jacobi sweeps
 /// (exact to rounding for symmetric 3x3 matrices; Hart suggests the power method instead).
+#[allow(clippy::needless_range_loop)] // Jacobi rotations read as index arithmetic
 pub fn singular_values(m: DMat3) -> [f64; 3] {
     let s = m.transpose() * m;
     let mut a = [

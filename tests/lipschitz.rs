@@ -13,6 +13,13 @@ use zeno::util::SplitMix64;
 const PAIRS_PER_KIND: usize = 10_000;
 const INSTANCES: usize = 25;
 
+/// A seed per kind (FNV-1a of its name), so each kind draws its own parameters.
+fn seed_of(ty: &str) -> u64 {
+    ty.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
 fn point(rng: &mut SplitMix64, scale: f64) -> DVec3 {
     DVec3::new(rng.signed(), rng.signed(), rng.signed()) * scale
 }
@@ -45,7 +52,7 @@ fn outside_domain(prog: &Program, p: DVec3) -> bool {
 fn every_kind_is_one_lipschitz_after_normalisation() {
     let mut failures = Vec::new();
     for ty in all_types() {
-        let mut rng = SplitMix64::new(0x11b5 ^ ty.len() as u64 * 7919);
+        let mut rng = SplitMix64::new(0x11b5 ^ seed_of(ty));
         let mut checked = 0;
         let mut worst: f64 = 0.0;
         for inst in 0..INSTANCES {
@@ -117,7 +124,7 @@ fn project(ev: &mut Evaluator, mut p: DVec3) -> Option<DVec3> {
 fn exact_kinds_return_the_distance_to_their_surface() {
     let mut tested = Vec::new();
     for ty in all_types() {
-        let mut rng = SplitMix64::new(0xe8ac7 ^ ty.len() as u64);
+        let mut rng = SplitMix64::new(0xe8ac7 ^ seed_of(ty));
         for _ in 0..6 {
             let prog = instance(ty, &mut rng);
             if !prog.root().info.exact {

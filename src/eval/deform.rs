@@ -169,18 +169,19 @@ pub fn value(op: &Op, p: DVec3, child: f64) -> f64 {
                 g
             }
         }
-        Op::Repeat { period, count, gap } => match gap {
-            Some(gap) => {
-                let mut b = f64::INFINITY;
-                for a in 0..3 {
-                    if period[a] > 0.0 {
-                        b = b.min(face_distance(p[a], period[a], count[a]));
-                    }
+        Op::Repeat {
+            period,
+            count,
+            gap: Some(gap),
+        } => {
+            let mut b = f64::INFINITY;
+            for a in 0..3 {
+                if period[a] > 0.0 {
+                    b = b.min(face_distance(p[a], period[a], count[a]));
                 }
-                child.min(b + gap)
             }
-            None => child,
-        },
+            child.min(b + gap)
+        }
         Op::Mirror { .. } => child,
         Op::Displace {
             amp,

@@ -26,7 +26,7 @@ pub struct Lattice {
 
 impl Lattice {
     pub fn new(seed: i64) -> Lattice {
-        let mut rng = SplitMix64::new(seed as u64 ^ 0x5eed_0f_2e_0_u64);
+        let mut rng = SplitMix64::new(seed as u64 ^ 0x0005_eed0_f2e0_u64);
         let mut perm: Vec<u8> = (0..TABLE).map(|i| i as u8).collect();
         for i in (1..TABLE).rev() {
             let j = (rng.next_u64() % (i as u64 + 1)) as usize;
@@ -71,6 +71,7 @@ pub fn c1(t: f64) -> f64 {
 }
 
 /// One octave of gradient noise (Hart Eq. 45).
+#[allow(clippy::needless_range_loop)] // corner offsets index the weights
 pub fn noise(lat: &Lattice, p: DVec3) -> f64 {
     let b = p.floor();
     let f = p - b;

@@ -387,11 +387,11 @@ impl Node {
             | Bend { child, .. }
             | Repeat { child, .. }
             | Mirror { child, .. }
-            | Displace { child, .. } => {
-                if !child.children().is_empty() {
-                    let leaf = Node::new(child.id, Sphere { radius: 1.0 });
-                    out.push(std::mem::replace(&mut **child, leaf));
-                }
+            | Displace { child, .. }
+                if !child.children().is_empty() =>
+            {
+                let leaf = Node::new(child.id, Sphere { radius: 1.0 });
+                out.push(std::mem::replace(&mut **child, leaf));
             }
             _ => {}
         }

@@ -1048,7 +1048,7 @@ impl Cx {
         let m = [r[0]?, r[1]?, r[2]?];
         let mat = glam::DMat3::from_cols(m[0], m[1], m[2]).transpose();
         let sv = crate::linalg::singular_values(mat);
-        if !(sv[2] > 1e-9 * sv[0]) {
+        if sv[2].is_nan() || sv[2] <= 1e-9 * sv[0] {
             self.err(mp, "matrix must be invertible (well conditioned: smallest singular value > 1e-9 x largest)");
             return None;
         }
