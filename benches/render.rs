@@ -8,7 +8,10 @@ use zeno::scene::load_file;
 use zeno::trace::{RenderOptions, render};
 
 fn main() {
-    let filter: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).collect();
+    let filter: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes");
     let mut paths: Vec<_> = std::fs::read_dir(dir)
         .expect("assets/scenes")

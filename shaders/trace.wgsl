@@ -17,6 +17,7 @@ struct March {
     inside: bool,
 }
 
+// needs: March, threshold
 fn march(origin: vec3<f32>, dir: vec3<f32>) -> March {
     var m = March(0.0, 0u, 2u, false);
     var sgn = 1.0;
@@ -151,7 +152,7 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let dir = camera_dir(f32(cx) + 0.5 + F.jitter.x, f32(cy) + 0.5 + F.jitter.y);
     let m = march(F.eye.xyz, dir);
     var color = F.background.xyz;
-    var depth = 3.0e38 * 10.0;
+    var depth = bitcast<f32>(0x7f800000u);
     if (m.outcome == 0u) {
         color = shade(F.eye.xyz + dir * m.t, dir, m.t, m.inside);
         depth = m.t;

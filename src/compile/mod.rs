@@ -8,6 +8,7 @@
 //! parents always combine bounds. `NodeInfo::lipschitz` reports λ of the raw function.
 
 mod lower;
+pub mod wgsl;
 
 pub use lower::compile;
 

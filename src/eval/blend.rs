@@ -6,6 +6,37 @@ use crate::compile::Op;
 use crate::scene::{BlendMode, BlendOp};
 use glam::DVec3;
 
+#[inline]
+pub fn op_union(a: f64, b: f64) -> f64 {
+    a.min(b)
+}
+
+#[inline]
+pub fn op_intersection(a: f64, b: f64) -> f64 {
+    a.max(b)
+}
+
+/// `a` minus `b` (Hart Sect. 2.4: intersection with the complement).
+#[inline]
+pub fn op_difference(a: f64, b: f64) -> f64 {
+    a.max(-b)
+}
+
+#[inline]
+pub fn op_complement(a: f64) -> f64 {
+    -a
+}
+
+#[inline]
+pub fn op_offset(a: f64, d: f64) -> f64 {
+    a - d
+}
+
+#[inline]
+pub fn op_shell(a: f64, t: f64) -> f64 {
+    a.abs() - t
+}
+
 /// Quadratic smooth minimum: min(a, b) − max(r − |a − b|, 0)² / (4r).
 #[inline]
 pub fn smin_polynomial(a: f64, b: f64, r: f64) -> f64 {

@@ -1,0 +1,218 @@
+//! The generated WGSL, checked without a device: naga parses and validates it for every node
+//! kind alone, for random trees of up to 200 nodes and for every asset scene; it contains only
+//! what a scene needs; and every node kind has its WGSL function and its CPU twin.
+
+use zeno::compile::wgsl::{self, FRAME_WGSL, FrameUniforms, LIBRARY, generate};
+use zeno::compile::{Program, compile};
+use zeno::scene::random::{Ids, random_node, random_tree};
+use zeno::scene::{all_types, load_file};
+use zeno::util::SplitMix64;
+
+fn check(prog: &Program, lights: usize, what: &str) -> wgsl::Shader {
+    let shader = generate(prog, lights);
+    if let Err(e) = wgsl::validate(&shader.source) {
+        panic!("{what}: generated WGSL does not validate:\n{e}");
+    }
+    assert_eq!(
+        shader.param_len,
+        wgsl::params(prog).len(),
+        "{what}: parameter layout"
+    );
+    shader
+}
+
+#[test]
+fn every_kind_alone_validates() {
+    for ty in all_types() {
+        let mut rng = SplitMix64::new(3);
+        for lights in [0, 2] {
+            let node = random_node(ty, &mut rng, &mut Ids(0));
+            check(&compile(&node, 100.0), lights, ty);
+        }
+    }
+}
+
+#[test]
+fn random_trees_up_to_200_nodes_validate() {
+    let mut rng = SplitMix64::new(17);
+    for i in 0..40 {
+        let size = 1 + (i * 37) % 200;
+        let tree = random_tree(size, &mut rng, &mut Ids(0));
+        let prog = compile(&tree, 100.0);
+        assert!(prog.nodes.len() <= 400);
+        check(
+            &prog,
+            i % 3,
+            &format!("random tree {i} ({} nodes)", prog.nodes.len()),
+        );
+    }
+}
+
+#[test]
+fn asset_scenes_validate() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes");
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        let scene = load_file(&path).unwrap();
+        let prog = compile(&scene.root, scene.render.max_distance());
+        check(&prog, scene.lights().len(), &path.display().to_string());
+    }
+}
+
+#[test]
+fn a_shader_holds_only_what_its_scene_needs() {
+    let sphere = compile(
+        &random_node("sphere", &mut SplitMix64::new(1), &mut Ids(0)),
+        100.0,
+    );
+    let plain = generate(&sphere, 0);
+    for absent in [
+        "noise",
+        "fractal_noise",
+        "sd_soft_objects_raw",
+        "shadow",
+        "sd_box",
+        "smin_pseudonorm",
+    ] {
+        assert!(
+            !plain.blocks.iter().any(|b| b == absent),
+            "{absent} in a lone sphere's shader"
+        );
+    }
+    assert!(
+        !plain.source.contains("for (var i = 0u; i < F.size.w"),
+        "light loop without lights"
+    );
+    let lit = generate(&sphere, 1);
+    assert!(lit.blocks.iter().any(|b| b == "shadow"));
+    let noisy = compile(
+        &random_node("displace", &mut SplitMix64::new(1), &mut Ids(0)),
+        100.0,
+    );
+    assert!(
+        generate(&noisy, 0)
+            .blocks
+            .iter()
+            .any(|b| b == "fractal_noise")
+    );
+    let soft = compile(
+        &random_node("soft_objects", &mut SplitMix64::new(1), &mut Ids(0)),
+        100.0,
+    );
+    assert!(
+        generate(&soft, 0)
+            .blocks
+            .iter()
+            .any(|b| b == "sd_soft_objects_raw")
+    );
+}
+
+#[test]
+fn values_do_not_change_the_shader_but_structure_does() {
+    let scene_a = zeno::scene::default_scene();
+    let mut scene_b = scene_a.clone();
+    // A value edit: the head's radius.
+    let text = zeno::scene::to_json_string(&scene_b).replace("\"radius\": 0.5", "\"radius\": 0.61");
+    scene_b = zeno::scene::from_json_str(&text, "edited").unwrap();
+    let a = generate(&compile(&scene_a.root, 100.0), 2);
+    let b = generate(&compile(&scene_b.root, 100.0), 2);
+    assert_eq!(a.topology_hash, b.topology_hash);
+    assert_ne!(
+        wgsl::params(&compile(&scene_a.root, 100.0)),
+        wgsl::params(&compile(&scene_b.root, 100.0))
+    );
+    // A structural edit: one more child.
+    let text = zeno::scene::to_json_string(&scene_a).replacen(
+        "\"children\": [",
+        "\"children\": [{\"type\": \"sphere\", \"radius\": 0.2},",
+        1,
+    );
+    let c = zeno::scene::from_json_str(&text, "grown").unwrap();
+    assert_ne!(
+        generate(&compile(&c.root, 100.0), 2).topology_hash,
+        a.topology_hash
+    );
+}
+
+#[test]
+fn frame_uniforms_match_their_wgsl_twin() {
+    let module = naga::front::wgsl::parse_str(FRAME_WGSL).unwrap();
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(module.to_ctx()).unwrap();
+    let (handle, _) = module
+        .types
+        .iter()
+        .find(|(_, t)| t.name.as_deref() == Some("Frame"))
+        .unwrap();
+    assert_eq!(
+        layouter[handle].size as usize,
+        std::mem::size_of::<FrameUniforms>()
+    );
+}
+
+/// Each node kind and the twin functions (same name in WGSL and in src/eval) it relies on.
+const TWINS: &[(&str, &[&str])] = &[
+    ("sphere", &["sd_sphere"]),
+    ("plane", &["sd_plane"]),
+    ("box", &["sd_box"]),
+    ("cylinder", &["sd_cylinder", "sd_cylinder_inf"]),
+    ("cone", &["sd_cone", "sd_cone_inf"]),
+    ("torus", &["sd_torus"]),
+    ("capsule", &["sd_capsule"]),
+    ("ellipsoid", &["sd_ellipsoid_raw"]),
+    ("superquadric", &["sd_superquadric_raw", "pq_norm"]),
+    ("bezier_tube", &["sd_bezier_tube", "bezier"]),
+    (
+        "soft_objects",
+        &["sd_soft_objects_raw", "falloff_cubic", "falloff_wyvill"],
+    ),
+    ("union", &["op_union"]),
+    ("intersection", &["op_intersection"]),
+    ("difference", &["op_difference"]),
+    ("complement", &["op_complement"]),
+    (
+        "blend",
+        &[
+            "smin_polynomial",
+            "smin_exponential",
+            "smin_pseudonorm",
+            "union_weight",
+        ],
+    ),
+    ("offset", &["op_offset"]),
+    ("shell", &["op_shell"]),
+    ("transform", &["map_transform"]),
+    ("linear", &["map_linear"]),
+    ("taper", &["map_taper", "value_taper"]),
+    ("twist", &["map_twist", "value_twist"]),
+    ("bend", &["map_bend", "value_bend"]),
+    ("repeat", &["map_repeat", "value_repeat"]),
+    ("mirror", &["map_mirror"]),
+    ("displace", &["value_displace", "fractal_noise", "noise"]),
+];
+
+#[test]
+fn every_kind_has_its_wgsl_function_and_its_cpu_twin() {
+    let wgsl_src: String = LIBRARY.iter().map(|(_, s)| *s).collect();
+    let eval_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/src/eval");
+    let cpu_src: String = std::fs::read_dir(eval_dir)
+        .unwrap()
+        .map(|e| std::fs::read_to_string(e.unwrap().path()).unwrap())
+        .collect();
+    for ty in all_types() {
+        let (_, fns) = TWINS
+            .iter()
+            .find(|(t, _)| *t == ty)
+            .unwrap_or_else(|| panic!("{ty} has no twin entry"));
+        for f in *fns {
+            assert!(
+                wgsl_src.contains(&format!("\nfn {f}(")),
+                "{ty}: no WGSL fn {f}"
+            );
+            assert!(
+                cpu_src.contains(&format!("fn {f}(")),
+                "{ty}: no CPU twin fn {f}"
+            );
+        }
+    }
+}
