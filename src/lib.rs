@@ -8,6 +8,7 @@ pub mod cli;
 pub mod compile;
 pub mod eval;
 pub mod export;
+pub mod gpu;
 pub mod linalg;
 pub mod scene;
 pub mod trace;

@@ -6,6 +6,8 @@ use crate::export::{atomic::Staged, npy, png};
 use crate::scene::{self, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, Scene};
 use crate::trace::{self, Frame, RenderOptions};
 use clap::{Parser, Subcommand};
+
+mod gpu_render;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
@@ -24,6 +26,8 @@ struct Cli {
 enum Command {
     /// Render a scene with the CPU reference tracer.
     Render(RenderArgs),
+    /// Render a scene with the wgpu preview tracer, headless (no window needed).
+    GpuRender(GpuRenderArgs),
     /// Validate a scene and print each node's Lipschitz bound and exactness.
     Check {
         /// Scene file (JSON).
@@ -64,6 +68,40 @@ struct RenderArgs {
     stats: Option<PathBuf>,
 }
 
+#[derive(clap::Args, Debug)]
+struct GpuRenderArgs {
+    /// Scene file (JSON); the built-in default scene when omitted.
+    scene: Option<PathBuf>,
+    /// Output PNG.
+    #[arg(short, long, default_value = "gpu-render.png")]
+    output: PathBuf,
+    #[arg(long)]
+    width: Option<u32>,
+    #[arg(long)]
+    height: Option<u32>,
+    /// Write the work image (step counts as a heatmap) instead of the shaded image.
+    #[arg(long)]
+    heatmap: bool,
+    /// Blend the work image over the shaded image with this opacity in [0, 1].
+    #[arg(long)]
+    overlay: Option<f32>,
+    /// Divide step counts by this before colouring the work image.
+    #[arg(long, default_value_t = 1.0)]
+    heat_scale: f32,
+    /// Jittered samples accumulated per pixel after the centre sample (antialiasing).
+    #[arg(long, default_value_t = 0)]
+    samples: u32,
+    /// Depth map (.npy, float32, +inf for misses).
+    #[arg(long)]
+    depth: Option<PathBuf>,
+    /// Step counts of the primary rays (.npy, uint32).
+    #[arg(long)]
+    steps: Option<PathBuf>,
+    /// Render statistics (JSON), with the adapter and shader build and frame times.
+    #[arg(long)]
+    stats: Option<PathBuf>,
+}
+
 /// A failure and the exit code it maps to.
 #[derive(Debug)]
 pub struct Failure {
@@ -71,7 +109,7 @@ pub struct Failure {
     pub message: String,
 }
 
-fn bad_input(message: impl Into<String>) -> Failure {
+pub(crate) fn bad_input(message: impl Into<String>) -> Failure {
     Failure {
         code: 2,
         message: message.into(),
@@ -89,6 +127,7 @@ pub fn main() -> i32 {
     };
     let res = match cli.command {
         Command::Render(args) => cmd_render(&args),
+        Command::GpuRender(args) => crate::cli::gpu_render::run(&args),
         Command::Check { scene } => cmd_check(&scene),
     };
     match res {
@@ -108,7 +147,7 @@ pub fn load_scene(path: Option<&Path>) -> Result<Scene, Failure> {
     }
 }
 
-fn check_output(path: &Path, flag: &str) -> Result<(), Failure> {
+pub(crate) fn check_output(path: &Path, flag: &str) -> Result<(), Failure> {
     if path.is_dir() {
         return Err(bad_input(format!(
             "{}: {flag}: is a directory, not a file",
@@ -129,6 +168,24 @@ fn check_output(path: &Path, flag: &str) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Refuses image sizes beyond the documented limits.
+pub(crate) fn check_size(width: u32, height: u32) -> Result<(), Failure> {
+    for (name, v) in [("--width", width), ("--height", height)] {
+        if v == 0 || v > MAX_IMAGE_SIDE {
+            return Err(bad_input(format!(
+                "{name}: image sides must be in [1, {MAX_IMAGE_SIDE}] pixels (got {v})"
+            )));
+        }
+    }
+    if width as u64 * height as u64 > MAX_IMAGE_PIXELS {
+        return Err(bad_input(format!(
+            "--width x --height: at most {MAX_IMAGE_PIXELS} pixels (got {})",
+            width as u64 * height as u64
+        )));
+    }
+    Ok(())
+}
+
 fn cmd_render(a: &RenderArgs) -> Result<(), Failure> {
     let scene = load_scene(a.scene.as_deref())?;
     let mut opts = RenderOptions::from_scene(&scene);
@@ -140,19 +197,7 @@ fn cmd_render(a: &RenderArgs) -> Result<(), Failure> {
     if let Some(h) = a.height {
         opts.height = h;
     }
-    for (name, v) in [("--width", opts.width), ("--height", opts.height)] {
-        if v == 0 || v > MAX_IMAGE_SIDE {
-            return Err(bad_input(format!(
-                "{name}: image sides must be in [1, {MAX_IMAGE_SIDE}] pixels (got {v})"
-            )));
-        }
-    }
-    if opts.width as u64 * opts.height as u64 > MAX_IMAGE_PIXELS {
-        return Err(bad_input(format!(
-            "--width x --height: at most {MAX_IMAGE_PIXELS} pixels (got {})",
-            opts.width as u64 * opts.height as u64
-        )));
-    }
+    check_size(opts.width, opts.height)?;
     if let Some(e) = a.epsilon {
         if !(e > 0.0 && e <= 1.0) {
             return Err(bad_input(format!("--epsilon: must be in (0, 1] (got {e})")));

@@ -1,0 +1,13 @@
+//! The wgpu preview: sphere tracing in f32 with the reference's camera, epsilon rule and
+//! shading, progressive (coarse blocks first, then full resolution, then jittered samples
+//! accumulated), with a work image of step counts. Pipelines are cached by topology hash;
+//! a failed shader build keeps the last good pipeline.
+
+mod context;
+pub mod heat;
+mod renderer;
+
+pub use context::{GpuContext, GpuError};
+pub use renderer::{
+    BuildReport, GpuFrame, LEVEL_BLOCKS, PresentMode, ProgressState, Renderer, SceneUpload,
+};

@@ -1,0 +1,635 @@
+//! The progressive preview renderer. Owns its buffers and a pipeline cache keyed by the
+//! shader's topology hash; `set_scene` rewrites only the parameter buffer when the topology is
+//! unchanged.
+
+use super::context::GpuContext;
+use crate::compile::Program;
+use crate::compile::wgsl::{self, FrameUniforms};
+use crate::scene::{LightKind, Scene};
+use crate::trace::RayCamera;
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Block size of each progressive level: 1/8, 1/4, 1/2 of the resolution, then full.
+pub const LEVEL_BLOCKS: [u32; 4] = [8, 4, 2, 1];
+/// Pixels per side of one dispatched tile (large passes are split so a frame can stop
+/// within its time budget).
+const TILE_PIXELS: u32 = 256;
+/// Jittered samples accumulated after the full-resolution level.
+const MAX_SAMPLES: u32 = 64;
+
+#[derive(Copy, Clone, Debug, PartialEq)]
+pub enum PresentMode {
+    Shaded,
+    /// The work image alone.
+    Heat,
+    /// The work image blended over the shaded image with this opacity.
+    Overlay(f32),
+}
+
+/// Where the progressive sequence stands.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Default)]
+pub struct ProgressState {
+    /// Index into `LEVEL_BLOCKS`; `LEVEL_BLOCKS.len()` once the full level is done.
+    pub level: usize,
+    /// Accumulated jittered samples after the full level.
+    pub samples: u32,
+    /// Next tile of the current pass.
+    pub next_tile: u32,
+}
+
+impl ProgressState {
+    pub fn finished(&self) -> bool {
+        self.level >= LEVEL_BLOCKS.len() && self.samples >= MAX_SAMPLES
+    }
+}
+
+/// What `set_scene` did about the pipeline.
+#[derive(Clone, Debug, Default)]
+pub struct BuildReport {
+    /// A new pipeline was built (the topology was not in the cache).
+    pub rebuilt: bool,
+    /// Generation, validation and pipeline creation, in milliseconds.
+    pub build_ms: f64,
+    /// The build failed: the previous pipeline stays in use.
+    pub error: Option<String>,
+}
+
+/// Everything a scene contributes to the GPU: shader, parameters, lights and camera.
+pub struct SceneUpload {
+    pub shader: wgsl::Shader,
+    pub params: Vec<f32>,
+    pub lights: Vec<[f32; 4]>,
+    pub camera: crate::scene::Camera,
+    pub background: [f32; 3],
+    pub max_steps: u32,
+    pub max_distance: f32,
+    pub epsilon: f32,
+}
+
+impl SceneUpload {
+    pub fn new(scene: &Scene, prog: &Program) -> SceneUpload {
+        let lights = scene.lights();
+        let mut l = Vec::new();
+        for light in &lights {
+            let (kind, v) = match light.kind {
+                LightKind::Directional { direction } => (0.0, direction.normalize()),
+                LightKind::Point { position } => (1.0, position),
+            };
+            let rad = light.color() * light.intensity();
+            l.push([kind, light.softness() as f32, 0.0, 0.0]);
+            l.push([v.x as f32, v.y as f32, v.z as f32, 0.0]);
+            l.push([rad.x as f32, rad.y as f32, rad.z as f32, 0.0]);
+        }
+        let bg = scene.background();
+        SceneUpload {
+            shader: wgsl::generate(prog, lights.len()),
+            params: wgsl::params(prog),
+            lights: l,
+            camera: scene.camera.clone(),
+            background: [bg.x as f32, bg.y as f32, bg.z as f32],
+            max_steps: scene.render.max_steps(),
+            max_distance: scene.render.max_distance() as f32,
+            epsilon: scene.render.epsilon() as f32,
+        }
+    }
+}
+
+struct Pipelines {
+    trace: wgpu::ComputePipeline,
+    present: wgpu::ComputePipeline,
+    eval: wgpu::ComputePipeline,
+}
+
+struct Targets {
+    acc: wgpu::Buffer,
+    depth: wgpu::Buffer,
+    steps: wgpu::Buffer,
+    image: wgpu::Buffer,
+}
+
+/// A frame read back from the GPU, row-major, row 0 at the top.
+pub struct GpuFrame {
+    pub width: u32,
+    pub height: u32,
+    /// sRGB RGBA8.
+    pub rgba: Vec<u8>,
+    /// First-hit ray parameter (+inf for a miss).
+    pub depth: Vec<f32>,
+    /// Distance evaluations of the primary ray, with `heat::STEP_LIMIT_FLAG` for step-limit rays.
+    pub steps: Vec<u32>,
+}
+
+pub struct Renderer {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    layout: wgpu::BindGroupLayout,
+    pipeline_layout: wgpu::PipelineLayout,
+    cache: HashMap<u64, Arc<Pipelines>>,
+    current: Option<Arc<Pipelines>>,
+    /// Pipelines built so far (cache misses that succeeded).
+    pub builds: usize,
+    /// The last shader error, shown until a build succeeds.
+    pub last_error: Option<String>,
+    uniforms: wgpu::Buffer,
+    params: wgpu::Buffer,
+    lights: wgpu::Buffer,
+    targets: Targets,
+    bind_group: Option<wgpu::BindGroup>,
+    frame: FrameUniforms,
+    width: u32,
+    height: u32,
+    progress: ProgressState,
+    /// The scene's camera (rays are regenerated when the size changes).
+    camera: Option<crate::scene::Camera>,
+}
+
+fn storage(
+    device: &wgpu::Device,
+    label: &str,
+    size: u64,
+    extra: wgpu::BufferUsages,
+) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: size.max(16),
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | extra,
+        mapped_at_creation: false,
+    })
+}
+
+fn targets(device: &wgpu::Device, n: u64) -> Targets {
+    let src = wgpu::BufferUsages::COPY_SRC;
+    Targets {
+        acc: storage(device, "zeno accumulation", n * 16, src),
+        depth: storage(device, "zeno depth", n * 4, src),
+        steps: storage(device, "zeno steps", n * 4, src),
+        image: storage(device, "zeno image", n * 4, src),
+    }
+}
+
+fn entry(binding: u32, ty: wgpu::BufferBindingType) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+impl Renderer {
+    pub fn new(ctx: &GpuContext) -> Renderer {
+        let device = ctx.device.clone();
+        let ro = wgpu::BufferBindingType::Storage { read_only: true };
+        let rw = wgpu::BufferBindingType::Storage { read_only: false };
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("zeno preview"),
+            entries: &[
+                entry(0, wgpu::BufferBindingType::Uniform),
+                entry(1, ro),
+                entry(2, ro),
+                entry(3, rw),
+                entry(4, rw),
+                entry(5, rw),
+                entry(6, rw),
+            ],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("zeno preview"),
+            bind_group_layouts: &[Some(&layout)],
+            ..Default::default()
+        });
+        let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("zeno frame"),
+            size: std::mem::size_of::<FrameUniforms>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let params = storage(&device, "zeno params", 16, wgpu::BufferUsages::empty());
+        let lights = storage(&device, "zeno lights", 16, wgpu::BufferUsages::empty());
+        let targets = targets(&device, 1);
+        Renderer {
+            queue: ctx.queue.clone(),
+            layout,
+            pipeline_layout,
+            cache: HashMap::new(),
+            current: None,
+            builds: 0,
+            last_error: None,
+            uniforms,
+            params,
+            lights,
+            targets,
+            bind_group: None,
+            frame: FrameUniforms::default(),
+            width: 1,
+            height: 1,
+            progress: ProgressState::default(),
+            camera: None,
+            device,
+        }
+    }
+
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    pub fn progress(&self) -> ProgressState {
+        self.progress
+    }
+
+    /// Restarts the progressive sequence (after any edit).
+    pub fn restart(&mut self) {
+        self.progress = ProgressState::default();
+    }
+
+    /// Builds (or finds in the cache) the pipelines of `source`. On failure the previous
+    /// pipeline stays current and the error (naga's message with the source line) is kept.
+    pub fn load_shader(&mut self, source: &str, hash: u64) -> BuildReport {
+        let start = Instant::now();
+        if let Some(p) = self.cache.get(&hash) {
+            self.current = Some(p.clone());
+            self.last_error = None;
+            return BuildReport::default();
+        }
+        let result = self.build(source);
+        let build_ms = start.elapsed().as_secs_f64() * 1e3;
+        match result {
+            Ok(p) => {
+                let p = Arc::new(p);
+                self.cache.insert(hash, p.clone());
+                self.current = Some(p);
+                self.builds += 1;
+                self.last_error = None;
+                BuildReport {
+                    rebuilt: true,
+                    build_ms,
+                    error: None,
+                }
+            }
+            Err(e) => {
+                self.last_error = Some(e.clone());
+                BuildReport {
+                    rebuilt: false,
+                    build_ms,
+                    error: Some(e),
+                }
+            }
+        }
+    }
+
+    fn build(&self, source: &str) -> Result<Pipelines, String> {
+        wgsl::validate(source)?;
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let desc = wgpu::ShaderModuleDescriptor {
+            label: Some("zeno scene"),
+            source: wgpu::ShaderSource::Wgsl(source.into()),
+        };
+        // SAFETY: the generated shader indexes P only at constant offsets below the parameter
+        // count (the buffer always holds at least that many: `set_scene` uploads the parameters
+        // of the pipeline it keeps), the lattice with masked indices, L below 3 x the light
+        // count it was written with, and the images below width x height after explicit range
+        // tests; every loop is bounded by a count or max_steps. Bounds checks on every storage
+        // read made lavapipe several times slower.
+        let module = unsafe {
+            self.device
+                .create_shader_module_trusted(desc, wgpu::ShaderRuntimeChecks::unchecked())
+        };
+        let make = |entry: &str| {
+            self.device
+                .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some(entry),
+                    layout: Some(&self.pipeline_layout),
+                    module: &module,
+                    entry_point: Some(entry),
+                    compilation_options: Default::default(),
+                    cache: None,
+                })
+        };
+        let p = Pipelines {
+            trace: make("trace_main"),
+            present: make("present_main"),
+            eval: make("eval_main"),
+        };
+        match pollster::block_on(scope.pop()) {
+            Some(e) => Err(format!("pipeline creation failed: {e}")),
+            None => Ok(p),
+        }
+    }
+
+    /// Uploads a scene: a new pipeline only when the topology changed, always the parameters,
+    /// lights and camera. Restarts the progressive sequence.
+    pub fn set_scene(&mut self, up: &SceneUpload) -> BuildReport {
+        let report = self.load_shader(&up.shader.source, up.shader.topology_hash);
+        if report.error.is_some() {
+            // The last good pipeline stays, with the parameters laid out for it.
+            return report;
+        }
+        let params_bytes: &[u8] = bytemuck::cast_slice(&up.params);
+        if params_bytes.len() as u64 > self.params.size() {
+            self.params = storage(
+                &self.device,
+                "zeno params",
+                params_bytes.len() as u64,
+                wgpu::BufferUsages::empty(),
+            );
+            self.bind_group = None;
+        }
+        if !params_bytes.is_empty() {
+            self.queue.write_buffer(&self.params, 0, params_bytes);
+        }
+        let light_bytes: &[u8] = bytemuck::cast_slice(&up.lights);
+        if light_bytes.len() as u64 > self.lights.size() {
+            self.lights = storage(
+                &self.device,
+                "zeno lights",
+                light_bytes.len() as u64,
+                wgpu::BufferUsages::empty(),
+            );
+            self.bind_group = None;
+        }
+        if !light_bytes.is_empty() {
+            self.queue.write_buffer(&self.lights, 0, light_bytes);
+        }
+        self.camera = Some(up.camera.clone());
+        self.frame.background = [up.background[0], up.background[1], up.background[2], 0.0];
+        self.frame.size[2] = up.max_steps;
+        self.frame.size[3] = (up.lights.len() / 3) as u32;
+        self.frame.march[0] = up.max_distance;
+        self.frame.march[1] = up.epsilon;
+        self.update_camera();
+        self.restart();
+        report
+    }
+
+    fn update_camera(&mut self) {
+        let Some(c) = &self.camera else {
+            return;
+        };
+        let cam = RayCamera::new(c, self.width, self.height);
+        let v = |d: glam::DVec3, w: f64| [d.x as f32, d.y as f32, d.z as f32, w as f32];
+        self.frame.eye = v(cam.eye, 0.0);
+        self.frame.forward = v(cam.forward, 0.0);
+        self.frame.right = v(cam.right, 0.0);
+        self.frame.up = v(cam.up, 0.0);
+        self.frame.size[0] = self.width;
+        self.frame.size[1] = self.height;
+        self.frame.march[2] = cam.pixel_angle as f32;
+        self.frame.march[3] = cam.h as f32;
+    }
+
+    /// Resizes the image (and restarts the progressive sequence).
+    pub fn set_size(&mut self, width: u32, height: u32) {
+        let (width, height) = (width.max(1), height.max(1));
+        if (width, height) != (self.width, self.height) {
+            self.targets = targets(&self.device, width as u64 * height as u64);
+            self.bind_group = None;
+            self.width = width;
+            self.height = height;
+        }
+        self.update_camera();
+        self.restart();
+    }
+
+    fn bind_group(&mut self) -> wgpu::BindGroup {
+        if let Some(b) = &self.bind_group {
+            return b.clone();
+        }
+        let b = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("zeno preview"),
+            layout: &self.layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: self.uniforms.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: self.params.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: self.lights.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 3,
+                    resource: self.targets.acc.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 4,
+                    resource: self.targets.depth.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 5,
+                    resource: self.targets.steps.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 6,
+                    resource: self.targets.image.as_entire_binding(),
+                },
+            ],
+        });
+        self.bind_group = Some(b.clone());
+        b
+    }
+
+    fn dispatch(&mut self, pipeline: &wgpu::ComputePipeline, groups: (u32, u32)) {
+        self.queue
+            .write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&self.frame));
+        let bg = self.bind_group();
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("zeno"),
+            });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("zeno"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &bg, &[]);
+            pass.dispatch_workgroups(groups.0.max(1), groups.1.max(1), 1);
+        }
+        self.queue.submit([enc.finish()]);
+    }
+
+    fn wait(&self) {
+        let _ = self.device.poll(wgpu::PollType::wait_indefinitely());
+    }
+
+    /// Tiles of one pass at block size `block`: (first block x, y, blocks wide, high).
+    fn tiles(&self, block: u32) -> Vec<[u32; 4]> {
+        let bw = self.width.div_ceil(block);
+        let bh = self.height.div_ceil(block);
+        let per = TILE_PIXELS.div_ceil(block).max(8);
+        let mut out = Vec::new();
+        for ty in 0..bh.div_ceil(per) {
+            for tx in 0..bw.div_ceil(per) {
+                let (x0, y0) = (tx * per, ty * per);
+                out.push([x0, y0, per.min(bw - x0), per.min(bh - y0)]);
+            }
+        }
+        out
+    }
+
+    fn run_tile(&mut self, block: u32, sample: u32, tile: [u32; 4]) {
+        let Some(p) = self.current.clone() else {
+            return;
+        };
+        self.frame.progressive[0] = block;
+        self.frame.progressive[1] = sample;
+        self.frame.jitter[0] = 0.0;
+        self.frame.jitter[1] = 0.0;
+        if sample > 0 {
+            // R2 low-discrepancy jitter within the pixel.
+            let g = 1.324_717_957_244_746_f64;
+            let (a1, a2) = (1.0 / g, 1.0 / (g * g));
+            self.frame.jitter[0] = ((0.5 + a1 * sample as f64).fract() - 0.5) as f32;
+            self.frame.jitter[1] = ((0.5 + a2 * sample as f64).fract() - 0.5) as f32;
+        }
+        self.frame.tile = tile;
+        self.dispatch(&p.trace, (tile[2].div_ceil(8), tile[3].div_ceil(8)));
+    }
+
+    /// Advances the progressive sequence for at most `budget` (at least one tile), then
+    /// presents. Returns the state reached.
+    pub fn step(&mut self, budget: Duration, mode: PresentMode, heat_scale: f32) -> ProgressState {
+        let start = Instant::now();
+        loop {
+            if self.progress.finished() || self.current.is_none() {
+                break;
+            }
+            let (block, sample) = if self.progress.level < LEVEL_BLOCKS.len() {
+                (LEVEL_BLOCKS[self.progress.level], 0)
+            } else {
+                (1, self.progress.samples + 1)
+            };
+            let tiles = self.tiles(block);
+            let tile = tiles[self.progress.next_tile as usize];
+            self.run_tile(block, sample, tile);
+            self.wait();
+            self.progress.next_tile += 1;
+            if self.progress.next_tile as usize >= tiles.len() {
+                self.progress.next_tile = 0;
+                if self.progress.level < LEVEL_BLOCKS.len() {
+                    self.progress.level += 1;
+                } else {
+                    self.progress.samples += 1;
+                }
+            }
+            if start.elapsed() >= budget {
+                break;
+            }
+        }
+        self.present(mode, heat_scale);
+        self.progress
+    }
+
+    /// Renders one whole pass at `block` (sample 0: pixel or block centres) and waits for it.
+    /// Returns its wall time in milliseconds.
+    pub fn render_pass(&mut self, block: u32) -> f64 {
+        let start = Instant::now();
+        for tile in self.tiles(block) {
+            self.run_tile(block, 0, tile);
+        }
+        self.wait();
+        start.elapsed().as_secs_f64() * 1e3
+    }
+
+    /// Accumulates `n` jittered samples over the full-resolution pass (antialiasing).
+    pub fn accumulate(&mut self, n: u32) {
+        for s in 1..=n {
+            for tile in self.tiles(1) {
+                self.run_tile(1, s, tile);
+            }
+        }
+        self.wait();
+    }
+
+    /// Converts the accumulated image (or the work image) to RGBA8.
+    pub fn present(&mut self, mode: PresentMode, heat_scale: f32) {
+        let Some(p) = self.current.clone() else {
+            return;
+        };
+        let (m, opacity) = match mode {
+            PresentMode::Shaded => (0, 0.0),
+            PresentMode::Heat => (1, 1.0),
+            PresentMode::Overlay(o) => (2, o.clamp(0.0, 1.0)),
+        };
+        self.frame.progressive[2] = m;
+        self.frame.jitter[2] = heat_scale;
+        self.frame.jitter[3] = opacity;
+        self.dispatch(
+            &p.present,
+            (self.width.div_ceil(8), self.height.div_ceil(8)),
+        );
+        self.wait();
+    }
+
+    fn read(&self, buf: &wgpu::Buffer, bytes: u64) -> Vec<u8> {
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("zeno readback"),
+            size: bytes.max(4),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("zeno readback"),
+            });
+        enc.copy_buffer_to_buffer(buf, 0, &staging, 0, bytes.max(4));
+        self.queue.submit([enc.finish()]);
+        let slice = staging.slice(..);
+        slice.map_async(wgpu::MapMode::Read, |_| {});
+        self.wait();
+        let data = slice
+            .get_mapped_range()
+            .map(|v| v.to_vec())
+            .unwrap_or_default();
+        staging.unmap();
+        data
+    }
+
+    /// Reads the presented image, the depth map and the step counts back.
+    pub fn read_frame(&self) -> GpuFrame {
+        let n = self.width as u64 * self.height as u64;
+        let rgba = self.read(&self.targets.image, n * 4);
+        let depth = self.read(&self.targets.depth, n * 4);
+        let steps = self.read(&self.targets.steps, n * 4);
+        GpuFrame {
+            width: self.width,
+            height: self.height,
+            rgba,
+            depth: bytemuck::cast_slice(&depth).to_vec(),
+            steps: bytemuck::cast_slice(&steps).to_vec(),
+        }
+    }
+
+    /// Evaluates the scene's distance at `points` on the GPU (for parity tests).
+    pub fn eval_points(&mut self, points: &[glam::DVec3]) -> Vec<f32> {
+        let Some(p) = self.current.clone() else {
+            return vec![];
+        };
+        let n = points.len() as u32;
+        self.set_size(n.max(1), 1);
+        let data: Vec<[f32; 4]> = points
+            .iter()
+            .map(|q| [q.x as f32, q.y as f32, q.z as f32, 0.0])
+            .collect();
+        self.queue
+            .write_buffer(&self.targets.acc, 0, bytemuck::cast_slice(&data));
+        self.frame.size[0] = n;
+        self.dispatch(&p.eval, (n.div_ceil(64), 1));
+        self.wait();
+        let out = self.read(&self.targets.depth, n as u64 * 4);
+        self.update_camera();
+        bytemuck::cast_slice(&out).to_vec()
+    }
+}
