@@ -97,6 +97,8 @@ impl SceneUpload {
 }
 
 struct Pipelines {
+    /// Parameters are bound as a uniform buffer (else as a storage buffer).
+    uniform_params: bool,
     trace: wgpu::ComputePipeline,
     present: wgpu::ComputePipeline,
     eval: wgpu::ComputePipeline,
@@ -124,8 +126,9 @@ pub struct GpuFrame {
 pub struct Renderer {
     device: wgpu::Device,
     queue: wgpu::Queue,
-    layout: wgpu::BindGroupLayout,
-    pipeline_layout: wgpu::PipelineLayout,
+    /// Bind group and pipeline layouts for uniform [0] and storage [1] parameters.
+    layouts: [wgpu::BindGroupLayout; 2],
+    pipeline_layouts: [wgpu::PipelineLayout; 2],
     cache: HashMap<u64, Arc<Pipelines>>,
     current: Option<Arc<Pipelines>>,
     /// Pipelines built so far (cache misses that succeeded).
@@ -136,7 +139,7 @@ pub struct Renderer {
     params: wgpu::Buffer,
     lights: wgpu::Buffer,
     targets: Targets,
-    bind_group: Option<wgpu::BindGroup>,
+    bind_group: Option<(bool, wgpu::BindGroup)>,
     frame: FrameUniforms,
     width: u32,
     height: u32,
@@ -187,36 +190,42 @@ impl Renderer {
         let device = ctx.device.clone();
         let ro = wgpu::BufferBindingType::Storage { read_only: true };
         let rw = wgpu::BufferBindingType::Storage { read_only: false };
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("zeno preview"),
-            entries: &[
-                entry(0, wgpu::BufferBindingType::Uniform),
-                entry(1, ro),
-                entry(2, ro),
-                entry(3, rw),
-                entry(4, rw),
-                entry(5, rw),
-                entry(6, rw),
-            ],
-        });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("zeno preview"),
-            bind_group_layouts: &[Some(&layout)],
-            ..Default::default()
-        });
+        let layout = |params: wgpu::BufferBindingType| {
+            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("zeno preview"),
+                entries: &[
+                    entry(0, wgpu::BufferBindingType::Uniform),
+                    entry(1, params),
+                    entry(2, ro),
+                    entry(3, rw),
+                    entry(4, rw),
+                    entry(5, rw),
+                    entry(6, rw),
+                ],
+            })
+        };
+        let layouts = [layout(wgpu::BufferBindingType::Uniform), layout(ro)];
+        let pipeline_layout = |l: &wgpu::BindGroupLayout| {
+            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("zeno preview"),
+                bind_group_layouts: &[Some(l)],
+                ..Default::default()
+            })
+        };
+        let pipeline_layouts = [pipeline_layout(&layouts[0]), pipeline_layout(&layouts[1])];
         let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("zeno frame"),
             size: std::mem::size_of::<FrameUniforms>() as u64,
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let params = storage(&device, "zeno params", 16, wgpu::BufferUsages::empty());
+        let params = storage(&device, "zeno params", 16, wgpu::BufferUsages::UNIFORM);
         let lights = storage(&device, "zeno lights", 16, wgpu::BufferUsages::empty());
         let targets = targets(&device, 1);
         Renderer {
             queue: ctx.queue.clone(),
-            layout,
-            pipeline_layout,
+            layouts,
+            pipeline_layouts,
             cache: HashMap::new(),
             current: None,
             builds: 0,
@@ -250,14 +259,14 @@ impl Renderer {
 
     /// Builds (or finds in the cache) the pipelines of `source`. On failure the previous
     /// pipeline stays current and the error (naga's message with the source line) is kept.
-    pub fn load_shader(&mut self, source: &str, hash: u64) -> BuildReport {
+    pub fn load_shader(&mut self, source: &str, hash: u64, uniform_params: bool) -> BuildReport {
         let start = Instant::now();
         if let Some(p) = self.cache.get(&hash) {
             self.current = Some(p.clone());
             self.last_error = None;
             return BuildReport::default();
         }
-        let result = self.build(source);
+        let result = self.build(source, uniform_params);
         let build_ms = start.elapsed().as_secs_f64() * 1e3;
         match result {
             Ok(p) => {
@@ -283,7 +292,8 @@ impl Renderer {
         }
     }
 
-    fn build(&self, source: &str) -> Result<Pipelines, String> {
+    fn build(&self, source: &str, uniform_params: bool) -> Result<Pipelines, String> {
+        let layout = &self.pipeline_layouts[if uniform_params { 0 } else { 1 }];
         wgsl::validate(source)?;
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let desc = wgpu::ShaderModuleDescriptor {
@@ -304,7 +314,7 @@ impl Renderer {
             self.device
                 .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                     label: Some(entry),
-                    layout: Some(&self.pipeline_layout),
+                    layout: Some(layout),
                     module: &module,
                     entry_point: Some(entry),
                     compilation_options: Default::default(),
@@ -312,6 +322,7 @@ impl Renderer {
                 })
         };
         let p = Pipelines {
+            uniform_params,
             trace: make("trace_main"),
             present: make("present_main"),
             eval: make("eval_main"),
@@ -325,19 +336,21 @@ impl Renderer {
     /// Uploads a scene: a new pipeline only when the topology changed, always the parameters,
     /// lights and camera. Restarts the progressive sequence.
     pub fn set_scene(&mut self, up: &SceneUpload) -> BuildReport {
-        let report = self.load_shader(&up.shader.source, up.shader.topology_hash);
+        let report = self.load_shader(
+            &up.shader.source,
+            up.shader.topology_hash,
+            up.shader.uniform_params,
+        );
         if report.error.is_some() {
             // The last good pipeline stays, with the parameters laid out for it.
             return report;
         }
         let params_bytes: &[u8] = bytemuck::cast_slice(&up.params);
-        if params_bytes.len() as u64 > self.params.size() {
-            self.params = storage(
-                &self.device,
-                "zeno params",
-                params_bytes.len() as u64,
-                wgpu::BufferUsages::empty(),
-            );
+        // A uniform binding covers whole vec4s.
+        let needed = (params_bytes.len() as u64).div_ceil(16) * 16;
+        if needed > self.params.size() {
+            let usage = wgpu::BufferUsages::UNIFORM;
+            self.params = storage(&self.device, "zeno params", needed, usage);
             self.bind_group = None;
         }
         if !params_bytes.is_empty() {
@@ -396,13 +409,15 @@ impl Renderer {
         self.restart();
     }
 
-    fn bind_group(&mut self) -> wgpu::BindGroup {
-        if let Some(b) = &self.bind_group {
+    fn bind_group(&mut self, uniform_params: bool) -> wgpu::BindGroup {
+        if let Some((u, b)) = &self.bind_group
+            && *u == uniform_params
+        {
             return b.clone();
         }
         let b = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("zeno preview"),
-            layout: &self.layout,
+            layout: &self.layouts[if uniform_params { 0 } else { 1 }],
             entries: &[
                 wgpu::BindGroupEntry {
                     binding: 0,
@@ -434,14 +449,19 @@ impl Renderer {
                 },
             ],
         });
-        self.bind_group = Some(b.clone());
+        self.bind_group = Some((uniform_params, b.clone()));
         b
     }
 
-    fn dispatch(&mut self, pipeline: &wgpu::ComputePipeline, groups: (u32, u32)) {
+    fn dispatch(
+        &mut self,
+        pipelines: &Pipelines,
+        pipeline: &wgpu::ComputePipeline,
+        groups: (u32, u32),
+    ) {
         self.queue
             .write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&self.frame));
-        let bg = self.bind_group();
+        let bg = self.bind_group(pipelines.uniform_params);
         let mut enc = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -494,7 +514,7 @@ impl Renderer {
             self.frame.jitter[1] = ((0.5 + a2 * sample as f64).fract() - 0.5) as f32;
         }
         self.frame.tile = tile;
-        self.dispatch(&p.trace, (tile[2].div_ceil(8), tile[3].div_ceil(8)));
+        self.dispatch(&p, &p.trace, (tile[2].div_ceil(8), tile[3].div_ceil(8)));
     }
 
     /// Advances the progressive sequence for at most `budget` (at least one tile), then
@@ -565,10 +585,8 @@ impl Renderer {
         self.frame.progressive[2] = m;
         self.frame.jitter[2] = heat_scale;
         self.frame.jitter[3] = opacity;
-        self.dispatch(
-            &p.present,
-            (self.width.div_ceil(8), self.height.div_ceil(8)),
-        );
+        let groups = (self.width.div_ceil(8), self.height.div_ceil(8));
+        self.dispatch(&p, &p.present, groups);
         self.wait();
     }
 
@@ -626,7 +644,7 @@ impl Renderer {
         self.queue
             .write_buffer(&self.targets.acc, 0, bytemuck::cast_slice(&data));
         self.frame.size[0] = n;
-        self.dispatch(&p.eval, (n.div_ceil(64), 1));
+        self.dispatch(&p, &p.eval, (n.div_ceil(64), 1));
         self.wait();
         let out = self.read(&self.targets.depth, n as u64 * 4);
         self.update_camera();
