@@ -131,7 +131,7 @@ fn bezier(p0: vec3<f32>, p1: vec3<f32>, p2: vec3<f32>, p3: vec3<f32>, t: f32) ->
 
 // Distance from x to a cubic Bezier segment at P[k ..] (4 control points, hull centre and
 // radius, chord error: 17 floats), or `best` if the segment cannot beat it: the CPU's
-// algorithm, with the pieces' chords computed on the fly.
+// algorithm (pieces refined in order of their chord lower bound, only while they can win).
 // needs: bezier
 fn bezier_segment_distance(x: vec3<f32>, k: u32, best_in: f32) -> f32 {
     var best = best_in;
@@ -140,36 +140,60 @@ fn bezier_segment_distance(x: vec3<f32>, k: u32, best_in: f32) -> f32 {
     let p2 = vec3<f32>(P[k + 6u], P[k + 7u], P[k + 8u]);
     let p3 = vec3<f32>(P[k + 9u], P[k + 10u], P[k + 11u]);
     let err = P[k + 16u];
+    var lower: array<f32, 8>;
     var a = p0;
     for (var i = 0u; i < 8u; i = i + 1u) {
-        let t0 = f32(i) / 8.0;
-        let t1 = f32(i + 1u) / 8.0;
-        let b = bezier(p0, p1, p2, p3, t1);
+        let b = bezier(p0, p1, p2, p3, f32(i + 1u) / 8.0);
         let ab = b - a;
         let l2 = dot(ab, ab);
         var u = 0.0;
         if (l2 > 0.0) {
             u = clamp(dot(x - a, ab) / l2, 0.0, 1.0);
         }
-        let lower = length(x - a - ab * u) - err;
-        if (lower < best) {
-            // Newton on (B(t) - x) . B'(t) = 0 from the chord projection, clamped to the piece.
-            var t = t0 + (t1 - t0) * u;
-            for (var it = 0; it < 6; it = it + 1) {
-                let s = 1.0 - t;
-                let d = bezier(p0, p1, p2, p3, t) - x;
-                let d1 = (p1 - p0) * (3.0 * s * s) + (p2 - p1) * (6.0 * s * t) + (p3 - p2) * (3.0 * t * t);
-                let d2 = (p2 - 2.0 * p1 + p0) * (6.0 * s) + (p3 - 2.0 * p2 + p1) * (6.0 * t);
-                let h = dot(d1, d1) + dot(d, d2);
-                if (h <= 0.0) {
-                    break;
-                }
-                t = clamp(t - dot(d, d1) / h, t0, t1);
-            }
-            let dist = min(length(bezier(p0, p1, p2, p3, t) - x), min(length(a - x), length(b - x)));
-            best = min(best, dist);
-        }
+        lower[i] = length(x - a - ab * u) - err;
         a = b;
+    }
+    for (var round = 0u; round < 8u; round = round + 1u) {
+        var i = 0u;
+        for (var j = 1u; j < 8u; j = j + 1u) {
+            if (lower[j] < lower[i]) {
+                i = j;
+            }
+        }
+        if (lower[i] >= best) {
+            break;
+        }
+        lower[i] = 3.0e38;
+        let t0 = f32(i) / 8.0;
+        let t1 = f32(i + 1u) / 8.0;
+        let pa = bezier(p0, p1, p2, p3, t0);
+        let pb = bezier(p0, p1, p2, p3, t1);
+        let ab = pb - pa;
+        let l2 = dot(ab, ab);
+        var u = 0.0;
+        if (l2 > 0.0) {
+            u = clamp(dot(x - pa, ab) / l2, 0.0, 1.0);
+        }
+        // Newton on (B(t) - x) . B'(t) = 0 from the chord projection, clamped to the piece.
+        var t = t0 + (t1 - t0) * u;
+        for (var it = 0; it < 6; it = it + 1) {
+            let s = 1.0 - t;
+            let d = bezier(p0, p1, p2, p3, t) - x;
+            let d1 = (p1 - p0) * (3.0 * s * s) + (p2 - p1) * (6.0 * s * t) + (p3 - p2) * (3.0 * t * t);
+            let d2 = (p2 - 2.0 * p1 + p0) * (6.0 * s) + (p3 - 2.0 * p2 + p1) * (6.0 * t);
+            let h = dot(d1, d1) + dot(d, d2);
+            if (h <= 0.0) {
+                break;
+            }
+            let next = clamp(t - dot(d, d1) / h, t0, t1);
+            let done = abs(next - t) < 1e-7;
+            t = next;
+            if (done) {
+                break;
+            }
+        }
+        let dist = min(length(bezier(p0, p1, p2, p3, t) - x), min(length(pa - x), length(pb - x)));
+        best = min(best, dist);
     }
     return best;
 }

@@ -1,0 +1,381 @@
+//! The wgpu preview on a real device (lavapipe in CI) against the CPU reference. Without an
+//! adapter these tests fail when `CI` is set and are skipped (with a message) otherwise.
+
+use glam::DVec3;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+use zeno::compile::{Program, compile};
+use zeno::eval::Evaluator;
+use zeno::export::png::srgb_encode;
+use zeno::gpu::{GpuContext, LEVEL_BLOCKS, PresentMode, Renderer, SceneUpload, heat};
+use zeno::scene::random::{Ids, random_node};
+use zeno::scene::{Scene, all_types, default_scene, load_file};
+use zeno::trace::{RenderOptions, render};
+use zeno::util::SplitMix64;
+
+fn context() -> Option<GpuContext> {
+    match GpuContext::headless() {
+        Ok(c) => Some(c),
+        Err(e) => {
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "CI must provide a GPU adapter (Mesa lavapipe): {e}"
+            );
+            eprintln!("skipping GPU test: {e}");
+            None
+        }
+    }
+}
+
+fn asset(name: &str) -> Scene {
+    let dir = env!("CARGO_MANIFEST_DIR");
+    load_file(std::path::Path::new(&format!(
+        "{dir}/assets/scenes/{name}.json"
+    )))
+    .unwrap()
+}
+
+/// A scene around `node`, for uploading programs that are not whole documents.
+fn upload_for(prog: &Program) -> SceneUpload {
+    let scene = default_scene();
+    SceneUpload::new(&scene, prog)
+}
+
+/// f32 carries 24 bits: a value computed from coordinates of magnitude `m` through a short
+/// chain of operations, each rounding by at most 2^-24 relative, is off by a small multiple
+/// of 2^-24 x m (16 covers every kind's chain; measured worst cases use under a third).
+/// Noise adds its own term: the lattice coordinate p·freq·2^octave carries the rounding, and
+/// the noise's slope (at most 3 per octave) times the amplitude carries it into the value.
+fn tolerance(p: DVec3, value: f64, prog: &Program) -> f64 {
+    let ulp = 2f64.powi(-24);
+    let mut m = 1.0 + p.length().max(value.abs());
+    for n in &prog.code {
+        // The bend measures from its centre of curvature, 1/|k| away: that magnitude cancels.
+        if let zeno::compile::Op::Bend { k, .. } = n.op
+            && k != 0.0
+        {
+            m += 1.0 / k.abs();
+        }
+    }
+    let ops = 16.0;
+    let mut tol = ops * ulp * m;
+    for n in &prog.code {
+        if let zeno::compile::Op::Displace {
+            amp, freq, octaves, ..
+        } = n.op
+        {
+            // Noise sees p·freq·2^i; its slope is bounded by the fractal Lipschitz constant.
+            let arg = p.length() * freq * 2f64.powi(octaves as i32);
+            tol += 64.0 * ulp * arg * amp.abs() * 3.0 * octaves as f64 + 64.0 * ulp * m;
+        }
+    }
+    tol
+}
+
+#[test]
+fn every_kind_agrees_with_the_cpu_at_ten_thousand_points() {
+    let Some(ctx) = context() else { return };
+    let mut r = Renderer::new(&ctx);
+    let mut worst = Vec::new();
+    for ty in all_types() {
+        let mut rng = SplitMix64::new(0x6a1 + ty.len() as u64);
+        let node = random_node(ty, &mut rng, &mut Ids(0));
+        let prog = compile(&node, 100.0);
+        let report = r.set_scene(&upload_for(&prog));
+        assert!(report.error.is_none(), "{ty}: {:?}", report.error);
+        let pts: Vec<DVec3> = (0..10_000)
+            .map(|_| DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 2.0)
+            .collect();
+        let gpu = r.eval_points(&pts);
+        assert_eq!(gpu.len(), pts.len());
+        let mut ev = Evaluator::new(&prog);
+        let mut max_ratio: f64 = 0.0;
+        for (p, g) in pts.iter().zip(&gpu) {
+            let c = ev.eval(*p);
+            let tol = tolerance(*p, c, &prog);
+            let err = (*g as f64 - c).abs();
+            max_ratio = max_ratio.max(err / tol);
+            assert!(
+                err <= tol,
+                "{ty}: GPU {g} vs CPU {c} at {p} (error {err:.3e} > tolerance {tol:.3e})"
+            );
+        }
+        worst.push(format!("{ty} {max_ratio:.3}"));
+    }
+    eprintln!("worst error / tolerance: {}", worst.join(", "));
+}
+
+/// Hit mask, depth and step counts of an asset scene on the GPU against the CPU reference.
+fn compare_scene(r: &mut Renderer, name: &str, w: u32, h: u32) {
+    let scene = asset(name);
+    let prog = compile(&scene.root, scene.render.max_distance());
+    let report = r.set_scene(&SceneUpload::new(&scene, &prog));
+    assert!(report.error.is_none(), "{name}: {:?}", report.error);
+    r.set_size(w, h);
+    r.render_pass(1);
+    r.present(PresentMode::Shaded, 1.0);
+    let g = r.read_frame();
+    let mut opts = RenderOptions::from_scene(&scene);
+    opts.width = w;
+    opts.height = h;
+    let c = render(&scene, &prog, &opts, &AtomicBool::new(false)).unwrap();
+    let hit = |d: f32| d.is_finite();
+    let cam = zeno::trace::RayCamera::new(&scene.camera, w, h);
+    let eps = scene.render.epsilon();
+    let (wi, hi) = (w as i64, h as i64);
+    let at = |i: i64, j: i64| hit(c.depth[(j * wi + i) as usize]);
+    let (mut mismatched, mut common, mut close) = (0, 0, 0);
+    let (mut step_diff, mut step_sum) = (0u64, 0u64);
+    for j in 0..hi {
+        for i in 0..wi {
+            let k = (j * wi + i) as usize;
+            let silhouette = (-1..=1).any(|dj: i64| {
+                (-1..=1).any(|di: i64| {
+                    let (x, y) = (i + di, j + dj);
+                    x >= 0 && y >= 0 && x < wi && y < hi && at(x, y) != at(i, j)
+                })
+            });
+            let (gd, cd) = (g.depth[k], c.depth[k]);
+            if hit(gd) != hit(cd) && !silhouette {
+                mismatched += 1;
+            }
+            // Both tracers stop within eps x t x pixel angle of the surface along its normal,
+            // i.e. up to that over |n . d| along the ray: where this alone exceeds 1e-4 of t
+            // (grazing rays), 1e-4 agreement cannot be asked of them.
+            let n = c.normal[k];
+            let d = cam.ray(i as u32, j as u32);
+            let cos = (n[0] as f64 * d.x + n[1] as f64 * d.y + n[2] as f64 * d.z).abs();
+            let attainable = eps * cam.pixel_angle / cos.max(1e-12) <= 1e-4;
+            if hit(gd) && hit(cd) && attainable {
+                common += 1;
+                if ((gd - cd) / cd).abs() <= 1e-4 {
+                    close += 1;
+                } else if std::env::var_os("ZENO_DEBUG_PARITY").is_some() {
+                    eprintln!(
+                        "{name} ({i}, {j}): gpu {gd} cpu {cd} steps {} / {}",
+                        g.steps[k], c.steps[k]
+                    );
+                }
+            }
+            let gs = (g.steps[k] & !heat::STEP_LIMIT_FLAG) as i64;
+            step_diff += (gs - c.steps[k] as i64).unsigned_abs();
+            step_sum += c.steps[k] as u64;
+        }
+    }
+    let close_fraction = close as f64 / common.max(1) as f64;
+    let step_error = step_diff as f64 / step_sum.max(1) as f64;
+    eprintln!(
+        "{name}: {mismatched} hit/miss mismatches off silhouettes, {:.4}% of {common} common non-grazing hits within 1e-4, mean |steps| difference {:.2}%",
+        close_fraction * 100.0,
+        step_error * 100.0
+    );
+    // Noise makes f32 and f64 surfaces differ by more than a pixel's worth in a few places.
+    let allowed = if prog
+        .code
+        .iter()
+        .any(|n| matches!(n.op, zeno::compile::Op::Displace { .. }))
+    {
+        (w * h / 500) as usize
+    } else {
+        0
+    };
+    assert!(
+        mismatched <= allowed,
+        "{name}: {mismatched} hit/miss mismatches away from silhouettes"
+    );
+    assert!(
+        close_fraction >= 0.999,
+        "{name}: only {close_fraction} of common hits within 1e-4"
+    );
+    assert!(
+        step_error <= 0.05,
+        "{name}: step counts differ by {step_error} on average"
+    );
+}
+
+#[test]
+fn asset_scenes_agree_with_the_cpu_reference() {
+    let Some(ctx) = context() else { return };
+    let mut r = Renderer::new(&ctx);
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes");
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            e.unwrap()
+                .path()
+                .file_stem()
+                .unwrap()
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect();
+    names.sort();
+    for name in names {
+        // The logo's Bezier tube is slow on lavapipe: a smaller image suffices.
+        let (w, h) = if name == "logo" { (64, 48) } else { (128, 96) };
+        compare_scene(&mut r, &name, w, h);
+    }
+}
+
+#[test]
+fn value_edits_reuse_the_pipeline_and_broken_shaders_keep_the_last_one() {
+    let Some(ctx) = context() else { return };
+    let mut r = Renderer::new(&ctx);
+    let scene = asset("nine-spheres");
+    let prog = compile(&scene.root, 100.0);
+    let first = r.set_scene(&SceneUpload::new(&scene, &prog));
+    assert!(first.rebuilt && first.error.is_none());
+    assert_eq!(r.builds, 1);
+    r.set_size(48, 32);
+    r.render_pass(1);
+    r.present(PresentMode::Shaded, 1.0);
+    let before = r.read_frame();
+
+    // A value edit: the ground plane's offset.
+    let text = zeno::scene::to_json_string(&scene).replace("\"offset\": -0.5", "\"offset\": -0.6");
+    let edited = zeno::scene::from_json_str(&text, "edited").unwrap();
+    let report = r.set_scene(&SceneUpload::new(&edited, &compile(&edited.root, 100.0)));
+    assert!(!report.rebuilt && report.error.is_none());
+    assert_eq!(r.builds, 1, "a value edit rebuilt the pipeline");
+    r.render_pass(1);
+    r.present(PresentMode::Shaded, 1.0);
+    assert_ne!(
+        r.read_frame().depth,
+        before.depth,
+        "the edit did not reach the GPU"
+    );
+
+    // A structural edit: one more sphere.
+    let text = text.replacen(
+        "\"children\": [",
+        "\"children\": [{\"type\": \"sphere\", \"radius\": 0.3},",
+        1,
+    );
+    let grown = zeno::scene::from_json_str(&text, "grown").unwrap();
+    let report = r.set_scene(&SceneUpload::new(&grown, &compile(&grown.root, 100.0)));
+    assert!(report.rebuilt && report.error.is_none());
+    assert_eq!(r.builds, 2);
+
+    // Back to the first scene: the cached pipeline, no build.
+    let report = r.set_scene(&SceneUpload::new(&scene, &prog));
+    assert!(!report.rebuilt);
+    assert_eq!(r.builds, 2);
+
+    // A broken shader: an error with naga's message, and the last good pipeline stays.
+    let broken = r.load_shader("fn broken( {", 42, true);
+    let message = broken.error.expect("a broken shader must fail");
+    assert!(message.contains("error"), "{message}");
+    assert_eq!(r.last_error.as_deref(), Some(message.as_str()));
+    assert_eq!(r.builds, 2);
+    r.render_pass(1);
+    r.present(PresentMode::Shaded, 1.0);
+    let after = r.read_frame();
+    assert_eq!(
+        after.depth, before.depth,
+        "the viewport changed after a failed build"
+    );
+    assert_eq!(after.rgba, before.rgba);
+}
+
+#[test]
+fn the_heatmap_has_the_colours_its_step_counts_imply() {
+    let Some(ctx) = context() else { return };
+    let mut r = Renderer::new(&ctx);
+    let mut scene = asset("nine-spheres");
+    scene.render.max_steps = Some(40); // some rays stop at the step limit
+    let prog = compile(&scene.root, 100.0);
+    r.set_scene(&SceneUpload::new(&scene, &prog));
+    r.set_size(96, 64);
+    r.render_pass(1);
+    for (mode, scale) in [
+        (PresentMode::Heat, 1.0f32),
+        (PresentMode::Heat, 0.5),
+        (PresentMode::Overlay(0.5), 1.0),
+    ] {
+        r.present(mode, scale);
+        let f = r.read_frame();
+        let shaded = {
+            r.present(PresentMode::Shaded, 1.0);
+            r.read_frame().rgba
+        };
+        let mut limited = 0;
+        for (k, &s) in f.steps.iter().enumerate() {
+            limited += (s & heat::STEP_LIMIT_FLAG != 0) as usize;
+            let hc = heat::heat_color(s, scale);
+            for ch in 0..3 {
+                let want = match mode {
+                    PresentMode::Overlay(o) => {
+                        // The overlay blends in linear RGB before encoding.
+                        let lin = |b: u8| {
+                            let x = b as f32 / 255.0;
+                            if x <= 0.04045 {
+                                x / 12.92
+                            } else {
+                                ((x + 0.055) / 1.055).powf(2.4)
+                            }
+                        };
+                        let base = lin(shaded[4 * k + ch]);
+                        (srgb_encode(base + (hc[ch] - base) * o) * 255.0).round()
+                    }
+                    _ => (srgb_encode(hc[ch]) * 255.0).round(),
+                };
+                let got = f.rgba[4 * k + ch] as f32;
+                if matches!(mode, PresentMode::Overlay(_)) && shaded[4 * k + ch] == 255 {
+                    // The shaded value was brighter than white: 8 bits do not tell by how much.
+                    continue;
+                }
+                // The overlay's base went through 8 bits once more: allow that rounding.
+                let tol = if matches!(mode, PresentMode::Overlay(_)) {
+                    3.0
+                } else {
+                    1.0
+                };
+                assert!(
+                    (got - want).abs() <= tol,
+                    "pixel {k} channel {ch}: {got} vs {want} (steps {s})"
+                );
+            }
+        }
+        assert!(limited > 0, "no ray reached the step limit");
+    }
+}
+
+#[test]
+fn progressive_levels_refine_then_accumulate() {
+    let Some(ctx) = context() else { return };
+    let mut r = Renderer::new(&ctx);
+    let scene = asset("sphere");
+    let prog = compile(&scene.root, 100.0);
+    r.set_scene(&SceneUpload::new(&scene, &prog));
+    r.set_size(64, 48);
+    // A zero budget still does one tile per call: the levels come in order.
+    let first = r.step(Duration::ZERO, PresentMode::Shaded, 1.0);
+    assert_eq!(first.level, 1, "the coarse level is one tile at 64x48");
+    let coarse = r.read_frame();
+    // Coarse blocks are uniform: each 8x8 block has one depth.
+    for j in 0..48usize {
+        for i in 0..64usize {
+            assert_eq!(
+                coarse.depth[j * 64 + i].to_bits(),
+                coarse.depth[(j / 8 * 8) * 64 + i / 8 * 8].to_bits()
+            );
+        }
+    }
+    let mut state = first;
+    while state.level < LEVEL_BLOCKS.len() {
+        state = r.step(Duration::from_millis(5), PresentMode::Shaded, 1.0);
+    }
+    let full = r.read_frame();
+    r.render_pass(1);
+    r.present(PresentMode::Shaded, 1.0);
+    assert_eq!(
+        full.depth,
+        r.read_frame().depth,
+        "the last level is the full-resolution pass"
+    );
+    let more = r.step(Duration::from_millis(50), PresentMode::Shaded, 1.0);
+    assert!(more.samples >= 1, "no jittered samples were accumulated");
+    // Any edit restarts the sequence.
+    r.set_scene(&SceneUpload::new(&scene, &prog));
+    assert_eq!(r.progress().level, 0);
+}
