@@ -9,7 +9,10 @@ use zeno::gpu::{GpuContext, LEVEL_BLOCKS, Renderer, SceneUpload};
 use zeno::scene::load_file;
 
 fn main() {
-    let filter: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).collect();
+    let filter: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
     let ctx = match GpuContext::headless() {
         Ok(c) => c,
         Err(e) => {
@@ -26,11 +29,23 @@ fn main() {
     paths.sort();
     println!(
         "{:<18} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
-        "scene", "gen ms", "build ms", "first ms", "1/8 ms", "1/4 ms", "1/2 ms", "full ms", "params"
+        "scene",
+        "gen ms",
+        "build ms",
+        "first ms",
+        "1/8 ms",
+        "1/4 ms",
+        "1/2 ms",
+        "full ms",
+        "params"
     );
     for path in paths {
         let name = path.file_stem().unwrap().to_string_lossy().into_owned();
-        let wanted = if filter.is_empty() { name != "logo" } else { filter.iter().any(|f| name.contains(f.as_str())) };
+        let wanted = if filter.is_empty() {
+            name != "logo"
+        } else {
+            filter.iter().any(|f| name.contains(f.as_str()))
+        };
         if !wanted {
             continue;
         }
@@ -55,7 +70,11 @@ fn main() {
             levels[1],
             levels[2],
             levels[3],
-            if up.shader.uniform_params { format!("{} u", up.params.len()) } else { format!("{} s", up.params.len()) }
+            if up.shader.uniform_params {
+                format!("{} u", up.params.len())
+            } else {
+                format!("{} s", up.params.len())
+            }
         );
     }
 }
