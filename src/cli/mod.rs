@@ -66,6 +66,19 @@ struct RenderArgs {
     /// Render statistics (JSON).
     #[arg(long)]
     stats: Option<PathBuf>,
+    /// Antialiasing: none, cone (Hart's cone tracing with covers), ss:N (N x N stratified
+    /// samples) or adaptive:N (cone tracing, N x N samples on edges).
+    #[arg(long, default_value = "none")]
+    aa: String,
+    /// Coverage of each pixel by geometry (.npy, float32 in [0, 1]).
+    #[arg(long)]
+    alpha: Option<PathBuf>,
+    /// Write RGBA with the coverage as alpha.
+    #[arg(long)]
+    transparent: bool,
+    /// Bits per channel of the PNG: 8 (dithered) or 16.
+    #[arg(long, default_value_t = 8)]
+    bit_depth: u8,
 }
 
 #[derive(clap::Args, Debug)]
@@ -139,12 +152,31 @@ pub fn main() -> i32 {
     }
 }
 
-/// Loads a scene file, or the built-in default scene.
+/// Loads a scene file (JSON, or a PNG that zeno rendered: it carries its scene), or the
+/// built-in default scene.
 pub fn load_scene(path: Option<&Path>) -> Result<Scene, Failure> {
-    match path {
-        Some(p) => scene::load_file(p).map_err(|e| bad_input(e.to_string())),
-        None => Ok(scene::default_scene()),
+    let Some(p) = path else {
+        return Ok(scene::default_scene());
+    };
+    let is_png = std::fs::File::open(p)
+        .and_then(|mut f| {
+            let mut head = [0u8; 8];
+            std::io::Read::read_exact(&mut f, &mut head).map(|_| png::is_png(&head))
+        })
+        .unwrap_or(false);
+    if !is_png {
+        return scene::load_file(p).map_err(|e| bad_input(e.to_string()));
     }
+    let file = p.display().to_string();
+    let bytes =
+        std::fs::read(p).map_err(|e| bad_input(format!("{file}: $: cannot read file: {e}")))?;
+    let text = png::embedded_scene(&bytes).ok_or_else(|| {
+        bad_input(format!(
+            "{file}: $: this PNG carries no zeno scene (an iTXt chunk \"{}\")",
+            png::SCENE_KEYWORD
+        ))
+    })?;
+    scene::from_json_str(&text, &file).map_err(|e| bad_input(e.to_string()))
 }
 
 pub(crate) fn check_output(path: &Path, flag: &str) -> Result<(), Failure> {
@@ -213,8 +245,18 @@ fn cmd_render(a: &RenderArgs) -> Result<(), Failure> {
     if a.threads == Some(0) {
         return Err(bad_input("--threads: must be >= 1"));
     }
+    opts.aa =
+        a.aa.parse()
+            .map_err(|e: String| bad_input(format!("--aa: {e}")))?;
+    if a.bit_depth != 8 && a.bit_depth != 16 {
+        return Err(bad_input(format!(
+            "--bit-depth: 8 or 16 (got {})",
+            a.bit_depth
+        )));
+    }
     check_output(&a.output, "-o")?;
     for (p, flag) in [
+        (&a.alpha, "--alpha"),
         (&a.depth, "--depth"),
         (&a.steps, "--steps"),
         (&a.normal, "--normal"),
@@ -230,7 +272,7 @@ fn cmd_render(a: &RenderArgs) -> Result<(), Failure> {
             code: 1,
             message: e.to_string(),
         })?;
-    write_outputs(a, &frame)?;
+    write_outputs(a, &scene, &frame)?;
     let s = &frame.stats;
     eprintln!(
         "zeno: wrote {} ({}x{}, {:.3} s, mean steps {:.1}, hit fraction {:.3})",
@@ -244,18 +286,28 @@ fn cmd_render(a: &RenderArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-fn write_outputs(a: &RenderArgs, f: &Frame) -> Result<(), Failure> {
+fn write_outputs(a: &RenderArgs, scene: &Scene, f: &Frame) -> Result<(), Failure> {
     let (w, h) = (f.width as usize, f.height as usize);
     let io = |p: &Path, e: std::io::Error| bad_input(format!("{}: cannot write: {e}", p.display()));
     let mut staged = Staged::default();
-    let rgb = png::to_srgb8(&f.color);
-    let png_bytes = png::encode_rgb8(f.width, f.height, &rgb).map_err(|e| Failure {
-        code: 1,
-        message: format!("PNG encoding failed: {e}"),
-    })?;
+    let bg = scene.background().as_vec3().to_array();
+    let png_opts = png::PngOptions {
+        bit_depth: a.bit_depth,
+        transparent: a.transparent,
+        scene_json: Some(scene::to_json_string(scene)),
+    };
+    let png_bytes = png::encode_frame(f.width, f.height, &f.color, &f.alpha, bg, &png_opts)
+        .map_err(|e| Failure {
+            code: 1,
+            message: format!("PNG encoding failed: {e}"),
+        })?;
     staged
         .stage(&a.output, &png_bytes)
         .map_err(|e| io(&a.output, e))?;
+    if let Some(p) = &a.alpha {
+        let bytes = npy::f32_array(&[h, w], f.alpha.iter().copied());
+        staged.stage(p, &bytes).map_err(|e| io(p, e))?;
+    }
     if let Some(p) = &a.depth {
         let bytes = npy::f32_array(&[h, w], f.depth.iter().copied());
         staged.stage(p, &bytes).map_err(|e| io(p, e))?;
@@ -289,6 +341,7 @@ pub fn stats_json(f: &Frame) -> String {
         "max_steps": s.max_steps,
         "hit_fraction": s.hit_fraction,
         "nonconverged_rays": s.nonconverged_rays,
+        "supersampled_pixels": s.supersampled_pixels,
     });
     serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
 }

@@ -125,9 +125,21 @@ fn union_weight(mode: BlendMode, a: f64, b: f64, r: f64, p: f64) -> f64 {
     }
 }
 
+/// Fraction of a disk of radius `r` covered by a half-plane whose edge passes at signed
+/// distance `f` from the centre (positive: the centre is outside), Hart Eq. 19.
+pub fn disk_coverage(f: f64, r: f64) -> f64 {
+    if r <= 0.0 {
+        return if f <= 0.0 { 1.0 } else { 0.0 };
+    }
+    let x = (f / r).clamp(-1.0, 1.0);
+    (0.5 - (x * (1.0 - x * x).sqrt()) / std::f64::consts::PI - x.asin() / std::f64::consts::PI)
+        .clamp(0.0, 1.0)
+}
+
 /// The colour an operation shows: that of the child that determines its value, or for blends
-/// a mix weighted as the blend weighs the children's values.
-pub fn combine_color(op: &Op, kids: &[u32], vals: &[f64], cols: &[DVec3]) -> DVec3 {
+/// a mix weighted as the blend weighs the children's values. With a cone radius `cone` > 0,
+/// hard CSG mixes the children whose surfaces pass within the cone by their coverage.
+pub fn combine_color(op: &Op, kids: &[u32], vals: &[f64], cols: &[DVec3], cone: f64) -> DVec3 {
     let v = |k: u32| vals[k as usize];
     let c = |k: u32| cols[k as usize];
     let pick = |better: &dyn Fn(f64, f64) -> bool, sign: &dyn Fn(usize) -> f64| {
@@ -140,7 +152,18 @@ pub fn combine_color(op: &Op, kids: &[u32], vals: &[f64], cols: &[DVec3]) -> DVe
                 bv = x;
             }
         }
-        c(best)
+        if cone <= 0.0 {
+            return c(best);
+        }
+        // Weight each child by the coverage of its edge against the winner's.
+        let (mut sum, mut wsum) = (DVec3::ZERO, 0.0);
+        for (i, &k) in kids.iter().enumerate() {
+            let gap = (v(k) * sign(i) - bv).abs();
+            let w = disk_coverage(gap, cone);
+            sum += c(k) * w;
+            wsum += w;
+        }
+        if wsum > 0.0 { sum / wsum } else { c(best) }
     };
     match op {
         Op::Union => pick(&|x, b| x < b, &|_| 1.0),

@@ -52,6 +52,12 @@ impl<'p> Evaluator<'p> {
 
     /// The root's value and its surface colour at `p` (blends mix their children's colours).
     pub fn eval_color(&mut self, p: DVec3) -> (f64, DVec3) {
+        self.eval_color_cone(p, 0.0)
+    }
+
+    /// As `eval_color`, for a cone of radius `cone` at `p`: where hard CSG edges pass within
+    /// the cone, the children's colours mix in proportion to their coverage (Hart Sect. 3).
+    pub fn eval_color_cone(&mut self, p: DVec3, cone: f64) -> (f64, DVec3) {
         self.evaluations += 1;
         self.run(p);
         let prog = self.prog;
@@ -60,7 +66,7 @@ impl<'p> Evaluator<'p> {
             self.cols[i] = if kids.is_empty() {
                 prog.nodes[i].color
             } else {
-                blend::combine_color(&prog.code[i].op, kids, &self.vals, &self.cols)
+                blend::combine_color(&prog.code[i].op, kids, &self.vals, &self.cols, cone)
             };
         }
         (self.vals[0], self.cols[0])

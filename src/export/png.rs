@@ -32,3 +32,107 @@ pub fn decode_rgb8(bytes: &[u8]) -> Result<(u32, u32, Vec<u8>), image::ImageErro
     let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png)?.to_rgb8();
     Ok((img.width(), img.height(), img.into_raw()))
 }
+
+/// The iTXt keyword under which zeno stores the scene that made an image.
+pub const SCENE_KEYWORD: &str = "zeno-scene";
+
+/// How to encode a rendered frame.
+#[derive(Clone, Debug)]
+pub struct PngOptions {
+    /// 8 (dithered) or 16 bits per channel.
+    pub bit_depth: u8,
+    /// RGBA with the pixel coverage as (straight) alpha.
+    pub transparent: bool,
+    /// The scene document, stored in an iTXt chunk.
+    pub scene_json: Option<String>,
+}
+
+/// A deterministic per-pixel, per-channel offset in [0, 1) (integer hash), for dithering.
+fn dither(i: usize, c: usize) -> f32 {
+    let mut h = (i as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        ^ (c as u64).wrapping_mul(0xc2b2_ae3d_27d4_eb4f);
+    h ^= h >> 31;
+    h = h.wrapping_mul(0x94d0_49bb_1331_11eb);
+    h ^= h >> 29;
+    (h >> 40) as f32 / (1u64 << 24) as f32
+}
+
+/// Encodes linear RGB (composited over `background`) and coverage as a PNG: sRGB transfer,
+/// 8 bits with dithering or 16 bits, optionally RGBA with straight alpha, optionally carrying
+/// the scene document.
+pub fn encode_frame(
+    width: u32,
+    height: u32,
+    color: &[[f32; 3]],
+    alpha: &[f32],
+    background: [f32; 3],
+    opts: &PngOptions,
+) -> Result<Vec<u8>, String> {
+    let channels = if opts.transparent { 4 } else { 3 };
+    let wide = opts.bit_depth == 16;
+    let mut data = Vec::with_capacity(color.len() * channels * if wide { 2 } else { 1 });
+    for (i, (c, &a)) in color.iter().zip(alpha).enumerate() {
+        let mut px = [c[0], c[1], c[2], 1.0];
+        if opts.transparent {
+            // The colour is composited over the background; take the background back out.
+            for ch in 0..3 {
+                px[ch] = if a > 0.0 {
+                    (c[ch] - (1.0 - a) * background[ch]) / a
+                } else {
+                    0.0
+                };
+            }
+            px[3] = a;
+        }
+        for (ch, &v) in px.iter().enumerate().take(channels) {
+            let e = if ch == 3 {
+                v.clamp(0.0, 1.0)
+            } else {
+                srgb_encode(v)
+            };
+            if wide {
+                data.extend_from_slice(&((e * 65535.0 + 0.5) as u16).to_be_bytes());
+            } else {
+                data.push((e * 255.0 + dither(i, ch)).floor().clamp(0.0, 255.0) as u8);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    {
+        let mut enc = ::png::Encoder::new(&mut out, width, height);
+        enc.set_color(if opts.transparent {
+            ::png::ColorType::Rgba
+        } else {
+            ::png::ColorType::Rgb
+        });
+        enc.set_depth(if wide {
+            ::png::BitDepth::Sixteen
+        } else {
+            ::png::BitDepth::Eight
+        });
+        if let Some(json) = &opts.scene_json {
+            enc.add_itxt_chunk(SCENE_KEYWORD.to_string(), json.clone())
+                .map_err(|e| e.to_string())?;
+        }
+        let mut writer = enc.write_header().map_err(|e| e.to_string())?;
+        writer.write_image_data(&data).map_err(|e| e.to_string())?;
+        writer.finish().map_err(|e| e.to_string())?;
+    }
+    Ok(out)
+}
+
+/// Whether `bytes` are a PNG file.
+pub fn is_png(bytes: &[u8]) -> bool {
+    bytes.starts_with(b"\x89PNG\r\n\x1a\n")
+}
+
+/// The scene document stored in a PNG written by zeno, if any.
+pub fn embedded_scene(bytes: &[u8]) -> Option<String> {
+    let dec = ::png::Decoder::new(std::io::Cursor::new(bytes));
+    let reader = dec.read_info().ok()?;
+    let info = reader.info();
+    info.utf8_text
+        .iter()
+        .find(|t| t.keyword == SCENE_KEYWORD)
+        .and_then(|t| t.get_text().ok())
+}

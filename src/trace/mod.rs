@@ -1,11 +1,13 @@
 //! The CPU reference sphere tracer (Hart Fig. 1): camera rays, marching, shading and the
 //! tiled parallel renderer. It never runs WGSL; the GPU preview is checked against it.
 
+pub mod aa;
 pub mod camera;
 pub mod march;
 pub mod render;
 pub mod shade;
 
+pub use aa::AaMode;
 pub use camera::RayCamera;
 pub use march::{March, MarchParams, Outcome, march};
 pub use render::{Cancelled, Frame, RenderOptions, RenderStats, render};

@@ -1,18 +1,20 @@
-//! The reference renderer: tiles traced in parallel (rayon), progress on stderr for long
+//! The reference renderer: bands of rows traced in parallel (rayon) straight into the output
+//! buffers (memory proportional to the image, no second copy), progress on stderr for long
 //! renders, cancellation from code, and the per-pixel outputs of SCENE_FORMAT.md.
 
+use super::aa::{AaMode, PixelCtx, PixelOut, cone_pixel, plain_pixel, supersample_pixel};
 use super::camera::RayCamera;
-use super::march::{MarchParams, Outcome, march};
-use super::shade::{ShadeLight, shade};
+use super::march::{MarchParams, Outcome};
+use super::shade::ShadeLight;
 use crate::compile::Program;
 use crate::eval::Evaluator;
 use crate::scene::Scene;
-use glam::DVec3;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-const TILE: u32 = 16;
+/// Rows per parallel work item.
+const BAND: usize = 8;
 
 #[derive(Clone, Debug)]
 pub struct RenderOptions {
@@ -21,6 +23,7 @@ pub struct RenderOptions {
     pub max_steps: u32,
     pub max_distance: f64,
     pub epsilon: f64,
+    pub aa: AaMode,
     /// Worker threads (None: all cores).
     pub threads: Option<usize>,
     /// Show a progress bar on stderr once a render has run for a second.
@@ -37,6 +40,7 @@ impl RenderOptions {
             max_steps: r.max_steps(),
             max_distance: r.max_distance(),
             epsilon: r.epsilon(),
+            aa: AaMode::None,
             threads: None,
             progress: false,
         }
@@ -49,13 +53,15 @@ pub struct RenderStats {
     pub height: u32,
     pub seconds: f64,
     pub primary_rays: u64,
-    /// All distance evaluations: primary rays, normals, colours and shadow rays.
+    /// All distance evaluations: primary rays, normals, colours, shadow rays, antialiasing.
     pub distance_evaluations: u64,
     pub mean_steps: f64,
     pub max_steps: u32,
     pub hit_fraction: f64,
     /// Primary rays stopped by the step limit.
     pub nonconverged_rays: u64,
+    /// Pixels supersampled by adaptive antialiasing.
+    pub supersampled_pixels: u64,
 }
 
 /// A rendered image and its auxiliary outputs, row-major with row 0 at the top.
@@ -63,8 +69,10 @@ pub struct RenderStats {
 pub struct Frame {
     pub width: u32,
     pub height: u32,
-    /// Linear RGB.
+    /// Linear RGB, composited over the background.
     pub color: Vec<[f32; 3]>,
+    /// Fraction of each pixel covered by geometry.
+    pub alpha: Vec<f32>,
     /// Ray parameter of the first hit along the unit direction (+inf for a miss).
     pub depth: Vec<f32>,
     /// Distance evaluations of the primary ray of each pixel centre.
@@ -85,19 +93,6 @@ impl std::fmt::Display for Cancelled {
 
 impl std::error::Error for Cancelled {}
 
-struct TileOut {
-    x0: u32,
-    y0: u32,
-    w: u32,
-    h: u32,
-    color: Vec<[f32; 3]>,
-    depth: Vec<f32>,
-    steps: Vec<u32>,
-    normal: Vec<[f32; 3]>,
-    hits: u64,
-    nonconverged: u64,
-}
-
 /// Renders `prog` (compiled from `scene`) with the CPU reference tracer.
 pub fn render(
     scene: &Scene,
@@ -117,6 +112,58 @@ pub fn render(
     }
 }
 
+struct Progress {
+    start: Instant,
+    bar: indicatif::ProgressBar,
+    shown: AtomicBool,
+    enabled: bool,
+}
+
+impl Progress {
+    fn new(total: u64, enabled: bool) -> Progress {
+        let bar = indicatif::ProgressBar::hidden();
+        bar.set_length(total);
+        Progress {
+            start: Instant::now(),
+            bar,
+            shown: AtomicBool::new(false),
+            enabled,
+        }
+    }
+
+    fn tick(&self, n: u64) {
+        if !self.enabled {
+            return;
+        }
+        self.bar.inc(n);
+        if self.start.elapsed() > Duration::from_secs(1)
+            && !self.shown.swap(true, Ordering::Relaxed)
+        {
+            self.bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "rendering {bar:40} {percent:>3}% eta {eta}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            self.bar
+                .set_draw_target(indicatif::ProgressDrawTarget::stderr());
+        }
+    }
+}
+
+fn store(frame_row: (&mut [f32; 3], &mut f32, &mut f32, &mut u32, &mut [f32; 3]), px: &PixelOut) {
+    let (c, a, d, s, n) = frame_row;
+    *c = px.color.as_vec3().to_array();
+    *a = px.alpha as f32;
+    *d = if px.primary.outcome == Outcome::Hit {
+        px.primary.t as f32
+    } else {
+        f32::INFINITY
+    };
+    *s = px.primary.steps;
+    *n = px.normal.as_vec3().to_array();
+}
+
 fn render_in_pool(
     scene: &Scene,
     prog: &Program,
@@ -124,148 +171,133 @@ fn render_in_pool(
     cancel: &AtomicBool,
 ) -> Result<Frame, Cancelled> {
     let start = Instant::now();
-    let (w, h) = (opts.width, opts.height);
-    let cam = RayCamera::new(&scene.camera, w, h);
-    let mp = MarchParams {
-        max_steps: opts.max_steps,
-        max_distance: opts.max_distance,
-        epsilon: opts.epsilon,
-        pixel_angle: cam.pixel_angle,
-    };
+    let (w, h) = (opts.width as usize, opts.height as usize);
+    let cam = RayCamera::new(&scene.camera, opts.width, opts.height);
     let lights: Vec<ShadeLight> = scene.lights().iter().map(ShadeLight::from_scene).collect();
-    let background = scene.background();
-    let tiles: Vec<(u32, u32)> = (0..h.div_ceil(TILE))
-        .flat_map(|ty| (0..w.div_ceil(TILE)).map(move |tx| (tx * TILE, ty * TILE)))
-        .collect();
-    let evaluations = AtomicU64::new(0);
-    let bar = indicatif::ProgressBar::hidden();
-    bar.set_length(tiles.len() as u64);
-    let shown = AtomicBool::new(false);
-
-    let outs: Vec<Option<TileOut>> = tiles
-        .par_iter()
-        .map_init(
-            || Evaluator::new(prog),
-            |ev, &(x0, y0)| {
-                if cancel.load(Ordering::Relaxed) {
-                    return None;
-                }
-                ev.evaluations = 0;
-                let out = render_tile(ev, &cam, &mp, &lights, background, x0, y0, w, h);
-                evaluations.fetch_add(ev.evaluations, Ordering::Relaxed);
-                if opts.progress {
-                    bar.inc(1);
-                    if start.elapsed() > Duration::from_secs(1)
-                        && !shown.swap(true, Ordering::Relaxed)
-                    {
-                        bar.set_style(
-                            indicatif::ProgressStyle::with_template(
-                                "rendering {bar:40} {percent:>3}% eta {eta}",
-                            )
-                            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-                        );
-                        bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
-                    }
-                }
-                Some(out)
-            },
-        )
-        .collect();
-    bar.finish_and_clear();
-    if cancel.load(Ordering::Relaxed) || outs.iter().any(Option::is_none) {
-        return Err(Cancelled);
-    }
-
-    let n = (w as usize) * (h as usize);
+    let cx = PixelCtx {
+        cam: &cam,
+        mp: MarchParams {
+            max_steps: opts.max_steps,
+            max_distance: opts.max_distance,
+            epsilon: opts.epsilon,
+            pixel_angle: cam.pixel_angle,
+        },
+        lights: &lights,
+        background: scene.background(),
+        exact: prog.root().info.exact,
+    };
+    let n = w * h;
     let mut frame = Frame {
-        width: w,
-        height: h,
+        width: opts.width,
+        height: opts.height,
         color: vec![[0.0; 3]; n],
+        alpha: vec![0.0; n],
         depth: vec![f32::INFINITY; n],
         steps: vec![0; n],
         normal: vec![[0.0; 3]; n],
         stats: RenderStats::default(),
     };
-    let (mut hits, mut nonconverged) = (0u64, 0u64);
-    for t in outs.into_iter().flatten() {
-        hits += t.hits;
-        nonconverged += t.nonconverged;
-        for y in 0..t.h {
-            let src = (y * t.w) as usize..((y + 1) * t.w) as usize;
-            let dst = ((t.y0 + y) * w + t.x0) as usize;
-            let len = t.w as usize;
-            frame.color[dst..dst + len].copy_from_slice(&t.color[src.clone()]);
-            frame.depth[dst..dst + len].copy_from_slice(&t.depth[src.clone()]);
-            frame.steps[dst..dst + len].copy_from_slice(&t.steps[src.clone()]);
-            frame.normal[dst..dst + len].copy_from_slice(&t.normal[src]);
+    let evaluations = AtomicU64::new(0);
+    let nonconverged = AtomicU64::new(0);
+    let edges: Vec<AtomicBool> = if matches!(opts.aa, AaMode::Adaptive(_)) {
+        (0..n).map(|_| AtomicBool::new(false)).collect()
+    } else {
+        Vec::new()
+    };
+    let progress = Progress::new(h as u64, opts.progress);
+    let chunk = BAND * w;
+    frame
+        .color
+        .par_chunks_mut(chunk)
+        .zip(frame.alpha.par_chunks_mut(chunk))
+        .zip(frame.depth.par_chunks_mut(chunk))
+        .zip(frame.steps.par_chunks_mut(chunk))
+        .zip(frame.normal.par_chunks_mut(chunk))
+        .enumerate()
+        .for_each_init(
+            || Evaluator::new(prog),
+            |ev, (band, ((((c, a), d), s), nm))| {
+                if cancel.load(Ordering::Relaxed) {
+                    return;
+                }
+                ev.evaluations = 0;
+                let y0 = band * BAND;
+                for (k, row) in c
+                    .iter_mut()
+                    .zip(a.iter_mut())
+                    .zip(d.iter_mut())
+                    .zip(s.iter_mut())
+                    .zip(nm.iter_mut())
+                    .enumerate()
+                {
+                    let (i, j) = ((k % w) as u32, (y0 + k / w) as u32);
+                    let px = match opts.aa {
+                        AaMode::None => plain_pixel(&cx, ev, i, j),
+                        AaMode::Cone | AaMode::Adaptive(_) => cone_pixel(&cx, ev, i, j),
+                        AaMode::Supersample(n) => supersample_pixel(&cx, ev, i, j, n),
+                    };
+                    if px.primary.outcome == Outcome::StepLimit {
+                        nonconverged.fetch_add(1, Ordering::Relaxed);
+                    }
+                    if px.edge && !edges.is_empty() {
+                        edges[j as usize * w + i as usize].store(true, Ordering::Relaxed);
+                    }
+                    let ((((c, a), d), s), nm) = row;
+                    store((c, a, d, s, nm), &px);
+                }
+                evaluations.fetch_add(ev.evaluations, Ordering::Relaxed);
+                progress.tick((c.len() / w.max(1)) as u64);
+            },
+        );
+    let mut supersampled = 0u64;
+    if let AaMode::Adaptive(ns) = opts.aa {
+        // Edges: what the cone test flagged, and pixels whose neighbours disagree on hit/miss.
+        let hit = |k: usize| frame.depth[k].is_finite();
+        let flagged: Vec<usize> = (0..n)
+            .filter(|&k| {
+                let (i, j) = (k % w, k / w);
+                edges[k].load(Ordering::Relaxed)
+                    || (i > 0 && hit(k - 1) != hit(k))
+                    || (i + 1 < w && hit(k + 1) != hit(k))
+                    || (j > 0 && hit(k - w) != hit(k))
+                    || (j + 1 < h && hit(k + w) != hit(k))
+            })
+            .collect();
+        supersampled = flagged.len() as u64;
+        let results: Vec<(usize, PixelOut)> = flagged
+            .par_iter()
+            .map_init(
+                || Evaluator::new(prog),
+                |ev, &k| {
+                    ev.evaluations = 0;
+                    let px = supersample_pixel(&cx, ev, (k % w) as u32, (k / w) as u32, ns);
+                    evaluations.fetch_add(ev.evaluations, Ordering::Relaxed);
+                    (k, px)
+                },
+            )
+            .collect();
+        for (k, px) in results {
+            frame.color[k] = px.color.as_vec3().to_array();
+            frame.alpha[k] = px.alpha as f32;
         }
     }
+    progress.bar.finish_and_clear();
+    if cancel.load(Ordering::Relaxed) {
+        return Err(Cancelled);
+    }
     let total_steps: u64 = frame.steps.iter().map(|&s| s as u64).sum();
+    let hits = frame.depth.iter().filter(|d| d.is_finite()).count();
     frame.stats = RenderStats {
-        width: w,
-        height: h,
+        width: opts.width,
+        height: opts.height,
         seconds: start.elapsed().as_secs_f64(),
         primary_rays: n as u64,
         distance_evaluations: evaluations.load(Ordering::Relaxed),
         mean_steps: total_steps as f64 / n.max(1) as f64,
         max_steps: frame.steps.iter().copied().max().unwrap_or(0),
         hit_fraction: hits as f64 / n.max(1) as f64,
-        nonconverged_rays: nonconverged,
+        nonconverged_rays: nonconverged.load(Ordering::Relaxed),
+        supersampled_pixels: supersampled,
     };
     Ok(frame)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn render_tile(
-    ev: &mut Evaluator,
-    cam: &RayCamera,
-    mp: &MarchParams,
-    lights: &[ShadeLight],
-    background: DVec3,
-    x0: u32,
-    y0: u32,
-    w: u32,
-    h: u32,
-) -> TileOut {
-    let tw = TILE.min(w - x0);
-    let th = TILE.min(h - y0);
-    let n = (tw * th) as usize;
-    let mut out = TileOut {
-        x0,
-        y0,
-        w: tw,
-        h: th,
-        color: Vec::with_capacity(n),
-        depth: Vec::with_capacity(n),
-        steps: Vec::with_capacity(n),
-        normal: Vec::with_capacity(n),
-        hits: 0,
-        nonconverged: 0,
-    };
-    for j in y0..y0 + th {
-        for i in x0..x0 + tw {
-            let dir = cam.ray(i, j);
-            let m = march(ev, cam.eye, dir, mp);
-            out.steps.push(m.steps);
-            match m.outcome {
-                Outcome::Hit => {
-                    out.hits += 1;
-                    let p = cam.eye + dir * m.t;
-                    let s = shade(ev, p, dir, m.t, m.inside, mp, lights);
-                    out.color.push(s.color.as_vec3().to_array());
-                    out.depth.push(m.t as f32);
-                    out.normal.push(s.normal.as_vec3().to_array());
-                }
-                other => {
-                    if other == Outcome::StepLimit {
-                        out.nonconverged += 1;
-                    }
-                    out.color.push(background.as_vec3().to_array());
-                    out.depth.push(f32::INFINITY);
-                    out.normal.push([0.0; 3]);
-                }
-            }
-        }
-    }
-    out
 }

@@ -52,13 +52,28 @@ pub fn shade(
     mp: &MarchParams,
     lights: &[ShadeLight],
 ) -> Shaded {
+    shade_cone(ev, p, dir, t, inside, mp, lights, 0.0)
+}
+
+/// As [`shade`], mixing the colours of CSG edges within a cone of radius `cone` at `p`.
+#[allow(clippy::too_many_arguments)]
+pub fn shade_cone(
+    ev: &mut Evaluator,
+    p: DVec3,
+    dir: DVec3,
+    t: f64,
+    inside: bool,
+    mp: &MarchParams,
+    lights: &[ShadeLight],
+    cone: f64,
+) -> Shaded {
     // A tenth of the pixel footprint: the normal is filtered at the scale the pixel sees.
     let h = (0.1 * t * mp.pixel_angle).max(1e-9 * (1.0 + p.length()));
     let mut n = normal(ev, p, h, -dir);
     if inside {
         n = -n;
     }
-    let (_, albedo) = ev.eval_color(p);
+    let (_, albedo) = ev.eval_color_cone(p, cone);
     let eps = mp.threshold(t);
     let origin = p + n * (4.0 * eps).max(2.0 * h);
     let mut color = albedo * (AMBIENT * (0.5 + 0.5 * n.y));

@@ -1,0 +1,349 @@
+//! Antialiasing (Hart Sect. 3): cone tracing with covers, stratified supersampling, and
+//! adaptive supersampling of the pixels the cone test finds on an edge.
+//!
+//! The cone of a pixel has the radius of the disk of the pixel's area, r(t) = t θ / √π.
+//! The march takes the reference's steps (so a pixel without silhouettes in its cone renders
+//! exactly as without antialiasing) and watches the unbounding spheres: while they fit inside
+//! the cone (0 <= d < r) the smallest d / r is the representative of a near miss; when the
+//! spheres grow out of the cone again, the near miss is shaded at its representative and
+//! composited front to back with coverage α = Eq. 19. At a hit, the ray probes how deep it
+//! goes: reaching the inner cover f = −r means full coverage (the usual case), otherwise the
+//! hit is a grazing one with α = Eq. 19 at the deepest f, and the ray goes on behind it.
+
+use super::camera::RayCamera;
+use super::march::{MarchParams, Outcome, march};
+use super::shade::{ShadeLight, shade, shade_cone};
+use crate::eval::Evaluator;
+use crate::eval::blend::disk_coverage;
+use glam::DVec3;
+use std::fmt;
+
+/// Most supersamples per pixel side.
+pub const MAX_SAMPLES_PER_SIDE: u32 = 64;
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub enum AaMode {
+    None,
+    Cone,
+    /// Stratified N x N samples per pixel.
+    Supersample(u32),
+    /// Cone tracing, then N x N samples where the cone test or the neighbours find an edge.
+    Adaptive(u32),
+}
+
+impl fmt::Display for AaMode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            AaMode::None => f.write_str("none"),
+            AaMode::Cone => f.write_str("cone"),
+            AaMode::Supersample(n) => write!(f, "ss:{n}"),
+            AaMode::Adaptive(n) => write!(f, "adaptive:{n}"),
+        }
+    }
+}
+
+impl std::str::FromStr for AaMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<AaMode, String> {
+        let rule = format!(
+            "antialiasing is none, cone, ss:N or adaptive:N with N in [1, {MAX_SAMPLES_PER_SIDE}] (got \"{s}\")"
+        );
+        let n = |v: &str| match v.parse::<u32>() {
+            Ok(n) if (1..=MAX_SAMPLES_PER_SIDE).contains(&n) => Ok(n),
+            _ => Err(rule.clone()),
+        };
+        match s {
+            "none" => Ok(AaMode::None),
+            "cone" => Ok(AaMode::Cone),
+            _ => match s.split_once(':') {
+                Some(("ss", v)) => n(v).map(AaMode::Supersample),
+                Some(("adaptive", v)) => n(v).map(AaMode::Adaptive),
+                _ => Err(rule.clone()),
+            },
+        }
+    }
+}
+
+/// What one pixel produced.
+#[derive(Clone, Debug)]
+pub struct PixelOut {
+    /// Colour composited over the background (linear RGB).
+    pub color: DVec3,
+    /// Fraction of the pixel covered by geometry.
+    pub alpha: f64,
+    /// The pixel centre's primary ray (depth, steps and normal outputs).
+    pub primary: super::march::March,
+    pub normal: DVec3,
+    /// The cone test saw a silhouette or grazing hit in this pixel.
+    pub edge: bool,
+}
+
+/// Everything a pixel needs besides its evaluator.
+pub struct PixelCtx<'a> {
+    pub cam: &'a RayCamera,
+    pub mp: MarchParams,
+    pub lights: &'a [ShadeLight],
+    pub background: DVec3,
+    /// The root's value is an exact distance outside (no first-order correction needed).
+    pub exact: bool,
+}
+
+impl PixelCtx<'_> {
+    /// Cone radius per unit of distance: the disk of the pixel's area.
+    pub fn cone_slope(&self) -> f64 {
+        self.mp.pixel_angle / std::f64::consts::PI.sqrt()
+    }
+}
+
+/// The plain pixel: the centre ray, shaded or background.
+pub fn plain_pixel(cx: &PixelCtx, ev: &mut Evaluator, i: u32, j: u32) -> PixelOut {
+    let dir = cx.cam.ray(i, j);
+    let m = march(ev, cx.cam.eye, dir, &cx.mp);
+    if m.outcome == Outcome::Hit {
+        let p = cx.cam.eye + dir * m.t;
+        let s = shade(ev, p, dir, m.t, m.inside, &cx.mp, cx.lights);
+        PixelOut {
+            color: s.color,
+            alpha: 1.0,
+            primary: m,
+            normal: s.normal,
+            edge: false,
+        }
+    } else {
+        PixelOut {
+            color: cx.background,
+            alpha: 0.0,
+            primary: m,
+            normal: DVec3::ZERO,
+            edge: false,
+        }
+    }
+}
+
+/// Stratified N x N supersampling; depth, steps and normal from the centre ray.
+pub fn supersample_pixel(cx: &PixelCtx, ev: &mut Evaluator, i: u32, j: u32, n: u32) -> PixelOut {
+    let mut centre = plain_pixel(cx, ev, i, j);
+    let (mut sum, mut hits) = (DVec3::ZERO, 0u32);
+    for b in 0..n {
+        for a in 0..n {
+            let x = i as f64 + (a as f64 + 0.5) / n as f64;
+            let y = j as f64 + (b as f64 + 0.5) / n as f64;
+            let dir = cx.cam.dir_at(x, y);
+            let m = march(ev, cx.cam.eye, dir, &cx.mp);
+            if m.outcome == Outcome::Hit {
+                let p = cx.cam.eye + dir * m.t;
+                sum += shade(ev, p, dir, m.t, m.inside, &cx.mp, cx.lights).color;
+                hits += 1;
+            } else {
+                sum += cx.background;
+            }
+        }
+    }
+    let k = (n * n) as f64;
+    centre.color = sum / k;
+    centre.alpha = hits as f64 / k;
+    centre
+}
+
+/// First-order distance f / |∇f| (Hart Sect. 3, after Taubin), for bounds that underestimate.
+fn first_order(ev: &mut Evaluator, p: DVec3, f: f64, h: f64) -> f64 {
+    let g = DVec3::new(
+        ev.eval(p + DVec3::X * h) - ev.eval(p - DVec3::X * h),
+        ev.eval(p + DVec3::Y * h) - ev.eval(p - DVec3::Y * h),
+        ev.eval(p + DVec3::Z * h) - ev.eval(p - DVec3::Z * h),
+    ) / (2.0 * h);
+    let l = g.length();
+    if l.is_finite() && l > 1e-6 { f / l } else { f }
+}
+
+struct Composite {
+    color: DVec3,
+    alpha: f64,
+}
+
+impl Composite {
+    /// Porter-Duff "over", front to back.
+    fn add(&mut self, color: DVec3, alpha: f64) {
+        let a = alpha.clamp(0.0, 1.0) * (1.0 - self.alpha);
+        self.color += color * a;
+        self.alpha += a;
+    }
+}
+
+/// Cone tracing with covers (see the module documentation).
+pub fn cone_pixel(cx: &PixelCtx, ev: &mut Evaluator, i: u32, j: u32) -> PixelOut {
+    let dir = cx.cam.ray(i, j);
+    let o = cx.cam.eye;
+    let mp = &cx.mp;
+    let k = cx.cone_slope();
+    if ev.eval(o) < 0.0 {
+        // A camera inside a solid sees no silhouettes in the usual sense.
+        return plain_pixel(cx, ev, i, j);
+    }
+    let mut out = Composite {
+        color: DVec3::ZERO,
+        alpha: 0.0,
+    };
+    let mut primary: Option<super::march::March> = None;
+    let mut normal = DVec3::ZERO;
+    let mut edge = false;
+    // The near miss under way: (d / r, t, d).
+    let mut episode: Option<(f64, f64, f64)> = None;
+    let mut t = 0.0;
+    let mut steps = 0u32;
+    // Set when the ray leaves a solid it grazed: the spheres inside the cone that follow belong
+    // to the same silhouette, already composited.
+    let mut leaving = false;
+
+    let near_miss = |ev: &mut Evaluator, out: &mut Composite, (_, tr, d): (f64, f64, f64)| {
+        let p = o + dir * tr;
+        let r = k * tr;
+        let h = (0.1 * tr * mp.pixel_angle).max(1e-9 * (1.0 + p.length()));
+        let f = if cx.exact {
+            d
+        } else {
+            first_order(ev, p, d, h)
+        };
+        let alpha = disk_coverage(f, r);
+        if alpha > 0.0 {
+            let s = shade_cone(ev, p, dir, tr, false, mp, cx.lights, r);
+            out.add(s.color, alpha);
+        }
+    };
+
+    while steps < mp.max_steps && out.alpha < 1.0 - 1e-9 {
+        let p = o + dir * t;
+        let d = ev.eval(p);
+        steps += 1;
+        if !d.is_finite() {
+            break;
+        }
+        let r = k * t;
+        if d < mp.threshold(t) {
+            let hit = super::march::March {
+                outcome: Outcome::Hit,
+                t,
+                steps,
+                inside: false,
+            };
+            let first = primary.is_none();
+            if first {
+                primary = Some(hit);
+            }
+            // The approach to a hit is not a near miss: the hit supersedes it.
+            episode = None;
+            // Probe the chord: does the ray reach the inner cover f = −r?
+            let (deepest, at, exit) = probe(ev, o, dir, t, r, mp);
+            let alpha = if deepest <= -r {
+                1.0
+            } else {
+                edge = true;
+                let q = o + dir * at;
+                let h = (0.1 * at * mp.pixel_angle).max(1e-9 * (1.0 + q.length()));
+                disk_coverage(cross_section_distance(ev, q, dir, deepest, h), r)
+            };
+            let s = shade_cone(ev, p, dir, t, false, mp, cx.lights, r);
+            if first {
+                normal = s.normal;
+            }
+            out.add(s.color, alpha);
+            match exit {
+                Some(te) if alpha < 1.0 => {
+                    t = te;
+                    leaving = true;
+                    continue;
+                }
+                _ => break,
+            }
+        }
+        if leaving {
+            leaving = d < r;
+        } else if d < r {
+            edge = true;
+            let ratio = d / r.max(1e-300);
+            if episode.is_none_or(|e| ratio < e.0) {
+                episode = Some((ratio, t, d));
+            }
+        } else if let Some(e) = episode.take() {
+            near_miss(ev, &mut out, e);
+        }
+        t += d;
+        if t > mp.max_distance {
+            break;
+        }
+    }
+    if let Some(e) = episode.take() {
+        near_miss(ev, &mut out, e);
+    }
+    let primary = primary.unwrap_or(super::march::March {
+        outcome: if steps >= mp.max_steps {
+            Outcome::StepLimit
+        } else {
+            Outcome::Miss
+        },
+        t,
+        steps,
+        inside: false,
+    });
+    let alpha = out.alpha;
+    PixelOut {
+        color: out.color + cx.background * (1.0 - alpha),
+        alpha,
+        primary,
+        normal,
+        edge,
+    }
+}
+
+/// From a hit at `t`, walks into the solid along the ray: the deepest value of f reached
+/// (stopping once it is at or below −r), where it was reached, and where the ray leaves the
+/// solid again (if it does within the walk).
+fn probe(
+    ev: &mut Evaluator,
+    o: DVec3,
+    dir: DVec3,
+    t: f64,
+    r: f64,
+    mp: &MarchParams,
+) -> (f64, f64, Option<f64>) {
+    let mut s = t;
+    let mut deepest: f64 = 0.0;
+    let mut at = t;
+    // Steps of at least r / 4 find the deepest f to within a small fraction of r (f is
+    // smooth along a chord), and keep long grazing chords affordable.
+    let floor = 0.25 * r.max(mp.threshold(t));
+    for _ in 0..256 {
+        let f = ev.eval(o + dir * s);
+        if f < deepest {
+            deepest = f;
+            at = s;
+        }
+        if deepest <= -r {
+            return (deepest, at, None);
+        }
+        if f > mp.threshold(s) && s > t {
+            return (deepest, at, Some(s));
+        }
+        // Inside, |f| bounds the distance to the exit: a step of −f cannot pass it.
+        s += (-f).max(floor);
+    }
+    (deepest.min(-r), at, None)
+}
+
+/// The signed distance within the cone's cross-section (the plane perpendicular to the ray)
+/// from `p` to the surface, to first order: f / |∇f projected onto that plane|. At a sharp
+/// silhouette edge the nearest face is not parallel to the ray, and f alone understates how
+/// far inside the silhouette the ray passes.
+fn cross_section_distance(ev: &mut Evaluator, p: DVec3, dir: DVec3, f: f64, h: f64) -> f64 {
+    let g = DVec3::new(
+        ev.eval(p + DVec3::X * h) - ev.eval(p - DVec3::X * h),
+        ev.eval(p + DVec3::Y * h) - ev.eval(p - DVec3::Y * h),
+        ev.eval(p + DVec3::Z * h) - ev.eval(p - DVec3::Z * h),
+    ) / (2.0 * h);
+    let perp = (g - dir * g.dot(dir)).length();
+    if perp.is_finite() && perp > 1e-3 {
+        f / perp
+    } else {
+        f
+    }
+}
