@@ -295,3 +295,108 @@ fn a_failed_write_leaves_no_partial_output() {
         &["/proc/zeno-depth.npy", "cannot write"],
     );
 }
+
+#[test]
+fn antialiased_transparent_sixteen_bit_output_with_alpha() {
+    let d = tmp("aa");
+    let (png, alpha) = (d.join("aa.png"), d.join("alpha.npy"));
+    let o = zeno(&[
+        "render",
+        &scene_path("sphere.json"),
+        "-o",
+        s(&png),
+        "--width",
+        "48",
+        "--height",
+        "36",
+        "--aa",
+        "cone",
+        "--alpha",
+        s(&alpha),
+        "--transparent",
+        "--bit-depth",
+        "16",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let img = image::load_from_memory(&std::fs::read(&png).unwrap()).unwrap();
+    let rgba = match img {
+        image::DynamicImage::ImageRgba16(b) => b,
+        other => panic!("expected RGBA16, got {:?}", other.color()),
+    };
+    let bytes = std::fs::read(&alpha).unwrap();
+    let (dtype, shape, data) = npy::decode(&bytes).unwrap();
+    assert_eq!((dtype.as_str(), shape), ("<f4", vec![36, 48]));
+    let a: Vec<f32> = data
+        .chunks(4)
+        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    assert!(a.iter().all(|x| (0.0..=1.0).contains(x)));
+    assert!(
+        a.iter().any(|&x| x > 0.0 && x < 1.0),
+        "no partially covered pixel"
+    );
+    for (px, &cov) in rgba.pixels().zip(&a) {
+        assert!((px[3] as f32 / 65535.0 - cov).abs() < 1e-4);
+    }
+}
+
+#[test]
+fn a_rendered_png_reopens_the_scene_that_made_it() {
+    let d = tmp("reopen");
+    let (first, second) = (d.join("first.png"), d.join("second.png"));
+    let args = |scene: &str, out: &Path| {
+        zeno(&[
+            "render",
+            scene,
+            "-o",
+            s(out),
+            "--width",
+            "40",
+            "--height",
+            "30",
+        ])
+    };
+    let o = args(&scene_path("tori-blend.json"), &first);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = args(s(&first), &second);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read(&first).unwrap(),
+        std::fs::read(&second).unwrap()
+    );
+    let o = zeno(&["check", s(&first)]);
+    assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("blend"));
+    // A PNG from elsewhere carries no scene.
+    let plain = d.join("plain.png");
+    std::fs::write(
+        &plain,
+        zeno::export::png::encode_rgb8(1, 1, &[0, 0, 0]).unwrap(),
+    )
+    .unwrap();
+    let out = d.join("never.png");
+    refused(
+        &["render", s(&plain), "-o", s(&out)],
+        &out,
+        &["plain.png", "carries no zeno scene"],
+    );
+}
+
+#[test]
+fn bad_antialiasing_options_are_refused() {
+    let d = tmp("badaa");
+    let out = d.join("out.png");
+    let scene = scene_path("sphere.json");
+    for (flag, value) in [
+        ("--aa", "fancy"),
+        ("--aa", "ss:0"),
+        ("--aa", "ss:65"),
+        ("--aa", "adaptive:x"),
+        ("--bit-depth", "12"),
+    ] {
+        refused(
+            &["render", &scene, "-o", s(&out), flag, value],
+            &out,
+            &[flag],
+        );
+    }
+}
