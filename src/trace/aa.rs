@@ -195,6 +195,7 @@ pub fn cone_pixel(cx: &PixelCtx, ev: &mut Evaluator, i: u32, j: u32) -> PixelOut
     // to the same silhouette, already composited.
     let mut leaving = false;
 
+    // Composites a near miss; returns whether it covered anything.
     let near_miss = |ev: &mut Evaluator, out: &mut Composite, (_, tr, d): (f64, f64, f64)| {
         let p = o + dir * tr;
         let r = k * tr;
@@ -209,6 +210,7 @@ pub fn cone_pixel(cx: &PixelCtx, ev: &mut Evaluator, i: u32, j: u32) -> PixelOut
             let s = shade_cone(ev, p, dir, tr, false, mp, cx.lights, r);
             out.add(s.color, alpha);
         }
+        alpha > 0.0
     };
 
     while steps < mp.max_steps && out.alpha < 1.0 - 1e-9 {
@@ -259,13 +261,12 @@ pub fn cone_pixel(cx: &PixelCtx, ev: &mut Evaluator, i: u32, j: u32) -> PixelOut
         if leaving {
             leaving = d < r;
         } else if d < r {
-            edge = true;
             let ratio = d / r.max(1e-300);
             if episode.is_none_or(|e| ratio < e.0) {
                 episode = Some((ratio, t, d));
             }
         } else if let Some(e) = episode.take() {
-            near_miss(ev, &mut out, e);
+            edge |= near_miss(ev, &mut out, e);
         }
         t += d;
         if t > mp.max_distance {
@@ -273,7 +274,7 @@ pub fn cone_pixel(cx: &PixelCtx, ev: &mut Evaluator, i: u32, j: u32) -> PixelOut
         }
     }
     if let Some(e) = episode.take() {
-        near_miss(ev, &mut out, e);
+        edge |= near_miss(ev, &mut out, e);
     }
     let primary = primary.unwrap_or(super::march::March {
         outcome: if steps >= mp.max_steps {

@@ -251,16 +251,24 @@ fn render_in_pool(
         );
     let mut supersampled = 0u64;
     if let AaMode::Adaptive(ns) = opts.aa {
-        // Edges: what the cone test flagged, and pixels whose neighbours disagree on hit/miss.
+        // Edges: what the cone test flagged, pixels whose neighbours disagree on hit/miss, and
+        // contrast against a neighbour (shadow and colour edges) of more than 1/32 in sRGB.
         let hit = |k: usize| frame.depth[k].is_finite();
+        let luma: Vec<f32> = frame
+            .color
+            .iter()
+            .map(|c| crate::export::png::srgb_encode(0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]))
+            .collect();
+        let differs =
+            |a: usize, b: usize| hit(a) != hit(b) || (luma[a] - luma[b]).abs() > 1.0 / 32.0;
         let flagged: Vec<usize> = (0..n)
             .filter(|&k| {
                 let (i, j) = (k % w, k / w);
                 edges[k].load(Ordering::Relaxed)
-                    || (i > 0 && hit(k - 1) != hit(k))
-                    || (i + 1 < w && hit(k + 1) != hit(k))
-                    || (j > 0 && hit(k - w) != hit(k))
-                    || (j + 1 < h && hit(k + w) != hit(k))
+                    || (i > 0 && differs(k - 1, k))
+                    || (i + 1 < w && differs(k + 1, k))
+                    || (j > 0 && differs(k - w, k))
+                    || (j + 1 < h && differs(k + w, k))
             })
             .collect();
         supersampled = flagged.len() as u64;
