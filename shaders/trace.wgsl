@@ -47,11 +47,21 @@ fn march(origin: vec3<f32>, dir: vec3<f32>) -> March {
     return m;
 }
 
+// Six samples in a loop: one call site, so the inlined scene is compiled once here.
 fn normal_at(p: vec3<f32>, h: f32, fallback: vec3<f32>) -> vec3<f32> {
-    let dx = vec3<f32>(h, 0.0, 0.0);
-    let dy = vec3<f32>(0.0, h, 0.0);
-    let dz = vec3<f32>(0.0, 0.0, h);
-    let g = vec3<f32>(sdf(p + dx) - sdf(p - dx), sdf(p + dy) - sdf(p - dy), sdf(p + dz) - sdf(p - dz));
+    var g = vec3<f32>(0.0);
+    for (var a = 0u; a < 6u; a = a + 1u) {
+        var o = vec3<f32>(0.0);
+        let s = select(-1.0, 1.0, (a & 1u) == 0u);
+        if (a < 2u) {
+            o.x = s * h;
+        } else if (a < 4u) {
+            o.y = s * h;
+        } else {
+            o.z = s * h;
+        }
+        g = g + o * (sdf(p + o) / h);
+    }
     let l = length(g);
     if (l > 0.0 && l < 3.0e38) {
         return g / l;

@@ -11,5 +11,6 @@ pub mod export;
 pub mod gpu;
 pub mod linalg;
 pub mod scene;
+pub mod stress;
 pub mod trace;
 pub mod util;

@@ -28,6 +28,16 @@ enum Command {
     Render(RenderArgs),
     /// Render a scene with the wgpu preview tracer, headless (no window needed).
     GpuRender(GpuRenderArgs),
+    /// Run the numerical stability suite on both tracers; exits non-zero on any tunnelling
+    /// or non-finite value.
+    Stress {
+        /// Write the report as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Smaller images and trees (what the test suite runs).
+        #[arg(long)]
+        quick: bool,
+    },
     /// Validate a scene and print each node's Lipschitz bound and exactness.
     Check {
         /// Scene file (JSON).
@@ -142,6 +152,7 @@ pub fn main() -> i32 {
         Command::Render(args) => cmd_render(&args),
         Command::GpuRender(args) => crate::cli::gpu_render::run(&args),
         Command::Check { scene } => cmd_check(&scene),
+        Command::Stress { json, quick } => cmd_stress(json.as_deref(), quick),
     };
     match res {
         Ok(()) => 0,
@@ -380,6 +391,56 @@ pub fn check_report(scene: &Scene, prog: &Program) -> String {
         }
     }
     out
+}
+
+fn cmd_stress(json: Option<&Path>, quick: bool) -> Result<(), Failure> {
+    if let Some(p) = json {
+        check_output(p, "--json")?;
+    }
+    let gpu = match crate::gpu::GpuContext::headless() {
+        Ok(c) => Some(c),
+        Err(e) if std::env::var_os("CI").is_some() => {
+            return Err(Failure {
+                code: 1,
+                message: format!("CI requires the GPU tracer: {e}"),
+            });
+        }
+        Err(e) => {
+            eprintln!("zeno: stress: GPU tracer skipped: {e}");
+            None
+        }
+    };
+    let size = if quick { (48, 36) } else { (96, 72) };
+    let mut reports = Vec::new();
+    for case in crate::stress::cases(quick) {
+        let start = std::time::Instant::now();
+        reports.extend(crate::stress::run_case(&case, size, gpu.as_ref()));
+        if std::env::var_os("ZENO_STRESS_TIMES").is_some() {
+            eprintln!("{}: {:.2} s", case.name, start.elapsed().as_secs_f64());
+        }
+    }
+    print!("{}", crate::stress::table(&reports));
+    if let Some(p) = json {
+        let text = serde_json::to_string_pretty(&crate::stress::json(&reports)).unwrap_or_default();
+        crate::export::atomic::write(p, text.as_bytes())
+            .map_err(|e| bad_input(format!("{}: cannot write: {e}", p.display())))?;
+    }
+    let failed: Vec<String> = reports
+        .iter()
+        .filter(|r| r.failed())
+        .map(|r| format!("{} ({})", r.case, r.tracer))
+        .collect();
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(Failure {
+            code: 1,
+            message: format!(
+                "stress: tunnelling or non-finite values in {}",
+                failed.join(", ")
+            ),
+        })
+    }
 }
 
 fn cmd_check(path: &Path) -> Result<(), Failure> {

@@ -61,9 +61,9 @@ pub const FRAME_WGSL: &str = "struct Frame {
 /// scenes read them from a storage buffer. Uniform reads are several times faster on lavapipe.
 pub const UNIFORM_PARAMS_MAX: usize = 16384;
 
-const STORAGE_PARAMS: &str = "@group(0) @binding(1) var<storage, read> P: array<f32>;
+const STORAGE_PARAMS: &str = "@group(0) @binding(1) var<storage, read> PS: array<f32>;
 fn pget(i: u32) -> f32 {
-    return P[i];
+    return PS[i];
 }
 ";
 
@@ -455,11 +455,44 @@ impl Gen<'_> {
         }
     }
 
-    /// `let v{i} = …;` for every node, children first.
+    /// `let v{i} = …;` for every node, children first. N-ary folds accumulate in a `var`, so
+    /// expressions stay shallow however many children a node has (naga recurses per level).
     fn value_code(&mut self, out: &mut String) {
-        for i in (0..self.prog.code.len()).rev() {
-            let e = self.value_expr(i);
-            let _ = writeln!(out, "    let v{i} = {e};");
+        let prog = self.prog;
+        for i in (0..prog.code.len()).rev() {
+            let kids = prog.kids(i);
+            let k = self.offsets[i];
+            let step = match &prog.code[i].op {
+                Op::Union => Some(("op_union", None)),
+                Op::Intersection => Some(("op_intersection", None)),
+                Op::Difference => Some(("op_difference", None)),
+                Op::Blend { mode, op, .. } => Some((smin_fn(*mode), Some((*mode, *op)))),
+                _ => None,
+            };
+            match step {
+                Some((f, blend)) if kids.len() > 2 => {
+                    self.needs.insert(f);
+                    let _ = writeln!(out, "    var a{i} = v{};", kids[0]);
+                    for &kid in &kids[1..] {
+                        let e = match blend {
+                            Some((mode, op)) => {
+                                blend2(mode, op, &format!("a{i}"), &format!("v{kid}"), k)
+                            }
+                            None => format!("{f}(a{i}, v{kid})"),
+                        };
+                        let _ = writeln!(out, "    a{i} = {e};");
+                    }
+                    let e = match blend {
+                        Some(_) => format!("a{i} * P[{}u]", k + 2),
+                        None => format!("a{i}"),
+                    };
+                    let _ = writeln!(out, "    let v{i} = {e};");
+                }
+                _ => {
+                    let e = self.value_expr(i);
+                    let _ = writeln!(out, "    let v{i} = {e};");
+                }
+            }
         }
     }
 
