@@ -491,7 +491,7 @@ impl Lower {
                 let a = axis.index();
                 let s_max = start_scale.max(*end_scale);
                 let s_min = start_scale.min(*end_scale);
-                let (rho, mut warning) = match c.bound {
+                let (rho, warning) = match c.bound {
                     Some(b) => (s_max * (radial(b.center, a) + b.radius), None),
                     None => (
                         s_max * self.fallback_radius,
@@ -512,9 +512,6 @@ impl Lower {
                         radius: rho.hypot(b.radius),
                     }
                 });
-                if warning.is_none() && c.bound.is_none() {
-                    warning = Some("unbounded child".into());
-                }
                 let mut i = info(lip, false, false, bound);
                 i.warning = warning;
                 (
