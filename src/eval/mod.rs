@@ -88,23 +88,17 @@ impl<'p> Evaluator<'p> {
                 op if kids.is_empty() => shapes::primitive(op, p),
                 op => {
                     let child = self.vals[kids[0] as usize];
+                    let v = |k: &u32| self.vals[*k as usize];
                     match op {
-                        Op::Union => kids
-                            .iter()
-                            .map(|&k| self.vals[k as usize])
-                            .fold(f64::INFINITY, f64::min),
-                        Op::Intersection => kids
-                            .iter()
-                            .map(|&k| self.vals[k as usize])
-                            .fold(f64::NEG_INFINITY, f64::max),
-                        Op::Difference => kids[1..]
-                            .iter()
-                            .map(|&k| -self.vals[k as usize])
-                            .fold(child, f64::max),
+                        Op::Union => kids[1..].iter().map(v).fold(child, blend::op_union),
+                        Op::Intersection => {
+                            kids[1..].iter().map(v).fold(child, blend::op_intersection)
+                        }
+                        Op::Difference => kids[1..].iter().map(v).fold(child, blend::op_difference),
                         Op::Blend { .. } => blend::fold(op, kids, &self.vals),
-                        Op::Complement => -child,
-                        Op::Offset { d } => child - d,
-                        Op::Shell { t } => child.abs() - t,
+                        Op::Complement => blend::op_complement(child),
+                        Op::Offset { d } => blend::op_offset(child, *d),
+                        Op::Shell { t } => blend::op_shell(child, *t),
                         op => deform::value(op, p, child),
                     }
                 }
