@@ -2,14 +2,14 @@
 //! path and the rule, before anything is written; outputs are written atomically.
 
 use crate::compile::{self, Program};
-use crate::export::{atomic::Staged, npy, png};
+use crate::export::png;
 use crate::scene::{self, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, Scene};
-use crate::trace::{self, Frame, RenderOptions};
 use clap::{Parser, Subcommand};
 
 mod gpu_render;
+mod render;
+mod stress;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -149,10 +149,10 @@ pub fn main() -> i32 {
         }
     };
     let res = match cli.command {
-        Command::Render(args) => cmd_render(&args),
+        Command::Render(args) => render::run(&args),
         Command::GpuRender(args) => crate::cli::gpu_render::run(&args),
         Command::Check { scene } => cmd_check(&scene),
-        Command::Stress { json, quick } => cmd_stress(json.as_deref(), quick),
+        Command::Stress { json, quick } => stress::run(json.as_deref(), quick),
     };
     match res {
         Ok(()) => 0,
@@ -229,134 +229,6 @@ pub(crate) fn check_size(width: u32, height: u32) -> Result<(), Failure> {
     Ok(())
 }
 
-fn cmd_render(a: &RenderArgs) -> Result<(), Failure> {
-    let scene = load_scene(a.scene.as_deref())?;
-    let mut opts = RenderOptions::from_scene(&scene);
-    opts.progress = true;
-    opts.threads = a.threads;
-    if let Some(w) = a.width {
-        opts.width = w;
-    }
-    if let Some(h) = a.height {
-        opts.height = h;
-    }
-    check_size(opts.width, opts.height)?;
-    if let Some(e) = a.epsilon {
-        if !(e > 0.0 && e <= 1.0) {
-            return Err(bad_input(format!("--epsilon: must be in (0, 1] (got {e})")));
-        }
-        opts.epsilon = e;
-    }
-    if let Some(n) = a.max_steps {
-        if n == 0 {
-            return Err(bad_input("--max-steps: must be >= 1"));
-        }
-        opts.max_steps = n;
-    }
-    if a.threads == Some(0) {
-        return Err(bad_input("--threads: must be >= 1"));
-    }
-    opts.aa =
-        a.aa.parse()
-            .map_err(|e: String| bad_input(format!("--aa: {e}")))?;
-    if a.bit_depth != 8 && a.bit_depth != 16 {
-        return Err(bad_input(format!(
-            "--bit-depth: 8 or 16 (got {})",
-            a.bit_depth
-        )));
-    }
-    check_output(&a.output, "-o")?;
-    for (p, flag) in [
-        (&a.alpha, "--alpha"),
-        (&a.depth, "--depth"),
-        (&a.steps, "--steps"),
-        (&a.normal, "--normal"),
-        (&a.stats, "--stats"),
-    ] {
-        if let Some(p) = p {
-            check_output(p, flag)?;
-        }
-    }
-    let prog = compile::compile(&scene.root, opts.max_distance);
-    let frame =
-        trace::render(&scene, &prog, &opts, &AtomicBool::new(false)).map_err(|e| Failure {
-            code: 1,
-            message: e.to_string(),
-        })?;
-    write_outputs(a, &scene, &frame)?;
-    let s = &frame.stats;
-    eprintln!(
-        "zeno: wrote {} ({}x{}, {:.3} s, mean steps {:.1}, hit fraction {:.3})",
-        a.output.display(),
-        s.width,
-        s.height,
-        s.seconds,
-        s.mean_steps,
-        s.hit_fraction
-    );
-    Ok(())
-}
-
-fn write_outputs(a: &RenderArgs, scene: &Scene, f: &Frame) -> Result<(), Failure> {
-    let (w, h) = (f.width as usize, f.height as usize);
-    let io = |p: &Path, e: std::io::Error| bad_input(format!("{}: cannot write: {e}", p.display()));
-    let mut staged = Staged::default();
-    let bg = scene.background().as_vec3().to_array();
-    let png_opts = png::PngOptions {
-        bit_depth: a.bit_depth,
-        transparent: a.transparent,
-        scene_json: Some(scene::to_json_string(scene)),
-    };
-    let png_bytes = png::encode_frame(f.width, f.height, &f.color, &f.alpha, bg, &png_opts)
-        .map_err(|e| Failure {
-            code: 1,
-            message: format!("PNG encoding failed: {e}"),
-        })?;
-    staged
-        .stage(&a.output, &png_bytes)
-        .map_err(|e| io(&a.output, e))?;
-    if let Some(p) = &a.alpha {
-        let bytes = npy::f32_array(&[h, w], f.alpha.iter().copied());
-        staged.stage(p, &bytes).map_err(|e| io(p, e))?;
-    }
-    if let Some(p) = &a.depth {
-        let bytes = npy::f32_array(&[h, w], f.depth.iter().copied());
-        staged.stage(p, &bytes).map_err(|e| io(p, e))?;
-    }
-    if let Some(p) = &a.steps {
-        let bytes = npy::u32_array(&[h, w], f.steps.iter().copied());
-        staged.stage(p, &bytes).map_err(|e| io(p, e))?;
-    }
-    if let Some(p) = &a.normal {
-        let bytes = npy::f32_array(&[h, w, 3], f.normal.iter().flatten().copied());
-        staged.stage(p, &bytes).map_err(|e| io(p, e))?;
-    }
-    if let Some(p) = &a.stats {
-        staged
-            .stage(p, stats_json(f).as_bytes())
-            .map_err(|e| io(p, e))?;
-    }
-    staged.commit().map_err(|e| io(&a.output, e))
-}
-
-/// The statistics file of `zeno render --stats`.
-pub fn stats_json(f: &Frame) -> String {
-    let s = &f.stats;
-    let v = serde_json::json!({
-        "width": s.width,
-        "height": s.height,
-        "seconds": s.seconds,
-        "primary_rays": s.primary_rays,
-        "distance_evaluations": s.distance_evaluations,
-        "mean_steps": s.mean_steps,
-        "max_steps": s.max_steps,
-        "hit_fraction": s.hit_fraction,
-        "nonconverged_rays": s.nonconverged_rays,
-        "supersampled_pixels": s.supersampled_pixels,
-    });
-    serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
-}
-
 /// The report of `zeno check`: node count, then one line per node.
 pub fn check_report(scene: &Scene, prog: &Program) -> String {
     let mut names = std::collections::HashMap::new();
@@ -391,56 +263,6 @@ pub fn check_report(scene: &Scene, prog: &Program) -> String {
         }
     }
     out
-}
-
-fn cmd_stress(json: Option<&Path>, quick: bool) -> Result<(), Failure> {
-    if let Some(p) = json {
-        check_output(p, "--json")?;
-    }
-    let gpu = match crate::gpu::GpuContext::headless() {
-        Ok(c) => Some(c),
-        Err(e) if std::env::var_os("CI").is_some() => {
-            return Err(Failure {
-                code: 1,
-                message: format!("CI requires the GPU tracer: {e}"),
-            });
-        }
-        Err(e) => {
-            eprintln!("zeno: stress: GPU tracer skipped: {e}");
-            None
-        }
-    };
-    let size = if quick { (48, 36) } else { (96, 72) };
-    let mut reports = Vec::new();
-    for case in crate::stress::cases(quick) {
-        let start = std::time::Instant::now();
-        reports.extend(crate::stress::run_case(&case, size, gpu.as_ref()));
-        if std::env::var_os("ZENO_STRESS_TIMES").is_some() {
-            eprintln!("{}: {:.2} s", case.name, start.elapsed().as_secs_f64());
-        }
-    }
-    print!("{}", crate::stress::table(&reports));
-    if let Some(p) = json {
-        let text = serde_json::to_string_pretty(&crate::stress::json(&reports)).unwrap_or_default();
-        crate::export::atomic::write(p, text.as_bytes())
-            .map_err(|e| bad_input(format!("{}: cannot write: {e}", p.display())))?;
-    }
-    let failed: Vec<String> = reports
-        .iter()
-        .filter(|r| r.failed())
-        .map(|r| format!("{} ({})", r.case, r.tracer))
-        .collect();
-    if failed.is_empty() {
-        Ok(())
-    } else {
-        Err(Failure {
-            code: 1,
-            message: format!(
-                "stress: tunnelling or non-finite values in {}",
-                failed.join(", ")
-            ),
-        })
-    }
 }
 
 fn cmd_check(path: &Path) -> Result<(), Failure> {
