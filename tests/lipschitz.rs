@@ -95,13 +95,7 @@ fn every_kind_is_one_lipschitz_after_normalisation() {
 
 /// Numerical gradient of the root (central differences, h small against the shapes).
 fn gradient(ev: &mut Evaluator, p: DVec3) -> DVec3 {
-    let h = 1e-6;
-    let d = |ev: &mut Evaluator, o: DVec3| ev.eval(p + o) - ev.eval(p - o);
-    DVec3::new(
-        d(ev, DVec3::X * h),
-        d(ev, DVec3::Y * h),
-        d(ev, DVec3::Z * h),
-    ) / (2.0 * h)
+    zeno::eval::gradient(ev, p, 1e-6)
 }
 
 /// Projects `p` onto the zero set by Newton steps along the gradient.

@@ -228,23 +228,6 @@ pub enum Op {
     },
 }
 
-impl Op {
-    /// Whether the node maps the point its children see (a domain operation).
-    pub fn is_domain(&self) -> bool {
-        matches!(
-            self,
-            Op::Transform { .. }
-                | Op::Translate { .. }
-                | Op::Linear { .. }
-                | Op::Taper { .. }
-                | Op::Twist { .. }
-                | Op::Bend { .. }
-                | Op::Repeat { .. }
-                | Op::Mirror { .. }
-        )
-    }
-}
-
 /// The part of a node that evaluation reads, kept compact and apart from [`PNode`].
 #[derive(Clone, Debug)]
 pub struct Instr {
@@ -287,11 +270,6 @@ impl Program {
 
     pub fn root(&self) -> &PNode {
         &self.nodes[0]
-    }
-
-    /// Index of a node by id.
-    pub fn index_of(&self, id: NodeId) -> Option<usize> {
-        self.nodes.iter().position(|n| n.id == id)
     }
 }
 

@@ -107,17 +107,19 @@ impl<'p> Evaluator<'p> {
     }
 }
 
-/// Central-difference gradient of the root (six samples, Hart Sect. 4.1), normalised.
-/// Falls back to `fallback` where the gradient vanishes or is not finite.
+/// Central-difference gradient of the root with step `h` (six samples, Hart Sect. 4.1).
+pub fn gradient(ev: &mut Evaluator, p: DVec3, h: f64) -> DVec3 {
+    let d = |ev: &mut Evaluator, o: DVec3| ev.eval(p + o) - ev.eval(p - o);
+    DVec3::new(
+        d(ev, DVec3::X * h),
+        d(ev, DVec3::Y * h),
+        d(ev, DVec3::Z * h),
+    ) / (2.0 * h)
+}
+
+/// The root's normalised gradient; `fallback` where it vanishes or is not finite.
 pub fn normal(ev: &mut Evaluator, p: DVec3, h: f64, fallback: DVec3) -> DVec3 {
-    let dx = DVec3::new(h, 0.0, 0.0);
-    let dy = DVec3::new(0.0, h, 0.0);
-    let dz = DVec3::new(0.0, 0.0, h);
-    let g = DVec3::new(
-        ev.eval(p + dx) - ev.eval(p - dx),
-        ev.eval(p + dy) - ev.eval(p - dy),
-        ev.eval(p + dz) - ev.eval(p - dz),
-    );
+    let g = gradient(ev, p, h);
     let l = g.length();
     if l.is_finite() && l > 0.0 {
         g / l

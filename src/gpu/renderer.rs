@@ -7,6 +7,7 @@ use crate::compile::Program;
 use crate::compile::wgsl::{self, FrameUniforms};
 use crate::scene::{LightKind, Scene};
 use crate::trace::RayCamera;
+use crate::trace::shade::ShadeLight;
 use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -70,15 +71,16 @@ pub struct SceneUpload {
 
 impl SceneUpload {
     pub fn new(scene: &Scene, prog: &Program) -> SceneUpload {
-        let lights = scene.lights();
+        // The reference's own light conversion (normalised directions, radiance).
+        let lights: Vec<ShadeLight> = scene.lights().iter().map(ShadeLight::from_scene).collect();
         let mut l = Vec::new();
         for light in &lights {
             let (kind, v) = match light.kind {
-                LightKind::Directional { direction } => (0.0, direction.normalize()),
+                LightKind::Directional { direction } => (0.0, direction),
                 LightKind::Point { position } => (1.0, position),
             };
-            let rad = light.color() * light.intensity();
-            l.push([kind, light.softness() as f32, 0.0, 0.0]);
+            let rad = light.radiance;
+            l.push([kind, light.softness as f32, 0.0, 0.0]);
             l.push([v.x as f32, v.y as f32, v.z as f32, 0.0]);
             l.push([rad.x as f32, rad.y as f32, rad.z as f32, 0.0]);
         }

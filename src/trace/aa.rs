@@ -13,8 +13,8 @@
 use super::camera::RayCamera;
 use super::march::{MarchParams, Outcome, march};
 use super::shade::{ShadeLight, shade, shade_cone};
-use crate::eval::Evaluator;
 use crate::eval::blend::disk_coverage;
+use crate::eval::{Evaluator, gradient};
 use glam::DVec3;
 use std::fmt;
 
@@ -147,11 +147,7 @@ pub fn supersample_pixel(cx: &PixelCtx, ev: &mut Evaluator, i: u32, j: u32, n: u
 
 /// First-order distance f / |∇f| (Hart Sect. 3, after Taubin), for bounds that underestimate.
 fn first_order(ev: &mut Evaluator, p: DVec3, f: f64, h: f64) -> f64 {
-    let g = DVec3::new(
-        ev.eval(p + DVec3::X * h) - ev.eval(p - DVec3::X * h),
-        ev.eval(p + DVec3::Y * h) - ev.eval(p - DVec3::Y * h),
-        ev.eval(p + DVec3::Z * h) - ev.eval(p - DVec3::Z * h),
-    ) / (2.0 * h);
+    let g = gradient(ev, p, h);
     let l = g.length();
     if l.is_finite() && l > 1e-6 { f / l } else { f }
 }
@@ -199,7 +195,7 @@ pub fn cone_pixel(cx: &PixelCtx, ev: &mut Evaluator, i: u32, j: u32) -> PixelOut
     let near_miss = |ev: &mut Evaluator, out: &mut Composite, (_, tr, d): (f64, f64, f64)| {
         let p = o + dir * tr;
         let r = k * tr;
-        let h = (0.1 * tr * mp.pixel_angle).max(1e-9 * (1.0 + p.length()));
+        let h = mp.gradient_step(tr, p);
         let f = if cx.exact {
             d
         } else {
@@ -241,7 +237,7 @@ pub fn cone_pixel(cx: &PixelCtx, ev: &mut Evaluator, i: u32, j: u32) -> PixelOut
             } else {
                 edge = true;
                 let q = o + dir * at;
-                let h = (0.1 * at * mp.pixel_angle).max(1e-9 * (1.0 + q.length()));
+                let h = mp.gradient_step(at, q);
                 disk_coverage(cross_section_distance(ev, q, dir, deepest, h), r)
             };
             let s = shade_cone(ev, p, dir, t, false, mp, cx.lights, r);
@@ -336,11 +332,7 @@ fn probe(
 /// silhouette edge the nearest face is not parallel to the ray, and f alone understates how
 /// far inside the silhouette the ray passes.
 fn cross_section_distance(ev: &mut Evaluator, p: DVec3, dir: DVec3, f: f64, h: f64) -> f64 {
-    let g = DVec3::new(
-        ev.eval(p + DVec3::X * h) - ev.eval(p - DVec3::X * h),
-        ev.eval(p + DVec3::Y * h) - ev.eval(p - DVec3::Y * h),
-        ev.eval(p + DVec3::Z * h) - ev.eval(p - DVec3::Z * h),
-    ) / (2.0 * h);
+    let g = gradient(ev, p, h);
     let perp = (g - dir * g.dot(dir)).length();
     if perp.is_finite() && perp > 1e-3 {
         f / perp

@@ -17,6 +17,13 @@ pub struct MarchParams {
 }
 
 impl MarchParams {
+    /// Step of the central differences at `p`, distance `t`: a tenth of the pixel footprint,
+    /// so normals are filtered at the scale the pixel sees (floored above f64 rounding).
+    #[inline]
+    pub fn gradient_step(&self, t: f64, p: DVec3) -> f64 {
+        (0.1 * t * self.pixel_angle).max(1e-9 * (1.0 + p.length()))
+    }
+
     /// The convergence threshold at distance `t`.
     #[inline]
     pub fn threshold(&self, t: f64) -> f64 {

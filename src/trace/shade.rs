@@ -67,8 +67,7 @@ pub fn shade_cone(
     lights: &[ShadeLight],
     cone: f64,
 ) -> Shaded {
-    // A tenth of the pixel footprint: the normal is filtered at the scale the pixel sees.
-    let h = (0.1 * t * mp.pixel_angle).max(1e-9 * (1.0 + p.length()));
+    let h = mp.gradient_step(t, p);
     let mut n = normal(ev, p, h, -dir);
     if inside {
         n = -n;
