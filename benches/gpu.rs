@@ -2,11 +2,69 @@
 //! pipeline creation, the first dispatch (drivers such as lavapipe compile lazily), and the
 //! wall time of each progressive level once warm.
 //! Run: `cargo bench --bench gpu [-- SCENE_NAME ...]` (the logo's Bezier tube takes minutes).
+//! `cargo bench --bench gpu -- --code` compares straight-line and looped code on unions of
+//! N spheres instead (run with `MESA_SHADER_CACHE_DISABLE=true` for cold compiles).
 
 use std::time::Instant;
 use zeno::compile::compile;
+use zeno::compile::wgsl::Code;
 use zeno::gpu::{GpuContext, LEVEL_BLOCKS, Renderer, SceneUpload};
-use zeno::scene::load_file;
+use zeno::scene::{from_json_str, load_file};
+
+/// A union of `n` spheres on a grid, seen from above.
+fn spheres(n: usize) -> zeno::scene::Scene {
+    let side = (n as f64).sqrt().ceil() as usize;
+    let kids: Vec<String> = (0..n)
+        .map(|i| {
+            let (x, z) = ((i % side) as f64 - side as f64 / 2.0, (i / side) as f64 - side as f64 / 2.0);
+            format!(r#"{{"type": "transform", "translate": [{x}, 0, {z}], "child": {{"type": "sphere", "radius": 0.4}}}}"#)
+        })
+        .collect();
+    let s = side as f64;
+    let doc = format!(
+        r#"{{"format": "zeno-scene", "version": 1,
+            "camera": {{"eye": [0, {}, {}], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 50}},
+            "lights": [{{"type": "directional", "direction": [-0.4, -1, -0.3]}}],
+            "root": {{"type": "union", "children": [{}]}}}}"#,
+        s * 0.8,
+        s * 0.9,
+        kids.join(",")
+    );
+    from_json_str(&doc, "spheres").expect("generated scene")
+}
+
+fn compare_codes(ctx: &GpuContext) {
+    println!(
+        "{:<8} {:>6} {:>9} {:>9} {:>9} {:>10}",
+        "code", "nodes", "build ms", "first ms", "1/8 ms", "full ms"
+    );
+    for n in [8, 32, 64, 128, 256, 512] {
+        let scene = spheres(n);
+        let prog = compile(&scene.root, scene.render.max_distance());
+        for code in [Code::Straight, Code::Looped] {
+            if code == Code::Straight && n > 256 {
+                continue; // minutes of compilation on lavapipe
+            }
+            let mut r = Renderer::new(ctx);
+            let up = SceneUpload::with_code(&scene, &prog, code);
+            let report = r.set_scene(&up);
+            assert!(report.error.is_none(), "{n}: {:?}", report.error);
+            r.set_size(640, 360);
+            let first = r.render_pass(LEVEL_BLOCKS[0]);
+            let coarse = r.render_pass(LEVEL_BLOCKS[0]);
+            let full = r.render_pass(1);
+            println!(
+                "{:<8} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>10.1}",
+                format!("{code:?}"),
+                prog.code.len(),
+                report.build_ms,
+                first,
+                coarse,
+                full
+            );
+        }
+    }
+}
 
 fn main() {
     let filter: Vec<String> = std::env::args()
@@ -21,6 +79,10 @@ fn main() {
         }
     };
     println!("adapter: {}", ctx.describe());
+    if std::env::args().any(|a| a == "--code") {
+        compare_codes(&ctx);
+        return;
+    }
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes");
     let mut paths: Vec<_> = std::fs::read_dir(dir)
         .expect("assets/scenes")

@@ -17,9 +17,6 @@ use crate::trace::{RayCamera, RenderOptions, render};
 use glam::DVec3;
 use std::sync::atomic::AtomicBool;
 
-/// Largest program the suite sends to the GPU tracer.
-pub const GPU_NODE_LIMIT: usize = 450;
-
 /// One generated scene.
 pub struct Case {
     pub name: String,
@@ -354,10 +351,7 @@ pub fn run_case(case: &Case, size: (u32, u32), gpu: Option<&GpuContext>) -> Vec<
         &mut r,
     );
     out.push(r);
-    // The straight-line shader of large programs compiles superlinearly on lavapipe (LLVM):
-    // 401 nodes take ~13 s, a 601-node union ~150 s. Larger programs are traced by the CPU
-    // only until the preview interprets programs instead of inlining them.
-    let gpu = gpu.filter(|_| prog.nodes.len() <= GPU_NODE_LIMIT);
+    // Large programs get looped code (compile/wgsl/looped.rs), so every case runs on both.
     if let Some(ctx) = gpu {
         let mut renderer = Renderer::new(ctx);
         let report = renderer.set_scene(&SceneUpload::new(scene, &prog));

@@ -4,11 +4,13 @@
 use glam::DVec3;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
+use zeno::compile::wgsl::Code;
 use zeno::compile::{Program, compile};
 use zeno::eval::Evaluator;
 use zeno::export::png::srgb_encode;
 use zeno::gpu::{GpuContext, LEVEL_BLOCKS, PresentMode, Renderer, SceneUpload, heat};
-use zeno::scene::random::{Ids, random_node};
+use zeno::scene::Node;
+use zeno::scene::random::{Ids, random_node, random_tree};
 use zeno::scene::{Scene, all_types, default_scene, load_file};
 use zeno::trace::{RenderOptions, render};
 use zeno::util::SplitMix64;
@@ -36,9 +38,9 @@ fn asset(name: &str) -> Scene {
 }
 
 /// A scene around `node`, for uploading programs that are not whole documents.
-fn upload_for(prog: &Program) -> SceneUpload {
+fn upload_for(prog: &Program, code: Code) -> SceneUpload {
     let scene = default_scene();
-    SceneUpload::new(&scene, prog)
+    SceneUpload::with_code(&scene, prog, code)
 }
 
 /// f32 carries 24 bits: a value computed from coordinates of magnitude `m` through a short
@@ -72,37 +74,85 @@ fn tolerance(p: DVec3, value: f64, prog: &Program) -> f64 {
     tol
 }
 
+/// GPU values of `prog` at `pts` against the CPU's, within [`tolerance`]; returns the worst
+/// error / tolerance.
+fn compare_points(r: &mut Renderer, prog: &Program, code: Code, pts: &[DVec3], what: &str) -> f64 {
+    let report = r.set_scene(&upload_for(prog, code));
+    assert!(report.error.is_none(), "{what}: {:?}", report.error);
+    let gpu = r.eval_points(pts);
+    assert_eq!(gpu.len(), pts.len());
+    let mut ev = Evaluator::new(prog);
+    let mut max_ratio: f64 = 0.0;
+    for (p, g) in pts.iter().zip(&gpu) {
+        let c = ev.eval(*p);
+        let tol = tolerance(*p, c, prog);
+        let err = (*g as f64 - c).abs();
+        max_ratio = max_ratio.max(err / tol);
+        assert!(
+            err <= tol,
+            "{what}: GPU {g} vs CPU {c} at {p} (error {err:.3e} > tolerance {tol:.3e})"
+        );
+    }
+    max_ratio
+}
+
 #[test]
 fn every_kind_agrees_with_the_cpu_at_ten_thousand_points() {
     let Some(ctx) = context() else { return };
     let mut r = Renderer::new(&ctx);
-    let mut worst = Vec::new();
-    for ty in all_types() {
-        let mut rng = SplitMix64::new(0x6a1 + ty.len() as u64);
-        let node = random_node(ty, &mut rng, &mut Ids(0));
-        let prog = compile(&node, 100.0);
-        let report = r.set_scene(&upload_for(&prog));
-        assert!(report.error.is_none(), "{ty}: {:?}", report.error);
-        let pts: Vec<DVec3> = (0..10_000)
+    for code in [Code::Straight, Code::Looped] {
+        let mut worst = Vec::new();
+        for ty in all_types() {
+            let mut rng = SplitMix64::new(0x6a1 + ty.len() as u64);
+            let node = random_node(ty, &mut rng, &mut Ids(0));
+            let prog = compile(&node, 100.0);
+            let pts: Vec<DVec3> = (0..10_000)
+                .map(|_| DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 2.0)
+                .collect();
+            let ratio = compare_points(&mut r, &prog, code, &pts, &format!("{ty} ({code:?})"));
+            worst.push(format!("{ty} {ratio:.3}"));
+        }
+        eprintln!("{code:?}: worst error / tolerance: {}", worst.join(", "));
+    }
+}
+
+/// The looped interpreter on whole trees: wide n-ary nodes, nested domain operations, and
+/// nesting deeper than its smallest stacks.
+#[test]
+fn looped_code_agrees_with_the_cpu_on_random_and_deep_trees() {
+    let Some(ctx) = context() else { return };
+    let mut r = Renderer::new(&ctx);
+    let mut rng = SplitMix64::new(0x100b);
+    let mut trees: Vec<(String, Node)> = (0..12)
+        .map(|i| {
+            let size = 20 + i * 25;
+            (
+                format!("random tree {i} ({size} nodes)"),
+                random_tree(size, &mut rng, &mut Ids(0)),
+            )
+        })
+        .collect();
+    // 40 levels of transform over a union (the child and a small sphere): 40 points and 40
+    // accumulators deep, beyond the smallest stacks (8).
+    let mut nested = String::from(r#"{"type": "sphere", "radius": 0.5}"#);
+    for i in 0..40 {
+        nested = format!(
+            r#"{{"type": "transform", "rotate": [0, 9, 0], "translate": [0.01, 0, 0], "child": {{"type": "union", "children": [{nested}, {{"type": "transform", "translate": [{:.3}, 0.6, 0], "child": {{"type": "sphere", "radius": 0.05}}}}]}}}}"#,
+            (i as f64 * 0.37).sin()
+        );
+    }
+    let doc = format!(
+        r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {nested}}}"#
+    );
+    let scene = zeno::scene::from_json_str(&doc, "nested").expect("nested tree");
+    trees.push(("40-deep nesting".into(), scene.root));
+    for (what, tree) in &trees {
+        let prog = compile(tree, 100.0);
+        let pts: Vec<DVec3> = (0..2_000)
             .map(|_| DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 2.0)
             .collect();
-        let gpu = r.eval_points(&pts);
-        assert_eq!(gpu.len(), pts.len());
-        let mut ev = Evaluator::new(&prog);
-        let mut max_ratio: f64 = 0.0;
-        for (p, g) in pts.iter().zip(&gpu) {
-            let c = ev.eval(*p);
-            let tol = tolerance(*p, c, &prog);
-            let err = (*g as f64 - c).abs();
-            max_ratio = max_ratio.max(err / tol);
-            assert!(
-                err <= tol,
-                "{ty}: GPU {g} vs CPU {c} at {p} (error {err:.3e} > tolerance {tol:.3e})"
-            );
-        }
-        worst.push(format!("{ty} {max_ratio:.3}"));
+        compare_points(&mut r, &prog, Code::Looped, &pts, what);
     }
-    eprintln!("worst error / tolerance: {}", worst.join(", "));
 }
 
 /// Hit mask, depth and step counts of an asset scene on the GPU against the CPU reference.

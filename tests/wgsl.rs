@@ -2,23 +2,26 @@
 //! kind alone, for random trees of up to 200 nodes and for every asset scene; it contains only
 //! what a scene needs; and every node kind has its WGSL function and its CPU twin.
 
-use zeno::compile::wgsl::{self, FRAME_WGSL, FrameUniforms, LIBRARY, generate};
+use zeno::compile::wgsl::{self, Code, FRAME_WGSL, FrameUniforms, LIBRARY, generate};
 use zeno::compile::{Program, compile};
 use zeno::scene::random::{Ids, random_node, random_tree};
 use zeno::scene::{all_types, load_file};
 use zeno::util::SplitMix64;
 
 fn check(prog: &Program, lights: usize, what: &str) -> wgsl::Shader {
-    let shader = generate(prog, lights);
-    if let Err(e) = wgsl::validate(&shader.source) {
-        panic!("{what}: generated WGSL does not validate:\n{e}");
+    for code in [Code::Looped, Code::Straight] {
+        let shader = wgsl::generate_as(prog, lights, code);
+        if let Err(e) = wgsl::validate(&shader.source) {
+            panic!("{what} ({code:?}): generated WGSL does not validate:\n{e}");
+        }
+        let len = wgsl::params_as(prog, code).len();
+        match code {
+            Code::Straight => assert_eq!(shader.param_len, len, "{what}: parameter layout"),
+            // The uniform array is rounded up; the upload pads the parameters to it.
+            Code::Looped => assert!(shader.param_len >= len, "{what}: parameter layout"),
+        }
     }
-    assert_eq!(
-        shader.param_len,
-        wgsl::params(prog).len(),
-        "{what}: parameter layout"
-    );
-    shader
+    generate(prog, lights)
 }
 
 #[test]
@@ -105,6 +108,66 @@ fn a_shader_holds_only_what_its_scene_needs() {
             .iter()
             .any(|b| b == "sd_soft_objects_raw")
     );
+}
+
+/// A union of `n` translated spheres and, every third child, a box.
+fn union_of(n: usize) -> Program {
+    let kids: Vec<String> = (0..n)
+        .map(|i| {
+            let leaf = if i % 3 == 0 {
+                r#"{"type": "box", "half_extents": [0.2, 0.2, 0.2]}"#
+            } else {
+                r#"{"type": "sphere", "radius": 0.3}"#
+            };
+            format!(r#"{{"type": "transform", "translate": [{i}, 0, 0], "child": {leaf}}}"#)
+        })
+        .collect();
+    let doc = format!(
+        r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}},
+            "root": {{"type": "union", "children": [{}]}}}}"#,
+        kids.join(",")
+    );
+    let scene = zeno::scene::from_json_str(&doc, "union").unwrap();
+    compile(&scene.root, 100.0)
+}
+
+#[test]
+fn large_scenes_get_looped_code_whose_text_ignores_the_node_count() {
+    let (a, b) = (union_of(150), union_of(250));
+    assert_eq!(Code::for_program(&union_of(10)), Code::Straight);
+    assert_eq!(Code::for_program(&a), Code::Looped);
+    // Same kinds, different counts: the same pipeline while the parameters fit the same
+    // power-of-two uniform array; the tree lives in the parameters.
+    let (sa, sb) = (generate(&a, 1), generate(&b, 1));
+    assert_eq!(sa.param_len, sb.param_len);
+    assert_eq!(sa.topology_hash, sb.topology_hash);
+    assert_ne!(wgsl::params(&a).len(), wgsl::params(&b).len());
+    // The looped text does not grow with the scene; straight-line text does.
+    let straight = wgsl::generate_as(&b, 1, Code::Straight);
+    assert!(sb.source.len() * 5 < straight.source.len());
+}
+
+#[test]
+fn programs_nested_beyond_the_interpreter_stack_stay_straight_line() {
+    // Unions two deep per level: every level pushes a frame.
+    let mut text = String::from(r#"{"type": "sphere", "radius": 1}"#);
+    let levels = wgsl::looped::MAX_FRAMES + 1;
+    for _ in 0..levels {
+        text = format!(
+            r#"{{"type": "union", "children": [{text}, {{"type": "sphere", "radius": 0.5}}]}}"#
+        );
+    }
+    let doc = format!(
+        r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {text}}}"#
+    );
+    let scene = zeno::scene::from_json_str(&doc, "deep").unwrap();
+    let prog = compile(&scene.root, 100.0);
+    assert!(prog.nodes.len() >= wgsl::looped::LOOPED_MIN_NODES);
+    assert!(!wgsl::looped::fits(&prog));
+    assert_eq!(Code::for_program(&prog), Code::Straight);
+    // One level less fits.
+    let inner = compile(&scene.root.children()[0], 100.0);
+    assert!(wgsl::looped::fits(&inner));
 }
 
 #[test]

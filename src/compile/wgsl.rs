@@ -4,6 +4,8 @@
 //! is the topology hash that keys the pipeline cache. Only the WGSL functions the scene uses
 //! are emitted (no noise without noise nodes, no shadow loop without lights).
 
+pub mod looped;
+
 use super::{Op, Program};
 use crate::scene::{BlendMode, BlendOp, Falloff};
 use bytemuck::{Pod, Zeroable};
@@ -65,6 +67,9 @@ const STORAGE_PARAMS: &str = "@group(0) @binding(1) var<storage, read> PS: array
 fn pget(i: u32) -> f32 {
     return PS[i];
 }
+fn pget4(i: u32) -> vec4<f32> {
+    return vec4<f32>(PS[i], PS[i + 1u], PS[i + 2u], PS[i + 3u]);
+}
 ";
 
 const BINDINGS: &str = "@group(0) @binding(0) var<uniform> F: Frame;
@@ -121,7 +126,8 @@ pub struct Shader {
     pub source: String,
     /// Hash of `source`: equal hashes mean equal pipelines.
     pub topology_hash: u64,
-    /// Length of the parameter buffer the shader reads.
+    /// Length of the parameter buffer the shader reads (looped code: its uniform array, which
+    /// may be longer than `params`; pad with zeros).
     pub param_len: usize,
     /// Parameters come from a uniform buffer of `param_len` rounded up to whole vec4s.
     pub uniform_params: bool,
@@ -245,7 +251,34 @@ fn v3(v: glam::DVec3, out: &mut Vec<f32>) {
 /// The parameter buffer of a program: every number the shader reads, laid out by
 /// [`param_offsets`]. Values only: rewriting it never needs a new pipeline.
 pub fn params(prog: &Program) -> Vec<f32> {
+    params_as(prog, Code::for_program(prog))
+}
+
+/// Straight-line code (one statement per node) or looped code (an interpreter of the tree
+/// held as data, [`looped`]).
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub enum Code {
+    Straight,
+    Looped,
+}
+
+impl Code {
+    /// Looped code from `looped::LOOPED_MIN_NODES` nodes on.
+    pub fn for_program(prog: &Program) -> Code {
+        if looped::wanted(prog) {
+            Code::Looped
+        } else {
+            Code::Straight
+        }
+    }
+}
+
+/// The parameter buffer of `prog` for code of the given kind.
+pub fn params_as(prog: &Program, code: Code) -> Vec<f32> {
     let mut out = Vec::new();
+    if code == Code::Looped {
+        out = looped::events(prog, &param_offsets(prog).0);
+    }
     for (i, ins) in prog.code.iter().enumerate() {
         let start = out.len();
         let o = &mut out;
@@ -387,19 +420,224 @@ fn smin_fn(mode: BlendMode) -> &'static str {
     }
 }
 
-/// WGSL of one smooth CSG step between expressions `a` and `b` of a blend at offset `k`.
-fn blend2(mode: BlendMode, op: BlendOp, a: &str, b: &str, k: u32) -> String {
+/// How generated code addresses a node's parameters: at a literal offset (straight-line code)
+/// or through the interpreter's runtime `k` and `cnt` (looped code, [`looped`]). One mapping
+/// from node kinds to WGSL serves both.
+#[derive(Copy, Clone, Debug)]
+pub(crate) enum Site {
+    Fixed(u32),
+    Looped,
+}
+
+impl Site {
+    /// Parameter `j` of the node: `P[..]`.
+    fn p(self, j: u32) -> String {
+        match self {
+            Site::Fixed(k) => format!("P[{}u]", k + j),
+            Site::Looped if j == 0 => "P[k]".to_string(),
+            Site::Looped => format!("P[k + {j}u]"),
+        }
+    }
+
+    /// Index of parameter `j` as a `u32` expression.
+    fn at(self, j: u32) -> String {
+        match self {
+            Site::Fixed(k) => format!("{}u", k + j),
+            Site::Looped if j == 0 => "k".to_string(),
+            Site::Looped => format!("k + {j}u"),
+        }
+    }
+
+    /// A list length (Bezier segments, soft-object keys).
+    fn count(self, n: usize) -> String {
+        match self {
+            Site::Fixed(_) => format!("{n}u"),
+            Site::Looped => "cnt".to_string(),
+        }
+    }
+}
+
+/// WGSL of one smooth CSG step between expressions `a` and `b` of a blend.
+pub(crate) fn blend2(mode: BlendMode, op: BlendOp, a: &str, b: &str, s: Site) -> String {
     let f = smin_fn(mode);
     let extra = if mode == BlendMode::Pseudonorm {
-        format!(", P[{}u]", k + 1)
+        format!(", {}", s.p(1))
     } else {
         String::new()
     };
-    let r = format!("P[{k}u]");
+    let r = s.p(0);
     match op {
         BlendOp::Union => format!("{f}({a}, {b}, {r}{extra})"),
         BlendOp::Intersection => format!("-{f}(-({a}), -({b}), {r}{extra})"),
         BlendOp::Difference => format!("-{f}(-({a}), {b}, {r}{extra})"),
+    }
+}
+
+/// The binary step and library function of an n-ary node (union, intersection, difference,
+/// blend), if it is one.
+pub(crate) fn fold_step(op: &Op) -> Option<(&'static str, Option<(BlendMode, BlendOp)>)> {
+    match op {
+        Op::Union => Some(("op_union", None)),
+        Op::Intersection => Some(("op_intersection", None)),
+        Op::Difference => Some(("op_difference", None)),
+        Op::Blend { mode, op, .. } => Some((smin_fn(*mode), Some((*mode, *op)))),
+        _ => None,
+    }
+}
+
+/// One fold step `acc ∘ v` of an n-ary node.
+pub(crate) fn fold_expr(op: &Op, acc: &str, v: &str, s: Site) -> String {
+    match fold_step(op) {
+        Some((_, Some((mode, bop)))) => blend2(mode, bop, acc, v, s),
+        Some((f, None)) => format!("{f}({acc}, {v})"),
+        None => v.to_string(),
+    }
+}
+
+/// What a node does to its folded children's value (`v`): scaling by 1/λ, offsets, the
+/// deformations' outside-the-domain extension. `p` is the node's input point.
+pub(crate) fn finish_expr(op: &Op, p: &str, v: &str, s: Site) -> String {
+    match op {
+        Op::Union | Op::Intersection | Op::Difference | Op::Mirror { .. } => v.to_string(),
+        Op::Blend { .. } => format!("({v}) * {}", s.p(2)),
+        Op::Complement => format!("op_complement({v})"),
+        Op::Offset { .. } => format!("op_offset({v}, {})", s.p(0)),
+        Op::Shell { .. } => format!("op_shell({v}, {})", s.p(0)),
+        Op::Transform { .. } | Op::Translate { .. } => format!("{v} * {}", s.p(12)),
+        Op::Linear { .. } => format!("{v} * {}", s.p(9)),
+        Op::Taper { axis, .. } => format!("value_taper({p}, {axis}u, {}, {v})", s.at(0)),
+        Op::Twist { .. } => format!("value_twist({p}, {}, {v})", s.at(0)),
+        Op::Bend { .. } => format!("value_bend({p}, {}, {v})", s.at(0)),
+        Op::Repeat { .. } => format!("value_repeat({p}, {}, {v})", s.at(0)),
+        Op::Displace { .. } => format!("value_displace({p}, {}, {v})", s.at(0)),
+        _ => v.to_string(),
+    }
+}
+
+/// Does [`finish_expr`] read the node's input point?
+pub(crate) fn finish_reads_point(op: &Op) -> bool {
+    matches!(
+        op,
+        Op::Taper { .. }
+            | Op::Twist { .. }
+            | Op::Bend { .. }
+            | Op::Repeat { .. }
+            | Op::Displace { .. }
+    )
+}
+
+/// The library function a node's own code calls, beyond its fold step.
+pub(crate) fn node_need(op: &Op) -> Option<&'static str> {
+    Some(match op {
+        Op::Sphere { .. } => "sd_sphere",
+        Op::Plane { .. } => "sd_plane",
+        Op::Box { .. } => "sd_box",
+        Op::CylinderInf { .. } => "sd_cylinder_inf",
+        Op::Cylinder { .. } => "sd_cylinder",
+        Op::ConeInf { .. } => "sd_cone_inf",
+        Op::Cone { .. } => "sd_cone",
+        Op::Torus { .. } => "sd_torus",
+        Op::Capsule { .. } => "sd_capsule",
+        Op::Ellipsoid { .. } => "sd_ellipsoid_raw",
+        Op::Superquadric { .. } => "sd_superquadric_raw",
+        Op::BezierTube { .. } => "sd_bezier_tube",
+        Op::SoftObjects { .. } => "sd_soft_objects_raw",
+        Op::Complement => "op_complement",
+        Op::Offset { .. } => "op_offset",
+        Op::Shell { .. } => "op_shell",
+        Op::Transform { .. } | Op::Translate { .. } => "map_transform",
+        Op::Linear { .. } => "map_linear",
+        Op::Taper { .. } => "value_taper",
+        Op::Twist { .. } => "value_twist",
+        Op::Bend { .. } => "value_bend",
+        Op::Repeat { .. } => "value_repeat",
+        Op::Mirror { .. } => "map_mirror",
+        Op::Displace { .. } => "value_displace",
+        Op::Union | Op::Intersection | Op::Difference | Op::Blend { .. } => return None,
+    })
+}
+
+/// The point a domain operation hands its children, from its input point `p`.
+pub(crate) fn point_expr(op: &Op, p: &str, s: Site) -> Option<String> {
+    let k = s.at(0);
+    Some(match op {
+        Op::Transform { .. } | Op::Translate { .. } => format!("map_transform({p}, {k})"),
+        Op::Linear { .. } => format!("map_linear({p}, {k})"),
+        Op::Taper { axis, .. } => format!("map_taper({p}, {axis}u, {k})"),
+        Op::Twist { .. } => format!("map_twist({p}, {k})"),
+        Op::Bend { .. } => format!("map_bend({p}, {k})"),
+        Op::Repeat { .. } => format!("map_repeat({p}, {k})"),
+        Op::Mirror { mask } => format!(
+            "map_mirror({p}, vec3<bool>({}, {}, {}))",
+            mask[0], mask[1], mask[2]
+        ),
+        _ => return None,
+    })
+}
+
+/// Library functions a domain operation's point code calls.
+fn point_need(op: &Op) -> Option<&'static str> {
+    Some(match op {
+        Op::Transform { .. } | Op::Translate { .. } => "map_transform",
+        Op::Linear { .. } => "map_linear",
+        Op::Taper { .. } => "map_taper",
+        Op::Twist { .. } => "map_twist",
+        Op::Bend { .. } => "map_bend",
+        Op::Repeat { .. } => "map_repeat",
+        Op::Mirror { .. } => "map_mirror",
+        _ => return None,
+    })
+}
+
+/// Every library function a node's code needs (point, value and fold).
+pub(crate) fn needs_of(op: &Op) -> impl Iterator<Item = &'static str> {
+    let fold = fold_step(op).map(|(f, _)| f);
+    let blend = matches!(op, Op::Blend { .. }).then_some("union_weight");
+    [point_need(op), node_need(op), fold, blend]
+        .into_iter()
+        .flatten()
+}
+
+/// The value of a leaf at point `p`.
+pub(crate) fn leaf_expr(op: &Op, p: &str, s: Site) -> String {
+    let k = |j| s.p(j);
+    let v = |j| format!("pv3({})", s.at(j));
+    match op {
+        Op::Sphere { .. } => format!("sd_sphere({p}, {})", k(0)),
+        Op::Plane { .. } => format!("sd_plane({p}, {}, {})", v(0), k(3)),
+        Op::Box { .. } => format!("sd_box({p}, {}, {})", v(0), k(3)),
+        Op::CylinderInf { .. } => format!("sd_cylinder_inf({p}, {})", k(0)),
+        Op::Cylinder { .. } => format!("sd_cylinder({p}, {}, {})", k(0), k(1)),
+        Op::ConeInf { .. } => format!("sd_cone_inf({p}, {}, {})", k(0), k(1)),
+        Op::Cone { .. } => format!("sd_cone({p}, {}, {})", k(0), k(1)),
+        Op::Torus { .. } => format!("sd_torus({p}, {}, {})", k(0), k(1)),
+        Op::Capsule { .. } => format!("sd_capsule({p}, {}, {}, {})", v(0), v(3), k(6)),
+        Op::Ellipsoid { .. } => format!("sd_ellipsoid_raw({p}, {}) * {}", v(0), k(3)),
+        Op::Superquadric { .. } => format!(
+            "sd_superquadric_raw({p}, {}, {}, {}) * {}",
+            v(0),
+            k(3),
+            k(4),
+            k(5)
+        ),
+        Op::BezierTube { segments, .. } => format!(
+            "sd_bezier_tube({p}, {}, {}, {})",
+            s.at(1),
+            s.count(segments.len()),
+            k(0)
+        ),
+        Op::SoftObjects { keys, falloff, .. } => format!(
+            "max(sd_soft_objects_raw({p}, {}, {}, {}, {}) * {}, length({p} - {}) - {})",
+            s.at(6),
+            s.count(keys.len()),
+            k(0),
+            *falloff == Falloff::Wyvill,
+            k(1),
+            v(2),
+            k(5)
+        ),
+        // Interior nodes have no leaf value.
+        _ => "0.0".to_string(),
     }
 }
 
@@ -415,42 +653,9 @@ impl Gen<'_> {
         for &i in &prog.domain {
             let i = i as usize;
             let ins = &prog.code[i];
-            let k = self.offsets[i];
             let p = format!("p{}", ins.pt_in);
-            let e = match &ins.op {
-                Op::Transform { .. } | Op::Translate { .. } => {
-                    self.needs.insert("map_transform");
-                    format!("map_transform({p}, {k}u)")
-                }
-                Op::Linear { .. } => {
-                    self.needs.insert("map_linear");
-                    format!("map_linear({p}, {k}u)")
-                }
-                Op::Taper { axis, .. } => {
-                    self.needs.insert("map_taper");
-                    format!("map_taper({p}, {axis}u, {k}u)")
-                }
-                Op::Twist { .. } => {
-                    self.needs.insert("map_twist");
-                    format!("map_twist({p}, {k}u)")
-                }
-                Op::Bend { .. } => {
-                    self.needs.insert("map_bend");
-                    format!("map_bend({p}, {k}u)")
-                }
-                Op::Repeat { .. } => {
-                    self.needs.insert("map_repeat");
-                    format!("map_repeat({p}, {k}u)")
-                }
-                Op::Mirror { mask } => {
-                    self.needs.insert("map_mirror");
-                    format!(
-                        "map_mirror({p}, vec3<bool>({}, {}, {}))",
-                        mask[0], mask[1], mask[2]
-                    )
-                }
-                _ => p,
-            };
+            let site = Site::Fixed(self.offsets[i]);
+            let e = point_expr(&ins.op, &p, site).unwrap_or(p);
             let _ = writeln!(out, "    let p{} = {e};", ins.pt_out);
         }
     }
@@ -460,180 +665,27 @@ impl Gen<'_> {
     fn value_code(&mut self, out: &mut String) {
         let prog = self.prog;
         for i in (0..prog.code.len()).rev() {
+            let ins = &prog.code[i];
             let kids = prog.kids(i);
-            let k = self.offsets[i];
-            let step = match &prog.code[i].op {
-                Op::Union => Some(("op_union", None)),
-                Op::Intersection => Some(("op_intersection", None)),
-                Op::Difference => Some(("op_difference", None)),
-                Op::Blend { mode, op, .. } => Some((smin_fn(*mode), Some((*mode, *op)))),
-                _ => None,
+            let site = Site::Fixed(self.offsets[i]);
+            self.needs.extend(needs_of(&ins.op));
+            let p = format!("p{}", ins.pt_in);
+            let e = if kids.is_empty() {
+                leaf_expr(&ins.op, &p, site)
+            } else if kids.len() > 2 {
+                let _ = writeln!(out, "    var a{i} = v{};", kids[0]);
+                for &kid in &kids[1..] {
+                    let step = fold_expr(&ins.op, &format!("a{i}"), &format!("v{kid}"), site);
+                    let _ = writeln!(out, "    a{i} = {step};");
+                }
+                finish_expr(&ins.op, &p, &format!("a{i}"), site)
+            } else {
+                let folded = kids[1..].iter().fold(format!("v{}", kids[0]), |acc, k| {
+                    fold_expr(&ins.op, &acc, &format!("v{k}"), site)
+                });
+                finish_expr(&ins.op, &p, &folded, site)
             };
-            match step {
-                Some((f, blend)) if kids.len() > 2 => {
-                    self.needs.insert(f);
-                    let _ = writeln!(out, "    var a{i} = v{};", kids[0]);
-                    for &kid in &kids[1..] {
-                        let e = match blend {
-                            Some((mode, op)) => {
-                                blend2(mode, op, &format!("a{i}"), &format!("v{kid}"), k)
-                            }
-                            None => format!("{f}(a{i}, v{kid})"),
-                        };
-                        let _ = writeln!(out, "    a{i} = {e};");
-                    }
-                    let e = match blend {
-                        Some(_) => format!("a{i} * P[{}u]", k + 2),
-                        None => format!("a{i}"),
-                    };
-                    let _ = writeln!(out, "    let v{i} = {e};");
-                }
-                _ => {
-                    let e = self.value_expr(i);
-                    let _ = writeln!(out, "    let v{i} = {e};");
-                }
-            }
-        }
-    }
-
-    fn value_expr(&mut self, i: usize) -> String {
-        let prog = self.prog;
-        let ins = &prog.code[i];
-        let kids: Vec<String> = prog.kids(i).iter().map(|k| format!("v{k}")).collect();
-        let k = self.offsets[i];
-        let p = format!("p{}", ins.pt_in);
-        let fold = |f: &str, kids: &[String]| {
-            kids[1..]
-                .iter()
-                .fold(kids[0].clone(), |acc, b| format!("{f}({acc}, {b})"))
-        };
-        let mut need = |n: &'static str| {
-            self.needs.insert(n);
-        };
-        match &ins.op {
-            Op::Sphere { .. } => {
-                need("sd_sphere");
-                format!("sd_sphere({p}, P[{k}u])")
-            }
-            Op::Plane { .. } => {
-                need("sd_plane");
-                format!("sd_plane({p}, pv3({k}u), P[{}u])", k + 3)
-            }
-            Op::Box { .. } => {
-                need("sd_box");
-                format!("sd_box({p}, pv3({k}u), P[{}u])", k + 3)
-            }
-            Op::CylinderInf { .. } => {
-                need("sd_cylinder_inf");
-                format!("sd_cylinder_inf({p}, P[{k}u])")
-            }
-            Op::Cylinder { .. } => {
-                need("sd_cylinder");
-                format!("sd_cylinder({p}, P[{k}u], P[{}u])", k + 1)
-            }
-            Op::ConeInf { .. } => {
-                need("sd_cone_inf");
-                format!("sd_cone_inf({p}, P[{k}u], P[{}u])", k + 1)
-            }
-            Op::Cone { .. } => {
-                need("sd_cone");
-                format!("sd_cone({p}, P[{k}u], P[{}u])", k + 1)
-            }
-            Op::Torus { .. } => {
-                need("sd_torus");
-                format!("sd_torus({p}, P[{k}u], P[{}u])", k + 1)
-            }
-            Op::Capsule { .. } => {
-                need("sd_capsule");
-                format!("sd_capsule({p}, pv3({k}u), pv3({}u), P[{}u])", k + 3, k + 6)
-            }
-            Op::Ellipsoid { .. } => {
-                need("sd_ellipsoid_raw");
-                format!("sd_ellipsoid_raw({p}, pv3({k}u)) * P[{}u]", k + 3)
-            }
-            Op::Superquadric { .. } => {
-                need("sd_superquadric_raw");
-                format!(
-                    "sd_superquadric_raw({p}, pv3({k}u), P[{}u], P[{}u]) * P[{}u]",
-                    k + 3,
-                    k + 4,
-                    k + 5
-                )
-            }
-            Op::BezierTube { segments, .. } => {
-                need("sd_bezier_tube");
-                format!(
-                    "sd_bezier_tube({p}, {}u, {}u, P[{k}u])",
-                    k + 1,
-                    segments.len()
-                )
-            }
-            Op::SoftObjects { keys, falloff, .. } => {
-                need("sd_soft_objects_raw");
-                format!(
-                    "max(sd_soft_objects_raw({p}, {}u, {}u, P[{k}u], {}) * P[{}u], length({p} - pv3({}u)) - P[{}u])",
-                    k + 6,
-                    keys.len(),
-                    *falloff == Falloff::Wyvill,
-                    k + 1,
-                    k + 2,
-                    k + 5
-                )
-            }
-            Op::Union => {
-                need("op_union");
-                fold("op_union", &kids)
-            }
-            Op::Intersection => {
-                need("op_intersection");
-                fold("op_intersection", &kids)
-            }
-            Op::Difference => {
-                need("op_difference");
-                fold("op_difference", &kids)
-            }
-            Op::Complement => {
-                need("op_complement");
-                format!("op_complement({})", kids[0])
-            }
-            Op::Blend { mode, op, .. } => {
-                need(smin_fn(*mode));
-                let e = kids[1..]
-                    .iter()
-                    .fold(kids[0].clone(), |acc, b| blend2(*mode, *op, &acc, b, k));
-                format!("({e}) * P[{}u]", k + 2)
-            }
-            Op::Offset { .. } => {
-                need("op_offset");
-                format!("op_offset({}, P[{k}u])", kids[0])
-            }
-            Op::Shell { .. } => {
-                need("op_shell");
-                format!("op_shell({}, P[{k}u])", kids[0])
-            }
-            Op::Transform { .. } | Op::Translate { .. } => format!("{} * P[{}u]", kids[0], k + 12),
-            Op::Linear { .. } => format!("{} * P[{}u]", kids[0], k + 9),
-            Op::Taper { axis, .. } => {
-                need("value_taper");
-                format!("value_taper({p}, {axis}u, {k}u, {})", kids[0])
-            }
-            Op::Twist { .. } => {
-                need("value_twist");
-                format!("value_twist({p}, {k}u, {})", kids[0])
-            }
-            Op::Bend { .. } => {
-                need("value_bend");
-                format!("value_bend({p}, {k}u, {})", kids[0])
-            }
-            Op::Repeat { .. } => {
-                need("value_repeat");
-                format!("value_repeat({p}, {k}u, {})", kids[0])
-            }
-            Op::Mirror { .. } => kids[0].clone(),
-            Op::Displace { .. } => {
-                need("value_displace");
-                format!("value_displace({p}, {k}u, {})", kids[0])
-            }
+            let _ = writeln!(out, "    let v{i} = {e};");
         }
     }
 
@@ -650,88 +702,106 @@ impl Gen<'_> {
                 continue;
             }
             let k0 = kids[0];
-            match &ins.op {
-                Op::Union | Op::Intersection | Op::Difference => {
-                    let (cmp, sign) = match ins.op {
-                        Op::Union => ("<", ""),
-                        Op::Intersection => (">", ""),
-                        _ => (">", "-"),
-                    };
-                    let _ = writeln!(out, "    var bv{i} = v{k0};\n    var bc{i} = c{k0};");
-                    for &kk in &kids[1..] {
-                        let _ = writeln!(
-                            out,
-                            "    if ({sign}v{kk} {cmp} bv{i}) {{ bv{i} = {sign}v{kk}; bc{i} = c{kk}; }}"
-                        );
-                    }
-                    let _ = writeln!(out, "    let c{i} = bc{i};");
-                }
-                Op::Blend { mode, op, .. } => {
-                    self.needs.insert("union_weight");
-                    let m = *mode as u32;
-                    let _ = writeln!(out, "    var ba{i} = v{k0};\n    var bc{i} = c{k0};");
-                    for &kk in &kids[1..] {
-                        let (sa, sb) = match op {
-                            BlendOp::Union => (format!("ba{i}"), format!("v{kk}")),
-                            BlendOp::Intersection => (format!("-ba{i}"), format!("-v{kk}")),
-                            BlendOp::Difference => (format!("-ba{i}"), format!("v{kk}")),
-                        };
-                        let step = blend2(*mode, *op, &format!("ba{i}"), &format!("v{kk}"), k);
-                        let _ = writeln!(
-                            out,
-                            "    {{ let w = union_weight({m}u, {sa}, {sb}, P[{k}u], P[{}u]); bc{i} = bc{i} * w + c{kk} * (1.0 - w); ba{i} = {step}; }}",
-                            k + 1
-                        );
-                    }
-                    let _ = writeln!(out, "    let c{i} = bc{i};");
-                }
-                _ => {
-                    let _ = writeln!(out, "    let c{i} = c{k0};");
-                }
+            if fold_step(&ins.op).is_none() || kids.len() == 1 {
+                let _ = writeln!(out, "    let c{i} = c{k0};");
+                continue;
             }
+            let site = Site::Fixed(k);
+            let (a, ac) = (format!("ba{i}"), format!("bc{i}"));
+            let _ = writeln!(out, "    var {a} = v{k0};\n    var {ac} = c{k0};");
+            for &kk in &kids[1..] {
+                let (v, cv) = (format!("v{kk}"), format!("c{kk}"));
+                let mix = color_step(&ins.op, &a, &ac, &v, &cv, site);
+                let step = fold_expr(&ins.op, &a, &v, site);
+                let _ = writeln!(out, "    {mix} {a} = {step};");
+            }
+            let _ = writeln!(out, "    let c{i} = {ac};");
         }
+    }
+}
+
+/// The colour update of one fold step of an n-ary node, before the value `a` takes child `v`:
+/// the nearer child's colour for hard CSG (the first wins ties), a weighted mix for blends
+/// (`eval::blend::union_weight`).
+pub(crate) fn color_step(op: &Op, a: &str, ac: &str, v: &str, cv: &str, s: Site) -> String {
+    let pick = |cond: String| format!("if ({cond}) {{ {ac} = {cv}; }}");
+    match op {
+        Op::Union => pick(format!("{v} < {a}")),
+        Op::Intersection => pick(format!("{v} > {a}")),
+        Op::Difference => pick(format!("-{v} > {a}")),
+        Op::Blend { mode, op, .. } => {
+            let (sa, sb) = match op {
+                BlendOp::Union => (a.to_string(), v.to_string()),
+                BlendOp::Intersection => (format!("-{a}"), format!("-{v}")),
+                BlendOp::Difference => (format!("-{a}"), v.to_string()),
+            };
+            format!(
+                "{{ let w = union_weight({}u, {sa}, {sb}, {}, {}); {ac} = {ac} * w + {cv} * (1.0 - w); }}",
+                *mode as u32,
+                s.p(0),
+                s.p(1)
+            )
+        }
+        _ => String::new(),
     }
 }
 
 /// Generates the preview shader of `prog` for a scene with `light_count` lights.
 pub fn generate(prog: &Program, light_count: usize) -> Shader {
-    let (offsets, param_len) = param_offsets(prog);
-    let mut g = Gen {
-        prog,
-        offsets,
-        needs: BTreeSet::new(),
+    generate_as(prog, light_count, Code::for_program(prog))
+}
+
+/// As [`generate`], with the kind of code chosen by the caller (tests compare both).
+pub fn generate_as(prog: &Program, light_count: usize, code: Code) -> Shader {
+    let (offsets, node_params) = param_offsets(prog);
+    let (functions, needs, param_len, uniform_params) = if code == Code::Looped {
+        let l = looped::functions(prog);
+        // Round the uniform array up to a power of two so that most edits keep the text.
+        let len = (l.code_words + node_params).next_power_of_two();
+        let uniform = len <= UNIFORM_PARAMS_MAX;
+        let len = if uniform {
+            len
+        } else {
+            l.code_words + node_params
+        };
+        (l.functions, l.needs, len, uniform)
+    } else {
+        let mut g = Gen {
+            prog,
+            offsets,
+            needs: BTreeSet::new(),
+        };
+        let mut points = String::new();
+        g.point_code(&mut points);
+        let mut values = String::new();
+        g.value_code(&mut values);
+        let mut colors = String::new();
+        g.color_code(&mut colors);
+        let f = format!(
+            "fn sdf(p0: vec3<f32>) -> f32 {{\n{points}{values}    return v0;\n}}\n\n\
+             fn sdf_color(p0: vec3<f32>) -> vec3<f32> {{\n{points}{values}{colors}    return c0;\n}}\n"
+        );
+        (f, g.needs, node_params, node_params <= UNIFORM_PARAMS_MAX)
     };
-    let mut points = String::new();
-    g.point_code(&mut points);
-    let mut values = String::new();
-    g.value_code(&mut values);
-    let mut colors = String::new();
-    g.color_code(&mut colors);
 
     let mut src = String::new();
     src.push_str("// Generated by zeno from the scene's topology; parameters live in P.\n");
     src.push_str(FRAME_WGSL);
     src.push_str(BINDINGS);
-    let uniform_params = param_len <= UNIFORM_PARAMS_MAX;
     if uniform_params {
         let vec4s = param_len.div_ceil(4).max(1);
         let _ = write!(
             src,
-            "@group(0) @binding(1) var<uniform> PU: array<vec4<f32>, {vec4s}>;\nfn pget(i: u32) -> f32 {{\n    return PU[i >> 2u][i & 3u];\n}}\n"
+            "@group(0) @binding(1) var<uniform> PU: array<vec4<f32>, {vec4s}>;\nfn pget(i: u32) -> f32 {{\n    return PU[i >> 2u][i & 3u];\n}}\n// i a multiple of 4\nfn pget4(i: u32) -> vec4<f32> {{\n    return PU[i >> 2u];\n}}\n"
         );
     } else {
         src.push_str(STORAGE_PARAMS);
     }
-    let _ = write!(
-        src,
-        "\nfn sdf(p0: vec3<f32>) -> f32 {{\n{points}{values}    return v0;\n}}\n\n"
-    );
-    let _ = write!(
-        src,
-        "fn sdf_color(p0: vec3<f32>) -> vec3<f32> {{\n{points}{values}{colors}    return c0;\n}}\n\n"
-    );
+    src.push('\n');
+    src.push_str(&functions);
+    src.push('\n');
 
-    let mut wanted: Vec<&str> = g.needs.iter().copied().collect();
+    let mut wanted: Vec<&str> = needs.iter().copied().collect();
     wanted.extend(["trace_main", "present_main", "eval_main", "threshold"]);
     if light_count > 0 {
         wanted.push("shadow");

@@ -71,6 +71,11 @@ pub struct SceneUpload {
 
 impl SceneUpload {
     pub fn new(scene: &Scene, prog: &Program) -> SceneUpload {
+        SceneUpload::with_code(scene, prog, wgsl::Code::for_program(prog))
+    }
+
+    /// As `new`, with straight-line or looped code chosen by the caller.
+    pub fn with_code(scene: &Scene, prog: &Program, code: wgsl::Code) -> SceneUpload {
         // The reference's own light conversion (normalised directions, radiance).
         let lights: Vec<ShadeLight> = scene.lights().iter().map(ShadeLight::from_scene).collect();
         let mut l = Vec::new();
@@ -85,9 +90,13 @@ impl SceneUpload {
             l.push([rad.x as f32, rad.y as f32, rad.z as f32, 0.0]);
         }
         let bg = scene.background();
+        let shader = wgsl::generate_as(prog, lights.len(), code);
+        let mut params = wgsl::params_as(prog, code);
+        // A uniform binding must cover the whole array the shader declares.
+        params.resize(params.len().max(shader.param_len), 0.0);
         SceneUpload {
-            shader: wgsl::generate(prog, lights.len()),
-            params: wgsl::params(prog),
+            shader,
+            params,
             lights: l,
             camera: scene.camera.clone(),
             background: [bg.x as f32, bg.y as f32, bg.z as f32],

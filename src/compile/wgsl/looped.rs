@@ -1,0 +1,405 @@
+//! Looped code for large scenes: the program's tree becomes data (an event list in the
+//! parameter buffer) that one loop interprets, so the shader's size no longer grows with the
+//! node count. Straight-line code compiles superlinearly on lavapipe (a 601-node union took
+//! ~150 s); the loop's text depends only on the *set* of node kinds and choices in the scene,
+//! so it compiles in about the time of a small scene, and most structural edits of a large
+//! scene rewrite the buffer without a rebuild.
+//!
+//! Events walk the tree depth first: `Enter` an interior node, `Leaf` (a value at the current
+//! point), `Exit` (finish the value). The current point, value and colour live in registers.
+//! Only two kinds of node push a *frame* (saved point, accumulator, fold step): n-ary nodes,
+//! whose children each start from the node's point and fold into one accumulator, and
+//! deformations whose finishing step reads their input point after they or their subtree
+//! moved it.
+//! Chains of unary nodes (transforms, offsets) push nothing, so a 1000-deep chain runs with
+//! the smallest stack. Stacks are private arrays; lavapipe compiles dynamic indexing into them
+//! in time superlinear in their length (a 256-deep stack took minutes), so programs whose
+//! frames nest deeper than [`MAX_FRAMES`] are not given looped code.
+
+use super::{
+    Site, color_step, finish_expr, finish_reads_point, fold_expr, fold_step, leaf_expr, needs_of,
+    point_expr,
+};
+use crate::compile::Program;
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt::Write;
+
+/// Scenes with at least this many nodes get looped code (measured on lavapipe; see
+/// `cargo bench --bench gpu`).
+pub const LOOPED_MIN_NODES: usize = 128;
+
+/// Deepest nesting of frames looped code supports.
+pub const MAX_FRAMES: usize = 64;
+
+/// Words per event: flags | kind << 16 | case, parameter offset, count, extra.
+pub const EVENT_WORDS: usize = 4;
+/// Words before the first event: the event count, then padding to a vec4.
+pub const HEADER_WORDS: usize = 4;
+
+const LEAF: u32 = 0;
+const ENTER: u32 = 1;
+const EXIT: u32 = 2;
+/// Flags in word 0, above the kind.
+const SAVES: u32 = 1 << 18;
+const DOMAIN: u32 = 1 << 19;
+const TO_FRAME: u32 = 1 << 20;
+
+/// Does this program get looped code by default?
+pub fn wanted(prog: &Program) -> bool {
+    prog.code.len() >= LOOPED_MIN_NODES && fits(prog)
+}
+
+/// The distinct WGSL texts of one kind of switch, numbered in sorted order so the shader
+/// depends on the set of texts only.
+#[derive(Default)]
+struct Cases {
+    texts: BTreeMap<String, u32>,
+}
+
+impl Cases {
+    fn add(&mut self, text: String) {
+        self.texts.entry(text).or_insert(0);
+    }
+
+    fn number(&mut self, first: u32) {
+        for (i, v) in self.texts.values_mut().enumerate() {
+            *v = first + i as u32;
+        }
+    }
+
+    fn id(&self, text: &str) -> u32 {
+        self.texts[text]
+    }
+
+    fn switch(&self, out: &mut String, indent: &str, body: impl Fn(&str) -> String) {
+        let _ = writeln!(out, "{indent}switch cs {{");
+        for (text, id) in &self.texts {
+            let _ = writeln!(out, "{indent}    case {id}u: {{ {} }}", body(text));
+        }
+        let _ = writeln!(out, "{indent}    default: {{}}\n{indent}}}");
+    }
+}
+
+/// Per node: the texts of its leaf value, its point map, its finish and its fold step.
+struct NodeTexts {
+    leaf: Option<String>,
+    point: Option<String>,
+    finish: Option<String>,
+    fold: Option<String>,
+}
+
+fn texts(prog: &Program, i: usize) -> NodeTexts {
+    let op = &prog.code[i].op;
+    let s = Site::Looped;
+    if prog.kids(i).is_empty() {
+        return NodeTexts {
+            leaf: Some(leaf_expr(op, "p", s)),
+            point: None,
+            finish: None,
+            fold: None,
+        };
+    }
+    let fold = fold_step(op).map(|_| {
+        format!(
+            "if (want_color) {{ {} }} r = {};",
+            color_step(op, "a", "acol", "v", "c", s),
+            fold_expr(op, "a", "v", s)
+        )
+    });
+    NodeTexts {
+        leaf: None,
+        point: point_expr(op, "p", s),
+        finish: Some(finish_expr(op, "p", "v", s)),
+        fold,
+    }
+}
+
+/// The looped shader's scene functions and the library blocks they need.
+pub struct Looped {
+    pub functions: String,
+    pub needs: BTreeSet<&'static str>,
+    /// Words the event list takes before the nodes' parameters.
+    pub code_words: usize,
+}
+
+struct Layout {
+    leaf: Cases,
+    point: Cases,
+    finish: Cases,
+    fold: Cases,
+    /// Per node: it pushes a frame.
+    saves: Vec<bool>,
+    /// Deepest nesting of frames.
+    frames: usize,
+}
+
+fn is_domain(prog: &Program, i: usize) -> bool {
+    prog.code[i].pt_out != prog.code[i].pt_in
+}
+
+fn layout(prog: &Program) -> Layout {
+    let n = prog.code.len();
+    let mut l = Layout {
+        leaf: Cases::default(),
+        point: Cases::default(),
+        finish: Cases::default(),
+        fold: Cases::default(),
+        saves: vec![false; n],
+        frames: 0,
+    };
+    for i in 0..n {
+        let t = texts(prog, i);
+        if let Some(x) = t.leaf {
+            l.leaf.add(x);
+        }
+        if let Some(x) = t.point {
+            l.point.add(x);
+        }
+        if let Some(x) = t.finish {
+            l.finish.add(x);
+        }
+        if let Some(x) = t.fold {
+            l.fold.add(x);
+        }
+    }
+    // Case 0 of the point and fold switches means "none".
+    l.leaf.number(0);
+    l.point.number(1);
+    l.finish.number(0);
+    l.fold.number(1);
+    // Preorder: children follow their parent, so a reverse sweep sees them first.
+    let mut moves = vec![false; n];
+    for i in (0..n).rev() {
+        let kids = prog.kids(i);
+        let below = kids.iter().any(|&k| moves[k as usize]);
+        moves[i] = is_domain(prog, i) || below;
+        l.saves[i] = kids.len() > 1 || (finish_reads_point(&prog.code[i].op) && moves[i]);
+    }
+    let mut depth = 0usize;
+    walk(prog, |kind, i| match kind {
+        ENTER if l.saves[i] => {
+            depth += 1;
+            l.frames = l.frames.max(depth);
+        }
+        EXIT if l.saves[i] => depth -= 1,
+        _ => {}
+    });
+    l
+}
+
+/// Visits the events in order: `f(kind, node)`. Iterative, for trees thousands deep.
+fn walk(prog: &Program, mut f: impl FnMut(u32, usize)) {
+    let mut stack: Vec<(usize, usize)> = vec![(0, 0)];
+    while let Some(&(i, next)) = stack.last() {
+        let kids = prog.kids(i);
+        if kids.is_empty() {
+            stack.pop();
+            f(LEAF, i);
+            continue;
+        }
+        if next == 0 {
+            f(ENTER, i);
+        }
+        if next < kids.len() {
+            if let Some(top) = stack.last_mut() {
+                top.1 += 1;
+            }
+            stack.push((kids[next] as usize, 0));
+        } else {
+            stack.pop();
+            f(EXIT, i);
+        }
+    }
+}
+
+/// Can this program be given looped code (its frames nest at most [`MAX_FRAMES`] deep)?
+pub fn fits(prog: &Program) -> bool {
+    layout(prog).frames <= MAX_FRAMES
+}
+
+/// Number of events (twice the interior nodes plus the leaves).
+fn event_count(prog: &Program) -> usize {
+    (0..prog.code.len())
+        .map(|i| if prog.kids(i).is_empty() { 1 } else { 2 })
+        .sum()
+}
+
+/// The header and event list, in front of the nodes' parameters `base` words on.
+pub fn events(prog: &Program, offsets: &[u32]) -> Vec<f32> {
+    let l = layout(prog);
+    let n = event_count(prog);
+    let base = (HEADER_WORDS + EVENT_WORDS * n) as u32;
+    let mut parent = vec![usize::MAX; prog.code.len()];
+    for i in 0..prog.code.len() {
+        for &k in prog.kids(i) {
+            parent[k as usize] = i;
+        }
+    }
+    let mut out = Vec::with_capacity(base as usize);
+    out.extend([n as f32, 0.0, 0.0, 0.0]);
+    walk(prog, |kind, i| {
+        let t = texts(prog, i);
+        let ins = &prog.code[i];
+        let k = base + offsets[i];
+        let mut flags = 0;
+        if l.saves[i] {
+            flags |= SAVES;
+        }
+        if is_domain(prog, i) {
+            flags |= DOMAIN;
+        }
+        let to_frame = parent[i] != usize::MAX && prog.kids(parent[i]).len() > 1;
+        if to_frame && kind != ENTER {
+            flags |= TO_FRAME;
+        }
+        let w = match kind {
+            LEAF => {
+                let leaf = t.leaf.as_deref().unwrap_or("0.0");
+                let color = k + super::param_count(&ins.op, true) as u32 - 3;
+                [l.leaf.id(leaf), k, list_len(&ins.op), color]
+            }
+            ENTER => {
+                let point = t.point.as_deref().map_or(0, |x| l.point.id(x));
+                let fold = t.fold.as_deref().map_or(0, |x| l.fold.id(x));
+                [point, k, 0, fold]
+            }
+            _ => {
+                let finish = t.finish.as_deref().map_or(0, |x| l.finish.id(x));
+                [finish, k, 0, 0]
+            }
+        };
+        out.extend([
+            (flags | kind << 16 | w[0]) as f32,
+            w[1] as f32,
+            w[2] as f32,
+            w[3] as f32,
+        ]);
+    });
+    debug_assert_eq!(out.len(), base as usize);
+    out
+}
+
+fn list_len(op: &crate::compile::Op) -> u32 {
+    match op {
+        crate::compile::Op::BezierTube { segments, .. } => segments.len() as u32,
+        crate::compile::Op::SoftObjects { keys, .. } => keys.len() as u32,
+        _ => 0,
+    }
+}
+
+/// Words of header and events of `prog`.
+pub fn code_words(prog: &Program) -> usize {
+    HEADER_WORDS + EVENT_WORDS * event_count(prog)
+}
+
+/// The scene functions `sdf` and `sdf_color` as one interpreter loop.
+pub fn functions(prog: &Program) -> Looped {
+    let l = layout(prog);
+    let mut needs = BTreeSet::new();
+    for ins in &prog.code {
+        needs.extend(needs_of(&ins.op));
+    }
+    let fd = (l.frames + 1).next_power_of_two().max(4);
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        "// The scene's tree as data: events in P (see src/compile/wgsl/looped.rs).
+struct EvalFrame {{
+    p: vec3<f32>,
+    v: f32,
+    c: vec3<f32>,
+    n: u32,
+    fold: u32,
+    k: u32,
+}}
+
+fn scene_eval(p0: vec3<f32>, want_color: bool) -> vec4<f32> {{
+    var fr: array<EvalFrame, {fd}>;
+    var fp = 0u;
+    var p = p0;
+    var v = 0.0;
+    var c = vec3<f32>(0.0);
+    let n = u32(pget(0u));
+    for (var e = 0u; e < n; e = e + 1u) {{
+        let ev = vec4<u32>(pget4({HEADER_WORDS}u + {EVENT_WORDS}u * e));
+        let kind = (ev.x >> 16u) & 3u;
+        let cs = ev.x & 0xffffu;
+        let k = ev.y;
+        let cnt = ev.z;
+        if (kind == {ENTER}u) {{
+            if ((ev.x & {SAVES}u) != 0u) {{
+                fp = fp + 1u;
+                fr[fp] = EvalFrame(p, 0.0, vec3<f32>(0.0), 0u, ev.w, k);
+            }}
+            if ((ev.x & {DOMAIN}u) != 0u) {{
+"
+    );
+    l.point
+        .switch(&mut s, "                ", |t| format!("p = {t};"));
+    s.push_str(
+        "            }
+            continue;
+        }
+        if (kind == 0u) {
+",
+    );
+    l.leaf
+        .switch(&mut s, "            ", |t| format!("v = {t};"));
+    let _ = write!(
+        s,
+        "            if (want_color) {{ c = pv3(ev.w); }}
+        }} else {{
+            if ((ev.x & {SAVES}u) != 0u) {{
+                if (fr[fp].n > 0u) {{
+                    v = fr[fp].v;
+                    c = fr[fp].c;
+                }}
+                p = fr[fp].p;
+                fp = fp - 1u;
+            }}
+"
+    );
+    l.finish
+        .switch(&mut s, "            ", |t| format!("v = {t};"));
+    let _ = write!(
+        s,
+        "        }}
+        if ((ev.x & {TO_FRAME}u) != 0u) {{
+            if (fr[fp].n == 0u) {{
+                fr[fp].v = v;
+                fr[fp].c = c;
+            }} else {{
+                let k = fr[fp].k;
+                let a = fr[fp].v;
+                var acol = fr[fp].c;
+                var r = v;
+                let cs = fr[fp].fold;
+"
+    );
+    l.fold.switch(&mut s, "                ", |t| t.to_string());
+    s.push_str(
+        "                fr[fp].v = r;
+                fr[fp].c = acol;
+            }
+            fr[fp].n = fr[fp].n + 1u;
+            p = fr[fp].p;
+        }
+    }
+    return vec4<f32>(c, v);
+}
+
+fn sdf(p: vec3<f32>) -> f32 {
+    return scene_eval(p, false).w;
+}
+
+fn sdf_color(p: vec3<f32>) -> vec3<f32> {
+    return scene_eval(p, true).xyz;
+}
+",
+    );
+    Looped {
+        functions: s,
+        needs,
+        code_words: code_words(prog),
+    }
+}
