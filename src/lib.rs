@@ -2,7 +2,7 @@
 //!
 //! Data flows one way: `scene` (JSON document, validated) → `compile` (flat program with
 //! Lipschitz bounds) → `eval` (f64 evaluation) → `trace` (reference sphere tracer) →
-//! `export` / `cli`. See ARCHITECTURE.md.
+//! `export` / `ui` (the egui editor) / `cli`. See ARCHITECTURE.md.
 
 pub mod cli;
 pub mod compile;
@@ -13,4 +13,5 @@ pub mod linalg;
 pub mod scene;
 pub mod stress;
 pub mod trace;
+pub mod ui;
 pub mod util;

@@ -18,12 +18,18 @@ use std::path::{Path, PathBuf};
     about = "Sphere tracing of implicit surfaces (Hart 1996)"
 )]
 struct Cli {
+    /// Without a command, the editor opens on the built-in default scene.
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Open the interactive editor on a scene file.
+    Edit {
+        /// Scene file (JSON, or a PNG zeno exported).
+        scene: PathBuf,
+    },
     /// Render a scene with the CPU reference tracer.
     Render(RenderArgs),
     /// Render a scene with the wgpu preview tracer, headless (no window needed).
@@ -149,10 +155,9 @@ pub fn main() -> i32 {
         }
     };
     let res = match cli.command {
-        Command::Render(args) => render::run(&args),
-        Command::GpuRender(args) => crate::cli::gpu_render::run(&args),
-        Command::Check { scene } => cmd_check(&scene),
-        Command::Stress { json, quick } => stress::run(json.as_deref(), quick),
+        None => run_editor(None),
+        Some(Command::Edit { scene }) => run_editor(Some(scene)),
+        Some(c) => run_command(c),
     };
     match res {
         Ok(()) => 0,
@@ -161,6 +166,24 @@ pub fn main() -> i32 {
             f.code
         }
     }
+}
+
+fn run_command(c: Command) -> Result<(), Failure> {
+    match c {
+        Command::Render(args) => render::run(&args),
+        Command::GpuRender(args) => crate::cli::gpu_render::run(&args),
+        Command::Check { scene } => cmd_check(&scene),
+        Command::Stress { json, quick } => stress::run(json.as_deref(), quick),
+        Command::Edit { scene } => run_editor(Some(scene)),
+    }
+}
+
+/// Opens the editor; a scene that does not load is bad input (exit 2) before any window.
+fn run_editor(scene: Option<PathBuf>) -> Result<(), Failure> {
+    if let Some(p) = &scene {
+        crate::scene::load_file(p).map_err(|e| bad_input(e.to_string()))?;
+    }
+    crate::ui::run(scene).map_err(|message| Failure { code: 1, message })
 }
 
 /// Loads a scene file (JSON, or a PNG that zeno rendered: it carries its scene), or the

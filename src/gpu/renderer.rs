@@ -391,6 +391,19 @@ impl Renderer {
         report
     }
 
+    /// Moves the camera without touching the pipeline or parameters (orbiting in the editor).
+    pub fn set_camera(&mut self, camera: &crate::scene::Camera) {
+        self.camera = Some(camera.clone());
+        self.update_camera();
+        self.restart();
+    }
+
+    /// The presented image: `width x height` packed sRGB RGBA8 words, row 0 at the top (the
+    /// editor draws it straight from this buffer).
+    pub fn image_buffer(&self) -> &wgpu::Buffer {
+        &self.targets.image
+    }
+
     fn update_camera(&mut self) {
         let Some(c) = &self.camera else {
             return;

@@ -28,6 +28,8 @@ pub struct RenderOptions {
     pub threads: Option<usize>,
     /// Show a progress bar on stderr once a render has run for a second.
     pub progress: bool,
+    /// Rows finished so far, for callers that show their own progress (the editor's export).
+    pub rows_done: Option<std::sync::Arc<AtomicU64>>,
 }
 
 impl RenderOptions {
@@ -43,6 +45,7 @@ impl RenderOptions {
             aa: AaMode::None,
             threads: None,
             progress: false,
+            rows_done: None,
         }
     }
 }
@@ -246,7 +249,11 @@ fn render_in_pool(
                     store((c, a, d, s, nm), &px);
                 }
                 evaluations.fetch_add(ev.evaluations, Ordering::Relaxed);
-                progress.tick((c.len() / w.max(1)) as u64);
+                let rows = (c.len() / w.max(1)) as u64;
+                progress.tick(rows);
+                if let Some(done) = &opts.rows_done {
+                    done.fetch_add(rows, Ordering::Relaxed);
+                }
             },
         );
     let mut supersampled = 0u64;

@@ -1,0 +1,800 @@
+//! The editor's document: the scene as JSON (`SCENE_FORMAT.md`), edited through operations
+//! that keep its structure legal, re-validated by the strict parser after every edit, with
+//! undo and redo. No egui here, so every operation is unit-tested.
+//!
+//! Nodes are addressed by [`NodePath`]s from the root. The parser numbers nodes in preorder,
+//! so [`Document::paths`] (also preorder) maps a `NodeId` (from a viewport pick) to a path.
+
+use crate::scene::{self, LoadError, NodeId, Scene};
+use serde_json::{Map, Value, json};
+use std::path::{Path, PathBuf};
+
+/// One step from a node to a child: `"child"` or `"children"[i]`.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub enum Step {
+    Child,
+    Children(usize),
+}
+
+pub type NodePath = Vec<Step>;
+
+/// Node kinds by menu category.
+pub const CATEGORIES: &[(&str, &[&str])] = &[
+    (
+        "Primitives",
+        &[
+            "sphere",
+            "plane",
+            "box",
+            "cylinder",
+            "cone",
+            "torus",
+            "capsule",
+            "ellipsoid",
+            "superquadric",
+            "bezier_tube",
+            "soft_objects",
+        ],
+    ),
+    (
+        "Operations",
+        &[
+            "union",
+            "intersection",
+            "difference",
+            "complement",
+            "blend",
+            "offset",
+            "shell",
+        ],
+    ),
+    (
+        "Transforms and deformations",
+        &[
+            "transform",
+            "linear",
+            "taper",
+            "twist",
+            "bend",
+            "repeat",
+            "mirror",
+        ],
+    ),
+    ("Noise", &["displace"]),
+];
+
+/// A new node of `kind` with sensible values; operations get `children` (or `child`).
+pub fn template(kind: &str, children: Vec<Value>) -> Value {
+    let mut v = match kind {
+        "sphere" => json!({"radius": 0.5}),
+        "plane" => json!({"normal": [0, 1, 0], "offset": -1}),
+        "box" => json!({"half_extents": [0.4, 0.4, 0.4]}),
+        "cylinder" => json!({"radius": 0.3, "half_height": 0.5}),
+        "cone" => json!({"angle": 30, "height": 1}),
+        "torus" => json!({"major_radius": 0.5, "minor_radius": 0.15}),
+        "capsule" => json!({"a": [0, -0.4, 0], "b": [0, 0.4, 0], "radius": 0.2}),
+        "ellipsoid" => json!({"radii": [0.6, 0.4, 0.3]}),
+        "superquadric" => json!({"radii": [0.5, 0.5, 0.5], "p": 4, "q": 4}),
+        "bezier_tube" => {
+            json!({"points": [[-0.6, 0, 0], [-0.2, 0.5, 0], [0.2, -0.5, 0], [0.6, 0, 0]], "radius": 0.1})
+        }
+        "soft_objects" => json!({"threshold": 0.5, "keys": [
+            {"center": [-0.3, 0, 0], "radius": 0.6, "weight": 1},
+            {"center": [0.3, 0, 0], "radius": 0.6, "weight": 1}]}),
+        "blend" => json!({"radius": 0.2}),
+        "offset" => json!({"distance": 0.05}),
+        "shell" => json!({"thickness": 0.02}),
+        "transform" => json!({"translate": [0, 0, 0]}),
+        "linear" => json!({"matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}),
+        "taper" => json!({"axis": "y", "start_scale": 1, "end_scale": 0.5, "length": 1}),
+        "twist" => json!({"rate": 45, "bound_radius": 1}),
+        "bend" => json!({"rate": 20}),
+        "repeat" => json!({"period": [2, 0, 2], "count": 3}),
+        "mirror" => json!({"axes": ["x"]}),
+        "displace" => json!({"amplitude": 0.05, "frequency": 4, "octaves": 3}),
+        _ => json!({}),
+    };
+    let m = v.as_object_mut().expect("templates are objects");
+    m.insert("type".into(), json!(kind));
+    let mut kids = children;
+    match arity(kind) {
+        Arity::Many => {
+            if kids.is_empty() {
+                kids.push(template("sphere", vec![]));
+            }
+            m.insert("children".into(), Value::Array(kids));
+        }
+        Arity::One => {
+            let kid = kids
+                .into_iter()
+                .next()
+                .unwrap_or_else(|| template("sphere", vec![]));
+            m.insert("child".into(), kid);
+        }
+        Arity::Leaf => {}
+    }
+    v
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub enum Arity {
+    Leaf,
+    One,
+    Many,
+}
+
+pub fn arity(kind: &str) -> Arity {
+    match kind {
+        "union" | "intersection" | "difference" | "blend" => Arity::Many,
+        "complement" | "offset" | "shell" | "transform" | "linear" | "taper" | "twist" | "bend"
+        | "repeat" | "mirror" | "displace" => Arity::One,
+        _ => Arity::Leaf,
+    }
+}
+
+fn kind_of(v: &Value) -> &str {
+    v.get("type").and_then(Value::as_str).unwrap_or("")
+}
+
+/// The children of a node value, with the steps that reach them.
+pub fn child_steps(v: &Value) -> Vec<(Step, &Value)> {
+    if let Some(c) = v.get("child") {
+        return vec![(Step::Child, c)];
+    }
+    match v.get("children").and_then(Value::as_array) {
+        Some(a) => a
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (Step::Children(i), c))
+            .collect(),
+        None => vec![],
+    }
+}
+
+/// JSON path of a node in the format's error notation (`root.children[2].child`).
+pub fn json_path(path: &[Step]) -> String {
+    let mut s = String::from("root");
+    for st in path {
+        match st {
+            Step::Child => s.push_str(".child"),
+            Step::Children(i) => s.push_str(&format!(".children[{i}]")),
+        }
+    }
+    s
+}
+
+pub struct Document {
+    value: Value,
+    /// The last document that parsed (what the viewport shows).
+    scene: Scene,
+    /// Why the current document does not parse, with JSON paths.
+    pub problem: Option<String>,
+    pub path: Option<PathBuf>,
+    pub dirty: bool,
+    undo: Vec<Value>,
+    redo: Vec<Value>,
+    /// Continuous edits (a slider drag) with the same key coalesce into one undo step.
+    last_key: Option<String>,
+    /// Incremented whenever the parsed scene changes.
+    pub revision: u64,
+}
+
+/// Most undo steps kept.
+const UNDO_LIMIT: usize = 500;
+
+impl Document {
+    pub fn new(scene: Scene) -> Document {
+        Document {
+            value: scene::to_json_value(&scene),
+            scene,
+            problem: None,
+            path: None,
+            dirty: false,
+            undo: Vec::new(),
+            redo: Vec::new(),
+            last_key: None,
+            revision: 1,
+        }
+    }
+
+    pub fn open(path: &Path) -> Result<Document, LoadError> {
+        let scene = scene::load_file(path)?;
+        let mut d = Document::new(scene);
+        d.path = Some(path.to_path_buf());
+        Ok(d)
+    }
+
+    /// Writes the document atomically (temp file, then rename).
+    pub fn save(&mut self, path: &Path) -> std::io::Result<()> {
+        let text = serde_json::to_string_pretty(&self.value).map_err(std::io::Error::other)?;
+        crate::export::atomic::write(path, format!("{text}\n").as_bytes())?;
+        self.path = Some(path.to_path_buf());
+        self.dirty = false;
+        Ok(())
+    }
+
+    pub fn value(&self) -> &Value {
+        &self.value
+    }
+
+    /// The last valid scene.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    pub fn root(&self) -> &Value {
+        &self.value["root"]
+    }
+
+    pub fn node(&self, path: &[Step]) -> Option<&Value> {
+        let mut v = self.value.get("root")?;
+        for st in path {
+            v = match st {
+                Step::Child => v.get("child")?,
+                Step::Children(i) => v.get("children")?.get(*i)?,
+            };
+        }
+        Some(v)
+    }
+
+    fn node_mut<'a>(root: &'a mut Value, path: &[Step]) -> Option<&'a mut Value> {
+        let mut v = root.get_mut("root")?;
+        for st in path {
+            v = match st {
+                Step::Child => v.get_mut("child")?,
+                Step::Children(i) => v.get_mut("children")?.get_mut(*i)?,
+            };
+        }
+        Some(v)
+    }
+
+    /// Every node's path in preorder (the order of `NodeId`s the parser assigns).
+    pub fn paths(&self) -> Vec<NodePath> {
+        let mut out = Vec::new();
+        let mut stack: Vec<NodePath> = vec![vec![]];
+        while let Some(p) = stack.pop() {
+            if let Some(v) = self.node(&p) {
+                let kids = child_steps(v);
+                for (st, _) in kids.into_iter().rev() {
+                    let mut q = p.clone();
+                    q.push(st);
+                    stack.push(q);
+                }
+            }
+            out.push(p);
+        }
+        out
+    }
+
+    /// Path of the node the parser numbered `id`.
+    pub fn path_of(&self, id: NodeId) -> Option<NodePath> {
+        self.paths().into_iter().nth(id.0 as usize)
+    }
+
+    pub fn can_undo(&self) -> bool {
+        !self.undo.is_empty()
+    }
+
+    pub fn can_redo(&self) -> bool {
+        !self.redo.is_empty()
+    }
+
+    /// Applies `f` to a copy of the whole document; keeps it (one undo step, or merged into
+    /// the last one when `key` repeats the previous continuous edit) and re-parses. Returns
+    /// false when `f` declined (returned false).
+    pub fn edit(&mut self, key: Option<&str>, f: impl FnOnce(&mut Value) -> bool) -> bool {
+        let mut next = self.value.clone();
+        if !f(&mut next) {
+            return false;
+        }
+        let merge = key.is_some() && key.map(String::from) == self.last_key;
+        if !merge {
+            self.undo.push(std::mem::replace(&mut self.value, next));
+            if self.undo.len() > UNDO_LIMIT {
+                self.undo.remove(0);
+            }
+        } else {
+            self.value = next;
+        }
+        self.last_key = key.map(String::from);
+        self.redo.clear();
+        self.dirty = true;
+        self.reparse();
+        true
+    }
+
+    /// Ends a continuous edit, so the next one starts a new undo step.
+    pub fn end_continuous(&mut self) {
+        self.last_key = None;
+    }
+
+    pub fn undo(&mut self) -> bool {
+        match self.undo.pop() {
+            Some(v) => {
+                self.redo.push(std::mem::replace(&mut self.value, v));
+                self.after_history()
+            }
+            None => false,
+        }
+    }
+
+    pub fn redo(&mut self) -> bool {
+        match self.redo.pop() {
+            Some(v) => {
+                self.undo.push(std::mem::replace(&mut self.value, v));
+                self.after_history()
+            }
+            None => false,
+        }
+    }
+
+    fn after_history(&mut self) -> bool {
+        self.last_key = None;
+        self.dirty = true;
+        self.reparse();
+        true
+    }
+
+    fn reparse(&mut self) {
+        let text = self.value.to_string();
+        let name = self
+            .path
+            .as_ref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_else(|| "untitled".into());
+        match scene::from_json_str(&text, &name) {
+            Ok(s) => {
+                if s != self.scene {
+                    self.scene = s;
+                    self.revision += 1;
+                }
+                self.problem = None;
+            }
+            Err(e) => self.problem = Some(e.to_string()),
+        }
+    }
+
+    /// Replaces the node at `path` by `node`.
+    pub fn replace(&mut self, path: &[Step], node: Value) -> bool {
+        self.edit(None, |doc| match Self::node_mut(doc, path) {
+            Some(v) => {
+                *v = node;
+                true
+            }
+            None => false,
+        })
+    }
+
+    /// Sets one field of the node at `path` (`None` removes it).
+    pub fn set_field(
+        &mut self,
+        path: &[Step],
+        field: &str,
+        value: Option<Value>,
+        key: Option<&str>,
+    ) -> bool {
+        self.edit(key, |doc| {
+            let Some(Value::Object(m)) = Self::node_mut(doc, path) else {
+                return false;
+            };
+            match value {
+                Some(v) => {
+                    m.insert(field.to_string(), v);
+                }
+                None => {
+                    m.remove(field);
+                }
+            }
+            true
+        })
+    }
+
+    /// Sets a top-level section (`camera`, `render`, `lights`, `background`).
+    pub fn set_section(&mut self, section: &str, value: Option<Value>, key: Option<&str>) -> bool {
+        self.edit(key, |doc| {
+            let Some(m) = doc.as_object_mut() else {
+                return false;
+            };
+            match value {
+                Some(v) => {
+                    m.insert(section.to_string(), v);
+                }
+                None => {
+                    m.remove(section);
+                }
+            }
+            true
+        })
+    }
+
+    /// Adds a new node of `kind` under the node at `path`: as a new last child of an n-ary
+    /// node; under a unary node or a leaf, the node at `path` is combined with it in a union.
+    /// Returns the new node's path.
+    pub fn add(&mut self, path: &[Step], kind: &str) -> Option<NodePath> {
+        let target = self.node(path)?.clone();
+        let fresh = template(kind, vec![]);
+        if arity(kind_of(&target)) == Arity::Many {
+            let n = target.get("children")?.as_array()?.len();
+            let ok = self.edit(None, |doc| {
+                match Self::node_mut(doc, path)
+                    .and_then(|v| v.get_mut("children"))
+                    .and_then(Value::as_array_mut)
+                {
+                    Some(a) => {
+                        a.push(fresh);
+                        true
+                    }
+                    None => false,
+                }
+            });
+            let mut p = path.to_vec();
+            p.push(Step::Children(n));
+            return ok.then_some(p);
+        }
+        let union = template("union", vec![target, fresh]);
+        let mut p = path.to_vec();
+        p.push(Step::Children(1));
+        self.replace(path, union).then_some(p)
+    }
+
+    /// Removes the node at `path` from its parent. The root, and the only child of a unary
+    /// node, cannot be deleted (the format needs them); an n-ary node keeps at least one child.
+    pub fn delete(&mut self, path: &[Step]) -> Result<(), String> {
+        let Some((last, parent)) = path.split_last() else {
+            return Err("the root cannot be deleted (replace it instead)".into());
+        };
+        match last {
+            Step::Child => Err(
+                "the only child of this node cannot be deleted; unwrap the parent instead".into(),
+            ),
+            Step::Children(i) => {
+                let len = self
+                    .node(parent)
+                    .and_then(|v| v.get("children"))
+                    .and_then(Value::as_array)
+                    .map_or(0, Vec::len);
+                if len <= 1 {
+                    return Err(
+                        "\"children\" must be a non-empty list: unwrap the parent instead".into(),
+                    );
+                }
+                let i = *i;
+                self.edit(None, |doc| {
+                    match Self::node_mut(doc, parent)
+                        .and_then(|v| v.get_mut("children"))
+                        .and_then(Value::as_array_mut)
+                    {
+                        Some(a) if i < a.len() => {
+                            a.remove(i);
+                            true
+                        }
+                        _ => false,
+                    }
+                });
+                Ok(())
+            }
+        }
+    }
+
+    /// Duplicates the node at `path` next to it (in an n-ary parent), or unions it with its
+    /// copy. Returns the copy's path.
+    pub fn duplicate(&mut self, path: &[Step]) -> Option<NodePath> {
+        let node = self.node(path)?.clone();
+        if let Some((Step::Children(i), parent)) = path.split_last() {
+            let i = *i;
+            let copy = node.clone();
+            let ok = self.edit(None, |doc| {
+                match Self::node_mut(doc, parent)
+                    .and_then(|v| v.get_mut("children"))
+                    .and_then(Value::as_array_mut)
+                {
+                    Some(a) => {
+                        a.insert(i + 1, copy);
+                        true
+                    }
+                    None => false,
+                }
+            });
+            let mut p = parent.to_vec();
+            p.push(Step::Children(i + 1));
+            return ok.then_some(p);
+        }
+        let mut p = path.to_vec();
+        p.push(Step::Children(1));
+        self.replace(path, template("union", vec![node.clone(), node]))
+            .then_some(p)
+    }
+
+    /// Wraps the node at `path` in a new operation or transform of `kind`.
+    pub fn wrap(&mut self, path: &[Step], kind: &str) -> bool {
+        if arity(kind) == Arity::Leaf {
+            return false;
+        }
+        let Some(node) = self.node(path).cloned() else {
+            return false;
+        };
+        self.replace(path, template(kind, vec![node]))
+    }
+
+    /// Replaces an interior node with its first child (the others, if any, are dropped
+    /// only when there is exactly one: unwrapping a union of several is refused).
+    pub fn unwrap(&mut self, path: &[Step]) -> Result<(), String> {
+        let node = self.node(path).ok_or("no such node")?;
+        let kids = child_steps(node);
+        match kids.len() {
+            0 => Err("a primitive has nothing to unwrap".into()),
+            1 => {
+                let kid = kids[0].1.clone();
+                self.replace(path, kid);
+                Ok(())
+            }
+            _ => Err("this node has several children: delete all but one first".into()),
+        }
+    }
+
+    /// Moves the node at `from` to position `index` of the n-ary node at `to_parent`
+    /// (reorder or reparent). Refused where it would leave an n-ary node empty, take a
+    /// unary node's only child, or move a node into its own subtree.
+    pub fn move_node(
+        &mut self,
+        from: &[Step],
+        to_parent: &[Step],
+        index: usize,
+    ) -> Result<(), String> {
+        if to_parent.starts_with(from) {
+            return Err("a node cannot move into its own subtree".into());
+        }
+        let Some((Step::Children(i), from_parent)) = from.split_last() else {
+            return Err(
+                "only children of union, intersection, difference and blend can move".into(),
+            );
+        };
+        let i = *i;
+        let parent_len = self
+            .node(from_parent)
+            .and_then(|v| v.get("children"))
+            .and_then(Value::as_array)
+            .map_or(0, Vec::len);
+        let same = from_parent == to_parent;
+        if parent_len <= 1 && !same {
+            return Err("\"children\" must stay non-empty".into());
+        }
+        if self
+            .node(to_parent)
+            .and_then(|v| v.get("children"))
+            .and_then(Value::as_array)
+            .is_none()
+        {
+            return Err("the target is not a union, intersection, difference or blend".into());
+        }
+        let from_parent = from_parent.to_vec();
+        let to_parent = to_parent.to_vec();
+        self.edit(None, |doc| {
+            let Some(node) = Self::node_mut(doc, &from_parent)
+                .and_then(|v| v.get_mut("children"))
+                .and_then(Value::as_array_mut)
+                .filter(|a| i < a.len())
+                .map(|a| a.remove(i))
+            else {
+                return false;
+            };
+            // Removing from an earlier sibling list can shift the target path.
+            let mut target = to_parent.clone();
+            if target.len() > from_parent.len()
+                && target.starts_with(&from_parent)
+                && let Step::Children(j) = &mut target[from_parent.len()]
+                && *j > i
+            {
+                *j -= 1;
+            }
+            let mut index = index;
+            if same && index > i {
+                index -= 1;
+            }
+            match Self::node_mut(doc, &target)
+                .and_then(|v| v.get_mut("children"))
+                .and_then(Value::as_array_mut)
+            {
+                Some(a) => {
+                    a.insert(index.min(a.len()), node);
+                    true
+                }
+                None => false,
+            }
+        });
+        Ok(())
+    }
+
+    /// The display name of a node: its `name`, else its type.
+    pub fn label(v: &Value) -> String {
+        let kind = kind_of(v);
+        match v.get("name").and_then(Value::as_str) {
+            Some(n) => format!("{n} ({kind})"),
+            None => kind.to_string(),
+        }
+    }
+}
+
+/// Object fields of a node the inspector edits (everything but type and children).
+pub fn editable_fields(v: &Value) -> Vec<(String, Value)> {
+    let Some(m) = v.as_object() else {
+        return vec![];
+    };
+    m.iter()
+        .filter(|(k, _)| !matches!(k.as_str(), "type" | "child" | "children"))
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect()
+}
+
+/// Optional fields of each kind (with a default to add) that a node may lack.
+pub fn optional_fields(kind: &str) -> Vec<(&'static str, Value)> {
+    let mut out: Vec<(&'static str, Value)> =
+        vec![("name", json!("node")), ("color", json!([0.8, 0.8, 0.8]))];
+    out.extend(match kind {
+        "box" => vec![("rounding", json!(0.0))],
+        "cylinder" => vec![("half_height", json!(0.5))],
+        "cone" => vec![("height", json!(1.0))],
+        "capsule" => vec![("a", json!([0, -0.5, 0])), ("b", json!([0, 0.5, 0]))],
+        "soft_objects" => vec![("falloff", json!("cubic"))],
+        "blend" => vec![
+            ("mode", json!("polynomial")),
+            ("degree", json!(2.0)),
+            ("op", json!("union")),
+        ],
+        "transform" => vec![
+            ("translate", json!([0, 0, 0])),
+            ("rotate", json!([0, 0, 0])),
+            ("scale", json!(1.0)),
+        ],
+        "repeat" => vec![("count", json!(3))],
+        "displace" => vec![
+            ("octaves", json!(1)),
+            ("beta", json!(2)),
+            ("seed", json!(0)),
+        ],
+        _ => vec![],
+    });
+    out
+}
+
+/// The choices of a string field, if it is an enumeration.
+pub fn choices(field: &str) -> Option<&'static [&'static str]> {
+    Some(match field {
+        "mode" => &["polynomial", "exponential", "pseudonorm"],
+        "op" => &["union", "intersection", "difference"],
+        "falloff" => &["cubic", "wyvill"],
+        "axis" => &["x", "y", "z"],
+        _ => return None,
+    })
+}
+
+/// An empty object for building sections.
+pub fn object() -> Value {
+    Value::Object(Map::new())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn doc() -> Document {
+        Document::new(scene::default_scene())
+    }
+
+    #[test]
+    fn every_template_is_a_valid_node() {
+        for (_, kinds) in CATEGORIES {
+            for kind in *kinds {
+                let mut d = doc();
+                assert!(d.replace(&[], template(kind, vec![])));
+                assert!(d.problem.is_none(), "{kind}: {:?}", d.problem);
+            }
+        }
+        let all: Vec<&str> = CATEGORIES
+            .iter()
+            .flat_map(|(_, k)| k.iter().copied())
+            .collect();
+        for ty in scene::all_types() {
+            assert!(all.contains(&ty), "{ty} missing from the add menu");
+        }
+    }
+
+    #[test]
+    fn add_wrap_unwrap_delete_and_undo() {
+        let mut d = doc();
+        let before = d.value().clone();
+        let n0 = d.paths().len();
+        let p = d.add(&[], "torus").unwrap();
+        assert_eq!(d.node(&p).unwrap()["type"], "torus");
+        assert_eq!(
+            d.paths().len(),
+            n0 + 1 + usize::from(arity(kind_of(&before["root"])) != Arity::Many)
+        );
+        assert!(d.wrap(&p, "transform"));
+        let mut inner = p.clone();
+        inner.push(Step::Child);
+        assert_eq!(d.node(&inner).unwrap()["type"], "torus");
+        d.unwrap(&p).unwrap();
+        assert_eq!(d.node(&p).unwrap()["type"], "torus");
+        assert!(d.problem.is_none());
+        // Undo all four edits: back to the start; redo replays them.
+        for _ in 0..3 {
+            assert!(d.undo());
+        }
+        assert_eq!(d.value(), &before);
+        assert!(!d.undo());
+        assert!(d.redo());
+        assert_eq!(d.node(&p).unwrap()["type"], "torus");
+        assert!(d.delete(&[]).is_err());
+    }
+
+    #[test]
+    fn continuous_edits_are_one_undo_step() {
+        let mut d = Document::new(scene::default_scene());
+        d.replace(&[], template("sphere", vec![]));
+        for r in [0.6, 0.7, 0.8] {
+            d.set_field(&[], "radius", Some(json!(r)), Some("radius"));
+        }
+        d.end_continuous();
+        assert_eq!(d.root()["radius"], 0.8);
+        d.undo();
+        assert_eq!(d.root()["radius"], 0.5);
+    }
+
+    #[test]
+    fn invalid_values_keep_the_last_good_scene_and_name_the_path() {
+        let mut d = Document::new(scene::default_scene());
+        d.replace(&[], template("sphere", vec![]));
+        let rev = d.revision;
+        d.set_field(&[], "radius", Some(json!(-1)), None);
+        let problem = d.problem.clone().unwrap();
+        assert!(problem.contains("root.radius"), "{problem}");
+        assert_eq!(d.revision, rev);
+        assert!(matches!(d.scene().root.kind, scene::NodeKind::Sphere { radius } if radius == 0.5));
+    }
+
+    #[test]
+    fn structures_the_format_forbids_are_refused() {
+        let mut d = Document::new(scene::default_scene());
+        d.replace(&[], template("transform", vec![]));
+        assert!(d.delete(&[Step::Child]).is_err());
+        d.replace(&[], template("union", vec![template("sphere", vec![])]));
+        assert!(d.delete(&[Step::Children(0)]).is_err());
+        assert!(!d.wrap(&[], "sphere"));
+        assert!(d.move_node(&[], &[Step::Children(0)], 0).is_err());
+    }
+
+    #[test]
+    fn moves_reorder_and_reparent() {
+        let mut d = Document::new(scene::default_scene());
+        let a = template("sphere", vec![]);
+        let b = template("box", vec![]);
+        let inner = template(
+            "union",
+            vec![template("torus", vec![]), template("cone", vec![])],
+        );
+        d.replace(&[], template("union", vec![a, b, inner]));
+        d.move_node(&[Step::Children(0)], &[], 2).unwrap();
+        assert_eq!(d.root()["children"][0]["type"], "box");
+        assert_eq!(d.root()["children"][1]["type"], "sphere");
+        // Into the inner union (index 2), from before it: its path shifts to 1.
+        d.move_node(&[Step::Children(0)], &[Step::Children(2)], 0)
+            .unwrap();
+        assert_eq!(d.root()["children"][1]["children"][0]["type"], "box");
+        assert!(d.problem.is_none());
+    }
+
+    #[test]
+    fn paths_follow_the_parsers_node_ids() {
+        let d = Document::new(scene::default_scene());
+        let prog = crate::compile::compile(&d.scene().root, 100.0);
+        for (i, n) in prog.nodes.iter().enumerate() {
+            let p = d.path_of(n.id).unwrap();
+            assert_eq!(
+                d.node(&p).unwrap()["type"],
+                prog.nodes[i].type_name,
+                "node {i}"
+            );
+        }
+    }
+}

@@ -1,0 +1,223 @@
+//! The inspector: every field of the selected node with a fitting widget (numbers as drag
+//! values, vectors as three, colours with a picker, choices as combo boxes, point and key
+//! lists), the node's Lipschitz bound and exactness, and the scene's camera, lights,
+//! background and render settings. Every edit goes through the document, which re-validates
+//! it; a drag is one undo step.
+
+use super::App;
+use super::document::{choices, editable_fields, optional_fields};
+use eframe::egui;
+use serde_json::{Value, json};
+
+/// Edits a JSON value in place with a widget chosen by its shape; returns (changed, dragging).
+fn value_widget(ui: &mut egui::Ui, field: &str, v: &mut Value) -> (bool, bool) {
+    let mut changed = false;
+    let mut dragging = false;
+    let mut num = |ui: &mut egui::Ui, x: &mut Value| {
+        let mut f = x.as_f64().unwrap_or(0.0);
+        let speed = (f.abs() * 0.01).max(0.001);
+        let r = ui.add(egui::DragValue::new(&mut f).speed(speed).max_decimals(6));
+        if r.changed() {
+            *x = json!(f);
+            changed = true;
+        }
+        dragging |= r.dragged();
+    };
+    match v {
+        Value::Number(_) => num(ui, v),
+        Value::Bool(b) => changed |= ui.checkbox(b, "").changed(),
+        Value::String(s) => {
+            if let Some(opts) = choices(field) {
+                egui::ComboBox::from_id_salt(field)
+                    .selected_text(s.clone())
+                    .show_ui(ui, |ui| {
+                        for o in opts {
+                            changed |= ui.selectable_value(s, o.to_string(), *o).changed();
+                        }
+                    });
+            } else {
+                changed |= ui.text_edit_singleline(s).changed();
+            }
+        }
+        Value::Array(a) if field == "color" && a.len() == 3 => {
+            let mut rgb = [0f32; 3];
+            for (c, x) in rgb.iter_mut().zip(a.iter()) {
+                *c = x.as_f64().unwrap_or(0.0) as f32;
+            }
+            if ui.color_edit_button_rgb(&mut rgb).changed() {
+                *v = json!(rgb.map(|c| c as f64));
+                changed = true;
+            }
+        }
+        Value::Array(a) if a.iter().all(Value::is_number) => {
+            ui.horizontal(|ui| {
+                for x in a.iter_mut() {
+                    num(ui, x);
+                }
+            });
+        }
+        Value::Array(a) => {
+            // Lists: Bezier control points, soft-object keys, matrix rows, mirror axes.
+            let mut remove = None;
+            ui.vertical(|ui| {
+                for (i, x) in a.iter_mut().enumerate() {
+                    ui.horizontal(|ui| {
+                        let (c, d) = value_widget(ui, field, x);
+                        changed |= c;
+                        dragging |= d;
+                        if ui.small_button("−").clicked() {
+                            remove = Some(i);
+                        }
+                    });
+                }
+                if ui.small_button("+").clicked()
+                    && let Some(last) = a.last().cloned()
+                {
+                    a.push(last);
+                    changed = true;
+                }
+            });
+            if let Some(i) = remove {
+                a.remove(i);
+                changed = true;
+            }
+        }
+        Value::Object(m) => {
+            egui::Grid::new(("obj", field, m.len())).show(ui, |ui| {
+                for (k, x) in m.iter_mut() {
+                    ui.label(k);
+                    let (c, d) = value_widget(ui, k, x);
+                    changed |= c;
+                    dragging |= d;
+                    ui.end_row();
+                }
+            });
+        }
+        Value::Null => {}
+    }
+    (changed, dragging)
+}
+
+pub fn show(app: &mut App, ui: &mut egui::Ui) {
+    ui.heading("Node");
+    let path = app.selected.clone();
+    let Some(node) = app.doc.node(&path).cloned() else {
+        ui.label("nothing selected");
+        return;
+    };
+    let kind = node
+        .get("type")
+        .and_then(Value::as_str)
+        .unwrap_or("")
+        .to_string();
+    ui.label(format!("{kind} at {}", super::document::json_path(&path)));
+    // What the compiler proved about this node.
+    let scene = app.doc.scene();
+    let prog = crate::compile::compile(&scene.root, scene.render.max_distance());
+    if let Some(i) = app.doc.paths().iter().position(|p| *p == path)
+        && let Some(n) = prog.nodes.get(i)
+    {
+        ui.label(format!(
+            "Lipschitz bound {:.4} · distance {}",
+            n.info.lipschitz,
+            if n.info.exact {
+                "exact outside"
+            } else {
+                "a bound"
+            }
+        ));
+        if let Some(w) = &n.info.warning {
+            ui.colored_label(egui::Color32::YELLOW, w);
+        }
+    }
+    let mut any_drag = false;
+    egui::Grid::new(("fields", &path))
+        .num_columns(3)
+        .show(ui, |ui| {
+            for (field, mut value) in editable_fields(&node) {
+                ui.label(&field);
+                let (changed, dragging) = value_widget(ui, &field, &mut value);
+                any_drag |= dragging;
+                let required = !optional_fields(&kind).iter().any(|(f, _)| *f == field);
+                if !required
+                    && ui
+                        .small_button("×")
+                        .on_hover_text("remove (use the default)")
+                        .clicked()
+                {
+                    app.doc.set_field(&path, &field, None, None);
+                } else if changed {
+                    let key = format!("{path:?}.{field}");
+                    app.doc
+                        .set_field(&path, &field, Some(value), dragging.then_some(key.as_str()));
+                }
+                ui.end_row();
+            }
+        });
+    let missing: Vec<(&str, Value)> = optional_fields(&kind)
+        .into_iter()
+        .filter(|(f, _)| node.get(*f).is_none())
+        .collect();
+    if !missing.is_empty() {
+        ui.menu_button("Add field", |ui| {
+            for (f, default) in missing {
+                if ui.button(f).clicked() {
+                    app.doc.set_field(&path, f, Some(default), None);
+                }
+            }
+        });
+    }
+    if let Some(p) = &app.doc.problem {
+        ui.colored_label(egui::Color32::LIGHT_RED, p);
+        ui.label("(the viewport shows the last valid scene)");
+    }
+    ui.separator();
+    ui.heading("Scene");
+    for section in ["camera", "render", "background", "lights"] {
+        let value = app.doc.value().get(section).cloned();
+        egui::CollapsingHeader::new(section).show(ui, |ui| match value {
+            Some(mut v) => {
+                let (changed, dragging) = value_widget(ui, section, &mut v);
+                any_drag |= dragging;
+                if changed {
+                    let key = format!("section.{section}");
+                    app.doc
+                        .set_section(section, Some(v), dragging.then_some(key.as_str()));
+                }
+                if section != "camera" && ui.small_button("remove (defaults)").clicked() {
+                    app.doc.set_section(section, None, None);
+                }
+            }
+            None => {
+                let default = match section {
+                    "render" => json!({"width": 640, "height": 480}),
+                    "background" => json!([0.0, 0.0, 0.0]),
+                    _ => json!([{"type": "directional", "direction": [-0.4, -1, -0.3]}]),
+                };
+                if ui.button("add").clicked() {
+                    app.doc.set_section(section, Some(default), None);
+                }
+            }
+        });
+    }
+    if ui.button("Set scene camera from the view").clicked() {
+        let c = app.orbit.camera();
+        let mut cam =
+            json!({"eye": c.eye.to_array(), "target": c.target.to_array(), "up": c.up.to_array()});
+        if let Some(f) = c.fov_y {
+            cam["fov_y"] = json!(f);
+        }
+        app.doc.set_section("camera", Some(cam), None);
+    }
+    ui.separator();
+    ui.heading("Heatmap");
+    ui.add(egui::Slider::new(&mut app.prefs.heat_opacity, 0.0..=1.0).text("opacity"));
+    ui.add(
+        egui::Slider::new(&mut app.prefs.heat_scale, 0.1..=10.0)
+            .logarithmic(true)
+            .text("scale"),
+    );
+    if !any_drag {
+        app.doc.end_continuous();
+    }
+}
