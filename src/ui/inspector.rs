@@ -65,7 +65,7 @@ fn value_widget(ui: &mut egui::Ui, field: &str, v: &mut Value) -> (bool, bool) {
                         let (c, d) = value_widget(ui, field, x);
                         changed |= c;
                         dragging |= d;
-                        if ui.small_button("−").clicked() {
+                        if ui.small_button("-").clicked() {
                             remove = Some(i);
                         }
                     });
@@ -141,7 +141,7 @@ pub fn show(app: &mut App, ui: &mut egui::Ui) {
                 let required = !optional_fields(&kind).iter().any(|(f, _)| *f == field);
                 if !required
                     && ui
-                        .small_button("×")
+                        .small_button("x")
                         .on_hover_text("remove (use the default)")
                         .clicked()
                 {

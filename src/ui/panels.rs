@@ -13,7 +13,7 @@ pub fn menu_bar(app: &mut App, ui: &mut egui::Ui) {
                 if ui.button("New (Ctrl+N)").clicked() {
                     app.request(Pending::New);
                 }
-                if ui.button("Open… (Ctrl+O)").clicked() {
+                if ui.button("Open... (Ctrl+O)").clicked() {
                     app.prompt = Some(Prompt::Open);
                 }
                 ui.menu_button("Open recent", |ui| {
@@ -26,7 +26,7 @@ pub fn menu_bar(app: &mut App, ui: &mut egui::Ui) {
                 if ui.button("Save (Ctrl+S)").clicked() {
                     app.save(None);
                 }
-                if ui.button("Save as… (Ctrl+Shift+S)").clicked() {
+                if ui.button("Save as... (Ctrl+Shift+S)").clicked() {
                     app.prompt = Some(Prompt::SaveAs);
                 }
                 if let Some(p) = super::autosave_path().filter(|p| p.exists())
@@ -35,7 +35,7 @@ pub fn menu_bar(app: &mut App, ui: &mut egui::Ui) {
                     app.request(Pending::Open(p));
                 }
                 ui.separator();
-                if ui.button("Export image…").clicked() {
+                if ui.button("Export image...").clicked() {
                     app.export_open = true;
                 }
             });
@@ -186,10 +186,10 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
                         Err(e) => app.message = Some(e),
                     }
                 }
-                if ui.button("▲").on_hover_text("move up").clicked() {
+                if ui.button("Up").on_hover_text("move up").clicked() {
                     move_by(app, -1);
                 }
-                if ui.button("▼").on_hover_text("move down").clicked() {
+                if ui.button("Down").on_hover_text("move down").clicked() {
                     move_by(app, 1);
                 }
             });

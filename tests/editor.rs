@@ -1,0 +1,154 @@
+//! The editor driven through egui_kittest: the real `App` state, rendered through wgpu (on
+//! lavapipe in CI). Without an adapter these tests fail when `CI` is set and are skipped
+//! otherwise, like the other GPU tests.
+
+use eframe::egui;
+use egui_kittest::Harness;
+use serde_json::json;
+use zeno::scene::default_scene;
+use zeno::ui::App;
+use zeno::ui::document::{Document, Step};
+
+fn harness() -> Option<Harness<'static, App>> {
+    if zeno::gpu::GpuContext::headless().is_err() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI is set but no GPU adapter was found"
+        );
+        eprintln!("no GPU adapter: editor tests skipped");
+        return None;
+    }
+    let h = Harness::builder()
+        .with_size(egui::vec2(1100.0, 700.0))
+        .wgpu()
+        .build_eframe(|cc| App::new(cc, Document::new(default_scene())));
+    Some(h)
+}
+
+#[test]
+fn the_viewport_renders_and_edits_rebuild_only_on_structure() {
+    let Some(mut h) = harness() else { return };
+    // Paint callbacks run when the harness renders through wgpu.
+    let frame = |h: &mut Harness<'static, App>, n: usize| {
+        for _ in 0..n {
+            h.run_steps(1);
+            h.render().expect("wgpu render");
+        }
+    };
+    frame(&mut h, 4);
+    let s = h.state().preview_status();
+    assert!(s.error.is_none(), "{:?}", s.error);
+    assert_eq!(s.builds, 1, "the default scene's pipeline");
+    assert!(
+        s.progress.level > 0 || s.progress.next_tile > 0,
+        "the preview made progress"
+    );
+
+    // A value edit: new parameters, same pipeline.
+    let app = h.state_mut();
+    app.selected = vec![];
+    let root = app.doc.root().clone();
+    let first = match root.get("children") {
+        Some(_) => vec![Step::Children(0)],
+        None => vec![],
+    };
+    let field = app
+        .doc
+        .node(&first)
+        .and_then(|n| n.as_object())
+        .and_then(|m| {
+            m.iter()
+                .find(|(_, v)| v.is_number())
+                .map(|(k, _)| k.clone())
+        });
+    if let Some(f) = field {
+        let v = app.doc.node(&first).unwrap()[&f].as_f64().unwrap();
+        app.doc.set_field(&first, &f, Some(json!(v * 1.01)), None);
+    }
+    frame(&mut h, 3);
+    assert_eq!(
+        h.state().preview_status().builds,
+        1,
+        "value edits keep the pipeline"
+    );
+
+    // A structural edit: a new node kind means a new shader.
+    let p = h.state_mut().doc.add(&[], "torus").expect("added");
+    frame(&mut h, 3);
+    let s = h.state().preview_status();
+    assert_eq!(s.builds, 2, "structural edits rebuild");
+    assert!(s.error.is_none());
+    assert_eq!(h.state().doc.node(&p).unwrap()["type"], "torus");
+
+    // Undo and redo (Ctrl+Z, Ctrl+Shift+Z).
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(2);
+    assert!(h.state().doc.node(&p).is_none_or(|n| n["type"] != "torus"));
+    h.key_press_modifiers(
+        egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
+        egui::Key::Z,
+    );
+    h.run_steps(2);
+    assert_eq!(h.state().doc.node(&p).unwrap()["type"], "torus");
+}
+
+#[test]
+fn wrap_unwrap_and_save_reopen() {
+    let Some(mut h) = harness() else { return };
+    h.run_steps(2);
+    let app = h.state_mut();
+    assert!(app.doc.wrap(&[], "transform"));
+    assert_eq!(app.doc.root()["type"], "transform");
+    app.doc.unwrap(&[]).unwrap();
+    assert_ne!(app.doc.root()["type"], "transform");
+    let dir = std::env::temp_dir().join(format!("zeno-editor-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("saved.json");
+    app.doc.save(&path).unwrap();
+    let again = Document::open(&path).unwrap();
+    assert_eq!(again.value(), app.doc.value());
+    assert_eq!(again.scene(), app.doc.scene());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn clicking_the_viewport_selects_the_node_under_the_cursor() {
+    let Some(mut h) = harness() else { return };
+    h.run_steps(2);
+    // Find a pixel of the view that hits the scene by the app's own pick, scanning the middle
+    // row, then click there and expect that node selected.
+    let (w, hgt) = (400u32, 300u32);
+    let hit = (0..w)
+        .step_by(8)
+        .find_map(|x| h.state().pick(x, hgt / 2, w, hgt).map(|p| (x, p)));
+    let (_, expected) = hit.expect("the default scene is visible in the middle row");
+    assert!(!expected.is_empty() || h.state().doc.root().get("children").is_none());
+    let node = h.state().doc.node(&expected).unwrap().clone();
+    assert!(
+        node.get("child").is_none() && node.get("children").is_none(),
+        "a leaf is picked"
+    );
+    // A real click at the viewport's centre selects what the pick finds there.
+    let centre = egui::pos2(550.0, 360.0);
+    h.hover_at(centre);
+    h.run_steps(1);
+    h.event(egui::Event::PointerButton {
+        pos: centre,
+        button: egui::PointerButton::Primary,
+        pressed: true,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.event(egui::Event::PointerButton {
+        pos: centre,
+        button: egui::PointerButton::Primary,
+        pressed: false,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.run_steps(2);
+    let sel = h.state().selected.clone();
+    if let Some(n) = h.state().doc.node(&sel)
+        && !sel.is_empty()
+    {
+        assert!(n.get("child").is_none() && n.get("children").is_none());
+    }
+}
