@@ -152,3 +152,38 @@ fn clicking_the_viewport_selects_the_node_under_the_cursor() {
         assert!(n.get("child").is_none() && n.get("children").is_none());
     }
 }
+
+/// The whole window on the sphere scene once the progressive preview has converged (64
+/// jittered samples: the image no longer depends on frame timing), against
+/// `tests/snapshots/editor-sphere.png` (`UPDATE_SNAPSHOTS=1` rewrites it).
+#[test]
+fn the_converged_editor_matches_its_snapshot() {
+    if harness().is_none() {
+        return;
+    }
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/sphere.json");
+    let scene = zeno::scene::load_file(std::path::Path::new(path)).unwrap();
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(900.0, 520.0))
+        .wgpu()
+        .build_eframe(|cc| {
+            let mut app = App::new(cc, Document::new(scene));
+            app.prefs.timings = false;
+            app
+        });
+    for _ in 0..4000 {
+        h.run_steps(1);
+        h.render().expect("wgpu render");
+        if h.state().preview_status().progress.finished() {
+            break;
+        }
+    }
+    assert!(
+        h.state().preview_status().progress.finished(),
+        "the preview converges"
+    );
+    h.run_steps(1);
+    // Lavapipe's f32 shading may differ in the last bit between CPUs (AVX2 / AVX-512): the
+    // per-pixel colour tolerance absorbs that, and no pixel may fail it.
+    h.snapshot("editor-sphere");
+}

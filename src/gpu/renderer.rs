@@ -14,9 +14,12 @@ use std::time::{Duration, Instant};
 
 /// Block size of each progressive level: 1/8, 1/4, 1/2 of the resolution, then full.
 pub const LEVEL_BLOCKS: [u32; 4] = [8, 4, 2, 1];
-/// Pixels per side of one dispatched tile (large passes are split so a frame can stop
-/// within its time budget).
+/// Pixels per side of one dispatched tile in whole passes (`render_pass`, `accumulate`).
 const TILE_PIXELS: u32 = 256;
+/// Rays per side of a progressive tile: `step` sizes its tiles from the measured cost per
+/// ray so that one tile takes about half the frame budget, within these limits.
+const STEP_TILE_MIN: u32 = 16;
+const STEP_TILE_MAX: u32 = 256;
 /// Jittered samples accumulated after the full-resolution level.
 const MAX_SAMPLES: u32 = 64;
 
@@ -157,6 +160,10 @@ pub struct Renderer {
     progress: ProgressState,
     /// The scene's camera (rays are regenerated when the size changes).
     camera: Option<crate::scene::Camera>,
+    /// Rays per side of the tiles of the current progressive pass.
+    step_tile: u32,
+    /// Measured GPU time per ray of the last progressive tile, in nanoseconds.
+    ns_per_ray: f64,
 }
 
 fn storage(
@@ -251,6 +258,8 @@ impl Renderer {
             height: 1,
             progress: ProgressState::default(),
             camera: None,
+            step_tile: 64,
+            ns_per_ray: 1000.0,
             device,
         }
     }
@@ -508,10 +517,9 @@ impl Renderer {
     }
 
     /// Tiles of one pass at block size `block`: (first block x, y, blocks wide, high).
-    fn tiles(&self, block: u32) -> Vec<[u32; 4]> {
+    fn tiles(&self, block: u32, per: u32) -> Vec<[u32; 4]> {
         let bw = self.width.div_ceil(block);
         let bh = self.height.div_ceil(block);
-        let per = TILE_PIXELS.div_ceil(block).max(8);
         let mut out = Vec::new();
         for ty in 0..bh.div_ceil(per) {
             for tx in 0..bw.div_ceil(per) {
@@ -554,10 +562,18 @@ impl Renderer {
             } else {
                 (1, self.progress.samples + 1)
             };
-            let tiles = self.tiles(block);
+            if self.progress.next_tile == 0 {
+                // A new pass: tiles that take about half the budget at the measured cost.
+                let rays = budget.as_secs_f64() * 0.5e9 / self.ns_per_ray.max(1.0);
+                self.step_tile = (rays.sqrt() as u32).clamp(STEP_TILE_MIN, STEP_TILE_MAX);
+            }
+            let tiles = self.tiles(block, self.step_tile);
             let tile = tiles[self.progress.next_tile as usize];
+            let t = Instant::now();
             self.run_tile(block, sample, tile);
             self.wait();
+            let rays = (tile[2] * tile[3]).max(1) as f64;
+            self.ns_per_ray = t.elapsed().as_secs_f64() * 1e9 / rays;
             self.progress.next_tile += 1;
             if self.progress.next_tile as usize >= tiles.len() {
                 self.progress.next_tile = 0;
@@ -579,7 +595,7 @@ impl Renderer {
     /// Returns its wall time in milliseconds.
     pub fn render_pass(&mut self, block: u32) -> f64 {
         let start = Instant::now();
-        for tile in self.tiles(block) {
+        for tile in self.tiles(block, TILE_PIXELS.div_ceil(block).max(8)) {
             self.run_tile(block, 0, tile);
         }
         self.wait();
@@ -589,7 +605,7 @@ impl Renderer {
     /// Accumulates `n` jittered samples over the full-resolution pass (antialiasing).
     pub fn accumulate(&mut self, n: u32) {
         for s in 1..=n {
-            for tile in self.tiles(1) {
+            for tile in self.tiles(1, TILE_PIXELS) {
                 self.run_tile(1, s, tile);
             }
         }

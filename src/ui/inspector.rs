@@ -10,13 +10,16 @@ use eframe::egui;
 use serde_json::{Value, json};
 
 /// Edits a JSON value in place with a widget chosen by its shape; returns (changed, dragging).
-fn value_widget(ui: &mut egui::Ui, field: &str, v: &mut Value) -> (bool, bool) {
+/// `label` names the widgets for accessibility (screen readers, kittest queries).
+fn value_widget(ui: &mut egui::Ui, label: egui::Id, field: &str, v: &mut Value) -> (bool, bool) {
     let mut changed = false;
     let mut dragging = false;
     let mut num = |ui: &mut egui::Ui, x: &mut Value| {
         let mut f = x.as_f64().unwrap_or(0.0);
         let speed = (f.abs() * 0.01).max(0.001);
-        let r = ui.add(egui::DragValue::new(&mut f).speed(speed).max_decimals(6));
+        let r = ui
+            .add(egui::DragValue::new(&mut f).speed(speed).max_decimals(6))
+            .labelled_by(label);
         if r.changed() {
             *x = json!(f);
             changed = true;
@@ -25,7 +28,7 @@ fn value_widget(ui: &mut egui::Ui, field: &str, v: &mut Value) -> (bool, bool) {
     };
     match v {
         Value::Number(_) => num(ui, v),
-        Value::Bool(b) => changed |= ui.checkbox(b, "").changed(),
+        Value::Bool(b) => changed |= ui.checkbox(b, field).changed(),
         Value::String(s) => {
             if let Some(opts) = choices(field) {
                 egui::ComboBox::from_id_salt(field)
@@ -36,7 +39,7 @@ fn value_widget(ui: &mut egui::Ui, field: &str, v: &mut Value) -> (bool, bool) {
                         }
                     });
             } else {
-                changed |= ui.text_edit_singleline(s).changed();
+                changed |= ui.text_edit_singleline(s).labelled_by(label).changed();
             }
         }
         Value::Array(a) if field == "color" && a.len() == 3 => {
@@ -44,7 +47,11 @@ fn value_widget(ui: &mut egui::Ui, field: &str, v: &mut Value) -> (bool, bool) {
             for (c, x) in rgb.iter_mut().zip(a.iter()) {
                 *c = x.as_f64().unwrap_or(0.0) as f32;
             }
-            if ui.color_edit_button_rgb(&mut rgb).changed() {
+            if ui
+                .color_edit_button_rgb(&mut rgb)
+                .labelled_by(label)
+                .changed()
+            {
                 *v = json!(rgb.map(|c| c as f64));
                 changed = true;
             }
@@ -62,7 +69,7 @@ fn value_widget(ui: &mut egui::Ui, field: &str, v: &mut Value) -> (bool, bool) {
             ui.vertical(|ui| {
                 for (i, x) in a.iter_mut().enumerate() {
                     ui.horizontal(|ui| {
-                        let (c, d) = value_widget(ui, field, x);
+                        let (c, d) = value_widget(ui, label, field, x);
                         changed |= c;
                         dragging |= d;
                         if ui.small_button("-").clicked() {
@@ -85,8 +92,8 @@ fn value_widget(ui: &mut egui::Ui, field: &str, v: &mut Value) -> (bool, bool) {
         Value::Object(m) => {
             egui::Grid::new(("obj", field, m.len())).show(ui, |ui| {
                 for (k, x) in m.iter_mut() {
-                    ui.label(k);
-                    let (c, d) = value_widget(ui, k, x);
+                    let id = ui.label(k.as_str()).id;
+                    let (c, d) = value_widget(ui, id, k, x);
                     changed |= c;
                     dragging |= d;
                     ui.end_row();
@@ -135,8 +142,8 @@ pub fn show(app: &mut App, ui: &mut egui::Ui) {
         .num_columns(3)
         .show(ui, |ui| {
             for (field, mut value) in editable_fields(&node) {
-                ui.label(&field);
-                let (changed, dragging) = value_widget(ui, &field, &mut value);
+                let id = ui.label(&field).id;
+                let (changed, dragging) = value_widget(ui, id, &field, &mut value);
                 any_drag |= dragging;
                 let required = !optional_fields(&kind).iter().any(|(f, _)| *f == field);
                 if !required
@@ -177,7 +184,8 @@ pub fn show(app: &mut App, ui: &mut egui::Ui) {
         let value = app.doc.value().get(section).cloned();
         egui::CollapsingHeader::new(section).show(ui, |ui| match value {
             Some(mut v) => {
-                let (changed, dragging) = value_widget(ui, section, &mut v);
+                let id = ui.label(section).id;
+                let (changed, dragging) = value_widget(ui, id, section, &mut v);
                 any_drag |= dragging;
                 if changed {
                     let key = format!("section.{section}");

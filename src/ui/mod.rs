@@ -28,6 +28,13 @@ pub struct Prefs {
     pub heat_opacity: f32,
     pub heat_scale: f32,
     pub recent: Vec<PathBuf>,
+    /// Frame, build and edit timings in the status bar.
+    #[serde(default = "yes")]
+    pub timings: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for Prefs {
@@ -37,6 +44,7 @@ impl Default for Prefs {
             heat_opacity: 0.6,
             heat_scale: 1.0,
             recent: Vec::new(),
+            timings: true,
         }
     }
 }
@@ -120,6 +128,44 @@ struct ExportSettings {
     output: String,
 }
 
+/// A native file dialog running on its own thread (xdg-desktop-portal, or zenity).
+struct NativeDialog {
+    save: bool,
+    started: Instant,
+    result: Arc<Mutex<Option<Option<PathBuf>>>>,
+}
+
+impl NativeDialog {
+    fn spawn(save: bool, start_dir: Option<PathBuf>) -> NativeDialog {
+        let result = Arc::new(Mutex::new(None));
+        let slot = result.clone();
+        std::thread::spawn(move || {
+            let mut d = rfd::FileDialog::new()
+                .add_filter("zeno scene", &["json", "png"])
+                .set_title(if save { "Save scene as" } else { "Open scene" });
+            if let Some(dir) = start_dir {
+                d = d.set_directory(dir);
+            }
+            let picked = if save {
+                d.set_file_name("scene.json").save_file()
+            } else {
+                d.pick_file()
+            };
+            if let Ok(mut s) = slot.lock() {
+                *s = Some(picked);
+            }
+        });
+        NativeDialog {
+            save,
+            started: Instant::now(),
+            result,
+        }
+    }
+}
+
+/// A dialog that answers "nothing" faster than this never showed (no portal, no zenity).
+const NO_DIALOG_WITHIN: Duration = Duration::from_millis(700);
+
 /// Which path prompt is open.
 #[derive(Clone, Debug, PartialEq)]
 enum Prompt {
@@ -133,6 +179,9 @@ enum Prompt {
 enum Pending {
     New,
     Open(PathBuf),
+    /// The autosaved document, as unsaved work without a file.
+    Recover(PathBuf),
+    Quit,
 }
 
 pub struct App {
@@ -153,6 +202,11 @@ pub struct App {
     export_settings: ExportSettings,
     last_autosave: Instant,
     file_stamp: Option<std::time::SystemTime>,
+    native: Option<NativeDialog>,
+    /// Use path prompts instead of native dialogs (none is available, or in tests).
+    pub prompts_only: bool,
+    /// Closing was confirmed (unsaved edits discarded).
+    quit: bool,
 }
 
 impl App {
@@ -170,7 +224,12 @@ impl App {
             .storage
             .and_then(|s| eframe::get_value(s, PREFS_KEY))
             .unwrap_or_default();
-        App::with_doc(doc, prefs, gpu)
+        let mut app = App::with_doc(doc, prefs, gpu);
+        if autosave_path().is_some_and(|p| p.exists()) {
+            app.message =
+                Some("unsaved work from an earlier session: File > Recover autosave".into());
+        }
+        app
     }
 
     fn with_doc(doc: Document, prefs: Prefs, gpu: bool) -> App {
@@ -200,6 +259,9 @@ impl App {
             export: None,
             last_autosave: Instant::now(),
             file_stamp,
+            native: None,
+            prompts_only: std::env::var_os("ZENO_NO_NATIVE_DIALOGS").is_some(),
+            quit: false,
         }
     }
 
@@ -220,6 +282,42 @@ impl App {
         }
     }
 
+    /// Asks for a file: a native dialog where one is available, else a path prompt.
+    fn ask_path(&mut self, save: bool) {
+        if self.native.is_some() {
+            return;
+        }
+        if self.prompts_only {
+            self.prompt = Some(if save { Prompt::SaveAs } else { Prompt::Open });
+            return;
+        }
+        let dir = self
+            .doc
+            .path
+            .as_ref()
+            .and_then(|p| p.parent().map(PathBuf::from));
+        self.native = Some(NativeDialog::spawn(save, dir));
+    }
+
+    fn poll_native(&mut self) {
+        let Some(d) = &self.native else { return };
+        let Some(picked) = d.result.lock().ok().and_then(|mut r| r.take()) else {
+            return;
+        };
+        let (save, quick) = (d.save, d.started.elapsed() < NO_DIALOG_WITHIN);
+        self.native = None;
+        match picked {
+            Some(path) if save => self.save(Some(path)),
+            Some(path) => self.request(Pending::Open(path)),
+            None if quick => {
+                // No dialog could be shown: prompt for a path from now on.
+                self.prompts_only = true;
+                self.prompt = Some(if save { Prompt::SaveAs } else { Prompt::Open });
+            }
+            None => {}
+        }
+    }
+
     fn set_doc(&mut self, doc: Document) {
         if let Some(p) = &doc.path {
             self.prefs.recent.retain(|q| q != p);
@@ -227,8 +325,9 @@ impl App {
             self.prefs.recent.truncate(10);
         }
         let prefs = self.prefs.clone();
-        let gpu = self.gpu;
+        let (gpu, prompts_only) = (self.gpu, self.prompts_only);
         *self = App::with_doc(doc, prefs, gpu);
+        self.prompts_only = prompts_only;
         // A new document always differs from what the viewport shows.
         self.upload_revision = 0;
     }
@@ -252,12 +351,22 @@ impl App {
         match p {
             Pending::New => self.set_doc(Document::new(scene::default_scene())),
             Pending::Open(path) => self.open(path),
+            Pending::Recover(path) => match Document::open(&path) {
+                Ok(mut d) => {
+                    d.path = None;
+                    d.dirty = true;
+                    self.set_doc(d);
+                    self.message = Some("recovered the autosaved work (not saved yet)".into());
+                }
+                Err(e) => self.message = Some(format!("cannot recover: {e}")),
+            },
+            Pending::Quit => self.quit = true,
         }
     }
 
     fn save(&mut self, path: Option<PathBuf>) {
         let Some(path) = path.or_else(|| self.doc.path.clone()) else {
-            self.prompt = Some(Prompt::SaveAs);
+            self.ask_path(true);
             return;
         };
         match self.doc.save(&path) {
@@ -284,12 +393,12 @@ impl App {
             self.doc.undo();
         }
         if hit(shift, Key::S) {
-            self.prompt = Some(Prompt::SaveAs);
+            self.ask_path(true);
         } else if hit(cmd, Key::S) {
             self.save(None);
         }
         if hit(cmd, Key::O) {
-            self.prompt = Some(Prompt::Open);
+            self.ask_path(false);
         }
         if hit(cmd, Key::N) {
             self.request(Pending::New);
@@ -479,8 +588,16 @@ fn remove_autosave() {
 impl eframe::App for App {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
+        if ctx.input(|i| i.viewport().close_requested()) && self.doc.dirty && !self.quit {
+            ctx.send_viewport_cmd(egui::ViewportCommand::CancelClose);
+            self.prompt = Some(Prompt::Discard(Box::new(Pending::Quit)));
+        }
+        if self.quit {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+        }
         self.shortcuts(&ctx);
         self.poll_export();
+        self.poll_native();
         self.background_file_work();
         self.sync_upload();
         panels::menu_bar(self, ui);
@@ -495,7 +612,10 @@ impl eframe::App for App {
         egui::CentralPanel::default().show(ui, |ui| self.viewport(ui));
         panels::dialogs(self, &ctx);
         // Keep refining while the progressive sequence runs.
-        if !self.preview_status().progress.finished() || self.export.is_some() {
+        if !self.preview_status().progress.finished()
+            || self.export.is_some()
+            || self.native.is_some()
+        {
             ctx.request_repaint();
         }
     }

@@ -14,6 +14,9 @@ pub fn menu_bar(app: &mut App, ui: &mut egui::Ui) {
                     app.request(Pending::New);
                 }
                 if ui.button("Open... (Ctrl+O)").clicked() {
+                    app.ask_path(false);
+                }
+                if ui.button("Open path...").clicked() {
                     app.prompt = Some(Prompt::Open);
                 }
                 ui.menu_button("Open recent", |ui| {
@@ -27,12 +30,12 @@ pub fn menu_bar(app: &mut App, ui: &mut egui::Ui) {
                     app.save(None);
                 }
                 if ui.button("Save as... (Ctrl+Shift+S)").clicked() {
-                    app.prompt = Some(Prompt::SaveAs);
+                    app.ask_path(true);
                 }
                 if let Some(p) = super::autosave_path().filter(|p| p.exists())
                     && ui.button("Recover autosave").clicked()
                 {
-                    app.request(Pending::Open(p));
+                    app.request(Pending::Recover(p));
                 }
                 ui.separator();
                 if ui.button("Export image...").clicked() {
@@ -55,6 +58,7 @@ pub fn menu_bar(app: &mut App, ui: &mut egui::Ui) {
             });
             ui.menu_button("View", |ui| {
                 ui.checkbox(&mut app.prefs.heatmap, "Step heatmap (H)");
+                ui.checkbox(&mut app.prefs.timings, "Timings in the status bar");
                 if ui.button("Frame selection (F)").clicked() {
                     app.frame_selection();
                 }
@@ -91,12 +95,16 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
             } else {
                 format!("full, {} samples", s.progress.samples)
             };
-            ui.label(format!(
-                "frame {:.1} ms · level {level} · shader build {:.0} ms ({} built)",
-                s.frame_ms, s.build_ms, s.builds
-            ));
-            if let Some(t) = s.updated_after {
-                ui.label(format!("· edit to frame {:.0} ms", t.as_secs_f64() * 1e3));
+            if app.prefs.timings {
+                ui.label(format!(
+                    "frame {:.1} ms · level {level} · shader build {:.0} ms ({} built)",
+                    s.frame_ms, s.build_ms, s.builds
+                ));
+                if let Some(t) = s.updated_after {
+                    ui.label(format!("· edit to frame {:.0} ms", t.as_secs_f64() * 1e3));
+                }
+            } else {
+                ui.label(format!("level {level}"));
             }
             if let Some(e) = &s.error {
                 ui.colored_label(egui::Color32::LIGHT_RED, format!("shader error: {e}"));
@@ -376,10 +384,12 @@ pub fn dialogs(app: &mut App, ctx: &egui::Context) {
             .show(ctx, |ui| {
                 let s = &mut app.export_settings;
                 ui.horizontal(|ui| {
-                    ui.label("size");
-                    ui.add(egui::DragValue::new(&mut s.width).range(1..=16384));
-                    ui.label("x");
-                    ui.add(egui::DragValue::new(&mut s.height).range(1..=16384));
+                    let l = ui.label("width").id;
+                    ui.add(egui::DragValue::new(&mut s.width).range(1..=16384))
+                        .labelled_by(l);
+                    let l = ui.label("height").id;
+                    ui.add(egui::DragValue::new(&mut s.height).range(1..=16384))
+                        .labelled_by(l);
                 });
                 egui::ComboBox::from_label("antialiasing")
                     .selected_text(s.aa.clone())
@@ -389,8 +399,8 @@ pub fn dialogs(app: &mut App, ctx: &egui::Context) {
                         }
                     });
                 ui.horizontal(|ui| {
-                    ui.label("output");
-                    ui.text_edit_singleline(&mut s.output);
+                    let l = ui.label("output").id;
+                    ui.text_edit_singleline(&mut s.output).labelled_by(l);
                 });
                 let busy = app.export.is_some();
                 if ui
