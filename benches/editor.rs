@@ -2,7 +2,8 @@
 //! structure) through re-validation, compilation, upload and (for structure) a new pipeline,
 //! to the first presented frame and to a complete 1/8-resolution frame, at 1280x720 with the
 //! editor's 25 ms frame budget.
-//! Run: `MESA_SHADER_CACHE_DISABLE=true cargo bench --bench editor [-- SCENE.json]`
+//! Run: `cargo bench --bench editor [-- SCENE.json]` (Mesa's shader cache on, as users have it;
+//! with `MESA_SHADER_CACHE_DISABLE=true` lavapipe was ~15x slower per dispatch here)
 //! (the default scene without an argument).
 
 use std::time::{Duration, Instant};
@@ -13,21 +14,30 @@ use zeno::ui::document::Document;
 const BUDGET: Duration = Duration::from_millis(25);
 
 /// Applies the document's current scene and runs frames until the 1/8 level is complete:
-/// (ms to the first presented frame, ms to the complete coarse frame, shader build ms).
-fn refresh(r: &mut Renderer, doc: &Document, start: Instant) -> (f64, f64, f64) {
+/// (ms until the upload is applied, ms to the first presented frame, ms to the complete
+/// coarse frame, shader build ms).
+fn refresh(r: &mut Renderer, doc: &Document, start: Instant) -> [f64; 4] {
     let scene = doc.scene();
     let prog = compile(&scene.root, scene.render.max_distance());
     let report = r.set_scene(&SceneUpload::new(scene, &prog));
     assert!(report.error.is_none(), "{:?}", report.error);
+    let applied = start.elapsed().as_secs_f64() * 1e3;
     let mut first = None;
     loop {
         let p = r.step(BUDGET, PresentMode::Shaded, 1.0);
         let ms = start.elapsed().as_secs_f64() * 1e3;
         first.get_or_insert(ms);
         if p.level >= 1 {
-            return (first.unwrap_or(ms), ms, report.build_ms);
+            return [applied, first.unwrap_or(ms), ms, report.build_ms];
         }
     }
+}
+
+fn row(what: &str, t: [f64; 4]) {
+    println!(
+        "{what:<12} {:>10.1} {:>14.1} {:>16.1} {:>10.1}",
+        t[0], t[1], t[2], t[3]
+    );
 }
 
 fn main() {
@@ -46,12 +56,20 @@ fn main() {
     };
     let mut r = Renderer::new(&ctx);
     r.set_size(1280, 720);
-    let (_, coarse, build) = refresh(&mut r, &doc, Instant::now());
-    println!("open: 1/8 frame after {coarse:.1} ms (shader build {build:.1} ms)");
+    let t = refresh(&mut r, &doc, Instant::now());
     println!(
-        "{:<12} {:>14} {:>16} {:>10}",
-        "edit", "first frame ms", "1/8 complete ms", "build ms"
+        "open: 1/8 frame after {:.1} ms (shader build {:.1} ms)",
+        t[2], t[3]
     );
+    println!(
+        "{:<12} {:>10} {:>14} {:>16} {:>10}",
+        "edit", "applied ms", "first frame ms", "1/8 complete ms", "build ms"
+    );
+    let t = Instant::now();
+    for _ in 0..10 {
+        r.present(PresentMode::Shaded, 1.0);
+    }
+    println!("present pass: {:.1} ms", t.elapsed().as_secs_f64() * 1e2);
     // Value edits: a number field of the first node that has one.
     let target = doc
         .paths()
@@ -67,18 +85,13 @@ fn main() {
         let v = doc.node(&target.0).unwrap()[&target.1].as_f64().unwrap();
         let next = serde_json::json!(v * if i % 2 == 0 { 1.01 } else { 1.0 / 1.01 });
         doc.set_field(&target.0, &target.1, Some(next), None);
-        let (first, coarse, build) = refresh(&mut r, &doc, start);
-        println!("{:<12} {first:>14.1} {coarse:>16.1} {build:>10.1}", "value");
+        row("value", refresh(&mut r, &doc, start));
     }
     // Structural edits: each adds a node of a kind the scene had not combined this way, so
     // each needs a new pipeline.
     for kind in ["torus", "capsule", "cone", "ellipsoid", "cylinder"] {
         let start = Instant::now();
         doc.add(&[], kind).expect("add");
-        let (first, coarse, build) = refresh(&mut r, &doc, start);
-        println!(
-            "{:<12} {first:>14.1} {coarse:>16.1} {build:>10.1}",
-            format!("+{kind}")
-        );
+        row(&format!("+{kind}"), refresh(&mut r, &doc, start));
     }
 }

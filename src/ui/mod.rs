@@ -554,10 +554,8 @@ impl App {
             if now.is_some() && now != self.file_stamp {
                 self.file_stamp = now;
                 if self.doc.dirty {
-                    self.message = Some(format!(
-                        "{} changed on disk; you have unsaved edits (Open it again to reload)",
-                        path.display()
-                    ));
+                    self.message = Some(format!("{} changed on disk", path.display()));
+                    self.prompt = Some(Prompt::Discard(Box::new(Pending::Open(path))));
                 } else {
                     self.open(path);
                     self.message = Some("reloaded: the file changed on disk".into());

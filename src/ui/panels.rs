@@ -341,7 +341,17 @@ pub fn dialogs(app: &mut App, ctx: &egui::Context) {
             .collapsible(false)
             .show(ctx, |ui| match &prompt {
                 Prompt::Discard(p) => {
-                    ui.label("The document has unsaved changes. Discard them?");
+                    ui.label(match **p {
+                        Pending::Open(_)
+                            if app
+                                .message
+                                .as_deref()
+                                .is_some_and(|m| m.ends_with("changed on disk")) =>
+                        {
+                            "The file changed on disk. Discard your unsaved edits and reload it?"
+                        }
+                        _ => "The document has unsaved changes. Discard them?",
+                    });
                     ui.horizontal(|ui| {
                         if ui.button("Discard").clicked() {
                             app.doc.dirty = false;
