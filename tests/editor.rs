@@ -115,42 +115,37 @@ fn wrap_unwrap_and_save_reopen() {
 fn clicking_the_viewport_selects_the_node_under_the_cursor() {
     let Some(mut h) = harness() else { return };
     h.run_steps(2);
-    // Find a pixel of the view that hits the scene by the app's own pick, scanning the middle
-    // row, then click there and expect that node selected.
-    let (w, hgt) = (400u32, 300u32);
-    let hit = (0..w)
-        .step_by(8)
-        .find_map(|x| h.state().pick(x, hgt / 2, w, hgt).map(|p| (x, p)));
-    let (_, expected) = hit.expect("the default scene is visible in the middle row");
-    assert!(!expected.is_empty() || h.state().doc.root().get("children").is_none());
+    let (rect, size) = h.state().viewport_rect.expect("the viewport was laid out");
+    // The default scene's sculpture stands in the middle of the view.
+    let centre = rect.center();
+    let local = (centre - rect.min) * (size[0] as f32 / rect.width());
+    let expected = h
+        .state()
+        .pick(local.x as u32, local.y as u32, size[0], size[1])
+        .expect("the view's centre hits the scene");
     let node = h.state().doc.node(&expected).unwrap().clone();
     assert!(
         node.get("child").is_none() && node.get("children").is_none(),
         "a leaf is picked"
     );
-    // A real click at the viewport's centre selects what the pick finds there.
-    let centre = egui::pos2(550.0, 360.0);
+    h.state_mut().selected = vec![];
     h.hover_at(centre);
     h.run_steps(1);
-    h.event(egui::Event::PointerButton {
-        pos: centre,
-        button: egui::PointerButton::Primary,
-        pressed: true,
-        modifiers: egui::Modifiers::NONE,
-    });
-    h.event(egui::Event::PointerButton {
-        pos: centre,
-        button: egui::PointerButton::Primary,
-        pressed: false,
-        modifiers: egui::Modifiers::NONE,
-    });
-    h.run_steps(2);
-    let sel = h.state().selected.clone();
-    if let Some(n) = h.state().doc.node(&sel)
-        && !sel.is_empty()
-    {
-        assert!(n.get("child").is_none() && n.get("children").is_none());
+    for pressed in [true, false] {
+        h.event(egui::Event::PointerButton {
+            pos: centre,
+            button: egui::PointerButton::Primary,
+            pressed,
+            modifiers: egui::Modifiers::NONE,
+        });
     }
+    h.run_steps(2);
+    assert_eq!(
+        h.state().selected,
+        expected,
+        "the click selected the picked node"
+    );
+    assert_eq!(h.state().doc.node(&expected).unwrap()["type"], node["type"]);
 }
 
 /// The whole window on the sphere scene once the progressive preview has converged (64
@@ -186,4 +181,33 @@ fn the_converged_editor_matches_its_snapshot() {
     // Lavapipe's f32 shading may differ in the last bit between CPUs (AVX2 / AVX-512): the
     // per-pixel colour tolerance absorbs that, and no pixel may fail it.
     h.snapshot("editor-sphere");
+}
+
+/// Editing a value through the inspector's real widget: click the radius, type, press Enter.
+#[test]
+fn typing_into_the_inspector_edits_the_document_in_one_undo_step() {
+    use egui_kittest::kittest::Queryable;
+    if harness().is_none() {
+        return;
+    }
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/sphere.json");
+    let scene = zeno::scene::load_file(std::path::Path::new(path)).unwrap();
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(900.0, 520.0))
+        .wgpu()
+        .build_eframe(|cc| App::new(cc, Document::new(scene)));
+    h.run_steps(2);
+    h.get_by_role_and_label(egui::accesskit::Role::SpinButton, "radius")
+        .click();
+    h.run_steps(2);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+    h.event(egui::Event::Text("0.75".into()));
+    h.key_press(egui::Key::Enter);
+    h.run_steps(3);
+    assert_eq!(h.state().doc.root()["radius"], 0.75);
+    assert!(h.state().doc.problem.is_none());
+    // The typed edit is one undo step.
+    h.state_mut().doc.undo();
+    h.run_steps(1);
+    assert_eq!(h.state().doc.root()["radius"], 1.0);
 }

@@ -207,6 +207,8 @@ pub struct App {
     pub prompts_only: bool,
     /// Closing was confirmed (unsaved edits discarded).
     quit: bool,
+    /// The viewport's rectangle in points at the last frame, and its size in pixels.
+    pub viewport_rect: Option<(egui::Rect, [u32; 2])>,
 }
 
 impl App {
@@ -262,6 +264,7 @@ impl App {
             native: None,
             prompts_only: std::env::var_os("ZENO_NO_NATIVE_DIALOGS").is_some(),
             quit: false,
+            viewport_rect: None,
         }
     }
 
@@ -632,6 +635,7 @@ impl App {
             (rect.width() * ppp).round().max(1.0) as u32,
             (rect.height() * ppp).round().max(1.0) as u32,
         ];
+        self.viewport_rect = Some((rect, size));
         let before = self.orbit.clone();
         let d = response.drag_delta();
         let shift = ui.input(|i| i.modifiers.shift);
