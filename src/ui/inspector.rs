@@ -119,8 +119,7 @@ pub fn show(app: &mut App, ui: &mut egui::Ui) {
         .to_string();
     ui.label(format!("{kind} at {}", super::document::json_path(&path)));
     // What the compiler proved about this node.
-    let scene = app.doc.scene();
-    let prog = crate::compile::compile(&scene.root, scene.render.max_distance());
+    let prog = app.program();
     if let Some(i) = app.doc.paths().iter().position(|p| *p == path)
         && let Some(n) = prog.nodes.get(i)
     {

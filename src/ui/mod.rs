@@ -190,6 +190,8 @@ pub struct App {
     pub orbit: Orbit,
     pub prefs: Prefs,
     upload: Arc<SceneUpload>,
+    /// The compiled program of the last valid scene (revision `upload_revision`).
+    program: Arc<crate::compile::Program>,
     upload_revision: u64,
     status: Arc<Mutex<PreviewStatus>>,
     changed_at: Instant,
@@ -241,6 +243,7 @@ impl App {
         App {
             orbit: Orbit::from_camera(&scene.camera),
             upload: Arc::new(SceneUpload::new(&scene, &prog)),
+            program: Arc::new(prog),
             upload_revision: doc.revision,
             export_settings: ExportSettings {
                 width: scene.render.width(),
@@ -268,6 +271,11 @@ impl App {
         }
     }
 
+    /// The compiled program of the scene the viewport shows.
+    pub fn program(&self) -> Arc<crate::compile::Program> {
+        self.program.clone()
+    }
+
     pub fn preview_status(&self) -> PreviewStatus {
         self.status.lock().map(|s| s.clone()).unwrap_or_default()
     }
@@ -277,6 +285,7 @@ impl App {
             let scene = self.doc.scene();
             let prog = compile(&scene.root, scene.render.max_distance());
             self.upload = Arc::new(SceneUpload::new(scene, &prog));
+            self.program = Arc::new(prog);
             self.upload_revision = self.doc.revision;
             self.changed_at = Instant::now();
             if self.doc.node(&self.selected).is_none() {
@@ -425,8 +434,7 @@ impl App {
 
     /// Points the view at the selected node's bounding sphere (F).
     pub fn frame_selection(&mut self) {
-        let scene = self.doc.scene();
-        let prog = compile(&scene.root, scene.render.max_distance());
+        let prog = self.program.clone();
         let paths = self.doc.paths();
         let idx = paths.iter().position(|p| *p == self.selected).unwrap_or(0);
         let bound = prog.nodes.get(idx).and_then(|n| n.info.bound);
@@ -445,7 +453,7 @@ impl App {
     /// evaluator; the leaf whose value is nearest zero at the hit is the node hit.
     pub fn pick(&self, x: u32, y: u32, w: u32, h: u32) -> Option<NodePath> {
         let scene = self.doc.scene();
-        let prog = compile(&scene.root, scene.render.max_distance());
+        let prog = &*self.program;
         let cam = crate::trace::RayCamera::new(&self.orbit.camera(), w.max(1), h.max(1));
         let mp = crate::trace::march::MarchParams {
             max_steps: scene.render.max_steps(),
@@ -453,7 +461,7 @@ impl App {
             epsilon: scene.render.epsilon(),
             pixel_angle: cam.pixel_angle,
         };
-        let mut ev = crate::eval::Evaluator::new(&prog);
+        let mut ev = crate::eval::Evaluator::new(prog);
         let dir = cam.ray(x, y);
         let m = crate::trace::march::march(&mut ev, cam.eye, dir, &mp);
         if m.outcome != crate::trace::march::Outcome::Hit {
