@@ -67,14 +67,14 @@ pub const CATEGORIES: &[(&str, &[&str])] = &[
 pub fn template(kind: &str, children: Vec<Value>) -> Value {
     let mut v = match kind {
         "sphere" => json!({"radius": 0.5}),
-        "plane" => json!({"normal": [0, 1, 0], "offset": -1}),
+        "plane" => json!({"normal": [0.0, 1.0, 0.0], "offset": -1.0}),
         "box" => json!({"half_extents": [0.4, 0.4, 0.4]}),
         "cylinder" => json!({"radius": 0.3, "half_height": 0.5}),
-        "cone" => json!({"angle": 30, "height": 1}),
+        "cone" => json!({"angle": 30.0, "height": 1.0}),
         "torus" => json!({"major_radius": 0.5, "minor_radius": 0.15}),
         "capsule" => json!({"a": [0, -0.4, 0], "b": [0, 0.4, 0], "radius": 0.2}),
         "ellipsoid" => json!({"radii": [0.6, 0.4, 0.3]}),
-        "superquadric" => json!({"radii": [0.5, 0.5, 0.5], "p": 4, "q": 4}),
+        "superquadric" => json!({"radii": [0.5, 0.5, 0.5], "p": 4.0, "q": 4.0}),
         "bezier_tube" => {
             json!({"points": [[-0.6, 0, 0], [-0.2, 0.5, 0], [0.2, -0.5, 0], [0.6, 0, 0]], "radius": 0.1})
         }
@@ -84,14 +84,14 @@ pub fn template(kind: &str, children: Vec<Value>) -> Value {
         "blend" => json!({"radius": 0.2}),
         "offset" => json!({"distance": 0.05}),
         "shell" => json!({"thickness": 0.02}),
-        "transform" => json!({"translate": [0, 0, 0]}),
-        "linear" => json!({"matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}),
-        "taper" => json!({"axis": "y", "start_scale": 1, "end_scale": 0.5, "length": 1}),
-        "twist" => json!({"rate": 45, "bound_radius": 1}),
-        "bend" => json!({"rate": 20}),
-        "repeat" => json!({"period": [2, 0, 2], "count": 3}),
+        "transform" => json!({"translate": [0.0, 0.0, 0.0]}),
+        "linear" => json!({"matrix": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]}),
+        "taper" => json!({"axis": "y", "start_scale": 1.0, "end_scale": 0.5, "length": 1.0}),
+        "twist" => json!({"rate": 45.0, "bound_radius": 1.0}),
+        "bend" => json!({"rate": 20.0}),
+        "repeat" => json!({"period": [2.0, 0.0, 2.0], "count": 3}),
         "mirror" => json!({"axes": ["x"]}),
-        "displace" => json!({"amplitude": 0.05, "frequency": 4, "octaves": 3}),
+        "displace" => json!({"amplitude": 0.05, "frequency": 4.0, "octaves": 3}),
         _ => json!({}),
     };
     let m = v.as_object_mut().expect("templates are objects");

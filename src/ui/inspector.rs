@@ -10,11 +10,31 @@ use eframe::egui;
 use serde_json::{Value, json};
 
 /// Edits a JSON value in place with a widget chosen by its shape; returns (changed, dragging).
+/// Fields the format defines as integers.
+fn integer_field(field: &str) -> bool {
+    matches!(
+        field,
+        "octaves" | "beta" | "seed" | "count" | "width" | "height" | "max_steps"
+    )
+}
+
 /// `label` names the widgets for accessibility (screen readers, kittest queries).
 fn value_widget(ui: &mut egui::Ui, label: egui::Id, field: &str, v: &mut Value) -> (bool, bool) {
     let mut changed = false;
     let mut dragging = false;
     let mut num = |ui: &mut egui::Ui, x: &mut Value| {
+        // Integer fields stay integers: the format refuses 3.0 for octaves.
+        if let Some(mut i) = x.as_i64().filter(|_| integer_field(field)) {
+            let r = ui
+                .add(egui::DragValue::new(&mut i).speed(0.05))
+                .labelled_by(label);
+            if r.changed() {
+                *x = json!(i);
+                changed = true;
+            }
+            dragging |= r.dragged();
+            return;
+        }
         let mut f = x.as_f64().unwrap_or(0.0);
         let speed = (f.abs() * 0.01).max(0.001);
         let r = ui
