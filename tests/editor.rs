@@ -178,9 +178,11 @@ fn the_converged_editor_matches_its_snapshot() {
         "the preview converges"
     );
     h.run_steps(1);
-    // Lavapipe's f32 shading may differ in the last bit between CPUs (AVX2 / AVX-512): the
-    // per-pixel colour tolerance absorbs that, and no pixel may fail it.
-    h.snapshot("editor-sphere");
+    // Lavapipe's f32 shading may differ in the last bit between CPUs (FMA or not): the
+    // per-pixel colour tolerance absorbs that, and at most a handful of silhouette pixels,
+    // where one of 64 samples may flip between hit and miss, may fail it.
+    let options = egui_kittest::SnapshotOptions::new().max_failed_pixels(8);
+    h.snapshot_options("editor-sphere", &options);
 }
 
 /// Editing a value through the inspector's real widget: click the radius, type, press Enter.
