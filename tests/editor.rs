@@ -9,7 +9,13 @@ use zeno::scene::default_scene;
 use zeno::ui::App;
 use zeno::ui::document::{Document, Step};
 
-fn harness() -> Option<Harness<'static, App>> {
+/// The editor on `scene` in a `size` window, with `setup` applied to the new app; `None`
+/// (after failing under CI) without an adapter.
+fn harness_on(
+    scene: zeno::scene::Scene,
+    size: egui::Vec2,
+    setup: impl FnOnce(&mut App),
+) -> Option<Harness<'static, App>> {
     if zeno::gpu::GpuContext::headless().is_err() {
         assert!(
             std::env::var_os("CI").is_none(),
@@ -19,10 +25,24 @@ fn harness() -> Option<Harness<'static, App>> {
         return None;
     }
     let h = Harness::builder()
-        .with_size(egui::vec2(1100.0, 700.0))
+        .with_size(size)
         .wgpu()
-        .build_eframe(|cc| App::new(cc, Document::new(default_scene())));
+        .build_eframe(|cc| {
+            let mut app = App::new(cc, Document::new(scene));
+            setup(&mut app);
+            app
+        });
     Some(h)
+}
+
+/// The editor on the built-in default scene.
+fn harness() -> Option<Harness<'static, App>> {
+    harness_on(default_scene(), egui::vec2(1100.0, 700.0), |_| {})
+}
+
+fn sphere_scene() -> zeno::scene::Scene {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/sphere.json");
+    zeno::scene::load_file(std::path::Path::new(path)).unwrap()
 }
 
 #[test]
@@ -153,19 +173,11 @@ fn clicking_the_viewport_selects_the_node_under_the_cursor() {
 /// `tests/snapshots/editor-sphere.png` (`UPDATE_SNAPSHOTS=1` rewrites it).
 #[test]
 fn the_converged_editor_matches_its_snapshot() {
-    if harness().is_none() {
+    let Some(mut h) = harness_on(sphere_scene(), egui::vec2(900.0, 520.0), |app| {
+        app.prefs.timings = false;
+    }) else {
         return;
-    }
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/sphere.json");
-    let scene = zeno::scene::load_file(std::path::Path::new(path)).unwrap();
-    let mut h = Harness::builder()
-        .with_size(egui::vec2(900.0, 520.0))
-        .wgpu()
-        .build_eframe(|cc| {
-            let mut app = App::new(cc, Document::new(scene));
-            app.prefs.timings = false;
-            app
-        });
+    };
     for _ in 0..4000 {
         h.run_steps(1);
         h.render().expect("wgpu render");
@@ -189,15 +201,9 @@ fn the_converged_editor_matches_its_snapshot() {
 #[test]
 fn typing_into_the_inspector_edits_the_document_in_one_undo_step() {
     use egui_kittest::kittest::Queryable;
-    if harness().is_none() {
+    let Some(mut h) = harness_on(sphere_scene(), egui::vec2(900.0, 520.0), |_| {}) else {
         return;
-    }
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/sphere.json");
-    let scene = zeno::scene::load_file(std::path::Path::new(path)).unwrap();
-    let mut h = Harness::builder()
-        .with_size(egui::vec2(900.0, 520.0))
-        .wgpu()
-        .build_eframe(|cc| App::new(cc, Document::new(scene)));
+    };
     h.run_steps(2);
     h.get_by_role_and_label(egui::accesskit::Role::SpinButton, "radius")
         .click();

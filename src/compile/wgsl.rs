@@ -526,7 +526,7 @@ pub(crate) fn finish_reads_point(op: &Op) -> bool {
     )
 }
 
-/// The library function a node's own code calls, beyond its fold step.
+/// The library function a node's leaf or finish code calls (not its fold step or point map).
 pub(crate) fn node_need(op: &Op) -> Option<&'static str> {
     Some(match op {
         Op::Sphere { .. } => "sd_sphere",
@@ -545,14 +545,15 @@ pub(crate) fn node_need(op: &Op) -> Option<&'static str> {
         Op::Complement => "op_complement",
         Op::Offset { .. } => "op_offset",
         Op::Shell { .. } => "op_shell",
-        Op::Transform { .. } | Op::Translate { .. } => "map_transform",
-        Op::Linear { .. } => "map_linear",
         Op::Taper { .. } => "value_taper",
         Op::Twist { .. } => "value_twist",
         Op::Bend { .. } => "value_bend",
         Op::Repeat { .. } => "value_repeat",
-        Op::Mirror { .. } => "map_mirror",
         Op::Displace { .. } => "value_displace",
+        // Their value is a scale or nothing; the point map is `point_need`'s.
+        Op::Transform { .. } | Op::Translate { .. } | Op::Linear { .. } | Op::Mirror { .. } => {
+            return None;
+        }
         Op::Union | Op::Intersection | Op::Difference | Op::Blend { .. } => return None,
     })
 }

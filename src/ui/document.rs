@@ -18,49 +18,12 @@ pub enum Step {
 
 pub type NodePath = Vec<Step>;
 
-/// Node kinds by menu category.
+/// Node kinds by menu category: the format's own groups.
 pub const CATEGORIES: &[(&str, &[&str])] = &[
-    (
-        "Primitives",
-        &[
-            "sphere",
-            "plane",
-            "box",
-            "cylinder",
-            "cone",
-            "torus",
-            "capsule",
-            "ellipsoid",
-            "superquadric",
-            "bezier_tube",
-            "soft_objects",
-        ],
-    ),
-    (
-        "Operations",
-        &[
-            "union",
-            "intersection",
-            "difference",
-            "complement",
-            "blend",
-            "offset",
-            "shell",
-        ],
-    ),
-    (
-        "Transforms and deformations",
-        &[
-            "transform",
-            "linear",
-            "taper",
-            "twist",
-            "bend",
-            "repeat",
-            "mirror",
-        ],
-    ),
-    ("Noise", &["displace"]),
+    ("Primitives", scene::PRIMITIVE_TYPES),
+    ("Operations", scene::OPERATION_TYPES),
+    ("Transforms and deformations", scene::DEFORMATION_TYPES),
+    ("Noise", scene::NOISE_TYPES),
 ];
 
 /// A new node of `kind` with sensible values; operations get `children` (or `child`).
@@ -175,8 +138,15 @@ pub struct Document {
     redo: Vec<Value>,
     /// Continuous edits (a slider drag) with the same key coalesce into one undo step.
     last_key: Option<String>,
-    /// Incremented whenever the parsed scene changes.
+    /// Changes (to a value no other document had) whenever the parsed scene changes.
     pub revision: u64,
+}
+
+/// Revisions are unique across documents, so a new or reopened document never looks
+/// unchanged to the viewport.
+fn next_revision() -> u64 {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
 /// Most undo steps kept.
@@ -193,7 +163,7 @@ impl Document {
             undo: Vec::new(),
             redo: Vec::new(),
             last_key: None,
-            revision: 1,
+            revision: next_revision(),
         }
     }
 
@@ -346,7 +316,7 @@ impl Document {
             Ok(s) => {
                 if s != self.scene {
                     self.scene = s;
-                    self.revision += 1;
+                    self.revision = next_revision();
                 }
                 self.problem = None;
             }

@@ -340,8 +340,6 @@ impl App {
         let (gpu, prompts_only) = (self.gpu, self.prompts_only);
         *self = App::with_doc(doc, prefs, gpu);
         self.prompts_only = prompts_only;
-        // A new document always differs from what the viewport shows.
-        self.upload_revision = 0;
     }
 
     fn open(&mut self, path: PathBuf) {

@@ -203,9 +203,8 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
             });
             ui.separator();
             egui::ScrollArea::vertical().show(ui, |ui| {
-                let root = app.doc.root().clone();
                 let mut drop: Option<(NodePath, NodePath)> = None;
-                node_row(app, ui, &root, vec![], &mut drop);
+                node_row(&mut app.selected, ui, app.doc.root(), vec![], &mut drop);
                 if let Some((from, onto)) = drop {
                     // Dropped onto an n-ary node: becomes its last child; onto any other
                     // node: placed right after it in its parent.
@@ -248,8 +247,9 @@ fn move_by(app: &mut App, by: i64) {
     }
 }
 
+/// One row of the tree (and, open, its children's rows); reports a drop of a dragged row.
 fn node_row(
-    app: &mut App,
+    selected: &mut NodePath,
     ui: &mut egui::Ui,
     v: &serde_json::Value,
     path: NodePath,
@@ -257,30 +257,31 @@ fn node_row(
 ) {
     let kids = child_steps(v);
     let label = Document::label(v);
-    let selected = app.selected == path;
     let id = ui.make_persistent_id(("node", &path));
-    let row = |ui: &mut egui::Ui, app: &mut App, drop: &mut Option<(NodePath, NodePath)>| {
-        let r = ui.dnd_drag_source(ui.scope_id().with(("drag", &path)), path.clone(), |ui| {
-            ui.selectable_label(selected, &label)
-        });
-        if r.inner.clicked() {
-            app.selected = path.clone();
-        }
-        if let Some(from) = r.response.dnd_release_payload::<NodePath>() {
-            *drop = Some(((*from).clone(), path.clone()));
-        }
-    };
+    let row =
+        |ui: &mut egui::Ui, selected: &mut NodePath, drop: &mut Option<(NodePath, NodePath)>| {
+            let on = *selected == path;
+            let r = ui.dnd_drag_source(ui.scope_id().with(("drag", &path)), path.clone(), |ui| {
+                ui.selectable_label(on, &label)
+            });
+            if r.inner.clicked() {
+                *selected = path.clone();
+            }
+            if let Some(from) = r.response.dnd_release_payload::<NodePath>() {
+                *drop = Some(((*from).clone(), path.clone()));
+            }
+        };
     if kids.is_empty() {
-        row(ui, app, drop);
+        row(ui, selected, drop);
         return;
     }
     egui::collapsing_header::CollapsingState::load_with_default_open(ui.ctx(), id, path.len() < 6)
-        .show_header(ui, |ui| row(ui, app, drop))
+        .show_header(ui, |ui| row(ui, selected, drop))
         .body(|ui| {
             for (st, kid) in kids {
                 let mut p = path.clone();
                 p.push(st);
-                node_row(app, ui, kid, p, drop);
+                node_row(selected, ui, kid, p, drop);
             }
         });
 }
