@@ -4,6 +4,7 @@
 //! Lipschitz bounds) → `eval` (f64 evaluation) → `trace` (reference sphere tracer) →
 //! `export` / `ui` (the egui editor) / `cli`. See ARCHITECTURE.md.
 
+pub mod accel;
 pub mod cli;
 pub mod compile;
 pub mod eval;

@@ -250,6 +250,11 @@ fn bad_input_is_refused_with_exit_code_2_and_no_output() {
     );
     refused(&["render", &scene, "-o", o, "--width", "-3"], &out, &[]);
     refused(&["render", &scene, "-o", o, "--bogus"], &out, &[]);
+    refused(
+        &["render", &scene, "-o", o, "--accel", "prune,warp"],
+        &out,
+        &["--accel", "unknown acceleration \"warp\""],
+    );
     // An unwritable auxiliary output: nothing at all is written, not even the PNG.
     let depth_dir = d.join("depth-is-a-dir.npy");
     std::fs::create_dir_all(&depth_dir).unwrap();

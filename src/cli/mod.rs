@@ -95,6 +95,11 @@ struct RenderArgs {
     /// Bits per channel of the PNG: 8 (dithered) or 16.
     #[arg(long, default_value_t = 8)]
     bit_depth: u8,
+    /// Accelerations: none, auto (what pays off for the scene) or a comma-separated list of
+    /// prune (per-cell pruned programs and bounding-sphere skips) and segment (local
+    /// Lipschitz constants of soft objects).
+    #[arg(long, default_value = "auto")]
+    accel: String,
 }
 
 #[derive(clap::Args, Debug)]

@@ -1,6 +1,7 @@
 //! `zeno render`: the CPU reference tracer, antialiasing and every output file.
 
 use super::{Failure, RenderArgs, bad_input, check_output, check_size, load_scene};
+use crate::accel::AccelChoice;
 use crate::compile;
 use crate::export::{atomic::Staged, npy, png};
 use crate::scene::{self, Scene};
@@ -57,6 +58,9 @@ pub(super) fn run(a: &RenderArgs) -> Result<(), Failure> {
         }
     }
     let prog = compile::compile(&scene.root, opts.max_distance);
+    opts.accel = AccelChoice::parse(&a.accel)
+        .map_err(|e| bad_input(format!("--accel: {e}")))?
+        .resolve(&prog);
     let frame =
         trace::render(&scene, &prog, &opts, &AtomicBool::new(false)).map_err(|e| Failure {
             code: 1,
@@ -65,13 +69,16 @@ pub(super) fn run(a: &RenderArgs) -> Result<(), Failure> {
     write_outputs(a, &scene, &frame)?;
     let s = &frame.stats;
     eprintln!(
-        "zeno: wrote {} ({}x{}, {:.3} s, mean steps {:.1}, hit fraction {:.3})",
+        "zeno: wrote {} ({}x{}, {:.3} s, mean steps {:.1}, hit fraction {:.3}, accel {}, \
+         {:.0} node evaluations per pixel)",
         a.output.display(),
         s.width,
         s.height,
         s.seconds,
         s.mean_steps,
-        s.hit_fraction
+        s.hit_fraction,
+        opts.accel,
+        s.node_evaluations as f64 / s.primary_rays.max(1) as f64
     );
     Ok(())
 }
@@ -127,6 +134,7 @@ pub fn stats_json(f: &Frame) -> String {
         "seconds": s.seconds,
         "primary_rays": s.primary_rays,
         "distance_evaluations": s.distance_evaluations,
+        "node_evaluations": s.node_evaluations,
         "mean_steps": s.mean_steps,
         "max_steps": s.max_steps,
         "hit_fraction": s.hit_fraction,

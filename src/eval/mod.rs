@@ -13,25 +13,68 @@ pub use shapes::bezier as bezier_point;
 use crate::compile::{Op, Program};
 use glam::DVec3;
 
+/// The program that stands for the whole scene near a point (a spatial acceleration's cell).
+#[derive(Copy, Clone)]
+pub struct Local<'p> {
+    pub prog: &'p Program,
+    /// The program's value is a distance bound only inside this ball (centre, radius): outside
+    /// it, the evaluator caps the value at the distance to the ball's boundary. `None`: the
+    /// program equals the scene's everywhere it is used, so no cap is needed.
+    pub valid_in: Option<(DVec3, f64)>,
+}
+
+/// Where a spatial acceleration supplies smaller programs than the scene's own (see
+/// `crate::accel`). Lookups must be cheap: they happen once per distance evaluation.
+pub trait Locate: Sync {
+    /// The program to evaluate at `p`; `None` where the scene's own program must be used.
+    /// `Err(d)`: no surface lies within `d` of `p` (outside every bound), no evaluation needed.
+    fn locate(&self, p: DVec3) -> Result<Option<Local<'_>>, f64>;
+}
+
 /// Scratch space for evaluating one program; one per thread.
 pub struct Evaluator<'p> {
     prog: &'p Program,
+    locate: Option<&'p dyn Locate>,
+    /// While set, `eval` runs this program wherever the point is (see `pin`).
+    pinned: Option<Local<'p>>,
     pts: Vec<DVec3>,
     vals: Vec<f64>,
     cols: Vec<DVec3>,
     /// Distance evaluations so far (one per call of `eval`/`eval_color`).
     pub evaluations: u64,
+    /// Node evaluations so far: what a distance evaluation costs, summed (pruned programs
+    /// have fewer nodes; an evaluation skipped by a bound costs none).
+    pub node_evaluations: u64,
 }
 
 impl<'p> Evaluator<'p> {
     pub fn new(prog: &'p Program) -> Self {
         Evaluator {
             prog,
+            locate: None,
+            pinned: None,
             pts: vec![DVec3::ZERO; prog.n_points],
             vals: vec![0.0; prog.nodes.len()],
             cols: vec![DVec3::ZERO; prog.nodes.len()],
             evaluations: 0,
+            node_evaluations: 0,
         }
+    }
+
+    /// An evaluator whose `eval` asks `locate` for the program to run at each point.
+    pub fn with_locate(prog: &'p Program, locate: Option<&'p dyn Locate>) -> Self {
+        Evaluator {
+            locate,
+            ..Evaluator::new(prog)
+        }
+    }
+
+    /// The root's value of `prog`, a program with at most this evaluator's program's nodes
+    /// and point slots (a pruned copy); counts as a distance evaluation.
+    pub fn eval_program(&mut self, prog: &Program, p: DVec3) -> f64 {
+        self.evaluations += 1;
+        self.run_on(prog, p);
+        self.vals[0]
     }
 
     pub fn program(&self) -> &'p Program {
@@ -41,13 +84,45 @@ impl<'p> Evaluator<'p> {
     /// The root's signed distance bound at `p`.
     pub fn eval(&mut self, p: DVec3) -> f64 {
         self.evaluations += 1;
-        self.run(p);
-        self.vals[0]
+        if let Some(local) = self.pinned {
+            self.run_on(local.prog, p);
+            return cap(self.vals[0], local, p);
+        }
+        match self.locate.map(|l| l.locate(p)) {
+            None | Some(Ok(None)) => {
+                self.run_on(self.prog, p);
+                self.vals[0]
+            }
+            Some(Ok(Some(local))) => {
+                self.run_on(local.prog, p);
+                cap(self.vals[0], local, p)
+            }
+            Some(Err(d)) => d,
+        }
     }
 
-    /// The value of every node at `p` after `eval` (indexed like `Program::nodes`).
+    /// Makes `eval` use the program that stands for the scene at `p` until `unpin`, so that
+    /// the samples of a finite difference around `p` all see one function.
+    pub fn pin(&mut self, p: DVec3) {
+        self.pinned = match self.locate.map(|l| l.locate(p)) {
+            Some(Ok(Some(local))) => Some(local),
+            _ => None,
+        };
+    }
+
+    pub fn unpin(&mut self) {
+        self.pinned = None;
+    }
+
+    /// The value of every node at `p` after `eval` without a `Locate` (indexed like
+    /// `Program::nodes`).
     pub fn node_values(&self) -> &[f64] {
         &self.vals
+    }
+
+    /// Point slot `k` after `eval` without a `Locate` (see `Instr::pt_in`).
+    pub fn point(&self, k: u32) -> DVec3 {
+        self.pts[k as usize]
     }
 
     /// The root's value and its surface colour at `p` (blends mix their children's colours).
@@ -59,8 +134,20 @@ impl<'p> Evaluator<'p> {
     /// the cone, the children's colours mix in proportion to their coverage (Hart Sect. 3).
     pub fn eval_color_cone(&mut self, p: DVec3, cone: f64) -> (f64, DVec3) {
         self.evaluations += 1;
-        self.run(p);
-        let prog = self.prog;
+        let (prog, valid_in) = match self.pinned.map(Ok).or_else(|| {
+            self.locate.map(|l| {
+                l.locate(p).map(|o| {
+                    o.unwrap_or(Local {
+                        prog: self.prog,
+                        valid_in: None,
+                    })
+                })
+            })
+        }) {
+            Some(Ok(local)) => (local.prog, local.valid_in),
+            _ => (self.prog, None),
+        };
+        self.run_on(prog, p);
         for i in (0..prog.nodes.len()).rev() {
             let kids = prog.kids(i);
             self.cols[i] = if kids.is_empty() {
@@ -69,11 +156,19 @@ impl<'p> Evaluator<'p> {
                 blend::combine_color(&prog.code[i].op, kids, &self.vals, &self.cols, cone)
             };
         }
-        (self.vals[0], self.cols[0])
+        let local = Local { prog, valid_in };
+        (cap(self.vals[0], local, p), self.cols[0])
     }
 
-    fn run(&mut self, p: DVec3) {
-        let prog = self.prog;
+    fn run_on(&mut self, prog: &Program, p: DVec3) {
+        if self.vals.len() < prog.nodes.len() {
+            self.vals.resize(prog.nodes.len(), 0.0);
+            self.cols.resize(prog.nodes.len(), DVec3::ZERO);
+        }
+        if self.pts.len() < prog.n_points {
+            self.pts.resize(prog.n_points, DVec3::ZERO);
+        }
+        self.node_evaluations += prog.code.len() as u64;
         self.pts[0] = p;
         for &i in &prog.domain {
             let n = &prog.code[i as usize];
@@ -107,14 +202,30 @@ impl<'p> Evaluator<'p> {
     }
 }
 
+/// A local program's value, capped where it is valid only inside a ball: the true distance
+/// from `p` is at least the distance to the surface inside the ball or to the ball's boundary.
+#[inline]
+fn cap(v: f64, local: Local, p: DVec3) -> f64 {
+    match local.valid_in {
+        Some((c, r)) => {
+            let room = (r - (p - c).length()).max(0.0);
+            v.clamp(-room, room)
+        }
+        None => v,
+    }
+}
+
 /// Central-difference gradient of the root with step `h` (six samples, Hart Sect. 4.1).
 pub fn gradient(ev: &mut Evaluator, p: DVec3, h: f64) -> DVec3 {
     let d = |ev: &mut Evaluator, o: DVec3| ev.eval(p + o) - ev.eval(p - o);
-    DVec3::new(
+    ev.pin(p);
+    let g = DVec3::new(
         d(ev, DVec3::X * h),
         d(ev, DVec3::Y * h),
         d(ev, DVec3::Z * h),
-    ) / (2.0 * h)
+    ) / (2.0 * h);
+    ev.unpin();
+    g
 }
 
 /// The root's normalised gradient; `fallback` where it vanishes or is not finite.

@@ -6,8 +6,9 @@ use super::aa::{AaMode, PixelCtx, PixelOut, cone_pixel, plain_pixel, supersample
 use super::camera::RayCamera;
 use super::march::{MarchParams, Outcome};
 use super::shade::ShadeLight;
+use crate::accel::{Accel, grid::Grid};
 use crate::compile::Program;
-use crate::eval::Evaluator;
+use crate::eval::{Evaluator, Locate};
 use crate::scene::Scene;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -30,6 +31,8 @@ pub struct RenderOptions {
     pub progress: bool,
     /// Rows finished so far, for callers that show their own progress (the editor's export).
     pub rows_done: Option<std::sync::Arc<AtomicU64>>,
+    /// Accelerations (resolved: `auto` already decided).
+    pub accel: Accel,
 }
 
 impl RenderOptions {
@@ -46,6 +49,7 @@ impl RenderOptions {
             threads: None,
             progress: false,
             rows_done: None,
+            accel: Accel::NONE,
         }
     }
 }
@@ -58,6 +62,8 @@ pub struct RenderStats {
     pub primary_rays: u64,
     /// All distance evaluations: primary rays, normals, colours, shadow rays, antialiasing.
     pub distance_evaluations: u64,
+    /// Node evaluations those cost (fewer where pruned programs or bounds stood in).
+    pub node_evaluations: u64,
     pub mean_steps: f64,
     pub max_steps: u32,
     pub hit_fraction: f64,
@@ -200,7 +206,14 @@ fn render_in_pool(
         normal: vec![[0.0; 3]; n],
         stats: RenderStats::default(),
     };
+    let grid = (opts.accel.prune || opts.accel.segment).then(|| {
+        let c = &scene.camera;
+        let reach = 2.0 * (c.eye - c.target).length();
+        Grid::new(prog, (c.target, reach), opts.accel.segment)
+    });
+    let locate: Option<&dyn Locate> = grid.as_ref().map(|g| g as &dyn Locate);
     let evaluations = AtomicU64::new(0);
+    let node_evaluations = AtomicU64::new(0);
     let nonconverged = AtomicU64::new(0);
     let edges: Vec<AtomicBool> = if matches!(opts.aa, AaMode::Adaptive(_)) {
         (0..n).map(|_| AtomicBool::new(false)).collect()
@@ -218,12 +231,13 @@ fn render_in_pool(
         .zip(frame.normal.par_chunks_mut(chunk))
         .enumerate()
         .for_each_init(
-            || Evaluator::new(prog),
+            || Evaluator::with_locate(prog, locate),
             |ev, (band, ((((c, a), d), s), nm))| {
                 if cancel.load(Ordering::Relaxed) {
                     return;
                 }
                 ev.evaluations = 0;
+                ev.node_evaluations = 0;
                 let y0 = band * BAND;
                 for (k, row) in c
                     .iter_mut()
@@ -249,6 +263,7 @@ fn render_in_pool(
                     store((c, a, d, s, nm), &px);
                 }
                 evaluations.fetch_add(ev.evaluations, Ordering::Relaxed);
+                node_evaluations.fetch_add(ev.node_evaluations, Ordering::Relaxed);
                 let rows = (c.len() / w.max(1)) as u64;
                 progress.tick(rows);
                 if let Some(done) = &opts.rows_done {
@@ -282,11 +297,13 @@ fn render_in_pool(
         let results: Vec<(usize, PixelOut)> = flagged
             .par_iter()
             .map_init(
-                || Evaluator::new(prog),
+                || Evaluator::with_locate(prog, locate),
                 |ev, &k| {
                     ev.evaluations = 0;
+                    ev.node_evaluations = 0;
                     let px = supersample_pixel(&cx, ev, (k % w) as u32, (k / w) as u32, ns);
                     evaluations.fetch_add(ev.evaluations, Ordering::Relaxed);
+                    node_evaluations.fetch_add(ev.node_evaluations, Ordering::Relaxed);
                     (k, px)
                 },
             )
@@ -308,6 +325,7 @@ fn render_in_pool(
         seconds: start.elapsed().as_secs_f64(),
         primary_rays: n as u64,
         distance_evaluations: evaluations.load(Ordering::Relaxed),
+        node_evaluations: node_evaluations.load(Ordering::Relaxed),
         mean_steps: total_steps as f64 / n.max(1) as f64,
         max_steps: frame.steps.iter().copied().max().unwrap_or(0),
         hit_fraction: hits as f64 / n.max(1) as f64,

@@ -1,0 +1,450 @@
+//! Lipschitz pruning (Barbier et al. 2025): the program that equals a scene's program
+//! everywhere inside a ball, without the nodes the ball proves irrelevant.
+//!
+//! Every node's value is 1-Lipschitz in its own input point, and the input point moves at
+//! most `M` times as far as the world point (`M` is the product of the point maps' Lipschitz
+//! constants above the node). So one evaluation at the ball's centre `c` gives each node an
+//! interval `v(c) ± M r` over the ball of radius `r`. A child of a union whose interval lies
+//! above another child's never attains the minimum there; a child of a smooth union lying
+//! more than the blend radius above the running minimum never changes the blend. Such
+//! children go, and n-ary nodes left with one child collapse into it. The result equals the
+//! original exactly in the ball (the exponential blend to within e^-30 of its radius).
+//!
+//! With `local` set, soft objects on the hard-CSG spine (reached from the root through
+//! unions, intersections, differences, complements and similarity transforms, where scaling
+//! a child's value by a positive factor changes no zero set) also take the Lipschitz constant
+//! of the keys that reach the ball (Hart Sect. 2.5.4's local constants). Their values are
+//! then bounds only inside the ball, which the evaluator enforces (`eval::Local::valid_in`).
+
+use crate::compile::{Bound, Instr, Op, PNode, Program, SoftKeyData};
+use crate::eval::Evaluator;
+use crate::eval::prims::{CUBIC_LIP_TIMES_R, WYVILL_LIP_TIMES_R};
+use crate::scene::{BlendMode, BlendOp, Falloff};
+use glam::DVec3;
+use std::sync::Arc;
+
+/// A pruned program and whether its values are only locally valid bounds.
+#[derive(Clone, Debug)]
+pub struct Pruned {
+    pub prog: Program,
+    pub local: bool,
+    /// The root's value at the ball's centre.
+    pub center_value: f64,
+}
+
+/// The work one evaluation of `prog` costs, in node evaluations (soft-object keys count one
+/// each): what pruning is trying to shrink.
+pub fn cost(prog: &Program) -> usize {
+    prog.code
+        .iter()
+        .map(|n| match &n.op {
+            Op::SoftObjects { keys, .. } => keys.len().max(1),
+            _ => 1,
+        })
+        .sum()
+}
+
+/// Lipschitz constant of the map from a node's input point to its children's input point;
+/// infinite where the map has none usable here (bends, twists, tapers, repetitions).
+fn point_lipschitz(op: &Op) -> f64 {
+    match op {
+        Op::Transform { inv_s, .. } => *inv_s,
+        Op::Translate { .. } | Op::Mirror { .. } => 1.0,
+        Op::Linear { inv, .. } => {
+            // Frobenius norm >= spectral norm.
+            (inv.x_axis.length_squared()
+                + inv.y_axis.length_squared()
+                + inv.z_axis.length_squared())
+            .sqrt()
+        }
+        Op::Taper { .. } | Op::Twist { .. } | Op::Bend { .. } | Op::Repeat { .. } => f64::INFINITY,
+        _ => 1.0,
+    }
+}
+
+/// Where scaling a child's value by a positive factor changes neither the zero set nor the
+/// validity of the parent's bound.
+fn passes_scale(op: &Op) -> bool {
+    matches!(
+        op,
+        Op::Union
+            | Op::Intersection
+            | Op::Difference
+            | Op::Complement
+            | Op::Transform { .. }
+            | Op::Translate { .. }
+    )
+}
+
+/// How far above the running minimum a smooth union's operand must lie to leave it unchanged
+/// (`None`: pseudonorm, whose operand must also lie above the radius).
+fn blend_reach(mode: BlendMode, r: f64) -> f64 {
+    match mode {
+        BlendMode::Polynomial => r,
+        BlendMode::Exponential => 30.0 * r,
+        BlendMode::Pseudonorm => 0.0,
+    }
+}
+
+#[derive(Copy, Clone)]
+struct Iv {
+    lo: f64,
+    hi: f64,
+}
+
+impl Iv {
+    fn neg(self) -> Iv {
+        Iv {
+            lo: -self.hi,
+            hi: -self.lo,
+        }
+    }
+}
+
+/// Prunes `prog` for the ball (`center`, `radius`).
+pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned {
+    let n = prog.code.len();
+    let mut ev = Evaluator::new(prog);
+    ev.eval(center);
+    let vals = ev.node_values();
+    // Point-map Lipschitz factor and spine flag, top-down (preorder: parents first).
+    let mut m = vec![1.0f64; n];
+    let mut spine = vec![false; n];
+    spine[0] = true;
+    for i in 0..n {
+        if prog.nodes[i].info.warning.is_some() {
+            m[i] = f64::INFINITY;
+        }
+        let f = m[i] * point_lipschitz(&prog.code[i].op);
+        let s = spine[i] && passes_scale(&prog.code[i].op);
+        for &k in prog.kids(i) {
+            m[k as usize] = f;
+            spine[k as usize] = s;
+        }
+    }
+    let iv = |i: usize| {
+        let w = m[i] * radius;
+        let v = vals[i];
+        if w.is_finite() && v.is_finite() {
+            Iv {
+                lo: v - w,
+                hi: v + w,
+            }
+        } else {
+            Iv {
+                lo: f64::NEG_INFINITY,
+                hi: f64::INFINITY,
+            }
+        }
+    };
+    let mut b = Builder {
+        src: prog,
+        out: Program {
+            nodes: Vec::new(),
+            code: Vec::new(),
+            children: Vec::new(),
+            n_points: prog.n_points,
+            domain: Vec::new(),
+        },
+        kept: vec![Vec::new(); n],
+        soft: vec![None; n],
+        local: false,
+    };
+    // Relevance thresholds (top-down): a node's value matters to the root only where it is
+    // below t[i]; a child whose interval lies above its threshold is replaced by +inf, which
+    // every union-like operation ignores.
+    let mut t = vec![f64::INFINITY; n];
+    for i in 0..n {
+        let kids = prog.kids(i);
+        let union_like = thresholds(&prog.code[i].op, kids, t[i], &iv, &mut t);
+        if kids.len() > 1 {
+            b.kept[i] = if union_like {
+                let kept: Vec<u32> = kids
+                    .iter()
+                    .copied()
+                    .filter(|&k| iv(k as usize).lo <= t[k as usize])
+                    .collect();
+                if kept.is_empty() {
+                    // Irrelevant everywhere in the ball: any one child is as good.
+                    vec![kids[0]]
+                } else {
+                    kept
+                }
+            } else {
+                keep_children(&prog.code[i].op, kids, &iv)
+            };
+        }
+        if let Op::SoftObjects { .. } = &prog.code[i].op {
+            let q = ev.point(prog.code[i].pt_in);
+            b.soft[i] = prune_keys(&prog.code[i].op, q, m[i] * radius, local && spine[i]);
+        }
+    }
+    b.build(0);
+    Pruned {
+        prog: b.out,
+        local: b.local,
+        center_value: vals[0],
+    }
+}
+
+/// Sets the children's relevance thresholds from node `i`'s (`ti`); true where the node is
+/// a union or a polynomial or exponential smooth union, whose children go when their
+/// intervals lie above their thresholds.
+///
+/// For a smooth union N = smin(a, b) of reach R (N = b where a >= b + R; smin is monotone
+/// in both operands), raising `a` only where a >= T_a leaves N unchanged or at least T_N
+/// (so the root unchanged) for T_a = b's upper bound + R, or T_N + R (where b > a - R,
+/// N >= smin(a, a - R) = a - R), or T_N itself where b >= T_N + R in the whole ball. Each
+/// argument holds pointwise, so the least applies. A hard union is the case R = 0.
+fn thresholds(op: &Op, kids: &[u32], ti: f64, iv: &impl Fn(usize) -> Iv, t: &mut [f64]) -> bool {
+    let (reach, scale) = match op {
+        Op::Union => (0.0, 1.0),
+        Op::Blend {
+            r,
+            mode: mode @ (BlendMode::Polynomial | BlendMode::Exponential),
+            op: BlendOp::Union,
+            inv_lip,
+            ..
+        } if *inv_lip > 0.0 => (blend_reach(*mode, *r), *inv_lip),
+        Op::Transform { s, .. } => {
+            set_all(kids, ti / s, t);
+            return false;
+        }
+        Op::Translate { .. } | Op::Mirror { .. } => {
+            set_all(kids, ti, t);
+            return false;
+        }
+        Op::Offset { d } => {
+            set_all(kids, ti + d, t);
+            return false;
+        }
+        _ => return false,
+    };
+    let tn = ti / scale;
+    if matches!(op, Op::Union) {
+        // Commutative: every other child bounds the minimum.
+        let (mut h1, mut h2, mut arg) = (f64::INFINITY, f64::INFINITY, usize::MAX);
+        for (j, &k) in kids.iter().enumerate() {
+            let h = iv(k as usize).hi;
+            if h < h1 {
+                (h2, h1, arg) = (h1, h, j);
+            } else if h < h2 {
+                h2 = h;
+            }
+        }
+        for (j, &k) in kids.iter().enumerate() {
+            let other = if j == arg { h2 } else { h1 };
+            t[k as usize] = tn.min(other);
+        }
+        return true;
+    }
+    // A left fold acc_k = smin(acc_{k-1}, c_k); acc_0 = c_0, acc_{n-1} = N / scale.
+    let far = reach;
+    let mut t_acc = tn;
+    let mut min_hi_before: Vec<f64> = Vec::with_capacity(kids.len());
+    let mut m = f64::INFINITY;
+    for &k in kids {
+        min_hi_before.push(m);
+        m = m.min(iv(k as usize).hi);
+    }
+    for j in (1..kids.len()).rev() {
+        let c = iv(kids[j] as usize);
+        let mut tc = (min_hi_before[j] + reach).min(t_acc + far);
+        if j == 1 && iv(kids[0] as usize).lo >= t_acc + far {
+            tc = tc.min(t_acc);
+        }
+        t[kids[j] as usize] = tc;
+        let mut next = (c.hi + reach).min(t_acc + far);
+        if c.lo >= t_acc + far {
+            next = next.min(t_acc);
+        }
+        t_acc = next;
+    }
+    t[kids[0] as usize] = t_acc;
+    true
+}
+
+fn set_all(kids: &[u32], v: f64, t: &mut [f64]) {
+    for &k in kids {
+        t[k as usize] = v;
+    }
+}
+
+/// The children of an n-ary node that may change its value somewhere in the ball.
+fn keep_children(op: &Op, kids: &[u32], iv: &impl Fn(usize) -> Iv) -> Vec<u32> {
+    // Everything is a (smooth) union of signed operands: intersection = −union(−a, −b),
+    // difference = −union(−a, b). `reach`: how far above the running minimum an operand
+    // must lie to be irrelevant; `floor`: the pseudonorm's extra condition.
+    let (first_sign, rest_sign, reach, floor, commutes) = match op {
+        Op::Union => (1.0, 1.0, 0.0, f64::NEG_INFINITY, true),
+        Op::Intersection => (-1.0, -1.0, 0.0, f64::NEG_INFINITY, true),
+        Op::Difference => (-1.0, 1.0, 0.0, f64::NEG_INFINITY, false),
+        Op::Blend { r, mode, op, .. } => {
+            let floor = if *mode == BlendMode::Pseudonorm {
+                *r
+            } else {
+                f64::NEG_INFINITY
+            };
+            let reach = blend_reach(*mode, *r);
+            match op {
+                BlendOp::Union => (1.0, 1.0, reach, floor, false),
+                BlendOp::Intersection => (-1.0, -1.0, reach, floor, false),
+                BlendOp::Difference => (-1.0, 1.0, reach, floor, false),
+            }
+        }
+        _ => return kids.to_vec(),
+    };
+    let signed = |k: usize, s: f64| {
+        let v = iv(k);
+        if s < 0.0 { v.neg() } else { v }
+    };
+    let irrelevant = |x: Iv, min_hi: f64| x.lo > min_hi + reach && x.lo >= floor;
+    if commutes {
+        // Hard union or intersection: any child above the least upper bound goes.
+        let s = first_sign;
+        let min_hi = kids
+            .iter()
+            .map(|&k| signed(k as usize, s).hi)
+            .fold(f64::INFINITY, f64::min);
+        let kept: Vec<u32> = kids
+            .iter()
+            .copied()
+            .filter(|&k| !irrelevant(signed(k as usize, s), min_hi))
+            .collect();
+        return if kept.is_empty() { kids.to_vec() } else { kept };
+    }
+    // Folds left to right: the running value never exceeds the least upper bound so far.
+    let mut kept = vec![kids[0]];
+    let mut min_hi = signed(kids[0] as usize, first_sign).hi;
+    for &k in &kids[1..] {
+        let x = signed(k as usize, rest_sign);
+        if irrelevant(x, min_hi) {
+            continue;
+        }
+        // A blend of exactly two operands where the first is irrelevant is the second.
+        let first = signed(kept[0] as usize, first_sign);
+        if kept.len() == 1 && first_sign == rest_sign && irrelevant(first, x.hi) {
+            kept[0] = k;
+            min_hi = x.hi;
+            continue;
+        }
+        kept.push(k);
+        min_hi = min_hi.min(x.hi);
+    }
+    kept
+}
+
+/// The soft-object keys whose support reaches the ball (centre `q`, radius `w` in the node's
+/// space), with the Lipschitz constant and bound of those keys when `local`.
+fn prune_keys(op: &Op, q: DVec3, w: f64, local: bool) -> Option<(Op, bool)> {
+    let Op::SoftObjects {
+        keys,
+        threshold,
+        falloff,
+        inv_lip,
+        bound,
+    } = op
+    else {
+        return None;
+    };
+    if !w.is_finite() {
+        return None;
+    }
+    let near: Vec<SoftKeyData> = keys
+        .iter()
+        .filter(|k| (k.center - q).length() < k.radius + w)
+        .cloned()
+        .collect();
+    if near.len() == keys.len() && !local {
+        return None;
+    }
+    let (inv_lip, bound) = if local {
+        let per_r = match falloff {
+            Falloff::Cubic => CUBIC_LIP_TIMES_R,
+            Falloff::Wyvill => WYVILL_LIP_TIMES_R,
+        };
+        let lip: f64 = near.iter().map(|k| k.weight.abs() * per_r / k.radius).sum();
+        let b = near
+            .iter()
+            .filter(|k| k.weight > 0.0)
+            .map(|k| Bound {
+                center: k.center,
+                radius: k.radius,
+            })
+            .reduce(Bound::merge)
+            .unwrap_or(Bound {
+                center: q,
+                radius: 0.0,
+            });
+        (if lip > 0.0 { 1.0 / lip } else { 1.0 }, b)
+    } else {
+        (*inv_lip, *bound)
+    };
+    let op = Op::SoftObjects {
+        keys: Arc::from(near),
+        threshold: *threshold,
+        falloff: *falloff,
+        inv_lip,
+        bound,
+    };
+    Some((op, local))
+}
+
+struct Builder<'a> {
+    src: &'a Program,
+    out: Program,
+    kept: Vec<Vec<u32>>,
+    soft: Vec<Option<(Op, bool)>>,
+    local: bool,
+}
+
+impl Builder<'_> {
+    /// Copies node `i` (or the one child it collapses into) and returns its new index.
+    fn build(&mut self, i: usize) -> u32 {
+        stacker::maybe_grow(64 * 1024, 16 << 20, || self.build_inner(i))
+    }
+
+    fn build_inner(&mut self, i: usize) -> u32 {
+        let src = self.src;
+        let all = src.kids(i);
+        let kids: Vec<u32> = if all.len() > 1 {
+            std::mem::take(&mut self.kept[i])
+        } else {
+            all.to_vec()
+        };
+        let op = &src.code[i].op;
+        let passes = match op {
+            Op::Union | Op::Intersection | Op::Difference => true,
+            Op::Blend { inv_lip, .. } => *inv_lip == 1.0,
+            _ => false,
+        };
+        if all.len() > 1 && kids.len() == 1 && passes {
+            return self.build(kids[0] as usize);
+        }
+        let idx = self.out.code.len() as u32;
+        let instr = &src.code[i];
+        let op = match self.soft[i].take() {
+            Some((op, local)) => {
+                self.local |= local;
+                op
+            }
+            None => instr.op.clone(),
+        };
+        if instr.pt_in != instr.pt_out {
+            self.out.domain.push(idx);
+        }
+        self.out.code.push(Instr {
+            op,
+            pt_in: instr.pt_in,
+            pt_out: instr.pt_out,
+            kids: (0, 0),
+        });
+        let node: PNode = src.nodes[i].clone();
+        self.out.nodes.push(node);
+        let new_kids: Vec<u32> = kids.iter().map(|&k| self.build(k as usize)).collect();
+        let a = self.out.children.len() as u32;
+        self.out.children.extend(new_kids);
+        self.out.code[idx as usize].kids = (a, self.out.children.len() as u32);
+        idx
+    }
+}

@@ -1,0 +1,252 @@
+//! Accelerations may not change the picture: pruned programs equal the scene's program in
+//! their ball, locally valid soft-object bounds are real distance bounds, and renders with
+//! and without accelerations agree on every asset and on random trees.
+
+use glam::DVec3;
+use std::sync::atomic::AtomicBool;
+use zeno::accel::{Accel, prune::prune};
+use zeno::compile::{Program, compile};
+use zeno::eval::Evaluator;
+use zeno::scene::random::{Ids, random_tree};
+use zeno::scene::{Scene, from_json_str, load_file};
+use zeno::trace::{RayCamera, RenderOptions, render};
+use zeno::util::SplitMix64;
+
+fn in_ball(rng: &mut SplitMix64, c: DVec3, r: f64) -> DVec3 {
+    loop {
+        let u = DVec3::new(rng.signed(), rng.signed(), rng.signed());
+        if u.length_squared() <= 1.0 {
+            return c + u * r;
+        }
+    }
+}
+
+#[test]
+fn pruned_programs_equal_the_program_in_their_ball() {
+    let mut rng = SplitMix64::new(61);
+    let (mut total, mut smaller) = (0, 0);
+    for case in 0..300 {
+        let size = 2 + case % 60;
+        let root = random_tree(size, &mut rng, &mut Ids(1));
+        let prog = compile(&root, 50.0);
+        let mut full = Evaluator::new(&prog);
+        for _ in 0..4 {
+            let c = DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 1.5;
+            let r = rng.range(0.02, 1.0);
+            let p = prune(&prog, c, r, false);
+            assert!(!p.local);
+            total += 1;
+            smaller += (p.prog.code.len() < prog.code.len()) as usize;
+            let mut ev = Evaluator::new(&prog);
+            for _ in 0..40 {
+                let x = in_ball(&mut rng, c, r);
+                let (a, b) = (full.eval(x), ev.eval_program(&p.prog, x));
+                // Equal, up to the e^-30 tail of an exponential blend's influence.
+                let tol = 1e-9 * (1.0 + a.abs());
+                assert!(
+                    (a - b).abs() <= tol || (a.is_nan() && b.is_nan()),
+                    "case {case}: pruned {b} vs {a} at {x} (ball {c}, {r})"
+                );
+            }
+        }
+    }
+    // The test must exercise pruning, not only programs it left alone.
+    assert!(smaller * 10 > total, "only {smaller} of {total} pruned");
+}
+
+/// Soft objects with Lipschitz constants of their nearby keys: inside the ball, a positive
+/// value `d` must leave the segment of length `d` free of the surface in every direction.
+#[test]
+fn local_soft_object_bounds_are_distance_bounds() {
+    let mut rng = SplitMix64::new(7);
+    for case in 0..40 {
+        let keys: Vec<String> = (0..60)
+            .map(|_| {
+                let c = DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 3.0;
+                format!(
+                    r#"{{"center": [{}, {}, {}], "radius": {}, "weight": {}}}"#,
+                    c.x,
+                    c.y,
+                    c.z,
+                    rng.range(0.5, 1.5),
+                    rng.range(0.3, 1.2)
+                )
+            })
+            .collect();
+        let falloff = if case % 2 == 0 { "wyvill" } else { "cubic" };
+        let json = format!(
+            r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 9], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}},
+               "root": {{"type": "soft_objects",
+               "threshold": 0.4, "falloff": "{falloff}", "keys": [{}]}}}}"#,
+            keys.join(",")
+        );
+        let scene = from_json_str(&json, "soft.json").expect("valid scene");
+        let prog = compile(&scene.root, 50.0);
+        let mut full = Evaluator::new(&prog);
+        let c = DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 2.0;
+        let r = rng.range(0.2, 1.0);
+        let p = prune(&prog, c, r, true);
+        let local = zeno::eval::Local {
+            prog: &p.prog,
+            valid_in: p.local.then_some((c, r)),
+        };
+        struct One<'a>(zeno::eval::Local<'a>);
+        impl zeno::eval::Locate for One<'_> {
+            fn locate(&self, _: DVec3) -> Result<Option<zeno::eval::Local<'_>>, f64> {
+                Ok(Some(self.0))
+            }
+        }
+        let one = One(local);
+        let mut ev = Evaluator::with_locate(&prog, Some(&one));
+        for _ in 0..200 {
+            let x = in_ball(&mut rng, c, r);
+            let d = ev.eval(x);
+            let f = full.eval(x);
+            assert_eq!(d > 0.0, f > 0.0, "case {case}: sign differs at {x}");
+            if d <= 0.0 {
+                continue;
+            }
+            let u = DVec3::new(rng.signed(), rng.signed(), rng.signed()).normalize();
+            for k in 1..=32 {
+                let y = x + u * (d * k as f64 / 32.0 * (1.0 - 1e-9));
+                assert!(
+                    full.eval(y) > 0.0,
+                    "case {case}: surface within the bound {d} of {x}"
+                );
+            }
+        }
+    }
+}
+
+fn frame(scene: &Scene, prog: &Program, accel: Accel, w: u32, h: u32) -> zeno::trace::Frame {
+    let mut o = RenderOptions::from_scene(scene);
+    o.width = w;
+    o.height = h;
+    o.accel = accel;
+    render(scene, prog, &o, &AtomicBool::new(false)).expect("not cancelled")
+}
+
+/// Hit masks agree except at silhouettes (a disagreeing pixel has a neighbour of the other
+/// kind in the reference), the 99th percentile of the depth difference is at most 0.01 of a
+/// pixel footprint and no ray more often fails to converge.
+fn same_picture(name: &str, scene: &Scene, accel: Accel) {
+    let prog = compile(&scene.root, scene.render.max_distance());
+    let (w, h) = (96, 72);
+    let a = frame(scene, &prog, Accel::NONE, w, h);
+    let b = frame(scene, &prog, accel, w, h);
+    let cam = RayCamera::new(&scene.camera, w, h);
+    let hit = |f: &zeno::trace::Frame, k: usize| f.depth[k].is_finite();
+    let (w, h) = (w as usize, h as usize);
+    let mut errs = Vec::new();
+    for k in 0..w * h {
+        if hit(&a, k) != hit(&b, k) {
+            let (i, j) = (k % w, k / w);
+            let edge = [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)]
+                .iter()
+                .any(|(di, dj)| {
+                    let (x, y) = (i as i64 + di, j as i64 + dj);
+                    x >= 0
+                        && y >= 0
+                        && (x as usize) < w
+                        && (y as usize) < h
+                        && hit(&a, y as usize * w + x as usize) != hit(&a, k)
+                });
+            assert!(
+                edge,
+                "{name} ({accel}): pixel {i},{j} flips away from a silhouette"
+            );
+        } else if hit(&a, k) {
+            let t = a.depth[k] as f64;
+            errs.push((a.depth[k] as f64 - b.depth[k] as f64).abs() / (t * cam.pixel_angle));
+        }
+    }
+    errs.sort_by(f64::total_cmp);
+    if let Some(p99) = errs.get(errs.len() * 99 / 100) {
+        assert!(
+            *p99 <= 0.01,
+            "{name} ({accel}): p99 depth error {p99} footprints"
+        );
+    }
+    assert!(
+        b.stats.nonconverged_rays <= a.stats.nonconverged_rays + (w * h / 1000) as u64,
+        "{name} ({accel}): {} rays hit the step limit, {} without",
+        b.stats.nonconverged_rays,
+        a.stats.nonconverged_rays
+    );
+}
+
+#[test]
+fn accelerations_keep_every_asset_picture() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes");
+    let mut paths: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    paths.sort();
+    for p in paths {
+        let scene = load_file(&p).expect("asset loads");
+        let name = p.file_name().unwrap().to_string_lossy().to_string();
+        for accel in [
+            Accel::only("prune").unwrap(),
+            Accel {
+                segment: true,
+                prune: true,
+            },
+        ] {
+            same_picture(&name, &scene, accel);
+        }
+    }
+}
+
+/// A random union of nested unions of translated spheres and boxes: an exact distance
+/// outside, so a converged ray lies within the threshold of the surface whatever the step
+/// sequence, and depths must agree. (With loose bounds `d < threshold` holds in a shell
+/// whose thickness grows with the Lipschitz constants, and different step sequences may stop
+/// at different depths inside it.)
+fn random_exact_union(rng: &mut SplitMix64, n: usize) -> String {
+    let leaf = |rng: &mut SplitMix64| {
+        let t = DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 1.5;
+        let shape = if rng.unit() < 0.5 {
+            format!(r#"{{"type": "sphere", "radius": {}}}"#, rng.range(0.1, 0.5))
+        } else {
+            let h = rng.range(0.1, 0.4);
+            format!(
+                r#"{{"type": "box", "half_extents": [{h}, {}, {h}]}}"#,
+                h * 1.5
+            )
+        };
+        format!(
+            r#"{{"type": "transform", "translate": [{}, {}, {}], "child": {shape}}}"#,
+            t.x, t.y, t.z
+        )
+    };
+    let groups: Vec<String> = (0..n.div_ceil(4))
+        .map(|_| {
+            let kids: Vec<String> = (0..4).map(|_| leaf(rng)).collect();
+            format!(r#"{{"type": "union", "children": [{}]}}"#, kids.join(","))
+        })
+        .collect();
+    format!(r#"{{"type": "union", "children": [{}]}}"#, groups.join(","))
+}
+
+#[test]
+fn accelerations_keep_random_tree_pictures() {
+    let mut rng = SplitMix64::new(2026);
+    for case in 0..10 {
+        let root = random_exact_union(&mut rng, 8 + case * 12);
+        let scene = from_json_str(
+            &format!(
+                r#"{{"format": "zeno-scene", "version": 1, "root": {root},
+                "camera": {{"eye": [0, 1.5, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}}}"#
+            ),
+            "random.json",
+        )
+        .unwrap();
+        assert!(compile(&scene.root, 50.0).root().info.exact);
+        same_picture(
+            &format!("random union {case}"),
+            &scene,
+            Accel::only("prune").unwrap(),
+        );
+    }
+}
