@@ -37,10 +37,10 @@ fn pruned_programs_equal_the_program_in_their_ball() {
             assert!(!p.local);
             total += 1;
             smaller += (p.prog.code.len() < prog.code.len()) as usize;
-            let mut ev = Evaluator::new(&prog);
+            let mut ev = Evaluator::new(&p.prog);
             for _ in 0..40 {
                 let x = in_ball(&mut rng, c, r);
-                let (a, b) = (full.eval(x), ev.eval_program(&p.prog, x));
+                let (a, b) = (full.eval(x), ev.eval(x));
                 // Equal, up to the e^-30 tail of an exponential blend's influence.
                 let tol = 1e-9 * (1.0 + a.abs());
                 assert!(
@@ -118,6 +118,11 @@ fn local_soft_object_bounds_are_distance_bounds() {
     }
 }
 
+const PRUNE: Accel = Accel {
+    prune: true,
+    ..Accel::NONE
+};
+
 fn frame(scene: &Scene, prog: &Program, accel: Accel, w: u32, h: u32) -> zeno::trace::Frame {
     let mut o = RenderOptions::from_scene(scene);
     o.width = w;
@@ -187,7 +192,7 @@ fn accelerations_keep_every_asset_picture() {
         let scene = load_file(&p).expect("asset loads");
         let name = p.file_name().unwrap().to_string_lossy().to_string();
         for accel in [
-            Accel::only("prune").unwrap(),
+            PRUNE,
             Accel {
                 segment: true,
                 prune: true,
@@ -243,10 +248,6 @@ fn accelerations_keep_random_tree_pictures() {
         )
         .unwrap();
         assert!(compile(&scene.root, 50.0).root().info.exact);
-        same_picture(
-            &format!("random union {case}"),
-            &scene,
-            Accel::only("prune").unwrap(),
-        );
+        same_picture(&format!("random union {case}"), &scene, PRUNE);
     }
 }

@@ -5,10 +5,11 @@
 //! lies within the distance to the root's bounding sphere, which is returned without
 //! evaluating anything (Hart Sect. 2.5.2).
 
+use super::Accel;
 use super::prune::{Pruned, cost, prune};
 use crate::compile::{Bound, Program};
-
 use crate::eval::{Local, Locate};
+use crate::scene::Camera;
 use glam::DVec3;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, OnceLock};
@@ -29,6 +30,8 @@ struct Cell {
     /// Shared with the parent where pruning removed nothing more (the top levels of big
     /// scenes), so memory follows the number of distinct programs.
     pruned: Arc<Pruned>,
+    /// `cost(&pruned.prog)`, kept for the budget and the children's saturation test.
+    cost: usize,
     center: DVec3,
     ball: f64,
     leaf: bool,
@@ -36,10 +39,15 @@ struct Cell {
 }
 
 impl Cell {
-    fn new(parent: &Arc<Pruned>, at: (DVec3, f64), depth: u32, local: bool) -> Cell {
+    /// The cell at `at` (centre, side), pruned from `parent`'s program of cost `parent_cost`.
+    fn new(
+        (parent, parent_cost): (&Arc<Pruned>, usize),
+        at: (DVec3, f64),
+        depth: u32,
+        local: bool,
+    ) -> Cell {
         let (center, side) = at;
         let ball = side * 0.5 * 3f64.sqrt() * BALL;
-        let parent_cost = cost(&parent.prog);
         let mut pruned = Arc::new(prune(&parent.prog, center, ball, local));
         let c = cost(&pruned.prog);
         let center_value = pruned.center_value;
@@ -55,6 +63,7 @@ impl Cell {
         let leaf = depth >= MAX_DEPTH || c <= LEAF_COST || far || saturated;
         Cell {
             pruned,
+            cost: c,
             center,
             ball,
             leaf,
@@ -81,6 +90,15 @@ pub struct Grid {
 }
 
 impl Grid {
+    /// The grid a render with `accel` uses, if any: unbounded scenes get a cube reaching twice
+    /// the camera's distance around its target, where most steps happen.
+    pub fn for_render(prog: &Program, camera: &Camera, accel: Accel) -> Option<Grid> {
+        (accel.prune || accel.segment).then(|| {
+            let reach = 2.0 * (camera.eye - camera.target).length();
+            Grid::new(prog, (camera.target, reach), accel.segment)
+        })
+    }
+
     /// The octree over the root's bounding sphere (or, for an unbounded scene, over a cube of
     /// half-size `fallback.1` around `fallback.0`). `local`: use local Lipschitz constants.
     pub fn new(prog: &Program, fallback: (DVec3, f64), local: bool) -> Grid {
@@ -96,11 +114,14 @@ impl Grid {
             min: center - DVec3::splat(half),
             side,
             root: Cell::new(
-                &Arc::new(Pruned {
-                    prog: prog.clone(),
-                    local: false,
-                    center_value: f64::INFINITY,
-                }),
+                (
+                    &Arc::new(Pruned {
+                        prog: prog.clone(),
+                        local: false,
+                        center_value: f64::INFINITY,
+                    }),
+                    cost(prog),
+                ),
                 (center, side),
                 0,
                 local,
@@ -109,11 +130,6 @@ impl Grid {
             local,
             budget: AtomicUsize::new(NODE_BUDGET),
         }
-    }
-
-    /// Program cost at the root cell (the whole scene after one pruning).
-    pub fn root_cost(&self) -> usize {
-        cost(&self.root.pruned.prog)
     }
 }
 
@@ -143,57 +159,27 @@ impl Locate for Grid {
             );
             let parent = cell;
             let local = self.local;
-            if parent.kids[o].get().is_none() {
-                let c = cost(&parent.pruned.prog);
-                let left = self.budget.load(Ordering::Relaxed);
-                if left < c
-                    || self
-                        .budget
-                        .compare_exchange(left, left - c, Ordering::Relaxed, Ordering::Relaxed)
-                        .is_err()
-                {
-                    break;
-                }
+            // A new cell holds at most its parent's nodes: charge those before building it.
+            if parent.kids[o].get().is_none()
+                && self
+                    .budget
+                    .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |left| {
+                        left.checked_sub(parent.cost)
+                    })
+                    .is_err()
+            {
+                break;
             }
             cell = parent.kids[o].get_or_init(|| {
                 let c = lo + DVec3::splat(side * 0.5);
-                Box::new(Cell::new(&parent.pruned, (c, side), depth, local))
+                Box::new(Cell::new(
+                    (&parent.pruned, parent.cost),
+                    (c, side),
+                    depth,
+                    local,
+                ))
             });
         }
         Ok(Some(cell.local()))
-    }
-}
-
-/// How many cells a grid built, and their programs' total cost, per depth.
-#[derive(Clone, Debug, Default)]
-pub struct GridStats {
-    pub cells: Vec<usize>,
-    pub cost: Vec<usize>,
-    pub shared: Vec<usize>,
-}
-
-impl Grid {
-    pub fn stats(&self) -> GridStats {
-        let mut s = GridStats::default();
-        let mut stack = vec![(&self.root, 0usize, None::<&Cell>)];
-        while let Some((c, d, parent)) = stack.pop() {
-            if s.cells.len() <= d {
-                s.cells.resize(d + 1, 0);
-                s.cost.resize(d + 1, 0);
-                s.shared.resize(d + 1, 0);
-            }
-            s.cells[d] += 1;
-            if parent.is_some_and(|p| Arc::ptr_eq(&p.pruned, &c.pruned)) {
-                s.shared[d] += 1;
-            } else {
-                s.cost[d] += cost(&c.pruned.prog);
-            }
-            for k in &c.kids {
-                if let Some(k) = k.get() {
-                    stack.push((k, d + 1, Some(c)));
-                }
-            }
-        }
-        s
     }
 }

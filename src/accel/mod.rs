@@ -21,7 +21,7 @@ pub struct Accel {
     pub prune: bool,
 }
 
-/// The names `--accel` takes, in `Accel`'s field order.
+/// The names `--accel` takes.
 pub const NAMES: [&str; 2] = ["segment", "prune"];
 
 impl Accel {
@@ -30,27 +30,21 @@ impl Accel {
         prune: false,
     };
 
-    fn flags(&mut self) -> [&mut bool; 2] {
-        [&mut self.segment, &mut self.prune]
+    /// The flag called `name` (one of `NAMES`).
+    fn flag(&mut self, name: &str) -> Option<&mut bool> {
+        match name {
+            "segment" => Some(&mut self.segment),
+            "prune" => Some(&mut self.prune),
+            _ => None,
+        }
     }
 
-    fn get(&self) -> [bool; 2] {
-        [self.segment, self.prune]
-    }
-
-    /// One acceleration alone, by name.
-    pub fn only(name: &str) -> Option<Accel> {
-        let i = NAMES.iter().position(|n| *n == name)?;
-        let mut a = Accel::NONE;
-        *a.flags()[i] = true;
-        Some(a)
-    }
-
-    /// What pays off for `prog`, from `zeno bench` on the assets (issue 6's notes): pruning
+    /// What pays off for `prog`, from `zeno render --accel` timings on the assets (issue 6's
+    /// notes): pruning
     /// from 18 nodes on, and for bounded scenes with an expensive node (noise, Bezier tubes,
     /// soft objects), where the bounding-sphere skip alone saves evaluations; local
     /// constants wherever there are soft objects with several keys. Below that, the cell
-    /// lookup costs more than the nodes it saves (tori-blend, 16 nodes: 25 % slower).
+    /// lookup costs more than the nodes it saves (tori-blend, 16 nodes: 26 % slower).
     pub fn auto(prog: &Program) -> Accel {
         let expensive = prog.code.iter().any(|n| {
             matches!(
@@ -72,11 +66,10 @@ impl Accel {
 
 impl fmt::Display for Accel {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let on: Vec<&str> = NAMES
+        let on: Vec<&str> = [("segment", self.segment), ("prune", self.prune)]
             .iter()
-            .zip(self.get())
-            .filter(|(_, b)| *b)
-            .map(|(n, _)| *n)
+            .filter(|(_, on)| *on)
+            .map(|(name, _)| *name)
             .collect();
         if on.is_empty() {
             f.write_str("none")
@@ -103,13 +96,12 @@ impl AccelChoice {
         }
         let mut a = Accel::NONE;
         for name in s.split([',', '+']).map(str::trim) {
-            let i = NAMES.iter().position(|n| *n == name).ok_or_else(|| {
+            *a.flag(name).ok_or_else(|| {
                 format!(
                     "unknown acceleration {name:?}: expected none, auto or a list of {}",
                     NAMES.join(", ")
                 )
-            })?;
-            *a.flags()[i] = true;
+            })? = true;
         }
         Ok(AccelChoice::Set(a))
     }

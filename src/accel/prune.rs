@@ -270,13 +270,14 @@ fn set_all(kids: &[u32], v: f64, t: &mut [f64]) {
     }
 }
 
-/// The children of an n-ary node that may change its value somewhere in the ball.
+/// The children of an n-ary node that may change its value somewhere in the ball, for the
+/// operations `thresholds` does not cover (intersections, differences, pseudonorm blends and
+/// smooth intersections and differences): sibling comparisons only.
 fn keep_children(op: &Op, kids: &[u32], iv: &impl Fn(usize) -> Iv) -> Vec<u32> {
     // Everything is a (smooth) union of signed operands: intersection = −union(−a, −b),
     // difference = −union(−a, b). `reach`: how far above the running minimum an operand
     // must lie to be irrelevant; `floor`: the pseudonorm's extra condition.
     let (first_sign, rest_sign, reach, floor, commutes) = match op {
-        Op::Union => (1.0, 1.0, 0.0, f64::NEG_INFINITY, true),
         Op::Intersection => (-1.0, -1.0, 0.0, f64::NEG_INFINITY, true),
         Op::Difference => (-1.0, 1.0, 0.0, f64::NEG_INFINITY, false),
         Op::Blend { r, mode, op, .. } => {
@@ -300,7 +301,7 @@ fn keep_children(op: &Op, kids: &[u32], iv: &impl Fn(usize) -> Iv) -> Vec<u32> {
     };
     let irrelevant = |x: Iv, min_hi: f64| x.lo > min_hi + reach && x.lo >= floor;
     if commutes {
-        // Hard union or intersection: any child above the least upper bound goes.
+        // Hard intersection: any child below the greatest lower bound goes.
         let s = first_sign;
         let min_hi = kids
             .iter()

@@ -69,45 +69,50 @@ impl<'p> Evaluator<'p> {
         }
     }
 
-    /// The root's value of `prog`, a program with at most this evaluator's program's nodes
-    /// and point slots (a pruned copy); counts as a distance evaluation.
-    pub fn eval_program(&mut self, prog: &Program, p: DVec3) -> f64 {
-        self.evaluations += 1;
-        self.run_on(prog, p);
-        self.vals[0]
-    }
-
     pub fn program(&self) -> &'p Program {
         self.prog
+    }
+
+    /// Distance and node evaluations since the last call, and resets both.
+    pub fn take_counts(&mut self) -> (u64, u64) {
+        let counts = (self.evaluations, self.node_evaluations);
+        self.evaluations = 0;
+        self.node_evaluations = 0;
+        counts
+    }
+
+    /// The program to run at `p`: the pinned one, the `Locate`'s, or the evaluator's own.
+    /// `Err(d)`: a bound proves no surface within `d`, so nothing needs evaluating.
+    fn local_at(&self, p: DVec3) -> Result<Local<'p>, f64> {
+        if let Some(local) = self.pinned {
+            return Ok(local);
+        }
+        let own = Local {
+            prog: self.prog,
+            valid_in: None,
+        };
+        match self.locate {
+            Some(l) => l.locate(p).map(|found| found.unwrap_or(own)),
+            None => Ok(own),
+        }
     }
 
     /// The root's signed distance bound at `p`.
     pub fn eval(&mut self, p: DVec3) -> f64 {
         self.evaluations += 1;
-        if let Some(local) = self.pinned {
-            self.run_on(local.prog, p);
-            return cap(self.vals[0], local, p);
-        }
-        match self.locate.map(|l| l.locate(p)) {
-            None | Some(Ok(None)) => {
-                self.run_on(self.prog, p);
-                self.vals[0]
-            }
-            Some(Ok(Some(local))) => {
+        match self.local_at(p) {
+            Ok(local) => {
                 self.run_on(local.prog, p);
-                cap(self.vals[0], local, p)
+                cap(self.vals[0], local.valid_in, p)
             }
-            Some(Err(d)) => d,
+            Err(d) => d,
         }
     }
 
     /// Makes `eval` use the program that stands for the scene at `p` until `unpin`, so that
     /// the samples of a finite difference around `p` all see one function.
     pub fn pin(&mut self, p: DVec3) {
-        self.pinned = match self.locate.map(|l| l.locate(p)) {
-            Some(Ok(Some(local))) => Some(local),
-            _ => None,
-        };
+        self.pinned = self.local_at(p).ok();
     }
 
     pub fn unpin(&mut self) {
@@ -134,19 +139,11 @@ impl<'p> Evaluator<'p> {
     /// the cone, the children's colours mix in proportion to their coverage (Hart Sect. 3).
     pub fn eval_color_cone(&mut self, p: DVec3, cone: f64) -> (f64, DVec3) {
         self.evaluations += 1;
-        let (prog, valid_in) = match self.pinned.map(Ok).or_else(|| {
-            self.locate.map(|l| {
-                l.locate(p).map(|o| {
-                    o.unwrap_or(Local {
-                        prog: self.prog,
-                        valid_in: None,
-                    })
-                })
-            })
-        }) {
-            Some(Ok(local)) => (local.prog, local.valid_in),
-            _ => (self.prog, None),
-        };
+        // Colours need the node values, so a point a bound skips is evaluated in full.
+        let Local { prog, valid_in } = self.local_at(p).unwrap_or(Local {
+            prog: self.prog,
+            valid_in: None,
+        });
         self.run_on(prog, p);
         for i in (0..prog.nodes.len()).rev() {
             let kids = prog.kids(i);
@@ -156,8 +153,7 @@ impl<'p> Evaluator<'p> {
                 blend::combine_color(&prog.code[i].op, kids, &self.vals, &self.cols, cone)
             };
         }
-        let local = Local { prog, valid_in };
-        (cap(self.vals[0], local, p), self.cols[0])
+        (cap(self.vals[0], valid_in, p), self.cols[0])
     }
 
     fn run_on(&mut self, prog: &Program, p: DVec3) {
@@ -205,8 +201,8 @@ impl<'p> Evaluator<'p> {
 /// A local program's value, capped where it is valid only inside a ball: the true distance
 /// from `p` is at least the distance to the surface inside the ball or to the ball's boundary.
 #[inline]
-fn cap(v: f64, local: Local, p: DVec3) -> f64 {
-    match local.valid_in {
+fn cap(v: f64, valid_in: Option<(DVec3, f64)>, p: DVec3) -> f64 {
+    match valid_in {
         Some((c, r)) => {
             let room = (r - (p - c).length()).max(0.0);
             v.clamp(-room, room)

@@ -206,14 +206,16 @@ fn render_in_pool(
         normal: vec![[0.0; 3]; n],
         stats: RenderStats::default(),
     };
-    let grid = (opts.accel.prune || opts.accel.segment).then(|| {
-        let c = &scene.camera;
-        let reach = 2.0 * (c.eye - c.target).length();
-        Grid::new(prog, (c.target, reach), opts.accel.segment)
-    });
+    let grid = Grid::for_render(prog, &scene.camera, opts.accel);
     let locate: Option<&dyn Locate> = grid.as_ref().map(|g| g as &dyn Locate);
     let evaluations = AtomicU64::new(0);
     let node_evaluations = AtomicU64::new(0);
+    // Evaluators are reused across work items: each item hands over what it counted.
+    let count = |ev: &mut Evaluator| {
+        let (e, n) = ev.take_counts();
+        evaluations.fetch_add(e, Ordering::Relaxed);
+        node_evaluations.fetch_add(n, Ordering::Relaxed);
+    };
     let nonconverged = AtomicU64::new(0);
     let edges: Vec<AtomicBool> = if matches!(opts.aa, AaMode::Adaptive(_)) {
         (0..n).map(|_| AtomicBool::new(false)).collect()
@@ -236,8 +238,6 @@ fn render_in_pool(
                 if cancel.load(Ordering::Relaxed) {
                     return;
                 }
-                ev.evaluations = 0;
-                ev.node_evaluations = 0;
                 let y0 = band * BAND;
                 for (k, row) in c
                     .iter_mut()
@@ -262,8 +262,7 @@ fn render_in_pool(
                     let ((((c, a), d), s), nm) = row;
                     store((c, a, d, s, nm), &px);
                 }
-                evaluations.fetch_add(ev.evaluations, Ordering::Relaxed);
-                node_evaluations.fetch_add(ev.node_evaluations, Ordering::Relaxed);
+                count(ev);
                 let rows = (c.len() / w.max(1)) as u64;
                 progress.tick(rows);
                 if let Some(done) = &opts.rows_done {
@@ -299,11 +298,8 @@ fn render_in_pool(
             .map_init(
                 || Evaluator::with_locate(prog, locate),
                 |ev, &k| {
-                    ev.evaluations = 0;
-                    ev.node_evaluations = 0;
                     let px = supersample_pixel(&cx, ev, (k % w) as u32, (k / w) as u32, ns);
-                    evaluations.fetch_add(ev.evaluations, Ordering::Relaxed);
-                    node_evaluations.fetch_add(ev.node_evaluations, Ordering::Relaxed);
+                    count(ev);
                     (k, px)
                 },
             )

@@ -95,6 +95,18 @@ pub fn arity(kind: &str) -> Arity {
     }
 }
 
+/// Sets `key` in `m` to `value`, or removes it for `None`.
+fn put(m: &mut Map<String, Value>, key: &str, value: Option<Value>) {
+    match value {
+        Some(v) => {
+            m.insert(key.to_string(), v);
+        }
+        None => {
+            m.remove(key);
+        }
+    }
+}
+
 fn kind_of(v: &Value) -> &str {
     v.get("type").and_then(Value::as_str).unwrap_or("")
 }
@@ -347,14 +359,7 @@ impl Document {
             let Some(Value::Object(m)) = Self::node_mut(doc, path) else {
                 return false;
             };
-            match value {
-                Some(v) => {
-                    m.insert(field.to_string(), v);
-                }
-                None => {
-                    m.remove(field);
-                }
-            }
+            put(m, field, value);
             true
         })
     }
@@ -365,14 +370,7 @@ impl Document {
             let Some(m) = doc.as_object_mut() else {
                 return false;
             };
-            match value {
-                Some(v) => {
-                    m.insert(section.to_string(), v);
-                }
-                None => {
-                    m.remove(section);
-                }
-            }
+            put(m, section, value);
             true
         })
     }
