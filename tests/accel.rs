@@ -9,6 +9,7 @@ use zeno::compile::{Program, compile};
 use zeno::eval::Evaluator;
 use zeno::scene::random::{Ids, random_tree};
 use zeno::scene::{Scene, from_json_str, load_file};
+use zeno::trace::march::MIN_EPSILON;
 use zeno::trace::{RayCamera, RenderOptions, render};
 use zeno::util::SplitMix64;
 
@@ -132,8 +133,9 @@ fn frame(scene: &Scene, prog: &Program, accel: Accel, w: u32, h: u32) -> zeno::t
 }
 
 /// Hit masks agree except at silhouettes (a disagreeing pixel has a neighbour of the other
-/// kind in the reference), the 99th percentile of the depth difference is at most 0.01 of a
-/// pixel footprint and no ray more often fails to converge.
+/// kind in the reference) and where the reference ran out of steps; the 99th percentile of
+/// the depth difference is within 0.01 of a pixel footprint or the two threshold shells'
+/// depth along the ray; and no more rays fail to converge.
 fn same_picture(name: &str, scene: &Scene, accel: Accel) {
     let prog = compile(&scene.root, scene.render.max_distance());
     let (w, h) = (96, 72);
@@ -144,7 +146,10 @@ fn same_picture(name: &str, scene: &Scene, accel: Accel) {
     let (w, h) = (w as usize, h as usize);
     let mut errs = Vec::new();
     for k in 0..w * h {
-        if hit(&a, k) != hit(&b, k) {
+        // Where the reference ran out of steps (a ray grazing a horizon plane), an
+        // acceleration may converge.
+        let unconverged = a.steps[k] >= scene.render.max_steps();
+        if hit(&a, k) != hit(&b, k) && !unconverged {
             let (i, j) = (k % w, k / w);
             let edge = [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)]
                 .iter()
@@ -160,16 +165,24 @@ fn same_picture(name: &str, scene: &Scene, accel: Accel) {
                 edge,
                 "{name} ({accel}): pixel {i},{j} flips away from a silhouette"
             );
-        } else if hit(&a, k) {
+        } else if hit(&a, k) && hit(&b, k) {
+            // Both hits lie in the shell where the bound is below the threshold: for exact
+            // distances that shell is thr / |cos| deep along the ray, wherever the steps end.
+            let (i, j) = ((k % w) as u32, (k / w) as u32);
             let t = a.depth[k] as f64;
-            errs.push((a.depth[k] as f64 - b.depth[k] as f64).abs() / (t * cam.pixel_angle));
+            let footprint = t * cam.pixel_angle;
+            let thr = (scene.render.epsilon() * footprint).max(MIN_EPSILON);
+            let n = DVec3::from(a.normal[k].map(f64::from));
+            let cos = cam.ray(i, j).dot(n).abs();
+            let allowed = (0.01 * footprint).max(2.0 * thr / cos.max(1e-3));
+            errs.push((a.depth[k] as f64 - b.depth[k] as f64).abs() / allowed);
         }
     }
     errs.sort_by(f64::total_cmp);
     if let Some(p99) = errs.get(errs.len() * 99 / 100) {
         assert!(
-            *p99 <= 0.01,
-            "{name} ({accel}): p99 depth error {p99} footprints"
+            *p99 <= 1.0,
+            "{name} ({accel}): p99 depth error {p99} of the allowance"
         );
     }
     assert!(
@@ -191,16 +204,32 @@ fn accelerations_keep_every_asset_picture() {
     for p in paths {
         let scene = load_file(&p).expect("asset loads");
         let name = p.file_name().unwrap().to_string_lossy().to_string();
-        for accel in [
-            PRUNE,
-            Accel {
-                segment: true,
-                prune: true,
-            },
-        ] {
+        for accel in configurations() {
             same_picture(&name, &scene, accel);
         }
     }
+}
+
+/// Each acceleration alone, Hart's list enhancements together, and everything at once.
+fn configurations() -> Vec<Accel> {
+    let on = |f: fn(&mut Accel)| {
+        let mut a = Accel::NONE;
+        f(&mut a);
+        a
+    };
+    vec![
+        PRUNE,
+        on(|a| (a.segment, a.prune) = (true, true)),
+        on(|a| a.bounds = true),
+        on(|a| a.triangle = true),
+        on(|a| a.convex = true),
+        on(|a| a.relax = true),
+        on(|a| (a.bounds, a.triangle, a.convex) = (true, true, true)),
+        on(|a| {
+            (a.bounds, a.triangle, a.convex, a.relax) = (true, true, true, true);
+            (a.segment, a.prune) = (true, true);
+        }),
+    ]
 }
 
 /// A random union of nested unions of translated spheres and boxes: an exact distance
@@ -248,6 +277,8 @@ fn accelerations_keep_random_tree_pictures() {
         )
         .unwrap();
         assert!(compile(&scene.root, 50.0).root().info.exact);
-        same_picture(&format!("random union {case}"), &scene, PRUNE);
+        for accel in configurations() {
+            same_picture(&format!("random union {case}"), &scene, accel);
+        }
     }
 }

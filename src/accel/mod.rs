@@ -1,10 +1,13 @@
 //! Accelerations of sphere tracing that skip what a scene does not need, each switchable:
-//! Lipschitz pruning per octree cell (Barbier et al. 2025) with the root's bounding sphere
-//! outside the cells (Hart Sect. 2.5.2), and local Lipschitz constants of soft objects per
-//! cell (Hart Sect. 2.5.4; the local bounds of Galin et al. 2020). None may change the
-//! picture beyond the tracer's epsilon; `auto` picks per scene what pays off.
+//! Hart's object-list enhancements (bounding-volume heap, triangle inequality, convexity:
+//! Sect. 2.5.2-2.5.5, traced by `trace::list_march` over [`objects::Objects`]),
+//! over-relaxation (Keinert et al. 2014), Lipschitz pruning per octree cell (Barbier et al.
+//! 2025) with the root's bounding sphere outside the cells, and local Lipschitz constants of
+//! soft objects per cell (Hart Sect. 2.5.4; the local bounds of Galin et al. 2020). None may
+//! change the picture beyond the tracer's epsilon; `auto` picks per scene what pays off.
 
 pub mod grid;
+pub mod objects;
 pub mod prune;
 
 use crate::compile::{Op, Program};
@@ -13,6 +16,15 @@ use std::fmt;
 /// Which accelerations a trace uses.
 #[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
 pub struct Accel {
+    /// Hart Fig. 4: the root's union visited in order of bounding-sphere distance.
+    pub bounds: bool,
+    /// Hart Fig. 5: objects skipped while their last distance minus the way since exceeds
+    /// the nearest distance.
+    pub triangle: bool,
+    /// Hart Theorem 4 and Corollary 4.1 for exact convex objects.
+    pub convex: bool,
+    /// Over-relaxed steps with Keinert et al.'s fallback (ω = [`RELAX_OMEGA`]).
+    pub relax: bool,
     /// Lipschitz constants of only the soft-object keys near the ray's cell (local bounds,
     /// Hart Sect. 2.5.4 and Galin et al. 2020); implies the cells of `prune`.
     pub segment: bool,
@@ -22,10 +34,17 @@ pub struct Accel {
 }
 
 /// The names `--accel` takes.
-pub const NAMES: [&str; 2] = ["segment", "prune"];
+pub const NAMES: [&str; 6] = ["bounds", "triangle", "convex", "relax", "segment", "prune"];
+
+/// Over-relaxation factor of `relax`.
+pub const RELAX_OMEGA: f64 = 1.5;
 
 impl Accel {
     pub const NONE: Accel = Accel {
+        bounds: false,
+        triangle: false,
+        convex: false,
+        relax: false,
         segment: false,
         prune: false,
     };
@@ -33,10 +52,31 @@ impl Accel {
     /// The flag called `name` (one of `NAMES`).
     fn flag(&mut self, name: &str) -> Option<&mut bool> {
         match name {
+            "bounds" => Some(&mut self.bounds),
+            "triangle" => Some(&mut self.triangle),
+            "convex" => Some(&mut self.convex),
+            "relax" => Some(&mut self.relax),
             "segment" => Some(&mut self.segment),
             "prune" => Some(&mut self.prune),
             _ => None,
         }
+    }
+
+    /// Flags as (name, on), in `NAMES` order.
+    fn flags(&self) -> [(&'static str, bool); 6] {
+        [
+            ("bounds", self.bounds),
+            ("triangle", self.triangle),
+            ("convex", self.convex),
+            ("relax", self.relax),
+            ("segment", self.segment),
+            ("prune", self.prune),
+        ]
+    }
+
+    /// The object-list march is needed (any of Hart's list enhancements).
+    pub fn list(&self) -> bool {
+        self.bounds || self.triangle || self.convex
     }
 
     /// What pays off for `prog`, from `zeno render --accel` timings on the assets (issue 6's
@@ -60,13 +100,15 @@ impl Accel {
         Accel {
             prune: prog.code.len() >= 18 || (bounded && expensive) || soft,
             segment: soft,
+            ..Accel::NONE
         }
     }
 }
 
 impl fmt::Display for Accel {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let on: Vec<&str> = [("segment", self.segment), ("prune", self.prune)]
+        let on: Vec<&str> = self
+            .flags()
             .iter()
             .filter(|(_, on)| *on)
             .map(|(name, _)| *name)

@@ -11,7 +11,7 @@
 //! hit is a grazing one with α = Eq. 19 at the deepest f, and the ray goes on behind it.
 
 use super::camera::RayCamera;
-use super::march::{MarchParams, Outcome, march};
+use super::march::{MarchParams, Outcome, Tracer};
 use super::shade::{ShadeLight, shade, shade_cone};
 use crate::eval::blend::disk_coverage;
 use crate::eval::{Evaluator, gradient};
@@ -96,12 +96,12 @@ impl PixelCtx<'_> {
 }
 
 /// The plain pixel: the centre ray, shaded or background.
-pub fn plain_pixel(cx: &PixelCtx, ev: &mut Evaluator, i: u32, j: u32) -> PixelOut {
+pub fn plain_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32) -> PixelOut {
     let dir = cx.cam.ray(i, j);
-    let m = march(ev, cx.cam.eye, dir, &cx.mp);
+    let m = tr.march(cx.cam.eye, dir, &cx.mp);
     if m.outcome == Outcome::Hit {
         let p = cx.cam.eye + dir * m.t;
-        let s = shade(ev, p, dir, m.t, m.inside, &cx.mp, cx.lights);
+        let s = shade(&mut tr.ev, p, dir, m.t, m.inside, &cx.mp, cx.lights);
         PixelOut {
             color: s.color,
             alpha: 1.0,
@@ -121,18 +121,18 @@ pub fn plain_pixel(cx: &PixelCtx, ev: &mut Evaluator, i: u32, j: u32) -> PixelOu
 }
 
 /// Stratified N x N supersampling; depth, steps and normal from the centre ray.
-pub fn supersample_pixel(cx: &PixelCtx, ev: &mut Evaluator, i: u32, j: u32, n: u32) -> PixelOut {
-    let mut centre = plain_pixel(cx, ev, i, j);
+pub fn supersample_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32, n: u32) -> PixelOut {
+    let mut centre = plain_pixel(cx, tr, i, j);
     let (mut sum, mut hits) = (DVec3::ZERO, 0u32);
     for b in 0..n {
         for a in 0..n {
             let x = i as f64 + (a as f64 + 0.5) / n as f64;
             let y = j as f64 + (b as f64 + 0.5) / n as f64;
             let dir = cx.cam.dir_at(x, y);
-            let m = march(ev, cx.cam.eye, dir, &cx.mp);
+            let m = tr.march(cx.cam.eye, dir, &cx.mp);
             if m.outcome == Outcome::Hit {
                 let p = cx.cam.eye + dir * m.t;
-                sum += shade(ev, p, dir, m.t, m.inside, &cx.mp, cx.lights).color;
+                sum += shade(&mut tr.ev, p, dir, m.t, m.inside, &cx.mp, cx.lights).color;
                 hits += 1;
             } else {
                 sum += cx.background;
@@ -166,16 +166,18 @@ impl Composite {
     }
 }
 
-/// Cone tracing with covers (see the module documentation).
-pub fn cone_pixel(cx: &PixelCtx, ev: &mut Evaluator, i: u32, j: u32) -> PixelOut {
+/// Cone tracing with covers (see the module documentation). It watches every sphere of the
+/// scene's own function, so it takes the plain march's steps, not the list march's.
+pub fn cone_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32) -> PixelOut {
     let dir = cx.cam.ray(i, j);
     let o = cx.cam.eye;
     let mp = &cx.mp;
     let k = cx.cone_slope();
-    if ev.eval(o) < 0.0 {
+    if tr.ev.eval(o) < 0.0 {
         // A camera inside a solid sees no silhouettes in the usual sense.
-        return plain_pixel(cx, ev, i, j);
+        return plain_pixel(cx, tr, i, j);
     }
+    let ev = &mut tr.ev;
     let mut out = Composite {
         color: DVec3::ZERO,
         alpha: 0.0,

@@ -1,6 +1,9 @@
 //! Hart's Fig. 1: step along the ray by the distance bound until it falls below the epsilon
-//! rule of SCENE_FORMAT.md, the ray leaves the yonder sphere, or the step limit is reached.
+//! rule of SCENE_FORMAT.md, the ray leaves the yonder sphere, or the step limit is reached;
+//! optionally over-relaxed (Keinert et al. 2014). [`Tracer`] picks between this march and the
+//! object-list march of Hart's enhancements.
 
+use super::list_march::ListMarch;
 use crate::eval::Evaluator;
 use glam::DVec3;
 
@@ -14,6 +17,8 @@ pub struct MarchParams {
     /// Convergence as a fraction of the pixel footprint at the current distance.
     pub epsilon: f64,
     pub pixel_angle: f64,
+    /// Over-relaxation factor ω in [1, 2) (1: plain sphere tracing).
+    pub relax: f64,
 }
 
 impl MarchParams {
@@ -52,10 +57,23 @@ pub struct March {
 
 /// Sphere-traces the root of `ev` along `origin + t dir` (`dir` of unit length). A ray that
 /// starts inside a solid traces −f, so it finds the first crossing of the surface from within.
+///
+/// With `mp.relax` = ω > 1 each step is ω d (Keinert et al. 2014). A relaxed step is safe
+/// only while the unbounding spheres of consecutive points overlap (d_prev + d ≥ step): the
+/// two balls then cover the segment. Where they do not, the march returns to the previous
+/// point's own sphere and goes on unrelaxed, so no surface can be skipped.
 pub fn march(ev: &mut Evaluator, origin: DVec3, dir: DVec3, mp: &MarchParams) -> March {
     let mut t = 0.0;
     let mut steps = 0;
     let mut sign = 1.0;
+    let mut omega = mp.relax.clamp(1.0, 1.99);
+    let (mut prev_t, mut prev_d) = (0.0, 0.0);
+    let done = |outcome, t, steps, sign: f64| March {
+        outcome,
+        t,
+        steps,
+        inside: sign < 0.0,
+    };
     while steps < mp.max_steps {
         let d = ev.eval(origin + dir * t);
         steps += 1;
@@ -65,35 +83,56 @@ pub fn march(ev: &mut Evaluator, origin: DVec3, dir: DVec3, mp: &MarchParams) ->
         let d = d * sign;
         if !d.is_finite() {
             // A NaN or infinite bound cannot be stepped by: report where the ray stopped.
-            return March {
-                outcome: Outcome::StepLimit,
-                t,
-                steps,
-                inside: sign < 0.0,
-            };
+            return done(Outcome::StepLimit, t, steps, sign);
+        }
+        if omega > 1.0 && steps > 1 && prev_d + d < t - prev_t {
+            // The relaxed step left the previous sphere uncovered: step back into it.
+            omega = 1.0;
+            t = prev_t + prev_d;
+            continue;
         }
         if d < mp.threshold(t) {
-            return March {
-                outcome: Outcome::Hit,
-                t,
-                steps,
-                inside: sign < 0.0,
-            };
+            return done(Outcome::Hit, t, steps, sign);
         }
-        t += d;
+        (prev_t, prev_d) = (t, d);
+        t += d * omega;
         if t > mp.max_distance {
-            return March {
-                outcome: Outcome::Miss,
-                t,
-                steps,
-                inside: sign < 0.0,
-            };
+            return done(Outcome::Miss, t, steps, sign);
         }
     }
-    March {
-        outcome: Outcome::StepLimit,
-        t,
-        steps,
-        inside: sign < 0.0,
+    done(Outcome::StepLimit, t, steps, sign)
+}
+
+/// What traces a pixel's rays: the scene's evaluator (shading, normals, cones) and, where the
+/// object-list enhancements are on, the list march for rays.
+pub struct Tracer<'p> {
+    pub ev: Evaluator<'p>,
+    pub list: Option<ListMarch<'p>>,
+}
+
+impl<'p> Tracer<'p> {
+    pub fn new(ev: Evaluator<'p>, list: Option<ListMarch<'p>>) -> Tracer<'p> {
+        Tracer { ev, list }
+    }
+
+    /// A ray's march: the list march where it applies, else [`march`].
+    pub fn march(&mut self, origin: DVec3, dir: DVec3, mp: &MarchParams) -> March {
+        if let Some(list) = &mut self.list
+            && let Some(m) = list.march(origin, dir, mp)
+        {
+            return m;
+        }
+        march(&mut self.ev, origin, dir, mp)
+    }
+
+    /// Distance and node evaluations since the last call, and resets them.
+    pub fn take_counts(&mut self) -> (u64, u64) {
+        let (mut e, mut n) = self.ev.take_counts();
+        if let Some(list) = &mut self.list {
+            let (le, ln) = list.take_counts();
+            e += le;
+            n += ln;
+        }
+        (e, n)
     }
 }

@@ -3,6 +3,7 @@
 
 pub mod aa;
 pub mod camera;
+pub mod list_march;
 pub mod march;
 pub mod render;
 pub mod shade;

@@ -4,9 +4,10 @@
 
 use super::aa::{AaMode, PixelCtx, PixelOut, cone_pixel, plain_pixel, supersample_pixel};
 use super::camera::RayCamera;
-use super::march::{MarchParams, Outcome};
+use super::list_march::{ListFlags, ListMarch};
+use super::march::{MarchParams, Outcome, Tracer};
 use super::shade::ShadeLight;
-use crate::accel::{Accel, grid::Grid};
+use crate::accel::{Accel, RELAX_OMEGA, grid::Grid, objects::Objects};
 use crate::compile::Program;
 use crate::eval::{Evaluator, Locate};
 use crate::scene::Scene;
@@ -190,6 +191,7 @@ fn render_in_pool(
             max_distance: opts.max_distance,
             epsilon: opts.epsilon,
             pixel_angle: cam.pixel_angle,
+            relax: if opts.accel.relax { RELAX_OMEGA } else { 1.0 },
         },
         lights: &lights,
         background: scene.background(),
@@ -208,11 +210,27 @@ fn render_in_pool(
     };
     let grid = Grid::for_render(prog, &scene.camera, opts.accel);
     let locate: Option<&dyn Locate> = grid.as_ref().map(|g| g as &dyn Locate);
+    let objects = if opts.accel.list() {
+        Objects::of(prog)
+    } else {
+        None
+    };
+    let flags = ListFlags {
+        bounds: opts.accel.bounds,
+        triangle: opts.accel.triangle,
+        convex: opts.accel.convex,
+    };
+    let tracer = || {
+        Tracer::new(
+            Evaluator::with_locate(prog, locate),
+            objects.as_ref().map(|o| ListMarch::new(o, flags)),
+        )
+    };
     let evaluations = AtomicU64::new(0);
     let node_evaluations = AtomicU64::new(0);
-    // Evaluators are reused across work items: each item hands over what it counted.
-    let count = |ev: &mut Evaluator| {
-        let (e, n) = ev.take_counts();
+    // Tracers are reused across work items: each item hands over what it counted.
+    let count = |tr: &mut Tracer| {
+        let (e, n) = tr.take_counts();
         evaluations.fetch_add(e, Ordering::Relaxed);
         node_evaluations.fetch_add(n, Ordering::Relaxed);
     };
@@ -232,44 +250,41 @@ fn render_in_pool(
         .zip(frame.steps.par_chunks_mut(chunk))
         .zip(frame.normal.par_chunks_mut(chunk))
         .enumerate()
-        .for_each_init(
-            || Evaluator::with_locate(prog, locate),
-            |ev, (band, ((((c, a), d), s), nm))| {
-                if cancel.load(Ordering::Relaxed) {
-                    return;
+        .for_each_init(tracer, |ev, (band, ((((c, a), d), s), nm))| {
+            if cancel.load(Ordering::Relaxed) {
+                return;
+            }
+            let y0 = band * BAND;
+            for (k, row) in c
+                .iter_mut()
+                .zip(a.iter_mut())
+                .zip(d.iter_mut())
+                .zip(s.iter_mut())
+                .zip(nm.iter_mut())
+                .enumerate()
+            {
+                let (i, j) = ((k % w) as u32, (y0 + k / w) as u32);
+                let px = match opts.aa {
+                    AaMode::None => plain_pixel(&cx, ev, i, j),
+                    AaMode::Cone | AaMode::Adaptive(_) => cone_pixel(&cx, ev, i, j),
+                    AaMode::Supersample(n) => supersample_pixel(&cx, ev, i, j, n),
+                };
+                if px.primary.outcome == Outcome::StepLimit {
+                    nonconverged.fetch_add(1, Ordering::Relaxed);
                 }
-                let y0 = band * BAND;
-                for (k, row) in c
-                    .iter_mut()
-                    .zip(a.iter_mut())
-                    .zip(d.iter_mut())
-                    .zip(s.iter_mut())
-                    .zip(nm.iter_mut())
-                    .enumerate()
-                {
-                    let (i, j) = ((k % w) as u32, (y0 + k / w) as u32);
-                    let px = match opts.aa {
-                        AaMode::None => plain_pixel(&cx, ev, i, j),
-                        AaMode::Cone | AaMode::Adaptive(_) => cone_pixel(&cx, ev, i, j),
-                        AaMode::Supersample(n) => supersample_pixel(&cx, ev, i, j, n),
-                    };
-                    if px.primary.outcome == Outcome::StepLimit {
-                        nonconverged.fetch_add(1, Ordering::Relaxed);
-                    }
-                    if px.edge && !edges.is_empty() {
-                        edges[j as usize * w + i as usize].store(true, Ordering::Relaxed);
-                    }
-                    let ((((c, a), d), s), nm) = row;
-                    store((c, a, d, s, nm), &px);
+                if px.edge && !edges.is_empty() {
+                    edges[j as usize * w + i as usize].store(true, Ordering::Relaxed);
                 }
-                count(ev);
-                let rows = (c.len() / w.max(1)) as u64;
-                progress.tick(rows);
-                if let Some(done) = &opts.rows_done {
-                    done.fetch_add(rows, Ordering::Relaxed);
-                }
-            },
-        );
+                let ((((c, a), d), s), nm) = row;
+                store((c, a, d, s, nm), &px);
+            }
+            count(ev);
+            let rows = (c.len() / w.max(1)) as u64;
+            progress.tick(rows);
+            if let Some(done) = &opts.rows_done {
+                done.fetch_add(rows, Ordering::Relaxed);
+            }
+        });
     let mut supersampled = 0u64;
     if let AaMode::Adaptive(ns) = opts.aa {
         // Edges: what the cone test flagged, pixels whose neighbours disagree on hit/miss, and
@@ -295,14 +310,11 @@ fn render_in_pool(
         supersampled = flagged.len() as u64;
         let results: Vec<(usize, PixelOut)> = flagged
             .par_iter()
-            .map_init(
-                || Evaluator::with_locate(prog, locate),
-                |ev, &k| {
-                    let px = supersample_pixel(&cx, ev, (k % w) as u32, (k / w) as u32, ns);
-                    count(ev);
-                    (k, px)
-                },
-            )
+            .map_init(tracer, |ev, &k| {
+                let px = supersample_pixel(&cx, ev, (k % w) as u32, (k / w) as u32, ns);
+                count(ev);
+                (k, px)
+            })
             .collect();
         for (k, px) in results {
             frame.color[k] = px.color.as_vec3().to_array();

@@ -458,6 +458,7 @@ impl App {
             max_distance: scene.render.max_distance(),
             epsilon: scene.render.epsilon(),
             pixel_angle: cam.pixel_angle,
+            relax: 1.0,
         };
         let mut ev = crate::eval::Evaluator::new(prog);
         let dir = cam.ray(x, y);

@@ -1,0 +1,175 @@
+//! The scene as Hart's collection of objects (Sect. 2.5.2-2.5.5): the root's hard unions
+//! flattened into a list, each object with its own program, bounding sphere and, where it is
+//! an exact convex primitive under a similarity, the analytic gradient that Theorem 4 and
+//! Corollary 4.1 need. A Bezier tube of several segments is one object per segment, as in
+//! Hart's logo (Table 2).
+
+use crate::compile::{Bound, Instr, Op, PNode, Program};
+use glam::{DMat3, DVec3};
+use std::sync::Arc;
+
+/// One object of the collection.
+pub struct Object {
+    pub prog: Program,
+    /// Contains the object's surface (root space), if it is bounded.
+    pub bound: Option<Bound>,
+    /// The object is an exact convex distance whose gradient [`Object::gradient`] knows.
+    pub convex: bool,
+}
+
+/// The objects whose union is the scene.
+pub struct Objects {
+    pub list: Vec<Object>,
+}
+
+impl Objects {
+    /// The root's hard unions flattened, or `None` when the root is a single object that is
+    /// not convex (nothing to gain). The objects' union equals the root's value everywhere.
+    pub fn of(prog: &Program) -> Option<Objects> {
+        let mut roots = Vec::new();
+        let mut stack = vec![0usize];
+        while let Some(i) = stack.pop() {
+            match &prog.code[i].op {
+                Op::Union => stack.extend(prog.kids(i).iter().rev().map(|&k| k as usize)),
+                _ => roots.push(i),
+            }
+        }
+        let mut list = Vec::new();
+        for i in roots {
+            match &prog.code[i].op {
+                Op::BezierTube { segments, r } if segments.len() > 1 => {
+                    for s in segments.iter() {
+                        let mut one = subprogram(prog, i);
+                        one.code[0].op = Op::BezierTube {
+                            segments: Arc::from(vec![s.clone()]),
+                            r: *r,
+                        };
+                        one.nodes[0].info.bound = Some(s.hull.grow(*r));
+                        list.push(Object::new(one));
+                    }
+                }
+                _ => list.push(Object::new(subprogram(prog, i))),
+            }
+        }
+        (list.len() > 1 || list[0].convex).then_some(Objects { list })
+    }
+
+    /// Objects whose gradient Theorem 4 can use.
+    pub fn convex_count(&self) -> usize {
+        self.list.iter().filter(|o| o.convex).count()
+    }
+}
+
+impl Object {
+    fn new(prog: Program) -> Object {
+        let bound = prog.root().info.bound;
+        let convex = convex_chain(&prog).is_some();
+        Object {
+            prog,
+            bound,
+            convex,
+        }
+    }
+
+    /// Unit gradient of the object's distance at `p` outside it (Theorem 4's ∇f), for
+    /// `convex` objects; `None` otherwise or where it is undefined.
+    pub fn gradient(&self, p: DVec3) -> Option<DVec3> {
+        let chain = convex_chain(&self.prog)?;
+        // Map p down the chain, remembering the rotations to bring the gradient back up
+        // (a similarity's inverse rotation is its transpose; scales do not turn normals).
+        let mut q = p;
+        let mut back = DMat3::IDENTITY;
+        for &i in &chain[..chain.len() - 1] {
+            match &self.prog.code[i].op {
+                Op::Translate { t } => q -= *t,
+                Op::Transform {
+                    rot_inv, t, inv_s, ..
+                } => {
+                    q = *rot_inv * (q - *t) * *inv_s;
+                    back *= rot_inv.transpose();
+                }
+                _ => {}
+            }
+        }
+        let leaf = *chain.last()?;
+        let g = match &self.prog.code[leaf].op {
+            Op::Sphere { .. } => q,
+            Op::Plane { n, .. } => *n,
+            Op::Box { h, r } => {
+                let core = *h - DVec3::splat(*r);
+                (q.abs() - core).max(DVec3::ZERO) * q.signum()
+            }
+            Op::Capsule { a, b, .. } => {
+                let ab = *b - *a;
+                let s = ((q - *a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
+                q - (*a + ab * s)
+            }
+            _ => return None,
+        };
+        let g = back * g;
+        let l = g.length();
+        (l > 0.0 && l.is_finite()).then(|| g / l)
+    }
+}
+
+/// The node indices from the object's root down to an exact convex primitive through
+/// translations, similarities and non-negative offsets, or `None` if it is not such a chain.
+fn convex_chain(prog: &Program) -> Option<Vec<usize>> {
+    let mut chain = vec![0usize];
+    loop {
+        let i = *chain.last()?;
+        let kids = prog.kids(i);
+        match &prog.code[i].op {
+            Op::Translate { .. } | Op::Transform { .. } => {}
+            Op::Offset { d } if *d >= 0.0 => {}
+            Op::Sphere { .. } | Op::Plane { .. } | Op::Box { .. } | Op::Capsule { .. } => {
+                return kids.is_empty().then_some(chain);
+            }
+            _ => return None,
+        }
+        if kids.len() != 1 {
+            return None;
+        }
+        chain.push(kids[0] as usize);
+    }
+}
+
+/// The subtree of node `i` as a program of its own (same point slots).
+pub fn subprogram(prog: &Program, i: usize) -> Program {
+    let mut out = Program {
+        nodes: Vec::new(),
+        code: Vec::new(),
+        children: Vec::new(),
+        n_points: prog.n_points,
+        domain: Vec::new(),
+    };
+    // Preorder copy with an explicit stack: (source index, slot in the parent's kid list).
+    let mut order = Vec::new();
+    let mut stack = vec![i];
+    while let Some(j) = stack.pop() {
+        order.push(j);
+        stack.extend(prog.kids(j).iter().rev().map(|&k| k as usize));
+    }
+    let mut index = std::collections::HashMap::with_capacity(order.len());
+    for (n, &j) in order.iter().enumerate() {
+        index.insert(j, n as u32);
+    }
+    for &j in &order {
+        let src: &Instr = &prog.code[j];
+        let a = out.children.len() as u32;
+        out.children
+            .extend(prog.kids(j).iter().map(|k| index[&(*k as usize)]));
+        if src.pt_in != src.pt_out {
+            out.domain.push(out.code.len() as u32);
+        }
+        out.code.push(Instr {
+            op: src.op.clone(),
+            pt_in: src.pt_in,
+            pt_out: src.pt_out,
+            kids: (a, out.children.len() as u32),
+        });
+        let node: PNode = prog.nodes[j].clone();
+        out.nodes.push(node);
+    }
+    out
+}

@@ -1,0 +1,172 @@
+//! Sphere tracing a collection of objects with Hart's enhancements, each switchable:
+//! - `bounds` (Fig. 4): objects in order of their bounding-sphere distance, stopping once the
+//!   nearest content is closer than every remaining sphere;
+//! - `triangle` (Fig. 5): an object's last distance minus the way travelled since is a lower
+//!   bound, so it is not evaluated while that bound exceeds the nearest distance found;
+//! - `convex` (Theorem 4, Corollary 4.1): toward an exact convex object the ray may step to
+//!   the tangent plane of its closest point, and an object whose gradient faces away from the
+//!   ray is never hit, so it leaves the list (horizon planes).
+//!
+//! The hit test sees the same nearest distance as the plain march (skipped objects are
+//! provably farther), so only steps change.
+
+use super::march::{March, MarchParams, Outcome};
+use crate::accel::objects::Objects;
+use crate::eval::Evaluator;
+use glam::DVec3;
+
+/// Which of Hart's list enhancements a [`ListMarch`] applies.
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
+pub struct ListFlags {
+    pub bounds: bool,
+    pub triangle: bool,
+    pub convex: bool,
+}
+
+/// Per-thread state: one evaluator per object and the per-ray bookkeeping.
+pub struct ListMarch<'p> {
+    objects: &'p Objects,
+    flags: ListFlags,
+    evs: Vec<Evaluator<'p>>,
+    /// Lower bound of each object's distance at the current point (−inf: unknown).
+    lower: Vec<f64>,
+    /// Ray parameter up to which each object is certainly not hit.
+    free_until: Vec<f64>,
+    /// Corollary 4.1 removed the object for this ray.
+    gone: Vec<bool>,
+    order: Vec<(f64, u32)>,
+    pub evaluations: u64,
+    pub node_evaluations: u64,
+}
+
+impl<'p> ListMarch<'p> {
+    pub fn new(objects: &'p Objects, flags: ListFlags) -> ListMarch<'p> {
+        let n = objects.list.len();
+        ListMarch {
+            objects,
+            flags,
+            evs: objects
+                .list
+                .iter()
+                .map(|o| Evaluator::new(&o.prog))
+                .collect(),
+            lower: vec![f64::NEG_INFINITY; n],
+            free_until: vec![0.0; n],
+            gone: vec![false; n],
+            order: Vec::with_capacity(n),
+            evaluations: 0,
+            node_evaluations: 0,
+        }
+    }
+
+    /// Distance and node evaluations since the last call, and resets both.
+    pub fn take_counts(&mut self) -> (u64, u64) {
+        let mut nodes = self.node_evaluations;
+        for ev in &mut self.evs {
+            nodes += ev.take_counts().1;
+        }
+        let counts = (self.evaluations, nodes);
+        self.evaluations = 0;
+        self.node_evaluations = 0;
+        counts
+    }
+
+    /// Traces the union of the objects; `None` when the ray starts inside a solid or meets
+    /// a value that is not finite, which the plain march handles (it traces −f from within).
+    pub fn march(&mut self, origin: DVec3, dir: DVec3, mp: &MarchParams) -> Option<March> {
+        let n = self.objects.list.len();
+        self.lower.fill(f64::NEG_INFINITY);
+        self.free_until.fill(0.0);
+        self.gone.fill(false);
+        let sorted = self.flags.bounds || self.flags.triangle;
+        let mut t = 0.0;
+        let mut last_t = 0.0;
+        let mut steps = 0;
+        let result = |outcome, t, steps| March {
+            outcome,
+            t,
+            steps,
+            inside: false,
+        };
+        while steps < mp.max_steps {
+            let p = origin + dir * t;
+            steps += 1;
+            self.evaluations += 1;
+            self.order.clear();
+            let travelled = t - last_t;
+            for k in 0..n {
+                if self.gone[k] {
+                    continue;
+                }
+                let mut lb = if self.flags.triangle {
+                    self.lower[k] - travelled
+                } else {
+                    f64::NEG_INFINITY
+                };
+                if self.flags.bounds
+                    && let Some(b) = &self.objects.list[k].bound
+                {
+                    lb = lb.max(b.distance(p));
+                }
+                self.lower[k] = lb;
+                self.order.push((lb, k as u32));
+            }
+            if self.order.is_empty() {
+                // Every object is behind the ray (Corollary 4.1).
+                return Some(result(Outcome::Miss, mp.max_distance, steps));
+            }
+            if sorted {
+                self.order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+            }
+            let (mut nearest, mut step) = (f64::INFINITY, f64::INFINITY);
+            for &(lb, k) in &self.order {
+                let k = k as usize;
+                if lb > nearest {
+                    // Skipped: farther than the nearest content (Figs. 4 and 5).
+                    step = step.min(lb.max(self.free_until[k] - t));
+                    if sorted {
+                        continue;
+                    }
+                }
+                let obj = &self.objects.list[k];
+                let d = self.evs[k].eval(p);
+                if steps == 1 && d < 0.0 || !d.is_finite() {
+                    return None;
+                }
+                self.lower[k] = d;
+                nearest = nearest.min(d);
+                let mut free = d;
+                if self.flags.convex
+                    && obj.convex
+                    && d > 0.0
+                    && let Some(g) = obj.gradient(p)
+                {
+                    let toward = -dir.dot(g);
+                    if toward <= 0.0 {
+                        // Corollary 4.1: the ray never meets this object again.
+                        self.gone[k] = true;
+                        free = f64::INFINITY;
+                    } else {
+                        free = d / toward;
+                    }
+                }
+                self.free_until[k] = t + free;
+                step = step.min(free);
+            }
+            if nearest < mp.threshold(t) {
+                return Some(result(Outcome::Hit, t, steps));
+            }
+            if nearest < 0.0 {
+                // Stepped past a surface a convex step should have stopped at: let the plain
+                // march decide (cannot happen for exact objects).
+                return None;
+            }
+            last_t = t;
+            t += step;
+            if t > mp.max_distance {
+                return Some(result(Outcome::Miss, t, steps));
+            }
+        }
+        Some(result(Outcome::StepLimit, t, steps))
+    }
+}
