@@ -204,7 +204,8 @@ fn accelerations_keep_every_asset_picture() {
     for p in paths {
         let scene = load_file(&p).expect("asset loads");
         let name = p.file_name().unwrap().to_string_lossy().to_string();
-        for accel in configurations() {
+        let auto = Accel::auto(&compile(&scene.root, scene.render.max_distance()));
+        for accel in configurations().into_iter().chain([auto]) {
             same_picture(&name, &scene, accel);
         }
     }

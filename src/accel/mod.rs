@@ -79,12 +79,19 @@ impl Accel {
         self.bounds || self.triangle || self.convex
     }
 
-    /// What pays off for `prog`, from `zeno render --accel` timings on the assets (issue 6's
-    /// notes): pruning
-    /// from 18 nodes on, and for bounded scenes with an expensive node (noise, Bezier tubes,
-    /// soft objects), where the bounding-sphere skip alone saves evaluations; local
-    /// constants wherever there are soft objects with several keys. Below that, the cell
-    /// lookup costs more than the nodes it saves (tori-blend, 16 nodes: 26 % slower).
+    /// What pays off for `prog`, from `zeno bench` and `zeno render --accel` timings on the
+    /// assets (issue 6's notes):
+    /// - Hart's list enhancements, all three, where the root's union has a convex object or
+    ///   at least four objects (nine spheres: 3.4x faster, logo 5.7x; three smooth blends
+    ///   of tori gain nothing);
+    /// - pruning from 18 nodes on, and for bounded scenes with an expensive node (noise,
+    ///   Bezier tubes, soft objects), where the bounding-sphere skip alone saves
+    ///   evaluations; below that the cell lookup costs more than the nodes it saves
+    ///   (tori-blend, 16 nodes: 26 % slower);
+    /// - local constants wherever there are soft objects with several keys.
+    ///
+    /// Never over-relaxation: where it saves steps (noise, 25 %), the bounding-sphere skip of
+    /// pruning saves the same steps, and together they are no faster than pruning alone.
     pub fn auto(prog: &Program) -> Accel {
         let expensive = prog.code.iter().any(|n| {
             matches!(
@@ -97,10 +104,15 @@ impl Accel {
             .code
             .iter()
             .any(|n| matches!(&n.op, Op::SoftObjects { keys, .. } if keys.len() > 8));
+        let list =
+            objects::Objects::of(prog).is_some_and(|o| o.convex_count() > 0 || o.list.len() >= 4);
         Accel {
+            bounds: list,
+            triangle: list,
+            convex: list,
+            relax: false,
             prune: prog.code.len() >= 18 || (bounded && expensive) || soft,
             segment: soft,
-            ..Accel::NONE
         }
     }
 }
