@@ -405,3 +405,100 @@ fn bad_antialiasing_options_are_refused() {
         );
     }
 }
+
+#[test]
+fn bench_writes_csv_and_plot_and_reproduces_table2() {
+    let d = tmp("bench");
+    let (csv, plot, hist) = (d.join("b.csv"), d.join("b.png"), d.join("h.png"));
+    let o = zeno(&[
+        "bench",
+        &scene_path("nine-spheres.json"),
+        "--quick",
+        "--no-gpu",
+        "--repeat",
+        "1",
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "--csv",
+        s(&csv),
+        "--plot",
+        s(&plot),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    // none, each acceleration alone, auto: one point each with --quick.
+    let configs: Vec<&str> = rows.iter().map(|r| r[col("config")]).collect();
+    assert_eq!(
+        configs,
+        [
+            "none", "bounds", "triangle", "convex", "relax", "prune", "segment", "auto"
+        ]
+    );
+    for r in &rows {
+        assert_eq!(r.len(), header.len());
+        let f = |name: &str| r[col(name)].parse::<f64>().unwrap();
+        assert!(f("seconds") > 0.0);
+        assert!(f("distance_evals_per_pixel") >= f("mean_steps"));
+        // Against a reference with a hundredth of the epsilon, a converged configuration's
+        // depths differ by at most the scene's threshold over the cosine of incidence, so
+        // the median pixel stays far below one footprint.
+        assert!(f("depth_err_mean") < 1.0, "{r:?}");
+        assert!(f("hit_disagreement") <= 0.05, "{r:?}");
+    }
+    let png = std::fs::read(&plot).unwrap();
+    let (w, h, _) = zeno::export::png::decode_rgb8(&png).unwrap();
+    assert!(w >= 480 && h >= 360);
+
+    let o = zeno(&[
+        "bench",
+        "--table2",
+        "--repeat",
+        "1",
+        "--width",
+        "24",
+        "--height",
+        "18",
+        "--histograms",
+        s(&hist),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    for row in [
+        "Convexity",
+        "Triangle inequality",
+        "Both",
+        "Bounding spheres",
+    ] {
+        assert!(out.contains(row), "{out}");
+    }
+    assert!(zeno::export::png::decode_rgb8(&std::fs::read(&hist).unwrap()).is_ok());
+}
+
+#[test]
+fn bench_refuses_bad_input_before_writing() {
+    let d = tmp("bench-bad");
+    let csv = d.join("b.csv");
+    refused(
+        &[
+            "bench",
+            "--configs",
+            "none;bogus",
+            "--csv",
+            s(&csv),
+            "--no-gpu",
+        ],
+        &csv,
+        &["--configs", "bogus"],
+    );
+    refused(
+        &["bench", s(&d.join("missing.json")), "--csv", s(&csv)],
+        &csv,
+        &["missing.json"],
+    );
+}

@@ -6,6 +6,7 @@ use crate::export::png;
 use crate::scene::{self, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, Scene};
 use clap::{Parser, Subcommand};
 
+mod bench;
 mod gpu_render;
 mod render;
 mod stress;
@@ -44,6 +45,9 @@ enum Command {
         #[arg(long)]
         quick: bool,
     },
+    /// Measure run time against error: each scene under each acceleration, epsilon and step
+    /// limit, CPU and GPU, against a converged reference; Hart's Table 2 with --table2.
+    Bench(BenchArgs),
     /// Validate a scene and print each node's Lipschitz bound and exactness.
     Check {
         /// Scene file (JSON).
@@ -137,6 +141,42 @@ struct GpuRenderArgs {
     stats: Option<PathBuf>,
 }
 
+#[derive(clap::Args, Debug)]
+struct BenchArgs {
+    /// Scene files; every built-in asset scene when omitted (and --table2 is not given).
+    scenes: Vec<PathBuf>,
+    /// Write one row per scene and configuration as CSV.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Plot time against image error with each configuration's Pareto front (PNG).
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    #[arg(long, default_value_t = 160)]
+    width: u32,
+    #[arg(long, default_value_t = 120)]
+    height: u32,
+    /// CPU acceleration sets to measure, separated by spaces or semicolons (each a --accel
+    /// value); default: none, each acceleration alone, and auto.
+    #[arg(long)]
+    configs: Option<String>,
+    /// Only each scene's own epsilon and step limit (no sweep).
+    #[arg(long)]
+    quick: bool,
+    /// Runs per configuration; the least wall time is reported.
+    #[arg(long, default_value_t = 3)]
+    repeat: u32,
+    /// Leave the GPU out.
+    #[arg(long)]
+    no_gpu: bool,
+    /// Hart's Table 2 on the primary rays (sphere, nine spheres and plane, logo), at
+    /// --width x --height.
+    #[arg(long)]
+    table2: bool,
+    /// Write the step-size histograms of Hart Figs. 11 and 12 (PNG).
+    #[arg(long)]
+    histograms: Option<PathBuf>,
+}
+
 /// A failure and the exit code it maps to.
 #[derive(Debug)]
 pub struct Failure {
@@ -179,6 +219,7 @@ fn run_command(c: Command) -> Result<(), Failure> {
         Command::Render(args) => render::run(&args),
         Command::GpuRender(args) => crate::cli::gpu_render::run(&args),
         Command::Check { scene } => cmd_check(&scene),
+        Command::Bench(args) => bench::run(&args),
         Command::Stress { json, quick } => stress::run(json.as_deref(), quick),
         Command::Edit { scene } => run_editor(Some(scene)),
     }

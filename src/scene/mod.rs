@@ -489,6 +489,38 @@ pub fn all_types() -> impl Iterator<Item = &'static str> {
 /// The built-in default scene (also `assets/scenes/default.json`).
 pub const DEFAULT_SCENE_JSON: &str = include_str!("../../assets/scenes/default.json");
 
+/// Every asset scene, built in (what `zeno bench` measures without arguments), by file stem.
+pub const ASSET_SCENES: [(&str, &str); 10] = [
+    (
+        "creases-cube",
+        include_str!("../../assets/scenes/creases-cube.json"),
+    ),
+    (
+        "creases-cylinders",
+        include_str!("../../assets/scenes/creases-cylinders.json"),
+    ),
+    ("default", DEFAULT_SCENE_JSON),
+    ("lava", include_str!("../../assets/scenes/lava.json")),
+    ("logo", include_str!("../../assets/scenes/logo.json")),
+    ("muscle", include_str!("../../assets/scenes/muscle.json")),
+    (
+        "nine-spheres",
+        include_str!("../../assets/scenes/nine-spheres.json"),
+    ),
+    ("rock", include_str!("../../assets/scenes/rock.json")),
+    ("sphere", include_str!("../../assets/scenes/sphere.json")),
+    (
+        "tori-blend",
+        include_str!("../../assets/scenes/tori-blend.json"),
+    ),
+];
+
+/// A built-in asset scene by file stem.
+pub fn asset_scene(name: &str) -> Option<Scene> {
+    let (_, json) = ASSET_SCENES.iter().find(|(n, _)| *n == name)?;
+    from_json_str(json, &format!("<built-in {name}.json>")).ok()
+}
+
 /// The built-in default scene, parsed. The asset is checked by a test, so this cannot fail.
 pub fn default_scene() -> Scene {
     from_json_str(DEFAULT_SCENE_JSON, "<built-in default scene>")

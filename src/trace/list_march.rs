@@ -74,6 +74,17 @@ impl<'p> ListMarch<'p> {
     /// Traces the union of the objects; `None` when the ray starts inside a solid or meets
     /// a value that is not finite, which the plain march handles (it traces −f from within).
     pub fn march(&mut self, origin: DVec3, dir: DVec3, mp: &MarchParams) -> Option<March> {
+        self.march_observed(origin, dir, mp, &mut |_| {})
+    }
+
+    /// [`ListMarch::march`], calling `on_step` with the length of each step taken.
+    pub fn march_observed(
+        &mut self,
+        origin: DVec3,
+        dir: DVec3,
+        mp: &MarchParams,
+        on_step: &mut impl FnMut(f64),
+    ) -> Option<March> {
         let n = self.objects.list.len();
         self.lower.fill(f64::NEG_INFINITY);
         self.free_until.fill(0.0);
@@ -162,6 +173,7 @@ impl<'p> ListMarch<'p> {
                 return None;
             }
             last_t = t;
+            on_step(step);
             t += step;
             if t > mp.max_distance {
                 return Some(result(Outcome::Miss, t, steps));

@@ -17,7 +17,7 @@ pub struct MarchParams {
     /// Convergence as a fraction of the pixel footprint at the current distance.
     pub epsilon: f64,
     pub pixel_angle: f64,
-    /// Over-relaxation factor ω in [1, 2) (1: plain sphere tracing).
+    /// Over-relaxation factor ω in (0, 2) (1: plain sphere tracing).
     pub relax: f64,
 }
 
@@ -63,10 +63,23 @@ pub struct March {
 /// two balls then cover the segment. Where they do not, the march returns to the previous
 /// point's own sphere and goes on unrelaxed, so no surface can be skipped.
 pub fn march(ev: &mut Evaluator, origin: DVec3, dir: DVec3, mp: &MarchParams) -> March {
+    march_observed(ev, origin, dir, mp, &mut |_| {})
+}
+
+/// [`march`], calling `on_step` with the length of each step taken (the histograms of Hart
+/// Figs. 11 and 12). ω below 1 under-relaxes, Fig. 12's experiment of underestimated
+/// distances.
+pub fn march_observed(
+    ev: &mut Evaluator,
+    origin: DVec3,
+    dir: DVec3,
+    mp: &MarchParams,
+    on_step: &mut impl FnMut(f64),
+) -> March {
     let mut t = 0.0;
     let mut steps = 0;
     let mut sign = 1.0;
-    let mut omega = mp.relax.clamp(1.0, 1.99);
+    let mut omega = mp.relax.clamp(0.01, 1.99);
     let (mut prev_t, mut prev_d) = (0.0, 0.0);
     let done = |outcome, t, steps, sign: f64| March {
         outcome,
@@ -95,6 +108,7 @@ pub fn march(ev: &mut Evaluator, origin: DVec3, dir: DVec3, mp: &MarchParams) ->
             return done(Outcome::Hit, t, steps, sign);
         }
         (prev_t, prev_d) = (t, d);
+        on_step(d * omega);
         t += d * omega;
         if t > mp.max_distance {
             return done(Outcome::Miss, t, steps, sign);
