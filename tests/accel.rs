@@ -138,7 +138,12 @@ fn frame(scene: &Scene, prog: &Program, accel: Accel, w: u32, h: u32) -> zeno::t
 /// depth along the ray; and no more rays fail to converge.
 fn same_picture(name: &str, scene: &Scene, accel: Accel) {
     let prog = compile(&scene.root, scene.render.max_distance());
-    let (w, h) = (96, 72);
+    // Thousands of nodes make the unaccelerated reference slow: a smaller image suffices.
+    let (w, h) = if prog.len() > 1000 {
+        (40, 30)
+    } else {
+        (96, 72)
+    };
     let a = frame(scene, &prog, Accel::NONE, w, h);
     let b = frame(scene, &prog, accel, w, h);
     let cam = RayCamera::new(&scene.camera, w, h);
@@ -204,8 +209,17 @@ fn accelerations_keep_every_asset_picture() {
     for p in paths {
         let scene = load_file(&p).expect("asset loads");
         let name = p.file_name().unwrap().to_string_lossy().to_string();
-        let auto = Accel::auto(&compile(&scene.root, scene.render.max_distance()));
-        for accel in configurations().into_iter().chain([auto]) {
+        let prog = compile(&scene.root, scene.render.max_distance());
+        let auto = Accel::auto(&prog);
+        // Hart's list enhancements order every object at every step: on the city's 1,700
+        // objects only the pruned configurations (and auto, which prunes there) run.
+        let all = configurations();
+        let configs = if prog.len() > 1000 {
+            all.into_iter().filter(|a| !a.list()).collect()
+        } else {
+            all
+        };
+        for accel in configs.into_iter().chain([auto]) {
             same_picture(&name, &scene, accel);
         }
     }
@@ -281,5 +295,97 @@ fn accelerations_keep_random_tree_pictures() {
         for accel in configurations() {
             same_picture(&format!("random union {case}"), &scene, accel);
         }
+    }
+}
+
+/// Segment tracing (a soft-object root under `segment`) against a converged plain trace
+/// (epsilon / 100, 8x the steps). Soft-object values are bounds, not distances, so a ray
+/// stops where the bound, divided by the Lipschitz constant it uses, falls below the
+/// threshold: a shell whose depth grows with that constant over the field's slope. Segment
+/// tracing uses a tighter constant, so it stops nearer the surface than plain tracing at the
+/// same epsilon: within a tenth of a footprint of the converged depth (p99), never beyond it
+/// by more than a hundredth (no tunnelling), hits agreeing except at silhouettes.
+#[test]
+fn segment_tracing_keeps_soft_object_pictures() {
+    let mut rng = SplitMix64::new(11);
+    for case in 0..6 {
+        let keys: Vec<String> = (0..40)
+            .map(|_| {
+                let c = DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 2.5;
+                format!(
+                    r#"{{"center": [{}, {}, {}], "radius": {}, "weight": {}}}"#,
+                    c.x,
+                    c.y,
+                    c.z,
+                    rng.range(0.6, 1.4),
+                    if rng.unit() < 0.15 {
+                        -rng.range(0.2, 0.6)
+                    } else {
+                        rng.range(0.4, 1.2)
+                    }
+                )
+            })
+            .collect();
+        let falloff = if case % 2 == 0 { "wyvill" } else { "cubic" };
+        let json = format!(
+            r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [1, 2, 9], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}},
+               "root": {{"type": "soft_objects",
+               "threshold": 0.4, "falloff": "{falloff}", "keys": [{}]}}}}"#,
+            keys.join(",")
+        );
+        let scene = from_json_str(&json, "soft.json").expect("valid scene");
+        let prog = compile(&scene.root, scene.render.max_distance());
+        let (w, h) = (96, 72);
+        let mut o = RenderOptions::from_scene(&scene);
+        (o.width, o.height) = (w, h);
+        o.epsilon /= 100.0;
+        o.max_steps *= 8;
+        let reference = render(&scene, &prog, &o, &AtomicBool::new(false)).unwrap();
+        let mut segment = Accel::NONE;
+        (segment.segment, segment.prune) = (true, true);
+        let b = frame(&scene, &prog, segment, w, h);
+        let cam = RayCamera::new(&scene.camera, w, h);
+        let (w, h) = (w as usize, h as usize);
+        let hit = |f: &zeno::trace::Frame, k: usize| f.depth[k].is_finite();
+        let mut errs = Vec::new();
+        for k in 0..w * h {
+            let (i, j) = (k % w, k / w);
+            // A reference ray that ran out of steps grazes the surface: either answer holds.
+            let unconverged = reference.steps[k] >= o.max_steps;
+            if hit(&reference, k) != hit(&b, k) && !unconverged {
+                let edge = [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)]
+                    .iter()
+                    .any(|(di, dj)| {
+                        let (x, y) = (i as i64 + di, j as i64 + dj);
+                        x >= 0
+                            && y >= 0
+                            && (x as usize) < w
+                            && (y as usize) < h
+                            && hit(&reference, y as usize * w + x as usize) != hit(&reference, k)
+                    });
+                assert!(
+                    edge,
+                    "soft objects {case}: pixel {i},{j} flips off a silhouette (reference {} in {} steps, segment {} in {})",
+                    reference.depth[k], reference.steps[k], b.depth[k], b.steps[k]
+                );
+            } else if hit(&b, k) && hit(&reference, k) {
+                let t = reference.depth[k] as f64;
+                let footprint = t * cam.pixel_angle;
+                let d = b.depth[k] as f64 - t;
+                assert!(
+                    d <= 0.01 * footprint,
+                    "soft objects {case}: pixel {i},{j} hit {} footprints beyond the surface",
+                    d / footprint
+                );
+                errs.push(d.abs() / footprint);
+            }
+        }
+        errs.sort_by(f64::total_cmp);
+        let p99 = errs.get(errs.len() * 99 / 100).copied().unwrap_or(0.0);
+        assert!(
+            p99 <= 0.1,
+            "soft objects {case}: p99 depth error {p99} footprints"
+        );
+        assert!(b.stats.nonconverged_rays <= (w * h / 1000) as u64);
     }
 }

@@ -7,7 +7,7 @@
 
 use super::Accel;
 use super::prune::{Pruned, cost, prune};
-use crate::compile::{Bound, Program};
+use crate::compile::{Bound, Op, Program};
 use crate::eval::{Local, Locate};
 use crate::scene::Camera;
 use glam::DVec3;
@@ -16,12 +16,12 @@ use std::sync::{Arc, OnceLock};
 
 /// Cells whose program costs at most this many node evaluations are not split further.
 const LEAF_COST: usize = 6;
-/// Deepest level: 2^10 cells along each side of the cube.
+/// Deepest level of a bounded scene's cube: 2^10 cells along each side.
 const MAX_DEPTH: u32 = 10;
 /// Pruning balls enclose their cell with this much room (relative to the half-diagonal), so
 /// a locally valid program's cap never drops below a third of the cell's size.
 const BALL: f64 = 1.5;
-/// Nodes that all cells' programs may hold together (about 300 bytes each): past this, rays
+/// Nodes that all cells' programs may hold together (about 200 bytes each): past this, rays
 /// use the deepest cell already built. Bounds memory and build time on scenes whose pruning
 /// saturates (long chains of smooth unions keep many near-equidistant operands relevant).
 const NODE_BUDGET: usize = 4_000_000;
@@ -35,6 +35,12 @@ struct Cell {
     center: DVec3,
     ball: f64,
     leaf: bool,
+    /// The leaf's program is its parent's (nothing more was pruned): no memory of its own.
+    shared: bool,
+    /// A leaf the surface is far from, whose centre value is a distance bound valid
+    /// everywhere (the parent's program was not a local one): lookups return
+    /// `value − |p − centre|` without evaluating anything (Lipschitz 1).
+    far: Option<f64>,
     kids: [OnceLock<Box<Cell>>; 8],
 }
 
@@ -42,16 +48,19 @@ impl Cell {
     /// The cell at `at` (centre, side), pruned from `parent`'s program of cost `parent_cost`.
     fn new(
         (parent, parent_cost): (&Arc<Pruned>, usize),
+        scene: &Program,
         at: (DVec3, f64),
-        depth: u32,
+        (depth, max_depth): (u32, u32),
         local: bool,
     ) -> Cell {
         let (center, side) = at;
         let ball = side * 0.5 * 3f64.sqrt() * BALL;
         let mut pruned = Arc::new(prune(&parent.prog, center, ball, local));
+        let clear = empty_soft_clearance(scene, &pruned.prog, center);
         let c = cost(&pruned.prog);
         let center_value = pruned.center_value;
-        if c == parent_cost && pruned.local == parent.local {
+        let shared = c == parent_cost && pruned.local == parent.local;
+        if shared {
             pruned = parent.clone();
         }
         // Where the surface is farther than the ball, a ray crosses the cell in a step or two:
@@ -60,13 +69,18 @@ impl Cell {
         // Where halving the cell no longer shrinks the program much, deeper cells would cost
         // more to build than they save.
         let saturated = depth >= 6 && 4 * c > 3 * parent_cost;
-        let leaf = depth >= MAX_DEPTH || c <= LEAF_COST || far || saturated;
+        let leaf = depth >= max_depth || c <= LEAF_COST || far || saturated || clear.is_some();
+        let far = (far && !parent.local && center_value.is_finite())
+            .then_some(center_value)
+            .or(clear);
         Cell {
             pruned,
             cost: c,
             center,
             ball,
             leaf,
+            shared,
+            far,
             kids: Default::default(),
         }
     }
@@ -85,29 +99,46 @@ pub struct Grid {
     root: Cell,
     bound: Option<Bound>,
     local: bool,
+    max_depth: u32,
+    /// The scene's program (for the clearance of empty soft-object cells).
+    scene: Program,
     /// Nodes left of `NODE_BUDGET`.
     budget: AtomicUsize,
 }
 
 impl Grid {
-    /// The grid a render with `accel` uses, if any: unbounded scenes get a cube reaching twice
-    /// the camera's distance around its target, where most steps happen.
-    pub fn for_render(prog: &Program, camera: &Camera, accel: Accel) -> Option<Grid> {
+    /// The grid a render with `accel` uses, if any. An unbounded scene (a ground plane) gets a
+    /// cube around the eye that every ray stays in until it leaves the yonder sphere
+    /// (`max_distance`), refined deep enough that cells near the target are as fine as in a
+    /// cube of twice the camera's distance: far cells skip evaluation (their centre value
+    /// bounds them), so the sky costs nothing.
+    pub fn for_render(
+        prog: &Program,
+        camera: &Camera,
+        max_distance: f64,
+        accel: Accel,
+    ) -> Option<Grid> {
         (accel.prune || accel.segment).then(|| {
-            let reach = 2.0 * (camera.eye - camera.target).length();
-            Grid::new(prog, (camera.target, reach), accel.segment)
+            let near = 2.0 * (camera.eye - camera.target).length();
+            let reach = max_distance.clamp(near, 1e6);
+            Grid::new(prog, (camera.eye, reach), near, accel.segment)
         })
     }
 
-    /// The octree over the root's bounding sphere (or, for an unbounded scene, over a cube of
-    /// half-size `fallback.1` around `fallback.0`). `local`: use local Lipschitz constants.
-    pub fn new(prog: &Program, fallback: (DVec3, f64), local: bool) -> Grid {
+    /// The octree over the root's bounding sphere or, for an unbounded scene, over a cube of
+    /// half-size `fallback.1` around `fallback.0` with cells down to `fine / 2^10` there.
+    /// `local`: use local Lipschitz constants.
+    pub fn new(prog: &Program, fallback: (DVec3, f64), fine: f64, local: bool) -> Grid {
         let bound = prog.root().info.bound.filter(|b| b.radius.is_finite());
-        let (center, half) = match bound {
+        let (center, half, max_depth) = match bound {
             // A quarter of the radius to spare, so outside the cube the sphere is far enough
             // away for a long step.
-            Some(b) => (b.center, 1.25 * b.radius.max(1e-6)),
-            None => (fallback.0, fallback.1.max(1e-6)),
+            Some(b) => (b.center, 1.25 * b.radius.max(1e-6), MAX_DEPTH),
+            None => {
+                let half = fallback.1.max(1e-6);
+                let extra = (half / fine.max(1e-6)).log2().ceil().clamp(0.0, 8.0) as u32;
+                (fallback.0, half, MAX_DEPTH + extra)
+            }
         };
         let side = 2.0 * half;
         Grid {
@@ -122,15 +153,43 @@ impl Grid {
                     }),
                     cost(prog),
                 ),
+                prog,
                 (center, side),
-                0,
+                (0, max_depth),
                 local,
             ),
             bound,
             local,
+            max_depth,
+            scene: prog.clone(),
             budget: AtomicUsize::new(NODE_BUDGET),
         }
     }
+}
+
+/// For a cell whose soft-object root kept no key of positive weight: the radius around
+/// `center` free of the support of every positive key of the scene (a soft-object node at
+/// its root). The field is at most zero there, below the threshold, so no surface lies
+/// within it, and rays skip the whole stretch, across cells.
+fn empty_soft_clearance(scene: &Program, cell: &Program, center: DVec3) -> Option<f64> {
+    let (
+        Op::SoftObjects {
+            keys, threshold, ..
+        },
+        Op::SoftObjects { keys: all, .. },
+    ) = (&cell.code[0].op, &scene.code[0].op)
+    else {
+        return None;
+    };
+    if *threshold <= 0.0 || keys.iter().any(|k| k.weight > 0.0) {
+        return None;
+    }
+    let clearance = all
+        .iter()
+        .filter(|k| k.weight > 0.0)
+        .map(|k| (k.center - center).length() - k.radius)
+        .fold(f64::INFINITY, f64::min);
+    clearance.is_finite().then_some(clearance)
 }
 
 impl Locate for Grid {
@@ -159,26 +218,37 @@ impl Locate for Grid {
             );
             let parent = cell;
             let local = self.local;
-            // A new cell holds at most its parent's nodes: charge those before building it.
-            if parent.kids[o].get().is_none()
-                && self
-                    .budget
-                    .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |left| {
-                        left.checked_sub(parent.cost)
-                    })
-                    .is_err()
-            {
+            // New cells are built while the budget lasts; each charges the nodes it holds of
+            // its own (one that shares its parent's program holds none).
+            if parent.kids[o].get().is_none() && self.budget.load(Ordering::Relaxed) == 0 {
                 break;
             }
             cell = parent.kids[o].get_or_init(|| {
                 let c = lo + DVec3::splat(side * 0.5);
-                Box::new(Cell::new(
+                let cell = Cell::new(
                     (&parent.pruned, parent.cost),
+                    &self.scene,
                     (c, side),
-                    depth,
+                    (depth, self.max_depth),
                     local,
-                ))
+                );
+                let held = if cell.shared {
+                    0
+                } else {
+                    cell.pruned.prog.len()
+                };
+                let _ = self
+                    .budget
+                    .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |left| {
+                        Some(left.saturating_sub(held))
+                    });
+                Box::new(cell)
             });
+        }
+        if let Some(v) = cell.far {
+            // |v| > 2 ball > |p − centre|: the bound keeps the centre's sign.
+            let r = (p - cell.center).length();
+            return Err(if v > 0.0 { v - r } else { v + r });
         }
         Ok(Some(cell.local()))
     }

@@ -36,6 +36,10 @@ pub struct Accel {
 /// The names `--accel` takes.
 pub const NAMES: [&str; 6] = ["bounds", "triangle", "convex", "relax", "segment", "prune"];
 
+/// Most objects `auto` traces as a list: each step orders every object by its lower bound,
+/// so past a few dozen (the city asset: 1,700) the pruned cells are cheaper.
+const MAX_AUTO_OBJECTS: usize = 32;
+
 /// Over-relaxation factor of `relax`.
 pub const RELAX_OMEGA: f64 = 1.5;
 
@@ -82,8 +86,8 @@ impl Accel {
     /// What pays off for `prog`, from `zeno bench` and `zeno render --accel` timings on the
     /// assets (issue 6's notes):
     /// - Hart's list enhancements, all three, where the root's union has a convex object or
-    ///   at least four objects (nine spheres: 3.4x faster, logo 5.7x; three smooth blends
-    ///   of tori gain nothing);
+    ///   at least four objects, and at most `MAX_AUTO_OBJECTS` (nine spheres: 2.4x faster,
+    ///   logo 4.2x; three smooth blends of tori gain nothing);
     /// - pruning from 18 nodes on, and for bounded scenes with an expensive node (noise,
     ///   Bezier tubes, soft objects), where the bounding-sphere skip alone saves
     ///   evaluations; below that the cell lookup costs more than the nodes it saves
@@ -104,8 +108,9 @@ impl Accel {
             .code
             .iter()
             .any(|n| matches!(&n.op, Op::SoftObjects { keys, .. } if keys.len() > 8));
-        let list =
-            objects::Objects::of(prog).is_some_and(|o| o.convex_count() > 0 || o.list.len() >= 4);
+        let list = objects::Objects::of(prog).is_some_and(|o| {
+            (o.convex_count() > 0 || o.list.len() >= 4) && o.list.len() <= MAX_AUTO_OBJECTS
+        });
         Accel {
             bounds: list,
             triangle: list,

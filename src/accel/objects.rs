@@ -163,10 +163,8 @@ pub fn subprogram(prog: &Program, i: usize) -> Program {
             out.domain.push(out.code.len() as u32);
         }
         out.code.push(Instr {
-            op: src.op.clone(),
-            pt_in: src.pt_in,
-            pt_out: src.pt_out,
             kids: (a, out.children.len() as u32),
+            ..src.clone()
         });
         let node: PNode = prog.nodes[j].clone();
         out.nodes.push(node);

@@ -16,7 +16,7 @@
 //! of the keys that reach the ball (Hart Sect. 2.5.4's local constants). Their values are
 //! then bounds only inside the ball, which the evaluator enforces (`eval::Local::valid_in`).
 
-use crate::compile::{Bound, Instr, Op, PNode, Program, SoftKeyData};
+use crate::compile::{Bound, Instr, Op, Program, SoftKeyData};
 use crate::eval::Evaluator;
 use crate::eval::prims::{CUBIC_LIP_TIMES_R, WYVILL_LIP_TIMES_R};
 use crate::scene::{BlendMode, BlendOp, Falloff};
@@ -112,7 +112,7 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
     let mut spine = vec![false; n];
     spine[0] = true;
     for i in 0..n {
-        if prog.nodes[i].info.warning.is_some() {
+        if prog.code[i].warned {
             m[i] = f64::INFINITY;
         }
         let f = m[i] * point_lipschitz(&prog.code[i].op);
@@ -436,12 +436,9 @@ impl Builder<'_> {
         }
         self.out.code.push(Instr {
             op,
-            pt_in: instr.pt_in,
-            pt_out: instr.pt_out,
             kids: (0, 0),
+            ..instr.clone()
         });
-        let node: PNode = src.nodes[i].clone();
-        self.out.nodes.push(node);
         let new_kids: Vec<u32> = kids.iter().map(|&k| self.build(k as usize)).collect();
         let a = self.out.children.len() as u32;
         self.out.children.extend(new_kids);

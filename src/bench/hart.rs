@@ -121,11 +121,9 @@ fn trace_primary(scene: &Scene, flags: ListFlags, w: u32, h: u32, repeats: u32) 
         let (n, s) = (0..h)
             .into_par_iter()
             .map_init(
-                || {
-                    Tracer::new(
-                        Evaluator::new(&prog),
-                        objects.as_ref().map(|o| ListMarch::new(o, flags)),
-                    )
+                || Tracer {
+                    list: objects.as_ref().map(|o| ListMarch::new(o, flags)),
+                    ..Tracer::plain(Evaluator::new(&prog))
                 },
                 |tr, j| {
                     let mut s = 0u64;

@@ -79,6 +79,8 @@ impl Lower {
         }
         self.prog.code.push(Instr {
             op: Op::Union,
+            color,
+            warned: false,
             pt_in,
             pt_out,
             kids: (0, 0),
@@ -104,6 +106,7 @@ impl Lower {
             .collect();
         let (op, info) = self.node_op(&node.kind, &child_infos);
         self.prog.code[idx].op = op;
+        self.prog.code[idx].warned = info.warning.is_some();
         self.prog.nodes[idx].info = info;
         idx
     }

@@ -228,10 +228,15 @@ pub enum Op {
     },
 }
 
-/// The part of a node that evaluation reads, kept compact and apart from [`PNode`].
+/// The part of a node that evaluation and pruning read, kept apart from [`PNode`]: the
+/// accelerations' per-cell programs hold only these (see `Program::nodes`).
 #[derive(Clone, Debug)]
 pub struct Instr {
     pub op: Op,
+    /// Surface colour (`PNode::color`), for colour evaluation.
+    pub color: DVec3,
+    /// The node's bound holds only on a domain its child may leave (`NodeInfo::warning`).
+    pub warned: bool,
     /// Point slot this node reads.
     pub pt_in: u32,
     /// Point slot its children read (equals `pt_in` unless the node is a domain operation).
@@ -254,6 +259,8 @@ pub struct PNode {
 /// A scene's node tree lowered to a flat list in preorder (every node before its descendants).
 #[derive(Clone, Debug)]
 pub struct Program {
+    /// What the compiler knows per node; empty in the pruned programs of `accel` (which
+    /// only evaluation reads), so that thousands of cells stay small.
     pub nodes: Vec<PNode>,
     pub code: Vec<Instr>,
     pub children: Vec<u32>,
@@ -268,8 +275,18 @@ impl Program {
         &self.children[a as usize..b as usize]
     }
 
+    /// The compiler's knowledge of the root (not available on pruned programs).
     pub fn root(&self) -> &PNode {
         &self.nodes[0]
+    }
+
+    /// Number of nodes.
+    pub fn len(&self) -> usize {
+        self.code.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.code.is_empty()
     }
 }
 

@@ -27,7 +27,8 @@ pub struct Local<'p> {
 /// `crate::accel`). Lookups must be cheap: they happen once per distance evaluation.
 pub trait Locate: Sync {
     /// The program to evaluate at `p`; `None` where the scene's own program must be used.
-    /// `Err(d)`: no surface lies within `d` of `p` (outside every bound), no evaluation needed.
+    /// `Err(v)`: a signed distance bound at `p` proved without evaluating anything (outside
+    /// every bound, or far from the surface in a cell whose centre value is known).
     fn locate(&self, p: DVec3) -> Result<Option<Local<'_>>, f64>;
 }
 
@@ -54,8 +55,8 @@ impl<'p> Evaluator<'p> {
             locate: None,
             pinned: None,
             pts: vec![DVec3::ZERO; prog.n_points],
-            vals: vec![0.0; prog.nodes.len()],
-            cols: vec![DVec3::ZERO; prog.nodes.len()],
+            vals: vec![0.0; prog.len()],
+            cols: vec![DVec3::ZERO; prog.len()],
             evaluations: 0,
             node_evaluations: 0,
         }
@@ -82,7 +83,7 @@ impl<'p> Evaluator<'p> {
     }
 
     /// The program to run at `p`: the pinned one, the `Locate`'s, or the evaluator's own.
-    /// `Err(d)`: a bound proves no surface within `d`, so nothing needs evaluating.
+    /// `Err(v)`: a bound proves the signed value `v`, so nothing needs evaluating.
     fn local_at(&self, p: DVec3) -> Result<Local<'p>, f64> {
         if let Some(local) = self.pinned {
             return Ok(local);
@@ -145,10 +146,10 @@ impl<'p> Evaluator<'p> {
             valid_in: None,
         });
         self.run_on(prog, p);
-        for i in (0..prog.nodes.len()).rev() {
+        for i in (0..prog.len()).rev() {
             let kids = prog.kids(i);
             self.cols[i] = if kids.is_empty() {
-                prog.nodes[i].color
+                prog.code[i].color
             } else {
                 blend::combine_color(&prog.code[i].op, kids, &self.vals, &self.cols, cone)
             };
@@ -157,9 +158,9 @@ impl<'p> Evaluator<'p> {
     }
 
     fn run_on(&mut self, prog: &Program, p: DVec3) {
-        if self.vals.len() < prog.nodes.len() {
-            self.vals.resize(prog.nodes.len(), 0.0);
-            self.cols.resize(prog.nodes.len(), DVec3::ZERO);
+        if self.vals.len() < prog.len() {
+            self.vals.resize(prog.len(), 0.0);
+            self.cols.resize(prog.len(), DVec3::ZERO);
         }
         if self.pts.len() < prog.n_points {
             self.pts.resize(prog.n_points, DVec3::ZERO);

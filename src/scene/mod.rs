@@ -490,7 +490,8 @@ pub fn all_types() -> impl Iterator<Item = &'static str> {
 pub const DEFAULT_SCENE_JSON: &str = include_str!("../../assets/scenes/default.json");
 
 /// Every asset scene, built in (what `zeno bench` measures without arguments), by file stem.
-pub const ASSET_SCENES: [(&str, &str); 10] = [
+pub const ASSET_SCENES: [(&str, &str); 11] = [
+    ("city", include_str!("../../assets/scenes/city.json")),
     (
         "creases-cube",
         include_str!("../../assets/scenes/creases-cube.json"),

@@ -101,7 +101,7 @@ pub fn plain_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32) -> PixelOut {
     let m = tr.march(cx.cam.eye, dir, &cx.mp);
     if m.outcome == Outcome::Hit {
         let p = cx.cam.eye + dir * m.t;
-        let s = shade(&mut tr.ev, p, dir, m.t, m.inside, &cx.mp, cx.lights);
+        let s = shade(tr, p, dir, m.t, m.inside, &cx.mp, cx.lights);
         PixelOut {
             color: s.color,
             alpha: 1.0,
@@ -132,7 +132,7 @@ pub fn supersample_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32, n: u32)
             let m = tr.march(cx.cam.eye, dir, &cx.mp);
             if m.outcome == Outcome::Hit {
                 let p = cx.cam.eye + dir * m.t;
-                sum += shade(&mut tr.ev, p, dir, m.t, m.inside, &cx.mp, cx.lights).color;
+                sum += shade(tr, p, dir, m.t, m.inside, &cx.mp, cx.lights).color;
                 hits += 1;
             } else {
                 sum += cx.background;

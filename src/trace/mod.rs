@@ -6,6 +6,7 @@ pub mod camera;
 pub mod list_march;
 pub mod march;
 pub mod render;
+pub mod segment_march;
 pub mod shade;
 
 pub use aa::AaMode;

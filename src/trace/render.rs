@@ -6,6 +6,7 @@ use super::aa::{AaMode, PixelCtx, PixelOut, cone_pixel, plain_pixel, supersample
 use super::camera::RayCamera;
 use super::list_march::{ListFlags, ListMarch};
 use super::march::{MarchParams, Outcome, Tracer};
+use super::segment_march::SegmentMarch;
 use super::shade::ShadeLight;
 use crate::accel::{Accel, RELAX_OMEGA, grid::Grid, objects::Objects};
 use crate::compile::Program;
@@ -208,7 +209,7 @@ fn render_in_pool(
         normal: vec![[0.0; 3]; n],
         stats: RenderStats::default(),
     };
-    let grid = Grid::for_render(prog, &scene.camera, opts.accel);
+    let grid = Grid::for_render(prog, &scene.camera, opts.max_distance, opts.accel);
     let locate: Option<&dyn Locate> = grid.as_ref().map(|g| g as &dyn Locate);
     let objects = if opts.accel.list() {
         Objects::of(prog)
@@ -220,11 +221,14 @@ fn render_in_pool(
         triangle: opts.accel.triangle,
         convex: opts.accel.convex,
     };
-    let tracer = || {
-        Tracer::new(
-            Evaluator::with_locate(prog, locate),
-            objects.as_ref().map(|o| ListMarch::new(o, flags)),
-        )
+    // Segment tracing needs the cells' key lists and a scene that is one soft-object node.
+    let segment_cells = locate.filter(|_| {
+        opts.accel.segment && matches!(prog.code[0].op, crate::compile::Op::SoftObjects { .. })
+    });
+    let tracer = || Tracer {
+        ev: Evaluator::with_locate(prog, locate),
+        list: objects.as_ref().map(|o| ListMarch::new(o, flags)),
+        segment: segment_cells.map(SegmentMarch::new),
     };
     let evaluations = AtomicU64::new(0);
     let node_evaluations = AtomicU64::new(0);

@@ -2,7 +2,8 @@
 //! with hard shadows or soft shadows whose penumbra is the minimum of d / (k t) along the
 //! shadow ray.
 
-use super::march::MarchParams;
+use super::march::{MarchParams, Tracer};
+use super::segment_march::SegmentMarch;
 use crate::eval::{Evaluator, normal};
 use crate::scene::{Light, LightKind};
 use glam::DVec3;
@@ -42,9 +43,10 @@ pub struct Shaded {
     pub normal: DVec3,
 }
 
-/// Shades the hit at `p` (ray parameter `t`, direction `dir`).
+/// Shades the hit at `p` (ray parameter `t`, direction `dir`). Hard shadow rays take the
+/// tracer's segment tracing where it applies.
 pub fn shade(
-    ev: &mut Evaluator,
+    tr: &mut Tracer,
     p: DVec3,
     dir: DVec3,
     t: f64,
@@ -52,7 +54,14 @@ pub fn shade(
     mp: &MarchParams,
     lights: &[ShadeLight],
 ) -> Shaded {
-    shade_cone(ev, p, dir, t, inside, mp, lights, 0.0)
+    shade_with(
+        &mut tr.ev,
+        tr.segment.as_mut(),
+        (p, dir, t, inside),
+        mp,
+        lights,
+        0.0,
+    )
 }
 
 /// As [`shade`], mixing the colours of CSG edges within a cone of radius `cone` at `p`.
@@ -63,6 +72,17 @@ pub fn shade_cone(
     dir: DVec3,
     t: f64,
     inside: bool,
+    mp: &MarchParams,
+    lights: &[ShadeLight],
+    cone: f64,
+) -> Shaded {
+    shade_with(ev, None, (p, dir, t, inside), mp, lights, cone)
+}
+
+fn shade_with(
+    ev: &mut Evaluator,
+    mut segment: Option<&mut SegmentMarch>,
+    (p, dir, t, inside): (DVec3, DVec3, f64, bool),
     mp: &MarchParams,
     lights: &[ShadeLight],
     cone: f64,
@@ -92,7 +112,16 @@ pub fn shade_cone(
         if ndl <= 0.0 {
             continue;
         }
-        let vis = shadow(ev, origin, to_light, dist, eps, l.softness, mp.max_steps);
+        let hard = match segment.as_deref_mut() {
+            Some(seg) if l.softness <= 0.0 => {
+                seg.blocked(origin, to_light, dist, eps, mp.max_steps)
+            }
+            _ => None,
+        };
+        let vis = match hard {
+            Some(blocked) => f64::from(u8::from(!blocked)),
+            None => shadow(ev, origin, to_light, dist, eps, l.softness, mp.max_steps),
+        };
         if vis <= 0.0 {
             continue;
         }
