@@ -502,3 +502,19 @@ fn bench_refuses_bad_input_before_writing() {
         &["missing.json"],
     );
 }
+
+#[test]
+fn gpu_render_refuses_cpu_only_accelerations() {
+    let d = tmp("gpu-accel");
+    let out = d.join("g.png");
+    refused(
+        &["gpu-render", "--accel", "bounds,prune", "-o", s(&out)],
+        &out,
+        &["--accel", "prune", "CPU only"],
+    );
+    refused(
+        &["gpu-render", "--accel", "sideways", "-o", s(&out)],
+        &out,
+        &["--accel", "sideways"],
+    );
+}

@@ -156,10 +156,14 @@ fn looped_code_agrees_with_the_cpu_on_random_and_deep_trees() {
 }
 
 /// Hit mask, depth and step counts of an asset scene on the GPU against the CPU reference.
-fn compare_scene(r: &mut Renderer, name: &str, w: u32, h: u32) {
+fn compare_scene(r: &mut Renderer, name: &str, w: u32, h: u32, culled: bool) {
     let scene = asset(name);
     let prog = compile(&scene.root, scene.render.max_distance());
-    let report = r.set_scene(&SceneUpload::new(&scene, &prog));
+    let code = Code::with_bounds(&prog, culled);
+    if culled && code != Code::Culled {
+        return;
+    }
+    let report = r.set_scene(&SceneUpload::with_code(&scene, &prog, code));
     assert!(report.error.is_none(), "{name}: {:?}", report.error);
     r.set_size(w, h);
     r.render_pass(1);
@@ -237,8 +241,10 @@ fn compare_scene(r: &mut Renderer, name: &str, w: u32, h: u32) {
         close_fraction >= 0.999,
         "{name}: only {close_fraction} of common hits within 1e-4"
     );
+    // Culled code steps by bounding spheres where the reference evaluates: only its
+    // pictures must agree.
     assert!(
-        step_error <= 0.05,
+        culled || step_error <= 0.05,
         "{name}: step counts differ by {step_error} on average"
     );
 }
@@ -267,7 +273,8 @@ fn asset_scenes_agree_with_the_cpu_reference() {
     for name in names {
         // The logo's Bezier tube is slow on lavapipe: a smaller image suffices.
         let (w, h) = if name == "logo" { (64, 48) } else { (128, 96) };
-        compare_scene(&mut r, &name, w, h);
+        compare_scene(&mut r, &name, w, h, false);
+        compare_scene(&mut r, &name, w, h, true);
     }
 }
 

@@ -9,14 +9,16 @@ use zeno::scene::{all_types, load_file};
 use zeno::util::SplitMix64;
 
 fn check(prog: &Program, lights: usize, what: &str) -> wgsl::Shader {
-    for code in [Code::Looped, Code::Straight] {
+    for code in [Code::Looped, Code::Straight, Code::Culled] {
         let shader = wgsl::generate_as(prog, lights, code);
         if let Err(e) = wgsl::validate(&shader.source) {
             panic!("{what} ({code:?}): generated WGSL does not validate:\n{e}");
         }
         let len = wgsl::params_as(prog, code).len();
         match code {
-            Code::Straight => assert_eq!(shader.param_len, len, "{what}: parameter layout"),
+            Code::Straight | Code::Culled => {
+                assert_eq!(shader.param_len, len, "{what}: parameter layout")
+            }
             // The uniform array is rounded up; the upload pads the parameters to it.
             Code::Looped => assert!(shader.param_len >= len, "{what}: parameter layout"),
         }
@@ -134,7 +136,8 @@ fn union_of(n: usize) -> Program {
 #[test]
 fn large_scenes_get_looped_code_whose_text_ignores_the_node_count() {
     let (a, b) = (union_of(150), union_of(250));
-    assert_eq!(Code::for_program(&union_of(10)), Code::Straight);
+    assert_eq!(Code::for_program(&union_of(10)), Code::Culled);
+    assert_eq!(Code::with_bounds(&union_of(10), false), Code::Straight);
     assert_eq!(Code::for_program(&a), Code::Looped);
     // Same kinds, different counts: the same pipeline while the parameters fit the same
     // power-of-two uniform array; the tree lives in the parameters.
@@ -164,7 +167,10 @@ fn programs_nested_beyond_the_interpreter_stack_stay_straight_line() {
     let prog = compile(&scene.root, 100.0);
     assert!(prog.nodes.len() >= wgsl::looped::LOOPED_MIN_NODES);
     assert!(!wgsl::looped::fits(&prog));
-    assert_eq!(Code::for_program(&prog), Code::Straight);
+    assert_eq!(Code::with_bounds(&prog, false), Code::Straight);
+    // Culled code nests a block per level: naga must still take it.
+    assert_eq!(Code::for_program(&prog), Code::Culled);
+    wgsl::validate(&generate(&prog, 1).source).expect("culled code validates");
     // One level less fits.
     let inner = compile(&scene.root.children()[0], 100.0);
     assert!(wgsl::looped::fits(&inner));

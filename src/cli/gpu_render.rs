@@ -1,7 +1,8 @@
 //! `zeno gpu-render`: the wgpu preview tracer without a window.
 
 use super::{Failure, GpuRenderArgs, bad_input, check_output, check_size, load_scene};
-use crate::compile;
+use crate::accel::{Accel, AccelChoice};
+use crate::compile::{self, wgsl};
 use crate::export::{atomic::Staged, npy, png};
 use crate::gpu::{GpuContext, LEVEL_BLOCKS, PresentMode, Renderer, SceneUpload, heat};
 use std::path::Path;
@@ -11,6 +12,22 @@ fn failure(message: impl Into<String>) -> Failure {
     Failure {
         code: 1,
         message: message.into(),
+    }
+}
+
+/// Whether `--accel` asks for bounding-sphere culling; the CPU-only names are refused.
+fn gpu_bounds(accel: &str) -> Result<bool, Failure> {
+    match AccelChoice::parse(accel).map_err(|e| bad_input(format!("--accel: {e}")))? {
+        AccelChoice::Auto => Ok(true),
+        AccelChoice::Set(a) => {
+            let cpu_only = Accel { bounds: false, ..a };
+            if cpu_only != Accel::NONE {
+                return Err(bad_input(format!(
+                    "--accel: {cpu_only} runs on the CPU only (gpu-render takes none, auto or bounds)"
+                )));
+            }
+            Ok(a.bounds)
+        }
     }
 }
 
@@ -38,6 +55,7 @@ pub(super) fn run(a: &GpuRenderArgs) -> Result<(), Failure> {
     if a.samples > 4096 {
         return Err(bad_input("--samples: at most 4096"));
     }
+    let bounds = gpu_bounds(&a.accel)?;
     check_output(&a.output, "-o")?;
     for (p, flag) in [
         (&a.depth, "--depth"),
@@ -52,7 +70,7 @@ pub(super) fn run(a: &GpuRenderArgs) -> Result<(), Failure> {
     let mut renderer = Renderer::new(&ctx);
     let build_start = Instant::now();
     let prog = compile::compile(&scene.root, scene.render.max_distance());
-    let upload = SceneUpload::new(&scene, &prog);
+    let upload = SceneUpload::with_code(&scene, &prog, wgsl::Code::with_bounds(&prog, bounds));
     let report = renderer.set_scene(&upload);
     let shader_build_ms = build_start.elapsed().as_secs_f64() * 1e3;
     if let Some(e) = report.error {
@@ -122,9 +140,10 @@ pub(super) fn run(a: &GpuRenderArgs) -> Result<(), Failure> {
     }
     staged.commit().map_err(|e| io(&a.output, e))?;
     eprintln!(
-        "zeno: wrote {} ({width}x{height} on {}, shader {shader_build_ms:.1} ms, frame {frame_ms:.1} ms, mean steps {mean_steps:.1})",
+        "zeno: wrote {} ({width}x{height} on {}, shader {shader_build_ms:.1} ms, frame {frame_ms:.1} ms, mean steps {mean_steps:.1}, {:?} code)",
         a.output.display(),
-        ctx.describe()
+        ctx.describe(),
+        upload.shader_code
     );
     Ok(())
 }

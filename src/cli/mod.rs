@@ -139,6 +139,10 @@ struct GpuRenderArgs {
     /// Render statistics (JSON), with the adapter and shader build and frame times.
     #[arg(long)]
     stats: Option<PathBuf>,
+    /// Accelerations the shader applies: none, auto or bounds (bounding-sphere culling in
+    /// unions, Hart Fig. 4); the CPU's others do not fit a shader.
+    #[arg(long, default_value = "auto")]
+    accel: String,
 }
 
 #[derive(clap::Args, Debug)]

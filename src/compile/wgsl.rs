@@ -254,19 +254,31 @@ pub fn params(prog: &Program) -> Vec<f32> {
     params_as(prog, Code::for_program(prog))
 }
 
-/// Straight-line code (one statement per node) or looped code (an interpreter of the tree
-/// held as data, [`looped`]).
+/// Straight-line code (one statement per node), the same with bounding-sphere culling in
+/// unions, or looped code (an interpreter of the tree held as data, [`looped`]).
 #[derive(Copy, Clone, Debug, PartialEq, Eq)]
 pub enum Code {
     Straight,
+    /// Straight-line code whose unions evaluate a child only where its bounding sphere is
+    /// nearer than the children evaluated so far (Hart Sect. 2.5.2, Fig. 4 without the
+    /// ordering): `sdf` only; colours (at hits) evaluate everything.
+    Culled,
     Looped,
 }
 
 impl Code {
-    /// Looped code from `looped::LOOPED_MIN_NODES` nodes on.
+    /// Looped code from `looped::LOOPED_MIN_NODES` nodes on; below, culled where a union has
+    /// several children (`bounds`, the GPU's part of `auto`).
     pub fn for_program(prog: &Program) -> Code {
+        Code::with_bounds(prog, true)
+    }
+
+    /// As `for_program`, with culling only if `bounds`.
+    pub fn with_bounds(prog: &Program, bounds: bool) -> Code {
         if looped::wanted(prog) {
             Code::Looped
+        } else if bounds && (!culled_children(prog).is_empty() || root_culled(prog)) {
+            Code::Culled
         } else {
             Code::Straight
         }
@@ -408,6 +420,83 @@ pub fn params_as(prog: &Program, code: Code) -> Vec<f32> {
             out.len() - start,
             param_count(&ins.op, prog.kids(i).is_empty())
         );
+    }
+    if code == Code::Culled {
+        // The culled children's spheres, then the root's.
+        for kid in culled_children(prog).into_iter().map(|(_, k)| k).chain([0]) {
+            match prog.nodes[kid].info.bound {
+                Some(b) if b.radius.is_finite() => {
+                    v3(b.center, &mut out);
+                    out.push(b.radius as f32);
+                }
+                // An unbounded node is always evaluated: its "sphere" is everything.
+                _ => out.extend([0.0, 0.0, 0.0, f32::MAX]),
+            }
+        }
+    }
+    out
+}
+
+/// Scene cost (see `node_cost`) from which culled code also tests the root's bounding sphere
+/// first: far outside it the distance to the sphere is returned with no evaluation (Hart
+/// Sect. 2.5.2; lava, muscle, rock).
+/// Only for a bounded root (a heuristic: if an edit unbounds it, its parameters make the
+/// test always fail, so the code stays correct until the next structural change).
+fn root_culled(prog: &Program) -> bool {
+    prog.root().info.bound.is_some()
+        && prog
+            .code
+            .iter()
+            .map(|ins| node_cost(&ins.op))
+            .sum::<usize>()
+            >= CULL_MIN_COST
+}
+
+/// A ray farther than this fraction of the root's radius from its sphere steps by the
+/// sphere's distance; nearer, the scene is evaluated (a ray heading for the sphere would
+/// otherwise creep up to it).
+pub const ROOT_CULL_MARGIN: f32 = 0.25;
+
+/// Children cheaper than this (in node evaluations, see `node_cost`) are evaluated
+/// unconditionally: on lavapipe the test and the divergent branch cost more than a
+/// translated sphere (nine spheres: 45 % slower with every child culled; the default scene
+/// 2x faster with its noise-displaced rock culled).
+const CULL_MIN_COST: usize = 10;
+
+/// Rough cost of evaluating one node: noise octaves, Bezier segments and soft-object keys
+/// each count as one.
+fn node_cost(op: &Op) -> usize {
+    match op {
+        Op::Displace { octaves, .. } => 4 * *octaves as usize,
+        Op::BezierTube { segments, .. } => segments.len(),
+        Op::SoftObjects { keys, .. } => keys.len(),
+        _ => 1,
+    }
+}
+
+/// The (union, child) pairs whose bounding spheres culled code tests, in preorder: the
+/// children costing at least `CULL_MIN_COST` of every union with several children
+/// (topology only, so edits keep the pipeline). Their spheres follow the nodes' parameters,
+/// one vec4 each.
+pub fn culled_children(prog: &Program) -> Vec<(usize, usize)> {
+    let mut size: Vec<usize> = prog.code.iter().map(|ins| node_cost(&ins.op)).collect();
+    for i in (0..prog.code.len()).rev() {
+        size[i] += prog
+            .kids(i)
+            .iter()
+            .map(|&k| size[k as usize])
+            .sum::<usize>();
+    }
+    let mut out = Vec::new();
+    for (i, ins) in prog.code.iter().enumerate() {
+        if matches!(ins.op, Op::Union) && prog.kids(i).len() > 1 {
+            out.extend(
+                prog.kids(i)
+                    .iter()
+                    .filter(|&&k| size[k as usize] >= CULL_MIN_COST)
+                    .map(|&k| (i, k as usize)),
+            );
+        }
     }
     out
 }
@@ -690,6 +779,74 @@ impl Gen<'_> {
         }
     }
 
+    /// Culled code for the subtree of `i`, nested in blocks: each point and value computed
+    /// where it is needed, and each child of a union in a block entered only where its
+    /// bounding sphere (vec4 `base + 4 j` for the j-th pair of `pairs`) is nearer than the
+    /// union's running minimum. A skipped child's sphere distance is at least that minimum,
+    /// so the union's value stays a lower bound of the distance.
+    fn culled_code(
+        &mut self,
+        i: usize,
+        pairs: &[(usize, usize)],
+        base: usize,
+        ind: &str,
+        out: &mut String,
+    ) {
+        let prog = self.prog;
+        let ins = &prog.code[i];
+        let kids = prog.kids(i);
+        self.needs.extend(needs_of(&ins.op));
+        let site = Site::Fixed(self.offsets[i]);
+        let p = format!("p{}", ins.pt_in);
+        if matches!(ins.op, Op::Union) && kids.len() > 1 {
+            // Cheap children first, so the minimum the culled ones are tested against is
+            // as small as it gets.
+            let culled = |k: &u32| pairs.iter().position(|&pair| pair == (i, *k as usize));
+            let order = kids
+                .iter()
+                .filter(|k| culled(k).is_none())
+                .chain(kids.iter().filter(|k| culled(k).is_some()));
+            let _ = writeln!(out, "{ind}var v{i} = 3.4e38;");
+            for k in order {
+                let inner = match culled(k) {
+                    Some(j) => {
+                        let o = base + 4 * j;
+                        let _ = writeln!(
+                            out,
+                            "{ind}if (length({p} - pv3({o}u)) - pget({}u) < v{i}) {{",
+                            o + 3
+                        );
+                        format!("{ind}    ")
+                    }
+                    None => ind.to_string(),
+                };
+                self.culled_code(*k as usize, pairs, base, &inner, out);
+                let step = fold_expr(&ins.op, &format!("v{i}"), &format!("v{k}"), site);
+                let _ = writeln!(out, "{inner}v{i} = {step};");
+                if culled(k).is_some() {
+                    let _ = writeln!(out, "{ind}}}");
+                }
+            }
+            return;
+        }
+        if ins.pt_in != ins.pt_out {
+            let e = point_expr(&ins.op, &p, site).unwrap_or_else(|| p.clone());
+            let _ = writeln!(out, "{ind}let p{} = {e};", ins.pt_out);
+        }
+        for &k in kids {
+            self.culled_code(k as usize, pairs, base, ind, out);
+        }
+        let e = if kids.is_empty() {
+            leaf_expr(&ins.op, &p, site)
+        } else {
+            let folded = kids[1..].iter().fold(format!("v{}", kids[0]), |acc, k| {
+                fold_expr(&ins.op, &acc, &format!("v{k}"), site)
+            });
+            finish_expr(&ins.op, &p, &folded, site)
+        };
+        let _ = writeln!(out, "{ind}let v{i} = {e};");
+    }
+
     /// Colour statements (after `value_code`): `c{i}` for every node.
     fn color_code(&mut self, out: &mut String) {
         let prog = self.prog;
@@ -778,11 +935,27 @@ pub fn generate_as(prog: &Program, light_count: usize, code: Code) -> Shader {
         g.value_code(&mut values);
         let mut colors = String::new();
         g.color_code(&mut colors);
+        let (sdf_body, len) = if code == Code::Culled {
+            let pairs = culled_children(prog);
+            let mut body = String::new();
+            let o = node_params + 4 * pairs.len();
+            let _ = writeln!(
+                body,
+                "    let root_gap = length(p0 - pv3({o}u)) - pget({}u);\n    \
+                 if (root_gap > {ROOT_CULL_MARGIN:?} * pget({}u)) {{\n        return root_gap;\n    }}",
+                o + 3,
+                o + 3
+            );
+            g.culled_code(0, &pairs, node_params, "    ", &mut body);
+            (body, o + 4)
+        } else {
+            (format!("{points}{values}"), node_params)
+        };
         let f = format!(
-            "fn sdf(p0: vec3<f32>) -> f32 {{\n{points}{values}    return v0;\n}}\n\n\
+            "fn sdf(p0: vec3<f32>) -> f32 {{\n{sdf_body}    return v0;\n}}\n\n\
              fn sdf_color(p0: vec3<f32>) -> vec3<f32> {{\n{points}{values}{colors}    return c0;\n}}\n"
         );
-        (f, g.needs, node_params, node_params <= UNIFORM_PARAMS_MAX)
+        (f, g.needs, len, len <= UNIFORM_PARAMS_MAX)
     };
 
     let mut src = String::new();

@@ -63,6 +63,8 @@ pub struct BuildReport {
 /// Everything a scene contributes to the GPU: shader, parameters, lights and camera.
 pub struct SceneUpload {
     pub shader: wgsl::Shader,
+    /// Which kind of code the shader is (straight, culled or looped).
+    pub shader_code: wgsl::Code,
     pub params: Vec<f32>,
     pub lights: Vec<[f32; 4]>,
     pub camera: crate::scene::Camera,
@@ -99,6 +101,7 @@ impl SceneUpload {
         params.resize(params.len().max(shader.param_len), 0.0);
         SceneUpload {
             shader,
+            shader_code: code,
             params,
             lights: l,
             camera: scene.camera.clone(),
