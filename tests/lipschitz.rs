@@ -180,3 +180,77 @@ fn exact_kinds_return_the_distance_to_their_surface() {
         assert!(tested.contains(&ty), "{ty} was never tested as exact");
     }
 }
+
+/// Chains and trees of polynomial smooth unions of spheres: wherever a point lies outside
+/// a blend's `core` sphere, its value is at least the distance to the core minus the `gap`
+/// (`compile::lower::poly_union_gap`'s argument), so the surface lies inside `bound`.
+#[test]
+fn smooth_union_chains_stay_inside_their_bounds() {
+    let mut rng = SplitMix64::new(41);
+    for case in 0..30 {
+        let k = rng.range(0.02, 0.4);
+        let n = 2 + case * 5;
+        // Spheres along a random walk (the molecule's chain is spatially ordered), blended
+        // as a chain, or, every third case, as a balanced tree.
+        let mut c = DVec3::ZERO;
+        let mut leaves: Vec<String> = Vec::new();
+        for _ in 0..n {
+            c += point(&mut rng, 0.15);
+            leaves.push(format!(
+                r#"{{"type": "transform", "translate": [{}, {}, {}], "child": {{"type": "sphere", "radius": {}}}}}"#,
+                c.x,
+                c.y,
+                c.z,
+                rng.range(0.02, 0.12)
+            ));
+        }
+        let blend = |a: &str, b: &str| {
+            format!(
+                r#"{{"type": "blend", "mode": "polynomial", "op": "union", "radius": {k}, "children": [{a}, {b}]}}"#
+            )
+        };
+        let text = if case % 3 == 2 {
+            let mut level = leaves;
+            while level.len() > 1 {
+                level = level
+                    .chunks(2)
+                    .map(|p| {
+                        if p.len() == 2 {
+                            blend(&p[0], &p[1])
+                        } else {
+                            p[0].clone()
+                        }
+                    })
+                    .collect();
+            }
+            level.remove(0)
+        } else {
+            leaves
+                .iter()
+                .skip(1)
+                .fold(leaves[0].clone(), |acc, l| blend(&acc, l))
+        };
+        let doc = format!(
+            r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {text}}}"#
+        );
+        let scene = zeno::scene::from_json_str(&doc, "chain.json").expect("valid scene");
+        let prog = compile(&scene.root, 100.0);
+        let info = &prog.root().info;
+        let (core, bound) = (info.core.unwrap(), info.bound.unwrap());
+        let mut ev = Evaluator::new(&prog);
+        for _ in 0..2000 {
+            let dir = point(&mut rng, 1.0).normalize_or_zero();
+            let p = bound.center + dir * bound.radius * rng.range(0.5, 3.0);
+            let v = ev.eval(p);
+            let d = core.distance(p);
+            assert!(
+                v >= d - info.gap - 1e-12,
+                "case {case}: value {v} below {d} − gap {} at {p}",
+                info.gap
+            );
+            if bound.distance(p) > 0.0 {
+                assert!(v > 0.0, "case {case}: surface outside the bound at {p}");
+            }
+        }
+    }
+}

@@ -59,10 +59,14 @@ impl Cell {
         let clear = empty_soft_clearance(scene, &pruned.prog, center);
         let c = cost(&pruned.prog);
         let center_value = pruned.center_value;
+        // A cell that pruned nothing more shares its parent's program. (Sharing until pruning
+        // halves the program fits more cells in the budget, but on the molecule it made
+        // building slower than the node evaluations it saved: 3.66 s against 3.26 s.)
         let shared = c == parent_cost && pruned.local == parent.local;
         if shared {
             pruned = parent.clone();
         }
+        let held = c;
         // Where the surface is farther than the ball, a ray crosses the cell in a step or two:
         // smaller cells would not be used enough to pay for their pruning.
         let far = center_value.abs() > 2.0 * ball;
@@ -75,7 +79,7 @@ impl Cell {
             .or(clear);
         Cell {
             pruned,
-            cost: c,
+            cost: held,
             center,
             ball,
             leaf,

@@ -34,8 +34,24 @@ fn info(lipschitz: f64, exact: bool, convex: bool, bound: Option<Bound>) -> Node
         exact,
         convex,
         bound,
+        core: bound,
+        gap: 0.0,
         warning: None,
     }
+}
+
+/// The gap of N = smin_k(A, B) (polynomial, reach k) over the merged core sphere, from its
+/// operands' gaps: with δ the distance to that sphere, A ≥ δ − g_a and B ≥ δ − g_b. Where
+/// |A − B| ≥ k, N = min(A, B); elsewhere N ≥ min(A, B) − k/4. So N ≥ δ − max(g_a, g_b) − k/4,
+/// and also: if A < δ − g_b − k then A < B − k and N = A ≥ δ − g_a, else
+/// N ≥ min(A, B) − k/4 ≥ δ − g_b − 5k/4; hence N ≥ δ − max(g_a, g_b + 5k/4), and the same
+/// with A and B exchanged. A chain of blends with plain operands (g = 0) thus stops growing
+/// at 5k/4, where the naive rule grows by k/4 per level (the 1,000-sphere molecule: 6.5).
+fn poly_union_gap(g_a: f64, g_b: f64, k: f64) -> f64 {
+    let naive = g_a.max(g_b) + 0.25 * k;
+    let a_low = g_a.max(g_b + 1.25 * k);
+    let b_low = g_b.max(g_a + 1.25 * k);
+    naive.min(a_low).min(b_low)
 }
 
 /// Spectral norm of [[a, k], [0, 1]]: the Lipschitz constant of a scale `a` combined with a
@@ -406,6 +422,24 @@ impl Lower {
                     BlendOp::Union => merge_all(kids).map(|b| b.grow(grow)),
                     _ => kids[0].bound.map(|b| b.grow(grow)),
                 };
+                let mut node = info(lip, false, false, bound);
+                if mode == BlendMode::Polynomial && op == BlendOp::Union {
+                    // The core: every operand's core merged, and the gaps folded left to right
+                    // as the blend folds its operands.
+                    let cores: Option<Vec<Bound>> = kids.iter().map(|k| k.core).collect();
+                    if let Some(core) = cores.and_then(|c| c.into_iter().reduce(Bound::merge)) {
+                        let gap = kids[1..]
+                            .iter()
+                            .fold(kids[0].gap, |g, k| poly_union_gap(g, k.gap, *radius));
+                        // Both spheres contain the surface: keep the smaller, and the core and
+                        // gap for the blends above.
+                        let chained = core.grow(gap);
+                        if bound.is_none_or(|b| chained.radius < b.radius) {
+                            node.bound = Some(chained);
+                        }
+                        (node.core, node.gap) = (Some(core), gap);
+                    }
+                }
                 (
                     Op::Blend {
                         r: *radius,
@@ -414,7 +448,7 @@ impl Lower {
                         op,
                         inv_lip: 1.0 / lip,
                     },
-                    info(lip, false, false, bound),
+                    node,
                 )
             }
             K::Offset { distance, .. } => {

@@ -68,6 +68,11 @@ pub struct NodeInfo {
     pub convex: bool,
     /// A sphere containing the surface, if the node is bounded.
     pub bound: Option<Bound>,
+    /// For chains of polynomial smooth unions: `bound` is this sphere (the merged spheres
+    /// of the blended operands) grown by `gap`, and the value is at least the distance to
+    /// this sphere minus `gap`. Elsewhere equal to `bound` with no gap.
+    pub core: Option<Bound>,
+    pub gap: f64,
     /// Why the bound only holds on a domain the child may leave (twist, taper, bend, repeat).
     pub warning: Option<String>,
 }
