@@ -266,9 +266,10 @@ fn asset_scenes_agree_with_the_cpu_reference() {
         })
         .collect();
     names.sort();
-    // KNOWN BUG (issue 6's notes): on the city's 2,767 nodes the preview's march stops after
-    // about 16 steps on a wrong hit, although `eval_points` agrees with the CPU everywhere;
-    // the gap grows with the node count from about 700 nodes (storage-buffer parameters).
+    // The city's looped code needs about 4,100 loop iterations per distance evaluation, and
+    // llvmpipe ends all loops of an invocation after 65,535 together (LP_MAX_TGSI_LOOP_
+    // ITERATIONS): its rays stop after 16 steps there, on real GPUs they do not. gpu-render
+    // warns about it.
     names.retain(|n| n != "city");
     for name in names {
         // The logo's Bezier tube is slow on lavapipe: a smaller image suffices.

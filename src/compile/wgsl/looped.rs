@@ -218,7 +218,7 @@ pub fn fits(prog: &Program) -> bool {
 }
 
 /// Number of events (twice the interior nodes plus the leaves).
-fn event_count(prog: &Program) -> usize {
+pub fn event_count(prog: &Program) -> usize {
     (0..prog.code.len())
         .map(|i| if prog.kids(i).is_empty() { 1 } else { 2 })
         .sum()
