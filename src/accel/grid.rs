@@ -72,7 +72,7 @@ impl Cell {
         let far = center_value.abs() > 2.0 * ball;
         // Where halving the cell no longer shrinks the program much, deeper cells would cost
         // more to build than they save.
-        let saturated = depth >= 6 && 4 * c > 3 * parent_cost;
+        let saturated = depth + MAX_DEPTH >= 6 + max_depth && 4 * c > 3 * parent_cost;
         let leaf = depth >= max_depth || c <= LEAF_COST || far || saturated || clear.is_some();
         let far = (far && !parent.local && center_value.is_finite())
             .then_some(center_value)
