@@ -61,7 +61,9 @@ fn range_log(vals: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
             (lo.min(v), hi.max(v))
         });
     if lo.is_finite() {
-        lo / 1.5..hi * 1.5
+        // At least a decade, so that a log axis has labels.
+        let mid = (lo * hi).sqrt();
+        (lo / 1.5).min(mid / 4.0)..(hi * 1.5).max(mid * 4.0)
     } else {
         1e-3..1.0
     }
@@ -123,6 +125,8 @@ fn draw_pareto_panel(
         .configure_mesh()
         .x_desc("wall time (s)")
         .y_desc("RMS sRGB error")
+        .x_label_formatter(&|v| format!("{v:.3}"))
+        .y_label_formatter(&|v| format!("{v:.0e}"))
         .label_style((FONT, 12))
         .draw()
         .map_err(err)?;
