@@ -55,6 +55,72 @@ fn pruned_programs_equal_the_program_in_their_ball() {
     assert!(smaller * 10 > total, "only {smaller} of {total} pruned");
 }
 
+/// Chains of smooth unions over spheres along a random walk (the molecule's structure):
+/// pruned programs equal the chain inside their ball, and small balls keep few spheres.
+#[test]
+fn pruned_smooth_union_chains_equal_the_chain_and_stay_small() {
+    let mut rng = SplitMix64::new(62);
+    for case in 0..12 {
+        let mode = if case % 3 == 2 {
+            "exponential"
+        } else {
+            "polynomial"
+        };
+        let k = rng.range(0.01, 0.03);
+        let mut c = DVec3::ZERO;
+        let mut text = String::new();
+        let mut centres = Vec::new();
+        for i in 0..120 {
+            c += DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.1;
+            centres.push(c);
+            let leaf = format!(
+                r#"{{"type": "transform", "translate": [{}, {}, {}], "child": {{"type": "sphere", "radius": 0.03}}}}"#,
+                c.x, c.y, c.z
+            );
+            text = if i == 0 {
+                leaf
+            } else {
+                format!(
+                    r#"{{"type": "blend", "mode": "{mode}", "op": "union", "radius": {k}, "children": [{text}, {leaf}]}}"#
+                )
+            };
+        }
+        let scene = from_json_str(
+            &format!(
+                r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {text}}}"#
+            ),
+            "chain.json",
+        )
+        .unwrap();
+        let prog = compile(&scene.root, 50.0);
+        let mut full = Evaluator::new(&prog);
+        for _ in 0..6 {
+            let centre = centres[(rng.unit() * centres.len() as f64) as usize];
+            let r = rng.range(0.01, 0.03);
+            let p = prune(&prog, centre, r, false);
+            let mut ev = Evaluator::new(&p.prog);
+            for _ in 0..40 {
+                let x = in_ball(&mut rng, centre, r);
+                let (a, b) = (full.eval(x), ev.eval(x));
+                assert!(
+                    (a - b).abs() <= 1e-9 * (1.0 + a.abs()),
+                    "case {case}: pruned {b} vs {a} at {x}"
+                );
+            }
+            // Spheres 0.1 apart on average: a ball of radius <= 0.03 near the chain sees a
+            // handful within reach, not the chain (120 spheres, 359 nodes).
+            if mode == "polynomial" {
+                assert!(
+                    p.prog.len() < prog.len() / 4,
+                    "case {case}: kept {} of {} nodes",
+                    p.prog.len(),
+                    prog.len()
+                );
+            }
+        }
+    }
+}
+
 /// Soft objects with Lipschitz constants of their nearby keys: inside the ball, a positive
 /// value `d` must leave the segment of length `d` free of the surface in every direction.
 #[test]

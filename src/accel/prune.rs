@@ -194,8 +194,9 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
 /// For a smooth union N = smin(a, b) of reach R (N = b where a >= b + R; smin is monotone
 /// in both operands), raising `a` only where a >= T_a leaves N unchanged or at least T_N
 /// (so the root unchanged) for T_a = b's upper bound + R, or T_N + R (where b > a - R,
-/// N >= smin(a, a - R) = a - R), or T_N itself where b >= T_N + R in the whole ball. Each
-/// argument holds pointwise, so the least applies. A hard union is the case R = 0.
+/// N >= smin(a, a - R) = a - R), or T_N itself where b >= T_N + R or b >= a + R in the
+/// whole ball (there N = a exactly). Each argument holds pointwise, so the least applies. A
+/// hard union is the case R = 0.
 fn thresholds(op: &Op, kids: &[u32], ti: f64, iv: &impl Fn(usize) -> Iv, t: &mut [f64]) -> bool {
     let (reach, scale) = match op {
         Op::Union => (0.0, 1.0),
@@ -249,13 +250,18 @@ fn thresholds(op: &Op, kids: &[u32], ti: f64, iv: &impl Fn(usize) -> Iv, t: &mut
     }
     for j in (1..kids.len()).rev() {
         let c = iv(kids[j] as usize);
+        let first = iv(kids[0] as usize);
         let mut tc = (min_hi_before[j] + reach).min(t_acc + far);
-        if j == 1 && iv(kids[0] as usize).lo >= t_acc + far {
+        // acc_{j-1} >= c + R on the whole ball: acc_j = c exactly.
+        if j == 1 && (first.lo >= t_acc + far || first.lo >= c.hi + reach) {
             tc = tc.min(t_acc);
         }
         t[kids[j] as usize] = tc;
         let mut next = (c.hi + reach).min(t_acc + far);
-        if c.lo >= t_acc + far {
+        // c >= acc_{j-1} + R on the whole ball (acc_{j-1} <= the least upper bound before
+        // it): acc_j = acc_{j-1} exactly, so its threshold passes through unchanged. Without
+        // this a chain of blends raised the threshold by R per level (the molecule).
+        if c.lo >= t_acc + far || c.lo >= min_hi_before[j] + reach {
             next = next.min(t_acc);
         }
         t_acc = next;
