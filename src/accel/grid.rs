@@ -21,10 +21,11 @@ const MAX_DEPTH: u32 = 10;
 /// Pruning balls enclose their cell with this much room (relative to the half-diagonal), so
 /// a locally valid program's cap never drops below a third of the cell's size.
 const BALL: f64 = 1.5;
-/// Nodes that all cells' programs may hold together (about 200 bytes each): past this, rays
-/// use the deepest cell already built. Bounds memory and build time on scenes whose pruning
-/// saturates (long chains of smooth unions keep many near-equidistant operands relevant).
-const NODE_BUDGET: usize = 4_000_000;
+/// Nodes that all cells' programs may hold together (about 200 bytes each, so 2 GB at most):
+/// past this, rays use the deepest cell already built. Bounds memory and build time on scenes
+/// whose pruning saturates (the molecule reaches it: 3,030 node evaluations per pixel against
+/// 12,816 with 4 M; the city takes 740 MB and the assets far less).
+const NODE_BUDGET: usize = 10_000_000;
 
 struct Cell {
     /// Shared with the parent where pruning removed nothing more (the top levels of big
@@ -55,6 +56,23 @@ impl Cell {
     ) -> Cell {
         let (center, side) = at;
         let ball = side * 0.5 * 3f64.sqrt() * BALL;
+        if !local && !parent.local {
+            // Where the surface is farther than twice the ball, lookups answer from the
+            // centre value alone: no program is built or held.
+            let v = crate::eval::Evaluator::new(&parent.prog).eval(center);
+            if v.is_finite() && v.abs() > 2.0 * ball {
+                return Cell {
+                    pruned: parent.clone(),
+                    cost: parent_cost,
+                    center,
+                    ball,
+                    leaf: true,
+                    shared: true,
+                    far: Some(v),
+                    kids: Default::default(),
+                };
+            }
+        }
         let mut pruned = Arc::new(prune(&parent.prog, center, ball, local));
         let clear = empty_soft_clearance(scene, &pruned.prog, center);
         let c = cost(&pruned.prog);

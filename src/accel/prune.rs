@@ -147,14 +147,20 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
             domain: Vec::new(),
         },
         kept: vec![Vec::new(); n],
-        soft: vec![None; n],
+        soft: Vec::new(),
         local: false,
     };
     // Relevance thresholds (top-down): a node's value matters to the root only where it is
     // below t[i]; a child whose interval lies above its threshold is replaced by +inf, which
     // every union-like operation ignores.
     let mut t = vec![f64::INFINITY; n];
+    // Only nodes under kept children are visited: a pruned subtree costs nothing more.
+    let mut live = vec![false; n];
+    live[0] = true;
     for i in 0..n {
+        if !live[i] {
+            continue;
+        }
         let kids = prog.kids(i);
         let union_like = thresholds(&prog.code[i].op, kids, t[i], &iv, &mut t);
         if kids.len() > 1 {
@@ -173,10 +179,19 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
             } else {
                 keep_children(&prog.code[i].op, kids, &iv)
             };
+            for &k in &b.kept[i] {
+                live[k as usize] = true;
+            }
+        } else {
+            for &k in kids {
+                live[k as usize] = true;
+            }
         }
         if let Op::SoftObjects { .. } = &prog.code[i].op {
             let q = ev.point(prog.code[i].pt_in);
-            b.soft[i] = prune_keys(&prog.code[i].op, q, m[i] * radius, local && spine[i]);
+            if let Some(op) = prune_keys(&prog.code[i].op, q, m[i] * radius, local && spine[i]) {
+                b.soft.push((i, op));
+            }
         }
     }
     b.build(0);
@@ -401,7 +416,8 @@ struct Builder<'a> {
     src: &'a Program,
     out: Program,
     kept: Vec<Vec<u32>>,
-    soft: Vec<Option<(Op, bool)>>,
+    /// Soft-object nodes with pruned keys: (node, replacement op, local constants).
+    soft: Vec<(usize, (Op, bool))>,
     local: bool,
 }
 
@@ -430,7 +446,12 @@ impl Builder<'_> {
         }
         let idx = self.out.code.len() as u32;
         let instr = &src.code[i];
-        let op = match self.soft[i].take() {
+        let replaced = self
+            .soft
+            .iter()
+            .position(|(j, _)| *j == i)
+            .map(|at| self.soft.swap_remove(at).1);
+        let op = match replaced {
             Some((op, local)) => {
                 self.local |= local;
                 op

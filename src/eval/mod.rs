@@ -56,7 +56,8 @@ impl<'p> Evaluator<'p> {
             pinned: None,
             pts: vec![DVec3::ZERO; prog.n_points],
             vals: vec![0.0; prog.len()],
-            cols: vec![DVec3::ZERO; prog.len()],
+            // Colours only where `eval_color` is used (pruning evaluates values alone).
+            cols: Vec::new(),
             evaluations: 0,
             node_evaluations: 0,
         }
@@ -146,6 +147,9 @@ impl<'p> Evaluator<'p> {
             valid_in: None,
         });
         self.run_on(prog, p);
+        if self.cols.len() < prog.len() {
+            self.cols.resize(prog.len(), DVec3::ZERO);
+        }
         for i in (0..prog.len()).rev() {
             let kids = prog.kids(i);
             self.cols[i] = if kids.is_empty() {
@@ -160,7 +164,6 @@ impl<'p> Evaluator<'p> {
     fn run_on(&mut self, prog: &Program, p: DVec3) {
         if self.vals.len() < prog.len() {
             self.vals.resize(prog.len(), 0.0);
-            self.cols.resize(prog.len(), DVec3::ZERO);
         }
         if self.pts.len() < prog.n_points {
             self.pts.resize(prog.n_points, DVec3::ZERO);
