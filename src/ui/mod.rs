@@ -510,6 +510,11 @@ impl App {
         let height = opts.height;
         std::thread::spawn(move || {
             let prog = compile(&scene.root, scene.render.max_distance());
+            // What `zeno render` does by default: the accelerations that pay off here.
+            let opts = RenderOptions {
+                accel: crate::accel::Accel::auto(&prog),
+                ..opts
+            };
             let res = match crate::trace::render(&scene, &prog, &opts, &c) {
                 Err(_) => Err("export cancelled".to_string()),
                 Ok(frame) => {
