@@ -22,6 +22,58 @@ fn in_ball(rng: &mut SplitMix64, c: DVec3, r: f64) -> DVec3 {
     }
 }
 
+/// `n` soft-object keys (JSON) with centres in a cube of half-side `spread`, radii in
+/// `radius` and weights drawn by `weight` (after the radius, in that order).
+fn soft_keys(
+    rng: &mut SplitMix64,
+    n: usize,
+    spread: f64,
+    radius: (f64, f64),
+    weight: impl Fn(&mut SplitMix64) -> f64,
+) -> Vec<String> {
+    (0..n)
+        .map(|_| {
+            let c = DVec3::new(rng.signed(), rng.signed(), rng.signed()) * spread;
+            let r = rng.range(radius.0, radius.1);
+            format!(
+                r#"{{"center": [{}, {}, {}], "radius": {r}, "weight": {}}}"#,
+                c.x,
+                c.y,
+                c.z,
+                weight(rng)
+            )
+        })
+        .collect()
+}
+
+/// A scene that is one soft-object node (threshold 0.4; Wyvill falloff in even cases,
+/// cubic in odd ones) seen from `eye` towards the origin.
+fn soft_scene(keys: &[String], case: usize, eye: &str) -> Scene {
+    let falloff = if case.is_multiple_of(2) { "wyvill" } else { "cubic" };
+    let json = format!(
+        r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": {eye}, "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}},
+           "root": {{"type": "soft_objects",
+           "threshold": 0.4, "falloff": "{falloff}", "keys": [{}]}}}}"#,
+        keys.join(",")
+    );
+    from_json_str(&json, "soft.json").expect("valid scene")
+}
+
+/// Pixel `k` of a `w` x `h` image has a 4-neighbour on the other side of `hit`.
+fn at_silhouette(hit: impl Fn(usize) -> bool, k: usize, w: usize, h: usize) -> bool {
+    let (i, j) = ((k % w) as i64, (k / w) as i64);
+    [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)]
+        .iter()
+        .any(|(di, dj)| {
+            let (x, y) = (i + di, j + dj);
+            x >= 0
+                && y >= 0
+                && (x as usize) < w
+                && (y as usize) < h
+                && hit(y as usize * w + x as usize) != hit(k)
+        })
+}
+
 #[test]
 fn pruned_programs_equal_the_program_in_their_ball() {
     let mut rng = SplitMix64::new(61);
@@ -127,27 +179,8 @@ fn pruned_smooth_union_chains_equal_the_chain_and_stay_small() {
 fn local_soft_object_bounds_are_distance_bounds() {
     let mut rng = SplitMix64::new(7);
     for case in 0..40 {
-        let keys: Vec<String> = (0..60)
-            .map(|_| {
-                let c = DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 3.0;
-                format!(
-                    r#"{{"center": [{}, {}, {}], "radius": {}, "weight": {}}}"#,
-                    c.x,
-                    c.y,
-                    c.z,
-                    rng.range(0.5, 1.5),
-                    rng.range(0.3, 1.2)
-                )
-            })
-            .collect();
-        let falloff = if case % 2 == 0 { "wyvill" } else { "cubic" };
-        let json = format!(
-            r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 9], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}},
-               "root": {{"type": "soft_objects",
-               "threshold": 0.4, "falloff": "{falloff}", "keys": [{}]}}}}"#,
-            keys.join(",")
-        );
-        let scene = from_json_str(&json, "soft.json").expect("valid scene");
+        let keys = soft_keys(&mut rng, 60, 3.0, (0.5, 1.5), |rng| rng.range(0.3, 1.2));
+        let scene = soft_scene(&keys, case, "[0, 0, 9]");
         let prog = compile(&scene.root, 50.0);
         let mut full = Evaluator::new(&prog);
         let c = DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 2.0;
@@ -222,16 +255,7 @@ fn same_picture(name: &str, scene: &Scene, accel: Accel) {
         let unconverged = a.steps[k] >= scene.render.max_steps();
         if hit(&a, k) != hit(&b, k) && !unconverged {
             let (i, j) = (k % w, k / w);
-            let edge = [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)]
-                .iter()
-                .any(|(di, dj)| {
-                    let (x, y) = (i as i64 + di, j as i64 + dj);
-                    x >= 0
-                        && y >= 0
-                        && (x as usize) < w
-                        && (y as usize) < h
-                        && hit(&a, y as usize * w + x as usize) != hit(&a, k)
-                });
+            let edge = at_silhouette(|q| hit(&a, q), k, w, h);
             assert!(
                 edge,
                 "{name} ({accel}): pixel {i},{j} flips away from a silhouette"
@@ -375,31 +399,14 @@ fn accelerations_keep_random_tree_pictures() {
 fn segment_tracing_keeps_soft_object_pictures() {
     let mut rng = SplitMix64::new(11);
     for case in 0..6 {
-        let keys: Vec<String> = (0..40)
-            .map(|_| {
-                let c = DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 2.5;
-                format!(
-                    r#"{{"center": [{}, {}, {}], "radius": {}, "weight": {}}}"#,
-                    c.x,
-                    c.y,
-                    c.z,
-                    rng.range(0.6, 1.4),
-                    if rng.unit() < 0.15 {
-                        -rng.range(0.2, 0.6)
-                    } else {
-                        rng.range(0.4, 1.2)
-                    }
-                )
-            })
-            .collect();
-        let falloff = if case % 2 == 0 { "wyvill" } else { "cubic" };
-        let json = format!(
-            r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [1, 2, 9], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}},
-               "root": {{"type": "soft_objects",
-               "threshold": 0.4, "falloff": "{falloff}", "keys": [{}]}}}}"#,
-            keys.join(",")
-        );
-        let scene = from_json_str(&json, "soft.json").expect("valid scene");
+        let keys = soft_keys(&mut rng, 40, 2.5, (0.6, 1.4), |rng| {
+            if rng.unit() < 0.15 {
+                -rng.range(0.2, 0.6)
+            } else {
+                rng.range(0.4, 1.2)
+            }
+        });
+        let scene = soft_scene(&keys, case, "[1, 2, 9]");
         let prog = compile(&scene.root, scene.render.max_distance());
         let (w, h) = (96, 72);
         let mut o = RenderOptions::from_scene(&scene);
@@ -419,16 +426,7 @@ fn segment_tracing_keeps_soft_object_pictures() {
             // A reference ray that ran out of steps grazes the surface: either answer holds.
             let unconverged = reference.steps[k] >= o.max_steps;
             if hit(&reference, k) != hit(&b, k) && !unconverged {
-                let edge = [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)]
-                    .iter()
-                    .any(|(di, dj)| {
-                        let (x, y) = (i as i64 + di, j as i64 + dj);
-                        x >= 0
-                            && y >= 0
-                            && (x as usize) < w
-                            && (y as usize) < h
-                            && hit(&reference, y as usize * w + x as usize) != hit(&reference, k)
-                    });
+                let edge = at_silhouette(|q| hit(&reference, q), k, w, h);
                 assert!(
                     edge,
                     "soft objects {case}: pixel {i},{j} flips off a silhouette (reference {} in {} steps, segment {} in {})",

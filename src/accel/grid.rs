@@ -84,7 +84,6 @@ impl Cell {
         if shared {
             pruned = parent.clone();
         }
-        let held = c;
         // Where the surface is farther than the ball, a ray crosses the cell in a step or two:
         // smaller cells would not be used enough to pay for their pruning.
         let far = center_value.abs() > 2.0 * ball;
@@ -97,7 +96,7 @@ impl Cell {
             .or(clear);
         Cell {
             pruned,
-            cost: held,
+            cost: c,
             center,
             ball,
             leaf,

@@ -11,7 +11,8 @@ use crate::eval::Evaluator;
 use crate::scene::{Scene, asset_scene};
 use crate::trace::RayCamera;
 use crate::trace::list_march::{ListFlags, ListMarch};
-use crate::trace::march::{MarchParams, Tracer, march_observed};
+use crate::trace::march::{MarchParams, march_observed};
+use crate::trace::tracer::Tracer;
 use rayon::prelude::*;
 use std::time::Instant;
 

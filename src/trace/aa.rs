@@ -11,8 +11,9 @@
 //! hit is a grazing one with α = Eq. 19 at the deepest f, and the ray goes on behind it.
 
 use super::camera::RayCamera;
-use super::march::{MarchParams, Outcome, Tracer};
+use super::march::{MarchParams, Outcome};
 use super::shade::{ShadeLight, shade, shade_cone};
+use super::tracer::Tracer;
 use crate::eval::blend::disk_coverage;
 use crate::eval::{Evaluator, gradient};
 use glam::DVec3;

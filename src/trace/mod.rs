@@ -8,6 +8,7 @@ pub mod march;
 pub mod render;
 pub mod segment_march;
 pub mod shade;
+pub mod tracer;
 
 pub use aa::AaMode;
 pub use camera::RayCamera;

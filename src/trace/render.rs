@@ -5,9 +5,10 @@
 use super::aa::{AaMode, PixelCtx, PixelOut, cone_pixel, plain_pixel, supersample_pixel};
 use super::camera::RayCamera;
 use super::list_march::{ListFlags, ListMarch};
-use super::march::{MarchParams, Outcome, Tracer};
+use super::march::{MarchParams, Outcome};
 use super::segment_march::SegmentMarch;
 use super::shade::ShadeLight;
+use super::tracer::Tracer;
 use crate::accel::{Accel, RELAX_OMEGA, grid::Grid, objects::Objects};
 use crate::compile::Program;
 use crate::eval::{Evaluator, Locate};

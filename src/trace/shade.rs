@@ -2,8 +2,9 @@
 //! with hard shadows or soft shadows whose penumbra is the minimum of d / (k t) along the
 //! shadow ray.
 
-use super::march::{MarchParams, Tracer};
+use super::march::MarchParams;
 use super::segment_march::SegmentMarch;
+use super::tracer::Tracer;
 use crate::eval::{Evaluator, normal};
 use crate::scene::{Light, LightKind};
 use glam::DVec3;
