@@ -49,7 +49,11 @@ fn soft_keys(
 /// A scene that is one soft-object node (threshold 0.4; Wyvill falloff in even cases,
 /// cubic in odd ones) seen from `eye` towards the origin.
 fn soft_scene(keys: &[String], case: usize, eye: &str) -> Scene {
-    let falloff = if case.is_multiple_of(2) { "wyvill" } else { "cubic" };
+    let falloff = if case.is_multiple_of(2) {
+        "wyvill"
+    } else {
+        "cubic"
+    };
     let json = format!(
         r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": {eye}, "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}},
            "root": {{"type": "soft_objects",
