@@ -13,8 +13,9 @@ pub struct Object {
     pub prog: Program,
     /// Contains the object's surface (root space), if it is bounded.
     pub bound: Option<Bound>,
-    /// The object is an exact convex distance whose gradient [`Object::gradient`] knows.
-    pub convex: bool,
+    /// For an exact convex object: the node indices from its root down to the primitive,
+    /// found once here rather than at every step that needs a gradient.
+    chain: Option<Vec<usize>>,
 }
 
 /// The objects whose union is the scene.
@@ -51,30 +52,31 @@ impl Objects {
                 _ => list.push(Object::new(subprogram(prog, i))),
             }
         }
-        (list.len() > 1 || list[0].convex).then_some(Objects { list })
+        (list.len() > 1 || list[0].convex()).then_some(Objects { list })
     }
 
     /// Objects whose gradient Theorem 4 can use.
     pub fn convex_count(&self) -> usize {
-        self.list.iter().filter(|o| o.convex).count()
+        self.list.iter().filter(|o| o.convex()).count()
     }
 }
 
 impl Object {
     fn new(prog: Program) -> Object {
         let bound = prog.root().info.bound;
-        let convex = convex_chain(&prog).is_some();
-        Object {
-            prog,
-            bound,
-            convex,
-        }
+        let chain = convex_chain(&prog);
+        Object { prog, bound, chain }
+    }
+
+    /// The object is an exact convex distance whose gradient [`Object::gradient`] knows.
+    pub fn convex(&self) -> bool {
+        self.chain.is_some()
     }
 
     /// Unit gradient of the object's distance at `p` outside it (Theorem 4's ∇f), for
     /// `convex` objects; `None` otherwise or where it is undefined.
     pub fn gradient(&self, p: DVec3) -> Option<DVec3> {
-        let chain = convex_chain(&self.prog)?;
+        let chain = self.chain.as_deref()?;
         // Map p down the chain, remembering the rotations to bring the gradient back up
         // (a similarity's inverse rotation is its transpose; scales do not turn normals).
         let mut q = p;

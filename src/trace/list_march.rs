@@ -148,7 +148,7 @@ impl<'p> ListMarch<'p> {
                 nearest = nearest.min(d);
                 let mut free = d;
                 if self.flags.convex
-                    && obj.convex
+                    && obj.convex()
                     && d > 0.0
                     && let Some(g) = obj.gradient(p)
                 {
