@@ -5,6 +5,11 @@
 //! Run: `cargo bench --bench editor [-- SCENE.json]` (Mesa's shader cache on, as users have it;
 //! with `MESA_SHADER_CACHE_DISABLE=true` lavapipe was ~15x slower per dispatch here)
 //! (the default scene without an argument).
+//!
+//! Resources: `cargo bench --bench editor -- --resources [--minutes M] [ASSET...]`
+//! runs the real editor (`zeno edit`, one process per asset, all at once, on `$DISPLAY`, an
+//! Xvfb is fine) and prints each one's resident memory at start (5 s), after 1 and after M
+//! minutes (default 10), and its CPU use over the last 30 s (a converged preview does none).
 
 use std::time::{Duration, Instant};
 use zeno::compile::compile;
@@ -40,8 +45,119 @@ fn row(what: &str, t: [f64; 4]) {
     );
 }
 
+/// Resident memory (MB) and user + system CPU seconds of process `pid`.
+fn usage(pid: u32) -> Option<(f64, f64)> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let rss_kb: f64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the parenthesised command: utime and stime are the 12th and 13th.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some((rss_kb / 1024.0, ticks / 100.0))
+}
+
+fn resources(args: &[String]) {
+    let mut minutes = 10.0;
+    let mut assets = vec![];
+    let mut i = 0;
+    while i < args.len() {
+        match args[i].as_str() {
+            "--resources" => {}
+            "--minutes" => {
+                i += 1;
+                minutes = args[i].parse().expect("--minutes M");
+            }
+            "--bench" => {}
+            a => assets.push(a.to_string()),
+        }
+        i += 1;
+    }
+    if assets.is_empty() {
+        assets = zeno::scene::ASSET_SCENES
+            .iter()
+            .map(|(n, _)| n.to_string())
+            .collect();
+    }
+    if std::env::var_os("DISPLAY").is_none() {
+        println!("--resources runs the editor window: set DISPLAY (an Xvfb serves)");
+        return;
+    }
+    let dir = env!("CARGO_MANIFEST_DIR");
+    let mut kids: Vec<(String, std::process::Child)> = assets
+        .iter()
+        .map(|a| {
+            let child = std::process::Command::new(env!("CARGO_BIN_EXE_zeno"))
+                .args(["edit", &format!("{dir}/assets/scenes/{a}.json")])
+                .env("ZENO_NO_NATIVE_DIALOGS", "1")
+                .env("WAYLAND_DISPLAY", "")
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::null())
+                .spawn()
+                .expect("zeno edit");
+            (a.clone(), child)
+        })
+        .collect();
+    let sample = |kids: &[(String, std::process::Child)]| -> Vec<Option<(f64, f64)>> {
+        kids.iter().map(|(_, c)| usage(c.id())).collect()
+    };
+    let start = Instant::now();
+    let wait_until = |secs: f64| {
+        let left = secs - start.elapsed().as_secs_f64();
+        if left > 0.0 {
+            std::thread::sleep(Duration::from_secs_f64(left));
+        }
+    };
+    wait_until(5.0);
+    let at_start = sample(&kids);
+    wait_until(60.0);
+    let at_1 = sample(&kids);
+    wait_until(minutes * 60.0 - 30.0);
+    let before_end = sample(&kids);
+    wait_until(minutes * 60.0);
+    let at_end = sample(&kids);
+    println!(
+        "{:<18} {:>9} {:>9} {:>9} {:>14}",
+        "asset",
+        "RSS 5 s",
+        "RSS 1 min",
+        format!("RSS {minutes} min"),
+        "CPU last 30 s"
+    );
+    for (k, (name, _)) in kids.iter().enumerate() {
+        let mb = |s: &Vec<Option<(f64, f64)>>| s[k].map_or("died".into(), |u| format!("{:.0} MB", u.0));
+        let cpu = match (before_end[k], at_end[k]) {
+            (Some(a), Some(b)) => format!("{:.1} %", (b.1 - a.1) / 30.0 * 100.0),
+            _ => "died".into(),
+        };
+        println!(
+            "{name:<18} {:>9} {:>9} {:>9} {:>14}",
+            mb(&at_start),
+            mb(&at_1),
+            mb(&at_end),
+            cpu
+        );
+    }
+    for (_, c) in kids.iter_mut() {
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+}
+
 fn main() {
-    let path = std::env::args().skip(1).find(|a| !a.starts_with('-'));
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.iter().any(|a| a == "--resources") {
+        resources(&args);
+        return;
+    }
+    let path = args.iter().find(|a| !a.starts_with('-')).cloned();
     let ctx = match GpuContext::headless() {
         Ok(c) => c,
         Err(e) => {

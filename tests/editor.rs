@@ -66,7 +66,7 @@ fn the_viewport_renders_and_edits_rebuild_only_on_structure() {
 
     // A value edit: new parameters, same pipeline.
     let app = h.state_mut();
-    app.selected = vec![];
+    app.select(vec![]);
     let root = app.doc.root().clone();
     let first = match root.get("children") {
         Some(_) => vec![Step::Children(0)],
@@ -148,7 +148,7 @@ fn clicking_the_viewport_selects_the_node_under_the_cursor() {
         node.get("child").is_none() && node.get("children").is_none(),
         "a leaf is picked"
     );
-    h.state_mut().selected = vec![];
+    h.state_mut().select(vec![]);
     h.hover_at(centre);
     h.run_steps(1);
     for pressed in [true, false] {
@@ -161,8 +161,8 @@ fn clicking_the_viewport_selects_the_node_under_the_cursor() {
     }
     h.run_steps(2);
     assert_eq!(
-        h.state().selected,
-        expected,
+        h.state().selected(),
+        &expected,
         "the click selected the picked node"
     );
     assert_eq!(h.state().doc.node(&expected).unwrap()["type"], node["type"]);
@@ -214,8 +214,251 @@ fn typing_into_the_inspector_edits_the_document_in_one_undo_step() {
     h.run_steps(3);
     assert_eq!(h.state().doc.root()["radius"], 0.75);
     assert!(h.state().doc.problem.is_none());
-    // The typed edit is one undo step.
-    h.state_mut().doc.undo();
-    h.run_steps(1);
+    // The typed edit is one undo step, through the real shortcut.
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(2);
     assert_eq!(h.state().doc.root()["radius"], 1.0);
+    assert!(!h.state().doc.can_undo(), "one step, not one per key");
+}
+
+/// An invalid value typed into a field is shown with the parser's message, but it is never
+/// an undo step: Ctrl+Z returns to the value before it, and redo never brings it back.
+#[test]
+fn invalid_values_are_shown_but_never_undo_steps() {
+    use egui_kittest::kittest::Queryable;
+    let Some(mut h) = harness_on(sphere_scene(), egui::vec2(900.0, 520.0), |_| {}) else {
+        return;
+    };
+    h.run_steps(2);
+    let type_radius = |h: &mut Harness<'static, App>, text: &str| {
+        h.get_by_role_and_label(egui::accesskit::Role::SpinButton, "radius")
+            .click();
+        h.run_steps(2);
+        h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+        h.event(egui::Event::Text(text.into()));
+        h.key_press(egui::Key::Enter);
+        h.run_steps(3);
+    };
+    type_radius(&mut h, "0.35");
+    assert_eq!(h.state().doc.root()["radius"], 0.35);
+    type_radius(&mut h, "-2");
+    assert_eq!(h.state().doc.root()["radius"], -2.0, "the invalid value is shown");
+    let problem = h.state().doc.problem.clone().expect("the parser's message");
+    assert!(problem.contains("root.radius"), "{problem}");
+    assert!(!problem.contains("$:"), "{problem}");
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(2);
+    assert_eq!(h.state().doc.root()["radius"], 0.35, "undo discards the draft");
+    assert!(h.state().doc.problem.is_none());
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(2);
+    assert_eq!(h.state().doc.root()["radius"], 1.0, "then the value before 0.35");
+    for _ in 0..3 {
+        h.key_press_modifiers(
+            egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
+            egui::Key::Z,
+        );
+        h.run_steps(2);
+        assert!(h.state().doc.problem.is_none(), "redo never reaches -2");
+    }
+    assert_eq!(h.state().doc.root()["radius"], 0.35);
+}
+
+/// A click as a person makes it: press, hold for a few frames, release.
+fn slow_click(h: &mut Harness<'static, App>, pos: egui::Pos2) {
+    h.hover_at(pos);
+    h.run_steps(1);
+    h.event(egui::Event::PointerButton {
+        pos,
+        button: egui::PointerButton::Primary,
+        pressed: true,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.run_steps(4);
+    h.event(egui::Event::PointerButton {
+        pos,
+        button: egui::PointerButton::Primary,
+        pressed: false,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.run_steps(2);
+}
+
+fn row(h: &Harness<'static, App>, label: &str) -> egui::Rect {
+    use egui_kittest::kittest::Queryable;
+    h.get_by_label(label).rect()
+}
+
+/// A click on a tree row selects it (root, group, transform, leaf alike); the inspector
+/// shows that node, and the document never changes.
+#[test]
+fn clicking_tree_rows_selects_every_kind_of_node() {
+    use egui_kittest::kittest::Queryable;
+    let Some(mut h) = harness() else { return };
+    h.run_steps(2);
+    let before = h.state().doc.value().clone();
+    for (label, path, kind) in [
+        ("sculpture (blend)", "root.children[1]", "blend"),
+        ("floor (plane)", "root.children[0]", "plane"),
+        ("rock (transform)", "root.children[2]", "transform"),
+        ("scene (union)", "root", "union"),
+        ("head (sphere)", "root.children[1].children[1].child", "sphere"),
+    ] {
+        // Both a quick click (press and release in one frame) and a held one select.
+        for quick in [true, false] {
+            h.state_mut().select(vec![Step::Children(3)]);
+            h.run_steps(1);
+            if quick {
+                h.get_by_label(label).click();
+                h.run_steps(2);
+            } else {
+                let c = row(&h, label).center();
+                slow_click(&mut h, c);
+            }
+            let sel = h.state().selected().clone();
+            assert_eq!(
+                zeno::ui::document::json_path(&sel),
+                path,
+                "{label} (quick: {quick})"
+            );
+            h.get_by_label(&format!("{kind} at {path}"));
+        }
+    }
+    assert_eq!(h.state().doc.value(), &before, "clicks never change the document");
+    assert!(!h.state().doc.dirty);
+    assert!(!h.state().doc.can_undo());
+}
+
+/// A drag of several pixels onto a union moves the node into it, in one undo step; a drag
+/// dropped onto the node itself does nothing.
+#[test]
+fn dragging_a_row_onto_a_union_reparents_it() {
+    let Some(mut h) = harness() else { return };
+    h.run_steps(2);
+    let drag = |h: &mut Harness<'static, App>, from: egui::Pos2, to: egui::Pos2| {
+        h.hover_at(from);
+        h.run_steps(1);
+        h.event(egui::Event::PointerButton {
+            pos: from,
+            button: egui::PointerButton::Primary,
+            pressed: true,
+            modifiers: egui::Modifiers::NONE,
+        });
+        h.run_steps(1);
+        for i in 1..=8 {
+            h.hover_at(from + (to - from) * (i as f32 / 8.0));
+            h.run_steps(1);
+        }
+        h.event(egui::Event::PointerButton {
+            pos: to,
+            button: egui::PointerButton::Primary,
+            pressed: false,
+            modifiers: egui::Modifiers::NONE,
+        });
+        h.run_steps(2);
+    };
+    // Onto itself (a few pixels along its own row): nothing changes.
+    let floor = row(&h, "floor (plane)");
+    let before = h.state().doc.value().clone();
+    drag(&mut h, floor.center(), floor.center() + egui::vec2(20.0, 0.0));
+    assert_eq!(h.state().doc.value(), &before);
+    // The floor onto the carved cube (a difference): it becomes its last child.
+    let floor = row(&h, "floor (plane)").center();
+    let target = row(&h, "carved cube (difference)").center();
+    drag(&mut h, floor, target);
+    let doc = &h.state().doc;
+    assert!(doc.problem.is_none(), "{:?}", doc.problem);
+    let cube = doc.node(&[Step::Children(2)]).expect("the cube moved up one");
+    assert_eq!(cube["name"], "carved cube");
+    assert_eq!(cube["children"][2]["name"], "floor");
+    assert_eq!(doc.root()["children"].as_array().unwrap().len(), 3);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(2);
+    assert_eq!(h.state().doc.value(), &before, "one undo step");
+}
+
+/// File > New gives the empty scene: a ground plane under one key light.
+#[test]
+fn new_gives_an_empty_scene() {
+    use egui_kittest::kittest::Queryable;
+    let Some(mut h) = harness() else { return };
+    h.run_steps(2);
+    h.get_by_label("File").click();
+    h.run_steps(2);
+    h.get_by_label("New (Ctrl+N)").click();
+    h.run_steps(3);
+    let doc = &h.state().doc;
+    let root = doc.root();
+    assert_eq!(root["type"], "union");
+    let kids = root["children"].as_array().unwrap();
+    assert_eq!(kids.len(), 1);
+    assert_eq!(kids[0]["type"], "plane");
+    assert_eq!(doc.scene().lights().len(), 1);
+    assert!(!doc.dirty);
+    assert_eq!(doc.display_name(), "untitled");
+}
+
+/// Renaming in the tree: double-click the row, type, Enter; one undo step.
+#[test]
+fn double_click_renames_a_node() {
+    let Some(mut h) = harness() else { return };
+    h.run_steps(2);
+    let r = row(&h, "floor (plane)").center();
+    h.hover_at(r);
+    h.run_steps(1);
+    for _ in 0..2 {
+        for pressed in [true, false] {
+            h.event(egui::Event::PointerButton {
+                pos: r,
+                button: egui::PointerButton::Primary,
+                pressed,
+                modifiers: egui::Modifiers::NONE,
+            });
+        }
+        h.run_steps(1);
+    }
+    h.run_steps(2);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+    h.event(egui::Event::Text("ground".into()));
+    h.key_press(egui::Key::Enter);
+    h.run_steps(3);
+    assert_eq!(h.state().doc.root()["children"][0]["name"], "ground");
+    row(&h, "ground (plane)");
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(2);
+    assert_eq!(h.state().doc.root()["children"][0]["name"], "floor");
+}
+
+/// The editor opens the scene a zeno PNG carries, and Save does not overwrite the PNG.
+#[test]
+fn an_exported_png_opens_its_scene() {
+    let scene = sphere_scene();
+    let png = zeno::export::png::encode_frame(
+        2,
+        1,
+        &[[0.5; 3]; 2],
+        &[1.0; 2],
+        [0.0; 3],
+        &zeno::export::png::PngOptions {
+            bit_depth: 8,
+            transparent: false,
+            scene_json: Some(zeno::scene::to_json_string(&scene)),
+        },
+    )
+    .unwrap();
+    let dir = std::env::temp_dir().join(format!("zeno-editor-png-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("exported.png");
+    std::fs::write(&path, png).unwrap();
+    let doc = Document::open(&path).unwrap();
+    assert_eq!(doc.scene(), &scene);
+    assert!(doc.path.is_none(), "Save must not write JSON over the PNG");
+    assert_eq!(doc.suggested_path(), dir.join("exported.json"));
+    let Some(mut h) = harness_on(doc.scene().clone(), egui::vec2(900.0, 520.0), |_| {}) else {
+        std::fs::remove_dir_all(&dir).ok();
+        return;
+    };
+    h.run_steps(2);
+    assert_eq!(h.state().doc.root()["type"], "sphere");
+    std::fs::remove_dir_all(&dir).ok();
 }

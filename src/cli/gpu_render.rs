@@ -77,6 +77,11 @@ pub(super) fn run(a: &GpuRenderArgs) -> Result<(), Failure> {
             a.heat_scale
         )));
     }
+    if a.legend && !a.heatmap && a.overlay.is_none() {
+        return Err(bad_input(
+            "--legend: draws the heatmap's legend, so it needs --heatmap or --overlay",
+        ));
+    }
     if a.samples > 4096 {
         return Err(bad_input("--samples: at most 4096"));
     }
@@ -128,7 +133,10 @@ pub(super) fn run(a: &GpuRenderArgs) -> Result<(), Failure> {
 
     let (w, h) = (width as usize, height as usize);
     let io = |p: &Path, e: std::io::Error| bad_input(format!("{}: cannot write: {e}", p.display()));
-    let rgb: Vec<u8> = f.rgba.chunks(4).flat_map(|c| [c[0], c[1], c[2]]).collect();
+    let mut rgb: Vec<u8> = f.rgba.chunks(4).flat_map(|c| [c[0], c[1], c[2]]).collect();
+    if a.legend {
+        crate::export::legend::draw(&mut rgb, width, height, a.heat_scale).map_err(failure)?;
+    }
     let png_bytes = png::encode_rgb8(width, height, &rgb)
         .map_err(|e| failure(format!("PNG encoding failed: {e}")))?;
     let mut staged = Staged::default();

@@ -87,9 +87,10 @@ struct RenderArgs {
     #[arg(long)]
     stats: Option<PathBuf>,
     /// Antialiasing: none, cone (Hart's cone tracing with covers), ss:N (N x N stratified
-    /// samples) or adaptive:N (cone tracing, N x N samples on edges).
-    #[arg(long, default_value = "none")]
-    aa: String,
+    /// samples) or adaptive:N (cone tracing, N x N samples on edges). Default: what a PNG
+    /// zeno wrote records, else none.
+    #[arg(long)]
+    aa: Option<String>,
     /// Coverage of each pixel by geometry (.npy, float32 in [0, 1]).
     #[arg(long)]
     alpha: Option<PathBuf>,
@@ -127,6 +128,9 @@ struct GpuRenderArgs {
     /// Divide step counts by this before colouring the work image.
     #[arg(long, default_value_t = 1.0)]
     heat_scale: f32,
+    /// Draw the heatmap's legend (colour ramp, scale, step-limit colour) into the image.
+    #[arg(long)]
+    legend: bool,
     /// Jittered samples accumulated per pixel after the centre sample (antialiasing).
     #[arg(long, default_value_t = 0)]
     samples: u32,
@@ -232,7 +236,7 @@ fn run_command(c: Command) -> Result<(), Failure> {
 /// Opens the editor; a scene that does not load is bad input (exit 2) before any window.
 fn run_editor(scene: Option<PathBuf>) -> Result<(), Failure> {
     if let Some(p) = &scene {
-        crate::scene::load_file(p).map_err(|e| bad_input(e.to_string()))?;
+        load_scene(Some(p))?;
     }
     crate::ui::run(scene).map_err(|message| Failure { code: 1, message })
 }
@@ -243,25 +247,9 @@ pub fn load_scene(path: Option<&Path>) -> Result<Scene, Failure> {
     let Some(p) = path else {
         return Ok(scene::default_scene());
     };
-    let is_png = std::fs::File::open(p)
-        .and_then(|mut f| {
-            let mut head = [0u8; 8];
-            std::io::Read::read_exact(&mut f, &mut head).map(|_| png::is_png(&head))
-        })
-        .unwrap_or(false);
-    if !is_png {
-        return scene::load_file(p).map_err(|e| bad_input(e.to_string()));
-    }
-    let file = p.display().to_string();
-    let bytes =
-        std::fs::read(p).map_err(|e| bad_input(format!("{file}: $: cannot read file: {e}")))?;
-    let text = png::embedded_scene(&bytes).ok_or_else(|| {
-        bad_input(format!(
-            "{file}: $: this PNG carries no zeno scene (an iTXt chunk \"{}\")",
-            png::SCENE_KEYWORD
-        ))
-    })?;
-    scene::from_json_str(&text, &file).map_err(|e| bad_input(e.to_string()))
+    png::load_scene(p)
+        .map(|(s, _)| s)
+        .map_err(|e| bad_input(e.to_string()))
 }
 
 pub(crate) fn check_output(path: &Path, flag: &str) -> Result<(), Failure> {

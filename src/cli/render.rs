@@ -36,9 +36,11 @@ pub(super) fn run(a: &RenderArgs) -> Result<(), Failure> {
     if a.threads == Some(0) {
         return Err(bad_input("--threads: must be >= 1"));
     }
-    opts.aa =
-        a.aa.parse()
+    if let Some(aa) = &a.aa {
+        opts.aa = aa
+            .parse()
             .map_err(|e: String| bad_input(format!("--aa: {e}")))?;
+    }
     if a.bit_depth != 8 && a.bit_depth != 16 {
         return Err(bad_input(format!(
             "--bit-depth: 8 or 16 (got {})",
@@ -66,7 +68,8 @@ pub(super) fn run(a: &RenderArgs) -> Result<(), Failure> {
             code: 1,
             message: e.to_string(),
         })?;
-    write_outputs(a, &scene, &frame)?;
+    // The PNG carries the scene with these settings, so rendering it again reproduces it.
+    write_outputs(a, &opts.recorded_in(&scene), &frame)?;
     let s = &frame.stats;
     eprintln!(
         "zeno: wrote {} ({}x{}, {:.3} s, mean steps {:.1}, hit fraction {:.3}, accel {}, \

@@ -2,5 +2,6 @@
 //! (to a temporary file beside the target, then renamed), so a failure leaves no partial file.
 
 pub mod atomic;
+pub mod legend;
 pub mod npy;
 pub mod png;

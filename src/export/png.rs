@@ -136,3 +136,31 @@ pub fn embedded_scene(bytes: &[u8]) -> Option<String> {
         .find(|t| t.keyword == SCENE_KEYWORD)
         .and_then(|t| t.get_text().ok())
 }
+
+/// Loads a scene file: JSON, or a PNG that zeno rendered (it carries its scene). The flag
+/// says the scene came from a PNG.
+pub fn load_scene(path: &std::path::Path) -> Result<(crate::scene::Scene, bool), crate::scene::LoadError> {
+    use crate::scene::{LoadError, SceneError};
+    let file = path.display().to_string();
+    let fail = |rule: String| LoadError {
+        file: file.clone(),
+        errors: vec![SceneError {
+            path: "$".into(),
+            rule,
+        }],
+    };
+    let head = std::fs::File::open(path).and_then(|mut f| {
+        let mut head = [0u8; 8];
+        std::io::Read::read_exact(&mut f, &mut head).map(|_| head)
+    });
+    if !head.is_ok_and(|h| is_png(&h)) {
+        return crate::scene::load_file(path).map(|s| (s, false));
+    }
+    let bytes = std::fs::read(path).map_err(|e| fail(format!("cannot read file: {e}")))?;
+    let text = embedded_scene(&bytes).ok_or_else(|| {
+        fail(format!(
+            "this PNG carries no zeno scene (an iTXt chunk \"{SCENE_KEYWORD}\")"
+        ))
+    })?;
+    crate::scene::from_json_str(&text, &file).map(|s| (s, true))
+}

@@ -6,6 +6,9 @@
 /// Bit set in a step count when the ray stopped at the step limit.
 pub const STEP_LIMIT_FLAG: u32 = 0x8000_0000;
 
+/// Linear RGB of rays stopped by the step limit (magenta).
+pub const STEP_LIMIT_COLOR: [f32; 3] = [1.0, 0.0, 1.0];
+
 fn mix(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {
     [
         a[0] + (b[0] - a[0]) * t,
@@ -17,7 +20,7 @@ fn mix(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {
 /// Linear RGB of a step count.
 pub fn heat_color(steps: u32, scale: f32) -> [f32; 3] {
     if steps & STEP_LIMIT_FLAG != 0 {
-        return [1.0, 0.0, 1.0];
+        return STEP_LIMIT_COLOR;
     }
     let s = (steps & !STEP_LIMIT_FLAG) as f32 / scale.max(1e-6);
     const DARK: [f32; 3] = [0.0, 0.0, 0.15];

@@ -21,7 +21,7 @@ const TILE_PIXELS: u32 = 256;
 const STEP_TILE_MIN: u32 = 16;
 const STEP_TILE_MAX: u32 = 256;
 /// Jittered samples accumulated after the full-resolution level.
-const MAX_SAMPLES: u32 = 64;
+pub const MAX_SAMPLES: u32 = 64;
 
 #[derive(Copy, Clone, Debug, PartialEq)]
 pub enum PresentMode {
@@ -167,6 +167,16 @@ pub struct Renderer {
     step_tile: u32,
     /// Measured GPU time per ray of the last progressive tile, in nanoseconds.
     ns_per_ray: f64,
+    /// Wall time of the current progressive pass so far, and of the last one finished.
+    pass_ms: f64,
+    last_pass_ms: Option<f64>,
+    /// What the image buffer shows once the sequence has finished (mode, heat scale bits):
+    /// while it stays so, `step` does no GPU work at all.
+    presented: Option<(PresentMode, u32)>,
+    /// Counts present passes: the image buffer changed when this did.
+    image_generation: u64,
+    /// Samples `accumulate` added since the last restart.
+    accumulated: u32,
 }
 
 fn storage(
@@ -263,6 +273,11 @@ impl Renderer {
             camera: None,
             step_tile: 64,
             ns_per_ray: 1000.0,
+            pass_ms: 0.0,
+            last_pass_ms: None,
+            presented: None,
+            image_generation: 0,
+            accumulated: 0,
             device,
         }
     }
@@ -278,6 +293,39 @@ impl Renderer {
     /// Restarts the progressive sequence (after any edit).
     pub fn restart(&mut self) {
         self.progress = ProgressState::default();
+        self.presented = None;
+        self.accumulated = 0;
+        self.pass_ms = 0.0;
+        self.last_pass_ms = None;
+    }
+
+    /// Wall time of the last finished progressive pass, in milliseconds.
+    pub fn last_pass_ms(&self) -> Option<f64> {
+        self.last_pass_ms
+    }
+
+    /// The time the progressive sequence still needs at the measured cost per ray.
+    pub fn time_to_converge(&self) -> Duration {
+        let (w, h) = (self.width as f64, self.height as f64);
+        let mut rays = 0.0;
+        let p = self.progress;
+        for (i, &b) in LEVEL_BLOCKS.iter().enumerate().skip(p.level) {
+            let n = (w / b as f64).ceil() * (h / b as f64).ceil();
+            rays += if i == p.level {
+                let tiles = self.tiles(b, self.step_tile).len().max(1) as f64;
+                n * (1.0 - p.next_tile as f64 / tiles)
+            } else {
+                n
+            };
+        }
+        let full_done = if p.level >= LEVEL_BLOCKS.len() {
+            let tiles = self.tiles(1, self.step_tile).len().max(1) as f64;
+            p.samples as f64 + p.next_tile as f64 / tiles
+        } else {
+            0.0
+        };
+        rays += (MAX_SAMPLES as f64 - full_done).max(0.0) * w * h;
+        Duration::from_secs_f64(rays * self.ns_per_ray * 1e-9)
     }
 
     /// Builds (or finds in the cache) the pipelines of `source`. On failure the previous
@@ -555,6 +603,11 @@ impl Renderer {
     /// Advances the progressive sequence for at most `budget` (at least one tile), then
     /// presents. Returns the state reached.
     pub fn step(&mut self, budget: Duration, mode: PresentMode, heat_scale: f32) -> ProgressState {
+        let shown = Some((mode, heat_scale.to_bits()));
+        if self.progress.finished() && self.presented == shown {
+            // Converged and already presented this way: nothing to do on the GPU.
+            return self.progress;
+        }
         let start = Instant::now();
         loop {
             if self.progress.finished() || self.current.is_none() {
@@ -577,9 +630,11 @@ impl Renderer {
             self.wait();
             let rays = (tile[2] * tile[3]).max(1) as f64;
             self.ns_per_ray = t.elapsed().as_secs_f64() * 1e9 / rays;
+            self.pass_ms += t.elapsed().as_secs_f64() * 1e3;
             self.progress.next_tile += 1;
             if self.progress.next_tile as usize >= tiles.len() {
                 self.progress.next_tile = 0;
+                self.last_pass_ms = Some(std::mem::take(&mut self.pass_ms));
                 if self.progress.level < LEVEL_BLOCKS.len() {
                     self.progress.level += 1;
                 } else {
@@ -591,6 +646,7 @@ impl Renderer {
             }
         }
         self.present(mode, heat_scale);
+        self.presented = self.progress.finished().then_some(()).and(shown);
         self.progress
     }
 
@@ -605,9 +661,12 @@ impl Renderer {
         start.elapsed().as_secs_f64() * 1e3
     }
 
-    /// Accumulates `n` jittered samples over the full-resolution pass (antialiasing).
+    /// Accumulates `n` more jittered samples over the full-resolution pass (antialiasing),
+    /// going on along the jitter sequence from the samples accumulated since the last restart.
     pub fn accumulate(&mut self, n: u32) {
-        for s in 1..=n {
+        let first = self.accumulated + 1;
+        self.accumulated += n;
+        for s in first..first + n {
             for tile in self.tiles(1, TILE_PIXELS) {
                 self.run_tile(1, s, tile);
             }
@@ -615,11 +674,17 @@ impl Renderer {
         self.wait();
     }
 
+    /// Which present pass last wrote the image buffer (it changes with every present).
+    pub fn image_generation(&self) -> u64 {
+        self.image_generation
+    }
+
     /// Converts the accumulated image (or the work image) to RGBA8.
     pub fn present(&mut self, mode: PresentMode, heat_scale: f32) {
         let Some(p) = self.current.clone() else {
             return;
         };
+        self.image_generation += 1;
         let (m, opacity) = match mode {
             PresentMode::Shaded => (0, 0.0),
             PresentMode::Heat => (1, 1.0),

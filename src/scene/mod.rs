@@ -527,3 +527,30 @@ pub fn default_scene() -> Scene {
     from_json_str(DEFAULT_SCENE_JSON, "<built-in default scene>")
         .expect("built-in default scene is valid")
 }
+
+/// What File > New starts from: a ground plane under one key light, seen by the default
+/// camera (the default scene's), so that the first added primitive stands on something.
+pub const EMPTY_SCENE_JSON: &str = r#"{
+  "format": "zeno-scene",
+  "version": 1,
+  "camera": { "eye": [4.2, 2.6, 6.0], "target": [0, 0.55, 0], "up": [0, 1, 0], "fov_y": 38 },
+  "background": [0.05, 0.06, 0.08],
+  "lights": [
+    { "type": "directional", "direction": [-0.5, -1, -0.35], "color": [1, 0.95, 0.88],
+      "intensity": 1.0, "shadow_softness": 0.08 }
+  ],
+  "render": { "width": 640, "height": 480 },
+  "root": {
+    "type": "union",
+    "name": "scene",
+    "children": [
+      { "type": "plane", "name": "ground", "normal": [0, 1, 0], "offset": 0,
+        "color": [0.55, 0.55, 0.58] }
+    ]
+  }
+}"#;
+
+/// The empty scene of File > New, parsed (checked by a test, so this cannot fail).
+pub fn empty_scene() -> Scene {
+    from_json_str(EMPTY_SCENE_JSON, "<built-in empty scene>").expect("built-in empty scene is valid")
+}

@@ -34,7 +34,12 @@ impl fmt::Display for LoadError {
             if i > 0 {
                 writeln!(f)?;
             }
-            write!(f, "{}: {}: {}", self.file, e.path, e.rule)?;
+            // "$" is the whole document: there is no path to name.
+            if e.path == "$" {
+                write!(f, "{}: {}", self.file, e.rule)?;
+            } else {
+                write!(f, "{}: {}: {}", self.file, e.path, e.rule)?;
+            }
         }
         Ok(())
     }
@@ -42,7 +47,7 @@ impl fmt::Display for LoadError {
 
 impl std::error::Error for LoadError {}
 
-/// Reads and validates a scene file. PNG files written by zeno are not scenes (yet): only JSON.
+/// Reads and validates a scene file (JSON; `export::png::load_scene` also opens zeno's PNGs).
 pub fn load_file(path: &Path) -> Result<Scene, LoadError> {
     let file = path.display().to_string();
     let text = std::fs::read(path).map_err(|e| LoadError {

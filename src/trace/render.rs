@@ -38,22 +38,55 @@ pub struct RenderOptions {
     pub accel: Accel,
 }
 
+/// The document-level `"extra"` key under which zeno records how an image was rendered
+/// (`{"aa": "cone"}`), so that rendering a PNG zeno wrote reproduces it.
+pub const RENDER_EXTRA_KEY: &str = "zeno_render";
+
 impl RenderOptions {
-    /// The scene's own render settings.
+    /// The scene's own render settings (and the antialiasing a zeno PNG recorded).
     pub fn from_scene(scene: &Scene) -> RenderOptions {
         let r = &scene.render;
+        let aa = scene
+            .extra
+            .as_ref()
+            .and_then(|e| e.get(RENDER_EXTRA_KEY))
+            .and_then(|z| z.get("aa"))
+            .and_then(|a| a.as_str())
+            .and_then(|a| a.parse().ok())
+            .unwrap_or(AaMode::None);
         RenderOptions {
             width: r.width(),
             height: r.height(),
             max_steps: r.max_steps(),
             max_distance: r.max_distance(),
             epsilon: r.epsilon(),
-            aa: AaMode::None,
+            aa,
             threads: None,
             progress: false,
             rows_done: None,
             accel: Accel::NONE,
         }
+    }
+}
+
+impl RenderOptions {
+    /// `scene` with these settings written into it (size, step limit, epsilon in `render`,
+    /// the antialiasing under `extra`): what a PNG embeds, so that `zeno render OUT.png`
+    /// renders the same image.
+    pub fn recorded_in(&self, scene: &Scene) -> Scene {
+        let mut s = scene.clone();
+        let r = &mut s.render;
+        r.present = true;
+        r.width = Some(self.width);
+        r.height = Some(self.height);
+        r.max_steps = Some(self.max_steps);
+        r.epsilon = Some(self.epsilon);
+        let extra = s.extra.get_or_insert_with(Default::default);
+        extra.insert(
+            RENDER_EXTRA_KEY.into(),
+            serde_json::json!({ "aa": self.aa.to_string() }),
+        );
+        s
     }
 }
 

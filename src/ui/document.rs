@@ -138,16 +138,104 @@ pub fn json_path(path: &[Step]) -> String {
     s
 }
 
+/// Node identities, a tree of the same shape as the document's node tree: a node keeps its
+/// identity when it moves or its fields change, and a new node gets a new one, so the editor's
+/// selection and expanded rows follow nodes rather than positions.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ids {
+    pub id: u64,
+    pub kids: Vec<Ids>,
+}
+
+fn fresh_id() -> u64 {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+}
+
+impl Ids {
+    /// New identities for every node of `v`.
+    pub fn fresh(v: &Value) -> Ids {
+        Ids {
+            id: fresh_id(),
+            kids: child_steps(v).into_iter().map(|(_, c)| Ids::fresh(c)).collect(),
+        }
+    }
+
+    fn at_mut(&mut self, path: &[Step]) -> Option<&mut Ids> {
+        let mut n = self;
+        for st in path {
+            n = match st {
+                Step::Child => n.kids.get_mut(0)?,
+                Step::Children(i) => n.kids.get_mut(*i)?,
+            };
+        }
+        Some(n)
+    }
+
+    fn at(&self, path: &[Step]) -> Option<&Ids> {
+        let mut n = self;
+        for st in path {
+            n = match st {
+                Step::Child => n.kids.first()?,
+                Step::Children(i) => n.kids.get(*i)?,
+            };
+        }
+        Some(n)
+    }
+
+    /// Gives fresh identities wherever the shape differs from `v` (an edit that replaced a
+    /// subtree without saying how), keeping the rest.
+    fn conform(&mut self, v: &Value) {
+        let kids = child_steps(v);
+        if kids.len() != self.kids.len() {
+            *self = Ids::fresh(v);
+            return;
+        }
+        for (k, (_, c)) in self.kids.iter_mut().zip(kids) {
+            k.conform(c);
+        }
+    }
+}
+
+/// The path to the node with identity `id` in `v` (whose identities are `ids`).
+fn find_path(ids: &Ids, v: &Value, id: u64, path: &mut NodePath) -> bool {
+    if ids.id == id {
+        return true;
+    }
+    for ((st, c), k) in child_steps(v).into_iter().zip(&ids.kids) {
+        path.push(st);
+        if find_path(k, c, id, path) {
+            return true;
+        }
+        path.pop();
+    }
+    false
+}
+
+/// One state of the history: the document and its node identities.
+#[derive(Clone, Debug)]
+struct Snapshot {
+    value: Value,
+    ids: Ids,
+}
+
 pub struct Document {
     value: Value,
+    ids: Ids,
+    /// The last state that parsed, which the history holds; `value` differs from it only while
+    /// an invalid edit is shown (a draft, never an undo step).
+    committed: Snapshot,
     /// The last document that parsed (what the viewport shows).
     scene: Scene,
     /// Why the current document does not parse, with JSON paths.
     pub problem: Option<String>,
     pub path: Option<PathBuf>,
+    /// Where the document came from when that is not a scene file to save over (a PNG zeno
+    /// exported, a built-in template): the save dialog proposes a JSON file beside it.
+    pub origin: Option<PathBuf>,
     pub dirty: bool,
-    undo: Vec<Value>,
-    redo: Vec<Value>,
+    undo: Vec<Snapshot>,
+    redo: Vec<Snapshot>,
     /// Continuous edits (a slider drag) with the same key coalesce into one undo step.
     last_key: Option<String>,
     /// Changes (to a value no other document had) whenever the parsed scene changes.
@@ -166,11 +254,19 @@ const UNDO_LIMIT: usize = 500;
 
 impl Document {
     pub fn new(scene: Scene) -> Document {
+        let value = scene::to_json_value(&scene);
+        let ids = Ids::fresh(&value["root"]);
         Document {
-            value: scene::to_json_value(&scene),
+            committed: Snapshot {
+                value: value.clone(),
+                ids: ids.clone(),
+            },
+            value,
+            ids,
             scene,
             problem: None,
             path: None,
+            origin: None,
             dirty: false,
             undo: Vec::new(),
             redo: Vec::new(),
@@ -179,11 +275,55 @@ impl Document {
         }
     }
 
+    /// Opens a scene file, or the scene embedded in a PNG zeno exported (which is then not
+    /// the file that Save writes: the document has no path, and its origin is the PNG).
     pub fn open(path: &Path) -> Result<Document, LoadError> {
-        let scene = scene::load_file(path)?;
+        let (scene, from_png) = crate::export::png::load_scene(path)?;
         let mut d = Document::new(scene);
-        d.path = Some(path.to_path_buf());
+        if from_png {
+            d.origin = Some(path.to_path_buf());
+        } else {
+            d.path = Some(path.to_path_buf());
+        }
         Ok(d)
+    }
+
+    /// The name the editor shows: the file's name, else "untitled".
+    pub fn display_name(&self) -> String {
+        self.path
+            .as_ref()
+            .or(self.origin.as_ref())
+            .and_then(|p| p.file_name())
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "untitled".into())
+    }
+
+    /// A JSON path to save to that does not overwrite anything but the document's own file:
+    /// its path, else a `.json` beside its origin, else `untitled.json` here.
+    pub fn suggested_path(&self) -> PathBuf {
+        if let Some(p) = &self.path {
+            return p.clone();
+        }
+        match &self.origin {
+            Some(o) => o.with_extension("json"),
+            None => PathBuf::from("untitled.json"),
+        }
+    }
+
+    /// Every node's identity, in the shape of the node tree.
+    pub fn ids(&self) -> &Ids {
+        &self.ids
+    }
+
+    /// The stable identity of the node at `path`.
+    pub fn uid(&self, path: &[Step]) -> Option<u64> {
+        self.ids.at(path).map(|n| n.id)
+    }
+
+    /// Where the node with identity `id` is now.
+    pub fn path_of_uid(&self, id: u64) -> Option<NodePath> {
+        let mut p = vec![];
+        find_path(&self.ids, self.root(), id, &mut p).then_some(p)
     }
 
     /// Writes the document atomically (temp file, then rename).
@@ -261,28 +401,59 @@ impl Document {
         !self.redo.is_empty()
     }
 
-    /// Applies `f` to a copy of the whole document; keeps it (one undo step, or merged into
-    /// the last one when `key` repeats the previous continuous edit) and re-parses. Returns
-    /// false when `f` declined (returned false).
+    /// Applies `f` to a copy of the whole document; keeps it and re-parses. Returns false
+    /// when `f` declined (returned false). See [`Document::edit_tree`].
     pub fn edit(&mut self, key: Option<&str>, f: impl FnOnce(&mut Value) -> bool) -> bool {
+        self.edit_tree(key, |v, _| f(v))
+    }
+
+    /// Applies `f` to a copy of the document and its node identities (so structural edits say
+    /// where each node went). A result that parses becomes one undo step, or merges into the
+    /// last one when `key` repeats the previous continuous edit (a drag); one that does not is
+    /// shown as a draft with the parser's message and never enters the history: undo discards
+    /// it, and the viewport keeps the last valid scene.
+    pub fn edit_tree(
+        &mut self,
+        key: Option<&str>,
+        f: impl FnOnce(&mut Value, &mut Ids) -> bool,
+    ) -> bool {
         let mut next = self.value.clone();
-        if !f(&mut next) {
+        let mut ids = self.ids.clone();
+        if !f(&mut next, &mut ids) {
             return false;
         }
-        let merge = key.is_some() && key.map(String::from) == self.last_key;
-        if !merge {
-            self.undo.push(std::mem::replace(&mut self.value, next));
-            if self.undo.len() > UNDO_LIMIT {
-                self.undo.remove(0);
-            }
-        } else {
-            self.value = next;
+        if let Some(root) = next.get("root") {
+            ids.conform(root);
         }
-        self.last_key = key.map(String::from);
+        self.value = next;
+        self.ids = ids;
         self.redo.clear();
         self.dirty = true;
-        self.reparse();
+        if self.reparse() {
+            let merge = key.is_some() && key.map(String::from) == self.last_key;
+            let now = self.snapshot();
+            let before = std::mem::replace(&mut self.committed, now);
+            if !merge {
+                self.undo.push(before);
+                if self.undo.len() > UNDO_LIMIT {
+                    self.undo.remove(0);
+                }
+            }
+            self.last_key = key.map(String::from);
+        }
         true
+    }
+
+    fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            value: self.value.clone(),
+            ids: self.ids.clone(),
+        }
+    }
+
+    /// Whether an invalid edit is being shown (the history holds the state before it).
+    pub fn is_draft(&self) -> bool {
+        self.problem.is_some()
     }
 
     /// Ends a continuous edit, so the next one starts a new undo step.
@@ -290,11 +461,19 @@ impl Document {
         self.last_key = None;
     }
 
+    /// Back to the state before the last committed edit; an invalid draft is discarded first,
+    /// as the one step it is.
     pub fn undo(&mut self) -> bool {
+        if self.is_draft() {
+            self.restore(self.committed.clone());
+            return true;
+        }
         match self.undo.pop() {
-            Some(v) => {
-                self.redo.push(std::mem::replace(&mut self.value, v));
-                self.after_history()
+            Some(s) => {
+                let now = std::mem::replace(&mut self.committed, s.clone());
+                self.redo.push(now);
+                self.restore(s);
+                true
             }
             None => false,
         }
@@ -302,28 +481,34 @@ impl Document {
 
     pub fn redo(&mut self) -> bool {
         match self.redo.pop() {
-            Some(v) => {
-                self.undo.push(std::mem::replace(&mut self.value, v));
-                self.after_history()
+            Some(s) => {
+                let now = std::mem::replace(&mut self.committed, s.clone());
+                if !self.is_draft() {
+                    self.undo.push(now);
+                }
+                self.restore(s);
+                true
             }
             None => false,
         }
     }
 
-    fn after_history(&mut self) -> bool {
+    fn restore(&mut self, s: Snapshot) {
+        self.value = s.value;
+        self.ids = s.ids;
         self.last_key = None;
         self.dirty = true;
         self.reparse();
-        true
     }
 
-    fn reparse(&mut self) {
+    /// Re-validates the document; true when it parses (and the scene is updated).
+    fn reparse(&mut self) -> bool {
         let text = self.value.to_string();
         let name = self
             .path
             .as_ref()
             .map(|p| p.display().to_string())
-            .unwrap_or_else(|| "untitled".into());
+            .unwrap_or_else(|| "document".into());
         match scene::from_json_str(&text, &name) {
             Ok(s) => {
                 if s != self.scene {
@@ -331,19 +516,54 @@ impl Document {
                     self.revision = next_revision();
                 }
                 self.problem = None;
+                true
             }
-            Err(e) => self.problem = Some(e.to_string()),
+            Err(e) => {
+                self.problem = Some(e.to_string());
+                false
+            }
         }
     }
 
-    /// Replaces the node at `path` by `node`.
+    /// Replaces the node at `path` by `node` (all new nodes).
     pub fn replace(&mut self, path: &[Step], node: Value) -> bool {
-        self.edit(None, |doc| match Self::node_mut(doc, path) {
-            Some(v) => {
-                *v = node;
-                true
+        let ids = Ids::fresh(&node);
+        self.replace_with(path, node, ids)
+    }
+
+    /// Replaces the node at `path` by `node` whose identities are `ids`.
+    fn replace_with(&mut self, path: &[Step], node: Value, ids: Ids) -> bool {
+        self.edit_tree(None, |doc, all| {
+            match (Self::node_mut(doc, path), all.at_mut(path)) {
+                (Some(v), Some(i)) => {
+                    *v = node;
+                    *i = ids;
+                    true
+                }
+                _ => false,
             }
-            None => false,
+        })
+    }
+
+    /// Identities of the subtree at `path`.
+    fn ids_at(&self, path: &[Step]) -> Option<Ids> {
+        self.ids.at(path).cloned()
+    }
+
+    /// Edits the children list of the n-ary node at `parent` and its identities together.
+    fn edit_children(
+        &mut self,
+        parent: &[Step],
+        f: impl FnOnce(&mut Vec<Value>, &mut Vec<Ids>) -> bool,
+    ) -> bool {
+        self.edit_tree(None, |doc, all| {
+            let kids = Self::node_mut(doc, parent)
+                .and_then(|v| v.get_mut("children"))
+                .and_then(Value::as_array_mut);
+            match (kids, all.at_mut(parent)) {
+                (Some(a), Some(i)) if a.len() == i.kids.len() => f(a, &mut i.kids),
+                _ => false,
+            }
         })
     }
 
@@ -379,30 +599,32 @@ impl Document {
     /// node; under a unary node or a leaf, the node at `path` is combined with it in a union.
     /// Returns the new node's path.
     pub fn add(&mut self, path: &[Step], kind: &str) -> Option<NodePath> {
+        self.insert(path, template(kind, vec![]))
+    }
+
+    /// Adds `fresh` (new nodes) under the node at `path`, as [`Document::add`] does.
+    pub fn insert(&mut self, path: &[Step], fresh: Value) -> Option<NodePath> {
         let target = self.node(path)?.clone();
-        let fresh = template(kind, vec![]);
+        let fresh_ids = Ids::fresh(&fresh);
         if arity(kind_of(&target)) == Arity::Many {
             let n = target.get("children")?.as_array()?.len();
-            let ok = self.edit(None, |doc| {
-                match Self::node_mut(doc, path)
-                    .and_then(|v| v.get_mut("children"))
-                    .and_then(Value::as_array_mut)
-                {
-                    Some(a) => {
-                        a.push(fresh);
-                        true
-                    }
-                    None => false,
-                }
+            let ok = self.edit_children(path, |a, ids| {
+                a.push(fresh);
+                ids.push(fresh_ids);
+                true
             });
             let mut p = path.to_vec();
             p.push(Step::Children(n));
             return ok.then_some(p);
         }
+        let ids = Ids {
+            id: fresh_id(),
+            kids: vec![self.ids_at(path)?, fresh_ids],
+        };
         let union = template("union", vec![target, fresh]);
         let mut p = path.to_vec();
         p.push(Step::Children(1));
-        self.replace(path, union).then_some(p)
+        self.replace_with(path, union, ids).then_some(p)
     }
 
     /// Removes the node at `path` from its parent. The root, and the only child of a unary
@@ -427,17 +649,13 @@ impl Document {
                     );
                 }
                 let i = *i;
-                self.edit(None, |doc| {
-                    match Self::node_mut(doc, parent)
-                        .and_then(|v| v.get_mut("children"))
-                        .and_then(Value::as_array_mut)
-                    {
-                        Some(a) if i < a.len() => {
-                            a.remove(i);
-                            true
-                        }
-                        _ => false,
+                self.edit_children(parent, |a, ids| {
+                    if i >= a.len() {
+                        return false;
                     }
+                    a.remove(i);
+                    ids.remove(i);
+                    true
                 });
                 Ok(())
             }
@@ -448,28 +666,26 @@ impl Document {
     /// copy. Returns the copy's path.
     pub fn duplicate(&mut self, path: &[Step]) -> Option<NodePath> {
         let node = self.node(path)?.clone();
+        let copy_ids = Ids::fresh(&node);
         if let Some((Step::Children(i), parent)) = path.split_last() {
             let i = *i;
             let copy = node.clone();
-            let ok = self.edit(None, |doc| {
-                match Self::node_mut(doc, parent)
-                    .and_then(|v| v.get_mut("children"))
-                    .and_then(Value::as_array_mut)
-                {
-                    Some(a) => {
-                        a.insert(i + 1, copy);
-                        true
-                    }
-                    None => false,
-                }
+            let ok = self.edit_children(parent, |a, ids| {
+                a.insert(i + 1, copy);
+                ids.insert(i + 1, copy_ids);
+                true
             });
             let mut p = parent.to_vec();
             p.push(Step::Children(i + 1));
             return ok.then_some(p);
         }
+        let ids = Ids {
+            id: fresh_id(),
+            kids: vec![self.ids_at(path)?, copy_ids],
+        };
         let mut p = path.to_vec();
         p.push(Step::Children(1));
-        self.replace(path, template("union", vec![node.clone(), node]))
+        self.replace_with(path, template("union", vec![node.clone(), node]), ids)
             .then_some(p)
     }
 
@@ -478,14 +694,18 @@ impl Document {
         if arity(kind) == Arity::Leaf {
             return false;
         }
-        let Some(node) = self.node(path).cloned() else {
+        let (Some(node), Some(old)) = (self.node(path).cloned(), self.ids_at(path)) else {
             return false;
         };
-        self.replace(path, template(kind, vec![node]))
+        let ids = Ids {
+            id: fresh_id(),
+            kids: vec![old],
+        };
+        self.replace_with(path, template(kind, vec![node]), ids)
     }
 
-    /// Replaces an interior node with its first child (the others, if any, are dropped
-    /// only when there is exactly one: unwrapping a union of several is refused).
+    /// Replaces an interior node with its only child (unwrapping a node of several children
+    /// is refused).
     pub fn unwrap(&mut self, path: &[Step]) -> Result<(), String> {
         let node = self.node(path).ok_or("no such node")?;
         let kids = child_steps(node);
@@ -493,7 +713,11 @@ impl Document {
             0 => Err("a primitive has nothing to unwrap".into()),
             1 => {
                 let kid = kids[0].1.clone();
-                self.replace(path, kid);
+                let ids = self
+                    .ids_at(path)
+                    .and_then(|i| i.kids.into_iter().next())
+                    .ok_or("no such node")?;
+                self.replace_with(path, kid, ids);
                 Ok(())
             }
             _ => Err("this node has several children: delete all but one first".into()),
@@ -535,14 +759,25 @@ impl Document {
         {
             return Err("the target is not a union, intersection, difference or blend".into());
         }
+        if same && (index == i || index == i + 1) {
+            // Back where it was: nothing changes, nothing to undo.
+            return Ok(());
+        }
         let from_parent = from_parent.to_vec();
         let to_parent = to_parent.to_vec();
-        self.edit(None, |doc| {
+        self.edit_tree(None, |doc, all| {
             let Some(node) = Self::node_mut(doc, &from_parent)
                 .and_then(|v| v.get_mut("children"))
                 .and_then(Value::as_array_mut)
                 .filter(|a| i < a.len())
                 .map(|a| a.remove(i))
+            else {
+                return false;
+            };
+            let Some(node_ids) = all
+                .at_mut(&from_parent)
+                .filter(|p| i < p.kids.len())
+                .map(|p| p.kids.remove(i))
             else {
                 return false;
             };
@@ -559,15 +794,19 @@ impl Document {
             if same && index > i {
                 index -= 1;
             }
-            match Self::node_mut(doc, &target)
-                .and_then(|v| v.get_mut("children"))
-                .and_then(Value::as_array_mut)
-            {
-                Some(a) => {
-                    a.insert(index.min(a.len()), node);
+            match (
+                Self::node_mut(doc, &target)
+                    .and_then(|v| v.get_mut("children"))
+                    .and_then(Value::as_array_mut),
+                all.at_mut(&target),
+            ) {
+                (Some(a), Some(t)) => {
+                    let at = index.min(a.len());
+                    a.insert(at, node);
+                    t.kids.insert(at.min(t.kids.len()), node_ids);
                     true
                 }
-                None => false,
+                _ => false,
             }
         });
         Ok(())
@@ -632,6 +871,8 @@ pub fn choices(field: &str) -> Option<&'static [&'static str]> {
         "op" => &["union", "intersection", "difference"],
         "falloff" => &["cubic", "wyvill"],
         "axis" => &["x", "y", "z"],
+        // Only lights have a "type" the inspector shows (a node's type is not a field).
+        "type" => &["directional", "point"],
         _ => return None,
     })
 }

@@ -9,7 +9,6 @@ use super::document::{choices, editable_fields, optional_fields};
 use eframe::egui;
 use serde_json::{Value, json};
 
-/// Edits a JSON value in place with a widget chosen by its shape; returns (changed, dragging).
 /// Fields the format defines as integers.
 fn integer_field(field: &str) -> bool {
     matches!(
@@ -18,15 +17,70 @@ fn integer_field(field: &str) -> bool {
     )
 }
 
-/// `label` names the widgets for accessibility (screen readers, kittest queries).
-fn value_widget(ui: &mut egui::Ui, label: egui::Id, field: &str, v: &mut Value) -> (bool, bool) {
+/// Fields in degrees.
+fn angle_field(field: &str) -> bool {
+    matches!(field, "angle" | "rate" | "rotate" | "fov_y")
+}
+
+/// Fields without a length unit (factors, exponents, weights, colours).
+fn unitless_field(field: &str) -> bool {
+    matches!(
+        field,
+        "p" | "q"
+            | "degree"
+            | "weight"
+            | "threshold"
+            | "intensity"
+            | "shadow_softness"
+            | "start_scale"
+            | "end_scale"
+            | "scale"
+            | "epsilon"
+            | "normal"
+            | "up"
+            | "direction"
+            | "color"
+            | "background"
+            | "matrix"
+            | "frequency"
+    )
+}
+
+/// Drag speed of a number (per pixel): lengths move by a fixed fraction of `length` (the
+/// node's size, or the view's distance for the camera and lights), angles by half a degree,
+/// factors by a percent of their value.
+fn drag_speed(field: &str, value: f64, length: f64) -> f64 {
+    if angle_field(field) {
+        0.5
+    } else if unitless_field(field) {
+        (value.abs() * 0.01).max(0.001)
+    } else {
+        (length * 0.004).max(1e-6)
+    }
+}
+
+/// Edits a JSON value in place with a widget chosen by its shape; returns (changed, dragging).
+/// Typed numbers and text commit on Enter or when the field loses focus, never per key.
+/// `label` names the widgets for accessibility (screen readers, kittest queries); `length`
+/// scales drag speeds of lengths.
+fn value_widget(
+    ui: &mut egui::Ui,
+    label: egui::Id,
+    field: &str,
+    v: &mut Value,
+    length: f64,
+) -> (bool, bool) {
     let mut changed = false;
     let mut dragging = false;
     let mut num = |ui: &mut egui::Ui, x: &mut Value| {
         // Integer fields stay integers: the format refuses 3.0 for octaves.
         if let Some(mut i) = x.as_i64().filter(|_| integer_field(field)) {
             let r = ui
-                .add(egui::DragValue::new(&mut i).speed(0.05))
+                .add(
+                    egui::DragValue::new(&mut i)
+                        .speed(0.05)
+                        .update_while_editing(false),
+                )
                 .labelled_by(label);
             if r.changed() {
                 *x = json!(i);
@@ -36,9 +90,14 @@ fn value_widget(ui: &mut egui::Ui, label: egui::Id, field: &str, v: &mut Value) 
             return;
         }
         let mut f = x.as_f64().unwrap_or(0.0);
-        let speed = (f.abs() * 0.01).max(0.001);
+        let speed = drag_speed(field, f, length);
         let r = ui
-            .add(egui::DragValue::new(&mut f).speed(speed).max_decimals(6))
+            .add(
+                egui::DragValue::new(&mut f)
+                    .speed(speed)
+                    .max_decimals(6)
+                    .update_while_editing(false),
+            )
             .labelled_by(label);
         if r.changed() {
             *x = json!(f);
@@ -51,7 +110,7 @@ fn value_widget(ui: &mut egui::Ui, label: egui::Id, field: &str, v: &mut Value) 
         Value::Bool(b) => changed |= ui.checkbox(b, field).changed(),
         Value::String(s) => {
             if let Some(opts) = choices(field) {
-                egui::ComboBox::from_id_salt(field)
+                egui::ComboBox::from_id_salt((label, field))
                     .selected_text(s.clone())
                     .show_ui(ui, |ui| {
                         for o in opts {
@@ -59,7 +118,25 @@ fn value_widget(ui: &mut egui::Ui, label: egui::Id, field: &str, v: &mut Value) 
                         }
                     });
             } else {
-                changed |= ui.text_edit_singleline(s).labelled_by(label).changed();
+                // The text being typed lives in egui's memory until it is committed.
+                let id = label.with("text");
+                let mut buf = ui
+                    .data(|d| d.get_temp::<String>(id))
+                    .unwrap_or_else(|| s.clone());
+                let r = ui
+                    .add(egui::TextEdit::singleline(&mut buf).id(id).desired_width(150.0))
+                    .labelled_by(label);
+                if r.lost_focus() {
+                    if buf != *s {
+                        *s = buf;
+                        changed = true;
+                    }
+                    ui.data_mut(|d| d.remove::<String>(id));
+                } else if r.has_focus() {
+                    ui.data_mut(|d| d.insert_temp(id, buf));
+                } else {
+                    ui.data_mut(|d| d.remove::<String>(id));
+                }
             }
         }
         Value::Array(a) if field == "color" && a.len() == 3 => {
@@ -67,11 +144,8 @@ fn value_widget(ui: &mut egui::Ui, label: egui::Id, field: &str, v: &mut Value) 
             for (c, x) in rgb.iter_mut().zip(a.iter()) {
                 *c = x.as_f64().unwrap_or(0.0) as f32;
             }
-            if ui
-                .color_edit_button_rgb(&mut rgb)
-                .labelled_by(label)
-                .changed()
-            {
+            let r = egui::color_picker::color_edit_button_rgb(ui, &mut rgb).labelled_by(label);
+            if r.changed() {
                 *v = json!(rgb.map(|c| c as f64));
                 changed = true;
             }
@@ -89,15 +163,15 @@ fn value_widget(ui: &mut egui::Ui, label: egui::Id, field: &str, v: &mut Value) 
             ui.vertical(|ui| {
                 for (i, x) in a.iter_mut().enumerate() {
                     ui.horizontal(|ui| {
-                        let (c, d) = value_widget(ui, label, field, x);
+                        let (c, d) = value_widget(ui, label.with(i), field, x, length);
                         changed |= c;
                         dragging |= d;
-                        if ui.small_button("-").clicked() {
+                        if ui.small_button("-").on_hover_text("remove").clicked() {
                             remove = Some(i);
                         }
                     });
                 }
-                if ui.small_button("+").clicked()
+                if ui.small_button("+").on_hover_text("add one like the last").clicked()
                     && let Some(last) = a.last().cloned()
                 {
                     a.push(last);
@@ -110,19 +184,47 @@ fn value_widget(ui: &mut egui::Ui, label: egui::Id, field: &str, v: &mut Value) 
             }
         }
         Value::Object(m) => {
-            egui::Grid::new(("obj", field, m.len())).show(ui, |ui| {
+            let before = m.get("type").cloned();
+            egui::Grid::new(("obj", label, m.len())).show(ui, |ui| {
                 for (k, x) in m.iter_mut() {
                     let id = ui.label(k.as_str()).id;
-                    let (c, d) = value_widget(ui, id, k, x);
+                    let (c, d) = value_widget(ui, id, k, x, length);
                     changed |= c;
                     dragging |= d;
                     ui.end_row();
                 }
             });
+            if before != m.get("type").cloned() {
+                convert_light(m, length);
+            }
         }
         Value::Null => {}
     }
     (changed, dragging)
+}
+
+/// A light whose type changed keeps its colour and intensity; a point light is placed
+/// `distance` back along the direction the directional light travelled, and the reverse.
+fn convert_light(m: &mut serde_json::Map<String, Value>, distance: f64) {
+    let vec = |v: Option<&Value>| -> Option<[f64; 3]> {
+        let a = v?.as_array()?;
+        Some([a.first()?.as_f64()?, a.get(1)?.as_f64()?, a.get(2)?.as_f64()?])
+    };
+    match m.get("type").and_then(Value::as_str) {
+        Some("point") => {
+            let d = vec(m.get("direction")).unwrap_or([-0.4, -1.0, -0.3]);
+            let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-9);
+            let p = d.map(|c| -c / n * distance);
+            m.remove("direction");
+            m.insert("position".into(), json!(p));
+        }
+        Some("directional") => {
+            let p = vec(m.get("position")).unwrap_or([4.0, 10.0, 3.0]);
+            m.remove("position");
+            m.insert("direction".into(), json!(p.map(|c| -c)));
+        }
+        _ => {}
+    }
 }
 
 pub fn show(app: &mut App, ui: &mut egui::Ui) {
@@ -156,13 +258,23 @@ pub fn show(app: &mut App, ui: &mut egui::Ui) {
             ui.colored_label(egui::Color32::YELLOW, w);
         }
     }
+    // Lengths drag by a fraction of the node's size (its bounding radius, else the view's).
+    let node_size = app
+        .doc
+        .paths()
+        .iter()
+        .position(|p| *p == path)
+        .and_then(|i| prog.nodes.get(i))
+        .and_then(|n| n.info.bound)
+        .map_or(app.orbit.distance * 0.25, |b| b.radius);
+    let view_size = app.orbit.distance;
     let mut any_drag = false;
     egui::Grid::new(("fields", &path))
         .num_columns(3)
         .show(ui, |ui| {
             for (field, mut value) in editable_fields(&node) {
                 let id = ui.label(&field).id;
-                let (changed, dragging) = value_widget(ui, id, &field, &mut value);
+                let (changed, dragging) = value_widget(ui, id, &field, &mut value, node_size);
                 any_drag |= dragging;
                 let required = !optional_fields(&kind).iter().any(|(f, _)| *f == field);
                 if !required
@@ -204,7 +316,7 @@ pub fn show(app: &mut App, ui: &mut egui::Ui) {
         egui::CollapsingHeader::new(section).show(ui, |ui| match value {
             Some(mut v) => {
                 let id = ui.label(section).id;
-                let (changed, dragging) = value_widget(ui, id, section, &mut v);
+                let (changed, dragging) = value_widget(ui, id, section, &mut v, view_size);
                 any_drag |= dragging;
                 if changed {
                     let key = format!("section.{section}");

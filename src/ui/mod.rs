@@ -4,19 +4,23 @@
 //! egui-wgpu callback resources ([`viewport`]); this file holds plain UI state only.
 
 pub mod document;
+pub mod export;
+mod files;
 mod inspector;
+pub mod orbit;
 mod panels;
 pub mod viewport;
 
 use crate::compile::compile;
 use crate::gpu::{PresentMode, SceneUpload};
-use crate::scene::{self, Camera};
-use crate::trace::{AaMode, RenderOptions};
+use crate::scene;
 use document::{Document, NodePath};
 use eframe::egui;
-use glam::DVec3;
+use export::{Export, ExportSettings};
+pub use files::autosave_path;
+use files::{NativeDialog, Pending, Prompt};
+pub use orbit::Orbit;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use viewport::{PreviewStatus, ViewportFrame, ViewportResources};
@@ -31,6 +35,9 @@ pub struct Prefs {
     /// Frame, build and edit timings in the status bar.
     #[serde(default = "yes")]
     pub timings: bool,
+    /// Show the export's frame in the viewport even while the export dialog is closed.
+    #[serde(default)]
+    pub export_frame: bool,
 }
 
 fn yes() -> bool {
@@ -45,148 +52,21 @@ impl Default for Prefs {
             heat_scale: 1.0,
             recent: Vec::new(),
             timings: true,
+            export_frame: false,
         }
     }
 }
 
 const PREFS_KEY: &str = "zeno-prefs";
 
-/// An orbit camera around a target (the viewport's view; the document's camera is separate
-/// and set from it on request).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Orbit {
-    pub target: DVec3,
-    pub distance: f64,
-    pub yaw: f64,
-    pub pitch: f64,
-    pub up: DVec3,
-    pub fov_y: Option<f64>,
-}
-
-impl Orbit {
-    pub fn from_camera(c: &Camera) -> Orbit {
-        let d = c.eye - c.target;
-        let distance = d.length().max(1e-6);
-        Orbit {
-            target: c.target,
-            distance,
-            yaw: d.x.atan2(d.z),
-            pitch: (d.y / distance).clamp(-1.0, 1.0).asin(),
-            up: DVec3::Y,
-            fov_y: c.fov_y,
-        }
-    }
-
-    pub fn camera(&self) -> Camera {
-        let dir = DVec3::new(
-            self.pitch.cos() * self.yaw.sin(),
-            self.pitch.sin(),
-            self.pitch.cos() * self.yaw.cos(),
-        );
-        Camera {
-            eye: self.target + dir * self.distance,
-            target: self.target,
-            up: self.up,
-            fov_y: self.fov_y,
-        }
-    }
-
-    fn orbit(&mut self, dx: f64, dy: f64) {
-        self.yaw -= dx * 0.01;
-        self.pitch = (self.pitch + dy * 0.01).clamp(-1.55, 1.55);
-    }
-
-    fn pan(&mut self, dx: f64, dy: f64) {
-        let c = self.camera();
-        let f = (c.target - c.eye).normalize();
-        let r = f.cross(self.up).normalize_or_zero();
-        let u = r.cross(f);
-        let s = self.distance * 0.002;
-        self.target += (-r * dx + u * dy) * s;
-    }
-
-    fn zoom(&mut self, amount: f64) {
-        self.distance = (self.distance * (-amount * 0.002).exp()).clamp(1e-4, 1e6);
-    }
-}
-
-/// A CPU export running off the UI thread.
-struct Export {
-    cancel: Arc<AtomicBool>,
-    rows: Arc<AtomicU64>,
-    height: u32,
-    started: Instant,
-    result: Arc<Mutex<Option<Result<String, String>>>>,
-}
-
-/// Export dialog settings.
-#[derive(Clone, Debug)]
-struct ExportSettings {
-    width: u32,
-    height: u32,
-    aa: String,
-    output: String,
-}
-
-/// A native file dialog running on its own thread (xdg-desktop-portal, or zenity).
-struct NativeDialog {
-    save: bool,
-    started: Instant,
-    result: Arc<Mutex<Option<Option<PathBuf>>>>,
-}
-
-impl NativeDialog {
-    fn spawn(save: bool, start_dir: Option<PathBuf>) -> NativeDialog {
-        let result = Arc::new(Mutex::new(None));
-        let slot = result.clone();
-        std::thread::spawn(move || {
-            let mut d = rfd::FileDialog::new()
-                .add_filter("zeno scene", &["json", "png"])
-                .set_title(if save { "Save scene as" } else { "Open scene" });
-            if let Some(dir) = start_dir {
-                d = d.set_directory(dir);
-            }
-            let picked = if save {
-                d.set_file_name("scene.json").save_file()
-            } else {
-                d.pick_file()
-            };
-            if let Ok(mut s) = slot.lock() {
-                *s = Some(picked);
-            }
-        });
-        NativeDialog {
-            save,
-            started: Instant::now(),
-            result,
-        }
-    }
-}
-
-/// A dialog that answers "nothing" faster than this never showed (no portal, no zenity).
-const NO_DIALOG_WITHIN: Duration = Duration::from_millis(700);
-
-/// Which path prompt is open.
-#[derive(Clone, Debug, PartialEq)]
-enum Prompt {
-    Open,
-    SaveAs,
-    /// Confirm discarding unsaved changes before doing this.
-    Discard(Box<Pending>),
-}
-
-#[derive(Clone, Debug, PartialEq)]
-enum Pending {
-    New,
-    Open(PathBuf),
-    /// The autosaved document, as unsaved work without a file.
-    Recover(PathBuf),
-    Quit,
-}
-
 pub struct App {
     pub doc: Document,
-    pub selected: NodePath,
+    /// The selected node's path, kept on the node (by identity) through edits.
+    selected: NodePath,
+    selected_uid: Option<u64>,
+    /// Open the tree at the selection and scroll to it (after a pick in the viewport).
+    reveal: bool,
+    renaming: Option<panels::Renaming>,
     pub orbit: Orbit,
     pub prefs: Prefs,
     upload: Arc<SceneUpload>,
@@ -199,16 +79,25 @@ pub struct App {
     message: Option<String>,
     prompt: Option<Prompt>,
     prompt_text: String,
+    /// The prompt was just opened: focus its text and select it all.
+    prompt_fresh: bool,
+    /// What to do once the save that the unsaved-changes prompt asked for succeeds.
+    after_save: Option<Pending>,
     export_open: bool,
     export: Option<Export>,
     export_settings: ExportSettings,
     last_autosave: Instant,
+    last_file_check: Instant,
     file_stamp: Option<std::time::SystemTime>,
     native: Option<NativeDialog>,
+    /// Wakes the UI when the open file changes on disk (no polling frames).
+    watch: Option<Arc<files::FileWatch>>,
     /// Use path prompts instead of native dialogs (none is available, or in tests).
     pub prompts_only: bool,
-    /// Closing was confirmed (unsaved edits discarded).
+    /// Closing was confirmed (unsaved edits discarded or saved).
     quit: bool,
+    /// The window title last sent.
+    title: String,
     /// The viewport's rectangle in points at the last frame, and its size in pixels.
     pub viewport_rect: Option<(egui::Rect, [u32; 2])>,
 }
@@ -239,20 +128,19 @@ impl App {
     fn with_doc(doc: Document, prefs: Prefs, gpu: bool) -> App {
         let scene = doc.scene().clone();
         let prog = compile(&scene.root, scene.render.max_distance());
-        let file_stamp = doc.path.as_ref().and_then(|p| modified(p));
+        let file_stamp = doc.path.as_ref().and_then(|p| files::modified(p));
+        let root_uid = doc.uid(&[]);
         App {
             orbit: Orbit::from_camera(&scene.camera),
             upload: Arc::new(SceneUpload::new(&scene, &prog)),
             program: Arc::new(prog),
             upload_revision: doc.revision,
-            export_settings: ExportSettings {
-                width: scene.render.width(),
-                height: scene.render.height(),
-                aa: "cone".into(),
-                output: "render.png".into(),
-            },
+            export_settings: ExportSettings::for_document(&scene, &doc.suggested_path()),
             doc,
             selected: vec![],
+            selected_uid: root_uid,
+            reveal: false,
+            renaming: None,
             prefs,
             status: Arc::new(Mutex::new(PreviewStatus::default())),
             changed_at: Instant::now(),
@@ -260,15 +148,65 @@ impl App {
             message: None,
             prompt: None,
             prompt_text: String::new(),
+            prompt_fresh: false,
+            after_save: None,
             export_open: false,
             export: None,
             last_autosave: Instant::now(),
+            last_file_check: Instant::now(),
             file_stamp,
             native: None,
+            watch: None,
             prompts_only: std::env::var_os("ZENO_NO_NATIVE_DIALOGS").is_some(),
             quit: false,
+            title: String::new(),
             viewport_rect: None,
         }
+    }
+
+    /// The selected node's path.
+    pub fn selected(&self) -> &NodePath {
+        &self.selected
+    }
+
+    /// Selects the node at `path` (and remembers it by identity).
+    pub fn select(&mut self, path: NodePath) {
+        self.selected_uid = self.doc.uid(&path);
+        self.selected = path;
+    }
+
+    /// Puts the selection back on its node after edits moved it; a deleted node leaves the
+    /// root selected.
+    fn follow_selection(&mut self) {
+        let now = self.selected_uid.and_then(|u| self.doc.path_of_uid(u));
+        match now {
+            Some(p) => self.selected = p,
+            None => self.select(vec![]),
+        }
+    }
+
+    /// Deletes the selected node and selects its parent.
+    fn delete_selected(&mut self) {
+        let sel = self.selected.clone();
+        match self.doc.delete(&sel) {
+            Ok(()) => self.select(sel[..sel.len().saturating_sub(1)].to_vec()),
+            Err(e) => self.message = Some(e),
+        }
+    }
+
+    /// Starts renaming the selected node in the tree.
+    fn start_rename(&mut self) {
+        let name = self
+            .doc
+            .node(&self.selected)
+            .and_then(|v| v.get("name"))
+            .and_then(serde_json::Value::as_str)
+            .unwrap_or("")
+            .to_string();
+        self.renaming = self
+            .doc
+            .uid(&self.selected)
+            .map(|u| panels::Renaming::new(u, name));
     }
 
     /// The compiled program of the scene the viewport shows.
@@ -288,106 +226,7 @@ impl App {
             self.program = Arc::new(prog);
             self.upload_revision = self.doc.revision;
             self.changed_at = Instant::now();
-            if self.doc.node(&self.selected).is_none() {
-                self.selected.clear();
-            }
-        }
-    }
-
-    /// Asks for a file: a native dialog where one is available, else a path prompt.
-    fn ask_path(&mut self, save: bool) {
-        if self.native.is_some() {
-            return;
-        }
-        if self.prompts_only {
-            self.prompt = Some(if save { Prompt::SaveAs } else { Prompt::Open });
-            return;
-        }
-        let dir = self
-            .doc
-            .path
-            .as_ref()
-            .and_then(|p| p.parent().map(PathBuf::from));
-        self.native = Some(NativeDialog::spawn(save, dir));
-    }
-
-    fn poll_native(&mut self) {
-        let Some(d) = &self.native else { return };
-        let Some(picked) = d.result.lock().ok().and_then(|mut r| r.take()) else {
-            return;
-        };
-        let (save, quick) = (d.save, d.started.elapsed() < NO_DIALOG_WITHIN);
-        self.native = None;
-        match picked {
-            Some(path) if save => self.save(Some(path)),
-            Some(path) => self.request(Pending::Open(path)),
-            None if quick => {
-                // No dialog could be shown: prompt for a path from now on.
-                self.prompts_only = true;
-                self.prompt = Some(if save { Prompt::SaveAs } else { Prompt::Open });
-            }
-            None => {}
-        }
-    }
-
-    fn set_doc(&mut self, doc: Document) {
-        if let Some(p) = &doc.path {
-            self.prefs.recent.retain(|q| q != p);
-            self.prefs.recent.insert(0, p.clone());
-            self.prefs.recent.truncate(10);
-        }
-        let prefs = self.prefs.clone();
-        let (gpu, prompts_only) = (self.gpu, self.prompts_only);
-        *self = App::with_doc(doc, prefs, gpu);
-        self.prompts_only = prompts_only;
-    }
-
-    fn open(&mut self, path: PathBuf) {
-        match Document::open(&path) {
-            Ok(d) => self.set_doc(d),
-            Err(e) => self.message = Some(format!("cannot open: {e}")),
-        }
-    }
-
-    fn request(&mut self, p: Pending) {
-        if self.doc.dirty {
-            self.prompt = Some(Prompt::Discard(Box::new(p)));
-        } else {
-            self.run_pending(p);
-        }
-    }
-
-    fn run_pending(&mut self, p: Pending) {
-        match p {
-            Pending::New => self.set_doc(Document::new(scene::default_scene())),
-            Pending::Open(path) => self.open(path),
-            Pending::Recover(path) => match Document::open(&path) {
-                Ok(mut d) => {
-                    d.path = None;
-                    d.dirty = true;
-                    self.set_doc(d);
-                    self.message = Some("recovered the autosaved work (not saved yet)".into());
-                }
-                Err(e) => self.message = Some(format!("cannot recover: {e}")),
-            },
-            Pending::Quit => self.quit = true,
-        }
-    }
-
-    fn save(&mut self, path: Option<PathBuf>) {
-        let Some(path) = path.or_else(|| self.doc.path.clone()) else {
-            self.ask_path(true);
-            return;
-        };
-        match self.doc.save(&path) {
-            Ok(()) => {
-                self.message = Some(format!("saved {}", path.display()));
-                self.file_stamp = modified(&path);
-                self.prefs.recent.retain(|q| q != &path);
-                self.prefs.recent.insert(0, path);
-                remove_autosave();
-            }
-            Err(e) => self.message = Some(format!("cannot save {}: {e}", path.display())),
+            self.follow_selection();
         }
     }
 
@@ -421,13 +260,13 @@ impl App {
                 self.frame_selection();
             }
             if ctx.input(|i| i.key_pressed(Key::Delete)) {
-                let sel = self.selected.clone();
-                match self.doc.delete(&sel) {
-                    Ok(()) => self.selected.clear(),
-                    Err(e) => self.message = Some(e),
-                }
+                self.delete_selected();
+            }
+            if ctx.input(|i| i.key_pressed(Key::F2)) {
+                self.start_rename();
             }
         }
+        self.follow_selection();
     }
 
     /// Points the view at the selected node's bounding sphere (F).
@@ -475,11 +314,7 @@ impl App {
     }
 
     fn poll_export(&mut self) {
-        let done = self
-            .export
-            .as_ref()
-            .and_then(|e| e.result.lock().ok().and_then(|mut r| r.take()));
-        if let Some(r) = done {
+        if let Some(r) = self.export.as_ref().and_then(Export::poll) {
             self.message = Some(match r {
                 Ok(m) | Err(m) => m,
             });
@@ -487,114 +322,32 @@ impl App {
         }
     }
 
+    /// The export renders what the frame guide shows: the view's camera, narrowed to the
+    /// guide, at the export's size.
     fn start_export(&mut self) {
         let s = self.export_settings.clone();
-        let aa = match s.aa.parse::<AaMode>() {
-            Ok(a) => a,
-            Err(e) => {
-                self.message = Some(format!("antialiasing: {e}"));
-                return;
-            }
-        };
-        let scene = self.doc.scene().clone();
-        let mut opts = RenderOptions::from_scene(&scene);
-        opts.width = s.width.clamp(1, scene::MAX_IMAGE_SIDE);
-        opts.height = s.height.clamp(1, scene::MAX_IMAGE_SIDE);
-        opts.aa = aa;
-        let rows = Arc::new(AtomicU64::new(0));
-        opts.rows_done = Some(rows.clone());
-        let cancel = Arc::new(AtomicBool::new(false));
-        let result = Arc::new(Mutex::new(None));
-        let (c, r) = (cancel.clone(), result.clone());
-        let out = PathBuf::from(&s.output);
-        let height = opts.height;
-        std::thread::spawn(move || {
-            let prog = compile(&scene.root, scene.render.max_distance());
-            // What `zeno render` does by default: the accelerations that pay off here.
-            let opts = RenderOptions {
-                accel: crate::accel::Accel::auto(&prog),
-                ..opts
-            };
-            let res = match crate::trace::render(&scene, &prog, &opts, &c) {
-                Err(_) => Err("export cancelled".to_string()),
-                Ok(frame) => {
-                    let bg = scene.background();
-                    let png_opts = crate::export::png::PngOptions {
-                        bit_depth: 8,
-                        transparent: false,
-                        scene_json: Some(scene::to_json_string(&scene)),
-                    };
-                    crate::export::png::encode_frame(
-                        frame.width,
-                        frame.height,
-                        &frame.color,
-                        &frame.alpha,
-                        [bg.x as f32, bg.y as f32, bg.z as f32],
-                        &png_opts,
-                    )
-                    .and_then(|bytes| {
-                        crate::export::atomic::write(&out, &bytes).map_err(|e| e.to_string())
-                    })
-                    .map(|()| format!("exported {} ({:.1} s)", out.display(), frame.stats.seconds))
-                    .map_err(|e| format!("export failed: {e}"))
-                }
-            };
-            if let Ok(mut slot) = r.lock() {
-                *slot = Some(res);
-            }
-        });
-        self.export = Some(Export {
-            cancel,
-            rows,
-            height,
-            started: Instant::now(),
-            result,
-        });
-    }
-
-    /// Autosave every 10 s while there are unsaved edits; reload when another program changes
-    /// the open file (asking first when there are unsaved edits).
-    fn background_file_work(&mut self) {
-        if self.doc.dirty && self.last_autosave.elapsed() > Duration::from_secs(10) {
-            self.last_autosave = Instant::now();
-            if let Some(p) = autosave_path()
-                && let Ok(text) = serde_json::to_string_pretty(self.doc.value())
-            {
-                let _ = std::fs::create_dir_all(p.parent().unwrap_or(&p));
-                let _ = crate::export::atomic::write(&p, text.as_bytes());
-            }
+        let mut scene = self.doc.scene().clone();
+        if let Some((rect, _)) = self.viewport_rect {
+            scene.camera =
+                export::export_camera(&self.orbit.camera(), rect.size().into(), [s.width, s.height]);
         }
-        if let Some(path) = self.doc.path.clone() {
-            let now = modified(&path);
-            if now.is_some() && now != self.file_stamp {
-                self.file_stamp = now;
-                if self.doc.dirty {
-                    self.message = Some(format!("{} changed on disk", path.display()));
-                    self.prompt = Some(Prompt::Discard(Box::new(Pending::Open(path))));
-                } else {
-                    self.open(path);
-                    self.message = Some("reloaded: the file changed on disk".into());
-                }
-            }
+        match Export::spawn(scene, &s) {
+            Ok(e) => self.export = Some(e),
+            Err(m) => self.message = Some(m),
         }
     }
-}
 
-fn modified(p: &std::path::Path) -> Option<std::time::SystemTime> {
-    std::fs::metadata(p).and_then(|m| m.modified()).ok()
-}
-
-/// Where unsaved work is kept for recovery after a crash.
-pub fn autosave_path() -> Option<PathBuf> {
-    let base = std::env::var_os("XDG_DATA_HOME")
-        .map(PathBuf::from)
-        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".local/share")))?;
-    Some(base.join("zeno").join("autosave.json"))
-}
-
-fn remove_autosave() {
-    if let Some(p) = autosave_path() {
-        let _ = std::fs::remove_file(p);
+    /// The window title: the document's name, marked while unsaved.
+    fn update_title(&mut self, ctx: &egui::Context) {
+        let t = format!(
+            "{}{} - zeno",
+            self.doc.display_name(),
+            if self.doc.dirty { " *" } else { "" }
+        );
+        if t != self.title {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Title(t.clone()));
+            self.title = t;
+        }
     }
 }
 
@@ -603,7 +356,7 @@ impl eframe::App for App {
         let ctx = ui.ctx().clone();
         if ctx.input(|i| i.viewport().close_requested()) && self.doc.dirty && !self.quit {
             ctx.send_viewport_cmd(egui::ViewportCommand::CancelClose);
-            self.prompt = Some(Prompt::Discard(Box::new(Pending::Quit)));
+            self.prompt = Some(Prompt::Unsaved(Box::new(Pending::Quit)));
         }
         if self.quit {
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
@@ -612,6 +365,7 @@ impl eframe::App for App {
         self.poll_export();
         self.poll_native();
         self.background_file_work();
+        self.watch_file(&ctx);
         self.sync_upload();
         panels::menu_bar(self, ui);
         panels::status_bar(self, ui);
@@ -624,12 +378,20 @@ impl eframe::App for App {
             });
         egui::CentralPanel::default().show(ui, |ui| self.viewport(ui));
         panels::dialogs(self, &ctx);
-        // Keep refining while the progressive sequence runs.
-        if !self.preview_status().progress.finished()
-            || self.export.is_some()
-            || self.native.is_some()
-        {
+        self.follow_selection();
+        self.update_title(&ctx);
+        // Refine while the progressive sequence runs; once it has converged, frames come
+        // only from input (and the file watcher, the export's progress, a pending autosave).
+        if !self.preview_status().progress.finished() {
             ctx.request_repaint();
+        }
+        if self.export.is_some() || self.native.is_some() {
+            ctx.request_repaint_after(Duration::from_millis(100));
+        }
+        if self.doc.dirty {
+            ctx.request_repaint_after(
+                files::AUTOSAVE_EVERY.saturating_sub(self.last_autosave.elapsed()),
+            );
         }
     }
 
@@ -696,7 +458,8 @@ impl App {
         {
             let local = (pos - rect.min) * ppp;
             if let Some(p) = self.pick(local.x as u32, local.y as u32, size[0], size[1]) {
-                self.selected = p;
+                self.select(p);
+                self.reveal = true;
             }
         }
         if !self.gpu {
@@ -734,6 +497,9 @@ impl App {
         if self.prefs.heatmap {
             panels::heat_legend(self, ui, rect);
         }
+        if self.export_open || self.prefs.export_frame {
+            panels::export_frame(self, ui, rect);
+        }
     }
 }
 
@@ -764,13 +530,4 @@ pub fn run(path: Option<PathBuf>) -> Result<(), String> {
         }),
     )
     .map_err(|e| format!("the editor window failed: {e}"))
-}
-
-impl Export {
-    /// Fraction of rows done, and the estimated time left.
-    fn progress(&self) -> (f32, Option<Duration>) {
-        let f = self.rows.load(Ordering::Relaxed) as f32 / self.height.max(1) as f32;
-        let left = (f > 0.01).then(|| self.started.elapsed().mul_f32((1.0 - f).max(0.0) / f));
-        (f.clamp(0.0, 1.0), left)
-    }
 }

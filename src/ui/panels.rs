@@ -1,8 +1,10 @@
 //! The editor's panels other than the viewport and inspector: menu bar, node tree, status
 //! bar, heatmap legend, and the dialogs (open, save as, unsaved changes, export).
 
-use super::document::{CATEGORIES, Document, NodePath, Step, child_steps};
+use super::document::{CATEGORIES, Document, Ids, NodePath, Step, child_steps};
+use serde_json::Value;
 use super::{App, Pending, Prompt};
+use super::export::AA_CHOICES;
 use eframe::egui;
 use std::path::PathBuf;
 
@@ -10,14 +12,25 @@ pub fn menu_bar(app: &mut App, ui: &mut egui::Ui) {
     egui::Panel::top("menu").show(ui, |ui| {
         egui::MenuBar::new().ui(ui, |ui| {
             ui.menu_button("File", |ui| {
-                if ui.button("New (Ctrl+N)").clicked() {
+                if ui
+                    .button("New (Ctrl+N)")
+                    .on_hover_text("an empty scene: a ground plane under one key light")
+                    .clicked()
+                {
                     app.request(Pending::New);
                 }
+                ui.menu_button("New from template", |ui| {
+                    for (name, _) in crate::scene::ASSET_SCENES {
+                        if ui.button(name).clicked() {
+                            app.request(Pending::Template(name.to_string()));
+                        }
+                    }
+                });
                 if ui.button("Open... (Ctrl+O)").clicked() {
                     app.ask_path(false);
                 }
                 if ui.button("Open path...").clicked() {
-                    app.prompt = Some(Prompt::Open);
+                    app.open_prompt(Prompt::Open);
                 }
                 ui.menu_button("Open recent", |ui| {
                     for p in app.prefs.recent.clone() {
@@ -48,17 +61,20 @@ pub fn menu_bar(app: &mut App, ui: &mut egui::Ui) {
                     .clicked()
                 {
                     app.doc.undo();
+                    app.follow_selection();
                 }
                 if ui
                     .add_enabled(app.doc.can_redo(), egui::Button::new("Redo (Ctrl+Shift+Z)"))
                     .clicked()
                 {
                     app.doc.redo();
+                    app.follow_selection();
                 }
             });
             ui.menu_button("View", |ui| {
                 ui.checkbox(&mut app.prefs.heatmap, "Step heatmap (H)");
                 ui.checkbox(&mut app.prefs.timings, "Timings in the status bar");
+                ui.checkbox(&mut app.prefs.export_frame, "Export frame guide");
                 if ui.button("Frame selection (F)").clicked() {
                     app.frame_selection();
                 }
@@ -86,25 +102,60 @@ pub fn menu_bar(app: &mut App, ui: &mut egui::Ui) {
     });
 }
 
+/// Seconds as the status bar says them: "850 ms", "12 s", "3 min 5 s".
+fn duration_words(d: std::time::Duration) -> String {
+    let s = d.as_secs_f64();
+    if s < 1.0 {
+        format!("{:.0} ms", s * 1e3)
+    } else if s < 60.0 {
+        format!("{s:.0} s")
+    } else {
+        format!("{} min {} s", (s / 60.0) as u64, (s % 60.0) as u64)
+    }
+}
+
+/// The status bar: where the preview stands (level or samples of the cap, the last pass's
+/// time, the time left to converge), the export's progress, messages and the document.
 pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
     egui::Panel::bottom("status").show(ui, |ui| {
         ui.horizontal(|ui| {
             let s = app.preview_status();
-            let level = if s.progress.level < crate::gpu::LEVEL_BLOCKS.len() {
-                format!("1/{}", crate::gpu::LEVEL_BLOCKS[s.progress.level])
+            let p = s.progress;
+            let stage = if p.finished() {
+                let took = s
+                    .converged_after
+                    .map(|d| format!(" in {}", duration_words(d)))
+                    .unwrap_or_default();
+                format!("converged: {} samples{took}", p.samples)
+            } else if p.level < crate::gpu::LEVEL_BLOCKS.len() {
+                format!(
+                    "level 1/{} of full resolution",
+                    crate::gpu::LEVEL_BLOCKS[p.level]
+                )
             } else {
-                format!("full, {} samples", s.progress.samples)
+                format!(
+                    "full resolution, {} of {} samples",
+                    p.samples,
+                    crate::gpu::MAX_SAMPLES
+                )
             };
+            ui.label(stage);
+            if !p.finished() {
+                if let Some(ms) = s.pass_ms {
+                    ui.label(format!("· pass {}", duration_words(std::time::Duration::from_secs_f64(ms / 1e3))));
+                }
+                if let Some(eta) = s.eta {
+                    ui.label(format!("· converges in about {}", duration_words(eta)));
+                }
+            }
             if app.prefs.timings {
                 ui.label(format!(
-                    "frame {:.1} ms · level {level} · shader build {:.0} ms ({} built)",
+                    "· UI frame {:.0} ms · shader build {:.0} ms ({} built)",
                     s.frame_ms, s.build_ms, s.builds
                 ));
                 if let Some(t) = s.updated_after {
                     ui.label(format!("· edit to frame {:.0} ms", t.as_secs_f64() * 1e3));
                 }
-            } else {
-                ui.label(format!("level {level}"));
             }
             if let Some(e) = &s.error {
                 ui.colored_label(egui::Color32::LIGHT_RED, format!("shader error: {e}"));
@@ -117,7 +168,7 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
                         .show_percentage(),
                 );
                 if let Some(l) = left {
-                    ui.label(format!("{:.0} s left", l.as_secs_f64()));
+                    ui.label(format!("{} left", duration_words(l)));
                 }
                 if ui.button("Cancel export").clicked() {
                     e.cancel.store(true, std::sync::atomic::Ordering::Relaxed);
@@ -126,14 +177,9 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
             if let Some(m) = &app.message {
                 ui.label(m);
             }
-            let title = app
-                .doc
-                .path
-                .as_ref()
-                .map(|p| p.display().to_string())
-                .unwrap_or_else(|| "untitled".into());
             ui.label(format!(
-                "· {title}{}",
+                "· {}{}",
+                app.doc.display_name(),
                 if app.doc.dirty { " *" } else { "" }
             ));
         });
@@ -171,7 +217,7 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
                 if let Some(k) = kind_menu(ui, "Add", |_| true)
                     && let Some(p) = app.doc.add(&sel, &k)
                 {
-                    app.selected = p;
+                    app.select(p);
                 }
                 if let Some(k) = kind_menu(ui, "Wrap", |k| {
                     super::document::arity(k) != super::document::Arity::Leaf
@@ -186,13 +232,13 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
                 if ui.button("Duplicate").clicked()
                     && let Some(p) = app.doc.duplicate(&sel)
                 {
-                    app.selected = p;
+                    app.select(p);
                 }
-                if ui.button("Delete").clicked() {
-                    match app.doc.delete(&sel) {
-                        Ok(()) => app.selected.clear(),
-                        Err(e) => app.message = Some(e),
-                    }
+                if ui.button("Delete").on_hover_text("Delete key").clicked() {
+                    app.delete_selected();
+                }
+                if ui.button("Rename").on_hover_text("F2 or double-click").clicked() {
+                    app.start_rename();
                 }
                 if ui.button("Up").on_hover_text("move up").clicked() {
                     move_by(app, -1);
@@ -202,132 +248,324 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
                 }
             });
             ui.separator();
+            let mut cx = TreeCx {
+                selected: app.selected.clone(),
+                reveal: std::mem::take(&mut app.reveal),
+                renaming: app.renaming.take(),
+                clicked: None,
+                drop: None,
+                rename_start: None,
+                rename_done: None,
+            };
             egui::ScrollArea::vertical().show(ui, |ui| {
-                let mut drop: Option<(NodePath, NodePath)> = None;
-                node_row(&mut app.selected, ui, app.doc.root(), vec![], &mut drop);
-                if let Some((from, onto)) = drop {
-                    // Dropped onto an n-ary node: becomes its last child; onto any other
-                    // node: placed right after it in its parent.
-                    let target = app.doc.node(&onto).cloned();
-                    let result = match target {
-                        Some(t) if t.get("children").is_some() => {
-                            let n = child_steps(&t).len();
-                            app.doc.move_node(&from, &onto, n)
-                        }
-                        _ => match onto.split_last() {
-                            Some((Step::Children(i), parent)) => {
-                                app.doc.move_node(&from, parent, i + 1)
-                            }
-                            _ => Err("drop onto a union, intersection, difference or blend".into()),
-                        },
-                    };
-                    if let Err(e) = result {
-                        app.message = Some(e);
-                    }
-                }
+                node_row(&mut cx, ui, app.doc.root(), app.doc.ids(), vec![]);
             });
+            if let Some(p) = cx.clicked {
+                app.select(p);
+            }
+            if let Some(p) = cx.rename_start {
+                let name = app
+                    .doc
+                    .node(&p)
+                    .and_then(|v| v.get("name"))
+                    .and_then(serde_json::Value::as_str)
+                    .unwrap_or("")
+                    .to_string();
+                cx.renaming = app.doc.uid(&p).map(|u| Renaming::new(u, name));
+                app.select(p);
+            }
+            app.renaming = cx.renaming;
+            if let Some((path, name)) = cx.rename_done {
+                rename(app, &path, &name);
+            }
+            if let Some((from, onto)) = cx.drop {
+                drop_node(app, &from, &onto);
+            }
         });
 }
 
-fn move_by(app: &mut App, by: i64) {
-    if let Some((Step::Children(i), parent)) = app.selected.clone().split_last() {
-        let j = (*i as i64 + by).max(0) as usize;
-        let idx = if by > 0 { j + 1 } else { j };
-        if app.doc.move_node(&app.selected, parent, idx).is_ok() {
-            let mut p = parent.to_vec();
-            p.push(Step::Children(
-                j.min(
-                    app.doc
-                        .node(parent)
-                        .map_or(0, |v| child_steps(v).len().saturating_sub(1)),
-                ),
-            ));
-            app.selected = p;
+/// Renames the node at `path` (an empty name removes the field) in one undo step.
+pub fn rename(app: &mut App, path: &NodePath, name: &str) {
+    let name = name.trim();
+    let old = app.doc.node(path).and_then(|v| v.get("name")).cloned();
+    let new = (!name.is_empty()).then(|| serde_json::Value::String(name.to_string()));
+    if old != new {
+        app.doc.set_field(path, "name", new, None);
+    }
+}
+
+/// A dragged row dropped onto another: onto an n-ary node it becomes its last child; onto
+/// any other node it is placed right after it in its parent. A drop onto the node itself or
+/// into its own subtree does nothing.
+fn drop_node(app: &mut App, from: &NodePath, onto: &NodePath) {
+    if onto.starts_with(from) {
+        return;
+    }
+    let target = app.doc.node(onto).cloned();
+    let result = match target {
+        Some(t) if t.get("children").is_some() => {
+            let n = child_steps(&t).len();
+            app.doc.move_node(from, onto, n)
+        }
+        _ => match onto.split_last() {
+            Some((Step::Children(i), parent)) => app.doc.move_node(from, parent, i + 1),
+            _ => Err("drop onto a union, intersection, difference or blend".into()),
+        },
+    };
+    if let Err(e) = result {
+        app.message = Some(e);
+    }
+}
+
+/// An inline rename in the tree: the node's identity and the text typed so far.
+#[derive(Clone, Debug)]
+pub struct Renaming {
+    uid: u64,
+    text: String,
+    focused: bool,
+}
+
+impl Renaming {
+    pub fn new(uid: u64, text: String) -> Renaming {
+        Renaming {
+            uid,
+            text,
+            focused: false,
         }
     }
 }
 
-/// One row of the tree (and, open, its children's rows); reports a drop of a dragged row.
-fn node_row(
-    selected: &mut NodePath,
-    ui: &mut egui::Ui,
-    v: &serde_json::Value,
-    path: NodePath,
-    drop: &mut Option<(NodePath, NodePath)>,
-) {
+/// What the rows of one frame report back to the panel.
+struct TreeCx {
+    selected: NodePath,
+    /// Open the selected node's ancestors and scroll its row into view (after a pick).
+    reveal: bool,
+    renaming: Option<Renaming>,
+    clicked: Option<NodePath>,
+    drop: Option<(NodePath, NodePath)>,
+    rename_start: Option<NodePath>,
+    rename_done: Option<(NodePath, String)>,
+}
+
+/// Moves the selected node up or down among its siblings (the selection follows it).
+fn move_by(app: &mut App, by: i64) {
+    if let Some((Step::Children(i), parent)) = app.selected.clone().split_last() {
+        let j = (*i as i64 + by).max(0) as usize;
+        let idx = if by > 0 { j + 1 } else { j };
+        let sel = app.selected.clone();
+        if let Err(e) = app.doc.move_node(&sel, parent, idx) {
+            app.message = Some(e);
+        }
+        app.follow_selection();
+    }
+}
+
+/// One row of the tree (and, open, its children's rows). A click selects; a drag starts
+/// only once the pointer has moved past egui's click distance, so a click never moves a
+/// node; double-click (or F2) renames. Rows are identified by node identity, so expanded
+/// state follows a node when it moves and never carries over to another document.
+fn node_row(cx: &mut TreeCx, ui: &mut egui::Ui, v: &Value, ids: &Ids, path: NodePath) {
     let kids = child_steps(v);
-    let label = Document::label(v);
-    let id = ui.make_persistent_id(("node", &path));
-    let row =
-        |ui: &mut egui::Ui, selected: &mut NodePath, drop: &mut Option<(NodePath, NodePath)>| {
-            let on = *selected == path;
-            let r = ui.dnd_drag_source(ui.scope_id().with(("drag", &path)), path.clone(), |ui| {
-                ui.selectable_label(on, &label)
-            });
-            if r.inner.clicked() {
-                *selected = path.clone();
+    let id = ui.make_persistent_id(("node", ids.id));
+    let row = |ui: &mut egui::Ui, cx: &mut TreeCx| {
+        if let Some(r) = cx.renaming.as_mut().filter(|r| r.uid == ids.id) {
+            let edit = ui.add(
+                egui::TextEdit::singleline(&mut r.text)
+                    .desired_width(140.0)
+                    .id(id.with("rename")),
+            );
+            if !r.focused {
+                edit.request_focus();
+                r.focused = true;
             }
-            if let Some(from) = r.response.dnd_release_payload::<NodePath>() {
-                *drop = Some(((*from).clone(), path.clone()));
+            let esc = ui.input(|i| i.key_pressed(egui::Key::Escape));
+            if esc {
+                cx.renaming = None;
+            } else if edit.lost_focus() {
+                let text = r.text.clone();
+                cx.renaming = None;
+                cx.rename_done = Some((path.clone(), text));
             }
-        };
+            return;
+        }
+        let on = cx.selected == path;
+        let r = ui
+            .selectable_label(on, Document::label(v))
+            .interact(egui::Sense::click_and_drag());
+        if r.double_clicked() {
+            cx.rename_start = Some(path.clone());
+        } else if r.clicked() {
+            cx.clicked = Some(path.clone());
+        }
+        if r.drag_started() {
+            egui::DragAndDrop::set_payload(ui.ctx(), path.clone());
+        }
+        if r.dragged() {
+            ui.ctx().set_cursor_icon(egui::CursorIcon::Grabbing);
+            if let Some(pos) = ui.ctx().pointer_latest_pos() {
+                egui::Area::new(id.with("dragged"))
+                    .order(egui::Order::Tooltip)
+                    .fixed_pos(pos + egui::vec2(12.0, 4.0))
+                    .interactable(false)
+                    .show(ui.ctx(), |ui| {
+                        egui::Frame::popup(ui.style()).show(ui, |ui| {
+                            ui.label(Document::label(v));
+                        });
+                    });
+            }
+        }
+        let dragging_other = egui::DragAndDrop::payload::<NodePath>(ui.ctx())
+            .is_some_and(|from| !path.starts_with(&from));
+        if dragging_other && r.contains_pointer() {
+            ui.painter().rect_stroke(
+                r.rect,
+                2.0,
+                ui.visuals().selection.stroke,
+                egui::StrokeKind::Inside,
+            );
+        }
+        if let Some(from) = r.dnd_release_payload::<NodePath>() {
+            cx.drop = Some(((*from).clone(), path.clone()));
+        }
+        if on && cx.reveal {
+            r.scroll_to_me(Some(egui::Align::Center));
+        }
+    };
     if kids.is_empty() {
-        row(ui, selected, drop);
+        row(ui, cx);
         return;
     }
-    egui::collapsing_header::CollapsingState::load_with_default_open(ui.ctx(), id, path.len() < 6)
-        .show_header(ui, |ui| row(ui, selected, drop))
+    let mut state =
+        egui::collapsing_header::CollapsingState::load_with_default_open(ui.ctx(), id, path.len() < 6);
+    if cx.reveal && cx.selected.len() > path.len() && cx.selected.starts_with(&path) {
+        state.set_open(true);
+    }
+    state
+        .show_header(ui, |ui| row(ui, cx))
         .body(|ui| {
-            for (st, kid) in kids {
+            for ((st, kid), kid_ids) in kids.into_iter().zip(&ids.kids) {
                 let mut p = path.clone();
                 p.push(st);
-                node_row(selected, ui, kid, p, drop);
+                node_row(cx, ui, kid, kid_ids, p);
             }
         });
 }
 
+/// The heatmap's legend on an opaque backing: the ramp with its scale, and the colour of
+/// rays stopped by the step limit.
 pub fn heat_legend(app: &App, ui: &mut egui::Ui, rect: egui::Rect) {
     let painter = ui.painter();
     let (w, h) = (160.0, 12.0);
-    let origin = rect.left_bottom() + egui::vec2(10.0, -30.0);
+    let backing = egui::Rect::from_min_size(
+        rect.left_bottom() + egui::vec2(4.0, -74.0),
+        egui::vec2(w + 150.0, 68.0),
+    );
+    painter.rect_filled(backing, 4.0, egui::Color32::from_rgba_unmultiplied(20, 22, 26, 235));
+    let origin = backing.min + egui::vec2(8.0, 8.0);
+    let text = egui::Color32::from_gray(235);
+    let font = egui::FontId::proportional(11.0);
     let n = 32;
+    // The ramp is linear RGB, as the GPU's present pass encodes it.
+    let to32 = |c: [f32; 3]| {
+        let e = |v: f32| (crate::export::png::srgb_encode(v) * 255.0 + 0.5) as u8;
+        egui::Color32::from_rgb(e(c[0]), e(c[1]), e(c[2]))
+    };
     for i in 0..n {
         let steps = (i as f32 / (n - 1) as f32) * 100.0 * app.prefs.heat_scale;
         let c = crate::gpu::heat::heat_color(steps as u32, app.prefs.heat_scale);
-        let color = egui::Color32::from_rgb(
-            (c[0] * 255.0) as u8,
-            (c[1] * 255.0) as u8,
-            (c[2] * 255.0) as u8,
-        );
         let x0 = origin.x + w * i as f32 / n as f32;
         painter.rect_filled(
             egui::Rect::from_min_size(egui::pos2(x0, origin.y), egui::vec2(w / n as f32 + 0.5, h)),
             0.0,
-            color,
+            to32(c),
         );
     }
-    let text = ui.visuals().strong_text_color();
-    for (frac, label) in [(0.0, "0"), (0.5, "50"), (1.0, "100+")] {
-        let steps = if label == "0" {
-            "0".to_string()
+    for frac in [0.0, 0.5, 1.0] {
+        let v = frac * 100.0 * app.prefs.heat_scale;
+        let label = if frac == 1.0 {
+            format!("{v:.0}+")
         } else {
-            format!("{:.0}", frac * 100.0 * app.prefs.heat_scale)
+            format!("{v:.0}")
         };
         painter.text(
             egui::pos2(origin.x + w * frac, origin.y + h + 8.0),
             egui::Align2::CENTER_CENTER,
-            steps,
-            egui::FontId::proportional(11.0),
+            label,
+            font.clone(),
             text,
         );
     }
     painter.text(
-        egui::pos2(origin.x + w + 8.0, origin.y + h * 0.5),
+        egui::pos2(origin.x + w + 10.0, origin.y + h * 0.5),
         egui::Align2::LEFT_CENTER,
         "evaluations per pixel",
-        egui::FontId::proportional(11.0),
+        font.clone(),
         text,
     );
+    let y = origin.y + h + 22.0;
+    painter.rect_filled(
+        egui::Rect::from_min_size(egui::pos2(origin.x, y), egui::vec2(h, h)),
+        0.0,
+        to32(crate::gpu::heat::STEP_LIMIT_COLOR),
+    );
+    painter.text(
+        egui::pos2(origin.x + h + 6.0, y + h * 0.5),
+        egui::Align2::LEFT_CENTER,
+        "stopped by the step limit",
+        font,
+        text,
+    );
+}
+
+/// Darkens the viewport outside the export's frame and outlines it.
+pub fn export_frame(app: &App, ui: &egui::Ui, rect: egui::Rect) {
+    let s = &app.export_settings;
+    let g = super::export::frame_guide(rect.size().into(), [s.width, s.height]);
+    let frame = egui::Rect::from_min_size(rect.min + egui::vec2(g[0], g[1]), egui::vec2(g[2], g[3]));
+    let shade = egui::Color32::from_black_alpha(110);
+    let painter = ui.painter();
+    for r in [
+        egui::Rect::from_min_max(rect.min, egui::pos2(rect.max.x, frame.min.y)),
+        egui::Rect::from_min_max(egui::pos2(rect.min.x, frame.max.y), rect.max),
+        egui::Rect::from_min_max(egui::pos2(rect.min.x, frame.min.y), egui::pos2(frame.min.x, frame.max.y)),
+        egui::Rect::from_min_max(egui::pos2(frame.max.x, frame.min.y), egui::pos2(rect.max.x, frame.max.y)),
+    ] {
+        painter.rect_filled(r, 0.0, shade);
+    }
+    painter.rect_stroke(
+        frame,
+        0.0,
+        egui::Stroke::new(1.0, egui::Color32::from_gray(220)),
+        egui::StrokeKind::Outside,
+    );
+    painter.text(
+        frame.left_top() + egui::vec2(4.0, 4.0),
+        egui::Align2::LEFT_TOP,
+        format!("export {} x {}", s.width, s.height),
+        egui::FontId::proportional(11.0),
+        egui::Color32::from_gray(220),
+    );
+}
+
+/// A one-line path prompt: focused, with its text selected when it opens.
+fn path_field(app: &mut App, ui: &mut egui::Ui) -> egui::Response {
+    let id = ui.make_persistent_id("path prompt");
+    let r = ui.add(
+        egui::TextEdit::singleline(&mut app.prompt_text)
+            .id(id)
+            .desired_width(420.0),
+    );
+    if std::mem::take(&mut app.prompt_fresh) {
+        r.request_focus();
+        let mut state = egui::text_edit::TextEditState::load(ui.ctx(), id).unwrap_or_default();
+        let n = app.prompt_text.chars().count();
+        state.cursor.set_char_range(Some(egui::text::CCursorRange::two(
+            egui::text::CCursor::new(0),
+            egui::text::CCursor::new(n),
+        )));
+        state.store(ui.ctx(), id);
+    }
+    r
 }
 
 pub fn dialogs(app: &mut App, ctx: &egui::Context) {
@@ -336,12 +574,15 @@ pub fn dialogs(app: &mut App, ctx: &egui::Context) {
         let title = match &prompt {
             Prompt::Open => "Open scene",
             Prompt::SaveAs => "Save scene as",
-            Prompt::Discard(_) => "Unsaved changes",
+            Prompt::Unsaved(_) => "Unsaved changes",
         };
         egui::Window::new(title)
             .collapsible(false)
+            .resizable(false)
+            .anchor(egui::Align2::CENTER_CENTER, egui::vec2(0.0, 0.0))
             .show(ctx, |ui| match &prompt {
-                Prompt::Discard(p) => {
+                Prompt::Unsaved(p) => {
+                    let name = app.doc.display_name();
                     ui.label(match **p {
                         Pending::Open(_)
                             if app
@@ -349,11 +590,15 @@ pub fn dialogs(app: &mut App, ctx: &egui::Context) {
                                 .as_deref()
                                 .is_some_and(|m| m.ends_with("changed on disk")) =>
                         {
-                            "The file changed on disk. Discard your unsaved edits and reload it?"
+                            format!("{name} changed on disk. Save your edits first, discard them and reload, or cancel?")
                         }
-                        _ => "The document has unsaved changes. Discard them?",
+                        _ => format!("{name} has unsaved changes. Save them first?"),
                     });
                     ui.horizontal(|ui| {
+                        if ui.button("Save").clicked() {
+                            close = true;
+                            app.save_then((**p).clone());
+                        }
                         if ui.button("Discard").clicked() {
                             app.doc.dirty = false;
                             app.run_pending((**p).clone());
@@ -365,20 +610,27 @@ pub fn dialogs(app: &mut App, ctx: &egui::Context) {
                     });
                 }
                 _ => {
-                    ui.label("Path of the scene file (JSON):");
-                    let r = ui.text_edit_singleline(&mut app.prompt_text);
+                    ui.label(if prompt == Prompt::Open {
+                        "Path of the scene file (JSON, or a PNG zeno exported):"
+                    } else {
+                        "Path of the scene file to write (JSON):"
+                    });
+                    let r = path_field(app, ui);
                     let enter = r.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
                     ui.horizontal(|ui| {
                         if ui.button("OK").clicked() || enter {
                             let path = PathBuf::from(app.prompt_text.trim());
+                            close = true;
                             if prompt == Prompt::Open {
                                 app.request(Pending::Open(path));
                             } else {
                                 app.save(Some(path));
                             }
-                            close = true;
                         }
-                        if ui.button("Cancel").clicked() {
+                        if ui.button("Cancel").clicked()
+                            || ui.input(|i| i.key_pressed(egui::Key::Escape))
+                        {
+                            app.after_save = None;
                             close = true;
                         }
                     });
@@ -402,17 +654,26 @@ pub fn dialogs(app: &mut App, ctx: &egui::Context) {
                     ui.add(egui::DragValue::new(&mut s.height).range(1..=16384))
                         .labelled_by(l);
                 });
+                let current = AA_CHOICES
+                    .iter()
+                    .find(|(m, _)| *m == s.aa)
+                    .map_or("", |(_, t)| *t);
                 egui::ComboBox::from_label("antialiasing")
                     .selected_text(s.aa.clone())
                     .show_ui(ui, |ui| {
-                        for m in ["none", "cone", "ss:2", "ss:4", "adaptive:4", "adaptive:8"] {
-                            ui.selectable_value(&mut s.aa, m.to_string(), m);
+                        for (m, tip) in AA_CHOICES {
+                            ui.selectable_value(&mut s.aa, m.to_string(), m)
+                                .on_hover_text(tip);
                         }
-                    });
+                    })
+                    .response
+                    .on_hover_text(current);
                 ui.horizontal(|ui| {
                     let l = ui.label("output").id;
-                    ui.text_edit_singleline(&mut s.output).labelled_by(l);
+                    ui.add(egui::TextEdit::singleline(&mut s.output).desired_width(320.0))
+                        .labelled_by(l);
                 });
+                ui.label("The export renders what the frame in the viewport shows.");
                 let busy = app.export.is_some();
                 if ui
                     .add_enabled(

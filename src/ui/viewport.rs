@@ -18,6 +18,12 @@ pub struct PreviewStatus {
     pub error: Option<String>,
     /// When the first frame after the latest scene or camera change was presented.
     pub updated_after: Option<Duration>,
+    /// Wall time of the last finished progressive pass, in milliseconds.
+    pub pass_ms: Option<f64>,
+    /// Estimated time until the sample cap is reached.
+    pub eta: Option<Duration>,
+    /// How long the latest sequence took to converge, once it has.
+    pub converged_after: Option<Duration>,
 }
 
 /// Sent with every paint callback: the scene (by revision), camera and display settings.
@@ -40,15 +46,41 @@ pub struct ViewportResources {
     renderer: Renderer,
     revision: u64,
     camera: Option<Camera>,
+    device: wgpu::Device,
+    copy: wgpu::ComputePipeline,
+    copy_layout: wgpu::BindGroupLayout,
     blit: wgpu::RenderPipeline,
-    layout: wgpu::BindGroupLayout,
+    blit_layout: wgpu::BindGroupLayout,
     uniforms: wgpu::Buffer,
-    bind_group: Option<wgpu::BindGroup>,
+    /// The preview image as a texture, the copy's and the blit's bind groups for it.
+    image: Option<(wgpu::Texture, wgpu::BindGroup, wgpu::BindGroup)>,
+    /// The renderer's image generation last copied into the texture.
+    copied: Option<u64>,
     waiting_since: Option<Instant>,
+    /// When the current progressive sequence began.
+    sequence_start: Instant,
 }
 
-const BLIT_WGSL: &str = "
+/// Copies the preview's packed RGBA8 words into a texture. A compute pass does it because
+/// fragment stages may have no storage buffers at all (GL), and row-aligned buffer copies
+/// would need a padded image.
+const COPY_WGSL: &str = "
 @group(0) @binding(0) var<storage, read> IMG: array<u32>;
+// x0, y0 (viewport origin in framebuffer pixels), width, height
+@group(0) @binding(1) var<uniform> B: vec4<u32>;
+@group(0) @binding(2) var OUT: texture_storage_2d<rgba8unorm, write>;
+
+@compute @workgroup_size(8, 8)
+fn copy_main(@builtin(global_invocation_id) g: vec3<u32>) {
+    if (g.x >= B.z || g.y >= B.w) {
+        return;
+    }
+    textureStore(OUT, vec2<i32>(i32(g.x), i32(g.y)), unpack4x8unorm(IMG[g.y * B.z + g.x]));
+}
+";
+
+const BLIT_WGSL: &str = "
+@group(0) @binding(0) var IMG: texture_2d<f32>;
 // x0, y0 (viewport origin in framebuffer pixels), width, height
 @group(0) @binding(1) var<uniform> B: vec4<u32>;
 
@@ -67,7 +99,7 @@ fn decode(c: f32) -> f32 {
 fn fs(@builtin(position) pos: vec4<f32>) -> @location(0) vec4<f32> {
     let x = min(u32(max(pos.x - f32(B.x), 0.0)), B.z - 1u);
     let y = min(u32(max(pos.y - f32(B.y), 0.0)), B.w - 1u);
-    let c = unpack4x8unorm(IMG[y * B.z + x]);
+    let c = textureLoad(IMG, vec2<i32>(i32(x), i32(y)), 0);
     //SRGB_TARGET
     return vec4<f32>(c.rgb, 1.0);
 }
@@ -80,9 +112,14 @@ impl ViewportResources {
             queue: rs.queue.clone(),
             info: rs.adapter.get_info(),
         };
-        let device = &rs.device;
+        ViewportResources::with_context(&ctx, rs.target_format)
+    }
+
+    /// The viewport's GPU state on `ctx`, drawing into targets of `target_format`.
+    pub fn with_context(ctx: &GpuContext, target_format: wgpu::TextureFormat) -> ViewportResources {
+        let device = &ctx.device;
         // The preview image holds sRGB-encoded bytes: an sRGB target would encode again.
-        let source = if rs.target_format.is_srgb() {
+        let source = if target_format.is_srgb() {
             BLIT_WGSL.replace(
                 "//SRGB_TARGET",
                 "let c3 = vec3<f32>(decode(c.r), decode(c.g), decode(c.b));\n    return vec4<f32>(c3, 1.0);",
@@ -94,31 +131,80 @@ impl ViewportResources {
             label: Some("zeno blit"),
             source: wgpu::ShaderSource::Wgsl(source.into()),
         });
-        let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
+        let copy_module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("zeno viewport copy"),
+            source: wgpu::ShaderSource::Wgsl(COPY_WGSL.into()),
+        });
+        let entry = |binding, visibility, ty| wgpu::BindGroupLayoutEntry {
             binding,
-            visibility: wgpu::ShaderStages::FRAGMENT,
-            ty: wgpu::BindingType::Buffer {
-                ty,
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
+            visibility,
+            ty,
             count: None,
         };
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("zeno blit"),
+        let uniform = wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        };
+        let compute = wgpu::ShaderStages::COMPUTE;
+        let copy_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("zeno viewport copy"),
             entries: &[
-                entry(0, wgpu::BufferBindingType::Storage { read_only: true }),
-                entry(1, wgpu::BufferBindingType::Uniform),
+                entry(
+                    0,
+                    compute,
+                    wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: true },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                ),
+                entry(1, compute, uniform),
+                entry(
+                    2,
+                    compute,
+                    wgpu::BindingType::StorageTexture {
+                        access: wgpu::StorageTextureAccess::WriteOnly,
+                        format: wgpu::TextureFormat::Rgba8Unorm,
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                    },
+                ),
             ],
         });
-        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        let fragment = wgpu::ShaderStages::FRAGMENT;
+        let blit_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("zeno blit"),
-            bind_group_layouts: &[Some(&layout)],
-            ..Default::default()
+            entries: &[
+                entry(
+                    0,
+                    fragment,
+                    wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                ),
+                entry(1, fragment, uniform),
+            ],
+        });
+        let layout_of = |l: &wgpu::BindGroupLayout, label| {
+            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(label),
+                bind_group_layouts: &[Some(l)],
+                ..Default::default()
+            })
+        };
+        let copy = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("zeno viewport copy"),
+            layout: Some(&layout_of(&copy_layout, "zeno viewport copy")),
+            module: &copy_module,
+            entry_point: Some("copy_main"),
+            compilation_options: Default::default(),
+            cache: None,
         });
         let blit = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("zeno blit"),
-            layout: Some(&pl),
+            layout: Some(&layout_of(&blit_layout, "zeno blit")),
             vertex: wgpu::VertexState {
                 module: &module,
                 entry_point: Some("vs"),
@@ -129,7 +215,7 @@ impl ViewportResources {
                 module: &module,
                 entry_point: Some("fs"),
                 compilation_options: Default::default(),
-                targets: &[Some(rs.target_format.into())],
+                targets: &[Some(target_format.into())],
             }),
             primitive: Default::default(),
             depth_stencil: None,
@@ -144,15 +230,81 @@ impl ViewportResources {
             mapped_at_creation: false,
         });
         ViewportResources {
-            renderer: Renderer::new(&ctx),
+            renderer: Renderer::new(ctx),
             revision: 0,
             camera: None,
+            device: device.clone(),
+            copy,
+            copy_layout,
             blit,
-            layout,
+            blit_layout,
             uniforms,
-            bind_group: None,
+            image: None,
+            copied: None,
             waiting_since: None,
+            sequence_start: Instant::now(),
         }
+    }
+
+    /// The texture the blit reads and its bind groups, for an image of `w x h`.
+    fn image_for(&mut self, w: u32, h: u32) {
+        if self
+            .image
+            .as_ref()
+            .is_some_and(|(t, _, _)| (t.width(), t.height()) == (w, h))
+        {
+            return;
+        }
+        let device = &self.device;
+        let tex = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("zeno viewport image"),
+            size: wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba8Unorm,
+            usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[],
+        });
+        let view = tex.create_view(&Default::default());
+        let copy = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("zeno viewport copy"),
+            layout: &self.copy_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: self.renderer.image_buffer().as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: self.uniforms.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: wgpu::BindingResource::TextureView(&view),
+                },
+            ],
+        });
+        let blit = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("zeno blit"),
+            layout: &self.blit_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: wgpu::BindingResource::TextureView(&view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: self.uniforms.as_entire_binding(),
+                },
+            ],
+        });
+        self.image = Some((tex, copy, blit));
+        self.copied = None;
     }
 }
 
@@ -189,35 +341,51 @@ impl CallbackTrait for ViewportFrame {
         let [w, h] = [self.size[0].max(1), self.size[1].max(1)];
         if res.renderer.size() != (w, h) {
             res.renderer.set_size(w, h);
-            res.bind_group = None;
+            // The renderer's image buffer is new too.
+            res.image = None;
         }
+        if res.renderer.progress() == Default::default() {
+            res.sequence_start = Instant::now();
+            status.converged_after = None;
+        }
+        let was_finished = status.progress.finished();
         status.progress = res.renderer.step(self.budget, self.mode, self.heat_scale);
+        status.pass_ms = res.renderer.last_pass_ms();
+        status.eta = Some(res.renderer.time_to_converge());
+        if status.progress.finished() && (!was_finished || status.converged_after.is_none()) {
+            status.converged_after = Some(res.sequence_start.elapsed());
+        }
         if let Some(t) = res.waiting_since.take() {
             status.updated_after = Some(t.elapsed());
         }
         let b = [self.origin[0], self.origin[1], w, h];
         queue.write_buffer(&res.uniforms, 0, bytemuck::cast_slice(&b));
-        if res.bind_group.is_none() {
-            res.bind_group = Some(device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("zeno blit"),
-                layout: &res.layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: res.renderer.image_buffer().as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: res.uniforms.as_entire_binding(),
-                    },
-                ],
-            }));
+        res.image_for(w, h);
+        let generation = res.renderer.image_generation();
+        let mut out = vec![];
+        if res.copied != Some(generation)
+            && let Some((_, copy, _)) = &res.image
+        {
+            let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("zeno viewport copy"),
+            });
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("zeno viewport copy"),
+                    timestamp_writes: None,
+                });
+                pass.set_pipeline(&res.copy);
+                pass.set_bind_group(0, copy, &[]);
+                pass.dispatch_workgroups(w.div_ceil(8), h.div_ceil(8), 1);
+            }
+            out.push(enc.finish());
+            res.copied = Some(generation);
         }
         status.frame_ms = start.elapsed().as_secs_f64() * 1e3;
         if let Ok(mut s) = self.status.lock() {
             *s = status;
         }
-        vec![]
+        out
     }
 
     fn paint(
@@ -229,7 +397,7 @@ impl CallbackTrait for ViewportFrame {
         let Some(res) = resources.get::<ViewportResources>() else {
             return;
         };
-        let Some(bg) = &res.bind_group else {
+        let Some((_, _, bg)) = &res.image else {
             return;
         };
         let _ = info;

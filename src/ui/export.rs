@@ -1,0 +1,214 @@
+//! The editor's image export: settings, the frame guide that shows in the viewport what the
+//! export will contain, and the CPU reference render running off the UI thread.
+
+use crate::compile::compile;
+use crate::scene::{self, Camera, Scene};
+use crate::trace::{AaMode, RenderOptions};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// The antialiasing choices of the export dialog, each with what it costs and buys.
+pub const AA_CHOICES: [(&str, &str); 6] = [
+    (
+        "none",
+        "One ray through each pixel's centre: the fastest, with jagged silhouettes.",
+    ),
+    (
+        "cone",
+        "Hart's cone tracing (Sect. 3): each pixel's cone estimates how much of it a \
+         silhouette covers. About the cost of none; smooth edges.",
+    ),
+    (
+        "ss:2",
+        "2 x 2 stratified rays per pixel: 4 times the cost of none.",
+    ),
+    (
+        "ss:4",
+        "4 x 4 stratified rays per pixel: 16 times the cost; the reference for edges.",
+    ),
+    (
+        "adaptive:4",
+        "Cone tracing, then 4 x 4 rays only on the pixels where an edge was found.",
+    ),
+    (
+        "adaptive:8",
+        "Cone tracing, then 8 x 8 rays on edge pixels: the finest edges for their cost.",
+    ),
+];
+
+/// Export dialog settings.
+#[derive(Clone, Debug)]
+pub struct ExportSettings {
+    pub width: u32,
+    pub height: u32,
+    pub aa: String,
+    pub output: String,
+}
+
+impl ExportSettings {
+    /// The scene's size, cone tracing, and a PNG named after the document beside it.
+    pub fn for_document(scene: &Scene, suggested: &std::path::Path) -> ExportSettings {
+        ExportSettings {
+            width: scene.render.width(),
+            height: scene.render.height(),
+            aa: "cone".into(),
+            output: suggested.with_extension("png").display().to_string(),
+        }
+    }
+}
+
+/// Where the export's frame lies in a viewport of `view` pixels: the largest rectangle of
+/// the export's aspect that fits with a margin, centred, as (x, y, width, height) in pixels.
+pub fn frame_guide(view: [f32; 2], export: [u32; 2]) -> [f32; 4] {
+    let (ew, eh) = (export[0].max(1) as f32, export[1].max(1) as f32);
+    let s = 0.92 * (view[0] / ew).min(view[1] / eh);
+    let (w, h) = (ew * s, eh * s);
+    [(view[0] - w) * 0.5, (view[1] - h) * 0.5, w, h]
+}
+
+/// The camera that renders exactly the frame guide: the view's camera with its vertical
+/// field of view narrowed to the guide's height (rays are uniform in tan of the angle).
+pub fn export_camera(view_camera: &Camera, view: [f32; 2], export: [u32; 2]) -> Camera {
+    let g = frame_guide(view, export);
+    let fov = view_camera.fov_y.unwrap_or(40.0).to_radians();
+    let half = ((fov * 0.5).tan() * (g[3] / view[1].max(1.0)) as f64).atan();
+    Camera {
+        fov_y: Some(half.to_degrees() * 2.0),
+        ..view_camera.clone()
+    }
+}
+
+/// A CPU export running off the UI thread.
+pub struct Export {
+    pub cancel: Arc<AtomicBool>,
+    rows: Arc<AtomicU64>,
+    height: u32,
+    started: Instant,
+    result: Arc<Mutex<Option<Result<String, String>>>>,
+}
+
+impl Export {
+    /// Renders `scene` as `zeno render` does (the accelerations `auto` picks) and writes the
+    /// PNG, with the scene and these settings embedded, atomically to `out`.
+    pub fn spawn(scene: Scene, s: &ExportSettings) -> Result<Export, String> {
+        let aa = s
+            .aa
+            .parse::<AaMode>()
+            .map_err(|e| format!("antialiasing: {e}"))?;
+        let out = PathBuf::from(s.output.trim());
+        if out.as_os_str().is_empty() {
+            return Err("export: choose an output file".into());
+        }
+        if out.is_dir() {
+            return Err(format!("{}: is a directory, not a file", out.display()));
+        }
+        let mut opts = RenderOptions::from_scene(&scene);
+        opts.width = s.width.clamp(1, scene::MAX_IMAGE_SIDE);
+        opts.height = s.height.clamp(1, scene::MAX_IMAGE_SIDE);
+        opts.aa = aa;
+        let rows = Arc::new(AtomicU64::new(0));
+        opts.rows_done = Some(rows.clone());
+        let cancel = Arc::new(AtomicBool::new(false));
+        let result = Arc::new(Mutex::new(None));
+        let (c, r) = (cancel.clone(), result.clone());
+        let height = opts.height;
+        std::thread::spawn(move || {
+            let res = render_png(&scene, opts, &out, &c);
+            if let Ok(mut slot) = r.lock() {
+                *slot = Some(res);
+            }
+        });
+        Ok(Export {
+            cancel,
+            rows,
+            height,
+            started: Instant::now(),
+            result,
+        })
+    }
+
+    /// The finished export's message, once.
+    pub fn poll(&self) -> Option<Result<String, String>> {
+        self.result.lock().ok().and_then(|mut r| r.take())
+    }
+
+    /// Fraction of rows done, and the estimated time left.
+    pub fn progress(&self) -> (f32, Option<Duration>) {
+        let f = self.rows.load(Ordering::Relaxed) as f32 / self.height.max(1) as f32;
+        let left = (f > 0.01).then(|| self.started.elapsed().mul_f32((1.0 - f).max(0.0) / f));
+        (f.clamp(0.0, 1.0), left)
+    }
+}
+
+fn render_png(
+    scene: &Scene,
+    opts: RenderOptions,
+    out: &std::path::Path,
+    cancel: &AtomicBool,
+) -> Result<String, String> {
+    let prog = compile(&scene.root, scene.render.max_distance());
+    // What `zeno render` does by default: the accelerations that pay off here.
+    let opts = RenderOptions {
+        accel: crate::accel::Accel::auto(&prog),
+        ..opts
+    };
+    let frame = crate::trace::render(scene, &prog, &opts, cancel)
+        .map_err(|_| "export cancelled".to_string())?;
+    let bg = scene.background();
+    let png_opts = crate::export::png::PngOptions {
+        bit_depth: 8,
+        transparent: false,
+        scene_json: Some(scene::to_json_string(&opts.recorded_in(scene))),
+    };
+    crate::export::png::encode_frame(
+        frame.width,
+        frame.height,
+        &frame.color,
+        &frame.alpha,
+        [bg.x as f32, bg.y as f32, bg.z as f32],
+        &png_opts,
+    )
+    .and_then(|bytes| crate::export::atomic::write(out, &bytes).map_err(|e| e.to_string()))
+    .map(|()| format!("exported {} ({:.1} s)", out.display(), frame.stats.seconds))
+    .map_err(|e| format!("export to {} failed: {e}", out.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_guide_has_the_export_aspect_and_fits() {
+        for (view, export) in [
+            ([800.0, 600.0], [640, 480]),
+            ([1200.0, 500.0], [640, 480]),
+            ([500.0, 900.0], [1920, 1080]),
+        ] {
+            let g = frame_guide(view, export);
+            let aspect = export[0] as f32 / export[1] as f32;
+            assert!((g[2] / g[3] - aspect).abs() < 1e-4 * aspect);
+            assert!(g[0] >= 0.0 && g[1] >= 0.0);
+            assert!(g[0] + g[2] <= view[0] + 1e-3 && g[1] + g[3] <= view[1] + 1e-3);
+        }
+    }
+
+    #[test]
+    fn the_export_camera_sees_the_guide() {
+        // A ray through the guide's top edge in the view is the export's top ray: both
+        // have the same tan of the angle above the view axis.
+        let cam = Camera {
+            eye: glam::DVec3::new(0.0, 0.0, 5.0),
+            target: glam::DVec3::ZERO,
+            up: glam::DVec3::Y,
+            fov_y: Some(40.0),
+        };
+        let view = [1000.0, 600.0];
+        let g = frame_guide(view, [640, 480]);
+        let e = export_camera(&cam, view, [640, 480]);
+        let t_view = (20f64).to_radians().tan() * (1.0 - 2.0 * g[1] as f64 / view[1] as f64);
+        let t_export = (e.fov_y.unwrap() * 0.5).to_radians().tan();
+        assert!((t_view - t_export).abs() < 1e-9, "{t_view} {t_export}");
+    }
+}
