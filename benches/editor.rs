@@ -132,7 +132,8 @@ fn resources(args: &[String]) {
         "CPU last 30 s"
     );
     for (k, (name, _)) in kids.iter().enumerate() {
-        let mb = |s: &Vec<Option<(f64, f64)>>| s[k].map_or("died".into(), |u| format!("{:.0} MB", u.0));
+        let mb =
+            |s: &Vec<Option<(f64, f64)>>| s[k].map_or("died".into(), |u| format!("{:.0} MB", u.0));
         let cpu = match (before_end[k], at_end[k]) {
             (Some(a), Some(b)) => format!("{:.1} %", (b.1 - a.1) / 30.0 * 100.0),
             _ => "died".into(),

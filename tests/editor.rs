@@ -242,17 +242,29 @@ fn invalid_values_are_shown_but_never_undo_steps() {
     type_radius(&mut h, "0.35");
     assert_eq!(h.state().doc.root()["radius"], 0.35);
     type_radius(&mut h, "-2");
-    assert_eq!(h.state().doc.root()["radius"], -2.0, "the invalid value is shown");
+    assert_eq!(
+        h.state().doc.root()["radius"],
+        -2.0,
+        "the invalid value is shown"
+    );
     let problem = h.state().doc.problem.clone().expect("the parser's message");
     assert!(problem.contains("root.radius"), "{problem}");
     assert!(!problem.contains("$:"), "{problem}");
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
     h.run_steps(2);
-    assert_eq!(h.state().doc.root()["radius"], 0.35, "undo discards the draft");
+    assert_eq!(
+        h.state().doc.root()["radius"],
+        0.35,
+        "undo discards the draft"
+    );
     assert!(h.state().doc.problem.is_none());
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
     h.run_steps(2);
-    assert_eq!(h.state().doc.root()["radius"], 1.0, "then the value before 0.35");
+    assert_eq!(
+        h.state().doc.root()["radius"],
+        1.0,
+        "then the value before 0.35"
+    );
     for _ in 0..3 {
         h.key_press_modifiers(
             egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
@@ -302,7 +314,11 @@ fn clicking_tree_rows_selects_every_kind_of_node() {
         ("floor (plane)", "root.children[0]", "plane"),
         ("rock (transform)", "root.children[2]", "transform"),
         ("scene (union)", "root", "union"),
-        ("head (sphere)", "root.children[1].children[1].child", "sphere"),
+        (
+            "head (sphere)",
+            "root.children[1].children[1].child",
+            "sphere",
+        ),
     ] {
         // Both a quick click (press and release in one frame) and a held one select.
         for quick in [true, false] {
@@ -324,7 +340,11 @@ fn clicking_tree_rows_selects_every_kind_of_node() {
             h.get_by_label(&format!("{kind} at {path}"));
         }
     }
-    assert_eq!(h.state().doc.value(), &before, "clicks never change the document");
+    assert_eq!(
+        h.state().doc.value(),
+        &before,
+        "clicks never change the document"
+    );
     assert!(!h.state().doc.dirty);
     assert!(!h.state().doc.can_undo());
 }
@@ -360,7 +380,11 @@ fn dragging_a_row_onto_a_union_reparents_it() {
     // Onto itself (a few pixels along its own row): nothing changes.
     let floor = row(&h, "floor (plane)");
     let before = h.state().doc.value().clone();
-    drag(&mut h, floor.center(), floor.center() + egui::vec2(20.0, 0.0));
+    drag(
+        &mut h,
+        floor.center(),
+        floor.center() + egui::vec2(20.0, 0.0),
+    );
     assert_eq!(h.state().doc.value(), &before);
     // The floor onto the carved cube (a difference): it becomes its last child.
     let floor = row(&h, "floor (plane)").center();
@@ -368,7 +392,9 @@ fn dragging_a_row_onto_a_union_reparents_it() {
     drag(&mut h, floor, target);
     let doc = &h.state().doc;
     assert!(doc.problem.is_none(), "{:?}", doc.problem);
-    let cube = doc.node(&[Step::Children(2)]).expect("the cube moved up one");
+    let cube = doc
+        .node(&[Step::Children(2)])
+        .expect("the cube moved up one");
     assert_eq!(cube["name"], "carved cube");
     assert_eq!(cube["children"][2]["name"], "floor");
     assert_eq!(doc.root()["children"].as_array().unwrap().len(), 3);

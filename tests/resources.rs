@@ -70,4 +70,40 @@ fn accumulation_keeps_memory_bounded() {
     for name in ["tori-blend", "default"] {
         bounded(&ctx, name);
     }
+    // In the same test: tests run in parallel threads and would share the process's memory.
+    value_edits(&ctx);
+}
+
+/// 1,000 value edits (a blend radius and a torus radius, as a slider drag makes them), each
+/// uploaded and rendered at the coarsest level: memory after the last is within 50 MB of
+/// memory after the 100th (a driver that compiled a variant per value set would grow).
+fn value_edits(ctx: &GpuContext) {
+    let mut doc = zeno::ui::document::Document::new(asset("tori-blend"));
+    let mut r = Renderer::new(ctx);
+    r.set_size(96, 72);
+    let blend = vec![zeno::ui::document::Step::Children(0)];
+    let mut after_100th = 0;
+    for i in 1..=1000 {
+        let radius = 0.3 + 0.2 * ((i as f64) * 0.01).sin().abs();
+        doc.set_field(&blend, "radius", Some(serde_json::json!(radius)), None);
+        let scene = doc.scene();
+        let prog = compile(&scene.root, scene.render.max_distance());
+        let report = r.set_scene(&SceneUpload::new(scene, &prog));
+        assert!(report.error.is_none(), "{:?}", report.error);
+        r.render_pass(8);
+        if i == 100 {
+            after_100th = rss();
+        }
+    }
+    let last = rss();
+    eprintln!(
+        "value edits: RSS {} MB after 100, {} MB after 1,000",
+        after_100th >> 20,
+        last >> 20
+    );
+    assert!(
+        (last as i64 - after_100th as i64) < 50 << 20,
+        "resident memory grew {} MB over 900 value edits",
+        (last as i64 - after_100th as i64) >> 20
+    );
 }

@@ -72,7 +72,11 @@ fn pget4(i: u32) -> vec4<f32> {
 }
 ";
 
-const BINDINGS: &str = "@group(0) @binding(0) var<uniform> F: Frame;
+// The frame is a storage buffer, not a uniform one: llvmpipe compiles a shader variant for
+// each new set of uniform values that branches or loops read (inlined uniforms), and the
+// frame's tile, sample and block change every dispatch: as a uniform it made lavapipe
+// compile and keep a new variant per pass (memory grew without bound).
+const BINDINGS: &str = "@group(0) @binding(0) var<storage, read> F: Frame;
 @group(0) @binding(2) var<storage, read> L: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read_write> ACC: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> DEPTH: array<f32>;

@@ -139,7 +139,9 @@ pub fn embedded_scene(bytes: &[u8]) -> Option<String> {
 
 /// Loads a scene file: JSON, or a PNG that zeno rendered (it carries its scene). The flag
 /// says the scene came from a PNG.
-pub fn load_scene(path: &std::path::Path) -> Result<(crate::scene::Scene, bool), crate::scene::LoadError> {
+pub fn load_scene(
+    path: &std::path::Path,
+) -> Result<(crate::scene::Scene, bool), crate::scene::LoadError> {
     use crate::scene::{LoadError, SceneError};
     let file = path.display().to_string();
     let fail = |rule: String| LoadError {

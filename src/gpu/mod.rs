@@ -9,5 +9,6 @@ mod renderer;
 
 pub use context::{GpuContext, GpuError};
 pub use renderer::{
-    BuildReport, GpuFrame, LEVEL_BLOCKS, MAX_SAMPLES, PresentMode, ProgressState, Renderer, SceneUpload,
+    BuildReport, GpuFrame, LEVEL_BLOCKS, MAX_SAMPLES, PresentMode, ProgressState, Renderer,
+    SceneUpload,
 };

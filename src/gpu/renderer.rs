@@ -225,7 +225,7 @@ impl Renderer {
             device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("zeno preview"),
                 entries: &[
-                    entry(0, wgpu::BufferBindingType::Uniform),
+                    entry(0, ro),
                     entry(1, params),
                     entry(2, ro),
                     entry(3, rw),
@@ -247,7 +247,7 @@ impl Renderer {
         let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("zeno frame"),
             size: std::mem::size_of::<FrameUniforms>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         let params = storage(&device, "zeno params", 16, wgpu::BufferUsages::UNIFORM);

@@ -552,5 +552,6 @@ pub const EMPTY_SCENE_JSON: &str = r#"{
 
 /// The empty scene of File > New, parsed (checked by a test, so this cannot fail).
 pub fn empty_scene() -> Scene {
-    from_json_str(EMPTY_SCENE_JSON, "<built-in empty scene>").expect("built-in empty scene is valid")
+    from_json_str(EMPTY_SCENE_JSON, "<built-in empty scene>")
+        .expect("built-in empty scene is valid")
 }

@@ -157,7 +157,10 @@ impl Ids {
     pub fn fresh(v: &Value) -> Ids {
         Ids {
             id: fresh_id(),
-            kids: child_steps(v).into_iter().map(|(_, c)| Ids::fresh(c)).collect(),
+            kids: child_steps(v)
+                .into_iter()
+                .map(|(_, c)| Ids::fresh(c))
+                .collect(),
         }
     }
 

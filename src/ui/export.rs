@@ -93,10 +93,9 @@ impl Export {
     /// Renders `scene` as `zeno render` does (the accelerations `auto` picks) and writes the
     /// PNG, with the scene and these settings embedded, atomically to `out`.
     pub fn spawn(scene: Scene, s: &ExportSettings) -> Result<Export, String> {
-        let aa = s
-            .aa
-            .parse::<AaMode>()
-            .map_err(|e| format!("antialiasing: {e}"))?;
+        let aa =
+            s.aa.parse::<AaMode>()
+                .map_err(|e| format!("antialiasing: {e}"))?;
         let out = PathBuf::from(s.output.trim());
         if out.as_os_str().is_empty() {
             return Err("export: choose an output file".into());

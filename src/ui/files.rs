@@ -197,7 +197,8 @@ impl App {
                         .map(|p| format!(" of {}", p.display()))
                         .unwrap_or_default();
                     self.set_doc(d);
-                    self.message = Some(format!("recovered the autosaved work{of} (not saved yet)"));
+                    self.message =
+                        Some(format!("recovered the autosaved work{of} (not saved yet)"));
                 }
                 Err(e) => self.message = Some(format!("cannot recover: {e}")),
             },

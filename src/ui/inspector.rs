@@ -124,7 +124,11 @@ fn value_widget(
                     .data(|d| d.get_temp::<String>(id))
                     .unwrap_or_else(|| s.clone());
                 let r = ui
-                    .add(egui::TextEdit::singleline(&mut buf).id(id).desired_width(150.0))
+                    .add(
+                        egui::TextEdit::singleline(&mut buf)
+                            .id(id)
+                            .desired_width(150.0),
+                    )
                     .labelled_by(label);
                 if r.lost_focus() {
                     if buf != *s {
@@ -171,7 +175,10 @@ fn value_widget(
                         }
                     });
                 }
-                if ui.small_button("+").on_hover_text("add one like the last").clicked()
+                if ui
+                    .small_button("+")
+                    .on_hover_text("add one like the last")
+                    .clicked()
                     && let Some(last) = a.last().cloned()
                 {
                     a.push(last);
@@ -208,7 +215,11 @@ fn value_widget(
 fn convert_light(m: &mut serde_json::Map<String, Value>, distance: f64) {
     let vec = |v: Option<&Value>| -> Option<[f64; 3]> {
         let a = v?.as_array()?;
-        Some([a.first()?.as_f64()?, a.get(1)?.as_f64()?, a.get(2)?.as_f64()?])
+        Some([
+            a.first()?.as_f64()?,
+            a.get(1)?.as_f64()?,
+            a.get(2)?.as_f64()?,
+        ])
     };
     match m.get("type").and_then(Value::as_str) {
         Some("point") => {

@@ -328,8 +328,11 @@ impl App {
         let s = self.export_settings.clone();
         let mut scene = self.doc.scene().clone();
         if let Some((rect, _)) = self.viewport_rect {
-            scene.camera =
-                export::export_camera(&self.orbit.camera(), rect.size().into(), [s.width, s.height]);
+            scene.camera = export::export_camera(
+                &self.orbit.camera(),
+                rect.size().into(),
+                [s.width, s.height],
+            );
         }
         match Export::spawn(scene, &s) {
             Ok(e) => self.export = Some(e),

@@ -2,10 +2,10 @@
 //! bar, heatmap legend, and the dialogs (open, save as, unsaved changes, export).
 
 use super::document::{CATEGORIES, Document, Ids, NodePath, Step, child_steps};
-use serde_json::Value;
-use super::{App, Pending, Prompt};
 use super::export::AA_CHOICES;
+use super::{App, Pending, Prompt};
 use eframe::egui;
+use serde_json::Value;
 use std::path::PathBuf;
 
 pub fn menu_bar(app: &mut App, ui: &mut egui::Ui) {
@@ -142,7 +142,10 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
             ui.label(stage);
             if !p.finished() {
                 if let Some(ms) = s.pass_ms {
-                    ui.label(format!("· pass {}", duration_words(std::time::Duration::from_secs_f64(ms / 1e3))));
+                    ui.label(format!(
+                        "· pass {}",
+                        duration_words(std::time::Duration::from_secs_f64(ms / 1e3))
+                    ));
                 }
                 if let Some(eta) = s.eta {
                     ui.label(format!("· converges in about {}", duration_words(eta)));
@@ -237,7 +240,11 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
                 if ui.button("Delete").on_hover_text("Delete key").clicked() {
                     app.delete_selected();
                 }
-                if ui.button("Rename").on_hover_text("F2 or double-click").clicked() {
+                if ui
+                    .button("Rename")
+                    .on_hover_text("F2 or double-click")
+                    .clicked()
+                {
                     app.start_rename();
                 }
                 if ui.button("Up").on_hover_text("move up").clicked() {
@@ -435,20 +442,21 @@ fn node_row(cx: &mut TreeCx, ui: &mut egui::Ui, v: &Value, ids: &Ids, path: Node
         row(ui, cx);
         return;
     }
-    let mut state =
-        egui::collapsing_header::CollapsingState::load_with_default_open(ui.ctx(), id, path.len() < 6);
+    let mut state = egui::collapsing_header::CollapsingState::load_with_default_open(
+        ui.ctx(),
+        id,
+        path.len() < 6,
+    );
     if cx.reveal && cx.selected.len() > path.len() && cx.selected.starts_with(&path) {
         state.set_open(true);
     }
-    state
-        .show_header(ui, |ui| row(ui, cx))
-        .body(|ui| {
-            for ((st, kid), kid_ids) in kids.into_iter().zip(&ids.kids) {
-                let mut p = path.clone();
-                p.push(st);
-                node_row(cx, ui, kid, kid_ids, p);
-            }
-        });
+    state.show_header(ui, |ui| row(ui, cx)).body(|ui| {
+        for ((st, kid), kid_ids) in kids.into_iter().zip(&ids.kids) {
+            let mut p = path.clone();
+            p.push(st);
+            node_row(cx, ui, kid, kid_ids, p);
+        }
+    });
 }
 
 /// The heatmap's legend on an opaque backing: the ramp with its scale, and the colour of
@@ -460,7 +468,11 @@ pub fn heat_legend(app: &App, ui: &mut egui::Ui, rect: egui::Rect) {
         rect.left_bottom() + egui::vec2(4.0, -74.0),
         egui::vec2(w + 150.0, 68.0),
     );
-    painter.rect_filled(backing, 4.0, egui::Color32::from_rgba_unmultiplied(20, 22, 26, 235));
+    painter.rect_filled(
+        backing,
+        4.0,
+        egui::Color32::from_rgba_unmultiplied(20, 22, 26, 235),
+    );
     let origin = backing.min + egui::vec2(8.0, 8.0);
     let text = egui::Color32::from_gray(235);
     let font = egui::FontId::proportional(11.0);
@@ -521,14 +533,21 @@ pub fn heat_legend(app: &App, ui: &mut egui::Ui, rect: egui::Rect) {
 pub fn export_frame(app: &App, ui: &egui::Ui, rect: egui::Rect) {
     let s = &app.export_settings;
     let g = super::export::frame_guide(rect.size().into(), [s.width, s.height]);
-    let frame = egui::Rect::from_min_size(rect.min + egui::vec2(g[0], g[1]), egui::vec2(g[2], g[3]));
+    let frame =
+        egui::Rect::from_min_size(rect.min + egui::vec2(g[0], g[1]), egui::vec2(g[2], g[3]));
     let shade = egui::Color32::from_black_alpha(110);
     let painter = ui.painter();
     for r in [
         egui::Rect::from_min_max(rect.min, egui::pos2(rect.max.x, frame.min.y)),
         egui::Rect::from_min_max(egui::pos2(rect.min.x, frame.max.y), rect.max),
-        egui::Rect::from_min_max(egui::pos2(rect.min.x, frame.min.y), egui::pos2(frame.min.x, frame.max.y)),
-        egui::Rect::from_min_max(egui::pos2(frame.max.x, frame.min.y), egui::pos2(rect.max.x, frame.max.y)),
+        egui::Rect::from_min_max(
+            egui::pos2(rect.min.x, frame.min.y),
+            egui::pos2(frame.min.x, frame.max.y),
+        ),
+        egui::Rect::from_min_max(
+            egui::pos2(frame.max.x, frame.min.y),
+            egui::pos2(rect.max.x, frame.max.y),
+        ),
     ] {
         painter.rect_filled(r, 0.0, shade);
     }
@@ -559,10 +578,12 @@ fn path_field(app: &mut App, ui: &mut egui::Ui) -> egui::Response {
         r.request_focus();
         let mut state = egui::text_edit::TextEditState::load(ui.ctx(), id).unwrap_or_default();
         let n = app.prompt_text.chars().count();
-        state.cursor.set_char_range(Some(egui::text::CCursorRange::two(
-            egui::text::CCursor::new(0),
-            egui::text::CCursor::new(n),
-        )));
+        state
+            .cursor
+            .set_char_range(Some(egui::text::CCursorRange::two(
+                egui::text::CCursor::new(0),
+                egui::text::CCursor::new(n),
+            )));
         state.store(ui.ctx(), id);
     }
     r
