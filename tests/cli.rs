@@ -518,3 +518,102 @@ fn gpu_render_refuses_cpu_only_accelerations() {
         &["--accel", "sideways"],
     );
 }
+
+/// A PNG records how it was rendered (size, antialiasing): rendering it again with no
+/// options reproduces it byte for byte.
+#[test]
+fn a_rendered_png_records_its_settings() {
+    let d = tmp("settings");
+    let (first, second) = (d.join("first.png"), d.join("second.png"));
+    let o = zeno(&[
+        "render",
+        &scene_path("tori-blend.json"),
+        "-o",
+        s(&first),
+        "--width",
+        "36",
+        "--height",
+        "20",
+        "--aa",
+        "cone",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = zeno(&["render", s(&first), "-o", s(&second)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("36x20"), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read(&first).unwrap(),
+        std::fs::read(&second).unwrap(),
+        "the same image, antialiased the same way"
+    );
+    let embedded =
+        zeno::export::png::embedded_scene(&std::fs::read(&first).unwrap()).expect("a scene");
+    assert!(embedded.contains("\"zeno_render\""), "{embedded}");
+    // Whole-file errors name the file and the rule, with no "$" for a path.
+    let plain = d.join("plain.png");
+    std::fs::write(
+        &plain,
+        zeno::export::png::encode_rgb8(1, 1, &[0, 0, 0]).unwrap(),
+    )
+    .unwrap();
+    let o = zeno(&["edit", s(&plain)]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(
+        e.contains("plain.png: this PNG carries no zeno scene"),
+        "{e}"
+    );
+    assert!(!e.contains("$"), "{e}");
+}
+
+/// `gpu-render --heatmap --legend` draws the legend into the lower left corner and leaves the
+/// rest of the image alone; `--legend` alone is refused.
+#[test]
+fn gpu_render_draws_the_heat_legend() {
+    if zeno::gpu::GpuContext::headless().is_err() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must provide a GPU adapter"
+        );
+        return;
+    }
+    let d = tmp("legend");
+    let (plain, legend) = (d.join("heat.png"), d.join("legend.png"));
+    let run = |out: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "gpu-render",
+            &scene_path("sphere.json"),
+            "-o",
+            s(out),
+            "--width",
+            "320",
+            "--height",
+            "240",
+            "--heatmap",
+        ]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>();
+        args.extend(extra.iter().map(|a| a.to_string()));
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = zeno(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        zeno::export::png::decode_rgb8(&std::fs::read(out).unwrap()).unwrap()
+    };
+    let (w, h, a) = run(&plain, &[]);
+    let (_, _, b) = run(&legend, &["--legend"]);
+    let differ = |x0: u32, y0: u32, x1: u32, y1: u32| {
+        (y0..y1)
+            .flat_map(|y| (x0..x1).map(move |x| ((y * w + x) * 3) as usize))
+            .filter(|&i| a[i..i + 3] != b[i..i + 3])
+            .count()
+    };
+    assert!(differ(0, h * 3 / 4, w / 2, h) > 500, "the legend is drawn");
+    assert_eq!(differ(w / 2, 0, w, h / 2), 0, "nothing else changes");
+    let out = d.join("never.png");
+    refused(
+        &["gpu-render", "--legend", "-o", s(&out)],
+        &out,
+        &["--legend", "--heatmap"],
+    );
+}

@@ -24,8 +24,15 @@ fn harness_on(
         eprintln!("no GPU adapter: editor tests skipped");
         return None;
     }
+    // Autosaves of the machine's own editor sessions stay out of the tests.
+    let data = std::env::temp_dir().join(format!("zeno-editor-data-{}", std::process::id()));
+    // SAFETY: every test of this file sets the same value before any window exists.
+    unsafe { std::env::set_var("XDG_DATA_HOME", &data) };
+    // Frames a sixtieth of a second apart, as on screen (kittest's default is a quarter
+    // second, which makes every held click a long press).
     let h = Harness::builder()
         .with_size(size)
+        .with_step_dt(1.0 / 60.0)
         .wgpu()
         .build_eframe(|cc| {
             let mut app = App::new(cc, Document::new(scene));
@@ -286,7 +293,7 @@ fn slow_click(h: &mut Harness<'static, App>, pos: egui::Pos2) {
         pressed: true,
         modifiers: egui::Modifiers::NONE,
     });
-    h.run_steps(4);
+    h.run_steps(9);
     h.event(egui::Event::PointerButton {
         pos,
         button: egui::PointerButton::Primary,
@@ -487,4 +494,37 @@ fn an_exported_png_opens_its_scene() {
     h.run_steps(2);
     assert_eq!(h.state().doc.root()["type"], "sphere");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The viewport's pipelines (the image copy, the blit) and the preview renderer build on GL
+/// without a validation error: GL's fragment stages have no storage buffers, and the blit
+/// that read one made the editor panic there. Skipped where no GL adapter exists (GL needs
+/// EGL and a Mesa driver: CI installs them).
+#[test]
+fn the_viewport_builds_on_gl() {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    desc.backends = wgpu::Backends::GL;
+    let instance = wgpu::Instance::new(desc);
+    let adapter = match pollster::block_on(instance.request_adapter(&Default::default())) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("no GL adapter ({e}): skipped");
+            return;
+        }
+    };
+    let ctx = match zeno::gpu::GpuContext::from_adapter(adapter) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("GL adapter unusable for the preview ({e}): skipped");
+            return;
+        }
+    };
+    eprintln!("GL adapter: {}", ctx.describe());
+    let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let _res = zeno::ui::viewport::ViewportResources::with_context(
+        &ctx,
+        wgpu::TextureFormat::Rgba8UnormSrgb,
+    );
+    let err = pollster::block_on(scope.pop());
+    assert!(err.is_none(), "{err:?}");
 }

@@ -44,11 +44,11 @@ impl GpuContext {
 
     pub fn from_adapter(adapter: wgpu::Adapter) -> Result<GpuContext, GpuError> {
         let info = adapter.get_info();
-        // The preview binds six storage buffers and large images: ask for what the adapter has.
+        // The preview binds seven storage buffers and large images: ask for what the adapter has.
         let required = adapter.limits();
-        if required.max_storage_buffers_per_shader_stage < 6 {
+        if required.max_storage_buffers_per_shader_stage < 7 {
             return Err(GpuError(format!(
-                "the adapter {} binds only {} storage buffers per stage (6 needed)",
+                "the adapter {} binds only {} storage buffers per stage (7 needed)",
                 info.name, required.max_storage_buffers_per_shader_stage
             )));
         }

@@ -208,6 +208,7 @@ mod tests {
         let e = export_camera(&cam, view, [640, 480]);
         let t_view = (20f64).to_radians().tan() * (1.0 - 2.0 * g[1] as f64 / view[1] as f64);
         let t_export = (e.fov_y.unwrap() * 0.5).to_radians().tan();
-        assert!((t_view - t_export).abs() < 1e-9, "{t_view} {t_export}");
+        // The guide is laid out in f32 pixels: a few f32 roundings of values near 1.
+        assert!((t_view - t_export).abs() < 1e-6, "{t_view} {t_export}");
     }
 }

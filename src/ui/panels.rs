@@ -121,9 +121,11 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
         ui.horizontal(|ui| {
             let s = app.preview_status();
             let p = s.progress;
+            let times = app.prefs.timings;
             let stage = if p.finished() {
                 let took = s
                     .converged_after
+                    .filter(|_| times)
                     .map(|d| format!(" in {}", duration_words(d)))
                     .unwrap_or_default();
                 format!("converged: {} samples{took}", p.samples)
@@ -140,7 +142,7 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
                 )
             };
             ui.label(stage);
-            if !p.finished() {
+            if !p.finished() && times {
                 if let Some(ms) = s.pass_ms {
                     ui.label(format!(
                         "· pass {}",
@@ -151,7 +153,7 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
                     ui.label(format!("· converges in about {}", duration_words(eta)));
                 }
             }
-            if app.prefs.timings {
+            if times {
                 ui.label(format!(
                     "· UI frame {:.0} ms · shader build {:.0} ms ({} built)",
                     s.frame_ms, s.build_ms, s.builds
@@ -288,6 +290,8 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
             if let Some((from, onto)) = cx.drop {
                 drop_node(app, &from, &onto);
             }
+            // The panels drawn after this one see the selection where its node now is.
+            app.follow_selection();
         });
 }
 
@@ -404,10 +408,24 @@ fn node_row(cx: &mut TreeCx, ui: &mut egui::Ui, v: &Value, ids: &Ids, path: Node
         } else if r.clicked() {
             cx.clicked = Some(path.clone());
         }
-        if r.drag_started() {
+        // The row under the press starts the drag (egui hit-tests at the latest pointer
+        // position, which a slow frame may already have carried to the next row).
+        let (origin, dragging, down) = ui.input(|i| {
+            (
+                i.pointer.press_origin(),
+                i.pointer.is_decidedly_dragging(),
+                i.pointer.primary_down(),
+            )
+        });
+        if dragging
+            && down
+            && origin.is_some_and(|o| r.rect.contains(o))
+            && !egui::DragAndDrop::has_any_payload(ui.ctx())
+        {
             egui::DragAndDrop::set_payload(ui.ctx(), path.clone());
         }
-        if r.dragged() {
+        let carrying = egui::DragAndDrop::payload::<NodePath>(ui.ctx()).is_some_and(|p| *p == path);
+        if carrying {
             ui.ctx().set_cursor_icon(egui::CursorIcon::Grabbing);
             if let Some(pos) = ui.ctx().pointer_latest_pos() {
                 egui::Area::new(id.with("dragged"))
@@ -431,8 +449,16 @@ fn node_row(cx: &mut TreeCx, ui: &mut egui::Ui, v: &Value, ids: &Ids, path: Node
                 egui::StrokeKind::Inside,
             );
         }
-        if let Some(from) = r.dnd_release_payload::<NodePath>() {
-            cx.drop = Some(((*from).clone(), path.clone()));
+        if r.contains_pointer()
+            && ui.input(|i| i.pointer.primary_released())
+            && let Some(from) = egui::DragAndDrop::take_payload::<NodePath>(ui.ctx())
+        {
+            if *from == path {
+                // Pressed and released on the same row, only held long: a click.
+                cx.clicked = Some(path.clone());
+            } else {
+                cx.drop = Some(((*from).clone(), path.clone()));
+            }
         }
         if on && cx.reveal {
             r.scroll_to_me(Some(egui::Align::Center));
