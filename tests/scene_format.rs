@@ -586,9 +586,11 @@ fn malformed_json_is_refused_cleanly() {
         "42",
         "{\"a\": 1e999}",
     ] {
+        // Whole-document errors name the file and the rule: there is no JSON path to name.
         let err = from_json_str(text, "bad.json").unwrap_err();
+        let m = err.to_string();
         assert!(
-            err.to_string().starts_with("bad.json: $"),
+            m.starts_with("bad.json: ") && !m.contains('$'),
             "{text:?}: {err}"
         );
     }

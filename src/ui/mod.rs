@@ -105,11 +105,22 @@ pub struct App {
 impl App {
     /// The editor on `doc`; `cc` brings the wgpu render state and stored preferences.
     pub fn new(cc: &eframe::CreationContext<'_>, doc: Document) -> App {
+        let mut unusable = None;
         let gpu = match &cc.wgpu_render_state {
             Some(rs) => {
-                let res = ViewportResources::new(rs);
-                rs.renderer.write().callback_resources.insert(res);
-                true
+                // GPU errors are reported, never a panic of the whole editor.
+                rs.device
+                    .on_uncaptured_error(Arc::new(|e| eprintln!("zeno: GPU error: {e}")));
+                match ViewportResources::new(rs) {
+                    Ok(res) => {
+                        rs.renderer.write().callback_resources.insert(res);
+                        true
+                    }
+                    Err(e) => {
+                        unusable = Some(e);
+                        false
+                    }
+                }
             }
             None => false,
         };
@@ -121,6 +132,10 @@ impl App {
         if autosave_path().is_some_and(|p| p.exists()) {
             app.message =
                 Some("unsaved work from an earlier session: File > Recover autosave".into());
+        }
+        if let Some(e) = unusable {
+            eprintln!("zeno: {e}");
+            app.message = Some(e);
         }
         app
     }
@@ -512,11 +527,22 @@ pub fn run(path: Option<PathBuf>) -> Result<(), String> {
         Some(p) => Document::open(p).map_err(|e| e.to_string())?,
         None => Document::new(scene::default_scene()),
     };
+    // The preview needs the adapter's own limits (storage buffers, large images): eframe's
+    // default device on GL has WebGL 2's, which allow no storage buffers at all.
+    let mut setup = eframe::egui_wgpu::WgpuSetupCreateNew::without_display_handle();
+    setup.device_descriptor = Arc::new(|adapter| wgpu::DeviceDescriptor {
+        label: Some("zeno editor"),
+        required_limits: adapter.limits(),
+        ..Default::default()
+    });
+    let mut wgpu_options = eframe::egui_wgpu::WgpuConfiguration::default();
+    wgpu_options.wgpu_setup = eframe::egui_wgpu::WgpuSetup::CreateNew(setup);
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_title("zeno")
             .with_inner_size([1280.0, 800.0]),
         renderer: eframe::Renderer::Wgpu,
+        wgpu_options,
         ..Default::default()
     };
     let doc = Mutex::new(Some(doc));
@@ -532,5 +558,11 @@ pub fn run(path: Option<PathBuf>) -> Result<(), String> {
             Ok(Box::new(App::new(cc, doc)))
         }),
     )
-    .map_err(|e| format!("the editor window failed: {e}"))
+    .map_err(|e| {
+        format!(
+            "the editor window failed: {e}. The editor needs a window and a GPU adapter (on a \
+             machine without a GPU, Mesa's lavapipe: apt-get install mesa-vulkan-drivers); \
+             headless, `zeno render` does the same job"
+        )
+    })
 }

@@ -129,6 +129,8 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
                     .map(|d| format!(" in {}", duration_words(d)))
                     .unwrap_or_default();
                 format!("converged: {} samples{took}", p.samples)
+            } else if p.level + 1 == crate::gpu::LEVEL_BLOCKS.len() {
+                "full resolution, first pass".to_string()
             } else if p.level < crate::gpu::LEVEL_BLOCKS.len() {
                 format!(
                     "level 1/{} of full resolution",

@@ -106,13 +106,35 @@ fn fs(@builtin(position) pos: vec4<f32>) -> @location(0) vec4<f32> {
 ";
 
 impl ViewportResources {
-    pub fn new(rs: &egui_wgpu::RenderState) -> ViewportResources {
+    /// The viewport's GPU state on the editor's device; an error (in words) when the device
+    /// cannot run the preview.
+    pub fn new(rs: &egui_wgpu::RenderState) -> Result<ViewportResources, String> {
         let ctx = GpuContext {
             device: rs.device.clone(),
             queue: rs.queue.clone(),
             info: rs.adapter.get_info(),
         };
-        ViewportResources::with_context(&ctx, rs.target_format)
+        let limits = rs.device.limits();
+        if limits.max_storage_buffers_per_shader_stage < 7
+            || limits.max_storage_textures_per_shader_stage < 1
+        {
+            return Err(format!(
+                "the adapter {} cannot run the preview ({} storage buffers and {} storage \
+                 textures per stage; 7 and 1 needed)",
+                ctx.describe(),
+                limits.max_storage_buffers_per_shader_stage,
+                limits.max_storage_textures_per_shader_stage
+            ));
+        }
+        let scope = rs.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let res = ViewportResources::with_context(&ctx, rs.target_format);
+        match pollster::block_on(scope.pop()) {
+            Some(e) => Err(format!(
+                "the preview failed to start on {}: {e}",
+                ctx.describe()
+            )),
+            None => Ok(res),
+        }
     }
 
     /// The viewport's GPU state on `ctx`, drawing into targets of `target_format`.
