@@ -4,23 +4,8 @@
 
 use super::Row;
 use super::hart::{StepSamples, histogram};
+use crate::export::legend::{FONT, register_font};
 use plotters::prelude::*;
-use std::sync::Once;
-
-const FONT: &str = "sans-serif";
-
-/// Plotters draws text with fonts registered by name; the editor's own font serves.
-fn register_font() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        // The font is compiled in and valid; a failure would only lose the labels.
-        let _ = plotters::style::register_font(
-            FONT,
-            FontStyle::Normal,
-            epaint_default_fonts::UBUNTU_LIGHT,
-        );
-    });
-}
 
 const PALETTE: [RGBColor; 10] = [
     RGBColor(31, 119, 180),

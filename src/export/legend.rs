@@ -7,9 +7,11 @@ use crate::gpu::heat::{STEP_LIMIT_COLOR, heat_color};
 use plotters::prelude::*;
 use std::sync::Once;
 
-const FONT: &str = "sans-serif";
+/// The name under which plotters draws zeno's text (pictures of `bench` and legends).
+pub const FONT: &str = "sans-serif";
 
-fn register_font() {
+/// Plotters draws text with fonts registered by name; the editor's own font serves.
+pub fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The font is compiled in and valid; a failure would only lose the labels.

@@ -14,6 +14,10 @@ impl fmt::Display for GpuError {
 
 impl std::error::Error for GpuError {}
 
+/// Storage buffers the preview binds in one stage (frame, parameters, lights, accumulation,
+/// depth, steps, image).
+pub const PREVIEW_STORAGE_BUFFERS: u32 = 7;
+
 pub struct GpuContext {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
@@ -46,9 +50,9 @@ impl GpuContext {
         let info = adapter.get_info();
         // The preview binds seven storage buffers and large images: ask for what the adapter has.
         let required = adapter.limits();
-        if required.max_storage_buffers_per_shader_stage < 7 {
+        if required.max_storage_buffers_per_shader_stage < PREVIEW_STORAGE_BUFFERS {
             return Err(GpuError(format!(
-                "the adapter {} binds only {} storage buffers per stage (7 needed)",
+                "the adapter {} binds only {} storage buffers per stage ({PREVIEW_STORAGE_BUFFERS} needed)",
                 info.name, required.max_storage_buffers_per_shader_stage
             )));
         }

@@ -7,7 +7,7 @@ mod context;
 pub mod heat;
 mod renderer;
 
-pub use context::{GpuContext, GpuError};
+pub use context::{GpuContext, GpuError, PREVIEW_STORAGE_BUFFERS};
 pub use renderer::{
     BuildReport, GpuFrame, LEVEL_BLOCKS, MAX_SAMPLES, PresentMode, ProgressState, Renderer,
     SceneUpload,

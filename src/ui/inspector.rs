@@ -253,30 +253,26 @@ pub fn show(app: &mut App, ui: &mut egui::Ui) {
     ui.label(format!("{kind} at {}", super::document::json_path(&path)));
     // What the compiler proved about this node.
     let prog = app.program();
-    if let Some(i) = app.doc.paths().iter().position(|p| *p == path)
-        && let Some(n) = prog.nodes.get(i)
-    {
-        ui.label(format!(
-            "Lipschitz bound {:.4} · distance {}",
-            n.info.lipschitz,
-            if n.info.exact {
-                "exact outside"
-            } else {
-                "a bound"
-            }
-        ));
-        if let Some(w) = &n.info.warning {
-            ui.colored_label(egui::Color32::YELLOW, w);
-        }
-    }
-    // Lengths drag by a fraction of the node's size (its bounding radius, else the view's).
-    let node_size = app
+    let info = app
         .doc
         .paths()
         .iter()
         .position(|p| *p == path)
         .and_then(|i| prog.nodes.get(i))
-        .and_then(|n| n.info.bound)
+        .map(|n| &n.info);
+    if let Some(i) = info {
+        ui.label(format!(
+            "Lipschitz bound {:.4} · distance {}",
+            i.lipschitz,
+            if i.exact { "exact outside" } else { "a bound" }
+        ));
+        if let Some(w) = &i.warning {
+            ui.colored_label(egui::Color32::YELLOW, w);
+        }
+    }
+    // Lengths drag by a fraction of the node's size (its bounding radius, else the view's).
+    let node_size = info
+        .and_then(|i| i.bound)
         .map_or(app.orbit.distance * 0.25, |b| b.radius);
     let view_size = app.orbit.distance;
     let mut any_drag = false;

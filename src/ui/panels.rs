@@ -275,15 +275,9 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
                 app.select(p);
             }
             if let Some(p) = cx.rename_start {
-                let name = app
-                    .doc
-                    .node(&p)
-                    .and_then(|v| v.get("name"))
-                    .and_then(serde_json::Value::as_str)
-                    .unwrap_or("")
-                    .to_string();
-                cx.renaming = app.doc.uid(&p).map(|u| Renaming::new(u, name));
                 app.select(p);
+                app.start_rename();
+                cx.renaming = app.renaming.take();
             }
             app.renaming = cx.renaming;
             if let Some((path, name)) = cx.rename_done {
@@ -298,7 +292,7 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
 }
 
 /// Renames the node at `path` (an empty name removes the field) in one undo step.
-pub fn rename(app: &mut App, path: &NodePath, name: &str) {
+fn rename(app: &mut App, path: &NodePath, name: &str) {
     let name = name.trim();
     let old = app.doc.node(path).and_then(|v| v.get("name")).cloned();
     let new = (!name.is_empty()).then(|| serde_json::Value::String(name.to_string()));

@@ -2,7 +2,9 @@
 //! paint callback. GPU objects (the preview [`Renderer`] and a blit pipeline that draws its
 //! image buffer) live in egui-wgpu's callback resources; the UI only sends plain values.
 
-use crate::gpu::{GpuContext, PresentMode, ProgressState, Renderer, SceneUpload};
+use crate::gpu::{
+    GpuContext, PREVIEW_STORAGE_BUFFERS, PresentMode, ProgressState, Renderer, SceneUpload,
+};
 use crate::scene::Camera;
 use eframe::egui_wgpu::{self, CallbackResources, CallbackTrait, ScreenDescriptor};
 use std::sync::{Arc, Mutex};
@@ -115,12 +117,12 @@ impl ViewportResources {
             info: rs.adapter.get_info(),
         };
         let limits = rs.device.limits();
-        if limits.max_storage_buffers_per_shader_stage < 7
+        if limits.max_storage_buffers_per_shader_stage < PREVIEW_STORAGE_BUFFERS
             || limits.max_storage_textures_per_shader_stage < 1
         {
             return Err(format!(
                 "the adapter {} cannot run the preview ({} storage buffers and {} storage \
-                 textures per stage; 7 and 1 needed)",
+                 textures per stage; {PREVIEW_STORAGE_BUFFERS} and 1 needed)",
                 ctx.describe(),
                 limits.max_storage_buffers_per_shader_stage,
                 limits.max_storage_textures_per_shader_stage
