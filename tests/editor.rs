@@ -528,3 +528,58 @@ fn the_viewport_builds_on_gl() {
     let err = pollster::block_on(scope.pop());
     assert!(err.is_none(), "{err:?}");
 }
+
+/// The inspector's text fields are wide enough for a name (the root's was cut to "scen").
+#[test]
+fn name_fields_show_whole_names() {
+    use egui_kittest::kittest::Queryable;
+    let Some(mut h) = harness() else { return };
+    h.run_steps(3);
+    let field = h.get_by_role_and_label(egui::accesskit::Role::TextInput, "name");
+    let w = field.rect().width();
+    assert!(w >= 120.0, "the name field is {w} points wide");
+}
+
+/// The colour picker opens and draws every symbol it uses (the copy button's glyph was
+/// missing: egui panics on a missing glyph in tests, and showed a box on screen).
+#[test]
+fn the_colour_picker_draws_every_glyph() {
+    use egui_kittest::kittest::Queryable;
+    let Some(mut h) = harness_on(sphere_scene(), egui::vec2(900.0, 620.0), |_| {}) else {
+        return;
+    };
+    h.run_steps(2);
+    h.get_by_label("color").click();
+    h.run_steps(3);
+    h.render().expect("the open picker renders");
+}
+
+/// A pick in the viewport opens the tree down to the picked node: its row, collapsed away
+/// eight levels deep before, is shown afterwards.
+#[test]
+fn picking_opens_the_tree_at_the_node() {
+    use egui_kittest::kittest::Queryable;
+    let mut node = json!({"type": "sphere", "name": "deep", "radius": 1.0});
+    for _ in 0..8 {
+        node = json!({"type": "transform", "translate": [0, 0, 0], "child": node});
+    }
+    let doc = json!({
+        "format": "zeno-scene", "version": 1,
+        "camera": {"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0]},
+        "root": node,
+    });
+    let scene = zeno::scene::from_json_str(&doc.to_string(), "deep.json").unwrap();
+    let Some(mut h) = harness_on(scene, egui::vec2(900.0, 520.0), |_| {}) else {
+        return;
+    };
+    h.run_steps(2);
+    assert!(
+        h.query_by_label("deep (sphere)").is_none(),
+        "rows this deep start collapsed"
+    );
+    let (rect, _) = h.state().viewport_rect.expect("the viewport was laid out");
+    slow_click(&mut h, rect.center());
+    h.run_steps(3);
+    assert_eq!(h.state().selected().len(), 8, "the sphere is picked");
+    h.get_by_label("deep (sphere)");
+}

@@ -123,11 +123,13 @@ fn value_widget(
                 let mut buf = ui
                     .data(|d| d.get_temp::<String>(id))
                     .unwrap_or_else(|| s.clone());
+                // A grid cell offers only its column's last width, so a desired width
+                // would shrink to the text: a minimum size overrides it.
                 let r = ui
                     .add(
                         egui::TextEdit::singleline(&mut buf)
                             .id(id)
-                            .desired_width(150.0),
+                            .min_size(egui::vec2(150.0, 0.0)),
                     )
                     .labelled_by(label);
                 if r.lost_focus() {

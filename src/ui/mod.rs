@@ -105,6 +105,7 @@ pub struct App {
 impl App {
     /// The editor on `doc`; `cc` brings the wgpu render state and stored preferences.
     pub fn new(cc: &eframe::CreationContext<'_>, doc: Document) -> App {
+        install_fallback_fonts(&cc.egui_ctx);
         let mut unusable = None;
         let gpu = match &cc.wgpu_render_state {
             Some(rs) => {
@@ -518,6 +519,25 @@ impl App {
         if self.export_open || self.prefs.export_frame {
             panels::export_frame(self, ui, rect);
         }
+    }
+}
+
+/// egui's own widgets draw symbols the default font lacks (the colour picker's copy button):
+/// the emoji fonts egui ships serve as fallbacks, so no glyph shows as a box.
+fn install_fallback_fonts(ctx: &egui::Context) {
+    use egui::epaint::text::{FontInsert, FontPriority, InsertFontFamily};
+    for (name, data) in [
+        ("noto-emoji", epaint_default_fonts::NOTO_EMOJI_REGULAR),
+        ("emoji-icons", epaint_default_fonts::EMOJI_ICON),
+    ] {
+        ctx.add_font(FontInsert::new(
+            name,
+            egui::FontData::from_static(data),
+            vec![InsertFontFamily {
+                family: egui::FontFamily::Proportional,
+                priority: FontPriority::Lowest,
+            }],
+        ));
     }
 }
 
