@@ -219,10 +219,13 @@ fn heat_color(steps: u32, scale: f32) -> vec3<f32> {
 // needs: srgb_encode, heat_color
 @compute @workgroup_size(8, 8, 1)
 fn present_main(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if (gid.x >= F.size.x || gid.y >= F.size.y) {
+    // Only the region in F.tile (pixels: x0, y0, width, height) changed.
+    let x = F.tile.x + gid.x;
+    let y = F.tile.y + gid.y;
+    if (gid.x >= F.tile.z || gid.y >= F.tile.w || x >= F.size.x || y >= F.size.y) {
         return;
     }
-    let k = gid.y * F.size.x + gid.x;
+    let k = y * F.size.x + x;
     let acc = ACC[k];
     var color = acc.xyz / max(acc.w, 1.0);
     let mode = F.progressive.z;

@@ -40,7 +40,8 @@ pub struct FrameUniforms {
     pub progressive: [u32; 4],
     /// jitter x, jitter y (pixels), heat scale, overlay opacity.
     pub jitter: [f32; 4],
-    /// first block x, first block y, blocks wide, blocks high (the dispatched tile).
+    /// first block x, first block y, blocks wide, blocks high (the dispatched tile); for the
+    /// present pass, the pixel region x0, y0, width, height it converts.
     pub tile: [u32; 4],
 }
 

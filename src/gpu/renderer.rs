@@ -18,7 +18,7 @@ pub const LEVEL_BLOCKS: [u32; 4] = [8, 4, 2, 1];
 const TILE_PIXELS: u32 = 256;
 /// Rays per side of a progressive tile: `step` sizes its tiles from the measured cost per
 /// ray so that one tile takes about half the frame budget, within these limits.
-const STEP_TILE_MIN: u32 = 16;
+const STEP_TILE_MIN: u32 = 8;
 const STEP_TILE_MAX: u32 = 256;
 /// Jittered samples accumulated after the full-resolution level.
 pub const MAX_SAMPLES: u32 = 64;
@@ -170,9 +170,18 @@ pub struct Renderer {
     /// Wall time of the current progressive pass so far, and of the last one finished.
     pass_ms: f64,
     last_pass_ms: Option<f64>,
+    /// Rays of the current pass so far, and the mean cost per ray of the passes finished
+    /// since the last restart (nanoseconds): what the time to converge is estimated from,
+    /// steadier than one tile's cost.
+    pass_rays: f64,
+    mean_ns_per_ray: Option<f64>,
     /// What the image buffer shows once the sequence has finished (mode, heat scale bits):
     /// while it stays so, `step` does no GPU work at all.
     presented: Option<(PresentMode, u32)>,
+    /// How the image buffer was last presented, and the pixels traced since (x0, y0, x1,
+    /// y1): a present in the same mode converts only those.
+    shown: Option<(PresentMode, u32)>,
+    dirty: Option<[u32; 4]>,
     /// Counts present passes: the image buffer changed when this did.
     image_generation: u64,
     /// Samples `accumulate` added since the last restart.
@@ -275,7 +284,11 @@ impl Renderer {
             ns_per_ray: 1000.0,
             pass_ms: 0.0,
             last_pass_ms: None,
+            pass_rays: 0.0,
+            mean_ns_per_ray: None,
             presented: None,
+            shown: None,
+            dirty: None,
             image_generation: 0,
             accumulated: 0,
             device,
@@ -294,9 +307,11 @@ impl Renderer {
     pub fn restart(&mut self) {
         self.progress = ProgressState::default();
         self.presented = None;
+        self.shown = None;
         self.accumulated = 0;
         self.pass_ms = 0.0;
         self.last_pass_ms = None;
+        self.pass_rays = 0.0;
     }
 
     /// Wall time of the last finished progressive pass, in milliseconds.
@@ -325,7 +340,8 @@ impl Renderer {
             0.0
         };
         rays += (MAX_SAMPLES as f64 - full_done).max(0.0) * w * h;
-        Duration::from_secs_f64(rays * self.ns_per_ray * 1e-9)
+        let ns = self.mean_ns_per_ray.unwrap_or(self.ns_per_ray);
+        Duration::from_secs_f64(rays * ns * 1e-9)
     }
 
     /// Builds (or finds in the cache) the pipelines of `source`. On failure the previous
@@ -598,6 +614,21 @@ impl Renderer {
         }
         self.frame.tile = tile;
         self.dispatch(&p, &p.trace, (tile[2].div_ceil(8), tile[3].div_ceil(8)));
+        let px = [
+            tile[0] * block,
+            tile[1] * block,
+            ((tile[0] + tile[2]) * block).min(self.width),
+            ((tile[1] + tile[3]) * block).min(self.height),
+        ];
+        self.dirty = Some(match self.dirty {
+            Some(d) => [
+                d[0].min(px[0]),
+                d[1].min(px[1]),
+                d[2].max(px[2]),
+                d[3].max(px[3]),
+            ],
+            None => px,
+        });
     }
 
     /// Advances the progressive sequence for at most `budget` (at least one tile), then
@@ -631,10 +662,14 @@ impl Renderer {
             let rays = (tile[2] * tile[3]).max(1) as f64;
             self.ns_per_ray = t.elapsed().as_secs_f64() * 1e9 / rays;
             self.pass_ms += t.elapsed().as_secs_f64() * 1e3;
+            self.pass_rays += rays;
             self.progress.next_tile += 1;
             if self.progress.next_tile as usize >= tiles.len() {
                 self.progress.next_tile = 0;
-                self.last_pass_ms = Some(std::mem::take(&mut self.pass_ms));
+                let ms = std::mem::take(&mut self.pass_ms);
+                let rays = std::mem::take(&mut self.pass_rays).max(1.0);
+                self.mean_ns_per_ray = Some(ms * 1e6 / rays);
+                self.last_pass_ms = Some(ms);
                 if self.progress.level < LEVEL_BLOCKS.len() {
                     self.progress.level += 1;
                 } else {
@@ -684,7 +719,6 @@ impl Renderer {
         let Some(p) = self.current.clone() else {
             return;
         };
-        self.image_generation += 1;
         let (m, opacity) = match mode {
             PresentMode::Shaded => (0, 0.0),
             PresentMode::Heat => (1, 1.0),
@@ -693,7 +727,29 @@ impl Renderer {
         self.frame.progressive[2] = m;
         self.frame.jitter[2] = heat_scale;
         self.frame.jitter[3] = opacity;
-        let groups = (self.width.div_ceil(8), self.height.div_ceil(8));
+        // In the mode shown last, only the pixels traced since change; otherwise all.
+        let mode_now = Some((mode, heat_scale.to_bits()));
+        let region = if self.shown == mode_now {
+            match self.dirty {
+                Some(d) => d,
+                None => return,
+            }
+        } else {
+            [0, 0, self.width, self.height]
+        };
+        self.shown = mode_now;
+        self.dirty = None;
+        self.image_generation += 1;
+        self.frame.tile = [
+            region[0],
+            region[1],
+            region[2] - region[0],
+            region[3] - region[1],
+        ];
+        let groups = (
+            self.frame.tile[2].div_ceil(8),
+            self.frame.tile[3].div_ceil(8),
+        );
         self.dispatch(&p, &p.present, groups);
         self.wait();
     }

@@ -157,7 +157,7 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
             }
             if times {
                 ui.label(format!(
-                    "· UI frame {:.0} ms · shader build {:.0} ms ({} built)",
+                    "· preview {:.0} ms a frame · shader build {:.0} ms ({} built)",
                     s.frame_ms, s.build_ms, s.builds
                 ));
                 if let Some(t) = s.updated_after {

@@ -38,6 +38,7 @@ pub struct ViewportFrame {
     pub size: [u32; 2],
     pub mode: PresentMode,
     pub heat_scale: f32,
+    /// The whole frame's budget (UI and preview work together).
     pub budget: Duration,
     pub status: Arc<Mutex<PreviewStatus>>,
     pub changed_at: Instant,
@@ -61,7 +62,17 @@ pub struct ViewportResources {
     waiting_since: Option<Instant>,
     /// When the current progressive sequence began.
     sequence_start: Instant,
+    /// When the last frame was prepared, and how long its preview work took: the rest of a
+    /// frame's interval is the UI's own cost, which the next frame's budget leaves room for.
+    last_prepare: Option<Instant>,
+    last_step: Duration,
 }
+
+/// The least preview work per frame, so that a slow UI (egui on a software GPU takes about
+/// 30 ms a frame) still refines at a useful rate.
+const MIN_STEP_BUDGET: Duration = Duration::from_millis(12);
+/// Frames further apart than this were idle, not busy: their interval says nothing.
+const BUSY_INTERVAL: Duration = Duration::from_millis(250);
 
 /// Copies the preview's packed RGBA8 words into a texture. A compute pass does it because
 /// fragment stages may have no storage buffers at all (GL), and row-aligned buffer copies
@@ -267,6 +278,8 @@ impl ViewportResources {
             copied: None,
             waiting_since: None,
             sequence_start: Instant::now(),
+            last_prepare: None,
+            last_step: Duration::ZERO,
         }
     }
 
@@ -373,7 +386,19 @@ impl CallbackTrait for ViewportFrame {
             status.converged_after = None;
         }
         let was_finished = status.progress.finished();
-        status.progress = res.renderer.step(self.budget, self.mode, self.heat_scale);
+        // The frame's budget covers the UI too: the preview gets what the UI leaves of it.
+        let now = Instant::now();
+        let ui_cost = res
+            .last_prepare
+            .map(|t| now - t)
+            .filter(|d| *d < BUSY_INTERVAL)
+            .map(|interval| interval.saturating_sub(res.last_step));
+        let budget = ui_cost.map_or(self.budget, |c| {
+            self.budget.saturating_sub(c).max(MIN_STEP_BUDGET)
+        });
+        status.progress = res.renderer.step(budget, self.mode, self.heat_scale);
+        res.last_step = now.elapsed();
+        res.last_prepare = Some(now);
         status.pass_ms = res.renderer.last_pass_ms();
         status.eta = Some(res.renderer.time_to_converge());
         if status.progress.finished() && (!was_finished || status.converged_after.is_none()) {
