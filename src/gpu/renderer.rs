@@ -22,6 +22,8 @@ const STEP_TILE_MIN: u32 = 8;
 const STEP_TILE_MAX: u32 = 256;
 /// Jittered samples accumulated after the full-resolution level.
 pub const MAX_SAMPLES: u32 = 64;
+/// Rays a pass needs before its mean cost per ray estimates the time to converge.
+const MIN_ESTIMATE_RAYS: f64 = 16384.0;
 
 #[derive(Copy, Clone, Debug, PartialEq)]
 pub enum PresentMode {
@@ -668,7 +670,10 @@ impl Renderer {
                 self.progress.next_tile = 0;
                 let ms = std::mem::take(&mut self.pass_ms);
                 let rays = std::mem::take(&mut self.pass_rays).max(1.0);
-                self.mean_ns_per_ray = Some(ms * 1e6 / rays);
+                // Small passes cost mostly dispatch overhead: they would overstate the rest.
+                if rays >= MIN_ESTIMATE_RAYS || self.mean_ns_per_ray.is_none() {
+                    self.mean_ns_per_ray = Some(ms * 1e6 / rays);
+                }
                 self.last_pass_ms = Some(ms);
                 if self.progress.level < LEVEL_BLOCKS.len() {
                     self.progress.level += 1;

@@ -580,8 +580,8 @@ pub fn export_frame(app: &App, ui: &egui::Ui, rect: egui::Rect) {
         egui::StrokeKind::Outside,
     );
     painter.text(
-        frame.left_top() + egui::vec2(4.0, 4.0),
-        egui::Align2::LEFT_TOP,
+        frame.left_bottom() + egui::vec2(4.0, -4.0),
+        egui::Align2::LEFT_BOTTOM,
         format!("export {} x {}", s.width, s.height),
         egui::FontId::proportional(11.0),
         egui::Color32::from_gray(220),
