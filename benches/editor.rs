@@ -13,8 +13,8 @@
 
 use std::time::{Duration, Instant};
 use zeno::compile::compile;
+use zeno::document::Document;
 use zeno::gpu::{GpuContext, PresentMode, Renderer, SceneUpload};
-use zeno::ui::document::Document;
 
 const BUDGET: Duration = Duration::from_millis(25);
 

@@ -58,8 +58,8 @@ fn sd_capsule(p: vec3<f32>, a: vec3<f32>, b: vec3<f32>, r: f32) -> f32 {
     return length(p - a - ab * t) - r;
 }
 
-fn sd_ellipsoid_raw(p: vec3<f32>, inv_radii: vec3<f32>) -> f32 {
-    return length(p * inv_radii) - 1.0;
+fn sd_ellipsoid(p: vec3<f32>, inv_radii: vec3<f32>, scale: f32) -> f32 {
+    return (length(p * inv_radii) - 1.0) * scale;
 }
 
 fn lp2(a: f32, b: f32, e: f32) -> f32 {
@@ -79,8 +79,8 @@ fn pq_norm(u: vec3<f32>, e1: f32, e2: f32) -> f32 {
 }
 
 // needs: pq_norm
-fn sd_superquadric_raw(p: vec3<f32>, inv_radii: vec3<f32>, e1: f32, e2: f32) -> f32 {
-    return pq_norm(p * inv_radii, e1, e2) - 1.0;
+fn sd_superquadric(p: vec3<f32>, inv_radii: vec3<f32>, e1: f32, e2: f32, scale: f32) -> f32 {
+    return (pq_norm(p * inv_radii, e1, e2) - 1.0) * scale;
 }
 
 fn falloff_cubic(r: f32, big_r: f32) -> f32 {

@@ -5,9 +5,9 @@
 use eframe::egui;
 use egui_kittest::Harness;
 use serde_json::json;
+use zeno::document::{Document, Step};
 use zeno::scene::default_scene;
 use zeno::ui::App;
-use zeno::ui::document::{Document, Step};
 
 /// The editor on `scene` in a `size` window, with `setup` applied to the new app; `None`
 /// (after failing under CI) without an adapter.
@@ -340,7 +340,7 @@ fn clicking_tree_rows_selects_every_kind_of_node() {
             }
             let sel = h.state().selected().clone();
             assert_eq!(
-                zeno::ui::document::json_path(&sel),
+                zeno::document::json_path(&sel),
                 path,
                 "{label} (quick: {quick})"
             );

@@ -78,10 +78,10 @@ fn accumulation_keeps_memory_bounded() {
 /// uploaded and rendered at the coarsest level: memory after the last is within 50 MB of
 /// memory after the 100th (a driver that compiled a variant per value set would grow).
 fn value_edits(ctx: &GpuContext) {
-    let mut doc = zeno::ui::document::Document::new(asset("tori-blend"));
+    let mut doc = zeno::document::Document::new(asset("tori-blend"));
     let mut r = Renderer::new(ctx);
     r.set_size(96, 72);
-    let blend = vec![zeno::ui::document::Step::Children(0)];
+    let blend = vec![zeno::document::Step::Children(0)];
     let mut after_100th = 0;
     for i in 1..=1000 {
         let radius = 0.3 + 0.2 * ((i as f64) * 0.01).sin().abs();

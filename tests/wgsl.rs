@@ -219,47 +219,6 @@ fn frame_uniforms_match_their_wgsl_twin() {
     );
 }
 
-/// Each node kind and the twin functions (same name in WGSL and in src/eval) it relies on.
-const TWINS: &[(&str, &[&str])] = &[
-    ("sphere", &["sd_sphere"]),
-    ("plane", &["sd_plane"]),
-    ("box", &["sd_box"]),
-    ("cylinder", &["sd_cylinder", "sd_cylinder_inf"]),
-    ("cone", &["sd_cone", "sd_cone_inf"]),
-    ("torus", &["sd_torus"]),
-    ("capsule", &["sd_capsule"]),
-    ("ellipsoid", &["sd_ellipsoid_raw"]),
-    ("superquadric", &["sd_superquadric_raw", "pq_norm"]),
-    ("bezier_tube", &["sd_bezier_tube", "bezier"]),
-    (
-        "soft_objects",
-        &["sd_soft_objects_raw", "falloff_cubic", "falloff_wyvill"],
-    ),
-    ("union", &["op_union"]),
-    ("intersection", &["op_intersection"]),
-    ("difference", &["op_difference"]),
-    ("complement", &["op_complement"]),
-    (
-        "blend",
-        &[
-            "smin_polynomial",
-            "smin_exponential",
-            "smin_pseudonorm",
-            "union_weight",
-        ],
-    ),
-    ("offset", &["op_offset"]),
-    ("shell", &["op_shell"]),
-    ("transform", &["map_transform"]),
-    ("linear", &["map_linear"]),
-    ("taper", &["map_taper", "value_taper"]),
-    ("twist", &["map_twist", "value_twist"]),
-    ("bend", &["map_bend", "value_bend"]),
-    ("repeat", &["map_repeat", "value_repeat"]),
-    ("mirror", &["map_mirror"]),
-    ("displace", &["value_displace", "fractal_noise", "noise"]),
-];
-
 #[test]
 fn every_kind_has_its_wgsl_function_and_its_cpu_twin() {
     let wgsl_src: String = LIBRARY.iter().map(|(_, s)| *s).collect();
@@ -268,12 +227,19 @@ fn every_kind_has_its_wgsl_function_and_its_cpu_twin() {
         .unwrap()
         .map(|e| std::fs::read_to_string(e.unwrap().path()).unwrap())
         .collect();
-    for ty in all_types() {
-        let (_, fns) = TWINS
-            .iter()
-            .find(|(t, _)| *t == ty)
-            .unwrap_or_else(|| panic!("{ty} has no twin entry"));
-        for f in *fns {
+    // The registry's twins of every kind, and every primitive's distance function.
+    let prims = zeno::compile::Prim::FUNCTIONS
+        .iter()
+        .map(|f| ("primitive", f));
+    let twins = zeno::scene::KINDS
+        .iter()
+        .flat_map(|k| k.twins.iter().map(move |f| (k.name, f)))
+        .chain(prims);
+    for k in zeno::scene::KINDS {
+        assert!(!k.twins.is_empty(), "{}: no twins in the registry", k.name);
+    }
+    for (ty, f) in twins {
+        {
             assert!(
                 wgsl_src.contains(&format!("\nfn {f}(")),
                 "{ty}: no WGSL fn {f}"

@@ -4,7 +4,7 @@
 //! Corollary 4.1 need. A Bezier tube of several segments is one object per segment, as in
 //! Hart's logo (Table 2).
 
-use crate::compile::{Bound, Instr, Op, PNode, Program};
+use crate::compile::{Bound, Instr, Op, PNode, Prim, Program};
 use glam::{DMat3, DVec3};
 use std::sync::Arc;
 
@@ -94,14 +94,17 @@ impl Object {
             }
         }
         let leaf = *chain.last()?;
-        let g = match &self.prog.code[leaf].op {
-            Op::Sphere { .. } => q,
-            Op::Plane { n, .. } => *n,
-            Op::Box { h, r } => {
+        let Op::Prim(leaf) = &self.prog.code[leaf].op else {
+            return None;
+        };
+        let g = match leaf {
+            Prim::Sphere { .. } => q,
+            Prim::Plane { n, .. } => *n,
+            Prim::Box { h, r } => {
                 let core = *h - DVec3::splat(*r);
                 (q.abs() - core).max(DVec3::ZERO) * q.signum()
             }
-            Op::Capsule { a, b, .. } => {
+            Prim::Capsule { a, b, .. } => {
                 let ab = *b - *a;
                 let s = ((q - *a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
                 q - (*a + ab * s)
@@ -124,7 +127,9 @@ fn convex_chain(prog: &Program) -> Option<Vec<usize>> {
         match &prog.code[i].op {
             Op::Translate { .. } | Op::Transform { .. } => {}
             Op::Offset { d } if *d >= 0.0 => {}
-            Op::Sphere { .. } | Op::Plane { .. } | Op::Box { .. } | Op::Capsule { .. } => {
+            Op::Prim(
+                Prim::Sphere { .. } | Prim::Plane { .. } | Prim::Box { .. } | Prim::Capsule { .. },
+            ) => {
                 return kids.is_empty().then_some(chain);
             }
             _ => return None,

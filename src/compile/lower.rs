@@ -139,25 +139,25 @@ impl Lower {
         };
         match kind {
             K::Sphere { radius } => (
-                Op::Sphere { r: *radius },
+                Op::Prim(Prim::Sphere { r: *radius }),
                 info(1.0, true, true, sphere_at(DVec3::ZERO, *radius)),
             ),
             K::Plane { normal, offset } => (
                 // The format normalises the normal on load; the document keeps it as written.
-                Op::Plane {
+                Op::Prim(Prim::Plane {
                     n: normal.normalize(),
                     offset: *offset,
-                },
+                }),
                 info(1.0, true, true, None),
             ),
             K::Box {
                 half_extents,
                 rounding,
             } => (
-                Op::Box {
+                Op::Prim(Prim::Box {
                     h: *half_extents,
                     r: rounding.unwrap_or(0.0),
-                },
+                }),
                 info(
                     1.0,
                     true,
@@ -170,13 +170,16 @@ impl Lower {
                 half_height,
             } => match half_height {
                 Some(hh) => (
-                    Op::Cylinder {
+                    Op::Prim(Prim::Cylinder {
                         r: *radius,
                         hh: *hh,
-                    },
+                    }),
                     info(1.0, true, true, sphere_at(DVec3::ZERO, radius.hypot(*hh))),
                 ),
-                None => (Op::CylinderInf { r: *radius }, info(1.0, true, true, None)),
+                None => (
+                    Op::Prim(Prim::CylinderInf { r: *radius }),
+                    info(1.0, true, true, None),
+                ),
             },
             K::Cone { angle, height } => {
                 let a = angle.to_radians();
@@ -185,18 +188,18 @@ impl Lower {
                         let base = h * a.tan();
                         let c = DVec3::new(0.0, -h * 0.5, 0.0);
                         (
-                            Op::Cone {
+                            Op::Prim(Prim::Cone {
                                 tan_a: a.tan(),
                                 height: *h,
-                            },
+                            }),
                             info(1.0, true, true, sphere_at(c, (h * 0.5).hypot(base))),
                         )
                     }
                     None => (
-                        Op::ConeInf {
+                        Op::Prim(Prim::ConeInf {
                             sin_a: a.sin(),
                             cos_a: a.cos(),
-                        },
+                        }),
                         info(1.0, true, false, None),
                     ),
                 }
@@ -205,10 +208,10 @@ impl Lower {
                 major_radius,
                 minor_radius,
             } => (
-                Op::Torus {
+                Op::Prim(Prim::Torus {
                     major: *major_radius,
                     minor: *minor_radius,
-                },
+                }),
                 info(
                     1.0,
                     true,
@@ -220,7 +223,7 @@ impl Lower {
                 let a = a.unwrap_or(DVec3::new(0.0, -0.5, 0.0));
                 let b = b.unwrap_or(DVec3::new(0.0, 0.5, 0.0));
                 (
-                    Op::Capsule { a, b, r: *radius },
+                    Op::Prim(Prim::Capsule { a, b, r: *radius }),
                     info(
                         1.0,
                         true,
@@ -232,10 +235,10 @@ impl Lower {
             K::Ellipsoid { radii } => {
                 let min_r = radii.min_element();
                 (
-                    Op::Ellipsoid {
+                    Op::Prim(Prim::Ellipsoid {
                         inv_radii: radii.recip(),
                         scale: min_r,
-                    },
+                    }),
                     // Appendix E: |p / radii| has Lipschitz constant 1 / min(radii).
                     info(
                         1.0 / min_r,
@@ -263,12 +266,12 @@ impl Lower {
                     ));
                 }
                 (
-                    Op::Superquadric {
+                    Op::Prim(Prim::Superquadric {
                         inv_radii: radii.recip(),
                         p: *p,
                         q: *q,
                         scale: 1.0 / lip,
-                    },
+                    }),
                     i,
                 )
             }

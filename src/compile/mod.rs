@@ -7,6 +7,7 @@
 //! A node whose raw function has Lipschitz constant λ > 1 divides by λ (Hart Theorem 1), so
 //! parents always combine bounds. `NodeInfo::lipschitz` reports λ of the raw function.
 
+pub mod layout;
 mod lower;
 pub mod wgsl;
 
@@ -101,55 +102,48 @@ pub struct SoftKeyData {
     pub weight: f64,
 }
 
+/// Expands `kinds::leaf_ops!` into `Prim`: each leaf evaluation with its parameters, whose
+/// declaration order is the named layout both the upload and the WGSL call read.
+macro_rules! prim_table {
+    ($( $V:ident { $( $f:ident : $t:ty ),* } => $fun:ident; )*) => {
+        /// A primitive's evaluation data: the parameters of its distance function.
+        #[derive(Clone, Debug, PartialEq)]
+        pub enum Prim { $( $V { $( $f: $t ),* } ),* }
+
+        impl Prim {
+            /// Every primitive's distance function (tests check each has both twins).
+            pub const FUNCTIONS: &'static [&'static str] = &[$(stringify!($fun)),*];
+
+            /// The distance function of this name in `src/eval/prims.rs` and `shaders/`.
+            pub fn function(&self) -> &'static str {
+                match self { $( Prim::$V { .. } => stringify!($fun) ),* }
+            }
+
+            /// The named parameter layout: (name, floats) in upload order.
+            pub fn layout(&self) -> &'static [(&'static str, u32)] {
+                match self { $( Prim::$V { .. } => &[ $( (stringify!($f), <$t as layout::Param>::FLOATS) ),* ] ),* }
+            }
+
+            /// Number of floats of the parameters.
+            pub fn param_count(&self) -> usize {
+                self.layout().iter().map(|(_, n)| *n as usize).sum()
+            }
+
+            /// Appends the parameters to the upload, in layout order.
+            pub fn write_params(&self, out: &mut Vec<f32>) {
+                match self { $( Prim::$V { $($f),* } => { $( layout::Param::push($f, out); )* } ),* }
+            }
+        }
+    };
+}
+
+crate::kinds::leaf_ops!(prim_table);
+
 /// Evaluation data of one node. Lengths are in the node's input space.
 #[derive(Clone, Debug)]
 pub enum Op {
-    Sphere {
-        r: f64,
-    },
-    Plane {
-        n: DVec3,
-        offset: f64,
-    },
-    Box {
-        h: DVec3,
-        r: f64,
-    },
-    CylinderInf {
-        r: f64,
-    },
-    Cylinder {
-        r: f64,
-        hh: f64,
-    },
-    ConeInf {
-        sin_a: f64,
-        cos_a: f64,
-    },
-    Cone {
-        tan_a: f64,
-        height: f64,
-    },
-    Torus {
-        major: f64,
-        minor: f64,
-    },
-    Capsule {
-        a: DVec3,
-        b: DVec3,
-        r: f64,
-    },
-    /// Raw value times `scale` = (|p / radii| − 1) · min(radii).
-    Ellipsoid {
-        inv_radii: DVec3,
-        scale: f64,
-    },
-    Superquadric {
-        inv_radii: DVec3,
-        p: f64,
-        q: f64,
-        scale: f64,
-    },
+    /// A primitive with a fixed parameter layout (`kinds::leaf_ops!`).
+    Prim(Prim),
     BezierTube {
         segments: Arc<[BezierSegment]>,
         r: f64,

@@ -6,7 +6,7 @@
 
 pub mod looped;
 
-use super::{Op, Program};
+use super::{Op, Prim, Program};
 use crate::scene::{BlendMode, BlendOp, Falloff};
 use bytemuck::{Pod, Zeroable};
 use std::collections::{BTreeSet, HashMap};
@@ -212,11 +212,7 @@ pub fn param_count(op: &Op, leaf: bool) -> usize {
     let color = if leaf { 3 } else { 0 };
     color
         + match op {
-            Op::Sphere { .. } | Op::CylinderInf { .. } => 1,
-            Op::Plane { .. } | Op::Box { .. } | Op::Ellipsoid { .. } => 4,
-            Op::Cylinder { .. } | Op::ConeInf { .. } | Op::Cone { .. } | Op::Torus { .. } => 2,
-            Op::Capsule { .. } => 7,
-            Op::Superquadric { .. } => 6,
+            Op::Prim(pr) => pr.param_count(),
             Op::BezierTube { segments, .. } => 1 + 17 * segments.len(),
             Op::SoftObjects { keys, .. } => 6 + 5 * keys.len(),
             Op::Union | Op::Intersection | Op::Difference | Op::Complement | Op::Mirror { .. } => 0,
@@ -300,37 +296,7 @@ pub fn params_as(prog: &Program, code: Code) -> Vec<f32> {
         let start = out.len();
         let o = &mut out;
         match &ins.op {
-            Op::Sphere { r } | Op::CylinderInf { r } => o.push(*r as f32),
-            Op::Plane { n, offset } => {
-                v3(*n, o);
-                o.push(*offset as f32);
-            }
-            Op::Box { h, r } => {
-                v3(*h, o);
-                o.push(*r as f32);
-            }
-            Op::Cylinder { r, hh } => o.extend([*r as f32, *hh as f32]),
-            Op::ConeInf { sin_a, cos_a } => o.extend([*sin_a as f32, *cos_a as f32]),
-            Op::Cone { tan_a, height } => o.extend([*tan_a as f32, *height as f32]),
-            Op::Torus { major, minor } => o.extend([*major as f32, *minor as f32]),
-            Op::Capsule { a, b, r } => {
-                v3(*a, o);
-                v3(*b, o);
-                o.push(*r as f32);
-            }
-            Op::Ellipsoid { inv_radii, scale } => {
-                v3(*inv_radii, o);
-                o.push(*scale as f32);
-            }
-            Op::Superquadric {
-                inv_radii,
-                p,
-                q,
-                scale,
-            } => {
-                v3(*inv_radii, o);
-                o.extend([*p as f32, *q as f32, *scale as f32]);
-            }
+            Op::Prim(pr) => pr.write_params(o),
             Op::BezierTube { segments, r } => {
                 o.push(*r as f32);
                 for s in segments.iter() {
@@ -604,7 +570,8 @@ pub(crate) fn finish_expr(op: &Op, p: &str, v: &str, s: Site) -> String {
         Op::Bend { .. } => format!("value_bend({p}, {}, {v})", s.at(0)),
         Op::Repeat { .. } => format!("value_repeat({p}, {}, {v})", s.at(0)),
         Op::Displace { .. } => format!("value_displace({p}, {}, {v})", s.at(0)),
-        _ => v.to_string(),
+        // Leaves have no children to finish.
+        Op::Prim(_) | Op::BezierTube { .. } | Op::SoftObjects { .. } => v.to_string(),
     }
 }
 
@@ -623,17 +590,7 @@ pub(crate) fn finish_reads_point(op: &Op) -> bool {
 /// The library function a node's leaf or finish code calls (not its fold step or point map).
 pub(crate) fn node_need(op: &Op) -> Option<&'static str> {
     Some(match op {
-        Op::Sphere { .. } => "sd_sphere",
-        Op::Plane { .. } => "sd_plane",
-        Op::Box { .. } => "sd_box",
-        Op::CylinderInf { .. } => "sd_cylinder_inf",
-        Op::Cylinder { .. } => "sd_cylinder",
-        Op::ConeInf { .. } => "sd_cone_inf",
-        Op::Cone { .. } => "sd_cone",
-        Op::Torus { .. } => "sd_torus",
-        Op::Capsule { .. } => "sd_capsule",
-        Op::Ellipsoid { .. } => "sd_ellipsoid_raw",
-        Op::Superquadric { .. } => "sd_superquadric_raw",
+        Op::Prim(pr) => pr.function(),
         Op::BezierTube { .. } => "sd_bezier_tube",
         Op::SoftObjects { .. } => "sd_soft_objects_raw",
         Op::Complement => "op_complement",
@@ -698,23 +655,7 @@ pub(crate) fn leaf_expr(op: &Op, p: &str, s: Site) -> String {
     let k = |j| s.p(j);
     let v = |j| format!("pv3({})", s.at(j));
     match op {
-        Op::Sphere { .. } => format!("sd_sphere({p}, {})", k(0)),
-        Op::Plane { .. } => format!("sd_plane({p}, {}, {})", v(0), k(3)),
-        Op::Box { .. } => format!("sd_box({p}, {}, {})", v(0), k(3)),
-        Op::CylinderInf { .. } => format!("sd_cylinder_inf({p}, {})", k(0)),
-        Op::Cylinder { .. } => format!("sd_cylinder({p}, {}, {})", k(0), k(1)),
-        Op::ConeInf { .. } => format!("sd_cone_inf({p}, {}, {})", k(0), k(1)),
-        Op::Cone { .. } => format!("sd_cone({p}, {}, {})", k(0), k(1)),
-        Op::Torus { .. } => format!("sd_torus({p}, {}, {})", k(0), k(1)),
-        Op::Capsule { .. } => format!("sd_capsule({p}, {}, {}, {})", v(0), v(3), k(6)),
-        Op::Ellipsoid { .. } => format!("sd_ellipsoid_raw({p}, {}) * {}", v(0), k(3)),
-        Op::Superquadric { .. } => format!(
-            "sd_superquadric_raw({p}, {}, {}, {}) * {}",
-            v(0),
-            k(3),
-            k(4),
-            k(5)
-        ),
+        Op::Prim(pr) => prim_call(pr, p, s),
         Op::BezierTube { segments, .. } => format!(
             "sd_bezier_tube({p}, {}, {}, {})",
             s.at(1),
@@ -732,8 +673,38 @@ pub(crate) fn leaf_expr(op: &Op, p: &str, s: Site) -> String {
             k(5)
         ),
         // Interior nodes have no leaf value.
-        _ => "0.0".to_string(),
+        Op::Union
+        | Op::Intersection
+        | Op::Difference
+        | Op::Complement
+        | Op::Blend { .. }
+        | Op::Offset { .. }
+        | Op::Shell { .. }
+        | Op::Transform { .. }
+        | Op::Translate { .. }
+        | Op::Linear { .. }
+        | Op::Taper { .. }
+        | Op::Twist { .. }
+        | Op::Bend { .. }
+        | Op::Repeat { .. }
+        | Op::Mirror { .. }
+        | Op::Displace { .. } => "0.0".to_string(),
     }
+}
+
+/// A primitive's call: its distance function with each parameter of its named layout read
+/// from the buffer (`P[..]` for a float, `pv3(..)` for a vector).
+fn prim_call(pr: &Prim, p: &str, s: Site) -> String {
+    let mut at = 0;
+    let mut args = vec![p.to_string()];
+    for (_, floats) in pr.layout() {
+        args.push(match floats {
+            1 => s.p(at),
+            _ => format!("pv3({})", s.at(at)),
+        });
+        at += floats;
+    }
+    format!("{}({})", pr.function(), args.join(", "))
 }
 
 struct Gen<'a> {

@@ -83,10 +83,10 @@ pub fn sd_capsule(p: DVec3, a: DVec3, b: DVec3, r: f64) -> f64 {
 
 /// Ellipsoid as the unit sphere under a non-uniform scale (Hart Appendix E): the scaled
 /// distance `(|p / radii| - 1)` has Lipschitz constant `1 / min(radii)`, so multiplying by the
-/// smallest radius gives a bound. Returns the *raw* value; the caller scales it.
+/// smallest radius gives a bound: `scale` is that radius (over the gradient bound).
 #[inline]
-pub fn sd_ellipsoid_raw(p: DVec3, inv_radii: DVec3) -> f64 {
-    (p * inv_radii).length() - 1.0
+pub fn sd_ellipsoid(p: DVec3, inv_radii: DVec3, scale: f64) -> f64 {
+    ((p * inv_radii).length() - 1.0) * scale
 }
 
 /// The pq-norm of Hart Eq. 27 with y as the axis: `||(||(x, z)||_p, y)||_q`.
@@ -113,11 +113,11 @@ fn lp2(a: f64, b: f64, p: f64) -> f64 {
     m * (x.powf(p) + y.powf(p)).powf(1.0 / p)
 }
 
-/// Superquadric: raw pq-norm distance `pq_norm(p / radii) - 1` (the caller converts it to a
-/// Euclidean bound with Hart Eq. 28 generalised, see `compile`).
+/// Superquadric: the pq-norm distance `pq_norm(p / radii) - 1` times `scale`, which converts
+/// it to a Euclidean bound (Hart Eq. 28 generalised, see `compile`).
 #[inline]
-pub fn sd_superquadric_raw(p: DVec3, inv_radii: DVec3, e1: f64, e2: f64) -> f64 {
-    pq_norm(p * inv_radii, e1, e2) - 1.0
+pub fn sd_superquadric(p: DVec3, inv_radii: DVec3, e1: f64, e2: f64, scale: f64) -> f64 {
+    (pq_norm(p * inv_radii, e1, e2) - 1.0) * scale
 }
 
 /// Soft-object falloffs C(r) and their Lipschitz constants per unit radius.

@@ -2,30 +2,30 @@
 //! data structures: Bezier tubes (Hart Appendix C) and soft objects (Appendix D.1).
 
 use super::prims::*;
-use crate::compile::{BEZIER_PIECES, BezierSegment, Op, SoftKeyData};
+use crate::compile::{BEZIER_PIECES, BezierSegment, Op, Prim, SoftKeyData};
 use crate::scene::Falloff;
 use glam::DVec3;
 
-/// The normalised value (a distance bound) of a leaf node at `p`.
+/// Expands `kinds::leaf_ops!` into the CPU dispatch of primitives: each calls its distance
+/// function of the same name in `prims.rs` with its parameters in layout order.
+macro_rules! prim_eval {
+    ($( $V:ident { $( $f:ident : $t:ty ),* } => $fun:ident; )*) => {
+        /// The normalised value (a distance bound) of a primitive at `p`.
+        #[inline]
+        pub fn prim(pr: &Prim, p: DVec3) -> f64 {
+            match pr { $( Prim::$V { $($f),* } => $fun(p, $(*$f),*) ),* }
+        }
+    };
+}
+
+crate::kinds::leaf_ops!(prim_eval);
+
+/// The normalised value (a distance bound) of a leaf node at `p` (NaN for interior nodes,
+/// whose values combine their children's).
 #[inline]
 pub fn primitive(op: &Op, p: DVec3) -> f64 {
     match op {
-        Op::Sphere { r } => sd_sphere(p, *r),
-        Op::Plane { n, offset } => sd_plane(p, *n, *offset),
-        Op::Box { h, r } => sd_box(p, *h, *r),
-        Op::CylinderInf { r } => sd_cylinder_inf(p, *r),
-        Op::Cylinder { r, hh } => sd_cylinder(p, *r, *hh),
-        Op::ConeInf { sin_a, cos_a } => sd_cone_inf(p, *sin_a, *cos_a),
-        Op::Cone { tan_a, height } => sd_cone(p, *tan_a, *height),
-        Op::Torus { major, minor } => sd_torus(p, *major, *minor),
-        Op::Capsule { a, b, r } => sd_capsule(p, *a, *b, *r),
-        Op::Ellipsoid { inv_radii, scale } => sd_ellipsoid_raw(p, *inv_radii) * scale,
-        Op::Superquadric {
-            inv_radii,
-            p: e1,
-            q: e2,
-            scale,
-        } => sd_superquadric_raw(p, *inv_radii, *e1, *e2) * scale,
+        Op::Prim(pr) => prim(pr, p),
         Op::BezierTube { segments, r } => sd_bezier_tube(p, segments, *r),
         Op::SoftObjects {
             keys,
@@ -34,7 +34,22 @@ pub fn primitive(op: &Op, p: DVec3) -> f64 {
             inv_lip,
             bound,
         } => (sd_soft_objects_raw(p, keys, *threshold, *falloff) * inv_lip).max(bound.distance(p)),
-        _ => f64::NAN,
+        Op::Union
+        | Op::Intersection
+        | Op::Difference
+        | Op::Complement
+        | Op::Blend { .. }
+        | Op::Offset { .. }
+        | Op::Shell { .. }
+        | Op::Transform { .. }
+        | Op::Translate { .. }
+        | Op::Linear { .. }
+        | Op::Taper { .. }
+        | Op::Twist { .. }
+        | Op::Bend { .. }
+        | Op::Repeat { .. }
+        | Op::Mirror { .. }
+        | Op::Displace { .. } => f64::NAN,
     }
 }
 

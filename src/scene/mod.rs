@@ -4,14 +4,26 @@
 //! Optional fields stay `Option`s so that saving writes back exactly what was loaded; the
 //! defaults of the format are applied by accessor methods, never by rewriting the document.
 
+mod fields;
 mod parse;
 pub mod random;
 mod write;
 
-pub use parse::{LoadError, MAX_DEPTH, MAX_NODES, SceneError, from_json_str, load_file};
+pub use parse::{
+    LoadError, MAX_DEPTH, MAX_NODES, SceneError, from_json_str, from_json_value, load_file,
+};
 pub use write::{to_json_string, to_json_value};
 
+pub use fields::{
+    ANY, Arity, Choice, EACH_POSITIVE, FieldInfo, Group, KindInfo, NON_NEGATIVE, POSITIVE, Rule,
+};
+
+use fields::{Slot, choice_enum, field_json};
 use glam::DVec3;
+use random::{Always, Maybe, With};
+use random::{AnyChoice, Draw, Kids};
+use random::{bezier_points, mirror_axes, repeat_count, repeat_period, soft_keys};
+use random::{unit_vector, well_conditioned_matrix};
 use serde_json::{Map, Value};
 
 /// Largest image side in pixels the tools accept (documented in the README).
@@ -130,43 +142,36 @@ impl Scene {
     }
 }
 
-#[derive(Copy, Clone, Debug, PartialEq, Eq)]
-pub enum Axis {
-    X,
-    Y,
-    Z,
-}
+choice_enum!(Axis {
+    X = "x",
+    Y = "y",
+    Z = "z",
+});
 
 impl Axis {
     pub fn index(self) -> usize {
         self as usize
     }
-    pub fn name(self) -> &'static str {
-        ["x", "y", "z"][self as usize]
-    }
 }
 
-#[derive(Copy, Clone, Debug, PartialEq, Eq)]
-pub enum Falloff {
+choice_enum!(Falloff {
     /// Hart Eq. 31: 2r³/R³ − 3r²/R² + 1.
-    Cubic,
+    Cubic = "cubic",
     /// Wyvill et al.: (1 − r²/R²)³.
-    Wyvill,
-}
+    Wyvill = "wyvill",
+});
 
-#[derive(Copy, Clone, Debug, PartialEq, Eq)]
-pub enum BlendMode {
-    Polynomial,
-    Exponential,
-    Pseudonorm,
-}
+choice_enum!(BlendMode {
+    Polynomial = "polynomial",
+    Exponential = "exponential",
+    Pseudonorm = "pseudonorm",
+});
 
-#[derive(Copy, Clone, Debug, PartialEq, Eq)]
-pub enum BlendOp {
-    Union,
-    Intersection,
-    Difference,
-}
+choice_enum!(BlendOp {
+    Union = "union",
+    Intersection = "intersection",
+    Difference = "difference",
+});
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct SoftKey {
@@ -191,125 +196,104 @@ impl RepeatCount {
     }
 }
 
-#[derive(Clone, Debug, PartialEq)]
-pub enum NodeKind {
-    Sphere {
-        radius: f64,
-    },
-    Plane {
-        normal: DVec3,
-        offset: f64,
-    },
-    Box {
-        half_extents: DVec3,
-        rounding: Option<f64>,
-    },
-    Cylinder {
-        radius: f64,
-        half_height: Option<f64>,
-    },
-    Cone {
-        angle: f64,
-        height: Option<f64>,
-    },
-    Torus {
-        major_radius: f64,
-        minor_radius: f64,
-    },
-    Capsule {
-        a: Option<DVec3>,
-        b: Option<DVec3>,
-        radius: f64,
-    },
-    Ellipsoid {
-        radii: DVec3,
-    },
-    Superquadric {
-        radii: DVec3,
-        p: f64,
-        q: f64,
-    },
-    BezierTube {
-        points: Vec<DVec3>,
-        radius: f64,
-    },
-    SoftObjects {
-        threshold: f64,
-        keys: Vec<SoftKey>,
-        falloff: Option<Falloff>,
-    },
-    Union {
-        children: Vec<Node>,
-    },
-    Intersection {
-        children: Vec<Node>,
-    },
-    Difference {
-        children: Vec<Node>,
-    },
-    Complement {
-        child: Box<Node>,
-    },
-    Blend {
-        children: Vec<Node>,
-        radius: f64,
-        mode: Option<BlendMode>,
-        degree: Option<f64>,
-        op: Option<BlendOp>,
-    },
-    Offset {
-        child: Box<Node>,
-        distance: f64,
-    },
-    Shell {
-        child: Box<Node>,
-        thickness: f64,
-    },
-    Transform {
-        child: Box<Node>,
-        translate: Option<DVec3>,
-        rotate: Option<DVec3>,
-        scale: Option<f64>,
-    },
-    Linear {
-        child: Box<Node>,
-        /// Row-major rows.
-        matrix: [DVec3; 3],
-    },
-    Taper {
-        child: Box<Node>,
-        axis: Axis,
-        start_scale: f64,
-        end_scale: f64,
-        length: f64,
-    },
-    Twist {
-        child: Box<Node>,
-        rate: f64,
-        bound_radius: f64,
-    },
-    Bend {
-        child: Box<Node>,
-        rate: f64,
-    },
-    Repeat {
-        child: Box<Node>,
-        period: DVec3,
-        count: Option<RepeatCount>,
-    },
-    Mirror {
-        child: Box<Node>,
-        axes: Vec<Axis>,
-    },
-    Displace {
-        child: Box<Node>,
-        amplitude: f64,
-        frequency: f64,
-        octaves: Option<u32>,
-        beta: Option<u32>,
-        seed: Option<i64>,
-    },
+/// Expands `kinds::node_kinds!` into the scene's side of the registry: `NodeKind`, the
+/// `KINDS` table (names, groups, arity, fields, templates, twins), children access, and the
+/// per-kind parse, write and random functions that `parse.rs`, `write.rs` and `random.rs` call.
+macro_rules! kind_table {
+    ($( $V:ident = $name:literal, $group:ident, $arity:ident {
+        $( $f:ident : $t:ty { rule: $rule:expr $(, template: $tm:expr)? $(, default: $df:expr)?, random: $r:expr } ),* $(,)?
+    } twins [ $($twin:literal),* ]; )*) => {
+        /// A node's kind and its fields, as `SCENE_FORMAT.md` names them.
+        #[derive(Clone, Debug, PartialEq)]
+        pub enum NodeKind { $( $V { $( $f: $t ),* } ),* }
+
+        /// Registry indices of the kinds.
+        #[allow(dead_code)]
+        enum Index { $($V),* }
+
+        /// Every node kind of the format, in the format's order.
+        pub static KINDS: &[KindInfo] = &[ $( KindInfo {
+            name: $name,
+            group: Group::$group,
+            arity: Arity::$arity,
+            fields: &[ $( FieldInfo {
+                name: stringify!($f),
+                optional: <$t as Slot>::OPTIONAL,
+                children: <$t as Slot>::CHILDREN,
+                choices: <$t as Slot>::CHOICES,
+                template: field_json!($($tm)?),
+                default: field_json!($($df)?),
+            } ),* ],
+            twins: &[$($twin),*],
+        } ),* ];
+
+        impl NodeKind {
+            /// The `"type"` string of this kind.
+            pub fn type_name(&self) -> &'static str {
+                match self { $( NodeKind::$V { .. } => $name ),* }
+            }
+
+            /// The registry entry of this kind.
+            pub fn info(&self) -> &'static KindInfo {
+                let i = match self { $( NodeKind::$V { .. } => Index::$V ),* };
+                &KINDS[i as usize]
+            }
+
+            fn kids(&self) -> &[Node] {
+                match self { $( NodeKind::$V { $($f),* } => {
+                    let mut k: &[Node] = &[];
+                    $( if <$t as Slot>::CHILDREN { k = Slot::kids($f); } )*
+                    k
+                } ),* }
+            }
+
+            fn take_kids(&mut self, out: &mut Vec<Node>) {
+                match self { $( NodeKind::$V { $($f),* } => {
+                    $( Slot::take_kids($f, out); )*
+                } ),* }
+            }
+
+            /// Writes the fields (children last) into a node's JSON object.
+            fn write_fields(&self, m: &mut Map<String, Value>) {
+                match self { $( NodeKind::$V { $($f),* } => {
+                    $( if !<$t as Slot>::CHILDREN && let Some(v) = Slot::write($f) {
+                        m.insert(stringify!($f).into(), v);
+                    } )*
+                    $( if <$t as Slot>::CHILDREN && let Some(v) = Slot::write($f) {
+                        m.insert(stringify!($f).into(), v);
+                    } )*
+                } ),* }
+            }
+
+            /// Reads the fields of a node of type `ty` (fields first, then children); `None`
+            /// for an unknown type, `Some(None)` when a rule was broken (and reported).
+            fn parse_fields(cx: &mut parse::Cx, ty: &str, o: &mut parse::Obj, depth: usize) -> Option<Option<NodeKind>> {
+                match ty {
+                    $( $name => {
+                        $( let mut $f: Option<$t> = None; )*
+                        $( if !<$t as Slot>::CHILDREN { $f = <$t as Slot>::read(cx, o, stringify!($f), &$rule, depth); } )*
+                        $( if <$t as Slot>::CHILDREN { $f = <$t as Slot>::read(cx, o, stringify!($f), &$rule, depth); } )*
+                        Some(match ($($f,)*) {
+                            ($(Some($f),)*) => Some(NodeKind::$V { $($f),* }),
+                            _ => None,
+                        })
+                    } )*
+                    _ => None,
+                }
+            }
+
+            /// A kind of type `ty` with random valid fields; `None` for an unknown type.
+            fn random_fields(ty: &str, g: &mut random::Gen) -> Option<NodeKind> {
+                match ty {
+                    $( $name => Some(NodeKind::$V { $( $f: Draw::<$t>::draw(&$r, g) ),* }), )*
+                    _ => None,
+                }
+            }
+        }
+    };
 }
+
+crate::kinds::node_kinds!(kind_table);
 
 /// A node of the tree. Dropping is iterative, so trees of any depth free without recursion.
 #[derive(Clone, Debug, PartialEq)]
@@ -338,25 +322,7 @@ impl Node {
     }
 
     pub fn children(&self) -> &[Node] {
-        use NodeKind::*;
-        match &self.kind {
-            Union { children }
-            | Intersection { children }
-            | Difference { children }
-            | Blend { children, .. } => children,
-            Complement { child }
-            | Offset { child, .. }
-            | Shell { child, .. }
-            | Transform { child, .. }
-            | Linear { child, .. }
-            | Taper { child, .. }
-            | Twist { child, .. }
-            | Bend { child, .. }
-            | Repeat { child, .. }
-            | Mirror { child, .. }
-            | Displace { child, .. } => std::slice::from_ref(&**child),
-            _ => &[],
-        }
+        self.kind.kids()
     }
 
     /// Number of nodes in this subtree (iterative).
@@ -371,30 +337,7 @@ impl Node {
     }
 
     fn take_children_into(&mut self, out: &mut Vec<Node>) {
-        use NodeKind::*;
-        match &mut self.kind {
-            Union { children }
-            | Intersection { children }
-            | Difference { children }
-            | Blend { children, .. } => out.append(children),
-            Complement { child }
-            | Offset { child, .. }
-            | Shell { child, .. }
-            | Transform { child, .. }
-            | Linear { child, .. }
-            | Taper { child, .. }
-            | Twist { child, .. }
-            | Bend { child, .. }
-            | Repeat { child, .. }
-            | Mirror { child, .. }
-            | Displace { child, .. }
-                if !child.children().is_empty() =>
-            {
-                let leaf = Node::new(child.id, Sphere { radius: 1.0 });
-                out.push(std::mem::replace(&mut **child, leaf));
-            }
-            _ => {}
-        }
+        self.kind.take_kids(out);
     }
 }
 
@@ -408,82 +351,22 @@ impl Drop for Node {
     }
 }
 
-impl NodeKind {
-    pub fn type_name(&self) -> &'static str {
-        use NodeKind::*;
-        match self {
-            Sphere { .. } => "sphere",
-            Plane { .. } => "plane",
-            Box { .. } => "box",
-            Cylinder { .. } => "cylinder",
-            Cone { .. } => "cone",
-            Torus { .. } => "torus",
-            Capsule { .. } => "capsule",
-            Ellipsoid { .. } => "ellipsoid",
-            Superquadric { .. } => "superquadric",
-            BezierTube { .. } => "bezier_tube",
-            SoftObjects { .. } => "soft_objects",
-            Union { .. } => "union",
-            Intersection { .. } => "intersection",
-            Difference { .. } => "difference",
-            Complement { .. } => "complement",
-            Blend { .. } => "blend",
-            Offset { .. } => "offset",
-            Shell { .. } => "shell",
-            Transform { .. } => "transform",
-            Linear { .. } => "linear",
-            Taper { .. } => "taper",
-            Twist { .. } => "twist",
-            Bend { .. } => "bend",
-            Repeat { .. } => "repeat",
-            Mirror { .. } => "mirror",
-            Displace { .. } => "displace",
-        }
-    }
+/// The registry entry of a `"type"`.
+pub fn kind_info(ty: &str) -> Option<&'static KindInfo> {
+    KINDS.iter().find(|k| k.name == ty)
 }
 
-/// Every `"type"` of the format, grouped as the format's tables group them.
-pub const PRIMITIVE_TYPES: &[&str] = &[
-    "sphere",
-    "plane",
-    "box",
-    "cylinder",
-    "cone",
-    "torus",
-    "capsule",
-    "ellipsoid",
-    "superquadric",
-    "bezier_tube",
-    "soft_objects",
-];
-pub const OPERATION_TYPES: &[&str] = &[
-    "union",
-    "intersection",
-    "difference",
-    "complement",
-    "blend",
-    "offset",
-    "shell",
-];
-pub const DEFORMATION_TYPES: &[&str] = &[
-    "transform",
-    "linear",
-    "taper",
-    "twist",
-    "bend",
-    "repeat",
-    "mirror",
-];
-pub const NOISE_TYPES: &[&str] = &["displace"];
-
-/// All node types of the format.
+/// All node types of the format, in the format's order.
 pub fn all_types() -> impl Iterator<Item = &'static str> {
-    PRIMITIVE_TYPES
+    KINDS.iter().map(|k| k.name)
+}
+
+/// The node types of one group.
+pub fn types_in(group: Group) -> impl Iterator<Item = &'static str> {
+    KINDS
         .iter()
-        .chain(OPERATION_TYPES)
-        .chain(DEFORMATION_TYPES)
-        .chain(NOISE_TYPES)
-        .copied()
+        .filter(move |k| k.group == group)
+        .map(|k| k.name)
 }
 
 /// The built-in default scene (also `assets/scenes/default.json`).

@@ -10,7 +10,7 @@ pub const MAX_DEPTH: usize = 4096;
 /// Most nodes accepted in one document.
 pub const MAX_NODES: usize = 1_000_000;
 /// Most control points of a Bezier tube and keys of a soft object.
-const MAX_LIST: usize = 100_000;
+pub(super) const MAX_LIST: usize = 100_000;
 
 /// One broken rule, at one JSON path.
 #[derive(Clone, Debug, PartialEq)]
@@ -89,13 +89,24 @@ fn parse_document(text: &str, file: &str) -> Result<Scene, LoadError> {
         Ok(v) => v,
         Err(e) => return Err(fail("$", format!("invalid JSON: {e}"))),
     };
+    let scene = from_value(&value, file);
+    drop(value);
+    scene
+}
+
+/// Validates a scene document already read as JSON (the editor's document is one); `file`
+/// names it in error messages. Call on a large stack for deep documents (as
+/// [`from_json_str`] does).
+pub fn from_json_value(value: &Value, file: &str) -> Result<Scene, LoadError> {
+    stacker::grow(256 << 20, || from_value(value, file))
+}
+
+fn from_value(value: &Value, file: &str) -> Result<Scene, LoadError> {
     let mut cx = Cx {
         errors: Vec::new(),
         next_id: 0,
     };
-    let scene = cx.document(&value);
-    drop(value);
-    match scene {
+    match cx.document(value) {
         Some(s) if cx.errors.is_empty() => Ok(s),
         _ => {
             if cx.errors.is_empty() {
@@ -112,19 +123,19 @@ fn parse_document(text: &str, file: &str) -> Result<Scene, LoadError> {
     }
 }
 
-struct Cx {
+pub(crate) struct Cx {
     errors: Vec<SceneError>,
     next_id: u64,
 }
 
 /// A JSON object being read: remembers which keys were consumed so unknown ones are reported.
-struct Obj<'a> {
+pub(crate) struct Obj<'a> {
     map: &'a Map<String, Value>,
-    path: String,
+    pub(super) path: String,
     used: Vec<&'static str>,
 }
 
-fn join(path: &str, key: &str) -> String {
+pub(super) fn join(path: &str, key: &str) -> String {
     if path.is_empty() || path == "$" {
         key.to_string()
     } else {
@@ -133,7 +144,7 @@ fn join(path: &str, key: &str) -> String {
 }
 
 impl Cx {
-    fn err(&mut self, path: impl Into<String>, rule: impl Into<String>) {
+    pub(super) fn err(&mut self, path: impl Into<String>, rule: impl Into<String>) {
         if self.errors.len() < 100 {
             self.errors.push(SceneError {
                 path: path.into(),
@@ -142,7 +153,7 @@ impl Cx {
         }
     }
 
-    fn obj<'a>(&mut self, v: &'a Value, path: &str, what: &str) -> Option<Obj<'a>> {
+    pub(super) fn obj<'a>(&mut self, v: &'a Value, path: &str, what: &str) -> Option<Obj<'a>> {
         match v.as_object() {
             Some(map) => Some(Obj {
                 map,
@@ -157,7 +168,7 @@ impl Cx {
     }
 
     /// Reports the keys of `o` that no reader consumed.
-    fn finish(&mut self, o: &Obj, allowed: &str) {
+    pub(super) fn finish(&mut self, o: &Obj, allowed: &str) {
         for k in o.map.keys() {
             if !o.used.contains(&k.as_str()) {
                 self.err(
@@ -168,12 +179,12 @@ impl Cx {
         }
     }
 
-    fn get<'a>(&mut self, o: &mut Obj<'a>, key: &'static str) -> Option<&'a Value> {
+    pub(super) fn get<'a>(&mut self, o: &mut Obj<'a>, key: &'static str) -> Option<&'a Value> {
         o.used.push(key);
         o.map.get(key)
     }
 
-    fn req<'a>(&mut self, o: &mut Obj<'a>, key: &'static str) -> Option<&'a Value> {
+    pub(super) fn req<'a>(&mut self, o: &mut Obj<'a>, key: &'static str) -> Option<&'a Value> {
         let v = self.get(o, key);
         if v.is_none() {
             self.err(join(&o.path, key), "required field is missing");
@@ -181,7 +192,7 @@ impl Cx {
         v
     }
 
-    fn num(&mut self, v: &Value, path: &str) -> Option<f64> {
+    pub(super) fn num(&mut self, v: &Value, path: &str) -> Option<f64> {
         match v.as_f64() {
             Some(x) if x.is_finite() => Some(x),
             Some(_) => {
@@ -226,7 +237,7 @@ impl Cx {
         self.f64_rule(o, key, required, |x| x > 0.0, "must be > 0")
     }
 
-    fn int_value(&mut self, v: &Value, path: &str, min: i64, max: i64) -> Option<i64> {
+    pub(super) fn int_value(&mut self, v: &Value, path: &str, min: i64, max: i64) -> Option<i64> {
         let n = match v {
             Value::Number(n) => n.as_i64().or_else(|| {
                 n.as_f64()
@@ -267,7 +278,7 @@ impl Cx {
         self.int_value(v, &join(&o.path, key), min, max)
     }
 
-    fn vec3_value(&mut self, v: &Value, path: &str) -> Option<DVec3> {
+    pub(super) fn vec3_value(&mut self, v: &Value, path: &str) -> Option<DVec3> {
         let Some(a) = v.as_array().filter(|a| a.len() == 3) else {
             self.err(path, "must be an array of 3 numbers");
             return None;
@@ -285,21 +296,6 @@ impl Cx {
             self.get(o, key)?
         };
         self.vec3_value(v, &join(&o.path, key))
-    }
-
-    fn positive_vec3(&mut self, o: &mut Obj, key: &'static str) -> Option<DVec3> {
-        let v = self.vec3(o, key, true)?;
-        let mut ok = true;
-        for i in 0..3 {
-            if v[i] <= 0.0 {
-                self.err(
-                    format!("{}[{i}]", join(&o.path, key)),
-                    format!("each component must be > 0 (got {})", v[i]),
-                );
-                ok = false;
-            }
-        }
-        ok.then_some(v)
     }
 
     fn color_value(&mut self, v: &Value, path: &str) -> Option<DVec3> {
@@ -337,26 +333,6 @@ impl Cx {
             Some(s) => Some(s),
             None => {
                 self.err(join(&o.path, key), "must be a string");
-                None
-            }
-        }
-    }
-
-    fn choice<T: Copy>(
-        &mut self,
-        o: &mut Obj,
-        key: &'static str,
-        options: &[(&str, T)],
-    ) -> Option<T> {
-        let s = self.string(o, key, false)?;
-        match options.iter().find(|(name, _)| *name == s) {
-            Some((_, t)) => Some(*t),
-            None => {
-                let names: Vec<String> = options.iter().map(|(n, _)| format!("\"{n}\"")).collect();
-                self.err(
-                    join(&o.path, key),
-                    format!("must be one of {} (got \"{s}\")", names.join(", ")),
-                );
                 None
             }
         }
@@ -553,7 +529,7 @@ impl Cx {
         Some(r)
     }
 
-    fn child(&mut self, o: &mut Obj, depth: usize) -> Option<std::boxed::Box<Node>> {
+    pub(super) fn child(&mut self, o: &mut Obj, depth: usize) -> Option<std::boxed::Box<Node>> {
         let v = self.req(o, "child")?;
         if v.is_array() {
             self.err(join(&o.path, "child"), "\"child\" is one node, not a list");
@@ -563,7 +539,7 @@ impl Cx {
         self.node(v, path, depth + 1).map(std::boxed::Box::new)
     }
 
-    fn children(&mut self, o: &mut Obj, depth: usize) -> Option<Vec<Node>> {
+    pub(super) fn children(&mut self, o: &mut Obj, depth: usize) -> Option<Vec<Node>> {
         let v = self.req(o, "children")?;
         let path = join(&o.path, "children");
         let Some(arr) = v.as_array() else {
@@ -606,390 +582,20 @@ impl Cx {
         let name = self.string(&mut o, "name", false).map(str::to_string);
         let color = self.color(&mut o, "color");
         let extra = self.extra(&mut o, "extra");
-        let (kind, fields) = match ty {
-            "sphere" => (
-                self.positive(&mut o, "radius", true)
-                    .map(|radius| NodeKind::Sphere { radius }),
-                "radius",
-            ),
-            "plane" => {
-                let n = self.vec3(&mut o, "normal", true);
-                let offset = self.f64_field(&mut o, "offset", true);
-                let normal = match n {
-                    Some(n) if n.length() > 0.0 && n.length().is_finite() => Some(n),
-                    Some(_) => {
-                        self.err(join(&path, "normal"), "normal must be non-zero");
-                        None
-                    }
-                    None => None,
-                };
-                (
-                    normal
-                        .zip(offset)
-                        .map(|(normal, offset)| NodeKind::Plane { normal, offset }),
-                    "normal, offset",
-                )
-            }
-            "box" => {
-                let h = self.positive_vec3(&mut o, "half_extents");
-                let r = self.f64_rule(&mut o, "rounding", false, |x| x >= 0.0, "must be >= 0");
-                let mut kind = h.map(|half_extents| NodeKind::Box {
-                    half_extents,
-                    rounding: r,
-                });
-                if let (Some(h), Some(r)) = (h, r)
-                    && r > h.min_element()
-                {
-                    self.err(
-                        join(&path, "rounding"),
-                        format!(
-                            "rounding must not exceed the smallest half extent {} (got {r})",
-                            h.min_element()
-                        ),
-                    );
-                    kind = None;
-                }
-                (kind, "half_extents, rounding")
-            }
-            "cylinder" => {
-                let radius = self.positive(&mut o, "radius", true);
-                let half_height = self.positive(&mut o, "half_height", false);
-                (
-                    radius.map(|radius| NodeKind::Cylinder {
-                        radius,
-                        half_height,
-                    }),
-                    "radius, half_height",
-                )
-            }
-            "cone" => {
-                let angle = self.f64_rule(
-                    &mut o,
-                    "angle",
-                    true,
-                    |x| x > 0.0 && x < 90.0,
-                    "angle is in degrees from the axis, in (0, 90)",
-                );
-                let height = self.positive(&mut o, "height", false);
-                (
-                    angle.map(|angle| NodeKind::Cone { angle, height }),
-                    "angle, height",
-                )
-            }
-            "torus" => {
-                let major = self.positive(&mut o, "major_radius", true);
-                let minor = self.positive(&mut o, "minor_radius", true);
-                (
-                    major
-                        .zip(minor)
-                        .map(|(major_radius, minor_radius)| NodeKind::Torus {
-                            major_radius,
-                            minor_radius,
-                        }),
-                    "major_radius, minor_radius",
-                )
-            }
-            "capsule" => {
-                let a = self.vec3(&mut o, "a", false);
-                let b = self.vec3(&mut o, "b", false);
-                let radius = self.positive(&mut o, "radius", true);
-                (
-                    radius.map(|radius| NodeKind::Capsule { a, b, radius }),
-                    "a, b, radius",
-                )
-            }
-            "ellipsoid" => (
-                self.positive_vec3(&mut o, "radii")
-                    .map(|radii| NodeKind::Ellipsoid { radii }),
-                "radii",
-            ),
-            "superquadric" => {
-                let radii = self.positive_vec3(&mut o, "radii");
-                let p = self.positive(&mut o, "p", true);
-                let q = self.positive(&mut o, "q", true);
-                let kind = match (radii, p, q) {
-                    (Some(radii), Some(p), Some(q)) => Some(NodeKind::Superquadric { radii, p, q }),
-                    _ => None,
-                };
-                (kind, "radii, p, q")
-            }
-            "bezier_tube" => {
-                let points = self.req(&mut o, "points").and_then(|v| {
-                    let pp = join(&path, "points");
-                    let arr = v.as_array();
-                    match arr {
-                        Some(a) if a.len() >= 4 && (a.len() - 1) % 3 == 0 && a.len() <= MAX_LIST => {
-                            let pts: Vec<_> = a
-                                .iter()
-                                .enumerate()
-                                .filter_map(|(i, p)| self.vec3_value(p, &format!("{pp}[{i}]")))
-                                .collect();
-                            (pts.len() == a.len()).then_some(pts)
-                        }
-                        _ => {
-                            self.err(
-                                pp,
-                                format!(
-                                    "must be a list of 3n+1 control points (n >= 1, at most {MAX_LIST} points)"
-                                ),
-                            );
-                            None
-                        }
-                    }
-                });
-                let radius = self.positive(&mut o, "radius", true);
-                (
-                    points
-                        .zip(radius)
-                        .map(|(points, radius)| NodeKind::BezierTube { points, radius }),
-                    "points, radius",
-                )
-            }
-            "soft_objects" => {
-                let threshold = self.positive(&mut o, "threshold", true);
-                let keys = self
-                    .req(&mut o, "keys")
-                    .and_then(|v| self.soft_keys(v, &path));
-                let falloff = self.choice(
-                    &mut o,
-                    "falloff",
-                    &[("cubic", Falloff::Cubic), ("wyvill", Falloff::Wyvill)],
-                );
-                let kind = match (threshold, keys) {
-                    (Some(threshold), Some(keys)) => Some(NodeKind::SoftObjects {
-                        threshold,
-                        keys,
-                        falloff,
-                    }),
-                    _ => None,
-                };
-                (kind, "threshold, keys, falloff")
-            }
-            "union" | "intersection" | "difference" => {
-                let children = self.children(&mut o, depth);
-                let kind = children.map(|children| match ty {
-                    "union" => NodeKind::Union { children },
-                    "intersection" => NodeKind::Intersection { children },
-                    _ => NodeKind::Difference { children },
-                });
-                (kind, "children")
-            }
-            "complement" => (
-                self.child(&mut o, depth)
-                    .map(|child| NodeKind::Complement { child }),
-                "child",
-            ),
-            "blend" => {
-                let radius = self.positive(&mut o, "radius", true);
-                let mode = self.choice(
-                    &mut o,
-                    "mode",
-                    &[
-                        ("polynomial", BlendMode::Polynomial),
-                        ("exponential", BlendMode::Exponential),
-                        ("pseudonorm", BlendMode::Pseudonorm),
-                    ],
-                );
-                let degree = self.f64_rule(&mut o, "degree", false, |x| x >= 1.0, "must be >= 1");
-                let op = self.choice(
-                    &mut o,
-                    "op",
-                    &[
-                        ("union", BlendOp::Union),
-                        ("intersection", BlendOp::Intersection),
-                        ("difference", BlendOp::Difference),
-                    ],
-                );
-                let children = self.children(&mut o, depth);
-                let kind = match (children, radius) {
-                    (Some(children), Some(radius)) => Some(NodeKind::Blend {
-                        children,
-                        radius,
-                        mode,
-                        degree,
-                        op,
-                    }),
-                    _ => None,
-                };
-                (kind, "children, radius, mode, degree, op")
-            }
-            "offset" => {
-                let distance = self.f64_field(&mut o, "distance", true);
-                let child = self.child(&mut o, depth);
-                (
-                    child
-                        .zip(distance)
-                        .map(|(child, distance)| NodeKind::Offset { child, distance }),
-                    "child, distance",
-                )
-            }
-            "shell" => {
-                let thickness = self.positive(&mut o, "thickness", true);
-                let child = self.child(&mut o, depth);
-                (
-                    child
-                        .zip(thickness)
-                        .map(|(child, thickness)| NodeKind::Shell { child, thickness }),
-                    "child, thickness",
-                )
-            }
-            "transform" => {
-                let translate = self.vec3(&mut o, "translate", false);
-                let rotate = self.vec3(&mut o, "rotate", false);
-                let scale = self.positive(&mut o, "scale", false);
-                let child = self.child(&mut o, depth);
-                (
-                    child.map(|child| NodeKind::Transform {
-                        child,
-                        translate,
-                        rotate,
-                        scale,
-                    }),
-                    "child, translate, rotate, scale",
-                )
-            }
-            "linear" => {
-                let matrix = self
-                    .req(&mut o, "matrix")
-                    .and_then(|v| self.matrix(v, &path));
-                let child = self.child(&mut o, depth);
-                (
-                    child
-                        .zip(matrix)
-                        .map(|(child, matrix)| NodeKind::Linear { child, matrix }),
-                    "child, matrix",
-                )
-            }
-            "taper" => {
-                let axis = self.axis_field(&mut o, "axis");
-                let start = self.positive(&mut o, "start_scale", true);
-                let end = self.positive(&mut o, "end_scale", true);
-                let length = self.positive(&mut o, "length", true);
-                let child = self.child(&mut o, depth);
-                let kind = match (child, axis, start, end, length) {
-                    (Some(child), Some(axis), Some(start_scale), Some(end_scale), Some(length)) => {
-                        Some(NodeKind::Taper {
-                            child,
-                            axis,
-                            start_scale,
-                            end_scale,
-                            length,
-                        })
-                    }
-                    _ => None,
-                };
-                (kind, "child, axis, start_scale, end_scale, length")
-            }
-            "twist" => {
-                let rate = self.f64_field(&mut o, "rate", true);
-                let bound_radius = self.positive(&mut o, "bound_radius", true);
-                let child = self.child(&mut o, depth);
-                let kind = match (child, rate, bound_radius) {
-                    (Some(child), Some(rate), Some(bound_radius)) => Some(NodeKind::Twist {
-                        child,
-                        rate,
-                        bound_radius,
-                    }),
-                    _ => None,
-                };
-                (kind, "child, rate, bound_radius")
-            }
-            "bend" => {
-                let rate = self.f64_field(&mut o, "rate", true);
-                let child = self.child(&mut o, depth);
-                (
-                    child
-                        .zip(rate)
-                        .map(|(child, rate)| NodeKind::Bend { child, rate }),
-                    "child, rate",
-                )
-            }
-            "repeat" => {
-                let period = self.vec3(&mut o, "period", true).and_then(|p| {
-                    let mut ok = true;
-                    for i in 0..3 {
-                        if p[i] < 0.0 {
-                            self.err(
-                                format!("{}[{i}]", join(&path, "period")),
-                                format!("each period must be >= 0 (got {})", p[i]),
-                            );
-                            ok = false;
-                        }
-                    }
-                    ok.then_some(p)
-                });
-                let count = self
-                    .get(&mut o, "count")
-                    .map(|v| self.repeat_count(v, &path));
-                let child = self.child(&mut o, depth);
-                let kind = match (child, period, count) {
-                    (Some(child), Some(period), None) => Some(NodeKind::Repeat {
-                        child,
-                        period,
-                        count: None,
-                    }),
-                    (Some(child), Some(period), Some(Some(c))) => Some(NodeKind::Repeat {
-                        child,
-                        period,
-                        count: Some(c),
-                    }),
-                    _ => None,
-                };
-                (kind, "child, period, count")
-            }
-            "mirror" => {
-                let axes = self.req(&mut o, "axes").and_then(|v| self.axes(v, &path));
-                let child = self.child(&mut o, depth);
-                (
-                    child
-                        .zip(axes)
-                        .map(|(child, axes)| NodeKind::Mirror { child, axes }),
-                    "child, axes",
-                )
-            }
-            "displace" => {
-                let amplitude = self.f64_field(&mut o, "amplitude", true);
-                let frequency = self.positive(&mut o, "frequency", true);
-                let octaves = self
-                    .int_field(&mut o, "octaves", false, 1, MAX_OCTAVES as i64)
-                    .map(|x| x as u32);
-                let beta = match self.get(&mut o, "beta") {
-                    Some(v) => match v.as_f64() {
-                        Some(b) if b == 1.0 || b == 2.0 => Some(b as u32),
-                        _ => {
-                            self.err(join(&path, "beta"), "must be 1 or 2");
-                            None
-                        }
-                    },
-                    None => None,
-                };
-                let seed = self.int_field(&mut o, "seed", false, i64::MIN + 1, i64::MAX);
-                let child = self.child(&mut o, depth);
-                let kind = match (child, amplitude, frequency) {
-                    (Some(child), Some(amplitude), Some(frequency)) => Some(NodeKind::Displace {
-                        child,
-                        amplitude,
-                        frequency,
-                        octaves,
-                        beta,
-                        seed,
-                    }),
-                    _ => None,
-                };
-                (kind, "child, amplitude, frequency, octaves, beta, seed")
-            }
-            other => {
-                let known: Vec<&str> = all_types().collect();
-                self.err(
-                    join(&path, "type"),
-                    format!(
-                        "unknown node type \"{other}\" (known: {})",
-                        known.join(", ")
-                    ),
-                );
-                return None;
-            }
+        let Some(kind) = NodeKind::parse_fields(self, ty, &mut o, depth) else {
+            let known: Vec<&str> = all_types().collect();
+            self.err(
+                join(&path, "type"),
+                format!(
+                    "unknown node type \"{other}\" (known: {})",
+                    known.join(", "),
+                    other = ty
+                ),
+            );
+            return None;
         };
+        let kind = kind.filter(|k| self.cross_field_rules(k, &path));
+        let fields = kind_info(ty).map(KindInfo::field_names).unwrap_or_default();
         self.finish(&o, &format!("type, name, color, extra, {fields}"));
         Some(Node {
             id,
@@ -1000,120 +606,23 @@ impl Cx {
         })
     }
 
-    fn soft_keys(&mut self, v: &Value, path: &str) -> Option<Vec<SoftKey>> {
-        let kp = join(path, "keys");
-        let Some(arr) = v
-            .as_array()
-            .filter(|a| !a.is_empty() && a.len() <= MAX_LIST)
-        else {
+    /// Rules between fields of one node (each field's own rule is the registry's).
+    fn cross_field_rules(&mut self, kind: &NodeKind, path: &str) -> bool {
+        if let NodeKind::Box {
+            half_extents: h,
+            rounding: Some(r),
+        } = kind
+            && *r > h.min_element()
+        {
             self.err(
-                kp,
-                format!("must be a non-empty list of keys (at most {MAX_LIST})"),
+                join(path, "rounding"),
+                format!(
+                    "rounding must not exceed the smallest half extent {} (got {r})",
+                    h.min_element()
+                ),
             );
-            return None;
-        };
-        let mut out = Vec::with_capacity(arr.len());
-        for (i, k) in arr.iter().enumerate() {
-            let p = format!("{kp}[{i}]");
-            let Some(mut o) = self.obj(k, &p, "a soft-object key") else {
-                continue;
-            };
-            let center = self.vec3(&mut o, "center", true);
-            let radius = self.positive(&mut o, "radius", true);
-            let weight = self.f64_rule(
-                &mut o,
-                "weight",
-                true,
-                |w| w != 0.0,
-                "must be non-zero (negative = negative key)",
-            );
-            self.finish(&o, "center, radius, weight");
-            if let (Some(center), Some(radius), Some(weight)) = (center, radius, weight) {
-                out.push(SoftKey {
-                    center,
-                    radius,
-                    weight,
-                });
-            }
+            return false;
         }
-        (out.len() == arr.len()).then_some(out)
-    }
-
-    fn matrix(&mut self, v: &Value, path: &str) -> Option<[DVec3; 3]> {
-        let mp = join(path, "matrix");
-        let Some(rows) = v.as_array().filter(|a| a.len() == 3) else {
-            self.err(mp, "must be 3 rows of 3 numbers (row-major)");
-            return None;
-        };
-        let r: Vec<Option<DVec3>> = rows
-            .iter()
-            .enumerate()
-            .map(|(i, row)| self.vec3_value(row, &format!("{mp}[{i}]")))
-            .collect();
-        let m = [r[0]?, r[1]?, r[2]?];
-        let mat = glam::DMat3::from_cols(m[0], m[1], m[2]).transpose();
-        let sv = crate::linalg::singular_values(mat);
-        if sv[2].is_nan() || sv[2] <= 1e-9 * sv[0] {
-            self.err(mp, "matrix must be invertible (well conditioned: smallest singular value > 1e-9 x largest)");
-            return None;
-        }
-        Some(m)
-    }
-
-    fn axis_value(&mut self, v: &Value, path: &str) -> Option<Axis> {
-        match v.as_str() {
-            Some("x") => Some(Axis::X),
-            Some("y") => Some(Axis::Y),
-            Some("z") => Some(Axis::Z),
-            _ => {
-                self.err(path, "must be \"x\", \"y\" or \"z\"");
-                None
-            }
-        }
-    }
-
-    fn axis_field(&mut self, o: &mut Obj, key: &'static str) -> Option<Axis> {
-        let v = self.req(o, key)?;
-        self.axis_value(v, &join(&o.path, key))
-    }
-
-    fn axes(&mut self, v: &Value, path: &str) -> Option<Vec<Axis>> {
-        let ap = join(path, "axes");
-        let Some(arr) = v.as_array() else {
-            self.err(
-                ap,
-                "must be a list of distinct axes among \"x\", \"y\", \"z\"",
-            );
-            return None;
-        };
-        let mut out: Vec<Axis> = Vec::new();
-        for (i, a) in arr.iter().enumerate() {
-            let p = format!("{ap}[{i}]");
-            let ax = self.axis_value(a, &p)?;
-            if out.contains(&ax) {
-                self.err(p, "each axis may appear once");
-                return None;
-            }
-            out.push(ax);
-        }
-        Some(out)
-    }
-
-    fn repeat_count(&mut self, v: &Value, path: &str) -> Option<RepeatCount> {
-        let cp = join(path, "count");
-        if v.is_array() {
-            let Some(a) = v.as_array().filter(|a| a.len() == 3) else {
-                self.err(cp, "must be an integer or 3 integers, each >= 1");
-                return None;
-            };
-            let mut out = [0u32; 3];
-            for i in 0..3 {
-                out[i] = self.int_value(&a[i], &format!("{cp}[{i}]"), 1, 1_000_000)? as u32;
-            }
-            Some(RepeatCount::PerAxis(out))
-        } else {
-            self.int_value(v, &cp, 1, 1_000_000)
-                .map(|n| RepeatCount::All(n as u32))
-        }
+        true
     }
 }

@@ -87,178 +87,157 @@ pub fn random_tree(size: usize, rng: &mut SplitMix64, ids: &mut Ids) -> Node {
 
 type ChildFn<'a> = dyn FnMut(&mut SplitMix64, &mut Ids) -> Node + 'a;
 
-fn random_kind(ty: &str, rng: &mut SplitMix64, ids: &mut Ids, child: &mut ChildFn) -> NodeKind {
-    use NodeKind as K;
-    let mut one = |rng: &mut SplitMix64, ids: &mut Ids| Box::new(child(rng, ids));
-    match ty {
-        "sphere" => K::Sphere {
-            radius: rng.range(0.2, 1.2),
-        },
-        "plane" => K::Plane {
-            normal: v3(rng, -1.0, 1.0).normalize_or(DVec3::Y),
-            offset: rng.range(-1.0, 1.0),
-        },
-        "box" => {
-            let h = v3(rng, 0.2, 1.0);
-            K::Box {
-                half_extents: h,
-                rounding: Some(rng.range(0.0, h.min_element())),
-            }
-        }
-        "cylinder" => K::Cylinder {
-            radius: rng.range(0.2, 1.0),
-            half_height: (rng.unit() < 0.8).then(|| rng.range(0.2, 1.0)),
-        },
-        "cone" => K::Cone {
-            angle: rng.range(5.0, 80.0),
-            height: (rng.unit() < 0.8).then(|| rng.range(0.3, 1.5)),
-        },
-        "torus" => K::Torus {
-            major_radius: rng.range(0.4, 1.0),
-            minor_radius: rng.range(0.05, 0.35),
-        },
-        "capsule" => K::Capsule {
-            a: Some(v3(rng, -0.7, 0.7)),
-            b: Some(v3(rng, -0.7, 0.7)),
-            radius: rng.range(0.1, 0.5),
-        },
-        "ellipsoid" => K::Ellipsoid {
-            radii: v3(rng, 0.2, 1.2),
-        },
-        "superquadric" => K::Superquadric {
-            radii: v3(rng, 0.3, 1.0),
-            p: rng.range(1.0, 8.0),
-            q: rng.range(1.0, 8.0),
-        },
-        "bezier_tube" => {
-            let n = 1 + (rng.next_u64() % 3) as usize;
-            K::BezierTube {
-                points: (0..3 * n + 1).map(|_| v3(rng, -1.0, 1.0)).collect(),
-                radius: rng.range(0.05, 0.3),
-            }
-        }
-        "soft_objects" => {
-            let n = 1 + (rng.next_u64() % 6) as usize;
-            K::SoftObjects {
-                threshold: rng.range(0.2, 0.8),
-                keys: (0..n)
-                    .map(|i| SoftKey {
-                        center: v3(rng, -0.8, 0.8),
-                        radius: rng.range(0.4, 1.2),
-                        weight: if i > 0 && rng.unit() < 0.25 {
-                            -rng.range(0.2, 1.0)
-                        } else {
-                            rng.range(0.5, 1.5)
-                        },
-                    })
-                    .collect(),
-                falloff: Some(pick(rng, &[Falloff::Cubic, Falloff::Wyvill])),
-            }
-        }
-        "union" | "intersection" | "difference" => {
-            let n = 1 + (rng.next_u64() % 3) as usize;
-            let children = (0..n).map(|_| child(rng, ids)).collect();
-            match ty {
-                "union" => K::Union { children },
-                "intersection" => K::Intersection { children },
-                _ => K::Difference { children },
-            }
-        }
-        "complement" => K::Complement {
-            child: one(rng, ids),
-        },
-        "blend" => {
-            let n = 2 + (rng.next_u64() % 2) as usize;
-            K::Blend {
-                children: (0..n).map(|_| child(rng, ids)).collect(),
-                radius: rng.range(0.05, 0.6),
-                mode: Some(pick(
-                    rng,
-                    &[
-                        BlendMode::Polynomial,
-                        BlendMode::Exponential,
-                        BlendMode::Pseudonorm,
-                    ],
-                )),
-                degree: Some(rng.range(1.0, 8.0)),
-                op: Some(pick(
-                    rng,
-                    &[BlendOp::Union, BlendOp::Intersection, BlendOp::Difference],
-                )),
-            }
-        }
-        "offset" => K::Offset {
-            child: one(rng, ids),
-            distance: rng.range(-0.1, 0.3),
-        },
-        "shell" => K::Shell {
-            child: one(rng, ids),
-            thickness: rng.range(0.01, 0.2),
-        },
-        "transform" => K::Transform {
-            child: one(rng, ids),
-            translate: Some(v3(rng, -1.0, 1.0)),
-            rotate: Some(v3(rng, -180.0, 180.0)),
-            scale: Some(rng.range(0.3, 2.0)),
-        },
-        "linear" => {
-            let matrix = loop {
-                let m = [v3(rng, -1.5, 1.5), v3(rng, -1.5, 1.5), v3(rng, -1.5, 1.5)];
-                let sv = crate::linalg::singular_values(crate::linalg::from_rows(&m));
-                if sv[2] > 0.2 * sv[0] {
-                    break m;
-                }
-            };
-            K::Linear {
-                child: one(rng, ids),
-                matrix,
-            }
-        }
-        "taper" => K::Taper {
-            child: one(rng, ids),
-            axis: pick(rng, &[Axis::X, Axis::Y, Axis::Z]),
-            start_scale: rng.range(0.3, 1.5),
-            end_scale: rng.range(0.3, 1.5),
-            length: rng.range(0.5, 2.0),
-        },
-        "twist" => K::Twist {
-            child: one(rng, ids),
-            rate: rng.range(-90.0, 90.0),
-            bound_radius: rng.range(1.0, 2.5),
-        },
-        "bend" => K::Bend {
-            child: one(rng, ids),
-            rate: rng.range(-40.0, 40.0),
-        },
-        "repeat" => K::Repeat {
-            child: one(rng, ids),
-            period: DVec3::new(
-                pick(rng, &[0.0, 3.0, 4.0]),
-                pick(rng, &[0.0, 3.0, 4.0]),
-                pick(rng, &[0.0, 3.0, 4.0]),
-            ),
-            count: if rng.unit() < 0.5 {
-                None
-            } else {
-                Some(RepeatCount::All(1 + (rng.next_u64() % 4) as u32))
-            },
-        },
-        "mirror" => K::Mirror {
-            child: one(rng, ids),
-            axes: match rng.next_u64() % 3 {
-                0 => vec![Axis::X],
-                1 => vec![Axis::X, Axis::Z],
-                _ => vec![Axis::Y, Axis::Z, Axis::X],
-            },
-        },
-        "displace" => K::Displace {
-            child: one(rng, ids),
-            amplitude: rng.range(-0.3, 0.3),
-            frequency: rng.range(0.5, 4.0),
-            octaves: Some(1 + (rng.next_u64() % 6) as u32),
-            beta: Some(pick(rng, &[1, 2])),
-            seed: Some((rng.next_u64() % 1000) as i64),
-        },
-        _ => K::Sphere { radius: 1.0 },
+/// What a field's `random` spec draws from: the generator, the ids, and where children come
+/// from.
+pub struct Gen<'a, 'b> {
+    pub rng: &'a mut SplitMix64,
+    ids: &'a mut Ids,
+    child: &'a mut ChildFn<'b>,
+}
+
+/// A `random` spec of the registry (`kinds::node_kinds!`): draws a valid value of type `T`.
+pub trait Draw<T> {
+    fn draw(&self, g: &mut Gen) -> T;
+}
+
+/// Uniform in [lo, hi).
+impl Draw<f64> for (f64, f64) {
+    fn draw(&self, g: &mut Gen) -> f64 {
+        g.rng.range(self.0, self.1)
     }
+}
+
+/// Each component uniform in [lo, hi).
+impl Draw<DVec3> for (f64, f64) {
+    fn draw(&self, g: &mut Gen) -> DVec3 {
+        v3(g.rng, self.0, self.1)
+    }
+}
+
+/// Uniform in [lo, hi] (integers).
+impl Draw<u32> for (u32, u32) {
+    fn draw(&self, g: &mut Gen) -> u32 {
+        self.0 + (g.rng.next_u64() % (self.1 - self.0 + 1) as u64) as u32
+    }
+}
+
+impl Draw<i64> for (i64, i64) {
+    fn draw(&self, g: &mut Gen) -> i64 {
+        self.0 + (g.rng.next_u64() % (self.1 - self.0 + 1) as u64) as i64
+    }
+}
+
+/// An optional field that is always present.
+pub struct Always<S>(pub S);
+
+impl<T, S: Draw<T>> Draw<Option<T>> for Always<S> {
+    fn draw(&self, g: &mut Gen) -> Option<T> {
+        Some(self.0.draw(g))
+    }
+}
+
+/// An optional field present with probability `p`.
+pub struct Maybe<S>(pub f64, pub S);
+
+impl<T, S: Draw<T>> Draw<Option<T>> for Maybe<S> {
+    fn draw(&self, g: &mut Gen) -> Option<T> {
+        (g.rng.unit() < self.0).then(|| self.1.draw(g))
+    }
+}
+
+/// A value drawn by a function (values with rules between their parts).
+pub struct With<T>(pub fn(&mut SplitMix64) -> T);
+
+impl<T> Draw<T> for With<T> {
+    fn draw(&self, g: &mut Gen) -> T {
+        (self.0)(g.rng)
+    }
+}
+
+/// Any value of an enumeration.
+pub struct AnyChoice;
+
+impl<T: Choice> Draw<T> for AnyChoice {
+    fn draw(&self, g: &mut Gen) -> T {
+        pick(g.rng, T::ALL)
+    }
+}
+
+/// Children from the tree's generator: one, or one to three.
+pub struct Kids;
+
+impl Draw<Box<Node>> for Kids {
+    fn draw(&self, g: &mut Gen) -> Box<Node> {
+        Box::new((g.child)(g.rng, g.ids))
+    }
+}
+
+impl Draw<Vec<Node>> for Kids {
+    fn draw(&self, g: &mut Gen) -> Vec<Node> {
+        let n = 1 + (g.rng.next_u64() % 3) as usize;
+        (0..n).map(|_| (g.child)(g.rng, g.ids)).collect()
+    }
+}
+
+pub fn unit_vector(rng: &mut SplitMix64) -> DVec3 {
+    v3(rng, -1.0, 1.0).normalize_or(DVec3::Y)
+}
+
+pub fn bezier_points(rng: &mut SplitMix64) -> Vec<DVec3> {
+    let n = 1 + (rng.next_u64() % 3) as usize;
+    (0..3 * n + 1).map(|_| v3(rng, -1.0, 1.0)).collect()
+}
+
+pub fn soft_keys(rng: &mut SplitMix64) -> Vec<SoftKey> {
+    let n = 1 + (rng.next_u64() % 6) as usize;
+    (0..n)
+        .map(|i| SoftKey {
+            center: v3(rng, -0.8, 0.8),
+            radius: rng.range(0.4, 1.2),
+            weight: if i > 0 && rng.unit() < 0.25 {
+                -rng.range(0.2, 1.0)
+            } else {
+                rng.range(0.5, 1.5)
+            },
+        })
+        .collect()
+}
+
+/// Rows of a matrix whose condition number is at most 5.
+pub fn well_conditioned_matrix(rng: &mut SplitMix64) -> [DVec3; 3] {
+    loop {
+        let m = [v3(rng, -1.5, 1.5), v3(rng, -1.5, 1.5), v3(rng, -1.5, 1.5)];
+        let sv = crate::linalg::singular_values(crate::linalg::from_rows(&m));
+        if sv[2] > 0.2 * sv[0] {
+            return m;
+        }
+    }
+}
+
+pub fn repeat_period(rng: &mut SplitMix64) -> DVec3 {
+    DVec3::new(
+        pick(rng, &[0.0, 3.0, 4.0]),
+        pick(rng, &[0.0, 3.0, 4.0]),
+        pick(rng, &[0.0, 3.0, 4.0]),
+    )
+}
+
+pub fn repeat_count(rng: &mut SplitMix64) -> RepeatCount {
+    RepeatCount::All(1 + (rng.next_u64() % 4) as u32)
+}
+
+pub fn mirror_axes(rng: &mut SplitMix64) -> Vec<Axis> {
+    match rng.next_u64() % 3 {
+        0 => vec![Axis::X],
+        1 => vec![Axis::X, Axis::Z],
+        _ => vec![Axis::Y, Axis::Z, Axis::X],
+    }
+}
+
+/// A kind of type `ty` with fields drawn by the registry's `random` specs. Panics on a name
+/// that is not a node type (callers pass names from `all_types`).
+fn random_kind(ty: &str, rng: &mut SplitMix64, ids: &mut Ids, child: &mut ChildFn) -> NodeKind {
+    let mut g = Gen { rng, ids, child };
+    NodeKind::random_fields(ty, &mut g)
+        .unwrap_or_else(|| panic!("random_kind: \"{ty}\" is not a node type"))
 }

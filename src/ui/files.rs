@@ -3,7 +3,7 @@
 //! (which keeps the document's own path), and reloading a file changed on disk.
 
 use super::App;
-use super::document::Document;
+use crate::document::Document;
 use crate::scene;
 use eframe::egui;
 use std::path::{Path, PathBuf};

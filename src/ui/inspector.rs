@@ -5,7 +5,7 @@
 //! it; a drag is one undo step.
 
 use super::App;
-use super::document::{choices, editable_fields, optional_fields};
+use crate::document::{choices, editable_fields, optional_fields};
 use eframe::egui;
 use serde_json::{Value, json};
 
@@ -252,7 +252,7 @@ pub fn show(app: &mut App, ui: &mut egui::Ui) {
         .and_then(Value::as_str)
         .unwrap_or("")
         .to_string();
-    ui.label(format!("{kind} at {}", super::document::json_path(&path)));
+    ui.label(format!("{kind} at {}", crate::document::json_path(&path)));
     // What the compiler proved about this node.
     let prog = app.program();
     let info = app

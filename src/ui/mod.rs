@@ -3,7 +3,6 @@
 //! The document model lives in [`document`] (no egui); the viewport's GPU objects live in
 //! egui-wgpu callback resources ([`viewport`]); this file holds plain UI state only.
 
-pub mod document;
 pub mod export;
 mod files;
 mod inspector;
@@ -12,9 +11,9 @@ mod panels;
 pub mod viewport;
 
 use crate::compile::compile;
+use crate::document::{Document, NodePath};
 use crate::gpu::{PresentMode, SceneUpload};
 use crate::scene;
-use document::{Document, NodePath};
 use eframe::egui;
 use export::{Export, ExportSettings};
 pub use files::autosave_path;

@@ -1,9 +1,9 @@
 //! The editor's panels other than the viewport and inspector: menu bar, node tree, status
 //! bar, heatmap legend, and the dialogs (open, save as, unsaved changes, export).
 
-use super::document::{CATEGORIES, Document, Ids, NodePath, Step, child_steps};
 use super::export::AA_CHOICES;
 use super::{App, Pending, Prompt};
+use crate::document::{Document, Ids, NodePath, Step, categories, child_steps};
 use eframe::egui;
 use serde_json::Value;
 use std::path::PathBuf;
@@ -197,12 +197,12 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
 pub fn kind_menu(ui: &mut egui::Ui, label: &str, filter: fn(&str) -> bool) -> Option<String> {
     let mut chosen = None;
     ui.menu_button(label, |ui| {
-        for (cat, kinds) in CATEGORIES {
-            let kinds: Vec<&str> = kinds.iter().copied().filter(|k| filter(k)).collect();
+        for (cat, kinds) in categories() {
+            let kinds: Vec<&str> = kinds.into_iter().filter(|k| filter(k)).collect();
             if kinds.is_empty() {
                 continue;
             }
-            ui.menu_button(*cat, |ui| {
+            ui.menu_button(cat, |ui| {
                 for k in kinds {
                     if ui.button(k).clicked() {
                         chosen = Some(k.to_string());
@@ -227,7 +227,7 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
                     app.select(p);
                 }
                 if let Some(k) = kind_menu(ui, "Wrap", |k| {
-                    super::document::arity(k) != super::document::Arity::Leaf
+                    crate::document::arity(k) != crate::document::Arity::Leaf
                 }) {
                     app.doc.wrap(&sel, &k);
                 }

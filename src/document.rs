@@ -18,46 +18,26 @@ pub enum Step {
 
 pub type NodePath = Vec<Step>;
 
-/// Node kinds by menu category: the format's own groups.
-pub const CATEGORIES: &[(&str, &[&str])] = &[
-    ("Primitives", scene::PRIMITIVE_TYPES),
-    ("Operations", scene::OPERATION_TYPES),
-    ("Transforms and deformations", scene::DEFORMATION_TYPES),
-    ("Noise", scene::NOISE_TYPES),
-];
+pub use crate::scene::Arity;
 
-/// A new node of `kind` with sensible values; operations get `children` (or `child`).
+/// Node kinds by menu category: the format's own groups (the registry's order).
+pub fn categories() -> Vec<(&'static str, Vec<&'static str>)> {
+    scene::Group::ALL
+        .iter()
+        .map(|g| (g.title(), scene::types_in(*g).collect()))
+        .collect()
+}
+
+/// A new node of `kind` with the registry's template values; operations get `children` (or
+/// `child`), a sphere where none is given.
 pub fn template(kind: &str, children: Vec<Value>) -> Value {
-    let mut v = match kind {
-        "sphere" => json!({"radius": 0.5}),
-        "plane" => json!({"normal": [0.0, 1.0, 0.0], "offset": -1.0}),
-        "box" => json!({"half_extents": [0.4, 0.4, 0.4]}),
-        "cylinder" => json!({"radius": 0.3, "half_height": 0.5}),
-        "cone" => json!({"angle": 30.0, "height": 1.0}),
-        "torus" => json!({"major_radius": 0.5, "minor_radius": 0.15}),
-        "capsule" => json!({"a": [0, -0.4, 0], "b": [0, 0.4, 0], "radius": 0.2}),
-        "ellipsoid" => json!({"radii": [0.6, 0.4, 0.3]}),
-        "superquadric" => json!({"radii": [0.5, 0.5, 0.5], "p": 4.0, "q": 4.0}),
-        "bezier_tube" => {
-            json!({"points": [[-0.6, 0, 0], [-0.2, 0.5, 0], [0.2, -0.5, 0], [0.6, 0, 0]], "radius": 0.1})
+    let mut m = Map::new();
+    let info = scene::kind_info(kind);
+    for f in info.map(|k| k.fields).unwrap_or_default() {
+        if let Some(t) = f.template {
+            m.insert(f.name.into(), t());
         }
-        "soft_objects" => json!({"threshold": 0.5, "keys": [
-            {"center": [-0.3, 0, 0], "radius": 0.6, "weight": 1},
-            {"center": [0.3, 0, 0], "radius": 0.6, "weight": 1}]}),
-        "blend" => json!({"radius": 0.2}),
-        "offset" => json!({"distance": 0.05}),
-        "shell" => json!({"thickness": 0.02}),
-        "transform" => json!({"translate": [0.0, 0.0, 0.0]}),
-        "linear" => json!({"matrix": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]}),
-        "taper" => json!({"axis": "y", "start_scale": 1.0, "end_scale": 0.5, "length": 1.0}),
-        "twist" => json!({"rate": 45.0, "bound_radius": 1.0}),
-        "bend" => json!({"rate": 20.0}),
-        "repeat" => json!({"period": [2.0, 0.0, 2.0], "count": 3}),
-        "mirror" => json!({"axes": ["x"]}),
-        "displace" => json!({"amplitude": 0.05, "frequency": 4.0, "octaves": 3}),
-        _ => json!({}),
-    };
-    let m = v.as_object_mut().expect("templates are objects");
+    }
     m.insert("type".into(), json!(kind));
     let mut kids = children;
     match arity(kind) {
@@ -76,23 +56,11 @@ pub fn template(kind: &str, children: Vec<Value>) -> Value {
         }
         Arity::Leaf => {}
     }
-    v
-}
-
-#[derive(Copy, Clone, Debug, PartialEq, Eq)]
-pub enum Arity {
-    Leaf,
-    One,
-    Many,
+    Value::Object(m)
 }
 
 pub fn arity(kind: &str) -> Arity {
-    match kind {
-        "union" | "intersection" | "difference" | "blend" => Arity::Many,
-        "complement" | "offset" | "shell" | "transform" | "linear" | "taper" | "twist" | "bend"
-        | "repeat" | "mirror" | "displace" => Arity::One,
-        _ => Arity::Leaf,
-    }
+    scene::kind_info(kind).map_or(Arity::Leaf, |k| k.arity)
 }
 
 /// Sets `key` in `m` to `value`, or removes it for `None`.
@@ -506,13 +474,12 @@ impl Document {
 
     /// Re-validates the document; true when it parses (and the scene is updated).
     fn reparse(&mut self) -> bool {
-        let text = self.value.to_string();
         let name = self
             .path
             .as_ref()
             .map(|p| p.display().to_string())
             .unwrap_or_else(|| "document".into());
-        match scene::from_json_str(&text, &name) {
+        match scene::from_json_value(&self.value, &name) {
             Ok(s) => {
                 if s != self.scene {
                     self.scene = s;
@@ -836,48 +803,32 @@ pub fn editable_fields(v: &Value) -> Vec<(String, Value)> {
         .collect()
 }
 
-/// Optional fields of each kind (with a default to add) that a node may lack.
+/// Optional fields of each kind (with the value to add) that a node may lack.
 pub fn optional_fields(kind: &str) -> Vec<(&'static str, Value)> {
     let mut out: Vec<(&'static str, Value)> =
         vec![("name", json!("node")), ("color", json!([0.8, 0.8, 0.8]))];
-    out.extend(match kind {
-        "box" => vec![("rounding", json!(0.0))],
-        "cylinder" => vec![("half_height", json!(0.5))],
-        "cone" => vec![("height", json!(1.0))],
-        "capsule" => vec![("a", json!([0, -0.5, 0])), ("b", json!([0, 0.5, 0]))],
-        "soft_objects" => vec![("falloff", json!("cubic"))],
-        "blend" => vec![
-            ("mode", json!("polynomial")),
-            ("degree", json!(2.0)),
-            ("op", json!("union")),
-        ],
-        "transform" => vec![
-            ("translate", json!([0, 0, 0])),
-            ("rotate", json!([0, 0, 0])),
-            ("scale", json!(1.0)),
-        ],
-        "repeat" => vec![("count", json!(3))],
-        "displace" => vec![
-            ("octaves", json!(1)),
-            ("beta", json!(2)),
-            ("seed", json!(0)),
-        ],
-        _ => vec![],
-    });
+    let fields = scene::kind_info(kind).map(|k| k.fields).unwrap_or_default();
+    out.extend(
+        fields
+            .iter()
+            .filter(|f| f.optional)
+            .filter_map(|f| Some((f.name, (f.default?)()))),
+    );
     out
 }
 
-/// The choices of a string field, if it is an enumeration.
+/// The choices of a string field, if it is an enumeration (field names of enumerations are
+/// unique across the registry).
 pub fn choices(field: &str) -> Option<&'static [&'static str]> {
-    Some(match field {
-        "mode" => &["polynomial", "exponential", "pseudonorm"],
-        "op" => &["union", "intersection", "difference"],
-        "falloff" => &["cubic", "wyvill"],
-        "axis" => &["x", "y", "z"],
-        // Only lights have a "type" the inspector shows (a node's type is not a field).
-        "type" => &["directional", "point"],
-        _ => return None,
-    })
+    // Only lights have a "type" the inspector shows (a node's type is not a field).
+    if field == "type" {
+        return Some(&["directional", "point"]);
+    }
+    scene::KINDS
+        .iter()
+        .filter_map(|k| k.field(field))
+        .map(|f| f.choices)
+        .find(|c| !c.is_empty())
 }
 
 /// An empty object for building sections.
@@ -895,17 +846,14 @@ mod tests {
 
     #[test]
     fn every_template_is_a_valid_node() {
-        for (_, kinds) in CATEGORIES {
-            for kind in *kinds {
+        for (_, kinds) in categories() {
+            for kind in kinds {
                 let mut d = doc();
                 assert!(d.replace(&[], template(kind, vec![])));
                 assert!(d.problem.is_none(), "{kind}: {:?}", d.problem);
             }
         }
-        let all: Vec<&str> = CATEGORIES
-            .iter()
-            .flat_map(|(_, k)| k.iter().copied())
-            .collect();
+        let all: Vec<&str> = categories().into_iter().flat_map(|(_, k)| k).collect();
         for ty in scene::all_types() {
             assert!(all.contains(&ty), "{ty} missing from the add menu");
         }
