@@ -3,23 +3,21 @@
 // projection and extend the bound with sqrt(d^2 + max(g, 0)^2).
 // Keep in sync with src/eval/deform.rs (same names).
 
-// Parameters at P[k ..]: inverse rotation (9, column-major), translation (3), scale, 1/scale.
+// Parameters at P[k ..]: the TRANSFORM layout (compile::layout); matrices column-major.
+// needs: pmat3
 fn map_transform(p: vec3<f32>, k: u32) -> vec3<f32> {
-    let m = mat3x3<f32>(
-        vec3<f32>(P[k], P[k + 1u], P[k + 2u]),
-        vec3<f32>(P[k + 3u], P[k + 4u], P[k + 5u]),
-        vec3<f32>(P[k + 6u], P[k + 7u], P[k + 8u]));
-    let t = vec3<f32>(P[k + 9u], P[k + 10u], P[k + 11u]);
-    return m * (p - t) * P[k + 13u];
+    let m = pmat3(k + TRANSFORM_ROT_INV);
+    return m * (p - pv3(k + TRANSFORM_T)) * P[k + TRANSFORM_INV_S];
 }
 
-// Parameters at P[k ..]: inverse matrix (9, column-major).
+fn pmat3(k: u32) -> mat3x3<f32> {
+    return mat3x3<f32>(pv3(k), pv3(k + 3u), pv3(k + 6u));
+}
+
+// Parameters at P[k ..]: the LINEAR layout.
+// needs: pmat3
 fn map_linear(p: vec3<f32>, k: u32) -> vec3<f32> {
-    let m = mat3x3<f32>(
-        vec3<f32>(P[k], P[k + 1u], P[k + 2u]),
-        vec3<f32>(P[k + 3u], P[k + 4u], P[k + 5u]),
-        vec3<f32>(P[k + 6u], P[k + 7u], P[k + 8u]));
-    return m * p;
+    return pmat3(k + LINEAR_INV) * p;
 }
 
 fn component(p: vec3<f32>, axis: u32) -> f32 {
@@ -62,25 +60,26 @@ fn extend(d: f32, g: f32) -> f32 {
     return g;
 }
 
-// Parameters at P[k ..]: start, end, length, rho, 1/Lipschitz.
+// Parameters at P[k ..]: the TAPER layout.
 // needs: clamp_radial, component, with_component
 fn map_taper(p: vec3<f32>, axis: u32, k: u32) -> vec3<f32> {
-    let q = clamp_radial(p, axis, P[k + 3u]);
+    let q = clamp_radial(p, axis, P[k + TAPER_RHO]);
     let h = component(q, axis);
-    let r = P[k] + (P[k + 1u] - P[k]) * clamp(h / P[k + 2u], 0.0, 1.0);
+    let start = P[k + TAPER_START];
+    let r = start + (P[k + TAPER_END] - start) * clamp(h / P[k + TAPER_LENGTH], 0.0, 1.0);
     return with_component(q / r, axis, h);
 }
 
 // needs: radial_excess, extend
 fn value_taper(p: vec3<f32>, axis: u32, k: u32, child: f32) -> f32 {
-    return extend(radial_excess(p, axis, P[k + 3u]), child * P[k + 4u]);
+    return extend(radial_excess(p, axis, P[k + TAPER_RHO]), child * P[k + TAPER_INV_LIP]);
 }
 
-// Parameters at P[k ..]: rate (radians per unit), rho, 1/Lipschitz.
+// Parameters at P[k ..]: the TWIST layout (rate in radians per unit).
 // needs: clamp_radial
 fn map_twist(p: vec3<f32>, k: u32) -> vec3<f32> {
-    let q = clamp_radial(p, 1u, P[k + 1u]);
-    let a = -P[k] * q.y;
+    let q = clamp_radial(p, 1u, P[k + TWIST_RHO]);
+    let a = -P[k + TWIST_RATE] * q.y;
     let s = sin(a);
     let c = cos(a);
     return vec3<f32>(c * q.x + s * q.z, q.y, -s * q.x + c * q.z);
@@ -88,12 +87,12 @@ fn map_twist(p: vec3<f32>, k: u32) -> vec3<f32> {
 
 // needs: radial_excess, extend
 fn value_twist(p: vec3<f32>, k: u32, child: f32) -> f32 {
-    return extend(radial_excess(p, 1u, P[k + 1u]), child * P[k + 2u]);
+    return extend(radial_excess(p, 1u, P[k + TWIST_RHO]), child * P[k + TWIST_INV_LIP]);
 }
 
-// Parameters at P[k ..]: k (radians per unit), r_in, r_out, 1/Lipschitz.
+// Parameters at P[k ..]: the BEND layout (k in radians per unit).
 fn map_bend(p: vec3<f32>, k: u32) -> vec3<f32> {
-    let rate = P[k];
+    let rate = P[k + BEND_K];
     if (rate == 0.0) {
         return p;
     }
@@ -101,23 +100,25 @@ fn map_bend(p: vec3<f32>, k: u32) -> vec3<f32> {
     let rc = 1.0 / abs(rate);
     let v = vec2<f32>(p.x, rc - s * p.y);
     let theta = atan2(v.x, v.y);
-    let rho = clamp(length(v), P[k + 1u], P[k + 2u]);
+    let rho = clamp(length(v), P[k + BEND_R_IN], P[k + BEND_R_OUT]);
     return vec3<f32>(theta * rc, s * (rc - rho), p.z);
 }
 
 // needs: extend
 fn value_bend(p: vec3<f32>, k: u32, child: f32) -> f32 {
-    let rate = P[k];
+    let rate = P[k + BEND_K];
     if (rate == 0.0) {
         return child;
     }
-    let g = child * P[k + 3u];
+    let g = child * P[k + BEND_INV_LIP];
     let rho = length(vec2<f32>(p.x, 1.0 / abs(rate) - sign(rate) * p.y));
-    if (rho > P[k + 2u]) {
-        return extend(rho - P[k + 2u], g);
+    let r_out = P[k + BEND_R_OUT];
+    if (rho > r_out) {
+        return extend(rho - r_out, g);
     }
-    if (rho < P[k + 1u]) {
-        let d = P[k + 1u] - rho;
+    let r_in = P[k + BEND_R_IN];
+    if (rho < r_in) {
+        let d = r_in - rho;
         return max(d, g - d);
     }
     return g;
@@ -144,37 +145,41 @@ fn face_distance(x: f32, period: f32, count: f32) -> f32 {
     return min(lo, hi);
 }
 
-// Parameters at P[k ..]: period (3), count (3, 0 = unlimited), gap (< 0: none).
+// Parameters at P[k ..]: the REPEAT layout (count 0 = unlimited, gap < 0: none).
 // needs: cell_index
 fn map_repeat(p: vec3<f32>, k: u32) -> vec3<f32> {
+    let period = pv3(k + REPEAT_PERIOD);
+    let count = pv3(k + REPEAT_COUNT);
     var q = p;
-    if (P[k] > 0.0) {
-        q.x = p.x - P[k] * cell_index(p.x, P[k], P[k + 3u]);
+    if (period.x > 0.0) {
+        q.x = p.x - period.x * cell_index(p.x, period.x, count.x);
     }
-    if (P[k + 1u] > 0.0) {
-        q.y = p.y - P[k + 1u] * cell_index(p.y, P[k + 1u], P[k + 4u]);
+    if (period.y > 0.0) {
+        q.y = p.y - period.y * cell_index(p.y, period.y, count.y);
     }
-    if (P[k + 2u] > 0.0) {
-        q.z = p.z - P[k + 2u] * cell_index(p.z, P[k + 2u], P[k + 5u]);
+    if (period.z > 0.0) {
+        q.z = p.z - period.z * cell_index(p.z, period.z, count.z);
     }
     return q;
 }
 
 // needs: face_distance
 fn value_repeat(p: vec3<f32>, k: u32, child: f32) -> f32 {
-    let gap = P[k + 6u];
+    let gap = P[k + REPEAT_GAP];
     if (gap < 0.0) {
         return child;
     }
+    let period = pv3(k + REPEAT_PERIOD);
+    let count = pv3(k + REPEAT_COUNT);
     var b = 3.0e38;
-    if (P[k] > 0.0) {
-        b = min(b, face_distance(p.x, P[k], P[k + 3u]));
+    if (period.x > 0.0) {
+        b = min(b, face_distance(p.x, period.x, count.x));
     }
-    if (P[k + 1u] > 0.0) {
-        b = min(b, face_distance(p.y, P[k + 1u], P[k + 4u]));
+    if (period.y > 0.0) {
+        b = min(b, face_distance(p.y, period.y, count.y));
     }
-    if (P[k + 2u] > 0.0) {
-        b = min(b, face_distance(p.z, P[k + 2u], P[k + 5u]));
+    if (period.z > 0.0) {
+        b = min(b, face_distance(p.z, period.z, count.z));
     }
     return min(child, b + gap);
 }

@@ -8,11 +8,11 @@ fn c1(t: f32) -> f32 {
 }
 
 fn lattice_grad(lat: u32, i: i32, j: i32, k: i32) -> vec3<f32> {
-    let h0 = u32(P[lat + u32(i & 255)]);
-    let h1 = u32(P[lat + ((h0 + u32(j & 255)) & 255u)]);
-    let h2 = u32(P[lat + ((h1 + u32(k & 255)) & 255u)]);
-    let g = lat + 256u + 3u * h2;
-    return vec3<f32>(P[g], P[g + 1u], P[g + 2u]);
+    let perm = lat + NOISE_PERM;
+    let h0 = u32(P[perm + u32(i & 255)]);
+    let h1 = u32(P[perm + ((h0 + u32(j & 255)) & 255u)]);
+    let h2 = u32(P[perm + ((h1 + u32(k & 255)) & 255u)]);
+    return pv3(lat + NOISE_GRADS + 3u * h2);
 }
 
 // needs: c1, lattice_grad
@@ -44,9 +44,10 @@ fn fractal_noise(lat: u32, p: vec3<f32>, octaves: u32, beta: u32) -> f32 {
     return sum;
 }
 
-// Parameters at P[k ..]: amplitude, frequency, 1/Lipschitz, octaves, beta, then the lattice.
+// Parameters at P[k ..]: the DISPLACE layout, then the lattice (NOISE layout).
 // needs: fractal_noise
 fn value_displace(p: vec3<f32>, k: u32, child: f32) -> f32 {
-    let n = fractal_noise(k + 5u, p * P[k + 1u], u32(P[k + 3u]), u32(P[k + 4u]));
-    return (child + P[k] * n) * P[k + 2u];
+    let octaves = u32(P[k + DISPLACE_OCTAVES]);
+    let n = fractal_noise(k + DISPLACE_LATTICE, p * P[k + DISPLACE_FREQ], octaves, u32(P[k + DISPLACE_BETA]));
+    return (child + P[k + DISPLACE_AMP] * n) * P[k + DISPLACE_INV_LIP];
 }

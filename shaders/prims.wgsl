@@ -99,15 +99,15 @@ fn falloff_wyvill(r2: f32, big_r2: f32) -> f32 {
     return s * s * s;
 }
 
-// Soft objects, raw (Hart Eq. 32). Keys at P[base ..]: center, radius, weight (5 floats each).
+// Soft objects, raw (Hart Eq. 32). Keys at P[base ..]: the SOFT_KEY layout each.
 // `wyvill` selects the falloff.
 // needs: falloff_cubic, falloff_wyvill
 fn sd_soft_objects_raw(x: vec3<f32>, base: u32, count: u32, threshold: f32, wyvill: bool) -> f32 {
     var sum = 0.0;
     for (var i = 0u; i < count; i = i + 1u) {
-        let k = base + 5u * i;
-        let c = vec3<f32>(P[k], P[k + 1u], P[k + 2u]);
-        let radius = P[k + 3u];
+        let k = base + SOFT_KEY_LEN * i;
+        let c = pv3(k + SOFT_KEY_CENTER);
+        let radius = P[k + SOFT_KEY_RADIUS];
         let d = x - c;
         let r2 = dot(d, d);
         if (r2 >= radius * radius) {
@@ -119,7 +119,7 @@ fn sd_soft_objects_raw(x: vec3<f32>, base: u32, count: u32, threshold: f32, wyvi
         } else {
             w = falloff_cubic(sqrt(r2), radius);
         }
-        sum = sum + P[k + 4u] * w;
+        sum = sum + P[k + SOFT_KEY_WEIGHT] * w;
     }
     return threshold - sum;
 }
@@ -129,17 +129,16 @@ fn bezier(p0: vec3<f32>, p1: vec3<f32>, p2: vec3<f32>, p3: vec3<f32>, t: f32) ->
     return p0 * (u * u * u) + p1 * (3.0 * u * u * t) + p2 * (3.0 * u * t * t) + p3 * (t * t * t);
 }
 
-// Distance from x to a cubic Bezier segment at P[k ..] (4 control points, hull centre and
-// radius, chord error: 17 floats), or `best` if the segment cannot beat it: the CPU's
+// Distance from x to a cubic Bezier segment at P[k ..] (the BEZIER_SEGMENT layout), or `best` if the segment cannot beat it: the CPU's
 // algorithm (pieces refined in order of their chord lower bound, only while they can win).
 // needs: bezier
 fn bezier_segment_distance(x: vec3<f32>, k: u32, best_in: f32) -> f32 {
     var best = best_in;
-    let p0 = vec3<f32>(P[k], P[k + 1u], P[k + 2u]);
-    let p1 = vec3<f32>(P[k + 3u], P[k + 4u], P[k + 5u]);
-    let p2 = vec3<f32>(P[k + 6u], P[k + 7u], P[k + 8u]);
-    let p3 = vec3<f32>(P[k + 9u], P[k + 10u], P[k + 11u]);
-    let err = P[k + 16u];
+    let p0 = pv3(k + BEZIER_SEGMENT_P);
+    let p1 = pv3(k + BEZIER_SEGMENT_P + 3u);
+    let p2 = pv3(k + BEZIER_SEGMENT_P + 6u);
+    let p3 = pv3(k + BEZIER_SEGMENT_P + 9u);
+    let err = P[k + BEZIER_SEGMENT_CHORD_ERROR];
     var lower: array<f32, 8>;
     var a = p0;
     for (var i = 0u; i < 8u; i = i + 1u) {
@@ -202,8 +201,8 @@ fn bezier_segment_distance(x: vec3<f32>, k: u32, best_in: f32) -> f32 {
 fn sd_bezier_tube(x: vec3<f32>, base: u32, count: u32, r: f32) -> f32 {
     var best = 3.0e38;
     for (var i = 0u; i < count; i = i + 1u) {
-        let k = base + 17u * i;
-        let hull = length(x - vec3<f32>(P[k + 12u], P[k + 13u], P[k + 14u])) - P[k + 15u];
+        let k = base + BEZIER_SEGMENT_LEN * i;
+        let hull = length(x - pv3(k + BEZIER_SEGMENT_HULL_CENTER)) - P[k + BEZIER_SEGMENT_HULL_RADIUS];
         if (hull < best) {
             best = bezier_segment_distance(x, k, best);
         }

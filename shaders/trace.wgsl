@@ -6,7 +6,7 @@
 
 fn threshold(t: f32, p: vec3<f32>) -> f32 {
     // The reference's rule, floored at a few f32 ulps of the position.
-    return max(max(F.march.y * t * F.march.z, 1e-7), 4.8e-7 * length(p));
+    return max(max(F.epsilon * t * F.pixel_angle, 1e-7), 4.8e-7 * length(p));
 }
 
 struct March {
@@ -22,7 +22,7 @@ fn march(origin: vec3<f32>, dir: vec3<f32>) -> March {
     var m = March(0.0, 0u, 2u, false);
     var sgn = 1.0;
     loop {
-        if (m.steps >= F.size.z) {
+        if (m.steps >= F.max_steps) {
             m.outcome = 2u;
             break;
         }
@@ -39,7 +39,7 @@ fn march(origin: vec3<f32>, dir: vec3<f32>) -> March {
             break;
         }
         m.t = m.t + d;
-        if (m.t > F.march.x) {
+        if (m.t > F.max_distance) {
             m.outcome = 1u;
             break;
         }
@@ -73,7 +73,7 @@ fn normal_at(p: vec3<f32>, h: f32, fallback: vec3<f32>) -> vec3<f32> {
 fn shadow(origin: vec3<f32>, dir: vec3<f32>, max_t: f32, eps: f32, softness: f32) -> f32 {
     var t = 0.0;
     var vis = 1.0;
-    for (var i = 0u; i < F.size.z; i = i + 1u) {
+    for (var i = 0u; i < F.max_steps; i = i + 1u) {
         let d = sdf(origin + dir * t);
         if (d < eps) {
             return 0.0;
@@ -91,7 +91,7 @@ fn shadow(origin: vec3<f32>, dir: vec3<f32>, max_t: f32, eps: f32, softness: f32
 
 // needs: normal_at, sdf_color
 fn shade(p: vec3<f32>, dir: vec3<f32>, t: f32, inside: bool) -> vec3<f32> {
-    let h = max(0.1 * t * F.march.z, 1e-5 * (1.0 + length(p)));
+    let h = max(0.1 * t * F.pixel_angle, 1e-5 * (1.0 + length(p)));
     var n = normal_at(p, h, -dir);
     if (inside) {
         n = -n;
@@ -101,12 +101,12 @@ fn shade(p: vec3<f32>, dir: vec3<f32>, t: f32, inside: bool) -> vec3<f32> {
     //LIGHTS_BEGIN
     let eps = threshold(t, p);
     let origin = p + n * max(4.0 * eps, 2.0 * h);
-    for (var i = 0u; i < F.size.w; i = i + 1u) {
+    for (var i = 0u; i < F.light_count; i = i + 1u) {
         let a = L[3u * i];
         let b = L[3u * i + 1u];
         let radiance = L[3u * i + 2u].xyz;
         var to_light = -b.xyz;
-        var dist = F.march.x;
+        var dist = F.max_distance;
         if (a.x > 0.5) {
             let v = b.xyz - p;
             dist = length(v);
@@ -135,17 +135,17 @@ fn shade(p: vec3<f32>, dir: vec3<f32>, t: f32, inside: bool) -> vec3<f32> {
 }
 
 fn camera_dir(x: f32, y: f32) -> vec3<f32> {
-    let w = f32(F.size.x);
-    let hgt = f32(F.size.y);
-    let u = (x / w * 2.0 - 1.0) * (w / hgt) * F.march.w;
-    let v = (1.0 - y / hgt * 2.0) * F.march.w;
+    let w = f32(F.width);
+    let hgt = f32(F.height);
+    let u = (x / w * 2.0 - 1.0) * (w / hgt) * F.tan_half_fov;
+    let v = (1.0 - y / hgt * 2.0) * F.tan_half_fov;
     return normalize(F.forward.xyz + F.right.xyz * u + F.up.xyz * v);
 }
 
 // needs: march, shade, camera_dir
 @compute @workgroup_size(8, 8, 1)
 fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let block = F.progressive.x;
+    let block = F.block;
     let bx = F.tile.x + gid.x;
     let by = F.tile.y + gid.y;
     if (gid.x >= F.tile.z || gid.y >= F.tile.w) {
@@ -153,13 +153,13 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let x0 = bx * block;
     let y0 = by * block;
-    if (x0 >= F.size.x || y0 >= F.size.y) {
+    if (x0 >= F.width || y0 >= F.height) {
         return;
     }
     // The ray through the block's centre pixel (its centre, or a jittered sample).
-    let cx = min(x0 + block / 2u, F.size.x - 1u);
-    let cy = min(y0 + block / 2u, F.size.y - 1u);
-    let dir = camera_dir(f32(cx) + 0.5 + F.jitter.x, f32(cy) + 0.5 + F.jitter.y);
+    let cx = min(x0 + block / 2u, F.width - 1u);
+    let cy = min(y0 + block / 2u, F.height - 1u);
+    let dir = camera_dir(f32(cx) + 0.5 + F.jitter_x, f32(cy) + 0.5 + F.jitter_y);
     let m = march(F.eye.xyz, dir);
     var color = F.background.xyz;
     var depth = bitcast<f32>(0x7f800000u);
@@ -168,15 +168,15 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
         depth = m.t;
     }
     let flags = select(0u, 0x80000000u, m.outcome == 2u);
-    let accumulate = F.progressive.y > 0u;
+    let accumulate = F.sample > 0u;
     for (var j = 0u; j < block; j = j + 1u) {
         for (var i = 0u; i < block; i = i + 1u) {
             let x = x0 + i;
             let y = y0 + j;
-            if (x >= F.size.x || y >= F.size.y) {
+            if (x >= F.width || y >= F.height) {
                 continue;
             }
-            let k = y * F.size.x + x;
+            let k = y * F.width + x;
             if (accumulate) {
                 ACC[k] = ACC[k] + vec4<f32>(color, 1.0);
             } else {
@@ -222,17 +222,17 @@ fn present_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     // Only the region in F.tile (pixels: x0, y0, width, height) changed.
     let x = F.tile.x + gid.x;
     let y = F.tile.y + gid.y;
-    if (gid.x >= F.tile.z || gid.y >= F.tile.w || x >= F.size.x || y >= F.size.y) {
+    if (gid.x >= F.tile.z || gid.y >= F.tile.w || x >= F.width || y >= F.height) {
         return;
     }
-    let k = y * F.size.x + x;
+    let k = y * F.width + x;
     let acc = ACC[k];
     var color = acc.xyz / max(acc.w, 1.0);
-    let mode = F.progressive.z;
+    let mode = F.present_mode;
     if (mode == 1u) {
-        color = heat_color(STEPS[k], F.jitter.z);
+        color = heat_color(STEPS[k], F.heat_scale);
     } else if (mode == 2u) {
-        color = mix(color, heat_color(STEPS[k], F.jitter.z), F.jitter.w);
+        color = mix(color, heat_color(STEPS[k], F.heat_scale), F.overlay_opacity);
     }
     let r = u32(round(srgb_encode(color.x) * 255.0));
     let g = u32(round(srgb_encode(color.y) * 255.0));
@@ -245,7 +245,7 @@ fn present_main(@builtin(global_invocation_id) gid: vec3<u32>) {
 @compute @workgroup_size(64, 1, 1)
 fn eval_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
-    if (i >= F.size.x) {
+    if (i >= F.width) {
         return;
     }
     DEPTH[i] = sdf(ACC[i].xyz);

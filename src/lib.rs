@@ -5,6 +5,7 @@
 //! `export` / `ui` (the egui editor) / `cli`. See ARCHITECTURE.md.
 
 pub mod accel;
+pub mod basis;
 pub mod bench;
 pub mod cli;
 pub mod compile;

@@ -2,7 +2,7 @@
 //! kind alone, for random trees of up to 200 nodes and for every asset scene; it contains only
 //! what a scene needs; and every node kind has its WGSL function and its CPU twin.
 
-use zeno::compile::wgsl::{self, Code, FRAME_WGSL, FrameUniforms, LIBRARY, generate};
+use zeno::compile::wgsl::{self, Code, FrameUniforms, LIBRARY, frame_wgsl, generate};
 use zeno::compile::{Program, compile};
 use zeno::scene::random::{Ids, random_node, random_tree};
 use zeno::scene::{all_types, load_file};
@@ -205,7 +205,7 @@ fn values_do_not_change_the_shader_but_structure_does() {
 
 #[test]
 fn frame_uniforms_match_their_wgsl_twin() {
-    let module = naga::front::wgsl::parse_str(FRAME_WGSL).unwrap();
+    let module = naga::front::wgsl::parse_str(&frame_wgsl()).unwrap();
     let mut layouter = naga::proc::Layouter::default();
     layouter.update(module.to_ctx()).unwrap();
     let (handle, _) = module
@@ -223,9 +223,13 @@ fn frame_uniforms_match_their_wgsl_twin() {
 fn every_kind_has_its_wgsl_function_and_its_cpu_twin() {
     let wgsl_src: String = LIBRARY.iter().map(|(_, s)| *s).collect();
     let eval_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/src/eval");
+    // The evaluator and what it shares with the compiler (src/basis.rs).
+    let basis = concat!(env!("CARGO_MANIFEST_DIR"), "/src/basis.rs");
     let cpu_src: String = std::fs::read_dir(eval_dir)
         .unwrap()
-        .map(|e| std::fs::read_to_string(e.unwrap().path()).unwrap())
+        .map(|e| e.unwrap().path())
+        .chain([basis.into()])
+        .map(|p| std::fs::read_to_string(p).unwrap())
         .collect();
     // The registry's twins of every kind, and every primitive's distance function.
     let prims = zeno::compile::Prim::FUNCTIONS
@@ -239,15 +243,95 @@ fn every_kind_has_its_wgsl_function_and_its_cpu_twin() {
         assert!(!k.twins.is_empty(), "{}: no twins in the registry", k.name);
     }
     for (ty, f) in twins {
-        {
+        assert!(
+            wgsl_src.contains(&format!("\nfn {f}(")),
+            "{ty}: no WGSL fn {f}"
+        );
+        assert!(
+            cpu_src.contains(&format!("fn {f}(")),
+            "{ty}: no CPU twin fn {f}"
+        );
+    }
+}
+
+/// The binding table is what the generated WGSL declares: every row at its number with its
+/// access, for both forms of the parameter buffer.
+#[test]
+fn binding_table_matches_the_generated_declarations() {
+    use naga::{AddressSpace, StorageAccess};
+    use zeno::compile::wgsl::{Access, BINDINGS};
+    let small = compile(&zeno::scene::asset_scene("sphere").unwrap().root, 100.0);
+    // A flat union large enough for storage parameters.
+    let kids: Vec<String> = (0..2000)
+        .map(|i| format!(r#"{{"type": "transform", "translate": [{i}, 0, 0], "child": {{"type": "sphere", "radius": 0.5}}}}"#))
+        .collect();
+    let doc = format!(
+        r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0]}}, "root": {{"type": "union", "children": [{}]}}}}"#,
+        kids.join(", ")
+    );
+    let big = compile(
+        &zeno::scene::from_json_str(&doc, "big").unwrap().root,
+        100.0,
+    );
+    let mut forms = 0;
+    for prog in [small, big] {
+        let shader = generate(&prog, 1);
+        forms += if shader.uniform_params { 1 } else { 2 };
+        let module = wgsl::validate(&shader.source).unwrap();
+        for b in BINDINGS {
+            let (_, var) = module
+                .global_variables
+                .iter()
+                .find(|(_, v)| {
+                    v.binding
+                        .as_ref()
+                        .is_some_and(|r| r.binding == b.bind as u32)
+                })
+                .unwrap_or_else(|| panic!("binding {} ({}) not declared", b.bind as u32, b.var));
+            let read_only = StorageAccess::LOAD;
+            let read_write = StorageAccess::LOAD | StorageAccess::STORE;
+            let ok = match (b.access, var.space) {
+                (Access::Read, AddressSpace::Storage { access }) => access == read_only,
+                (Access::ReadWrite, AddressSpace::Storage { access }) => access == read_write,
+                (Access::Params, AddressSpace::Uniform) => shader.uniform_params,
+                (Access::Params, AddressSpace::Storage { access }) => {
+                    !shader.uniform_params && access == read_only
+                }
+                _ => false,
+            };
             assert!(
-                wgsl_src.contains(&format!("\nfn {f}(")),
-                "{ty}: no WGSL fn {f}"
+                ok,
+                "binding {}: {:?} declared as {:?}",
+                b.var, b.access, var.space
             );
-            assert!(
-                cpu_src.contains(&format!("fn {f}(")),
-                "{ty}: no CPU twin fn {f}"
-            );
+        }
+        assert_eq!(
+            module
+                .global_variables
+                .iter()
+                .filter(|(_, v)| v.binding.is_some())
+                .count(),
+            BINDINGS.len()
+        );
+    }
+    assert_eq!(forms, 3, "both parameter forms were checked");
+}
+
+/// Every field of every named layout is written by the upload: a node's slots start as NaN,
+/// so a forgotten field would reach the buffer as NaN.
+#[test]
+fn every_layout_field_is_uploaded() {
+    for ty in all_types() {
+        for seed in 0..8 {
+            let node = random_node(ty, &mut SplitMix64::new(seed), &mut Ids(0));
+            let prog = compile(&node, 100.0);
+            for code in [Code::Straight, Code::Culled, Code::Looped] {
+                let p = wgsl::params_as(&prog, code);
+                assert!(
+                    p.iter().all(|x| !x.is_nan()),
+                    "{ty} ({code:?}): a NaN parameter"
+                );
+            }
         }
     }
 }

@@ -1,8 +1,7 @@
 //! Tree → flat program, with the Lipschitz rules of Hart's appendices for every node kind.
 
 use super::*;
-use crate::eval::noise::{self, Lattice};
-use crate::eval::prims::{CUBIC_LIP_TIMES_R, WYVILL_LIP_TIMES_R};
+use crate::basis::{self as noise, CUBIC_LIP_TIMES_R, Lattice, WYVILL_LIP_TIMES_R};
 use crate::linalg;
 use crate::scene::{Node, NodeKind};
 
@@ -286,7 +285,7 @@ impl Lower {
                             .max((p[3] - 2.0 * p[2] + p[1]).length());
                         let n = BEZIER_PIECES as f64;
                         let samples: [DVec3; BEZIER_PIECES + 1] =
-                            std::array::from_fn(|i| crate::eval::bezier_point(&p, i as f64 / n));
+                            std::array::from_fn(|i| crate::basis::bezier(&p, i as f64 / n));
                         let chords: [DVec3; BEZIER_PIECES] =
                             std::array::from_fn(|i| samples[i + 1] - samples[i]);
                         BezierSegment {

@@ -13,7 +13,7 @@ pub mod wgsl;
 
 pub use lower::compile;
 
-use crate::eval::noise::Lattice;
+use crate::basis::Lattice;
 use crate::scene::{BlendMode, BlendOp, Falloff, NodeId};
 use glam::{DMat3, DVec3};
 use std::sync::Arc;

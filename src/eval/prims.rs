@@ -139,10 +139,7 @@ pub fn falloff_wyvill(r2: f64, big_r2: f64) -> f64 {
     s * s * s
 }
 
-/// Lip C_R for the cubic falloff times R: |C'(R/2)| R = 3/2 (Hart Eq. 36).
-pub const CUBIC_LIP_TIMES_R: f64 = 1.5;
-/// Lip C_R for (1 - r²/R²)³ times R: max over s of 6 s (1 - s²)², at s² = 1/5: 96 / (25 √5).
-pub const WYVILL_LIP_TIMES_R: f64 = 1.717_300_206_719_838_4;
+pub use crate::basis::{CUBIC_LIP_TIMES_R, WYVILL_LIP_TIMES_R};
 
 #[cfg(test)]
 mod tests {

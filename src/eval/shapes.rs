@@ -53,11 +53,7 @@ pub fn primitive(op: &Op, p: DVec3) -> f64 {
     }
 }
 
-#[inline]
-pub fn bezier(p: &[DVec3; 4], t: f64) -> DVec3 {
-    let u = 1.0 - t;
-    p[0] * (u * u * u) + p[1] * (3.0 * u * u * t) + p[2] * (3.0 * u * t * t) + p[3] * (t * t * t)
-}
+pub use crate::basis::bezier;
 
 #[inline]
 fn bezier_d1(p: &[DVec3; 4], t: f64) -> DVec3 {

@@ -4,7 +4,7 @@
 
 use super::context::GpuContext;
 use crate::compile::Program;
-use crate::compile::wgsl::{self, FrameUniforms};
+use crate::compile::wgsl::{self, Access, BINDINGS, Bind, FrameUniforms};
 use crate::scene::{LightKind, Scene};
 use crate::trace::RayCamera;
 use crate::trace::shade::ShadeLight;
@@ -232,18 +232,19 @@ impl Renderer {
         let device = ctx.device.clone();
         let ro = wgpu::BufferBindingType::Storage { read_only: true };
         let rw = wgpu::BufferBindingType::Storage { read_only: false };
+        // One entry per row of the binding table the WGSL declarations come from.
         let layout = |params: wgpu::BufferBindingType| {
+            let entries = BINDINGS.map(|b| {
+                let ty = match b.access {
+                    Access::Read => ro,
+                    Access::ReadWrite => rw,
+                    Access::Params => params,
+                };
+                entry(b.bind as u32, ty)
+            });
             device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("zeno preview"),
-                entries: &[
-                    entry(0, ro),
-                    entry(1, params),
-                    entry(2, ro),
-                    entry(3, rw),
-                    entry(4, rw),
-                    entry(5, rw),
-                    entry(6, rw),
-                ],
+                entries: &entries,
             })
         };
         let layouts = [layout(wgpu::BufferBindingType::Uniform), layout(ro)];
@@ -460,10 +461,10 @@ impl Renderer {
         }
         self.camera = Some(up.camera.clone());
         self.frame.background = [up.background[0], up.background[1], up.background[2], 0.0];
-        self.frame.size[2] = up.max_steps;
-        self.frame.size[3] = (up.lights.len() / 3) as u32;
-        self.frame.march[0] = up.max_distance;
-        self.frame.march[1] = up.epsilon;
+        self.frame.max_steps = up.max_steps;
+        self.frame.light_count = (up.lights.len() / 3) as u32;
+        self.frame.max_distance = up.max_distance;
+        self.frame.epsilon = up.epsilon;
         self.update_camera();
         self.restart();
         report
@@ -492,10 +493,10 @@ impl Renderer {
         self.frame.forward = v(cam.forward, 0.0);
         self.frame.right = v(cam.right, 0.0);
         self.frame.up = v(cam.up, 0.0);
-        self.frame.size[0] = self.width;
-        self.frame.size[1] = self.height;
-        self.frame.march[2] = cam.pixel_angle as f32;
-        self.frame.march[3] = cam.h as f32;
+        self.frame.width = self.width;
+        self.frame.height = self.height;
+        self.frame.pixel_angle = cam.pixel_angle as f32;
+        self.frame.tan_half_fov = cam.h as f32;
     }
 
     /// Resizes the image (and restarts the progressive sequence).
@@ -520,36 +521,19 @@ impl Renderer {
         let b = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("zeno preview"),
             layout: &self.layouts[if uniform_params { 0 } else { 1 }],
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: self.uniforms.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: self.params.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: self.lights.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 3,
-                    resource: self.targets.acc.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 4,
-                    resource: self.targets.depth.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 5,
-                    resource: self.targets.steps.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 6,
-                    resource: self.targets.image.as_entire_binding(),
-                },
-            ],
+            entries: &BINDINGS.map(|b| wgpu::BindGroupEntry {
+                binding: b.bind as u32,
+                resource: match b.bind {
+                    Bind::Frame => &self.uniforms,
+                    Bind::Params => &self.params,
+                    Bind::Lights => &self.lights,
+                    Bind::Accumulation => &self.targets.acc,
+                    Bind::Depth => &self.targets.depth,
+                    Bind::Steps => &self.targets.steps,
+                    Bind::Image => &self.targets.image,
+                }
+                .as_entire_binding(),
+            }),
         });
         self.bind_group = Some((uniform_params, b.clone()));
         b
@@ -603,16 +587,16 @@ impl Renderer {
         let Some(p) = self.current.clone() else {
             return;
         };
-        self.frame.progressive[0] = block;
-        self.frame.progressive[1] = sample;
-        self.frame.jitter[0] = 0.0;
-        self.frame.jitter[1] = 0.0;
+        self.frame.block = block;
+        self.frame.sample = sample;
+        self.frame.jitter_x = 0.0;
+        self.frame.jitter_y = 0.0;
         if sample > 0 {
             // R2 low-discrepancy jitter within the pixel.
             let g = 1.324_717_957_244_746_f64;
             let (a1, a2) = (1.0 / g, 1.0 / (g * g));
-            self.frame.jitter[0] = ((0.5 + a1 * sample as f64).fract() - 0.5) as f32;
-            self.frame.jitter[1] = ((0.5 + a2 * sample as f64).fract() - 0.5) as f32;
+            self.frame.jitter_x = ((0.5 + a1 * sample as f64).fract() - 0.5) as f32;
+            self.frame.jitter_y = ((0.5 + a2 * sample as f64).fract() - 0.5) as f32;
         }
         self.frame.tile = tile;
         self.dispatch(&p, &p.trace, (tile[2].div_ceil(8), tile[3].div_ceil(8)));
@@ -729,9 +713,9 @@ impl Renderer {
             PresentMode::Heat => (1, 1.0),
             PresentMode::Overlay(o) => (2, o.clamp(0.0, 1.0)),
         };
-        self.frame.progressive[2] = m;
-        self.frame.jitter[2] = heat_scale;
-        self.frame.jitter[3] = opacity;
+        self.frame.present_mode = m;
+        self.frame.heat_scale = heat_scale;
+        self.frame.overlay_opacity = opacity;
         // In the mode shown last, only the pixels traced since change; otherwise all.
         let mode_now = Some((mode, heat_scale.to_bits()));
         let region = if self.shown == mode_now {
@@ -812,7 +796,7 @@ impl Renderer {
             .collect();
         self.queue
             .write_buffer(&self.targets.acc, 0, bytemuck::cast_slice(&data));
-        self.frame.size[0] = n;
+        self.frame.width = n;
         self.dispatch(&p, &p.eval, (n.div_ceil(64), 1));
         self.wait();
         let out = self.read(&self.targets.depth, n as u64 * 4);

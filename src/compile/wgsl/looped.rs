@@ -16,7 +16,7 @@
 //! in time superlinear in their length (a 256-deep stack took minutes), so programs whose
 //! frames nest deeper than [`MAX_FRAMES`] are not given looped code.
 
-use super::{
+use super::exprs::{
     Site, color_step, finish_expr, finish_reads_point, fold_expr, fold_step, leaf_expr, needs_of,
     point_expr,
 };

@@ -1,0 +1,225 @@
+//! WGSL generation from a program's *topology*: node kinds, tree shape, list lengths and
+//! choices (blend mode, axis, falloff). Every number lives in a parameter buffer read by slot,
+//! so editing a value rewrites the buffer and never the shader; the hash of the generated text
+//! is the topology hash that keys the pipeline cache. Only the WGSL functions the scene uses
+//! are emitted (no noise without noise nodes, no shadow loop without lights).
+
+mod exprs;
+mod interface;
+mod library;
+pub mod looped;
+mod params;
+mod straight;
+
+pub use interface::*;
+pub use library::{Block, LIBRARY, blocks};
+pub use params::{param_count, param_offsets};
+pub use straight::{ROOT_CULL_MARGIN, culled_children};
+
+use library::{library, route_params, strip_lights};
+use params::v3;
+use straight::{Gen, root_culled};
+
+use super::Program;
+use std::collections::BTreeSet;
+use std::fmt::Write;
+
+/// A generated shader.
+#[derive(Clone, Debug)]
+pub struct Shader {
+    pub source: String,
+    /// Hash of `source`: equal hashes mean equal pipelines.
+    pub topology_hash: u64,
+    /// Length of the parameter buffer the shader reads (looped code: its uniform array, which
+    /// may be longer than `params`; pad with zeros).
+    pub param_len: usize,
+    /// Parameters come from a uniform buffer of `param_len` rounded up to whole vec4s.
+    pub uniform_params: bool,
+    /// The library blocks emitted (for tests: a scene gets only what it needs).
+    pub blocks: Vec<String>,
+}
+
+/// The parameter buffer of a program: every number the shader reads, laid out by
+/// [`param_offsets`]. Values only: rewriting it never needs a new pipeline.
+pub fn params(prog: &Program) -> Vec<f32> {
+    params_as(prog, Code::for_program(prog))
+}
+
+/// Straight-line code (one statement per node), the same with bounding-sphere culling in
+/// unions, or looped code (an interpreter of the tree held as data, [`looped`]).
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub enum Code {
+    Straight,
+    /// Straight-line code whose unions evaluate a child only where its bounding sphere is
+    /// nearer than the children evaluated so far (Hart Sect. 2.5.2, Fig. 4 without the
+    /// ordering): `sdf` only; colours (at hits) evaluate everything.
+    Culled,
+    Looped,
+}
+
+impl Code {
+    /// Looped code from `looped::LOOPED_MIN_NODES` nodes on; below, culled where a union has
+    /// several children (`bounds`, the GPU's part of `auto`).
+    pub fn for_program(prog: &Program) -> Code {
+        Code::with_bounds(prog, true)
+    }
+
+    /// As `for_program`, with culling only if `bounds`.
+    pub fn with_bounds(prog: &Program, bounds: bool) -> Code {
+        if looped::wanted(prog) {
+            Code::Looped
+        } else if bounds && (!culled_children(prog).is_empty() || root_culled(prog)) {
+            Code::Culled
+        } else {
+            Code::Straight
+        }
+    }
+}
+
+/// The parameter buffer of `prog` for code of the given kind.
+pub fn params_as(prog: &Program, code: Code) -> Vec<f32> {
+    let mut out = Vec::new();
+    if code == Code::Looped {
+        out = looped::events(prog, &param_offsets(prog).0);
+    }
+    params::node_params(prog, &mut out);
+    if code == Code::Culled {
+        // The culled children's spheres, then the root's.
+        for kid in culled_children(prog).into_iter().map(|(_, k)| k).chain([0]) {
+            match prog.nodes[kid].info.bound {
+                Some(b) if b.radius.is_finite() => {
+                    v3(b.center, &mut out);
+                    out.push(b.radius as f32);
+                }
+                // An unbounded node is always evaluated: its "sphere" is everything.
+                _ => out.extend([0.0, 0.0, 0.0, f32::MAX]),
+            }
+        }
+    }
+    out
+}
+
+/// Generates the preview shader of `prog` for a scene with `light_count` lights.
+pub fn generate(prog: &Program, light_count: usize) -> Shader {
+    generate_as(prog, light_count, Code::for_program(prog))
+}
+
+/// As [`generate`], with the kind of code chosen by the caller (tests compare both).
+pub fn generate_as(prog: &Program, light_count: usize, code: Code) -> Shader {
+    let (offsets, node_params) = param_offsets(prog);
+    let (functions, needs, param_len, uniform_params) = if code == Code::Looped {
+        let l = looped::functions(prog);
+        // Round the uniform array up to a power of two so that most edits keep the text.
+        let len = (l.code_words + node_params).next_power_of_two();
+        let uniform = len <= UNIFORM_PARAMS_MAX;
+        let len = if uniform {
+            len
+        } else {
+            l.code_words + node_params
+        };
+        (l.functions, l.needs, len, uniform)
+    } else {
+        let mut g = Gen {
+            prog,
+            offsets,
+            needs: BTreeSet::new(),
+        };
+        let mut points = String::new();
+        g.point_code(&mut points);
+        let mut values = String::new();
+        g.value_code(&mut values);
+        let mut colors = String::new();
+        g.color_code(&mut colors);
+        let (sdf_body, len) = if code == Code::Culled {
+            let pairs = culled_children(prog);
+            let mut body = String::new();
+            let o = node_params + 4 * pairs.len();
+            let _ = writeln!(
+                body,
+                "    let root_gap = length(p0 - pv3({o}u)) - pget({}u);\n    \
+                 if (root_gap > {ROOT_CULL_MARGIN:?} * pget({}u)) {{\n        return root_gap;\n    }}",
+                o + 3,
+                o + 3
+            );
+            g.culled_code(0, &pairs, node_params, "    ", &mut body);
+            (body, o + 4)
+        } else {
+            (format!("{points}{values}"), node_params)
+        };
+        let f = format!(
+            "fn sdf(p0: vec3<f32>) -> f32 {{\n{sdf_body}    return v0;\n}}\n\n\
+             fn sdf_color(p0: vec3<f32>) -> vec3<f32> {{\n{points}{values}{colors}    return c0;\n}}\n"
+        );
+        (f, g.needs, len, len <= UNIFORM_PARAMS_MAX)
+    };
+
+    let mut src = String::new();
+    src.push_str("// Generated by zeno from the scene's topology; parameters live in P.\n");
+    src.push_str(&frame_wgsl());
+    src.push_str(&bindings_wgsl(
+        uniform_params.then(|| param_len.div_ceil(4).max(1)),
+    ));
+    src.push_str(&super::layout::wgsl_constants());
+    src.push('\n');
+    src.push_str(&functions);
+    src.push('\n');
+
+    let mut wanted: Vec<&str> = needs.iter().copied().collect();
+    wanted.extend(["trace_main", "present_main", "eval_main", "threshold"]);
+    if light_count > 0 {
+        wanted.push("shadow");
+    }
+    let lib = library();
+    let mut emitted: BTreeSet<String> = BTreeSet::new();
+    while let Some(name) = wanted.pop() {
+        if emitted.contains(name) {
+            continue;
+        }
+        if let Some(b) = lib.get(name) {
+            emitted.insert(name.to_string());
+            wanted.extend(b.needs.iter().map(String::as_str));
+        }
+    }
+    // Emit in library order, so the text (and its hash) depends only on the set.
+    let mut names = Vec::new();
+    for (_, file) in LIBRARY {
+        for b in blocks(file) {
+            if emitted.contains(&b.name) {
+                let mut text = b.text;
+                if b.name == "shade" && light_count == 0 {
+                    text = strip_lights(&text);
+                }
+                src.push_str(&text);
+                src.push('\n');
+                names.push(b.name);
+            }
+        }
+    }
+    let src = route_params(&src);
+    Shader {
+        topology_hash: hash(&src),
+        source: src,
+        param_len,
+        uniform_params,
+        blocks: names,
+    }
+}
+
+/// FNV-1a, 64 bits: stable across runs and platforms (unlike `DefaultHasher`).
+pub fn hash(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// Parses and validates WGSL with naga; the error names the generated source line.
+pub fn validate(source: &str) -> Result<naga::Module, String> {
+    let module = naga::front::wgsl::parse_str(source).map_err(|e| e.emit_to_string(source))?;
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::empty(),
+    )
+    .validate(&module)
+    .map_err(|e| e.emit_to_string(source))?;
+    Ok(module)
+}
