@@ -1,7 +1,7 @@
 //! The editor's image export: settings, the frame guide that shows in the viewport what the
 //! export will contain, and the CPU reference render running off the UI thread.
 
-use crate::compile::compile;
+use crate::export::job::{ExportJob, JobError};
 use crate::scene::{self, Camera, Scene};
 use crate::trace::{AaMode, RenderOptions};
 use std::path::PathBuf;
@@ -114,7 +114,7 @@ impl Export {
         let (c, r) = (cancel.clone(), result.clone());
         let height = opts.height;
         std::thread::spawn(move || {
-            let res = render_png(&scene, opts, &out, &c);
+            let res = render_png(scene, opts, out, &c);
             if let Ok(mut slot) = r.lock() {
                 *slot = Some(res);
             }
@@ -142,36 +142,22 @@ impl Export {
 }
 
 fn render_png(
-    scene: &Scene,
+    scene: Scene,
     opts: RenderOptions,
-    out: &std::path::Path,
+    out: std::path::PathBuf,
     cancel: &AtomicBool,
 ) -> Result<String, String> {
-    let prog = compile(&scene.root, scene.render.max_distance());
-    // What `zeno render` does by default: the accelerations that pay off here.
-    let opts = RenderOptions {
-        accel: crate::accel::Accel::auto(&prog),
-        ..opts
-    };
-    let frame = crate::trace::render(scene, &prog, &opts, cancel)
-        .map_err(|_| "export cancelled".to_string())?;
-    let bg = scene.background();
-    let png_opts = crate::export::png::PngOptions {
-        bit_depth: 8,
-        transparent: false,
-        scene_json: Some(scene::to_json_string(&opts.recorded_in(scene))),
-    };
-    crate::export::png::encode_frame(
-        frame.width,
-        frame.height,
-        &frame.color,
-        &frame.alpha,
-        [bg.x as f32, bg.y as f32, bg.z as f32],
-        &png_opts,
-    )
-    .and_then(|bytes| crate::export::atomic::write(out, &bytes).map_err(|e| e.to_string()))
-    .map(|()| format!("exported {} ({:.1} s)", out.display(), frame.stats.seconds))
-    .map_err(|e| format!("export to {} failed: {e}", out.display()))
+    let mut job = ExportJob::new(scene, out.clone());
+    job.opts = opts;
+    match job.run(cancel) {
+        Ok(done) => Ok(format!(
+            "exported {} ({:.1} s)",
+            out.display(),
+            done.frame.stats.seconds
+        )),
+        Err(JobError::Cancelled) => Err("export cancelled".into()),
+        Err(e) => Err(format!("export to {} failed: {e}", out.display())),
+    }
 }
 
 #[cfg(test)]
