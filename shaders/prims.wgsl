@@ -58,6 +58,18 @@ fn sd_capsule(p: vec3<f32>, a: vec3<f32>, b: vec3<f32>, r: f32) -> f32 {
     return length(p - a - ab * t) - r;
 }
 
+// Hexagonal prism, axis y, flat sides facing +-z at `apothem` (twin of src/eval/prims.rs).
+fn sd_hex_prism(p: vec3<f32>, apothem: f32, hh: f32) -> f32 {
+    let k = vec2<f32>(-0.8660254, 0.5);
+    var q = abs(p.xz);
+    q = q - 2.0 * min(dot(k, q), 0.0) * k;
+    let half_side = apothem * 0.57735027;
+    let side = vec2<f32>(clamp(q.x, -half_side, half_side), apothem);
+    let d_side = length(q - side) * select(-1.0, 1.0, q.y >= apothem);
+    let d_cap = abs(p.y) - hh;
+    return min(max(d_side, d_cap), 0.0) + length(max(vec2<f32>(d_side, d_cap), vec2<f32>(0.0)));
+}
+
 fn sd_ellipsoid(p: vec3<f32>, inv_radii: vec3<f32>, scale: f32) -> f32 {
     return (length(p * inv_radii) - 1.0) * scale;
 }

@@ -71,6 +71,10 @@ macro_rules! node_kinds {
                     {"center": [0.3, 0.0, 0.0], "radius": 0.6, "weight": 1}]), random: With(soft_keys) },
                 falloff: Option<Falloff> { rule: ANY, default: "cubic", random: Always(AnyChoice) },
             } twins ["sd_soft_objects_raw", "falloff_cubic", "falloff_wyvill"];
+            HexPrism = "hex_prism", Primitive, Leaf {
+                apothem: f64 { rule: POSITIVE, template: 0.4, random: (0.2, 1.0) },
+                half_height: f64 { rule: POSITIVE, template: 0.5, random: (0.2, 1.0) },
+            } twins ["sd_hex_prism"];
             Union = "union", Operation, Many {
                 children: Vec<Node> { rule: ANY, random: Kids },
             } twins ["op_union"];
@@ -165,6 +169,7 @@ macro_rules! leaf_ops {
             // (|p / radii| − 1) · min(radii): `scale` is min(radii) over the gradient bound.
             Ellipsoid { inv_radii: DVec3, scale: f64 } => sd_ellipsoid;
             Superquadric { inv_radii: DVec3, p: f64, q: f64, scale: f64 } => sd_superquadric;
+            HexPrism { apothem: f64, hh: f64 } => sd_hex_prism;
         }
     };
 }

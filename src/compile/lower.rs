@@ -203,6 +203,20 @@ impl Lower {
                     ),
                 }
             }
+            K::HexPrism {
+                apothem,
+                half_height,
+            } => {
+                // Exact and convex (see `sd_hex_prism`); the corners lie at 2/√3 apothems.
+                let corner = apothem * 2.0 / 3f64.sqrt();
+                (
+                    Op::Prim(Prim::HexPrism {
+                        apothem: *apothem,
+                        hh: *half_height,
+                    }),
+                    info(1.0, true, true, sphere_at(DVec3::ZERO, corner.hypot(*half_height))),
+                )
+            }
             K::Torus {
                 major_radius,
                 minor_radius,

@@ -81,6 +81,24 @@ pub fn sd_capsule(p: DVec3, a: DVec3, b: DVec3, r: f64) -> f64 {
     (p - a - ab * t).length() - r
 }
 
+/// Hexagonal prism with axis y: flat sides facing ±z at distance `apothem` from the axis,
+/// corners on ±x, caps at y = ±hh. Exact: the hexagon's mirror symmetries (|x|, |z|, and
+/// the line at 60° with normal k) fold every point of the (x, z) plane into the sector
+/// between 60° and 90°, where the nearest point of the outline lies on the side z = apothem
+/// (|x| <= apothem / √3) and, inside, that side is also the nearest (its projection is the
+/// largest); the 2-D distance and the caps' combine as for a box.
+#[inline]
+pub fn sd_hex_prism(p: DVec3, apothem: f64, hh: f64) -> f64 {
+    let k = glam::DVec2::new(-0.5 * 3f64.sqrt(), 0.5);
+    let mut q = glam::DVec2::new(p.x.abs(), p.z.abs());
+    q -= 2.0 * k.dot(q).min(0.0) * k;
+    let half_side = apothem / 3f64.sqrt();
+    let side = glam::DVec2::new(q.x.clamp(-half_side, half_side), apothem);
+    let d_side = (q - side).length() * if q.y >= apothem { 1.0 } else { -1.0 };
+    let d_cap = p.y.abs() - hh;
+    d_side.max(d_cap).min(0.0) + glam::DVec2::new(d_side.max(0.0), d_cap.max(0.0)).length()
+}
+
 /// Ellipsoid as the unit sphere under a non-uniform scale (Hart Appendix E): the scaled
 /// distance `(|p / radii| - 1)` has Lipschitz constant `1 / min(radii)`, so multiplying by the
 /// smallest radius gives a bound: `scale` is that radius (over the gradient bound).
