@@ -214,7 +214,12 @@ impl Lower {
                         apothem: *apothem,
                         hh: *half_height,
                     }),
-                    info(1.0, true, true, sphere_at(DVec3::ZERO, corner.hypot(*half_height))),
+                    info(
+                        1.0,
+                        true,
+                        true,
+                        sphere_at(DVec3::ZERO, corner.hypot(*half_height)),
+                    ),
                 )
             }
             K::Torus {
