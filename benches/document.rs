@@ -19,6 +19,10 @@ fn median_ms(mut f: impl FnMut()) -> f64 {
 }
 
 fn main() {
+    stacker::grow(256 << 20, run);
+}
+
+fn run() {
     let args: Vec<String> = std::env::args()
         .skip(1)
         .filter(|a| a != "--bench")
@@ -43,10 +47,12 @@ fn main() {
         "scene", "nodes", "text ms", "value ms", "ratio"
     );
     for (name, json) in scenes {
-        let value: serde_json::Value = match serde_json::from_str(&json) {
-            Ok(v) => v,
+        // Deep documents (the molecule nests 1,000 blends): read through the parser, which
+        // allows any depth, and work on a large stack.
+        let value = match scene::from_json_str(&json, &name) {
+            Ok(s) => stacker::grow(256 << 20, || scene::to_json_value(&s)),
             Err(e) => {
-                println!("{name}: {e}");
+                println!("{e}");
                 continue;
             }
         };

@@ -1,6 +1,6 @@
-//! What the compiler and the evaluator share, below both: the noise lattice, the
-//! Lipschitz constants (and maxima) of noise and of the soft-object falloffs, Bezier points. `compile`
-//! proves its bounds with these; `eval` computes the functions they bound.
+//! What the compiler and the evaluator share, below both: the noise lattice, the Lipschitz
+//! constants (and maxima) of noise and of the soft-object falloffs, and Bezier points.
+//! `compile` proves its bounds with these; `eval` computes the functions they bound.
 
 use crate::util::SplitMix64;
 use glam::DVec3;

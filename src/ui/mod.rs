@@ -1,6 +1,6 @@
 //! The interactive editor (eframe + egui, wgpu renderer): node tree on the left, the live
 //! GPU viewport in the centre, the inspector on the right, a status bar at the bottom.
-//! The document model lives in [`document`] (no egui); the viewport's GPU objects live in
+//! The document model lives in [`crate::document`] (no egui); the viewport's GPU objects live in
 //! egui-wgpu callback resources ([`viewport`]); this file holds plain UI state only.
 
 pub mod export;
