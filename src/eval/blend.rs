@@ -191,7 +191,22 @@ pub fn combine_color(op: &Op, kids: &[u32], vals: &[f64], cols: &[DVec3], cone: 
             }
             col
         }
-        _ => c(kids[0]),
+        // Nodes that do not fold several children keep their first child's colour.
+        Op::Prim(_)
+        | Op::BezierTube { .. }
+        | Op::SoftObjects { .. }
+        | Op::Complement
+        | Op::Offset { .. }
+        | Op::Shell { .. }
+        | Op::Transform { .. }
+        | Op::Translate { .. }
+        | Op::Linear { .. }
+        | Op::Taper { .. }
+        | Op::Twist { .. }
+        | Op::Bend { .. }
+        | Op::Repeat { .. }
+        | Op::Mirror { .. }
+        | Op::Displace { .. } => c(kids[0]),
     }
 }
 

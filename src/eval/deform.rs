@@ -111,7 +111,18 @@ pub fn map_point(op: &Op, p: DVec3) -> DVec3 {
         Op::Bend { k, r_in, r_out, .. } => map_bend(p, *k, *r_in, *r_out),
         Op::Repeat { period, count, .. } => map_repeat(p, *period, *count),
         Op::Mirror { mask } => map_mirror(p, *mask),
-        _ => p,
+        // Not domain operations: their children see their point.
+        Op::Prim(_)
+        | Op::BezierTube { .. }
+        | Op::SoftObjects { .. }
+        | Op::Union
+        | Op::Intersection
+        | Op::Difference
+        | Op::Complement
+        | Op::Blend { .. }
+        | Op::Offset { .. }
+        | Op::Shell { .. }
+        | Op::Displace { .. } => p,
     }
 }
 
@@ -228,6 +239,19 @@ pub fn value(op: &Op, p: DVec3, child: f64) -> f64 {
             gap: Some(gap),
         } => value_repeat(p, *period, *count, *gap, child),
         Op::Displace { .. } => value_displace(p, op, child),
-        _ => child,
+        // A repeat that cannot prove a gap, and nodes that are not domain operations.
+        Op::Repeat { gap: None, .. }
+        | Op::Mirror { .. }
+        | Op::Translate { .. }
+        | Op::Prim(_)
+        | Op::BezierTube { .. }
+        | Op::SoftObjects { .. }
+        | Op::Union
+        | Op::Intersection
+        | Op::Difference
+        | Op::Complement
+        | Op::Blend { .. }
+        | Op::Offset { .. }
+        | Op::Shell { .. } => child,
     }
 }

@@ -74,7 +74,21 @@ pub(crate) fn fold_step(op: &Op) -> Option<(&'static str, Option<(BlendMode, Ble
         Op::Intersection => Some(("op_intersection", None)),
         Op::Difference => Some(("op_difference", None)),
         Op::Blend { mode, op, .. } => Some((smin_fn(*mode), Some((*mode, *op)))),
-        _ => None,
+        Op::Prim(_)
+        | Op::BezierTube { .. }
+        | Op::SoftObjects { .. }
+        | Op::Complement
+        | Op::Offset { .. }
+        | Op::Shell { .. }
+        | Op::Transform { .. }
+        | Op::Translate { .. }
+        | Op::Linear { .. }
+        | Op::Taper { .. }
+        | Op::Twist { .. }
+        | Op::Bend { .. }
+        | Op::Repeat { .. }
+        | Op::Mirror { .. }
+        | Op::Displace { .. } => None,
     }
 }
 
@@ -156,7 +170,17 @@ pub(crate) fn point_expr(op: &Op, p: &str, s: Site) -> Option<String> {
             "map_mirror({p}, vec3<bool>({}, {}, {}))",
             mask[0], mask[1], mask[2]
         ),
-        _ => return None,
+        Op::Prim(_)
+        | Op::BezierTube { .. }
+        | Op::SoftObjects { .. }
+        | Op::Union
+        | Op::Intersection
+        | Op::Difference
+        | Op::Complement
+        | Op::Blend { .. }
+        | Op::Offset { .. }
+        | Op::Shell { .. }
+        | Op::Displace { .. } => return None,
     })
 }
 
@@ -170,7 +194,17 @@ fn point_need(op: &Op) -> Option<&'static str> {
         Op::Bend { .. } => "map_bend",
         Op::Repeat { .. } => "map_repeat",
         Op::Mirror { .. } => "map_mirror",
-        _ => return None,
+        Op::Prim(_)
+        | Op::BezierTube { .. }
+        | Op::SoftObjects { .. }
+        | Op::Union
+        | Op::Intersection
+        | Op::Difference
+        | Op::Complement
+        | Op::Blend { .. }
+        | Op::Offset { .. }
+        | Op::Shell { .. }
+        | Op::Displace { .. } => return None,
     })
 }
 
@@ -262,6 +296,21 @@ pub(crate) fn color_step(op: &Op, a: &str, ac: &str, v: &str, cv: &str, s: Site)
                 s.p(BLEND::DEGREE)
             )
         }
-        _ => String::new(),
+        // Nodes that do not fold several children keep their first child's colour.
+        Op::Prim(_)
+        | Op::BezierTube { .. }
+        | Op::SoftObjects { .. }
+        | Op::Complement
+        | Op::Offset { .. }
+        | Op::Shell { .. }
+        | Op::Transform { .. }
+        | Op::Translate { .. }
+        | Op::Linear { .. }
+        | Op::Taper { .. }
+        | Op::Twist { .. }
+        | Op::Bend { .. }
+        | Op::Repeat { .. }
+        | Op::Mirror { .. }
+        | Op::Displace { .. } => String::new(),
     }
 }
