@@ -32,13 +32,13 @@ pub fn categories() -> Vec<(&'static str, Vec<&'static str>)> {
 /// `child`), a sphere where none is given.
 pub fn template(kind: &str, children: Vec<Value>) -> Value {
     let mut m = Map::new();
+    m.insert("type".into(), json!(kind));
     let info = scene::kind_info(kind);
     for f in info.map(|k| k.fields).unwrap_or_default() {
         if let Some(t) = f.template {
             m.insert(f.name.into(), t());
         }
     }
-    m.insert("type".into(), json!(kind));
     let mut kids = children;
     match arity(kind) {
         Arity::Many => {
@@ -298,12 +298,25 @@ impl Document {
     }
 
     /// Writes the document atomically (temp file, then rename).
-    pub fn save(&mut self, path: &Path) -> std::io::Result<()> {
-        let text = serde_json::to_string_pretty(&self.value).map_err(std::io::Error::other)?;
+    /// Writes the document to `path` (atomically). While an invalid edit is shown, the last
+    /// valid state is written instead (a file zeno would refuse helps nobody) and the result
+    /// is `Ok(true)`; the draft stays on screen, unsaved.
+    pub fn save(&mut self, path: &Path) -> std::io::Result<bool> {
+        let draft = self.is_draft();
+        let value = if draft {
+            &self.committed.value
+        } else {
+            &self.value
+        };
+        let text = serde_json::to_string_pretty(value).map_err(std::io::Error::other)?;
         crate::export::atomic::write(path, format!("{text}\n").as_bytes())?;
         self.path = Some(path.to_path_buf());
-        self.dirty = false;
-        Ok(())
+        self.dirty = draft;
+        if draft {
+            // The draft's message names the file it now belongs to.
+            self.reparse();
+        }
+        Ok(draft)
     }
 
     pub fn value(&self) -> &Value {
@@ -857,6 +870,26 @@ mod tests {
         for ty in scene::all_types() {
             assert!(all.contains(&ty), "{ty} missing from the add menu");
         }
+    }
+
+    #[test]
+    fn saving_during_an_invalid_edit_writes_the_last_valid_state() {
+        let mut d = doc();
+        d.replace(&[], template("sphere", vec![]));
+        d.set_field(&[], "radius", Some(json!(-1.0)), None);
+        assert!(d.is_draft());
+        let path = std::env::temp_dir().join(format!("zeno-draft-{}.json", std::process::id()));
+        assert!(d.save(&path).unwrap(), "the draft was left out");
+        let saved = Document::open(&path).expect("a valid file");
+        assert_eq!(saved.root()["radius"], 0.5);
+        assert_eq!(d.root()["radius"], -1.0, "the draft stays on screen");
+        assert!(d.dirty, "and unsaved");
+        let problem = d.problem.clone().unwrap();
+        assert!(
+            problem.starts_with(&path.display().to_string()),
+            "{problem}"
+        );
+        std::fs::remove_file(&path).ok();
     }
 
     #[test]

@@ -131,7 +131,7 @@ fn wrap_unwrap_and_save_reopen() {
     let dir = std::env::temp_dir().join(format!("zeno-editor-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("saved.json");
-    app.doc.save(&path).unwrap();
+    assert!(!app.doc.save(&path).unwrap());
     let again = Document::open(&path).unwrap();
     assert_eq!(again.value(), app.doc.value());
     assert_eq!(again.scene(), app.doc.scene());
@@ -281,6 +281,28 @@ fn invalid_values_are_shown_but_never_undo_steps() {
         assert!(h.state().doc.problem.is_none(), "redo never reaches -2");
     }
     assert_eq!(h.state().doc.root()["radius"], 0.35);
+}
+
+/// Wrapping from the tree's menu selects the new wrapper, whose fields the inspector shows.
+#[test]
+fn wrapping_selects_the_new_wrapper() {
+    use egui_kittest::kittest::Queryable;
+    let Some(mut h) = harness_on(sphere_scene(), egui::vec2(900.0, 520.0), |_| {}) else {
+        return;
+    };
+    h.run_steps(2);
+    h.get_by_label("Wrap").click();
+    h.run_steps(2);
+    h.get_by_label("Transforms and deformations").click();
+    h.run_steps(2);
+    h.get_by_label("transform").click();
+    h.run_steps(3);
+    assert_eq!(h.state().doc.root()["type"], "transform");
+    assert!(
+        h.state().selected().is_empty(),
+        "the wrapper (the root) is selected"
+    );
+    h.get_by_label("transform at root");
 }
 
 /// A click as a person makes it: press, hold for a few frames, release.

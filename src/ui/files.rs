@@ -213,8 +213,19 @@ impl App {
             return;
         };
         match self.doc.save(&path) {
-            Ok(()) => {
-                self.message = Some(format!("saved {}", path.display()));
+            Ok(draft) => {
+                self.message = Some(if draft {
+                    format!(
+                        "saved the last valid scene to {} (the invalid edit is not saved)",
+                        path.display()
+                    )
+                } else {
+                    format!("saved {}", path.display())
+                });
+                // An export path still derived from "untitled" follows the document's name.
+                if Path::new(&self.export_settings.output) == Path::new("untitled.png") {
+                    self.export_settings.output = path.with_extension("png").display().to_string();
+                }
                 self.doc.origin = None;
                 self.file_stamp = modified(&path);
                 self.prefs.recent.retain(|q| q != &path);

@@ -229,7 +229,10 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
                 if let Some(k) = kind_menu(ui, "Wrap", |k| {
                     crate::document::arity(k) != crate::document::Arity::Leaf
                 }) {
-                    app.doc.wrap(&sel, &k);
+                    // The new wrapper takes the node's place: select it, to edit it at once.
+                    if app.doc.wrap(&sel, &k) {
+                        app.select(sel.clone());
+                    }
                 }
                 if ui.button("Unwrap").clicked()
                     && let Err(e) = app.doc.unwrap(&sel)
@@ -685,8 +688,10 @@ pub fn dialogs(app: &mut App, ctx: &egui::Context) {
     }
     if app.export_open {
         let mut open = true;
+        // Clear of the menu bar and the tree's buttons, which a window at the top left covers.
         egui::Window::new("Export image")
             .open(&mut open)
+            .default_pos(ctx.content_rect().center() - egui::vec2(160.0, 120.0))
             .show(ctx, |ui| {
                 let s = &mut app.export_settings;
                 ui.horizontal(|ui| {
