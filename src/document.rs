@@ -585,6 +585,43 @@ impl Document {
         self.insert(path, template(kind, vec![]))
     }
 
+    /// Adds a node of `kind` under the node at `path` placed by `place`: a bounded primitive
+    /// gets a transform (named after the kind) that moves its template's bounding sphere to
+    /// touch the surface the view looks at and scales it to the view; other kinds are added
+    /// as [`Document::add`] does. Returns the new node's path (the transform's).
+    pub fn add_placed(
+        &mut self,
+        path: &[Step],
+        kind: &str,
+        place: impl FnOnce(crate::compile::Bound) -> Option<(glam::DVec3, f64)>,
+    ) -> Option<NodePath> {
+        let node = template(kind, vec![]);
+        let bound = (arity(kind) == Arity::Leaf)
+            .then(|| {
+                let s = scene::from_json_value(&self.with_root(node.clone()), "template").ok()?;
+                crate::compile::compile(&s.root, s.render.max_distance())
+                    .root()
+                    .info
+                    .bound
+            })
+            .flatten();
+        let Some((translate, scale)) = bound.and_then(place) else {
+            return self.insert(path, node);
+        };
+        let mut t = template("transform", vec![node]);
+        t["name"] = json!(kind);
+        t["translate"] = json!([translate.x, translate.y, translate.z]);
+        t["scale"] = json!(scale);
+        self.insert(path, t)
+    }
+
+    /// This document with `root` as its root (to validate a node on its own).
+    fn with_root(&self, root: Value) -> Value {
+        let mut v = self.value.clone();
+        v["root"] = root;
+        v
+    }
+
     /// Adds `fresh` (new nodes) under the node at `path`, as [`Document::add`] does.
     pub fn insert(&mut self, path: &[Step], fresh: Value) -> Option<NodePath> {
         let target = self.node(path)?.clone();

@@ -305,6 +305,42 @@ fn wrapping_selects_the_new_wrapper() {
     h.get_by_label("transform at root");
 }
 
+/// Add puts a new primitive where the view looks, in front of the surface there, sized to
+/// the view, and selects it: the ray through the view's centre then hits the new node first.
+#[test]
+fn add_places_the_new_primitive_in_view() {
+    use egui_kittest::kittest::Queryable;
+    let Some(mut h) = harness_on(sphere_scene(), egui::vec2(1100.0, 700.0), |_| {}) else {
+        return;
+    };
+    h.run_steps(2);
+    let before = h.state().doc.scene().root.count();
+    h.get_by_label("Add").click();
+    h.run_steps(2);
+    h.get_by_label("Primitives").click();
+    h.run_steps(2);
+    h.get_by_label("box").click();
+    h.run_steps(3);
+    let app = h.state();
+    // The root sphere is wrapped in a union with the new transform and its box.
+    assert_eq!(app.doc.scene().root.count(), before + 3);
+    let sel = app.selected().clone();
+    let node = app.doc.node(&sel).unwrap();
+    assert_eq!(node["type"], "transform");
+    assert_eq!(node["name"], "box");
+    assert_eq!(node["child"]["type"], "box");
+    let scale = node["scale"].as_f64().unwrap();
+    assert!(
+        scale > 0.1 && scale < 10.0,
+        "sized to the view: scale {scale}"
+    );
+    let picked = app.pick(50, 50, 101, 101).expect("the centre ray hits");
+    assert!(
+        picked.starts_with(&sel),
+        "the view's centre sees the new box first: {picked:?} not under {sel:?}"
+    );
+}
+
 /// A click as a person makes it: press, hold for a few frames, release.
 fn slow_click(h: &mut Harness<'static, App>, pos: egui::Pos2) {
     h.hover_at(pos);

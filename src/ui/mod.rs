@@ -11,7 +11,7 @@ mod panels;
 pub mod viewport;
 
 use crate::compile::compile;
-use crate::document::{Document, NodePath};
+use crate::document::{Document, NodePath, Step};
 use crate::gpu::{PresentMode, SceneUpload};
 use crate::scene;
 use eframe::egui;
@@ -301,6 +301,46 @@ impl App {
         }
     }
 
+    /// Adds a node of `kind` under `path` where the view looks: a bounded primitive touches
+    /// the surface under the view's centre from the viewer's side (or sits at the orbit's
+    /// focus when the centre sees background), about a tenth of the view high.
+    pub fn add_in_view(&mut self, path: &[Step], kind: &str) -> Option<NodePath> {
+        let cam = self.orbit.camera();
+        let eye = cam.eye;
+        let dir = (cam.target - cam.eye).normalize_or(glam::DVec3::NEG_Z);
+        let hit = self.ray_hit(eye, dir);
+        let tan = (cam.fov_y_deg().to_radians() * 0.5).tan();
+        self.doc.add_placed(path, kind, |b| {
+            let t = hit.unwrap_or(self.orbit.distance);
+            let radius = 0.1 * 2.0 * t * tan;
+            let scale = round2(radius / b.radius.max(1e-9));
+            let r = b.radius * scale;
+            // Keep the new node between the viewer and what it looks at.
+            let at = match hit {
+                Some(t) => eye + dir * (t - r).max(0.5 * t),
+                None => self.orbit.target,
+            };
+            // Millimetres of a unit are plenty for a starting place, and read well in files.
+            let at = ((at - b.center * scale) * 1000.0).round() / 1000.0;
+            Some((at, scale))
+        })
+    }
+
+    /// Distance along a ray to the scene's surface, if it hits.
+    fn ray_hit(&self, eye: glam::DVec3, dir: glam::DVec3) -> Option<f64> {
+        let scene = self.doc.scene();
+        let mp = crate::trace::march::MarchParams {
+            max_steps: scene.render.max_steps(),
+            max_distance: scene.render.max_distance(),
+            epsilon: scene.render.epsilon(),
+            pixel_angle: 1e-3,
+            relax: 1.0,
+        };
+        let mut ev = crate::eval::Evaluator::new(&self.program);
+        let m = crate::trace::march::march(&mut ev, eye, dir, &mp);
+        (m.outcome == crate::trace::march::Outcome::Hit).then_some(m.t)
+    }
+
     /// The node under viewport pixel (x, y) of a w x h view: a CPU ray through the scene's
     /// evaluator; the leaf whose value is nearest zero at the hit is the node hit.
     pub fn pick(&self, x: u32, y: u32, w: u32, h: u32) -> Option<NodePath> {
@@ -586,4 +626,13 @@ pub fn run(path: Option<PathBuf>) -> Result<(), String> {
              headless, `zeno render` does the same job"
         )
     })
+}
+
+/// `x` to two significant digits (placements keep files readable).
+fn round2(x: f64) -> f64 {
+    if !(x.is_finite() && x > 0.0) {
+        return 1.0;
+    }
+    let e = 10f64.powf(x.log10().floor() - 1.0);
+    (x / e).round() * e
 }

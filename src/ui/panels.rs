@@ -222,7 +222,7 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
             ui.horizontal_wrapped(|ui| {
                 let sel = app.selected.clone();
                 if let Some(k) = kind_menu(ui, "Add", |_| true)
-                    && let Some(p) = app.doc.add(&sel, &k)
+                    && let Some(p) = app.add_in_view(&sel, &k)
                 {
                     app.select(p);
                 }
