@@ -622,6 +622,44 @@ impl Document {
         v
     }
 
+    /// The node at `path` as pretty-printed JSON (what Copy puts on the clipboard).
+    pub fn node_text(&self, path: &[Step]) -> Option<String> {
+        serde_json::to_string_pretty(self.node(path)?).ok()
+    }
+
+    /// Pastes `text` (a node's JSON, or a whole scene document, whose root is taken) after
+    /// the node at `path` when its parent has a list of children, else as [`Document::insert`]
+    /// does. The node is validated first; the error is the parser's message.
+    pub fn paste(&mut self, path: &[Step], text: &str) -> Result<NodePath, String> {
+        let value: Value =
+            serde_json::from_str(text.trim()).map_err(|e| format!("clipboard: not JSON: {e}"))?;
+        let node = match value.get("format") {
+            Some(_) => value.get("root").cloned().unwrap_or(Value::Null),
+            None => value,
+        };
+        if !node.is_object() {
+            return Err("clipboard: not a node (a JSON object with a \"type\")".into());
+        }
+        scene::from_json_value(&self.with_root(node.clone()), "clipboard")
+            .map_err(|e| e.to_string().replace("clipboard: root", "clipboard: node"))?;
+        let fresh_ids = Ids::fresh(&node);
+        if let Some((Step::Children(i), parent)) = path.split_last() {
+            let i = *i;
+            if self.edit_children(parent, |a, ids| {
+                a.insert(i + 1, node);
+                ids.insert(i + 1, fresh_ids);
+                true
+            }) {
+                let mut p = parent.to_vec();
+                p.push(Step::Children(i + 1));
+                return Ok(p);
+            }
+            return Err("paste: the document refused the node".into());
+        }
+        self.insert(path, node)
+            .ok_or_else(|| "paste: the document refused the node".into())
+    }
+
     /// Adds `fresh` (new nodes) under the node at `path`, as [`Document::add`] does.
     pub fn insert(&mut self, path: &[Step], fresh: Value) -> Option<NodePath> {
         let target = self.node(path)?.clone();

@@ -341,6 +341,73 @@ fn add_places_the_new_primitive_in_view() {
     );
 }
 
+/// Ctrl+C puts the selected node's JSON on the clipboard; Ctrl+V of that JSON inserts an
+/// equal node after it; Ctrl+V of something that is not a valid node changes nothing and
+/// says why; Ctrl+X removes the node after copying it; Ctrl+D duplicates.
+#[test]
+fn copy_cut_paste_and_duplicate_nodes_as_json() {
+    use egui_kittest::kittest::Queryable;
+    let Some(mut h) = harness() else { return };
+    h.run_steps(2);
+    // The floor, a child of the root union: pasting puts the copy beside it.
+    let floor = row(&h, "floor (plane)").center();
+    slow_click(&mut h, floor);
+    let sel = h.state().selected().clone();
+    let node = h.state().doc.node(&sel).unwrap().clone();
+    assert_eq!(node["type"], "plane");
+    h.event(egui::Event::Copy);
+    h.run_steps(1);
+    let copied = h
+        .output()
+        .platform_output
+        .commands
+        .iter()
+        .find_map(|c| match c {
+            egui::OutputCommand::CopyText(t) => Some(t.clone()),
+            _ => None,
+        })
+        .expect("Copy put text on the clipboard");
+    let parsed: serde_json::Value = serde_json::from_str(&copied).unwrap();
+    assert_eq!(parsed, node, "the clipboard holds the node's JSON");
+    let count = h.state().doc.scene().root.count();
+    h.event(egui::Event::Paste(copied.clone()));
+    h.run_steps(2);
+    let pasted = h.state().selected().clone();
+    assert_ne!(pasted, sel, "the pasted node is selected");
+    assert_eq!(h.state().doc.node(&pasted).unwrap(), &node);
+    assert_eq!(h.state().doc.scene().root.count(), count + 1);
+    h.event(egui::Event::Paste(
+        r#"{"type": "sphere", "radius": -1}"#.into(),
+    ));
+    h.run_steps(2);
+    assert_eq!(
+        h.state().doc.scene().root.count(),
+        count + 1,
+        "nothing inserted"
+    );
+    // The status bar shows the parser's message.
+    h.get_by_label_contains("clipboard: node.radius: must be > 0");
+    h.event(egui::Event::Paste("not json".into()));
+    h.run_steps(2);
+    h.get_by_label_contains("clipboard: not JSON");
+    h.event(egui::Event::Cut);
+    h.run_steps(2);
+    assert_eq!(
+        h.state().doc.scene().root.count(),
+        count,
+        "cut removed the pasted node"
+    );
+    let floor = row(&h, "floor (plane)").center();
+    slow_click(&mut h, floor);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::D);
+    h.run_steps(2);
+    assert_eq!(
+        h.state().doc.scene().root.count(),
+        count + 1,
+        "Ctrl+D duplicated"
+    );
+}
+
 /// A click as a person makes it: press, hold for a few frames, release.
 fn slow_click(h: &mut Harness<'static, App>, pos: egui::Pos2) {
     h.hover_at(pos);

@@ -209,6 +209,31 @@ impl App {
         }
     }
 
+    /// Puts the selected node's JSON on the system clipboard (Ctrl+C).
+    fn copy_selected(&mut self, ctx: &egui::Context) {
+        if let Some(text) = self.doc.node_text(&self.selected) {
+            ctx.copy_text(text);
+            self.message = Some("copied the node's JSON".into());
+        }
+    }
+
+    /// Pastes a node's JSON after the selection (Ctrl+V), or says why it is not a node.
+    fn paste(&mut self, text: &str) {
+        let sel = self.selected.clone();
+        match self.doc.paste(&sel, text) {
+            Ok(p) => self.select(p),
+            Err(e) => self.message = Some(e),
+        }
+    }
+
+    /// Duplicates the selection beside itself (Ctrl+D).
+    pub fn duplicate_selected(&mut self) {
+        let sel = self.selected.clone();
+        if let Some(p) = self.doc.duplicate(&sel) {
+            self.select(p);
+        }
+    }
+
     /// Starts renaming the selected node in the tree.
     fn start_rename(&mut self) {
         let name = self
@@ -268,6 +293,21 @@ impl App {
             self.request(Pending::New);
         }
         if ctx.memory(|m| m.focused().is_none()) {
+            // Text fields take their own clipboard events; elsewhere they act on nodes.
+            for e in ctx.input(|i| i.events.clone()) {
+                match e {
+                    egui::Event::Copy => self.copy_selected(ctx),
+                    egui::Event::Cut => {
+                        self.copy_selected(ctx);
+                        self.delete_selected();
+                    }
+                    egui::Event::Paste(text) => self.paste(&text),
+                    _ => {}
+                }
+            }
+            if hit(cmd, Key::D) {
+                self.duplicate_selected();
+            }
             if ctx.input(|i| i.key_pressed(Key::H)) {
                 self.prefs.heatmap = !self.prefs.heatmap;
             }

@@ -70,6 +70,12 @@ pub fn menu_bar(app: &mut App, ui: &mut egui::Ui) {
                     app.doc.redo();
                     app.follow_selection();
                 }
+                ui.separator();
+                // The keys act on nodes when no text field has the focus.
+                ui.label("Copy, cut, paste a node: Ctrl+C, X, V (as JSON)");
+                if ui.button("Duplicate (Ctrl+D)").clicked() {
+                    app.duplicate_selected();
+                }
             });
             ui.menu_button("View", |ui| {
                 ui.checkbox(&mut app.prefs.heatmap, "Step heatmap (H)");
