@@ -622,6 +622,48 @@ impl Document {
         v
     }
 
+    /// Changes the node at `path` to `kind` (same arity), keeping what carries over: name,
+    /// colour, extra, the children, and every field of the same name that stays valid in
+    /// the new kind (radius, half_height, blend settings between blends); the rest are the
+    /// new kind's template values. One undo step; identities of the children are kept.
+    pub fn convert(&mut self, path: &[Step], kind: &str) -> Result<(), String> {
+        let old = self.node(path).cloned().ok_or("convert: no such node")?;
+        let from = kind_of(&old).to_string();
+        if arity(&from) != arity(kind) {
+            return Err(format!(
+                "convert: {from} and {kind} take different children ({:?} and {:?})",
+                arity(&from),
+                arity(kind)
+            ));
+        }
+        let ids = self.ids_at(path).ok_or("convert: no such node")?;
+        let mut new = template(kind, vec![]);
+        // Same arity: the template's placeholder children give way to the node's own.
+        for key in ["name", "color", "extra", "child", "children"] {
+            if let Some(v) = old.get(key) {
+                new[key] = v.clone();
+            }
+        }
+        // Same-named fields carry over one by one, where the node stays valid with them.
+        let info = scene::kind_info(kind).ok_or_else(|| format!("convert: unknown kind {kind}"))?;
+        for f in info.fields.iter().filter(|f| !f.children) {
+            let Some(v) = old.get(f.name) else { continue };
+            let mut trial = new.clone();
+            trial[f.name] = v.clone();
+            if scene::from_json_value(&self.with_root(trial.clone()), "convert").is_ok() {
+                new = trial;
+            }
+        }
+        if self.replace_with(path, new, ids) {
+            Ok(())
+        } else {
+            Err(self
+                .problem
+                .clone()
+                .unwrap_or_else(|| "convert: not valid".into()))
+        }
+    }
+
     /// The node at `path` as pretty-printed JSON (what Copy puts on the clipboard).
     pub fn node_text(&self, path: &[Step]) -> Option<String> {
         serde_json::to_string_pretty(self.node(path)?).ok()
@@ -965,6 +1007,45 @@ mod tests {
             "{problem}"
         );
         std::fs::remove_file(&path).ok();
+    }
+
+    #[test]
+    fn convert_keeps_what_carries_over() {
+        let mut d = doc();
+        let mut s = template("sphere", vec![]);
+        s["name"] = json!("head");
+        s["color"] = json!([1.0, 0.5, 0.0]);
+        s["radius"] = json!(0.7);
+        d.replace(&[], template("blend", vec![s, template("box", vec![])]));
+        d.set_field(&[], "radius", Some(json!(0.3)), None);
+        d.set_field(&[], "mode", Some(json!("exponential")), None);
+        let head = vec![Step::Children(0)];
+        let uid = d.uid(&head);
+        // sphere -> cylinder keeps the radius (same name, valid) and name and colour.
+        d.convert(&head, "cylinder").unwrap();
+        let n = d.node(&head).unwrap();
+        assert_eq!(
+            (n["type"].clone(), n["radius"].clone()),
+            (json!("cylinder"), json!(0.7))
+        );
+        assert_eq!(
+            (n["name"].clone(), n["color"].clone()),
+            (json!("head"), json!([1.0, 0.5, 0.0]))
+        );
+        assert_eq!(d.uid(&head), uid, "the node keeps its identity");
+        // blend -> union keeps the children; union -> blend gets the template's radius.
+        d.convert(&[], "union").unwrap();
+        assert_eq!(d.root()["children"].as_array().unwrap().len(), 2);
+        assert!(d.root().get("mode").is_none());
+        d.convert(&[], "blend").unwrap();
+        assert_eq!(d.root()["radius"], 0.2);
+        assert!(
+            d.convert(&head, "union").is_err(),
+            "a leaf cannot become an operation"
+        );
+        assert!(d.problem.is_none());
+        d.undo();
+        assert_eq!(d.root()["type"], "union", "one undo step per conversion");
     }
 
     #[test]

@@ -408,6 +408,33 @@ fn copy_cut_paste_and_duplicate_nodes_as_json() {
     );
 }
 
+/// Convert from the tree's menu: the head sphere becomes a box with its name and colour.
+#[test]
+fn convert_a_sphere_to_a_box_through_the_menu() {
+    use egui_kittest::kittest::Queryable;
+    let Some(mut h) = harness() else { return };
+    h.run_steps(2);
+    let head = row(&h, "head (sphere)").center();
+    slow_click(&mut h, head);
+    let sel = h.state().selected().clone();
+    let before = h.state().doc.node(&sel).unwrap().clone();
+    h.get_by_label("Convert").click();
+    h.run_steps(2);
+    h.get_by_label("Primitives").click();
+    h.run_steps(2);
+    // The menu's entry, not the tree's "box" row further down.
+    h.get_all_by_label("box")
+        .min_by(|a, b| a.rect().min.y.total_cmp(&b.rect().min.y))
+        .unwrap()
+        .click();
+    h.run_steps(3);
+    let after = h.state().doc.node(&sel).unwrap();
+    assert_eq!(after["type"], "box");
+    assert_eq!(after["name"], before["name"]);
+    assert_eq!(after["color"], before["color"]);
+    h.get_by_label("head (box)");
+}
+
 /// A click as a person makes it: press, hold for a few frames, release.
 fn slow_click(h: &mut Harness<'static, App>, pos: egui::Pos2) {
     h.hover_at(pos);

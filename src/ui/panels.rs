@@ -200,7 +200,7 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
 }
 
 /// Adds a categorised "add node" menu; returns the chosen kind.
-pub fn kind_menu(ui: &mut egui::Ui, label: &str, filter: fn(&str) -> bool) -> Option<String> {
+pub fn kind_menu(ui: &mut egui::Ui, label: &str, filter: impl Fn(&str) -> bool) -> Option<String> {
     let mut chosen = None;
     ui.menu_button(label, |ui| {
         for (cat, kinds) in categories() {
@@ -239,6 +239,19 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
                     if app.doc.wrap(&sel, &k) {
                         app.select(sel.clone());
                     }
+                }
+                let from = app.doc.node(&sel).map(Document::label).unwrap_or_default();
+                let arity = app
+                    .doc
+                    .node(&sel)
+                    .and_then(|v| v.get("type"))
+                    .and_then(serde_json::Value::as_str)
+                    .map(crate::document::arity);
+                if let Some(k) =
+                    kind_menu(ui, "Convert", |k| arity == Some(crate::document::arity(k)))
+                    && let Err(e) = app.doc.convert(&sel, &k)
+                {
+                    app.message = Some(format!("{from}: {e}"));
                 }
                 if ui.button("Unwrap").clicked()
                     && let Err(e) = app.doc.unwrap(&sel)
