@@ -155,23 +155,37 @@ fn clicking_the_viewport_selects_the_node_under_the_cursor() {
         node.get("child").is_none() && node.get("children").is_none(),
         "a leaf is picked"
     );
+    assert!(expected.len() >= 2, "the sculpture's primitives lie deeper");
     h.state_mut().select(vec![]);
     h.hover_at(centre);
     h.run_steps(1);
-    for pressed in [true, false] {
-        h.event(egui::Event::PointerButton {
-            pos: centre,
-            button: egui::PointerButton::Primary,
-            pressed,
-            modifiers: egui::Modifiers::NONE,
-        });
-    }
-    h.run_steps(2);
+    let click = |h: &mut Harness<'static, App>| {
+        for pressed in [true, false] {
+            h.event(egui::Event::PointerButton {
+                pos: centre,
+                button: egui::PointerButton::Primary,
+                pressed,
+                modifiers: egui::Modifiers::NONE,
+            });
+        }
+        h.run_steps(2);
+    };
+    click(&mut h);
     assert_eq!(
         h.state().selected(),
-        &expected,
-        "the click selected the picked node"
+        &expected[..1],
+        "the first click selects the top-level object"
     );
+    click(&mut h);
+    assert_eq!(
+        h.state().selected(),
+        &expected[..2],
+        "clicking again goes one level deeper"
+    );
+    for _ in 2..expected.len() {
+        click(&mut h);
+    }
+    assert_eq!(h.state().selected(), &expected, "down to the primitive");
     assert_eq!(h.state().doc.node(&expected).unwrap()["type"], node["type"]);
 }
 
@@ -730,7 +744,17 @@ fn picking_opens_the_tree_at_the_node() {
         "rows this deep start collapsed"
     );
     let (rect, _) = h.state().viewport_rect.expect("the viewport was laid out");
-    slow_click(&mut h, rect.center());
+    // Alt-click reaches the primitive in one click.
+    h.hover_at(rect.center());
+    h.run_steps(1);
+    for pressed in [true, false] {
+        h.event(egui::Event::PointerButton {
+            pos: rect.center(),
+            button: egui::PointerButton::Primary,
+            pressed,
+            modifiers: egui::Modifiers::ALT,
+        });
+    }
     h.run_steps(3);
     assert_eq!(h.state().selected().len(), 8, "the sphere is picked");
     h.get_by_label("deep (sphere)");

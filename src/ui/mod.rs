@@ -555,7 +555,20 @@ impl App {
             && let Some(pos) = response.interact_pointer_pos()
         {
             let local = (pos - rect.min) * ppp;
-            if let Some(p) = self.pick(local.x as u32, local.y as u32, size[0], size[1]) {
+            // The click's own modifiers count as well as the keyboard's state.
+            let alt = ui.input(|i| {
+                i.modifiers.alt
+                    || i.events.iter().any(|e| {
+                        matches!(e, egui::Event::PointerButton { modifiers, .. } if modifiers.alt)
+                    })
+            });
+            if let Some(hit) = self.pick(local.x as u32, local.y as u32, size[0], size[1]) {
+                // Alt reaches the primitive itself in one click.
+                let p = if alt {
+                    hit
+                } else {
+                    click_level(&hit, &self.selected)
+                };
                 self.select(p);
                 self.reveal = true;
             }
@@ -675,4 +688,48 @@ fn round2(x: f64) -> f64 {
     }
     let e = 10f64.powf(x.log10().floor() - 1.0);
     (x / e).round() * e
+}
+
+/// The node a viewport click selects when its ray hits the leaf at `hit`: one level below
+/// the selection when the selection contains the hit (so clicking again goes deeper), else
+/// the top-level object (the root's child on the way to the hit; the root if it is the leaf).
+pub fn click_level(hit: &[Step], selected: &[Step]) -> NodePath {
+    if selected.len() < hit.len() && hit.starts_with(selected) {
+        hit[..selected.len() + 1].to_vec()
+    } else {
+        hit[..hit.len().min(1)].to_vec()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clicks_select_the_object_then_go_one_level_deeper() {
+        use Step::{Child, Children};
+        let hit = vec![Children(1), Children(1), Child];
+        let mut sel = vec![];
+        let mut seen = vec![];
+        for _ in 0..4 {
+            sel = click_level(&hit, &sel);
+            seen.push(sel.clone());
+        }
+        assert_eq!(
+            seen,
+            vec![
+                hit[..1].to_vec(),
+                hit[..2].to_vec(),
+                hit.clone(),
+                hit[..1].to_vec()
+            ],
+            "object, then each level down to the primitive, then back to the object"
+        );
+        // A click on another object selects that object, not a level inside it.
+        assert_eq!(
+            click_level(&[Children(2), Child], &hit[..2]),
+            vec![Children(2)]
+        );
+        assert_eq!(click_level(&[], &[]), Vec::<Step>::new(), "a leaf root");
+    }
 }
