@@ -6,31 +6,39 @@
 
 use glam::DVec3;
 
-/// A parameter type of a layout: its width in floats and its upload.
+/// A parameter type of a layout: its width in floats and how it is written into them.
 pub trait Param {
     const FLOATS: u32;
-    fn push(&self, out: &mut Vec<f32>);
+    /// Writes the `FLOATS` floats of the value into `out` (exactly that long).
+    fn put(&self, out: &mut [f32]);
+
+    /// Appends the value's floats to `out`.
+    fn push(&self, out: &mut Vec<f32>) {
+        let at = out.len();
+        out.resize(at + Self::FLOATS as usize, 0.0);
+        self.put(&mut out[at..]);
+    }
 }
 
 impl Param for f64 {
     const FLOATS: u32 = 1;
-    fn push(&self, out: &mut Vec<f32>) {
-        out.push(*self as f32);
+    fn put(&self, out: &mut [f32]) {
+        out[0] = *self as f32;
     }
 }
 
 impl Param for DVec3 {
     const FLOATS: u32 = 3;
-    fn push(&self, out: &mut Vec<f32>) {
-        out.extend([self.x as f32, self.y as f32, self.z as f32]);
+    fn put(&self, out: &mut [f32]) {
+        out.copy_from_slice(&[self.x as f32, self.y as f32, self.z as f32]);
     }
 }
 
 impl Param for glam::DMat3 {
     const FLOATS: u32 = 9;
     /// Column-major, as WGSL's `mat3x3` constructor from columns reads it.
-    fn push(&self, out: &mut Vec<f32>) {
-        out.extend(self.to_cols_array().map(|c| c as f32));
+    fn put(&self, out: &mut [f32]) {
+        out.copy_from_slice(&self.to_cols_array().map(|c| c as f32));
     }
 }
 
@@ -115,11 +123,9 @@ impl<'a> Slots<'a> {
     }
 
     /// Writes `v` at field offset `at`.
-    pub fn set(&mut self, at: u32, v: impl Param) -> &mut Self {
-        let mut tmp = Vec::with_capacity(v.floats());
-        v.push(&mut tmp);
+    pub fn set<P: Param>(&mut self, at: u32, v: P) -> &mut Self {
         let i = self.base + at as usize;
-        self.out[i..i + tmp.len()].copy_from_slice(&tmp);
+        v.put(&mut self.out[i..i + P::FLOATS as usize]);
         self
     }
 
@@ -128,15 +134,5 @@ impl<'a> Slots<'a> {
         let i = self.base + at as usize;
         self.out[i..i + v.len()].copy_from_slice(v);
         self
-    }
-}
-
-trait Floats {
-    fn floats(&self) -> usize;
-}
-
-impl<P: Param> Floats for P {
-    fn floats(&self) -> usize {
-        P::FLOATS as usize
     }
 }

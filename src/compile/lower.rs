@@ -1,7 +1,9 @@
 //! Tree → flat program, with the Lipschitz rules of Hart's appendices for every node kind.
 
 use super::*;
-use crate::basis::{self as noise, CUBIC_LIP_TIMES_R, Lattice, WYVILL_LIP_TIMES_R};
+use crate::basis::{
+    CUBIC_LIP_TIMES_R, Lattice, WYVILL_LIP_TIMES_R, fractal_lipschitz, fractal_max,
+};
 use crate::linalg;
 use crate::scene::{Node, NodeKind};
 
@@ -769,9 +771,9 @@ impl Lower {
                 let c = child.unwrap();
                 let octaves = octaves.unwrap_or(1);
                 let beta = beta.unwrap_or(2);
-                let ln = noise::fractal_lipschitz(octaves, beta);
+                let ln = fractal_lipschitz(octaves, beta);
                 let lip = 1.0 + amplitude.abs() * frequency * ln;
-                let grow = amplitude.abs() * noise::fractal_max(octaves, beta);
+                let grow = amplitude.abs() * fractal_max(octaves, beta);
                 (
                     Op::Displace {
                         amp: *amplitude,

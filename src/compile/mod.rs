@@ -139,6 +139,49 @@ macro_rules! prim_table {
 
 crate::kinds::leaf_ops!(prim_table);
 
+/// Or-patterns of [`Op`] by role, for the arms of exhaustive matches where a whole role is
+/// treated alike ("not a domain operation: the point passes through"). A new `Op` variant
+/// joins one role; every match that spells that role's members out one by one (where the
+/// maths differs) fails to compile until it handles the variant.
+macro_rules! op_leaves {
+    () => {
+        $crate::compile::Op::Prim(_)
+            | $crate::compile::Op::BezierTube { .. }
+            | $crate::compile::Op::SoftObjects { .. }
+    };
+}
+/// N-ary nodes that fold their children's values (see [`op_leaves`]).
+macro_rules! op_folds {
+    () => {
+        $crate::compile::Op::Union
+            | $crate::compile::Op::Intersection
+            | $crate::compile::Op::Difference
+            | $crate::compile::Op::Blend { .. }
+    };
+}
+/// Operations on one child's value alone (see [`op_leaves`]).
+macro_rules! op_unary {
+    () => {
+        $crate::compile::Op::Complement
+            | $crate::compile::Op::Offset { .. }
+            | $crate::compile::Op::Shell { .. }
+    };
+}
+/// Domain operations: they map the point their child sees (see [`op_leaves`]).
+macro_rules! op_domain {
+    () => {
+        $crate::compile::Op::Transform { .. }
+            | $crate::compile::Op::Translate { .. }
+            | $crate::compile::Op::Linear { .. }
+            | $crate::compile::Op::Taper { .. }
+            | $crate::compile::Op::Twist { .. }
+            | $crate::compile::Op::Bend { .. }
+            | $crate::compile::Op::Repeat { .. }
+            | $crate::compile::Op::Mirror { .. }
+    };
+}
+pub(crate) use {op_domain, op_folds, op_leaves, op_unary};
+
 /// Evaluation data of one node. Lengths are in the node's input space.
 #[derive(Clone, Debug)]
 pub enum Op {

@@ -3,6 +3,7 @@
 //! Keep in sync with `shaders/blend.wgsl`.
 
 use crate::compile::Op;
+use crate::compile::{op_domain, op_leaves, op_unary};
 use crate::scene::{BlendMode, BlendOp};
 use glam::DVec3;
 
@@ -192,21 +193,7 @@ pub fn combine_color(op: &Op, kids: &[u32], vals: &[f64], cols: &[DVec3], cone: 
             col
         }
         // Nodes that do not fold several children keep their first child's colour.
-        Op::Prim(_)
-        | Op::BezierTube { .. }
-        | Op::SoftObjects { .. }
-        | Op::Complement
-        | Op::Offset { .. }
-        | Op::Shell { .. }
-        | Op::Transform { .. }
-        | Op::Translate { .. }
-        | Op::Linear { .. }
-        | Op::Taper { .. }
-        | Op::Twist { .. }
-        | Op::Bend { .. }
-        | Op::Repeat { .. }
-        | Op::Mirror { .. }
-        | Op::Displace { .. } => c(kids[0]),
+        op_leaves!() | op_unary!() | op_domain!() | Op::Displace { .. } => c(kids[0]),
     }
 }
 

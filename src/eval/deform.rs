@@ -7,6 +7,7 @@
 
 use super::noise::fractal_noise;
 use crate::compile::Op;
+use crate::compile::{op_folds, op_leaves, op_unary};
 use glam::{DMat3, DVec2, DVec3};
 
 /// Radial projection of the component orthogonal to `axis` onto radius `rho`.
@@ -112,17 +113,7 @@ pub fn map_point(op: &Op, p: DVec3) -> DVec3 {
         Op::Repeat { period, count, .. } => map_repeat(p, *period, *count),
         Op::Mirror { mask } => map_mirror(p, *mask),
         // Not domain operations: their children see their point.
-        Op::Prim(_)
-        | Op::BezierTube { .. }
-        | Op::SoftObjects { .. }
-        | Op::Union
-        | Op::Intersection
-        | Op::Difference
-        | Op::Complement
-        | Op::Blend { .. }
-        | Op::Offset { .. }
-        | Op::Shell { .. }
-        | Op::Displace { .. } => p,
+        op_leaves!() | op_folds!() | op_unary!() | Op::Displace { .. } => p,
     }
 }
 
@@ -240,18 +231,11 @@ pub fn value(op: &Op, p: DVec3, child: f64) -> f64 {
         } => value_repeat(p, *period, *count, *gap, child),
         Op::Displace { .. } => value_displace(p, op, child),
         // A repeat that cannot prove a gap, and nodes that are not domain operations.
-        Op::Repeat { gap: None, .. }
+        op_leaves!()
+        | op_folds!()
+        | op_unary!()
+        | Op::Repeat { gap: None, .. }
         | Op::Mirror { .. }
-        | Op::Translate { .. }
-        | Op::Prim(_)
-        | Op::BezierTube { .. }
-        | Op::SoftObjects { .. }
-        | Op::Union
-        | Op::Intersection
-        | Op::Difference
-        | Op::Complement
-        | Op::Blend { .. }
-        | Op::Offset { .. }
-        | Op::Shell { .. } => child,
+        | Op::Translate { .. } => child,
     }
 }

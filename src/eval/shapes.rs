@@ -3,6 +3,7 @@
 
 use super::prims::*;
 use crate::compile::{BEZIER_PIECES, BezierSegment, Op, Prim, SoftKeyData};
+use crate::compile::{op_domain, op_folds, op_unary};
 use crate::scene::Falloff;
 use glam::DVec3;
 
@@ -34,22 +35,7 @@ pub fn primitive(op: &Op, p: DVec3) -> f64 {
             inv_lip,
             bound,
         } => (sd_soft_objects_raw(p, keys, *threshold, *falloff) * inv_lip).max(bound.distance(p)),
-        Op::Union
-        | Op::Intersection
-        | Op::Difference
-        | Op::Complement
-        | Op::Blend { .. }
-        | Op::Offset { .. }
-        | Op::Shell { .. }
-        | Op::Transform { .. }
-        | Op::Translate { .. }
-        | Op::Linear { .. }
-        | Op::Taper { .. }
-        | Op::Twist { .. }
-        | Op::Bend { .. }
-        | Op::Repeat { .. }
-        | Op::Mirror { .. }
-        | Op::Displace { .. } => f64::NAN,
+        op_folds!() | op_unary!() | op_domain!() | Op::Displace { .. } => f64::NAN,
     }
 }
 

@@ -595,8 +595,11 @@ impl Cx {
             return None;
         };
         let kind = kind.filter(|k| self.cross_field_rules(k, &path));
-        let fields = kind_info(ty).map(KindInfo::field_names).unwrap_or_default();
-        self.finish(&o, &format!("type, name, color, extra, {fields}"));
+        // Only a document with an unknown field needs the list of the allowed ones.
+        if o.map.keys().any(|k| !o.used.contains(&k.as_str())) {
+            let fields = kind_info(ty).map(KindInfo::field_names).unwrap_or_default();
+            self.finish(&o, &format!("type, name, color, extra, {fields}"));
+        }
         Some(Node {
             id,
             name,

@@ -348,7 +348,7 @@ impl App {
         let cam = self.orbit.camera();
         let eye = cam.eye;
         let dir = (cam.target - cam.eye).normalize_or(glam::DVec3::NEG_Z);
-        let hit = self.ray_hit(eye, dir);
+        let hit = self.march_ray(eye, dir, 1e-3).map(|(_, t)| t);
         let tan = (cam.fov_y_deg().to_radians() * 0.5).tan();
         self.doc.add_placed(path, kind, |b| {
             let t = hit.unwrap_or(self.orbit.distance);
@@ -366,41 +366,35 @@ impl App {
         })
     }
 
-    /// Distance along a ray to the scene's surface, if it hits.
-    fn ray_hit(&self, eye: glam::DVec3, dir: glam::DVec3) -> Option<f64> {
+    /// Marches a ray through the scene with its render settings: the evaluator and the
+    /// distance to the hit, if it hits (picking and placement).
+    fn march_ray(
+        &self,
+        eye: glam::DVec3,
+        dir: glam::DVec3,
+        pixel_angle: f64,
+    ) -> Option<(crate::eval::Evaluator<'_>, f64)> {
         let scene = self.doc.scene();
         let mp = crate::trace::march::MarchParams {
             max_steps: scene.render.max_steps(),
             max_distance: scene.render.max_distance(),
             epsilon: scene.render.epsilon(),
-            pixel_angle: 1e-3,
+            pixel_angle,
             relax: 1.0,
         };
         let mut ev = crate::eval::Evaluator::new(&self.program);
         let m = crate::trace::march::march(&mut ev, eye, dir, &mp);
-        (m.outcome == crate::trace::march::Outcome::Hit).then_some(m.t)
+        (m.outcome == crate::trace::march::Outcome::Hit).then_some((ev, m.t))
     }
 
     /// The node under viewport pixel (x, y) of a w x h view: a CPU ray through the scene's
     /// evaluator; the leaf whose value is nearest zero at the hit is the node hit.
     pub fn pick(&self, x: u32, y: u32, w: u32, h: u32) -> Option<NodePath> {
-        let scene = self.doc.scene();
         let prog = &*self.program;
         let cam = crate::trace::RayCamera::new(&self.orbit.camera(), w.max(1), h.max(1));
-        let mp = crate::trace::march::MarchParams {
-            max_steps: scene.render.max_steps(),
-            max_distance: scene.render.max_distance(),
-            epsilon: scene.render.epsilon(),
-            pixel_angle: cam.pixel_angle,
-            relax: 1.0,
-        };
-        let mut ev = crate::eval::Evaluator::new(prog);
         let dir = cam.ray(x, y);
-        let m = crate::trace::march::march(&mut ev, cam.eye, dir, &mp);
-        if m.outcome != crate::trace::march::Outcome::Hit {
-            return None;
-        }
-        ev.eval(cam.eye + dir * m.t);
+        let (mut ev, t) = self.march_ray(cam.eye, dir, cam.pixel_angle)?;
+        ev.eval(cam.eye + dir * t);
         let vals = ev.node_values();
         let leaf = (0..prog.nodes.len())
             .filter(|&i| prog.kids(i).is_empty())

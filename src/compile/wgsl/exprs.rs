@@ -3,6 +3,7 @@
 
 use super::super::layout::*;
 use super::super::{Op, Prim};
+use crate::compile::{op_domain, op_folds, op_leaves, op_unary};
 use crate::scene::{BlendMode, BlendOp, Falloff};
 
 fn smin_fn(mode: BlendMode) -> &'static str {
@@ -74,21 +75,7 @@ pub(crate) fn fold_step(op: &Op) -> Option<(&'static str, Option<(BlendMode, Ble
         Op::Intersection => Some(("op_intersection", None)),
         Op::Difference => Some(("op_difference", None)),
         Op::Blend { mode, op, .. } => Some((smin_fn(*mode), Some((*mode, *op)))),
-        Op::Prim(_)
-        | Op::BezierTube { .. }
-        | Op::SoftObjects { .. }
-        | Op::Complement
-        | Op::Offset { .. }
-        | Op::Shell { .. }
-        | Op::Transform { .. }
-        | Op::Translate { .. }
-        | Op::Linear { .. }
-        | Op::Taper { .. }
-        | Op::Twist { .. }
-        | Op::Bend { .. }
-        | Op::Repeat { .. }
-        | Op::Mirror { .. }
-        | Op::Displace { .. } => None,
+        op_leaves!() | op_unary!() | op_domain!() | Op::Displace { .. } => None,
     }
 }
 
@@ -170,17 +157,7 @@ pub(crate) fn point_expr(op: &Op, p: &str, s: Site) -> Option<String> {
             "map_mirror({p}, vec3<bool>({}, {}, {}))",
             mask[0], mask[1], mask[2]
         ),
-        Op::Prim(_)
-        | Op::BezierTube { .. }
-        | Op::SoftObjects { .. }
-        | Op::Union
-        | Op::Intersection
-        | Op::Difference
-        | Op::Complement
-        | Op::Blend { .. }
-        | Op::Offset { .. }
-        | Op::Shell { .. }
-        | Op::Displace { .. } => return None,
+        op_leaves!() | op_folds!() | op_unary!() | Op::Displace { .. } => return None,
     })
 }
 
@@ -194,17 +171,7 @@ fn point_need(op: &Op) -> Option<&'static str> {
         Op::Bend { .. } => "map_bend",
         Op::Repeat { .. } => "map_repeat",
         Op::Mirror { .. } => "map_mirror",
-        Op::Prim(_)
-        | Op::BezierTube { .. }
-        | Op::SoftObjects { .. }
-        | Op::Union
-        | Op::Intersection
-        | Op::Difference
-        | Op::Complement
-        | Op::Blend { .. }
-        | Op::Offset { .. }
-        | Op::Shell { .. }
-        | Op::Displace { .. } => return None,
+        op_leaves!() | op_folds!() | op_unary!() | Op::Displace { .. } => return None,
     })
 }
 
@@ -240,22 +207,7 @@ pub(crate) fn leaf_expr(op: &Op, p: &str, s: Site) -> String {
             k(SOFT_OBJECTS::BOUND_RADIUS)
         ),
         // Interior nodes have no leaf value.
-        Op::Union
-        | Op::Intersection
-        | Op::Difference
-        | Op::Complement
-        | Op::Blend { .. }
-        | Op::Offset { .. }
-        | Op::Shell { .. }
-        | Op::Transform { .. }
-        | Op::Translate { .. }
-        | Op::Linear { .. }
-        | Op::Taper { .. }
-        | Op::Twist { .. }
-        | Op::Bend { .. }
-        | Op::Repeat { .. }
-        | Op::Mirror { .. }
-        | Op::Displace { .. } => "0.0".to_string(),
+        op_folds!() | op_unary!() | op_domain!() | Op::Displace { .. } => "0.0".to_string(),
     }
 }
 
@@ -297,20 +249,6 @@ pub(crate) fn color_step(op: &Op, a: &str, ac: &str, v: &str, cv: &str, s: Site)
             )
         }
         // Nodes that do not fold several children keep their first child's colour.
-        Op::Prim(_)
-        | Op::BezierTube { .. }
-        | Op::SoftObjects { .. }
-        | Op::Complement
-        | Op::Offset { .. }
-        | Op::Shell { .. }
-        | Op::Transform { .. }
-        | Op::Translate { .. }
-        | Op::Linear { .. }
-        | Op::Taper { .. }
-        | Op::Twist { .. }
-        | Op::Bend { .. }
-        | Op::Repeat { .. }
-        | Op::Mirror { .. }
-        | Op::Displace { .. } => String::new(),
+        op_leaves!() | op_unary!() | op_domain!() | Op::Displace { .. } => String::new(),
     }
 }
