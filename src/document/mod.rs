@@ -5,6 +5,12 @@
 //! Nodes are addressed by [`NodePath`]s from the root. The parser numbers nodes in preorder,
 //! so [`Document::paths`] (also preorder) maps a `NodeId` (from a viewport pick) to a path.
 
+mod combine;
+mod placement;
+
+pub use combine::{COMBINE, carrier};
+pub use placement::{Placement, euler_of};
+
 use crate::scene::{self, LoadError, NodeId, Scene};
 use serde_json::{Map, Value, json};
 use std::path::{Path, PathBuf};
@@ -443,6 +449,27 @@ impl Document {
     /// Ends a continuous edit, so the next one starts a new undo step.
     pub fn end_continuous(&mut self) {
         self.last_key = None;
+    }
+
+    /// Cancels the continuous edit under way (a drag, Esc): back to the state before its
+    /// first step, which leaves the history (no redo). Returns false when none is under way.
+    pub fn revert_continuous(&mut self) -> bool {
+        let under_way = self.last_key.take().is_some();
+        let draft = self.is_draft();
+        if draft {
+            self.restore(self.committed.clone());
+        }
+        if !under_way {
+            return draft;
+        }
+        match self.undo.pop() {
+            Some(s) => {
+                self.committed = s.clone();
+                self.restore(s);
+                true
+            }
+            None => false,
+        }
     }
 
     /// Back to the state before the last committed edit; an invalid draft is discarded first,
