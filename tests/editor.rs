@@ -451,22 +451,100 @@ fn convert_a_sphere_to_a_box_through_the_menu() {
 
 /// A click as a person makes it: press, hold for a few frames, release.
 fn slow_click(h: &mut Harness<'static, App>, pos: egui::Pos2) {
+    click_with(h, pos, egui::Modifiers::NONE);
+}
+
+/// A held click with `modifiers` down (Ctrl-click, Shift-click).
+fn click_with(h: &mut Harness<'static, App>, pos: egui::Pos2, modifiers: egui::Modifiers) {
     h.hover_at(pos);
     h.run_steps(1);
     h.event(egui::Event::PointerButton {
         pos,
         button: egui::PointerButton::Primary,
         pressed: true,
-        modifiers: egui::Modifiers::NONE,
+        modifiers,
     });
     h.run_steps(9);
     h.event(egui::Event::PointerButton {
         pos,
         button: egui::PointerButton::Primary,
         pressed: false,
-        modifiers: egui::Modifiers::NONE,
+        modifiers,
     });
     h.run_steps(2);
+}
+
+/// A scene of a sphere `ball`, a box `crate` under a transform and a torus `ring`.
+fn three_objects() -> zeno::scene::Scene {
+    let v = json!({"format": "zeno-scene", "version": 1,
+    "camera": {"eye": [0, 1, 5], "target": [0, 0, 0], "up": [0, 1, 0]},
+    "root": {"type": "union", "name": "scene", "children": [
+        {"type": "sphere", "radius": 0.5, "name": "ball"},
+        {"type": "transform", "translate": [1.2, 0, 0], "name": "crate",
+         "child": {"type": "box", "half_extents": [0.4, 0.4, 0.4]}},
+        {"type": "torus", "major_radius": 0.5, "minor_radius": 0.1, "name": "ring"}
+    ]}});
+    zeno::scene::from_json_value(&v, "three").unwrap()
+}
+
+/// Ctrl-click two rows, then Combine > Smooth union: both move under one blend in the
+/// first's place, in one undo step; Shift-click selects the siblings in between.
+#[test]
+fn multi_select_and_smooth_union_in_two_clicks() {
+    use egui_kittest::kittest::Queryable;
+    let Some(mut h) = harness_on(three_objects(), egui::vec2(1100.0, 700.0), |_| {}) else {
+        return;
+    };
+    h.run_steps(2);
+    let ball = row(&h, "ball (sphere)").center();
+    slow_click(&mut h, ball);
+    let crate_row = row(&h, "crate (transform)").center();
+    click_with(&mut h, crate_row, egui::Modifiers::COMMAND);
+    assert_eq!(h.state().selection().len(), 2, "Ctrl-click added the crate");
+    let undo_before = h.state().doc.value().clone();
+    h.get_by_label("Combine").click();
+    h.run_steps(2);
+    h.get_by_label("Smooth union").click();
+    h.run_steps(3);
+    let root = h.state().doc.root().clone();
+    let kids = root["children"].as_array().unwrap();
+    assert_eq!(kids.len(), 2, "{root}");
+    assert_eq!(kids[0]["type"], "blend");
+    assert_eq!(kids[0]["op"], "union");
+    assert_eq!(kids[0]["children"][0]["name"], "ball");
+    assert_eq!(kids[0]["children"][1]["name"], "crate");
+    assert!(kids[0]["radius"].as_f64().unwrap() > 0.0);
+    assert_eq!(kids[1]["name"], "ring");
+    assert_eq!(
+        zeno::document::json_path(h.state().selected()),
+        "root.children[0]"
+    );
+    // The blend is selected: its radius is in the inspector at once.
+    h.get_by_label("radius");
+    h.state_mut().doc.undo();
+    assert_eq!(h.state().doc.value(), &undo_before, "one undo step");
+    h.run_steps(2);
+    // Shift-click from the ball to the ring selects all three.
+    let ball = row(&h, "ball (sphere)").center();
+    slow_click(&mut h, ball);
+    let ring = row(&h, "ring (torus)").center();
+    click_with(&mut h, ring, egui::Modifiers::SHIFT);
+    assert_eq!(h.state().selection().len(), 3);
+    assert_eq!(
+        zeno::document::json_path(h.state().selected()),
+        "root.children[2]"
+    );
+    h.get_by_label("Combine").click();
+    h.run_steps(2);
+    h.get_by_label("Subtract").click();
+    h.run_steps(3);
+    let root = h.state().doc.root();
+    assert_eq!(root["children"].as_array().unwrap().len(), 1);
+    assert_eq!(root["children"][0]["type"], "difference");
+    assert_eq!(
+        root["children"][0]["children"][0]["name"], "ball",
+        "the first minus the rest"
+    );
 }
 
 fn row(h: &Harness<'static, App>, label: &str) -> egui::Rect {

@@ -63,6 +63,9 @@ pub struct App {
     /// The selected node's path, kept on the node (by identity) through edits.
     selected: NodePath,
     selected_uid: Option<u64>,
+    /// The other selected nodes (Ctrl- or Shift-click), in the order they were selected,
+    /// all before the primary selection.
+    also: Vec<u64>,
     /// Open the tree at the selection and scroll to it (after a pick in the viewport).
     reveal: bool,
     renaming: Option<panels::Renaming>,
@@ -154,6 +157,7 @@ impl App {
             doc,
             selected: vec![],
             selected_uid: root_uid,
+            also: Vec::new(),
             reveal: false,
             renaming: None,
             prefs,
@@ -184,15 +188,109 @@ impl App {
         &self.selected
     }
 
-    /// Selects the node at `path` (and remembers it by identity).
+    /// Selects the node at `path` alone (and remembers it by identity).
     pub fn select(&mut self, path: NodePath) {
+        self.also.clear();
         self.selected_uid = self.doc.uid(&path);
         self.selected = path;
+    }
+
+    /// Every selected node, in the order selected (the primary last).
+    pub fn selection(&self) -> Vec<NodePath> {
+        let mut out: Vec<NodePath> = self
+            .also
+            .iter()
+            .filter_map(|u| self.doc.path_of_uid(*u))
+            .collect();
+        out.push(self.selected.clone());
+        out
+    }
+
+    /// Ctrl-click: adds the node at `path` to the selection as its primary, or takes it out
+    /// when it is selected (the one selected before it becomes the primary).
+    pub fn toggle_select(&mut self, path: NodePath) {
+        let Some(uid) = self.doc.uid(&path) else {
+            return;
+        };
+        if self.selected_uid == Some(uid) {
+            if let Some(prev) = self.also.pop() {
+                self.selected_uid = Some(prev);
+                self.follow_selection();
+            }
+        } else if let Some(i) = self.also.iter().position(|u| *u == uid) {
+            self.also.remove(i);
+        } else {
+            if let Some(u) = self.selected_uid {
+                self.also.push(u);
+            }
+            self.selected_uid = Some(uid);
+            self.selected = path;
+        }
+    }
+
+    /// Shift-click: selects the siblings from the primary selection to `path` when they share
+    /// a parent (in the tree's order), else adds `path` as Ctrl-click does.
+    pub fn extend_select(&mut self, path: NodePath) {
+        let sel = self.selected.clone();
+        match (sel.split_last(), path.split_last()) {
+            (Some((Step::Children(a), pa)), Some((Step::Children(b), pb))) if pa == pb => {
+                let (a, b) = (*a, *b);
+                let step = if b >= a { 1 } else { -1 };
+                let mut i = a as i64;
+                while i != b as i64 {
+                    i += step;
+                    let mut p = pa.to_vec();
+                    p.push(Step::Children(i as usize));
+                    if !self.selection().contains(&p) {
+                        self.toggle_select(p);
+                    }
+                }
+                // The clicked row ends up primary even when it was already selected.
+                if self.selected != path {
+                    self.toggle_select(path.clone());
+                    self.toggle_select(path);
+                }
+            }
+            _ => {
+                if !self.selection().contains(&path) {
+                    self.toggle_select(path);
+                }
+            }
+        }
+    }
+
+    /// One-click CSG: the selected nodes move under a new operation (see
+    /// [`crate::document::COMBINE`]), which becomes the selection; a smooth one gets a blend
+    /// radius of a quarter of the smallest selected object's bounding radius.
+    pub fn combine(&mut self, kind: &str, op: Option<&str>) {
+        let sel = self.selection();
+        let radius = op.map(|_| {
+            let paths = self.doc.paths();
+            let smallest = sel
+                .iter()
+                .filter_map(|p| {
+                    let c = crate::document::carrier(p);
+                    let i = paths.iter().position(|q| *q == c)?;
+                    self.program.nodes.get(i)?.info.bound.map(|b| b.radius)
+                })
+                .fold(f64::INFINITY, f64::min);
+            if smallest.is_finite() {
+                round2(0.25 * smallest)
+            } else {
+                0.1
+            }
+        });
+        match self.doc.combine(&sel, kind, op, radius) {
+            Ok(p) => self.select(p),
+            Err(e) => self.message = Some(e),
+        }
     }
 
     /// Puts the selection back on its node after edits moved it; a deleted node leaves the
     /// root selected.
     fn follow_selection(&mut self) {
+        let doc = &self.doc;
+        self.also.retain(|u| doc.path_of_uid(*u).is_some());
         let now = self.selected_uid.and_then(|u| self.doc.path_of_uid(u));
         match now {
             Some(p) => self.selected = p,
@@ -549,21 +647,26 @@ impl App {
             && let Some(pos) = response.interact_pointer_pos()
         {
             let local = (pos - rect.min) * ppp;
-            // The click's own modifiers count as well as the keyboard's state.
-            let alt = ui.input(|i| {
-                i.modifiers.alt
-                    || i.events.iter().any(|e| {
-                        matches!(e, egui::Event::PointerButton { modifiers, .. } if modifiers.alt)
-                    })
-            });
+            let m = panels::click_modifiers(ui);
             if let Some(hit) = self.pick(local.x as u32, local.y as u32, size[0], size[1]) {
-                // Alt reaches the primitive itself in one click.
-                let p = if alt {
-                    hit
+                if m.command || m.ctrl || m.shift {
+                    // Adds the object under the cursor, at the primary selection's level
+                    // when it is a sibling there (Alt: the primitive itself).
+                    let p = if m.alt {
+                        hit
+                    } else {
+                        sibling_level(&hit, &self.selected)
+                    };
+                    self.toggle_select(p);
                 } else {
-                    click_level(&hit, &self.selected)
-                };
-                self.select(p);
+                    // Alt reaches the primitive itself in one click.
+                    let p = if m.alt {
+                        hit
+                    } else {
+                        click_level(&hit, &self.selected)
+                    };
+                    self.select(p);
+                }
                 self.reveal = true;
             }
         }
@@ -690,6 +793,18 @@ fn round2(x: f64) -> f64 {
 pub fn click_level(hit: &[Step], selected: &[Step]) -> NodePath {
     if selected.len() < hit.len() && hit.starts_with(selected) {
         hit[..selected.len() + 1].to_vec()
+    } else {
+        hit[..hit.len().min(1)].to_vec()
+    }
+}
+
+/// The node a Ctrl-click on the leaf at `hit` adds: the node at the selection's depth when
+/// the hit lies under the selection's parent (a sibling object in the same group), else the
+/// top-level object.
+pub fn sibling_level(hit: &[Step], selected: &[Step]) -> NodePath {
+    let depth = selected.len();
+    if depth > 0 && hit.len() >= depth && hit[..depth - 1] == selected[..depth - 1] {
+        hit[..depth].to_vec()
     } else {
         hit[..hit.len().min(1)].to_vec()
     }

@@ -253,6 +253,20 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
                 {
                     app.message = Some(format!("{from}: {e}"));
                 }
+                let many = app.also.len();
+                ui.add_enabled_ui(many > 0, |ui| {
+                    ui.menu_button("Combine", |ui| {
+                        for (label, kind, op) in crate::document::COMBINE {
+                            if ui.button(label).clicked() {
+                                app.combine(kind, op);
+                            }
+                        }
+                    })
+                    .response
+                    .on_hover_text("the selected nodes under a new operation")
+                })
+                .response
+                .on_disabled_hover_text("select two or more nodes: Ctrl- or Shift-click");
                 if ui.button("Unwrap").clicked()
                     && let Err(e) = app.doc.unwrap(&sel)
                 {
@@ -283,6 +297,7 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
             ui.separator();
             let mut cx = TreeCx {
                 selected: app.selected.clone(),
+                also: app.selection(),
                 reveal: std::mem::take(&mut app.reveal),
                 renaming: app.renaming.take(),
                 clicked: None,
@@ -293,8 +308,14 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
             egui::ScrollArea::vertical().show(ui, |ui| {
                 node_row(&mut cx, ui, app.doc.root(), app.doc.ids(), vec![]);
             });
-            if let Some(p) = cx.clicked {
-                app.select(p);
+            if let Some((p, m)) = cx.clicked {
+                if m.shift {
+                    app.extend_select(p);
+                } else if m.command || m.ctrl {
+                    app.toggle_select(p);
+                } else {
+                    app.select(p);
+                }
             }
             if let Some(p) = cx.rename_start {
                 app.select(p);
@@ -367,10 +388,13 @@ impl Renaming {
 /// What the rows of one frame report back to the panel.
 struct TreeCx {
     selected: NodePath,
+    /// The whole selection (the primary included).
+    also: Vec<NodePath>,
     /// Open the selected node's ancestors and scroll its row into view (after a pick).
     reveal: bool,
     renaming: Option<Renaming>,
-    clicked: Option<NodePath>,
+    /// A row clicked, with the click's modifiers (Ctrl and Shift add to the selection).
+    clicked: Option<(NodePath, egui::Modifiers)>,
     drop: Option<(NodePath, NodePath)>,
     rename_start: Option<NodePath>,
     rename_done: Option<(NodePath, String)>,
@@ -417,14 +441,14 @@ fn node_row(cx: &mut TreeCx, ui: &mut egui::Ui, v: &Value, ids: &Ids, path: Node
             }
             return;
         }
-        let on = cx.selected == path;
+        let on = cx.also.contains(&path);
         let r = ui
             .selectable_label(on, Document::label(v))
             .interact(egui::Sense::click_and_drag());
         if r.double_clicked() {
             cx.rename_start = Some(path.clone());
         } else if r.clicked() {
-            cx.clicked = Some(path.clone());
+            cx.clicked = Some((path.clone(), click_modifiers(ui)));
         }
         // The row under the press starts the drag (egui hit-tests at the latest pointer
         // position, which a slow frame may already have carried to the next row).
@@ -473,7 +497,7 @@ fn node_row(cx: &mut TreeCx, ui: &mut egui::Ui, v: &Value, ids: &Ids, path: Node
         {
             if *from == path {
                 // Pressed and released on the same row, only held long: a click.
-                cx.clicked = Some(path.clone());
+                cx.clicked = Some((path.clone(), click_modifiers(ui)));
             } else {
                 cx.drop = Some(((*from).clone(), path.clone()));
             }
@@ -501,6 +525,20 @@ fn node_row(cx: &mut TreeCx, ui: &mut egui::Ui, v: &Value, ids: &Ids, path: Node
             node_row(cx, ui, kid, kid_ids, p);
         }
     });
+}
+
+/// The modifiers of this frame's click: the keyboard's state or the pointer event's own
+/// (a fast click can come with its modifiers before the key events are seen).
+pub fn click_modifiers(ui: &egui::Ui) -> egui::Modifiers {
+    ui.input(|i| {
+        let mut m = i.modifiers;
+        for e in &i.events {
+            if let egui::Event::PointerButton { modifiers, .. } = e {
+                m = m.plus(*modifiers);
+            }
+        }
+        m
+    })
 }
 
 /// The heatmap's legend on an opaque backing: the ramp with its scale, and the colour of
