@@ -837,3 +837,194 @@ fn picking_opens_the_tree_at_the_node() {
     assert_eq!(h.state().selected().len(), 8, "the sphere is picked");
     h.get_by_label("deep (sphere)");
 }
+
+/// Drags from `from` by `by` points in `steps` pointer moves, with `modifiers` held.
+fn drag_with(
+    h: &mut Harness<'static, App>,
+    from: egui::Pos2,
+    by: egui::Vec2,
+    steps: usize,
+    modifiers: egui::Modifiers,
+) {
+    h.hover_at(from);
+    h.run_steps(1);
+    h.event(egui::Event::ModifiersChanged(modifiers));
+    h.event(egui::Event::PointerButton {
+        pos: from,
+        button: egui::PointerButton::Primary,
+        pressed: true,
+        modifiers,
+    });
+    h.run_steps(2);
+    for k in 1..=steps {
+        h.event(egui::Event::PointerMoved(
+            from + by * (k as f32 / steps as f32),
+        ));
+        h.run_steps(1);
+    }
+    h.event(egui::Event::PointerButton {
+        pos: from + by,
+        button: egui::PointerButton::Primary,
+        pressed: false,
+        modifiers,
+    });
+    h.event(egui::Event::ModifiersChanged(egui::Modifiers::NONE));
+    h.run_steps(2);
+}
+
+/// The viewport's camera as the gizmo sees it.
+fn gizmo_view(h: &Harness<'static, App>) -> zeno::ui::gizmo::View {
+    let (rect, size) = h.state().viewport_rect.unwrap();
+    zeno::ui::gizmo::View {
+        cam: zeno::trace::RayCamera::new(&h.state().orbit.camera(), size[0], size[1]),
+        rect,
+    }
+}
+
+/// Dragging the gizmo's x arrow moves the selected object by the pointer's motion projected
+/// onto the axis, in one undo step; with Ctrl the move snaps to 0.1; Esc cancels a drag; a
+/// bare primitive gets a transform inserted by its first drag.
+#[test]
+fn gizmo_drags_move_rotate_and_scale_the_selection() {
+    use glam::DVec3;
+    let Some(mut h) = harness_on(three_objects(), egui::vec2(1100.0, 700.0), |_| {}) else {
+        return;
+    };
+    h.run_steps(2);
+    let crate_row = row(&h, "crate (transform)").center();
+    slow_click(&mut h, crate_row);
+    let tx = |h: &Harness<'static, App>| h.state().doc.root()["children"][1]["translate"].clone();
+    let v = gizmo_view(&h);
+    let centre = DVec3::new(1.2, 0.0, 0.0);
+    let upp = v.units_per_point(centre);
+    // The x arrow, 60 % of its 90-point length out from the centre.
+    let grab = v.project(centre + DVec3::X * 54.0 * upp).unwrap();
+    let undo_depth = |h: &Harness<'static, App>| h.state().doc.history_len();
+    let depth = undo_depth(&h);
+    drag_with(
+        &mut h,
+        grab,
+        egui::vec2(-80.0, 3.0),
+        8,
+        egui::Modifiers::NONE,
+    );
+    let x = tx(&h)[0].as_f64().unwrap();
+    // The arrow lies at constant depth (the camera's right is x): 80 points are 80 upp.
+    let want = 1.2 - 80.0 * upp;
+    assert!(
+        ((x - 1.2) / (want - 1.2) - 1.0).abs() < 0.02,
+        "moved to {x}, expected {want}"
+    );
+    assert_eq!(tx(&h)[1], 0.0);
+    assert_eq!(
+        undo_depth(&h),
+        depth + 1,
+        "one undo step for the whole drag"
+    );
+
+    // Ctrl snaps the move to multiples of 0.1.
+    let grab = v
+        .project(DVec3::new(x, 0.0, 0.0) + DVec3::X * 54.0 * upp)
+        .unwrap();
+    drag_with(
+        &mut h,
+        grab,
+        egui::vec2(-47.0, 0.0),
+        5,
+        egui::Modifiers::COMMAND,
+    );
+    let x2 = tx(&h)[0].as_f64().unwrap();
+    let moved = x2 - x;
+    assert!(
+        ((moved / 0.1) - (moved / 0.1).round()).abs() < 1e-6,
+        "snapped: {moved}"
+    );
+    assert!((moved + 47.0 * upp).abs() <= 0.05 + 1e-9, "{moved}");
+
+    // Esc during a drag puts everything back, with nothing to undo or redo.
+    let before = h.state().doc.value().clone();
+    let grab = v
+        .project(DVec3::new(x2, 0.0, 0.0) + DVec3::X * 54.0 * upp)
+        .unwrap();
+    h.hover_at(grab);
+    h.run_steps(1);
+    h.event(egui::Event::PointerButton {
+        pos: grab,
+        button: egui::PointerButton::Primary,
+        pressed: true,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.run_steps(1);
+    for k in 1..=4 {
+        h.event(egui::Event::PointerMoved(
+            grab + egui::vec2(15.0 * k as f32, 0.0),
+        ));
+        h.run_steps(1);
+    }
+    assert_ne!(h.state().doc.value(), &before, "the drag moved it");
+    h.key_press(egui::Key::Escape);
+    h.run_steps(1);
+    h.event(egui::Event::PointerMoved(grab + egui::vec2(90.0, 0.0)));
+    h.run_steps(1);
+    h.event(egui::Event::PointerButton {
+        pos: grab + egui::vec2(90.0, 0.0),
+        button: egui::PointerButton::Primary,
+        pressed: false,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.run_steps(2);
+    assert_eq!(h.state().doc.value(), &before, "Esc cancelled the drag");
+    assert!(!h.state().doc.can_redo());
+
+    // R, then a drag of the centre square outward: uniform scale on the transform.
+    h.key_press(egui::Key::R);
+    h.run_steps(1);
+    let c = v.project(DVec3::new(x2, 0.0, 0.0)).unwrap();
+    // The box has per-axis sizes: its axes stretch, the centre scales it all.
+    drag_with(
+        &mut h,
+        c + egui::vec2(4.0, 0.0),
+        egui::vec2(36.0, 0.0),
+        4,
+        egui::Modifiers::NONE,
+    );
+    let s = h.state().doc.root()["children"][1]["scale"]
+        .as_f64()
+        .unwrap();
+    assert!((s - 10.0).abs() < 0.6, "40 / 4 points from the centre: {s}");
+    h.state_mut().doc.undo();
+    h.run_steps(1);
+
+    // E and the ball: its first drag wraps it in a transform (one step) and turns it.
+    h.key_press(egui::Key::E);
+    h.run_steps(1);
+    let ball = row(&h, "ball (sphere)").center();
+    slow_click(&mut h, ball);
+    let size = 90.0 * v.units_per_point(DVec3::ZERO);
+    // The z ring (facing the viewer) at 45 degrees (where no other ring passes), dragged
+    // up and around.
+    let on_ring = v
+        .project((DVec3::X + DVec3::Y) * (size / 2f64.sqrt()))
+        .unwrap();
+    let depth = undo_depth(&h);
+    drag_with(
+        &mut h,
+        on_ring,
+        egui::vec2(-30.0, -60.0),
+        6,
+        egui::Modifiers::COMMAND,
+    );
+    let t = h.state().doc.root()["children"][0].clone();
+    assert_eq!(t["type"], "transform", "{t}");
+    assert_eq!(t["child"]["name"], "ball");
+    let rz = t["rotate"][2].as_f64().unwrap();
+    assert!(
+        rz > 0.0 && (rz / 15.0 - (rz / 15.0).round()).abs() < 1e-6,
+        "{rz}"
+    );
+    assert_eq!(undo_depth(&h), depth + 1);
+    assert_eq!(
+        zeno::document::json_path(h.state().selected()),
+        "root.children[0].child"
+    );
+}

@@ -387,6 +387,11 @@ impl Document {
         !self.undo.is_empty()
     }
 
+    /// Steps that undo can take back.
+    pub fn history_len(&self) -> usize {
+        self.undo.len()
+    }
+
     pub fn can_redo(&self) -> bool {
         !self.redo.is_empty()
     }

@@ -365,7 +365,8 @@ pub fn show(app: &mut App, ui: &mut egui::Ui) {
             .logarithmic(true)
             .text("scale"),
     );
-    if !any_drag {
+    // A gizmo drag is a continuous edit too: only the gizmo ends it.
+    if !any_drag && app.drag.is_none() {
         app.doc.end_continuous();
     }
 }

@@ -5,7 +5,9 @@
 
 pub mod export;
 mod files;
+pub mod gizmo;
 mod inspector;
+mod manipulate;
 pub mod orbit;
 mod panels;
 pub mod viewport;
@@ -102,6 +104,12 @@ pub struct App {
     title: String,
     /// The viewport's rectangle in points at the last frame, and its size in pixels.
     pub viewport_rect: Option<(egui::Rect, [u32; 2])>,
+    pub gizmo_mode: gizmo::Mode,
+    pub gizmo_space: gizmo::Space,
+    /// The gizmo drag under way, and whether Esc cancelled it (the button is still down).
+    drag: Option<gizmo::Drag>,
+    drag_cancelled: bool,
+    drags: u64,
 }
 
 impl App {
@@ -180,6 +188,11 @@ impl App {
             quit: false,
             title: String::new(),
             viewport_rect: None,
+            gizmo_mode: gizmo::Mode::default(),
+            gizmo_space: gizmo::Space::default(),
+            drag: None,
+            drag_cancelled: false,
+            drags: 0,
         }
     }
 
@@ -406,6 +419,16 @@ impl App {
             if hit(cmd, Key::D) {
                 self.duplicate_selected();
             }
+            let plain = ctx.input(|i| !i.modifiers.command && !i.modifiers.alt);
+            for (key, mode) in [
+                (Key::W, gizmo::Mode::Translate),
+                (Key::E, gizmo::Mode::Rotate),
+                (Key::R, gizmo::Mode::Scale),
+            ] {
+                if plain && ctx.input(|i| i.key_pressed(key)) {
+                    self.gizmo_mode = mode;
+                }
+            }
             if ctx.input(|i| i.key_pressed(Key::H)) {
                 self.prefs.heatmap = !self.prefs.heatmap;
             }
@@ -592,6 +615,7 @@ impl eframe::App for App {
 
 impl App {
     fn viewport(&mut self, ui: &mut egui::Ui) {
+        self.gizmo_toolbar(ui);
         let rect = ui.available_rect_before_wrap();
         let response = ui.allocate_rect(rect, egui::Sense::click_and_drag());
         let ppp = ui.ctx().pixels_per_point();
@@ -601,9 +625,16 @@ impl App {
         ];
         self.viewport_rect = Some((rect, size));
         let before = self.orbit.clone();
+        let view = gizmo::View {
+            cam: crate::trace::RayCamera::new(&self.orbit.camera(), size[0], size[1]),
+            rect,
+        };
+        let (gizmo_owns, hot) = self.gizmo(ui, &response, &view);
         let d = response.drag_delta();
         let shift = ui.input(|i| i.modifiers.shift);
-        if response.dragged_by(egui::PointerButton::Primary) && !shift {
+        if gizmo_owns {
+            // The pointer moves a handle, not the view.
+        } else if response.dragged_by(egui::PointerButton::Primary) && !shift {
             self.orbit.orbit(d.x as f64, d.y as f64);
         } else if response.dragged_by(egui::PointerButton::Middle)
             || response.dragged_by(egui::PointerButton::Secondary)
@@ -644,6 +675,7 @@ impl App {
             self.changed_at = Instant::now();
         }
         if response.clicked()
+            && !gizmo_owns
             && let Some(pos) = response.interact_pointer_pos()
         {
             let local = (pos - rect.min) * ppp;
@@ -702,6 +734,7 @@ impl App {
         };
         ui.painter()
             .add(eframe::egui_wgpu::Callback::new_paint_callback(rect, frame));
+        self.draw_gizmo(ui, &view, hot);
         if self.prefs.heatmap {
             panels::heat_legend(self, ui, rect);
         }

@@ -253,20 +253,19 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
                 {
                     app.message = Some(format!("{from}: {e}"));
                 }
-                let many = app.also.len();
-                ui.add_enabled_ui(many > 0, |ui| {
-                    ui.menu_button("Combine", |ui| {
-                        for (label, kind, op) in crate::document::COMBINE {
-                            if ui.button(label).clicked() {
-                                app.combine(kind, op);
-                            }
+                let many = !app.also.is_empty();
+                ui.menu_button("Combine", |ui| {
+                    if !many {
+                        ui.label("select two or more nodes: Ctrl- or Shift-click");
+                    }
+                    for (label, kind, op) in crate::document::COMBINE {
+                        if ui.add_enabled(many, egui::Button::new(label)).clicked() {
+                            app.combine(kind, op);
                         }
-                    })
-                    .response
-                    .on_hover_text("the selected nodes under a new operation")
+                    }
                 })
                 .response
-                .on_disabled_hover_text("select two or more nodes: Ctrl- or Shift-click");
+                .on_hover_text("the selected nodes under a new operation");
                 if ui.button("Unwrap").clicked()
                     && let Err(e) = app.doc.unwrap(&sel)
                 {
