@@ -136,10 +136,17 @@ pub struct Frame {
 }
 
 impl Frame {
-    /// The frame of a node placed by `own` under the transforms `world`: world axes, or the
-    /// node's own rotated axes.
-    pub fn new(view: &View, own: &Placement, world: &DAffine3, space: Space) -> Frame {
-        let center = world.transform_point3(own.translate);
+    /// The frame of a node placed by `own` under the transforms `world`, centred on `pivot`
+    /// (in the placed node's space: its bounding sphere's centre): world axes, or the node's
+    /// own rotated axes.
+    pub fn new(
+        view: &View,
+        own: &Placement,
+        world: &DAffine3,
+        pivot: DVec3,
+        space: Space,
+    ) -> Frame {
+        let center = world.transform_point3(own.affine().transform_point3(pivot));
         let axes = match space {
             Space::World => [DVec3::X, DVec3::Y, DVec3::Z],
             Space::Local => {
@@ -263,6 +270,8 @@ pub struct Drag {
     pub start: Placement,
     /// The transforms above the node's own.
     pub world: DAffine3,
+    /// The point (in the placed node's space) that rotation and scale keep in place.
+    pub pivot: DVec3,
     pub frame: Frame,
     pub start_pos: egui::Pos2,
     /// The node's per-axis size when the drag began (Stretch).
@@ -350,6 +359,7 @@ impl Drag {
                 p.scale = (self.start.scale * factor).max(1e-4);
             }
             Handle::Stretch(i) => {
+                // Sizes are about the node's own origin: no pivot to keep.
                 let tip = view.project(f.center + f.axes[i] * f.size)?;
                 let factor = self.factor(c2, pos, Some(tip - c2), snapping);
                 let mut size = self.start_size?;
@@ -357,6 +367,10 @@ impl Drag {
                 return Some(Edit::Size(size));
             }
         }
+        // Rotation and scale turn about the pivot: keep its place in the parent's space.
+        let before = self.start.affine().matrix3 * self.pivot;
+        let after = p.affine().matrix3 * self.pivot;
+        p.translate += before - after;
         Some(Edit::Place(p))
     }
 
@@ -562,7 +576,8 @@ mod tests {
             handle,
             start: own,
             world,
-            frame: Frame::new(v, &own, &world, Space::World),
+            pivot: DVec3::ZERO,
+            frame: Frame::new(v, &own, &world, DVec3::ZERO, Space::World),
             start_pos,
             start_size: Some(DVec3::new(0.4, 0.5, 0.6)),
             key: "t".into(),
@@ -575,13 +590,19 @@ mod tests {
         let v = view();
         let c = v.project(DVec3::ZERO).unwrap();
         let d = drag(Handle::Axis(0), c + egui::vec2(40.0, 0.0), &v);
+        // 50 points to the right at depth 5 (the axis is parallel to the image plane).
+        let want = 50.0 * v.units_per_point(DVec3::ZERO);
+        let Some(Edit::Place(p)) = d.apply(&v, c + egui::vec2(90.0, 0.0), false) else {
+            panic!("a placement")
+        };
+        assert!((p.translate.x - want).abs() < 1e-9, "{}", p.translate);
+        // Off the axis by 7 points the closest point barely moves (second order in the
+        // offset: well under 1 %).
         let Some(Edit::Place(p)) = d.apply(&v, c + egui::vec2(90.0, 7.0), false) else {
             panic!("a placement")
         };
-        // 50 points to the right at depth 5; the vertical 7 points do not count.
-        let want = 50.0 * v.units_per_point(DVec3::ZERO);
         assert!(
-            (p.translate.x - want).abs() < 1e-6 * want,
+            (p.translate.x - want).abs() < 1e-2 * want,
             "{}",
             p.translate
         );
@@ -616,6 +637,35 @@ mod tests {
     }
 
     #[test]
+    fn rotation_and_scale_keep_the_pivot_in_place() {
+        let v = view();
+        let pivot = DVec3::new(0.3, -0.2, 0.1);
+        let own = Placement {
+            translate: DVec3::new(0.5, 0.0, 0.0),
+            rotate: DVec3::new(10.0, 0.0, 0.0),
+            scale: 1.5,
+        };
+        let mut d = drag(Handle::Ring(2), egui::Pos2::ZERO, &v);
+        d.start = own;
+        d.pivot = pivot;
+        d.frame = Frame::new(&v, &own, &d.world, pivot, Space::World);
+        let c = v.project(d.frame.center).unwrap();
+        d.start_pos = c + egui::vec2(50.0, 0.0);
+        let at = |p: &Placement| p.affine().transform_point3(pivot);
+        for (handle, to) in [
+            (Handle::Ring(2), c + egui::vec2(0.0, -50.0)),
+            (Handle::Uniform, c + egui::vec2(80.0, 0.0)),
+        ] {
+            d.handle = handle;
+            let Some(Edit::Place(p)) = d.apply(&v, to, false) else {
+                panic!()
+            };
+            assert_ne!(p, own);
+            assert!((at(&p) - at(&own)).length() < 1e-9, "{handle:?}: {p:?}");
+        }
+    }
+
+    #[test]
     fn scale_follows_the_distance_to_the_centre() {
         let v = view();
         let c = v.project(DVec3::ZERO).unwrap();
@@ -644,7 +694,7 @@ mod tests {
     fn handles_are_found_under_the_pointer() {
         let v = view();
         let own = Placement::default();
-        let f = Frame::new(&v, &own, &DAffine3::IDENTITY, Space::World);
+        let f = Frame::new(&v, &own, &DAffine3::IDENTITY, DVec3::ZERO, Space::World);
         let c = v.project(DVec3::ZERO).unwrap();
         let on_x = v.project(DVec3::X * f.size * 0.8).unwrap();
         assert_eq!(

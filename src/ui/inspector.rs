@@ -242,6 +242,12 @@ fn convert_light(m: &mut serde_json::Map<String, Value>, distance: f64) {
 
 pub fn show(app: &mut App, ui: &mut egui::Ui) {
     ui.heading("Node");
+    if !app.also.is_empty() {
+        ui.label(format!(
+            "{} nodes selected (Combine puts them under one operation); this one was selected last",
+            app.also.len() + 1
+        ));
+    }
     let path = app.selected.clone();
     let Some(node) = app.doc.node(&path).cloned() else {
         ui.label("nothing selected");

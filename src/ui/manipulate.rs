@@ -44,7 +44,26 @@ impl App {
         } else {
             self.gizmo_space
         };
-        Some(Frame::new(view, &own, &world, space))
+        Some(Frame::new(view, &own, &world, self.pivot(), space))
+    }
+
+    /// Where rotation and scale turn about, in the placed node's space: the centre of its
+    /// bounding sphere (primitives are centred on their origin; a group need not be).
+    fn pivot(&self) -> DVec3 {
+        let placed = match self.doc.placing_transform(&self.selected) {
+            Some(mut t) => {
+                t.push(Step::Child);
+                t
+            }
+            None => self.selected.clone(),
+        };
+        let paths = self.doc.paths();
+        paths
+            .iter()
+            .position(|p| *p == placed)
+            .and_then(|i| self.program.nodes.get(i))
+            .and_then(|n| n.info.bound)
+            .map_or(DVec3::ZERO, |b| b.center)
     }
 
     /// Handles the gizmo's hover and drags for this frame. Returns whether the pointer
@@ -91,6 +110,7 @@ impl App {
                 handle,
                 start: own,
                 world,
+                pivot: self.pivot(),
                 frame: f,
                 start_pos,
                 start_size: sized(self).map(|(_, _, s)| s),

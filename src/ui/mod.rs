@@ -60,6 +60,37 @@ impl Default for Prefs {
 
 const PREFS_KEY: &str = "zeno-prefs";
 
+/// A view along an axis, on a number-row key (Blender's numpad keys), Ctrl for the opposite.
+pub struct ViewPreset {
+    pub name: &'static str,
+    pub key: egui::Key,
+    pub ctrl: bool,
+    pub yaw: f64,
+    pub pitch: f64,
+}
+
+pub const VIEW_PRESETS: [ViewPreset; 6] = {
+    use egui::Key::{Num1, Num3, Num7};
+    use std::f64::consts::{FRAC_PI_2, PI};
+    const fn v(name: &'static str, key: egui::Key, ctrl: bool, yaw: f64, pitch: f64) -> ViewPreset {
+        ViewPreset {
+            name,
+            key,
+            ctrl,
+            yaw,
+            pitch,
+        }
+    }
+    [
+        v("Front", Num1, false, 0.0, 0.0),
+        v("Back", Num1, true, PI, 0.0),
+        v("Right", Num3, false, FRAC_PI_2, 0.0),
+        v("Left", Num3, true, -FRAC_PI_2, 0.0),
+        v("Top", Num7, false, 0.0, 1.55),
+        v("Bottom", Num7, true, 0.0, -1.55),
+    ]
+};
+
 pub struct App {
     pub doc: Document,
     /// The selected node's path, kept on the node (by identity) through edits.
@@ -274,7 +305,7 @@ impl App {
 
     /// One-click CSG: the selected nodes move under a new operation (see
     /// [`crate::document::COMBINE`]), which becomes the selection; a smooth one gets a blend
-    /// radius of a quarter of the smallest selected object's bounding radius.
+    /// radius of half the smallest selected object's bounding radius (a fillet that shows).
     pub fn combine(&mut self, kind: &str, op: Option<&str>) {
         let sel = self.selection();
         let radius = op.map(|_| {
@@ -288,7 +319,7 @@ impl App {
                 })
                 .fold(f64::INFINITY, f64::min);
             if smallest.is_finite() {
-                round2(0.25 * smallest)
+                round2(0.5 * smallest)
             } else {
                 0.1
             }
@@ -428,6 +459,15 @@ impl App {
                 if plain && ctx.input(|i| i.key_pressed(key)) {
                     self.gizmo_mode = mode;
                 }
+            }
+            for v in &VIEW_PRESETS {
+                if ctx.input(|i| i.key_pressed(v.key) && i.modifiers.command == v.ctrl) {
+                    self.orbit.yaw = v.yaw;
+                    self.orbit.pitch = v.pitch;
+                }
+            }
+            if ctx.input(|i| i.key_pressed(Key::Num0)) {
+                self.orbit = Orbit::from_camera(&self.doc.scene().camera);
             }
             if ctx.input(|i| i.key_pressed(Key::H)) {
                 self.prefs.heatmap = !self.prefs.heatmap;

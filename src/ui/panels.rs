@@ -84,19 +84,14 @@ pub fn menu_bar(app: &mut App, ui: &mut egui::Ui) {
                 if ui.button("Frame selection (F)").clicked() {
                     app.frame_selection();
                 }
-                for (name, yaw, pitch) in [
-                    ("Front", 0.0, 0.0),
-                    ("Back", std::f64::consts::PI, 0.0),
-                    ("Left", -std::f64::consts::FRAC_PI_2, 0.0),
-                    ("Right", std::f64::consts::FRAC_PI_2, 0.0),
-                    ("Top", 0.0, 1.5),
-                ] {
-                    if ui.button(name).clicked() {
-                        app.orbit.yaw = yaw;
-                        app.orbit.pitch = pitch;
+                for v in &super::VIEW_PRESETS {
+                    let key = format!("{}{}", if v.ctrl { "Ctrl+" } else { "" }, v.key.name());
+                    if ui.button(format!("{} ({key})", v.name)).clicked() {
+                        app.orbit.yaw = v.yaw;
+                        app.orbit.pitch = v.pitch;
                     }
                 }
-                if ui.button("Scene camera").clicked() {
+                if ui.button("Scene camera (0)").clicked() {
                     app.orbit = super::Orbit::from_camera(&app.doc.scene().camera);
                 }
                 if ui.button("Reset panels and preferences").clicked() {
