@@ -141,6 +141,11 @@ pub struct App {
     drag: Option<gizmo::Drag>,
     drag_cancelled: bool,
     drags: u64,
+    /// The tree row under the pointer this frame (its node is outlined in the viewport).
+    hovered_uid: Option<u64>,
+    /// The preview's highlight ranges and what they were computed from (revision, selected
+    /// and hovered identities): recomputed only when one changes.
+    highlight: Option<((u64, Option<u64>, Option<u64>), [u32; 4])>,
 }
 
 impl App {
@@ -224,6 +229,8 @@ impl App {
             drag: None,
             drag_cancelled: false,
             drags: 0,
+            hovered_uid: None,
+            highlight: None,
         }
     }
 
@@ -525,6 +532,51 @@ impl App {
             let at = ((at - b.center * scale) * 1000.0).round() / 1000.0;
             Some((at, scale))
         })
+    }
+
+    /// The program indices of the subtree of the node with identity `uid` (a half-open
+    /// range; empty when it is not in the compiled scene).
+    fn program_range(&self, uid: Option<u64>) -> [u32; 2] {
+        let Some(path) = uid.and_then(|u| self.doc.path_of_uid(u)) else {
+            return [0, 0];
+        };
+        let paths = self.doc.paths();
+        let Some(first) = paths.iter().position(|p| *p == path) else {
+            return [0, 0];
+        };
+        // Preorder: the subtree is the run of paths under it.
+        let end = first
+            + paths[first..]
+                .iter()
+                .take_while(|p| p.starts_with(&path))
+                .count();
+        let inside = |i: &usize| (first..end).contains(&(self.program.nodes[*i].id.0 as usize));
+        let mut idx = (0..self.program.nodes.len()).filter(inside);
+        match idx.next() {
+            Some(lo) => [lo as u32, idx.last().unwrap_or(lo) as u32 + 1],
+            None => [0, 0],
+        }
+    }
+
+    /// The preview's highlight: the selection's subtree (tinted and outlined) and the
+    /// hovered tree row's (outlined), as program index ranges.
+    pub fn highlight(&mut self) -> [u32; 4] {
+        let key = (self.upload_revision, self.selected_uid, self.hovered_uid);
+        if let Some((k, h)) = self.highlight
+            && k == key
+        {
+            return h;
+        }
+        // The whole scene selected tints everything: say nothing instead.
+        let sel = if self.selected.is_empty() {
+            [0, 0]
+        } else {
+            self.program_range(self.selected_uid)
+        };
+        let hov = self.program_range(self.hovered_uid);
+        let h = [sel[0], sel[1], hov[0], hov[1]];
+        self.highlight = Some((key, h));
+        h
     }
 
     /// Marches a ray through the scene with its render settings: the evaluator and the

@@ -295,6 +295,7 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
                 reveal: std::mem::take(&mut app.reveal),
                 renaming: app.renaming.take(),
                 clicked: None,
+                hovered: None,
                 drop: None,
                 rename_start: None,
                 rename_done: None,
@@ -302,6 +303,7 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
             egui::ScrollArea::vertical().show(ui, |ui| {
                 node_row(&mut cx, ui, app.doc.root(), app.doc.ids(), vec![]);
             });
+            app.hovered_uid = cx.hovered.and_then(|p| app.doc.uid(&p));
             if let Some((p, m)) = cx.clicked {
                 if m.shift {
                     app.extend_select(p);
@@ -389,6 +391,8 @@ struct TreeCx {
     renaming: Option<Renaming>,
     /// A row clicked, with the click's modifiers (Ctrl and Shift add to the selection).
     clicked: Option<(NodePath, egui::Modifiers)>,
+    /// The row under the pointer.
+    hovered: Option<NodePath>,
     drop: Option<(NodePath, NodePath)>,
     rename_start: Option<NodePath>,
     rename_done: Option<(NodePath, String)>,
@@ -439,6 +443,9 @@ fn node_row(cx: &mut TreeCx, ui: &mut egui::Ui, v: &Value, ids: &Ids, path: Node
         let r = ui
             .selectable_label(on, Document::label(v))
             .interact(egui::Sense::click_and_drag());
+        if r.hovered() {
+            cx.hovered = Some(path.clone());
+        }
         if r.double_clicked() {
             cx.rename_start = Some(path.clone());
         } else if r.clicked() {
