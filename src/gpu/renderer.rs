@@ -483,6 +483,12 @@ impl Renderer {
         &self.targets.image
     }
 
+    /// First-hit distances, `width x height` f32 (+inf for a miss): the viewport's grid
+    /// is hidden behind them.
+    pub fn depth_buffer(&self) -> &wgpu::Buffer {
+        &self.targets.depth
+    }
+
     fn update_camera(&mut self) {
         let Some(c) = &self.camera else {
             return;

@@ -198,6 +198,11 @@ impl App {
                 .on_hover_text("the gizmo's axes are the world's");
             ui.selectable_value(&mut self.gizmo_space, Space::Local, "Local")
                 .on_hover_text("the gizmo's axes are the node's own");
+            ui.separator();
+            ui.toggle_value(&mut self.prefs.grid, "Grid")
+                .on_hover_text("lines on the ground plane y = 0, a power of ten apart");
+            ui.toggle_value(&mut self.prefs.axes, "Axes")
+                .on_hover_text("the world axes: x red, y green, z blue");
         });
     }
 }

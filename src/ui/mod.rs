@@ -6,6 +6,7 @@
 pub mod export;
 mod files;
 pub mod gizmo;
+mod grid;
 mod inspector;
 mod manipulate;
 pub mod orbit;
@@ -39,6 +40,11 @@ pub struct Prefs {
     /// Show the export's frame in the viewport even while the export dialog is closed.
     #[serde(default)]
     pub export_frame: bool,
+    /// The ground grid (y = 0) and the world axes over the preview.
+    #[serde(default = "yes")]
+    pub grid: bool,
+    #[serde(default = "yes")]
+    pub axes: bool,
 }
 
 fn yes() -> bool {
@@ -54,6 +60,8 @@ impl Default for Prefs {
             recent: Vec::new(),
             timings: true,
             export_frame: false,
+            grid: true,
+            axes: true,
         }
     }
 }
@@ -820,6 +828,13 @@ impl App {
             size,
             mode,
             heat_scale: self.prefs.heat_scale,
+            grid: grid::GridUniforms::new(
+                &view.cam,
+                grid::spacing_for(self.orbit.distance),
+                grid::ground_height(&self.doc.scene().root),
+                (self.prefs.grid, self.prefs.axes),
+                self.doc.scene().render.max_distance(),
+            ),
             budget: Duration::from_millis(25),
             status: self.status.clone(),
             changed_at: self.changed_at,
@@ -965,5 +980,21 @@ mod tests {
             vec![Children(2)]
         );
         assert_eq!(click_level(&[], &[]), Vec::<Step>::new(), "a leaf root");
+    }
+
+    #[test]
+    fn ctrl_clicks_add_siblings_at_the_selections_level() {
+        use Step::{Child, Children};
+        // Inside group 1, a sibling object of the selected child 0 is added at that level.
+        let sel = vec![Children(1), Children(0)];
+        let hit = vec![Children(1), Children(3), Child];
+        assert_eq!(sibling_level(&hit, &sel), vec![Children(1), Children(3)]);
+        // Outside the selection's group: the top-level object.
+        assert_eq!(
+            sibling_level(&[Children(2), Child], &sel),
+            vec![Children(2)]
+        );
+        // With the root selected: the top-level object.
+        assert_eq!(sibling_level(&hit, &[]), vec![Children(1)]);
     }
 }

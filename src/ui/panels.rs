@@ -81,6 +81,8 @@ pub fn menu_bar(app: &mut App, ui: &mut egui::Ui) {
                 ui.checkbox(&mut app.prefs.heatmap, "Step heatmap (H)");
                 ui.checkbox(&mut app.prefs.timings, "Timings in the status bar");
                 ui.checkbox(&mut app.prefs.export_frame, "Export frame guide");
+                ui.checkbox(&mut app.prefs.grid, "Ground grid");
+                ui.checkbox(&mut app.prefs.axes, "World axes");
                 if ui.button("Frame selection (F)").clicked() {
                     app.frame_selection();
                 }

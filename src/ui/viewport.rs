@@ -2,6 +2,7 @@
 //! paint callback. GPU objects (the preview [`Renderer`] and a blit pipeline that draws its
 //! image buffer) live in egui-wgpu's callback resources; the UI only sends plain values.
 
+use super::grid::{GridUniforms, OVERLAY_WGSL};
 use crate::gpu::{
     GpuContext, PREVIEW_STORAGE_BUFFERS, PresentMode, ProgressState, Renderer, SceneUpload,
 };
@@ -38,6 +39,8 @@ pub struct ViewportFrame {
     pub size: [u32; 2],
     pub mode: PresentMode,
     pub heat_scale: f32,
+    /// The ground grid and axes laid over the image.
+    pub grid: GridUniforms,
     /// The whole frame's budget (UI and preview work together).
     pub budget: Duration,
     pub status: Arc<Mutex<PreviewStatus>>,
@@ -55,10 +58,11 @@ pub struct ViewportResources {
     blit: wgpu::RenderPipeline,
     blit_layout: wgpu::BindGroupLayout,
     uniforms: wgpu::Buffer,
+    grid_uniforms: wgpu::Buffer,
     /// The preview image as a texture, the copy's and the blit's bind groups for it.
     image: Option<(wgpu::Texture, wgpu::BindGroup, wgpu::BindGroup)>,
-    /// The renderer's image generation last copied into the texture.
-    copied: Option<u64>,
+    /// The renderer's image generation and the grid last copied into the texture.
+    copied: Option<(u64, GridUniforms)>,
     waiting_since: Option<Instant>,
     /// When the current progressive sequence began.
     sequence_start: Instant,
@@ -77,18 +81,29 @@ const BUSY_INTERVAL: Duration = Duration::from_millis(250);
 /// Copies the preview's packed RGBA8 words into a texture. A compute pass does it because
 /// fragment stages may have no storage buffers at all (GL), and row-aligned buffer copies
 /// would need a padded image.
+/// The ground grid and axes are laid over here, where the depth map hides them behind
+/// surfaces ([`super::grid`]).
 const COPY_WGSL: &str = "
 @group(0) @binding(0) var<storage, read> IMG: array<u32>;
 // x0, y0 (viewport origin in framebuffer pixels), width, height
 @group(0) @binding(1) var<uniform> B: vec4<u32>;
 @group(0) @binding(2) var OUT: texture_storage_2d<rgba8unorm, write>;
+@group(0) @binding(3) var<storage, read> DEPTH: array<f32>;
+@group(0) @binding(4) var<uniform> G: Grid;
 
 @compute @workgroup_size(8, 8)
 fn copy_main(@builtin(global_invocation_id) g: vec3<u32>) {
     if (g.x >= B.z || g.y >= B.w) {
         return;
     }
-    textureStore(OUT, vec2<i32>(i32(g.x), i32(g.y)), unpack4x8unorm(IMG[g.y * B.z + g.x]));
+    let k = g.y * B.z + g.x;
+    var c = unpack4x8unorm(IMG[k]);
+    if (G.flags.x > 0.0 || G.flags.y > 0.0) {
+        let x = f32(g.x) + 0.5;
+        let y = f32(g.y) + 0.5;
+        c = vec4<f32>(overlay(c.rgb, x, y, f32(B.z), f32(B.w), DEPTH[k]), 1.0);
+    }
+    textureStore(OUT, vec2<i32>(i32(g.x), i32(g.y)), c);
 }
 ";
 
@@ -168,7 +183,7 @@ impl ViewportResources {
         });
         let copy_module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("zeno viewport copy"),
-            source: wgpu::ShaderSource::Wgsl(COPY_WGSL.into()),
+            source: wgpu::ShaderSource::Wgsl(format!("{OVERLAY_WGSL}{COPY_WGSL}").into()),
         });
         let entry = |binding, visibility, ty| wgpu::BindGroupLayoutEntry {
             binding,
@@ -204,6 +219,16 @@ impl ViewportResources {
                         view_dimension: wgpu::TextureViewDimension::D2,
                     },
                 ),
+                entry(
+                    3,
+                    compute,
+                    wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: true },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                ),
+                entry(4, compute, uniform),
             ],
         });
         let fragment = wgpu::ShaderStages::FRAGMENT;
@@ -264,8 +289,15 @@ impl ViewportResources {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
+        let grid_uniforms = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("zeno viewport grid"),
+            size: std::mem::size_of::<GridUniforms>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         ViewportResources {
             renderer: Renderer::new(ctx),
+            grid_uniforms,
             revision: 0,
             camera: None,
             device: device.clone(),
@@ -323,6 +355,14 @@ impl ViewportResources {
                 wgpu::BindGroupEntry {
                     binding: 2,
                     resource: wgpu::BindingResource::TextureView(&view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 3,
+                    resource: self.renderer.depth_buffer().as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 4,
+                    resource: self.grid_uniforms.as_entire_binding(),
                 },
             ],
         });
@@ -412,9 +452,12 @@ impl CallbackTrait for ViewportFrame {
         res.image_for(w, h);
         let generation = res.renderer.image_generation();
         let mut out = vec![];
-        if res.copied != Some(generation)
-            && let Some((_, copy, _)) = &res.image
-        {
+        let wanted = (generation, self.grid);
+        let same = res.copied.is_some_and(|(g, grid)| {
+            g == generation && bytemuck::bytes_of(&grid) == bytemuck::bytes_of(&self.grid)
+        });
+        if !same && let Some((_, copy, _)) = &res.image {
+            queue.write_buffer(&res.grid_uniforms, 0, bytemuck::bytes_of(&self.grid));
             let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("zeno viewport copy"),
             });
@@ -428,7 +471,7 @@ impl CallbackTrait for ViewportFrame {
                 pass.dispatch_workgroups(w.div_ceil(8), h.div_ceil(8), 1);
             }
             out.push(enc.finish());
-            res.copied = Some(generation);
+            res.copied = Some(wanted);
         }
         status.frame_ms = start.elapsed().as_secs_f64() * 1e3;
         if let Ok(mut s) = self.status.lock() {
