@@ -163,8 +163,12 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let m = march(F.eye.xyz, dir);
     var color = F.background.xyz;
     var depth = bitcast<f32>(0x7f800000u);
+    // No leaf for a miss or a step-limit ray.
+    var leaf = 0xffffffffu;
     if (m.outcome == 0u) {
         color = shade(F.eye.xyz + dir * m.t, dir, m.t, m.inside);
+        // shade's one sdf_color call was at the hit point (its other evaluations are sdf).
+        leaf = HIT_LEAF;
         depth = m.t;
     }
     let flags = select(0u, 0x80000000u, m.outcome == 2u);
@@ -183,6 +187,7 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
                 ACC[k] = vec4<f32>(color, 1.0);
                 DEPTH[k] = depth;
                 STEPS[k] = m.steps | flags;
+                LEAF[k] = leaf;
             }
         }
     }
@@ -216,7 +221,53 @@ fn heat_color(steps: u32, scale: f32) -> vec3<f32> {
     return vec3<f32>(1.0, 0.0, 0.0);
 }
 
-// needs: srgb_encode, heat_color
+fn in_range(id: u32, lo: u32, hi: u32) -> bool {
+    return id >= lo && id < hi;
+}
+
+// Pixel (x, y), whose leaf is in [lo, hi), has a 4-neighbour whose leaf is not (the image's
+// edge is no neighbour): the range's outline.
+// needs: in_range
+fn on_outline(x: u32, y: u32, lo: u32, hi: u32) -> bool {
+    let k = y * F.width + x;
+    return (x > 0u && !in_range(LEAF[k - 1u], lo, hi))
+        || (x + 1u < F.width && !in_range(LEAF[k + 1u], lo, hi))
+        || (y > 0u && !in_range(LEAF[k - F.width], lo, hi))
+        || (y + 1u < F.height && !in_range(LEAF[k + F.width], lo, hi));
+}
+
+// The selection (F.highlight.xy) and hover (.zw) ranges over a pixel's linear colour: a tint
+// inside each range, its outline in the accent colour (the selection's drawn last). Pixels
+// outside both ranges keep their colour exactly.
+// needs: in_range, on_outline
+fn highlight(color: vec3<f32>, x: u32, y: u32) -> vec3<f32> {
+    let h = F.highlight;
+    let id = LEAF[y * F.width + x];
+    let sel = in_range(id, h.x, h.y);
+    let hover = in_range(id, h.z, h.w);
+    if (!sel && !hover) {
+        return color;
+    }
+    // Clamped first: a tint of a colour brighter than white would not show in 8 bits.
+    var c = clamp(color, vec3<f32>(0.0), vec3<f32>(1.0));
+    let sel_accent = vec3<f32>(1.0, 0.55, 0.1);
+    let hover_accent = vec3<f32>(0.4, 0.8, 1.0);
+    if (sel) {
+        c = mix(c, sel_accent, 0.25);
+    }
+    if (hover) {
+        c = mix(c, hover_accent, 0.15);
+        if (on_outline(x, y, h.z, h.w)) {
+            c = hover_accent;
+        }
+    }
+    if (sel && on_outline(x, y, h.x, h.y)) {
+        c = sel_accent;
+    }
+    return c;
+}
+
+// needs: srgb_encode, heat_color, highlight
 @compute @workgroup_size(8, 8, 1)
 fn present_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     // Only the region in F.tile (pixels: x0, y0, width, height) changed.
@@ -233,6 +284,9 @@ fn present_main(@builtin(global_invocation_id) gid: vec3<u32>) {
         color = heat_color(STEPS[k], F.heat_scale);
     } else if (mode == 2u) {
         color = mix(color, heat_color(STEPS[k], F.heat_scale), F.overlay_opacity);
+    }
+    if (mode != 1u) {
+        color = highlight(color, x, y);
     }
     let r = u32(round(srgb_encode(color.x) * 255.0));
     let g = u32(round(srgb_encode(color.y) * 255.0));

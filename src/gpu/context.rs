@@ -15,8 +15,8 @@ impl fmt::Display for GpuError {
 impl std::error::Error for GpuError {}
 
 /// Storage buffers the preview binds in one stage (frame, parameters, lights, accumulation,
-/// depth, steps, image).
-pub const PREVIEW_STORAGE_BUFFERS: u32 = 7;
+/// depth, steps, image, leaf ids): WebGPU's default limit of 8.
+pub const PREVIEW_STORAGE_BUFFERS: u32 = 8;
 
 pub struct GpuContext {
     pub device: wgpu::Device,
@@ -48,7 +48,7 @@ impl GpuContext {
 
     pub fn from_adapter(adapter: wgpu::Adapter) -> Result<GpuContext, GpuError> {
         let info = adapter.get_info();
-        // The preview binds seven storage buffers and large images: ask for what the adapter has.
+        // The preview binds eight storage buffers and large images: ask for what the adapter has.
         let required = adapter.limits();
         if required.max_storage_buffers_per_shader_stage < PREVIEW_STORAGE_BUFFERS {
             return Err(GpuError(format!(

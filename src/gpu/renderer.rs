@@ -128,6 +128,7 @@ struct Targets {
     depth: wgpu::Buffer,
     steps: wgpu::Buffer,
     image: wgpu::Buffer,
+    leaf: wgpu::Buffer,
 }
 
 /// A frame read back from the GPU, row-major, row 0 at the top.
@@ -140,6 +141,9 @@ pub struct GpuFrame {
     pub depth: Vec<f32>,
     /// Distance evaluations of the primary ray, with `heat::STEP_LIMIT_FLAG` for step-limit rays.
     pub steps: Vec<u32>,
+    /// Program index of the leaf nearest the first hit (least |value|, as `App::pick`
+    /// chooses), `u32::MAX` for a miss or a step-limit ray.
+    pub leaf: Vec<u32>,
 }
 
 pub struct Renderer {
@@ -177,18 +181,22 @@ pub struct Renderer {
     /// steadier than one tile's cost.
     pass_rays: f64,
     mean_ns_per_ray: Option<f64>,
-    /// What the image buffer shows once the sequence has finished (mode, heat scale bits):
-    /// while it stays so, `step` does no GPU work at all.
-    presented: Option<(PresentMode, u32)>,
+    /// What the image buffer shows once the sequence has finished: while it stays so, `step`
+    /// does no GPU work at all.
+    presented: Option<Look>,
     /// How the image buffer was last presented, and the pixels traced since (x0, y0, x1,
-    /// y1): a present in the same mode converts only those.
-    shown: Option<(PresentMode, u32)>,
+    /// y1): a present in the same look converts only those.
+    shown: Option<Look>,
     dirty: Option<[u32; 4]>,
     /// Counts present passes: the image buffer changed when this did.
     image_generation: u64,
     /// Samples `accumulate` added since the last restart.
     accumulated: u32,
 }
+
+/// How an image is presented: mode, heat scale bits and highlight. A present in another look
+/// converts every pixel.
+type Look = (PresentMode, u32, [u32; 4]);
 
 fn storage(
     device: &wgpu::Device,
@@ -211,6 +219,7 @@ fn targets(device: &wgpu::Device, n: u64) -> Targets {
         depth: storage(device, "zeno depth", n * 4, src),
         steps: storage(device, "zeno steps", n * 4, src),
         image: storage(device, "zeno image", n * 4, src),
+        leaf: storage(device, "zeno leaf", n * 4, src),
     }
 }
 
@@ -531,6 +540,7 @@ impl Renderer {
                     Bind::Depth => &self.targets.depth,
                     Bind::Steps => &self.targets.steps,
                     Bind::Image => &self.targets.image,
+                    Bind::Leaf => &self.targets.leaf,
                 }
                 .as_entire_binding(),
             }),
@@ -620,7 +630,7 @@ impl Renderer {
     /// Advances the progressive sequence for at most `budget` (at least one tile), then
     /// presents. Returns the state reached.
     pub fn step(&mut self, budget: Duration, mode: PresentMode, heat_scale: f32) -> ProgressState {
-        let shown = Some((mode, heat_scale.to_bits()));
+        let shown = Some(self.look(mode, heat_scale));
         if self.progress.finished() && self.presented == shown {
             // Converged and already presented this way: nothing to do on the GPU.
             return self.progress;
@@ -698,6 +708,27 @@ impl Renderer {
         self.wait();
     }
 
+    /// Highlights the program indices in `h` = (sel_lo, sel_hi, hover_lo, hover_hi), two
+    /// half-open ranges (empty where lo >= hi), in the shaded and overlay modes: the
+    /// selection tinted and outlined, the hovered range outlined. Only the present pass reads
+    /// it, so a change costs one present and never restarts the sequence.
+    pub fn set_highlight(&mut self, h: [u32; 4]) {
+        // Empty ranges are all alike: they must not force a present.
+        let range = |lo: u32, hi: u32| if lo < hi { [lo, hi] } else { [0, 0] };
+        let [a, b] = range(h[0], h[1]);
+        let [c, d] = range(h[2], h[3]);
+        self.frame.highlight = [a, b, c, d];
+    }
+
+    fn look(&self, mode: PresentMode, heat_scale: f32) -> Look {
+        // The work image alone shows no highlight: changing it there changes nothing.
+        let highlight = match mode {
+            PresentMode::Heat => [0; 4],
+            PresentMode::Shaded | PresentMode::Overlay(_) => self.frame.highlight,
+        };
+        (mode, heat_scale.to_bits(), highlight)
+    }
+
     /// Which present pass last wrote the image buffer (it changes with every present).
     pub fn image_generation(&self) -> u64 {
         self.image_generation
@@ -716,11 +747,18 @@ impl Renderer {
         self.frame.present_mode = m;
         self.frame.heat_scale = heat_scale;
         self.frame.overlay_opacity = opacity;
-        // In the mode shown last, only the pixels traced since change; otherwise all.
-        let mode_now = Some((mode, heat_scale.to_bits()));
+        // In the look shown last, only the pixels traced since change; otherwise all.
+        let mode_now = Some(self.look(mode, heat_scale));
         let region = if self.shown == mode_now {
             match self.dirty {
-                Some(d) => d,
+                // One pixel more on each side: a traced pixel's leaf moves its neighbours'
+                // outlines.
+                Some(d) => [
+                    d[0].saturating_sub(1),
+                    d[1].saturating_sub(1),
+                    (d[2] + 1).min(self.width),
+                    (d[3] + 1).min(self.height),
+                ],
                 None => return,
             }
         } else {
@@ -768,18 +806,20 @@ impl Renderer {
         data
     }
 
-    /// Reads the presented image, the depth map and the step counts back.
+    /// Reads the presented image, the depth map, the step counts and the leaf ids back.
     pub fn read_frame(&self) -> GpuFrame {
         let n = self.width as u64 * self.height as u64;
         let rgba = self.read(&self.targets.image, n * 4);
         let depth = self.read(&self.targets.depth, n * 4);
         let steps = self.read(&self.targets.steps, n * 4);
+        let leaf = self.read(&self.targets.leaf, n * 4);
         GpuFrame {
             width: self.width,
             height: self.height,
             rgba,
             depth: bytemuck::cast_slice(&depth).to_vec(),
             steps: bytemuck::cast_slice(&steps).to_vec(),
+            leaf: bytemuck::cast_slice(&leaf).to_vec(),
         }
     }
 

@@ -593,6 +593,7 @@ impl App {
             size,
             mode,
             heat_scale: self.prefs.heat_scale,
+            highlight: [0; 4],
             budget: Duration::from_millis(25),
             status: self.status.clone(),
             changed_at: self.changed_at,

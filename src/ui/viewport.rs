@@ -38,6 +38,9 @@ pub struct ViewportFrame {
     pub size: [u32; 2],
     pub mode: PresentMode,
     pub heat_scale: f32,
+    /// Program index ranges (sel_lo, sel_hi, hover_lo, hover_hi) for
+    /// [`Renderer::set_highlight`]: the selection's subtree and the hovered row's node.
+    pub highlight: [u32; 4],
     /// The whole frame's budget (UI and preview work together).
     pub budget: Duration,
     pub status: Arc<Mutex<PreviewStatus>>,
@@ -396,6 +399,8 @@ impl CallbackTrait for ViewportFrame {
         let budget = ui_cost.map_or(self.budget, |c| {
             self.budget.saturating_sub(c).max(MIN_STEP_BUDGET)
         });
+        // Before the step: a new highlight makes it present even a converged image.
+        res.renderer.set_highlight(self.highlight);
         status.progress = res.renderer.step(budget, self.mode, self.heat_scale);
         res.last_step = now.elapsed();
         res.last_prepare = Some(now);

@@ -54,6 +54,10 @@ frame! {
     /// First block x, first block y, blocks wide, blocks high (the dispatched tile); for the
     /// present pass, the pixel region x0, y0, width, height it converts.
     tile: [u32; 4] => "vec4<u32>",
+    /// Present pass: the selected and the hovered half-open ranges of program indices
+    /// (sel_lo, sel_hi, hover_lo, hover_hi); a range with lo >= hi is empty, so the zeros of
+    /// the default highlight nothing.
+    highlight: [u32; 4] => "vec4<u32>",
 }
 
 /// The buffers of the preview shaders, by binding number.
@@ -66,6 +70,8 @@ pub enum Bind {
     Depth = 4,
     Steps = 5,
     Image = 6,
+    /// Per pixel, the program index of the leaf nearest the hit (`u32::MAX` where none).
+    Leaf = 7,
 }
 
 /// How a shader accesses a binding.
@@ -91,7 +97,7 @@ pub struct Binding {
 // frame's tile, sample and block change every dispatch: as a uniform it made lavapipe
 // compile and keep a new variant per pass (memory grew without bound).
 /// Every binding of the preview shaders (group 0).
-pub const BINDINGS: [Binding; 7] = [
+pub const BINDINGS: [Binding; 8] = [
     Binding {
         bind: Bind::Frame,
         var: "F",
@@ -131,6 +137,12 @@ pub const BINDINGS: [Binding; 7] = [
     Binding {
         bind: Bind::Image,
         var: "IMAGE",
+        ty: "array<u32>",
+        access: Access::ReadWrite,
+    },
+    Binding {
+        bind: Bind::Leaf,
+        var: "LEAF",
         ty: "array<u32>",
         access: Access::ReadWrite,
     },

@@ -319,6 +319,13 @@ fn scene_eval(p0: vec3<f32>, want_color: bool) -> vec4<f32> {{
     var p = p0;
     var v = 0.0;
     var c = vec3<f32>(0.0);
+    // Enter and leaf events so far: the walk is preorder, so this is the node index of the
+    // next one, and at a leaf its index for HIT_LEAF (the least |value|, first on ties).
+    var ni = 0u;
+    var hb = 0.0;
+    if (want_color) {{
+        HIT_LEAF = 0xffffffffu;
+    }}
     let n = u32(pget(0u));
     for (var e = 0u; e < n; e = e + 1u) {{
         let ev = vec4<u32>(pget4({HEADER_WORDS}u + {EVENT_WORDS}u * e));
@@ -338,6 +345,7 @@ fn scene_eval(p0: vec3<f32>, want_color: bool) -> vec4<f32> {{
         .switch(&mut s, "                ", |t| format!("p = {t};"));
     s.push_str(
         "            }
+            ni = ni + 1u;
             continue;
         }
         if (kind == 0u) {
@@ -347,7 +355,14 @@ fn scene_eval(p0: vec3<f32>, want_color: bool) -> vec4<f32> {{
         .switch(&mut s, "            ", |t| format!("v = {t};"));
     let _ = write!(
         s,
-        "            if (want_color) {{ c = pv3(ev.w); }}
+        "            if (want_color) {{
+                c = pv3(ev.w);
+                if (HIT_LEAF == 0xffffffffu || abs(v) < hb) {{
+                    hb = abs(v);
+                    HIT_LEAF = ni;
+                }}
+            }}
+            ni = ni + 1u;
         }} else {{
             if ((ev.x & {SAVES}u) != 0u) {{
                 if (fr[fp].n > 0u) {{

@@ -130,6 +130,7 @@ pub fn generate_as(prog: &Program, light_count: usize, code: Code) -> Shader {
         g.value_code(&mut values);
         let mut colors = String::new();
         g.color_code(&mut colors);
+        g.leaf_code(&mut colors);
         let (sdf_body, len) = if code == Code::Culled {
             let pairs = culled_children(prog);
             let mut body = String::new();
@@ -161,6 +162,10 @@ pub fn generate_as(prog: &Program, light_count: usize, code: Code) -> Shader {
     ));
     src.push_str(&super::layout::wgsl_constants());
     src.push('\n');
+    // Set by `sdf_color` (evaluated once per hit, by `shade`) as a side effect: the hit's
+    // leaf costs no evaluation of its own.
+    src.push_str("// The preorder index of the leaf nearest the point of the last sdf_color.\n");
+    src.push_str("var<private> HIT_LEAF: u32;\n\n");
     src.push_str(&functions);
     src.push('\n');
 

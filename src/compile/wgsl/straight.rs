@@ -216,4 +216,22 @@ impl Gen<'_> {
             let _ = writeln!(out, "    let c{i} = {ac};");
         }
     }
+
+    /// `HIT_LEAF` statements (after `value_code`): the first leaf, in preorder, of least
+    /// |value|, the CPU picking rule (`App::pick`), so the preview's leaf ids name the node a
+    /// click would select. Strict `<` keeps the first of equal values.
+    pub(super) fn leaf_code(&self, out: &mut String) {
+        let prog = self.prog;
+        let mut leaves = (0..prog.code.len()).filter(|&i| prog.kids(i).is_empty());
+        let Some(first) = leaves.next() else {
+            return;
+        };
+        let _ = writeln!(out, "    var hb = abs(v{first});\n    HIT_LEAF = {first}u;");
+        for i in leaves {
+            let _ = writeln!(
+                out,
+                "    if (abs(v{i}) < hb) {{\n        hb = abs(v{i});\n        HIT_LEAF = {i}u;\n    }}"
+            );
+        }
+    }
 }
