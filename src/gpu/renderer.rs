@@ -709,9 +709,9 @@ impl Renderer {
     }
 
     /// Highlights the program indices in `h` = (sel_lo, sel_hi, hover_lo, hover_hi), two
-    /// half-open ranges (empty where lo >= hi), in the shaded and overlay modes: the
-    /// selection tinted and outlined, the hovered range outlined. Only the present pass reads
-    /// it, so a change costs one present and never restarts the sequence.
+    /// half-open ranges (empty where lo >= hi), in the shaded and overlay modes: each range
+    /// tinted (the hovered one lightly) and outlined. Only the present pass reads it, so a
+    /// change costs one present and never restarts the sequence.
     pub fn set_highlight(&mut self, h: [u32; 4]) {
         // Empty ranges are all alike: they must not force a present.
         let range = |lo: u32, hi: u32| if lo < hi { [lo, hi] } else { [0, 0] };
