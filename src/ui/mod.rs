@@ -835,6 +835,7 @@ impl App {
                 (self.prefs.grid, self.prefs.axes),
                 self.doc.scene().render.max_distance(),
             ),
+            highlight: self.highlight(),
             budget: Duration::from_millis(25),
             status: self.status.clone(),
             changed_at: self.changed_at,
