@@ -979,6 +979,8 @@ fn gizmo_drags_move_rotate_and_scale_the_selection() {
     // R, then a drag of the centre square outward: uniform scale on the transform.
     h.key_press(egui::Key::R);
     h.run_steps(1);
+    // The panels beside the viewport may have changed width: the view as it is now.
+    let v = gizmo_view(&h);
     let c = v.project(DVec3::new(x2, 0.0, 0.0)).unwrap();
     // The box has per-axis sizes: its axes stretch, the centre scales it all.
     drag_with(
@@ -1000,6 +1002,7 @@ fn gizmo_drags_move_rotate_and_scale_the_selection() {
     h.run_steps(1);
     let ball = row(&h, "ball (sphere)").center();
     slow_click(&mut h, ball);
+    let v = gizmo_view(&h);
     let size = 90.0 * v.units_per_point(DVec3::ZERO);
     // The z ring (facing the viewer) at 45 degrees (where no other ring passes), dragged
     // up and around.

@@ -114,8 +114,9 @@ fn overlay(c: vec3<f32>, x: f32, y: f32, w: f32, h: f32, depth: f32) -> vec3<f32
             let q = eye + dir * t;
             // The pixel's footprint on the ground, stretched at grazing angles.
             let fw = t * G.right.w / max(abs(dir.y), 0.05);
-            let fade = clamp(1.0 - t / far, 0.0, 1.0);
             let s = G.up.w;
+            // Out to a hundred lines away (the footprint fades each level before that).
+            let fade = clamp(1.0 - t / (100.0 * s), 0.0, 1.0);
             let a = max(0.35 * grid_lines(q.xz, s, fw), 0.6 * grid_lines(q.xz, 10.0 * s, fw));
             // Dark lines on light ground, light lines on dark.
             let lum = dot(out, vec3<f32>(0.2126, 0.7152, 0.0722));

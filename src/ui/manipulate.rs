@@ -173,7 +173,8 @@ impl App {
 
     /// The gizmo's mode and space, above the viewport.
     pub(super) fn gizmo_toolbar(&mut self, ui: &mut egui::Ui) {
-        ui.horizontal(|ui| {
+        // Wrapped: a narrow viewport keeps every button.
+        ui.horizontal_wrapped(|ui| {
             for (mode, label, tip) in [
                 (
                     Mode::Translate,
