@@ -68,6 +68,10 @@ impl Default for Prefs {
 
 const PREFS_KEY: &str = "zeno-prefs";
 
+/// What the preview's highlight depends on: the scene's revision, the selected and the
+/// hovered node's identities.
+type HighlightKey = (u64, Option<u64>, Option<u64>);
+
 /// A view along an axis, on a number-row key (Blender's numpad keys), Ctrl for the opposite.
 pub struct ViewPreset {
     pub name: &'static str,
@@ -153,7 +157,7 @@ pub struct App {
     hovered_uid: Option<u64>,
     /// The preview's highlight ranges and what they were computed from (revision, selected
     /// and hovered identities): recomputed only when one changes.
-    highlight: Option<((u64, Option<u64>, Option<u64>), [u32; 4])>,
+    highlight: Option<(HighlightKey, [u32; 4])>,
 }
 
 impl App {
@@ -559,10 +563,10 @@ impl App {
                 .take_while(|p| p.starts_with(&path))
                 .count();
         let inside = |i: &usize| (first..end).contains(&(self.program.nodes[*i].id.0 as usize));
-        let mut idx = (0..self.program.nodes.len()).filter(inside);
-        match idx.next() {
-            Some(lo) => [lo as u32, idx.last().unwrap_or(lo) as u32 + 1],
-            None => [0, 0],
+        let n = self.program.nodes.len();
+        match ((0..n).find(inside), (0..n).rev().find(inside)) {
+            (Some(lo), Some(hi)) => [lo as u32, hi as u32 + 1],
+            _ => [0, 0],
         }
     }
 
