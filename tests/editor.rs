@@ -1031,3 +1031,29 @@ fn gizmo_drags_move_rotate_and_scale_the_selection() {
         "root.children[0].child"
     );
 }
+
+/// The selection's subtree and the hovered tree row's node reach the preview as program
+/// index ranges: a leaf's is its one index, a group's covers its descendants, the whole
+/// scene (the root) is not tinted.
+#[test]
+fn selection_and_hovered_rows_are_highlighted() {
+    let Some(mut h) = harness() else { return };
+    h.run_steps(2);
+    assert_eq!(&h.state_mut().highlight()[..2], &[0, 0], "the root: no tint");
+    let ring = row(&h, "ring (torus)").center();
+    slow_click(&mut h, ring);
+    let prog = h.state().program();
+    let [lo, hi, ..] = h.state_mut().highlight();
+    assert_eq!(hi, lo + 1);
+    assert_eq!(prog.nodes[lo as usize].type_name, "torus");
+    let sculpture = row(&h, "sculpture (blend)").center();
+    h.hover_at(sculpture);
+    h.run_steps(2);
+    let [_, _, a, b] = h.state_mut().highlight();
+    assert_eq!(prog.nodes[a as usize].type_name, "blend");
+    let kinds: Vec<&str> = (a..b).map(|i| prog.nodes[i as usize].type_name).collect();
+    for k in ["box", "sphere", "torus", "twist"] {
+        assert!(kinds.contains(&k), "{k} in the sculpture's range {kinds:?}");
+    }
+    assert!((lo..hi).all(|i| (a..b).contains(&i)), "the ring is part of it");
+}
