@@ -92,7 +92,7 @@ const COPY_WGSL: &str = "
 @group(0) @binding(1) var<uniform> B: vec4<u32>;
 @group(0) @binding(2) var OUT: texture_storage_2d<rgba8unorm, write>;
 @group(0) @binding(3) var<storage, read> DEPTH: array<f32>;
-@group(0) @binding(4) var<uniform> G: Grid;
+@group(0) @binding(4) var<storage, read> G: Grid;
 
 @compute @workgroup_size(8, 8)
 fn copy_main(@builtin(global_invocation_id) g: vec3<u32>) {
@@ -231,7 +231,17 @@ impl ViewportResources {
                         min_binding_size: None,
                     },
                 ),
-                entry(4, compute, uniform),
+                // Storage, not uniform: llvmpipe compiles a variant per set of uniform
+                // values that branches read, and the grid follows the camera.
+                entry(
+                    4,
+                    compute,
+                    wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: true },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                ),
             ],
         });
         let fragment = wgpu::ShaderStages::FRAGMENT;
@@ -295,7 +305,7 @@ impl ViewportResources {
         let grid_uniforms = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("zeno viewport grid"),
             size: std::mem::size_of::<GridUniforms>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         ViewportResources {
