@@ -245,8 +245,9 @@ impl App {
     /// Autosave every 10 s while there are unsaved edits; reload when another program changes
     /// the open file (asking first when there are unsaved edits).
     pub(super) fn background_file_work(&mut self) {
-        if self.doc.dirty && self.last_autosave.elapsed() >= AUTOSAVE_EVERY {
+        if self.autosave_due() && self.last_autosave.elapsed() >= AUTOSAVE_EVERY {
             self.last_autosave = Instant::now();
+            self.autosaved_revision = Some(self.doc.revision);
             write_autosave(&self.doc);
         }
         if self.last_file_check.elapsed() < WATCH_EVERY {
@@ -266,6 +267,11 @@ impl App {
                 }
             }
         }
+    }
+
+    /// Unsaved edits that the autosave has not written yet.
+    pub(super) fn autosave_due(&self) -> bool {
+        self.doc.dirty && self.autosaved_revision != Some(self.doc.revision)
     }
 
     /// Points the file watcher at the document's file (starting it on first use).

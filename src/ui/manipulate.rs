@@ -32,9 +32,14 @@ fn sized(app: &App) -> Option<(NodePath, &'static str, DVec3)> {
 }
 
 impl App {
-    /// The gizmo's frame for the selection (none for the whole scene, the root).
+    /// The gizmo's frame for the selection (none for a root group: the whole scene, floor
+    /// and all; a root that is one object has one).
     fn gizmo_frame(&self, view: &View) -> Option<Frame> {
-        if self.selected.is_empty() {
+        let group = self
+            .doc
+            .node(&self.selected)
+            .is_some_and(|v| v.get("children").is_some());
+        if self.selected.is_empty() && group {
             return None;
         }
         let (own, world) = self.doc.placement(&self.selected);

@@ -134,6 +134,8 @@ pub struct App {
     export: Option<Export>,
     export_settings: ExportSettings,
     last_autosave: Instant,
+    /// The document revision the last autosave wrote (nothing new: no write, no wake-up).
+    autosaved_revision: Option<u64>,
     last_file_check: Instant,
     file_stamp: Option<std::time::SystemTime>,
     native: Option<NativeDialog>,
@@ -228,6 +230,7 @@ impl App {
             export_open: false,
             export: None,
             last_autosave: Instant::now(),
+            autosaved_revision: None,
             last_file_check: Instant::now(),
             file_stamp,
             native: None,
@@ -705,7 +708,7 @@ impl eframe::App for App {
         if self.export.is_some() || self.native.is_some() {
             ctx.request_repaint_after(Duration::from_millis(100));
         }
-        if self.doc.dirty {
+        if self.autosave_due() {
             ctx.request_repaint_after(
                 files::AUTOSAVE_EVERY.saturating_sub(self.last_autosave.elapsed()),
             );
