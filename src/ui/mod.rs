@@ -157,6 +157,8 @@ pub struct App {
     drags: u64,
     /// The tree row under the pointer this frame (its node is outlined in the viewport).
     hovered_uid: Option<u64>,
+    /// The view the viewport showed at the last frame.
+    last_orbit: Option<Orbit>,
     /// The preview's highlight ranges and what they were computed from (revision, selected
     /// and hovered identities): recomputed only when one changes.
     highlight: Option<(HighlightKey, [u32; 4])>,
@@ -245,6 +247,7 @@ impl App {
             drag_cancelled: false,
             drags: 0,
             hovered_uid: None,
+            last_orbit: None,
             highlight: None,
         }
     }
@@ -731,7 +734,6 @@ impl App {
             (rect.height() * ppp).round().max(1.0) as u32,
         ];
         self.viewport_rect = Some((rect, size));
-        let before = self.orbit.clone();
         let view = gizmo::View {
             cam: crate::trace::RayCamera::new(&self.orbit.camera(), size[0], size[1]),
             rect,
@@ -778,8 +780,11 @@ impl App {
                 self.orbit.zoom(if zi { 40.0 } else { -40.0 });
             }
         }
-        if self.orbit != before {
+        // Any change of view since the last frame (drags here, keys and menus elsewhere)
+        // starts the edit-to-frame clock.
+        if self.last_orbit.as_ref() != Some(&self.orbit) {
             self.changed_at = Instant::now();
+            self.last_orbit = Some(self.orbit.clone());
         }
         if response.clicked()
             && !gizmo_owns

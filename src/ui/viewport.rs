@@ -67,8 +67,10 @@ pub struct ViewportResources {
     /// The renderer's image generation and the grid last copied into the texture.
     copied: Option<(u64, GridUniforms)>,
     waiting_since: Option<Instant>,
-    /// When the current progressive sequence began.
+    /// When the current progressive sequence began, and how much of the time since went to
+    /// preview steps (the rest is the UI's frames in between).
     sequence_start: Instant,
+    stepped: Duration,
     /// When the last frame was prepared, and how long its preview work took: the rest of a
     /// frame's interval is the UI's own cost, which the next frame's budget leaves room for.
     last_prepare: Option<Instant>,
@@ -323,6 +325,7 @@ impl ViewportResources {
             copied: None,
             waiting_since: None,
             sequence_start: Instant::now(),
+            stepped: Duration::ZERO,
             last_prepare: None,
             last_step: Duration::ZERO,
         }
@@ -436,6 +439,7 @@ impl CallbackTrait for ViewportFrame {
         }
         if res.renderer.progress() == Default::default() {
             res.sequence_start = Instant::now();
+            res.stepped = Duration::ZERO;
             status.converged_after = None;
         }
         let was_finished = status.progress.finished();
@@ -453,9 +457,17 @@ impl CallbackTrait for ViewportFrame {
         res.renderer.set_highlight(self.highlight);
         status.progress = res.renderer.step(budget, self.mode, self.heat_scale);
         res.last_step = now.elapsed();
+        res.stepped += res.last_step;
         res.last_prepare = Some(now);
         status.pass_ms = res.renderer.last_pass_ms();
-        status.eta = Some(res.renderer.time_to_converge());
+        // The renderer knows its own work; the wall clock also runs through the UI's frames
+        // between steps (on lavapipe most of it): scale by the share measured so far.
+        let share = if res.stepped > Duration::from_millis(300) {
+            (res.sequence_start.elapsed().as_secs_f64() / res.stepped.as_secs_f64()).max(1.0)
+        } else {
+            1.0
+        };
+        status.eta = Some(res.renderer.time_to_converge().mul_f64(share));
         if status.progress.finished() && (!was_finished || status.converged_after.is_none()) {
             status.converged_after = Some(res.sequence_start.elapsed());
         }
