@@ -1039,7 +1039,11 @@ fn gizmo_drags_move_rotate_and_scale_the_selection() {
 fn selection_and_hovered_rows_are_highlighted() {
     let Some(mut h) = harness() else { return };
     h.run_steps(2);
-    assert_eq!(&h.state_mut().highlight()[..2], &[0, 0], "the root: no tint");
+    assert_eq!(
+        &h.state_mut().highlight()[..2],
+        &[0, 0],
+        "the root: no tint"
+    );
     let ring = row(&h, "ring (torus)").center();
     slow_click(&mut h, ring);
     let prog = h.state().program();
@@ -1055,5 +1059,8 @@ fn selection_and_hovered_rows_are_highlighted() {
     for k in ["box", "sphere", "torus", "twist"] {
         assert!(kinds.contains(&k), "{k} in the sculpture's range {kinds:?}");
     }
-    assert!((lo..hi).all(|i| (a..b).contains(&i)), "the ring is part of it");
+    assert!(
+        (lo..hi).all(|i| (a..b).contains(&i)),
+        "the ring is part of it"
+    );
 }
