@@ -545,6 +545,23 @@ fn multi_select_and_smooth_union_in_two_clicks() {
         root["children"][0]["children"][0]["name"], "ball",
         "the first minus the rest"
     );
+    // Delete removes every selected node, in one step.
+    h.state_mut().doc.undo();
+    h.run_steps(2);
+    let ball = row(&h, "ball (sphere)").center();
+    slow_click(&mut h, ball);
+    let ring = row(&h, "ring (torus)").center();
+    click_with(&mut h, ring, egui::Modifiers::COMMAND);
+    h.key_press(egui::Key::Delete);
+    h.run_steps(2);
+    let kids = h.state().doc.root()["children"].as_array().unwrap().clone();
+    assert_eq!(kids.len(), 1, "{kids:?}");
+    assert_eq!(kids[0]["name"], "crate");
+    h.state_mut().doc.undo();
+    assert_eq!(
+        h.state().doc.root()["children"].as_array().unwrap().len(),
+        3
+    );
 }
 
 fn row(h: &Harness<'static, App>, label: &str) -> egui::Rect {

@@ -1,4 +1,5 @@
-//! One-click CSG: several selected nodes move under a new operation in one undo step.
+//! Edits of several selected nodes at once, each one undo step: one-click CSG (they move
+//! under a new operation) and deleting them together.
 
 use super::{Document, Ids, NodePath, Step, fresh_id, template};
 use serde_json::{Value, json};
@@ -33,6 +34,29 @@ fn key(path: &[Step]) -> Vec<usize> {
             Step::Children(i) => *i,
         })
         .collect()
+}
+
+/// Removes the children at `paths` from their n-ary parents, last first in preorder, so
+/// that each removal leaves the paths still to remove intact.
+fn remove_children(doc: &mut Value, all: &mut Ids, paths: &[NodePath]) -> bool {
+    let mut order = paths.to_vec();
+    order.sort_by_key(|p| std::cmp::Reverse(key(p)));
+    for p in &order {
+        let Some((Step::Children(i), parent)) = p.split_last() else {
+            return false;
+        };
+        let list = Document::node_mut(doc, parent)
+            .and_then(|v| v.get_mut("children"))
+            .and_then(Value::as_array_mut);
+        match (list, all.at_mut(parent)) {
+            (Some(a), Some(pi)) if *i < a.len() && *i < pi.kids.len() => {
+                a.remove(*i);
+                pi.kids.remove(*i);
+            }
+            _ => return false,
+        }
+    }
+    true
 }
 
 impl Document {
@@ -114,8 +138,7 @@ impl Document {
         };
         // The new node replaces the first in place (no path shifts); the rest are removed
         // last first in preorder, so each removal leaves the paths still to remove intact.
-        let mut rest: Vec<NodePath> = carriers[1..].to_vec();
-        rest.sort_by_key(|p| std::cmp::Reverse(key(p)));
+        let rest: Vec<NodePath> = carriers[1..].to_vec();
         let first = carriers[0].clone();
         let ok = self.edit_tree(None, |doc, all| {
             match (Self::node_mut(doc, &first), all.at_mut(&first)) {
@@ -125,22 +148,7 @@ impl Document {
                 }
                 _ => return false,
             }
-            for p in &rest {
-                let Some((Step::Children(i), parent)) = p.split_last() else {
-                    return false;
-                };
-                let list = Self::node_mut(doc, parent)
-                    .and_then(|v| v.get_mut("children"))
-                    .and_then(Value::as_array_mut);
-                match (list, all.at_mut(parent)) {
-                    (Some(a), Some(pi)) if *i < a.len() && *i < pi.kids.len() => {
-                        a.remove(*i);
-                        pi.kids.remove(*i);
-                    }
-                    _ => return false,
-                }
-            }
-            true
+            remove_children(doc, all, &rest)
         });
         if !ok {
             return Err("combine: the document refused the edit".into());
@@ -150,6 +158,53 @@ impl Document {
         }
         self.path_of_uid(uid)
             .ok_or_else(|| "combine: the new node was lost".into())
+    }
+
+    /// Deletes the nodes at `paths` together (those inside another selected node go with
+    /// it). Refused, with the reason, where [`Document::delete`] would refuse one of them or
+    /// a parent would be left without children.
+    pub fn delete_all(&mut self, paths: &[NodePath]) -> Result<(), String> {
+        let mut gone: Vec<NodePath> = paths
+            .iter()
+            .filter(|p| !paths.iter().any(|q| q != *p && p.starts_with(q)))
+            .cloned()
+            .collect();
+        gone.dedup();
+        if gone.len() <= 1 {
+            return match gone.first() {
+                Some(p) => self.delete(p),
+                None => Ok(()),
+            };
+        }
+        for p in &gone {
+            let Some((Step::Children(_), parent)) = p.split_last() else {
+                return Err(format!(
+                    "{} cannot be deleted (the root, or the only child of its parent): \
+                     unwrap the parent instead",
+                    self.label_at(p)
+                ));
+            };
+            let len = self
+                .node(parent)
+                .and_then(|v| v.get("children"))
+                .and_then(Value::as_array)
+                .map_or(0, Vec::len);
+            let taken = gone
+                .iter()
+                .filter(|d| d.len() == p.len() && d.starts_with(parent))
+                .count();
+            if taken >= len {
+                return Err(format!(
+                    "deleting these would leave {} without children: delete it instead",
+                    self.label_at(parent)
+                ));
+            }
+        }
+        if self.edit_tree(None, |doc, all| remove_children(doc, all, &gone)) {
+            Ok(())
+        } else {
+            Err("delete: the document refused the edit".into())
+        }
     }
 
     fn label_at(&self, path: &[Step]) -> String {
@@ -248,6 +303,33 @@ mod tests {
         );
         assert!(nested.unwrap_err().contains("two or more"));
         assert_eq!(d.value(), &before, "nothing changed");
+    }
+
+    #[test]
+    fn several_nodes_are_deleted_in_one_step() {
+        let mut d = three();
+        let undo = d.history_len();
+        let ring = d.uid(&[Children(2)]).unwrap();
+        // The box's transform and the box inside it: one object; the ball.
+        d.delete_all(&[
+            vec![Children(0)],
+            vec![Children(1)],
+            vec![Children(1), Child],
+        ])
+        .unwrap();
+        assert_eq!(d.history_len(), undo + 1);
+        let kids = d.root()["children"].as_array().unwrap();
+        assert_eq!(kids.len(), 1);
+        assert_eq!(d.path_of_uid(ring), Some(vec![Children(0)]));
+        // All three would empty the union: refused, nothing changed.
+        let before = d.value().clone();
+        d.undo();
+        let all = [vec![Children(0)], vec![Children(1)], vec![Children(2)]];
+        assert!(d.delete_all(&all).unwrap_err().contains("without children"));
+        let e = d.delete_all(&[vec![Children(0)], vec![Children(1), Child]]);
+        assert!(e.unwrap_err().contains("cannot be deleted"));
+        assert_ne!(d.value(), &before, "back to three objects");
+        assert_eq!(d.root()["children"].as_array().unwrap().len(), 3);
     }
 
     #[test]

@@ -367,11 +367,18 @@ impl App {
         }
     }
 
-    /// Deletes the selected node and selects its parent.
+    /// Deletes the selected nodes (in one step) and selects the primary's parent.
     fn delete_selected(&mut self) {
         let sel = self.selected.clone();
-        match self.doc.delete(&sel) {
-            Ok(()) => self.select(sel[..sel.len().saturating_sub(1)].to_vec()),
+        // By identity: removing the other nodes can shift the parent's path.
+        let parent = self.doc.uid(&sel[..sel.len().saturating_sub(1)]);
+        match self.doc.delete_all(&self.selection()) {
+            Ok(()) => {
+                let p = parent
+                    .and_then(|u| self.doc.path_of_uid(u))
+                    .unwrap_or_default();
+                self.select(p);
+            }
             Err(e) => self.message = Some(e),
         }
     }
