@@ -364,5 +364,15 @@ fn a_new_highlight_costs_one_present_and_no_restart() {
         r.step(Duration::ZERO, PresentMode::Shaded, 1.0);
         assert_eq!(r.image_generation(), g1 + 2);
         assert_eq!(r.read_frame().rgba, stepped.rgba, "{code:?}");
+        // A direct present in another look (as an export or a test makes): the next step
+        // in the shaded look must bring the shaded image back, not trust the old record.
+        r.present(PresentMode::Heat, 1.0);
+        r.step(Duration::ZERO, PresentMode::Shaded, 1.0);
+        assert_eq!(r.image_generation(), g1 + 4);
+        assert_eq!(
+            r.read_frame().rgba,
+            stepped.rgba,
+            "{code:?}: the heat image stayed"
+        );
     }
 }

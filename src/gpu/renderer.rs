@@ -686,7 +686,6 @@ impl Renderer {
             }
         }
         self.present(mode, heat_scale);
-        self.presented = self.progress.finished().then_some(()).and(shown);
         self.progress
     }
 
@@ -755,6 +754,9 @@ impl Renderer {
         self.frame.overlay_opacity = opacity;
         // In the look shown last, only the pixels traced since change; otherwise all.
         let mode_now = Some(self.look(mode, heat_scale));
+        // Recorded here, not in `step`: a direct present (an export, a test) changes the
+        // image too, and a converged `step` trusts this record.
+        self.presented = self.progress.finished().then_some(()).and(mode_now);
         let region = if self.shown == mode_now {
             match self.dirty {
                 // One pixel more on each side: a traced pixel's leaf moves its neighbours'
