@@ -159,6 +159,8 @@ pub struct App {
     hovered_uid: Option<u64>,
     /// The view the viewport showed at the last frame.
     last_orbit: Option<Orbit>,
+    /// When the window last had input (events, a button or key held).
+    last_input: Instant,
     /// The preview's highlight ranges and what they were computed from (revision, selected
     /// and hovered identities): recomputed only when one changes.
     highlight: Option<(HighlightKey, [u32; 4])>,
@@ -248,6 +250,7 @@ impl App {
             drags: 0,
             hovered_uid: None,
             last_orbit: None,
+            last_input: Instant::now(),
             highlight: None,
         }
     }
@@ -691,6 +694,9 @@ impl eframe::App for App {
         if self.quit {
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
         }
+        if ctx.input(|i| !i.events.is_empty() || i.pointer.any_down() || !i.keys_down.is_empty()) {
+            self.last_input = Instant::now();
+        }
         self.shortcuts(&ctx);
         self.poll_export();
         self.poll_native();
@@ -856,6 +862,7 @@ impl App {
             ),
             highlight: self.highlight(),
             budget: Duration::from_millis(25),
+            idle: self.last_input.elapsed() > Duration::from_millis(500),
             status: self.status.clone(),
             changed_at: self.changed_at,
         };

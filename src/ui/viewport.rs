@@ -46,6 +46,9 @@ pub struct ViewportFrame {
     pub highlight: [u32; 4],
     /// The whole frame's budget (UI and preview work together).
     pub budget: Duration,
+    /// Nobody has touched the window for a while: the preview may take as long per frame
+    /// as the UI does (half the wall time) instead of what the budget leaves it.
+    pub idle: bool,
     pub status: Arc<Mutex<PreviewStatus>>,
     pub changed_at: Instant,
 }
@@ -80,6 +83,8 @@ pub struct ViewportResources {
 /// The least preview work per frame, so that a slow UI (egui on a software GPU takes about
 /// 30 ms a frame) still refines at a useful rate.
 const MIN_STEP_BUDGET: Duration = Duration::from_millis(12);
+/// The most preview work per frame while the window is idle (input waits at most this).
+const MAX_IDLE_STEP: Duration = Duration::from_millis(150);
 /// Frames further apart than this were idle, not busy: their interval says nothing.
 const BUSY_INTERVAL: Duration = Duration::from_millis(250);
 
@@ -451,7 +456,13 @@ impl CallbackTrait for ViewportFrame {
             .filter(|d| *d < BUSY_INTERVAL)
             .map(|interval| interval.saturating_sub(res.last_step));
         let budget = ui_cost.map_or(self.budget, |c| {
-            self.budget.saturating_sub(c).max(MIN_STEP_BUDGET)
+            if self.idle {
+                // On lavapipe an egui frame costs over 100 ms: a fixed 25 ms frame left
+                // the preview a tenth of the time while nobody was waiting for the UI.
+                c.clamp(self.budget, MAX_IDLE_STEP)
+            } else {
+                self.budget.saturating_sub(c).max(MIN_STEP_BUDGET)
+            }
         });
         // Before the step: a new highlight makes it present even a converged image.
         res.renderer.set_highlight(self.highlight);
