@@ -8,26 +8,15 @@ use zeno::compile::wgsl::Code;
 use zeno::compile::{Program, compile};
 use zeno::eval::Evaluator;
 use zeno::export::png::srgb_encode;
-use zeno::gpu::{GpuContext, LEVEL_BLOCKS, PresentMode, Renderer, SceneUpload, heat};
+use zeno::gpu::{LEVEL_BLOCKS, PresentMode, Renderer, SceneUpload, heat};
 use zeno::scene::Node;
 use zeno::scene::random::{Ids, random_node, random_tree};
 use zeno::scene::{Scene, all_types, default_scene, load_file};
 use zeno::trace::{RenderOptions, render};
 use zeno::util::SplitMix64;
 
-fn context() -> Option<GpuContext> {
-    match GpuContext::headless() {
-        Ok(c) => Some(c),
-        Err(e) => {
-            assert!(
-                std::env::var_os("CI").is_none(),
-                "CI must provide a GPU adapter (Mesa lavapipe): {e}"
-            );
-            eprintln!("skipping GPU test: {e}");
-            None
-        }
-    }
-}
+mod gpu_context;
+use gpu_context::context;
 
 fn asset(name: &str) -> Scene {
     let dir = env!("CARGO_MANIFEST_DIR");

@@ -7,7 +7,7 @@ use zeno::compile::wgsl::Code;
 use zeno::compile::{Program, compile};
 use zeno::eval::Evaluator;
 use zeno::export::png::srgb_encode;
-use zeno::gpu::{GpuContext, GpuFrame, LEVEL_BLOCKS, PresentMode, Renderer, SceneUpload};
+use zeno::gpu::{GpuFrame, LEVEL_BLOCKS, PresentMode, Renderer, SceneUpload};
 use zeno::scene::Scene;
 use zeno::trace::RayCamera;
 use zeno::trace::march::{MarchParams, Outcome, march};
@@ -15,19 +15,8 @@ use zeno::trace::march::{MarchParams, Outcome, march};
 const MISS: u32 = u32::MAX;
 const CODES: [Code; 3] = [Code::Straight, Code::Culled, Code::Looped];
 
-fn context() -> Option<GpuContext> {
-    match GpuContext::headless() {
-        Ok(c) => Some(c),
-        Err(e) => {
-            assert!(
-                std::env::var_os("CI").is_none(),
-                "CI must provide a GPU adapter (Mesa lavapipe): {e}"
-            );
-            eprintln!("skipping GPU test: {e}");
-            None
-        }
-    }
-}
+mod gpu_context;
+use gpu_context::context;
 
 /// A ground plane, a sphere and a box apart from each other under the root union, and a
 /// blend of a sphere and a torus (whose seam is a near-tie of two leaves), with a light so

@@ -102,16 +102,7 @@ impl Document {
             if parent == first_parent {
                 continue;
             }
-            let len = self
-                .node(parent)
-                .and_then(|v| v.get("children"))
-                .and_then(Value::as_array)
-                .map_or(0, Vec::len);
-            let taken = carriers
-                .iter()
-                .filter(|d| d.len() == c.len() && d.starts_with(parent))
-                .count();
-            if taken >= len {
+            if self.children_left(parent, &carriers) == 0 {
                 return Err(format!(
                     "combining would leave {} without children: select it instead",
                     self.label_at(parent)
@@ -184,16 +175,7 @@ impl Document {
                     self.label_at(p)
                 ));
             };
-            let len = self
-                .node(parent)
-                .and_then(|v| v.get("children"))
-                .and_then(Value::as_array)
-                .map_or(0, Vec::len);
-            let taken = gone
-                .iter()
-                .filter(|d| d.len() == p.len() && d.starts_with(parent))
-                .count();
-            if taken >= len {
+            if self.children_left(parent, &gone) == 0 {
                 return Err(format!(
                     "deleting these would leave {} without children: delete it instead",
                     self.label_at(parent)
@@ -205,6 +187,21 @@ impl Document {
         } else {
             Err("delete: the document refused the edit".into())
         }
+    }
+
+    /// How many children the n-ary node at `parent` keeps when `removed` go (those of
+    /// `removed` that are its children count).
+    fn children_left(&self, parent: &[Step], removed: &[NodePath]) -> usize {
+        let len = self
+            .node(parent)
+            .and_then(|v| v.get("children"))
+            .and_then(Value::as_array)
+            .map_or(0, Vec::len);
+        let taken = removed
+            .iter()
+            .filter(|d| d.len() == parent.len() + 1 && d.starts_with(parent))
+            .count();
+        len.saturating_sub(taken)
     }
 
     fn label_at(&self, path: &[Step]) -> String {

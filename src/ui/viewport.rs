@@ -206,19 +206,16 @@ impl ViewportResources {
             has_dynamic_offset: false,
             min_binding_size: None,
         };
+        let storage = wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only: true },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        };
         let compute = wgpu::ShaderStages::COMPUTE;
         let copy_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("zeno viewport copy"),
             entries: &[
-                entry(
-                    0,
-                    compute,
-                    wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Storage { read_only: true },
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                ),
+                entry(0, compute, storage),
                 entry(1, compute, uniform),
                 entry(
                     2,
@@ -229,26 +226,10 @@ impl ViewportResources {
                         view_dimension: wgpu::TextureViewDimension::D2,
                     },
                 ),
-                entry(
-                    3,
-                    compute,
-                    wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Storage { read_only: true },
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                ),
+                entry(3, compute, storage),
                 // Storage, not uniform: llvmpipe compiles a variant per set of uniform
                 // values that branches read, and the grid follows the camera.
-                entry(
-                    4,
-                    compute,
-                    wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Storage { read_only: true },
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                ),
+                entry(4, compute, storage),
             ],
         });
         let fragment = wgpu::ShaderStages::FRAGMENT;
