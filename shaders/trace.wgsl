@@ -9,129 +9,246 @@ fn threshold(t: f32, p: vec3<f32>) -> f32 {
     return max(max(F.epsilon * t * F.pixel_angle, 1e-7), 4.8e-7 * length(p));
 }
 
-struct March {
+// A ray's march state between dispatches (RAYS.rays, one per ray of the tile). Each dispatch
+// advances every unfinished ray by at most F.budget scene evaluations, so no invocation runs
+// long on any scene: llvmpipe stops every loop of an invocation after 65,535 iterations in
+// all, and real GPUs' watchdogs end long dispatches.
+// needs: R, PHASE_MARCH, PHASE_NORMAL, PHASE_COLOR, PHASE_SHADOW, PHASE_DONE, RAY_INSIDE, RAY_HIT
+struct Ray {
+    // The normal's difference sum while sampling it, then the normal.
+    g: vec3<f32>,
+    // Primary ray parameter.
     t: f32,
+    albedo: vec3<f32>,
+    // Shadow ray parameter.
+    st: f32,
+    color: vec3<f32>,
+    // Shadow visibility so far.
+    vis: f32,
+    // Primary evaluations, with 0x80000000 for a step-limit ray.
     steps: u32,
-    // 0 hit, 1 miss, 2 step limit
-    outcome: u32,
-    inside: bool,
+    // PHASE_* | RAY_INSIDE.
+    phase: u32,
+    // Normal sample (0-5) or light index.
+    sub: u32,
+    leaf: u32,
+    // Shadow evaluations of the current light.
+    ss: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
 }
 
-// needs: March, threshold
-fn march(origin: vec3<f32>, dir: vec3<f32>) -> March {
-    var m = March(0.0, 0u, 2u, false);
-    var sgn = 1.0;
-    loop {
-        if (m.steps >= F.max_steps) {
-            m.outcome = 2u;
-            break;
-        }
-        let p = origin + dir * m.t;
-        var d = sdf(p);
-        m.steps = m.steps + 1u;
-        if (m.steps == 1u && d < 0.0) {
-            sgn = -1.0;
-            m.inside = true;
-        }
-        d = d * sgn;
-        if (d < threshold(m.t, p)) {
-            m.outcome = 0u;
-            break;
-        }
-        m.t = m.t + d;
-        if (m.t > F.max_distance) {
-            m.outcome = 1u;
-            break;
-        }
-    }
-    return m;
+struct RayBuffer {
+    // Rays a dispatch left unfinished (the renderer clears it before each dispatch).
+    unfinished: atomic<u32>,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
+    rays: array<Ray>,
 }
 
-// Six samples in a loop: one call site, so the inlined scene is compiled once here.
-fn normal_at(p: vec3<f32>, h: f32, fallback: vec3<f32>) -> vec3<f32> {
-    var g = vec3<f32>(0.0);
-    for (var a = 0u; a < 6u; a = a + 1u) {
-        var o = vec3<f32>(0.0);
-        let s = select(-1.0, 1.0, (a & 1u) == 0u);
-        if (a < 2u) {
-            o.x = s * h;
-        } else if (a < 4u) {
-            o.y = s * h;
-        } else {
-            o.z = s * h;
-        }
-        g = g + o * (sdf(p + o) / h);
-    }
-    let l = length(g);
-    if (l > 0.0 && l < 3.0e38) {
-        return g / l;
-    }
-    return fallback;
+const PHASE_MARCH: u32 = 0u;
+const PHASE_NORMAL: u32 = 1u;
+const PHASE_COLOR: u32 = 2u;
+const PHASE_SHADOW: u32 = 3u;
+const PHASE_DONE: u32 = 4u;
+const RAY_INSIDE: u32 = 256u;
+// The primary ray hit (it went on to the normal).
+const RAY_HIT: u32 = 512u;
+
+var<private> R: Ray;
+
+fn phase() -> u32 {
+    return R.phase & 255u;
 }
 
-// needs: sdf
-fn shadow(origin: vec3<f32>, dir: vec3<f32>, max_t: f32, eps: f32, softness: f32) -> f32 {
-    var t = 0.0;
-    var vis = 1.0;
-    for (var i = 0u; i < F.max_steps; i = i + 1u) {
-        let d = sdf(origin + dir * t);
-        if (d < eps) {
-            return 0.0;
-        }
-        if (softness > 0.0 && t > 0.0) {
-            vis = min(vis, d / (softness * t));
-        }
-        t = t + d;
-        if (t >= max_t) {
-            break;
-        }
-    }
-    return clamp(vis, 0.0, 1.0);
+fn set_phase(ph: u32) {
+    R.phase = (R.phase & ~255u) | ph;
 }
 
-// needs: normal_at, sdf_color
-fn shade(p: vec3<f32>, dir: vec3<f32>, t: f32, inside: bool) -> vec3<f32> {
-    let h = max(0.1 * t * F.pixel_angle, 1e-5 * (1.0 + length(p)));
-    var n = normal_at(p, h, -dir);
-    if (inside) {
-        n = -n;
+// Offset of normal sample `a` (+x, -x, +y, -y, +z, -z) at spacing h.
+fn normal_offset(a: u32, h: f32) -> vec3<f32> {
+    var o = vec3<f32>(0.0);
+    let s = select(-1.0, 1.0, (a & 1u) == 0u);
+    if (a < 2u) {
+        o.x = s * h;
+    } else if (a < 4u) {
+        o.y = s * h;
+    } else {
+        o.z = s * h;
     }
-    let albedo = sdf_color(p);
-    var color = albedo * (0.12 * (0.5 + 0.5 * n.y));
+    return o;
+}
+
+// The normals' difference spacing at the hit (the reference's rule).
+fn normal_h(p: vec3<f32>) -> f32 {
+    return max(0.1 * R.t * F.pixel_angle, 1e-5 * (1.0 + length(p)));
+}
+
+struct LightRay {
+    dir: vec3<f32>,
+    dist: f32,
+    ndl: f32,
+}
+
+// Light i seen from p with normal n.
+fn light_ray(i: u32, p: vec3<f32>, n: vec3<f32>) -> LightRay {
+    let a = L[3u * i];
+    let b = L[3u * i + 1u];
+    var to_light = -b.xyz;
+    var dist = F.max_distance;
+    if (a.x > 0.5) {
+        let v = b.xyz - p;
+        dist = length(v);
+        if (dist == 0.0) {
+            return LightRay(vec3<f32>(0.0), 0.0, 0.0);
+        }
+        to_light = v / dist;
+    }
+    return LightRay(to_light, dist, dot(n, to_light));
+}
+
+// Where the shadow rays of the hit start: off the surface by the epsilon rule and the
+// normals' spacing.
+fn shadow_origin(p: vec3<f32>) -> vec3<f32> {
+    let eps = threshold(R.t, p);
+    return p + R.g * max(4.0 * eps, 2.0 * normal_h(p));
+}
+
+// Starts the shadow ray of the first light from `i` on that faces the hit, or finishes.
+// needs: LightRay, light_ray
+fn next_light(i: u32, p: vec3<f32>) {
     //LIGHTS_BEGIN
-    let eps = threshold(t, p);
-    let origin = p + n * max(4.0 * eps, 2.0 * h);
-    for (var i = 0u; i < F.light_count; i = i + 1u) {
-        let a = L[3u * i];
-        let b = L[3u * i + 1u];
-        let radiance = L[3u * i + 2u].xyz;
-        var to_light = -b.xyz;
-        var dist = F.max_distance;
-        if (a.x > 0.5) {
-            let v = b.xyz - p;
-            dist = length(v);
-            if (dist == 0.0) {
-                continue;
-            }
-            to_light = v / dist;
+    for (var j = i; j < F.light_count; j = j + 1u) {
+        let lr = light_ray(j, p, R.g);
+        if (lr.ndl > 0.0) {
+            set_phase(PHASE_SHADOW);
+            R.sub = j;
+            R.st = 0.0;
+            R.vis = 1.0;
+            R.ss = 0u;
+            return;
         }
-        let ndl = dot(n, to_light);
-        if (ndl <= 0.0) {
-            continue;
+    }
+    //LIGHTS_END
+    set_phase(PHASE_DONE);
+}
+
+// One shadow evaluation d at R.st toward the current light: the reference's soft shadow,
+// then the light's contribution once the ray is decided.
+// needs: next_light, shadow_origin
+fn shadow(d: f32, p: vec3<f32>, dir: vec3<f32>) {
+    let i = R.sub;
+    let lr = light_ray(i, p, R.g);
+    let eps = threshold(R.t, p);
+    let softness = L[3u * i].y;
+    R.ss = R.ss + 1u;
+    var done = false;
+    if (d < eps) {
+        R.vis = 0.0;
+        done = true;
+    } else {
+        if (softness > 0.0 && R.st > 0.0) {
+            R.vis = min(R.vis, d / (softness * R.st));
         }
-        let vis = shadow(origin, to_light, dist, eps, a.y);
-        if (vis <= 0.0) {
-            continue;
-        }
-        var half_v = to_light - dir;
+        R.st = R.st + d;
+        done = R.st >= lr.dist || R.ss >= F.max_steps;
+    }
+    if (!done) {
+        return;
+    }
+    let vis = clamp(R.vis, 0.0, 1.0);
+    if (vis > 0.0) {
+        let n = R.g;
+        var half_v = lr.dir - dir;
         if (dot(half_v, half_v) > 0.0) {
             half_v = normalize(half_v);
         }
         let spec = 0.25 * pow(max(dot(n, half_v), 0.0), 48.0);
-        color = color + radiance * (albedo * ndl + vec3<f32>(spec)) * vis;
+        let radiance = L[3u * i + 2u].xyz;
+        R.color = R.color + radiance * (R.albedo * lr.ndl + vec3<f32>(spec)) * vis;
+    }
+    next_light(i + 1u, p);
+}
+
+// The point the ray's next evaluation is at.
+// needs: normal_offset, normal_h, shadow_origin
+fn eval_point(dir: vec3<f32>) -> vec3<f32> {
+    let p = F.eye.xyz + dir * R.t;
+    let ph = phase();
+    if (ph == PHASE_NORMAL) {
+        return p + normal_offset(R.sub, normal_h(p));
+    }
+    //LIGHTS_BEGIN
+    if (ph == PHASE_SHADOW) {
+        let lr = light_ray(R.sub, p, R.g);
+        return shadow_origin(p) + lr.dir * R.st;
     }
     //LIGHTS_END
-    return color;
+    return p;
+}
+
+// One evaluation d at eval_point: the reference's march (Hart Fig. 1, the epsilon rule, the
+// yonder sphere), its central-difference normal, and the shadow rays.
+// needs: threshold, next_light
+fn advance(d0: f32, dir: vec3<f32>) {
+    let p = F.eye.xyz + dir * R.t;
+    let ph = phase();
+    if (ph == PHASE_MARCH) {
+        R.steps = R.steps + 1u;
+        if (R.steps == 1u && d0 < 0.0) {
+            R.phase = R.phase | RAY_INSIDE;
+        }
+        let d = select(d0, -d0, (R.phase & RAY_INSIDE) != 0u);
+        if (d < threshold(R.t, p)) {
+            R.phase = R.phase | RAY_HIT;
+            set_phase(PHASE_NORMAL);
+            R.sub = 0u;
+            R.g = vec3<f32>(0.0);
+            return;
+        }
+        R.t = R.t + d;
+        if (R.t > F.max_distance) {
+            set_phase(PHASE_DONE);
+        } else if (R.steps >= F.max_steps) {
+            R.steps = R.steps | 0x80000000u;
+            set_phase(PHASE_DONE);
+        }
+        return;
+    }
+    if (ph == PHASE_NORMAL) {
+        let h = normal_h(p);
+        R.g = R.g + normal_offset(R.sub, h) * (d0 / h);
+        R.sub = R.sub + 1u;
+        if (R.sub == 6u) {
+            set_phase(PHASE_COLOR);
+        }
+        return;
+    }
+    //LIGHTS_BEGIN
+    shadow(d0, p, dir);
+    //LIGHTS_END
+}
+
+// The hit's colour evaluation: its albedo and leaf (sdf_color's side effect), the normal,
+// the ambient term, then the lights.
+// needs: sdf_color, next_light
+fn color_step(dir: vec3<f32>) {
+    let p = F.eye.xyz + dir * R.t;
+    let l = length(R.g);
+    var n = -dir;
+    if (l > 0.0 && l < 3.0e38) {
+        n = R.g / l;
+    }
+    if ((R.phase & RAY_INSIDE) != 0u) {
+        n = -n;
+    }
+    R.g = n;
+    R.albedo = sdf_color(p);
+    R.leaf = HIT_LEAF;
+    R.color = R.albedo * (0.12 * (0.5 + 0.5 * n.y));
+    next_light(0u, p);
 }
 
 fn camera_dir(x: f32, y: f32) -> vec3<f32> {
@@ -142,7 +259,9 @@ fn camera_dir(x: f32, y: f32) -> vec3<f32> {
     return normalize(F.forward.xyz + F.right.xyz * u + F.up.xyz * v);
 }
 
-// needs: march, shade, camera_dir
+// One dispatch of a tile's rays (one per block, F.tile in blocks): a fresh ray when
+// F.resume is 0, else the state the last dispatch left; at most F.budget evaluations.
+// needs: Ray, RayBuffer, eval_point, advance, color_step, camera_dir, phase, set_phase
 @compute @workgroup_size(8, 8, 1)
 fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let block = F.block;
@@ -156,22 +275,42 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (x0 >= F.width || y0 >= F.height) {
         return;
     }
+    let ri = gid.y * F.tile.z + gid.x;
+    if (F.resume == 0u) {
+        R = Ray(vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0, F.background.xyz, 1.0, 0u, PHASE_MARCH, 0u, 0xffffffffu, 0u, 0u, 0u, 0u);
+    } else {
+        R = RAYS.rays[ri];
+        if (phase() == PHASE_DONE) {
+            return;
+        }
+    }
     // The ray through the block's centre pixel (its centre, or a jittered sample).
     let cx = min(x0 + block / 2u, F.width - 1u);
     let cy = min(y0 + block / 2u, F.height - 1u);
     let dir = camera_dir(f32(cx) + 0.5 + F.jitter_x, f32(cy) + 0.5 + F.jitter_y);
-    let m = march(F.eye.xyz, dir);
-    var color = F.background.xyz;
-    var depth = bitcast<f32>(0x7f800000u);
-    // No leaf for a miss or a step-limit ray.
-    var leaf = 0xffffffffu;
-    if (m.outcome == 0u) {
-        color = shade(F.eye.xyz + dir * m.t, dir, m.t, m.inside);
-        // shade's one sdf_color call was at the hit point (its other evaluations are sdf).
-        leaf = HIT_LEAF;
-        depth = m.t;
+    // One call site of each scene function: the inlined scene is compiled once.
+    for (var calls = 0u; calls < F.budget; calls = calls + 1u) {
+        let ph = phase();
+        if (ph == PHASE_DONE) {
+            break;
+        }
+        if (ph == PHASE_COLOR) {
+            color_step(dir);
+        } else {
+            advance(sdf(eval_point(dir)), dir);
+        }
     }
-    let flags = select(0u, 0x80000000u, m.outcome == 2u);
+    RAYS.rays[ri] = R;
+    if (phase() != PHASE_DONE) {
+        atomicAdd(&RAYS.unfinished, 1u);
+        return;
+    }
+    var depth = bitcast<f32>(0x7f800000u);
+    // A miss or a step-limit ray keeps the background, no leaf and an infinite depth.
+    if ((R.phase & RAY_HIT) != 0u) {
+        depth = R.t;
+    }
+    let color = R.color;
     let accumulate = F.sample > 0u;
     for (var j = 0u; j < block; j = j + 1u) {
         for (var i = 0u; i < block; i = i + 1u) {
@@ -186,8 +325,7 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
             } else {
                 ACC[k] = vec4<f32>(color, 1.0);
                 DEPTH[k] = depth;
-                STEPS[k] = m.steps | flags;
-                LEAF[k] = leaf;
+                HITS[k] = vec2<u32>(R.steps, R.leaf);
             }
         }
     }
@@ -230,10 +368,10 @@ fn in_range(id: u32, lo: u32, hi: u32) -> bool {
 // needs: in_range
 fn on_outline(x: u32, y: u32, lo: u32, hi: u32) -> bool {
     let k = y * F.width + x;
-    return (x > 0u && !in_range(LEAF[k - 1u], lo, hi))
-        || (x + 1u < F.width && !in_range(LEAF[k + 1u], lo, hi))
-        || (y > 0u && !in_range(LEAF[k - F.width], lo, hi))
-        || (y + 1u < F.height && !in_range(LEAF[k + F.width], lo, hi));
+    return (x > 0u && !in_range(HITS[k - 1u].y, lo, hi))
+        || (x + 1u < F.width && !in_range(HITS[k + 1u].y, lo, hi))
+        || (y > 0u && !in_range(HITS[k - F.width].y, lo, hi))
+        || (y + 1u < F.height && !in_range(HITS[k + F.width].y, lo, hi));
 }
 
 // The selection (F.highlight.xy) and hover (.zw) ranges over a pixel's linear colour: a tint
@@ -242,7 +380,7 @@ fn on_outline(x: u32, y: u32, lo: u32, hi: u32) -> bool {
 // needs: in_range, on_outline
 fn highlight(color: vec3<f32>, x: u32, y: u32) -> vec3<f32> {
     let h = F.highlight;
-    let id = LEAF[y * F.width + x];
+    let id = HITS[y * F.width + x].y;
     let sel = in_range(id, h.x, h.y);
     let hover = in_range(id, h.z, h.w);
     if (!sel && !hover) {
@@ -281,9 +419,9 @@ fn present_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var color = acc.xyz / max(acc.w, 1.0);
     let mode = F.present_mode;
     if (mode == 1u) {
-        color = heat_color(STEPS[k], F.heat_scale);
+        color = heat_color(HITS[k].x, F.heat_scale);
     } else if (mode == 2u) {
-        color = mix(color, heat_color(STEPS[k], F.heat_scale), F.overlay_opacity);
+        color = mix(color, heat_color(HITS[k].x, F.heat_scale), F.overlay_opacity);
     }
     if (mode != 1u) {
         color = highlight(color, x, y);

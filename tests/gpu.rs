@@ -430,3 +430,43 @@ fn progressive_levels_refine_then_accumulate() {
     r.set_scene(&SceneUpload::new(&scene, &prog));
     assert_eq!(r.progress().level, 0);
 }
+
+/// A ray's march, normal, colour and shadow rays resume across dispatches exactly: with one
+/// scene evaluation per dispatch (hundreds of dispatches per tile) the frame is bit for bit
+/// the one a budget that never interrupts a ray gives, in the progressive sequence too.
+#[test]
+fn bounded_dispatches_resume_rays_exactly() {
+    let Some(ctx) = context() else { return };
+    let mut r = Renderer::new(&ctx);
+    // Two lights (a soft shadow among them), blends, noise: every phase of a ray.
+    let scene = asset("default");
+    assert!(scene.lights().len() >= 2);
+    let prog = compile(&scene.root, scene.render.max_distance());
+    r.set_scene(&SceneUpload::new(&scene, &prog));
+    r.set_size(40, 30);
+    r.set_node_budget(u32::MAX);
+    r.render_pass(1);
+    r.present(PresentMode::Shaded, 1.0);
+    let whole = r.read_frame();
+    let before = r.trace_dispatches;
+    r.set_node_budget(1);
+    r.render_pass(1);
+    r.present(PresentMode::Shaded, 1.0);
+    let bounded = r.read_frame();
+    let dispatches = r.trace_dispatches - before;
+    assert!(
+        dispatches > 50,
+        "one evaluation per dispatch took only {dispatches} dispatches"
+    );
+    assert_eq!(whole.depth, bounded.depth);
+    assert_eq!(whole.steps, bounded.steps);
+    assert_eq!(whole.leaf, bounded.leaf);
+    assert_eq!(whole.rgba, bounded.rgba);
+    // The progressive sequence resumes open tiles across calls, whatever their budget.
+    r.restart();
+    let mut state = r.progress();
+    while state.level < LEVEL_BLOCKS.len() {
+        state = r.step(Duration::ZERO, PresentMode::Shaded, 1.0);
+    }
+    assert_eq!(r.read_frame().rgba, whole.rgba);
+}

@@ -24,6 +24,14 @@ const STEP_TILE_MAX: u32 = 256;
 pub const MAX_SAMPLES: u32 = 64;
 /// Rays a pass needs before its mean cost per ray estimates the time to converge.
 const MIN_ESTIMATE_RAYS: f64 = 16384.0;
+/// Node evaluations per ray and dispatch: with the interpreter's loop over a program's events
+/// this keeps every invocation far below llvmpipe's limit of 65,535 loop iterations, and a
+/// dispatch short enough for a real GPU's watchdog.
+pub const NODE_BUDGET: u32 = 16384;
+/// Most rays one dispatch traces (the largest tile), and the bytes of one ray's march state
+/// (`Ray` in shaders/trace.wgsl).
+const MAX_TILE_RAYS: u64 = (STEP_TILE_MAX * STEP_TILE_MAX) as u64;
+const RAY_STATE_BYTES: u64 = 80;
 
 #[derive(Copy, Clone, Debug, PartialEq)]
 pub enum PresentMode {
@@ -74,6 +82,8 @@ pub struct SceneUpload {
     pub max_steps: u32,
     pub max_distance: f32,
     pub epsilon: f32,
+    /// Nodes (interpreter events, list entries) one scene evaluation costs at most.
+    pub eval_cost: u32,
 }
 
 impl SceneUpload {
@@ -111,6 +121,7 @@ impl SceneUpload {
             max_steps: scene.render.max_steps(),
             max_distance: scene.render.max_distance() as f32,
             epsilon: scene.render.epsilon() as f32,
+            eval_cost: wgsl::eval_cost(prog, code),
         }
     }
 }
@@ -126,9 +137,9 @@ struct Pipelines {
 struct Targets {
     acc: wgpu::Buffer,
     depth: wgpu::Buffer,
-    steps: wgpu::Buffer,
+    /// Per pixel: steps (with the step-limit flag), leaf.
+    hits: wgpu::Buffer,
     image: wgpu::Buffer,
-    leaf: wgpu::Buffer,
 }
 
 /// A frame read back from the GPU, row-major, row 0 at the top.
@@ -162,6 +173,19 @@ pub struct Renderer {
     params: wgpu::Buffer,
     lights: wgpu::Buffer,
     targets: Targets,
+    /// The tile's march state between dispatches, and where its unfinished count is read.
+    rays: wgpu::Buffer,
+    unfinished: wgpu::Buffer,
+    /// The current progressive tile was dispatched and has unfinished rays: the next
+    /// dispatch resumes it. Its GPU time so far, in nanoseconds.
+    tile_open: bool,
+    tile_ns: f64,
+    /// Node evaluations per ray and dispatch ([`NODE_BUDGET`]), and what one scene
+    /// evaluation costs: their ratio is the frame's evaluation budget.
+    node_budget: u32,
+    eval_cost: u32,
+    /// Trace dispatches so far (each bounded by the budget).
+    pub trace_dispatches: u64,
     bind_group: Option<(bool, wgpu::BindGroup)>,
     frame: FrameUniforms,
     width: u32,
@@ -217,9 +241,8 @@ fn targets(device: &wgpu::Device, n: u64) -> Targets {
     Targets {
         acc: storage(device, "zeno accumulation", n * 16, src),
         depth: storage(device, "zeno depth", n * 4, src),
-        steps: storage(device, "zeno steps", n * 4, src),
+        hits: storage(device, "zeno hits", n * 8, src),
         image: storage(device, "zeno image", n * 4, src),
-        leaf: storage(device, "zeno leaf", n * 4, src),
     }
 }
 
@@ -274,7 +297,26 @@ impl Renderer {
         let params = storage(&device, "zeno params", 16, wgpu::BufferUsages::UNIFORM);
         let lights = storage(&device, "zeno lights", 16, wgpu::BufferUsages::empty());
         let targets = targets(&device, 1);
+        let rays = storage(
+            &device,
+            "zeno rays",
+            16 + MAX_TILE_RAYS * RAY_STATE_BYTES,
+            wgpu::BufferUsages::COPY_SRC,
+        );
+        let unfinished = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("zeno unfinished"),
+            size: 4,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         Renderer {
+            rays,
+            unfinished,
+            tile_open: false,
+            tile_ns: 0.0,
+            node_budget: NODE_BUDGET,
+            eval_cost: 1,
+            trace_dispatches: 0,
             queue: ctx.queue.clone(),
             layouts,
             pipeline_layouts,
@@ -318,6 +360,8 @@ impl Renderer {
     /// Restarts the progressive sequence (after any edit).
     pub fn restart(&mut self) {
         self.progress = ProgressState::default();
+        self.tile_open = false;
+        self.tile_ns = 0.0;
         self.presented = None;
         self.shown = None;
         self.accumulated = 0;
@@ -474,9 +518,18 @@ impl Renderer {
         self.frame.light_count = (up.lights.len() / 3) as u32;
         self.frame.max_distance = up.max_distance;
         self.frame.epsilon = up.epsilon;
+        self.eval_cost = up.eval_cost.max(1);
+        self.set_node_budget(self.node_budget);
         self.update_camera();
         self.restart();
         report
+    }
+
+    /// Sets the node evaluations each ray may spend per dispatch (at least one scene
+    /// evaluation is always made): smaller budgets make more, shorter dispatches.
+    pub fn set_node_budget(&mut self, nodes: u32) {
+        self.node_budget = nodes.max(1);
+        self.frame.budget = (self.node_budget / self.eval_cost).max(1);
     }
 
     /// Moves the camera without touching the pipeline or parameters (orbiting in the editor).
@@ -544,9 +597,9 @@ impl Renderer {
                     Bind::Lights => &self.lights,
                     Bind::Accumulation => &self.targets.acc,
                     Bind::Depth => &self.targets.depth,
-                    Bind::Steps => &self.targets.steps,
+                    Bind::Hits => &self.targets.hits,
                     Bind::Image => &self.targets.image,
-                    Bind::Leaf => &self.targets.leaf,
+                    Bind::Rays => &self.rays,
                 }
                 .as_entire_binding(),
             }),
@@ -561,8 +614,23 @@ impl Renderer {
         pipeline: &wgpu::ComputePipeline,
         groups: (u32, u32),
     ) {
+        self.dispatch_counted(pipelines, pipeline, groups, false);
+    }
+
+    /// Records and submits one dispatch; with `count`, the rays it leaves unfinished are
+    /// counted and the count copied to the readback buffer (read it after `wait`).
+    fn dispatch_counted(
+        &mut self,
+        pipelines: &Pipelines,
+        pipeline: &wgpu::ComputePipeline,
+        groups: (u32, u32),
+        count: bool,
+    ) {
         self.queue
             .write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&self.frame));
+        if count {
+            self.queue.write_buffer(&self.rays, 0, &[0; 4]);
+        }
         let bg = self.bind_group(pipelines.uniform_params);
         let mut enc = self
             .device
@@ -578,7 +646,23 @@ impl Renderer {
             pass.set_bind_group(0, &bg, &[]);
             pass.dispatch_workgroups(groups.0.max(1), groups.1.max(1), 1);
         }
+        if count {
+            enc.copy_buffer_to_buffer(&self.rays, 0, &self.unfinished, 0, 4);
+        }
         self.queue.submit([enc.finish()]);
+    }
+
+    /// Waits for the last counted dispatch and returns the rays it left unfinished.
+    fn read_unfinished(&self) -> u32 {
+        let slice = self.unfinished.slice(..);
+        slice.map_async(wgpu::MapMode::Read, |_| {});
+        self.wait();
+        let n = slice
+            .get_mapped_range()
+            .map(|v| u32::from_le_bytes([v[0], v[1], v[2], v[3]]))
+            .unwrap_or(0);
+        self.unfinished.unmap();
+        n
     }
 
     fn wait(&self) {
@@ -599,12 +683,15 @@ impl Renderer {
         out
     }
 
-    fn run_tile(&mut self, block: u32, sample: u32, tile: [u32; 4]) {
+    /// One dispatch of a tile's rays: fresh ones, or (`resume`) those the last dispatch left
+    /// unfinished. Waits for it and returns the rays still unfinished.
+    fn run_tile(&mut self, block: u32, sample: u32, tile: [u32; 4], resume: bool) -> u32 {
         let Some(p) = self.current.clone() else {
-            return;
+            return 0;
         };
         self.frame.block = block;
         self.frame.sample = sample;
+        self.frame.resume = resume as u32;
         self.frame.jitter_x = 0.0;
         self.frame.jitter_y = 0.0;
         if sample > 0 {
@@ -615,7 +702,9 @@ impl Renderer {
             self.frame.jitter_y = ((0.5 + a2 * sample as f64).fract() - 0.5) as f32;
         }
         self.frame.tile = tile;
-        self.dispatch(&p, &p.trace, (tile[2].div_ceil(8), tile[3].div_ceil(8)));
+        let groups = (tile[2].div_ceil(8), tile[3].div_ceil(8));
+        self.dispatch_counted(&p, &p.trace, groups, true);
+        self.trace_dispatches += 1;
         let px = [
             tile[0] * block,
             tile[1] * block,
@@ -631,6 +720,15 @@ impl Renderer {
             ],
             None => px,
         });
+        self.read_unfinished()
+    }
+
+    /// Traces a tile to the end, one bounded dispatch after another.
+    fn finish_tile(&mut self, block: u32, sample: u32, tile: [u32; 4]) {
+        let mut resume = false;
+        while self.run_tile(block, sample, tile, resume) > 0 {
+            resume = true;
+        }
     }
 
     /// Advances the progressive sequence for at most `budget` (at least one tile), then
@@ -659,11 +757,19 @@ impl Renderer {
             let tiles = self.tiles(block, self.step_tile);
             let tile = tiles[self.progress.next_tile as usize];
             let t = Instant::now();
-            self.run_tile(block, sample, tile);
-            self.wait();
-            let rays = (tile[2] * tile[3]).max(1) as f64;
-            self.ns_per_ray = t.elapsed().as_secs_f64() * 1e9 / rays;
+            let unfinished = self.run_tile(block, sample, tile, self.tile_open);
+            self.tile_ns += t.elapsed().as_secs_f64() * 1e9;
             self.pass_ms += t.elapsed().as_secs_f64() * 1e3;
+            self.tile_open = unfinished > 0;
+            if self.tile_open {
+                // The tile goes on in the next dispatch (this frame's, or the next one's).
+                if start.elapsed() >= budget {
+                    break;
+                }
+                continue;
+            }
+            let rays = (tile[2] * tile[3]).max(1) as f64;
+            self.ns_per_ray = std::mem::take(&mut self.tile_ns) / rays;
             self.pass_rays += rays;
             self.progress.next_tile += 1;
             if self.progress.next_tile as usize >= tiles.len() {
@@ -694,9 +800,8 @@ impl Renderer {
     pub fn render_pass(&mut self, block: u32) -> f64 {
         let start = Instant::now();
         for tile in self.tiles(block, TILE_PIXELS.div_ceil(block).max(8)) {
-            self.run_tile(block, 0, tile);
+            self.finish_tile(block, 0, tile);
         }
-        self.wait();
         start.elapsed().as_secs_f64() * 1e3
     }
 
@@ -707,10 +812,9 @@ impl Renderer {
         self.accumulated += n;
         for s in first..first + n {
             for tile in self.tiles(1, TILE_PIXELS) {
-                self.run_tile(1, s, tile);
+                self.finish_tile(1, s, tile);
             }
         }
-        self.wait();
     }
 
     /// Highlights the program indices in `h` = (sel_lo, sel_hi, hover_lo, hover_hi), two
@@ -819,15 +923,14 @@ impl Renderer {
         let n = self.width as u64 * self.height as u64;
         let rgba = self.read(&self.targets.image, n * 4);
         let depth = self.read(&self.targets.depth, n * 4);
-        let steps = self.read(&self.targets.steps, n * 4);
-        let leaf = self.read(&self.targets.leaf, n * 4);
+        let hits: Vec<u32> = bytemuck::pod_collect_to_vec(&self.read(&self.targets.hits, n * 8));
         GpuFrame {
             width: self.width,
             height: self.height,
             rgba,
             depth: bytemuck::cast_slice(&depth).to_vec(),
-            steps: bytemuck::cast_slice(&steps).to_vec(),
-            leaf: bytemuck::cast_slice(&leaf).to_vec(),
+            steps: hits.iter().step_by(2).copied().collect(),
+            leaf: hits.iter().skip(1).step_by(2).copied().collect(),
         }
     }
 

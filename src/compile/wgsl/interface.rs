@@ -45,7 +45,8 @@ frame! {
     sample: u32 => "u32",
     /// 0 shaded, 1 heat, 2 overlay.
     present_mode: u32 => "u32",
-    unused: u32 => "u32",
+    /// 0: the dispatch starts the tile's rays; 1: it resumes them from `RAYS`.
+    resume: u32 => "u32",
     /// Sample offset in pixels.
     jitter_x: f32 => "f32",
     jitter_y: f32 => "f32",
@@ -58,6 +59,12 @@ frame! {
     /// (sel_lo, sel_hi, hover_lo, hover_hi); a range with lo >= hi is empty, so the zeros of
     /// the default highlight nothing.
     highlight: [u32; 4] => "vec4<u32>",
+    /// Scene evaluations per ray and dispatch (`Renderer`: a node budget over the cost of
+    /// one evaluation).
+    budget: u32 => "u32",
+    spare0: u32 => "u32",
+    spare1: u32 => "u32",
+    spare2: u32 => "u32",
 }
 
 /// The buffers of the preview shaders, by binding number.
@@ -68,10 +75,12 @@ pub enum Bind {
     Lights = 2,
     Accumulation = 3,
     Depth = 4,
-    Steps = 5,
+    /// Per pixel: the primary ray's evaluations (with the step-limit flag) and the program
+    /// index of the leaf nearest the hit (`u32::MAX` where none).
+    Hits = 5,
     Image = 6,
-    /// Per pixel, the program index of the leaf nearest the hit (`u32::MAX` where none).
-    Leaf = 7,
+    /// The march state of the tile's rays between dispatches (`RayBuffer`).
+    Rays = 7,
 }
 
 /// How a shader accesses a binding.
@@ -129,9 +138,9 @@ pub const BINDINGS: [Binding; 8] = [
         access: Access::ReadWrite,
     },
     Binding {
-        bind: Bind::Steps,
-        var: "STEPS",
-        ty: "array<u32>",
+        bind: Bind::Hits,
+        var: "HITS",
+        ty: "array<vec2<u32>>",
         access: Access::ReadWrite,
     },
     Binding {
@@ -141,9 +150,9 @@ pub const BINDINGS: [Binding; 8] = [
         access: Access::ReadWrite,
     },
     Binding {
-        bind: Bind::Leaf,
-        var: "LEAF",
-        ty: "array<u32>",
+        bind: Bind::Rays,
+        var: "RAYS",
+        ty: "RayBuffer",
         access: Access::ReadWrite,
     },
 ];

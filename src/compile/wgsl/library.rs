@@ -57,7 +57,8 @@ pub struct Block {
 }
 
 /// Splits WGSL source into blocks: optional comment lines, an optional attribute line,
-/// `fn name(` or `struct Name {` at column 0, up to `}` at column 0. Other lines are dropped.
+/// `fn name(` or `struct Name {` at column 0, up to `}` at column 0, or one line
+/// `const NAME` or `var<private> NAME` at column 0. Other lines are dropped.
 pub fn blocks(src: &str) -> Vec<Block> {
     let mut out = Vec::new();
     let mut pending: Vec<&str> = Vec::new();
@@ -66,16 +67,9 @@ pub fn blocks(src: &str) -> Vec<Block> {
         if let Some((name, lines)) = current.as_mut() {
             lines.push(line);
             if line == "}" {
-                let needs = lines
-                    .iter()
-                    .filter_map(|l| l.strip_prefix("// needs:"))
-                    .flat_map(|l| l.split(','))
-                    .map(|s| s.trim().to_string())
-                    .filter(|s| !s.is_empty())
-                    .collect();
                 out.push(Block {
                     name: std::mem::take(name),
-                    needs,
+                    needs: needs_of(lines),
                     text: lines.join("\n") + "\n",
                 });
                 current = None;
@@ -84,6 +78,18 @@ pub fn blocks(src: &str) -> Vec<Block> {
         }
         if line.starts_with("//") || line.starts_with('@') {
             pending.push(line);
+        } else if let Some(rest) = line
+            .strip_prefix("const ")
+            .or_else(|| line.strip_prefix("var<private> "))
+        {
+            let name = rest.split([':', ' ', '=']).next().unwrap_or("").trim();
+            let mut lines = std::mem::take(&mut pending);
+            lines.push(line);
+            out.push(Block {
+                name: name.to_string(),
+                needs: needs_of(&lines),
+                text: lines.join("\n") + "\n",
+            });
         } else if let Some(rest) = line
             .strip_prefix("fn ")
             .or_else(|| line.strip_prefix("struct "))
@@ -104,6 +110,17 @@ pub fn blocks(src: &str) -> Vec<Block> {
     out
 }
 
+/// The names listed on a block's `// needs:` lines.
+fn needs_of(lines: &[&str]) -> Vec<String> {
+    lines
+        .iter()
+        .filter_map(|l| l.strip_prefix("// needs:"))
+        .flat_map(|l| l.split(','))
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .collect()
+}
+
 pub(super) fn library() -> &'static HashMap<String, Block> {
     static LIB: std::sync::OnceLock<HashMap<String, Block>> = std::sync::OnceLock::new();
     LIB.get_or_init(|| {
@@ -115,7 +132,7 @@ pub(super) fn library() -> &'static HashMap<String, Block> {
     })
 }
 
-/// Removes the light loop of `shade` (between the LIGHTS markers).
+/// Removes the light code of a block (between the LIGHTS markers): scenes without lights.
 pub(super) fn strip_lights(text: &str) -> String {
     let mut out = String::new();
     let mut skipping = false;

@@ -99,6 +99,30 @@ pub fn params_as(prog: &Program, code: Code) -> Vec<f32> {
     out
 }
 
+/// The most loop iterations and node evaluations one `sdf` call of `prog` costs in code of
+/// the given kind: a node each (an interpreted interior node two, its enter and exit), plus
+/// the lists its leaves loop over and the octaves of its noise. The renderer divides its
+/// per-dispatch node budget by this.
+pub fn eval_cost(prog: &Program, code: Code) -> u32 {
+    use crate::compile::Op;
+    let nodes = if code == Code::Looped {
+        looped::event_count(prog)
+    } else {
+        prog.code.len()
+    };
+    let lists: usize = prog
+        .code
+        .iter()
+        .map(|ins| match &ins.op {
+            Op::BezierTube { segments, .. } => segments.len(),
+            Op::SoftObjects { keys, .. } => keys.len(),
+            Op::Displace { octaves, .. } => *octaves as usize,
+            _ => 0,
+        })
+        .sum();
+    (nodes + lists).min(u32::MAX as usize) as u32
+}
+
 /// Generates the preview shader of `prog` for a scene with `light_count` lights.
 pub fn generate(prog: &Program, light_count: usize) -> Shader {
     generate_as(prog, light_count, Code::for_program(prog))
@@ -191,7 +215,7 @@ pub fn generate_as(prog: &Program, light_count: usize, code: Code) -> Shader {
         for b in blocks(file) {
             if emitted.contains(&b.name) {
                 let mut text = b.text;
-                if b.name == "shade" && light_count == 0 {
+                if light_count == 0 {
                     text = strip_lights(&text);
                 }
                 src.push_str(&text);
