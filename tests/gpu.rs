@@ -149,7 +149,7 @@ fn compare_scene(r: &mut Renderer, name: &str, w: u32, h: u32, culled: bool) {
     let scene = asset(name);
     let prog = compile(&scene.root, scene.render.max_distance());
     let code = Code::with_bounds(&prog, culled);
-    if culled && code != Code::Culled {
+    if culled && code == Code::Straight {
         return;
     }
     let report = r.set_scene(&SceneUpload::with_code(&scene, &prog, code));
@@ -230,8 +230,8 @@ fn compare_scene(r: &mut Renderer, name: &str, w: u32, h: u32, culled: bool) {
         close_fraction >= 0.999,
         "{name}: only {close_fraction} of common hits within 1e-4"
     );
-    // Culled code steps by bounding spheres where the reference evaluates: only its
-    // pictures must agree.
+    // Culled code steps by bounding spheres where the reference evaluates, pruned code by
+    // far cells' bounds: only their pictures must agree.
     assert!(
         culled || step_error <= 0.05,
         "{name}: step counts differ by {step_error} on average"
@@ -255,12 +255,13 @@ fn asset_scenes_agree_with_the_cpu_reference() {
         })
         .collect();
     names.sort();
-    // The city's looped code needs about 4,100 loop iterations per distance evaluation, and
-    // llvmpipe ends all loops of an invocation after 65,535 together (LP_MAX_TGSI_LOOP_
-    // ITERATIONS): its rays stop after 16 steps there, on real GPUs they do not. gpu-render
-    // warns about it.
-    names.retain(|n| n != "city");
     for name in names {
+        if name == "city" {
+            // 2,767 nodes: interpreted unpruned, 4,100 events per evaluation (minutes on
+            // lavapipe); the pruned grid is what the preview uses.
+            compare_scene(&mut r, &name, 96, 72, true);
+            continue;
+        }
         // The logo's Bezier tube is slow on lavapipe: a smaller image suffices.
         let (w, h) = if name == "logo" { (64, 48) } else { (128, 96) };
         compare_scene(&mut r, &name, w, h, false);

@@ -9,7 +9,7 @@ use zeno::scene::{all_types, load_file};
 use zeno::util::SplitMix64;
 
 fn check(prog: &Program, lights: usize, what: &str) -> wgsl::Shader {
-    for code in [Code::Looped, Code::Straight, Code::Culled] {
+    for code in [Code::Looped, Code::Straight, Code::Culled, Code::Pruned] {
         let shader = wgsl::generate_as(prog, lights, code);
         if let Err(e) = wgsl::validate(&shader.source) {
             panic!("{what} ({code:?}): generated WGSL does not validate:\n{e}");
@@ -20,7 +20,9 @@ fn check(prog: &Program, lights: usize, what: &str) -> wgsl::Shader {
                 assert_eq!(shader.param_len, len, "{what}: parameter layout")
             }
             // The uniform array is rounded up; the upload pads the parameters to it.
-            Code::Looped => assert!(shader.param_len >= len, "{what}: parameter layout"),
+            Code::Looped | Code::Pruned => {
+                assert!(shader.param_len >= len, "{what}: parameter layout")
+            }
         }
     }
     generate(prog, lights)
@@ -138,13 +140,19 @@ fn large_scenes_get_looped_code_whose_text_ignores_the_node_count() {
     let (a, b) = (union_of(150), union_of(250));
     assert_eq!(Code::for_program(&union_of(10)), Code::Culled);
     assert_eq!(Code::with_bounds(&union_of(10), false), Code::Straight);
-    assert_eq!(Code::for_program(&a), Code::Looped);
+    // A bounded scene gets the grid of pruned programs; the interpreter alone without.
+    assert_eq!(Code::for_program(&a), Code::Pruned);
+    assert_eq!(Code::unpruned(&a, true), Code::Looped);
     // Same kinds, different counts: the same pipeline while the parameters fit the same
     // power-of-two uniform array; the tree lives in the parameters.
-    let (sa, sb) = (generate(&a, 1), generate(&b, 1));
+    let looped = |p: &Program| wgsl::generate_as(p, 1, Code::Looped);
+    let (sa, sb) = (looped(&a), looped(&b));
     assert_eq!(sa.param_len, sb.param_len);
     assert_eq!(sa.topology_hash, sb.topology_hash);
-    assert_ne!(wgsl::params(&a).len(), wgsl::params(&b).len());
+    assert_ne!(
+        wgsl::params_as(&a, Code::Looped).len(),
+        wgsl::params_as(&b, Code::Looped).len()
+    );
     // The looped text does not grow with the scene; straight-line text does.
     let straight = wgsl::generate_as(&b, 1, Code::Straight);
     assert!(sb.source.len() * 5 < straight.source.len());
@@ -169,7 +177,7 @@ fn programs_nested_beyond_the_interpreter_stack_stay_straight_line() {
     assert!(!wgsl::looped::fits(&prog));
     assert_eq!(Code::with_bounds(&prog, false), Code::Straight);
     // Culled code nests a block per level: naga must still take it.
-    assert_eq!(Code::for_program(&prog), Code::Culled);
+    assert_eq!(Code::unpruned(&prog, true), Code::Culled);
     wgsl::validate(&generate(&prog, 1).source).expect("culled code validates");
     // One level less fits.
     let inner = compile(&scene.root.children()[0], 100.0);

@@ -171,6 +171,7 @@ impl Grid {
                         prog: prog.clone(),
                         local: false,
                         center_value: f64::INFINITY,
+                        origin: (0..prog.code.len() as u32).collect(),
                     }),
                     cost(prog),
                 ),

@@ -6,6 +6,7 @@
 //! soft objects per cell (Hart Sect. 2.5.4; the local bounds of Galin et al. 2020). None may
 //! change the picture beyond the tracer's epsilon; `auto` picks per scene what pays off.
 
+pub mod cells;
 pub mod grid;
 pub mod objects;
 pub mod prune;

@@ -30,6 +30,8 @@ pub struct Pruned {
     pub local: bool,
     /// The root's value at the ball's centre.
     pub center_value: f64,
+    /// Per node of `prog`, its index in the program pruned from.
+    pub origin: Vec<u32>,
 }
 
 /// The work one evaluation of `prog` costs, in node evaluations (soft-object keys count one
@@ -149,6 +151,7 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
         kept: vec![Vec::new(); n],
         soft: Vec::new(),
         local: false,
+        origin: Vec::new(),
     };
     // Relevance thresholds (top-down): a node's value matters to the root only where it is
     // below t[i]; a child whose interval lies above its threshold is replaced by +inf, which
@@ -199,6 +202,7 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
         prog: b.out,
         local: b.local,
         center_value: vals[0],
+        origin: b.origin,
     }
 }
 
@@ -419,6 +423,7 @@ struct Builder<'a> {
     /// Soft-object nodes with pruned keys: (node, replacement op, local constants).
     soft: Vec<(usize, (Op, bool))>,
     local: bool,
+    origin: Vec<u32>,
 }
 
 impl Builder<'_> {
@@ -466,6 +471,7 @@ impl Builder<'_> {
             kids: (0, 0),
             ..instr.clone()
         });
+        self.origin.push(i as u32);
         let new_kids: Vec<u32> = kids.iter().map(|&k| self.build(k as usize)).collect();
         let a = self.out.children.len() as u32;
         self.out.children.extend(new_kids);

@@ -15,31 +15,6 @@ fn failure(message: impl Into<String>) -> Failure {
     }
 }
 
-/// llvmpipe (Mesa's software Vulkan) ends every loop of a shader invocation once all its
-/// loops together ran 65,535 iterations. Looped code runs one iteration per event of the
-/// tree per distance evaluation, so large scenes lose their rays early there (the city
-/// asset: 16 steps). Real GPUs have no such limit.
-fn software_loop_warning(
-    ctx: &GpuContext,
-    up: &SceneUpload,
-    prog: &compile::Program,
-) -> Option<String> {
-    const LLVMPIPE_LOOP_LIMIT: usize = 65_535;
-    if up.shader_code != wgsl::Code::Looped || !ctx.info.name.contains("llvmpipe") {
-        return None;
-    }
-    let per_step = wgsl::looped::event_count(prog);
-    let steps = LLVMPIPE_LOOP_LIMIT / per_step.max(1);
-    (steps < up.max_steps as usize).then(|| {
-        format!(
-            "llvmpipe stops a shader after {LLVMPIPE_LOOP_LIMIT} loop iterations in all; this scene's \
-             interpreted tree takes {per_step} per distance evaluation, so rays end after about \
-             {steps} steps (of {}): use a hardware GPU or `zeno render`",
-            up.max_steps
-        )
-    })
-}
-
 /// Whether `--accel` asks for bounding-sphere culling; the CPU-only names are refused.
 fn gpu_bounds(accel: &str) -> Result<bool, Failure> {
     match AccelChoice::parse(accel).map_err(|e| bad_input(format!("--accel: {e}")))? {
@@ -108,9 +83,6 @@ pub(super) fn run(a: &GpuRenderArgs) -> Result<(), Failure> {
             "the generated shader failed to build:\n{e}"
         )));
     }
-    if let Some(w) = software_loop_warning(&ctx, &upload, &prog) {
-        eprintln!("zeno: warning: {w}");
-    }
     renderer.set_size(width, height);
     // Every progressive level in turn; the last (full resolution) leaves depth and steps.
     let level_ms: Vec<f64> = LEVEL_BLOCKS
@@ -170,6 +142,13 @@ pub(super) fn run(a: &GpuRenderArgs) -> Result<(), Failure> {
             "max_steps": counts.iter().copied().max().unwrap_or(0),
             "hit_fraction": hits as f64 / n,
             "nonconverged_rays": f.steps.iter().filter(|s| *s & heat::STEP_LIMIT_FLAG != 0).count(),
+            "code": format!("{:?}", upload.shader_code),
+            "trace_dispatches": renderer.trace_dispatches,
+            "prune_ms": upload.prune_ms,
+            "cells": upload.cells.as_ref().map(|c| serde_json::json!({
+                "cells": c.cells, "programs": c.programs,
+                "max_cost": c.max_cost, "mean_cost": c.mean_cost,
+            })),
         });
         let text = serde_json::to_string_pretty(&v).unwrap_or_default() + "\n";
         staged.stage(p, text.as_bytes()).map_err(|e| io(p, e))?;

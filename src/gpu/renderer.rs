@@ -84,6 +84,20 @@ pub struct SceneUpload {
     pub epsilon: f32,
     /// Nodes (interpreter events, list entries) one scene evaluation costs at most.
     pub eval_cost: u32,
+    /// Pruned code: the time its grid took to build, and what it holds.
+    pub prune_ms: Option<f64>,
+    pub cells: Option<CellStats>,
+}
+
+/// What a grid of pruned programs holds (pruned code).
+#[derive(Clone, Debug)]
+pub struct CellStats {
+    pub cells: usize,
+    /// Distinct programs among the cells.
+    pub programs: usize,
+    /// Node evaluations of the costliest cell's program, and the mean over cells.
+    pub max_cost: usize,
+    pub mean_cost: f64,
 }
 
 impl SceneUpload {
@@ -107,8 +121,19 @@ impl SceneUpload {
             l.push([rad.x as f32, rad.y as f32, rad.z as f32, 0.0]);
         }
         let bg = scene.background();
-        let shader = wgsl::generate_as(prog, lights.len(), code);
-        let mut params = wgsl::params_as(prog, code);
+        let cells = (code == wgsl::Code::Pruned)
+            .then(|| wgsl::pruned::cells_of(prog))
+            .flatten();
+        let code = match (code, &cells) {
+            (wgsl::Code::Pruned, None) => wgsl::Code::unpruned(prog, true),
+            _ => code,
+        };
+        let shader = wgsl::generate_for(prog, lights.len(), code, cells.as_ref());
+        let mut params = wgsl::params_for(prog, code, cells.as_ref());
+        let eval_cost = match &cells {
+            Some(c) => wgsl::pruned::eval_cost(c),
+            None => wgsl::eval_cost(prog, code),
+        };
         // A uniform binding must cover the whole array the shader declares.
         params.resize(params.len().max(shader.param_len), 0.0);
         SceneUpload {
@@ -121,7 +146,14 @@ impl SceneUpload {
             max_steps: scene.render.max_steps(),
             max_distance: scene.render.max_distance() as f32,
             epsilon: scene.render.epsilon() as f32,
-            eval_cost: wgsl::eval_cost(prog, code),
+            eval_cost,
+            prune_ms: cells.as_ref().map(|c| c.prune_ms),
+            cells: cells.as_ref().map(|c| CellStats {
+                cells: c.cell.len(),
+                programs: c.programs.len(),
+                max_cost: c.max_cost(),
+                mean_cost: c.mean_cost(),
+            }),
         }
     }
 }
@@ -491,7 +523,11 @@ impl Renderer {
         let params_bytes: &[u8] = bytemuck::cast_slice(&up.params);
         // A uniform binding covers whole vec4s.
         let needed = (params_bytes.len() as u64).div_ceil(16) * 16;
-        if needed > self.params.size() {
+        // A uniform binding is the whole buffer: one left large by a storage-bound scene
+        // would exceed the uniform binding limit.
+        let uniform_max = (wgsl::UNIFORM_PARAMS_MAX * 4) as u64;
+        let too_large = up.shader.uniform_params && self.params.size() > uniform_max;
+        if needed > self.params.size() || too_large {
             let usage = wgpu::BufferUsages::UNIFORM;
             self.params = storage(&self.device, "zeno params", needed, usage);
             self.bind_group = None;

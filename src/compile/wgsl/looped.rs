@@ -122,32 +122,34 @@ pub struct Looped {
     pub code_words: usize,
 }
 
-struct Layout {
+/// The switches' texts, numbered: the shader is generated from them, and every program it
+/// interprets (the scene's, or the cells' pruned from it) numbers its events by them.
+pub struct Switches {
     leaf: Cases,
     point: Cases,
     finish: Cases,
     fold: Cases,
-    /// Per node: it pushes a frame.
+}
+
+/// Per node: whether it pushes a frame, and the deepest nesting of frames.
+struct Frames {
     saves: Vec<bool>,
-    /// Deepest nesting of frames.
-    frames: usize,
+    depth: usize,
 }
 
 fn is_domain(prog: &Program, i: usize) -> bool {
     prog.code[i].pt_out != prog.code[i].pt_in
 }
 
-fn layout(prog: &Program) -> Layout {
-    let n = prog.code.len();
-    let mut l = Layout {
+/// The switches of `prog`'s node kinds and choices.
+pub fn switches(prog: &Program) -> Switches {
+    let mut l = Switches {
         leaf: Cases::default(),
         point: Cases::default(),
         finish: Cases::default(),
         fold: Cases::default(),
-        saves: vec![false; n],
-        frames: 0,
     };
-    for i in 0..n {
+    for i in 0..prog.code.len() {
         let t = texts(prog, i);
         if let Some(x) = t.leaf {
             l.leaf.add(x);
@@ -167,24 +169,33 @@ fn layout(prog: &Program) -> Layout {
     l.point.number(1);
     l.finish.number(0);
     l.fold.number(1);
+    l
+}
+
+fn frames(prog: &Program) -> Frames {
+    let n = prog.code.len();
+    let mut f = Frames {
+        saves: vec![false; n],
+        depth: 0,
+    };
     // Preorder: children follow their parent, so a reverse sweep sees them first.
     let mut moves = vec![false; n];
     for i in (0..n).rev() {
         let kids = prog.kids(i);
         let below = kids.iter().any(|&k| moves[k as usize]);
         moves[i] = is_domain(prog, i) || below;
-        l.saves[i] = kids.len() > 1 || (finish_reads_point(&prog.code[i].op) && moves[i]);
+        f.saves[i] = kids.len() > 1 || (finish_reads_point(&prog.code[i].op) && moves[i]);
     }
     let mut depth = 0usize;
     walk(prog, |kind, i| match kind {
-        ENTER if l.saves[i] => {
+        ENTER if f.saves[i] => {
             depth += 1;
-            l.frames = l.frames.max(depth);
+            f.depth = f.depth.max(depth);
         }
-        EXIT if l.saves[i] => depth -= 1,
+        EXIT if f.saves[i] => depth -= 1,
         _ => {}
     });
-    l
+    f
 }
 
 /// Visits the events in order: `f(kind, node)`. Iterative, for trees thousands deep.
@@ -214,7 +225,12 @@ fn walk(prog: &Program, mut f: impl FnMut(u32, usize)) {
 
 /// Can this program be given looped code (its frames nest at most [`MAX_FRAMES`] deep)?
 pub fn fits(prog: &Program) -> bool {
-    layout(prog).frames <= MAX_FRAMES
+    frames(prog).depth <= MAX_FRAMES
+}
+
+/// Deepest nesting of frames of `prog`.
+pub fn frame_depth(prog: &Program) -> usize {
+    frames(prog).depth
 }
 
 /// Number of events (twice the interior nodes plus the leaves).
@@ -224,25 +240,30 @@ pub fn event_count(prog: &Program) -> usize {
         .sum()
 }
 
-/// The header and event list, in front of the nodes' parameters `base` words on.
-pub fn events(prog: &Program, offsets: &[u32]) -> Vec<f32> {
-    let l = layout(prog);
+/// `prog` as the interpreter reads it at word `start` of the parameter buffer (a multiple of
+/// 4): the header (event count, where the scene indices are), the events numbered by `sw`,
+/// the nodes' parameters, then per node its index in the scene's program (`origin`; the
+/// leaf ids the preview reports), padded to whole vec4s.
+pub fn block(prog: &Program, sw: &Switches, origin: &[u32], start: usize) -> Vec<f32> {
+    let (offsets, node_params) = super::param_offsets(prog);
+    let f = frames(prog);
     let n = event_count(prog);
-    let base = (HEADER_WORDS + EVENT_WORDS * n) as u32;
+    let base = (start + HEADER_WORDS + EVENT_WORDS * n) as u32;
+    let origin_at = base as usize + node_params;
     let mut parent = vec![usize::MAX; prog.code.len()];
     for i in 0..prog.code.len() {
         for &k in prog.kids(i) {
             parent[k as usize] = i;
         }
     }
-    let mut out = Vec::with_capacity(base as usize);
-    out.extend([n as f32, 0.0, 0.0, 0.0]);
+    let mut out = Vec::with_capacity(origin_at - start + prog.code.len() + 4);
+    out.extend([n as f32, origin_at as f32, 0.0, 0.0]);
     walk(prog, |kind, i| {
         let t = texts(prog, i);
         let ins = &prog.code[i];
         let k = base + offsets[i];
         let mut flags = 0;
-        if l.saves[i] {
+        if f.saves[i] {
             flags |= SAVES;
         }
         if is_domain(prog, i) {
@@ -256,15 +277,15 @@ pub fn events(prog: &Program, offsets: &[u32]) -> Vec<f32> {
             LEAF => {
                 let leaf = t.leaf.as_deref().unwrap_or("0.0");
                 let color = k + super::param_count(&ins.op, true) as u32 - 3;
-                [l.leaf.id(leaf), k, list_len(&ins.op), color]
+                [sw.leaf.id(leaf), k, list_len(&ins.op), color]
             }
             ENTER => {
-                let point = t.point.as_deref().map_or(0, |x| l.point.id(x));
-                let fold = t.fold.as_deref().map_or(0, |x| l.fold.id(x));
+                let point = t.point.as_deref().map_or(0, |x| sw.point.id(x));
+                let fold = t.fold.as_deref().map_or(0, |x| sw.fold.id(x));
                 [point, k, 0, fold]
             }
             _ => {
-                let finish = t.finish.as_deref().map_or(0, |x| l.finish.id(x));
+                let finish = t.finish.as_deref().map_or(0, |x| sw.finish.id(x));
                 [finish, k, 0, 0]
             }
         };
@@ -275,7 +296,10 @@ pub fn events(prog: &Program, offsets: &[u32]) -> Vec<f32> {
             w[3] as f32,
         ]);
     });
-    debug_assert_eq!(out.len(), base as usize);
+    super::params::node_params(prog, &mut out);
+    debug_assert_eq!(out.len() + start, origin_at);
+    out.extend(origin.iter().map(|&o| o as f32));
+    out.resize(out.len().div_ceil(4) * 4, 0.0);
     out
 }
 
@@ -287,19 +311,32 @@ fn list_len(op: &crate::compile::Op) -> u32 {
     }
 }
 
-/// Words of header and events of `prog`.
-pub fn code_words(prog: &Program) -> usize {
-    HEADER_WORDS + EVENT_WORDS * event_count(prog)
+/// The scene functions `sdf` and `sdf_color` as one interpreter loop over the program at
+/// word 0 of the parameter buffer.
+pub fn functions(prog: &Program) -> Looped {
+    let mut l = interpreter(prog, &switches(prog), frame_depth(prog));
+    l.functions.push_str(
+        "fn sdf(p: vec3<f32>) -> f32 {
+    return scene_eval(p, false, 0u).w;
 }
 
-/// The scene functions `sdf` and `sdf_color` as one interpreter loop.
-pub fn functions(prog: &Program) -> Looped {
-    let l = layout(prog);
+fn sdf_color(p: vec3<f32>) -> vec3<f32> {
+    return scene_eval(p, true, 0u).xyz;
+}
+",
+    );
+    l
+}
+
+/// `scene_eval(p, want_color, ps)`: the interpreter of the program whose block
+/// ([`block`]) starts at word `ps`, with the cases of `sw` (`prog`'s) and a frame stack
+/// for `frames` nested frames.
+pub fn interpreter(prog: &Program, l: &Switches, frames: usize) -> Looped {
     let mut needs = BTreeSet::new();
     for ins in &prog.code {
         needs.extend(needs_of(&ins.op));
     }
-    let fd = (l.frames + 1).next_power_of_two().max(4);
+    let fd = (frames + 1).next_power_of_two().max(4);
     let mut s = String::new();
     let _ = write!(
         s,
@@ -313,7 +350,7 @@ struct EvalFrame {{
     k: u32,
 }}
 
-fn scene_eval(p0: vec3<f32>, want_color: bool) -> vec4<f32> {{
+fn scene_eval(p0: vec3<f32>, want_color: bool, ps: u32) -> vec4<f32> {{
     var fr: array<EvalFrame, {fd}>;
     var fp = 0u;
     var p = p0;
@@ -326,9 +363,10 @@ fn scene_eval(p0: vec3<f32>, want_color: bool) -> vec4<f32> {{
     if (want_color) {{
         HIT_LEAF = 0xffffffffu;
     }}
-    let n = u32(pget(0u));
+    let head = vec2<u32>(pget4(ps).xy);
+    let n = head.x;
     for (var e = 0u; e < n; e = e + 1u) {{
-        let ev = vec4<u32>(pget4({HEADER_WORDS}u + {EVENT_WORDS}u * e));
+        let ev = vec4<u32>(pget4(ps + {HEADER_WORDS}u + {EVENT_WORDS}u * e));
         let kind = (ev.x >> 16u) & 3u;
         let cs = ev.x & 0xffffu;
         let k = ev.y;
@@ -400,21 +438,17 @@ fn scene_eval(p0: vec3<f32>, want_color: bool) -> vec4<f32> {{
             p = fr[fp].p;
         }
     }
+    if (want_color && HIT_LEAF != 0xffffffffu) {
+        // The scene's index of the leaf (this program may be a cell's, pruned from it).
+        HIT_LEAF = u32(pget(head.y + HIT_LEAF));
+    }
     return vec4<f32>(c, v);
-}
-
-fn sdf(p: vec3<f32>) -> f32 {
-    return scene_eval(p, false).w;
-}
-
-fn sdf_color(p: vec3<f32>) -> vec3<f32> {
-    return scene_eval(p, true).xyz;
 }
 ",
     );
     Looped {
         functions: s,
         needs,
-        code_words: code_words(prog),
+        code_words: HEADER_WORDS + EVENT_WORDS * event_count(prog),
     }
 }

@@ -9,6 +9,7 @@ mod interface;
 mod library;
 pub mod looped;
 mod params;
+pub mod pruned;
 mod straight;
 
 pub use interface::*;
@@ -21,6 +22,7 @@ use params::v3;
 use straight::{Gen, root_culled};
 
 use super::Program;
+use crate::accel::cells::Cells;
 use std::collections::BTreeSet;
 use std::fmt::Write;
 
@@ -55,6 +57,8 @@ pub enum Code {
     /// ordering): `sdf` only; colours (at hits) evaluate everything.
     Culled,
     Looped,
+    /// Looped code over a grid of cells with the program pruned for each ([`pruned`]).
+    Pruned,
 }
 
 impl Code {
@@ -66,6 +70,18 @@ impl Code {
 
     /// As `for_program`, with culling only if `bounds`.
     pub fn with_bounds(prog: &Program, bounds: bool) -> Code {
+        if bounds
+            && prog.code.len() >= looped::LOOPED_MIN_NODES
+            && crate::accel::cells::split_unbounded(prog).is_some()
+        {
+            Code::Pruned
+        } else {
+            Code::unpruned(prog, bounds)
+        }
+    }
+
+    /// What `with_bounds` gives where the scene gets no grid of pruned programs.
+    pub fn unpruned(prog: &Program, bounds: bool) -> Code {
         if looped::wanted(prog) {
             Code::Looped
         } else if bounds && (!culled_children(prog).is_empty() || root_culled(prog)) {
@@ -78,10 +94,26 @@ impl Code {
 
 /// The parameter buffer of `prog` for code of the given kind.
 pub fn params_as(prog: &Program, code: Code) -> Vec<f32> {
-    let mut out = Vec::new();
-    if code == Code::Looped {
-        out = looped::events(prog, &param_offsets(prog).0);
+    let cells = (code == Code::Pruned)
+        .then(|| pruned::cells_of(prog))
+        .flatten();
+    params_for(prog, code, cells.as_ref())
+}
+
+/// As [`params_as`], with the grid of pruned code built by the caller (`None`: the scene has
+/// none, and gets the code `Code::unpruned` chooses).
+pub fn params_for(prog: &Program, code: Code, cells: Option<&Cells>) -> Vec<f32> {
+    let code = resolve(prog, code, cells);
+    if code == Code::Pruned
+        && let Some(c) = cells
+    {
+        return pruned::params(prog, c);
     }
+    if code == Code::Looped {
+        let origin: Vec<u32> = (0..prog.code.len() as u32).collect();
+        return looped::block(prog, &looped::switches(prog), &origin, 0);
+    }
+    let mut out = Vec::new();
     params::node_params(prog, &mut out);
     if code == Code::Culled {
         // The culled children's spheres, then the root's.
@@ -105,7 +137,7 @@ pub fn params_as(prog: &Program, code: Code) -> Vec<f32> {
 /// per-dispatch node budget by this.
 pub fn eval_cost(prog: &Program, code: Code) -> u32 {
     use crate::compile::Op;
-    let nodes = if code == Code::Looped {
+    let nodes = if matches!(code, Code::Looped | Code::Pruned) {
         looped::event_count(prog)
     } else {
         prog.code.len()
@@ -128,19 +160,44 @@ pub fn generate(prog: &Program, light_count: usize) -> Shader {
     generate_as(prog, light_count, Code::for_program(prog))
 }
 
-/// As [`generate`], with the kind of code chosen by the caller (tests compare both).
+/// Pruned code without a grid falls back to what `Code::unpruned` chooses.
+fn resolve(prog: &Program, code: Code, cells: Option<&Cells>) -> Code {
+    match (code, cells) {
+        (Code::Pruned, None) => Code::unpruned(prog, true),
+        _ => code,
+    }
+}
+
+/// As [`generate`], with the kind of code chosen by the caller (tests compare them).
 pub fn generate_as(prog: &Program, light_count: usize, code: Code) -> Shader {
+    let cells = (code == Code::Pruned)
+        .then(|| pruned::cells_of(prog))
+        .flatten();
+    generate_for(prog, light_count, code, cells.as_ref())
+}
+
+/// As [`generate_as`], with the grid of pruned code built by the caller.
+pub fn generate_for(
+    prog: &Program,
+    light_count: usize,
+    code: Code,
+    cells: Option<&Cells>,
+) -> Shader {
+    let code = resolve(prog, code, cells);
     let (offsets, node_params) = param_offsets(prog);
-    let (functions, needs, param_len, uniform_params) = if code == Code::Looped {
+    let (functions, needs, param_len, uniform_params) = if let (Code::Pruned, Some(c)) =
+        (code, cells)
+    {
+        let l = pruned::functions(prog, c);
+        let len = pruned::params(prog, c).len();
+        (l.functions, l.needs, len, len <= UNIFORM_PARAMS_MAX)
+    } else if code == Code::Looped {
         let l = looped::functions(prog);
+        let block = l.code_words + node_params + prog.code.len();
         // Round the uniform array up to a power of two so that most edits keep the text.
-        let len = (l.code_words + node_params).next_power_of_two();
+        let len = block.next_power_of_two();
         let uniform = len <= UNIFORM_PARAMS_MAX;
-        let len = if uniform {
-            len
-        } else {
-            l.code_words + node_params
-        };
+        let len = if uniform { len } else { block.div_ceil(4) * 4 };
         (l.functions, l.needs, len, uniform)
     } else {
         let mut g = Gen {

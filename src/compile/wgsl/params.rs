@@ -51,7 +51,7 @@ pub(super) fn node_params(prog: &Program, out: &mut Vec<f32>) {
         let start = out.len();
         node(&ins.op, out);
         if leaf {
-            Slots::new(out, LEAF::LEN).set(LEAF::COLOR, prog.nodes[i].color);
+            Slots::new(out, LEAF::LEN).set(LEAF::COLOR, ins.color);
         }
         debug_assert_eq!(out.len() - start, param_count(&ins.op, leaf));
     }
