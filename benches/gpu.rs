@@ -4,10 +4,15 @@
 //! Run: `cargo bench --bench gpu [-- SCENE_NAME ...]` (the logo's Bezier tube takes minutes).
 //! `cargo bench --bench gpu -- --code` compares straight-line and looped code on unions of
 //! N spheres instead (run with `MESA_SHADER_CACHE_DISABLE=true` for cold compiles).
+//! `cargo bench --bench gpu -- --scale [WxH]` compares straight, looped and pruned code on
+//! unions of N spheres (17 to 20,001 nodes; default 160x120): build ms (generation, pruning,
+//! pipeline), first frame ms (the coarse level with the driver's lazy compile), full frame
+//! ms, mean primary evaluations and the node evaluations one costs (the pruned grid's mean
+//! over cells; looped: its events).
 
 use std::time::Instant;
 use zeno::compile::compile;
-use zeno::compile::wgsl::Code;
+use zeno::compile::wgsl::{self, Code};
 use zeno::gpu::{GpuContext, LEVEL_BLOCKS, Renderer, SceneUpload};
 use zeno::scene::{from_json_str, load_file};
 
@@ -66,10 +71,66 @@ fn compare_codes(ctx: &GpuContext) {
     }
 }
 
+fn scale(ctx: &GpuContext) {
+    let size = std::env::args()
+        .skip_while(|a| a != "--scale")
+        .nth(1)
+        .and_then(|a| {
+            let (w, h) = a.split_once('x')?;
+            Some((w.parse().ok()?, h.parse().ok()?))
+        })
+        .unwrap_or((160u32, 120u32));
+    println!("{}x{}", size.0, size.1);
+    println!(
+        "{:<8} {:>6} {:>9} {:>9} {:>10} {:>8} {:>11} {:>11}",
+        "code", "nodes", "build ms", "first ms", "full ms", "evals", "nodes/eval", "nodes/px"
+    );
+    for n in [8, 64, 512, 2048, 10000] {
+        let scene = spheres(n);
+        let prog = compile(&scene.root, scene.render.max_distance());
+        for code in [Code::Straight, Code::Looped, Code::Pruned] {
+            if (code == Code::Straight && n > 64) || (code == Code::Looped && n > 2048) {
+                continue; // minutes of compilation, or of interpretation, on lavapipe
+            }
+            let mut r = Renderer::new(ctx);
+            let t = Instant::now();
+            let up = SceneUpload::with_code(&scene, &prog, code);
+            let report = r.set_scene(&up);
+            let build = t.elapsed().as_secs_f64() * 1e3;
+            assert!(report.error.is_none(), "{n}: {:?}", report.error);
+            r.set_size(size.0, size.1);
+            let first = r.render_pass(LEVEL_BLOCKS[0]);
+            let full = r.render_pass(1);
+            let f = r.read_frame();
+            let evals = f
+                .steps
+                .iter()
+                .map(|s| (s & 0x7fff_ffff) as f64)
+                .sum::<f64>()
+                / f.steps.len().max(1) as f64;
+            let per_eval = match &up.cells {
+                Some(c) => c.mean_cost,
+                None => wgsl::eval_cost(&prog, up.shader_code) as f64,
+            };
+            println!(
+                "{:<8} {:>6} {:>9.1} {:>9.1} {:>10.1} {:>8.1} {:>11.1} {:>11.0}",
+                format!("{:?}", up.shader_code),
+                prog.code.len(),
+                build,
+                first,
+                full,
+                evals,
+                per_eval,
+                evals * per_eval
+            );
+        }
+    }
+}
+
 fn main() {
     let filter: Vec<String> = std::env::args()
         .skip(1)
-        .filter(|a| !a.starts_with('-'))
+        .filter(|a| !a.starts_with('-') && !a.contains('x'))
         .collect();
     let ctx = match GpuContext::headless() {
         Ok(c) => c,
@@ -79,6 +140,10 @@ fn main() {
         }
     };
     println!("adapter: {}", ctx.describe());
+    if std::env::args().any(|a| a == "--scale") {
+        scale(&ctx);
+        return;
+    }
     if std::env::args().any(|a| a == "--code") {
         compare_codes(&ctx);
         return;

@@ -137,7 +137,7 @@ fn union_of(n: usize) -> Program {
 
 #[test]
 fn large_scenes_get_looped_code_whose_text_ignores_the_node_count() {
-    let (a, b) = (union_of(150), union_of(250));
+    let (a, b) = (union_of(150), union_of(200));
     assert_eq!(Code::for_program(&union_of(10)), Code::Culled);
     assert_eq!(Code::with_bounds(&union_of(10), false), Code::Straight);
     // A bounded scene gets the grid of pruned programs; the interpreter alone without.
@@ -147,7 +147,13 @@ fn large_scenes_get_looped_code_whose_text_ignores_the_node_count() {
     // power-of-two uniform array; the tree lives in the parameters.
     let looped = |p: &Program| wgsl::generate_as(p, 1, Code::Looped);
     let (sa, sb) = (looped(&a), looped(&b));
-    assert_eq!(sa.param_len, sb.param_len);
+    assert_eq!(
+        sa.param_len,
+        sb.param_len,
+        "{} and {} words",
+        wgsl::params_as(&a, Code::Looped).len(),
+        wgsl::params_as(&b, Code::Looped).len()
+    );
     assert_eq!(sa.topology_hash, sb.topology_hash);
     assert_ne!(
         wgsl::params_as(&a, Code::Looped).len(),

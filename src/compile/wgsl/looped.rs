@@ -243,9 +243,27 @@ pub fn event_count(prog: &Program) -> usize {
 /// `prog` as the interpreter reads it at word `start` of the parameter buffer (a multiple of
 /// 4): the header (event count, where the scene indices are), the events numbered by `sw`,
 /// the nodes' parameters, then per node its index in the scene's program (`origin`; the
-/// leaf ids the preview reports), padded to whole vec4s.
-pub fn block(prog: &Program, sw: &Switches, origin: &[u32], start: usize) -> Vec<f32> {
-    let (offsets, node_params) = super::param_offsets(prog);
+/// leaf ids the preview reports), padded to whole vec4s. With `shared` (where the scene's
+/// parameters start, and each scene node's offset there), nodes read the scene's parameters
+/// instead of a copy, except soft objects, whose pruned key lists are their own.
+pub fn block(
+    prog: &Program,
+    sw: &Switches,
+    origin: &[u32],
+    start: usize,
+    shared: Option<(usize, &[u32])>,
+) -> Vec<f32> {
+    let own = |i: usize| {
+        shared.is_none() || matches!(prog.code[i].op, crate::compile::Op::SoftObjects { .. })
+    };
+    let mut offsets = vec![0u32; prog.code.len()];
+    let mut node_params = 0usize;
+    for (i, o) in offsets.iter_mut().enumerate() {
+        if own(i) {
+            *o = node_params as u32;
+            node_params += super::param_count(&prog.code[i].op, prog.kids(i).is_empty());
+        }
+    }
     let f = frames(prog);
     let n = event_count(prog);
     let base = (start + HEADER_WORDS + EVENT_WORDS * n) as u32;
@@ -261,7 +279,10 @@ pub fn block(prog: &Program, sw: &Switches, origin: &[u32], start: usize) -> Vec
     walk(prog, |kind, i| {
         let t = texts(prog, i);
         let ins = &prog.code[i];
-        let k = base + offsets[i];
+        let k = match shared {
+            Some((at, scene)) if !own(i) => (at as u32) + scene[origin[i] as usize],
+            _ => base + offsets[i],
+        };
         let mut flags = 0;
         if f.saves[i] {
             flags |= SAVES;
@@ -296,7 +317,9 @@ pub fn block(prog: &Program, sw: &Switches, origin: &[u32], start: usize) -> Vec
             w[3] as f32,
         ]);
     });
-    super::params::node_params(prog, &mut out);
+    for i in (0..prog.code.len()).filter(|&i| own(i)) {
+        super::params::one_node_params(prog, i, &mut out);
+    }
     debug_assert_eq!(out.len() + start, origin_at);
     out.extend(origin.iter().map(|&o| o as f32));
     out.resize(out.len().div_ceil(4) * 4, 0.0);

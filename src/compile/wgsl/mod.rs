@@ -111,7 +111,7 @@ pub fn params_for(prog: &Program, code: Code, cells: Option<&Cells>) -> Vec<f32>
     }
     if code == Code::Looped {
         let origin: Vec<u32> = (0..prog.code.len() as u32).collect();
-        return looped::block(prog, &looped::switches(prog), &origin, 0);
+        return looped::block(prog, &looped::switches(prog), &origin, 0, None);
     }
     let mut out = Vec::new();
     params::node_params(prog, &mut out);

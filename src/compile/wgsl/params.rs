@@ -46,15 +46,21 @@ pub(super) fn v3(v: DVec3, out: &mut Vec<f32>) {
 
 /// Appends every node's parameters, in preorder, as [`param_offsets`] lays them out.
 pub(super) fn node_params(prog: &Program, out: &mut Vec<f32>) {
-    for (i, ins) in prog.code.iter().enumerate() {
-        let leaf = prog.kids(i).is_empty();
-        let start = out.len();
-        node(&ins.op, out);
-        if leaf {
-            Slots::new(out, LEAF::LEN).set(LEAF::COLOR, ins.color);
-        }
-        debug_assert_eq!(out.len() - start, param_count(&ins.op, leaf));
+    for i in 0..prog.code.len() {
+        one_node_params(prog, i, out);
     }
+}
+
+/// Appends node `i`'s parameters.
+pub(super) fn one_node_params(prog: &Program, i: usize, out: &mut Vec<f32>) {
+    let ins = &prog.code[i];
+    let leaf = prog.kids(i).is_empty();
+    let start = out.len();
+    node(&ins.op, out);
+    if leaf {
+        Slots::new(out, LEAF::LEN).set(LEAF::COLOR, ins.color);
+    }
+    debug_assert_eq!(out.len() - start, param_count(&ins.op, leaf));
 }
 
 /// One node's own parameters.

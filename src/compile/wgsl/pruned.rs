@@ -24,7 +24,32 @@ pub fn cells_of(prog: &Program) -> Option<Cells> {
     if outside.as_ref().is_some_and(|(p, _)| !looped::fits(p)) {
         return None;
     }
-    cells::build(prog, bound, outside, looped::fits)
+    let c = cells::build(prog, bound, outside, looped::fits)?;
+    // WebGPU's default storage binding limit (128 MiB) holds the buffer, or no grid.
+    (words(prog, &c) * 4 <= MAX_BYTES).then_some(c)
+}
+
+/// The most bytes the grid's parameter buffer may take.
+const MAX_BYTES: usize = 128 << 20;
+
+/// Words of the parameter buffer of `prog`'s grid (as [`params`] writes it).
+fn words(prog: &Program, cells: &Cells) -> usize {
+    let block = |p: &Program| {
+        let own: usize = (0..p.code.len())
+            .filter(|&i| matches!(p.code[i].op, crate::compile::Op::SoftObjects { .. }))
+            .map(|i| super::param_count(&p.code[i].op, p.kids(i).is_empty()))
+            .sum();
+        (4 + 4 * looped::event_count(p) + own + p.code.len()).div_ceil(4) * 4
+    };
+    GRID_HEADER
+        + 2 * cells.cell.len()
+        + super::param_offsets(prog).1.div_ceil(4) * 4
+        + cells
+            .programs
+            .iter()
+            .chain(cells.outside.as_ref())
+            .map(|(p, _)| block(p))
+            .sum::<usize>()
 }
 
 /// The parameter buffer of `prog`'s grid.
@@ -32,16 +57,21 @@ pub fn params(prog: &Program, cells: &Cells) -> Vec<f32> {
     let sw = looped::switches(prog);
     let n = cells.cell.len();
     let table = GRID_HEADER + 2 * n;
+    // The scene's parameters once, which the cells' programs read.
+    let (offsets, _) = super::param_offsets(prog);
     let mut blocks = Vec::new();
+    super::params::node_params(prog, &mut blocks);
+    blocks.resize(blocks.len().div_ceil(4) * 4, 0.0);
+    let shared = Some((table, offsets.as_slice()));
     let mut starts = Vec::with_capacity(cells.programs.len());
     for (p, origin) in &cells.programs {
         starts.push(table + blocks.len());
-        let b = looped::block(p, &sw, origin, table + blocks.len());
+        let b = looped::block(p, &sw, origin, table + blocks.len(), shared);
         blocks.extend(b);
     }
     let outside = cells.outside.as_ref().map(|(p, origin)| {
         let at = table + blocks.len();
-        let b = looped::block(p, &sw, origin, at);
+        let b = looped::block(p, &sw, origin, at, shared);
         blocks.extend(b);
         at as f32
     });
