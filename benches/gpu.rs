@@ -128,9 +128,13 @@ fn scale(ctx: &GpuContext) {
 }
 
 fn main() {
-    let filter: Vec<String> = std::env::args()
-        .skip(1)
-        .filter(|a| !a.starts_with('-') && !a.contains('x'))
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    // Scene names: the arguments that are neither flags nor `--scale`'s size.
+    let filter: Vec<String> = args
+        .iter()
+        .enumerate()
+        .filter(|(i, a)| !a.starts_with('-') && (*i == 0 || args[i - 1] != "--scale"))
+        .map(|(_, a)| a.clone())
         .collect();
     let ctx = match GpuContext::headless() {
         Ok(c) => c,

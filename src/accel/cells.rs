@@ -78,7 +78,7 @@ impl Cells {
 /// Where the bounded part is and what is outside it: the root's bound, or, for a root union
 /// with unbounded children (a ground plane), the merged bound of the others and a program of
 /// the unbounded ones (`outside`, compiled by the caller from their indices).
-pub fn split_unbounded(prog: &Program) -> Option<(Bound, Vec<usize>)> {
+pub fn split_unbounded(prog: &Program) -> Option<(Bound, Vec<u32>)> {
     let finite = |i: usize| prog.nodes[i].info.bound.filter(|b| b.radius.is_finite());
     if let Some(b) = finite(0) {
         return Some((b, Vec::new()));
@@ -91,7 +91,7 @@ pub fn split_unbounded(prog: &Program) -> Option<(Bound, Vec<usize>)> {
     for &k in prog.kids(0) {
         match finite(k as usize) {
             Some(b) => bound = Some(bound.map_or(b, |a| Bound::merge(a, b))),
-            None => unbounded.push(k as usize),
+            None => unbounded.push(k),
         }
     }
     bound.map(|b| (b, unbounded))
@@ -227,47 +227,9 @@ impl GridBuilder {
 
 /// The program of the root union's children `kids` of `prog` (their union, or the one child),
 /// with each node's index in `prog`.
-pub fn subprogram(prog: &Program, kids: &[usize]) -> (Program, Vec<u32>) {
-    let mut out = Program {
-        nodes: Vec::new(),
-        code: Vec::new(),
-        children: Vec::new(),
-        n_points: prog.n_points,
-        domain: Vec::new(),
-    };
-    let mut origin = Vec::new();
-    if kids.len() == 1 {
-        copy(prog, kids[0], &mut out, &mut origin);
-    } else {
-        out.code.push(prog.code[0].clone());
-        origin.push(0);
-        let new: Vec<u32> = kids
-            .iter()
-            .map(|&k| copy(prog, k, &mut out, &mut origin))
-            .collect();
-        let a = out.children.len() as u32;
-        out.children.extend(new);
-        out.code[0].kids = (a, out.children.len() as u32);
+pub fn subprogram(prog: &Program, kids: &[u32]) -> (Program, Vec<u32>) {
+    match kids {
+        [k] => super::objects::subprogram_with(prog, *k as usize, prog.kids(*k as usize)),
+        _ => super::objects::subprogram_with(prog, 0, kids),
     }
-    (out, origin)
-}
-
-/// Copies node `i` of `prog` and its subtree into `out` (preorder), returning its index.
-fn copy(prog: &Program, i: usize, out: &mut Program, origin: &mut Vec<u32>) -> u32 {
-    let idx = out.code.len() as u32;
-    let ins = &prog.code[i];
-    if ins.pt_in != ins.pt_out {
-        out.domain.push(idx);
-    }
-    out.code.push(ins.clone());
-    origin.push(i as u32);
-    let new: Vec<u32> = prog
-        .kids(i)
-        .iter()
-        .map(|&k| stacker::maybe_grow(64 * 1024, 16 << 20, || copy(prog, k as usize, out, origin)))
-        .collect();
-    let a = out.children.len() as u32;
-    out.children.extend(new);
-    out.code[idx as usize].kids = (a, out.children.len() as u32);
-    idx
 }

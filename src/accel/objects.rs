@@ -143,6 +143,12 @@ fn convex_chain(prog: &Program) -> Option<Vec<usize>> {
 
 /// The subtree of node `i` as a program of its own (same point slots).
 pub fn subprogram(prog: &Program, i: usize) -> Program {
+    subprogram_with(prog, i, prog.kids(i)).0
+}
+
+/// The subtree of node `i` with `kids` (some of its children) in place of its children, as
+/// a program of its own, and per node its index in `prog`.
+pub fn subprogram_with(prog: &Program, i: usize, kids: &[u32]) -> (Program, Vec<u32>) {
     let mut out = Program {
         nodes: Vec::new(),
         code: Vec::new(),
@@ -150,12 +156,13 @@ pub fn subprogram(prog: &Program, i: usize) -> Program {
         n_points: prog.n_points,
         domain: Vec::new(),
     };
+    let kids_of = |j: usize| if j == i { kids } else { prog.kids(j) };
     // Preorder copy with an explicit stack: (source index, slot in the parent's kid list).
     let mut order = Vec::new();
     let mut stack = vec![i];
     while let Some(j) = stack.pop() {
         order.push(j);
-        stack.extend(prog.kids(j).iter().rev().map(|&k| k as usize));
+        stack.extend(kids_of(j).iter().rev().map(|&k| k as usize));
     }
     let mut index = std::collections::HashMap::with_capacity(order.len());
     for (n, &j) in order.iter().enumerate() {
@@ -165,7 +172,7 @@ pub fn subprogram(prog: &Program, i: usize) -> Program {
         let src: &Instr = &prog.code[j];
         let a = out.children.len() as u32;
         out.children
-            .extend(prog.kids(j).iter().map(|k| index[&(*k as usize)]));
+            .extend(kids_of(j).iter().map(|k| index[&(*k as usize)]));
         if src.pt_in != src.pt_out {
             out.domain.push(out.code.len() as u32);
         }
@@ -176,5 +183,5 @@ pub fn subprogram(prog: &Program, i: usize) -> Program {
         let node: PNode = prog.nodes[j].clone();
         out.nodes.push(node);
     }
-    out
+    (out, order.into_iter().map(|j| j as u32).collect())
 }

@@ -121,13 +121,8 @@ impl SceneUpload {
             l.push([rad.x as f32, rad.y as f32, rad.z as f32, 0.0]);
         }
         let bg = scene.background();
-        let cells = (code == wgsl::Code::Pruned)
-            .then(|| wgsl::pruned::cells_of(prog))
-            .flatten();
-        let code = match (code, &cells) {
-            (wgsl::Code::Pruned, None) => wgsl::Code::unpruned(prog, true),
-            _ => code,
-        };
+        let cells = wgsl::pruned::cells_for(prog, code);
+        let code = wgsl::resolve(prog, code, cells.as_ref());
         let shader = wgsl::generate_for(prog, lights.len(), code, cells.as_ref());
         let mut params = wgsl::params_for(prog, code, cells.as_ref());
         let eval_cost = match &cells {

@@ -94,10 +94,7 @@ impl Code {
 
 /// The parameter buffer of `prog` for code of the given kind.
 pub fn params_as(prog: &Program, code: Code) -> Vec<f32> {
-    let cells = (code == Code::Pruned)
-        .then(|| pruned::cells_of(prog))
-        .flatten();
-    params_for(prog, code, cells.as_ref())
+    params_for(prog, code, pruned::cells_for(prog, code).as_ref())
 }
 
 /// As [`params_as`], with the grid of pruned code built by the caller (`None`: the scene has
@@ -160,8 +157,9 @@ pub fn generate(prog: &Program, light_count: usize) -> Shader {
     generate_as(prog, light_count, Code::for_program(prog))
 }
 
-/// Pruned code without a grid falls back to what `Code::unpruned` chooses.
-fn resolve(prog: &Program, code: Code, cells: Option<&Cells>) -> Code {
+/// The code a scene gets: pruned code without a grid falls back to what `Code::unpruned`
+/// chooses.
+pub fn resolve(prog: &Program, code: Code, cells: Option<&Cells>) -> Code {
     match (code, cells) {
         (Code::Pruned, None) => Code::unpruned(prog, true),
         _ => code,
@@ -170,10 +168,12 @@ fn resolve(prog: &Program, code: Code, cells: Option<&Cells>) -> Code {
 
 /// As [`generate`], with the kind of code chosen by the caller (tests compare them).
 pub fn generate_as(prog: &Program, light_count: usize, code: Code) -> Shader {
-    let cells = (code == Code::Pruned)
-        .then(|| pruned::cells_of(prog))
-        .flatten();
-    generate_for(prog, light_count, code, cells.as_ref())
+    generate_for(
+        prog,
+        light_count,
+        code,
+        pruned::cells_for(prog, code).as_ref(),
+    )
 }
 
 /// As [`generate_as`], with the grid of pruned code built by the caller.
@@ -189,7 +189,7 @@ pub fn generate_for(
         (code, cells)
     {
         let l = pruned::functions(prog, c);
-        let len = pruned::params(prog, c).len();
+        let len = pruned::param_len(prog, c);
         (l.functions, l.needs, len, len <= UNIFORM_PARAMS_MAX)
     } else if code == Code::Looped {
         let l = looped::functions(prog);

@@ -16,6 +16,13 @@ use crate::compile::Program;
 /// Words of the grid header.
 const GRID_HEADER: usize = 12;
 
+/// The grid pruned code of `prog` needs: `None` for other code, see [`cells_of`].
+pub fn cells_for(prog: &Program, code: super::Code) -> Option<Cells> {
+    (code == super::Code::Pruned)
+        .then(|| cells_of(prog))
+        .flatten()
+}
+
 /// The grid of `prog`, or `None` where the scene has no bounded part or a cell's program
 /// nests too deep for the interpreter.
 pub fn cells_of(prog: &Program) -> Option<Cells> {
@@ -26,14 +33,15 @@ pub fn cells_of(prog: &Program) -> Option<Cells> {
     }
     let c = cells::build(prog, bound, outside, looped::fits)?;
     // WebGPU's default storage binding limit (128 MiB) holds the buffer, or no grid.
-    (words(prog, &c) * 4 <= MAX_BYTES).then_some(c)
+    (param_len(prog, &c) * 4 <= MAX_BYTES).then_some(c)
 }
 
 /// The most bytes the grid's parameter buffer may take.
 const MAX_BYTES: usize = 128 << 20;
 
-/// Words of the parameter buffer of `prog`'s grid (as [`params`] writes it).
-fn words(prog: &Program, cells: &Cells) -> usize {
+/// Words of the parameter buffer of `prog`'s grid (as [`params`] writes it), without
+/// writing it.
+pub fn param_len(prog: &Program, cells: &Cells) -> usize {
     let block = |p: &Program| {
         let own: usize = (0..p.code.len())
             .filter(|&i| matches!(p.code[i].op, crate::compile::Op::SoftObjects { .. }))
@@ -99,6 +107,7 @@ pub fn params(prog: &Program, cells: &Cells) -> Vec<f32> {
         }
     }
     out.extend(blocks);
+    debug_assert_eq!(out.len(), param_len(prog, cells));
     out
 }
 
