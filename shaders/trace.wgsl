@@ -9,11 +9,12 @@ fn threshold(t: f32, p: vec3<f32>) -> f32 {
     return max(max(F.epsilon * t * F.pixel_angle, 1e-7), 4.8e-7 * length(p));
 }
 
-// A ray's march state between dispatches (RAYS.rays, one per ray of the tile). Each dispatch
+// A ray's march state between dispatches (RAYS.rays, one per ray of the tile); the
+// functions below advance it through a pointer to the kernel's local copy. Each dispatch
 // advances every unfinished ray by at most F.budget scene evaluations, so no invocation runs
 // long on any scene: llvmpipe stops every loop of an invocation after 65,535 iterations in
 // all, and real GPUs' watchdogs end long dispatches.
-// needs: R, PHASE_MARCH, PHASE_NORMAL, PHASE_COLOR, PHASE_SHADOW, PHASE_DONE, RAY_INSIDE, RAY_HIT
+// needs: PHASE_MARCH, PHASE_NORMAL, PHASE_COLOR, PHASE_SHADOW, PHASE_DONE, RAY_INSIDE, RAY_HIT
 struct Ray {
     // The normal's difference sum while sampling it, then the normal.
     g: vec3<f32>,
@@ -57,14 +58,12 @@ const RAY_INSIDE: u32 = 256u;
 // The primary ray hit (it went on to the normal).
 const RAY_HIT: u32 = 512u;
 
-var<private> R: Ray;
-
-fn phase() -> u32 {
-    return R.phase & 255u;
+fn phase(r: ptr<function, Ray>) -> u32 {
+    return (*r).phase & 255u;
 }
 
-fn set_phase(ph: u32) {
-    R.phase = (R.phase & ~255u) | ph;
+fn set_phase(r: ptr<function, Ray>, ph: u32) {
+    (*r).phase = ((*r).phase & ~255u) | ph;
 }
 
 // Offset of normal sample `a` (+x, -x, +y, -y, +z, -z) at spacing h.
@@ -82,8 +81,8 @@ fn normal_offset(a: u32, h: f32) -> vec3<f32> {
 }
 
 // The normals' difference spacing at the hit (the reference's rule).
-fn normal_h(p: vec3<f32>) -> f32 {
-    return max(0.1 * R.t * F.pixel_angle, 1e-5 * (1.0 + length(p)));
+fn normal_h(r: ptr<function, Ray>, p: vec3<f32>) -> f32 {
+    return max(0.1 * (*r).t * F.pixel_angle, 1e-5 * (1.0 + length(p)));
 }
 
 struct LightRay {
@@ -111,144 +110,130 @@ fn light_ray(i: u32, p: vec3<f32>, n: vec3<f32>) -> LightRay {
 
 // Where the shadow rays of the hit start: off the surface by the epsilon rule and the
 // normals' spacing.
-fn shadow_origin(p: vec3<f32>) -> vec3<f32> {
-    let eps = threshold(R.t, p);
-    return p + R.g * max(4.0 * eps, 2.0 * normal_h(p));
+fn shadow_origin(r: ptr<function, Ray>, p: vec3<f32>) -> vec3<f32> {
+    let eps = threshold((*r).t, p);
+    return p + (*r).g * max(4.0 * eps, 2.0 * normal_h(r, p));
 }
 
 // Starts the shadow ray of the first light from `i` on that faces the hit, or finishes.
 // needs: LightRay, light_ray
-fn next_light(i: u32, p: vec3<f32>) {
+fn next_light(r: ptr<function, Ray>, i: u32, p: vec3<f32>) {
     //LIGHTS_BEGIN
     for (var j = i; j < F.light_count; j = j + 1u) {
-        let lr = light_ray(j, p, R.g);
+        let lr = light_ray(j, p, (*r).g);
         if (lr.ndl > 0.0) {
-            set_phase(PHASE_SHADOW);
-            R.sub = j;
-            R.st = 0.0;
-            R.vis = 1.0;
-            R.ss = 0u;
+            set_phase(r, PHASE_SHADOW);
+            (*r).sub = j;
+            (*r).st = 0.0;
+            (*r).vis = 1.0;
+            (*r).ss = 0u;
             return;
         }
     }
     //LIGHTS_END
-    set_phase(PHASE_DONE);
+    set_phase(r, PHASE_DONE);
 }
 
-// One shadow evaluation d at R.st toward the current light: the reference's soft shadow,
-// then the light's contribution once the ray is decided.
+// The shadow ray of the current light from the hit p: traced in a loop of its own, at
+// most `budget` evaluations (the reference's soft shadow); once decided, the light's
+// contribution and the next light. Returns the evaluations made.
 // needs: next_light, shadow_origin
-fn shadow(d: f32, p: vec3<f32>, dir: vec3<f32>) {
-    let i = R.sub;
-    let lr = light_ray(i, p, R.g);
-    let eps = threshold(R.t, p);
+fn shadow(r: ptr<function, Ray>, p: vec3<f32>, dir: vec3<f32>, budget: u32) -> u32 {
+    let i = (*r).sub;
+    let lr = light_ray(i, p, (*r).g);
+    let eps = threshold((*r).t, p);
     let softness = L[3u * i].y;
-    R.ss = R.ss + 1u;
+    let origin = shadow_origin(r, p);
+    var calls = 0u;
     var done = false;
-    if (d < eps) {
-        R.vis = 0.0;
-        done = true;
-    } else {
-        if (softness > 0.0 && R.st > 0.0) {
-            R.vis = min(R.vis, d / (softness * R.st));
+    while (calls < budget && !done) {
+        let d = sdf(origin + lr.dir * (*r).st);
+        calls = calls + 1u;
+        (*r).ss = (*r).ss + 1u;
+        if (d < eps) {
+            (*r).vis = 0.0;
+            done = true;
+        } else {
+            if (softness > 0.0 && (*r).st > 0.0) {
+                (*r).vis = min((*r).vis, d / (softness * (*r).st));
+            }
+            (*r).st = (*r).st + d;
+            done = (*r).st >= lr.dist || (*r).ss >= F.max_steps;
         }
-        R.st = R.st + d;
-        done = R.st >= lr.dist || R.ss >= F.max_steps;
     }
     if (!done) {
-        return;
+        return calls;
     }
-    let vis = clamp(R.vis, 0.0, 1.0);
+    let vis = clamp((*r).vis, 0.0, 1.0);
     if (vis > 0.0) {
-        let n = R.g;
+        let n = (*r).g;
         var half_v = lr.dir - dir;
         if (dot(half_v, half_v) > 0.0) {
             half_v = normalize(half_v);
         }
         let spec = 0.25 * pow(max(dot(n, half_v), 0.0), 48.0);
         let radiance = L[3u * i + 2u].xyz;
-        R.color = R.color + radiance * (R.albedo * lr.ndl + vec3<f32>(spec)) * vis;
+        (*r).color = (*r).color + radiance * ((*r).albedo * lr.ndl + vec3<f32>(spec)) * vis;
     }
-    next_light(i + 1u, p);
+    next_light(r, i + 1u, p);
+    return calls;
 }
 
-// The point the ray's next evaluation is at.
-// needs: normal_offset, normal_h, shadow_origin
-fn eval_point(dir: vec3<f32>) -> vec3<f32> {
-    let p = F.eye.xyz + dir * R.t;
-    let ph = phase();
-    if (ph == PHASE_NORMAL) {
-        return p + normal_offset(R.sub, normal_h(p));
+// One step of the reference's march (Hart Fig. 1, the epsilon rule, the yonder sphere)
+// with the distance d0 at the ray's point p.
+// needs: threshold, set_phase
+fn march_step(r: ptr<function, Ray>, d0: f32, p: vec3<f32>) {
+    (*r).steps = (*r).steps + 1u;
+    if ((*r).steps == 1u && d0 < 0.0) {
+        (*r).phase = (*r).phase | RAY_INSIDE;
     }
-    //LIGHTS_BEGIN
-    if (ph == PHASE_SHADOW) {
-        let lr = light_ray(R.sub, p, R.g);
-        return shadow_origin(p) + lr.dir * R.st;
+    let d = select(d0, -d0, ((*r).phase & RAY_INSIDE) != 0u);
+    if (d < threshold((*r).t, p)) {
+        (*r).phase = (*r).phase | RAY_HIT;
+        set_phase(r, PHASE_NORMAL);
+        (*r).sub = 0u;
+        (*r).g = vec3<f32>(0.0);
+        return;
     }
-    //LIGHTS_END
-    return p;
+    (*r).t = (*r).t + d;
+    if ((*r).t > F.max_distance) {
+        set_phase(r, PHASE_DONE);
+    } else if ((*r).steps >= F.max_steps) {
+        (*r).steps = (*r).steps | 0x80000000u;
+        set_phase(r, PHASE_DONE);
+    }
 }
 
-// One evaluation d at eval_point: the reference's march (Hart Fig. 1, the epsilon rule, the
-// yonder sphere), its central-difference normal, and the shadow rays.
-// needs: threshold, next_light
-fn advance(d0: f32, dir: vec3<f32>) {
-    let p = F.eye.xyz + dir * R.t;
-    let ph = phase();
-    if (ph == PHASE_MARCH) {
-        R.steps = R.steps + 1u;
-        if (R.steps == 1u && d0 < 0.0) {
-            R.phase = R.phase | RAY_INSIDE;
-        }
-        let d = select(d0, -d0, (R.phase & RAY_INSIDE) != 0u);
-        if (d < threshold(R.t, p)) {
-            R.phase = R.phase | RAY_HIT;
-            set_phase(PHASE_NORMAL);
-            R.sub = 0u;
-            R.g = vec3<f32>(0.0);
-            return;
-        }
-        R.t = R.t + d;
-        if (R.t > F.max_distance) {
-            set_phase(PHASE_DONE);
-        } else if (R.steps >= F.max_steps) {
-            R.steps = R.steps | 0x80000000u;
-            set_phase(PHASE_DONE);
-        }
-        return;
+// Normal sample (*r).sub of the hit p (central differences, the reference's spacing):
+// adds the sample's distance d to the sum.
+// needs: normal_offset, normal_h, set_phase
+fn normal_sample(r: ptr<function, Ray>, d: f32, p: vec3<f32>) {
+    let h = normal_h(r, p);
+    (*r).g = (*r).g + normal_offset((*r).sub, h) * (d / h);
+    (*r).sub = (*r).sub + 1u;
+    if ((*r).sub == 6u) {
+        set_phase(r, PHASE_COLOR);
     }
-    if (ph == PHASE_NORMAL) {
-        let h = normal_h(p);
-        R.g = R.g + normal_offset(R.sub, h) * (d0 / h);
-        R.sub = R.sub + 1u;
-        if (R.sub == 6u) {
-            set_phase(PHASE_COLOR);
-        }
-        return;
-    }
-    //LIGHTS_BEGIN
-    shadow(d0, p, dir);
-    //LIGHTS_END
 }
 
 // The hit's colour evaluation: its albedo and leaf (sdf_color's side effect), the normal,
 // the ambient term, then the lights.
 // needs: sdf_color, next_light
-fn color_step(dir: vec3<f32>) {
-    let p = F.eye.xyz + dir * R.t;
-    let l = length(R.g);
+fn color_step(r: ptr<function, Ray>, dir: vec3<f32>) {
+    let p = F.eye.xyz + dir * (*r).t;
+    let l = length((*r).g);
     var n = -dir;
     if (l > 0.0 && l < 3.0e38) {
-        n = R.g / l;
+        n = (*r).g / l;
     }
-    if ((R.phase & RAY_INSIDE) != 0u) {
+    if (((*r).phase & RAY_INSIDE) != 0u) {
         n = -n;
     }
-    R.g = n;
-    R.albedo = sdf_color(p);
-    R.leaf = HIT_LEAF;
-    R.color = R.albedo * (0.12 * (0.5 + 0.5 * n.y));
-    next_light(0u, p);
+    (*r).g = n;
+    (*r).albedo = sdf_color(p);
+    (*r).leaf = HIT_LEAF;
+    (*r).color = (*r).albedo * (0.12 * (0.5 + 0.5 * n.y));
+    next_light(r, 0u, p);
 }
 
 fn camera_dir(x: f32, y: f32) -> vec3<f32> {
@@ -261,7 +246,7 @@ fn camera_dir(x: f32, y: f32) -> vec3<f32> {
 
 // One dispatch of a tile's rays (one per block, F.tile in blocks): a fresh ray when
 // F.resume is 0, else the state the last dispatch left; at most F.budget evaluations.
-// needs: Ray, RayBuffer, eval_point, advance, color_step, camera_dir, phase, set_phase
+// needs: Ray, RayBuffer, march_step, normal_sample, color_step, camera_dir, phase, set_phase
 @compute @workgroup_size(8, 8, 1)
 fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let block = F.block;
@@ -276,11 +261,15 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let ri = gid.y * F.tile.z + gid.x;
+    // A local, not a private global: llvmpipe keeps each invocation's privates in memory,
+    // where every access of the state became a gather or scatter.
+    var ray: Ray;
+    let r = &ray;
     if (F.resume == 0u) {
-        R = Ray(vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0, F.background.xyz, 1.0, 0u, PHASE_MARCH, 0u, 0xffffffffu, 0u, 0u, 0u, 0u);
+        ray = Ray(vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0, F.background.xyz, 1.0, 0u, PHASE_MARCH, 0u, 0xffffffffu, 0u, 0u, 0u, 0u);
     } else {
-        R = RAYS.rays[ri];
-        if (phase() == PHASE_DONE) {
+        ray = RAYS.rays[ri];
+        if (phase(r) == PHASE_DONE) {
             return;
         }
     }
@@ -288,29 +277,41 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let cx = min(x0 + block / 2u, F.width - 1u);
     let cy = min(y0 + block / 2u, F.height - 1u);
     let dir = camera_dir(f32(cx) + 0.5 + F.jitter_x, f32(cy) + 0.5 + F.jitter_y);
-    // One call site of each scene function: the inlined scene is compiled once.
-    for (var calls = 0u; calls < F.budget; calls = calls + 1u) {
-        let ph = phase();
-        if (ph == PHASE_DONE) {
-            break;
-        }
-        if (ph == PHASE_COLOR) {
-            color_step(dir);
-        } else {
-            advance(sdf(eval_point(dir)), dir);
-        }
+    // The ray's stages in turn, each in a loop of its own, so that the lanes of a SIMD group
+    // (lavapipe's invocations) pass through them together; a stage the budget interrupts
+    // goes on in the next dispatch. The march's steps are most of the work.
+    var calls = 0u;
+    while (calls < F.budget && phase(r) == PHASE_MARCH) {
+        let p = F.eye.xyz + dir * (*r).t;
+        march_step(r, sdf(p), p);
+        calls = calls + 1u;
     }
-    RAYS.rays[ri] = R;
-    if (phase() != PHASE_DONE) {
+    let hit = F.eye.xyz + dir * (*r).t;
+    while (calls < F.budget && phase(r) == PHASE_NORMAL) {
+        let q = hit + normal_offset((*r).sub, normal_h(r, hit));
+        normal_sample(r, sdf(q), hit);
+        calls = calls + 1u;
+    }
+    if (calls < F.budget && phase(r) == PHASE_COLOR) {
+        color_step(r, dir);
+        calls = calls + 1u;
+    }
+    //LIGHTS_BEGIN
+    while (calls < F.budget && phase(r) == PHASE_SHADOW) {
+        calls = calls + shadow(r, hit, dir, F.budget - calls);
+    }
+    //LIGHTS_END
+    RAYS.rays[ri] = ray;
+    if (phase(r) != PHASE_DONE) {
         atomicAdd(&RAYS.unfinished, 1u);
         return;
     }
     var depth = bitcast<f32>(0x7f800000u);
     // A miss or a step-limit ray keeps the background, no leaf and an infinite depth.
-    if ((R.phase & RAY_HIT) != 0u) {
-        depth = R.t;
+    if (((*r).phase & RAY_HIT) != 0u) {
+        depth = (*r).t;
     }
-    let color = R.color;
+    let color = (*r).color;
     let accumulate = F.sample > 0u;
     for (var j = 0u; j < block; j = j + 1u) {
         for (var i = 0u; i < block; i = i + 1u) {
@@ -325,7 +326,7 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
             } else {
                 ACC[k] = vec4<f32>(color, 1.0);
                 DEPTH[k] = depth;
-                HITS[k] = vec2<u32>(R.steps, R.leaf);
+                HITS[k] = vec2<u32>((*r).steps, (*r).leaf);
             }
         }
     }
