@@ -144,27 +144,34 @@ fn shadow(r: ptr<function, Ray>, p: vec3<f32>, dir: vec3<f32>, budget: u32) -> u
     let eps = threshold((*r).t, p);
     let softness = L[3u * i].y;
     let origin = shadow_origin(r, p);
+    // The loop in locals, as the march's.
+    var st = (*r).st;
+    var vis = (*r).vis;
+    var ss = (*r).ss;
     var calls = 0u;
     var done = false;
     while (calls < budget && !done) {
-        let d = sdf(origin + lr.dir * (*r).st);
+        let d = sdf(origin + lr.dir * st);
         calls = calls + 1u;
-        (*r).ss = (*r).ss + 1u;
+        ss = ss + 1u;
         if (d < eps) {
-            (*r).vis = 0.0;
+            vis = 0.0;
             done = true;
         } else {
-            if (softness > 0.0 && (*r).st > 0.0) {
-                (*r).vis = min((*r).vis, d / (softness * (*r).st));
+            if (softness > 0.0 && st > 0.0) {
+                vis = min(vis, d / (softness * st));
             }
-            (*r).st = (*r).st + d;
-            done = (*r).st >= lr.dist || (*r).ss >= F.max_steps;
+            st = st + d;
+            done = st >= lr.dist || ss >= F.max_steps;
         }
     }
+    (*r).st = st;
+    (*r).vis = vis;
+    (*r).ss = ss;
     if (!done) {
         return calls;
     }
-    let vis = clamp((*r).vis, 0.0, 1.0);
+    vis = clamp(vis, 0.0, 1.0);
     if (vis > 0.0) {
         let n = (*r).g;
         var half_v = lr.dir - dir;
@@ -179,29 +186,62 @@ fn shadow(r: ptr<function, Ray>, p: vec3<f32>, dir: vec3<f32>, budget: u32) -> u
     return calls;
 }
 
-// One step of the reference's march (Hart Fig. 1, the epsilon rule, the yonder sphere)
-// with the distance d0 at the ray's point p.
+// The reference's march (Hart Fig. 1, the epsilon rule, the yonder sphere) for at most
+// F.budget evaluations, in locals (the hot loop touches nothing else). Returns the
+// evaluations made.
 // needs: threshold, set_phase
-fn march_step(r: ptr<function, Ray>, d0: f32, p: vec3<f32>) {
-    (*r).steps = (*r).steps + 1u;
-    if ((*r).steps == 1u && d0 < 0.0) {
+fn march(r: ptr<function, Ray>, dir: vec3<f32>) -> u32 {
+    let budget = F.budget;
+    let eye = F.eye.xyz;
+    var t = (*r).t;
+    var steps = (*r).steps;
+    var inside = ((*r).phase & RAY_INSIDE) != 0u;
+    var calls = 0u;
+    // 0 marching, 1 hit, 2 missed or stopped by the step limit.
+    var outcome = 0u;
+    loop {
+        if (calls >= budget) {
+            break;
+        }
+        let p = eye + dir * t;
+        var d = sdf(p);
+        calls = calls + 1u;
+        steps = steps + 1u;
+        if (steps == 1u && d < 0.0) {
+            inside = true;
+        }
+        if (inside) {
+            d = -d;
+        }
+        if (d < threshold(t, p)) {
+            outcome = 1u;
+            break;
+        }
+        t = t + d;
+        if (t > F.max_distance) {
+            outcome = 2u;
+            break;
+        }
+        if (steps >= F.max_steps) {
+            steps = steps | 0x80000000u;
+            outcome = 2u;
+            break;
+        }
+    }
+    (*r).t = t;
+    (*r).steps = steps;
+    if (inside) {
         (*r).phase = (*r).phase | RAY_INSIDE;
     }
-    let d = select(d0, -d0, ((*r).phase & RAY_INSIDE) != 0u);
-    if (d < threshold((*r).t, p)) {
+    if (outcome == 1u) {
         (*r).phase = (*r).phase | RAY_HIT;
         set_phase(r, PHASE_NORMAL);
         (*r).sub = 0u;
         (*r).g = vec3<f32>(0.0);
-        return;
-    }
-    (*r).t = (*r).t + d;
-    if ((*r).t > F.max_distance) {
-        set_phase(r, PHASE_DONE);
-    } else if ((*r).steps >= F.max_steps) {
-        (*r).steps = (*r).steps | 0x80000000u;
+    } else if (outcome == 2u) {
         set_phase(r, PHASE_DONE);
     }
+    return calls;
 }
 
 // Normal sample (*r).sub of the hit p (central differences, the reference's spacing):
@@ -246,7 +286,7 @@ fn camera_dir(x: f32, y: f32) -> vec3<f32> {
 
 // One dispatch of a tile's rays (one per block, F.tile in blocks): a fresh ray when
 // F.resume is 0, else the state the last dispatch left; at most F.budget evaluations.
-// needs: Ray, RayBuffer, march_step, normal_sample, color_step, camera_dir, phase, set_phase
+// needs: Ray, RayBuffer, march, normal_sample, color_step, camera_dir, phase, set_phase
 @compute @workgroup_size(8, 8, 1)
 fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let block = F.block;
@@ -281,10 +321,8 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     // (lavapipe's invocations) pass through them together; a stage the budget interrupts
     // goes on in the next dispatch. The march's steps are most of the work.
     var calls = 0u;
-    while (calls < F.budget && phase(r) == PHASE_MARCH) {
-        let p = F.eye.xyz + dir * (*r).t;
-        march_step(r, sdf(p), p);
-        calls = calls + 1u;
+    if (phase(r) == PHASE_MARCH) {
+        calls = march(r, dir);
     }
     let hit = F.eye.xyz + dir * (*r).t;
     while (calls < F.budget && phase(r) == PHASE_NORMAL) {
