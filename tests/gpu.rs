@@ -135,6 +135,25 @@ fn looped_code_agrees_with_the_cpu_on_random_and_deep_trees() {
     );
     let scene = zeno::scene::from_json_str(&doc, "nested").expect("nested tree");
     trees.push(("40-deep nesting".into(), scene.root));
+    // A left-deep fold of 150 smooth unions of moved spheres (as the molecule is written):
+    // late frames nest it one deep, and its leaf ids come from the reordered events.
+    let mut chain = String::from(r#"{"type": "sphere", "radius": 0.2}"#);
+    for i in 0..150 {
+        let a = i as f64 * 0.61;
+        chain = format!(
+            r#"{{"type": "blend", "mode": "polynomial", "op": "union", "radius": 0.05, "children": [{chain}, {{"type": "transform", "translate": [{:.3}, {:.3}, {:.3}], "color": [{:.2}, 0.5, 0.5], "child": {{"type": "sphere", "radius": 0.12}}}}]}}"#,
+            a.sin() * 1.2,
+            (a * 1.7).cos() * 1.2,
+            (a * 0.3).sin() * 1.2,
+            (i % 10) as f64 / 10.0
+        );
+    }
+    let doc = format!(
+        r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {chain}}}"#
+    );
+    let scene = zeno::scene::from_json_str(&doc, "chain").expect("left-deep chain");
+    assert!(zeno::compile::wgsl::looped::frame_depth(&compile(&scene.root, 100.0)) <= 2);
+    trees.push(("150-long left-deep blend chain".into(), scene.root));
     for (what, tree) in &trees {
         let prog = compile(tree, 100.0);
         let pts: Vec<DVec3> = (0..2_000)

@@ -166,12 +166,12 @@ fn large_scenes_get_looped_code_whose_text_ignores_the_node_count() {
 
 #[test]
 fn programs_nested_beyond_the_interpreter_stack_stay_straight_line() {
-    // Unions two deep per level: every level pushes a frame.
+    // Unions two deep per level, nested in their last child: every level pushes a frame.
     let mut text = String::from(r#"{"type": "sphere", "radius": 1}"#);
     let levels = wgsl::looped::MAX_FRAMES + 1;
     for _ in 0..levels {
         text = format!(
-            r#"{{"type": "union", "children": [{text}, {{"type": "sphere", "radius": 0.5}}]}}"#
+            r#"{{"type": "union", "children": [{{"type": "sphere", "radius": 0.5}}, {text}]}}"#
         );
     }
     let doc = format!(
@@ -186,8 +186,28 @@ fn programs_nested_beyond_the_interpreter_stack_stay_straight_line() {
     assert_eq!(Code::unpruned(&prog, true), Code::Culled);
     wgsl::validate(&generate(&prog, 1).source).expect("culled code validates");
     // One level less fits.
-    let inner = compile(&scene.root.children()[0], 100.0);
+    let inner = compile(&scene.root.children()[1], 100.0);
     assert!(wgsl::looped::fits(&inner));
+    // Nested in the first child instead (a left fold), each level pushes its frame after
+    // that child: one frame deep, however long.
+    let left = text_of_left_fold(levels * 4);
+    let scene = zeno::scene::from_json_str(&left, "left").unwrap();
+    let prog = compile(&scene.root, 100.0);
+    assert_eq!(wgsl::looped::frame_depth(&prog), 1);
+    assert_eq!(Code::with_bounds(&prog, false), Code::Looped);
+    wgsl::validate(&generate(&prog, 1).source).expect("looped code validates");
+}
+
+fn text_of_left_fold(levels: usize) -> String {
+    let mut text = String::from(r#"{"type": "sphere", "radius": 1}"#);
+    for _ in 0..levels {
+        text = format!(
+            r#"{{"type": "union", "children": [{text}, {{"type": "sphere", "radius": 0.5}}]}}"#
+        );
+    }
+    format!(
+        r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {text}}}"#
+    )
 }
 
 #[test]

@@ -12,7 +12,8 @@
 //! deformations whose finishing step reads their input point after they or their subtree
 //! moved it.
 //! Chains of unary nodes (transforms, offsets) push nothing, so a 1000-deep chain runs with
-//! the smallest stack. Stacks are private arrays; lavapipe compiles dynamic indexing into them
+//! the smallest stack; an n-ary node whose first child gives the point back pushes its frame
+//! after that child (a *late* enter), so a left-deep chain of unions nests one frame deep. Stacks are private arrays; lavapipe compiles dynamic indexing into them
 //! in time superlinear in their length (a 256-deep stack took minutes), so programs whose
 //! frames nest deeper than [`MAX_FRAMES`] are not given looped code.
 
@@ -43,6 +44,7 @@ const EXIT: u32 = 2;
 const SAVES: u32 = 1 << 18;
 const DOMAIN: u32 = 1 << 19;
 const TO_FRAME: u32 = 1 << 20;
+const LATE: u32 = 1 << 21;
 
 /// Does this program get looped code by default?
 pub fn wanted(prog: &Program) -> bool {
@@ -81,6 +83,7 @@ impl Cases {
 }
 
 /// Per node: the texts of its leaf value, its point map, its finish and its fold step.
+#[derive(Clone)]
 struct NodeTexts {
     leaf: Option<String>,
     point: Option<String>,
@@ -129,11 +132,17 @@ pub struct Switches {
     point: Cases,
     finish: Cases,
     fold: Cases,
+    /// Per node of the program they were made from: its leaf (or point) case, finish case
+    /// and fold case. The programs pruned from it copy its nodes, so their events look
+    /// their cases up here by scene index instead of writing every node's WGSL text again.
+    ids: Vec<[u32; 3]>,
 }
 
-/// Per node: whether it pushes a frame, and the deepest nesting of frames.
+/// Per node: whether it pushes a frame, whether that push is late (see [`walk`]), and the
+/// deepest nesting of frames.
 struct Frames {
     saves: Vec<bool>,
+    late: Vec<bool>,
     depth: usize,
 }
 
@@ -148,9 +157,10 @@ pub fn switches(prog: &Program) -> Switches {
         point: Cases::default(),
         finish: Cases::default(),
         fold: Cases::default(),
+        ids: Vec::new(),
     };
-    for i in 0..prog.code.len() {
-        let t = texts(prog, i);
+    let all: Vec<NodeTexts> = (0..prog.code.len()).map(|i| texts(prog, i)).collect();
+    for t in all.iter().cloned() {
         if let Some(x) = t.leaf {
             l.leaf.add(x);
         }
@@ -169,6 +179,17 @@ pub fn switches(prog: &Program) -> Switches {
     l.point.number(1);
     l.finish.number(0);
     l.fold.number(1);
+    l.ids = all
+        .iter()
+        .map(|t| {
+            let id = |c: &Cases, x: &Option<String>| x.as_deref().map_or(0, |x| c.id(x));
+            let first = match &t.leaf {
+                Some(x) => l.leaf.id(x),
+                None => id(&l.point, &t.point),
+            };
+            [first, id(&l.finish, &t.finish), id(&l.fold, &t.fold)]
+        })
+        .collect();
     l
 }
 
@@ -176,18 +197,31 @@ fn frames(prog: &Program) -> Frames {
     let n = prog.code.len();
     let mut f = Frames {
         saves: vec![false; n],
+        late: vec![false; n],
         depth: 0,
     };
     // Preorder: children follow their parent, so a reverse sweep sees them first.
     let mut moves = vec![false; n];
+    // Whether the point is the node's input point again after its subtree's events.
+    let mut restores = vec![false; n];
     for i in (0..n).rev() {
         let kids = prog.kids(i);
         let below = kids.iter().any(|&k| moves[k as usize]);
         moves[i] = is_domain(prog, i) || below;
         f.saves[i] = kids.len() > 1 || (finish_reads_point(&prog.code[i].op) && moves[i]);
+        restores[i] = match kids {
+            [] => true,
+            _ if f.saves[i] => true,
+            [k] => !is_domain(prog, i) && restores[*k as usize],
+            _ => false,
+        };
+        // An n-ary node that keeps its point, whose first child gives the point back, can
+        // push its frame after that child, holding its value: a left-deep chain of unions
+        // (a fold, as generators write them) then nests one frame deep, not its length.
+        f.late[i] = kids.len() > 1 && !is_domain(prog, i) && restores[kids[0] as usize];
     }
     let mut depth = 0usize;
-    walk(prog, |kind, i| match kind {
+    walk(prog, &f.late, |kind, i| match kind {
         ENTER if f.saves[i] => {
             depth += 1;
             f.depth = f.depth.max(depth);
@@ -198,8 +232,9 @@ fn frames(prog: &Program) -> Frames {
     f
 }
 
-/// Visits the events in order: `f(kind, node)`. Iterative, for trees thousands deep.
-fn walk(prog: &Program, mut f: impl FnMut(u32, usize)) {
+/// Visits the events in order: `f(kind, node)`, depth first; a `late` node's `Enter` comes
+/// after its first child's events. Iterative, for trees thousands deep.
+fn walk(prog: &Program, late: &[bool], mut f: impl FnMut(u32, usize)) {
     let mut stack: Vec<(usize, usize)> = vec![(0, 0)];
     while let Some(&(i, next)) = stack.last() {
         let kids = prog.kids(i);
@@ -208,7 +243,7 @@ fn walk(prog: &Program, mut f: impl FnMut(u32, usize)) {
             f(LEAF, i);
             continue;
         }
-        if next == 0 {
+        if next == usize::from(late[i]) {
             f(ENTER, i);
         }
         if next < kids.len() {
@@ -241,7 +276,8 @@ pub fn event_count(prog: &Program) -> usize {
 }
 
 /// `prog` as the interpreter reads it at word `start` of the parameter buffer (a multiple of
-/// 4): the header (event count, where the scene indices are), the events numbered by `sw`,
+/// 4): the header (event count, where the scene indices are), the events numbered by `sw`
+/// (made from the program `origin` indexes, of which `prog` is `prog` itself or a pruning),
 /// the nodes' parameters, then per node its index in the scene's program (`origin`; the
 /// leaf ids the preview reports), padded to whole vec4s. With `shared` (where the scene's
 /// parameters start, and each scene node's offset there), nodes read the scene's parameters
@@ -276,8 +312,10 @@ pub fn block(
     }
     let mut out = Vec::with_capacity(origin_at - start + prog.code.len() + 4);
     out.extend([n as f32, origin_at as f32, 0.0, 0.0]);
-    walk(prog, |kind, i| {
-        let t = texts(prog, i);
+    // Nodes in the order of their enter and leaf events (the interpreter's counter).
+    let mut order = Vec::with_capacity(prog.code.len());
+    walk(prog, &f.late, |kind, i| {
+        let ids = sw.ids[origin[i] as usize];
         let ins = &prog.code[i];
         let k = match shared {
             Some((at, scene)) if !own(i) => (at as u32) + scene[origin[i] as usize],
@@ -290,25 +328,27 @@ pub fn block(
         if is_domain(prog, i) {
             flags |= DOMAIN;
         }
-        let to_frame = parent[i] != usize::MAX && prog.kids(parent[i]).len() > 1;
+        // The first child of a late node hands its value to the frame its parent pushes
+        // next.
+        let to_frame = parent[i] != usize::MAX
+            && prog.kids(parent[i]).len() > 1
+            && !(f.late[parent[i]] && prog.kids(parent[i])[0] as usize == i);
         if to_frame && kind != ENTER {
             flags |= TO_FRAME;
         }
+        if f.late[i] {
+            flags |= LATE;
+        }
+        if kind != EXIT {
+            order.push(i);
+        }
         let w = match kind {
             LEAF => {
-                let leaf = t.leaf.as_deref().unwrap_or("0.0");
                 let color = k + super::param_count(&ins.op, true) as u32 - 3;
-                [sw.leaf.id(leaf), k, list_len(&ins.op), color]
+                [ids[0], k, list_len(&ins.op), color]
             }
-            ENTER => {
-                let point = t.point.as_deref().map_or(0, |x| sw.point.id(x));
-                let fold = t.fold.as_deref().map_or(0, |x| sw.fold.id(x));
-                [point, k, 0, fold]
-            }
-            _ => {
-                let finish = t.finish.as_deref().map_or(0, |x| sw.finish.id(x));
-                [finish, k, 0, 0]
-            }
+            ENTER => [ids[0], k, 0, ids[2]],
+            _ => [ids[1], k, 0, 0],
         };
         out.extend([
             (flags | kind << 16 | w[0]) as f32,
@@ -321,7 +361,7 @@ pub fn block(
         super::params::one_node_params(prog, i, &mut out);
     }
     debug_assert_eq!(out.len() + start, origin_at);
-    out.extend(origin.iter().map(|&o| o as f32));
+    out.extend(order.iter().map(|&i| origin[i] as f32));
     out.resize(out.len().div_ceil(4) * 4, 0.0);
     out
 }
@@ -379,8 +419,8 @@ fn scene_eval(p0: vec3<f32>, want_color: bool, ps: u32) -> vec4<f32> {{
     var p = p0;
     var v = 0.0;
     var c = vec3<f32>(0.0);
-    // Enter and leaf events so far: the walk is preorder, so this is the node index of the
-    // next one, and at a leaf its index for HIT_LEAF (the least |value|, first on ties).
+    // Enter and leaf events so far: at a leaf, its row in the block's table of scene indices,
+    // for HIT_LEAF (the least |value|, first on ties).
     var ni = 0u;
     var hb = 0.0;
     if (want_color) {{
@@ -397,7 +437,11 @@ fn scene_eval(p0: vec3<f32>, want_color: bool, ps: u32) -> vec4<f32> {{
         if (kind == {ENTER}u) {{
             if ((ev.x & {SAVES}u) != 0u) {{
                 fp = fp + 1u;
-                fr[fp] = EvalFrame(p, 0.0, vec3<f32>(0.0), 0u, ev.w, k);
+                if ((ev.x & {LATE}u) != 0u) {{
+                    fr[fp] = EvalFrame(p, v, c, 1u, ev.w, k);
+                }} else {{
+                    fr[fp] = EvalFrame(p, 0.0, vec3<f32>(0.0), 0u, ev.w, k);
+                }}
             }}
             if ((ev.x & {DOMAIN}u) != 0u) {{
 "
