@@ -11,10 +11,12 @@
 //! Xvfb is fine) and prints each one's resident memory at start (5 s), after 1 and after M
 //! minutes (default 10), and its CPU use over the last 30 s (a converged preview does none).
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 use zeno::compile::compile;
+use zeno::compile::wgsl::Code;
 use zeno::document::Document;
-use zeno::gpu::{GpuContext, PresentMode, Renderer, SceneUpload};
+use zeno::gpu::{GpuContext, PresentMode, Renderer, SceneUpload, Warmer};
 
 const BUDGET: Duration = Duration::from_millis(25);
 
@@ -210,5 +212,69 @@ fn main() {
         let start = Instant::now();
         doc.add(&[], kind).expect("add");
         row(&format!("+{kind}"), refresh(&mut r, &doc, start));
+    }
+    // As the editor does them: the looped interpreter's pipeline for the scene's kinds of
+    // node draws the first frames while the final pipeline compiles on a thread
+    // (`gpu::Warmer`), which replaces it once built. Edits that keep the kinds (another
+    // sphere, a copy) find the interpreter built; the last column is when the final
+    // pipeline took over, the one before when its 1/8 frame was complete.
+    println!(
+        "{:<12} {:>10} {:>14} {:>16} {:>10}",
+        "in editor", "applied ms", "first frame ms", "1/8 complete ms", "final ms"
+    );
+    let mut warmer = Warmer::new(&r);
+    let warm_up = |r: &mut Renderer, w: &mut Warmer, up: &Arc<SceneUpload>| {
+        w.request(up);
+        while !r.has_pipelines(up.shader.topology_hash) {
+            std::thread::sleep(Duration::from_millis(5));
+            w.poll(r);
+        }
+    };
+    let scene = doc.scene();
+    let prog = compile(&scene.root, scene.render.max_distance());
+    warm_up(
+        &mut r,
+        &mut warmer,
+        &Arc::new(SceneUpload::with_code(scene, &prog, Code::Looped)),
+    );
+    for kind in ["sphere", "box", "torus", "sphere"] {
+        let start = Instant::now();
+        doc.add(&[], kind).expect("add");
+        let scene = doc.scene();
+        let prog = compile(&scene.root, scene.render.max_distance());
+        let fin = Arc::new(SceneUpload::new(scene, &prog));
+        let quick = Arc::new(SceneUpload::with_code(scene, &prog, Code::Looped));
+        warmer.request(&fin);
+        if !r.has_pipelines(quick.shader.topology_hash) {
+            // A kind the interpreter had not seen: it compiles first.
+            warm_up(&mut r, &mut warmer, &quick);
+        }
+        r.set_scene(&quick);
+        let applied = start.elapsed().as_secs_f64() * 1e3;
+        let mut first = None;
+        let mut fin_at = None;
+        let complete = loop {
+            warmer.poll(&mut r);
+            if fin_at.is_none() && r.has_pipelines(fin.shader.topology_hash) {
+                // The editor switches as soon as the final pipeline is built.
+                r.set_scene(&fin);
+                fin_at = Some(start.elapsed().as_secs_f64() * 1e3);
+            }
+            r.step(BUDGET, PresentMode::Shaded, 1.0);
+            let ms = start.elapsed().as_secs_f64() * 1e3;
+            first.get_or_insert(ms);
+            if fin_at.is_some() && r.progress().level >= 1 {
+                break ms;
+            }
+        };
+        row(
+            &format!("+{kind}"),
+            [
+                applied,
+                first.unwrap_or(complete),
+                complete,
+                fin_at.unwrap_or(complete),
+            ],
+        );
     }
 }

@@ -8,7 +8,7 @@ use zeno::compile::wgsl::Code;
 use zeno::compile::{Program, compile};
 use zeno::eval::Evaluator;
 use zeno::export::png::srgb_encode;
-use zeno::gpu::{LEVEL_BLOCKS, PresentMode, Renderer, SceneUpload, heat};
+use zeno::gpu::{LEVEL_BLOCKS, PresentMode, Renderer, SceneUpload, Warmer, heat};
 use zeno::scene::Node;
 use zeno::scene::random::{Ids, random_node, random_tree};
 use zeno::scene::{Scene, all_types, default_scene, load_file};
@@ -489,4 +489,68 @@ fn bounded_dispatches_resume_rays_exactly() {
         state = r.step(Duration::ZERO, PresentMode::Shaded, 1.0);
     }
     assert_eq!(r.read_frame().rgba, whole.rgba);
+}
+
+/// Pipelines built on a background thread (`Warmer`, over a twin renderer) draw in the
+/// editor's renderer without a build there, the same frame bit for bit; a scene whose
+/// pipeline fails is reported back so the renderer builds it itself and keeps the error.
+#[test]
+fn pipelines_warmed_off_thread_draw_without_a_build() {
+    let Some(ctx) = context() else { return };
+    let scene = asset("default");
+    let prog = compile(&scene.root, scene.render.max_distance());
+    let up = std::sync::Arc::new(SceneUpload::new(&scene, &prog));
+    let hash = up.shader.topology_hash;
+    let frame_of = |r: &mut Renderer| {
+        r.set_size(40, 30);
+        r.render_pass(1);
+        r.present(PresentMode::Shaded, 1.0);
+        r.read_frame()
+    };
+    let mut own = Renderer::new(&ctx);
+    assert!(own.set_scene(&up).rebuilt);
+    let reference = frame_of(&mut own);
+
+    let mut r = Renderer::new(&ctx);
+    let mut warmer = Warmer::new(&r);
+    assert!(!r.has_pipelines(hash));
+    warmer.request(&up);
+    assert!(warmer.is_pending(hash));
+    // A liveness bound, not a timing: lavapipe compiles this in a few seconds.
+    let deadline = std::time::Instant::now() + Duration::from_secs(300);
+    while !r.has_pipelines(hash) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the warmer never answered"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+        warmer.poll(&mut r);
+    }
+    assert!(!warmer.is_pending(hash) && !warmer.failed(hash));
+    assert_eq!(r.builds, 1, "the adopted pipeline counts as built");
+    let report = r.set_scene(&up);
+    assert!(!report.rebuilt && report.error.is_none());
+    let warmed = frame_of(&mut r);
+    assert_eq!(warmed.depth, reference.depth);
+    assert_eq!(warmed.rgba, reference.rgba);
+    assert_eq!(warmed.leaf, reference.leaf);
+
+    // A broken shader comes back failed, and the renderer keeps its pipeline.
+    let mut broken = SceneUpload::new(&scene, &prog);
+    broken.shader.source.push_str("\nfn broken( {");
+    broken.shader.topology_hash ^= 1;
+    let broken = std::sync::Arc::new(broken);
+    warmer.request(&broken);
+    while warmer.is_pending(broken.shader.topology_hash) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the warmer never answered"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+        warmer.poll(&mut r);
+    }
+    assert!(warmer.failed(broken.shader.topology_hash));
+    assert!(!r.has_pipelines(broken.shader.topology_hash));
+    assert!(r.set_scene(&broken).error.is_some());
+    assert_eq!(frame_of(&mut r).rgba, reference.rgba);
 }

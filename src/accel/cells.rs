@@ -12,6 +12,7 @@
 use super::prune::{Pruned, cost, prune};
 use crate::compile::{Bound, Op, Program};
 use glam::DVec3;
+use rayon::prelude::*;
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -108,104 +109,94 @@ pub fn build(
     let start = std::time::Instant::now();
     let side = 1u32 << DEPTH;
     let half = bound.radius * CUBE;
-    let mut b = GridBuilder {
+    let g = Geometry {
         min: bound.center - DVec3::splat(half),
         cell_side: 2.0 * half / side as f64,
         side,
-        cell: vec![0; (side as usize).pow(3)],
-        far: vec![0.0; (side as usize).pow(3)],
-        programs: Vec::new(),
-        index: HashMap::new(),
     };
-    let root = Arc::new(Pruned {
+    let root = Pruned {
         prog: prog.clone(),
         local: false,
         center_value: 0.0,
         origin: (0..prog.code.len() as u32).collect(),
-    });
-    b.refine(&root, [0, 0, 0], side);
-    if !b.programs.iter().all(|(p, _)| fits(p)) {
+    };
+    // The top two levels in order, then their blocks in parallel, each interning its own
+    // programs; the parts merge into one table.
+    let mut top = Part::default();
+    let mut tasks = Vec::new();
+    g.refine(
+        &Arc::new(root),
+        [0, 0, 0],
+        side,
+        side / 4,
+        &mut top,
+        &mut tasks,
+    );
+    let parts: Vec<Part> = tasks
+        .into_par_iter()
+        .map(|(parent, at, size)| {
+            let mut part = Part::default();
+            g.refine(&parent, at, size, 0, &mut part, &mut Vec::new());
+            part
+        })
+        .collect();
+    let n = (side as usize).pow(3);
+    let mut cell = vec![0u32; n];
+    let mut far = vec![0.0; n];
+    let mut programs = Vec::new();
+    let mut index: HashMap<Vec<u32>, u32> = HashMap::new();
+    for part in std::iter::once(top).chain(parts) {
+        let ids: Vec<u32> = part
+            .programs
+            .into_iter()
+            .map(|(key, prog, origin)| {
+                *index.entry(key).or_insert_with(|| {
+                    programs.push((prog, origin));
+                    programs.len() as u32 - 1
+                })
+            })
+            .collect();
+        for (i, id) in part.cells {
+            cell[i as usize] = ids[id as usize];
+        }
+        for (i, v) in part.far {
+            cell[i as usize] = FAR;
+            far[i as usize] = v;
+        }
+    }
+    if !programs.iter().all(|(p, _)| fits(p)) {
         return None;
     }
     Some(Cells {
         bound,
         half,
         side,
-        cell: b.cell,
-        far: b.far,
-        programs: b.programs,
+        cell,
+        far,
+        programs,
         outside,
         prune_ms: start.elapsed().as_secs_f64() * 1e3,
     })
 }
 
-struct GridBuilder {
+/// Where the grid's cells are.
+struct Geometry {
     min: DVec3,
     cell_side: f64,
     side: u32,
-    cell: Vec<u32>,
-    far: Vec<f64>,
-    programs: Vec<(Program, Vec<u32>)>,
-    /// Scene indices (and soft-object key counts) of a program → its index.
+}
+
+/// The cells one block of the grid filled: (cell, program in `programs`), far cells
+/// (cell, centre bound), and its distinct programs with their keys.
+#[derive(Default)]
+struct Part {
+    cells: Vec<(u32, u32)>,
+    far: Vec<(u32, f64)>,
+    programs: Vec<(Vec<u32>, Program, Vec<u32>)>,
     index: HashMap<Vec<u32>, u32>,
 }
 
-impl GridBuilder {
-    /// Fills the block of `size`³ cells at `at` (cell coordinates) from `parent`, the program
-    /// pruned for a ball around the enclosing block.
-    fn refine(&mut self, parent: &Pruned, at: [u32; 3], size: u32) {
-        let extent = self.cell_side * size as f64;
-        let center = self.min
-            + DVec3::new(at[0] as f64, at[1] as f64, at[2] as f64) * self.cell_side
-            + DVec3::splat(0.5 * extent);
-        let ball = 0.5 * extent * 3f64.sqrt() * BALL;
-        let mut pruned = prune(&parent.prog, center, ball, false);
-        let v = pruned.center_value;
-        if v.is_finite() && v.abs() > 2.0 * ball {
-            // The surface is farther than the ball: every cell of the block gets the bound
-            // at its own centre, through the block's (at least a ball more than its
-            // half-diagonal, so never a hit).
-            let s = self.side as usize;
-            for z in at[2]..at[2] + size {
-                for y in at[1]..at[1] + size {
-                    for x in at[0]..at[0] + size {
-                        let c = self.min
-                            + (DVec3::new(x as f64, y as f64, z as f64) + 0.5) * self.cell_side;
-                        let i = x as usize + s * (y as usize + s * z as usize);
-                        self.cell[i] = FAR;
-                        self.far[i] = v.signum() * (v.abs() - (c - center).length());
-                    }
-                }
-            }
-            return;
-        }
-        // Indices in the scene's program, through the parent's.
-        for o in &mut pruned.origin {
-            *o = parent.origin[*o as usize];
-        }
-        if size == 1 || cost(&pruned.prog) <= LEAF_COST {
-            let id = self.intern(pruned);
-            for z in at[2]..at[2] + size {
-                for y in at[1]..at[1] + size {
-                    for x in at[0]..at[0] + size {
-                        let s = self.side as usize;
-                        self.cell[x as usize + s * (y as usize + s * z as usize)] = id;
-                    }
-                }
-            }
-            return;
-        }
-        let h = size / 2;
-        for k in 0..8u32 {
-            let sub = [
-                at[0] + h * (k & 1),
-                at[1] + h * ((k >> 1) & 1),
-                at[2] + h * (k >> 2),
-            ];
-            self.refine(&pruned, sub, h);
-        }
-    }
-
+impl Part {
     fn intern(&mut self, p: Pruned) -> u32 {
         let mut key = p.origin.clone();
         // Soft objects may have lost keys: their subset is part of the identity.
@@ -219,9 +210,77 @@ impl GridBuilder {
             return id;
         }
         let id = self.programs.len() as u32;
-        self.programs.push((p.prog, p.origin));
-        self.index.insert(key, id);
+        self.index.insert(key.clone(), id);
+        self.programs.push((key, p.prog, p.origin));
         id
+    }
+}
+
+impl Geometry {
+    fn cells(&self, at: [u32; 3], size: u32) -> impl Iterator<Item = ([u32; 3], u32)> + '_ {
+        let s = self.side;
+        (at[2]..at[2] + size).flat_map(move |z| {
+            (at[1]..at[1] + size).flat_map(move |y| {
+                (at[0]..at[0] + size).map(move |x| ([x, y, z], x + s * (y + s * z)))
+            })
+        })
+    }
+
+    /// Fills the block of `size`³ cells at `at` (cell coordinates) from `parent`, the program
+    /// pruned for a ball around the enclosing block. Blocks of `split` cells are not
+    /// refined here but handed to `tasks` (with their parent's program).
+    fn refine(
+        &self,
+        parent: &Pruned,
+        at: [u32; 3],
+        size: u32,
+        split: u32,
+        part: &mut Part,
+        tasks: &mut Vec<(Arc<Pruned>, [u32; 3], u32)>,
+    ) {
+        let extent = self.cell_side * size as f64;
+        let center = self.min
+            + DVec3::new(at[0] as f64, at[1] as f64, at[2] as f64) * self.cell_side
+            + DVec3::splat(0.5 * extent);
+        let ball = 0.5 * extent * 3f64.sqrt() * BALL;
+        let mut pruned = prune(&parent.prog, center, ball, false);
+        let v = pruned.center_value;
+        if v.is_finite() && v.abs() > 2.0 * ball {
+            // The surface is farther than the ball: every cell of the block gets the bound
+            // at its own centre, through the block's (at least a ball more than its
+            // half-diagonal, so never a hit).
+            for ([x, y, z], i) in self.cells(at, size) {
+                let c =
+                    self.min + (DVec3::new(x as f64, y as f64, z as f64) + 0.5) * self.cell_side;
+                part.far
+                    .push((i, v.signum() * (v.abs() - (c - center).length())));
+            }
+            return;
+        }
+        // Indices in the scene's program, through the parent's.
+        for o in &mut pruned.origin {
+            *o = parent.origin[*o as usize];
+        }
+        if size == 1 || cost(&pruned.prog) <= LEAF_COST {
+            let id = part.intern(pruned);
+            part.cells
+                .extend(self.cells(at, size).map(|(_, i)| (i, id)));
+            return;
+        }
+        let h = size / 2;
+        let pruned = Arc::new(pruned);
+        for k in 0..8u32 {
+            let sub = [
+                at[0] + h * (k & 1),
+                at[1] + h * ((k >> 1) & 1),
+                at[2] + h * (k >> 2),
+            ];
+            if h == split {
+                tasks.push((pruned.clone(), sub, h));
+            } else {
+                self.refine(&pruned, sub, h, split, part, tasks);
+            }
+        }
     }
 }
 

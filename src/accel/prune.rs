@@ -16,7 +16,7 @@
 //! of the keys that reach the ball (Hart Sect. 2.5.4's local constants). Their values are
 //! then bounds only inside the ball, which the evaluator enforces (`eval::Local::valid_in`).
 
-use crate::compile::{Bound, Instr, Op, Program, SoftKeyData};
+use crate::compile::{Bound, Op, Program, SoftKeyData};
 use crate::eval::Evaluator;
 use crate::eval::prims::{CUBIC_LIP_TIMES_R, WYVILL_LIP_TIMES_R};
 use crate::scene::{BlendMode, BlendOp, Falloff};
@@ -435,13 +435,14 @@ impl Builder<'_> {
     fn build_inner(&mut self, i: usize) -> u32 {
         let src = self.src;
         let all = src.kids(i);
-        let kids: Vec<u32> = if all.len() > 1 {
+        let kept = if all.len() > 1 {
             std::mem::take(&mut self.kept[i])
         } else {
-            all.to_vec()
+            Vec::new()
         };
-        let op = &src.code[i].op;
-        let passes = match op {
+        let kids: &[u32] = if all.len() > 1 { &kept } else { all };
+        let instr = &src.code[i];
+        let passes = match &instr.op {
             Op::Union | Op::Intersection | Op::Difference => true,
             Op::Blend { inv_lip, .. } => *inv_lip == 1.0,
             _ => false,
@@ -450,32 +451,26 @@ impl Builder<'_> {
             return self.build(kids[0] as usize);
         }
         let idx = self.out.code.len() as u32;
-        let instr = &src.code[i];
-        let replaced = self
-            .soft
-            .iter()
-            .position(|(j, _)| *j == i)
-            .map(|at| self.soft.swap_remove(at).1);
-        let op = match replaced {
-            Some((op, local)) => {
-                self.local |= local;
-                op
-            }
-            None => instr.op.clone(),
-        };
+        let mut copy = instr.clone();
+        if let Some(at) = self.soft.iter().position(|(j, _)| *j == i) {
+            let (op, local) = self.soft.swap_remove(at).1;
+            self.local |= local;
+            copy.op = op;
+        }
         if instr.pt_in != instr.pt_out {
             self.out.domain.push(idx);
         }
-        self.out.code.push(Instr {
-            op,
-            kids: (0, 0),
-            ..instr.clone()
-        });
+        self.out.code.push(copy);
         self.origin.push(i as u32);
-        let new_kids: Vec<u32> = kids.iter().map(|&k| self.build(k as usize)).collect();
-        let a = self.out.children.len() as u32;
-        self.out.children.extend(new_kids);
-        self.out.code[idx as usize].kids = (a, self.out.children.len() as u32);
+        // The node's children take consecutive slots, filled as their subtrees are built
+        // (which append their own children after them).
+        let a = self.out.children.len();
+        self.out.children.resize(a + kids.len(), 0);
+        for (j, &k) in kids.iter().enumerate() {
+            let built = self.build(k as usize);
+            self.out.children[a + j] = built;
+        }
+        self.out.code[idx as usize].kids = (a as u32, (a + kids.len()) as u32);
         idx
     }
 }

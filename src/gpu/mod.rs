@@ -6,9 +6,11 @@
 mod context;
 pub mod heat;
 mod renderer;
+mod warmer;
 
 pub use context::{GpuContext, GpuError, PREVIEW_STORAGE_BUFFERS};
 pub use renderer::{
-    BuildReport, GpuFrame, LEVEL_BLOCKS, MAX_SAMPLES, PresentMode, ProgressState, Renderer,
-    SceneUpload,
+    BuildReport, GpuFrame, LEVEL_BLOCKS, MAX_SAMPLES, Pipelines, PresentMode, ProgressState,
+    Renderer, SceneUpload,
 };
+pub use warmer::Warmer;

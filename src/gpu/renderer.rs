@@ -153,7 +153,9 @@ impl SceneUpload {
     }
 }
 
-struct Pipelines {
+/// A scene's compiled pipelines, as [`Renderer::warm`] hands them from one renderer to
+/// another on the same device.
+pub struct Pipelines {
     /// Parameters are bound as a uniform buffer (else as a storage buffer).
     uniform_params: bool,
     trace: wgpu::ComputePipeline,
@@ -315,6 +317,31 @@ impl Renderer {
             })
         };
         let pipeline_layouts = [pipeline_layout(&layouts[0]), pipeline_layout(&layouts[1])];
+        Renderer::with_layouts(
+            ctx.device.clone(),
+            ctx.queue.clone(),
+            layouts,
+            pipeline_layouts,
+        )
+    }
+
+    /// A renderer of its own (buffers, cache, state) sharing this one's device and layouts:
+    /// the pipelines it builds ([`Renderer::warm`]) bind to this one's buffers.
+    pub fn twin(&self) -> Renderer {
+        Renderer::with_layouts(
+            self.device.clone(),
+            self.queue.clone(),
+            self.layouts.clone(),
+            self.pipeline_layouts.clone(),
+        )
+    }
+
+    fn with_layouts(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        layouts: [wgpu::BindGroupLayout; 2],
+        pipeline_layouts: [wgpu::PipelineLayout; 2],
+    ) -> Renderer {
         let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("zeno frame"),
             size: std::mem::size_of::<FrameUniforms>() as u64,
@@ -344,7 +371,7 @@ impl Renderer {
             node_budget: NODE_BUDGET,
             eval_cost: 1,
             trace_dispatches: 0,
-            queue: ctx.queue.clone(),
+            queue,
             layouts,
             pipeline_layouts,
             cache: HashMap::new(),
@@ -425,6 +452,37 @@ impl Renderer {
         rays += (MAX_SAMPLES as f64 - full_done).max(0.0) * w * h;
         let ns = self.mean_ns_per_ray.unwrap_or(self.ns_per_ray);
         Duration::from_secs_f64(rays * ns * 1e-9)
+    }
+
+    /// Builds the pipelines of `up` and runs them once on a 1x1 image, so that drivers that
+    /// compile at the first dispatch (lavapipe) have compiled them: what a background thread
+    /// does with a [`Renderer::twin`] while the editor's renderer keeps drawing. The result
+    /// goes to [`Renderer::adopt`].
+    pub fn warm(&mut self, up: &SceneUpload) -> Result<Arc<Pipelines>, String> {
+        let report = self.set_scene(up);
+        if let Some(e) = report.error {
+            return Err(e);
+        }
+        self.set_size(1, 1);
+        self.render_pass(1);
+        self.present(PresentMode::Shaded, 1.0);
+        self.current
+            .clone()
+            .ok_or_else(|| "no pipeline".to_string())
+    }
+
+    /// Takes pipelines a twin built for the topology `hash`: a later `set_scene` of that
+    /// topology builds nothing.
+    pub fn adopt(&mut self, hash: u64, pipelines: Arc<Pipelines>) {
+        if let std::collections::hash_map::Entry::Vacant(e) = self.cache.entry(hash) {
+            e.insert(pipelines);
+            self.builds += 1;
+        }
+    }
+
+    /// Whether `set_scene` of a scene with this topology would find its pipelines built.
+    pub fn has_pipelines(&self, hash: u64) -> bool {
+        self.cache.contains_key(&hash)
     }
 
     /// Builds (or finds in the cache) the pipelines of `source`. On failure the previous

@@ -11,11 +11,12 @@ mod inspector;
 mod manipulate;
 pub mod orbit;
 mod panels;
+mod uploads;
 pub mod viewport;
 
 use crate::compile::compile;
 use crate::document::{Document, NodePath, Step};
-use crate::gpu::{PresentMode, SceneUpload};
+use crate::gpu::PresentMode;
 use crate::scene;
 use eframe::egui;
 use export::{Export, ExportSettings};
@@ -116,7 +117,7 @@ pub struct App {
     renaming: Option<panels::Renaming>,
     pub orbit: Orbit,
     pub prefs: Prefs,
-    upload: Arc<SceneUpload>,
+    uploads: uploads::Uploads,
     /// The compiled program of the last valid scene (revision `upload_revision`).
     program: Arc<crate::compile::Program>,
     upload_revision: u64,
@@ -212,7 +213,7 @@ impl App {
         let root_uid = doc.uid(&[]);
         App {
             orbit: Orbit::from_camera(&scene.camera),
-            upload: Arc::new(SceneUpload::new(&scene, &prog)),
+            uploads: uploads::Uploads::new(&scene, &prog),
             program: Arc::new(prog),
             upload_revision: doc.revision,
             export_settings: ExportSettings::for_document(&scene, &doc.suggested_path()),
@@ -436,10 +437,11 @@ impl App {
     }
 
     fn sync_upload(&mut self) {
+        self.uploads.poll();
         if self.upload_revision != self.doc.revision {
             let scene = self.doc.scene();
             let prog = compile(&scene.root, scene.render.max_distance());
-            self.upload = Arc::new(SceneUpload::new(scene, &prog));
+            self.uploads.update(scene, &prog);
             self.program = Arc::new(prog);
             self.upload_revision = self.doc.revision;
             self.changed_at = Instant::now();
@@ -718,8 +720,12 @@ impl eframe::App for App {
         self.update_title(&ctx);
         // Refine while the progressive sequence runs; once it has converged, frames come
         // only from input (and the file watcher, the export's progress, a pending autosave).
-        if !self.preview_status().progress.finished() {
+        let s = self.preview_status();
+        if !s.progress.finished() || s.compiling {
             ctx.request_repaint();
+        }
+        if self.uploads.building() {
+            ctx.request_repaint_after(Duration::from_millis(30));
         }
         if self.export.is_some() || self.native.is_some() {
             ctx.request_repaint_after(Duration::from_millis(100));
@@ -843,8 +849,9 @@ impl App {
             PresentMode::Shaded
         };
         let frame = ViewportFrame {
-            revision: self.upload_revision,
-            upload: self.upload.clone(),
+            revision: self.uploads.generation,
+            upload: self.uploads.current.clone(),
+            quick: self.uploads.quick.clone(),
             camera: self.orbit.camera(),
             origin: [
                 (rect.min.x * ppp).round().max(0.0) as u32,

@@ -167,6 +167,9 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
                     ui.label(format!("· edit to frame {:.0} ms", t.as_secs_f64() * 1e3));
                 }
             }
+            if s.compiling {
+                ui.label("· compiling the scene's shader in the background");
+            }
             if let Some(e) = &s.error {
                 ui.colored_label(egui::Color32::LIGHT_RED, format!("shader error: {e}"));
             }

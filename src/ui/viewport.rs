@@ -4,7 +4,7 @@
 
 use super::grid::{GridUniforms, OVERLAY_WGSL};
 use crate::gpu::{
-    GpuContext, PREVIEW_STORAGE_BUFFERS, PresentMode, ProgressState, Renderer, SceneUpload,
+    GpuContext, PREVIEW_STORAGE_BUFFERS, PresentMode, ProgressState, Renderer, SceneUpload, Warmer,
 };
 use crate::scene::Camera;
 use eframe::egui_wgpu::{self, CallbackResources, CallbackTrait, ScreenDescriptor};
@@ -27,12 +27,19 @@ pub struct PreviewStatus {
     pub eta: Option<Duration>,
     /// How long the latest sequence took to converge, once it has.
     pub converged_after: Option<Duration>,
+    /// The scene's pipeline is being compiled in the background (the viewport shows the
+    /// interpreter's image meanwhile, or the previous scene's).
+    pub compiling: bool,
 }
 
 /// Sent with every paint callback: the scene (by revision), camera and display settings.
 pub struct ViewportFrame {
+    /// Changes whenever `upload` does.
     pub revision: u64,
     pub upload: Arc<SceneUpload>,
+    /// The looped interpreter's upload of the same scene: shown while `upload`'s pipeline
+    /// is compiled in the background, when its own is built.
+    pub quick: Option<Arc<SceneUpload>>,
     pub camera: Camera,
     /// Top-left corner of the viewport in framebuffer pixels, and its size in pixels.
     pub origin: [u32; 2],
@@ -56,7 +63,12 @@ pub struct ViewportFrame {
 /// GPU state kept across frames in the callback resources.
 pub struct ViewportResources {
     renderer: Renderer,
+    /// Builds pipelines off the UI thread.
+    warmer: Warmer,
+    /// The revision whose final upload the renderer has, and the upload it draws (the
+    /// final one or the quick one).
     revision: u64,
+    shown: Option<Arc<SceneUpload>>,
     camera: Option<Camera>,
     device: wgpu::Device,
     copy: wgpu::ComputePipeline,
@@ -144,6 +156,18 @@ fn fs(@builtin(position) pos: vec4<f32>) -> @location(0) vec4<f32> {
 ";
 
 impl ViewportResources {
+    /// Draws `up` from now on (its pipeline built, found, or failing with its error kept).
+    fn apply(&mut self, up: &Arc<SceneUpload>, changed_at: Instant, status: &mut PreviewStatus) {
+        let report = self.renderer.set_scene(up);
+        if report.rebuilt {
+            status.build_ms = report.build_ms;
+        }
+        status.error = self.renderer.last_error.clone();
+        self.shown = Some(up.clone());
+        self.camera = Some(up.camera.clone());
+        self.waiting_since = Some(changed_at);
+    }
+
     /// The viewport's GPU state on the editor's device; an error (in words) when the device
     /// cannot run the preview.
     pub fn new(rs: &egui_wgpu::RenderState) -> Result<ViewportResources, String> {
@@ -296,8 +320,11 @@ impl ViewportResources {
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
+        let renderer = Renderer::new(ctx);
         ViewportResources {
-            renderer: Renderer::new(ctx),
+            warmer: Warmer::new(&renderer),
+            shown: None,
+            renderer,
             grid_uniforms,
             revision: 0,
             camera: None,
@@ -401,17 +428,40 @@ impl CallbackTrait for ViewportFrame {
         };
         let start = Instant::now();
         let mut status = self.status.lock().map(|s| s.clone()).unwrap_or_default();
+        res.warmer.poll(&mut res.renderer);
+        status.compiling = false;
         if res.revision != self.revision {
-            let report = res.renderer.set_scene(&self.upload);
-            if report.rebuilt {
-                status.build_ms = report.build_ms;
+            let hash = self.upload.shader.topology_hash;
+            // At the start there is nothing else to show: build it here.
+            let ready =
+                res.renderer.has_pipelines(hash) || res.warmer.failed(hash) || res.shown.is_none();
+            if ready {
+                res.apply(&self.upload, self.changed_at, &mut status);
+                res.revision = self.revision;
+                // The interpreter's pipeline for these kinds of node, ready for the next
+                // structural edit that keeps them.
+                if let Some(q) = &self.quick
+                    && !res.renderer.has_pipelines(q.shader.topology_hash)
+                {
+                    res.warmer.request(q);
+                }
+            } else {
+                res.warmer.request(&self.upload);
+                status.compiling = true;
+                if let Some(q) = &self.quick {
+                    let shown = res.shown.as_ref().is_some_and(|s| Arc::ptr_eq(s, q));
+                    if res.renderer.has_pipelines(q.shader.topology_hash) {
+                        if !shown {
+                            res.apply(q, self.changed_at, &mut status);
+                        }
+                    } else {
+                        // For the next edit of these kinds of node.
+                        res.warmer.request(q);
+                    }
+                }
             }
-            status.error = res.renderer.last_error.clone();
-            status.builds = res.renderer.builds;
-            res.revision = self.revision;
-            res.camera = Some(self.upload.camera.clone());
-            res.waiting_since = Some(self.changed_at);
         }
+        status.builds = res.renderer.builds;
         if res.camera.as_ref() != Some(&self.camera) {
             res.renderer.set_camera(&self.camera);
             res.camera = Some(self.camera.clone());
