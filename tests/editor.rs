@@ -99,9 +99,18 @@ fn the_viewport_renders_and_edits_rebuild_only_on_structure() {
         "value edits keep the pipeline"
     );
 
-    // A structural edit: a new node kind means a new shader.
+    // A structural edit: a new node kind means a new shader, built on the pipeline thread
+    // while the window goes on (a liveness bound, not a timing).
     let p = h.state_mut().doc.add(&[], "torus").expect("added");
-    frame(&mut h, 3);
+    frame(&mut h, 1);
+    for _ in 0..3000 {
+        if !h.state().preview_status().compiling {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        frame(&mut h, 1);
+    }
+    frame(&mut h, 2);
     let s = h.state().preview_status();
     assert_eq!(s.builds, 2, "structural edits rebuild");
     assert!(s.error.is_none());

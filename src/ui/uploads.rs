@@ -1,9 +1,8 @@
-//! What the editor hands the viewport after each edit, without blocking the window: the
-//! scene's final upload, built on a thread where it takes long (a large scene's grid of
-//! pruned programs: 2 s for the molecule), and after a structural edit the looped
-//! interpreter's upload of the same program, whose pipeline depends only on the set of node
-//! kinds and so is often built already: the viewport shows that first while the final
-//! pipeline compiles in the background (`gpu::Warmer`).
+//! What the editor hands the viewport after each edit, without blocking the window. A large
+//! scene's grid of pruned programs (2 s for the molecule) is built on a thread, and the
+//! looped interpreter's upload of the same program, which needs no grid, is shown
+//! meanwhile; its pipeline depends only on the set of node kinds, so it is often built
+//! already. Final pipelines compile in the background (`gpu::Warmer`).
 
 use crate::compile::Program;
 use crate::compile::wgsl::{self, Code};
@@ -16,7 +15,7 @@ pub struct Uploads {
     /// What the viewport applies: the final upload, or while that is being built the
     /// quick one (or the unpruned code).
     pub current: Arc<SceneUpload>,
-    /// The looped interpreter's upload of the scene, where its final code is another.
+    /// While a grid is (or was) built on a thread: the upload shown until it is there.
     pub quick: Option<Arc<SceneUpload>>,
     /// Changes whenever `current` does.
     pub generation: u64,
@@ -64,10 +63,8 @@ impl Uploads {
             self.current = quick.clone();
             self.quick = Some(quick);
         } else {
-            // Scenes below the grid's size: the looped upload costs a fraction of a
-            // millisecond, so every edit brings one.
             self.current = Arc::new(SceneUpload::with_code(scene, prog, code));
-            self.quick = (code != Code::Looped && wgsl::looped::fits(prog)).then(looped);
+            self.quick = None;
         }
         self.generation += 1;
     }

@@ -37,8 +37,9 @@ pub struct ViewportFrame {
     /// Changes whenever `upload` does.
     pub revision: u64,
     pub upload: Arc<SceneUpload>,
-    /// The looped interpreter's upload of the same scene: shown while `upload`'s pipeline
-    /// is compiled in the background, when its own is built.
+    /// The looped interpreter's upload of the same scene (large scenes, whose grid is built
+    /// on a thread): shown while `upload`'s pipeline is compiled in the background, when
+    /// its own is built.
     pub quick: Option<Arc<SceneUpload>>,
     pub camera: Camera,
     /// Top-left corner of the viewport in framebuffer pixels, and its size in pixels.
@@ -438,25 +439,13 @@ impl CallbackTrait for ViewportFrame {
             if ready {
                 res.apply(&self.upload, self.changed_at, &mut status);
                 res.revision = self.revision;
-                // The interpreter's pipeline for these kinds of node, ready for the next
-                // structural edit that keeps them.
-                if let Some(q) = &self.quick
-                    && !res.renderer.has_pipelines(q.shader.topology_hash)
-                {
-                    res.warmer.request(q);
-                }
             } else {
                 res.warmer.request(&self.upload);
                 status.compiling = true;
                 if let Some(q) = &self.quick {
                     let shown = res.shown.as_ref().is_some_and(|s| Arc::ptr_eq(s, q));
-                    if res.renderer.has_pipelines(q.shader.topology_hash) {
-                        if !shown {
-                            res.apply(q, self.changed_at, &mut status);
-                        }
-                    } else {
-                        // For the next edit of these kinds of node.
-                        res.warmer.request(q);
+                    if !shown && res.renderer.has_pipelines(q.shader.topology_hash) {
+                        res.apply(q, self.changed_at, &mut status);
                     }
                 }
             }
