@@ -14,7 +14,6 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use zeno::compile::compile;
-use zeno::compile::wgsl::Code;
 use zeno::document::Document;
 use zeno::gpu::{GpuContext, PresentMode, Renderer, SceneUpload, Warmer};
 
@@ -213,68 +212,54 @@ fn main() {
         doc.add(&[], kind).expect("add");
         row(&format!("+{kind}"), refresh(&mut r, &doc, start));
     }
-    // As the editor does them: the looped interpreter's pipeline for the scene's kinds of
-    // node draws the first frames while the final pipeline compiles on a thread
-    // (`gpu::Warmer`), which replaces it once built. Edits that keep the kinds (another
-    // sphere, a copy) find the interpreter built; the last column is when the final
-    // pipeline took over, the one before when its 1/8 frame was complete.
+    // As the editor does them: the final pipeline compiles on the warmer's thread
+    // (`gpu::Warmer`; on a software adapter on a device of its own, as the viewport
+    // chooses) while the window goes on drawing the previous image; then the renderer takes
+    // the new scene. Columns: the longest frame of the preview's while it waited (how long
+    // the window stood still at most), when the new scene was applied, when its first frame
+    // and its complete 1/8 frame were presented.
     println!(
-        "{:<12} {:>10} {:>14} {:>16} {:>10}",
-        "in editor", "applied ms", "first frame ms", "1/8 complete ms", "final ms"
+        "{:<12} {:>14} {:>10} {:>14} {:>16}",
+        "background", "longest ms", "applied ms", "first frame ms", "1/8 complete ms"
     );
-    let mut warmer = Warmer::new(&r);
-    let warm_up = |r: &mut Renderer, w: &mut Warmer, up: &Arc<SceneUpload>| {
-        w.request(up);
-        while !r.has_pipelines(up.shader.topology_hash) {
-            std::thread::sleep(Duration::from_millis(5));
-            w.poll(r);
-        }
-    };
-    let scene = doc.scene();
-    let prog = compile(&scene.root, scene.render.max_distance());
-    warm_up(
-        &mut r,
-        &mut warmer,
-        &Arc::new(SceneUpload::with_code(scene, &prog, Code::Looped)),
-    );
+    let own = (ctx.info.device_type == wgpu::DeviceType::Cpu)
+        .then(|| GpuContext::headless().ok())
+        .flatten();
+    let mut warmer = own
+        .as_ref()
+        .map_or_else(|| Warmer::new(&r), Warmer::on_device);
     for kind in ["sphere", "box", "torus", "sphere"] {
         let start = Instant::now();
         doc.add(&[], kind).expect("add");
         let scene = doc.scene();
         let prog = compile(&scene.root, scene.render.max_distance());
         let fin = Arc::new(SceneUpload::new(scene, &prog));
-        let quick = Arc::new(SceneUpload::with_code(scene, &prog, Code::Looped));
+        let hash = fin.shader.topology_hash;
+        let mut longest = 0.0f64;
         warmer.request(&fin);
-        if !r.has_pipelines(quick.shader.topology_hash) {
-            // A kind the interpreter had not seen: it compiles first.
-            warm_up(&mut r, &mut warmer, &quick);
+        while !r.has_pipelines(hash) && !warmer.settled(hash) {
+            // A converged preview does no GPU work: this frame is the window's.
+            let t = Instant::now();
+            r.step(BUDGET, PresentMode::Shaded, 1.0);
+            std::thread::sleep(Duration::from_millis(16));
+            longest = longest.max(t.elapsed().as_secs_f64() * 1e3);
+            warmer.poll(&mut r);
         }
-        r.set_scene(&quick);
+        r.set_scene(&fin);
         let applied = start.elapsed().as_secs_f64() * 1e3;
         let mut first = None;
-        let mut fin_at = None;
         let complete = loop {
-            warmer.poll(&mut r);
-            if fin_at.is_none() && r.has_pipelines(fin.shader.topology_hash) {
-                // The editor switches as soon as the final pipeline is built.
-                r.set_scene(&fin);
-                fin_at = Some(start.elapsed().as_secs_f64() * 1e3);
-            }
             r.step(BUDGET, PresentMode::Shaded, 1.0);
             let ms = start.elapsed().as_secs_f64() * 1e3;
             first.get_or_insert(ms);
-            if fin_at.is_some() && r.progress().level >= 1 {
+            if r.progress().level >= 1 {
                 break ms;
             }
         };
-        row(
-            &format!("+{kind}"),
-            [
-                applied,
-                first.unwrap_or(complete),
-                complete,
-                fin_at.unwrap_or(complete),
-            ],
+        println!(
+            "{:<12} {longest:>14.1} {applied:>10.1} {:>14.1} {complete:>16.1}",
+            format!("+{kind}"),
+            first.unwrap_or(complete)
         );
     }
 }

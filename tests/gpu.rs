@@ -493,7 +493,8 @@ fn bounded_dispatches_resume_rays_exactly() {
 
 /// Pipelines built on a background thread (`Warmer`, over a twin renderer) draw in the
 /// editor's renderer without a build there, the same frame bit for bit; a scene whose
-/// pipeline fails is reported back so the renderer builds it itself and keeps the error.
+/// pipeline fails is reported back so the renderer builds it itself and keeps the error;
+/// a warmer on its own device reports the scene primed, for the renderer to build.
 #[test]
 fn pipelines_warmed_off_thread_draw_without_a_build() {
     let Some(ctx) = context() else { return };
@@ -552,5 +553,23 @@ fn pipelines_warmed_off_thread_draw_without_a_build() {
     assert!(warmer.failed(broken.shader.topology_hash));
     assert!(!r.has_pipelines(broken.shader.topology_hash));
     assert!(r.set_scene(&broken).error.is_some());
+    assert_eq!(frame_of(&mut r).rgba, reference.rgba);
+
+    // On a device of its own the warmer only primes the driver: the scene comes back
+    // settled, and the renderer builds it itself, to the same frame.
+    let own = zeno::gpu::GpuContext::headless().expect("a second device");
+    let mut warmer = Warmer::on_device(&own);
+    let mut r = Renderer::new(&ctx);
+    warmer.request(&up);
+    while !warmer.settled(hash) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the warmer never answered"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+        warmer.poll(&mut r);
+    }
+    assert!(!warmer.failed(hash) && !r.has_pipelines(hash));
+    assert!(r.set_scene(&up).rebuilt);
     assert_eq!(frame_of(&mut r).rgba, reference.rgba);
 }

@@ -1,15 +1,27 @@
 //! Pipelines built off the editor's thread. A structural edit needs a new pipeline, and
-//! lavapipe compiles one only at its first dispatch (1-2.5 s for the assets): done on the
-//! UI thread, that froze the window. A [`Warmer`] owns a [`Renderer::twin`] on a thread of
-//! its own, builds and runs each requested scene's pipelines there, and hands them to the
-//! editor's renderer ([`Renderer::adopt`]), which meanwhile keeps drawing what it has.
+//! lavapipe compiles one only at its first dispatch (1.6-2.6 s for the assets): done on the
+//! UI thread, that froze the window. A [`Warmer`] owns a renderer on a thread of its own,
+//! builds and runs each requested scene's pipelines there, while the editor's renderer
+//! keeps drawing what it has.
+//!
+//! - [`Warmer::new`]: a [`Renderer::twin`] on the editor's device, whose pipelines the
+//!   editor's renderer adopts ([`Renderer::adopt`]): the whole compile leaves the UI thread.
+//! - [`Warmer::on_device`]: a renderer on a device of its own. Lavapipe runs each device's
+//!   work, its lazy compiles included, on one queue thread, so a twin's compile held up the
+//!   editor's frames as much as compiling there did; on a second device the editor goes on
+//!   drawing, and once the compile is done its own build finds the driver's shader cache
+//!   filled (measured: 250-320 ms instead of 2.1-2.5 s, with Mesa's cache on, as it is by
+//!   default). Pipelines do not move between devices: the warmer only reports the scene
+//!   *primed*.
 
+use super::GpuContext;
 use super::renderer::{Pipelines, Renderer, SceneUpload};
 use std::collections::HashSet;
-use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
 use std::sync::{Arc, Mutex};
 
-type Built = (u64, Result<Arc<Pipelines>, String>);
+/// A topology's pipelines (`None` from a warmer on another device), or the build's error.
+type Built = (u64, Result<Option<Arc<Pipelines>>, String>);
 
 pub struct Warmer {
     jobs: Sender<Arc<SceneUpload>>,
@@ -20,19 +32,30 @@ pub struct Warmer {
     /// Topologies whose build failed: the editor's renderer builds those itself, to keep
     /// the error and the last good pipeline as it always does.
     failed: HashSet<u64>,
+    /// Topologies built on the warmer's own device: the editor's renderer builds them
+    /// itself, from the driver's cache.
+    primed: HashSet<u64>,
 }
 
 impl Warmer {
     /// A warmer building for `r`'s device and layouts.
     pub fn new(r: &Renderer) -> Warmer {
-        let mut twin = r.twin();
+        Warmer::spawn(r.twin(), true)
+    }
+
+    /// A warmer on a device of its own (see the module's notes).
+    pub fn on_device(ctx: &GpuContext) -> Warmer {
+        Warmer::spawn(Renderer::new(ctx), false)
+    }
+
+    fn spawn(mut twin: Renderer, adoptable: bool) -> Warmer {
         let (jobs, inbox) = channel::<Arc<SceneUpload>>();
         let (outbox, done) = channel();
         std::thread::Builder::new()
             .name("zeno pipelines".into())
             .spawn(move || {
                 while let Ok(up) = inbox.recv() {
-                    let built = twin.warm(&up);
+                    let built = twin.warm(&up).map(|p| adoptable.then_some(p));
                     if outbox.send((up.shader.topology_hash, built)).is_err() {
                         return;
                     }
@@ -44,12 +67,16 @@ impl Warmer {
             done: Mutex::new(done),
             pending: HashSet::new(),
             failed: HashSet::new(),
+            primed: HashSet::new(),
         }
     }
 
-    /// Asks for `up`'s pipelines unless they are on their way.
+    /// Asks for `up`'s pipelines unless they are on their way or settled.
     pub fn request(&mut self, up: &Arc<SceneUpload>) {
         let hash = up.shader.topology_hash;
+        if self.settled(hash) {
+            return;
+        }
         if self.pending.insert(hash) && self.jobs.send(up.clone()).is_err() {
             // The thread is gone: the editor's renderer will build it itself.
             self.pending.remove(&hash);
@@ -59,18 +86,35 @@ impl Warmer {
 
     /// Hands the pipelines built since the last call to `r`.
     pub fn poll(&mut self, r: &mut Renderer) {
-        let built: Vec<Built> = match self.done.lock() {
-            Ok(rx) => rx.try_iter().collect(),
-            Err(_) => Vec::new(),
+        let (built, gone) = match self.done.lock() {
+            Ok(rx) => {
+                let mut built = Vec::new();
+                let gone = loop {
+                    match rx.try_recv() {
+                        Ok(b) => built.push(b),
+                        Err(TryRecvError::Empty) => break false,
+                        Err(TryRecvError::Disconnected) => break true,
+                    }
+                };
+                (built, gone)
+            }
+            Err(_) => (Vec::new(), true),
         };
         for (hash, built) in built {
             self.pending.remove(&hash);
             match built {
-                Ok(p) => r.adopt(hash, p),
+                Ok(Some(p)) => r.adopt(hash, p),
+                Ok(None) => {
+                    self.primed.insert(hash);
+                }
                 Err(_) => {
                     self.failed.insert(hash);
                 }
             }
+        }
+        if gone {
+            // The thread died (a driver panic): nothing pending will come back.
+            self.failed.extend(self.pending.drain());
         }
     }
 
@@ -82,5 +126,11 @@ impl Warmer {
     /// Whether building `hash` here failed (the caller builds it, and reports the error).
     pub fn failed(&self, hash: u64) -> bool {
         self.failed.contains(&hash)
+    }
+
+    /// Whether the caller should now build `hash` itself: its build failed here, or it
+    /// was built on this warmer's own device.
+    pub fn settled(&self, hash: u64) -> bool {
+        self.failed.contains(&hash) || self.primed.contains(&hash)
     }
 }

@@ -190,7 +190,12 @@ impl ViewportResources {
             ));
         }
         let scope = rs.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let res = ViewportResources::with_context(&ctx, rs.target_format);
+        // A software adapter (lavapipe) compiles on each device's one queue thread: the
+        // warmer gets a device of its own there (see `gpu::Warmer`).
+        let own = (ctx.info.device_type == wgpu::DeviceType::Cpu)
+            .then(|| GpuContext::from_adapter(rs.adapter.clone()).ok())
+            .flatten();
+        let res = ViewportResources::assemble(&ctx, rs.target_format, own.as_ref());
         match pollster::block_on(scope.pop()) {
             Some(e) => Err(format!(
                 "the preview failed to start on {}: {e}",
@@ -202,6 +207,15 @@ impl ViewportResources {
 
     /// The viewport's GPU state on `ctx`, drawing into targets of `target_format`.
     pub fn with_context(ctx: &GpuContext, target_format: wgpu::TextureFormat) -> ViewportResources {
+        ViewportResources::assemble(ctx, target_format, None)
+    }
+
+    /// As `with_context`, with the warmer on `own`, a second device of the same adapter.
+    fn assemble(
+        ctx: &GpuContext,
+        target_format: wgpu::TextureFormat,
+        own: Option<&GpuContext>,
+    ) -> ViewportResources {
         let device = &ctx.device;
         // The preview image holds sRGB-encoded bytes: an sRGB target would encode again.
         let source = if target_format.is_srgb() {
@@ -323,7 +337,7 @@ impl ViewportResources {
         });
         let renderer = Renderer::new(ctx);
         ViewportResources {
-            warmer: Warmer::new(&renderer),
+            warmer: own.map_or_else(|| Warmer::new(&renderer), Warmer::on_device),
             shown: None,
             renderer,
             grid_uniforms,
@@ -435,7 +449,7 @@ impl CallbackTrait for ViewportFrame {
             let hash = self.upload.shader.topology_hash;
             // At the start there is nothing else to show: build it here.
             let ready =
-                res.renderer.has_pipelines(hash) || res.warmer.failed(hash) || res.shown.is_none();
+                res.renderer.has_pipelines(hash) || res.warmer.settled(hash) || res.shown.is_none();
             if ready {
                 res.apply(&self.upload, self.changed_at, &mut status);
                 res.revision = self.revision;
