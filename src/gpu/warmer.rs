@@ -17,6 +17,7 @@
 use super::GpuContext;
 use super::renderer::{Pipelines, Renderer, SceneUpload};
 use std::collections::HashSet;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
 use std::sync::{Arc, Mutex};
 
@@ -24,7 +25,12 @@ use std::sync::{Arc, Mutex};
 type Built = (u64, Result<Option<Arc<Pipelines>>, String>);
 
 pub struct Warmer {
-    jobs: Sender<Arc<SceneUpload>>,
+    /// `None` once dropped: closing it ends the thread.
+    jobs: Option<Sender<Arc<SceneUpload>>>,
+    /// Joined on drop, after `stop`: a process must not exit while the driver compiles on
+    /// another thread (lavapipe's LLVM crashed at exit when a test ended mid-compile).
+    thread: Option<std::thread::JoinHandle<()>>,
+    stop: Arc<AtomicBool>,
     /// Behind a lock only because callback resources must be `Sync`.
     done: Mutex<Receiver<Built>>,
     /// Topologies requested and not yet back.
@@ -51,19 +57,28 @@ impl Warmer {
     fn spawn(mut twin: Renderer, adoptable: bool) -> Warmer {
         let (jobs, inbox) = channel::<Arc<SceneUpload>>();
         let (outbox, done) = channel();
-        std::thread::Builder::new()
+        let stop = Arc::new(AtomicBool::new(false));
+        let halt = stop.clone();
+        // A thread that cannot start drops the inbox: every request then fails over to the
+        // caller's own build.
+        let thread = std::thread::Builder::new()
             .name("zeno pipelines".into())
             .spawn(move || {
                 while let Ok(up) = inbox.recv() {
+                    if halt.load(Ordering::Relaxed) {
+                        return;
+                    }
                     let built = twin.warm(&up).map(|p| adoptable.then_some(p));
                     if outbox.send((up.shader.topology_hash, built)).is_err() {
                         return;
                     }
                 }
             })
-            .expect("spawn the pipeline thread");
+            .ok();
         Warmer {
-            jobs,
+            jobs: Some(jobs),
+            thread,
+            stop,
             done: Mutex::new(done),
             pending: HashSet::new(),
             failed: HashSet::new(),
@@ -77,7 +92,9 @@ impl Warmer {
         if self.settled(hash) {
             return;
         }
-        if self.pending.insert(hash) && self.jobs.send(up.clone()).is_err() {
+        let sent =
+            |jobs: &Option<Sender<_>>| jobs.as_ref().is_some_and(|j| j.send(up.clone()).is_ok());
+        if self.pending.insert(hash) && !sent(&self.jobs) {
             // The thread is gone: the editor's renderer will build it itself.
             self.pending.remove(&hash);
             self.failed.insert(hash);
@@ -132,5 +149,15 @@ impl Warmer {
     /// was built on this warmer's own device.
     pub fn settled(&self, hash: u64) -> bool {
         self.failed.contains(&hash) || self.primed.contains(&hash)
+    }
+}
+
+impl Drop for Warmer {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        self.jobs = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
     }
 }
