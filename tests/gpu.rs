@@ -66,7 +66,18 @@ fn tolerance(p: DVec3, value: f64, prog: &Program) -> f64 {
 /// GPU values of `prog` at `pts` against the CPU's, within [`tolerance`]; returns the worst
 /// error / tolerance.
 fn compare_points(r: &mut Renderer, prog: &Program, code: Code, pts: &[DVec3], what: &str) -> f64 {
-    let report = r.set_scene(&upload_for(prog, code));
+    compare_upload(r, &upload_for(prog, code), prog, pts, what)
+}
+
+/// As [`compare_points`], through the upload `up` of `prog`.
+fn compare_upload(
+    r: &mut Renderer,
+    up: &SceneUpload,
+    prog: &Program,
+    pts: &[DVec3],
+    what: &str,
+) -> f64 {
+    let report = r.set_scene(up);
     assert!(report.error.is_none(), "{what}: {:?}", report.error);
     let gpu = r.eval_points(pts);
     assert_eq!(gpu.len(), pts.len());
@@ -163,15 +174,29 @@ fn looped_code_agrees_with_the_cpu_on_random_and_deep_trees() {
     }
 }
 
+/// Which upload of a scene a comparison draws.
+#[derive(Copy, Clone, PartialEq)]
+enum Upload {
+    /// The code `Code::with_bounds` chooses, with bounds (culled or pruned) or not.
+    Chosen { culled: bool },
+    /// The universal interpreter (`SceneUpload::interpreted`).
+    Universal,
+}
+
 /// Hit mask, depth and step counts of an asset scene on the GPU against the CPU reference.
-fn compare_scene(r: &mut Renderer, name: &str, w: u32, h: u32, culled: bool) {
+fn compare_scene(r: &mut Renderer, name: &str, w: u32, h: u32, upload: Upload) {
     let scene = asset(name);
     let prog = compile(&scene.root, scene.render.max_distance());
+    let culled = upload == Upload::Chosen { culled: true };
     let code = Code::with_bounds(&prog, culled);
     if culled && code == Code::Straight {
         return;
     }
-    let report = r.set_scene(&SceneUpload::with_code(&scene, &prog, code));
+    let up = match upload {
+        Upload::Chosen { .. } => SceneUpload::with_code(&scene, &prog, code),
+        Upload::Universal => SceneUpload::interpreted(&scene, &prog).expect("interpretable"),
+    };
+    let report = r.set_scene(&up);
     assert!(report.error.is_none(), "{name}: {:?}", report.error);
     r.set_size(w, h);
     r.render_pass(1);
@@ -278,14 +303,66 @@ fn asset_scenes_agree_with_the_cpu_reference() {
         if name == "city" {
             // 2,767 nodes: interpreted unpruned, 4,100 events per evaluation (minutes on
             // lavapipe); the pruned grid is what the preview uses.
-            compare_scene(&mut r, &name, 96, 72, true);
+            compare_scene(&mut r, &name, 96, 72, Upload::Chosen { culled: true });
             continue;
         }
         // The logo's Bezier tube is slow on lavapipe: a smaller image suffices.
         let (w, h) = if name == "logo" { (64, 48) } else { (128, 96) };
-        compare_scene(&mut r, &name, w, h, false);
-        compare_scene(&mut r, &name, w, h, true);
+        compare_scene(&mut r, &name, w, h, Upload::Chosen { culled: false });
+        compare_scene(&mut r, &name, w, h, Upload::Chosen { culled: true });
     }
+}
+
+/// What the editor shows first after a structural edit: the universal interpreter, one
+/// pipeline for every kind, every choice and every tree (within its frame depth), agreeing
+/// with the CPU as the scene's own code does.
+#[test]
+fn one_universal_pipeline_interprets_every_kind_and_tree() {
+    let Some(ctx) = context() else { return };
+    let mut r = Renderer::new(&ctx);
+    let scene = default_scene();
+    let mut rng = SplitMix64::new(0x0417);
+    let mut progs: Vec<(String, Program)> = all_types()
+        .into_iter()
+        .map(|ty| {
+            let node = random_node(ty, &mut rng, &mut Ids(0));
+            (ty.to_string(), compile(&node, 100.0))
+        })
+        .collect();
+    for i in 0..8 {
+        let tree = random_tree(20 + i * 30, &mut rng, &mut Ids(0));
+        progs.push((format!("random tree {i}"), compile(&tree, 100.0)));
+    }
+    let mut interpreted = 0;
+    for (what, prog) in &progs {
+        let Some(up) = SceneUpload::interpreted(&scene, prog) else {
+            assert!(
+                zeno::compile::wgsl::looped::frame_depth(prog)
+                    > zeno::compile::wgsl::universal::FRAMES,
+                "{what}: no universal upload though its frames fit"
+            );
+            continue;
+        };
+        assert_eq!(
+            up.shader.topology_hash,
+            zeno::compile::wgsl::universal::shader().topology_hash
+        );
+        let pts: Vec<DVec3> = (0..4_000)
+            .map(|_| DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 2.0)
+            .collect();
+        compare_upload(&mut r, &up, prog, &pts, &format!("{what} (universal)"));
+        interpreted += 1;
+    }
+    assert!(
+        interpreted >= all_types().count() + 4,
+        "{interpreted} interpreted"
+    );
+    assert_eq!(r.builds, 1, "one pipeline for them all");
+    // Traced and shaded, with and without lights and shadows.
+    for name in ["tori-blend", "creases-cube", "nine-spheres"] {
+        compare_scene(&mut r, name, 64, 48, Upload::Universal);
+    }
+    assert_eq!(r.builds, 1, "one pipeline for them all");
 }
 
 #[test]

@@ -114,6 +114,12 @@ macro_rules! prim_table {
             /// Every primitive's distance function (tests check each has both twins).
             pub const FUNCTIONS: &'static [&'static str] = &[$(stringify!($fun)),*];
 
+            /// One primitive of every kind, its parameters zero: the generated code of a
+            /// kind does not depend on its numbers (the universal interpreter's catalogue).
+            pub fn every_kind() -> Vec<Prim> {
+                vec![$( Prim::$V { $( $f: Default::default() ),* } ),*]
+            }
+
             /// The distance function of this name in `src/eval/prims.rs` and `shaders/`.
             pub fn function(&self) -> &'static str {
                 match self { $( Prim::$V { .. } => stringify!($fun) ),* }

@@ -105,25 +105,53 @@ impl SceneUpload {
         SceneUpload::with_code(scene, prog, wgsl::Code::for_program(prog))
     }
 
+    /// The scene through the universal interpreter (`wgsl::universal`), whose pipeline is
+    /// the same for every scene: `None` for programs it cannot run (frames nested deeper
+    /// than it supports).
+    pub fn interpreted(scene: &Scene, prog: &Program) -> Option<SceneUpload> {
+        let params = wgsl::universal::params(prog)?;
+        let code = wgsl::Code::Looped;
+        Some(SceneUpload {
+            shader: wgsl::universal::shader().clone(),
+            shader_code: code,
+            params,
+            eval_cost: wgsl::eval_cost(prog, code),
+            prune_ms: None,
+            cells: None,
+            ..SceneUpload::frame_of(scene)
+        })
+    }
+
+    /// Everything but the code: lights, camera and render settings.
+    fn frame_of(scene: &Scene) -> SceneUpload {
+        let bg = scene.background();
+        SceneUpload {
+            shader: wgsl::Shader {
+                source: String::new(),
+                topology_hash: 0,
+                param_len: 0,
+                uniform_params: false,
+                blocks: Vec::new(),
+            },
+            shader_code: wgsl::Code::Straight,
+            params: Vec::new(),
+            lights: light_rows(scene),
+            camera: scene.camera.clone(),
+            background: [bg.x as f32, bg.y as f32, bg.z as f32],
+            max_steps: scene.render.max_steps(),
+            max_distance: scene.render.max_distance() as f32,
+            epsilon: scene.render.epsilon() as f32,
+            eval_cost: 1,
+            prune_ms: None,
+            cells: None,
+        }
+    }
+
     /// As `new`, with straight-line or looped code chosen by the caller.
     pub fn with_code(scene: &Scene, prog: &Program, code: wgsl::Code) -> SceneUpload {
-        // The reference's own light conversion (normalised directions, radiance).
-        let lights: Vec<ShadeLight> = scene.lights().iter().map(ShadeLight::from_scene).collect();
-        let mut l = Vec::new();
-        for light in &lights {
-            let (kind, v) = match light.kind {
-                LightKind::Directional { direction } => (0.0, direction),
-                LightKind::Point { position } => (1.0, position),
-            };
-            let rad = light.radiance;
-            l.push([kind, light.softness as f32, 0.0, 0.0]);
-            l.push([v.x as f32, v.y as f32, v.z as f32, 0.0]);
-            l.push([rad.x as f32, rad.y as f32, rad.z as f32, 0.0]);
-        }
-        let bg = scene.background();
         let cells = wgsl::pruned::cells_for(prog, code);
         let code = wgsl::resolve(prog, code, cells.as_ref());
-        let shader = wgsl::generate_for(prog, lights.len(), code, cells.as_ref());
+        let shader = wgsl::generate_for(prog, scene.lights().len(), code, cells.as_ref());
         let mut params = wgsl::params_for(prog, code, cells.as_ref());
         let eval_cost = match &cells {
             Some(c) => wgsl::pruned::eval_cost(c),
@@ -135,12 +163,6 @@ impl SceneUpload {
             shader,
             shader_code: code,
             params,
-            lights: l,
-            camera: scene.camera.clone(),
-            background: [bg.x as f32, bg.y as f32, bg.z as f32],
-            max_steps: scene.render.max_steps(),
-            max_distance: scene.render.max_distance() as f32,
-            epsilon: scene.render.epsilon() as f32,
             eval_cost,
             prune_ms: cells.as_ref().map(|c| c.prune_ms),
             cells: cells.as_ref().map(|c| CellStats {
@@ -149,8 +171,27 @@ impl SceneUpload {
                 max_cost: c.max_cost(),
                 mean_cost: c.mean_cost(),
             }),
+            ..SceneUpload::frame_of(scene)
         }
     }
+}
+
+/// The lights as the shader reads them, three vec4 rows each, with the reference's own
+/// light conversion (normalised directions, radiance).
+fn light_rows(scene: &Scene) -> Vec<[f32; 4]> {
+    let lights: Vec<ShadeLight> = scene.lights().iter().map(ShadeLight::from_scene).collect();
+    let mut l = Vec::new();
+    for light in &lights {
+        let (kind, v) = match light.kind {
+            LightKind::Directional { direction } => (0.0, direction),
+            LightKind::Point { position } => (1.0, position),
+        };
+        let rad = light.radiance;
+        l.push([kind, light.softness as f32, 0.0, 0.0]);
+        l.push([v.x as f32, v.y as f32, v.z as f32, 0.0]);
+        l.push([rad.x as f32, rad.y as f32, rad.z as f32, 0.0]);
+    }
+    l
 }
 
 /// A scene's compiled pipelines, as [`Renderer::warm`] hands them from one renderer to
@@ -245,6 +286,9 @@ pub struct Renderer {
     image_generation: u64,
     /// Samples `accumulate` added since the last restart.
     accumulated: u32,
+    /// Wall time of the last present that `step` made, in milliseconds: `step` leaves it out
+    /// of the tracing budget, so that tracing and presenting together keep to the budget.
+    present_ms: f64,
 }
 
 /// How an image is presented: mode, heat scale bits and highlight. A present in another look
@@ -392,6 +436,7 @@ impl Renderer {
             ns_per_ray: 1000.0,
             pass_ms: 0.0,
             last_pass_ms: None,
+            present_ms: 0.0,
             pass_rays: 0.0,
             mean_ns_per_ray: None,
             presented: None,
@@ -417,7 +462,9 @@ impl Renderer {
         self.tile_open = false;
         self.tile_ns = 0.0;
         self.presented = None;
-        self.shown = None;
+        // `shown` stays: the image keeps the last picture where no new ray has landed yet,
+        // so the next present covers only the traced tiles (a full present of 1280x720
+        // took 87 ms on lavapipe, most of a value edit's first frame).
         self.accumulated = 0;
         self.pass_ms = 0.0;
         self.last_pass_ms = None;
@@ -662,6 +709,8 @@ impl Renderer {
         if (width, height) != (self.width, self.height) {
             self.targets = targets(&self.device, width as u64 * height as u64);
             self.bind_group = None;
+            // New, empty targets: the next present covers them all.
+            self.shown = None;
             self.width = width;
             self.height = height;
         }
@@ -829,6 +878,8 @@ impl Renderer {
             return self.progress;
         }
         let start = Instant::now();
+        // At least one tile is traced whatever the present costs.
+        let tracing = budget.saturating_sub(Duration::from_secs_f64(self.present_ms * 1e-3));
         loop {
             if self.progress.finished() || self.current.is_none() {
                 break;
@@ -852,7 +903,7 @@ impl Renderer {
             self.tile_open = unfinished > 0;
             if self.tile_open {
                 // The tile goes on in the next dispatch (this frame's, or the next one's).
-                if start.elapsed() >= budget {
+                if start.elapsed() >= tracing {
                     break;
                 }
                 continue;
@@ -876,11 +927,13 @@ impl Renderer {
                     self.progress.samples += 1;
                 }
             }
-            if start.elapsed() >= budget {
+            if start.elapsed() >= tracing {
                 break;
             }
         }
+        let t = Instant::now();
         self.present(mode, heat_scale);
+        self.present_ms = t.elapsed().as_secs_f64() * 1e3;
         self.progress
     }
 

@@ -21,7 +21,7 @@ use super::exprs::{
     Site, color_step, finish_expr, finish_reads_point, fold_expr, fold_step, leaf_expr, needs_of,
     point_expr,
 };
-use crate::compile::Program;
+use crate::compile::{Op, Program};
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write;
 
@@ -69,8 +69,8 @@ impl Cases {
         }
     }
 
-    fn id(&self, text: &str) -> u32 {
-        self.texts[text]
+    fn id(&self, text: &str) -> Option<u32> {
+        self.texts.get(text).copied()
     }
 
     fn switch(&self, out: &mut String, indent: &str, body: impl Fn(&str) -> String) {
@@ -92,9 +92,13 @@ struct NodeTexts {
 }
 
 fn texts(prog: &Program, i: usize) -> NodeTexts {
-    let op = &prog.code[i].op;
+    node_texts(&prog.code[i].op, prog.kids(i).is_empty())
+}
+
+/// The texts of a node with this op, a leaf or not.
+fn node_texts(op: &Op, leaf: bool) -> NodeTexts {
     let s = Site::Looped;
-    if prog.kids(i).is_empty() {
+    if leaf {
         return NodeTexts {
             leaf: Some(leaf_expr(op, "p", s)),
             point: None,
@@ -150,47 +154,78 @@ fn is_domain(prog: &Program, i: usize) -> bool {
     prog.code[i].pt_out != prog.code[i].pt_in
 }
 
+impl Switches {
+    /// The switches of these texts, numbered; no node ids yet.
+    fn of_texts<'a>(all: impl IntoIterator<Item = &'a NodeTexts>) -> Switches {
+        let mut l = Switches {
+            leaf: Cases::default(),
+            point: Cases::default(),
+            finish: Cases::default(),
+            fold: Cases::default(),
+            ids: Vec::new(),
+        };
+        for t in all {
+            let add = |c: &mut Cases, x: &Option<String>| {
+                if let Some(x) = x {
+                    c.add(x.clone());
+                }
+            };
+            add(&mut l.leaf, &t.leaf);
+            add(&mut l.point, &t.point);
+            add(&mut l.finish, &t.finish);
+            add(&mut l.fold, &t.fold);
+        }
+        // Case 0 of the point and fold switches means "none".
+        l.leaf.number(0);
+        l.point.number(1);
+        l.finish.number(0);
+        l.fold.number(1);
+        l
+    }
+
+    /// A node's leaf (or point) case, finish case and fold case; `None` if one of its texts
+    /// has no case here.
+    fn ids_of(&self, t: &NodeTexts) -> Option<[u32; 3]> {
+        let id = |c: &Cases, x: &Option<String>| match x {
+            Some(x) => c.id(x),
+            None => Some(0),
+        };
+        let first = match &t.leaf {
+            Some(x) => self.leaf.id(x)?,
+            None => id(&self.point, &t.point)?,
+        };
+        Some([
+            first,
+            id(&self.finish, &t.finish)?,
+            id(&self.fold, &t.fold)?,
+        ])
+    }
+
+    /// These switches with the ids of `prog`'s nodes, if every node has its cases here.
+    pub(super) fn with_ids(mut self, prog: &Program) -> Option<Switches> {
+        self.ids = (0..prog.code.len())
+            .map(|i| self.ids_of(&texts(prog, i)))
+            .collect::<Option<_>>()?;
+        Some(self)
+    }
+}
+
 /// The switches of `prog`'s node kinds and choices.
 pub fn switches(prog: &Program) -> Switches {
-    let mut l = Switches {
-        leaf: Cases::default(),
-        point: Cases::default(),
-        finish: Cases::default(),
-        fold: Cases::default(),
-        ids: Vec::new(),
-    };
     let all: Vec<NodeTexts> = (0..prog.code.len()).map(|i| texts(prog, i)).collect();
-    for t in all.iter().cloned() {
-        if let Some(x) = t.leaf {
-            l.leaf.add(x);
-        }
-        if let Some(x) = t.point {
-            l.point.add(x);
-        }
-        if let Some(x) = t.finish {
-            l.finish.add(x);
-        }
-        if let Some(x) = t.fold {
-            l.fold.add(x);
-        }
-    }
-    // Case 0 of the point and fold switches means "none".
-    l.leaf.number(0);
-    l.point.number(1);
-    l.finish.number(0);
-    l.fold.number(1);
-    l.ids = all
+    Switches::of_texts(&all)
+        .with_ids(prog)
+        .expect("a program's own switches have every case it uses")
+}
+
+/// The switches of a catalogue of ops (leaf or not), without node ids (see
+/// [`Switches::with_ids`]).
+pub(super) fn switches_over(catalogue: &[(Op, bool)]) -> Switches {
+    let all: Vec<NodeTexts> = catalogue
         .iter()
-        .map(|t| {
-            let id = |c: &Cases, x: &Option<String>| x.as_deref().map_or(0, |x| c.id(x));
-            let first = match &t.leaf {
-                Some(x) => l.leaf.id(x),
-                None => id(&l.point, &t.point),
-            };
-            [first, id(&l.finish, &t.finish), id(&l.fold, &t.fold)]
-        })
+        .map(|(op, leaf)| node_texts(op, *leaf))
         .collect();
-    l
+    Switches::of_texts(&all)
 }
 
 fn frames(prog: &Program) -> Frames {
@@ -378,16 +413,7 @@ fn list_len(op: &crate::compile::Op) -> u32 {
 /// word 0 of the parameter buffer.
 pub fn functions(prog: &Program) -> Looped {
     let mut l = interpreter(prog, &switches(prog), frame_depth(prog));
-    l.functions.push_str(
-        "fn sdf(p: vec3<f32>) -> f32 {
-    return scene_eval(p, false, 0u).w;
-}
-
-fn sdf_color(p: vec3<f32>) -> vec3<f32> {
-    return scene_eval(p, true, 0u).xyz;
-}
-",
-    );
+    l.functions.push_str(SCENE_FUNCTIONS);
     l
 }
 
@@ -399,6 +425,15 @@ pub fn interpreter(prog: &Program, l: &Switches, frames: usize) -> Looped {
     for ins in &prog.code {
         needs.extend(needs_of(&ins.op));
     }
+    Looped {
+        functions: interpreter_text(l, frames),
+        needs,
+        code_words: HEADER_WORDS + EVENT_WORDS * event_count(prog),
+    }
+}
+
+/// The text of `scene_eval` (see [`interpreter`]).
+pub(super) fn interpreter_text(l: &Switches, frames: usize) -> String {
     let fd = (frames + 1).next_power_of_two().max(4);
     let mut s = String::new();
     let _ = write!(
@@ -513,9 +548,15 @@ fn scene_eval(p0: vec3<f32>, want_color: bool, ps: u32) -> vec4<f32> {{
 }
 ",
     );
-    Looped {
-        functions: s,
-        needs,
-        code_words: HEADER_WORDS + EVENT_WORDS * event_count(prog),
-    }
+    s
 }
+
+/// `sdf` and `sdf_color` over the program at word 0, for the interpreter's `scene_eval`.
+pub(super) const SCENE_FUNCTIONS: &str = "fn sdf(p: vec3<f32>) -> f32 {
+    return scene_eval(p, false, 0u).w;
+}
+
+fn sdf_color(p: vec3<f32>) -> vec3<f32> {
+    return scene_eval(p, true, 0u).xyz;
+}
+";
