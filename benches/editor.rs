@@ -4,7 +4,8 @@
 //! editor's 25 ms frame budget.
 //! Run: `cargo bench --bench editor [-- SCENE.json]` (Mesa's shader cache on, as users have it;
 //! with `MESA_SHADER_CACHE_DISABLE=true` lavapipe was ~15x slower per dispatch here)
-//! (the default scene without an argument).
+//! (the default scene without an argument; `--universal` shows structural edits through the
+//! universal interpreter on a software adapter too, as the editor does on hardware ones).
 //!
 //! Resources: `cargo bench --bench editor -- --resources [--minutes M] [ASSET...]`
 //! runs the real editor (`zeno edit`, one process per asset, all at once, on `$DISPLAY`, an
@@ -212,22 +213,52 @@ fn main() {
         doc.add(&[], kind).expect("add");
         row(&format!("+{kind}"), refresh(&mut r, &doc, start));
     }
-    // As the editor does them: the final pipeline compiles on the warmer's thread
+    // As the editor does them: the scene's own pipeline compiles on the warmer's thread
     // (`gpu::Warmer`; on a software adapter on a device of its own, as the viewport
-    // chooses) while the window goes on drawing the previous image; then the renderer takes
-    // the new scene. Columns: the longest frame of the preview's while it waited (how long
-    // the window stood still at most), when the new scene was applied, when its first frame
-    // and its complete 1/8 frame were presented.
-    println!(
-        "{:<12} {:>14} {:>10} {:>14} {:>16}",
-        "background", "longest ms", "applied ms", "first frame ms", "1/8 complete ms"
-    );
-    let own = (ctx.info.device_type == wgpu::DeviceType::Cpu)
-        .then(|| GpuContext::headless().ok())
-        .flatten();
+    // chooses) while the window goes on drawing; then the renderer takes it. On hardware
+    // adapters (or with `--universal`) the new scene is shown at once meanwhile, through the
+    // universal interpreter (`wgsl::universal`), whose one pipeline is built beforehand.
+    let cpu = ctx.info.device_type == wgpu::DeviceType::Cpu;
+    let interpret = !cpu || args.iter().any(|a| a == "--universal");
+    let own = cpu.then(|| GpuContext::headless().ok()).flatten();
     let mut warmer = own
         .as_ref()
         .map_or_else(|| Warmer::new(&r), Warmer::on_device);
+    if interpret {
+        let scene = doc.scene();
+        let prog = compile(&scene.root, scene.render.max_distance());
+        let q = Arc::new(SceneUpload::interpreted(scene, &prog).expect("interpretable"));
+        let hash = q.shader.topology_hash;
+        let start = Instant::now();
+        warmer.request(&q);
+        while !r.has_pipelines(hash) && !warmer.settled(hash) {
+            std::thread::sleep(Duration::from_millis(5));
+            warmer.poll(&mut r);
+        }
+        let warmed = start.elapsed().as_secs_f64() * 1e3;
+        let t = Instant::now();
+        let report = r.prebuild(&q);
+        assert!(report.error.is_none(), "{:?}", report.error);
+        println!(
+            "universal interpreter: compiled on the warmer in {warmed:.1} ms, then {:.1} ms \
+             here{}",
+            t.elapsed().as_secs_f64() * 1e3,
+            if own.is_some() {
+                " (its own device: from the driver's cache)"
+            } else {
+                " (adopted)"
+            }
+        );
+    } else {
+        println!(
+            "(software adapter: the editor shows the previous image while compiling; \
+             --universal measures the universal interpreter as hardware adapters use it)"
+        );
+    }
+    println!(
+        "{:<12} {:>12} {:>12} {:>12} {:>12} {:>12} {:>12}",
+        "background", "interp 1st", "interp 1/8", "longest", "own applied", "own 1st", "own 1/8"
+    );
     for kind in ["sphere", "box", "torus", "sphere"] {
         let start = Instant::now();
         doc.add(&[], kind).expect("add");
@@ -235,31 +266,47 @@ fn main() {
         let prog = compile(&scene.root, scene.render.max_distance());
         let fin = Arc::new(SceneUpload::new(scene, &prog));
         let hash = fin.shader.topology_hash;
-        let mut longest = 0.0f64;
         warmer.request(&fin);
+        if interpret {
+            let quick = SceneUpload::interpreted(scene, &prog).expect("interpretable");
+            let report = r.set_scene(&quick);
+            assert!(!report.rebuilt, "the universal pipeline is built once");
+        }
+        let (mut first, mut coarse) = (None, None);
+        let mut longest = 0.0f64;
         while !r.has_pipelines(hash) && !warmer.settled(hash) {
             // A converged preview does no GPU work: this frame is the window's.
             let t = Instant::now();
-            r.step(BUDGET, PresentMode::Shaded, 1.0);
+            let p = r.step(BUDGET, PresentMode::Shaded, 1.0);
+            if interpret {
+                let ms = start.elapsed().as_secs_f64() * 1e3;
+                first.get_or_insert(ms);
+                if p.level >= 1 {
+                    coarse.get_or_insert(ms);
+                }
+            }
             std::thread::sleep(Duration::from_millis(16));
             longest = longest.max(t.elapsed().as_secs_f64() * 1e3);
             warmer.poll(&mut r);
         }
         r.set_scene(&fin);
         let applied = start.elapsed().as_secs_f64() * 1e3;
-        let mut first = None;
+        let mut own_first = None;
         let complete = loop {
             r.step(BUDGET, PresentMode::Shaded, 1.0);
             let ms = start.elapsed().as_secs_f64() * 1e3;
-            first.get_or_insert(ms);
+            own_first.get_or_insert(ms);
             if r.progress().level >= 1 {
                 break ms;
             }
         };
+        let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.1}"));
         println!(
-            "{:<12} {longest:>14.1} {applied:>10.1} {:>14.1} {complete:>16.1}",
+            "{:<12} {:>12} {:>12} {longest:>12.1} {applied:>12.1} {:>12} {complete:>12.1}",
             format!("+{kind}"),
-            first.unwrap_or(complete)
+            f(first),
+            f(coarse),
+            f(own_first)
         );
     }
 }

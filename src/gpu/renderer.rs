@@ -518,6 +518,40 @@ impl Renderer {
             .ok_or_else(|| "no pipeline".to_string())
     }
 
+    /// Builds the pipelines of `up` into the cache without drawing it, and dispatches each
+    /// once over no pixels, so that a driver that compiles at the first dispatch (lavapipe)
+    /// has compiled them: a later `set_scene` of that topology draws at once. The image,
+    /// scene and progress stay as they were.
+    pub fn prebuild(&mut self, up: &SceneUpload) -> BuildReport {
+        let hash = up.shader.topology_hash;
+        if self.cache.contains_key(&hash) {
+            return BuildReport::default();
+        }
+        let current = self.current.clone();
+        let error = self.last_error.clone();
+        let report = self.load_shader(&up.shader.source, hash, up.shader.uniform_params);
+        let built = self.current.clone();
+        self.current = current;
+        self.last_error = error;
+        // A uniform array the bound buffer does not cover (or a buffer past the uniform
+        // binding limit) cannot be dispatched: it then compiles at its first real dispatch.
+        let size = self.params.size();
+        let fits = !up.shader.uniform_params
+            || (size >= up.shader.param_len as u64 * 4
+                && size <= (wgsl::UNIFORM_PARAMS_MAX * 4) as u64);
+        if let (Some(p), None, true) = (built, &report.error, fits) {
+            let tile = self.frame.tile;
+            self.frame.tile = [0, 0, 0, 0];
+            // Not `eval` (tests only): it would read the points buffer whatever the tile.
+            for pipeline in [&p.trace, &p.present] {
+                self.dispatch(&p, pipeline, (1, 1));
+            }
+            self.frame.tile = tile;
+            self.wait();
+        }
+        report
+    }
+
     /// Takes pipelines a twin built for the topology `hash`: a later `set_scene` of that
     /// topology builds nothing.
     pub fn adopt(&mut self, hash: u64, pipelines: Arc<Pipelines>) {

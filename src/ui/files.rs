@@ -136,7 +136,7 @@ impl App {
         }
         let prefs = self.prefs.clone();
         let (gpu, prompts_only, watch) = (self.gpu, self.prompts_only, self.watch.take());
-        *self = App::with_doc(doc, prefs, gpu);
+        *self = App::with_doc(doc, prefs, gpu, self.uploads.interprets());
         self.prompts_only = prompts_only;
         self.watch = watch;
     }

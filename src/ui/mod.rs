@@ -172,6 +172,11 @@ impl App {
     pub fn new(cc: &eframe::CreationContext<'_>, doc: Document) -> App {
         install_fallback_fonts(&cc.egui_ctx);
         let mut unusable = None;
+        // See `Uploads::interpret`.
+        let interpret = cc
+            .wgpu_render_state
+            .as_ref()
+            .is_some_and(|rs| rs.adapter.get_info().device_type != wgpu::DeviceType::Cpu);
         let gpu = match &cc.wgpu_render_state {
             Some(rs) => {
                 // GPU errors are reported, never a panic of the whole editor.
@@ -194,7 +199,7 @@ impl App {
             .storage
             .and_then(|s| eframe::get_value(s, PREFS_KEY))
             .unwrap_or_default();
-        let mut app = App::with_doc(doc, prefs, gpu);
+        let mut app = App::with_doc(doc, prefs, gpu, interpret);
         if autosave_path().is_some_and(|p| p.exists()) {
             app.message =
                 Some("unsaved work from an earlier session: File > Recover autosave".into());
@@ -206,14 +211,14 @@ impl App {
         app
     }
 
-    fn with_doc(doc: Document, prefs: Prefs, gpu: bool) -> App {
+    fn with_doc(doc: Document, prefs: Prefs, gpu: bool, interpret: bool) -> App {
         let scene = doc.scene().clone();
         let prog = compile(&scene.root, scene.render.max_distance());
         let file_stamp = doc.path.as_ref().and_then(|p| files::modified(p));
         let root_uid = doc.uid(&[]);
         App {
             orbit: Orbit::from_camera(&scene.camera),
-            uploads: uploads::Uploads::new(&scene, &prog),
+            uploads: uploads::Uploads::new(&scene, &prog, interpret),
             program: Arc::new(prog),
             upload_revision: doc.revision,
             export_settings: ExportSettings::for_document(&scene, &doc.suggested_path()),

@@ -1,8 +1,12 @@
-//! What the editor hands the viewport after each edit, without blocking the window. A large
-//! scene's grid of pruned programs (2 s for the molecule) is built on a thread, and the
-//! upload of the code it would have without a grid (the looped interpreter, which needs
-//! none) is shown meanwhile; that pipeline depends only on the set of node kinds, so it is
-//! often built already. Final pipelines compile in the background (`gpu::Warmer`).
+//! What the editor hands the viewport after each edit, without blocking the window.
+//!
+//! - Every edit also gets the scene's upload through the universal interpreter
+//!   (`wgsl::universal`), whose one pipeline is built once: the viewport shows it at once
+//!   after a structural edit while the scene's own pipeline compiles in the background
+//!   (`gpu::Warmer`).
+//! - A large scene's grid of pruned programs (2 s for the molecule) is built on a thread;
+//!   until it is there, `current` is the universal upload (or, for the few scenes it cannot
+//!   run, the looped interpreter's).
 
 use crate::compile::Program;
 use crate::compile::wgsl::Code;
@@ -20,7 +24,8 @@ pub struct Uploads {
     /// What the viewport applies: the final upload, or while that is being built the
     /// quick one.
     pub current: Arc<SceneUpload>,
-    /// While a grid is (or was) built on a thread: the upload shown until it is there.
+    /// The scene through the universal interpreter: shown until `current`'s pipeline is
+    /// built (`None` for scenes whose frames nest deeper than it supports).
     pub quick: Option<Arc<SceneUpload>>,
     /// Changes whenever `current` does.
     pub generation: u64,
@@ -29,80 +34,43 @@ pub struct Uploads {
     /// The grid thread (started by the first scene that needs it): it builds only the
     /// newest job it has, so a slider dragged over a large scene queues no backlog.
     worker: Option<Worker>,
+    /// Whether edits get the universal upload: not on a software adapter, where the
+    /// interpreter is slower than waiting (lavapipe executes every case of every switch
+    /// for every event, masked: 4.6 s for a 160x90 half-resolution pass of the default
+    /// scene, against 45 ms with its own code; and its compile took 42 s).
+    interpret: bool,
 }
 
 impl Uploads {
-    pub fn new(scene: &Scene, prog: &Program) -> Uploads {
-        // The code a scene gets without a grid: final for most, shown first for the rest.
-        let unpruned = Arc::new(SceneUpload::with_code(
-            scene,
-            prog,
-            Code::unpruned(prog, true),
-        ));
-        let mut u = Uploads {
-            current: unpruned.clone(),
-            quick: None,
+    /// The uploads of the first scene; `interpret`: whether edits get the universal upload.
+    pub fn new(scene: &Scene, prog: &Program, interpret: bool) -> Uploads {
+        let mut worker = None;
+        let (current, quick, awaited) = plan(1, scene, prog, &mut worker, interpret);
+        Uploads {
+            current,
+            quick,
             generation: 1,
-            awaited: None,
-            worker: None,
-        };
-        if Code::for_program(prog) == Code::Pruned {
-            u.await_grid(scene, prog, unpruned);
+            awaited,
+            worker,
+            interpret,
         }
-        u
+    }
+
+    /// Whether edits get the universal upload.
+    pub fn interprets(&self) -> bool {
+        self.interpret
     }
 
     /// The scene changed (`prog` is its program).
     pub fn update(&mut self, scene: &Scene, prog: &Program) {
         self.generation += 1;
-        self.awaited = None;
-        let code = Code::for_program(prog);
-        if code == Code::Pruned {
-            let quick = SceneUpload::with_code(scene, prog, Code::unpruned(prog, true));
-            self.await_grid(scene, prog, Arc::new(quick));
-        } else {
-            self.current = Arc::new(SceneUpload::with_code(scene, prog, code));
-            self.quick = None;
-        }
-    }
-
-    /// Shows `quick` while the grid of this generation's scene is built on the thread.
-    fn await_grid(&mut self, scene: &Scene, prog: &Program, quick: Arc<SceneUpload>) {
-        let job = Box::new((self.generation, scene.clone(), prog.clone()));
-        if let Some(Ok(())) = self.worker().map(|tx| tx.send(job)) {
-            self.awaited = Some(self.generation);
-            self.current = quick.clone();
-            self.quick = Some(quick);
-        } else {
-            // No thread: build it here.
-            self.current = Arc::new(SceneUpload::with_code(scene, prog, Code::Pruned));
-            self.quick = None;
-        }
-    }
-
-    fn worker(&mut self) -> Option<&Sender<Job>> {
-        if self.worker.is_none() {
-            let (jobs, inbox) = channel::<Job>();
-            let (outbox, done) = channel();
-            std::thread::Builder::new()
-                .name("zeno grid".into())
-                .spawn(move || {
-                    while let Ok(mut job) = inbox.recv() {
-                        // Only the newest edit matters.
-                        while let Ok(newer) = inbox.try_recv() {
-                            job = newer;
-                        }
-                        let (id, scene, prog) = *job;
-                        let up = SceneUpload::with_code(&scene, &prog, Code::Pruned);
-                        if outbox.send((id, up)).is_err() {
-                            return;
-                        }
-                    }
-                })
-                .ok()?;
-            self.worker = Some((jobs, done));
-        }
-        self.worker.as_ref().map(|(tx, _)| tx)
+        (self.current, self.quick, self.awaited) = plan(
+            self.generation,
+            scene,
+            prog,
+            &mut self.worker,
+            self.interpret,
+        );
     }
 
     /// Takes the awaited grid once the thread has built it: true when `current` changed.
@@ -126,4 +94,66 @@ impl Uploads {
     pub fn building(&self) -> bool {
         self.awaited.is_some()
     }
+}
+
+/// The uploads of edit `generation`: (current, quick, the generation whose grid is
+/// awaited). A pruned scene's grid goes to the thread, and the universal upload (or the
+/// looped one) stands in until it is back.
+fn plan(
+    generation: u64,
+    scene: &Scene,
+    prog: &Program,
+    slot: &mut Option<Worker>,
+    interpret: bool,
+) -> (Arc<SceneUpload>, Option<Arc<SceneUpload>>, Option<u64>) {
+    let quick = interpret
+        .then(|| SceneUpload::interpreted(scene, prog).map(Arc::new))
+        .flatten();
+    let code = Code::for_program(prog);
+    if code != Code::Pruned {
+        let current = Arc::new(SceneUpload::with_code(scene, prog, code));
+        return (current, quick, None);
+    }
+    let job = Box::new((generation, scene.clone(), prog.clone()));
+    if let Some(Ok(())) = worker(slot).map(|tx| tx.send(job)) {
+        let stopgap = match &quick {
+            Some(q) => q.clone(),
+            None => Arc::new(SceneUpload::with_code(
+                scene,
+                prog,
+                Code::unpruned(prog, true),
+            )),
+        };
+        (stopgap, quick, Some(generation))
+    } else {
+        // No thread: build it here.
+        let current = Arc::new(SceneUpload::with_code(scene, prog, Code::Pruned));
+        (current, quick, None)
+    }
+}
+
+/// The grid thread's inbox, the thread started on first use.
+fn worker(slot: &mut Option<Worker>) -> Option<&Sender<Job>> {
+    if slot.is_none() {
+        let (jobs, inbox) = channel::<Job>();
+        let (outbox, done) = channel();
+        std::thread::Builder::new()
+            .name("zeno grid".into())
+            .spawn(move || {
+                while let Ok(mut job) = inbox.recv() {
+                    // Only the newest edit matters.
+                    while let Ok(newer) = inbox.try_recv() {
+                        job = newer;
+                    }
+                    let (id, scene, prog) = *job;
+                    let up = SceneUpload::with_code(&scene, &prog, Code::Pruned);
+                    if outbox.send((id, up)).is_err() {
+                        return;
+                    }
+                }
+            })
+            .ok()?;
+        *slot = Some((jobs, done));
+    }
+    slot.as_ref().map(|(tx, _)| tx)
 }

@@ -37,9 +37,8 @@ pub struct ViewportFrame {
     /// Changes whenever `upload` does.
     pub revision: u64,
     pub upload: Arc<SceneUpload>,
-    /// The looped interpreter's upload of the same scene (large scenes, whose grid is built
-    /// on a thread): shown while `upload`'s pipeline is compiled in the background, when
-    /// its own is built.
+    /// The same scene through the universal interpreter: shown while `upload`'s pipeline
+    /// is compiled in the background, once its own (built once) is there.
     pub quick: Option<Arc<SceneUpload>>,
     pub camera: Camera,
     /// Top-left corner of the viewport in framebuffer pixels, and its size in pixels.
@@ -66,6 +65,9 @@ pub struct ViewportResources {
     renderer: Renderer,
     /// Builds pipelines off the UI thread.
     warmer: Warmer,
+    /// The universal interpreter's pipeline failed to build: structural edits wait for
+    /// their own pipelines.
+    universal_failed: bool,
     /// The revision whose final upload the renderer has, and the upload it draws (the
     /// final one or the quick one).
     revision: u64,
@@ -167,6 +169,25 @@ impl ViewportResources {
         self.shown = Some(up.clone());
         self.camera = Some(up.camera.clone());
         self.waiting_since = Some(changed_at);
+    }
+
+    /// Builds the universal interpreter's pipeline once, in the background, after the first
+    /// scene is shown: from then on a structural edit shows at once (`quick`). On a software
+    /// adapter the warmer only primes the driver's cache on its own device, and the build
+    /// here then takes a fraction of a compile, once.
+    fn prepare_universal(&mut self, quick: Option<&Arc<SceneUpload>>) {
+        let Some(q) = quick else { return };
+        let hash = q.shader.topology_hash;
+        if self.shown.is_none() || self.universal_failed || self.renderer.has_pipelines(hash) {
+            return;
+        }
+        if self.warmer.failed(hash) {
+            self.universal_failed = true;
+        } else if self.warmer.settled(hash) {
+            self.universal_failed = self.renderer.prebuild(q).error.is_some();
+        } else {
+            self.warmer.request(q);
+        }
     }
 
     /// The viewport's GPU state on the editor's device; an error (in words) when the device
@@ -339,6 +360,7 @@ impl ViewportResources {
         ViewportResources {
             warmer: own.map_or_else(|| Warmer::new(&renderer), Warmer::on_device),
             shown: None,
+            universal_failed: false,
             renderer,
             grid_uniforms,
             revision: 0,
@@ -464,6 +486,7 @@ impl CallbackTrait for ViewportFrame {
                 }
             }
         }
+        res.prepare_universal(self.quick.as_ref());
         status.builds = res.renderer.builds;
         if res.camera.as_ref() != Some(&self.camera) {
             res.renderer.set_camera(&self.camera);
