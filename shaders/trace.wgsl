@@ -20,9 +20,12 @@ struct Ray {
     g: vec3<f32>,
     // Primary ray parameter.
     t: f32,
-    albedo: vec3<f32>,
+    // Light reaching the hit, to be multiplied by its albedo: the ambient term plus each
+    // light's radiance x n.l x visibility. The albedo is evaluated once, as the ray ends.
+    lit: vec3<f32>,
     // Shadow ray parameter.
     st: f32,
+    // The background for a miss; for a hit the specular sum, then the final colour.
     color: vec3<f32>,
     // Shadow visibility so far.
     vis: f32,
@@ -134,133 +137,89 @@ fn next_light(r: ptr<function, Ray>, i: u32, p: vec3<f32>) {
     set_phase(r, PHASE_DONE);
 }
 
-// The shadow ray of the current light from the hit p: traced in a loop of its own, at
-// most `budget` evaluations (the reference's soft shadow); once decided, the light's
-// contribution and the next light. Returns the evaluations made.
-// needs: next_light, shadow_origin
-fn shadow(r: ptr<function, Ray>, p: vec3<f32>, dir: vec3<f32>, budget: u32) -> u32 {
-    let i = (*r).sub;
-    let lr = light_ray(i, p, (*r).g);
-    let eps = threshold((*r).t, p);
-    let softness = L[3u * i].y;
-    let origin = shadow_origin(r, p);
-    // The loop in locals, as the march's.
-    var st = (*r).st;
-    var vis = (*r).vis;
-    var ss = (*r).ss;
-    var calls = 0u;
-    var done = false;
-    while (calls < budget && !done) {
-        let d = sdf(origin + lr.dir * st);
-        calls = calls + 1u;
-        ss = ss + 1u;
-        if (d < eps) {
-            vis = 0.0;
-            done = true;
-        } else {
-            if (softness > 0.0 && st > 0.0) {
-                vis = min(vis, d / (softness * st));
-            }
-            st = st + d;
-            done = st >= lr.dist || ss >= F.max_steps;
-        }
-    }
-    (*r).st = st;
-    (*r).vis = vis;
-    (*r).ss = ss;
-    if (!done) {
-        return calls;
-    }
-    vis = clamp(vis, 0.0, 1.0);
-    if (vis > 0.0) {
-        let n = (*r).g;
-        var half_v = lr.dir - dir;
-        if (dot(half_v, half_v) > 0.0) {
-            half_v = normalize(half_v);
-        }
-        let spec = 0.25 * pow(max(dot(n, half_v), 0.0), 48.0);
-        let radiance = L[3u * i + 2u].xyz;
-        (*r).color = (*r).color + radiance * ((*r).albedo * lr.ndl + vec3<f32>(spec)) * vis;
-    }
-    next_light(r, i + 1u, p);
-    return calls;
+// The current stage of a ray as a ray of its own, evaluating the scene at o + v s: the
+// march (the eye ray, s = t), a normal sample (o the hit, v the sample's offset, s = 1) or
+// a shadow ray (from off the hit toward the light, s = st). Rebuilt from the Ray at each
+// change of stage, so that the loop over evaluations keeps only this in locals.
+struct Stage {
+    o: vec3<f32>,
+    s: f32,
+    v: vec3<f32>,
+    // The normal's spacing, or the shadow ray's epsilon.
+    h: f32,
+    // The shadow ray's softness and length.
+    soft: f32,
+    dist: f32,
 }
 
-// The reference's march (Hart Fig. 1, the epsilon rule, the yonder sphere) for at most
-// F.budget evaluations, in locals (the hot loop touches nothing else). Returns the
-// evaluations made.
-// needs: threshold, set_phase
-fn march(r: ptr<function, Ray>, dir: vec3<f32>) -> u32 {
-    let budget = F.budget;
-    let eye = F.eye.xyz;
-    var t = (*r).t;
-    var steps = (*r).steps;
-    var inside = ((*r).phase & RAY_INSIDE) != 0u;
-    var calls = 0u;
-    // 0 marching, 1 hit, 2 missed or stopped by the step limit.
-    var outcome = 0u;
-    loop {
-        if (calls >= budget) {
-            break;
-        }
-        let p = eye + dir * t;
-        var d = sdf(p);
-        calls = calls + 1u;
-        steps = steps + 1u;
-        if (steps == 1u && d < 0.0) {
-            inside = true;
-        }
-        if (inside) {
-            d = -d;
-        }
-        if (d < threshold(t, p)) {
-            outcome = 1u;
-            break;
-        }
-        t = t + d;
-        if (t > F.max_distance) {
-            outcome = 2u;
-            break;
-        }
-        if (steps >= F.max_steps) {
-            steps = steps | 0x80000000u;
-            outcome = 2u;
-            break;
-        }
+// The stage the ray is in, from its state (at the start of a dispatch, or after a change).
+// needs: Stage, normal_offset, normal_h, light_ray, shadow_origin, threshold, phase
+fn enter_stage(r: ptr<function, Ray>, dir: vec3<f32>) -> Stage {
+    let ph = phase(r);
+    let hit = F.eye.xyz + dir * (*r).t;
+    var g = Stage(F.eye.xyz, (*r).t, dir, 0.0, 0.0, 0.0);
+    if (ph == PHASE_NORMAL) {
+        let h = normal_h(r, hit);
+        g = Stage(hit, 1.0, normal_offset((*r).sub, h), h, 0.0, 0.0);
     }
-    (*r).t = t;
-    (*r).steps = steps;
-    if (inside) {
-        (*r).phase = (*r).phase | RAY_INSIDE;
+    //LIGHTS_BEGIN
+    if (ph == PHASE_SHADOW) {
+        let i = (*r).sub;
+        let lr = light_ray(i, hit, (*r).g);
+        let eps = threshold((*r).t, hit);
+        g = Stage(shadow_origin(r, hit), (*r).st, lr.dir, eps, L[3u * i].y, lr.dist);
     }
-    if (outcome == 1u) {
-        (*r).phase = (*r).phase | RAY_HIT;
-        set_phase(r, PHASE_NORMAL);
-        (*r).sub = 0u;
-        (*r).g = vec3<f32>(0.0);
-    } else if (outcome == 2u) {
-        set_phase(r, PHASE_DONE);
-    }
-    return calls;
+    //LIGHTS_END
+    return g;
 }
 
-// Normal sample (*r).sub of the hit p (central differences, the reference's spacing):
-// adds the sample's distance d to the sum.
-// needs: normal_offset, normal_h, set_phase
-fn normal_sample(r: ptr<function, Ray>, d: f32, p: vec3<f32>) {
-    let h = normal_h(r, p);
-    (*r).g = (*r).g + normal_offset((*r).sub, h) * (d / h);
-    (*r).sub = (*r).sub + 1u;
-    if ((*r).sub == 6u) {
-        set_phase(r, PHASE_COLOR);
+// One evaluation's worth of the current stage, d0 being the scene at q = o + v s (the
+// reference's march, Hart Fig. 1 with the epsilon rule and the yonder sphere; central
+// differences for the normal; its soft shadow). True when the stage has ended: a hit, a
+// miss or the step limit; the sixth normal sample; a decided shadow ray. Cheap: every lane
+// of a SIMD group runs it after every evaluation.
+// needs: Stage, threshold, normal_offset, phase
+fn stage_step(r: ptr<function, Ray>, g: ptr<function, Stage>, d0: f32, q: vec3<f32>) -> bool {
+    let ph = phase(r);
+    if (ph == PHASE_MARCH) {
+        let steps = (*r).steps + 1u;
+        (*r).steps = steps;
+        if (steps == 1u && d0 < 0.0) {
+            (*r).phase = (*r).phase | RAY_INSIDE;
+        }
+        let d = select(d0, -d0, ((*r).phase & RAY_INSIDE) != 0u);
+        if (d < threshold((*g).s, q)) {
+            (*r).phase = (*r).phase | RAY_HIT;
+            return true;
+        }
+        (*g).s = (*g).s + d;
+        return (*g).s > F.max_distance || steps >= F.max_steps;
     }
+    if (ph == PHASE_NORMAL) {
+        let h = (*g).h;
+        (*r).g = (*r).g + (*g).v * (d0 / h);
+        (*r).sub = (*r).sub + 1u;
+        (*g).v = normal_offset((*r).sub, h);
+        return (*r).sub == 6u;
+    }
+    //LIGHTS_BEGIN
+    (*r).ss = (*r).ss + 1u;
+    if (d0 < (*g).h) {
+        (*r).vis = 0.0;
+        return true;
+    }
+    if ((*g).soft > 0.0 && (*g).s > 0.0) {
+        (*r).vis = min((*r).vis, d0 / ((*g).soft * (*g).s));
+    }
+    (*g).s = (*g).s + d0;
+    return (*g).s >= (*g).dist || (*r).ss >= F.max_steps;
+    //LIGHTS_END
+    return true;
 }
 
-// The hit's colour evaluation: its albedo and leaf (sdf_color's side effect), the normal,
-// the ambient term, then the lights.
-// needs: sdf_color, next_light
-fn color_step(r: ptr<function, Ray>, dir: vec3<f32>) {
-    let p = F.eye.xyz + dir * (*r).t;
+// The hit's normal from its samples, the ambient term, then the first light.
+// needs: next_light
+fn finish_normal(r: ptr<function, Ray>, dir: vec3<f32>, p: vec3<f32>) {
     let l = length((*r).g);
     var n = -dir;
     if (l > 0.0 && l < 3.0e38) {
@@ -270,10 +229,59 @@ fn color_step(r: ptr<function, Ray>, dir: vec3<f32>) {
         n = -n;
     }
     (*r).g = n;
-    (*r).albedo = sdf_color(p);
-    (*r).leaf = HIT_LEAF;
-    (*r).color = (*r).albedo * (0.12 * (0.5 + 0.5 * n.y));
+    (*r).lit = vec3<f32>(0.12 * (0.5 + 0.5 * n.y));
+    (*r).color = vec3<f32>(0.0);
     next_light(r, 0u, p);
+}
+
+// A decided shadow ray: the light's contribution (diffuse to `lit`, specular to `color`),
+// then the next light.
+// needs: next_light, light_ray
+fn finish_shadow(r: ptr<function, Ray>, dir: vec3<f32>, p: vec3<f32>) {
+    let i = (*r).sub;
+    let vis = clamp((*r).vis, 0.0, 1.0);
+    if (vis > 0.0) {
+        let lr = light_ray(i, p, (*r).g);
+        let n = (*r).g;
+        var half_v = lr.dir - dir;
+        if (dot(half_v, half_v) > 0.0) {
+            half_v = normalize(half_v);
+        }
+        let spec = 0.25 * pow(max(dot(n, half_v), 0.0), 48.0);
+        let radiance = L[3u * i + 2u].xyz;
+        (*r).lit = (*r).lit + radiance * (lr.ndl * vis);
+        (*r).color = (*r).color + radiance * (spec * vis);
+    }
+    next_light(r, i + 1u, p);
+}
+
+// What follows the stage that just ended (`g` its state): the normal after a hit, the lights
+// after the normal, the next light after a shadow ray, or the end.
+// needs: Stage, finish_normal, set_phase, phase
+fn end_stage(r: ptr<function, Ray>, g: Stage, dir: vec3<f32>) {
+    let ph = phase(r);
+    if (ph == PHASE_MARCH) {
+        (*r).t = g.s;
+        if (((*r).phase & RAY_HIT) != 0u) {
+            set_phase(r, PHASE_NORMAL);
+            (*r).sub = 0u;
+            (*r).g = vec3<f32>(0.0);
+        } else {
+            if (g.s <= F.max_distance) {
+                (*r).steps = (*r).steps | 0x80000000u;
+            }
+            set_phase(r, PHASE_DONE);
+        }
+        return;
+    }
+    let hit = F.eye.xyz + dir * (*r).t;
+    if (ph == PHASE_NORMAL) {
+        finish_normal(r, dir, hit);
+        return;
+    }
+    //LIGHTS_BEGIN
+    finish_shadow(r, dir, hit);
+    //LIGHTS_END
 }
 
 fn camera_dir(x: f32, y: f32) -> vec3<f32> {
@@ -286,7 +294,7 @@ fn camera_dir(x: f32, y: f32) -> vec3<f32> {
 
 // One dispatch of a tile's rays (one per block, F.tile in blocks): a fresh ray when
 // F.resume is 0, else the state the last dispatch left; at most F.budget evaluations.
-// needs: Ray, RayBuffer, march, normal_sample, color_step, camera_dir, phase, set_phase
+// needs: Ray, RayBuffer, enter_stage, stage_step, end_stage, sdf_color, camera_dir, phase
 @compute @workgroup_size(8, 8, 1)
 fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let block = F.block;
@@ -317,28 +325,50 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let cx = min(x0 + block / 2u, F.width - 1u);
     let cy = min(y0 + block / 2u, F.height - 1u);
     let dir = camera_dir(f32(cx) + 0.5 + F.jitter_x, f32(cy) + 0.5 + F.jitter_y);
-    // The ray's stages in turn, each in a loop of its own, so that the lanes of a SIMD group
-    // (lavapipe's invocations) pass through them together; a stage the budget interrupts
-    // goes on in the next dispatch. The march's steps are most of the work.
+    // The ray's stages (march, normal samples, shadow rays) share one evaluation of the
+    // scene, in an inner loop that keeps only the stage's state in locals: lavapipe
+    // compiles the scene's code once per call site (three sites took 1.7x the compile
+    // time), and every lane of a SIMD group runs all of a loop's code, so the costly
+    // changes of stage wait outside it (a lane whose stage ended idles until the group's
+    // inner loop ends, as separate loops per stage did). A stage the budget interrupts
+    // goes on in the next dispatch.
     var calls = 0u;
+    var g = enter_stage(r, dir);
+    loop {
+        if (calls >= F.budget || phase(r) == PHASE_DONE) {
+            break;
+        }
+        var ended = false;
+        loop {
+            if (calls >= F.budget) {
+                break;
+            }
+            let q = g.o + g.v * g.s;
+            let d = sdf(q);
+            calls = calls + 1u;
+            if (stage_step(r, &g, d, q)) {
+                ended = true;
+                break;
+            }
+        }
+        if (!ended) {
+            break;
+        }
+        end_stage(r, g, dir);
+        g = enter_stage(r, dir);
+    }
+    // Where the budget interrupted a march or shadow ray.
     if (phase(r) == PHASE_MARCH) {
-        calls = march(r, dir);
+        (*r).t = g.s;
+    } else if (phase(r) == PHASE_SHADOW) {
+        (*r).st = g.s;
     }
-    let hit = F.eye.xyz + dir * (*r).t;
-    while (calls < F.budget && phase(r) == PHASE_NORMAL) {
-        let q = hit + normal_offset((*r).sub, normal_h(r, hit));
-        normal_sample(r, sdf(q), hit);
-        calls = calls + 1u;
+    if (phase(r) == PHASE_DONE && ((*r).phase & RAY_HIT) != 0u) {
+        // The albedo and leaf (sdf_color's side effect), once, as the ray ends.
+        let albedo = sdf_color(F.eye.xyz + dir * (*r).t);
+        (*r).leaf = HIT_LEAF;
+        (*r).color = albedo * (*r).lit + (*r).color;
     }
-    if (calls < F.budget && phase(r) == PHASE_COLOR) {
-        color_step(r, dir);
-        calls = calls + 1u;
-    }
-    //LIGHTS_BEGIN
-    while (calls < F.budget && phase(r) == PHASE_SHADOW) {
-        calls = calls + shadow(r, hit, dir, F.budget - calls);
-    }
-    //LIGHTS_END
     RAYS.rays[ri] = ray;
     if (phase(r) != PHASE_DONE) {
         atomicAdd(&RAYS.unfinished, 1u);

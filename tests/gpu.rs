@@ -323,7 +323,6 @@ fn one_universal_pipeline_interprets_every_kind_and_tree() {
     let scene = default_scene();
     let mut rng = SplitMix64::new(0x0417);
     let mut progs: Vec<(String, Program)> = all_types()
-        .into_iter()
         .map(|ty| {
             let node = random_node(ty, &mut rng, &mut Ids(0));
             (ty.to_string(), compile(&node, 100.0))

@@ -77,7 +77,7 @@ fn a_shader_holds_only_what_its_scene_needs() {
         "noise",
         "fractal_noise",
         "sd_soft_objects_raw",
-        "shadow",
+        "finish_shadow",
         "sd_box",
         "smin_pseudonorm",
     ] {
@@ -91,7 +91,7 @@ fn a_shader_holds_only_what_its_scene_needs() {
         "light loop without lights"
     );
     let lit = generate(&sphere, 1);
-    assert!(lit.blocks.iter().any(|b| b == "shadow"));
+    assert!(lit.blocks.iter().any(|b| b == "finish_shadow"));
     let noisy = compile(
         &random_node("displace", &mut SplitMix64::new(1), &mut Ids(0)),
         100.0,
@@ -159,9 +159,15 @@ fn large_scenes_get_looped_code_whose_text_ignores_the_node_count() {
         wgsl::params_as(&a, Code::Looped).len(),
         wgsl::params_as(&b, Code::Looped).len()
     );
-    // The looped text does not grow with the scene; straight-line text does.
-    let straight = wgsl::generate_as(&b, 1, Code::Straight);
-    assert!(sb.source.len() * 5 < straight.source.len());
+    // The looped text does not grow with the scene; straight-line text does, by at least
+    // a statement (over 20 characters) per node.
+    let straight = |p: &Program| wgsl::generate_as(p, 1, Code::Straight).source.len();
+    assert_eq!(sa.source.len(), sb.source.len());
+    let grown = straight(&b) - straight(&a);
+    assert!(
+        grown >= 20 * (b.code.len() - a.code.len()),
+        "{grown} characters"
+    );
 }
 
 #[test]

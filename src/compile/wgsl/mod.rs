@@ -271,7 +271,7 @@ fn assemble(
     let mut wanted: Vec<&str> = needs.iter().copied().collect();
     wanted.extend(["trace_main", "present_main", "eval_main", "threshold"]);
     if lights {
-        wanted.push("shadow");
+        wanted.push("finish_shadow");
     }
     let lib = library();
     let mut emitted: BTreeSet<String> = BTreeSet::new();
