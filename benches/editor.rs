@@ -251,13 +251,36 @@ fn main() {
         );
     } else {
         println!(
-            "(software adapter: the editor shows the previous image while compiling; \
+            "(software adapter: the editor shows a CPU stand-in while compiling; \
              --universal measures the universal interpreter as hardware adapters use it)"
         );
     }
+    if !interpret {
+        let scene = doc.scene();
+        let prog = compile(&scene.root, scene.render.max_distance());
+        let t = Instant::now();
+        let img = zeno::ui::standin::coarse_image(
+            scene,
+            &prog,
+            scene.camera.clone(),
+            [1280, 720],
+            &std::sync::atomic::AtomicBool::new(false),
+        );
+        println!(
+            "CPU stand-in alone: {:.1} ms ({} x {} rays)",
+            t.elapsed().as_secs_f64() * 1e3,
+            img.as_ref().map_or(0, |i| i.cols),
+            img.as_ref().map_or(0, |i| i.rows)
+        );
+    }
+    let first_column = if interpret {
+        "interp 1st"
+    } else {
+        "CPU stand-in"
+    };
     println!(
         "{:<12} {:>12} {:>12} {:>12} {:>12} {:>12} {:>12}",
-        "background", "interp 1st", "interp 1/8", "longest", "own applied", "own 1st", "own 1/8"
+        "background", first_column, "interp 1/8", "longest", "own applied", "own 1st", "own 1/8"
     );
     for kind in ["sphere", "box", "torus", "sphere"] {
         let start = Instant::now();
@@ -267,18 +290,31 @@ fn main() {
         let fin = Arc::new(SceneUpload::new(scene, &prog));
         let hash = fin.shader.topology_hash;
         warmer.request(&fin);
+        let (mut first, mut coarse) = (None, None);
         if interpret {
             let quick = SceneUpload::interpreted(scene, &prog).expect("interpretable");
             let report = r.set_scene(&quick);
             assert!(!report.rebuilt, "the universal pipeline is built once");
+        } else {
+            // The editor's CPU stand-in (`ui::standin`), traced here on this thread.
+            let img = zeno::ui::standin::coarse_image(
+                scene,
+                &prog,
+                scene.camera.clone(),
+                [1280, 720],
+                &std::sync::atomic::AtomicBool::new(false),
+            )
+            .expect("not cancelled");
+            r.show_image(&img);
+            r.present(PresentMode::Shaded, 1.0);
+            first = Some(start.elapsed().as_secs_f64() * 1e3);
         }
-        let (mut first, mut coarse) = (None, None);
         let mut longest = 0.0f64;
         while !r.has_pipelines(hash) && !warmer.settled(hash) {
             // A converged preview does no GPU work: this frame is the window's.
             let t = Instant::now();
-            let p = r.step(BUDGET, PresentMode::Shaded, 1.0);
             if interpret {
+                let p = r.step(BUDGET, PresentMode::Shaded, 1.0);
                 let ms = start.elapsed().as_secs_f64() * 1e3;
                 first.get_or_insert(ms);
                 if p.level >= 1 {

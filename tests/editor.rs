@@ -364,6 +364,58 @@ fn add_places_the_new_primitive_in_view() {
     );
 }
 
+/// A structural edit through the Add menu on a software adapter: while the new pipeline
+/// compiles in the background, the viewport shows a CPU stand-in of the new scene, and the
+/// scene's own frames replace it once the pipeline is there.
+#[test]
+fn structural_edits_show_a_cpu_stand_in_while_compiling() {
+    use egui_kittest::kittest::Queryable;
+    let Some(mut h) = harness() else { return };
+    let frame = |h: &mut Harness<'static, App>| {
+        h.run_steps(1);
+        h.render().expect("wgpu render");
+    };
+    for _ in 0..4 {
+        frame(&mut h);
+    }
+    if !h.state().stands_in() {
+        eprintln!("a hardware adapter: the universal interpreter stands in instead");
+        return;
+    }
+    h.get_by_label("Add").click();
+    h.run_steps(2);
+    h.get_by_label("Primitives").click();
+    h.run_steps(2);
+    h.get_by_label("capsule").click();
+    frame(&mut h);
+    // Liveness bounds, not timings: the stand-in (about 2,000 CPU rays) comes long before
+    // lavapipe's compile (a second or two).
+    let mut stood_in = None;
+    for _ in 0..3000 {
+        let s = h.state().preview_status();
+        if s.stand_in_after.is_some() {
+            assert!(s.compiling, "a stand-in only while compiling");
+            stood_in = s.stand_in_after;
+        }
+        if stood_in.is_some() && !s.compiling {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        frame(&mut h);
+    }
+    assert!(stood_in.is_some(), "the CPU stand-in was shown");
+    for _ in 0..3 {
+        frame(&mut h);
+    }
+    let s = h.state().preview_status();
+    assert!(!s.compiling && s.error.is_none(), "{:?}", s.error);
+    assert_eq!(s.builds, 2, "the capsule's pipeline");
+    assert!(
+        s.stand_in_after.is_none(),
+        "the scene's own frames replaced it"
+    );
+}
+
 /// Ctrl+C puts the selected node's JSON on the clipboard; Ctrl+V of that JSON inserts an
 /// equal node after it; Ctrl+V of something that is not a valid node changes nothing and
 /// says why; Ctrl+X removes the node after copying it; Ctrl+D duplicates.

@@ -649,3 +649,66 @@ fn pipelines_warmed_off_thread_draw_without_a_build() {
     assert!(r.set_scene(&up).rebuilt);
     assert_eq!(frame_of(&mut r).rgba, reference.rgba);
 }
+
+/// The editor's CPU stand-in (`ui::standin`) shown by the renderer: every pixel gets its
+/// block's colour and depth exactly, with no leaf, and stays so until rays of a scene land.
+#[test]
+fn a_cpu_stand_in_fills_the_image_block_by_block() {
+    let Some(ctx) = context() else { return };
+    let mut r = Renderer::new(&ctx);
+    let old = asset("nine-spheres");
+    r.set_scene(&SceneUpload::new(&old, &compile(&old.root, 100.0)));
+    let (w, h) = (37, 29);
+    r.set_size(w, h);
+    r.render_pass(1);
+    r.present(PresentMode::Shaded, 1.0);
+    let scene = asset("tori-blend");
+    let prog = compile(&scene.root, scene.render.max_distance());
+    let img = zeno::ui::standin::coarse_image(
+        &scene,
+        &prog,
+        scene.camera.clone(),
+        [w, h],
+        &AtomicBool::new(false),
+    )
+    .expect("not cancelled");
+    assert_eq!(img.block, zeno::ui::standin::block_for([w, h]));
+    assert!(img.cols * img.block >= w && img.rows * img.block >= h);
+    assert!(
+        img.depth.iter().any(|d| d.is_finite()),
+        "the tori are in view"
+    );
+    r.show_image(&img);
+    let check = |g: &zeno::gpu::GpuFrame| {
+        for y in 0..h {
+            for x in 0..w {
+                let k = (y * w + x) as usize;
+                let b = ((y / img.block) * img.cols + x / img.block) as usize;
+                assert_eq!(
+                    g.depth[k].to_bits(),
+                    img.depth[b].to_bits(),
+                    "depth at ({x}, {y})"
+                );
+                assert_eq!(
+                    g.rgba[4 * k..4 * k + 4],
+                    img.rgba[b].to_le_bytes(),
+                    "({x}, {y})"
+                );
+                assert_eq!(g.leaf[k], u32::MAX);
+            }
+        }
+    };
+    check(&r.read_frame());
+    // A present with no new rays keeps it.
+    r.present(PresentMode::Shaded, 1.0);
+    check(&r.read_frame());
+    // The scene's own rays replace it.
+    r.set_scene(&SceneUpload::new(&scene, &prog));
+    r.render_pass(1);
+    r.present(PresentMode::Shaded, 1.0);
+    let own = r.read_frame();
+    assert!(
+        own.leaf.iter().any(|&l| l != u32::MAX),
+        "leaf ids of the traced scene"
+    );
+}

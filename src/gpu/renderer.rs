@@ -194,6 +194,23 @@ fn light_rows(scene: &Scene) -> Vec<[f32; 4]> {
     l
 }
 
+/// A coarse picture made elsewhere, one colour and depth per block of pixels (the editor's
+/// CPU stand-in while a pipeline compiles, `ui::standin`), for [`Renderer::show_image`].
+#[derive(Clone, Debug)]
+pub struct CoarseImage {
+    /// The image size it was made for, in pixels, and its block size.
+    pub size: [u32; 2],
+    pub block: u32,
+    /// Blocks per row and rows of blocks.
+    pub cols: u32,
+    pub rows: u32,
+    /// Per block, row-major: linear RGB, the same as the preview's image holds it (sRGB
+    /// bytes, red lowest, alpha 255) and the first-hit distance (+inf for a miss).
+    pub color: Vec<[f32; 3]>,
+    pub rgba: Vec<u32>,
+    pub depth: Vec<f32>,
+}
+
 /// A scene's compiled pipelines, as [`Renderer::warm`] hands them from one renderer to
 /// another on the same device.
 pub struct Pipelines {
@@ -550,6 +567,44 @@ impl Renderer {
             self.wait();
         }
         report
+    }
+
+    /// Shows `img` (made for this image size) as the image, the accumulation (a later
+    /// present of pixels no ray has reached keeps it) and the depth map (the viewport's grid
+    /// hides behind it), with no leaf ids; the scene and its progress stay as they were, so
+    /// the caller stops stepping until it sets the scene `img` shows.
+    pub fn show_image(&mut self, img: &CoarseImage) {
+        let (w, h) = (self.width, self.height);
+        let blocks = (img.cols * img.rows) as usize;
+        let complete = [img.color.len(), img.rgba.len(), img.depth.len()] == [blocks; 3];
+        if img.size != [w, h] || blocks == 0 || !complete {
+            return;
+        }
+        let n = (w * h) as usize;
+        let mut image = Vec::with_capacity(n);
+        let mut acc = Vec::with_capacity(n);
+        let mut depth = Vec::with_capacity(n);
+        for y in 0..h {
+            let row = (y / img.block).min(img.rows - 1) * img.cols;
+            for x in 0..w {
+                let k = (row + (x / img.block).min(img.cols - 1)) as usize;
+                let c = img.color[k];
+                image.push(img.rgba[k]);
+                acc.push([c[0], c[1], c[2], 1.0]);
+                depth.push(img.depth[k]);
+            }
+        }
+        let hits = vec![[0u32, u32::MAX]; n];
+        self.queue
+            .write_buffer(&self.targets.image, 0, bytemuck::cast_slice(&image));
+        self.queue
+            .write_buffer(&self.targets.acc, 0, bytemuck::cast_slice(&acc));
+        self.queue
+            .write_buffer(&self.targets.depth, 0, bytemuck::cast_slice(&depth));
+        self.queue
+            .write_buffer(&self.targets.hits, 0, bytemuck::cast_slice(&hits));
+        self.dirty = None;
+        self.image_generation += 1;
     }
 
     /// Takes pipelines a twin built for the topology `hash`: a later `set_scene` of that

@@ -11,6 +11,7 @@ mod inspector;
 mod manipulate;
 pub mod orbit;
 mod panels;
+pub mod standin;
 mod uploads;
 pub mod viewport;
 
@@ -118,6 +119,10 @@ pub struct App {
     pub orbit: Orbit,
     pub prefs: Prefs,
     uploads: uploads::Uploads,
+    /// The CPU stand-in of a structural edit on a software adapter, and whether the next
+    /// viewport frame should ask for one (it knows the viewport's size).
+    stand_in: standin::StandIn,
+    stand_in_wanted: bool,
     /// The compiled program of the last valid scene (revision `upload_revision`).
     program: Arc<crate::compile::Program>,
     upload_revision: u64,
@@ -219,6 +224,8 @@ impl App {
         App {
             orbit: Orbit::from_camera(&scene.camera),
             uploads: uploads::Uploads::new(&scene, &prog, interpret),
+            stand_in: standin::StandIn::default(),
+            stand_in_wanted: false,
             program: Arc::new(prog),
             upload_revision: doc.revision,
             export_settings: ExportSettings::for_document(&scene, &doc.suggested_path()),
@@ -437,6 +444,12 @@ impl App {
         self.program.clone()
     }
 
+    /// Whether structural edits get a CPU stand-in while their pipeline compiles (a
+    /// software adapter; hardware ones show the universal interpreter instead).
+    pub fn stands_in(&self) -> bool {
+        self.gpu && !self.uploads.interprets()
+    }
+
     pub fn preview_status(&self) -> PreviewStatus {
         self.status.lock().map(|s| s.clone()).unwrap_or_default()
     }
@@ -446,7 +459,14 @@ impl App {
         if self.upload_revision != self.doc.revision {
             let scene = self.doc.scene();
             let prog = compile(&scene.root, scene.render.max_distance());
+            let before = self.uploads.current.shader.topology_hash;
             self.uploads.update(scene, &prog);
+            // A new pipeline on a software adapter: a CPU stand-in meanwhile (large scenes'
+            // looped code keeps its pipeline across most edits, and they trace slowly).
+            self.stand_in_wanted = self.gpu
+                && !self.uploads.interprets()
+                && self.uploads.current.shader.topology_hash != before
+                && prog.code.len() < crate::compile::wgsl::looped::LOOPED_MIN_NODES;
             self.program = Arc::new(prog);
             self.upload_revision = self.doc.revision;
             self.changed_at = Instant::now();
@@ -853,10 +873,20 @@ impl App {
         } else {
             PresentMode::Shaded
         };
+        if std::mem::take(&mut self.stand_in_wanted) {
+            self.stand_in.request(
+                self.uploads.generation,
+                self.doc.scene(),
+                self.program.clone(),
+                self.orbit.camera(),
+                size,
+            );
+        }
         let frame = ViewportFrame {
             revision: self.uploads.generation,
             upload: self.uploads.current.clone(),
             quick: self.uploads.quick.clone(),
+            stand_in: self.stand_in.image_for(self.uploads.generation),
             camera: self.orbit.camera(),
             origin: [
                 (rect.min.x * ppp).round().max(0.0) as u32,

@@ -168,7 +168,13 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
                 }
             }
             if s.compiling {
-                ui.label("· compiling the scene's shader in the background");
+                ui.label(match s.stand_in_after {
+                    Some(t) => format!(
+                        "· compiling the shader; CPU preview after {:.0} ms",
+                        t.as_secs_f64() * 1e3
+                    ),
+                    None => "· compiling the scene's shader in the background".to_string(),
+                });
             }
             if let Some(e) = &s.error {
                 ui.colored_label(egui::Color32::LIGHT_RED, format!("shader error: {e}"));

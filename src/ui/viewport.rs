@@ -4,7 +4,8 @@
 
 use super::grid::{GridUniforms, OVERLAY_WGSL};
 use crate::gpu::{
-    GpuContext, PREVIEW_STORAGE_BUFFERS, PresentMode, ProgressState, Renderer, SceneUpload, Warmer,
+    CoarseImage, GpuContext, PREVIEW_STORAGE_BUFFERS, PresentMode, ProgressState, Renderer,
+    SceneUpload, Warmer,
 };
 use crate::scene::Camera;
 use eframe::egui_wgpu::{self, CallbackResources, CallbackTrait, ScreenDescriptor};
@@ -30,6 +31,8 @@ pub struct PreviewStatus {
     /// The scene's pipeline is being compiled in the background (the viewport shows the
     /// interpreter's image meanwhile, or the previous scene's).
     pub compiling: bool,
+    /// How long after the latest edit the CPU stand-in showed, while it is shown.
+    pub stand_in_after: Option<Duration>,
 }
 
 /// Sent with every paint callback: the scene (by revision), camera and display settings.
@@ -40,6 +43,9 @@ pub struct ViewportFrame {
     /// The same scene through the universal interpreter: shown while `upload`'s pipeline
     /// is compiled in the background, once its own (built once) is there.
     pub quick: Option<Arc<SceneUpload>>,
+    /// The CPU stand-in of this revision's scene, once traced (`super::standin`): shown
+    /// while its pipeline compiles, where no universal upload is.
+    pub stand_in: Option<Arc<CoarseImage>>,
     pub camera: Camera,
     /// Top-left corner of the viewport in framebuffer pixels, and its size in pixels.
     pub origin: [u32; 2],
@@ -68,6 +74,10 @@ pub struct ViewportResources {
     /// The universal interpreter's pipeline failed to build: structural edits wait for
     /// their own pipelines.
     universal_failed: bool,
+    /// The revision whose stand-in was shown (never twice), and whether it is on screen:
+    /// stepping the previous scene would draw over it.
+    stood_in: Option<u64>,
+    standing: bool,
     /// The revision whose final upload the renderer has, and the upload it draws (the
     /// final one or the quick one).
     revision: u64,
@@ -169,6 +179,7 @@ impl ViewportResources {
         self.shown = Some(up.clone());
         self.camera = Some(up.camera.clone());
         self.waiting_since = Some(changed_at);
+        self.standing = false;
     }
 
     /// Builds the universal interpreter's pipeline once, in the background, after the first
@@ -361,6 +372,8 @@ impl ViewportResources {
             warmer: own.map_or_else(|| Warmer::new(&renderer), Warmer::on_device),
             shown: None,
             universal_failed: false,
+            stood_in: None,
+            standing: false,
             renderer,
             grid_uniforms,
             revision: 0,
@@ -492,6 +505,8 @@ impl CallbackTrait for ViewportFrame {
             res.renderer.set_camera(&self.camera);
             res.camera = Some(self.camera.clone());
             res.waiting_since = Some(self.changed_at);
+            // The stand-in was traced from the camera before.
+            res.standing = false;
         }
         let [w, h] = [self.size[0].max(1), self.size[1].max(1)];
         if res.renderer.size() != (w, h) {
@@ -523,7 +538,23 @@ impl CallbackTrait for ViewportFrame {
         });
         // Before the step: a new highlight makes it present even a converged image.
         res.renderer.set_highlight(self.highlight);
-        status.progress = res.renderer.step(budget, self.mode, self.heat_scale);
+        let waiting = res.revision != self.revision;
+        if let Some(img) = &self.stand_in
+            && waiting
+            && res.stood_in != Some(self.revision)
+            && self.mode == PresentMode::Shaded
+            && img.size == [w, h]
+        {
+            res.renderer.show_image(img);
+            res.stood_in = Some(self.revision);
+            res.standing = true;
+            status.stand_in_after = Some(self.changed_at.elapsed());
+        }
+        res.standing &= waiting;
+        if !res.standing {
+            status.stand_in_after = None;
+            status.progress = res.renderer.step(budget, self.mode, self.heat_scale);
+        }
         res.last_step = now.elapsed();
         res.stepped += res.last_step;
         res.last_prepare = Some(now);

@@ -1,0 +1,162 @@
+//! A CPU stand-in for the preview after a structural edit on a software adapter. There the
+//! new pipeline takes lavapipe 0.85-1.8 s to compile and the universal interpreter is too
+//! slow to stand in (`Uploads::interpret`), but the CPU reference tracer is native code on
+//! the same cores: it traces a coarse picture of the new scene (about 4,000 rays, tens of
+//! milliseconds for the assets) on a thread, and the viewport shows it until the pipeline
+//! is there (`Renderer::show_image`).
+
+use crate::accel::Accel;
+use crate::compile::Program;
+use crate::gpu::CoarseImage;
+use crate::scene::{Camera, Scene};
+use crate::trace::{AaMode, RenderOptions, render};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, Sender, channel};
+
+/// About this many rays, so the assets take 2-70 ms on two cores (a 1280x720 viewport gets
+/// 59 x 33 blocks): the block size follows from the viewport's size.
+const RAYS: u32 = 2048;
+
+/// A stand-in to trace: the edit's generation, the scene, its program, the viewport's
+/// camera and size in pixels.
+type Job = Box<(u64, Scene, Arc<Program>, Camera, [u32; 2])>;
+
+/// The stand-in thread (started on first use): it traces only the newest job, and a newer
+/// job cancels the one being traced.
+pub struct StandIn {
+    jobs: Option<Sender<Job>>,
+    done: Option<Receiver<(u64, CoarseImage)>>,
+    cancel: Arc<AtomicBool>,
+    latest: Option<(u64, Arc<CoarseImage>)>,
+}
+
+impl Default for StandIn {
+    fn default() -> StandIn {
+        StandIn {
+            jobs: None,
+            done: None,
+            cancel: Arc::new(AtomicBool::new(false)),
+            latest: None,
+        }
+    }
+}
+
+impl StandIn {
+    /// Traces a stand-in of `scene` for edit `generation` (replacing any older request).
+    pub fn request(
+        &mut self,
+        generation: u64,
+        scene: &Scene,
+        prog: Arc<Program>,
+        camera: Camera,
+        size: [u32; 2],
+    ) {
+        if self.jobs.is_none() {
+            self.start();
+        }
+        self.cancel.store(true, Ordering::Relaxed);
+        let job = Box::new((generation, scene.clone(), prog, camera, size));
+        if let Some(tx) = &self.jobs
+            && tx.send(job).is_err()
+        {
+            self.jobs = None;
+        }
+    }
+
+    fn start(&mut self) {
+        let (jobs, inbox) = channel::<Job>();
+        let (outbox, done) = channel();
+        let cancel = self.cancel.clone();
+        let started = std::thread::Builder::new()
+            .name("zeno stand-in".into())
+            .spawn(move || {
+                while let Ok(mut job) = inbox.recv() {
+                    while let Ok(newer) = inbox.try_recv() {
+                        job = newer;
+                    }
+                    cancel.store(false, Ordering::Relaxed);
+                    let (generation, scene, prog, camera, size) = *job;
+                    if let Some(img) = coarse_image(&scene, &prog, camera, size, &cancel)
+                        && outbox.send((generation, img)).is_err()
+                    {
+                        return;
+                    }
+                }
+            });
+        if started.is_ok() {
+            self.jobs = Some(jobs);
+            self.done = Some(done);
+        }
+    }
+
+    /// The stand-in of edit `generation`, once traced.
+    pub fn image_for(&mut self, generation: u64) -> Option<Arc<CoarseImage>> {
+        if let Some(rx) = &self.done {
+            while let Ok((g, img)) = rx.try_recv() {
+                self.latest = Some((g, Arc::new(img)));
+            }
+        }
+        match &self.latest {
+            Some((g, img)) if *g == generation => Some(img.clone()),
+            _ => None,
+        }
+    }
+}
+
+impl Drop for StandIn {
+    fn drop(&mut self) {
+        // The CPU tracer touches no driver: the thread ends with its render, unjoined.
+        self.cancel.store(true, Ordering::Relaxed);
+    }
+}
+
+/// The block size for a viewport of `size` pixels: about [`RAYS`] blocks.
+pub fn block_for(size: [u32; 2]) -> u32 {
+    let pixels = size[0] as f64 * size[1] as f64;
+    ((pixels / RAYS as f64).sqrt().ceil() as u32).max(1)
+}
+
+/// `scene` (with the viewport's camera) traced by the CPU reference at one ray per block of
+/// a `size` image; `None` if cancelled. The blocks at the right and bottom edges may reach
+/// past the image, so the picture is stretched by under a block.
+pub fn coarse_image(
+    scene: &Scene,
+    prog: &Program,
+    camera: Camera,
+    size: [u32; 2],
+    cancel: &AtomicBool,
+) -> Option<CoarseImage> {
+    let block = block_for(size);
+    let (cols, rows) = (size[0].div_ceil(block), size[1].div_ceil(block));
+    let mut scene = scene.clone();
+    scene.camera = camera;
+    let opts = RenderOptions {
+        width: cols,
+        height: rows,
+        aa: AaMode::None,
+        // Not the per-cell programs: building them does not pay off over 2,000 rays
+        // (default scene: 80 ms with, 47 ms without).
+        accel: Accel {
+            prune: false,
+            ..Accel::auto(prog)
+        },
+        ..RenderOptions::from_scene(&scene)
+    };
+    let frame = render(&scene, prog, &opts, cancel).ok()?;
+    let byte = |x: f32| (crate::export::png::srgb_encode(x) * 255.0).round() as u32;
+    let rgba = frame
+        .color
+        .iter()
+        .map(|c| byte(c[0]) | byte(c[1]) << 8 | byte(c[2]) << 16 | 255 << 24)
+        .collect();
+    Some(CoarseImage {
+        size,
+        block,
+        cols,
+        rows,
+        color: frame.color,
+        rgba,
+        depth: frame.depth,
+    })
+}
