@@ -5,7 +5,8 @@
 //! `cargo bench --bench gpu -- --code` compares straight-line and looped code on unions of
 //! N spheres instead (run with `MESA_SHADER_CACHE_DISABLE=true` for cold compiles).
 //! `cargo bench --bench gpu -- --scale [WxH]` compares straight, looped and pruned code on
-//! unions of N spheres (17 to 20,001 nodes; default 160x120): build ms (generation, pruning,
+//! unions of N spheres (17 to 20,001 nodes) and the peer scenes of `../shared/bench`
+//! (default 160x120): build ms (generation, pruning,
 //! pipeline), first frame ms (the coarse level with the driver's lazy compile), full frame
 //! ms, mean primary evaluations and the node evaluations one costs (the pruned grid's mean
 //! over cells; looped: its events).
@@ -85,19 +86,35 @@ fn scale(ctx: &GpuContext) {
         "{:<8} {:>6} {:>9} {:>9} {:>10} {:>8} {:>11} {:>11}",
         "code", "nodes", "build ms", "first ms", "full ms", "evals", "nodes/eval", "nodes/px"
     );
-    for n in [8, 64, 512, 2048, 10000] {
-        let scene = spheres(n);
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/bench");
+    let mut scenes: Vec<(String, zeno::scene::Scene)> = [8, 64, 512, 2048, 10000]
+        .into_iter()
+        .map(|n| (format!("{n} spheres"), spheres(n)))
+        .collect();
+    for peer in [
+        "galin2020-particles",
+        "barbier2025-trees-approx",
+        "barbier2025-molecule",
+    ] {
+        match load_file(std::path::Path::new(&format!("{dir}/{peer}.json"))) {
+            Ok(s) => scenes.push((peer.to_string(), s)),
+            Err(e) => println!("{peer}: {e}"),
+        }
+    }
+    for (name, scene) in &scenes {
         let prog = compile(&scene.root, scene.render.max_distance());
+        let n = prog.code.len();
+        println!("{name}");
         for code in [Code::Straight, Code::Looped, Code::Pruned] {
-            if (code == Code::Straight && n > 64) || (code == Code::Looped && n > 2048) {
+            if (code == Code::Straight && n > 129) || (code == Code::Looped && n > 4097) {
                 continue; // minutes of compilation, or of interpretation, on lavapipe
             }
             let mut r = Renderer::new(ctx);
             let t = Instant::now();
-            let up = SceneUpload::with_code(&scene, &prog, code);
+            let up = SceneUpload::with_code(scene, &prog, code);
             let report = r.set_scene(&up);
             let build = t.elapsed().as_secs_f64() * 1e3;
-            assert!(report.error.is_none(), "{n}: {:?}", report.error);
+            assert!(report.error.is_none(), "{name}: {:?}", report.error);
             r.set_size(size.0, size.1);
             let first = r.render_pass(LEVEL_BLOCKS[0]);
             let full = r.render_pass(1);
