@@ -289,7 +289,9 @@ fn main() {
         let prog = compile(&scene.root, scene.render.max_distance());
         let fin = Arc::new(SceneUpload::new(scene, &prog));
         let hash = fin.shader.topology_hash;
-        warmer.request(&fin);
+        if interpret {
+            warmer.request(&fin);
+        }
         let (mut first, mut coarse) = (None, None);
         if interpret {
             let quick = SceneUpload::interpreted(scene, &prog).expect("interpretable");
@@ -308,6 +310,8 @@ fn main() {
             r.show_image(&img);
             r.present(PresentMode::Shaded, 1.0);
             first = Some(start.elapsed().as_secs_f64() * 1e3);
+            // The editor starts the compile once the stand-in is there.
+            warmer.request(&fin);
         }
         let mut longest = 0.0f64;
         while !r.has_pipelines(hash) && !warmer.settled(hash) {

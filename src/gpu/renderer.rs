@@ -580,29 +580,65 @@ impl Renderer {
         if img.size != [w, h] || blocks == 0 || !complete {
             return;
         }
-        let n = (w * h) as usize;
-        let mut image = Vec::with_capacity(n);
-        let mut acc = Vec::with_capacity(n);
-        let mut depth = Vec::with_capacity(n);
-        for y in 0..h {
-            let row = (y / img.block).min(img.rows - 1) * img.cols;
+        // One row of pixels per row of blocks, uploaded once (about 1 MB at 1280x720), then
+        // copied down each block on the device: expanding and writing whole targets from
+        // here took 45-80 ms on lavapipe.
+        let (rows, wu) = (img.rows, w as usize);
+        let mut image: Vec<u32> = Vec::with_capacity(wu * rows as usize);
+        let mut acc: Vec<[f32; 4]> = Vec::with_capacity(wu * rows as usize);
+        let mut depth: Vec<f32> = Vec::with_capacity(wu * rows as usize);
+        for r in 0..rows {
             for x in 0..w {
-                let k = (row + (x / img.block).min(img.cols - 1)) as usize;
+                let k = (r * img.cols + (x / img.block).min(img.cols - 1)) as usize;
                 let c = img.color[k];
                 image.push(img.rgba[k]);
                 acc.push([c[0], c[1], c[2], 1.0]);
                 depth.push(img.depth[k]);
             }
         }
-        let hits = vec![[0u32, u32::MAX]; n];
-        self.queue
-            .write_buffer(&self.targets.image, 0, bytemuck::cast_slice(&image));
-        self.queue
-            .write_buffer(&self.targets.acc, 0, bytemuck::cast_slice(&acc));
-        self.queue
-            .write_buffer(&self.targets.depth, 0, bytemuck::cast_slice(&depth));
-        self.queue
-            .write_buffer(&self.targets.hits, 0, bytemuck::cast_slice(&hits));
+        let hits = vec![[0u32, u32::MAX]; wu];
+        let parts: [&[u8]; 4] = [
+            bytemuck::cast_slice(&image),
+            bytemuck::cast_slice(&acc),
+            bytemuck::cast_slice(&depth),
+            bytemuck::cast_slice(&hits),
+        ];
+        let mut offsets = [0u64; 4];
+        let mut total = 0u64;
+        for (o, p) in offsets.iter_mut().zip(parts) {
+            *o = total;
+            total += p.len() as u64;
+        }
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("zeno stand-in rows"),
+            size: total,
+            usage: wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        for (o, p) in offsets.iter().zip(parts) {
+            self.queue.write_buffer(&staging, *o, p);
+        }
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("zeno stand-in"),
+            });
+        let targets = [
+            (&self.targets.image, 4u64),
+            (&self.targets.acc, 16),
+            (&self.targets.depth, 4),
+            (&self.targets.hits, 8),
+        ];
+        for y in 0..h as u64 {
+            let r = (y / img.block as u64).min(rows as u64 - 1);
+            for (i, (target, bytes)) in targets.iter().enumerate() {
+                let row = w as u64 * bytes;
+                // The leaf ids are one row for all.
+                let from = offsets[i] + if i == 3 { 0 } else { r * row };
+                enc.copy_buffer_to_buffer(&staging, from, target, y * row, row);
+            }
+        }
+        self.queue.submit([enc.finish()]);
         self.dirty = None;
         self.image_generation += 1;
     }

@@ -887,6 +887,7 @@ impl App {
             upload: self.uploads.current.clone(),
             quick: self.uploads.quick.clone(),
             stand_in: self.stand_in.image_for(self.uploads.generation),
+            stand_in_pending: self.stand_in.pending(self.uploads.generation),
             camera: self.orbit.camera(),
             origin: [
                 (rect.min.x * ppp).round().max(0.0) as u32,

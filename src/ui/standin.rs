@@ -1,9 +1,10 @@
 //! A CPU stand-in for the preview after a structural edit on a software adapter. There the
 //! new pipeline takes lavapipe 0.85-1.8 s to compile and the universal interpreter is too
 //! slow to stand in (`Uploads::interpret`), but the CPU reference tracer is native code on
-//! the same cores: it traces a coarse picture of the new scene (about 4,000 rays, tens of
+//! the same cores: it traces a coarse picture of the new scene (about 1,000 rays, tens of
 //! milliseconds for the assets) on a thread, and the viewport shows it until the pipeline
-//! is there (`Renderer::show_image`).
+//! is there (`Renderer::show_image`). The compile waits for it (at most [`PATIENCE`]), as it
+//! would take half the cores.
 
 use crate::accel::Accel;
 use crate::compile::Program;
@@ -14,9 +15,13 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 
-/// About this many rays, so the assets take 2-70 ms on two cores (a 1280x720 viewport gets
-/// 59 x 33 blocks): the block size follows from the viewport's size.
-const RAYS: u32 = 2048;
+/// The longest a compile waits for its stand-in.
+pub const PATIENCE: std::time::Duration = std::time::Duration::from_millis(400);
+
+/// About this many rays, so that the assets take 1-50 ms on two cores and the stand-in shows
+/// within 100 ms of the edit (a 1280x720 viewport gets 43 x 24 blocks): the block size
+/// follows from the viewport's size.
+const RAYS: u32 = 1024;
 
 /// A stand-in to trace: the edit's generation, the scene, its program, the viewport's
 /// camera and size in pixels.
@@ -29,6 +34,8 @@ pub struct StandIn {
     done: Option<Receiver<(u64, CoarseImage)>>,
     cancel: Arc<AtomicBool>,
     latest: Option<(u64, Arc<CoarseImage>)>,
+    /// The generation last requested, and when.
+    requested: Option<(u64, std::time::Instant)>,
 }
 
 impl Default for StandIn {
@@ -38,6 +45,7 @@ impl Default for StandIn {
             done: None,
             cancel: Arc::new(AtomicBool::new(false)),
             latest: None,
+            requested: None,
         }
     }
 }
@@ -56,6 +64,7 @@ impl StandIn {
             self.start();
         }
         self.cancel.store(true, Ordering::Relaxed);
+        self.requested = Some((generation, std::time::Instant::now()));
         let job = Box::new((generation, scene.clone(), prog, camera, size));
         if let Some(tx) = &self.jobs
             && tx.send(job).is_err()
@@ -88,6 +97,15 @@ impl StandIn {
             self.jobs = Some(jobs);
             self.done = Some(done);
         }
+    }
+
+    /// Whether the stand-in of edit `generation` is being traced (for at most [`PATIENCE`]:
+    /// a thread that died must not hold anything up). The viewport waits for it before it
+    /// starts the pipeline's compile, which would take half of the two cores.
+    pub fn pending(&self, generation: u64) -> bool {
+        self.requested
+            .is_some_and(|(g, at)| g == generation && at.elapsed() < PATIENCE)
+            && self.latest.as_ref().is_none_or(|(g, _)| *g != generation)
     }
 
     /// The stand-in of edit `generation`, once traced.
@@ -135,8 +153,8 @@ pub fn coarse_image(
         width: cols,
         height: rows,
         aa: AaMode::None,
-        // Not the per-cell programs: building them does not pay off over 2,000 rays
-        // (default scene: 80 ms with, 47 ms without).
+        // Not the per-cell programs: building them does not pay off over so few rays
+        // (default scene at 2,000 rays: 80 ms with, 47 ms without).
         accel: Accel {
             prune: false,
             ..Accel::auto(prog)

@@ -46,6 +46,8 @@ pub struct ViewportFrame {
     /// The CPU stand-in of this revision's scene, once traced (`super::standin`): shown
     /// while its pipeline compiles, where no universal upload is.
     pub stand_in: Option<Arc<CoarseImage>>,
+    /// That stand-in is being traced: the compile waits for it (`StandIn::pending`).
+    pub stand_in_pending: bool,
     pub camera: Camera,
     /// Top-left corner of the viewport in framebuffer pixels, and its size in pixels.
     pub origin: [u32; 2],
@@ -489,7 +491,9 @@ impl CallbackTrait for ViewportFrame {
                 res.apply(&self.upload, self.changed_at, &mut status);
                 res.revision = self.revision;
             } else {
-                res.warmer.request(&self.upload);
+                if !self.stand_in_pending {
+                    res.warmer.request(&self.upload);
+                }
                 status.compiling = true;
                 if let Some(q) = &self.quick {
                     let shown = res.shown.as_ref().is_some_and(|s| Arc::ptr_eq(s, q));
