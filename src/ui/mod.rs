@@ -467,7 +467,21 @@ impl App {
                 && !self.uploads.interprets()
                 && self.uploads.current.shader.topology_hash != before
                 && prog.code.len() < crate::compile::wgsl::looped::LOOPED_MIN_NODES;
-            self.program = Arc::new(prog);
+            let prog = Arc::new(prog);
+            if let Some((_, size)) = self.viewport_rect
+                && std::mem::take(&mut self.stand_in_wanted)
+            {
+                // At once, from the viewport's size last frame: traced while this frame is
+                // drawn.
+                self.stand_in.request(
+                    self.uploads.generation,
+                    scene,
+                    prog.clone(),
+                    self.orbit.camera(),
+                    size,
+                );
+            }
+            self.program = prog;
             self.upload_revision = self.doc.revision;
             self.changed_at = Instant::now();
             self.follow_selection();
@@ -739,6 +753,9 @@ impl eframe::App for App {
             .show(ui, |ui| {
                 egui::ScrollArea::vertical().show(ui, |ui| inspector::show(self, ui));
             });
+        // Edits made above this frame (menus, tree, inspector) reach the viewport now, not
+        // a frame later.
+        self.sync_upload();
         egui::CentralPanel::default().show(ui, |ui| self.viewport(ui));
         panels::dialogs(self, &ctx);
         self.follow_selection();
@@ -886,7 +903,9 @@ impl App {
             revision: self.uploads.generation,
             upload: self.uploads.current.clone(),
             quick: self.uploads.quick.clone(),
-            stand_in: self.stand_in.image_for(self.uploads.generation),
+            stand_in: self
+                .stand_in
+                .image_for(self.uploads.generation, Duration::from_millis(60)),
             stand_in_pending: self.stand_in.pending(self.uploads.generation),
             camera: self.orbit.camera(),
             origin: [

@@ -108,11 +108,34 @@ impl StandIn {
             && self.latest.as_ref().is_none_or(|(g, _)| *g != generation)
     }
 
-    /// The stand-in of edit `generation`, once traced.
-    pub fn image_for(&mut self, generation: u64) -> Option<Arc<CoarseImage>> {
+    /// The stand-in of edit `generation`, once traced; while it is [`pending`](Self::pending),
+    /// waiting up to `wait` for it (so that it shows in the frame of the edit, not in the
+    /// next: an egui frame on lavapipe takes 100 ms or more).
+    pub fn image_for(
+        &mut self,
+        generation: u64,
+        wait: std::time::Duration,
+    ) -> Option<Arc<CoarseImage>> {
         if let Some(rx) = &self.done {
             while let Ok((g, img)) = rx.try_recv() {
                 self.latest = Some((g, Arc::new(img)));
+            }
+        }
+        if self.pending(generation)
+            && let Some(rx) = &self.done
+        {
+            let until = std::time::Instant::now() + wait;
+            while let Some(left) = until.checked_duration_since(std::time::Instant::now()) {
+                match rx.recv_timeout(left) {
+                    Ok((g, img)) => {
+                        let here = g == generation;
+                        self.latest = Some((g, Arc::new(img)));
+                        if here {
+                            break;
+                        }
+                    }
+                    Err(_) => break,
+                }
             }
         }
         match &self.latest {
