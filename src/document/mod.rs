@@ -611,7 +611,8 @@ impl Document {
     }
 
     /// Adds a new node of `kind` under the node at `path`: as a new last child of an n-ary
-    /// node; under a unary node or a leaf, the node at `path` is combined with it in a union.
+    /// node; next to a unary node or a leaf that is a child of a union, as its next sibling;
+    /// under any other unary node or leaf, the node at `path` is combined with it in a union.
     /// Returns the new node's path.
     pub fn add(&mut self, path: &[Step], kind: &str) -> Option<NodePath> {
         self.insert(path, template(kind, vec![]))
@@ -738,6 +739,22 @@ impl Document {
     pub fn insert(&mut self, path: &[Step], fresh: Value) -> Option<NodePath> {
         let target = self.node(path)?.clone();
         let fresh_ids = Ids::fresh(&fresh);
+        // A child of a union gets a sibling after it: a union of the two in its place would
+        // mean the same, one level deeper for every node added in a row.
+        if arity(kind_of(&target)) != Arity::Many
+            && let Some((Step::Children(i), parent)) = path.split_last()
+            && self.node(parent).is_some_and(|p| kind_of(p) == "union")
+        {
+            let i = *i;
+            let ok = self.edit_children(parent, |a, ids| {
+                a.insert(i + 1, fresh);
+                ids.insert(i + 1, fresh_ids);
+                true
+            });
+            let mut p = parent.to_vec();
+            p.push(Step::Children(i + 1));
+            return ok.then_some(p);
+        }
         if arity(kind_of(&target)) == Arity::Many {
             let n = target.get("children")?.as_array()?.len();
             let ok = self.edit_children(path, |a, ids| {
@@ -1107,6 +1124,34 @@ mod tests {
         assert!(d.redo());
         assert_eq!(d.node(&p).unwrap()["type"], "torus");
         assert!(d.delete(&[]).is_err());
+    }
+
+    /// Adding next to a union's child, again and again, keeps the tree flat (one union), as
+    /// a user adding shapes one after another expects; elsewhere a union is made.
+    #[test]
+    fn adds_next_to_a_union_child_are_siblings() {
+        let mut d = Document::new(crate::scene::default_scene());
+        let first = d.add(&[], "sphere").unwrap();
+        let depth = first.len();
+        let mut p = first.clone();
+        for kind in ["box", "torus", "cone"] {
+            let before = d.paths().len();
+            p = d.add(&p, kind).unwrap();
+            assert_eq!(p.len(), depth, "{kind} is a sibling, not nested");
+            assert_eq!(d.node(&p).unwrap()["type"], kind);
+            assert_eq!(d.paths().len(), before + 1, "no new union");
+        }
+        // Under a transform's child (not a union's), the two are combined in a union.
+        let mut t = d.add(&[], "transform").unwrap();
+        t.push(Step::Child);
+        let inner = d.node(&t).unwrap()["type"].clone();
+        let q = d.add(&t, "sphere").unwrap();
+        assert_eq!(d.node(&t).unwrap()["type"], "union");
+        assert_eq!(d.node(&q).unwrap()["type"], "sphere");
+        let mut kept = t.clone();
+        kept.push(Step::Children(0));
+        assert_eq!(d.node(&kept).unwrap()["type"], inner);
+        assert!(d.problem.is_none());
     }
 
     #[test]

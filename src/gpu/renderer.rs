@@ -295,17 +295,21 @@ pub struct Renderer {
     /// What the image buffer shows once the sequence has finished: while it stays so, `step`
     /// does no GPU work at all.
     presented: Option<Look>,
-    /// How the image buffer was last presented, and the pixels traced since (x0, y0, x1,
-    /// y1): a present in the same look converts only those.
+    /// How the image buffer was last presented, and the pixels traced since (rectangles x0,
+    /// y0, x1, y1, one per row band of tiles): a present in the same look converts only
+    /// those.
     shown: Option<Look>,
-    dirty: Option<[u32; 4]>,
+    dirty: Vec<[u32; 4]>,
     /// Counts present passes: the image buffer changed when this did.
     image_generation: u64,
     /// Samples `accumulate` added since the last restart.
     accumulated: u32,
-    /// Wall time of the last present that `step` made, in milliseconds: `step` leaves it out
-    /// of the tracing budget, so that tracing and presenting together keep to the budget.
-    present_ms: f64,
+    /// Measured cost of presenting one pixel, in nanoseconds (0 until measured): `step`
+    /// sizes its tiles and stops tracing so that the present of what it traced fits the
+    /// budget too (a full 1280x720 present took 87 ms on lavapipe).
+    present_ns_px: f64,
+    /// Pixels the last present converted.
+    presented_px: u64,
 }
 
 /// How an image is presented: mode, heat scale bits and highlight. A present in another look
@@ -453,12 +457,13 @@ impl Renderer {
             ns_per_ray: 1000.0,
             pass_ms: 0.0,
             last_pass_ms: None,
-            present_ms: 0.0,
+            present_ns_px: 0.0,
+            presented_px: 0,
             pass_rays: 0.0,
             mean_ns_per_ray: None,
             presented: None,
             shown: None,
-            dirty: None,
+            dirty: Vec::new(),
             image_generation: 0,
             accumulated: 0,
             device,
@@ -639,7 +644,7 @@ impl Renderer {
             }
         }
         self.queue.submit([enc.finish()]);
-        self.dirty = None;
+        self.dirty.clear();
         self.image_generation += 1;
     }
 
@@ -974,15 +979,15 @@ impl Renderer {
             ((tile[0] + tile[2]) * block).min(self.width),
             ((tile[1] + tile[3]) * block).min(self.height),
         ];
-        self.dirty = Some(match self.dirty {
-            Some(d) => [
-                d[0].min(px[0]),
-                d[1].min(px[1]),
-                d[2].max(px[2]),
-                d[3].max(px[3]),
-            ],
-            None => px,
-        });
+        // Tiles of one row band merge; a new band is a rectangle of its own (the bounding box
+        // of a row's last tile and the next row's first was the whole image's width).
+        match self.dirty.last_mut() {
+            Some(d) if d[1] == px[1] && d[3] == px[3] => {
+                d[0] = d[0].min(px[0]);
+                d[2] = d[2].max(px[2]);
+            }
+            _ => self.dirty.push(px),
+        }
         self.read_unfinished()
     }
 
@@ -1003,8 +1008,15 @@ impl Renderer {
             return self.progress;
         }
         let start = Instant::now();
-        // At least one tile is traced whatever the present costs.
-        let tracing = budget.saturating_sub(Duration::from_secs_f64(self.present_ms * 1e-3));
+        // The present of the pixels traced so far, at the measured cost per pixel.
+        let presenting = |r: &Renderer| {
+            let px: u64 = r
+                .dirty
+                .iter()
+                .map(|d| (d[2] - d[0]) as u64 * (d[3] - d[1]) as u64)
+                .sum();
+            Duration::from_secs_f64(px as f64 * r.present_ns_px * 1e-9)
+        };
         loop {
             if self.progress.finished() || self.current.is_none() {
                 break;
@@ -1015,8 +1027,12 @@ impl Renderer {
                 (1, self.progress.samples + 1)
             };
             if self.progress.next_tile == 0 {
-                // A new pass: tiles that take about half the budget at the measured cost.
-                let rays = budget.as_secs_f64() * 0.5e9 / self.ns_per_ray.max(1.0);
+                // A new pass: tiles that take about half the budget at the measured cost,
+                // to trace and to present (a ray covers block² pixels).
+                let half = budget.as_secs_f64() * 0.5e9;
+                let traced = half / self.ns_per_ray.max(1.0);
+                let shown = half / (self.present_ns_px * (block * block) as f64).max(1e-3);
+                let rays = traced.min(shown);
                 self.step_tile = (rays.sqrt() as u32).clamp(STEP_TILE_MIN, STEP_TILE_MAX);
             }
             let tiles = self.tiles(block, self.step_tile);
@@ -1028,7 +1044,7 @@ impl Renderer {
             self.tile_open = unfinished > 0;
             if self.tile_open {
                 // The tile goes on in the next dispatch (this frame's, or the next one's).
-                if start.elapsed() >= tracing {
+                if start.elapsed() + presenting(self) >= budget {
                     break;
                 }
                 continue;
@@ -1052,13 +1068,27 @@ impl Renderer {
                     self.progress.samples += 1;
                 }
             }
-            if start.elapsed() >= tracing {
+            // At least one tile is traced whatever the present costs; another only if it
+            // and its present fit too, at the costs just measured.
+            let next = Duration::from_secs_f64(
+                rays * (self.ns_per_ray + self.present_ns_px * (block * block) as f64) * 1e-9,
+            );
+            if start.elapsed() + presenting(self) + next >= budget {
                 break;
             }
         }
         let t = Instant::now();
+        self.presented_px = 0;
         self.present(mode, heat_scale);
-        self.present_ms = t.elapsed().as_secs_f64() * 1e3;
+        // Small presents cost mostly their dispatch: they would overstate the rest.
+        if self.presented_px >= 16_384 {
+            let ns = t.elapsed().as_secs_f64() * 1e9 / self.presented_px as f64;
+            self.present_ns_px = if self.present_ns_px > 0.0 {
+                0.5 * (self.present_ns_px + ns)
+            } else {
+                ns
+            };
+        }
         self.progress
     }
 
@@ -1128,35 +1158,41 @@ impl Renderer {
         // Recorded here, not in `step`: a direct present (an export, a test) changes the
         // image too, and a converged `step` trusts this record.
         self.presented = self.progress.finished().then_some(()).and(mode_now);
-        let region = if self.shown == mode_now {
-            match self.dirty {
-                // One pixel more on each side: a traced pixel's leaf moves its neighbours'
-                // outlines.
-                Some(d) => [
-                    d[0].saturating_sub(1),
-                    d[1].saturating_sub(1),
-                    (d[2] + 1).min(self.width),
-                    (d[3] + 1).min(self.height),
-                ],
-                None => return,
+        let regions: Vec<[u32; 4]> = if self.shown == mode_now {
+            if self.dirty.is_empty() {
+                return;
             }
+            // One pixel more on each side: a traced pixel's leaf moves its neighbours'
+            // outlines.
+            let (w, h) = (self.width, self.height);
+            self.dirty
+                .iter()
+                .map(|d| {
+                    let (x1, y1) = ((d[2] + 1).min(w), (d[3] + 1).min(h));
+                    [d[0].saturating_sub(1), d[1].saturating_sub(1), x1, y1]
+                })
+                .collect()
         } else {
-            [0, 0, self.width, self.height]
+            vec![[0, 0, self.width, self.height]]
         };
         self.shown = mode_now;
-        self.dirty = None;
+        self.dirty.clear();
         self.image_generation += 1;
-        self.frame.tile = [
-            region[0],
-            region[1],
-            region[2] - region[0],
-            region[3] - region[1],
-        ];
-        let groups = (
-            self.frame.tile[2].div_ceil(8),
-            self.frame.tile[3].div_ceil(8),
-        );
-        self.dispatch(&p, &p.present, groups);
+        self.presented_px = 0;
+        for region in regions {
+            self.presented_px += (region[2] - region[0]) as u64 * (region[3] - region[1]) as u64;
+            self.frame.tile = [
+                region[0],
+                region[1],
+                region[2] - region[0],
+                region[3] - region[1],
+            ];
+            let groups = (
+                self.frame.tile[2].div_ceil(8),
+                self.frame.tile[3].div_ceil(8),
+            );
+            self.dispatch(&p, &p.present, groups);
+        }
         self.wait();
     }
 
