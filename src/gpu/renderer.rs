@@ -28,6 +28,10 @@ const MIN_ESTIMATE_RAYS: f64 = 16384.0;
 /// this keeps every invocation far below llvmpipe's limit of 65,535 loop iterations, and a
 /// dispatch short enough for a real GPU's watchdog.
 pub const NODE_BUDGET: u32 = 16384;
+
+/// Topologies whose pipelines a renderer keeps (undo and redo across a few structural edits
+/// build nothing; older ones are built again, from the driver's cache where it has one).
+pub const PIPELINE_CACHE: usize = 6;
 /// Most rays one dispatch traces (the largest tile), and the bytes of one ray's march state
 /// (`Ray` in shaders/trace.wgsl).
 const MAX_TILE_RAYS: u64 = (STEP_TILE_MAX * STEP_TILE_MAX) as u64;
@@ -250,7 +254,11 @@ pub struct Renderer {
     /// Bind group and pipeline layouts for uniform [0] and storage [1] parameters.
     layouts: [wgpu::BindGroupLayout; 2],
     pipeline_layouts: [wgpu::PipelineLayout; 2],
-    cache: HashMap<u64, Arc<Pipelines>>,
+    /// Pipelines by topology, with when each was last used: at most [`PIPELINE_CACHE`]
+    /// (lavapipe holds about 20 MB of compiled code per pipeline, so an editing session
+    /// grew by that much with every structural edit).
+    cache: HashMap<u64, (Arc<Pipelines>, u64)>,
+    uses: u64,
     current: Option<Arc<Pipelines>>,
     /// Pipelines built so far (cache misses that succeeded).
     pub builds: usize,
@@ -440,6 +448,7 @@ impl Renderer {
             layouts,
             pipeline_layouts,
             cache: HashMap::new(),
+            uses: 0,
             current: None,
             builds: 0,
             last_error: None,
@@ -648,12 +657,41 @@ impl Renderer {
         self.image_generation += 1;
     }
 
+    /// Drops every pipeline this renderer holds (a warmer on a device of its own keeps
+    /// none: its pipelines only primed the driver's cache, and lavapipe's compiled code is
+    /// about 25 MB a pipeline).
+    pub fn drop_pipelines(&mut self) {
+        self.cache.clear();
+        self.current = None;
+        self.bind_group = None;
+    }
+
     /// Takes pipelines a twin built for the topology `hash`: a later `set_scene` of that
     /// topology builds nothing.
     pub fn adopt(&mut self, hash: u64, pipelines: Arc<Pipelines>) {
-        if let std::collections::hash_map::Entry::Vacant(e) = self.cache.entry(hash) {
-            e.insert(pipelines);
+        if !self.cache.contains_key(&hash) {
+            self.remember(hash, pipelines);
             self.builds += 1;
+        }
+    }
+
+    /// Caches `p` for `hash` as just used, forgetting the least recently used beyond
+    /// [`PIPELINE_CACHE`] (never the current one).
+    fn remember(&mut self, hash: u64, p: Arc<Pipelines>) {
+        self.uses += 1;
+        self.cache.insert(hash, (p, self.uses));
+        while self.cache.len() > PIPELINE_CACHE {
+            let current = self.current.as_ref();
+            let oldest = self
+                .cache
+                .iter()
+                .filter(|(_, (q, _))| current.is_none_or(|c| !Arc::ptr_eq(c, q)))
+                .min_by_key(|(_, (_, used))| *used)
+                .map(|(h, _)| *h);
+            match oldest {
+                Some(h) => self.cache.remove(&h),
+                None => break,
+            };
         }
     }
 
@@ -666,7 +704,9 @@ impl Renderer {
     /// pipeline stays current and the error (naga's message with the source line) is kept.
     pub fn load_shader(&mut self, source: &str, hash: u64, uniform_params: bool) -> BuildReport {
         let start = Instant::now();
-        if let Some(p) = self.cache.get(&hash) {
+        self.uses += 1;
+        if let Some((p, used)) = self.cache.get_mut(&hash) {
+            *used = self.uses;
             self.current = Some(p.clone());
             self.last_error = None;
             return BuildReport::default();
@@ -676,8 +716,8 @@ impl Renderer {
         match result {
             Ok(p) => {
                 let p = Arc::new(p);
-                self.cache.insert(hash, p.clone());
-                self.current = Some(p);
+                self.current = Some(p.clone());
+                self.remember(hash, p);
                 self.builds += 1;
                 self.last_error = None;
                 BuildReport {

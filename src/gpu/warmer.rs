@@ -69,6 +69,9 @@ impl Warmer {
                         return;
                     }
                     let built = twin.warm(&up).map(|p| adoptable.then_some(p));
+                    if !adoptable {
+                        twin.drop_pipelines();
+                    }
                     if outbox.send((up.shader.topology_hash, built)).is_err() {
                         return;
                     }
