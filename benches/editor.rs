@@ -255,22 +255,22 @@ fn main() {
              --universal measures the universal interpreter as hardware adapters use it)"
         );
     }
+    // The editor's CPU stand-in (`ui::standin`), traced here on this thread.
+    let stand_in = |scene: &zeno::scene::Scene, prog: &zeno::compile::Program| {
+        let cancel = std::sync::atomic::AtomicBool::new(false);
+        zeno::ui::standin::coarse_image(scene, prog, scene.camera.clone(), [1280, 720], &cancel)
+            .expect("not cancelled")
+    };
     if !interpret {
         let scene = doc.scene();
         let prog = compile(&scene.root, scene.render.max_distance());
         let t = Instant::now();
-        let img = zeno::ui::standin::coarse_image(
-            scene,
-            &prog,
-            scene.camera.clone(),
-            [1280, 720],
-            &std::sync::atomic::AtomicBool::new(false),
-        );
+        let img = stand_in(scene, &prog);
         println!(
             "CPU stand-in alone: {:.1} ms ({} x {} rays)",
             t.elapsed().as_secs_f64() * 1e3,
-            img.as_ref().map_or(0, |i| i.cols),
-            img.as_ref().map_or(0, |i| i.rows)
+            img.cols,
+            img.rows
         );
     }
     let first_column = if interpret {
@@ -298,16 +298,7 @@ fn main() {
             let report = r.set_scene(&quick);
             assert!(!report.rebuilt, "the universal pipeline is built once");
         } else {
-            // The editor's CPU stand-in (`ui::standin`), traced here on this thread.
-            let img = zeno::ui::standin::coarse_image(
-                scene,
-                &prog,
-                scene.camera.clone(),
-                [1280, 720],
-                &std::sync::atomic::AtomicBool::new(false),
-            )
-            .expect("not cancelled");
-            r.show_image(&img);
+            r.show_image(&stand_in(scene, &prog));
             r.present(PresentMode::Shaded, 1.0);
             first = Some(start.elapsed().as_secs_f64() * 1e3);
             // The editor starts the compile once the stand-in is there.

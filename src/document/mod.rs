@@ -717,44 +717,40 @@ impl Document {
         }
         scene::from_json_value(&self.with_root(node.clone()), "clipboard")
             .map_err(|e| e.to_string().replace("clipboard: root", "clipboard: node"))?;
-        let fresh_ids = Ids::fresh(&node);
         if let Some((Step::Children(i), parent)) = path.split_last() {
-            let i = *i;
-            if self.edit_children(parent, |a, ids| {
-                a.insert(i + 1, node);
-                ids.insert(i + 1, fresh_ids);
-                true
-            }) {
-                let mut p = parent.to_vec();
-                p.push(Step::Children(i + 1));
-                return Ok(p);
-            }
-            return Err("paste: the document refused the node".into());
+            return self
+                .insert_after(parent, *i, node)
+                .ok_or_else(|| "paste: the document refused the node".into());
         }
         self.insert(path, node)
             .ok_or_else(|| "paste: the document refused the node".into())
     }
 
+    /// Inserts `fresh` (new nodes) as child `i + 1` of the n-ary node at `parent`.
+    fn insert_after(&mut self, parent: &[Step], i: usize, fresh: Value) -> Option<NodePath> {
+        let fresh_ids = Ids::fresh(&fresh);
+        let ok = self.edit_children(parent, |a, ids| {
+            a.insert(i + 1, fresh);
+            ids.insert(i + 1, fresh_ids);
+            true
+        });
+        let mut p = parent.to_vec();
+        p.push(Step::Children(i + 1));
+        ok.then_some(p)
+    }
+
     /// Adds `fresh` (new nodes) under the node at `path`, as [`Document::add`] does.
     pub fn insert(&mut self, path: &[Step], fresh: Value) -> Option<NodePath> {
         let target = self.node(path)?.clone();
-        let fresh_ids = Ids::fresh(&fresh);
         // A child of a union gets a sibling after it: a union of the two in its place would
         // mean the same, one level deeper for every node added in a row.
         if arity(kind_of(&target)) != Arity::Many
             && let Some((Step::Children(i), parent)) = path.split_last()
             && self.node(parent).is_some_and(|p| kind_of(p) == "union")
         {
-            let i = *i;
-            let ok = self.edit_children(parent, |a, ids| {
-                a.insert(i + 1, fresh);
-                ids.insert(i + 1, fresh_ids);
-                true
-            });
-            let mut p = parent.to_vec();
-            p.push(Step::Children(i + 1));
-            return ok.then_some(p);
+            return self.insert_after(parent, *i, fresh);
         }
+        let fresh_ids = Ids::fresh(&fresh);
         if arity(kind_of(&target)) == Arity::Many {
             let n = target.get("children")?.as_array()?.len();
             let ok = self.edit_children(path, |a, ids| {

@@ -119,10 +119,8 @@ pub struct App {
     pub orbit: Orbit,
     pub prefs: Prefs,
     uploads: uploads::Uploads,
-    /// The CPU stand-in of a structural edit on a software adapter, and whether the next
-    /// viewport frame should ask for one (it knows the viewport's size).
+    /// The CPU stand-in of a structural edit on a software adapter.
     stand_in: standin::StandIn,
-    stand_in_wanted: bool,
     /// The compiled program of the last valid scene (revision `upload_revision`).
     program: Arc<crate::compile::Program>,
     upload_revision: u64,
@@ -225,7 +223,6 @@ impl App {
             orbit: Orbit::from_camera(&scene.camera),
             uploads: uploads::Uploads::new(&scene, &prog, interpret),
             stand_in: standin::StandIn::default(),
-            stand_in_wanted: false,
             program: Arc::new(prog),
             upload_revision: doc.revision,
             export_settings: ExportSettings::for_document(&scene, &doc.suggested_path()),
@@ -461,18 +458,15 @@ impl App {
             let prog = compile(&scene.root, scene.render.max_distance());
             let before = self.uploads.current.shader.topology_hash;
             self.uploads.update(scene, &prog);
-            // A new pipeline on a software adapter: a CPU stand-in meanwhile (large scenes'
+            // A new pipeline on a software adapter: a CPU stand-in meanwhile, traced while
+            // this frame is drawn, at the viewport's size of the last frame (large scenes'
             // looped code keeps its pipeline across most edits, and they trace slowly).
-            self.stand_in_wanted = self.gpu
-                && !self.uploads.interprets()
-                && self.uploads.current.shader.topology_hash != before
-                && prog.code.len() < crate::compile::wgsl::looped::LOOPED_MIN_NODES;
             let prog = Arc::new(prog);
             if let Some((_, size)) = self.viewport_rect
-                && std::mem::take(&mut self.stand_in_wanted)
+                && self.stands_in()
+                && self.uploads.current.shader.topology_hash != before
+                && prog.code.len() < crate::compile::wgsl::looped::LOOPED_MIN_NODES
             {
-                // At once, from the viewport's size last frame: traced while this frame is
-                // drawn.
                 self.stand_in.request(
                     self.uploads.generation,
                     scene,
@@ -890,15 +884,6 @@ impl App {
         } else {
             PresentMode::Shaded
         };
-        if std::mem::take(&mut self.stand_in_wanted) {
-            self.stand_in.request(
-                self.uploads.generation,
-                self.doc.scene(),
-                self.program.clone(),
-                self.orbit.camera(),
-                size,
-            );
-        }
         let frame = ViewportFrame {
             revision: self.uploads.generation,
             upload: self.uploads.current.clone(),

@@ -185,11 +185,9 @@ pub fn coarse_image(
         ..RenderOptions::from_scene(&scene)
     };
     let frame = render(&scene, prog, &opts, cancel).ok()?;
-    let byte = |x: f32| (crate::export::png::srgb_encode(x) * 255.0).round() as u32;
-    let rgba = frame
-        .color
-        .iter()
-        .map(|c| byte(c[0]) | byte(c[1]) << 8 | byte(c[2]) << 16 | 255 << 24)
+    let rgba = crate::export::png::to_srgb8(&frame.color)
+        .chunks_exact(3)
+        .map(|c| u32::from_le_bytes([c[0], c[1], c[2], 255]))
         .collect();
     Some(CoarseImage {
         size,
