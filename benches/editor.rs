@@ -15,18 +15,45 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use zeno::compile::compile;
+use zeno::compile::wgsl::Code;
+use zeno::compile::wgsl::pruned::Layout;
 use zeno::document::Document;
 use zeno::gpu::{GpuContext, PresentMode, Renderer, SceneUpload, Warmer};
 
 const BUDGET: Duration = Duration::from_millis(25);
 
+/// The last grid of pruned code, with its program and layout: a value edit rebuilds it, as
+/// the editor's grid thread does.
+type LastGrid = Option<(zeno::compile::Program, SceneUpload, Layout)>;
+
 /// Applies the document's current scene and runs frames until the 1/8 level is complete:
 /// (ms until the upload is applied, ms to the first presented frame, ms to the complete
 /// coarse frame, shader build ms).
-fn refresh(r: &mut Renderer, doc: &Document, start: Instant) -> [f64; 4] {
+fn refresh(r: &mut Renderer, doc: &Document, start: Instant, last: &mut LastGrid) -> [f64; 4] {
     let scene = doc.scene();
     let prog = compile(&scene.root, scene.render.max_distance());
-    let report = r.set_scene(&SceneUpload::new(scene, &prog));
+    let up = if Code::for_program(&prog) == Code::Pruned {
+        let (up, layout) = match last.take() {
+            Some((p, up, l)) => SceneUpload::pruned(scene, &prog, Some((&up, &p, l))),
+            None => SceneUpload::pruned(scene, &prog, None),
+        };
+        if let (Some(c), Some(ms)) = (&up.cells, up.prune_ms) {
+            println!(
+                "  grid: pruned {} blocks, kept {} whole, in {ms:.1} ms; built in {:.1} ms",
+                c.blocks_pruned,
+                c.blocks_kept,
+                start.elapsed().as_secs_f64() * 1e3
+            );
+        }
+        let report = r.set_scene(&up);
+        if let Some(l) = layout {
+            *last = Some((prog, up, l));
+        }
+        report
+    } else {
+        r.set_scene(&SceneUpload::new(scene, &prog))
+    };
+    let report = up;
     assert!(report.error.is_none(), "{:?}", report.error);
     let applied = start.elapsed().as_secs_f64() * 1e3;
     let mut first = None;
@@ -175,7 +202,8 @@ fn main() {
     };
     let mut r = Renderer::new(&ctx);
     r.set_size(1280, 720);
-    let t = refresh(&mut r, &doc, Instant::now());
+    let mut last: LastGrid = None;
+    let t = refresh(&mut r, &doc, Instant::now(), &mut last);
     println!(
         "open: 1/8 frame after {:.1} ms (shader build {:.1} ms)",
         t[2], t[3]
@@ -189,29 +217,37 @@ fn main() {
         r.present(PresentMode::Shaded, 1.0);
     }
     println!("present pass: {:.1} ms", t.elapsed().as_secs_f64() * 1e2);
-    // Value edits: a number field of the first node that has one.
-    let target = doc
-        .paths()
-        .into_iter()
-        .find_map(|p| {
-            let n = doc.node(&p)?.as_object()?;
-            let f = n.iter().find(|(_, v)| v.is_f64() || v.is_i64())?.0.clone();
-            Some((p, f))
-        })
-        .expect("a numeric field");
-    for i in 0..5 {
-        let start = Instant::now();
-        let v = doc.node(&target.0).unwrap()[&target.1].as_f64().unwrap();
-        let next = serde_json::json!(v * if i % 2 == 0 { 1.01 } else { 1.0 / 1.01 });
-        doc.set_field(&target.0, &target.1, Some(next), None);
-        row("value", refresh(&mut r, &doc, start));
+    // Value edits: a number field of the first node that has one, then (in a scene with
+    // a grid of pruned code, where an edit of a leaf re-prunes less than one of the root)
+    // of the first one from the middle of the tree on.
+    let numeric = |p: &Vec<usize>| {
+        let n = doc.node(p)?.as_object()?;
+        let f = n.iter().find(|(_, v)| v.is_f64() || v.is_i64())?.0.clone();
+        Some((p.clone(), f))
+    };
+    let paths = doc.paths();
+    let first = paths.iter().find_map(numeric).expect("a numeric field");
+    let mut targets = vec![("value", first)];
+    if last.is_some()
+        && let Some(t) = paths[paths.len() / 2..].iter().find_map(numeric)
+    {
+        targets.push(("value leaf", t));
+    }
+    for (what, target) in targets {
+        for i in 0..5 {
+            let start = Instant::now();
+            let v = doc.node(&target.0).unwrap()[&target.1].as_f64().unwrap();
+            let next = serde_json::json!(v * if i % 2 == 0 { 1.01 } else { 1.0 / 1.01 });
+            doc.set_field(&target.0, &target.1, Some(next), None);
+            row(what, refresh(&mut r, &doc, start, &mut last));
+        }
     }
     // Structural edits: each adds a node of a kind the scene had not combined this way, so
     // each needs a new pipeline.
     for kind in ["torus", "capsule", "cone", "ellipsoid", "cylinder"] {
         let start = Instant::now();
         doc.add(&[], kind).expect("add");
-        row(&format!("+{kind}"), refresh(&mut r, &doc, start));
+        row(&format!("+{kind}"), refresh(&mut r, &doc, start, &mut last));
     }
     // As the editor does them: the scene's own pipeline compiles on the warmer's thread
     // (`gpu::Warmer`; on a software adapter on a device of its own, as the viewport

@@ -712,3 +712,106 @@ fn a_cpu_stand_in_fills_the_image_block_by_block() {
         "leaf ids of the traced scene"
     );
 }
+
+/// A left-deep fold of 150 smooth unions of moved spheres (as the molecule is written), with
+/// sphere `moved.0` moved by `moved.1` and grown to radius `moved.2`, and the blend above
+/// level 120 of radius `k`.
+fn blend_chain(moved: (usize, [f64; 3], f64), k: f64) -> Scene {
+    let mut chain = String::from(r#"{"type": "sphere", "radius": 0.2}"#);
+    for i in 0..150 {
+        let a = i as f64 * 0.61;
+        let (d, radius) = if i == moved.0 {
+            (moved.1, moved.2)
+        } else {
+            ([0.0; 3], 0.12)
+        };
+        chain = format!(
+            r#"{{"type": "blend", "mode": "polynomial", "op": "union", "radius": {}, "children": [{chain}, {{"type": "transform", "translate": [{:.3}, {:.3}, {:.3}], "color": [{:.2}, 0.5, 0.5], "child": {{"type": "sphere", "radius": {radius}}}}}]}}"#,
+            if i == 120 { k } else { 0.05 },
+            a.sin() * 1.2 + d[0],
+            (a * 1.7).cos() * 1.2 + d[1],
+            (a * 0.3).sin() * 1.2 + d[2],
+            (i % 10) as f64 / 10.0
+        );
+    }
+    let doc = format!(
+        r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {chain}}}"#
+    );
+    zeno::scene::from_json_str(&doc, "chain").expect("left-deep chain")
+}
+
+#[test]
+fn value_edits_rebuild_the_grid_as_a_fresh_build_would() {
+    use zeno::compile::wgsl::pruned;
+    // Pruning is deterministic: a rebuild that keeps the blocks whose program did not change
+    // gives, cell for cell, the programs and far bounds of a build afresh, pruning fewer.
+    let scene = blend_chain((40, [0.0; 3], 0.12), 0.05);
+    let mut prog = compile(&scene.root, 100.0);
+    let (mut up, layout) = SceneUpload::pruned(&scene, &prog, None);
+    assert_eq!(up.shader_code, Code::Pruned);
+    let mut layout = layout.expect("a grid");
+    let edits = [
+        ("a sphere moved", (40, [0.04, -0.03, 0.02], 0.12), 0.05),
+        ("a sphere grown", (40, [0.04, -0.03, 0.02], 0.16), 0.05),
+        ("a blend widened", (40, [0.04, -0.03, 0.02], 0.16), 0.09),
+        ("moved back", (40, [0.0; 3], 0.16), 0.09),
+    ];
+    let mut rebuilt = Vec::new();
+    for (what, moved, k) in edits {
+        let scene = blend_chain(moved, k);
+        let next = compile(&scene.root, 100.0);
+        let (u, l) = SceneUpload::pruned(&scene, &next, Some((&up, &prog, layout)));
+        let l = l.expect("a grid");
+        let fresh = pruned::grid_of(&next).expect("a grid");
+        assert!(
+            l.cells() == fresh.layout.cells(),
+            "{what}: the rebuilt grid differs from a fresh one"
+        );
+        let stats = u.cells.clone().expect("grid stats");
+        assert!(
+            stats.blocks_kept > 0 && stats.blocks_pruned < fresh.layout.blocks_pruned,
+            "{what}: pruned {} blocks and kept {} (afresh {})",
+            stats.blocks_pruned,
+            stats.blocks_kept,
+            fresh.layout.blocks_pruned
+        );
+        (up, prog, layout) = (u, next, l);
+        rebuilt.push((what, up.params.clone(), up.shader.clone(), prog.clone()));
+    }
+    // The patched buffers (programs where a block fell free, or appended) evaluate exactly
+    // as a fresh upload does, near the edit and everywhere, and where a cell has a program
+    // as the scene does.
+    let Some(ctx) = context() else { return };
+    let mut r = Renderer::new(&ctx);
+    let mut rng = SplitMix64::new(16);
+    let a = 40.0f64 * 0.61;
+    let near = DVec3::new(a.sin(), (a * 1.7).cos(), (a * 0.3).sin()) * 1.2;
+    let pts: Vec<DVec3> = (0..3_000)
+        .map(|i| {
+            let p = DVec3::new(rng.signed(), rng.signed(), rng.signed());
+            if i % 3 == 0 { near + p * 0.3 } else { p * 1.6 }
+        })
+        .collect();
+    for (what, params, shader, prog) in rebuilt {
+        let fresh = upload_for(&prog, Code::Pruned);
+        assert!(r.set_scene(&fresh).error.is_none());
+        let want = r.eval_points(&pts);
+        let up = SceneUpload {
+            params,
+            shader,
+            ..fresh
+        };
+        assert!(r.set_scene(&up).error.is_none());
+        let got = r.eval_points(&pts);
+        let mut ev = Evaluator::new(&prog);
+        let mut exact = 0;
+        for ((p, g), w) in pts.iter().zip(&got).zip(&want) {
+            assert_eq!(g.to_bits(), w.to_bits(), "{what}: {g} vs {w} afresh at {p}");
+            let c = ev.eval(*p);
+            if (*g as f64 - c).abs() <= tolerance(*p, c, &prog) {
+                exact += 1;
+            }
+        }
+        assert!(exact * 3 > pts.len(), "{what}: {exact} exact values");
+    }
+}

@@ -18,6 +18,9 @@ use std::sync::Arc;
 
 /// A cell the surface is far from (see `Cells::far`).
 pub const FAR: u32 = u32::MAX;
+/// Marks a cell entry of a rebuilt grid (`rebuild`) that names a program of the grid it
+/// was rebuilt from, by that grid's id (`Previous::ids`), instead of one of `programs`.
+pub const KEPT: u32 = 1 << 31;
 /// Cells per side: 2^DEPTH.
 pub const DEPTH: u32 = 5;
 /// A block whose program costs at most this many node evaluations is not split further.
@@ -34,18 +37,28 @@ const CUBE: f64 = 1.0625;
 pub struct Cells {
     /// The bounded part's sphere (outside it, that part is farther than the sphere).
     pub bound: Bound,
-    /// Half the cube's side; the cube is centred on the sphere.
+    /// The cube's centre and half side (see `cube`).
+    pub center: DVec3,
     pub half: f64,
     /// Cells per side.
     pub side: u32,
-    /// Per cell (x + side * (y + side * z)), its index into `programs`, or [`FAR`].
+    /// Per cell (x + side * (y + side * z)), its index into `programs`, or [`FAR`], or (in
+    /// a rebuilt grid) [`KEPT`] with the id of a program of the grid it was rebuilt from.
     pub cell: Vec<u32>,
     /// Per far cell, a distance bound at its centre whose magnitude exceeds the cell's
     /// half-diagonal (negative inside): a point p of the cell is at least |value| − |p − c|
     /// from the surface, with no evaluation (Lipschitz 1; zero elsewhere).
     pub far: Vec<f64>,
-    /// The distinct programs, with each node's index in the scene's program.
+    /// The distinct programs, with each node's index in the scene's program (in a rebuilt
+    /// grid, the new ones only).
     pub programs: Vec<(Program, Vec<u32>)>,
+    /// Per program, its identity (`key`): a rebuild finds the programs it can keep by it.
+    pub keys: Vec<Key>,
+    /// How the blocks were refined, for the next rebuild.
+    pub tree: Node,
+    /// Blocks pruned, and blocks a rebuild kept whole (their cells from the grid before).
+    pub blocks_pruned: usize,
+    pub blocks_kept: usize,
     /// Outside the cube: the scene's unbounded part (its root's unbounded children) when it
     /// has one, with its scene program indices; otherwise the sphere's distance alone.
     pub outside: Option<(Program, Vec<u32>)>,
@@ -53,26 +66,55 @@ pub struct Cells {
     pub prune_ms: f64,
 }
 
-impl Cells {
-    /// Node evaluations of the costliest cell program.
-    pub fn max_cost(&self) -> usize {
-        self.programs
-            .iter()
-            .map(|(p, _)| cost(p))
-            .max()
-            .unwrap_or(0)
-    }
+/// A pruned program's identity: the scene indices of its nodes, and the key subsets of its
+/// soft objects (hashed). Programs pruned from one scene with equal keys are equal.
+pub type Key = Arc<[u32]>;
 
-    /// Mean node evaluations of a cell's program, over the cells.
-    pub fn mean_cost(&self) -> f64 {
-        let costs: Vec<usize> = self.programs.iter().map(|(p, _)| cost(p)).collect();
-        let sum: usize = self
-            .cell
-            .iter()
-            .filter(|&&c| c != FAR)
-            .map(|&c| costs[c as usize])
-            .sum();
-        sum as f64 / self.cell.len().max(1) as f64
+/// A block of the grid as a build left it: what a rebuild compares against.
+pub enum Node {
+    /// Far from the surface, or one program for the whole block: nothing below to keep.
+    Done,
+    /// Refined into eight sub-blocks (in `Geometry::refine`'s order) from the program `key`.
+    Split { key: Key, kids: Box<[Node]> },
+    /// A sub-block handed to a parallel task, replaced by its result.
+    Task(usize),
+}
+
+impl Node {
+    /// Puts the tasks' results in their places.
+    fn fill(&mut self, done: &mut [Option<Node>]) {
+        match self {
+            Node::Task(i) => *self = done[*i].take().unwrap_or(Node::Done),
+            Node::Split { kids, .. } => kids.iter_mut().for_each(|k| k.fill(done)),
+            Node::Done => {}
+        }
+    }
+}
+
+/// What a rebuild reads of the grid before it: its cube and cells, with program ids in the
+/// caller's numbering (`KEPT` cells of the rebuilt grid carry them).
+pub struct Previous {
+    pub center: DVec3,
+    pub half: f64,
+    /// Per cell its program's id, or [`FAR`]; and per far cell its bound.
+    pub cell: Vec<u32>,
+    pub far: Vec<f64>,
+    /// The id of each program the caller still holds, by key.
+    pub ids: HashMap<Key, u32>,
+}
+
+/// A rebuild's view of the grid before it: cells and programs to keep, and which scene
+/// nodes the edit changed (a program holding one of them is pruned again).
+struct Reuse<'a> {
+    cell: &'a [u32],
+    far: &'a [f64],
+    ids: &'a HashMap<Key, u32>,
+    changed: &'a [bool],
+}
+
+impl Reuse<'_> {
+    fn unchanged(&self, origin: &[u32]) -> bool {
+        !origin.iter().any(|&o| self.changed[o as usize])
     }
 }
 
@@ -106,11 +148,68 @@ pub fn build(
     outside: Option<(Program, Vec<u32>)>,
     fits: impl Fn(&Program) -> bool,
 ) -> Option<Cells> {
+    let (center, half) = cube(bound);
+    grid(prog, (bound, center, half), outside, fits, None)
+}
+
+/// After a value edit (`changed`: per scene node, whether the edit changed it; the scene's
+/// topology is the same) from the grid `prev` left with its block tree `tree`: the grid of
+/// `prog`, pruning again only the blocks whose parent's
+/// program changed. Pruning is deterministic, so a block whose new program equals its old
+/// one, holding no changed node, gets its old sub-blocks and cells back unchanged; the other
+/// blocks are pruned as in `build`. Cells whose program the grid before already had name it
+/// (`KEPT`). `None` where `build` would give none, or would choose another cube.
+pub fn rebuild(
+    prog: &Program,
+    bound: Bound,
+    outside: Option<(Program, Vec<u32>)>,
+    fits: impl Fn(&Program) -> bool,
+    (prev, tree): (&Previous, Node),
+    changed: &[bool],
+) -> Option<Cells> {
+    let (center, half) = cube(bound);
+    if center != prev.center || half != prev.half || changed.len() != prog.code.len() {
+        return None;
+    }
+    let reuse = Reuse {
+        cell: &prev.cell,
+        far: &prev.far,
+        ids: &prev.ids,
+        changed,
+    };
+    grid(
+        prog,
+        (bound, center, half),
+        outside,
+        fits,
+        Some((tree, reuse)),
+    )
+}
+
+/// The grid's cube for the sphere `bound`: centre and half side on a lattice (1/16 and 1/8
+/// of the sphere's radius rounded down to a power of two), so that a value edit that moves
+/// the sphere a little keeps the cube, and its rebuild gives what a build afresh gives. The
+/// cube holds the sphere grown by the centre's rounding, times `CUBE`.
+fn cube(bound: Bound) -> (DVec3, f64) {
+    let unit = 2f64.powi(bound.radius.max(1e-9).log2().floor() as i32);
+    let q = unit / 16.0;
+    let center = (bound.center / q).round() * q;
+    let reach = (bound.center - center).length() + bound.radius;
+    let step = unit / 8.0;
+    (center, (reach * CUBE / step).ceil() * step)
+}
+
+fn grid(
+    prog: &Program,
+    (bound, center, half): (Bound, DVec3, f64),
+    outside: Option<(Program, Vec<u32>)>,
+    fits: impl Fn(&Program) -> bool,
+    prev: Option<(Node, Reuse<'_>)>,
+) -> Option<Cells> {
     let start = std::time::Instant::now();
     let side = 1u32 << DEPTH;
-    let half = bound.radius * CUBE;
     let g = Geometry {
-        min: bound.center - DVec3::splat(half),
+        min: center - DVec3::splat(half),
         cell_side: 2.0 * half / side as f64,
         side,
     };
@@ -120,44 +219,68 @@ pub fn build(
         center_value: 0.0,
         origin: (0..prog.code.len() as u32).collect(),
     };
+    let (old, reuse) = match prev {
+        Some((tree, r)) => (Some(tree), Some(r)),
+        None => (None, None),
+    };
+    let reuse = reuse.as_ref();
     // The top two levels in order, then their blocks in parallel, each interning its own
     // programs; the parts merge into one table.
     let mut top = Part::default();
     let mut tasks = Vec::new();
-    g.refine(
-        &Arc::new(root),
-        [0, 0, 0],
-        side,
-        side / 4,
-        &mut top,
-        &mut tasks,
+    let mut tree = g.refine(
+        (&Arc::new(root), old),
+        ([0, 0, 0], side, side / 4),
+        (&mut top, &mut tasks),
+        reuse,
     );
-    let parts: Vec<Part> = tasks
+    let done: Vec<(Part, Node)> = tasks
         .into_par_iter()
-        .map(|(parent, at, size)| {
+        .map(|(parent, at, size, old)| {
             let mut part = Part::default();
-            g.refine(&parent, at, size, 0, &mut part, &mut Vec::new());
-            part
+            let node = g.refine(
+                (&parent, old),
+                (at, size, 0),
+                (&mut part, &mut Vec::new()),
+                reuse,
+            );
+            (part, node)
         })
         .collect();
+    let mut parts = vec![top];
+    let mut nodes = Vec::with_capacity(done.len());
+    for (part, node) in done {
+        parts.push(part);
+        nodes.push(Some(node));
+    }
+    tree.fill(&mut nodes);
     let n = (side as usize).pow(3);
     let mut cell = vec![0u32; n];
     let mut far = vec![0.0; n];
     let mut programs = Vec::new();
-    let mut index: HashMap<Vec<u32>, u32> = HashMap::new();
-    for part in std::iter::once(top).chain(parts) {
+    let mut keys: Vec<Key> = Vec::new();
+    let mut index: HashMap<Key, u32> = HashMap::new();
+    let (mut blocks_pruned, mut blocks_kept) = (0, 0);
+    for part in parts {
+        blocks_pruned += part.pruned;
+        blocks_kept += part.kept_blocks;
         let ids: Vec<u32> = part
             .programs
             .into_iter()
             .map(|(key, prog, origin)| {
-                *index.entry(key).or_insert_with(|| {
+                let key: Key = key.into();
+                *index.entry(key.clone()).or_insert_with(|| {
                     programs.push((prog, origin));
+                    keys.push(key);
                     programs.len() as u32 - 1
                 })
             })
             .collect();
         for (i, id) in part.cells {
             cell[i as usize] = ids[id as usize];
+        }
+        for (i, id) in part.kept {
+            cell[i as usize] = KEPT | id;
         }
         for (i, v) in part.far {
             cell[i as usize] = FAR;
@@ -169,11 +292,16 @@ pub fn build(
     }
     Some(Cells {
         bound,
+        center,
         half,
         side,
         cell,
         far,
         programs,
+        keys,
+        tree,
+        blocks_pruned,
+        blocks_kept,
         outside,
         prune_ms: start.elapsed().as_secs_f64() * 1e3,
     })
@@ -186,26 +314,35 @@ struct Geometry {
     side: u32,
 }
 
-/// The cells one block of the grid filled: (cell, program in `programs`), far cells
-/// (cell, centre bound), and its distinct programs with their keys.
+/// The cells one block of the grid filled: (cell, program in `programs`), cells that keep a
+/// program of the grid before (cell, its id there), far cells (cell, centre bound), and its
+/// distinct programs with their keys; and the blocks it pruned and kept.
 #[derive(Default)]
 struct Part {
     cells: Vec<(u32, u32)>,
+    kept: Vec<(u32, u32)>,
     far: Vec<(u32, f64)>,
     programs: Vec<(Vec<u32>, Program, Vec<u32>)>,
     index: HashMap<Vec<u32>, u32>,
+    pruned: usize,
+    kept_blocks: usize,
+}
+
+/// The identity of a pruned program (see [`Key`]).
+fn key_of(p: &Pruned) -> Vec<u32> {
+    let mut key = p.origin.clone();
+    // Soft objects may have lost keys: their subset is part of the identity.
+    for ins in &p.prog.code {
+        if let Op::SoftObjects { keys, .. } = &ins.op {
+            let h = crate::compile::wgsl::hash(&format!("{keys:?}"));
+            key.extend([u32::MAX, h as u32, (h >> 32) as u32]);
+        }
+    }
+    key
 }
 
 impl Part {
-    fn intern(&mut self, p: Pruned) -> u32 {
-        let mut key = p.origin.clone();
-        // Soft objects may have lost keys: their subset is part of the identity.
-        for ins in &p.prog.code {
-            if let Op::SoftObjects { keys, .. } = &ins.op {
-                let h = crate::compile::wgsl::hash(&format!("{keys:?}"));
-                key.extend([u32::MAX, h as u32, (h >> 32) as u32]);
-            }
-        }
+    fn intern(&mut self, p: Pruned, key: Vec<u32>) -> u32 {
         if let Some(&id) = self.index.get(&key) {
             return id;
         }
@@ -227,23 +364,23 @@ impl Geometry {
     }
 
     /// Fills the block of `size`³ cells at `at` (cell coordinates) from `parent`, the program
-    /// pruned for a ball around the enclosing block. Blocks of `split` cells are not
-    /// refined here but handed to `tasks` (with their parent's program).
+    /// pruned for a ball around the enclosing block, and returns how it was refined. Blocks
+    /// of `split` cells are not refined here but handed to `tasks` (with their parent's
+    /// program and old node). With `reuse`, `old` is the block as the grid before left it.
     fn refine(
         &self,
-        parent: &Pruned,
-        at: [u32; 3],
-        size: u32,
-        split: u32,
-        part: &mut Part,
-        tasks: &mut Vec<(Arc<Pruned>, [u32; 3], u32)>,
-    ) {
+        (parent, old): (&Pruned, Option<Node>),
+        (at, size, split): ([u32; 3], u32, u32),
+        (part, tasks): (&mut Part, &mut Vec<Task>),
+        reuse: Option<&Reuse<'_>>,
+    ) -> Node {
         let extent = self.cell_side * size as f64;
         let center = self.min
             + DVec3::new(at[0] as f64, at[1] as f64, at[2] as f64) * self.cell_side
             + DVec3::splat(0.5 * extent);
         let ball = 0.5 * extent * 3f64.sqrt() * BALL;
         let mut pruned = prune(&parent.prog, center, ball, false);
+        part.pruned += 1;
         let v = pruned.center_value;
         if v.is_finite() && v.abs() > 2.0 * ball {
             // The surface is farther than the ball: every cell of the block gets the bound
@@ -255,34 +392,72 @@ impl Geometry {
                 part.far
                     .push((i, v.signum() * (v.abs() - (c - center).length())));
             }
-            return;
+            return Node::Done;
         }
         // Indices in the scene's program, through the parent's.
         for o in &mut pruned.origin {
             *o = parent.origin[*o as usize];
         }
+        let key = key_of(&pruned);
+        let unchanged = reuse.filter(|r| r.unchanged(&pruned.origin));
         if size == 1 || cost(&pruned.prog) <= LEAF_COST {
-            let id = part.intern(pruned);
-            part.cells
-                .extend(self.cells(at, size).map(|(_, i)| (i, id)));
-            return;
+            // A program the grid before had is named, not copied.
+            match unchanged.and_then(|r| r.ids.get(key.as_slice())) {
+                Some(&id) => part.kept.extend(self.cells(at, size).map(|(_, i)| (i, id))),
+                None => {
+                    let id = part.intern(pruned, key);
+                    part.cells
+                        .extend(self.cells(at, size).map(|(_, i)| (i, id)));
+                }
+            }
+            return Node::Done;
         }
+        let old_kids = match old {
+            Some(Node::Split { key: old_key, kids }) => {
+                if let Some(r) = unchanged
+                    && *old_key == *key
+                {
+                    // The same program as before: the same sub-blocks and cells.
+                    for (_, i) in self.cells(at, size) {
+                        match r.cell[i as usize] {
+                            FAR => part.far.push((i, r.far[i as usize])),
+                            id => part.kept.push((i, id)),
+                        }
+                    }
+                    part.kept_blocks += 1;
+                    return Node::Split { key: old_key, kids };
+                }
+                kids.into_vec()
+            }
+            _ => Vec::new(),
+        };
+        let mut old_kids = old_kids.into_iter();
         let h = size / 2;
         let pruned = Arc::new(pruned);
+        let mut kids = Vec::with_capacity(8);
         for k in 0..8u32 {
             let sub = [
                 at[0] + h * (k & 1),
                 at[1] + h * ((k >> 1) & 1),
                 at[2] + h * (k >> 2),
             ];
-            if h == split {
-                tasks.push((pruned.clone(), sub, h));
+            let old = old_kids.next();
+            kids.push(if h == split {
+                tasks.push((pruned.clone(), sub, h, old));
+                Node::Task(tasks.len() - 1)
             } else {
-                self.refine(&pruned, sub, h, split, part, tasks);
-            }
+                self.refine((&pruned, old), (sub, h, split), (part, tasks), reuse)
+            });
+        }
+        Node::Split {
+            key: key.into(),
+            kids: kids.into_boxed_slice(),
         }
     }
 }
+
+/// A block for a parallel task: its parent's program, place, size and old node.
+type Task = (Arc<Pruned>, [u32; 3], u32, Option<Node>);
 
 /// The program of the root union's children `kids` of `prog` (their union, or the one child),
 /// with each node's index in `prog`.

@@ -102,6 +102,10 @@ pub struct CellStats {
     /// Node evaluations of the costliest cell's program, and the mean over cells.
     pub max_cost: usize,
     pub mean_cost: f64,
+    /// Blocks of the grid pruned for this upload, and blocks kept whole from the grid it
+    /// was rebuilt from (none for a grid built afresh).
+    pub blocks_pruned: usize,
+    pub blocks_kept: usize,
 }
 
 impl SceneUpload {
@@ -153,28 +157,81 @@ impl SceneUpload {
 
     /// As `new`, with straight-line or looped code chosen by the caller.
     pub fn with_code(scene: &Scene, prog: &Program, code: wgsl::Code) -> SceneUpload {
-        let cells = wgsl::pruned::cells_for(prog, code);
-        let code = wgsl::resolve(prog, code, cells.as_ref());
-        let shader = wgsl::generate_for(prog, scene.lights().len(), code, cells.as_ref());
-        let mut params = wgsl::params_for(prog, code, cells.as_ref());
-        let eval_cost = match &cells {
-            Some(c) => wgsl::pruned::eval_cost(c),
-            None => wgsl::eval_cost(prog, code),
+        match wgsl::pruned::grid_for(prog, code) {
+            Some(grid) => SceneUpload::of_grid(scene, prog, grid).0,
+            None => SceneUpload::unpruned(scene, prog, wgsl::resolve(prog, code, None)),
+        }
+    }
+
+    /// Pruned code: the upload of `prog`'s grid, rebuilt from the grid of the upload
+    /// `before` (of `before.1`, the program before a value edit, with its layout) where
+    /// that is possible (`wgsl::pruned::rebuild`), else built afresh; and the new grid's
+    /// layout, for the next rebuild. Falls back to `Code::unpruned`'s code without a grid.
+    pub fn pruned(
+        scene: &Scene,
+        prog: &Program,
+        before: Option<(&SceneUpload, &Program, wgsl::pruned::Layout)>,
+    ) -> (SceneUpload, Option<wgsl::pruned::Layout>) {
+        let rebuilt = before.and_then(|(up, p, layout)| {
+            (up.shader_code == wgsl::Code::Pruned)
+                .then(|| wgsl::pruned::rebuild(prog, p, (&up.params, layout)))
+                .flatten()
+        });
+        match rebuilt.or_else(|| wgsl::pruned::grid_of(prog)) {
+            Some(grid) => {
+                let (up, layout) = SceneUpload::of_grid(scene, prog, grid);
+                (up, Some(layout))
+            }
+            None => {
+                let code = wgsl::Code::unpruned(prog, true);
+                (SceneUpload::unpruned(scene, prog, code), None)
+            }
+        }
+    }
+
+    fn of_grid(
+        scene: &Scene,
+        prog: &Program,
+        mut grid: wgsl::pruned::Grid,
+    ) -> (SceneUpload, wgsl::pruned::Layout) {
+        let code = wgsl::Code::Pruned;
+        let shader = wgsl::generate_for(prog, scene.lights().len(), code, Some(&grid));
+        let l = &grid.layout;
+        let (cells, programs, max_cost, mean_cost) = l.stats();
+        let stats = CellStats {
+            cells,
+            programs,
+            max_cost,
+            mean_cost,
+            blocks_pruned: l.blocks_pruned,
+            blocks_kept: l.blocks_kept,
         };
+        let (eval_cost, prune_ms) = (l.eval_cost(), l.prune_ms);
+        let mut params = std::mem::take(&mut grid.params);
+        params.resize(params.len().max(shader.param_len), 0.0);
+        let up = SceneUpload {
+            shader,
+            shader_code: code,
+            params,
+            eval_cost,
+            prune_ms: Some(prune_ms),
+            cells: Some(stats),
+            ..SceneUpload::frame_of(scene)
+        };
+        (up, grid.layout)
+    }
+
+    /// Code without a grid.
+    fn unpruned(scene: &Scene, prog: &Program, code: wgsl::Code) -> SceneUpload {
+        let shader = wgsl::generate_for(prog, scene.lights().len(), code, None);
+        let mut params = wgsl::params_for(prog, code, None);
         // A uniform binding must cover the whole array the shader declares.
         params.resize(params.len().max(shader.param_len), 0.0);
         SceneUpload {
             shader,
             shader_code: code,
             params,
-            eval_cost,
-            prune_ms: cells.as_ref().map(|c| c.prune_ms),
-            cells: cells.as_ref().map(|c| CellStats {
-                cells: c.cell.len(),
-                programs: c.programs.len(),
-                max_cost: c.max_cost(),
-                mean_cost: c.mean_cost(),
-            }),
+            eval_cost: wgsl::eval_cost(prog, code),
             ..SceneUpload::frame_of(scene)
         }
     }

@@ -4,12 +4,15 @@
 //!   (`wgsl::universal`), whose one pipeline is built once: the viewport shows it at once
 //!   after a structural edit while the scene's own pipeline compiles in the background
 //!   (`gpu::Warmer`).
-//! - A large scene's grid of pruned programs (2 s for the molecule) is built on a thread;
+//! - A large scene's grid of pruned programs (2-3 s for the molecule) is built on a thread;
 //!   until it is there, `current` is the universal upload (or, for the few scenes it cannot
-//!   run, the looped interpreter's).
+//!   run, the looped interpreter's). After a value edit the thread rebuilds the grid from
+//!   its last one, pruning only the blocks whose program the edit changed
+//!   (`wgsl::pruned::rebuild`), and on a software adapter the last grid stays in view
+//!   meanwhile: there the interpreters are far slower than the wait.
 
 use crate::compile::Program;
-use crate::compile::wgsl::Code;
+use crate::compile::wgsl::{self, Code, pruned::Layout};
 use crate::gpu::SceneUpload;
 use crate::scene::Scene;
 use std::sync::Arc;
@@ -18,7 +21,7 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 /// A grid to build: the edit's number, its scene and program.
 type Job = Box<(u64, Scene, Program)>;
 /// The grid thread's inbox and outbox.
-type Worker = (Sender<Job>, Receiver<(u64, SceneUpload)>);
+type Worker = (Sender<Job>, Receiver<(u64, Arc<SceneUpload>)>);
 
 pub struct Uploads {
     /// What the viewport applies: the final upload, or while that is being built the
@@ -29,11 +32,15 @@ pub struct Uploads {
     pub quick: Option<Arc<SceneUpload>>,
     /// Changes whenever `current` does.
     pub generation: u64,
+    /// Edits so far: the grid thread's jobs are numbered by them.
+    edits: u64,
     /// The edit whose grid is awaited, if any.
     awaited: Option<u64>,
     /// The grid thread (started by the first scene that needs it): it builds only the
     /// newest job it has, so a slider dragged over a large scene queues no backlog.
     worker: Option<Worker>,
+    /// The program of the last update (a value edit keeps its topology).
+    prog: Program,
     /// Whether edits get the universal upload: not on a software adapter, where the
     /// interpreter is slower than waiting (lavapipe executes every case of every switch
     /// for every event, masked: 4.6 s for a 160x90 half-resolution pass of the default
@@ -50,8 +57,10 @@ impl Uploads {
             current,
             quick,
             generation: 1,
+            edits: 1,
             awaited,
             worker,
+            prog: prog.clone(),
             interpret,
         }
     }
@@ -63,14 +72,23 @@ impl Uploads {
 
     /// The scene changed (`prog` is its program).
     pub fn update(&mut self, scene: &Scene, prog: &Program) {
-        self.generation += 1;
-        (self.current, self.quick, self.awaited) = plan(
-            self.generation,
-            scene,
-            prog,
-            &mut self.worker,
-            self.interpret,
-        );
+        let shown = self.current.clone();
+        let value_edit = wgsl::pruned::same_topology(&self.prog, prog);
+        self.prog = prog.clone();
+        self.edits += 1;
+        (self.current, self.quick, self.awaited) =
+            plan(self.edits, scene, prog, &mut self.worker, self.interpret);
+        // A value edit of a grid, on a software adapter: the last grid stays until the
+        // rebuilt one is there (a fraction of a second), unchanged for the viewport.
+        if value_edit
+            && !self.interpret
+            && self.awaited.is_some()
+            && shown.shader_code == Code::Pruned
+        {
+            self.current = shown;
+        } else {
+            self.generation += 1;
+        }
     }
 
     /// Takes the awaited grid once the thread has built it: true when `current` changed.
@@ -81,7 +99,7 @@ impl Uploads {
         let mut changed = false;
         while let Ok((id, up)) = done.try_recv() {
             if id == want {
-                self.current = Arc::new(up);
+                self.current = up;
                 self.awaited = None;
                 self.generation += 1;
                 changed = true;
@@ -96,11 +114,10 @@ impl Uploads {
     }
 }
 
-/// The uploads of edit `generation`: (current, quick, the generation whose grid is
-/// awaited). A pruned scene's grid goes to the thread, and the universal upload (or the
+/// The uploads of edit number `edit`: (current, quick, the edit whose grid is awaited). A pruned scene's grid goes to the thread, and the universal upload (or the
 /// looped one) stands in until it is back.
 fn plan(
-    generation: u64,
+    edit: u64,
     scene: &Scene,
     prog: &Program,
     slot: &mut Option<Worker>,
@@ -114,7 +131,7 @@ fn plan(
         let current = Arc::new(SceneUpload::with_code(scene, prog, code));
         return (current, quick, None);
     }
-    let job = Box::new((generation, scene.clone(), prog.clone()));
+    let job = Box::new((edit, scene.clone(), prog.clone()));
     if let Some(Ok(())) = worker(slot).map(|tx| tx.send(job)) {
         let stopgap = match &quick {
             Some(q) => q.clone(),
@@ -124,7 +141,7 @@ fn plan(
                 Code::unpruned(prog, true),
             )),
         };
-        (stopgap, quick, Some(generation))
+        (stopgap, quick, Some(edit))
     } else {
         // No thread: build it here.
         let current = Arc::new(SceneUpload::with_code(scene, prog, Code::Pruned));
@@ -140,13 +157,21 @@ fn worker(slot: &mut Option<Worker>) -> Option<&Sender<Job>> {
         std::thread::Builder::new()
             .name("zeno grid".into())
             .spawn(move || {
+                // The last grid built, with its program and layout: the next value edit
+                // rebuilds it.
+                let mut last: Option<(Program, Arc<SceneUpload>, Layout)> = None;
                 while let Ok(mut job) = inbox.recv() {
                     // Only the newest edit matters.
                     while let Ok(newer) = inbox.try_recv() {
                         job = newer;
                     }
                     let (id, scene, prog) = *job;
-                    let up = SceneUpload::with_code(&scene, &prog, Code::Pruned);
+                    let (up, layout) = match last.take() {
+                        Some((p, up, l)) => SceneUpload::pruned(&scene, &prog, Some((&up, &p, l))),
+                        None => SceneUpload::pruned(&scene, &prog, None),
+                    };
+                    let up = Arc::new(up);
+                    last = layout.map(|l| (prog, up.clone(), l));
                     if outbox.send((id, up)).is_err() {
                         return;
                     }
@@ -156,4 +181,73 @@ fn worker(slot: &mut Option<Worker>) -> Option<&Sender<Job>> {
         *slot = Some((jobs, done));
     }
     slot.as_ref().map(|(tx, _)| tx)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compile::compile;
+    use std::time::{Duration, Instant};
+
+    /// A union of `n` moved spheres (pruned code), sphere 7 at the centre of radius `r`.
+    fn spheres(n: usize, r: f64) -> (Scene, Program) {
+        let kids: Vec<String> = (0..n)
+            .map(|i| {
+                let a = if i == 7 { 0.0 } else { i as f64 * 0.7 };
+                format!(
+                    r#"{{"type": "transform", "translate": [{:.3}, {:.3}, {:.3}], "child": {{"type": "sphere", "radius": {}}}}}"#,
+                    a.sin(),
+                    if i == 7 { 0.0 } else { (a * 1.3).cos() },
+                    (a * 0.4).sin(),
+                    if i == 7 { r } else { 0.1 }
+                )
+            })
+            .collect();
+        let doc = format!(
+            r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {{"type": "union", "children": [{}]}}}}"#,
+            kids.join(", ")
+        );
+        let scene = crate::scene::from_json_str(&doc, "spheres").expect("scene");
+        let prog = compile(&scene.root, scene.render.max_distance());
+        (scene, prog)
+    }
+
+    fn wait(u: &mut Uploads) -> bool {
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_secs(30) {
+            if u.poll() {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        false
+    }
+
+    #[test]
+    fn a_value_edit_keeps_the_last_grid_in_view_until_it_is_rebuilt() {
+        let (scene, prog) = spheres(80, 0.1);
+        assert_eq!(Code::for_program(&prog), Code::Pruned);
+        let mut u = Uploads::new(&scene, &prog, false);
+        assert!(u.building());
+        assert!(wait(&mut u), "the first grid");
+        assert_eq!(u.current.shader_code, Code::Pruned);
+        let (shown, generation) = (u.current.clone(), u.generation);
+        // A value edit: the viewport keeps what it shows, then gets the rebuilt grid.
+        let (scene, prog) = spheres(80, 0.14);
+        u.update(&scene, &prog);
+        assert!(Arc::ptr_eq(&u.current, &shown) && u.generation == generation);
+        assert!(u.building());
+        assert!(wait(&mut u), "the rebuilt grid");
+        assert!(u.generation > generation);
+        let cells = u.current.cells.clone().expect("a grid");
+        assert!(cells.blocks_kept > 0, "nothing kept: {cells:?}");
+        // A structural edit shows the looped stopgap at once, as before.
+        let (scene, prog) = spheres(79, 0.14);
+        let generation = u.generation;
+        u.update(&scene, &prog);
+        assert!(u.generation > generation);
+        assert_ne!(u.current.shader_code, Code::Pruned);
+        assert!(wait(&mut u), "the new grid");
+        assert_eq!(u.current.shader_code, Code::Pruned);
+    }
 }

@@ -211,6 +211,25 @@ impl Switches {
 }
 
 /// The switches of `prog`'s node kinds and choices.
+impl Switches {
+    /// Identifies the case numbering: blocks written with equal fingerprints read the same
+    /// cases for the same scene nodes.
+    pub fn fingerprint(&self) -> u64 {
+        let mut text = String::new();
+        for cases in [&self.leaf, &self.point, &self.finish, &self.fold] {
+            for t in cases.texts.keys() {
+                text.push_str(t);
+                text.push('\u{1}');
+            }
+            text.push('\u{2}');
+        }
+        for id in &self.ids {
+            text.push_str(&format!("{id:?}"));
+        }
+        super::hash(&text)
+    }
+}
+
 pub fn switches(prog: &Program) -> Switches {
     let all: Vec<NodeTexts> = (0..prog.code.len()).map(|i| texts(prog, i)).collect();
     Switches::of_texts(&all)

@@ -23,7 +23,6 @@ use params::v3;
 use straight::{Gen, root_culled};
 
 use super::Program;
-use crate::accel::cells::Cells;
 use std::collections::BTreeSet;
 use std::fmt::Write;
 
@@ -95,17 +94,20 @@ impl Code {
 
 /// The parameter buffer of `prog` for code of the given kind.
 pub fn params_as(prog: &Program, code: Code) -> Vec<f32> {
-    params_for(prog, code, pruned::cells_for(prog, code).as_ref())
+    match pruned::grid_for(prog, code) {
+        Some(g) => g.params,
+        None => params_for(prog, code, None),
+    }
 }
 
 /// As [`params_as`], with the grid of pruned code built by the caller (`None`: the scene has
 /// none, and gets the code `Code::unpruned` chooses).
-pub fn params_for(prog: &Program, code: Code, cells: Option<&Cells>) -> Vec<f32> {
-    let code = resolve(prog, code, cells);
+pub fn params_for(prog: &Program, code: Code, grid: Option<&pruned::Grid>) -> Vec<f32> {
+    let code = resolve(prog, code, grid);
     if code == Code::Pruned
-        && let Some(c) = cells
+        && let Some(g) = grid
     {
-        return pruned::params(prog, c);
+        return g.params.clone();
     }
     if code == Code::Looped {
         let origin: Vec<u32> = (0..prog.code.len() as u32).collect();
@@ -160,8 +162,8 @@ pub fn generate(prog: &Program, light_count: usize) -> Shader {
 
 /// The code a scene gets: pruned code without a grid falls back to what `Code::unpruned`
 /// chooses.
-pub fn resolve(prog: &Program, code: Code, cells: Option<&Cells>) -> Code {
-    match (code, cells) {
+pub fn resolve(prog: &Program, code: Code, grid: Option<&pruned::Grid>) -> Code {
+    match (code, grid) {
         (Code::Pruned, None) => Code::unpruned(prog, true),
         _ => code,
     }
@@ -173,7 +175,7 @@ pub fn generate_as(prog: &Program, light_count: usize, code: Code) -> Shader {
         prog,
         light_count,
         code,
-        pruned::cells_for(prog, code).as_ref(),
+        pruned::grid_for(prog, code).as_ref(),
     )
 }
 
@@ -182,15 +184,15 @@ pub fn generate_for(
     prog: &Program,
     light_count: usize,
     code: Code,
-    cells: Option<&Cells>,
+    grid: Option<&pruned::Grid>,
 ) -> Shader {
-    let code = resolve(prog, code, cells);
+    let code = resolve(prog, code, grid);
     let (offsets, node_params) = param_offsets(prog);
-    let (functions, needs, param_len, uniform_params) = if let (Code::Pruned, Some(c)) =
-        (code, cells)
+    let (functions, needs, param_len, uniform_params) = if let (Code::Pruned, Some(g)) =
+        (code, grid)
     {
-        let l = pruned::functions(prog, c);
-        let len = pruned::param_len(prog, c);
+        let l = pruned::functions(prog, &g.layout);
+        let len = g.params.len();
         (l.functions, l.needs, len, len <= UNIFORM_PARAMS_MAX)
     } else if code == Code::Looped {
         let l = looped::functions(prog);

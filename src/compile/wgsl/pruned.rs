@@ -7,119 +7,339 @@
 //!
 //! Parameter buffer: the grid header (cube minimum, cell side; cells per side, outside
 //! program or -1; sphere centre and radius), the cell table (each cell's program's first
-//! word), then the programs' blocks ([`looped::block`]) and the outside program's.
+//! word, or -1 and its far bound), the scene's parameters (which the programs read), then
+//! the programs' blocks ([`looped::block`]) and the outside program's. A value edit rebuilds
+//! the grid from the one before and patches its buffer ([`rebuild`]).
 
 use super::looped::{self, Looped};
-use crate::accel::cells::{self, Cells};
-use crate::compile::Program;
+use crate::accel::cells::{self, Cells, FAR, KEPT, Key, Node, Previous};
+use crate::accel::prune::cost;
+use crate::compile::{Bound, Program};
+use std::collections::HashMap;
 
 /// Words of the grid header.
 const GRID_HEADER: usize = 12;
 
-/// The grid pruned code of `prog` needs: `None` for other code, see [`cells_of`].
-pub fn cells_for(prog: &Program, code: super::Code) -> Option<Cells> {
+/// The most bytes the grid's parameter buffer may take: WebGPU's default storage binding
+/// limit (128 MiB).
+const MAX_BYTES: usize = 128 << 20;
+
+/// A grid's parameter buffer, and where its programs lie in it.
+pub struct Grid {
+    pub params: Vec<f32>,
+    pub layout: Layout,
+}
+
+/// One program's block in a grid's parameter buffer.
+struct Slot {
+    start: usize,
+    /// Words the slot spans (a rewritten slot keeps its span, its new block may be shorter).
+    words: usize,
+    key: Key,
+    /// Node evaluations (`prune::cost`), interpreter cost (`super::eval_cost`), frames.
+    cost: usize,
+    eval: u32,
+    frames: usize,
+}
+
+/// Where a grid's programs lie in its parameter buffer, and what a rebuild after a value
+/// edit needs of the grid (`rebuild`): a rebuild writes only the programs it pruned anew,
+/// into blocks no cell uses any more or at the end, and points the other cells at the
+/// blocks already there.
+pub struct Layout {
+    slots: Vec<Slot>,
+    /// Per slot, whether a cell or the outside uses it.
+    live: Vec<bool>,
+    /// The grid's cube and cells, program ids being slots.
+    prev: Previous,
+    tree: Option<Node>,
+    /// The case numbering the blocks were written with (`looped::Switches::fingerprint`).
+    switches: u64,
+    /// Wall time of the pruning, and the blocks it pruned and kept.
+    pub prune_ms: f64,
+    pub blocks_pruned: usize,
+    pub blocks_kept: usize,
+}
+
+impl Layout {
+    fn live_slots(&self) -> impl Iterator<Item = &Slot> {
+        self.slots
+            .iter()
+            .zip(&self.live)
+            .filter(|(_, l)| **l)
+            .map(|(s, _)| s)
+    }
+
+    /// The deepest frame nesting of a program in use (the shader's frame stack).
+    pub fn frames(&self) -> usize {
+        self.live_slots().map(|s| s.frames).max().unwrap_or(0)
+    }
+
+    /// Per cell, the key of its program, or its far bound: equal for grids that evaluate
+    /// alike (a rebuild must give what a build afresh gives).
+    pub fn cells(&self) -> Vec<Result<Key, f64>> {
+        let p = &self.prev;
+        (p.cell.iter().zip(&p.far))
+            .map(|(&c, &far)| match c {
+                FAR => Err(far),
+                c => Ok(self.slots[c as usize].key.clone()),
+            })
+            .collect()
+    }
+
+    /// The most node evaluations (events and list entries) one evaluation costs.
+    pub fn eval_cost(&self) -> u32 {
+        self.live_slots().map(|s| s.eval).max().unwrap_or(1)
+    }
+
+    /// Cells, distinct programs in use, the costliest's node evaluations and the mean over
+    /// the cells (far cells cost none).
+    pub fn stats(&self) -> (usize, usize, usize, f64) {
+        let cells = &self.prev.cell;
+        let sum: usize = cells
+            .iter()
+            .filter(|&&c| c != FAR)
+            .map(|&c| self.slots[c as usize].cost)
+            .sum();
+        (
+            cells.len(),
+            self.live_slots().count(),
+            self.live_slots().map(|s| s.cost).max().unwrap_or(0),
+            sum as f64 / cells.len().max(1) as f64,
+        )
+    }
+}
+
+/// The grid pruned code of `prog` needs: `None` for other code, see [`grid_of`].
+pub fn grid_for(prog: &Program, code: super::Code) -> Option<Grid> {
     (code == super::Code::Pruned)
-        .then(|| cells_of(prog))
+        .then(|| grid_of(prog))
         .flatten()
 }
 
-/// The grid of `prog`, or `None` where the scene has no bounded part or a cell's program
-/// nests too deep for the interpreter.
-pub fn cells_of(prog: &Program) -> Option<Cells> {
+/// The grid of `prog` and its buffer, or `None` where the scene has no bounded part, a
+/// cell's program nests too deep for the interpreter or the buffer would be too large.
+pub fn grid_of(prog: &Program) -> Option<Grid> {
+    let (bound, outside) = parts(prog)?;
+    let c = cells::build(prog, bound, outside, looped::fits)?;
+    write(prog, c, None)
+}
+
+/// A program with each node's index in the scene's program.
+type Sub = (Program, Vec<u32>);
+
+/// The bounded part's sphere and the program of what lies outside it.
+fn parts(prog: &Program) -> Option<(Bound, Option<Sub>)> {
     let (bound, unbounded) = cells::split_unbounded(prog)?;
     let outside = (!unbounded.is_empty()).then(|| cells::subprogram(prog, &unbounded));
     if outside.as_ref().is_some_and(|(p, _)| !looped::fits(p)) {
         return None;
     }
-    let c = cells::build(prog, bound, outside, looped::fits)?;
-    // WebGPU's default storage binding limit (128 MiB) holds the buffer, or no grid.
-    (param_len(prog, &c) * 4 <= MAX_BYTES).then_some(c)
+    Some((bound, outside))
 }
 
-/// The most bytes the grid's parameter buffer may take.
-const MAX_BYTES: usize = 128 << 20;
-
-/// Words of the parameter buffer of `prog`'s grid (as [`params`] writes it), without
-/// writing it.
-pub fn param_len(prog: &Program, cells: &Cells) -> usize {
-    let block = |p: &Program| {
-        let own: usize = (0..p.code.len())
-            .filter(|&i| matches!(p.code[i].op, crate::compile::Op::SoftObjects { .. }))
-            .map(|i| super::param_count(&p.code[i].op, p.kids(i).is_empty()))
-            .sum();
-        (4 + 4 * looped::event_count(p) + own + p.code.len()).div_ceil(4) * 4
-    };
-    GRID_HEADER
-        + 2 * cells.cell.len()
-        + super::param_offsets(prog).1.div_ceil(4) * 4
-        + cells
-            .programs
-            .iter()
-            .chain(cells.outside.as_ref())
-            .map(|(p, _)| block(p))
-            .sum::<usize>()
+/// After a value edit from `before_prog` to `prog` (the same topology): the grid rebuilt
+/// from `before`'s (`cells::rebuild`: only blocks whose program changed are pruned again)
+/// and its buffer, `before`'s parameters patched. `None` where the edit changed the
+/// topology, the case numbering or the cube, or the buffer would outgrow its limit: build
+/// afresh then.
+pub fn rebuild(prog: &Program, before_prog: &Program, before: (&[f32], Layout)) -> Option<Grid> {
+    let (params, mut layout) = before;
+    let changed = changed_nodes(before_prog, prog)?;
+    if looped::switches(prog).fingerprint() != layout.switches {
+        return None;
+    }
+    // Programs holding a changed node are stale: none may be kept.
+    layout
+        .prev
+        .ids
+        .retain(|k, _| !origin(k).any(|o| changed[o as usize]));
+    let (bound, outside) = parts(prog)?;
+    let tree = layout.tree.take()?;
+    let c = cells::rebuild(
+        prog,
+        bound,
+        outside,
+        looped::fits,
+        (&layout.prev, tree),
+        &changed,
+    )?;
+    write(prog, c, Some((params, layout)))
 }
 
-/// The parameter buffer of `prog`'s grid.
-pub fn params(prog: &Program, cells: &Cells) -> Vec<f32> {
+/// The scene indices of a key's program (the soft-object hashes follow a `u32::MAX`).
+fn origin(key: &Key) -> impl Iterator<Item = u32> + '_ {
+    key.iter().copied().take_while(|&o| o != u32::MAX)
+}
+
+/// Whether `a` and `b` differ in values only (an edit of one is a value edit).
+pub fn same_topology(a: &Program, b: &Program) -> bool {
+    a.code.len() == b.code.len()
+        && a.children == b.children
+        && a.n_points == b.n_points
+        && a.code.iter().zip(&b.code).all(|(x, y)| {
+            x.kids == y.kids
+                && x.pt_in == y.pt_in
+                && x.pt_out == y.pt_out
+                && std::mem::discriminant(&x.op) == std::mem::discriminant(&y.op)
+        })
+}
+
+/// Per node, whether the edit from `a` to `b` changed it; `None` where the topology differs.
+fn changed_nodes(a: &Program, b: &Program) -> Option<Vec<bool>> {
+    same_topology(a, b).then(|| {
+        (a.code.iter().zip(&b.code))
+            .map(|(x, y)| format!("{x:?}") != format!("{y:?}"))
+            .collect()
+    })
+}
+
+/// Words of a program's block (as `looped::block` writes it) in a grid's buffer.
+fn block_len(p: &Program) -> usize {
+    let own: usize = (0..p.code.len())
+        .filter(|&i| matches!(p.code[i].op, crate::compile::Op::SoftObjects { .. }))
+        .map(|i| super::param_count(&p.code[i].op, p.kids(i).is_empty()))
+        .sum();
+    (4 + 4 * looped::event_count(p) + own + p.code.len()).div_ceil(4) * 4
+}
+
+/// Writes the buffer of `cells`: afresh, or (`before`) into the previous buffer, each new
+/// program in the smallest block no cell uses any more that holds it, or appended.
+fn write(prog: &Program, cells: Cells, before: Option<(&[f32], Layout)>) -> Option<Grid> {
     let sw = looped::switches(prog);
     let n = cells.cell.len();
     let table = GRID_HEADER + 2 * n;
-    // The scene's parameters once, which the cells' programs read.
     let (offsets, _) = super::param_offsets(prog);
-    let mut blocks = Vec::new();
-    super::params::node_params(prog, &mut blocks);
-    blocks.resize(blocks.len().div_ceil(4) * 4, 0.0);
-    let shared = Some((table, offsets.as_slice()));
-    let mut starts = Vec::with_capacity(cells.programs.len());
-    for (p, origin) in &cells.programs {
-        starts.push(table + blocks.len());
-        let b = looped::block(p, &sw, origin, table + blocks.len(), shared);
-        blocks.extend(b);
+    let mut scene = Vec::new();
+    super::params::node_params(prog, &mut scene);
+    scene.resize(scene.len().div_ceil(4) * 4, 0.0);
+    let (mut out, mut slots, mut ids) = match before {
+        Some((params, layout)) => (params.to_vec(), layout.slots, layout.prev.ids),
+        None => (vec![0.0; table + scene.len()], Vec::new(), HashMap::new()),
+    };
+    out[table..table + scene.len()].copy_from_slice(&scene);
+    let mut live = vec![false; slots.len()];
+    for &c in &cells.cell {
+        if c != FAR && c & KEPT != 0 {
+            live[(c & !KEPT) as usize] = true;
+        }
     }
-    let outside = cells.outside.as_ref().map(|(p, origin)| {
-        let at = table + blocks.len();
-        let b = looped::block(p, &sw, origin, at, shared);
-        blocks.extend(b);
-        at as f32
-    });
-    let min = cells.bound.center - glam::DVec3::splat(cells.half);
+    let mut free: Vec<usize> = (0..slots.len()).filter(|&s| !live[s]).collect();
+    free.sort_by_key(|&s| slots[s].words);
+    let shared = Some((table, offsets.as_slice()));
+    let mut place = |p: &Program, origin: &[u32], key: Key, out: &mut Vec<f32>| -> u32 {
+        let len = block_len(p);
+        let slot = match free.iter().position(|&s| slots[s].words >= len) {
+            Some(f) => {
+                let s = free.remove(f);
+                // The key may name a newer block by now.
+                if ids.get(&slots[s].key) == Some(&(s as u32)) {
+                    ids.remove(&slots[s].key);
+                }
+                s
+            }
+            None => {
+                slots.push(Slot {
+                    start: out.len(),
+                    words: len,
+                    key: key.clone(),
+                    cost: 0,
+                    eval: 0,
+                    frames: 0,
+                });
+                out.resize(out.len() + len, 0.0);
+                live.push(false);
+                slots.len() - 1
+            }
+        };
+        let start = slots[slot].start;
+        let b = looped::block(p, &sw, origin, start, shared);
+        out[start..start + b.len()].copy_from_slice(&b);
+        slots[slot] = Slot {
+            start,
+            words: slots[slot].words,
+            key,
+            cost: cost(p),
+            eval: super::eval_cost(p, super::Code::Looped),
+            frames: looped::frame_depth(p),
+        };
+        live[slot] = true;
+        slot as u32
+    };
+    let new_slot: Vec<u32> = cells
+        .programs
+        .iter()
+        .zip(&cells.keys)
+        .map(|((p, origin), key)| place(p, origin, key.clone(), &mut out))
+        .collect();
+    // Not a cell's program: no key finds it.
+    let outside = cells
+        .outside
+        .as_ref()
+        .map(|(p, origin)| place(p, origin, Key::from([u32::MAX]), &mut out));
+    for (key, &s) in cells.keys.iter().zip(&new_slot) {
+        ids.insert(key.clone(), s);
+    }
+    if out.len() * 4 > MAX_BYTES {
+        return None;
+    }
+    let start = |s: u32| slots[s as usize].start as f32;
+    let min = cells.center - glam::DVec3::splat(cells.half);
     let c = cells.bound.center;
-    let mut out = vec![
+    out[..GRID_HEADER].copy_from_slice(&[
         min.x as f32,
         min.y as f32,
         min.z as f32,
         (2.0 * cells.half / cells.side as f64) as f32,
         cells.side as f32,
-        outside.unwrap_or(-1.0),
+        outside.map_or(-1.0, start),
         0.0,
         0.0,
         c.x as f32,
         c.y as f32,
         c.z as f32,
         cells.bound.radius as f32,
-    ];
-    for (&i, &far) in cells.cell.iter().zip(&cells.far) {
-        if i == cells::FAR {
-            out.extend([-1.0, far as f32]);
+    ]);
+    let mut cell_slots = Vec::with_capacity(n);
+    for (i, (&id, &far)) in cells.cell.iter().zip(&cells.far).enumerate() {
+        let slot = match id {
+            FAR => FAR,
+            id if id & KEPT != 0 => id & !KEPT,
+            id => new_slot[id as usize],
+        };
+        cell_slots.push(slot);
+        let words = if slot == FAR {
+            [-1.0, far as f32]
         } else {
-            out.extend([starts[i as usize] as f32, 0.0]);
-        }
+            [start(slot), 0.0]
+        };
+        out[GRID_HEADER + 2 * i..GRID_HEADER + 2 * i + 2].copy_from_slice(&words);
     }
-    out.extend(blocks);
-    debug_assert_eq!(out.len(), param_len(prog, cells));
-    out
+    let layout = Layout {
+        slots,
+        live,
+        prev: Previous {
+            center: cells.center,
+            half: cells.half,
+            cell: cell_slots,
+            far: cells.far,
+            ids,
+        },
+        tree: Some(cells.tree),
+        switches: sw.fingerprint(),
+        prune_ms: cells.prune_ms,
+        blocks_pruned: cells.blocks_pruned,
+        blocks_kept: cells.blocks_kept,
+    };
+    Some(Grid {
+        params: out,
+        layout,
+    })
 }
 
 /// The scene functions: locate the cell, interpret its program.
-pub fn functions(prog: &Program, cells: &Cells) -> Looped {
-    let frames = cells
-        .programs
-        .iter()
-        .chain(cells.outside.as_ref())
-        .map(|(p, _)| looped::frame_depth(p))
-        .max()
-        .unwrap_or(0);
+pub fn functions(prog: &Program, layout: &Layout) -> Looped {
+    let frames = layout.frames();
     let mut l = looped::interpreter(prog, &looped::switches(prog), frames);
     l.functions.push_str(&format!(
         "// The program for p: its cell's (x), or outside the cube the unbounded part's, or none
@@ -166,15 +386,4 @@ fn sdf_color(p: vec3<f32>) -> vec3<f32> {{
 "
     ));
     l
-}
-
-/// The most node evaluations (events and list entries) one evaluation costs.
-pub fn eval_cost(cells: &Cells) -> u32 {
-    cells
-        .programs
-        .iter()
-        .chain(cells.outside.as_ref())
-        .map(|(p, _)| super::eval_cost(p, super::Code::Looped))
-        .max()
-        .unwrap_or(1)
 }
