@@ -220,7 +220,7 @@ fn main() {
     // Value edits: a number field of the first node that has one, then (in a scene with
     // a grid of pruned code, where an edit of a leaf re-prunes less than one of the root)
     // of the first one from the middle of the tree on.
-    let numeric = |p: &Vec<usize>| {
+    let numeric = |p: &zeno::document::NodePath| {
         let n = doc.node(p)?.as_object()?;
         let f = n.iter().find(|(_, v)| v.is_f64() || v.is_i64())?.0.clone();
         Some((p.clone(), f))
