@@ -565,6 +565,24 @@ fn bounded_dispatches_resume_rays_exactly() {
         state = r.step(Duration::ZERO, PresentMode::Shaded, 1.0);
     }
     assert_eq!(r.read_frame().rgba, whole.rgba);
+    // `step` fits the evaluations per dispatch to its budget: one where nothing fits, the
+    // node budget's share where everything does; the picture stays the same.
+    r.set_node_budget(zeno::gpu::NODE_BUDGET);
+    r.restart();
+    state = r.progress();
+    while state.level < LEVEL_BLOCKS.len() {
+        state = r.step(Duration::ZERO, PresentMode::Shaded, 1.0);
+    }
+    assert_eq!(r.evaluations_per_dispatch(), 1);
+    assert_eq!(r.read_frame().rgba, whole.rgba);
+    r.restart();
+    state = r.progress();
+    while state.level < LEVEL_BLOCKS.len() {
+        state = r.step(Duration::from_secs(60), PresentMode::Shaded, 1.0);
+    }
+    let share =
+        zeno::gpu::NODE_BUDGET / zeno::compile::wgsl::eval_cost(&prog, Code::for_program(&prog));
+    assert_eq!(r.evaluations_per_dispatch(), share);
 }
 
 /// Pipelines built on a background thread (`Warmer`, over a twin renderer) draw in the

@@ -10,7 +10,7 @@ mod warmer;
 
 pub use context::{GpuContext, GpuError, PREVIEW_STORAGE_BUFFERS};
 pub use renderer::{
-    BuildReport, CoarseImage, GpuFrame, LEVEL_BLOCKS, MAX_SAMPLES, Pipelines, PresentMode,
-    ProgressState, Renderer, SceneUpload,
+    BuildReport, CoarseImage, GpuFrame, LEVEL_BLOCKS, MAX_SAMPLES, NODE_BUDGET, Pipelines,
+    PresentMode, ProgressState, Renderer, SceneUpload,
 };
 pub use warmer::Warmer;

@@ -349,6 +349,11 @@ pub struct Renderer {
     step_tile: u32,
     /// Measured GPU time per ray of the last progressive tile, in nanoseconds.
     ns_per_ray: f64,
+    /// The costliest tile's ns per ray in this pass and in the last: the next pass's tiles
+    /// are sized by the larger, so that no tile of it takes much more than the budget
+    /// (sized by the last tile's cost, a pass after cheap sky tiles got tiles whose
+    /// dispatches took a second each on the molecule).
+    worst_ns_per_ray: [f64; 2],
     /// Wall time of the current progressive pass so far, and of the last one finished.
     pass_ms: f64,
     last_pass_ms: Option<f64>,
@@ -521,6 +526,7 @@ impl Renderer {
             camera: None,
             step_tile: 64,
             ns_per_ray: 1000.0,
+            worst_ns_per_ray: [0.0; 2],
             pass_ms: 0.0,
             last_pass_ms: None,
             present_ns_px: 0.0,
@@ -881,8 +887,20 @@ impl Renderer {
         self.frame.light_count = (up.lights.len() / 3) as u32;
         self.frame.max_distance = up.max_distance;
         self.frame.epsilon = up.epsilon;
+        // Until its first pass is measured, a scene's rays cost what the last one's did per
+        // node evaluation.
+        let ratio = up.eval_cost.max(1) as f64 / self.eval_cost as f64;
+        self.ns_per_ray *= ratio;
+        self.worst_ns_per_ray = self.worst_ns_per_ray.map(|w| w * ratio);
+        // The nodes a ray evaluates per dispatch, as `step` last fitted them, carry over
+        // (the first scene starts at the node budget).
+        let nodes = match self.frame.budget {
+            0 => u64::MAX,
+            evals => evals as u64 * self.eval_cost as u64,
+        };
         self.eval_cost = up.eval_cost.max(1);
-        self.set_node_budget(self.node_budget);
+        let most = (self.node_budget / self.eval_cost).max(1);
+        self.frame.budget = (nodes / self.eval_cost as u64).clamp(1, most as u64) as u32;
         self.update_camera();
         self.restart();
         report
@@ -893,6 +911,11 @@ impl Renderer {
     pub fn set_node_budget(&mut self, nodes: u32) {
         self.node_budget = nodes.max(1);
         self.frame.budget = (self.node_budget / self.eval_cost).max(1);
+    }
+
+    /// The evaluations each ray makes per dispatch now (`step` fits them to its budget).
+    pub fn evaluations_per_dispatch(&self) -> u32 {
+        self.frame.budget
     }
 
     /// Moves the camera without touching the pipeline or parameters (orbiting in the editor).
@@ -1088,6 +1111,23 @@ impl Renderer {
         self.read_unfinished()
     }
 
+    /// Scales the evaluations each ray makes per dispatch so that a dispatch of the smallest
+    /// tile takes at most half the frame `budget` (`took`: the last one's time), within 1 and
+    /// the node budget's share. On slow adapters with costly programs (the molecule's cells
+    /// interpreted on lavapipe) a dispatch at the full share took up to 1.1 s, and the
+    /// editor's frame with it.
+    fn fit_dispatch(&mut self, took: Duration, budget: Duration) {
+        let most = (self.node_budget / self.eval_cost).max(1);
+        let half = budget.as_secs_f64() * 0.5;
+        let took = took.as_secs_f64().max(1e-6);
+        let evals = self.frame.budget;
+        if took > half && evals > 1 {
+            self.frame.budget = ((evals as f64 * half / took) as u32).max(1);
+        } else if took < half / 4.0 && evals < most {
+            self.frame.budget = (evals * 2).min(most);
+        }
+    }
+
     /// Traces a tile to the end, one bounded dispatch after another.
     fn finish_tile(&mut self, block: u32, sample: u32, tile: [u32; 4]) {
         let mut resume = false;
@@ -1127,7 +1167,9 @@ impl Renderer {
                 // A new pass: tiles that take about half the budget at the measured cost,
                 // to trace and to present (a ray covers block² pixels).
                 let half = budget.as_secs_f64() * 0.5e9;
-                let traced = half / self.ns_per_ray.max(1.0);
+                let [now, last] = self.worst_ns_per_ray;
+                let traced = half / self.ns_per_ray.max(now).max(last).max(1.0);
+                self.worst_ns_per_ray = [0.0, now.max(last * 0.5)];
                 let shown = half / (self.present_ns_px * (block * block) as f64).max(1e-3);
                 let rays = traced.min(shown);
                 self.step_tile = (rays.sqrt() as u32).clamp(STEP_TILE_MIN, STEP_TILE_MAX);
@@ -1136,6 +1178,7 @@ impl Renderer {
             let tile = tiles[self.progress.next_tile as usize];
             let t = Instant::now();
             let unfinished = self.run_tile(block, sample, tile, self.tile_open);
+            self.fit_dispatch(t.elapsed(), budget);
             self.tile_ns += t.elapsed().as_secs_f64() * 1e9;
             self.pass_ms += t.elapsed().as_secs_f64() * 1e3;
             self.tile_open = unfinished > 0;
@@ -1148,6 +1191,7 @@ impl Renderer {
             }
             let rays = (tile[2] * tile[3]).max(1) as f64;
             self.ns_per_ray = std::mem::take(&mut self.tile_ns) / rays;
+            self.worst_ns_per_ray[0] = self.worst_ns_per_ray[0].max(self.ns_per_ray);
             self.pass_rays += rays;
             self.progress.next_tile += 1;
             if self.progress.next_tile as usize >= tiles.len() {

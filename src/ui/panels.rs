@@ -167,6 +167,15 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
                     ui.label(format!("· edit to frame {:.0} ms", t.as_secs_f64() * 1e3));
                 }
             }
+            let up = &app.uploads.current;
+            if app.uploads.building() {
+                ui.label("· pruning the scene's grid for the edit");
+            } else if times && let (Some(ms), Some(c)) = (up.prune_ms, &up.cells) {
+                ui.label(format!(
+                    "· grid pruned in {ms:.0} ms ({} blocks pruned, {} kept)",
+                    c.blocks_pruned, c.blocks_kept
+                ));
+            }
             if s.compiling {
                 ui.label(match s.stand_in_after {
                     Some(t) => format!(
