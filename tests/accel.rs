@@ -457,3 +457,91 @@ fn segment_tracing_keeps_soft_object_pictures() {
         assert!(b.stats.nonconverged_rays <= (w * h / 1000) as u64);
     }
 }
+
+/// A chain of `n` smooth unions of small spheres along a random walk (the molecule's
+/// structure), with the sphere centres.
+fn blend_walk(rng: &mut SplitMix64, n: usize) -> (Program, Vec<DVec3>) {
+    let mut c = DVec3::ZERO;
+    let mut text = String::new();
+    let mut centres = Vec::new();
+    for i in 0..n {
+        c += DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.1;
+        centres.push(c);
+        let leaf = format!(
+            r#"{{"type": "transform", "translate": [{}, {}, {}], "child": {{"type": "sphere", "radius": 0.03}}}}"#,
+            c.x, c.y, c.z
+        );
+        text = if i == 0 {
+            leaf
+        } else {
+            format!(
+                r#"{{"type": "blend", "mode": "polynomial", "op": "union", "radius": 0.02, "children": [{text}, {leaf}]}}"#
+            )
+        };
+    }
+    let scene = from_json_str(
+        &format!(
+            r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {text}}}"#
+        ),
+        "walk.json",
+    )
+    .unwrap();
+    (compile(&scene.root, 50.0), centres)
+}
+
+/// The octree of pruned cells holds no more than its byte budget, refines a cell only after
+/// it has served `SPLIT_AFTER` lookups, and whatever it has built, its values are the
+/// scene's (cells' programs are exact in their balls) or bounds of the scene's distance with
+/// its sign (far cells and the bounding sphere, Lipschitz 1).
+#[test]
+fn the_octree_keeps_its_byte_budget_and_its_values() {
+    use zeno::accel::grid::{Grid, SPLIT_AFTER};
+    use zeno::eval::Locate;
+    let mut rng = SplitMix64::new(63);
+    let (prog, centres) = blend_walk(&mut rng, 300);
+    let mut full = Evaluator::new(&prog);
+    for budget in [0, 64 << 10, 4 << 20] {
+        let grid = Grid::with_budget(&prog, ((DVec3::ZERO, 1.0), 1.0), false, budget);
+        let at = centres[150];
+        for k in 0..=SPLIT_AFTER {
+            assert_eq!(
+                grid.bytes_held(),
+                0,
+                "budget {budget}: built before lookup {k}"
+            );
+            let _ = grid.locate(at);
+        }
+        assert_eq!(
+            grid.bytes_held() > 0,
+            budget > 0,
+            "budget {budget}: lookups past SPLIT_AFTER refine"
+        );
+        let mut ev = Evaluator::with_locate(&prog, Some(&grid));
+        let (mut exact, mut bounds) = (0, 0);
+        for i in 0..20_000 {
+            let c = centres[i % centres.len()];
+            let x = c + DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.15;
+            let (a, b) = (full.eval(x), ev.eval(x));
+            let tol = 1e-9 * (1.0 + a.abs());
+            if (a - b).abs() <= tol {
+                exact += 1;
+            } else {
+                // A bound: the same side of the surface, no farther from it.
+                assert!(
+                    a * b > 0.0 && b.abs() <= a.abs() + tol,
+                    "budget {budget}: {b} at {x}, the scene's value {a}"
+                );
+                bounds += 1;
+            }
+        }
+        assert!(
+            exact > 10_000,
+            "budget {budget}: {exact} exact, {bounds} bounds"
+        );
+        assert!(
+            grid.bytes_held() <= budget,
+            "budget {budget}: {} bytes held",
+            grid.bytes_held()
+        );
+    }
+}

@@ -42,7 +42,7 @@ fn tolerance(p: DVec3, value: f64, prog: &Program) -> f64 {
     let mut m = 1.0 + p.length().max(value.abs());
     for n in &prog.code {
         // The bend measures from its centre of curvature, 1/|k| away: that magnitude cancels.
-        if let zeno::compile::Op::Bend { k, .. } = n.op
+        if let zeno::compile::Op::Bend { k, .. } = *n.op
             && k != 0.0
         {
             m += 1.0 / k.abs();
@@ -53,7 +53,7 @@ fn tolerance(p: DVec3, value: f64, prog: &Program) -> f64 {
     for n in &prog.code {
         if let zeno::compile::Op::Displace {
             amp, freq, octaves, ..
-        } = n.op
+        } = *n.op
         {
             // Noise sees p·freq·2^i; its slope is bounded by the fractal Lipschitz constant.
             let arg = p.length() * freq * 2f64.powi(octaves as i32);
@@ -260,7 +260,7 @@ fn compare_scene(r: &mut Renderer, name: &str, w: u32, h: u32, upload: Upload) {
     let allowed = if prog
         .code
         .iter()
-        .any(|n| matches!(n.op, zeno::compile::Op::Displace { .. }))
+        .any(|n| matches!(*n.op, zeno::compile::Op::Displace { .. }))
     {
         (w * h / 500) as usize
     } else {

@@ -38,7 +38,7 @@ fn instance(ty: &str, rng: &mut SplitMix64) -> Program {
 
 /// Points where a bend's extension is not Lipschitz (inside its inner circle, by design).
 fn outside_domain(prog: &Program, p: DVec3) -> bool {
-    prog.code.iter().any(|ins| match ins.op {
+    prog.code.iter().any(|ins| match *ins.op {
         Op::Bend { k, r_in, .. } if k != 0.0 => {
             let rc = 1.0 / k.abs();
             let v = glam::DVec2::new(p.x, rc - k.signum() * p.y);

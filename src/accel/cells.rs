@@ -126,7 +126,7 @@ pub fn split_unbounded(prog: &Program) -> Option<(Bound, Vec<u32>)> {
     if let Some(b) = finite(0) {
         return Some((b, Vec::new()));
     }
-    if !matches!(prog.code[0].op, Op::Union) {
+    if !matches!(*prog.code[0].op, Op::Union) {
         return None;
     }
     let mut bound: Option<Bound> = None;
@@ -333,7 +333,7 @@ fn key_of(p: &Pruned) -> Vec<u32> {
     let mut key = p.origin.clone();
     // Soft objects may have lost keys: their subset is part of the identity.
     for ins in &p.prog.code {
-        if let Op::SoftObjects { keys, .. } = &ins.op {
+        if let Op::SoftObjects { keys, .. } = &*ins.op {
             let h = crate::compile::wgsl::hash(&format!("{keys:?}"));
             key.extend([u32::MAX, h as u32, (h >> 32) as u32]);
         }

@@ -11,7 +11,7 @@ use crate::compile::{Bound, Op, Program};
 use crate::eval::{Local, Locate};
 use crate::scene::Camera;
 use glam::DVec3;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicUsize, Ordering};
 use std::sync::{Arc, OnceLock};
 
 /// Cells whose program costs at most this many node evaluations are not split further.
@@ -21,27 +21,40 @@ const MAX_DEPTH: u32 = 10;
 /// Pruning balls enclose their cell with this much room (relative to the half-diagonal), so
 /// a locally valid program's cap never drops below a third of the cell's size.
 const BALL: f64 = 1.5;
-/// Nodes that all cells' programs may hold together (about 200 bytes each, so 2 GB at most):
-/// past this, rays use the deepest cell already built. Bounds memory and build time on scenes
-/// whose pruning saturates (the molecule reaches it: 3,030 node evaluations per pixel against
-/// 12,816 with 4 M; the city takes 740 MB and the assets far less).
-const NODE_BUDGET: usize = 10_000_000;
+/// Bytes that all cells may hold together, their programs included: past this, rays use the
+/// deepest cell already built. Bounds memory and build time on scenes whose pruning
+/// saturates (the molecule reaches it at 512x512; the assets stay far below).
+pub const BYTE_BUDGET: usize = 256 << 20;
+/// Programs of at least this many nodes are shared by the cells that do not prune them to a
+/// quarter; smaller ones by the cells that prune nothing. Small programs cost little memory
+/// and their nodes may be expensive (noise counts one node): the default scene took 1.3 s
+/// against 0.8 s at 320x240 when its cells shared at a quarter.
+const SHARE_FROM: usize = 64;
+/// Lookups a cell serves with its own program before lookups descend into its children.
+/// Building a child costs about three evaluations of the cell's program (one at its centre,
+/// the thresholds, the copy), so eight children cost at most 24 lookups' worth: refining
+/// only cells used this often keeps the building within a small factor of the evaluating it
+/// saves, where refining on the first lookup built 10 M nodes (2 GB) for a 160x120 picture
+/// of the molecule whose rays then made 59 M node evaluations in all.
+pub const SPLIT_AFTER: u32 = 16;
 
 struct Cell {
-    /// Shared with the parent where pruning removed nothing more (the top levels of big
-    /// scenes), so memory follows the number of distinct programs.
+    /// Shared with the parent where pruning did not halve it (see `Cell::new`), so memory
+    /// follows the number of programs that pay for it.
     pruned: Arc<Pruned>,
-    /// `cost(&pruned.prog)`, kept for the budget and the children's saturation test.
+    /// `cost(&pruned.prog)`, kept for the children's sharing and saturation tests.
     cost: usize,
     center: DVec3,
     ball: f64,
     leaf: bool,
-    /// The leaf's program is its parent's (nothing more was pruned): no memory of its own.
+    /// The cell's program is its parent's: no memory of its own.
     shared: bool,
     /// A leaf the surface is far from, whose centre value is a distance bound valid
     /// everywhere (the parent's program was not a local one): lookups return
     /// `value − |p − centre|` without evaluating anything (Lipschitz 1).
     far: Option<f64>,
+    /// Lookups served so far, counted up to `SPLIT_AFTER`.
+    uses: AtomicU32,
     kids: [OnceLock<Box<Cell>>; 8],
 }
 
@@ -69,18 +82,31 @@ impl Cell {
                     leaf: true,
                     shared: true,
                     far: Some(v),
+                    uses: AtomicU32::new(0),
                     kids: Default::default(),
                 };
             }
         }
-        let mut pruned = Arc::new(prune(&parent.prog, center, ball, local));
+        let mut pruned = prune(&parent.prog, center, ball, local);
+        // Only the GPU's grid maps nodes back (`accel::cells`): not kept here.
+        pruned.origin = Vec::new();
+        let mut pruned = Arc::new(pruned);
         let clear = empty_soft_clearance(scene, &pruned.prog, center);
         let c = cost(&pruned.prog);
         let center_value = pruned.center_value;
-        // A cell that pruned nothing more shares its parent's program. (Sharing until pruning
-        // halves the program fits more cells in the budget, but on the molecule it made
-        // building slower than the node evaluations it saved: 3.66 s against 3.26 s.)
-        let shared = c == parent_cost && pruned.local == parent.local;
+        // A cell whose pruning did not cut its parent's program to a quarter shares the
+        // parent's, where that program is large (`SHARE_FROM`): memory goes to the programs
+        // that pay for it. The molecule's cells shrink
+        // by less than half per level until deep down, so programs of 500-2,000 nodes at
+        // every middle level filled the budget. Molecule at 512x512 within 256 MB: 38.2 s
+        // with a program per cell, 42.6 s sharing until a half, 29.5 s until a quarter,
+        // 33.6 s until an eighth.
+        let shared = pruned.local == parent.local
+            && if parent_cost >= SHARE_FROM {
+                4 * c > parent_cost
+            } else {
+                c == parent_cost
+            };
         if shared {
             pruned = parent.clone();
         }
@@ -96,12 +122,13 @@ impl Cell {
             .or(clear);
         Cell {
             pruned,
-            cost: c,
+            cost: if shared { parent_cost } else { c },
             center,
             ball,
             leaf,
             shared,
             far,
+            uses: AtomicU32::new(0),
             kids: Default::default(),
         }
     }
@@ -123,8 +150,10 @@ pub struct Grid {
     max_depth: u32,
     /// The scene's program (for the clearance of empty soft-object cells).
     scene: Program,
-    /// Nodes left of `NODE_BUDGET`.
-    budget: AtomicUsize,
+    /// Bytes the cells built so far hold, at most `bytes`; `full` once a cell did not fit.
+    held: AtomicUsize,
+    bytes: usize,
+    full: AtomicBool,
 }
 
 impl Grid {
@@ -150,6 +179,16 @@ impl Grid {
     /// half-size `fallback.1` around `fallback.0` with cells down to `fine / 2^10` there.
     /// `local`: use local Lipschitz constants.
     pub fn new(prog: &Program, fallback: (DVec3, f64), fine: f64, local: bool) -> Grid {
+        Grid::with_budget(prog, (fallback, fine), local, BYTE_BUDGET)
+    }
+
+    /// As `new`, holding at most `bytes` in cells.
+    pub fn with_budget(
+        prog: &Program,
+        (fallback, fine): ((DVec3, f64), f64),
+        local: bool,
+        bytes: usize,
+    ) -> Grid {
         let bound = prog.root().info.bound.filter(|b| b.radius.is_finite());
         let (center, half, max_depth) = match bound {
             // A quarter of the radius to spare, so outside the cube the sphere is far enough
@@ -184,8 +223,15 @@ impl Grid {
             local,
             max_depth,
             scene: prog.clone(),
-            budget: AtomicUsize::new(NODE_BUDGET),
+            held: AtomicUsize::new(0),
+            bytes,
+            full: AtomicBool::new(false),
         }
+    }
+
+    /// Bytes the cells built so far hold (the root's program, the scene's, not counted).
+    pub fn bytes_held(&self) -> usize {
+        self.held.load(Ordering::Relaxed)
     }
 }
 
@@ -199,7 +245,7 @@ fn empty_soft_clearance(scene: &Program, cell: &Program, center: DVec3) -> Optio
             keys, threshold, ..
         },
         Op::SoftObjects { keys: all, .. },
-    ) = (&cell.code[0].op, &scene.code[0].op)
+    ) = (&*cell.code[0].op, &*scene.code[0].op)
     else {
         return None;
     };
@@ -212,6 +258,15 @@ fn empty_soft_clearance(scene: &Program, cell: &Program, center: DVec3) -> Optio
         .map(|k| (k.center - center).length() - k.radius)
         .fold(f64::INFINITY, f64::min);
     clearance.is_finite().then_some(clearance)
+}
+
+/// What a cell's own program holds in memory (the ops are shared with the scene's).
+fn program_bytes(p: &Pruned) -> usize {
+    use std::mem::size_of;
+    let prog = &p.prog;
+    size_of::<Pruned>()
+        + prog.code.len() * size_of::<crate::compile::Instr>()
+        + (prog.children.len() + prog.domain.len() + p.origin.len()) * size_of::<u32>()
 }
 
 impl Locate for Grid {
@@ -228,6 +283,12 @@ impl Locate for Grid {
         let mut side = self.side;
         let mut depth = 0;
         while !cell.leaf {
+            // A cell serves its first lookups itself (its program is valid in its ball,
+            // which holds the whole cell), and is refined once they would pay for it.
+            if cell.uses.load(Ordering::Relaxed) < SPLIT_AFTER {
+                cell.uses.fetch_add(1, Ordering::Relaxed);
+                break;
+            }
             side *= 0.5;
             depth += 1;
             let mid = lo + DVec3::splat(side);
@@ -240,32 +301,44 @@ impl Locate for Grid {
             );
             let parent = cell;
             let local = self.local;
-            // New cells are built while the budget lasts; each charges the nodes it holds of
-            // its own (one that shares its parent's program holds none).
-            if parent.kids[o].get().is_none() && self.budget.load(Ordering::Relaxed) == 0 {
+            // New cells are built while the budget lasts; each charges its own bytes and
+            // those of its program (one that shares its parent's program holds none). The
+            // first that does not fit is dropped and ends the building.
+            if let Some(kid) = parent.kids[o].get() {
+                cell = kid;
+                continue;
+            }
+            if self.full.load(Ordering::Relaxed) {
                 break;
             }
-            cell = parent.kids[o].get_or_init(|| {
-                let c = lo + DVec3::splat(side * 0.5);
-                let cell = Cell::new(
-                    (&parent.pruned, parent.cost),
-                    &self.scene,
-                    (c, side),
-                    (depth, self.max_depth),
-                    local,
-                );
-                let held = if cell.shared {
+            let c = lo + DVec3::splat(side * 0.5);
+            let kid = Cell::new(
+                (&parent.pruned, parent.cost),
+                &self.scene,
+                (c, side),
+                (depth, self.max_depth),
+                local,
+            );
+            let bytes = std::mem::size_of::<Cell>()
+                + if kid.shared {
                     0
                 } else {
-                    cell.pruned.prog.len()
+                    program_bytes(&kid.pruned)
                 };
-                let _ = self
-                    .budget
-                    .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |left| {
-                        Some(left.saturating_sub(held))
-                    });
-                Box::new(cell)
-            });
+            let charged = self
+                .held
+                .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |held| {
+                    (held + bytes <= self.bytes).then_some(held + bytes)
+                });
+            if charged.is_err() {
+                self.full.store(true, Ordering::Relaxed);
+                break;
+            }
+            if parent.kids[o].set(Box::new(kid)).is_err() {
+                // Another thread built it meanwhile: its copy stands.
+                self.held.fetch_sub(bytes, Ordering::Relaxed);
+            }
+            cell = parent.kids[o].get().expect("set above");
         }
         if let Some(v) = cell.far {
             // |v| > 2 ball > |p − centre|: the bound keeps the centre's sign.

@@ -100,7 +100,7 @@ impl Accel {
     pub fn auto(prog: &Program) -> Accel {
         let expensive = prog.code.iter().any(|n| {
             matches!(
-                &n.op,
+                &*n.op,
                 Op::Displace { .. } | Op::BezierTube { .. } | Op::SoftObjects { .. }
             )
         });
@@ -108,7 +108,7 @@ impl Accel {
         let soft = prog
             .code
             .iter()
-            .any(|n| matches!(&n.op, Op::SoftObjects { keys, .. } if keys.len() > 8));
+            .any(|n| matches!(&*n.op, Op::SoftObjects { keys, .. } if keys.len() > 8));
         let list = objects::Objects::of(prog).is_some_and(|o| {
             (o.convex_count() > 0 || o.list.len() >= 4) && o.list.len() <= MAX_AUTO_OBJECTS
         });

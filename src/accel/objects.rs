@@ -30,21 +30,21 @@ impl Objects {
         let mut roots = Vec::new();
         let mut stack = vec![0usize];
         while let Some(i) = stack.pop() {
-            match &prog.code[i].op {
+            match &*prog.code[i].op {
                 Op::Union => stack.extend(prog.kids(i).iter().rev().map(|&k| k as usize)),
                 _ => roots.push(i),
             }
         }
         let mut list = Vec::new();
         for i in roots {
-            match &prog.code[i].op {
+            match &*prog.code[i].op {
                 Op::BezierTube { segments, r } if segments.len() > 1 => {
                     for s in segments.iter() {
                         let mut one = subprogram(prog, i);
-                        one.code[0].op = Op::BezierTube {
+                        one.code[0].op = Arc::new(Op::BezierTube {
                             segments: Arc::from(vec![s.clone()]),
                             r: *r,
-                        };
+                        });
                         one.nodes[0].info.bound = Some(s.hull.grow(*r));
                         list.push(Object::new(one));
                     }
@@ -82,7 +82,7 @@ impl Object {
         let mut q = p;
         let mut back = DMat3::IDENTITY;
         for &i in &chain[..chain.len() - 1] {
-            match &self.prog.code[i].op {
+            match &*self.prog.code[i].op {
                 Op::Translate { t } => q -= *t,
                 Op::Transform {
                     rot_inv, t, inv_s, ..
@@ -94,7 +94,7 @@ impl Object {
             }
         }
         let leaf = *chain.last()?;
-        let Op::Prim(leaf) = &self.prog.code[leaf].op else {
+        let Op::Prim(leaf) = &*self.prog.code[leaf].op else {
             return None;
         };
         let g = match leaf {
@@ -124,7 +124,7 @@ fn convex_chain(prog: &Program) -> Option<Vec<usize>> {
     loop {
         let i = *chain.last()?;
         let kids = prog.kids(i);
-        match &prog.code[i].op {
+        match &*prog.code[i].op {
             Op::Translate { .. } | Op::Transform { .. } => {}
             Op::Offset { d } if *d >= 0.0 => {}
             Op::Prim(

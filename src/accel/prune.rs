@@ -39,7 +39,7 @@ pub struct Pruned {
 pub fn cost(prog: &Program) -> usize {
     prog.code
         .iter()
-        .map(|n| match &n.op {
+        .map(|n| match &*n.op {
             Op::SoftObjects { keys, .. } => keys.len().max(1),
             _ => 1,
         })
@@ -190,7 +190,7 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
                 live[k as usize] = true;
             }
         }
-        if let Op::SoftObjects { .. } = &prog.code[i].op {
+        if let Op::SoftObjects { .. } = &*prog.code[i].op {
             let q = ev.point(prog.code[i].pt_in);
             if let Some(op) = prune_keys(&prog.code[i].op, q, m[i] * radius, local && spine[i]) {
                 b.soft.push((i, op));
@@ -442,7 +442,7 @@ impl Builder<'_> {
         };
         let kids: &[u32] = if all.len() > 1 { &kept } else { all };
         let instr = &src.code[i];
-        let passes = match &instr.op {
+        let passes = match &*instr.op {
             Op::Union | Op::Intersection | Op::Difference => true,
             Op::Blend { inv_lip, .. } => *inv_lip == 1.0,
             _ => false,
@@ -455,7 +455,7 @@ impl Builder<'_> {
         if let Some(at) = self.soft.iter().position(|(j, _)| *j == i) {
             let (op, local) = self.soft.swap_remove(at).1;
             self.local |= local;
-            copy.op = op;
+            copy.op = Arc::new(op);
         }
         if instr.pt_in != instr.pt_out {
             self.out.domain.push(idx);

@@ -95,7 +95,7 @@ impl Lower {
             self.prog.domain.push(idx as u32);
         }
         self.prog.code.push(Instr {
-            op: Op::Union,
+            op: Arc::new(Op::Union),
             color,
             warned: false,
             pt_in,
@@ -122,7 +122,7 @@ impl Lower {
             .map(|&k| self.prog.nodes[k as usize].info.clone())
             .collect();
         let (op, info) = self.node_op(&node.kind, &child_infos);
-        self.prog.code[idx].op = op;
+        self.prog.code[idx].op = Arc::new(op);
         self.prog.code[idx].warned = info.warning.is_some();
         self.prog.nodes[idx].info = info;
         idx

@@ -280,7 +280,9 @@ pub enum Op {
 /// accelerations' per-cell programs hold only these (see `Program::nodes`).
 #[derive(Clone, Debug)]
 pub struct Instr {
-    pub op: Op,
+    /// Shared by every copy of the node in the accelerations' pruned programs, so that a
+    /// copy costs 56 bytes, not the 168 of an inline `Op` (a 3x3 matrix and more).
+    pub op: Arc<Op>,
     /// Surface colour (`PNode::color`), for colour evaluation.
     pub color: DVec3,
     /// The node's bound holds only on a domain its child may leave (`NodeInfo::warning`).

@@ -179,7 +179,7 @@ impl<'p> Evaluator<'p> {
             let n = &prog.code[i];
             let p = self.pts[n.pt_in as usize];
             let kids = prog.kids(i);
-            self.vals[i] = match &n.op {
+            self.vals[i] = match &*n.op {
                 op if kids.is_empty() => shapes::primitive(op, p),
                 op => {
                     let child = self.vals[kids[0] as usize];

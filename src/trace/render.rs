@@ -257,7 +257,7 @@ fn render_in_pool(
     };
     // Segment tracing needs the cells' key lists and a scene that is one soft-object node.
     let segment_cells = locate.filter(|_| {
-        opts.accel.segment && matches!(prog.code[0].op, crate::compile::Op::SoftObjects { .. })
+        opts.accel.segment && matches!(*prog.code[0].op, crate::compile::Op::SoftObjects { .. })
     });
     let tracer = || Tracer {
         ev: Evaluator::with_locate(prog, locate),

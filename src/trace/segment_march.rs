@@ -167,7 +167,7 @@ impl<'p> SegmentMarch<'p> {
                         falloff,
                         bound,
                         ..
-                    } = &local.prog.code[0].op
+                    } = &*local.prog.code[0].op
                     else {
                         return None;
                     };

@@ -344,7 +344,7 @@ pub fn block(
     shared: Option<(usize, &[u32])>,
 ) -> Vec<f32> {
     let own = |i: usize| {
-        shared.is_none() || matches!(prog.code[i].op, crate::compile::Op::SoftObjects { .. })
+        shared.is_none() || matches!(*prog.code[i].op, crate::compile::Op::SoftObjects { .. })
     };
     let mut offsets = vec![0u32; prog.code.len()];
     let mut node_params = 0usize;

@@ -145,7 +145,7 @@ pub fn eval_cost(prog: &Program, code: Code) -> u32 {
     let lists: usize = prog
         .code
         .iter()
-        .map(|ins| match &ins.op {
+        .map(|ins| match &*ins.op {
             Op::BezierTube { segments, .. } => segments.len(),
             Op::SoftObjects { keys, .. } => keys.len(),
             Op::Displace { octaves, .. } => *octaves as usize,

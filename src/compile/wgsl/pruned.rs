@@ -181,7 +181,7 @@ pub fn same_topology(a: &Program, b: &Program) -> bool {
             x.kids == y.kids
                 && x.pt_in == y.pt_in
                 && x.pt_out == y.pt_out
-                && std::mem::discriminant(&x.op) == std::mem::discriminant(&y.op)
+                && std::mem::discriminant(&*x.op) == std::mem::discriminant(&*y.op)
         })
 }
 
@@ -197,7 +197,7 @@ fn changed_nodes(a: &Program, b: &Program) -> Option<Vec<bool>> {
 /// Words of a program's block (as `looped::block` writes it) in a grid's buffer.
 fn block_len(p: &Program) -> usize {
     let own: usize = (0..p.code.len())
-        .filter(|&i| matches!(p.code[i].op, crate::compile::Op::SoftObjects { .. }))
+        .filter(|&i| matches!(*p.code[i].op, crate::compile::Op::SoftObjects { .. }))
         .map(|i| super::param_count(&p.code[i].op, p.kids(i).is_empty()))
         .sum();
     (4 + 4 * looped::event_count(p) + own + p.code.len()).div_ceil(4) * 4

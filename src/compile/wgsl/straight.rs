@@ -59,7 +59,7 @@ pub fn culled_children(prog: &Program) -> Vec<(usize, usize)> {
     }
     let mut out = Vec::new();
     for (i, ins) in prog.code.iter().enumerate() {
-        if matches!(ins.op, Op::Union) && prog.kids(i).len() > 1 {
+        if matches!(*ins.op, Op::Union) && prog.kids(i).len() > 1 {
             out.extend(
                 prog.kids(i)
                     .iter()
@@ -138,7 +138,7 @@ impl Gen<'_> {
         self.needs.extend(needs_of(&ins.op));
         let site = Site::Fixed(self.offsets[i]);
         let p = format!("p{}", ins.pt_in);
-        if matches!(ins.op, Op::Union) && kids.len() > 1 {
+        if matches!(*ins.op, Op::Union) && kids.len() > 1 {
             // Cheap children first, so the minimum the culled ones are tested against is
             // as small as it gets.
             let culled = |k: &u32| pairs.iter().position(|&pair| pair == (i, *k as usize));
