@@ -295,6 +295,9 @@ pub struct Instr {
     pub kids: (u32, u32),
 }
 
+// The octree's byte budget buys cells by this size (`accel::grid`).
+const _: () = assert!(std::mem::size_of::<Instr>() <= 56);
+
 /// What the compiler knows about one node of the flat program (indexed like `Program::code`).
 #[derive(Clone, Debug)]
 pub struct PNode {
