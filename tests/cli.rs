@@ -617,3 +617,82 @@ fn gpu_render_draws_the_heat_legend() {
         &["--legend", "--heatmap"],
     );
 }
+
+/// A rendered PNG carries its scene minified and zlib-compressed (iTXt's compression flag):
+/// Barbier's molecule, 1,000 blends deep, was 60.5 MB pretty-printed; its chunk is now the
+/// compressed minified JSON plus the chunk's framing, under 100 KB, and `zeno render` of the
+/// PNG reopens the same document.
+#[test]
+fn rendered_pngs_carry_their_scene_minified_and_compressed() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/bench/barbier2025-molecule.json"
+    );
+    if !Path::new(path).exists() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must provide ../shared/bench"
+        );
+        return;
+    }
+    let d = tmp("embedded-scene");
+    let out = d.join("molecule.png");
+    let o = zeno(&[
+        "render",
+        path,
+        "-o",
+        s(&out),
+        "--width",
+        "8",
+        "--height",
+        "6",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bytes = std::fs::read(&out).unwrap();
+    // The chunk as written: length, type, keyword, flags, stream, CRC.
+    let at = bytes
+        .windows(4)
+        .position(|w| w == b"iTXt")
+        .expect("an iTXt chunk");
+    let len = u32::from_be_bytes(bytes[at - 4..at].try_into().unwrap()) as usize;
+    let data = &bytes[at + 4..at + 4 + len];
+    assert!(
+        data.starts_with(b"zeno-scene\0\x01\0\0\0"),
+        "compressed, zlib"
+    );
+    let text = zeno::export::png::embedded_scene(&bytes).expect("a scene");
+    let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::best());
+    std::io::Write::write_all(&mut z, text.as_bytes()).unwrap();
+    let zlib = z.finish().unwrap().len();
+    assert!(
+        len <= zlib + 16 && len < 100_000,
+        "chunk {len} bytes, the compressed JSON {zlib}"
+    );
+    // Minified: the text is the compact serialisation of the document it parses to, which
+    // is the molecule's (with the render settings added).
+    let reopened = zeno::scene::from_json_str(&text, "molecule.png").unwrap();
+    assert_eq!(text, zeno::scene::to_json_compact(&reopened));
+    let original = zeno::scene::load_file(Path::new(path)).unwrap();
+    let (a, b) = (
+        zeno::scene::to_json_value(&reopened),
+        zeno::scene::to_json_value(&original),
+    );
+    for key in ["root", "camera", "lights", "background"] {
+        assert!(a.get(key) == b.get(key), "{key} differs after reopening");
+    }
+    // And through the command line: rendering the PNG gives the same image.
+    let again = d.join("again.png");
+    let o = zeno(&[
+        "render",
+        s(&out),
+        "-o",
+        s(&again),
+        "--width",
+        "8",
+        "--height",
+        "6",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let pixels = |p: &Path| image::open(p).unwrap().to_rgb8().into_raw();
+    assert_eq!(pixels(&out), pixels(&again));
+}

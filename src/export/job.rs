@@ -100,7 +100,7 @@ impl ExportJob {
         let png_opts = png::PngOptions {
             bit_depth: self.bit_depth,
             transparent: self.transparent,
-            scene_json: Some(scene::to_json_string(scene)),
+            scene_json: Some(scene::to_json_compact(scene)),
         };
         let png_bytes = png::encode_frame(f.width, f.height, &f.color, &f.alpha, bg, &png_opts)
             .map_err(|e| JobError::Encode(e.to_string()))?;

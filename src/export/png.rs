@@ -110,15 +110,28 @@ pub fn encode_frame(
         } else {
             ::png::BitDepth::Eight
         });
+        let mut writer = enc.write_header().map_err(|e| e.to_string())?;
         if let Some(json) = &opts.scene_json {
-            enc.add_itxt_chunk(SCENE_KEYWORD.to_string(), json.clone())
+            writer
+                .write_chunk(::png::chunk::iTXt, &scene_chunk(json)?)
                 .map_err(|e| e.to_string())?;
         }
-        let mut writer = enc.write_header().map_err(|e| e.to_string())?;
         writer.write_image_data(&data).map_err(|e| e.to_string())?;
         writer.finish().map_err(|e| e.to_string())?;
     }
     Ok(out)
+}
+
+/// The data of the iTXt chunk that carries `json`, zlib-compressed at the best level (the
+/// png crate's own compression is its fastest): keyword, NUL, compression flag 1, method 0
+/// (zlib), an empty language tag and translated keyword (each NUL-terminated), the stream.
+fn scene_chunk(json: &str) -> Result<Vec<u8>, String> {
+    use std::io::Write;
+    let mut data = SCENE_KEYWORD.as_bytes().to_vec();
+    data.extend_from_slice(&[0, 1, 0, 0, 0]);
+    let mut z = flate2::write::ZlibEncoder::new(data, flate2::Compression::best());
+    z.write_all(json.as_bytes()).map_err(|e| e.to_string())?;
+    z.finish().map_err(|e| e.to_string())
 }
 
 /// Whether `bytes` are a PNG file.

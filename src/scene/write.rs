@@ -17,6 +17,17 @@ pub fn to_json_string(scene: &Scene) -> String {
     })
 }
 
+/// Serialises a scene as minified JSON (the copy a PNG carries: pretty-printed, a 1,000-deep
+/// scene's indentation alone made 60 MB).
+pub fn to_json_compact(scene: &Scene) -> String {
+    stacker::grow(256 << 20, || {
+        let v = to_json_value(scene);
+        let s = serde_json::to_string(&v).unwrap_or_default();
+        drop(v);
+        s
+    })
+}
+
 /// Serialises a scene as a JSON value (recursion depth = node depth: call on a large stack).
 pub fn to_json_value(scene: &Scene) -> Value {
     let mut m = Map::new();
