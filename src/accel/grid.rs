@@ -30,7 +30,8 @@ pub const BYTE_BUDGET: usize = 256 << 20;
 /// and their nodes may be expensive (noise counts one node): the default scene took 1.3 s
 /// against 0.8 s at 320x240 when its cells shared at a quarter.
 const SHARE_FROM: usize = 64;
-/// Lookups a cell serves with its own program before lookups descend into its children.
+/// Lookups a cell serves with its own program before lookups descend into its children (while
+/// the budget is mostly free; see `Grid::split_after`).
 /// Building a child costs about three evaluations of the cell's program (one at its centre,
 /// the thresholds, the copy), so eight children cost at most 24 lookups' worth: refining
 /// only cells used this often keeps the building within a small factor of the evaluating it
@@ -229,6 +230,16 @@ impl Grid {
         }
     }
 
+    /// Lookups a cell serves before it is refined: `SPLIT_AFTER` while a quarter of the
+    /// budget is spent, doubling with each eighth spent past that (up to 16x), so that the
+    /// last of the memory goes to the cells used most. Molecule at 512x512: 34.5 s with 16
+    /// throughout, 17.3 s with 64 (but the city at 320x240 2.8-3.1 s against 1.9-2.6 s),
+    /// 18.4 s this way (the city as with 16).
+    fn split_after(&self) -> u32 {
+        let spent = 8 * self.held.load(Ordering::Relaxed) / self.bytes.max(1);
+        SPLIT_AFTER << spent.saturating_sub(2).min(4)
+    }
+
     /// Bytes the cells built so far hold (the root's program, the scene's, not counted).
     pub fn bytes_held(&self) -> usize {
         self.held.load(Ordering::Relaxed)
@@ -285,7 +296,7 @@ impl Locate for Grid {
         while !cell.leaf {
             // A cell serves its first lookups itself (its program is valid in its ball,
             // which holds the whole cell), and is refined once they would pay for it.
-            if cell.uses.load(Ordering::Relaxed) < SPLIT_AFTER {
+            if cell.uses.load(Ordering::Relaxed) < self.split_after() {
                 cell.uses.fetch_add(1, Ordering::Relaxed);
                 break;
             }
