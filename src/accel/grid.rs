@@ -11,8 +11,10 @@ use crate::compile::{Bound, Op, Program};
 use crate::eval::{Local, Locate};
 use crate::scene::Camera;
 use glam::DVec3;
+use std::collections::HashMap;
+use std::hash::{Hash, Hasher};
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicUsize, Ordering};
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// Cells whose program costs at most this many node evaluations are not split further.
 const LEAF_COST: usize = 6;
@@ -63,7 +65,7 @@ impl Cell {
     /// The cell at `at` (centre, side), pruned from `parent`'s program of cost `parent_cost`.
     fn new(
         (parent, parent_cost): (&Arc<Pruned>, usize),
-        scene: &Program,
+        (scene, programs): (&Program, &Programs),
         at: (DVec3, f64),
         (depth, max_depth): (u32, u32),
         local: bool,
@@ -89,8 +91,10 @@ impl Cell {
             }
         }
         let mut pruned = prune(&parent.prog, center, ball, local);
-        // Only the GPU's grid maps nodes back (`accel::cells`): not kept here.
-        pruned.origin = Vec::new();
+        // The scene's indices of the nodes kept: they name the program (see `Programs`).
+        for o in &mut pruned.origin {
+            *o = parent.origin[*o as usize];
+        }
         let mut pruned = Arc::new(pruned);
         let clear = empty_soft_clearance(scene, &pruned.prog, center);
         let c = cost(&pruned.prog);
@@ -108,9 +112,14 @@ impl Cell {
             } else {
                 c == parent_cost
             };
-        if shared {
+        let shared = if shared {
             pruned = parent.clone();
-        }
+            true
+        } else {
+            let (held, new) = programs.intern(pruned);
+            pruned = held;
+            !new
+        };
         // Where the surface is farther than the ball, a ray crosses the cell in a step or two:
         // smaller cells would not be used enough to pay for their pruning.
         let far = center_value.abs() > 2.0 * ball;
@@ -151,6 +160,8 @@ pub struct Grid {
     max_depth: u32,
     /// The scene's program (for the clearance of empty soft-object cells).
     scene: Program,
+    /// Every program a cell holds, by the nodes it keeps.
+    programs: Programs,
     /// Bytes the cells built so far hold, at most `bytes`; `full` once a cell did not fit.
     held: AtomicUsize,
     bytes: usize,
@@ -202,6 +213,7 @@ impl Grid {
             }
         };
         let side = 2.0 * half;
+        let programs = Programs::default();
         Grid {
             min: center - DVec3::splat(half),
             side,
@@ -215,7 +227,7 @@ impl Grid {
                     }),
                     cost(prog),
                 ),
-                prog,
+                (prog, &programs),
                 (center, side),
                 (0, max_depth),
                 local,
@@ -224,6 +236,7 @@ impl Grid {
             local,
             max_depth,
             scene: prog.clone(),
+            programs,
             held: AtomicUsize::new(0),
             bytes,
             full: AtomicBool::new(false),
@@ -269,6 +282,40 @@ fn empty_soft_clearance(scene: &Program, cell: &Program, center: DVec3) -> Optio
         .map(|k| (k.center - center).length() - k.radius)
         .fold(f64::INFINITY, f64::min);
     clearance.is_finite().then_some(clearance)
+}
+
+/// The cells' programs by the scene nodes they keep, so that cells whose pruning keeps the
+/// same nodes share one program (neighbouring cells of the molecule keep the same few
+/// spheres). The kept nodes name the program: its tree is the scene's restricted to them
+/// (each node's parent is its nearest kept ancestor) and its ops are the scene's, except
+/// soft objects with pruned keys and locally valid programs, which are never shared.
+#[derive(Default)]
+struct Programs {
+    by_nodes: Mutex<HashMap<u64, Vec<Arc<Pruned>>>>,
+}
+
+impl Programs {
+    /// The program equal to `p` that a cell already holds, or `p` itself, and whether it is
+    /// new.
+    fn intern(&self, p: Arc<Pruned>) -> (Arc<Pruned>, bool) {
+        let soft = p
+            .prog
+            .code
+            .iter()
+            .any(|n| matches!(*n.op, Op::SoftObjects { .. }));
+        if p.local || soft {
+            return (p, true);
+        }
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        p.origin.hash(&mut h);
+        let mut map = self.by_nodes.lock().unwrap_or_else(|e| e.into_inner());
+        let same = map.entry(h.finish()).or_default();
+        if let Some(q) = same.iter().find(|q| q.origin == p.origin) {
+            return (q.clone(), false);
+        }
+        same.push(p.clone());
+        (p, true)
+    }
 }
 
 /// What a cell's own program holds in memory (the ops are shared with the scene's).
@@ -325,7 +372,7 @@ impl Locate for Grid {
             let c = lo + DVec3::splat(side * 0.5);
             let kid = Cell::new(
                 (&parent.pruned, parent.cost),
-                &self.scene,
+                (&self.scene, &self.programs),
                 (c, side),
                 (depth, self.max_depth),
                 local,
