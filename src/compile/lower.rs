@@ -96,7 +96,7 @@ impl Lower {
         }
         self.prog.code.push(Instr {
             op: Arc::new(Op::Union),
-            color,
+            color: color.as_vec3(),
             warned: false,
             pt_in,
             pt_out,

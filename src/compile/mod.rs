@@ -15,7 +15,7 @@ pub use lower::compile;
 
 use crate::basis::Lattice;
 use crate::scene::{BlendMode, BlendOp, Falloff, NodeId};
-use glam::{DMat3, DVec3};
+use glam::{DMat3, DVec3, Vec3};
 use std::sync::Arc;
 
 /// A sphere that contains a node's surface (in the node's input space).
@@ -281,10 +281,11 @@ pub enum Op {
 #[derive(Clone, Debug)]
 pub struct Instr {
     /// Shared by every copy of the node in the accelerations' pruned programs, so that a
-    /// copy costs 56 bytes, not the 168 of an inline `Op` (a 3x3 matrix and more).
+    /// copy costs 40 bytes, not the 168 of an inline `Op` (a 3x3 matrix and more).
     pub op: Arc<Op>,
-    /// Surface colour (`PNode::color`), for colour evaluation.
-    pub color: DVec3,
+    /// Surface colour (`PNode::color`), for colour evaluation; f32 keeps the instruction
+    /// small (colours reach the image through 8 or 16 bits).
+    pub color: Vec3,
     /// The node's bound holds only on a domain its child may leave (`NodeInfo::warning`).
     pub warned: bool,
     /// Point slot this node reads.
@@ -296,7 +297,7 @@ pub struct Instr {
 }
 
 // The octree's byte budget buys cells by this size (`accel::grid`).
-const _: () = assert!(std::mem::size_of::<Instr>() <= 56);
+const _: () = assert!(std::mem::size_of::<Instr>() <= 40);
 
 /// What the compiler knows about one node of the flat program (indexed like `Program::code`).
 #[derive(Clone, Debug)]

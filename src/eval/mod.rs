@@ -153,7 +153,7 @@ impl<'p> Evaluator<'p> {
         for i in (0..prog.len()).rev() {
             let kids = prog.kids(i);
             self.cols[i] = if kids.is_empty() {
-                prog.code[i].color
+                prog.code[i].color.as_dvec3()
             } else {
                 blend::combine_color(&prog.code[i].op, kids, &self.vals, &self.cols, cone)
             };

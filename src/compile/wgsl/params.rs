@@ -58,7 +58,7 @@ pub(super) fn one_node_params(prog: &Program, i: usize, out: &mut Vec<f32>) {
     let start = out.len();
     node(&ins.op, out);
     if leaf {
-        Slots::new(out, LEAF::LEN).set(LEAF::COLOR, ins.color);
+        Slots::new(out, LEAF::LEN).set(LEAF::COLOR, ins.color.as_dvec3());
     }
     debug_assert_eq!(out.len() - start, param_count(&ins.op, leaf));
 }
