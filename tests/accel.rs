@@ -123,32 +123,7 @@ fn pruned_smooth_union_chains_equal_the_chain_and_stay_small() {
             "polynomial"
         };
         let k = rng.range(0.01, 0.03);
-        let mut c = DVec3::ZERO;
-        let mut text = String::new();
-        let mut centres = Vec::new();
-        for i in 0..120 {
-            c += DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.1;
-            centres.push(c);
-            let leaf = format!(
-                r#"{{"type": "transform", "translate": [{}, {}, {}], "child": {{"type": "sphere", "radius": 0.03}}}}"#,
-                c.x, c.y, c.z
-            );
-            text = if i == 0 {
-                leaf
-            } else {
-                format!(
-                    r#"{{"type": "blend", "mode": "{mode}", "op": "union", "radius": {k}, "children": [{text}, {leaf}]}}"#
-                )
-            };
-        }
-        let scene = from_json_str(
-            &format!(
-                r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {text}}}"#
-            ),
-            "chain.json",
-        )
-        .unwrap();
-        let prog = compile(&scene.root, 50.0);
+        let (prog, centres) = blend_walk(&mut rng, 120, mode, k);
         let mut full = Evaluator::new(&prog);
         for _ in 0..6 {
             let centre = centres[(rng.unit() * centres.len() as f64) as usize];
@@ -458,9 +433,9 @@ fn segment_tracing_keeps_soft_object_pictures() {
     }
 }
 
-/// A chain of `n` smooth unions of small spheres along a random walk (the molecule's
-/// structure), with the sphere centres.
-fn blend_walk(rng: &mut SplitMix64, n: usize) -> (Program, Vec<DVec3>) {
+/// A chain of `n` smooth unions (`mode`, radius `k`) of small spheres along a random walk
+/// (the molecule's structure), with the sphere centres.
+fn blend_walk(rng: &mut SplitMix64, n: usize, mode: &str, k: f64) -> (Program, Vec<DVec3>) {
     let mut c = DVec3::ZERO;
     let mut text = String::new();
     let mut centres = Vec::new();
@@ -475,7 +450,7 @@ fn blend_walk(rng: &mut SplitMix64, n: usize) -> (Program, Vec<DVec3>) {
             leaf
         } else {
             format!(
-                r#"{{"type": "blend", "mode": "polynomial", "op": "union", "radius": 0.02, "children": [{text}, {leaf}]}}"#
+                r#"{{"type": "blend", "mode": "{mode}", "op": "union", "radius": {k}, "children": [{text}, {leaf}]}}"#
             )
         };
     }
@@ -498,7 +473,7 @@ fn the_octree_keeps_its_byte_budget_and_its_values() {
     use zeno::accel::grid::{Grid, SPLIT_AFTER};
     use zeno::eval::Locate;
     let mut rng = SplitMix64::new(63);
-    let (prog, centres) = blend_walk(&mut rng, 300);
+    let (prog, centres) = blend_walk(&mut rng, 300, "polynomial", 0.02);
     let mut full = Evaluator::new(&prog);
     for budget in [0, 64 << 10, 4 << 20] {
         let grid = Grid::with_budget(&prog, ((DVec3::ZERO, 1.0), 1.0), false, budget);

@@ -328,19 +328,6 @@ struct Part {
     kept_blocks: usize,
 }
 
-/// The identity of a pruned program (see [`Key`]).
-fn key_of(p: &Pruned) -> Vec<u32> {
-    let mut key = p.origin.clone();
-    // Soft objects may have lost keys: their subset is part of the identity.
-    for ins in &p.prog.code {
-        if let Op::SoftObjects { keys, .. } = &*ins.op {
-            let h = crate::compile::wgsl::hash(&format!("{keys:?}"));
-            key.extend([u32::MAX, h as u32, (h >> 32) as u32]);
-        }
-    }
-    key
-}
-
 impl Part {
     fn intern(&mut self, p: Pruned, key: Vec<u32>) -> u32 {
         if let Some(&id) = self.index.get(&key) {
@@ -398,7 +385,7 @@ impl Geometry {
         for o in &mut pruned.origin {
             *o = parent.origin[*o as usize];
         }
-        let key = key_of(&pruned);
+        let key = pruned.key();
         let unchanged = reuse.filter(|r| r.unchanged(&pruned.origin));
         if size == 1 || cost(&pruned.prog) <= LEAF_COST {
             // A program the grid before had is named, not copied.

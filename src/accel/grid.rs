@@ -12,7 +12,7 @@ use crate::eval::{Local, Locate};
 use crate::scene::Camera;
 use glam::DVec3;
 use std::collections::HashMap;
-use std::hash::{Hash, Hasher};
+use std::collections::hash_map::Entry;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
@@ -284,47 +284,37 @@ fn empty_soft_clearance(scene: &Program, cell: &Program, center: DVec3) -> Optio
     clearance.is_finite().then_some(clearance)
 }
 
-/// The cells' programs by the scene nodes they keep, so that cells whose pruning keeps the
-/// same nodes share one program (neighbouring cells of the molecule keep the same few
-/// spheres). The kept nodes name the program: its tree is the scene's restricted to them
-/// (each node's parent is its nearest kept ancestor) and its ops are the scene's, except
-/// soft objects with pruned keys and locally valid programs, which are never shared.
+/// The cells' programs by their identity (`Pruned::key`), so that cells whose pruning keeps
+/// the same nodes share one program (neighbouring cells of the molecule keep the same few
+/// spheres). Locally valid programs hold only in their own ball and are never shared.
 #[derive(Default)]
 struct Programs {
-    by_nodes: Mutex<HashMap<u64, Vec<Arc<Pruned>>>>,
+    by_key: Mutex<HashMap<Vec<u32>, Arc<Pruned>>>,
 }
 
 impl Programs {
     /// The program equal to `p` that a cell already holds, or `p` itself, and whether it is
     /// new.
     fn intern(&self, p: Arc<Pruned>) -> (Arc<Pruned>, bool) {
-        let soft = p
-            .prog
-            .code
-            .iter()
-            .any(|n| matches!(*n.op, Op::SoftObjects { .. }));
-        if p.local || soft {
+        if p.local {
             return (p, true);
         }
-        let mut h = std::collections::hash_map::DefaultHasher::new();
-        p.origin.hash(&mut h);
-        let mut map = self.by_nodes.lock().unwrap_or_else(|e| e.into_inner());
-        let same = map.entry(h.finish()).or_default();
-        if let Some(q) = same.iter().find(|q| q.origin == p.origin) {
-            return (q.clone(), false);
+        let mut map = self.by_key.lock().unwrap_or_else(|e| e.into_inner());
+        match map.entry(p.key()) {
+            Entry::Occupied(held) => (held.get().clone(), false),
+            Entry::Vacant(slot) => (slot.insert(p).clone(), true),
         }
-        same.push(p.clone());
-        (p, true)
     }
 }
 
-/// What a cell's own program holds in memory (the ops are shared with the scene's).
+/// What a cell's own program holds in memory (the ops are shared with the scene's), with
+/// its key in `Programs`.
 fn program_bytes(p: &Pruned) -> usize {
     use std::mem::size_of;
     let prog = &p.prog;
     size_of::<Pruned>()
         + prog.code.len() * size_of::<crate::compile::Instr>()
-        + (prog.children.len() + prog.domain.len() + p.origin.len()) * size_of::<u32>()
+        + (prog.children.len() + prog.domain.len() + 2 * p.origin.len()) * size_of::<u32>()
 }
 
 impl Locate for Grid {

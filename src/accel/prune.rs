@@ -34,6 +34,23 @@ pub struct Pruned {
     pub origin: Vec<u32>,
 }
 
+impl Pruned {
+    /// The program's identity among programs pruned from one scene, once `origin` holds
+    /// scene indices: the kept nodes name the tree (each node's parent is its nearest kept
+    /// ancestor, its ops are the scene's), and soft objects may have lost keys, so their
+    /// subsets are part of it.
+    pub fn key(&self) -> Vec<u32> {
+        let mut key = self.origin.clone();
+        for ins in &self.prog.code {
+            if let Op::SoftObjects { keys, .. } = &*ins.op {
+                let h = crate::compile::wgsl::hash(&format!("{keys:?}"));
+                key.extend([u32::MAX, h as u32, (h >> 32) as u32]);
+            }
+        }
+        key
+    }
+}
+
 /// The work one evaluation of `prog` costs, in node evaluations (soft-object keys count one
 /// each): what pruning is trying to shrink.
 pub fn cost(prog: &Program) -> usize {

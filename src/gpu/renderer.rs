@@ -899,8 +899,8 @@ impl Renderer {
             evals => evals as u64 * self.eval_cost as u64,
         };
         self.eval_cost = up.eval_cost.max(1);
-        let most = (self.node_budget / self.eval_cost).max(1);
-        self.frame.budget = (nodes / self.eval_cost as u64).clamp(1, most as u64) as u32;
+        self.frame.budget =
+            (nodes / self.eval_cost as u64).clamp(1, self.most_evaluations() as u64) as u32;
         self.update_camera();
         self.restart();
         report
@@ -910,7 +910,12 @@ impl Renderer {
     /// evaluation is always made): smaller budgets make more, shorter dispatches.
     pub fn set_node_budget(&mut self, nodes: u32) {
         self.node_budget = nodes.max(1);
-        self.frame.budget = (self.node_budget / self.eval_cost).max(1);
+        self.frame.budget = self.most_evaluations();
+    }
+
+    /// The evaluations per ray and dispatch the node budget allows (at least one).
+    fn most_evaluations(&self) -> u32 {
+        (self.node_budget / self.eval_cost).max(1)
     }
 
     /// The evaluations each ray makes per dispatch now (`step` fits them to its budget).
@@ -1117,7 +1122,7 @@ impl Renderer {
     /// interpreted on lavapipe) a dispatch at the full share took up to 1.1 s, and the
     /// editor's frame with it.
     fn fit_dispatch(&mut self, took: Duration, budget: Duration) {
-        let most = (self.node_budget / self.eval_cost).max(1);
+        let most = self.most_evaluations();
         let half = budget.as_secs_f64() * 0.5;
         let took = took.as_secs_f64().max(1e-6);
         let evals = self.frame.budget;
