@@ -14,7 +14,7 @@ fn threshold(t: f32, p: vec3<f32>) -> f32 {
 // advances every unfinished ray by at most F.budget scene evaluations, so no invocation runs
 // long on any scene: llvmpipe stops every loop of an invocation after 65,535 iterations in
 // all, and real GPUs' watchdogs end long dispatches.
-// needs: PHASE_MARCH, PHASE_NORMAL, PHASE_COLOR, PHASE_SHADOW, PHASE_DONE, RAY_INSIDE, RAY_HIT
+// needs: PHASE_MARCH, PHASE_NORMAL, PHASE_COLOR, PHASE_SHADOW, PHASE_DONE, RAY_INSIDE, RAY_HIT, RAY_NEAR, CONE_SLOPE
 struct Ray {
     // The normal's difference sum while sampling it, then the normal.
     g: vec3<f32>,
@@ -38,8 +38,10 @@ struct Ray {
     leaf: u32,
     // Shadow evaluations of the current light.
     ss: u32,
-    pad0: u32,
-    pad1: u32,
+    // The march's closest approach (smallest d / t; near_t 0 before the first step), where a
+    // ray the step limit stops is decided (src/trace/decide.rs).
+    near_t: f32,
+    near_d: f32,
     pad2: u32,
 }
 
@@ -60,6 +62,11 @@ const PHASE_DONE: u32 = 4u;
 const RAY_INSIDE: u32 = 256u;
 // The primary ray hit (it went on to the normal).
 const RAY_HIT: u32 = 512u;
+// The hit is the closest approach of a ray the step limit stopped: it stands once the
+// normal's samples confirm the surface within the pixel's cone there.
+const RAY_NEAR: u32 = 1024u;
+// The pixel cone's radius per unit of distance over the pixel angle: 1 / sqrt(pi).
+const CONE_SLOPE: f32 = 0.5641896;
 
 fn phase(r: ptr<function, Ray>) -> u32 {
     return (*r).phase & 255u;
@@ -192,8 +199,24 @@ fn stage_step(r: ptr<function, Ray>, g: ptr<function, Stage>, d0: f32, q: vec3<f
             (*r).phase = (*r).phase | RAY_HIT;
             return true;
         }
+        if ((*g).s > 0.0 && ((*r).near_t == 0.0 || d * (*r).near_t < (*r).near_d * (*g).s)) {
+            (*r).near_t = (*g).s;
+            (*r).near_d = d;
+        }
         (*g).s = (*g).s + d;
-        return (*g).s > F.max_distance || steps >= F.max_steps;
+        if ((*g).s > F.max_distance) {
+            return true;
+        }
+        if (steps >= F.max_steps) {
+            if ((*r).near_t > 0.0 && (*r).near_d < CONE_SLOPE * F.pixel_angle * (*r).near_t) {
+                // Stopped by the step limit within a pixel's cone of a surface: decided at
+                // the closest approach if the normal's samples confirm it (finish_normal).
+                (*g).s = (*r).near_t;
+                (*r).phase = (*r).phase | RAY_HIT | RAY_NEAR;
+            }
+            return true;
+        }
+        return false;
     }
     if (ph == PHASE_NORMAL) {
         let h = (*g).h;
@@ -218,9 +241,20 @@ fn stage_step(r: ptr<function, Ray>, g: ptr<function, Stage>, d0: f32, q: vec3<f
 }
 
 // The hit's normal from its samples, the ambient term, then the first light.
-// needs: next_light
+// needs: next_light, normal_h, set_phase
 fn finish_normal(r: ptr<function, Ray>, dir: vec3<f32>, p: vec3<f32>) {
     let l = length((*r).g);
+    if (((*r).phase & RAY_NEAR) != 0u) {
+        // The first-order distance d / |grad f| (|grad f| = l / 2h from the samples) must lie
+        // within the cone, else the ray stays undecided: background, flagged.
+        let grad = l / (2.0 * normal_h(r, p));
+        if (!((*r).near_d < CONE_SLOPE * F.pixel_angle * (*r).t * grad)) {
+            (*r).phase = (*r).phase & ~RAY_HIT;
+            (*r).steps = (*r).steps | 0x80000000u;
+            set_phase(r, PHASE_DONE);
+            return;
+        }
+    }
     var n = -dir;
     if (l > 0.0 && l < 3.0e38) {
         n = (*r).g / l;
@@ -284,6 +318,18 @@ fn end_stage(r: ptr<function, Ray>, g: Stage, dir: vec3<f32>) {
     //LIGHTS_END
 }
 
+// The part of a hit's pixel inside the yonder sphere: unbounded surfaces outside the bounded
+// content's sphere (F.horizon) fade over the last rows before the clipping circle (the
+// reference's src/trace/yonder.rs, FADE_ROWS 8).
+fn yonder_coverage(p: vec3<f32>, t: f32, dir: vec3<f32>, n: vec3<f32>) -> f32 {
+    let h = F.horizon;
+    if (h.w < 0.0 || (h.w > 0.0 && length(p - h.xyz) <= h.w)) {
+        return 1.0;
+    }
+    let room = F.max_distance - t;
+    return clamp(room * abs(dot(n, dir)) / (8.0 * F.max_distance * F.pixel_angle), 0.0, 1.0);
+}
+
 fn camera_dir(x: f32, y: f32) -> vec3<f32> {
     let w = f32(F.width);
     let hgt = f32(F.height);
@@ -294,7 +340,7 @@ fn camera_dir(x: f32, y: f32) -> vec3<f32> {
 
 // One dispatch of a tile's rays (one per block, F.tile in blocks): a fresh ray when
 // F.resume is 0, else the state the last dispatch left; at most F.budget evaluations.
-// needs: Ray, RayBuffer, enter_stage, stage_step, end_stage, sdf_color, camera_dir, phase
+// needs: Ray, RayBuffer, enter_stage, stage_step, end_stage, sdf_color, camera_dir, phase, yonder_coverage
 @compute @workgroup_size(8, 8, 1)
 fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let block = F.block;
@@ -314,7 +360,7 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var ray: Ray;
     let r = &ray;
     if (F.resume == 0u) {
-        ray = Ray(vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0, F.background.xyz, 1.0, 0u, PHASE_MARCH, 0u, 0xffffffffu, 0u, 0u, 0u, 0u);
+        ray = Ray(vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0, F.background.xyz, 1.0, 0u, PHASE_MARCH, 0u, 0xffffffffu, 0u, 0.0, 0.0, 0u);
     } else {
         ray = RAYS.rays[ri];
         if (phase(r) == PHASE_DONE) {
@@ -365,9 +411,11 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     if (phase(r) == PHASE_DONE && ((*r).phase & RAY_HIT) != 0u) {
         // The albedo and leaf (sdf_color's side effect), once, as the ray ends.
-        let albedo = sdf_color(F.eye.xyz + dir * (*r).t);
+        let p = F.eye.xyz + dir * (*r).t;
+        let albedo = sdf_color(p);
         (*r).leaf = HIT_LEAF;
-        (*r).color = albedo * (*r).lit + (*r).color;
+        let cover = yonder_coverage(p, (*r).t, dir, (*r).g);
+        (*r).color = mix(F.background.xyz, albedo * (*r).lit + (*r).color, cover);
     }
     RAYS.rays[ri] = ray;
     if (phase(r) != PHASE_DONE) {

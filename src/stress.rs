@@ -33,6 +33,7 @@ pub struct Report {
     pub tunnelled: usize,
     pub non_finite: usize,
     pub non_finite_normals: usize,
+    /// Rays the step limit left undecided (`trace::decide`): background.
     pub step_limited: usize,
     /// Common hits whose GPU depth is within 1e-4 relative of the CPU's (GPU rows only).
     pub depth_agreement: Option<f64>,
@@ -325,7 +326,7 @@ pub fn run_case(case: &Case, size: (u32, u32), gpu: Option<&GpuContext>) -> Vec<
         case: case.name.clone(),
         tracer: "cpu",
         pixels: cpu.depth.len(),
-        step_limited: cpu.stats.nonconverged_rays as usize,
+        step_limited: cpu.stats.undecided_rays as usize,
         ..Default::default()
     };
     r.non_finite += cpu

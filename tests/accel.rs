@@ -229,10 +229,14 @@ fn same_picture(name: &str, scene: &Scene, accel: Accel) {
     let (w, h) = (w as usize, h as usize);
     let mut errs = Vec::new();
     for k in 0..w * h {
-        // Where the reference ran out of steps (a ray grazing a horizon plane), an
-        // acceleration may converge.
-        let unconverged = a.steps[k] >= scene.render.max_steps();
-        if hit(&a, k) != hit(&b, k) && !unconverged {
+        // Where either ran out of steps (a ray grazing a horizon plane), the other may
+        // converge, and a ray the step limit stopped is decided at its closest approach,
+        // not where the surface is crossed (`trace::decide`): its depth is no converged one.
+        let unconverged = a.steps[k].max(b.steps[k]) >= scene.render.max_steps();
+        if unconverged {
+            continue;
+        }
+        if hit(&a, k) != hit(&b, k) {
             let (i, j) = (k % w, k / w);
             let edge = at_silhouette(|q| hit(&a, q), k, w, h);
             assert!(
@@ -402,9 +406,13 @@ fn segment_tracing_keeps_soft_object_pictures() {
         let mut errs = Vec::new();
         for k in 0..w * h {
             let (i, j) = (k % w, k / w);
-            // A reference ray that ran out of steps grazes the surface: either answer holds.
+            // A reference ray that ran out of steps grazes the surface: either answer holds,
+            // and its depth is its closest approach (`trace::decide`), not a crossing.
             let unconverged = reference.steps[k] >= o.max_steps;
-            if hit(&reference, k) != hit(&b, k) && !unconverged {
+            if unconverged {
+                continue;
+            }
+            if hit(&reference, k) != hit(&b, k) {
                 let edge = at_silhouette(|q| hit(&reference, q), k, w, h);
                 assert!(
                     edge,

@@ -110,6 +110,7 @@ fn render_writes_png_and_auxiliary_outputs() {
         "max_steps",
         "hit_fraction",
         "nonconverged_rays",
+        "undecided_rays",
     ] {
         assert!(v.get(key).is_some(), "stats lack {key}");
     }

@@ -15,6 +15,7 @@ use zeno::scene::{Scene, all_types, default_scene, load_file};
 use zeno::trace::{RenderOptions, render};
 use zeno::util::SplitMix64;
 
+mod common;
 mod gpu_context;
 use gpu_context::context;
 
@@ -429,7 +430,8 @@ fn the_heatmap_has_the_colours_its_step_counts_imply() {
     let Some(ctx) = context() else { return };
     let mut r = Renderer::new(&ctx);
     let mut scene = asset("nine-spheres");
-    scene.render.max_steps = Some(40); // some rays stop at the step limit
+    // Some rays stop at the step limit far from any surface, where nothing decides them.
+    scene.render.max_steps = Some(3);
     let prog = compile(&scene.root, 100.0);
     r.set_scene(&SceneUpload::new(&scene, &prog));
     r.set_size(96, 64);
@@ -832,4 +834,41 @@ fn value_edits_rebuild_the_grid_as_a_fresh_build_would() {
         }
         assert!(exact * 3 > pts.len(), "{what}: {exact} exact values");
     }
+}
+
+/// The preview's horizon is the reference's (`trace::yonder`): the ground fades into the
+/// background before the yonder sphere, so neighbouring rows below the horizon differ by at
+/// most the contrast over the fade's 8 rows (a quarter to spare, and 8-bit rounding).
+#[test]
+fn the_preview_fades_the_ground_before_the_yonder_sphere() {
+    let Some(ctx) = context() else { return };
+    let mut r = Renderer::new(&ctx);
+    let scene = common::horizon_scene();
+    let prog = compile(&scene.root, scene.render.max_distance());
+    r.set_scene(&SceneUpload::new(&scene, &prog));
+    let (w, h) = (160usize, 120usize);
+    r.set_size(w as u32, h as u32);
+    r.render_pass(1);
+    r.present(PresentMode::Shaded, 1.0);
+    let f = r.read_frame();
+    let lin = |b: u8| {
+        let x = b as f32 / 255.0;
+        if x <= 0.04045 {
+            x / 12.92
+        } else {
+            ((x + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    let color: Vec<[f32; 3]> = f
+        .rgba
+        .chunks(4)
+        .map(|c| [lin(c[0]), lin(c[1]), lin(c[2])])
+        .collect();
+    let contrast = 0.8 * (zeno::trace::shade::AMBIENT + 1.0) - 0.05;
+    let bound = 1.25 * contrast / zeno::trace::yonder::FADE_ROWS + 0.01;
+    let step = common::worst_row_step(&color, w, h);
+    eprintln!("preview: worst mean row difference {step:.4}, bound {bound:.4}");
+    assert!(step <= bound, "rows differ by {step} (bound {bound})");
+    let hits = f.depth.iter().filter(|d| d.is_finite()).count();
+    assert!(hits > w * h / 3, "the plane fills the lower half");
 }

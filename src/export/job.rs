@@ -145,6 +145,7 @@ pub fn stats_json(f: &Frame) -> String {
         "max_steps": s.max_steps,
         "hit_fraction": s.hit_fraction,
         "nonconverged_rays": s.nonconverged_rays,
+        "undecided_rays": s.undecided_rays,
         "supersampled_pixels": s.supersampled_pixels,
     });
     serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"

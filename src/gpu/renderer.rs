@@ -86,6 +86,8 @@ pub struct SceneUpload {
     pub max_steps: u32,
     pub max_distance: f32,
     pub epsilon: f32,
+    /// Where surfaces fade before the yonder sphere (`horizon_row`).
+    pub horizon: [f32; 4],
     /// Nodes (interpreter events, list entries) one scene evaluation costs at most.
     pub eval_cost: u32,
     /// Pruned code: the time its grid took to build, and what it holds.
@@ -126,12 +128,12 @@ impl SceneUpload {
             eval_cost: wgsl::eval_cost(prog, code),
             prune_ms: None,
             cells: None,
-            ..SceneUpload::frame_of(scene)
+            ..SceneUpload::frame_of(scene, prog)
         })
     }
 
-    /// Everything but the code: lights, camera and render settings.
-    fn frame_of(scene: &Scene) -> SceneUpload {
+    /// Everything but the code: lights, camera, render settings and the horizon.
+    fn frame_of(scene: &Scene, prog: &Program) -> SceneUpload {
         let bg = scene.background();
         SceneUpload {
             shader: wgsl::Shader {
@@ -149,6 +151,7 @@ impl SceneUpload {
             max_steps: scene.render.max_steps(),
             max_distance: scene.render.max_distance() as f32,
             epsilon: scene.render.epsilon() as f32,
+            horizon: horizon_row(&crate::trace::yonder::Horizon::of(prog)),
             eval_cost: 1,
             prune_ms: None,
             cells: None,
@@ -216,7 +219,7 @@ impl SceneUpload {
             eval_cost,
             prune_ms: Some(prune_ms),
             cells: Some(stats),
-            ..SceneUpload::frame_of(scene)
+            ..SceneUpload::frame_of(scene, prog)
         };
         (up, grid.layout)
     }
@@ -232,8 +235,23 @@ impl SceneUpload {
             shader_code: code,
             params,
             eval_cost: wgsl::eval_cost(prog, code),
-            ..SceneUpload::frame_of(scene)
+            ..SceneUpload::frame_of(scene, prog)
         }
+    }
+}
+
+/// The horizon as the shader reads it (`Frame::horizon`): the bounded content's sphere,
+/// centre and radius; radius 0 where all content is unbounded; −1 where none is (no fade).
+fn horizon_row(h: &crate::trace::yonder::Horizon) -> [f32; 4] {
+    match (h.unbounded, h.bounded) {
+        (false, _) => [0.0, 0.0, 0.0, -1.0],
+        (true, None) => [0.0; 4],
+        (true, Some(b)) => [
+            b.center.x as f32,
+            b.center.y as f32,
+            b.center.z as f32,
+            b.radius as f32,
+        ],
     }
 }
 
@@ -887,6 +905,7 @@ impl Renderer {
         self.frame.light_count = (up.lights.len() / 3) as u32;
         self.frame.max_distance = up.max_distance;
         self.frame.epsilon = up.epsilon;
+        self.frame.horizon = up.horizon;
         // Until its first pass is measured, a scene's rays cost what the last one's did per
         // node evaluation.
         let ratio = up.eval_cost.max(1) as f64 / self.eval_cost as f64;

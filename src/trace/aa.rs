@@ -11,7 +11,8 @@
 //! hit is a grazing one with α = Eq. 19 at the deepest f, and the ray goes on behind it.
 
 use super::camera::RayCamera;
-use super::march::{MarchParams, Outcome};
+use super::decide::{first_order, settle};
+use super::march::{Closest, MarchParams, Outcome};
 use super::shade::{ShadeLight, shade, shade_cone};
 use super::tracer::Tracer;
 use crate::eval::blend::disk_coverage;
@@ -87,25 +88,35 @@ pub struct PixelCtx<'a> {
     pub background: DVec3,
     /// The root's value is an exact distance outside (no first-order correction needed).
     pub exact: bool,
+    /// Where surfaces fade before the yonder sphere.
+    pub horizon: super::yonder::Horizon,
 }
 
 impl PixelCtx<'_> {
     /// Cone radius per unit of distance: the disk of the pixel's area.
     pub fn cone_slope(&self) -> f64 {
-        self.mp.pixel_angle / std::f64::consts::PI.sqrt()
+        super::decide::cone_slope(&self.mp)
+    }
+
+    /// The part of a hit's pixel inside the yonder sphere (`yonder`): 1 but near it.
+    fn yonder(&self, t: f64, dir: DVec3, n: DVec3) -> f64 {
+        let p = self.cam.eye + dir * t;
+        let (angle, far) = (self.mp.pixel_angle, self.mp.max_distance);
+        self.horizon.coverage(p, (t, dir, n), angle, far)
     }
 }
 
 /// The plain pixel: the centre ray, shaded or background.
 pub fn plain_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32) -> PixelOut {
     let dir = cx.cam.ray(i, j);
-    let m = tr.march(cx.cam.eye, dir, &cx.mp);
+    let m = tr.primary(cx.cam.eye, dir, &cx.mp);
     if m.outcome == Outcome::Hit {
         let p = cx.cam.eye + dir * m.t;
         let s = shade(tr, p, dir, m.t, m.inside, &cx.mp, cx.lights);
+        let alpha = cx.yonder(m.t, dir, s.normal);
         PixelOut {
-            color: s.color,
-            alpha: 1.0,
+            color: s.color * alpha + cx.background * (1.0 - alpha),
+            alpha,
             primary: m,
             normal: s.normal,
             edge: false,
@@ -124,17 +135,19 @@ pub fn plain_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32) -> PixelOut {
 /// Stratified N x N supersampling; depth, steps and normal from the centre ray.
 pub fn supersample_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32, n: u32) -> PixelOut {
     let mut centre = plain_pixel(cx, tr, i, j);
-    let (mut sum, mut hits) = (DVec3::ZERO, 0u32);
+    let (mut sum, mut covered) = (DVec3::ZERO, 0.0);
     for b in 0..n {
         for a in 0..n {
             let x = i as f64 + (a as f64 + 0.5) / n as f64;
             let y = j as f64 + (b as f64 + 0.5) / n as f64;
             let dir = cx.cam.dir_at(x, y);
-            let m = tr.march(cx.cam.eye, dir, &cx.mp);
+            let m = tr.primary(cx.cam.eye, dir, &cx.mp);
             if m.outcome == Outcome::Hit {
                 let p = cx.cam.eye + dir * m.t;
-                sum += shade(tr, p, dir, m.t, m.inside, &cx.mp, cx.lights).color;
-                hits += 1;
+                let s = shade(tr, p, dir, m.t, m.inside, &cx.mp, cx.lights);
+                let a = cx.yonder(m.t, dir, s.normal);
+                sum += s.color * a + cx.background * (1.0 - a);
+                covered += a;
             } else {
                 sum += cx.background;
             }
@@ -142,15 +155,8 @@ pub fn supersample_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32, n: u32)
     }
     let k = (n * n) as f64;
     centre.color = sum / k;
-    centre.alpha = hits as f64 / k;
+    centre.alpha = covered / k;
     centre
-}
-
-/// First-order distance f / |∇f| (Hart Sect. 3, after Taubin), for bounds that underestimate.
-fn first_order(ev: &mut Evaluator, p: DVec3, f: f64, h: f64) -> f64 {
-    let g = gradient(ev, p, h);
-    let l = g.length();
-    if l.is_finite() && l > 1e-6 { f / l } else { f }
 }
 
 struct Composite {
@@ -193,6 +199,8 @@ pub fn cone_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32) -> PixelOut {
     // Set when the ray leaves a solid it grazed: the spheres inside the cone that follow belong
     // to the same silhouette, already composited.
     let mut leaving = false;
+    // The step limit stopped the ray and `decide` could not settle it.
+    let mut undecided = false;
 
     // Composites a near miss; returns whether it covered anything.
     let near_miss = |ev: &mut Evaluator, out: &mut Composite, (_, tr, d): (f64, f64, f64)| {
@@ -207,25 +215,41 @@ pub fn cone_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32) -> PixelOut {
         let alpha = disk_coverage(f, r);
         if alpha > 0.0 {
             let s = shade_cone(ev, p, dir, tr, false, mp, cx.lights, r);
-            out.add(s.color, alpha);
+            out.add(s.color, alpha * cx.yonder(tr, dir, s.normal));
         }
         alpha > 0.0
     };
 
     while steps < mp.max_steps && out.alpha < 1.0 - 1e-9 {
-        let p = o + dir * t;
+        let mut p = o + dir * t;
         let d = ev.eval(p);
         steps += 1;
         if !d.is_finite() {
             break;
         }
+        let mut hit_here = d < mp.threshold(t);
+        let mut limited = false;
+        if !hit_here && steps == mp.max_steps && primary.is_none() {
+            // The step limit stopped the ray: decided at the closest approach of its near miss
+            // or by the continuation (module `decide`), then probed and shaded as any hit.
+            let closest = episode.map_or(Closest::NONE, |(_, t, d)| Closest { t, d });
+            let (at, more) = settle(ev, (o, dir), t + d, closest, mp, cx.exact);
+            steps += more.steps;
+            if let Some(te) = at {
+                (t, p, hit_here, limited) = (te, o + dir * te, true, true);
+            } else {
+                undecided = more.outcome == Outcome::StepLimit;
+            }
+        }
         let r = k * t;
-        if d < mp.threshold(t) {
+        if hit_here {
             let hit = super::march::March {
                 outcome: Outcome::Hit,
                 t,
                 steps,
                 inside: false,
+                closest: Closest::NONE,
+                limited,
             };
             let first = primary.is_none();
             if first {
@@ -247,7 +271,7 @@ pub fn cone_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32) -> PixelOut {
             if first {
                 normal = s.normal;
             }
-            out.add(s.color, alpha);
+            out.add(s.color, alpha * cx.yonder(t, dir, s.normal));
             match exit {
                 Some(te) if alpha < 1.0 => {
                     t = te;
@@ -276,7 +300,7 @@ pub fn cone_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32) -> PixelOut {
         edge |= near_miss(ev, &mut out, e);
     }
     let primary = primary.unwrap_or(super::march::March {
-        outcome: if steps >= mp.max_steps {
+        outcome: if undecided {
             Outcome::StepLimit
         } else {
             Outcome::Miss
@@ -284,6 +308,8 @@ pub fn cone_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32) -> PixelOut {
         t,
         steps,
         inside: false,
+        closest: Closest::NONE,
+        limited: steps >= mp.max_steps,
     });
     let alpha = out.alpha;
     PixelOut {

@@ -10,7 +10,7 @@
 //! The hit test sees the same nearest distance as the plain march (skipped objects are
 //! provably farther), so only steps change.
 
-use super::march::{March, MarchParams, Outcome};
+use super::march::{Closest, March, MarchParams, Outcome};
 use crate::accel::objects::Objects;
 use crate::eval::Evaluator;
 use glam::DVec3;
@@ -93,11 +93,14 @@ impl<'p> ListMarch<'p> {
         let mut t = 0.0;
         let mut last_t = 0.0;
         let mut steps = 0;
-        let result = |outcome, t, steps| March {
+        let mut closest = Closest::NONE;
+        let result = |outcome, t, steps, closest| March {
             outcome,
             t,
             steps,
             inside: false,
+            closest,
+            limited: outcome == Outcome::StepLimit,
         };
         while steps < mp.max_steps {
             let p = origin + dir * t;
@@ -124,7 +127,7 @@ impl<'p> ListMarch<'p> {
             }
             if self.order.is_empty() {
                 // Every object is behind the ray (Corollary 4.1).
-                return Some(result(Outcome::Miss, mp.max_distance, steps));
+                return Some(result(Outcome::Miss, mp.max_distance, steps, closest));
             }
             if sorted {
                 self.order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
@@ -165,8 +168,9 @@ impl<'p> ListMarch<'p> {
                 step = step.min(free);
             }
             if nearest < mp.threshold(t) {
-                return Some(result(Outcome::Hit, t, steps));
+                return Some(result(Outcome::Hit, t, steps, closest));
             }
+            closest.see(t, nearest);
             if nearest < 0.0 {
                 // Stepped past a surface a convex step should have stopped at: let the plain
                 // march decide (cannot happen for exact objects).
@@ -176,9 +180,9 @@ impl<'p> ListMarch<'p> {
             on_step(step);
             t += step;
             if t > mp.max_distance {
-                return Some(result(Outcome::Miss, t, steps));
+                return Some(result(Outcome::Miss, t, steps, closest));
             }
         }
-        Some(result(Outcome::StepLimit, t, steps))
+        Some(result(Outcome::StepLimit, t, steps, closest))
     }
 }

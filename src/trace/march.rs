@@ -42,6 +42,41 @@ pub enum Outcome {
     StepLimit,
 }
 
+/// The closest approach a march saw: the point of smallest d / t, where the surface came
+/// nearest in units of the pixel footprint. A ray the step limit stops is decided there
+/// (`trace::decide`).
+#[derive(Copy, Clone, Debug, PartialEq)]
+pub struct Closest {
+    pub t: f64,
+    /// The distance bound at `t` (of |f| for a ray traced from inside).
+    pub d: f64,
+}
+
+impl Closest {
+    pub const NONE: Closest = Closest {
+        t: 0.0,
+        d: f64::INFINITY,
+    };
+
+    /// Keeps (t, d) if it is closer in footprints than what was seen (t > 0 only: the eye
+    /// has no footprint).
+    #[inline]
+    pub fn see(&mut self, t: f64, d: f64) {
+        if t > 0.0 && d / t < self.ratio() {
+            *self = Closest { t, d };
+        }
+    }
+
+    /// d / t at the closest approach (+inf if none was seen).
+    pub fn ratio(&self) -> f64 {
+        if self.t > 0.0 {
+            self.d / self.t
+        } else {
+            f64::INFINITY
+        }
+    }
+}
+
 #[derive(Copy, Clone, Debug)]
 pub struct March {
     pub outcome: Outcome,
@@ -51,6 +86,11 @@ pub struct March {
     pub steps: u32,
     /// The ray started inside the solid and traced the surface from within (|f|).
     pub inside: bool,
+    /// Where the march came closest to a surface, relative to the distance travelled.
+    pub closest: Closest,
+    /// The step limit stopped the epsilon rule's march; `outcome` is what the decision of
+    /// `trace::decide` made of it (`StepLimit` if it stayed undecided).
+    pub limited: bool,
 }
 
 /// Sphere-traces the root of `ev` along `origin + t dir` (`dir` of unit length). A ray that
@@ -64,6 +104,18 @@ pub fn march(ev: &mut Evaluator, origin: DVec3, dir: DVec3, mp: &MarchParams) ->
     march_observed(ev, origin, dir, mp, &mut |_| {})
 }
 
+/// [`march`] from `t0` on (`t` is still measured from `origin`, so the epsilon rule sees the
+/// ray's true distance): the continuation of a march that stopped at `t0`.
+pub fn march_from(
+    ev: &mut Evaluator,
+    origin: DVec3,
+    dir: DVec3,
+    t0: f64,
+    mp: &MarchParams,
+) -> March {
+    march_inner(ev, origin, dir, t0, mp, &mut |_| {})
+}
+
 /// [`march`], calling `on_step` with the length of each step taken (the histograms of Hart
 /// Figs. 11 and 12). ω below 1 under-relaxes, Fig. 12's experiment of underestimated
 /// distances.
@@ -74,16 +126,30 @@ pub fn march_observed(
     mp: &MarchParams,
     on_step: &mut impl FnMut(f64),
 ) -> March {
-    let mut t = 0.0;
+    march_inner(ev, origin, dir, 0.0, mp, on_step)
+}
+
+fn march_inner(
+    ev: &mut Evaluator,
+    origin: DVec3,
+    dir: DVec3,
+    t0: f64,
+    mp: &MarchParams,
+    on_step: &mut impl FnMut(f64),
+) -> March {
+    let mut t = t0;
     let mut steps = 0;
     let mut sign = 1.0;
     let mut omega = mp.relax.clamp(0.01, 1.99);
-    let (mut prev_t, mut prev_d) = (0.0, 0.0);
-    let done = |outcome, t, steps, sign: f64| March {
+    let (mut prev_t, mut prev_d) = (t0, 0.0);
+    let mut closest = Closest::NONE;
+    let done = |outcome, t, steps, sign: f64, closest| March {
         outcome,
         t,
         steps,
         inside: sign < 0.0,
+        closest,
+        limited: outcome == Outcome::StepLimit,
     };
     while steps < mp.max_steps {
         let d = ev.eval(origin + dir * t);
@@ -94,7 +160,7 @@ pub fn march_observed(
         let d = d * sign;
         if !d.is_finite() {
             // A NaN or infinite bound cannot be stepped by: report where the ray stopped.
-            return done(Outcome::StepLimit, t, steps, sign);
+            return done(Outcome::StepLimit, t, steps, sign, closest);
         }
         if omega > 1.0 && steps > 1 && prev_d + d < t - prev_t {
             // The relaxed step left the previous sphere uncovered: step back into it.
@@ -103,14 +169,15 @@ pub fn march_observed(
             continue;
         }
         if d < mp.threshold(t) {
-            return done(Outcome::Hit, t, steps, sign);
+            return done(Outcome::Hit, t, steps, sign, closest);
         }
+        closest.see(t, d);
         (prev_t, prev_d) = (t, d);
         on_step(d * omega);
         t += d * omega;
         if t > mp.max_distance {
-            return done(Outcome::Miss, t, steps, sign);
+            return done(Outcome::Miss, t, steps, sign, closest);
         }
     }
-    done(Outcome::StepLimit, t, steps, sign)
+    done(Outcome::StepLimit, t, steps, sign, closest)
 }

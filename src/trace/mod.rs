@@ -3,12 +3,14 @@
 
 pub mod aa;
 pub mod camera;
+pub mod decide;
 pub mod list_march;
 pub mod march;
 pub mod render;
 pub mod segment_march;
 pub mod shade;
 pub mod tracer;
+pub mod yonder;
 
 pub use aa::AaMode;
 pub use camera::RayCamera;

@@ -103,8 +103,11 @@ pub struct RenderStats {
     pub mean_steps: f64,
     pub max_steps: u32,
     pub hit_fraction: f64,
-    /// Primary rays stopped by the step limit.
+    /// Primary rays the step limit stopped before the epsilon rule held (then decided at
+    /// their closest approach or by a continuation, `trace::decide`).
     pub nonconverged_rays: u64,
+    /// Primary rays left undecided by that too (painted as background).
+    pub undecided_rays: u64,
     /// Pixels supersampled by adaptive antialiasing.
     pub supersampled_pixels: u64,
 }
@@ -231,6 +234,7 @@ fn render_in_pool(
         lights: &lights,
         background: scene.background(),
         exact: prog.root().info.exact,
+        horizon: super::yonder::Horizon::of(prog),
     };
     let n = w * h;
     let mut frame = Frame {
@@ -273,6 +277,7 @@ fn render_in_pool(
         node_evaluations.fetch_add(n, Ordering::Relaxed);
     };
     let nonconverged = AtomicU64::new(0);
+    let undecided = AtomicU64::new(0);
     let edges: Vec<AtomicBool> = if matches!(opts.aa, AaMode::Adaptive(_)) {
         (0..n).map(|_| AtomicBool::new(false)).collect()
     } else {
@@ -307,8 +312,11 @@ fn render_in_pool(
                     AaMode::Cone | AaMode::Adaptive(_) => cone_pixel(&cx, ev, i, j),
                     AaMode::Supersample(n) => supersample_pixel(&cx, ev, i, j, n),
                 };
-                if px.primary.outcome == Outcome::StepLimit {
+                if px.primary.limited {
                     nonconverged.fetch_add(1, Ordering::Relaxed);
+                }
+                if px.primary.outcome == Outcome::StepLimit {
+                    undecided.fetch_add(1, Ordering::Relaxed);
                 }
                 if px.edge && !edges.is_empty() {
                     edges[j as usize * w + i as usize].store(true, Ordering::Relaxed);
@@ -376,6 +384,7 @@ fn render_in_pool(
         max_steps: frame.steps.iter().copied().max().unwrap_or(0),
         hit_fraction: hits as f64 / n.max(1) as f64,
         nonconverged_rays: nonconverged.load(Ordering::Relaxed),
+        undecided_rays: undecided.load(Ordering::Relaxed),
         supersampled_pixels: supersampled,
     };
     Ok(frame)

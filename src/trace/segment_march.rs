@@ -8,7 +8,7 @@
 //! segment never leaves, so keys outside it cannot matter. The segment grows by `KAPPA`
 //! after each step and shrinks to the step taken, as in the paper.
 
-use super::march::{March, MarchParams, Outcome};
+use super::march::{Closest, March, MarchParams, Outcome};
 use crate::compile::{Op, SoftKeyData};
 use crate::eval::Locate;
 use crate::eval::prims::{CUBIC_LIP_TIMES_R, WYVILL_LIP_TIMES_R, falloff_cubic, falloff_wyvill};
@@ -147,11 +147,14 @@ impl<'p> SegmentMarch<'p> {
         let mut t = 0.0;
         let mut seg = f64::INFINITY;
         let mut steps = 0;
-        let done = |outcome, t, steps| March {
+        let mut closest = Closest::NONE;
+        let done = |outcome, t, steps, closest| March {
             outcome,
             t,
             steps,
             inside: false,
+            closest,
+            limited: outcome == Outcome::StepLimit,
         };
         while steps < max_steps {
             let p = origin + dir * t;
@@ -182,15 +185,16 @@ impl<'p> SegmentMarch<'p> {
                             return None;
                         }
                         // A step never crosses the surface; land on it within rounding.
-                        return Some(done(Outcome::Hit, t, steps));
+                        return Some(done(Outcome::Hit, t, steps, closest));
                     }
                     let free = if lip > 0.0 { g / lip } else { f64::INFINITY };
                     // The keys' bounding sphere proves a free stretch too, but only inside the
                     // ball: keys outside the cell's list may lie beyond it.
                     let step = free.min(len).max(bound.distance(p).min(room));
                     if free < converged(t) {
-                        return Some(done(Outcome::Hit, t, steps));
+                        return Some(done(Outcome::Hit, t, steps, closest));
                     }
+                    closest.see(t, free);
                     seg = KAPPA * step;
                     step
                 }
@@ -200,9 +204,9 @@ impl<'p> SegmentMarch<'p> {
             }
             t += step;
             if t > max_distance {
-                return Some(done(Outcome::Miss, t, steps));
+                return Some(done(Outcome::Miss, t, steps, closest));
             }
         }
-        Some(done(Outcome::StepLimit, t, steps))
+        Some(done(Outcome::StepLimit, t, steps, closest))
     }
 }

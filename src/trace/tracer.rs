@@ -40,6 +40,13 @@ impl<'p> Tracer<'p> {
         march(&mut self.ev, origin, dir, mp)
     }
 
+    /// A primary ray: [`Tracer::march`], and where the step limit stopped it, the decision
+    /// of `decide` (closest approach or continuation).
+    pub fn primary(&mut self, origin: DVec3, dir: DVec3, mp: &MarchParams) -> March {
+        let m = self.march(origin, dir, mp);
+        super::decide::decide(self, origin, dir, m, mp)
+    }
+
     /// Distance and node evaluations since the last call, and resets them.
     pub fn take_counts(&mut self) -> (u64, u64) {
         let (mut e, mut n) = self.ev.take_counts();

@@ -218,3 +218,33 @@ pub fn xf(t: [f64; 3], r: [f64; 3], s: f64, child: Shape) -> Shape {
         Box::new(child),
     )
 }
+
+/// A ground plane under a level camera with a wide view, so that the yonder sphere's circle
+/// on it curves across the rows (a stepped edge where it is cut hard). Lit from straight
+/// above: the plane's shading is one colour (ambient + diffuse; the highlight's
+/// (n · h)^48 is below 1e-7 at these angles) and nothing casts a shadow on it.
+pub fn horizon_scene() -> zeno::scene::Scene {
+    let doc = r#"{"format": "zeno-scene", "version": 1,
+        "camera": {"eye": [0, 1, 0], "target": [0, 1, -10], "up": [0, 1, 0], "fov_y": 60},
+        "background": [0.05, 0.06, 0.08],
+        "lights": [{"type": "directional", "direction": [0, -1, 0]}],
+        "render": {"max_distance": 40},
+        "root": {"type": "plane", "normal": [0, 1, 0], "offset": 0, "color": [0.8, 0.8, 0.8]}}"#;
+    zeno::scene::from_json_str(doc, "horizon test").unwrap()
+}
+
+/// The largest mean absolute difference, over the columns, between neighbouring rows that
+/// both lie below the true horizon (the camera is level, so: the lower half), per channel.
+#[allow(clippy::needless_range_loop)] // the channel indexes two rows' pixels
+pub fn worst_row_step(color: &[[f32; 3]], w: usize, h: usize) -> f64 {
+    let mut worst: f64 = 0.0;
+    for j in h / 2 + 1..h - 1 {
+        for ch in 0..3 {
+            let sum: f64 = (0..w)
+                .map(|i| (color[j * w + i][ch] - color[(j + 1) * w + i][ch]).abs() as f64)
+                .sum();
+            worst = worst.max(sum / w as f64);
+        }
+    }
+    worst
+}

@@ -65,6 +65,9 @@ frame! {
     spare0: u32 => "u32",
     spare1: u32 => "u32",
     spare2: u32 => "u32",
+    /// Where surfaces fade before the yonder sphere: the bounded content's sphere (xyz, w
+    /// its radius; w 0: all content is unbounded; w −1: nothing fades; `trace::yonder`).
+    horizon: [f32; 4] => "vec4<f32>",
 }
 
 /// The buffers of the preview shaders, by binding number.

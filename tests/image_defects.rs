@@ -1,0 +1,182 @@
+//! Final images without defects (issue 18): no ray painted as background because it ran out
+//! of steps, on every asset, with and without cone antialiasing; the decision that settles
+//! such rays is checked against closed-form intersections.
+
+mod common;
+
+use common::{Shape, first_hit, horizon_scene, worst_row_step};
+use std::sync::atomic::AtomicBool;
+use zeno::accel::AccelChoice;
+use zeno::compile::compile;
+use zeno::scene::{Scene, from_json_str, load_file};
+use zeno::trace::{AaMode, Frame, RayCamera, RenderOptions, render};
+
+fn assets() -> Vec<(String, Scene)> {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes");
+    let mut paths: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    paths.sort();
+    paths
+        .into_iter()
+        .map(|p| {
+            let name = p.file_stem().unwrap().to_string_lossy().into_owned();
+            (name, load_file(&p).unwrap())
+        })
+        .collect()
+}
+
+/// The scene as `zeno render` draws it by default (accelerations on `auto`).
+fn render_as_cli(scene: &Scene, aa: AaMode, w: u32, h: u32) -> Frame {
+    render_with(scene, aa, w, h, "auto")
+}
+
+fn render_with(scene: &Scene, aa: AaMode, w: u32, h: u32, accel: &str) -> Frame {
+    let prog = compile(&scene.root, scene.render.max_distance());
+    let mut opts = RenderOptions::from_scene(scene);
+    opts.width = w;
+    opts.height = h;
+    opts.aa = aa;
+    opts.accel = AccelChoice::parse(accel).unwrap().resolve(&prog);
+    render(scene, &prog, &opts, &AtomicBool::new(false)).unwrap()
+}
+
+/// Pixels that show mostly background (coverage under a half) while all four neighbours are
+/// fully covered: a hole inside an object's outline.
+fn enclosed_holes(f: &Frame) -> Vec<(u32, u32)> {
+    let (w, h) = (f.width as usize, f.height as usize);
+    let full = |k: usize| f.alpha[k] >= 0.99;
+    let mut out = Vec::new();
+    for j in 1..h.saturating_sub(1) {
+        for i in 1..w.saturating_sub(1) {
+            let k = j * w + i;
+            if f.alpha[k] < 0.5 && full(k - 1) && full(k + 1) && full(k - w) && full(k + w) {
+                out.push((i as u32, j as u32));
+            }
+        }
+    }
+    out
+}
+
+/// Every asset at 160x120, with `--aa none` and `cone`: at most 0.01 % of the primary rays
+/// stay undecided once the step limit stops them (`trace::decide`), and no background shows
+/// through inside an outline.
+#[test]
+fn no_asset_shows_holes_where_rays_run_out_of_steps() {
+    let (w, h) = (160, 120);
+    let allowed = (w * h) as u64 / 10_000;
+    let mut failures = Vec::new();
+    for (name, scene) in assets() {
+        for aa in [AaMode::None, AaMode::Cone] {
+            let f = render_as_cli(&scene, aa, w, h);
+            let holes = enclosed_holes(&f);
+            eprintln!(
+                "{name} {aa}: {} step-limited, {} undecided, holes {holes:?}",
+                f.stats.nonconverged_rays, f.stats.undecided_rays
+            );
+            if f.stats.undecided_rays > allowed || !holes.is_empty() {
+                failures.push(format!(
+                    "{name} {aa}: {} undecided rays (at most {allowed}), holes at {holes:?}",
+                    f.stats.undecided_rays
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// Rays that the step limit stops (4 steps of the plain march, so that rays near the
+/// silhouette of a sphere run out) are decided honestly: a decided hit lies within the pixel's cone of the
+/// surface (the sphere's distance is exact), a miss really misses, and every ray that meets
+/// the sphere is a hit. Without the decision the stopped rays would all be background.
+#[test]
+fn step_limited_rays_are_decided_by_the_cone_they_reach() {
+    let doc = r#"{"format": "zeno-scene", "version": 1,
+        "camera": {"eye": [0, 0.3, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40},
+        "render": {"max_steps": 4},
+        "root": {"type": "sphere", "radius": 1}}"#;
+    let scene = from_json_str(doc, "decide test").unwrap();
+    let (w, h) = (96, 72);
+    let f = render_with(&scene, AaMode::None, w, h, "none");
+    let cam = RayCamera::new(&scene.camera, w, h);
+    let cone = cam.pixel_angle / std::f64::consts::PI.sqrt();
+    let sphere = Shape::Sphere(1.0);
+    assert!(
+        f.stats.nonconverged_rays > 100,
+        "only {} rays stopped by 4 steps: the test would check nothing",
+        f.stats.nonconverged_rays
+    );
+    let (mut hits, mut misses) = (0, 0);
+    for j in 0..h {
+        for i in 0..w {
+            let k = (j * w + i) as usize;
+            let dir = cam.ray(i, j);
+            let truth = first_hit(&sphere, cam.eye, dir, 100.0);
+            let t = f.depth[k] as f64;
+            if t.is_finite() {
+                let p = cam.eye + dir * t;
+                let gap = p.length() - 1.0;
+                // f32 depth: a few ulps of t on top of the cone's radius.
+                assert!(
+                    gap.abs() <= cone * t + 1e-6 * t,
+                    "({i}, {j}) hit {gap} from the surface, cone {}",
+                    cone * t
+                );
+                hits += 1;
+            } else {
+                assert!(
+                    truth.is_none(),
+                    "({i}, {j}) misses a sphere it meets at {truth:?}"
+                );
+                misses += 1;
+            }
+        }
+    }
+    assert!(hits > 0 && misses > 0);
+    // The same rays with room to converge: every true intersection is still a hit.
+    let mut roomy = scene.clone();
+    roomy.render.max_steps = Some(512);
+    let g = render_with(&roomy, AaMode::None, w, h, "none");
+    for k in 0..(w * h) as usize {
+        if g.depth[k].is_finite() {
+            assert!(
+                f.depth[k].is_finite(),
+                "pixel {k}: a hit at 512 steps, a miss at 4"
+            );
+        }
+    }
+}
+
+/// A clean horizon (`trace::yonder`): where the yonder sphere clips the ground, the plane
+/// fades into the background across `FADE_ROWS` rows, so no two neighbouring rows below the
+/// horizon differ by more than the contrast over `FADE_ROWS` (with a quarter to spare for
+/// the columns at the side, whose rows cross the fade obliquely). A hard cut makes rows
+/// differ by the whole contrast.
+#[test]
+fn the_ground_fades_into_the_background_before_the_yonder_sphere() {
+    let scene = horizon_scene();
+    let (w, h) = (160, 120);
+    // The plane's colour: albedo x (ambient (0.5 + 0.5 n_y) + n · l) with n = l = up.
+    let lit = 0.8 * (zeno::trace::shade::AMBIENT + 1.0);
+    let contrast = lit - 0.05;
+    let bound = 1.25 * contrast / zeno::trace::yonder::FADE_ROWS;
+    for aa in [AaMode::None, AaMode::Cone] {
+        let f = render_with(&scene, aa, w, h, "auto");
+        let hits = f.depth.iter().filter(|d| d.is_finite()).count();
+        assert!(
+            hits > (w * h / 3) as usize,
+            "{aa}: the plane fills the lower half"
+        );
+        let step = worst_row_step(&f.color, w as usize, h as usize);
+        eprintln!("{aa}: worst mean row difference {step:.4}, bound {bound:.4}");
+        assert!(step <= bound, "{aa}: rows differ by {step} (bound {bound})");
+        // The plane itself is untouched away from the yonder sphere.
+        let near = f.color[(h as usize - 1) * w as usize + w as usize / 2][0] as f64;
+        assert!(
+            (near - lit).abs() < 1e-3,
+            "{aa}: near ground {near}, lit {lit}"
+        );
+    }
+}
