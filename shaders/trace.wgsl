@@ -262,6 +262,17 @@ fn finish_normal(r: ptr<function, Ray>, dir: vec3<f32>, p: vec3<f32>) {
     if (((*r).phase & RAY_INSIDE) != 0u) {
         n = -n;
     }
+    // Turned to face the eye where central differences at a crease mixed both sides'
+    // gradients into one pointing away (the reference's shade::facing).
+    let along = dot(n, dir);
+    if (along > 0.0) {
+        let across = n - dir * along;
+        let len = length(across);
+        n = -dir;
+        if (len > 0.0) {
+            n = across / len;
+        }
+    }
     (*r).g = n;
     (*r).lit = vec3<f32>(0.12 * (0.5 + 0.5 * n.y));
     (*r).color = vec3<f32>(0.0);

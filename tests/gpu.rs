@@ -872,3 +872,48 @@ fn the_preview_fades_the_ground_before_the_yonder_sphere() {
     let hits = f.depth.iter().filter(|d| d.is_finite()).count();
     assert!(hits > w * h / 3, "the plane fills the lower half");
 }
+
+/// No dark dots on creases in the preview: no hit pixel is near black (luminance under
+/// 0.004, sRGB 12 of 255) where the reference's is not (over twice that), at 640x480 on the
+/// default scene, whose carved cube's inner edges had back-facing normals (`shade::facing`).
+#[test]
+fn the_preview_shades_creases_as_the_reference_does() {
+    let Some(ctx) = context() else { return };
+    let mut r = Renderer::new(&ctx);
+    let scene = asset("default");
+    let prog = compile(&scene.root, scene.render.max_distance());
+    let (w, h) = (640u32, 480u32);
+    r.set_scene(&SceneUpload::new(&scene, &prog));
+    r.set_size(w, h);
+    r.render_pass(1);
+    r.present(PresentMode::Shaded, 1.0);
+    let g = r.read_frame();
+    let mut opts = RenderOptions::from_scene(&scene);
+    opts.width = w;
+    opts.height = h;
+    let c = render(&scene, &prog, &opts, &AtomicBool::new(false)).unwrap();
+    let lin = |b: u8| {
+        let x = b as f32 / 255.0;
+        if x <= 0.04045 {
+            x / 12.92
+        } else {
+            ((x + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    let luma = |c: [f32; 3]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
+    let mut dark = Vec::new();
+    for k in 0..(w * h) as usize {
+        if !(g.depth[k].is_finite() && c.depth[k].is_finite()) {
+            continue;
+        }
+        let gl = luma([0, 1, 2].map(|ch| lin(g.rgba[4 * k + ch])));
+        let cl = luma(c.color[k]);
+        if gl < 0.004 && cl > 0.008 {
+            dark.push((k as u32 % w, k as u32 / w, gl, cl));
+        }
+    }
+    assert!(
+        dark.is_empty(),
+        "near-black preview pixels the reference lights: {dark:?}"
+    );
+}

@@ -180,3 +180,38 @@ fn the_ground_fades_into_the_background_before_the_yonder_sphere() {
         );
     }
 }
+
+/// No dark dots on creases (`trace::shade::facing`): every hit's shading normal faces the
+/// eye, on the default scene's carved cube (a box minus a sphere) and the crease assets, so
+/// no pixel is shaded as the far side of its surface. Central differences straddling a
+/// crease pointed away from the eye before (the carved cube's inner edges at 640x480).
+#[test]
+fn hits_are_shaded_with_normals_that_face_the_eye() {
+    for (name, scene) in assets() {
+        if !["default", "creases-cube", "creases-cylinders"].contains(&name.as_str()) {
+            continue;
+        }
+        let (w, h) = (640, 480);
+        let f = render_as_cli(&scene, AaMode::None, w, h);
+        let cam = RayCamera::new(&scene.camera, w, h);
+        let mut away = Vec::new();
+        for j in 0..h {
+            for i in 0..w {
+                let k = (j * w + i) as usize;
+                if !f.depth[k].is_finite() {
+                    continue;
+                }
+                let n = f.normal[k].map(f64::from);
+                let along = cam.ray(i, j).dot(n.into());
+                // f32 normals: a few ulps of slack.
+                if along > 1e-5 {
+                    away.push((i, j, along));
+                }
+            }
+        }
+        assert!(
+            away.is_empty(),
+            "{name}: normals leaning away from the eye at {away:?}"
+        );
+    }
+}

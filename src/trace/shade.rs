@@ -38,6 +38,23 @@ impl ShadeLight {
     }
 }
 
+/// The hit's normal `n`, turned to face the eye where it points away (n · dir > 0).
+///
+/// The surface a ray meets from outside faces it, but central differences at a crease
+/// (the edge a difference or intersection cuts, within the differences' spacing of it) mix
+/// the gradients of both sides, and can point away from the eye: such a pixel was shaded as
+/// the far side of the surface, with no light and almost no ambient, a black dot on the edge.
+/// Its component along the ray is dropped, the rest kept: the pixel is shaded as a
+/// silhouette seen from the same side. Normals that face the eye, grazing ones included,
+/// are left alone (the yonder fade reads how much a ground plane is grazed).
+pub fn facing(n: DVec3, dir: DVec3) -> DVec3 {
+    let along = n.dot(dir);
+    if along <= 0.0 {
+        return n;
+    }
+    (n - dir * along).try_normalize().unwrap_or(-dir)
+}
+
 /// What shading a hit produced.
 pub struct Shaded {
     pub color: DVec3,
@@ -93,6 +110,7 @@ fn shade_with(
     if inside {
         n = -n;
     }
+    let n = facing(n, dir);
     let (_, albedo) = ev.eval_color_cone(p, cone);
     let eps = mp.threshold(t);
     let origin = p + n * (4.0 * eps).max(2.0 * h);
