@@ -215,3 +215,67 @@ fn hits_are_shaded_with_normals_that_face_the_eye() {
         );
     }
 }
+
+/// Antialiased hard shadows under cone tracing (`trace::shade::cone_shadow`): on the
+/// shadow edge a bar outside the view casts across a floor seen from above (hard light,
+/// the edge slanted against the pixel grid), the error of `--aa cone` against 16 x 16
+/// supersamples is no worse than 4 x 4 supersampling's, and well under the jagged plain
+/// picture's. The floor alone is in view, so every large step between neighbours is the
+/// shadow's edge.
+#[test]
+fn hard_shadow_edges_are_antialiased_under_cone_tracing() {
+    let doc = r#"{"format": "zeno-scene", "version": 1,
+        "camera": {"eye": [0, 5, 0], "target": [0, 0, 0], "up": [0, 0, -1], "fov_y": 30},
+        "background": [0.05, 0.06, 0.08],
+        "lights": [{"type": "directional", "direction": [-1, -1, 0.3]}],
+        "root": {"type": "union", "children": [
+            {"type": "plane", "normal": [0, 1, 0], "offset": 0, "color": [0.8, 0.8, 0.8]},
+            {"type": "transform", "translate": [3, 2, 0], "rotate": [0, 20, 0],
+             "child": {"type": "box", "half_extents": [0.5, 0.1, 3]}}]}}"#;
+    let scene = from_json_str(doc, "shadow edge test").unwrap();
+    let (w, h) = (64, 48);
+    let luma = |f: &Frame| -> Vec<f64> {
+        f.color
+            .iter()
+            .map(|c| 0.2126 * c[0] as f64 + 0.7152 * c[1] as f64 + 0.0722 * c[2] as f64)
+            .collect()
+    };
+    let truth = luma(&render_with(&scene, AaMode::Supersample(16), w, h, "none"));
+    let (lo, hi) = truth
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+    // Edge pixels: their 3 x 3 neighbourhood spans a third of the contrast (the lit floor's
+    // own gradient, specular included, spans far less over three pixels).
+    let span = |k: usize| {
+        let (x, y) = ((k % w as usize) as i64, (k / w as usize) as i64);
+        let mut r = (f64::INFINITY, 0.0f64);
+        for (dx, dy) in (-1..=1).flat_map(|dx| (-1..=1).map(move |dy| (dx, dy))) {
+            let (u, v) = (x + dx, y + dy);
+            if (0..w as i64).contains(&u) && (0..h as i64).contains(&v) {
+                let t = truth[(v * w as i64 + u) as usize];
+                r = (r.0.min(t), r.1.max(t));
+            }
+        }
+        r.1 - r.0
+    };
+    let edge: Vec<usize> = (0..truth.len())
+        .filter(|&k| span(k) > (hi - lo) / 3.0)
+        .collect();
+    assert!(edge.len() > 20, "only {} shadow-edge pixels", edge.len());
+    let error = |aa: AaMode| {
+        let l = luma(&render_with(&scene, aa, w, h, "none"));
+        edge.iter().map(|&k| (l[k] - truth[k]).abs()).sum::<f64>() / edge.len() as f64
+    };
+    let (plain, cone, ss4) = (
+        error(AaMode::None),
+        error(AaMode::Cone),
+        error(AaMode::Supersample(4)),
+    );
+    eprintln!(
+        "shadow edge, {} pixels, contrast {:.3}: mean error none {plain:.4}, cone {cone:.4}, ss:4 {ss4:.4}",
+        edge.len(),
+        hi - lo
+    );
+    assert!(cone <= ss4, "cone {cone} against ss:4 {ss4}");
+    assert!(cone < 0.5 * plain, "cone {cone} against none {plain}");
+}

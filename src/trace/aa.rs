@@ -13,7 +13,7 @@
 use super::camera::RayCamera;
 use super::decide::{first_order, settle};
 use super::march::{Closest, MarchParams, Outcome};
-use super::shade::{ShadeLight, shade, shade_cone};
+use super::shade::{Footprint, ShadeLight, shade, shade_cone};
 use super::tracer::Tracer;
 use crate::eval::blend::disk_coverage;
 use crate::eval::{Evaluator, gradient};
@@ -96,6 +96,11 @@ impl PixelCtx<'_> {
     /// Cone radius per unit of distance: the disk of the pixel's area.
     pub fn cone_slope(&self) -> f64 {
         super::decide::cone_slope(&self.mp)
+    }
+
+    /// The pixel's footprint at distance `t` along its ray.
+    fn footprint(&self, t: f64) -> Footprint {
+        Footprint::at(t, self.mp.pixel_angle, self.cam.right, self.cam.up)
     }
 
     /// The part of a hit's pixel inside the yonder sphere (`yonder`): 1 but near it.
@@ -214,7 +219,7 @@ pub fn cone_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32) -> PixelOut {
         };
         let alpha = disk_coverage(f, r);
         if alpha > 0.0 {
-            let s = shade_cone(ev, p, dir, tr, false, mp, cx.lights, r);
+            let s = shade_cone(ev, p, dir, tr, false, mp, cx.lights, cx.footprint(tr));
             out.add(s.color, alpha * cx.yonder(tr, dir, s.normal));
         }
         alpha > 0.0
@@ -267,7 +272,7 @@ pub fn cone_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32) -> PixelOut {
                 let h = mp.gradient_step(at, q);
                 disk_coverage(cross_section_distance(ev, q, dir, deepest, h), r)
             };
-            let s = shade_cone(ev, p, dir, t, false, mp, cx.lights, r);
+            let s = shade_cone(ev, p, dir, t, false, mp, cx.lights, cx.footprint(t));
             if first {
                 normal = s.normal;
             }

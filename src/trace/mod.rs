@@ -3,6 +3,7 @@
 
 pub mod aa;
 pub mod camera;
+pub mod cone_shadow;
 pub mod decide;
 pub mod list_march;
 pub mod march;

@@ -2,6 +2,7 @@
 //! with hard shadows or soft shadows whose penumbra is the minimum of d / (k t) along the
 //! shadow ray.
 
+use super::cone_shadow::{Bundle, cone_shadow};
 use super::march::MarchParams;
 use super::segment_march::SegmentMarch;
 use super::tracer::Tracer;
@@ -78,11 +79,32 @@ pub fn shade(
         (p, dir, t, inside),
         mp,
         lights,
-        0.0,
+        None,
     )
 }
 
-/// As [`shade`], mixing the colours of CSG edges within a cone of radius `cone` at `p`.
+/// A pixel's footprint at a hit: its cone's radius and its square's half sides there.
+#[derive(Copy, Clone, Debug)]
+pub struct Footprint {
+    pub radius: f64,
+    pub half_sides: [DVec3; 2],
+}
+
+impl Footprint {
+    /// The footprint at distance `t` of a pixel subtending `pixel_angle`, whose sides run
+    /// along the camera's `right` and `up`: the cone of the pixel's area (radius
+    /// pixel_angle t / √π) and the square of side pixel_angle t.
+    pub fn at(t: f64, pixel_angle: f64, right: DVec3, up: DVec3) -> Footprint {
+        let side = pixel_angle * t;
+        Footprint {
+            radius: side / std::f64::consts::PI.sqrt(),
+            half_sides: [right * (0.5 * side), up * (0.5 * side)],
+        }
+    }
+}
+
+/// As [`shade`], mixing the colours of CSG edges within the footprint's cone at `p`, and
+/// antialiasing hard shadows over the footprint (`cone_shadow`).
 #[allow(clippy::too_many_arguments)]
 pub fn shade_cone(
     ev: &mut Evaluator,
@@ -92,9 +114,9 @@ pub fn shade_cone(
     inside: bool,
     mp: &MarchParams,
     lights: &[ShadeLight],
-    cone: f64,
+    footprint: Footprint,
 ) -> Shaded {
-    shade_with(ev, None, (p, dir, t, inside), mp, lights, cone)
+    shade_with(ev, None, (p, dir, t, inside), mp, lights, Some(footprint))
 }
 
 fn shade_with(
@@ -103,8 +125,9 @@ fn shade_with(
     (p, dir, t, inside): (DVec3, DVec3, f64, bool),
     mp: &MarchParams,
     lights: &[ShadeLight],
-    cone: f64,
+    footprint: Option<Footprint>,
 ) -> Shaded {
+    let cone = footprint.map_or(0.0, |f| f.radius);
     let h = mp.gradient_step(t, p);
     let mut n = normal(ev, p, h, -dir);
     if inside {
@@ -137,8 +160,20 @@ fn shade_with(
             }
             _ => None,
         };
+        let point = matches!(l.kind, LightKind::Point { .. });
         let vis = match hard {
             Some(blocked) => f64::from(u8::from(!blocked)),
+            None if cone > 0.0 && l.softness <= 0.0 => {
+                let bundle = Bundle {
+                    radius: cone,
+                    half_sides: footprint.map_or([DVec3::ZERO; 2], |f| f.half_sides),
+                    normal: n,
+                    view: dir,
+                    point,
+                    h,
+                };
+                cone_shadow(ev, (origin, to_light, dist), eps, bundle, mp.max_steps)
+            }
             None => shadow(ev, origin, to_light, dist, eps, l.softness, mp.max_steps),
         };
         if vis <= 0.0 {
