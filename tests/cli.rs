@@ -144,7 +144,9 @@ fn check_prints_node_count_and_bounds() {
     assert!(o.status.success(), "{}", stderr(&o));
     let out = String::from_utf8(o.stdout).unwrap();
     assert!(out.contains("18 nodes"), "{out}");
-    assert!(out.contains("twist: lipschitz 1.503"), "{out}");
+    // The twist's rate 80 degrees per unit on bound_radius 1: k = 1.3963 and the Lipschitz
+    // constant (k + √(k² + 4)) / 2 = 1.917717.
+    assert!(out.contains("twist: lipschitz 1.917717"), "{out}");
     assert!(
         out.contains("sphere \"head\": lipschitz 1.000000, exact, convex"),
         "{out}"

@@ -152,13 +152,17 @@ fn clicking_the_viewport_selects_the_node_under_the_cursor() {
     let Some(mut h) = harness() else { return };
     h.run_steps(2);
     let (rect, size) = h.state().viewport_rect.expect("the viewport was laid out");
-    // The default scene's sculpture stands in the middle of the view.
-    let centre = rect.center();
-    let local = (centre - rect.min) * (size[0] as f32 / rect.width());
-    let expected = h
-        .state()
-        .pick(local.x as u32, local.y as u32, size[0], size[1])
-        .expect("the view's centre hits the scene");
+    // The default scene's sculpture stands in the middle of the view: the first point up the
+    // middle column, from the centre, where a primitive nested in it lies.
+    let pick_at = |h: &Harness<'static, App>, at: egui::Pos2| {
+        let local = (at - rect.min) * (size[0] as f32 / rect.width());
+        h.state()
+            .pick(local.x as u32, local.y as u32, size[0], size[1])
+    };
+    let (centre, expected) = (0..40)
+        .map(|k| rect.center() - egui::vec2(0.0, k as f32 * rect.height() / 80.0))
+        .find_map(|at| pick_at(&h, at).filter(|p| p.len() >= 3).map(|p| (at, p)))
+        .expect("the middle of the view shows the sculpture");
     let node = h.state().doc.node(&expected).unwrap().clone();
     assert!(
         node.get("child").is_none() && node.get("children").is_none(),

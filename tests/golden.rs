@@ -59,3 +59,27 @@ fn asset_scenes_match_their_golden_images() {
         );
     }
 }
+
+/// The README's picture is of the built-in default scene as it is now: the scene the PNG
+/// carries (zeno embeds it) has the default scene's camera, lights, background and tree.
+/// Re-render it with the command under the picture when the default scene changes.
+#[test]
+fn the_readme_picture_shows_the_default_scene() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/readme/default-scene.png"
+    );
+    let bytes = std::fs::read(path).expect("the README's picture");
+    let text = zeno::export::png::embedded_scene(&bytes).expect("zeno wrote it");
+    let shown = zeno::scene::from_json_str(&text, path).unwrap();
+    let (a, b) = (
+        zeno::scene::to_json_value(&shown),
+        zeno::scene::to_json_value(&zeno::scene::default_scene()),
+    );
+    for key in ["root", "camera", "lights", "background"] {
+        assert!(
+            a.get(key) == b.get(key),
+            "the picture's {key} is not the default scene's"
+        );
+    }
+}

@@ -416,7 +416,7 @@ pub fn default_scene() -> Scene {
 pub const EMPTY_SCENE_JSON: &str = r#"{
   "format": "zeno-scene",
   "version": 1,
-  "camera": { "eye": [4.2, 2.6, 6.0], "target": [0, 0.55, 0], "up": [0, 1, 0], "fov_y": 38 },
+  "camera": { "eye": [4.2, 2.6, 6.0], "target": [0, 0.55, 0], "up": [0, 1, 0], "fov_y": 42 },
   "background": [0.05, 0.06, 0.08],
   "lights": [
     { "type": "directional", "direction": [-0.5, -1, -0.35], "color": [1, 0.95, 0.88],
