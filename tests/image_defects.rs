@@ -279,3 +279,60 @@ fn hard_shadow_edges_are_antialiased_under_cone_tracing() {
     assert!(cone <= ss4, "cone {cone} against ss:4 {ss4}");
     assert!(cone < 0.5 * plain, "cone {cone} against none {plain}");
 }
+
+/// Soft shadows take the penumbra factor min d / (k t) over the whole shadow ray, not over
+/// its samples, whose minimum jumps as they fall and drew contour rings on the floor inside
+/// the default scene's carved cube. Against a dense march (steps of at most 0.002 t, so the
+/// factor, whose slope along the ray is at most (1 + k) / (k t), moves by under
+/// 0.002 (1 + k) / k = 0.027 between samples), the visibility of floor points inside and
+/// around a carved cube is within 0.03.
+#[test]
+fn soft_shadows_take_the_least_penumbra_factor_along_the_ray() {
+    let doc = r#"{"format": "zeno-scene", "version": 1,
+        "camera": {"eye": [1.6, 1.2, 2.2], "target": [0, -0.1, 0], "up": [0, 1, 0], "fov_y": 40},
+        "root": {"type": "union", "children": [
+            {"type": "plane", "normal": [0, 1, 0], "offset": -0.5},
+            {"type": "difference", "children": [
+                {"type": "box", "half_extents": [0.5, 0.5, 0.5], "rounding": 0.04},
+                {"type": "sphere", "radius": 0.66}]}]}}"#;
+    let scene = from_json_str(doc, "carved cube").unwrap();
+    let prog = compile(&scene.root, 100.0);
+    let mut ev = zeno::eval::Evaluator::new(&prog);
+    let (k, eps, far) = (0.08, 1e-4, 20.0);
+    let to_light = glam::DVec3::new(0.5, 1.0, 0.35).normalize();
+    let dense = |ev: &mut zeno::eval::Evaluator, o: glam::DVec3| {
+        let (mut t, mut vis) = (0.0, 1.0f64);
+        while t < far {
+            let d = ev.eval(o + to_light * t);
+            if d < eps {
+                return 0.0;
+            }
+            if t > 0.0 {
+                vis = vis.min(d / (k * t));
+            }
+            t += d.min(0.002 * t).max(1e-6);
+        }
+        vis
+    };
+    let (mut worst, mut penumbra) = (0.0f64, 0);
+    for i in 0..40 {
+        for j in 0..40 {
+            let (x, z) = (-0.6 + 1.2 * i as f64 / 39.0, -0.6 + 1.2 * j as f64 / 39.0);
+            let o = glam::DVec3::new(x, -0.5 + 4.0 * eps, z);
+            if ev.eval(o) < eps {
+                continue;
+            }
+            let want = dense(&mut ev, o);
+            let got = zeno::trace::shade::shadow(&mut ev, o, to_light, far, eps, k, 100_000);
+            if want > 0.05 && want < 0.95 {
+                penumbra += 1;
+            }
+            worst = worst.max((got - want).abs());
+        }
+    }
+    eprintln!(
+        "soft shadow: worst difference {worst:.4} from the dense march, {penumbra} penumbra points"
+    );
+    assert!(penumbra > 100, "only {penumbra} points in penumbra");
+    assert!(worst <= 0.03, "worst difference {worst}");
+}

@@ -111,6 +111,20 @@ impl<'p> Evaluator<'p> {
         }
     }
 
+    /// The scene's own program's value at `p`, whatever the `Locate` would supply. A cell's
+    /// program, a bound proved without evaluating, and a local program capped near its
+    /// ball's boundary are all lower bounds of it, right for stepping but not for estimating
+    /// how near a ray passes to the surface (soft shadows): they make penumbrae darker in
+    /// specks where samples fall near a cell's boundary.
+    pub fn eval_scene(&mut self, p: DVec3) -> f64 {
+        if self.locate.is_none() && self.pinned.is_none() {
+            return self.eval(p);
+        }
+        self.evaluations += 1;
+        self.run_on(self.prog, p);
+        self.vals[0]
+    }
+
     /// Makes `eval` use the program that stands for the scene at `p` until `unpin`, so that
     /// the samples of a finite difference around `p` all see one function.
     pub fn pin(&mut self, p: DVec3) {

@@ -114,11 +114,17 @@ pub fn cone_shadow(
     let (mut older, mut last): (Option<Sample>, Option<Sample>) = (None, None);
     let mut closest: Option<(f64, (f64, f64), Sample)> = None;
     for _ in 0..max_steps {
-        let d = ev.eval(origin + dir * s);
+        let q = origin + dir * s;
+        let rho = radius(s);
+        let mut d = ev.eval(q);
+        if d < rho * reach || d < eps {
+            // Near misses and blocks are measured on the scene itself, not on an
+            // acceleration's lower bound (see `Evaluator::eval_scene`).
+            d = ev.eval_scene(q);
+        }
         if !d.is_finite() {
             return 0.0;
         }
-        let rho = radius(s);
         if d < eps {
             if rho <= 0.0 {
                 return 0.0;
@@ -129,7 +135,7 @@ pub fn cone_shadow(
             let (mut q, mut before) = (s, s);
             let (mut deepest, mut at, mut bracket) = (d, s, (s, s));
             for _ in 0..64 {
-                let f = ev.eval(origin + dir * q);
+                let f = ev.eval_scene(origin + dir * q);
                 let next = q + (-f).max(0.25 * rho.max(eps));
                 if f < deepest {
                     (deepest, at, bracket) = (f, q, (before, next));
@@ -168,33 +174,41 @@ pub fn cone_shadow(
 
 /// The smallest value of f along the ray between `lo` and `hi`, around the sample `best`
 /// (s, f(s)) taken there: sphere tracing samples a near miss every f, so its closest
-/// sample can lie well above the closest approach, which decides the cover. Golden-section
-/// steps (f is unimodal along a near miss's short chord, to first order); the sample stays
-/// if nothing lower is found.
+/// sample can lie well above the closest approach, which decides the cover.
 fn valley(
     ev: &mut Evaluator,
     (o, dir): (DVec3, DVec3),
+    bracket: (f64, f64),
+    best: (f64, f64),
+) -> (f64, f64) {
+    golden_min(|s| ev.eval_scene(o + dir * s), bracket, best)
+}
+
+/// The minimum of `f` over `(lo, hi)` by golden-section steps (f unimodal there, to first
+/// order, as along a near miss's short chord), or `best` (s, f(s)) if nothing lower is found.
+pub fn golden_min(
+    mut f: impl FnMut(f64) -> f64,
     (mut lo, mut hi): (f64, f64),
     mut best: (f64, f64),
 ) -> (f64, f64) {
     const G: f64 = 0.618_033_988_749_895;
     let mut a = hi - G * (hi - lo);
     let mut b = lo + G * (hi - lo);
-    let (mut fa, mut fb) = (ev.eval(o + dir * a), ev.eval(o + dir * b));
+    let (mut fa, mut fb) = (f(a), f(b));
     for _ in 0..10 {
         if fa < fb {
             (hi, b, fb) = (b, a, fa);
             a = hi - G * (hi - lo);
-            fa = ev.eval(o + dir * a);
+            fa = f(a);
         } else {
             (lo, a, fa) = (a, b, fb);
             b = lo + G * (hi - lo);
-            fb = ev.eval(o + dir * b);
+            fb = f(b);
         }
     }
-    for (s, f) in [(a, fa), (b, fb)] {
-        if f.is_finite() && f < best.1 {
-            best = (s, f);
+    for (s, v) in [(a, fa), (b, fb)] {
+        if v.is_finite() && v < best.1 {
+            best = (s, v);
         }
     }
     best

@@ -2,7 +2,7 @@
 //! with hard shadows or soft shadows whose penumbra is the minimum of d / (k t) along the
 //! shadow ray.
 
-use super::cone_shadow::{Bundle, cone_shadow};
+use super::cone_shadow::{Bundle, cone_shadow, golden_min};
 use super::march::MarchParams;
 use super::segment_march::SegmentMarch;
 use super::tracer::Tracer;
@@ -187,7 +187,12 @@ fn shade_with(
 }
 
 /// Visibility of a light along a shadow ray in [0, 1]: 0 where the ray hits the surface,
-/// and with `softness` > 0 the penumbra factor min(d / (softness · t)).
+/// and with `softness` > 0 the penumbra factor min over the ray of d / (softness · t). The
+/// samples alone fall differently from pixel to pixel, so their minimum jumps and draws
+/// contour rings across penumbrae (inside the default scene's carved cube); each local
+/// minimum of the sampled ratio that could lower the factor is searched between its
+/// neighbours for the true one (`golden_min`), on the scene's own values
+/// (`Evaluator::eval_scene`: an acceleration's lower bounds would darken it).
 pub fn shadow(
     ev: &mut Evaluator,
     origin: DVec3,
@@ -197,15 +202,29 @@ pub fn shadow(
     softness: f64,
     max_steps: u32,
 ) -> f64 {
-    let mut t = 0.0;
     let mut vis: f64 = 1.0;
+    let mut t = 0.0;
+    // The two samples before this one: (t, d / (softness t)).
+    let (mut older, mut last) = ((0.0f64, f64::INFINITY), (0.0f64, f64::INFINITY));
     for _ in 0..max_steps {
-        let d = ev.eval(origin + dir * t);
+        let q = origin + dir * t;
+        let mut d = ev.eval(q);
+        if d < eps || (softness > 0.0 && t > 0.0 && d < 2.0 * vis * softness * t) {
+            d = ev.eval_scene(q);
+        }
         if !d.is_finite() || d < eps {
             return 0.0;
         }
         if softness > 0.0 && t > 0.0 {
-            vis = vis.min(d / (softness * t));
+            let ratio = d / (softness * t);
+            vis = vis.min(ratio);
+            if last.1 <= older.1 && last.1 < ratio && last.1 < 2.0 * vis {
+                // The last sample is a local minimum of the ratio: the true one lies
+                // between its neighbours.
+                let f = |s: f64| ev.eval_scene(origin + dir * s) / (softness * s.max(1e-300));
+                vis = vis.min(golden_min(f, (older.0.max(1e-9 * t), t), last).1);
+            }
+            (older, last) = (last, (t, ratio));
         }
         t += d;
         if t >= max_t {
