@@ -211,6 +211,8 @@ pub struct Document {
     /// exported, a built-in template): the save dialog proposes a JSON file beside it.
     pub origin: Option<PathBuf>,
     pub dirty: bool,
+    /// The document as last opened or saved: undoing back to it leaves it clean.
+    clean: Value,
     undo: Vec<Snapshot>,
     redo: Vec<Snapshot>,
     /// Continuous edits (a slider drag) with the same key coalesce into one undo step.
@@ -238,13 +240,14 @@ impl Document {
                 value: value.clone(),
                 ids: ids.clone(),
             },
-            value,
             ids,
             scene,
             problem: None,
             path: None,
             origin: None,
             dirty: false,
+            clean: value.clone(),
+            value,
             undo: Vec::new(),
             redo: Vec::new(),
             last_key: None,
@@ -318,6 +321,7 @@ impl Document {
         crate::export::atomic::write(path, format!("{text}\n").as_bytes())?;
         self.path = Some(path.to_path_buf());
         self.dirty = draft;
+        self.clean = value.clone();
         if draft {
             // The draft's message names the file it now belongs to.
             self.reparse();
@@ -513,7 +517,7 @@ impl Document {
         self.value = s.value;
         self.ids = s.ids;
         self.last_key = None;
-        self.dirty = true;
+        self.dirty = self.value != self.clean;
         self.reparse();
     }
 
@@ -1032,6 +1036,26 @@ mod tests {
         for ty in scene::all_types() {
             assert!(all.contains(&ty), "{ty} missing from the add menu");
         }
+    }
+
+    #[test]
+    fn undoing_back_to_the_saved_state_leaves_the_document_clean() {
+        let mut d = doc();
+        d.replace(&[], template("sphere", vec![]));
+        assert!(d.dirty);
+        d.undo();
+        assert!(!d.dirty, "back as opened");
+        d.redo();
+        assert!(d.dirty);
+        let path = std::env::temp_dir().join(format!("zeno-clean-{}.json", std::process::id()));
+        d.save(&path).unwrap();
+        d.set_field(&[], "radius", Some(json!(0.7)), None);
+        assert!(d.dirty);
+        d.undo();
+        assert!(!d.dirty, "back as saved");
+        d.undo();
+        assert!(d.dirty, "before the save");
+        std::fs::remove_file(&path).ok();
     }
 
     #[test]
