@@ -39,10 +39,17 @@ struct Ray {
     // Shadow evaluations of the current light.
     ss: u32,
     // The march's closest approach (smallest d / t; near_t 0 before the first step), where a
-    // ray the step limit stops is decided (src/trace/decide.rs).
+    // ray the step limit stops is decided (src/trace/decide.rs). During a soft shadow ray:
+    // the penumbra ratios d / (k s) of its two samples before this one.
     near_t: f32,
     near_d: f32,
-    pad2: u32,
+    // A soft shadow ray's search for the least ratio between samples (RAY_REFINE): where
+    // the march resumes, the bracket, and its retained point with that point's ratio.
+    resume: f32,
+    lo: f32,
+    hi: f32,
+    x: f32,
+    fx: f32,
 }
 
 struct RayBuffer {
@@ -65,6 +72,11 @@ const RAY_HIT: u32 = 512u;
 // The hit is the closest approach of a ray the step limit stopped: it stands once the
 // normal's samples confirm the surface within the pixel's cone there.
 const RAY_NEAR: u32 = 1024u;
+// A soft shadow ray searches for the least penumbra ratio between two samples; the search's
+// step count is in bits 12-15.
+const RAY_REFINE: u32 = 2048u;
+const REFINE_STEPS: u32 = 10u;
+const GOLDEN: f32 = 0.618034;
 // The pixel cone's radius per unit of distance over the pixel angle: 1 / sqrt(pi).
 const CONE_SLOPE: f32 = 0.5641896;
 
@@ -137,6 +149,8 @@ fn next_light(r: ptr<function, Ray>, i: u32, p: vec3<f32>) {
             (*r).st = 0.0;
             (*r).vis = 1.0;
             (*r).ss = 0u;
+            (*r).near_t = 3.0e38;
+            (*r).near_d = 3.0e38;
             return;
         }
     }
@@ -185,7 +199,7 @@ fn enter_stage(r: ptr<function, Ray>, dir: vec3<f32>) -> Stage {
 // differences for the normal; its soft shadow). True when the stage has ended: a hit, a
 // miss or the step limit; the sixth normal sample; a decided shadow ray. Cheap: every lane
 // of a SIMD group runs it after every evaluation.
-// needs: Stage, threshold, normal_offset, phase
+// needs: Stage, threshold, normal_offset, phase, RAY_REFINE, REFINE_STEPS, GOLDEN
 fn stage_step(r: ptr<function, Ray>, g: ptr<function, Stage>, d0: f32, q: vec3<f32>) -> bool {
     let ph = phase(r);
     if (ph == PHASE_MARCH) {
@@ -227,14 +241,66 @@ fn stage_step(r: ptr<function, Ray>, g: ptr<function, Stage>, d0: f32, q: vec3<f
     }
     //LIGHTS_BEGIN
     (*r).ss = (*r).ss + 1u;
+    let k = (*g).soft;
+    if (((*r).phase & RAY_REFINE) != 0u) {
+        // A step of the golden-section search (src/trace/cone_shadow.rs, golden_min) for
+        // the least ratio between two samples: the probe against the retained point.
+        let y = (*g).s;
+        let fy = d0 / (k * max(y, 1.0e-30));
+        (*r).vis = min((*r).vis, fy);
+        let n = ((*r).phase >> 12u) & 15u;
+        if (n == 0u) {
+            (*r).x = y;
+            (*r).fx = fy;
+        } else {
+            let y_low = y < (*r).x;
+            let keep_y = fy < (*r).fx;
+            // The bracket shrinks to the side of the lower point.
+            if (keep_y == y_low) {
+                (*r).hi = select(y, (*r).x, y_low);
+            } else {
+                (*r).lo = select((*r).x, y, y_low);
+            }
+            if (keep_y) {
+                (*r).x = y;
+                (*r).fx = fy;
+            }
+        }
+        if (n + 1u >= REFINE_STEPS) {
+            (*r).phase = (*r).phase & ~(RAY_REFINE | (15u << 12u));
+            (*g).s = (*r).resume;
+        } else {
+            (*r).phase = ((*r).phase & ~(15u << 12u)) | ((n + 1u) << 12u);
+            (*g).s = (*r).lo + (*r).hi - (*r).x;
+        }
+        return (*g).s >= (*g).dist || (*r).ss >= F.max_steps;
+    }
     if (d0 < (*g).h) {
         (*r).vis = 0.0;
         return true;
     }
-    if ((*g).soft > 0.0 && (*g).s > 0.0) {
-        (*r).vis = min((*r).vis, d0 / ((*g).soft * (*g).s));
+    let next = (*g).s + d0;
+    if (k > 0.0 && (*g).s > 0.0) {
+        let ratio = d0 / (k * (*g).s);
+        (*r).vis = min((*r).vis, ratio);
+        let older = (*r).near_t;
+        let last = (*r).near_d;
+        (*r).near_t = last;
+        (*r).near_d = ratio;
+        if (last <= older && last < ratio && last < 2.0 * (*r).vis) {
+            // The last sample is a local minimum of the ratio: search between its
+            // neighbours, whose positions the steps give back (s = t1 (1 + k r1)).
+            let t1 = (*g).s / (1.0 + k * last);
+            let t0 = select(0.0, t1 / (1.0 + k * older), older < 1.0e38);
+            (*r).lo = max(t0, 1.0e-9 * (*g).s);
+            (*r).hi = (*g).s;
+            (*r).resume = next;
+            (*r).phase = ((*r).phase & ~(15u << 12u)) | RAY_REFINE;
+            (*g).s = (*r).hi - GOLDEN * ((*r).hi - (*r).lo);
+            return false;
+        }
     }
-    (*g).s = (*g).s + d0;
+    (*g).s = next;
     return (*g).s >= (*g).dist || (*r).ss >= F.max_steps;
     //LIGHTS_END
     return true;
@@ -371,7 +437,7 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var ray: Ray;
     let r = &ray;
     if (F.resume == 0u) {
-        ray = Ray(vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0, F.background.xyz, 1.0, 0u, PHASE_MARCH, 0u, 0xffffffffu, 0u, 0.0, 0.0, 0u);
+        ray = Ray(vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0, F.background.xyz, 1.0, 0u, PHASE_MARCH, 0u, 0xffffffffu, 0u, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
     } else {
         ray = RAYS.rays[ri];
         if (phase(r) == PHASE_DONE) {

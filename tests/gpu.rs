@@ -455,14 +455,7 @@ fn the_heatmap_has_the_colours_its_step_counts_imply() {
                 let want = match mode {
                     PresentMode::Overlay(o) => {
                         // The overlay blends in linear RGB before encoding.
-                        let lin = |b: u8| {
-                            let x = b as f32 / 255.0;
-                            if x <= 0.04045 {
-                                x / 12.92
-                            } else {
-                                ((x + 0.055) / 1.055).powf(2.4)
-                            }
-                        };
+                        let lin = srgb_decode;
                         let base = lin(shaded[4 * k + ch]);
                         (srgb_encode(base + (hc[ch] - base) * o) * 255.0).round()
                     }
@@ -851,14 +844,7 @@ fn the_preview_fades_the_ground_before_the_yonder_sphere() {
     r.render_pass(1);
     r.present(PresentMode::Shaded, 1.0);
     let f = r.read_frame();
-    let lin = |b: u8| {
-        let x = b as f32 / 255.0;
-        if x <= 0.04045 {
-            x / 12.92
-        } else {
-            ((x + 0.055) / 1.055).powf(2.4)
-        }
-    };
+    let lin = srgb_decode;
     let color: Vec<[f32; 3]> = f
         .rgba
         .chunks(4)
@@ -879,27 +865,9 @@ fn the_preview_fades_the_ground_before_the_yonder_sphere() {
 #[test]
 fn the_preview_shades_creases_as_the_reference_does() {
     let Some(ctx) = context() else { return };
-    let mut r = Renderer::new(&ctx);
-    let scene = asset("default");
-    let prog = compile(&scene.root, scene.render.max_distance());
     let (w, h) = (640u32, 480u32);
-    r.set_scene(&SceneUpload::new(&scene, &prog));
-    r.set_size(w, h);
-    r.render_pass(1);
-    r.present(PresentMode::Shaded, 1.0);
-    let g = r.read_frame();
-    let mut opts = RenderOptions::from_scene(&scene);
-    opts.width = w;
-    opts.height = h;
-    let c = render(&scene, &prog, &opts, &AtomicBool::new(false)).unwrap();
-    let lin = |b: u8| {
-        let x = b as f32 / 255.0;
-        if x <= 0.04045 {
-            x / 12.92
-        } else {
-            ((x + 0.055) / 1.055).powf(2.4)
-        }
-    };
+    let (g, c) = preview_and_reference(&ctx, &asset("default"), w, h);
+    let lin = srgb_decode;
     let luma = |c: [f32; 3]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
     let mut dark = Vec::new();
     for k in 0..(w * h) as usize {
@@ -916,4 +884,77 @@ fn the_preview_shades_creases_as_the_reference_does() {
         dark.is_empty(),
         "near-black preview pixels the reference lights: {dark:?}"
     );
+}
+
+/// The preview's soft shadows take the least penumbra factor between samples, as the
+/// reference does (`shade::shadow`, whose test bounds it against a dense march): on the floor
+/// inside a carved cube, where the samples' minimum alone drew contour rings, the preview's
+/// mean luma differs from the reference's by at most 0.01 (the factor within 0.03 of the
+/// truth on both, times the floor's albedo and n · l, with f32 to spare).
+#[test]
+fn the_preview_draws_penumbrae_without_contour_rings() {
+    let Some(ctx) = context() else { return };
+    let doc = r#"{"format": "zeno-scene", "version": 1,
+        "camera": {"eye": [1.6, 1.2, 2.2], "target": [0, -0.1, 0], "up": [0, 1, 0], "fov_y": 40},
+        "lights": [{"type": "directional", "direction": [-0.5, -1, -0.35], "shadow_softness": 0.08}],
+        "root": {"type": "union", "children": [
+            {"type": "plane", "normal": [0, 1, 0], "offset": -0.5},
+            {"type": "difference", "children": [
+                {"type": "box", "half_extents": [0.5, 0.5, 0.5], "rounding": 0.04},
+                {"type": "sphere", "radius": 0.66}]}]}}"#;
+    let scene = zeno::scene::from_json_str(doc, "carved cube").unwrap();
+    let (w, h) = (320u32, 240u32);
+    let (g, c) = preview_and_reference(&ctx, &scene, w, h);
+    let cam = zeno::trace::RayCamera::new(&scene.camera, w, h);
+    let lin = |b: u8| f64::from(srgb_decode(b));
+    let luma = |c: [f64; 3]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
+    let (mut sum, mut n) = (0.0, 0);
+    for k in 0..(w * h) as usize {
+        let t = c.depth[k] as f64;
+        if !(t.is_finite() && g.depth[k].is_finite()) {
+            continue;
+        }
+        let p = cam.eye + cam.ray(k as u32 % w, k as u32 / w) * t;
+        if (p.y + 0.5).abs() > 1e-3 || p.x.abs() > 0.45 || p.z.abs() > 0.45 {
+            continue;
+        }
+        let gl = luma([0, 1, 2].map(|ch| lin(g.rgba[4 * k + ch])));
+        let cl = luma(c.color[k].map(f64::from));
+        sum += (gl - cl).abs();
+        n += 1;
+    }
+    let mean = sum / n as f64;
+    eprintln!("floor inside the cube: {n} pixels, mean luma difference {mean:.4}");
+    assert!(n > 500, "only {n} floor pixels inside the cube");
+    assert!(mean <= 0.01, "mean luma difference {mean}");
+}
+
+/// The linear value of an 8-bit sRGB byte.
+fn srgb_decode(b: u8) -> f32 {
+    let x = b as f32 / 255.0;
+    if x <= 0.04045 {
+        x / 12.92
+    } else {
+        ((x + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// One shaded preview pass of `scene` at w x h, and the reference's render of it.
+fn preview_and_reference(
+    ctx: &zeno::gpu::GpuContext,
+    scene: &Scene,
+    w: u32,
+    h: u32,
+) -> (zeno::gpu::GpuFrame, zeno::trace::Frame) {
+    let prog = compile(&scene.root, scene.render.max_distance());
+    let mut r = Renderer::new(ctx);
+    r.set_scene(&SceneUpload::new(scene, &prog));
+    r.set_size(w, h);
+    r.render_pass(1);
+    r.present(PresentMode::Shaded, 1.0);
+    let mut opts = RenderOptions::from_scene(scene);
+    opts.width = w;
+    opts.height = h;
+    let c = render(scene, &prog, &opts, &AtomicBool::new(false)).unwrap();
+    (r.read_frame(), c)
 }

@@ -35,7 +35,7 @@ pub const PIPELINE_CACHE: usize = 6;
 /// Most rays one dispatch traces (the largest tile), and the bytes of one ray's march state
 /// (`Ray` in shaders/trace.wgsl).
 const MAX_TILE_RAYS: u64 = (STEP_TILE_MAX * STEP_TILE_MAX) as u64;
-const RAY_STATE_BYTES: u64 = 80;
+const RAY_STATE_BYTES: u64 = 96;
 
 #[derive(Copy, Clone, Debug, PartialEq)]
 pub enum PresentMode {
