@@ -568,14 +568,30 @@ fn on_outline(x: u32, y: u32, lo: u32, hi: u32) -> bool {
         || (y + 1u < F.height && !in_range(HITS[k + F.width].y, lo, hi));
 }
 
-// The selection (F.highlight.xy) and hover (.zw) ranges over a pixel's linear colour: a tint
+// The selection (F.highlight.xy and F.selection) and hover (.zw) ranges over a pixel's
+// linear colour: a tint
 // inside each range, its outline in the accent colour (the selection's drawn last). Pixels
 // outside both ranges keep their colour exactly.
-// needs: in_range, on_outline
+// The selected range (F.highlight.xy, then F.selection's) holding leaf `id`, or an empty one.
+// needs: in_range
+fn selection_of(id: u32) -> vec2<u32> {
+    var r = vec2<u32>(0u, 0u);
+    let a = F.selection[0];
+    let b = F.selection[1];
+    r = select(r, b.zw, in_range(id, b.z, b.w));
+    r = select(r, b.xy, in_range(id, b.x, b.y));
+    r = select(r, a.zw, in_range(id, a.z, a.w));
+    r = select(r, a.xy, in_range(id, a.x, a.y));
+    r = select(r, F.highlight.xy, in_range(id, F.highlight.x, F.highlight.y));
+    return r;
+}
+
+// needs: in_range, on_outline, selection_of
 fn highlight(color: vec3<f32>, x: u32, y: u32) -> vec3<f32> {
     let h = F.highlight;
     let id = HITS[y * F.width + x].y;
-    let sel = in_range(id, h.x, h.y);
+    let range = selection_of(id);
+    let sel = range.x < range.y;
     let hover = in_range(id, h.z, h.w);
     if (!sel && !hover) {
         return color;
@@ -593,7 +609,7 @@ fn highlight(color: vec3<f32>, x: u32, y: u32) -> vec3<f32> {
             c = hover_accent;
         }
     }
-    if (sel && on_outline(x, y, h.x, h.y)) {
+    if (sel && on_outline(x, y, range.x, range.y)) {
         c = sel_accent;
     }
     return c;

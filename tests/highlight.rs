@@ -365,3 +365,39 @@ fn a_new_highlight_costs_one_present_and_no_restart() {
         );
     }
 }
+
+/// A selection of several nodes tints and outlines every one of them (the first through
+/// `set_highlight`, the rest through `set_more_selected`), and nothing else: pixels whose
+/// leaf lies in none of the ranges keep their colour exactly.
+#[test]
+fn every_selected_node_is_highlighted() {
+    let Some(ctx) = context() else { return };
+    let mut r = Renderer::new(&ctx);
+    let scene = scene();
+    let prog = compile(&scene.root, scene.render.max_distance());
+    let sphere = subtree(&prog, node_of(&prog, "sphere") - 1);
+    let boxed = subtree(&prog, node_of(&prog, "box") - 1);
+    let blend = subtree(&prog, node_of(&prog, "blend"));
+    upload(&mut r, &scene, &prog, Code::Culled, 96, 72);
+    r.render_pass(1);
+    r.set_more_selected(&[]);
+    let plain = frame(&mut r, PresentMode::Shaded, [0; 4]);
+    r.set_more_selected(&[boxed, blend]);
+    let lit = frame(&mut r, PresentMode::Shaded, [sphere[0], sphere[1], 0, 0]);
+    let mut changed = [0usize; 3];
+    for k in 0..plain.leaf.len() {
+        let leaf = plain.leaf[k];
+        let px = |f: &GpuFrame| f.rgba[4 * k..4 * k + 3].to_vec();
+        let range = [sphere, boxed, blend]
+            .iter()
+            .position(|[lo, hi]| (*lo..*hi).contains(&leaf));
+        match range {
+            Some(i) => changed[i] += usize::from(px(&lit) != px(&plain)),
+            None => assert_eq!(px(&lit), px(&plain), "pixel {k} (leaf {leaf:#x}) changed"),
+        }
+    }
+    assert!(
+        changed.iter().all(|&n| n > 20),
+        "tinted pixels per selected node: {changed:?}"
+    );
+}

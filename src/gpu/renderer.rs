@@ -402,7 +402,7 @@ pub struct Renderer {
 
 /// How an image is presented: mode, heat scale bits and highlight. A present in another look
 /// converts every pixel.
-type Look = (PresentMode, u32, [u32; 4]);
+type Look = (PresentMode, u32, [u32; 4], [[u32; 4]; 2]);
 
 fn storage(
     device: &wgpu::Device,
@@ -1291,13 +1291,32 @@ impl Renderer {
         self.frame.highlight = [a, b, c, d];
     }
 
+    /// The other selected nodes' ranges, besides the first in [`Renderer::set_highlight`]:
+    /// up to four (the last four given), tinted and outlined as it is.
+    pub fn set_more_selected(&mut self, ranges: &[[u32; 2]]) {
+        let mut flat = [0u32; 8];
+        let keep = &ranges[ranges.len().saturating_sub(4)..];
+        for (i, &[lo, hi]) in keep.iter().enumerate() {
+            if lo < hi {
+                flat[2 * i] = lo;
+                flat[2 * i + 1] = hi;
+            }
+        }
+        self.frame.selection = [
+            [flat[0], flat[1], flat[2], flat[3]],
+            [flat[4], flat[5], flat[6], flat[7]],
+        ];
+    }
+
     fn look(&self, mode: PresentMode, heat_scale: f32) -> Look {
         // The work image alone shows no highlight: changing it there changes nothing.
-        let highlight = match mode {
-            PresentMode::Heat => [0; 4],
-            PresentMode::Shaded | PresentMode::Overlay(_) => self.frame.highlight,
+        let (highlight, more) = match mode {
+            PresentMode::Heat => ([0; 4], [[0; 4]; 2]),
+            PresentMode::Shaded | PresentMode::Overlay(_) => {
+                (self.frame.highlight, self.frame.selection)
+            }
         };
-        (mode, heat_scale.to_bits(), highlight)
+        (mode, heat_scale.to_bits(), highlight, more)
     }
 
     /// Which present pass last wrote the image buffer (it changes with every present).

@@ -642,6 +642,16 @@ impl App {
         h
     }
 
+    /// The other selected nodes' subtrees (besides the primary's in [`App::highlight`]), as
+    /// program index ranges, in the order selected.
+    pub fn more_selected(&self) -> Vec<[u32; 2]> {
+        self.also
+            .iter()
+            .map(|u| self.program_range(Some(*u)))
+            .filter(|[lo, hi]| lo < hi)
+            .collect()
+    }
+
     /// Marches a ray through the scene with its render settings: the evaluator and the
     /// distance to the hit, if it hits (picking and placement).
     fn march_ray(
@@ -908,6 +918,7 @@ impl App {
                 self.doc.scene().render.max_distance(),
             ),
             highlight: self.highlight(),
+            more_selected: self.more_selected(),
             budget: Duration::from_millis(25),
             idle: self.last_input.elapsed() > Duration::from_millis(500),
             status: self.status.clone(),

@@ -59,6 +59,8 @@ pub struct ViewportFrame {
     /// Program index ranges (sel_lo, sel_hi, hover_lo, hover_hi) for
     /// [`Renderer::set_highlight`]: the selection's subtree and the hovered row's node.
     pub highlight: [u32; 4],
+    /// The other selected nodes' ranges ([`Renderer::set_more_selected`]).
+    pub more_selected: Vec<[u32; 2]>,
     /// The whole frame's budget (UI and preview work together).
     pub budget: Duration,
     /// Nobody has touched the window for a while: the preview may take as long per frame
@@ -542,6 +544,7 @@ impl CallbackTrait for ViewportFrame {
         });
         // Before the step: a new highlight makes it present even a converged image.
         res.renderer.set_highlight(self.highlight);
+        res.renderer.set_more_selected(&self.more_selected);
         let waiting = res.revision != self.revision;
         if let Some(img) = &self.stand_in
             && waiting

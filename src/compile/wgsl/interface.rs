@@ -68,6 +68,9 @@ frame! {
     /// Where surfaces fade before the yonder sphere: the bounded content's sphere (xyz, w
     /// its radius; w 0: all content is unbounded; w −1: nothing fades; `trace::yonder`).
     horizon: [f32; 4] => "vec4<f32>",
+    /// Present pass: up to four more selected ranges (lo, hi pairs, as in `highlight`), for
+    /// a selection of several nodes; tinted and outlined as the first.
+    selection: [[u32; 4]; 2] => "array<vec4<u32>, 2>",
 }
 
 /// The buffers of the preview shaders, by binding number.
