@@ -1145,4 +1145,50 @@ fn selection_and_hovered_rows_are_highlighted() {
         (lo..hi).all(|i| (a..b).contains(&i)),
         "the ring is part of it"
     );
+    // Ctrl-click the rock: it becomes the primary selection, and the ring stays highlighted
+    // beside it (the walkthrough saw only the last one tinted).
+    let rock = row(&h, "rock (transform)").center();
+    click_with(&mut h, rock, egui::Modifiers::COMMAND);
+    let [rl, rh, ..] = h.state_mut().highlight();
+    assert_eq!(prog.nodes[rl as usize].type_name, "transform");
+    assert!(rh > rl + 1, "the rock's subtree");
+    assert_eq!(h.state().more_selected(), vec![[lo, hi]], "the ring too");
+}
+
+/// Orbiting does not take the camera under the default scene's floor: a long upward drag in
+/// the viewport (which lowers the eye) stops a hundredth of the distance above it, and a
+/// downward drag then raises it again.
+#[test]
+fn orbiting_stops_above_the_floor() {
+    let Some(mut h) = harness() else { return };
+    h.run_steps(2);
+    let (rect, _) = h.state().viewport_rect.expect("the viewport was laid out");
+    let floor = -0.5;
+    let start = h.state().orbit.camera().eye.y;
+    assert!(start > floor);
+    drag_with(
+        &mut h,
+        rect.center() + egui::vec2(0.0, 150.0),
+        egui::vec2(0.0, -300.0),
+        12,
+        egui::Modifiers::NONE,
+    );
+    let o = h.state().orbit.clone();
+    let eye = o.camera().eye.y;
+    assert!(eye >= floor, "the eye went under the floor: {eye}");
+    assert!(
+        (eye - (floor + 0.01 * o.distance)).abs() < 1e-9,
+        "it stops at the floor: {eye}"
+    );
+    drag_with(
+        &mut h,
+        rect.center(),
+        egui::vec2(0.0, 100.0),
+        5,
+        egui::Modifiers::NONE,
+    );
+    assert!(
+        h.state().orbit.camera().eye.y > eye + 0.1,
+        "and rises again"
+    );
 }

@@ -69,6 +69,20 @@ pub fn ground_height(root: &crate::scene::Node) -> f64 {
         .unwrap_or(0.0)
 }
 
+/// The height of a floor: a plane of the root union (or the root) whose normal points up,
+/// so that everything below it is solid.
+pub fn floor_height(root: &crate::scene::Node) -> Option<f64> {
+    use crate::scene::NodeKind;
+    let floor = |n: &crate::scene::Node| match &n.kind {
+        NodeKind::Plane { normal, offset } if normal.y > 0.999 => Some(*offset),
+        _ => None,
+    };
+    match &root.kind {
+        NodeKind::Union { children } => children.iter().find_map(floor),
+        _ => floor(root),
+    }
+}
+
 /// Grid lines a power of ten apart, about a fifth of the view's distance to its focus or
 /// less (ten minor cells across what the view shows).
 pub fn spacing_for(distance: f64) -> f64 {

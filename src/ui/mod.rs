@@ -804,6 +804,7 @@ impl App {
             rect,
         };
         let (gizmo_owns, hot) = self.gizmo(ui, &response, &view);
+        let before = self.orbit.clone();
         let d = response.drag_delta();
         let shift = ui.input(|i| i.modifiers.shift);
         if gizmo_owns {
@@ -844,6 +845,9 @@ impl App {
             if zi || zo {
                 self.orbit.zoom(if zi { 40.0 } else { -40.0 });
             }
+        }
+        if let Some(floor) = grid::floor_height(&self.doc.scene().root) {
+            self.orbit.stay_above(&before, floor);
         }
         // Any change of view since the last frame (drags here, keys and menus elsewhere)
         // starts the edit-to-frame clock.

@@ -52,6 +52,23 @@ impl Orbit {
         self.pitch = (self.pitch + dy * 0.01).clamp(-1.55, 1.55);
     }
 
+    /// Keeps an orbit that started above the floor at height `floor` (a solid below it)
+    /// from passing under it: below lie only the floor's inside and the sky's back, where a
+    /// new user loses the scene within a short drag. The eye stops a hundredth of the
+    /// distance above it. An orbit that started below (the Bottom view) is left alone.
+    pub fn stay_above(&mut self, before: &Orbit, floor: f64) {
+        let margin = 0.01 * self.distance;
+        let above = |o: &Orbit| o.camera().eye.y >= floor;
+        if !above(before) || above(self) && self.camera().eye.y >= floor + margin {
+            return;
+        }
+        if self.target.y <= floor + margin {
+            return;
+        }
+        let lowest = ((floor + margin - self.target.y) / self.distance).clamp(-1.0, 1.0);
+        self.pitch = self.pitch.max(lowest.asin());
+    }
+
     pub fn pan(&mut self, dx: f64, dy: f64) {
         let c = self.camera();
         let f = (c.target - c.eye).normalize();
