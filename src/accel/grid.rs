@@ -8,7 +8,7 @@
 use super::Accel;
 use super::prune::{Pruned, cost, prune};
 use crate::compile::{Bound, Op, Program};
-use crate::eval::{Local, Locate};
+use crate::eval::{CellBox, Local, Locate, Located};
 use crate::scene::Camera;
 use glam::DVec3;
 use std::collections::HashMap;
@@ -319,13 +319,24 @@ fn program_bytes(p: &Pruned) -> usize {
 
 impl Locate for Grid {
     fn locate(&self, p: DVec3) -> Result<Option<Local<'_>>, f64> {
+        self.locate_in_box(p).0
+    }
+
+    /// A leaf cell's program serves its whole box for good (leaves are never split), so
+    /// its box is returned; cells still serving lookups before their split, and cells far
+    /// from the surface (whose bound depends on p), return none.
+    fn locate_in_box(&self, p: DVec3) -> (Located<'_>, Option<CellBox>) {
         let rel = (p - self.min) / self.side;
         if !(rel.min_element() >= 0.0 && rel.max_element() < 1.0) {
-            return match self.bound {
-                Some(b) => Err(b.distance(p)),
-                None => Ok(None),
-            };
+            return (
+                match self.bound {
+                    Some(b) => Err(b.distance(p)),
+                    None => Ok(None),
+                },
+                None,
+            );
         }
+        let split_after = self.split_after();
         let mut cell = &self.root;
         let mut lo = self.min;
         let mut side = self.side;
@@ -333,7 +344,7 @@ impl Locate for Grid {
         while !cell.leaf {
             // A cell serves its first lookups itself (its program is valid in its ball,
             // which holds the whole cell), and is refined once they would pay for it.
-            if cell.uses.load(Ordering::Relaxed) < self.split_after() {
+            if cell.uses.load(Ordering::Relaxed) < split_after {
                 cell.uses.fetch_add(1, Ordering::Relaxed);
                 break;
             }
@@ -391,8 +402,8 @@ impl Locate for Grid {
         if let Some(v) = cell.far {
             // |v| > 2 ball > |p − centre|: the bound keeps the centre's sign.
             let r = (p - cell.center).length();
-            return Err(if v > 0.0 { v - r } else { v + r });
+            return (Err(if v > 0.0 { v - r } else { v + r }), None);
         }
-        Ok(Some(cell.local()))
+        (Ok(Some(cell.local())), cell.leaf.then_some((lo, side)))
     }
 }

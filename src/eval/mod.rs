@@ -23,6 +23,13 @@ pub struct Local<'p> {
     pub valid_in: Option<(DVec3, f64)>,
 }
 
+/// What a lookup finds at a point: the program to run there (`None`: the scene's own), or a
+/// distance bound proved without evaluating (`Err`).
+pub type Located<'a> = Result<Option<Local<'a>>, f64>;
+
+/// A cell's box: its min corner and side.
+pub type CellBox = (DVec3, f64);
+
 /// Where a spatial acceleration supplies smaller programs than the scene's own (see
 /// `crate::accel`). Lookups must be cheap: they happen once per distance evaluation.
 pub trait Locate: Sync {
@@ -30,6 +37,14 @@ pub trait Locate: Sync {
     /// `Err(v)`: a signed distance bound at `p` proved without evaluating anything (outside
     /// every bound, or far from the surface in a cell whose centre value is known).
     fn locate(&self, p: DVec3) -> Result<Option<Local<'_>>, f64>;
+
+    /// As [`Locate::locate`], with the box (min corner, side) of points that the same answer
+    /// serves for as long as this acceleration lives, where it has one: consecutive samples
+    /// of a ray mostly fall in one cell, so the evaluator keeps the last box and skips the
+    /// lookup inside it.
+    fn locate_in_box(&self, p: DVec3) -> (Located<'_>, Option<CellBox>) {
+        (self.locate(p), None)
+    }
 }
 
 /// Scratch space for evaluating one program; one per thread.
@@ -38,6 +53,8 @@ pub struct Evaluator<'p> {
     locate: Option<&'p dyn Locate>,
     /// While set, `eval` runs this program wherever the point is (see `pin`).
     pinned: Option<Local<'p>>,
+    /// The last lookup's box (min, max) and the program it serves (`Locate::locate_in_box`).
+    last_box: Option<(DVec3, DVec3, Local<'p>)>,
     pts: Vec<DVec3>,
     vals: Vec<f64>,
     cols: Vec<DVec3>,
@@ -54,6 +71,7 @@ impl<'p> Evaluator<'p> {
             prog,
             locate: None,
             pinned: None,
+            last_box: None,
             pts: vec![DVec3::ZERO; prog.n_points],
             vals: vec![0.0; prog.len()],
             // Colours only where `eval_color` is used (pruning evaluates values alone).
@@ -85,18 +103,27 @@ impl<'p> Evaluator<'p> {
 
     /// The program to run at `p`: the pinned one, the `Locate`'s, or the evaluator's own.
     /// `Err(v)`: a bound proves the signed value `v`, so nothing needs evaluating.
-    fn local_at(&self, p: DVec3) -> Result<Local<'p>, f64> {
+    fn local_at(&mut self, p: DVec3) -> Result<Local<'p>, f64> {
         if let Some(local) = self.pinned {
+            return Ok(local);
+        }
+        if let Some((lo, hi, local)) = self.last_box
+            && p.cmpge(lo).all()
+            && p.cmplt(hi).all()
+        {
             return Ok(local);
         }
         let own = Local {
             prog: self.prog,
             valid_in: None,
         };
-        match self.locate {
-            Some(l) => l.locate(p).map(|found| found.unwrap_or(own)),
-            None => Ok(own),
-        }
+        let Some(l) = self.locate else {
+            return Ok(own);
+        };
+        let (found, cell) = l.locate_in_box(p);
+        let local = found?.unwrap_or(own);
+        self.last_box = cell.map(|(lo, side)| (lo, lo + DVec3::splat(side), local));
+        Ok(local)
     }
 
     /// The root's signed distance bound at `p`.
