@@ -660,13 +660,17 @@ pub fn export_frame(app: &App, ui: &egui::Ui, rect: egui::Rect) {
         egui::Stroke::new(1.0, egui::Color32::from_gray(220)),
         egui::StrokeKind::Outside,
     );
-    painter.text(
-        frame.left_bottom() + egui::vec2(4.0, -4.0),
-        egui::Align2::LEFT_BOTTOM,
+    // The label sits inside the frame, over the picture: on a dark backing, so that it
+    // reads over a light floor as well as over the sky.
+    let galley = painter.layout_no_wrap(
         format!("export {} x {}", s.width, s.height),
         egui::FontId::proportional(11.0),
-        egui::Color32::from_gray(220),
+        egui::Color32::from_gray(230),
     );
+    let at = frame.left_bottom() + egui::vec2(6.0, -6.0 - galley.size().y);
+    let backing = egui::Rect::from_min_size(at, galley.size()).expand(3.0);
+    painter.rect_filled(backing, 3.0, egui::Color32::from_black_alpha(170));
+    painter.galley(at, galley, egui::Color32::from_gray(230));
 }
 
 /// A one-line path prompt: focused, with its text selected when it opens.
