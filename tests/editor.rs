@@ -1152,7 +1152,11 @@ fn selection_and_hovered_rows_are_highlighted() {
     let [rl, rh, ..] = h.state_mut().highlight();
     assert_eq!(prog.nodes[rl as usize].type_name, "transform");
     assert!(rh > rl + 1, "the rock's subtree");
-    assert_eq!(h.state().more_selected(), vec![[lo, hi]], "the ring too");
+    assert_eq!(
+        h.state_mut().more_selected(),
+        vec![[lo, hi]],
+        "the ring too"
+    );
 }
 
 /// Orbiting does not take the camera under the default scene's floor: a long upward drag in

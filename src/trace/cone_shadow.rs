@@ -2,6 +2,7 @@
 //! pixel's footprint toward a light, and the part of the footprint occluders cover, which
 //! the plain shadow ray's yes-or-no cannot tell (it leaves shadow edges jagged).
 
+use super::golden::golden_min;
 use crate::eval::blend::disk_coverage;
 use crate::eval::{Evaluator, gradient};
 use glam::DVec3;
@@ -182,36 +183,6 @@ fn valley(
     best: (f64, f64),
 ) -> (f64, f64) {
     golden_min(|s| ev.eval_scene(o + dir * s), bracket, best)
-}
-
-/// The minimum of `f` over `(lo, hi)` by golden-section steps (f unimodal there, to first
-/// order, as along a near miss's short chord), or `best` (s, f(s)) if nothing lower is found.
-pub fn golden_min(
-    mut f: impl FnMut(f64) -> f64,
-    (mut lo, mut hi): (f64, f64),
-    mut best: (f64, f64),
-) -> (f64, f64) {
-    const G: f64 = 0.618_033_988_749_895;
-    let mut a = hi - G * (hi - lo);
-    let mut b = lo + G * (hi - lo);
-    let (mut fa, mut fb) = (f(a), f(b));
-    for _ in 0..10 {
-        if fa < fb {
-            (hi, b, fb) = (b, a, fa);
-            a = hi - G * (hi - lo);
-            fa = f(a);
-        } else {
-            (lo, a, fa) = (a, b, fb);
-            b = lo + G * (hi - lo);
-            fb = f(b);
-        }
-    }
-    for (s, v) in [(a, fa), (b, fb)] {
-        if v.is_finite() && v < best.1 {
-            best = (s, v);
-        }
-    }
-    best
 }
 
 #[cfg(test)]

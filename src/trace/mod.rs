@@ -5,6 +5,7 @@ pub mod aa;
 pub mod camera;
 pub mod cone_shadow;
 pub mod decide;
+pub mod golden;
 pub mod list_march;
 pub mod march;
 pub mod render;

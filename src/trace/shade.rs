@@ -2,7 +2,8 @@
 //! with hard shadows or soft shadows whose penumbra is the minimum of d / (k t) along the
 //! shadow ray.
 
-use super::cone_shadow::{Bundle, cone_shadow, golden_min};
+use super::cone_shadow::{Bundle, cone_shadow};
+use super::golden::golden_min;
 use super::march::MarchParams;
 use super::segment_march::SegmentMarch;
 use super::tracer::Tracer;

@@ -74,6 +74,9 @@ const PREFS_KEY: &str = "zeno-prefs";
 /// hovered node's identities.
 type HighlightKey = (u64, Option<u64>, Option<u64>);
 
+/// What the other selected nodes' ranges depend on: the revision and their identities.
+type MoreSelectedKey = (u64, Vec<u64>);
+
 /// A view along an axis, on a number-row key (Blender's numpad keys), Ctrl for the opposite.
 pub struct ViewPreset {
     pub name: &'static str,
@@ -168,6 +171,9 @@ pub struct App {
     /// The preview's highlight ranges and what they were computed from (revision, selected
     /// and hovered identities): recomputed only when one changes.
     highlight: Option<(HighlightKey, [u32; 4])>,
+    /// The other selected nodes' ranges and what they were computed from (revision and
+    /// their identities), likewise.
+    more_selected_cache: Option<(MoreSelectedKey, Vec<[u32; 2]>)>,
 }
 
 impl App {
@@ -262,6 +268,7 @@ impl App {
             last_orbit: None,
             last_input: Instant::now(),
             highlight: None,
+            more_selected_cache: None,
         }
     }
 
@@ -644,12 +651,22 @@ impl App {
 
     /// The other selected nodes' subtrees (besides the primary's in [`App::highlight`]), as
     /// program index ranges, in the order selected.
-    pub fn more_selected(&self) -> Vec<[u32; 2]> {
-        self.also
+    pub fn more_selected(&mut self) -> Vec<[u32; 2]> {
+        if let Some(((rev, also), ranges)) = &self.more_selected_cache
+            && *rev == self.upload_revision
+            && *also == self.also
+        {
+            return ranges.clone();
+        }
+        let ranges: Vec<[u32; 2]> = self
+            .also
             .iter()
             .map(|u| self.program_range(Some(*u)))
             .filter(|[lo, hi]| lo < hi)
-            .collect()
+            .collect();
+        let key = (self.upload_revision, self.also.clone());
+        self.more_selected_cache = Some((key, ranges.clone()));
+        ranges
     }
 
     /// Marches a ray through the scene with its render settings: the evaluator and the
