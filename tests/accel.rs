@@ -167,6 +167,7 @@ fn local_soft_object_bounds_are_distance_bounds() {
         let p = prune(&prog, c, r, true);
         let local = zeno::eval::Local {
             prog: &p.prog,
+            tape: None,
             valid_in: p.local.then_some((c, r)),
         };
         struct One<'a>(zeno::eval::Local<'a>);
@@ -526,5 +527,67 @@ fn the_octree_keeps_its_byte_budget_and_its_values() {
             "budget {budget}: {} bytes held",
             grid.bytes_held()
         );
+    }
+}
+
+/// A tape (the octree cells' compact form of a program) evaluates as its program does, on
+/// random trees of every node kind, on programs pruned from them and on every asset. The
+/// fused spheres differ by rounding alone: |p − t| − s r against s (|R⁻¹ (p − t) / s| − r),
+/// a few ulps of |p − t|.
+#[test]
+fn tapes_evaluate_as_their_programs_do() {
+    use std::sync::Arc;
+    use zeno::eval::tape::{Pool, Tape};
+    let check = |what: &str, prog: &Program, tape: &Tape, x: DVec3| {
+        let a = Evaluator::new(prog).eval(x);
+        let b = tape.run(x, &mut Vec::new(), &mut Vec::new());
+        let tol = 1e-12 * (1.0 + a.abs() + x.length());
+        assert!(
+            (a - b).abs() <= tol || (a.is_nan() && b.is_nan()) || a == b,
+            "{what}: tape {b} vs program {a} at {x}"
+        );
+    };
+    let mut rng = SplitMix64::new(63);
+    for case in 0..300 {
+        let root = random_tree(2 + case % 60, &mut rng, &mut Ids(1));
+        let prog = compile(&root, 50.0);
+        let pool = Arc::new(Pool::new(&prog));
+        let whole: Vec<u32> = (0..prog.len() as u32).collect();
+        let tape = Tape::new(&prog, &whole, &pool);
+        assert_eq!(tape.nodes(), prog.len());
+        for _ in 0..20 {
+            let x = DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 2.0;
+            check(&format!("case {case}"), &prog, &tape, x);
+        }
+        let c = DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 1.5;
+        let r = rng.range(0.02, 1.0);
+        let p = prune(&prog, c, r, false);
+        let tape = Tape::new(&p.prog, &p.origin, &pool);
+        for _ in 0..20 {
+            let x = in_ball(&mut rng, c, r);
+            check(&format!("case {case} pruned"), &p.prog, &tape, x);
+        }
+    }
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes");
+    for e in std::fs::read_dir(dir).unwrap() {
+        let path = e.unwrap().path();
+        let scene = load_file(&path).expect("asset loads");
+        let prog = compile(&scene.root, scene.render.max_distance());
+        let pool = Arc::new(Pool::new(&prog));
+        let whole: Vec<u32> = (0..prog.len() as u32).collect();
+        let tape = Tape::new(&prog, &whole, &pool);
+        let (c, r) = prog
+            .root()
+            .info
+            .bound
+            .map_or((DVec3::ZERO, 5.0), |b| (b.center, 1.5 * b.radius));
+        for _ in 0..200 {
+            check(
+                &path.display().to_string(),
+                &prog,
+                &tape,
+                in_ball(&mut rng, c, r),
+            );
+        }
     }
 }

@@ -8,6 +8,7 @@
 use super::Accel;
 use super::prune::{Pruned, cost, prune};
 use crate::compile::{Bound, Op, Program};
+use crate::eval::tape::{Pool, Tape};
 use crate::eval::{CellBox, Local, Locate, Located};
 use crate::scene::Camera;
 use glam::DVec3;
@@ -41,10 +42,23 @@ const SHARE_FROM: usize = 64;
 /// of the molecule whose rays then made 59 M node evaluations in all.
 pub const SPLIT_AFTER: u32 = 16;
 
+/// A cell's program, and its tape for values.
+struct CellProgram {
+    pruned: Pruned,
+    tape: Tape,
+}
+
+impl CellProgram {
+    fn new(pruned: Pruned, pool: &Arc<Pool>) -> CellProgram {
+        let tape = Tape::new(&pruned.prog, &pruned.origin, pool);
+        CellProgram { pruned, tape }
+    }
+}
+
 struct Cell {
     /// Shared with the parent where pruning did not halve it (see `Cell::new`), so memory
     /// follows the number of programs that pay for it.
-    pruned: Arc<Pruned>,
+    pruned: Arc<CellProgram>,
     /// `cost(&pruned.prog)`, kept for the children's sharing and saturation tests.
     cost: usize,
     center: DVec3,
@@ -64,7 +78,7 @@ struct Cell {
 impl Cell {
     /// The cell at `at` (centre, side), pruned from `parent`'s program of cost `parent_cost`.
     fn new(
-        (parent, parent_cost): (&Arc<Pruned>, usize),
+        (parent, parent_cost): (&Arc<CellProgram>, usize),
         (scene, programs): (&Program, &Programs),
         at: (DVec3, f64),
         (depth, max_depth): (u32, u32),
@@ -72,10 +86,11 @@ impl Cell {
     ) -> Cell {
         let (center, side) = at;
         let ball = side * 0.5 * 3f64.sqrt() * BALL;
-        if !local && !parent.local {
+        let up = &parent.pruned;
+        if !local && !up.local {
             // Where the surface is farther than twice the ball, lookups answer from the
             // centre value alone: no program is built or held.
-            let v = crate::eval::Evaluator::new(&parent.prog).eval(center);
+            let v = parent.tape.run(center, &mut Vec::new(), &mut Vec::new());
             if v.is_finite() && v.abs() > 2.0 * ball {
                 return Cell {
                     pruned: parent.clone(),
@@ -90,12 +105,11 @@ impl Cell {
                 };
             }
         }
-        let mut pruned = prune(&parent.prog, center, ball, local);
+        let mut pruned = prune(&up.prog, center, ball, local);
         // The scene's indices of the nodes kept: they name the program (see `Programs`).
         for o in &mut pruned.origin {
-            *o = parent.origin[*o as usize];
+            *o = up.origin[*o as usize];
         }
-        let mut pruned = Arc::new(pruned);
         let clear = empty_soft_clearance(scene, &pruned.prog, center);
         let c = cost(&pruned.prog);
         let center_value = pruned.center_value;
@@ -106,19 +120,17 @@ impl Cell {
         // every middle level filled the budget. Molecule at 512x512 within 256 MB: 38.2 s
         // with a program per cell, 42.6 s sharing until a half, 29.5 s until a quarter,
         // 33.6 s until an eighth.
-        let shared = pruned.local == parent.local
+        let shared = pruned.local == up.local
             && if parent_cost >= SHARE_FROM {
                 4 * c > parent_cost
             } else {
                 c == parent_cost
             };
-        let shared = if shared {
-            pruned = parent.clone();
-            true
+        let (pruned, shared) = if shared {
+            (parent.clone(), true)
         } else {
             let (held, new) = programs.intern(pruned);
-            pruned = held;
-            !new
+            (held, !new)
         };
         // Where the surface is farther than the ball, a ray crosses the cell in a step or two:
         // smaller cells would not be used enough to pay for their pruning.
@@ -127,7 +139,7 @@ impl Cell {
         // more to build than they save.
         let saturated = depth + MAX_DEPTH >= 6 + max_depth && 4 * c > 3 * parent_cost;
         let leaf = depth >= max_depth || c <= LEAF_COST || far || saturated || clear.is_some();
-        let far = (far && !parent.local && center_value.is_finite())
+        let far = (far && !up.local && center_value.is_finite())
             .then_some(center_value)
             .or(clear);
         Cell {
@@ -145,8 +157,9 @@ impl Cell {
 
     fn local(&self) -> Local<'_> {
         Local {
-            prog: &self.pruned.prog,
-            valid_in: self.pruned.local.then_some((self.center, self.ball)),
+            prog: &self.pruned.pruned.prog,
+            tape: Some(&self.pruned.tape),
+            valid_in: self.pruned.pruned.local.then_some((self.center, self.ball)),
         }
     }
 }
@@ -213,18 +226,19 @@ impl Grid {
             }
         };
         let side = 2.0 * half;
-        let programs = Programs::default();
+        let programs = Programs::new(prog);
+        let whole = Pruned {
+            prog: prog.clone(),
+            local: false,
+            center_value: f64::INFINITY,
+            origin: (0..prog.code.len() as u32).collect(),
+        };
         Grid {
             min: center - DVec3::splat(half),
             side,
             root: Cell::new(
                 (
-                    &Arc::new(Pruned {
-                        prog: prog.clone(),
-                        local: false,
-                        center_value: f64::INFINITY,
-                        origin: (0..prog.code.len() as u32).collect(),
-                    }),
+                    &Arc::new(CellProgram::new(whole, &programs.pool)),
                     cost(prog),
                 ),
                 (prog, &programs),
@@ -287,32 +301,52 @@ fn empty_soft_clearance(scene: &Program, cell: &Program, center: DVec3) -> Optio
 /// The cells' programs by their identity (`Pruned::key`), so that cells whose pruning keeps
 /// the same nodes share one program (neighbouring cells of the molecule keep the same few
 /// spheres). Locally valid programs hold only in their own ball and are never shared.
-#[derive(Default)]
 struct Programs {
-    by_key: Mutex<HashMap<Vec<u32>, Arc<Pruned>>>,
+    by_key: Mutex<HashMap<Vec<u32>, Arc<CellProgram>>>,
+    /// The scene's constants, which every tape reads.
+    pool: Arc<Pool>,
 }
 
 impl Programs {
-    /// The program equal to `p` that a cell already holds, or `p` itself, and whether it is
-    /// new.
-    fn intern(&self, p: Arc<Pruned>) -> (Arc<Pruned>, bool) {
+    fn new(scene: &Program) -> Programs {
+        Programs {
+            by_key: Mutex::default(),
+            pool: Arc::new(Pool::new(scene)),
+        }
+    }
+
+    /// The program equal to `p` that a cell already holds, or `p` itself with its tape, and
+    /// whether it is new.
+    fn intern(&self, p: Pruned) -> (Arc<CellProgram>, bool) {
         if p.local {
-            return (p, true);
+            return (Arc::new(CellProgram::new(p, &self.pool)), true);
         }
-        let mut map = self.by_key.lock().unwrap_or_else(|e| e.into_inner());
-        match map.entry(p.key()) {
+        let key = p.key();
+        if let Some(held) = self.lock().get(&key) {
+            return (held.clone(), false);
+        }
+        // The tape is built outside the lock; a duplicate built meanwhile by another thread
+        // gives way to the first.
+        let made = Arc::new(CellProgram::new(p, &self.pool));
+        match self.lock().entry(key) {
             Entry::Occupied(held) => (held.get().clone(), false),
-            Entry::Vacant(slot) => (slot.insert(p).clone(), true),
+            Entry::Vacant(slot) => (slot.insert(made).clone(), true),
         }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<Vec<u32>, Arc<CellProgram>>> {
+        self.by_key.lock().unwrap_or_else(|e| e.into_inner())
     }
 }
 
 /// What a cell's own program holds in memory (the ops are shared with the scene's), with
 /// its key in `Programs`.
-fn program_bytes(p: &Pruned) -> usize {
+fn program_bytes(held: &CellProgram) -> usize {
     use std::mem::size_of;
+    let p = &held.pruned;
     let prog = &p.prog;
-    size_of::<Pruned>()
+    held.tape.bytes()
+        + size_of::<Pruned>()
         + prog.code.len() * size_of::<crate::compile::Instr>()
         + (prog.children.len() + prog.domain.len() + 2 * p.origin.len()) * size_of::<u32>()
 }

@@ -7,6 +7,7 @@ pub mod deform;
 pub mod noise;
 pub mod prims;
 mod shapes;
+pub mod tape;
 
 pub use shapes::bezier as bezier_point;
 
@@ -16,7 +17,11 @@ use glam::DVec3;
 /// The program that stands for the whole scene near a point (a spatial acceleration's cell).
 #[derive(Copy, Clone)]
 pub struct Local<'p> {
+    /// The program for colours (and for values where there is no tape). It may be larger
+    /// than `tape`'s (a cell's parent's), but equals the scene's wherever `tape` is used.
     pub prog: &'p Program,
+    /// The compact form of the cell's own program, for values.
+    pub tape: Option<&'p tape::Tape>,
     /// The program's value is a distance bound only inside this ball (centre, radius): outside
     /// it, the evaluator caps the value at the distance to the ball's boundary. `None`: the
     /// program equals the scene's everywhere it is used, so no cap is needed.
@@ -115,6 +120,7 @@ impl<'p> Evaluator<'p> {
         }
         let own = Local {
             prog: self.prog,
+            tape: None,
             valid_in: None,
         };
         let Some(l) = self.locate else {
@@ -131,8 +137,17 @@ impl<'p> Evaluator<'p> {
         self.evaluations += 1;
         match self.local_at(p) {
             Ok(local) => {
-                self.run_on(local.prog, p);
-                cap(self.vals[0], local.valid_in, p)
+                let v = match local.tape {
+                    Some(t) => {
+                        self.node_evaluations += t.nodes() as u64;
+                        t.run(p, &mut self.vals, &mut self.pts)
+                    }
+                    None => {
+                        self.run_on(local.prog, p);
+                        self.vals[0]
+                    }
+                };
+                cap(v, local.valid_in, p)
             }
             Err(d) => d,
         }
@@ -183,8 +198,9 @@ impl<'p> Evaluator<'p> {
     pub fn eval_color_cone(&mut self, p: DVec3, cone: f64) -> (f64, DVec3) {
         self.evaluations += 1;
         // Colours need the node values, so a point a bound skips is evaluated in full.
-        let Local { prog, valid_in } = self.local_at(p).unwrap_or(Local {
+        let Local { prog, valid_in, .. } = self.local_at(p).unwrap_or(Local {
             prog: self.prog,
+            tape: None,
             valid_in: None,
         });
         self.run_on(prog, p);

@@ -1,0 +1,353 @@
+//! Compact tapes: a program flattened for value evaluation alone, so that the octree's
+//! thousands of cell programs cost little memory and evaluate without chasing pointers.
+//!
+//! A [`Tape`] is two arrays of 16-byte [`Step`]s: the point maps of the domain operations
+//! (preorder), then the value steps, each after its operands (the last is the root). A step
+//! names its operands by step index and its numbers by an offset into a [`Pool`] of
+//! constants built once per scene and shared by every tape pruned from it, indexed by the
+//! scene's node indices (a pruned program's `origin`). The common nodes get their own step
+//! kinds (spheres, translations, hard CSG, polynomial smooth unions); a translated or
+//! rigidly transformed sphere is one step, |p − c| − s r, since rotation keeps lengths. Every
+//! other node runs the evaluator's own code through its `Op`, so a tape evaluates exactly as
+//! its program does (to rounding in the fused spheres).
+
+use super::{blend, deform, shapes};
+use crate::compile::{Op, Prim, Program};
+use crate::scene::{BlendMode, BlendOp};
+use glam::DVec3;
+use std::sync::Arc;
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+#[repr(u8)]
+enum Kind {
+    /// `pts[b] = pts[a] − pool[c..c + 3]`.
+    MapTranslate,
+    /// `pts[b] = map_point(ops[c], pts[a])`.
+    MapOp,
+    /// `|pts[a] − pool[c..c + 3]| − pool[c + 3]`: a translated or transformed sphere.
+    SphereAt,
+    /// `|pts[a]| − pool[c]`.
+    Sphere,
+    /// `primitive(ops[c], pts[a])`.
+    Leaf,
+    Min,
+    Max,
+    /// `max(a, −b)`: hard difference.
+    Difference,
+    Negate,
+    /// `a − pool[c]`.
+    Offset,
+    /// `|a| − pool[c]`.
+    Shell,
+    /// `a · pool[c]`.
+    Scale,
+    /// Polynomial smooth union of steps `a` and `b`, reach `pool[c]`, `pool[c + 1]` = 1/(4r).
+    SminPoly,
+    /// One step of the fold of the blend `ops[c]`.
+    Blend,
+    /// `a` times the Lipschitz normalisation of the blend `ops[c]`.
+    BlendEnd,
+    /// `deform::value(ops[c], pts[b], a)`: the other domain operations and displacements.
+    Value,
+    /// +∞: a fold of no children.
+    Infinity,
+}
+
+/// One instruction: 16 bytes.
+#[derive(Copy, Clone, Debug)]
+pub struct Step {
+    kind: Kind,
+    a: u32,
+    b: u32,
+    c: u32,
+}
+
+const _: () = assert!(std::mem::size_of::<Step>() == 16);
+
+/// The constants of a scene's nodes, shared by every tape pruned from it.
+#[derive(Debug, Default)]
+pub struct Pool {
+    consts: Vec<f64>,
+    /// Per scene node, the offset of its constants (`u32::MAX`: none).
+    at: Vec<u32>,
+}
+
+/// A sphere under a translation or rigid transform (one child): its centre and the radius
+/// in the parent's space.
+fn fused_sphere(op: &Op, kid: &Op) -> Option<(DVec3, f64)> {
+    let Op::Prim(Prim::Sphere { r }) = kid else {
+        return None;
+    };
+    match op {
+        Op::Translate { t } => Some((*t, *r)),
+        Op::Transform { t, s, .. } => Some((*t, s * r)),
+        _ => None,
+    }
+}
+
+impl Pool {
+    pub fn new(scene: &Program) -> Pool {
+        let mut pool = Pool {
+            consts: Vec::new(),
+            at: vec![u32::MAX; scene.len()],
+        };
+        for i in 0..scene.len() {
+            let op = &*scene.code[i].op;
+            let kids = scene.kids(i);
+            let mut put = |vals: &[f64]| {
+                pool.at[i] = pool.consts.len() as u32;
+                pool.consts.extend_from_slice(vals);
+            };
+            let fused = match kids {
+                [k] => fused_sphere(op, &scene.code[*k as usize].op),
+                _ => None,
+            };
+            match (op, fused) {
+                (_, Some((c, r))) => put(&[c.x, c.y, c.z, r]),
+                (Op::Translate { t }, None) => put(&[t.x, t.y, t.z]),
+                (Op::Prim(Prim::Sphere { r }), _) => put(&[*r]),
+                (
+                    Op::Blend {
+                        r,
+                        mode: BlendMode::Polynomial,
+                        op: BlendOp::Union,
+                        inv_lip,
+                        ..
+                    },
+                    _,
+                ) => put(&[*r, 0.25 / r, *inv_lip]),
+                (Op::Offset { d }, _) => put(&[*d]),
+                (Op::Shell { t }, _) => put(&[*t]),
+                _ => {}
+            }
+        }
+        pool
+    }
+
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        (self.consts.len() * 8) + self.at.len() * 4
+    }
+}
+
+/// A program flattened for value evaluation (see the module's documentation).
+#[derive(Debug)]
+pub struct Tape {
+    maps: Box<[Step]>,
+    steps: Box<[Step]>,
+    /// The ops of the nodes without a step kind of their own.
+    ops: Box<[Arc<Op>]>,
+    pool: Arc<Pool>,
+    /// Point slots the program uses.
+    n_points: u32,
+    /// Nodes of the program: what one evaluation counts as node evaluations.
+    nodes: u32,
+    /// The step holding the root's value.
+    root: u32,
+}
+
+impl Tape {
+    /// The tape of `prog`, whose node `i` is the scene's node `origin[i]` (the scene `pool`
+    /// was built from).
+    pub fn new(prog: &Program, origin: &[u32], pool: &Arc<Pool>) -> Tape {
+        let n = prog.len();
+        let mut ops: Vec<Arc<Op>> = Vec::new();
+        let mut op_index = |op: &Arc<Op>| {
+            ops.push(op.clone());
+            (ops.len() - 1) as u32
+        };
+        let at = |i: usize| pool.at[origin[i] as usize];
+        // A sphere fused into its parent: no step of its own, and its parent needs no map.
+        let mut fused = vec![false; n];
+        for i in 0..n {
+            if let [k] = prog.kids(i)
+                && fused_sphere(&prog.code[i].op, &prog.code[*k as usize].op).is_some()
+                && at(i) != u32::MAX
+            {
+                fused[i] = true;
+                fused[*k as usize] = true;
+            }
+        }
+        let mut maps = Vec::new();
+        for &i in &prog.domain {
+            let i = i as usize;
+            if fused[i] {
+                continue;
+            }
+            let ins = &prog.code[i];
+            let (kind, c) = match &*ins.op {
+                Op::Translate { .. } if at(i) != u32::MAX => (Kind::MapTranslate, at(i)),
+                _ => (Kind::MapOp, op_index(&ins.op)),
+            };
+            maps.push(Step {
+                kind,
+                a: ins.pt_in,
+                b: ins.pt_out,
+                c,
+            });
+        }
+        let mut steps: Vec<Step> = Vec::with_capacity(n);
+        // The step holding each node's value.
+        let mut slot = vec![u32::MAX; n];
+        for i in (0..n).rev() {
+            let ins = &prog.code[i];
+            let kids = prog.kids(i);
+            let mut push = |kind, a, b, c| {
+                steps.push(Step { kind, a, b, c });
+                (steps.len() - 1) as u32
+            };
+            let op = &*ins.op;
+            if fused[i] && kids.is_empty() {
+                continue;
+            }
+            if fused[i] {
+                slot[i] = push(Kind::SphereAt, ins.pt_in, 0, at(i));
+                continue;
+            }
+            let v = |k: &u32| slot[*k as usize];
+            slot[i] = match op {
+                Op::Prim(Prim::Sphere { .. }) if at(i) != u32::MAX => {
+                    push(Kind::Sphere, ins.pt_in, 0, at(i))
+                }
+                _ if kids.is_empty() => {
+                    let c = op_index(&ins.op);
+                    push(Kind::Leaf, ins.pt_in, 0, c)
+                }
+                Op::Union | Op::Intersection | Op::Difference | Op::Blend { .. } => {
+                    let (kind, c) = match op {
+                        Op::Union => (Kind::Min, 0),
+                        Op::Intersection => (Kind::Max, 0),
+                        Op::Difference => (Kind::Difference, 0),
+                        Op::Blend {
+                            mode: BlendMode::Polynomial,
+                            op: BlendOp::Union,
+                            ..
+                        } if at(i) != u32::MAX => (Kind::SminPoly, at(i)),
+                        _ => (Kind::Blend, op_index(&ins.op)),
+                    };
+                    let mut acc = v(&kids[0]);
+                    for k in &kids[1..] {
+                        acc = push(kind, acc, v(k), c);
+                    }
+                    match (kind, op) {
+                        (Kind::SminPoly, Op::Blend { inv_lip, .. }) if *inv_lip != 1.0 => {
+                            push(Kind::Scale, acc, 0, c + 2)
+                        }
+                        (Kind::Blend, Op::Blend { inv_lip, .. }) if *inv_lip != 1.0 => {
+                            push(Kind::BlendEnd, acc, 0, c)
+                        }
+                        // A fold of one child is that child: the same step serves both.
+                        _ => acc,
+                    }
+                }
+                Op::Complement => push(Kind::Negate, v(&kids[0]), 0, 0),
+                Op::Offset { .. } if at(i) != u32::MAX => push(Kind::Offset, v(&kids[0]), 0, at(i)),
+                Op::Shell { .. } if at(i) != u32::MAX => push(Kind::Shell, v(&kids[0]), 0, at(i)),
+                Op::Translate { .. } | Op::Mirror { .. } => v(&kids[0]),
+                _ => {
+                    let c = op_index(&ins.op);
+                    push(Kind::Value, v(&kids[0]), ins.pt_in, c)
+                }
+            };
+        }
+        let root = match slot.first() {
+            Some(&r) if r != u32::MAX => r,
+            _ => {
+                steps.push(Step {
+                    kind: Kind::Infinity,
+                    a: 0,
+                    b: 0,
+                    c: 0,
+                });
+                (steps.len() - 1) as u32
+            }
+        };
+        Tape {
+            maps: maps.into(),
+            steps: steps.into(),
+            ops: ops.into(),
+            pool: pool.clone(),
+            n_points: prog.n_points as u32,
+            nodes: n as u32,
+            root,
+        }
+    }
+
+    /// Node evaluations one run counts (the program's nodes).
+    pub fn nodes(&self) -> usize {
+        self.nodes as usize
+    }
+
+    /// Bytes held by this tape (the pool is the scene's, shared).
+    pub fn bytes(&self) -> usize {
+        use std::mem::size_of;
+        size_of::<Tape>()
+            + (self.maps.len() + self.steps.len()) * size_of::<Step>()
+            + self.ops.len() * size_of::<Arc<Op>>()
+    }
+
+    /// The root's value at `p`, with `vals` and `pts` as scratch.
+    pub fn run(&self, p: DVec3, vals: &mut Vec<f64>, pts: &mut Vec<DVec3>) -> f64 {
+        if vals.len() < self.steps.len() {
+            vals.resize(self.steps.len(), 0.0);
+        }
+        if pts.len() < self.n_points as usize {
+            pts.resize(self.n_points as usize, DVec3::ZERO);
+        }
+        let k = &self.pool.consts[..];
+        let c3 = |c: u32| {
+            let c = c as usize;
+            DVec3::new(k[c], k[c + 1], k[c + 2])
+        };
+        pts[0] = p;
+        for s in self.maps.iter() {
+            let q = pts[s.a as usize];
+            pts[s.b as usize] = match s.kind {
+                Kind::MapTranslate => q - c3(s.c),
+                _ => deform::map_point(&self.ops[s.c as usize], q),
+            };
+        }
+        let vals = &mut vals[..self.steps.len()];
+        for i in 0..self.steps.len() {
+            let s = self.steps[i];
+            let a = || vals[s.a as usize];
+            let v = match s.kind {
+                Kind::SphereAt => (pts[s.a as usize] - c3(s.c)).length() - k[s.c as usize + 3],
+                Kind::Sphere => pts[s.a as usize].length() - k[s.c as usize],
+                Kind::SminPoly => {
+                    let (x, y) = (a(), vals[s.b as usize]);
+                    let r = k[s.c as usize];
+                    let h = (r - (x - y).abs()).max(0.0);
+                    x.min(y) - h * h * k[s.c as usize + 1]
+                }
+                Kind::Min => a().min(vals[s.b as usize]),
+                Kind::Max => a().max(vals[s.b as usize]),
+                Kind::Difference => a().max(-vals[s.b as usize]),
+                Kind::Negate => -a(),
+                Kind::Offset => a() - k[s.c as usize],
+                Kind::Shell => a().abs() - k[s.c as usize],
+                Kind::Scale => a() * k[s.c as usize],
+                Kind::Leaf => shapes::primitive(&self.ops[s.c as usize], pts[s.a as usize]),
+                Kind::Blend => match &*self.ops[s.c as usize] {
+                    Op::Blend {
+                        r,
+                        mode,
+                        degree,
+                        op,
+                        ..
+                    } => blend::blend2(*mode, *op, a(), vals[s.b as usize], *r, *degree),
+                    _ => f64::NAN,
+                },
+                Kind::BlendEnd => match &*self.ops[s.c as usize] {
+                    Op::Blend { inv_lip, .. } => a() * inv_lip,
+                    _ => f64::NAN,
+                },
+                Kind::Value => deform::value(&self.ops[s.c as usize], pts[s.b as usize], a()),
+                Kind::Infinity => f64::INFINITY,
+                Kind::MapTranslate | Kind::MapOp => f64::NAN,
+            };
+            vals[i] = v;
+        }
+        vals[self.root as usize]
+    }
+}
