@@ -4,7 +4,8 @@
 
 use glam::DVec3;
 use std::sync::atomic::AtomicBool;
-use zeno::accel::{Accel, prune::prune};
+use zeno::accel::Accel;
+use zeno::accel::prune::{prune, restrict, subtree_ends};
 use zeno::compile::{Program, compile};
 use zeno::eval::Evaluator;
 use zeno::scene::random::{Ids, random_tree};
@@ -92,6 +93,15 @@ fn pruned_programs_equal_the_program_in_their_ball() {
             let r = rng.range(0.02, 1.0);
             let p = prune(&prog, c, r, false);
             assert!(!p.local);
+            // The octree rebuilds cell programs from the nodes they keep.
+            let rebuilt = restrict(&prog, &subtree_ends(&prog), &p.origin);
+            assert_eq!(rebuilt.children, p.prog.children, "case {case}");
+            assert_eq!(rebuilt.domain, p.prog.domain, "case {case}");
+            for (x, y) in rebuilt.code.iter().zip(&p.prog.code) {
+                assert!(std::sync::Arc::ptr_eq(&x.op, &y.op), "case {case}");
+                assert_eq!((x.kids, x.pt_in, x.pt_out), (y.kids, y.pt_in, y.pt_out));
+            }
+            assert_eq!(rebuilt.code.len(), p.prog.code.len());
             total += 1;
             smaller += (p.prog.code.len() < prog.code.len()) as usize;
             let mut ev = Evaluator::new(&p.prog);
@@ -539,13 +549,20 @@ fn tapes_evaluate_as_their_programs_do() {
     use std::sync::Arc;
     use zeno::eval::tape::{Pool, Tape};
     let check = |what: &str, prog: &Program, tape: &Tape, x: DVec3| {
-        let a = Evaluator::new(prog).eval(x);
-        let b = tape.run(x, &mut Vec::new(), &mut Vec::new());
+        let (a, colour) = Evaluator::new(prog).eval_color(x);
+        let (b, tape_colour) = tape.run_color(x, &mut Vec::new(), &mut Vec::new(), &mut Vec::new());
         let tol = 1e-12 * (1.0 + a.abs() + x.length());
         assert!(
             (a - b).abs() <= tol || (a.is_nan() && b.is_nan()) || a == b,
             "{what}: tape {b} vs program {a} at {x}"
         );
+        // Colours follow the values' comparisons, which rounding can flip only at a tie.
+        if a.is_finite() {
+            assert!(
+                (colour - tape_colour).abs().max_element() < 1e-6,
+                "{what}: tape colour {tape_colour} vs {colour} at {x}"
+            );
+        }
     };
     let mut rng = SplitMix64::new(63);
     for case in 0..300 {

@@ -6,7 +6,7 @@
 //! evaluating anything (Hart Sect. 2.5.2).
 
 use super::Accel;
-use super::prune::{Pruned, cost, prune};
+use super::prune::{Shape, ShapeOf, cost, prune_shape, restrict, subtree_ends};
 use crate::compile::{Bound, Op, Program};
 use crate::eval::tape::{Pool, Tape};
 use crate::eval::{CellBox, Local, Locate, Located};
@@ -42,17 +42,96 @@ const SHARE_FROM: usize = 64;
 /// of the molecule whose rays then made 59 M node evaluations in all.
 pub const SPLIT_AFTER: u32 = 16;
 
-/// A cell's program, and its tape for values.
+/// Cells this shallow keep their programs, which the deeper cells' colours are taken from
+/// (a cell's program equals the scene's in its ball, so in its descendants' too): at most
+/// 585 programs, while the many deeper cells hold only their tapes.
+const PROGRAM_DEPTH: u32 = 3;
+
+/// A cell's program as it is held: its tape for values and its identity, the program itself
+/// only where it cannot be rebuilt from the identity or colours are taken from it.
 struct CellProgram {
-    pruned: Pruned,
     tape: Tape,
+    /// `Pruned::key`: the scene indices of the nodes kept (the first `tape.nodes()`), and
+    /// the key subsets of soft objects.
+    key: Arc<[u32]>,
+    local: bool,
+    /// The program, where `restrict` would not rebuild it (soft objects that lost keys;
+    /// locally valid values), or for `PROGRAM_DEPTH`.
+    prog: Option<Program>,
+    /// The program rebuilt when the first child is pruned from it, for its siblings (up to
+    /// eight cells, more where cells share it): rebuilding it for each took longer than
+    /// evaluating.
+    rebuilt: OnceLock<Program>,
 }
 
 impl CellProgram {
-    fn new(pruned: Pruned, pool: &Arc<Pool>) -> CellProgram {
-        let tape = Tape::new(&pruned.prog, &pruned.origin, pool);
-        CellProgram { pruned, tape }
+    /// The program `shape` pruned from `src`, named by `key` (whose first entries are its
+    /// nodes' scene indices); it holds the program itself where `keep`.
+    fn new(shape: &Shape, src: &Program, key: Arc<[u32]>, keep: bool, scene: &Scene) -> Self {
+        let tape = Tape::new(&ShapeOf { shape, src }, &key[..shape.len()], &scene.pool);
+        let held = keep || shape.local || shape.altered();
+        CellProgram {
+            tape,
+            key,
+            local: shape.local,
+            prog: held.then(|| shape.program(src)),
+            rebuilt: OnceLock::new(),
+        }
     }
+
+    /// The scene's own program.
+    fn whole(scene: &Scene) -> Self {
+        let origin: Vec<u32> = (0..scene.prog.len() as u32).collect();
+        CellProgram {
+            tape: Tape::new(&scene.prog, &origin, &scene.pool),
+            key: origin.into(),
+            local: false,
+            prog: Some(scene.prog.clone()),
+            rebuilt: OnceLock::new(),
+        }
+    }
+
+    /// The scene indices of the nodes kept.
+    fn origin(&self) -> &[u32] {
+        &self.key[..self.tape.nodes()]
+    }
+
+    /// The program, rebuilt from the scene where it is not held, and the bytes that
+    /// rebuilding it took.
+    fn program(&self, scene: &Scene) -> (&Program, usize) {
+        if let Some(p) = &self.prog {
+            return (p, 0);
+        }
+        let mut made = 0;
+        let p = self.rebuilt.get_or_init(|| {
+            let p = restrict(&scene.prog, &scene.ends, self.origin());
+            made = program_bytes(&p);
+            p
+        });
+        (p, made)
+    }
+
+    fn bytes(&self) -> usize {
+        use std::mem::size_of;
+        size_of::<CellProgram>()
+            + self.tape.bytes()
+            + self.key.len() * size_of::<u32>()
+            + self.prog.as_ref().map_or(0, program_bytes)
+    }
+}
+
+fn program_bytes(prog: &Program) -> usize {
+    use std::mem::size_of;
+    prog.code.len() * size_of::<crate::compile::Instr>()
+        + (prog.children.len() + prog.domain.len()) * size_of::<u32>()
+}
+
+/// What every cell reads of the scene.
+struct Scene {
+    prog: Program,
+    pool: Arc<Pool>,
+    /// `subtree_ends(&prog)`, for `restrict`.
+    ends: Vec<u32>,
 }
 
 struct Cell {
@@ -77,16 +156,17 @@ struct Cell {
 
 impl Cell {
     /// The cell at `at` (centre, side), pruned from `parent`'s program of cost `parent_cost`.
+    /// Adds to `charge` the bytes of the parent's program if it had to be rebuilt.
     fn new(
         (parent, parent_cost): (&Arc<CellProgram>, usize),
-        (scene, programs): (&Program, &Programs),
+        (scene, programs): (&Scene, &Programs),
         at: (DVec3, f64),
         (depth, max_depth): (u32, u32),
-        local: bool,
+        (local, charge): (bool, &mut usize),
     ) -> Cell {
         let (center, side) = at;
         let ball = side * 0.5 * 3f64.sqrt() * BALL;
-        let up = &parent.pruned;
+        let up = parent;
         if !local && !up.local {
             // Where the surface is farther than twice the ball, lookups answer from the
             // centre value alone: no program is built or held.
@@ -105,14 +185,12 @@ impl Cell {
                 };
             }
         }
-        let mut pruned = prune(&up.prog, center, ball, local);
-        // The scene's indices of the nodes kept: they name the program (see `Programs`).
-        for o in &mut pruned.origin {
-            *o = up.origin[*o as usize];
-        }
-        let clear = empty_soft_clearance(scene, &pruned.prog, center);
-        let c = cost(&pruned.prog);
-        let center_value = pruned.center_value;
+        let (from, rebuilt) = up.program(scene);
+        *charge += rebuilt;
+        let shape = prune_shape(from, center, ball, local);
+        let clear = empty_soft_clearance(&scene.prog, shape.op(from, 0), center);
+        let c = shape.cost(from);
+        let center_value = shape.center_value;
         // A cell whose pruning did not cut its parent's program to a quarter shares the
         // parent's, where that program is large (`SHARE_FROM`): memory goes to the programs
         // that pay for it. The molecule's cells shrink
@@ -120,7 +198,7 @@ impl Cell {
         // every middle level filled the budget. Molecule at 512x512 within 256 MB: 38.2 s
         // with a program per cell, 42.6 s sharing until a half, 29.5 s until a quarter,
         // 33.6 s until an eighth.
-        let shared = pruned.local == up.local
+        let shared = shape.local == up.local
             && if parent_cost >= SHARE_FROM {
                 4 * c > parent_cost
             } else {
@@ -129,7 +207,10 @@ impl Cell {
         let (pruned, shared) = if shared {
             (parent.clone(), true)
         } else {
-            let (held, new) = programs.intern(pruned);
+            // The scene's indices of the nodes kept name the program (see `Programs`).
+            let key = shape.key(from, up.origin());
+            let from = (&shape, from);
+            let (held, new) = programs.intern(from, key, depth <= PROGRAM_DEPTH, scene);
             (held, !new)
         };
         // Where the surface is farther than the ball, a ray crosses the cell in a step or two:
@@ -155,11 +236,13 @@ impl Cell {
         }
     }
 
-    fn local(&self) -> Local<'_> {
+    /// What lookups in this cell use: its tape for values, and for colours its program or,
+    /// where it holds none, `colours` (the deepest ancestor's that does).
+    fn local<'a>(&'a self, colours: &'a Program) -> Local<'a> {
         Local {
-            prog: &self.pruned.pruned.prog,
+            prog: self.pruned.prog.as_ref().unwrap_or(colours),
             tape: Some(&self.pruned.tape),
-            valid_in: self.pruned.pruned.local.then_some((self.center, self.ball)),
+            valid_in: self.pruned.local.then_some((self.center, self.ball)),
         }
     }
 }
@@ -171,8 +254,7 @@ pub struct Grid {
     bound: Option<Bound>,
     local: bool,
     max_depth: u32,
-    /// The scene's program (for the clearance of empty soft-object cells).
-    scene: Program,
+    scene: Scene,
     /// Every program a cell holds, by the nodes it keeps.
     programs: Programs,
     /// Bytes the cells built so far hold, at most `bytes`; `full` once a cell did not fit.
@@ -226,30 +308,27 @@ impl Grid {
             }
         };
         let side = 2.0 * half;
-        let programs = Programs::new(prog);
-        let whole = Pruned {
+        let programs = Programs::default();
+        let scene = Scene {
             prog: prog.clone(),
-            local: false,
-            center_value: f64::INFINITY,
-            origin: (0..prog.code.len() as u32).collect(),
+            pool: Arc::new(Pool::new(prog)),
+            ends: subtree_ends(prog),
         };
+        let whole = Arc::new(CellProgram::whole(&scene));
         Grid {
             min: center - DVec3::splat(half),
             side,
             root: Cell::new(
-                (
-                    &Arc::new(CellProgram::new(whole, &programs.pool)),
-                    cost(prog),
-                ),
-                (prog, &programs),
+                (&whole, cost(prog)),
+                (&scene, &programs),
                 (center, side),
                 (0, max_depth),
-                local,
+                (local, &mut 0),
             ),
             bound,
             local,
             max_depth,
-            scene: prog.clone(),
+            scene,
             programs,
             held: AtomicUsize::new(0),
             bytes,
@@ -277,13 +356,13 @@ impl Grid {
 /// `center` free of the support of every positive key of the scene (a soft-object node at
 /// its root). The field is at most zero there, below the threshold, so no surface lies
 /// within it, and rays skip the whole stretch, across cells.
-fn empty_soft_clearance(scene: &Program, cell: &Program, center: DVec3) -> Option<f64> {
+fn empty_soft_clearance(scene: &Program, cell_root: &Op, center: DVec3) -> Option<f64> {
     let (
         Op::SoftObjects {
             keys, threshold, ..
         },
         Op::SoftObjects { keys: all, .. },
-    ) = (&*cell.code[0].op, &*scene.code[0].op)
+    ) = (cell_root, &*scene.code[0].op)
     else {
         return None;
     };
@@ -301,54 +380,41 @@ fn empty_soft_clearance(scene: &Program, cell: &Program, center: DVec3) -> Optio
 /// The cells' programs by their identity (`Pruned::key`), so that cells whose pruning keeps
 /// the same nodes share one program (neighbouring cells of the molecule keep the same few
 /// spheres). Locally valid programs hold only in their own ball and are never shared.
+#[derive(Default)]
 struct Programs {
-    by_key: Mutex<HashMap<Vec<u32>, Arc<CellProgram>>>,
-    /// The scene's constants, which every tape reads.
-    pool: Arc<Pool>,
+    by_key: Mutex<HashMap<Arc<[u32]>, Arc<CellProgram>>>,
 }
 
 impl Programs {
-    fn new(scene: &Program) -> Programs {
-        Programs {
-            by_key: Mutex::default(),
-            pool: Arc::new(Pool::new(scene)),
+    /// The program equal to `p` that a cell already holds, or `p` itself with its tape
+    /// (holding the program too where `keep`), and whether it is new.
+    fn intern(
+        &self,
+        (shape, src): (&Shape, &Program),
+        key: Vec<u32>,
+        keep: bool,
+        scene: &Scene,
+    ) -> (Arc<CellProgram>, bool) {
+        let key: Arc<[u32]> = key.into();
+        let make = |key| Arc::new(CellProgram::new(shape, src, key, keep, scene));
+        if shape.local {
+            return (make(key), true);
         }
-    }
-
-    /// The program equal to `p` that a cell already holds, or `p` itself with its tape, and
-    /// whether it is new.
-    fn intern(&self, p: Pruned) -> (Arc<CellProgram>, bool) {
-        if p.local {
-            return (Arc::new(CellProgram::new(p, &self.pool)), true);
-        }
-        let key = p.key();
         if let Some(held) = self.lock().get(&key) {
             return (held.clone(), false);
         }
         // The tape is built outside the lock; a duplicate built meanwhile by another thread
         // gives way to the first.
-        let made = Arc::new(CellProgram::new(p, &self.pool));
+        let made = make(key.clone());
         match self.lock().entry(key) {
             Entry::Occupied(held) => (held.get().clone(), false),
             Entry::Vacant(slot) => (slot.insert(made).clone(), true),
         }
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<Vec<u32>, Arc<CellProgram>>> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<Arc<[u32]>, Arc<CellProgram>>> {
         self.by_key.lock().unwrap_or_else(|e| e.into_inner())
     }
-}
-
-/// What a cell's own program holds in memory (the ops are shared with the scene's), with
-/// its key in `Programs`.
-fn program_bytes(held: &CellProgram) -> usize {
-    use std::mem::size_of;
-    let p = &held.pruned;
-    let prog = &p.prog;
-    held.tape.bytes()
-        + size_of::<Pruned>()
-        + prog.code.len() * size_of::<crate::compile::Instr>()
-        + (prog.children.len() + prog.domain.len() + 2 * p.origin.len()) * size_of::<u32>()
 }
 
 impl Locate for Grid {
@@ -372,10 +438,15 @@ impl Locate for Grid {
         }
         let split_after = self.split_after();
         let mut cell = &self.root;
+        // The deepest program held on the way down: colours of cells that hold none.
+        let mut colours = &self.scene.prog;
         let mut lo = self.min;
         let mut side = self.side;
         let mut depth = 0;
         while !cell.leaf {
+            if let Some(prog) = &cell.pruned.prog {
+                colours = prog;
+            }
             // A cell serves its first lookups itself (its program is valid in its ball,
             // which holds the whole cell), and is refined once they would pay for it.
             if cell.uses.load(Ordering::Relaxed) < split_after {
@@ -405,19 +476,19 @@ impl Locate for Grid {
                 break;
             }
             let c = lo + DVec3::splat(side * 0.5);
+            // The parent's program, if rebuilt for this child, is charged with it (if the
+            // child does not fit, it stays with the parent uncharged: one per thread).
+            let mut rebuilt = 0;
             let kid = Cell::new(
                 (&parent.pruned, parent.cost),
                 (&self.scene, &self.programs),
                 (c, side),
                 (depth, self.max_depth),
-                local,
+                (local, &mut rebuilt),
             );
             let bytes = std::mem::size_of::<Cell>()
-                + if kid.shared {
-                    0
-                } else {
-                    program_bytes(&kid.pruned)
-                };
+                + rebuilt
+                + if kid.shared { 0 } else { kid.pruned.bytes() };
             let charged = self
                 .held
                 .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |held| {
@@ -438,6 +509,9 @@ impl Locate for Grid {
             let r = (p - cell.center).length();
             return (Err(if v > 0.0 { v - r } else { v + r }), None);
         }
-        (Ok(Some(cell.local())), cell.leaf.then_some((lo, side)))
+        (
+            Ok(Some(cell.local(colours))),
+            cell.leaf.then_some((lo, side)),
+        )
     }
 }

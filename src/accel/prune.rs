@@ -40,27 +40,104 @@ impl Pruned {
     /// ancestor, its ops are the scene's), and soft objects may have lost keys, so their
     /// subsets are part of it.
     pub fn key(&self) -> Vec<u32> {
-        let mut key = self.origin.clone();
-        for ins in &self.prog.code {
-            if let Op::SoftObjects { keys, .. } = &*ins.op {
-                let h = crate::compile::wgsl::hash(&format!("{keys:?}"));
-                key.extend([u32::MAX, h as u32, (h >> 32) as u32]);
-            }
+        key_of(&self.origin, self.prog.code.iter().map(|ins| &*ins.op))
+    }
+}
+
+/// `Pruned::key` of the nodes `origin` (scene indices) with these ops.
+fn key_of<'a>(origin: &[u32], ops: impl Iterator<Item = &'a Op>) -> Vec<u32> {
+    let mut key = origin.to_vec();
+    for op in ops {
+        if let Op::SoftObjects { keys, .. } = op {
+            let h = crate::compile::wgsl::hash(&format!("{keys:?}"));
+            key.extend([u32::MAX, h as u32, (h >> 32) as u32]);
         }
-        key
+    }
+    key
+}
+
+/// Where each node's subtree ends in `prog` (preorder): node `i`'s descendants are the
+/// nodes `i + 1 .. ends[i]`.
+pub fn subtree_ends(prog: &Program) -> Vec<u32> {
+    let mut ends: Vec<u32> = (1..=prog.len() as u32).collect();
+    for i in (0..prog.len()).rev() {
+        if let Some(&last) = prog.kids(i).last() {
+            ends[i] = ends[last as usize];
+        }
+    }
+    ends
+}
+
+/// The program that `Pruned::key` names: `scene` restricted to the nodes `kept` (scene
+/// indices in preorder, as `Pruned::origin` holds them), each node's parent its nearest kept
+/// ancestor, with the scene's ops. It equals the pruned program wherever pruning changed no
+/// op (it does so only for soft objects that lost keys), so cells need not hold their
+/// programs: the octree rebuilds one when a cell's children are built.
+pub fn restrict(scene: &Program, ends: &[u32], kept: &[u32]) -> Program {
+    let n = kept.len();
+    let mut parent = vec![u32::MAX; n];
+    let mut count = vec![0u32; n];
+    let mut open: Vec<u32> = Vec::new();
+    for (j, &s) in kept.iter().enumerate() {
+        while let Some(&top) = open.last() {
+            if s < ends[kept[top as usize] as usize] {
+                break;
+            }
+            open.pop();
+        }
+        if let Some(&top) = open.last() {
+            parent[j] = top;
+            count[top as usize] += 1;
+        }
+        open.push(j as u32);
+    }
+    let mut start = Vec::with_capacity(n);
+    let mut total = 0u32;
+    for &c in &count {
+        start.push(total);
+        total += c;
+    }
+    let mut children = vec![0u32; total as usize];
+    let mut fill = start.clone();
+    for (j, &p) in parent.iter().enumerate() {
+        if p != u32::MAX {
+            children[fill[p as usize] as usize] = j as u32;
+            fill[p as usize] += 1;
+        }
+    }
+    let mut domain = Vec::new();
+    let code = kept
+        .iter()
+        .enumerate()
+        .map(|(j, &s)| {
+            let mut ins = scene.code[s as usize].clone();
+            ins.kids = (start[j], start[j] + count[j]);
+            if ins.pt_in != ins.pt_out {
+                domain.push(j as u32);
+            }
+            ins
+        })
+        .collect();
+    Program {
+        nodes: Vec::new(),
+        code,
+        children,
+        n_points: scene.n_points,
+        domain,
     }
 }
 
 /// The work one evaluation of `prog` costs, in node evaluations (soft-object keys count one
 /// each): what pruning is trying to shrink.
 pub fn cost(prog: &Program) -> usize {
-    prog.code
-        .iter()
-        .map(|n| match &*n.op {
-            Op::SoftObjects { keys, .. } => keys.len().max(1),
-            _ => 1,
-        })
-        .sum()
+    prog.code.iter().map(|n| op_cost(&n.op)).sum()
+}
+
+fn op_cost(op: &Op) -> usize {
+    match op {
+        Op::SoftObjects { keys, .. } => keys.len().max(1),
+        _ => 1,
+    }
 }
 
 /// Lipschitz constant of the map from a node's input point to its children's input point;
@@ -120,8 +197,104 @@ impl Iv {
     }
 }
 
+/// A pruned program before its nodes are copied out of the program it was pruned from: the
+/// octree builds a tape from it, and most of its cells never need the program itself
+/// (copying it meant an atomic reference count per node, which both threads contended for).
+pub struct Shape {
+    /// Per node (preorder), its index in the program pruned from.
+    pub origin: Vec<u32>,
+    /// Per node, its range of `children`.
+    pub kids: Vec<(u32, u32)>,
+    /// Indices of nodes of the shape.
+    pub children: Vec<u32>,
+    /// Soft-object nodes whose keys were pruned: (node of the shape, its new op).
+    pub soft: Vec<(u32, Arc<Op>)>,
+    pub local: bool,
+    /// The root's value at the ball's centre.
+    pub center_value: f64,
+}
+
+impl Shape {
+    pub fn len(&self) -> usize {
+        self.origin.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.origin.is_empty()
+    }
+
+    pub fn kids(&self, i: usize) -> &[u32] {
+        let (a, b) = self.kids[i];
+        &self.children[a as usize..b as usize]
+    }
+
+    /// The op of node `i`, `src` being the program pruned from.
+    pub fn op<'a>(&'a self, src: &'a Program, i: usize) -> &'a Arc<Op> {
+        self.soft
+            .iter()
+            .find(|(j, _)| *j as usize == i)
+            .map_or(&src.code[self.origin[i] as usize].op, |(_, op)| op)
+    }
+
+    /// What one evaluation costs (see `cost`).
+    pub fn cost(&self, src: &Program) -> usize {
+        (0..self.len()).map(|i| op_cost(self.op(src, i))).sum()
+    }
+
+    /// `Pruned::key` of the program, its `origin` mapped to the scene's indices by
+    /// `scene_index` (the program pruned from's own `origin`).
+    pub fn key(&self, src: &Program, scene_index: &[u32]) -> Vec<u32> {
+        let origin: Vec<u32> = self
+            .origin
+            .iter()
+            .map(|&o| scene_index[o as usize])
+            .collect();
+        key_of(&origin, (0..self.len()).map(|i| &**self.op(src, i)))
+    }
+
+    /// Whether pruning replaced an op (soft objects that lost keys): then `restrict` does
+    /// not rebuild the program.
+    pub fn altered(&self) -> bool {
+        !self.soft.is_empty()
+    }
+
+    /// The program, its nodes copied out of `src`.
+    pub fn program(&self, src: &Program) -> Program {
+        let mut domain = Vec::new();
+        let code = (0..self.len())
+            .map(|i| {
+                let mut ins = src.code[self.origin[i] as usize].clone();
+                ins.kids = self.kids[i];
+                ins.op = self.op(src, i).clone();
+                if ins.pt_in != ins.pt_out {
+                    domain.push(i as u32);
+                }
+                ins
+            })
+            .collect();
+        Program {
+            nodes: Vec::new(),
+            code,
+            children: self.children.clone(),
+            n_points: src.n_points,
+            domain,
+        }
+    }
+}
+
 /// Prunes `prog` for the ball (`center`, `radius`).
 pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned {
+    let shape = prune_shape(prog, center, radius, local);
+    Pruned {
+        prog: shape.program(prog),
+        local: shape.local,
+        center_value: shape.center_value,
+        origin: shape.origin,
+    }
+}
+
+/// As `prune`, without copying the program out.
+pub fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> Shape {
     let n = prog.code.len();
     let mut ev = Evaluator::new(prog);
     ev.eval(center);
@@ -158,17 +331,16 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
     };
     let mut b = Builder {
         src: prog,
-        out: Program {
-            nodes: Vec::new(),
-            code: Vec::new(),
+        out: Shape {
+            origin: Vec::new(),
+            kids: Vec::new(),
             children: Vec::new(),
-            n_points: prog.n_points,
-            domain: Vec::new(),
+            soft: Vec::new(),
+            local: false,
+            center_value: vals[0],
         },
         kept: vec![Vec::new(); n],
         soft: Vec::new(),
-        local: false,
-        origin: Vec::new(),
     };
     // Relevance thresholds (top-down): a node's value matters to the root only where it is
     // below t[i]; a child whose interval lies above its threshold is replaced by +inf, which
@@ -215,12 +387,7 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
         }
     }
     b.build(0);
-    Pruned {
-        prog: b.out,
-        local: b.local,
-        center_value: vals[0],
-        origin: b.origin,
-    }
+    b.out
 }
 
 /// Sets the children's relevance thresholds from node `i`'s (`ti`); true where the node is
@@ -435,12 +602,10 @@ fn prune_keys(op: &Op, q: DVec3, w: f64, local: bool) -> Option<(Op, bool)> {
 
 struct Builder<'a> {
     src: &'a Program,
-    out: Program,
+    out: Shape,
     kept: Vec<Vec<u32>>,
     /// Soft-object nodes with pruned keys: (node, replacement op, local constants).
     soft: Vec<(usize, (Op, bool))>,
-    local: bool,
-    origin: Vec<u32>,
 }
 
 impl Builder<'_> {
@@ -458,8 +623,7 @@ impl Builder<'_> {
             Vec::new()
         };
         let kids: &[u32] = if all.len() > 1 { &kept } else { all };
-        let instr = &src.code[i];
-        let passes = match &*instr.op {
+        let passes = match &*src.code[i].op {
             Op::Union | Op::Intersection | Op::Difference => true,
             Op::Blend { inv_lip, .. } => *inv_lip == 1.0,
             _ => false,
@@ -467,18 +631,14 @@ impl Builder<'_> {
         if all.len() > 1 && kids.len() == 1 && passes {
             return self.build(kids[0] as usize);
         }
-        let idx = self.out.code.len() as u32;
-        let mut copy = instr.clone();
+        let idx = self.out.origin.len() as u32;
         if let Some(at) = self.soft.iter().position(|(j, _)| *j == i) {
             let (op, local) = self.soft.swap_remove(at).1;
-            self.local |= local;
-            copy.op = Arc::new(op);
+            self.out.local |= local;
+            self.out.soft.push((idx, Arc::new(op)));
         }
-        if instr.pt_in != instr.pt_out {
-            self.out.domain.push(idx);
-        }
-        self.out.code.push(copy);
-        self.origin.push(i as u32);
+        self.out.origin.push(i as u32);
+        self.out.kids.push((0, 0));
         // The node's children take consecutive slots, filled as their subtrees are built
         // (which append their own children after them).
         let a = self.out.children.len();
@@ -487,7 +647,31 @@ impl Builder<'_> {
             let built = self.build(k as usize);
             self.out.children[a + j] = built;
         }
-        self.out.code[idx as usize].kids = (a as u32, (a + kids.len()) as u32);
+        self.out.kids[idx as usize] = (a as u32, (a + kids.len()) as u32);
         idx
+    }
+}
+
+/// A shape with the program it was pruned from: what a tape is built from without copying.
+pub struct ShapeOf<'a> {
+    pub shape: &'a Shape,
+    pub src: &'a Program,
+}
+
+impl crate::eval::tape::Source for ShapeOf<'_> {
+    fn len(&self) -> usize {
+        self.shape.len()
+    }
+    fn instr(&self, i: usize) -> &crate::compile::Instr {
+        &self.src.code[self.shape.origin[i] as usize]
+    }
+    fn op(&self, i: usize) -> &Arc<Op> {
+        self.shape.op(self.src, i)
+    }
+    fn kids(&self, i: usize) -> &[u32] {
+        self.shape.kids(i)
+    }
+    fn n_points(&self) -> usize {
+        self.src.n_points
     }
 }

@@ -108,7 +108,7 @@ pub fn fold(op: &Op, kids: &[u32], vals: &[f64]) -> f64 {
 }
 
 /// Weight of `a` (against `b`) in a smooth union's colour.
-fn union_weight(mode: BlendMode, a: f64, b: f64, r: f64, p: f64) -> f64 {
+pub(crate) fn union_weight(mode: BlendMode, a: f64, b: f64, r: f64, p: f64) -> f64 {
     match mode {
         BlendMode::Polynomial => (0.5 + 0.5 * (b - a) / r).clamp(0.0, 1.0),
         BlendMode::Exponential => 1.0 / (1.0 + ((a - b) / r).exp()),

@@ -198,11 +198,24 @@ impl<'p> Evaluator<'p> {
     pub fn eval_color_cone(&mut self, p: DVec3, cone: f64) -> (f64, DVec3) {
         self.evaluations += 1;
         // Colours need the node values, so a point a bound skips is evaluated in full.
-        let Local { prog, valid_in, .. } = self.local_at(p).unwrap_or(Local {
+        let Local {
+            prog,
+            tape,
+            valid_in,
+        } = self.local_at(p).unwrap_or(Local {
             prog: self.prog,
             tape: None,
             valid_in: None,
         });
+        if let Some(t) = tape
+            && cone <= 0.0
+        {
+            // A cone mixes the colours of every child within it, which a tape's binary
+            // steps cannot; without one the tape's colours are the program's.
+            self.node_evaluations += t.nodes() as u64;
+            let (v, c) = t.run_color(p, &mut self.vals, &mut self.pts, &mut self.cols);
+            return (cap(v, valid_in, p), c);
+        }
         self.run_on(prog, p);
         if self.cols.len() < prog.len() {
             self.cols.resize(prog.len(), DVec3::ZERO);

@@ -12,7 +12,7 @@
 //! its program does (to rounding in the fused spheres).
 
 use super::{blend, deform, shapes};
-use crate::compile::{Op, Prim, Program};
+use crate::compile::{Instr, Op, Prim, Program};
 use crate::scene::{BlendMode, BlendOp};
 use glam::DVec3;
 use std::sync::Arc;
@@ -70,6 +70,8 @@ pub struct Pool {
     consts: Vec<f64>,
     /// Per scene node, the offset of its constants (`u32::MAX`: none).
     at: Vec<u32>,
+    /// Per scene node, its surface colour.
+    colors: Vec<DVec3>,
 }
 
 /// A sphere under a translation or rigid transform (one child): its centre and the radius
@@ -90,10 +92,16 @@ impl Pool {
         let mut pool = Pool {
             consts: Vec::new(),
             at: vec![u32::MAX; scene.len()],
+            colors: scene.code.iter().map(|ins| ins.color.as_dvec3()).collect(),
         };
         for i in 0..scene.len() {
             let op = &*scene.code[i].op;
             let kids = scene.kids(i);
+            // Spheres carry their colour after their numbers (`Tape::run_color`).
+            let rgb = |k: usize| {
+                let c = scene.code[k].color.as_dvec3();
+                [c.x, c.y, c.z]
+            };
             let mut put = |vals: &[f64]| {
                 pool.at[i] = pool.consts.len() as u32;
                 pool.consts.extend_from_slice(vals);
@@ -103,9 +111,15 @@ impl Pool {
                 _ => None,
             };
             match (op, fused) {
-                (_, Some((c, r))) => put(&[c.x, c.y, c.z, r]),
+                (_, Some((c, r))) => {
+                    let [cr, cg, cb] = rgb(kids[0] as usize);
+                    put(&[c.x, c.y, c.z, r, cr, cg, cb])
+                }
                 (Op::Translate { t }, None) => put(&[t.x, t.y, t.z]),
-                (Op::Prim(Prim::Sphere { r }), _) => put(&[*r]),
+                (Op::Prim(Prim::Sphere { r }), _) => {
+                    let [cr, cg, cb] = rgb(i);
+                    put(&[*r, cr, cg, cb])
+                }
                 (
                     Op::Blend {
                         r,
@@ -126,7 +140,36 @@ impl Pool {
 
     /// Bytes held.
     pub fn bytes(&self) -> usize {
-        (self.consts.len() * 8) + self.at.len() * 4
+        (self.consts.len() * 8) + self.at.len() * 4 + self.colors.len() * 24
+    }
+}
+
+/// What a tape is built from: a program, or a pruned program not yet copied out of the one
+/// it was pruned from (`accel::prune::Shape`). Nodes are in preorder.
+pub trait Source {
+    fn len(&self) -> usize;
+    /// Node `i`'s point slots (its op is `op(i)`).
+    fn instr(&self, i: usize) -> &Instr;
+    fn op(&self, i: usize) -> &Arc<Op>;
+    fn kids(&self, i: usize) -> &[u32];
+    fn n_points(&self) -> usize;
+}
+
+impl Source for Program {
+    fn len(&self) -> usize {
+        self.code.len()
+    }
+    fn instr(&self, i: usize) -> &Instr {
+        &self.code[i]
+    }
+    fn op(&self, i: usize) -> &Arc<Op> {
+        &self.code[i].op
+    }
+    fn kids(&self, i: usize) -> &[u32] {
+        Program::kids(self, i)
+    }
+    fn n_points(&self) -> usize {
+        self.n_points
     }
 }
 
@@ -135,8 +178,8 @@ impl Pool {
 pub struct Tape {
     maps: Box<[Step]>,
     steps: Box<[Step]>,
-    /// The ops of the nodes without a step kind of their own.
-    ops: Box<[Arc<Op>]>,
+    /// The ops of the nodes without a step kind of their own, with their scene indices.
+    ops: Box<[(Arc<Op>, u32)]>,
     pool: Arc<Pool>,
     /// Point slots the program uses.
     n_points: u32,
@@ -149,11 +192,11 @@ pub struct Tape {
 impl Tape {
     /// The tape of `prog`, whose node `i` is the scene's node `origin[i]` (the scene `pool`
     /// was built from).
-    pub fn new(prog: &Program, origin: &[u32], pool: &Arc<Pool>) -> Tape {
+    pub fn new(prog: &impl Source, origin: &[u32], pool: &Arc<Pool>) -> Tape {
         let n = prog.len();
-        let mut ops: Vec<Arc<Op>> = Vec::new();
-        let mut op_index = |op: &Arc<Op>| {
-            ops.push(op.clone());
+        let mut ops: Vec<(Arc<Op>, u32)> = Vec::new();
+        let mut op_index = |op: &Arc<Op>, i: usize| {
+            ops.push((op.clone(), origin[i]));
             (ops.len() - 1) as u32
         };
         let at = |i: usize| pool.at[origin[i] as usize];
@@ -161,7 +204,7 @@ impl Tape {
         let mut fused = vec![false; n];
         for i in 0..n {
             if let [k] = prog.kids(i)
-                && fused_sphere(&prog.code[i].op, &prog.code[*k as usize].op).is_some()
+                && fused_sphere(prog.op(i), prog.op(*k as usize)).is_some()
                 && at(i) != u32::MAX
             {
                 fused[i] = true;
@@ -169,15 +212,14 @@ impl Tape {
             }
         }
         let mut maps = Vec::new();
-        for &i in &prog.domain {
-            let i = i as usize;
-            if fused[i] {
+        for i in 0..n {
+            let ins = prog.instr(i);
+            if fused[i] || ins.pt_in == ins.pt_out {
                 continue;
             }
-            let ins = &prog.code[i];
-            let (kind, c) = match &*ins.op {
+            let (kind, c) = match &**prog.op(i) {
                 Op::Translate { .. } if at(i) != u32::MAX => (Kind::MapTranslate, at(i)),
-                _ => (Kind::MapOp, op_index(&ins.op)),
+                _ => (Kind::MapOp, op_index(prog.op(i), i)),
             };
             maps.push(Step {
                 kind,
@@ -190,13 +232,13 @@ impl Tape {
         // The step holding each node's value.
         let mut slot = vec![u32::MAX; n];
         for i in (0..n).rev() {
-            let ins = &prog.code[i];
+            let ins = prog.instr(i);
             let kids = prog.kids(i);
             let mut push = |kind, a, b, c| {
                 steps.push(Step { kind, a, b, c });
                 (steps.len() - 1) as u32
             };
-            let op = &*ins.op;
+            let op = &**prog.op(i);
             if fused[i] && kids.is_empty() {
                 continue;
             }
@@ -210,7 +252,7 @@ impl Tape {
                     push(Kind::Sphere, ins.pt_in, 0, at(i))
                 }
                 _ if kids.is_empty() => {
-                    let c = op_index(&ins.op);
+                    let c = op_index(prog.op(i), i);
                     push(Kind::Leaf, ins.pt_in, 0, c)
                 }
                 Op::Union | Op::Intersection | Op::Difference | Op::Blend { .. } => {
@@ -223,7 +265,7 @@ impl Tape {
                             op: BlendOp::Union,
                             ..
                         } if at(i) != u32::MAX => (Kind::SminPoly, at(i)),
-                        _ => (Kind::Blend, op_index(&ins.op)),
+                        _ => (Kind::Blend, op_index(prog.op(i), i)),
                     };
                     let mut acc = v(&kids[0]);
                     for k in &kids[1..] {
@@ -245,7 +287,7 @@ impl Tape {
                 Op::Shell { .. } if at(i) != u32::MAX => push(Kind::Shell, v(&kids[0]), 0, at(i)),
                 Op::Translate { .. } | Op::Mirror { .. } => v(&kids[0]),
                 _ => {
-                    let c = op_index(&ins.op);
+                    let c = op_index(prog.op(i), i);
                     push(Kind::Value, v(&kids[0]), ins.pt_in, c)
                 }
             };
@@ -267,7 +309,7 @@ impl Tape {
             steps: steps.into(),
             ops: ops.into(),
             pool: pool.clone(),
-            n_points: prog.n_points as u32,
+            n_points: prog.n_points() as u32,
             nodes: n as u32,
             root,
         }
@@ -283,7 +325,7 @@ impl Tape {
         use std::mem::size_of;
         size_of::<Tape>()
             + (self.maps.len() + self.steps.len()) * size_of::<Step>()
-            + self.ops.len() * size_of::<Arc<Op>>()
+            + self.ops.len() * size_of::<(Arc<Op>, u32)>()
     }
 
     /// The root's value at `p`, with `vals` and `pts` as scratch.
@@ -304,7 +346,7 @@ impl Tape {
             let q = pts[s.a as usize];
             pts[s.b as usize] = match s.kind {
                 Kind::MapTranslate => q - c3(s.c),
-                _ => deform::map_point(&self.ops[s.c as usize], q),
+                _ => deform::map_point(&self.ops[s.c as usize].0, q),
             };
         }
         let vals = &mut vals[..self.steps.len()];
@@ -327,8 +369,8 @@ impl Tape {
                 Kind::Offset => a() - k[s.c as usize],
                 Kind::Shell => a().abs() - k[s.c as usize],
                 Kind::Scale => a() * k[s.c as usize],
-                Kind::Leaf => shapes::primitive(&self.ops[s.c as usize], pts[s.a as usize]),
-                Kind::Blend => match &*self.ops[s.c as usize] {
+                Kind::Leaf => shapes::primitive(&self.ops[s.c as usize].0, pts[s.a as usize]),
+                Kind::Blend => match &*self.ops[s.c as usize].0 {
                     Op::Blend {
                         r,
                         mode,
@@ -338,16 +380,76 @@ impl Tape {
                     } => blend::blend2(*mode, *op, a(), vals[s.b as usize], *r, *degree),
                     _ => f64::NAN,
                 },
-                Kind::BlendEnd => match &*self.ops[s.c as usize] {
+                Kind::BlendEnd => match &*self.ops[s.c as usize].0 {
                     Op::Blend { inv_lip, .. } => a() * inv_lip,
                     _ => f64::NAN,
                 },
-                Kind::Value => deform::value(&self.ops[s.c as usize], pts[s.b as usize], a()),
+                Kind::Value => deform::value(&self.ops[s.c as usize].0, pts[s.b as usize], a()),
                 Kind::Infinity => f64::INFINITY,
                 Kind::MapTranslate | Kind::MapOp => f64::NAN,
             };
             vals[i] = v;
         }
         vals[self.root as usize]
+    }
+}
+
+impl Tape {
+    /// The root's value and surface colour at `p`, as `Evaluator::eval_color` finds them
+    /// with no cone (hard CSG shows the colour of the child that determines the value, a
+    /// blend mixes its operands' colours by their weight in it); `cols` is scratch.
+    pub fn run_color(
+        &self,
+        p: DVec3,
+        vals: &mut Vec<f64>,
+        pts: &mut Vec<DVec3>,
+        cols: &mut Vec<DVec3>,
+    ) -> (f64, DVec3) {
+        let v = self.run(p, vals, pts);
+        let n = self.steps.len();
+        if cols.len() < n {
+            cols.resize(n, DVec3::ZERO);
+        }
+        let k = &self.pool.consts[..];
+        let rgb = |c: usize| DVec3::new(k[c], k[c + 1], k[c + 2]);
+        for i in 0..n {
+            let s = self.steps[i];
+            let (a, b) = (s.a as usize, s.b as usize);
+            let pick = |second: bool| if second { cols[b] } else { cols[a] };
+            let mix = |w: f64| cols[a] * w + cols[b] * (1.0 - w);
+            cols[i] = match s.kind {
+                Kind::SphereAt => rgb(s.c as usize + 4),
+                Kind::Sphere => rgb(s.c as usize + 1),
+                Kind::Leaf => self.pool.colors[self.ops[s.c as usize].1 as usize],
+                Kind::Min => pick(vals[b] < vals[a]),
+                Kind::Max => pick(vals[b] > vals[a]),
+                Kind::Difference => pick(-vals[b] > vals[a]),
+                Kind::SminPoly => {
+                    let r = k[s.c as usize];
+                    mix((0.5 + 0.5 * (vals[b] - vals[a]) / r).clamp(0.0, 1.0))
+                }
+                Kind::Blend => match &*self.ops[s.c as usize].0 {
+                    Op::Blend {
+                        r,
+                        mode,
+                        degree,
+                        op,
+                        ..
+                    } => {
+                        let (x, y) = (vals[a], vals[b]);
+                        let (sa, sb) = match op {
+                            BlendOp::Union => (x, y),
+                            BlendOp::Intersection => (-x, -y),
+                            BlendOp::Difference => (-x, y),
+                        };
+                        mix(blend::union_weight(*mode, sa, sb, *r, *degree))
+                    }
+                    _ => cols[a],
+                },
+                Kind::Infinity => crate::compile::DEFAULT_COLOR,
+                _ => cols[a],
+            };
+        }
+        (v, cols[self.root as usize])
     }
 }
