@@ -295,8 +295,11 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
 
 /// As `prune`, without copying the program out.
 pub fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> Shape {
+    thread_local! {
+        static SCRATCH: std::cell::Cell<(Vec<DVec3>, Vec<f64>)> = Default::default();
+    }
     let n = prog.code.len();
-    let mut ev = Evaluator::new(prog);
+    let mut ev = Evaluator::with_scratch(prog, SCRATCH.take());
     ev.eval(center);
     let vals = ev.node_values();
     // Point-map Lipschitz factor and spine flag, top-down (preorder: parents first).
@@ -339,9 +342,12 @@ pub fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> S
             local: false,
             center_value: vals[0],
         },
-        kept: vec![Vec::new(); n],
+        kept: vec![(0, 0); n],
+        kept_flat: Vec::new(),
         soft: Vec::new(),
     };
+    // Scratch for `thresholds`, reused across nodes.
+    let mut scratch = Vec::new();
     // Relevance thresholds (top-down): a node's value matters to the root only where it is
     // below t[i]; a child whose interval lies above its threshold is replaced by +inf, which
     // every union-like operation ignores.
@@ -354,24 +360,22 @@ pub fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> S
             continue;
         }
         let kids = prog.kids(i);
-        let union_like = thresholds(&prog.code[i].op, kids, t[i], &iv, &mut t);
+        let union_like = thresholds(&prog.code[i].op, kids, (t[i], &iv), &mut t, &mut scratch);
         if kids.len() > 1 {
-            b.kept[i] = if union_like {
-                let kept: Vec<u32> = kids
-                    .iter()
-                    .copied()
-                    .filter(|&k| iv(k as usize).lo <= t[k as usize])
-                    .collect();
-                if kept.is_empty() {
+            let start = b.kept_flat.len();
+            if union_like {
+                let relevant = kids.iter().filter(|&&k| iv(k as usize).lo <= t[k as usize]);
+                b.kept_flat.extend(relevant);
+                if b.kept_flat.len() == start {
                     // Irrelevant everywhere in the ball: any one child is as good.
-                    vec![kids[0]]
-                } else {
-                    kept
+                    b.kept_flat.push(kids[0]);
                 }
             } else {
-                keep_children(&prog.code[i].op, kids, &iv)
-            };
-            for &k in &b.kept[i] {
+                b.kept_flat
+                    .extend(keep_children(&prog.code[i].op, kids, &iv));
+            }
+            b.kept[i] = (start as u32, b.kept_flat.len() as u32);
+            for &k in &b.kept_flat[start..] {
                 live[k as usize] = true;
             }
         } else {
@@ -387,6 +391,7 @@ pub fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> S
         }
     }
     b.build(0);
+    SCRATCH.set(ev.into_scratch());
     b.out
 }
 
@@ -400,7 +405,13 @@ pub fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> S
 /// N >= smin(a, a - R) = a - R), or T_N itself where b >= T_N + R or b >= a + R in the
 /// whole ball (there N = a exactly). Each argument holds pointwise, so the least applies. A
 /// hard union is the case R = 0.
-fn thresholds(op: &Op, kids: &[u32], ti: f64, iv: &impl Fn(usize) -> Iv, t: &mut [f64]) -> bool {
+fn thresholds(
+    op: &Op,
+    kids: &[u32],
+    (ti, iv): (f64, &impl Fn(usize) -> Iv),
+    t: &mut [f64],
+    min_hi_before: &mut Vec<f64>,
+) -> bool {
     let (reach, scale) = match op {
         Op::Union => (0.0, 1.0),
         Op::Blend {
@@ -445,7 +456,7 @@ fn thresholds(op: &Op, kids: &[u32], ti: f64, iv: &impl Fn(usize) -> Iv, t: &mut
     // A left fold acc_k = smin(acc_{k-1}, c_k); acc_0 = c_0, acc_{n-1} = N / scale.
     let far = reach;
     let mut t_acc = tn;
-    let mut min_hi_before: Vec<f64> = Vec::with_capacity(kids.len());
+    min_hi_before.clear();
     let mut m = f64::INFINITY;
     for &k in kids {
         min_hi_before.push(m);
@@ -603,7 +614,9 @@ fn prune_keys(op: &Op, q: DVec3, w: f64, local: bool) -> Option<(Op, bool)> {
 struct Builder<'a> {
     src: &'a Program,
     out: Shape,
-    kept: Vec<Vec<u32>>,
+    /// Per node, its range of `kept_flat`: the children it keeps (n-ary nodes only).
+    kept: Vec<(u32, u32)>,
+    kept_flat: Vec<u32>,
     /// Soft-object nodes with pruned keys: (node, replacement op, local constants).
     soft: Vec<(usize, (Op, bool))>,
 }
@@ -617,22 +630,32 @@ impl Builder<'_> {
     fn build_inner(&mut self, i: usize) -> u32 {
         let src = self.src;
         let all = src.kids(i);
-        let kept = if all.len() > 1 {
-            std::mem::take(&mut self.kept[i])
+        // The children kept: n-ary nodes keep a range of `kept_flat`, others all of theirs.
+        let (from, to) = self.kept[i];
+        let n_kids = if all.len() > 1 {
+            (to - from) as usize
         } else {
-            Vec::new()
+            all.len()
         };
-        let kids: &[u32] = if all.len() > 1 { &kept } else { all };
+        let kid = |b: &Self, j: usize| {
+            if all.len() > 1 {
+                b.kept_flat[from as usize + j]
+            } else {
+                all[j]
+            }
+        };
         let passes = match &*src.code[i].op {
             Op::Union | Op::Intersection | Op::Difference => true,
             Op::Blend { inv_lip, .. } => *inv_lip == 1.0,
             _ => false,
         };
-        if all.len() > 1 && kids.len() == 1 && passes {
-            return self.build(kids[0] as usize);
+        if all.len() > 1 && n_kids == 1 && passes {
+            return self.build(kid(self, 0) as usize);
         }
         let idx = self.out.origin.len() as u32;
-        if let Some(at) = self.soft.iter().position(|(j, _)| *j == i) {
+        if !self.soft.is_empty()
+            && let Some(at) = self.soft.iter().position(|(j, _)| *j == i)
+        {
             let (op, local) = self.soft.swap_remove(at).1;
             self.out.local |= local;
             self.out.soft.push((idx, Arc::new(op)));
@@ -642,12 +665,12 @@ impl Builder<'_> {
         // The node's children take consecutive slots, filled as their subtrees are built
         // (which append their own children after them).
         let a = self.out.children.len();
-        self.out.children.resize(a + kids.len(), 0);
-        for (j, &k) in kids.iter().enumerate() {
-            let built = self.build(k as usize);
+        self.out.children.resize(a + n_kids, 0);
+        for j in 0..n_kids {
+            let built = self.build(kid(self, j) as usize);
             self.out.children[a + j] = built;
         }
-        self.out.kids[idx as usize] = (a as u32, (a + kids.len()) as u32);
+        self.out.kids[idx as usize] = (a as u32, (a + n_kids) as u32);
         idx
     }
 }

@@ -52,6 +52,15 @@ pub trait Locate: Sync {
     }
 }
 
+/// A program of no nodes (for evaluators made before their program is set).
+static EMPTY: Program = Program {
+    nodes: Vec::new(),
+    code: Vec::new(),
+    children: Vec::new(),
+    n_points: 0,
+    domain: Vec::new(),
+};
+
 /// Scratch space for evaluating one program; one per thread.
 pub struct Evaluator<'p> {
     prog: &'p Program,
@@ -84,6 +93,24 @@ impl<'p> Evaluator<'p> {
             evaluations: 0,
             node_evaluations: 0,
         }
+    }
+
+    /// As `new`, with scratch buffers from an earlier evaluator (`into_scratch`): pruning
+    /// runs one evaluation per cell, and allocating buffers for the scene's point slots each
+    /// time cost more than the evaluation.
+    pub fn with_scratch(prog: &'p Program, (pts, vals): (Vec<DVec3>, Vec<f64>)) -> Self {
+        let mut ev = Evaluator {
+            pts,
+            vals,
+            ..Evaluator::new(&EMPTY)
+        };
+        ev.prog = prog;
+        ev
+    }
+
+    /// The scratch buffers, for `with_scratch`.
+    pub fn into_scratch(self) -> (Vec<DVec3>, Vec<f64>) {
+        (self.pts, self.vals)
     }
 
     /// An evaluator whose `eval` asks `locate` for the program to run at each point.
