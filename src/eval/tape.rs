@@ -350,9 +350,18 @@ impl Tape {
             };
         }
         let vals = &mut vals[..self.steps.len()];
+        // The last value stays in a register: folds chain each step on the one before, and
+        // reading it back from memory put a store-to-load delay on that chain.
+        let mut last = 0.0;
         for i in 0..self.steps.len() {
             let s = self.steps[i];
-            let a = || vals[s.a as usize];
+            let a = || {
+                if s.a as usize + 1 == i {
+                    last
+                } else {
+                    vals[s.a as usize]
+                }
+            };
             let v = match s.kind {
                 Kind::SphereAt => (pts[s.a as usize] - c3(s.c)).length() - k[s.c as usize + 3],
                 Kind::Sphere => pts[s.a as usize].length() - k[s.c as usize],
@@ -389,6 +398,7 @@ impl Tape {
                 Kind::MapTranslate | Kind::MapOp => f64::NAN,
             };
             vals[i] = v;
+            last = v;
         }
         vals[self.root as usize]
     }
