@@ -35,12 +35,14 @@ pub const BYTE_BUDGET: usize = 256 << 20;
 const SHARE_FROM: usize = 64;
 /// Lookups a cell serves with its own program before lookups descend into its children (while
 /// the budget is mostly free; see `Grid::split_after`).
-/// Building a child costs about three evaluations of the cell's program (one at its centre,
-/// the thresholds, the copy), so eight children cost at most 24 lookups' worth: refining
-/// only cells used this often keeps the building within a small factor of the evaluating it
-/// saves, where refining on the first lookup built 10 M nodes (2 GB) for a 160x120 picture
-/// of the molecule whose rays then made 59 M node evaluations in all.
-pub const SPLIT_AFTER: u32 = 16;
+/// Building a child costs a few evaluations of the cell's program through the evaluator (one
+/// at its centre, the thresholds, the shape) and a tape; lookups evaluate tapes, several
+/// times faster. Refining only cells used this often keeps the building within a small
+/// factor of the evaluating it saves, where refining on the first lookup built 10 M nodes
+/// (2 GB) for a 160x120 picture of the molecule whose rays then made 59 M node evaluations.
+/// With tapes, 32 against 16: molecule 160x120 1.05 s against 1.19 s, 512x512 the same
+/// (4.5 s), logo 320x240 0.67 s against 0.82 s, the city, trees and default scene the same.
+pub const SPLIT_AFTER: u32 = 32;
 
 /// Cells this shallow keep their programs, which the deeper cells' colours are taken from
 /// (a cell's program equals the scene's in its ball, so in its descendants' too): at most

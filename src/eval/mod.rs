@@ -65,6 +65,8 @@ static EMPTY: Program = Program {
 pub struct Evaluator<'p> {
     prog: &'p Program,
     locate: Option<&'p dyn Locate>,
+    /// The program's own tape, where the caller built one (`with_tape`).
+    tape: Option<&'p tape::Tape>,
     /// While set, `eval` runs this program wherever the point is (see `pin`).
     pinned: Option<Local<'p>>,
     /// The last lookup's box (min, max) and the program it serves (`Locate::locate_in_box`).
@@ -84,6 +86,7 @@ impl<'p> Evaluator<'p> {
         Evaluator {
             prog,
             locate: None,
+            tape: None,
             pinned: None,
             last_box: None,
             pts: vec![DVec3::ZERO; prog.n_points],
@@ -121,6 +124,19 @@ impl<'p> Evaluator<'p> {
         }
     }
 
+    /// As `with_locate`, evaluating the program itself through `tape` (its tape, as
+    /// `tape::Tape::of` builds it): the same values, faster.
+    pub fn with_tape(
+        prog: &'p Program,
+        locate: Option<&'p dyn Locate>,
+        tape: &'p tape::Tape,
+    ) -> Self {
+        Evaluator {
+            tape: Some(tape),
+            ..Evaluator::with_locate(prog, locate)
+        }
+    }
+
     pub fn program(&self) -> &'p Program {
         self.prog
     }
@@ -147,7 +163,7 @@ impl<'p> Evaluator<'p> {
         }
         let own = Local {
             prog: self.prog,
-            tape: None,
+            tape: self.tape,
             valid_in: None,
         };
         let Some(l) = self.locate else {
@@ -190,6 +206,10 @@ impl<'p> Evaluator<'p> {
             return self.eval(p);
         }
         self.evaluations += 1;
+        if let Some(t) = self.tape {
+            self.node_evaluations += t.nodes() as u64;
+            return t.run(p, &mut self.vals, &mut self.pts);
+        }
         self.run_on(self.prog, p);
         self.vals[0]
     }
@@ -231,7 +251,7 @@ impl<'p> Evaluator<'p> {
             valid_in,
         } = self.local_at(p).unwrap_or(Local {
             prog: self.prog,
-            tape: None,
+            tape: self.tape,
             valid_in: None,
         });
         if let Some(t) = tape

@@ -315,6 +315,12 @@ impl Tape {
         }
     }
 
+    /// The tape of a whole scene's program, with a pool of its own.
+    pub fn of(prog: &Program) -> Tape {
+        let origin: Vec<u32> = (0..prog.len() as u32).collect();
+        Tape::new(prog, &origin, &Arc::new(Pool::new(prog)))
+    }
+
     /// Node evaluations one run counts (the program's nodes).
     pub fn nodes(&self) -> usize {
         self.nodes as usize

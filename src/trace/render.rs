@@ -263,8 +263,9 @@ fn render_in_pool(
     let segment_cells = locate.filter(|_| {
         opts.accel.segment && matches!(*prog.code[0].op, crate::compile::Op::SoftObjects { .. })
     });
+    let tape = crate::eval::tape::Tape::of(prog);
     let tracer = || Tracer {
-        ev: Evaluator::with_locate(prog, locate),
+        ev: Evaluator::with_tape(prog, locate, &tape),
         list: objects.as_ref().map(|o| ListMarch::new(o, flags)),
         segment: segment_cells.map(SegmentMarch::new),
     };
