@@ -6,7 +6,7 @@
 //! evaluating anything (Hart Sect. 2.5.2).
 
 use super::Accel;
-use super::prune::{Shape, ShapeOf, cost, prune_shape, restrict, subtree_ends};
+use super::prune::{Shape, ShapeOf, cost, prune_valued, restrict, subtree_ends};
 use crate::compile::{Bound, Op, Program};
 use crate::eval::tape::{Pool, Tape};
 use crate::eval::{CellBox, Local, Locate, Located};
@@ -60,10 +60,17 @@ struct CellProgram {
     /// The program, where `restrict` would not rebuild it (soft objects that lost keys;
     /// locally valid values), or for `PROGRAM_DEPTH`.
     prog: Option<Program>,
-    /// The program rebuilt when the first child is pruned from it, for its siblings (up to
-    /// eight cells, more where cells share it): rebuilding it for each took longer than
-    /// evaluating.
-    rebuilt: OnceLock<Program>,
+    /// What building children needs, made when the first child is pruned from it, for its
+    /// siblings (up to eight cells, more where cells share it): rebuilding it for each took
+    /// longer than evaluating.
+    rebuilt: OnceLock<Rebuilt>,
+}
+
+struct Rebuilt {
+    /// The program, where `CellProgram::prog` holds none.
+    prog: Option<Program>,
+    /// `Tape::with_slots`'s: every node's value from the tape's steps, for pruning.
+    slots: Vec<u32>,
 }
 
 impl CellProgram {
@@ -98,19 +105,29 @@ impl CellProgram {
         &self.key[..self.tape.nodes()]
     }
 
-    /// The program, rebuilt from the scene where it is not held, and the bytes that
-    /// rebuilding it took.
-    fn program(&self, scene: &Scene) -> (&Program, usize) {
-        if let Some(p) = &self.prog {
-            return (p, 0);
-        }
+    /// The program, rebuilt from the scene where it is not held, its tape's node slots, and
+    /// the bytes that making them took.
+    fn for_children(&self, scene: &Scene) -> (&Program, &[u32], usize) {
         let mut made = 0;
-        let p = self.rebuilt.get_or_init(|| {
-            let p = restrict(&scene.prog, &scene.ends, self.origin());
-            made = program_bytes(&p);
-            p
+        let r = self.rebuilt.get_or_init(|| {
+            let prog = match &self.prog {
+                Some(_) => None,
+                None => Some(restrict(&scene.prog, &scene.ends, self.origin())),
+            };
+            let of = prog
+                .as_ref()
+                .or(self.prog.as_ref())
+                .expect("one of the two");
+            let slots = Tape::with_slots(of, self.origin(), &scene.pool).1;
+            made = prog.as_ref().map_or(0, program_bytes) + slots.len() * 4;
+            Rebuilt { prog, slots }
         });
-        (p, made)
+        let prog = r
+            .prog
+            .as_ref()
+            .or(self.prog.as_ref())
+            .expect("one of the two");
+        (prog, &r.slots, made)
     }
 
     fn bytes(&self) -> usize {
@@ -169,11 +186,18 @@ impl Cell {
         let (center, side) = at;
         let ball = side * 0.5 * 3f64.sqrt() * BALL;
         let up = parent;
+        thread_local! {
+            static SCRATCH: std::cell::Cell<(Vec<f64>, Vec<DVec3>, Vec<f64>)> =
+                Default::default();
+        }
+        let (mut steps, mut pts, mut vals) = SCRATCH.take();
+        // The parent's values at the centre, which pruning starts from.
+        let v = up.tape.run(center, &mut steps, &mut pts);
         if !local && !up.local {
             // Where the surface is farther than twice the ball, lookups answer from the
             // centre value alone: no program is built or held.
-            let v = parent.tape.run(center, &mut Vec::new(), &mut Vec::new());
             if v.is_finite() && v.abs() > 2.0 * ball {
+                SCRATCH.set((steps, pts, vals));
                 return Cell {
                     pruned: parent.clone(),
                     cost: parent_cost,
@@ -187,9 +211,11 @@ impl Cell {
                 };
             }
         }
-        let (from, rebuilt) = up.program(scene);
+        let (from, slots, rebuilt) = up.for_children(scene);
         *charge += rebuilt;
-        let shape = prune_shape(from, center, ball, local);
+        Tape::node_values(from, slots, &steps, &mut vals);
+        let shape = prune_valued(from, (&vals, &|k| pts[k as usize]), ball, local);
+        SCRATCH.set((steps, pts, vals));
         let clear = empty_soft_clearance(&scene.prog, shape.op(from, 0), center);
         let c = shape.cost(from);
         let center_value = shape.center_value;

@@ -298,10 +298,22 @@ pub fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> S
     thread_local! {
         static SCRATCH: std::cell::Cell<(Vec<DVec3>, Vec<f64>)> = Default::default();
     }
-    let n = prog.code.len();
     let mut ev = Evaluator::with_scratch(prog, SCRATCH.take());
     ev.eval(center);
-    let vals = ev.node_values();
+    let shape = prune_valued(prog, (ev.node_values(), &|k| ev.point(k)), radius, local);
+    SCRATCH.set(ev.into_scratch());
+    shape
+}
+
+/// As `prune_shape`, given every node's value at the ball's centre and the point slots there
+/// (a soft-object node's point is read): the octree has them from the parent's tape.
+pub fn prune_valued(
+    prog: &Program,
+    (vals, point): (&[f64], &dyn Fn(u32) -> DVec3),
+    radius: f64,
+    local: bool,
+) -> Shape {
+    let n = prog.code.len();
     // Point-map Lipschitz factor and spine flag, top-down (preorder: parents first).
     let mut m = vec![1.0f64; n];
     let mut spine = vec![false; n];
@@ -384,14 +396,13 @@ pub fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> S
             }
         }
         if let Op::SoftObjects { .. } = &*prog.code[i].op {
-            let q = ev.point(prog.code[i].pt_in);
+            let q = point(prog.code[i].pt_in);
             if let Some(op) = prune_keys(&prog.code[i].op, q, m[i] * radius, local && spine[i]) {
                 b.soft.push((i, op));
             }
         }
     }
     b.build(0);
-    SCRATCH.set(ev.into_scratch());
     b.out
 }
 

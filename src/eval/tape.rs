@@ -53,6 +53,9 @@ enum Kind {
     Infinity,
 }
 
+/// Marks a slot of `Tape::with_slots` as a fused sphere's (the rest: its parent).
+pub const FUSED: u32 = 1 << 31;
+
 /// One instruction: 16 bytes.
 #[derive(Copy, Clone, Debug)]
 pub struct Step {
@@ -193,6 +196,12 @@ impl Tape {
     /// The tape of `prog`, whose node `i` is the scene's node `origin[i]` (the scene `pool`
     /// was built from).
     pub fn new(prog: &impl Source, origin: &[u32], pool: &Arc<Pool>) -> Tape {
+        Tape::with_slots(prog, origin, pool).0
+    }
+
+    /// As `new`, with the step holding each node's value (`FUSED | parent` for a sphere
+    /// fused into its parent), for `node_values`.
+    pub fn with_slots(prog: &impl Source, origin: &[u32], pool: &Arc<Pool>) -> (Tape, Vec<u32>) {
         let n = prog.len();
         let mut ops: Vec<(Arc<Op>, u32)> = Vec::new();
         let mut op_index = |op: &Arc<Op>, i: usize| {
@@ -304,7 +313,14 @@ impl Tape {
                 (steps.len() - 1) as u32
             }
         };
-        Tape {
+        for i in 0..n {
+            if fused[i]
+                && let [k] = prog.kids(i)
+            {
+                slot[*k as usize] = FUSED | i as u32;
+            }
+        }
+        let tape = Tape {
             maps: maps.into(),
             steps: steps.into(),
             ops: ops.into(),
@@ -312,6 +328,26 @@ impl Tape {
             n_points: prog.n_points() as u32,
             nodes: n as u32,
             root,
+        };
+        (tape, slot)
+    }
+
+    /// Every node's value after `run` (whose step values are `steps`), by `with_slots`'s
+    /// `slots` for the same `prog`: a fused sphere's value is its parent's divided by the
+    /// parent's scale.
+    pub fn node_values(prog: &impl Source, slots: &[u32], steps: &[f64], out: &mut Vec<f64>) {
+        out.clear();
+        for &s in slots {
+            let v = if s & FUSED != 0 {
+                let parent = (s & !FUSED) as usize;
+                match &**prog.op(parent) {
+                    Op::Transform { s, .. } => out[parent] / s,
+                    _ => out[parent],
+                }
+            } else {
+                steps[s as usize]
+            };
+            out.push(v);
         }
     }
 
