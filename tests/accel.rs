@@ -511,11 +511,25 @@ fn the_octree_keeps_its_byte_budget_and_its_values() {
             "budget {budget}: lookups past SPLIT_AFTER refine"
         );
         let mut ev = Evaluator::with_locate(&prog, Some(&grid));
+        // Points evaluated together (`eval_many`, as batched marches do) give such values too.
+        let mut batched = Evaluator::with_locate(&prog, Some(&grid));
+        let (mut points, mut many) = (Vec::new(), Vec::new());
         let (mut exact, mut bounds) = (0, 0);
         for i in 0..20_000 {
             let c = centres[i % centres.len()];
             let x = c + DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.15;
-            let (a, b) = (full.eval(x), ev.eval(x));
+            if i % 8 == 0 {
+                points = (0..8)
+                    .map(|j| centres[(i + 37 * j) % centres.len()] + (x - c))
+                    .collect();
+                batched.eval_many(&points, &mut many);
+            }
+            let x = if i % 2 == 0 { x } else { points[i % 8] };
+            let (a, b) = if i % 2 == 0 {
+                (full.eval(x), ev.eval(x))
+            } else {
+                (full.eval(x), many[i % 8])
+            };
             let tol = 1e-9 * (1.0 + a.abs());
             if (a - b).abs() <= tol {
                 exact += 1;
@@ -606,5 +620,49 @@ fn tapes_evaluate_as_their_programs_do() {
                 in_ball(&mut rng, c, r),
             );
         }
+    }
+}
+
+/// Rays marched together (`march_batch`, whose bounds `eval_many` evaluates a tape's lanes
+/// at a time) take exactly the steps each takes alone, on random trees of every node kind.
+#[test]
+fn batched_marches_equal_single_marches() {
+    use zeno::eval::tape::Tape;
+    use zeno::trace::march::{MarchParams, march, march_batch};
+    let mut rng = SplitMix64::new(64);
+    let mp = MarchParams {
+        max_steps: 300,
+        max_distance: 30.0,
+        epsilon: 1e-3,
+        pixel_angle: 1e-3,
+        relax: 1.0,
+    };
+    for case in 0..120 {
+        let root = random_tree(2 + case % 40, &mut rng, &mut Ids(1));
+        let prog = compile(&root, 50.0);
+        let tape = Tape::of(&prog);
+        let eye = DVec3::new(rng.signed(), rng.signed(), 4.0 + rng.unit());
+        let dirs: Vec<DVec3> = (0..13)
+            .map(|_| (DVec3::new(rng.signed(), rng.signed(), 0.0) * 0.4 - eye).normalize())
+            .collect();
+        let mut single = Evaluator::new(&prog);
+        let mut together = Evaluator::with_tape(&prog, None, &tape);
+        let batch = march_batch(&mut together, eye, &dirs, &mp);
+        for (d, b) in dirs.iter().zip(&batch) {
+            let a = march(&mut single, eye, *d, &mp);
+            assert_eq!(
+                (a.outcome, a.steps, a.inside),
+                (b.outcome, b.steps, b.inside),
+                "case {case}"
+            );
+            // The tape's fused spheres round differently from the program's (a few ulps).
+            assert!(
+                (a.t - b.t).abs() <= 1e-9 * (1.0 + a.t),
+                "case {case}: {} vs {}",
+                a.t,
+                b.t
+            );
+        }
+        assert_eq!(single.take_counts(), together.take_counts(), "case {case}");
     }
 }

@@ -69,11 +69,18 @@ pub struct Evaluator<'p> {
     tape: Option<&'p tape::Tape>,
     /// While set, `eval` runs this program wherever the point is (see `pin`).
     pinned: Option<Local<'p>>,
-    /// The last lookup's box (min, max) and the program it serves (`Locate::locate_in_box`).
-    last_box: Option<(DVec3, DVec3, Local<'p>)>,
+    /// The last lookups' boxes (min, max) and the programs they serve
+    /// (`Locate::locate_in_box`), replaced in turn: a ray's consecutive samples mostly fall
+    /// in one cell, and rays marched together (`eval_many`) each in their own.
+    boxes: [Option<(DVec3, DVec3, Local<'p>)>; tape::LANES],
+    /// The entry of `boxes` the next lookup replaces.
+    next_box: usize,
     pts: Vec<DVec3>,
     vals: Vec<f64>,
     cols: Vec<DVec3>,
+    /// Scratch of `eval_many`: the points a tape serves, and its batch.
+    pending: Vec<(usize, Local<'p>)>,
+    batch: tape::Batch,
     /// Distance evaluations so far (one per call of `eval`/`eval_color`).
     pub evaluations: u64,
     /// Node evaluations so far: what a distance evaluation costs, summed (pruned programs
@@ -88,11 +95,14 @@ impl<'p> Evaluator<'p> {
             locate: None,
             tape: None,
             pinned: None,
-            last_box: None,
+            boxes: [None; tape::LANES],
+            next_box: 0,
             pts: vec![DVec3::ZERO; prog.n_points],
             vals: vec![0.0; prog.len()],
             // Colours only where `eval_color` is used (pruning evaluates values alone).
             cols: Vec::new(),
+            pending: Vec::new(),
+            batch: tape::Batch::default(),
             evaluations: 0,
             node_evaluations: 0,
         }
@@ -155,11 +165,10 @@ impl<'p> Evaluator<'p> {
         if let Some(local) = self.pinned {
             return Ok(local);
         }
-        if let Some((lo, hi, local)) = self.last_box
-            && p.cmpge(lo).all()
-            && p.cmplt(hi).all()
-        {
-            return Ok(local);
+        for (lo, hi, local) in self.boxes.iter().flatten() {
+            if p.cmpge(*lo).all() && p.cmplt(*hi).all() {
+                return Ok(*local);
+            }
         }
         let own = Local {
             prog: self.prog,
@@ -171,7 +180,10 @@ impl<'p> Evaluator<'p> {
         };
         let (found, cell) = l.locate_in_box(p);
         let local = found?.unwrap_or(own);
-        self.last_box = cell.map(|(lo, side)| (lo, lo + DVec3::splat(side), local));
+        if let Some((lo, side)) = cell {
+            self.boxes[self.next_box] = Some((lo, lo + DVec3::splat(side), local));
+            self.next_box = (self.next_box + 1) % tape::LANES;
+        }
         Ok(local)
     }
 
@@ -194,6 +206,56 @@ impl<'p> Evaluator<'p> {
             }
             Err(d) => d,
         }
+    }
+
+    /// `eval` at each of `points`, into `out`: points that one tape serves (rays in one cell)
+    /// are evaluated together (`tape::Tape::run_batch`), with the same values and counts.
+    pub fn eval_many(&mut self, points: &[DVec3], out: &mut Vec<f64>) {
+        out.clear();
+        out.resize(points.len(), 0.0);
+        self.evaluations += points.len() as u64;
+        let mut pending = std::mem::take(&mut self.pending);
+        pending.clear();
+        for (k, &p) in points.iter().enumerate() {
+            match self.local_at(p) {
+                Err(d) => out[k] = d,
+                Ok(local) if local.tape.is_some() => pending.push((k, local)),
+                Ok(local) => {
+                    self.run_on(local.prog, p);
+                    out[k] = cap(self.vals[0], local.valid_in, p);
+                }
+            }
+        }
+        let mut lanes = [DVec3::ZERO; tape::LANES];
+        let mut vals = [0.0; tape::LANES];
+        let mut which = [(0usize, None); tape::LANES];
+        while let Some(&(_, first)) = pending.first() {
+            let tape = first.tape.expect("pending points have tapes");
+            // The points this tape serves, up to a batch of them, leave `pending`.
+            let mut n = 0;
+            pending.retain(|&(k, local)| {
+                let same = n < tape::LANES && local.tape.is_some_and(|t| std::ptr::eq(t, tape));
+                if same {
+                    (lanes[n], which[n]) = (points[k], (k, local.valid_in));
+                    n += 1;
+                }
+                !same
+            });
+            if n >= tape::LANES / 2 {
+                tape.run_batch(&lanes[..n], &mut self.batch, &mut vals);
+            } else {
+                // A batch computes all its lanes: a few points go one by one.
+                for l in 0..n {
+                    vals[l] = tape.run(lanes[l], &mut self.vals, &mut self.pts);
+                }
+            }
+            self.node_evaluations += (n * tape.nodes()) as u64;
+            for l in 0..n {
+                let (k, valid_in) = which[l];
+                out[k] = cap(vals[l], valid_in, points[k]);
+            }
+        }
+        self.pending = pending;
     }
 
     /// The scene's own program's value at `p`, whatever the `Locate` would supply. A cell's

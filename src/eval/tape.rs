@@ -151,6 +151,9 @@ impl Pool {
 /// it was pruned from (`accel::prune::Shape`). Nodes are in preorder.
 pub trait Source {
     fn len(&self) -> usize;
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
     /// Node `i`'s point slots (its op is `op(i)`).
     fn instr(&self, i: usize) -> &Instr;
     fn op(&self, i: usize) -> &Arc<Op>;
@@ -221,9 +224,9 @@ impl Tape {
             }
         }
         let mut maps = Vec::new();
-        for i in 0..n {
+        for (i, &fused) in fused.iter().enumerate() {
             let ins = prog.instr(i);
-            if fused[i] || ins.pt_in == ins.pt_out {
+            if fused || ins.pt_in == ins.pt_out {
                 continue;
             }
             let (kind, c) = match &**prog.op(i) {
@@ -313,10 +316,8 @@ impl Tape {
                 (steps.len() - 1) as u32
             }
         };
-        for i in 0..n {
-            if fused[i]
-                && let [k] = prog.kids(i)
-            {
+        for (i, _) in fused.iter().enumerate().filter(|(_, f)| **f) {
+            if let [k] = prog.kids(i) {
                 slot[*k as usize] = FUSED | i as u32;
             }
         }
@@ -503,5 +504,132 @@ impl Tape {
             };
         }
         (v, cols[self.root as usize])
+    }
+}
+
+/// Points evaluated together by `Tape::run_batch`.
+pub const LANES: usize = 8;
+
+/// Scratch of `Tape::run_batch`: per step its lanes' values, per point slot its lanes'
+/// coordinates (structure of arrays, so the lanes' arithmetic vectorises).
+#[derive(Default)]
+pub struct Batch {
+    vals: Vec<[f64; LANES]>,
+    pts: Vec<[[f64; LANES]; 3]>,
+}
+
+impl Tape {
+    /// The root's value at each of `points` (at most `LANES`) into `out`: one pass over the
+    /// steps for all of them, so the dispatch is paid once per step and the lanes' chains of
+    /// dependent arithmetic overlap. Each lane's value is exactly `run`'s.
+    pub fn run_batch(&self, points: &[DVec3], b: &mut Batch, out: &mut [f64]) {
+        let n = points.len();
+        debug_assert!(n <= LANES);
+        if b.vals.len() < self.steps.len() {
+            b.vals.resize(self.steps.len(), [0.0; LANES]);
+        }
+        if b.pts.len() < self.n_points as usize {
+            b.pts.resize(self.n_points as usize, [[0.0; LANES]; 3]);
+        }
+        let k = &self.pool.consts[..];
+        for (l, p) in points.iter().enumerate() {
+            for a in 0..3 {
+                b.pts[0][a][l] = p[a];
+            }
+        }
+        let get = |pts: &[[[f64; LANES]; 3]], s: u32, l: usize| {
+            let q = &pts[s as usize];
+            DVec3::new(q[0][l], q[1][l], q[2][l])
+        };
+        for s in self.maps.iter() {
+            let to = s.b as usize;
+            for l in 0..n {
+                let q = get(&b.pts, s.a, l);
+                let m = match s.kind {
+                    Kind::MapTranslate => {
+                        q - DVec3::new(k[s.c as usize], k[s.c as usize + 1], k[s.c as usize + 2])
+                    }
+                    _ => deform::map_point(&self.ops[s.c as usize].0, q),
+                };
+                for a in 0..3 {
+                    b.pts[to][a][l] = m[a];
+                }
+            }
+        }
+        let vals = &mut b.vals[..self.steps.len()];
+        let pts = &b.pts;
+        for i in 0..self.steps.len() {
+            let s = self.steps[i];
+            let (a, bb, c) = (s.a as usize, s.b as usize, s.c as usize);
+            let mut v = [0.0; LANES];
+            // The lanes' loop of each step kind, with `$l` the lane.
+            macro_rules! lanes {
+                ($l:ident => $e:expr) => {
+                    for $l in 0..n {
+                        v[$l] = $e;
+                    }
+                };
+            }
+            match s.kind {
+                Kind::SphereAt => {
+                    let q = &pts[a];
+                    let (cx, cy, cz, r) = (k[c], k[c + 1], k[c + 2], k[c + 3]);
+                    lanes!(l => {
+                        let (x, y, z) = (q[0][l] - cx, q[1][l] - cy, q[2][l] - cz);
+                        (x * x + y * y + z * z).sqrt() - r
+                    });
+                }
+                Kind::Sphere => {
+                    let q = &pts[a];
+                    lanes!(l => {
+                        let (x, y, z) = (q[0][l], q[1][l], q[2][l]);
+                        (x * x + y * y + z * z).sqrt() - k[c]
+                    });
+                }
+                Kind::SminPoly => {
+                    let (r, q) = (k[c], k[c + 1]);
+                    let (x, y) = (&vals[a], &vals[bb]);
+                    lanes!(l => {
+                        let h = (r - (x[l] - y[l]).abs()).max(0.0);
+                        x[l].min(y[l]) - h * h * q
+                    });
+                }
+                Kind::Min => lanes!(l => vals[a][l].min(vals[bb][l])),
+                Kind::Max => lanes!(l => vals[a][l].max(vals[bb][l])),
+                Kind::Difference => lanes!(l => vals[a][l].max(-vals[bb][l])),
+                Kind::Negate => lanes!(l => -vals[a][l]),
+                Kind::Offset => lanes!(l => vals[a][l] - k[c]),
+                Kind::Shell => lanes!(l => vals[a][l].abs() - k[c]),
+                Kind::Scale => lanes!(l => vals[a][l] * k[c]),
+                Kind::Leaf => {
+                    let op = &self.ops[c].0;
+                    lanes!(l => shapes::primitive(op, get(pts, s.a, l)));
+                }
+                Kind::Blend => match &*self.ops[c].0 {
+                    Op::Blend {
+                        r,
+                        mode,
+                        degree,
+                        op,
+                        ..
+                    } => {
+                        lanes!(l => blend::blend2(*mode, *op, vals[a][l], vals[bb][l], *r, *degree))
+                    }
+                    _ => lanes!(_l => f64::NAN),
+                },
+                Kind::BlendEnd => match &*self.ops[c].0 {
+                    Op::Blend { inv_lip, .. } => lanes!(l => vals[a][l] * inv_lip),
+                    _ => lanes!(_l => f64::NAN),
+                },
+                Kind::Value => {
+                    let op = &self.ops[c].0;
+                    lanes!(l => deform::value(op, get(pts, s.b, l), vals[a][l]));
+                }
+                Kind::Infinity => lanes!(_l => f64::INFINITY),
+                Kind::MapTranslate | Kind::MapOp => lanes!(_l => f64::NAN),
+            }
+            vals[i] = v;
+        }
+        out[..n].copy_from_slice(&vals[self.root as usize][..n]);
     }
 }

@@ -115,6 +115,22 @@ impl PixelCtx<'_> {
 pub fn plain_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32) -> PixelOut {
     let dir = cx.cam.ray(i, j);
     let m = tr.primary(cx.cam.eye, dir, &cx.mp);
+    shade_pixel(cx, tr, dir, m)
+}
+
+/// `plain_pixel` of each of `pixels`, their primary rays marched together
+/// (`Tracer::primaries`).
+pub fn plain_pixels(cx: &PixelCtx, tr: &mut Tracer, pixels: &[(u32, u32)]) -> Vec<PixelOut> {
+    let dirs: Vec<DVec3> = pixels.iter().map(|&(i, j)| cx.cam.ray(i, j)).collect();
+    let marches = tr.primaries(cx.cam.eye, &dirs, &cx.mp);
+    dirs.iter()
+        .zip(marches)
+        .map(|(&dir, m)| shade_pixel(cx, tr, dir, m))
+        .collect()
+}
+
+/// The pixel that the primary march `m` along `dir` shows.
+fn shade_pixel(cx: &PixelCtx, tr: &mut Tracer, dir: DVec3, m: super::march::March) -> PixelOut {
     if m.outcome == Outcome::Hit {
         let p = cx.cam.eye + dir * m.t;
         let s = shade(tr, p, dir, m.t, m.inside, &cx.mp, cx.lights);

@@ -137,47 +137,152 @@ fn march_inner(
     mp: &MarchParams,
     on_step: &mut impl FnMut(f64),
 ) -> March {
-    let mut t = t0;
-    let mut steps = 0;
-    let mut sign = 1.0;
-    let mut omega = mp.relax.clamp(0.01, 1.99);
-    let (mut prev_t, mut prev_d) = (t0, 0.0);
-    let mut closest = Closest::NONE;
-    let done = |outcome, t, steps, sign: f64, closest| March {
-        outcome,
-        t,
-        steps,
-        inside: sign < 0.0,
-        closest,
-        limited: outcome == Outcome::StepLimit,
-    };
-    while steps < mp.max_steps {
-        let d = ev.eval(origin + dir * t);
-        steps += 1;
-        if steps == 1 && d < 0.0 {
-            sign = -1.0;
-        }
-        let d = d * sign;
-        if !d.is_finite() {
-            // A NaN or infinite bound cannot be stepped by: report where the ray stopped.
-            return done(Outcome::StepLimit, t, steps, sign, closest);
-        }
-        if omega > 1.0 && steps > 1 && prev_d + d < t - prev_t {
-            // The relaxed step left the previous sphere uncovered: step back into it.
-            omega = 1.0;
-            t = prev_t + prev_d;
-            continue;
-        }
-        if d < mp.threshold(t) {
-            return done(Outcome::Hit, t, steps, sign, closest);
-        }
-        closest.see(t, d);
-        (prev_t, prev_d) = (t, d);
-        on_step(d * omega);
-        t += d * omega;
-        if t > mp.max_distance {
-            return done(Outcome::Miss, t, steps, sign, closest);
+    let mut ray = Marcher::new(origin, dir, t0, mp);
+    loop {
+        let Some(p) = ray.next_point(mp) else {
+            return ray.stopped();
+        };
+        if let Some(m) = ray.feed(ev.eval(p), mp, on_step) {
+            return m;
         }
     }
-    done(Outcome::StepLimit, t, steps, sign, closest)
+}
+
+/// One ray's march as a state machine: `next_point` is where to evaluate, `feed` takes the
+/// bound there, so that several rays can march together (`march_batch`) with every step
+/// exactly as `march` takes it.
+#[derive(Copy, Clone, Debug)]
+pub struct Marcher {
+    origin: DVec3,
+    dir: DVec3,
+    t: f64,
+    steps: u32,
+    sign: f64,
+    omega: f64,
+    prev_t: f64,
+    prev_d: f64,
+    closest: Closest,
+}
+
+impl Marcher {
+    pub fn new(origin: DVec3, dir: DVec3, t0: f64, mp: &MarchParams) -> Marcher {
+        Marcher {
+            origin,
+            dir,
+            t: t0,
+            steps: 0,
+            sign: 1.0,
+            omega: mp.relax.clamp(0.01, 1.99),
+            prev_t: t0,
+            prev_d: 0.0,
+            closest: Closest::NONE,
+        }
+    }
+
+    /// Where the next bound is needed; `None` once the step limit is reached (the march is
+    /// then `stopped`).
+    #[inline]
+    pub fn next_point(&self, mp: &MarchParams) -> Option<DVec3> {
+        (self.steps < mp.max_steps).then(|| self.origin + self.dir * self.t)
+    }
+
+    fn done(&self, outcome: Outcome) -> March {
+        March {
+            outcome,
+            t: self.t,
+            steps: self.steps,
+            inside: self.sign < 0.0,
+            closest: self.closest,
+            limited: outcome == Outcome::StepLimit,
+        }
+    }
+
+    /// The march the step limit stopped.
+    pub fn stopped(&self) -> March {
+        self.done(Outcome::StepLimit)
+    }
+
+    /// Takes the bound `d` at `next_point`; the march once it is over.
+    #[inline]
+    pub fn feed(
+        &mut self,
+        d: f64,
+        mp: &MarchParams,
+        on_step: &mut impl FnMut(f64),
+    ) -> Option<March> {
+        self.steps += 1;
+        if self.steps == 1 && d < 0.0 {
+            self.sign = -1.0;
+        }
+        let d = d * self.sign;
+        if !d.is_finite() {
+            // A NaN or infinite bound cannot be stepped by: report where the ray stopped.
+            return Some(self.done(Outcome::StepLimit));
+        }
+        let t = self.t;
+        if self.omega > 1.0 && self.steps > 1 && self.prev_d + d < t - self.prev_t {
+            // The relaxed step left the previous sphere uncovered: step back into it.
+            self.omega = 1.0;
+            self.t = self.prev_t + self.prev_d;
+            return None;
+        }
+        if d < mp.threshold(t) {
+            return Some(self.done(Outcome::Hit));
+        }
+        self.closest.see(t, d);
+        (self.prev_t, self.prev_d) = (t, d);
+        on_step(d * self.omega);
+        self.t += d * self.omega;
+        if self.t > mp.max_distance {
+            return Some(self.done(Outcome::Miss));
+        }
+        None
+    }
+}
+
+/// Rays marched together, a step of each at a time, so that their bounds are evaluated
+/// together (`Evaluator::eval_many`: one pass over a cell's tape for every ray in that
+/// cell). Each ray's march is exactly `march`'s.
+pub fn march_batch(
+    ev: &mut Evaluator,
+    origin: DVec3,
+    dirs: &[DVec3],
+    mp: &MarchParams,
+) -> Vec<March> {
+    let mut rays: Vec<Marcher> = dirs
+        .iter()
+        .map(|&d| Marcher::new(origin, d, 0.0, mp))
+        .collect();
+    let mut out: Vec<Option<March>> = vec![None; dirs.len()];
+    let mut active: Vec<usize> = (0..dirs.len()).collect();
+    let mut points = Vec::with_capacity(dirs.len());
+    let mut bounds = Vec::with_capacity(dirs.len());
+    while !active.is_empty() {
+        points.clear();
+        active.retain(|&k| match rays[k].next_point(mp) {
+            Some(p) => {
+                points.push(p);
+                true
+            }
+            None => {
+                out[k] = Some(rays[k].stopped());
+                false
+            }
+        });
+        ev.eval_many(&points, &mut bounds);
+        let mut b = bounds.iter();
+        active.retain(|&k| {
+            let d = *b.next().expect("a bound per point");
+            match rays[k].feed(d, mp, &mut |_| {}) {
+                Some(m) => {
+                    out[k] = Some(m);
+                    false
+                }
+                None => true,
+            }
+        });
+    }
+    out.into_iter()
+        .map(|m| m.expect("every ray ends"))
+        .collect()
 }

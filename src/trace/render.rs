@@ -2,7 +2,7 @@
 //! buffers (memory proportional to the image, no second copy), progress on stderr for long
 //! renders, cancellation from code, and the per-pixel outputs of SCENE_FORMAT.md.
 
-use super::aa::{AaMode, PixelCtx, PixelOut, cone_pixel, plain_pixel, supersample_pixel};
+use super::aa::{AaMode, PixelCtx, PixelOut, cone_pixel, plain_pixels, supersample_pixel};
 use super::camera::RayCamera;
 use super::list_march::{ListFlags, ListMarch};
 use super::march::{MarchParams, Outcome};
@@ -11,6 +11,7 @@ use super::shade::ShadeLight;
 use super::tracer::Tracer;
 use crate::accel::{Accel, RELAX_OMEGA, grid::Grid, objects::Objects};
 use crate::compile::Program;
+use crate::eval::tape::LANES;
 use crate::eval::{Evaluator, Locate};
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -298,7 +299,11 @@ fn render_in_pool(
             if cancel.load(Ordering::Relaxed) {
                 return;
             }
+            let c_len = c.len();
             let y0 = band * BAND;
+            let at = |k: usize| ((k % w) as u32, (y0 + k / w) as u32);
+            // Without antialiasing, neighbouring pixels' primary rays march together.
+            let mut plain: Vec<PixelOut> = Vec::new();
             for (k, row) in c
                 .iter_mut()
                 .zip(a.iter_mut())
@@ -307,9 +312,17 @@ fn render_in_pool(
                 .zip(nm.iter_mut())
                 .enumerate()
             {
-                let (i, j) = ((k % w) as u32, (y0 + k / w) as u32);
+                let (i, j) = at(k);
                 let px = match opts.aa {
-                    AaMode::None => plain_pixel(&cx, ev, i, j),
+                    AaMode::None => {
+                        let lane = k % LANES;
+                        if lane == 0 {
+                            let group: Vec<(u32, u32)> =
+                                (k..(k + LANES).min(c_len)).map(at).collect();
+                            plain = plain_pixels(&cx, ev, &group);
+                        }
+                        plain[lane].clone()
+                    }
                     AaMode::Cone | AaMode::Adaptive(_) => cone_pixel(&cx, ev, i, j),
                     AaMode::Supersample(n) => supersample_pixel(&cx, ev, i, j, n),
                 };

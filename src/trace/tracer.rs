@@ -2,7 +2,7 @@
 //! on, segment tracing of soft objects or Hart's object-list march.
 
 use super::list_march::ListMarch;
-use super::march::{March, MarchParams, march};
+use super::march::{March, MarchParams, march, march_batch};
 use super::segment_march::SegmentMarch;
 use crate::eval::Evaluator;
 use glam::DVec3;
@@ -45,6 +45,21 @@ impl<'p> Tracer<'p> {
     pub fn primary(&mut self, origin: DVec3, dir: DVec3, mp: &MarchParams) -> March {
         let m = self.march(origin, dir, mp);
         super::decide::decide(self, origin, dir, m, mp)
+    }
+
+    /// Primary rays from one eye, as `primary` traces each: marched together where the
+    /// plain march applies (`march_batch`), one by one where segment tracing or the list
+    /// march may take them.
+    pub fn primaries(&mut self, origin: DVec3, dirs: &[DVec3], mp: &MarchParams) -> Vec<March> {
+        if self.segment.is_some() || self.list.is_some() {
+            return dirs.iter().map(|&d| self.primary(origin, d, mp)).collect();
+        }
+        let marches = march_batch(&mut self.ev, origin, dirs, mp);
+        marches
+            .into_iter()
+            .zip(dirs)
+            .map(|(m, &d)| super::decide::decide(self, origin, d, m, mp))
+            .collect()
     }
 
     /// Distance and node evaluations since the last call, and resets them.
