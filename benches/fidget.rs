@@ -1,0 +1,194 @@
+//! zeno beside Fidget (mkeeter/fidget: interval tape simplification and a JIT, f32) on the
+//! same shapes: Fidget renders a 512x512 heightmap with normals (512 voxels deep), zeno
+//! sphere-traces the same object framed alike through a near-orthographic camera (fov 5°
+//! from far away), shaded with shadows and with no lights. Both get a pool of two threads
+//! and run in alternation; medians of five runs and their ratio are printed.
+//!
+//! Fidget's crate is built only for this bench (CI does not build it):
+//! `cargo bench --features fidget-bench --bench fidget [-- SCENE.json ...]`
+//! (default: the nine spheres of the Hart asset without its floor, and Barbier's molecule).
+//! Scenes may hold spheres, translations, rigid transforms, hard CSG and polynomial smooth
+//! unions: the nodes both engines have.
+
+use fidget::context::Tree;
+use glam::DVec3;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+use zeno::compile::{Op, Prim, Program, compile};
+use zeno::scene::{BlendMode, BlendOp, Camera, NodeKind, Scene, load_file};
+use zeno::trace::{AaMode, RenderOptions, render};
+
+const SIZE: u32 = 512;
+const RUNS: usize = 5;
+const THREADS: usize = 2;
+
+/// The point a node sees, as Fidget expressions of the world point.
+type Point = [Tree; 3];
+
+/// Node `i` of `prog` as a Fidget expression of `p`; `None` for nodes Fidget's bench does
+/// not translate.
+fn to_tree(prog: &Program, i: usize, p: &Point) -> Option<Tree> {
+    stacker::maybe_grow(256 * 1024, 64 << 20, || node_tree(prog, i, p))
+}
+
+fn node_tree(prog: &Program, i: usize, p: &Point) -> Option<Tree> {
+    let kids = prog.kids(i);
+    let kid = |k: usize, q: &Point| to_tree(prog, kids[k] as usize, q);
+    let fold = |f: &dyn Fn(Tree, Tree) -> Tree| -> Option<Tree> {
+        let mut acc = kid(0, p)?;
+        for k in 1..kids.len() {
+            acc = f(acc, kid(k, p)?);
+        }
+        Some(acc)
+    };
+    match &*prog.code[i].op {
+        Op::Prim(Prim::Sphere { r }) => {
+            let [x, y, z] = p.clone();
+            Some((x.square() + y.square() + z.square()).sqrt() - *r as f32)
+        }
+        Op::Translate { t } => {
+            let q = [0, 1, 2].map(|a| p[a].clone() - t[a] as f32);
+            kid(0, &q)
+        }
+        Op::Transform {
+            rot_inv, t, inv_s, s,
+        } => {
+            let d = [0, 1, 2].map(|a| p[a].clone() - t[a] as f32);
+            let q = [0, 1, 2].map(|r| {
+                let row = rot_inv.row(r) * *inv_s;
+                d[0].clone() * row.x as f32 + d[1].clone() * row.y as f32 + d[2].clone() * row.z as f32
+            });
+            Some(kid(0, &q)? * *s as f32)
+        }
+        Op::Union => fold(&|a, b| a.min(b)),
+        Op::Intersection => fold(&|a, b| a.max(b)),
+        Op::Difference => fold(&|a, b| a.max(-b)),
+        Op::Blend {
+            r,
+            mode: BlendMode::Polynomial,
+            op: BlendOp::Union,
+            inv_lip,
+            ..
+        } => {
+            let r = *r as f32;
+            let smin = |a: Tree, b: Tree| {
+                let h = (r - (a.clone() - b.clone()).abs()).max(0.0);
+                a.min(b) - h.square() / (4.0 * r)
+            };
+            Some(fold(&smin)? * *inv_lip as f32)
+        }
+        _ => None,
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    let mut paths: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
+    if paths.is_empty() {
+        paths = vec![
+            concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/nine-spheres.json").into(),
+            concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/bench/barbier2025-molecule.json").into(),
+        ];
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(THREADS)
+        .stack_size(64 << 20)
+        .build()
+        .expect("thread pool");
+    let fidget_pool = fidget::render::ThreadPool::Custom(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(THREADS)
+            .build()
+            .expect("thread pool"),
+    );
+    println!(
+        "{:<28} {:>10} {:>12} {:>14} {:>12} {:>14}",
+        "scene", "fidget s", "zeno s", "zeno no-light", "zeno/fidget", "no-light/fidget"
+    );
+    for path in paths {
+        let name = std::path::Path::new(&path)
+            .file_name()
+            .map_or(path.clone(), |n| n.to_string_lossy().into_owned());
+        let Ok(mut scene) = load_file(std::path::Path::new(&path)) else {
+            println!("{name:<28} (does not load)");
+            continue;
+        };
+        // Heightmaps are of bounded objects: floors go.
+        if let NodeKind::Union { children } = &mut scene.root.kind {
+            children.retain(|c| !matches!(c.kind, NodeKind::Plane { .. }));
+        }
+        let prog = compile(&scene.root, 1e3);
+        let Some(bound) = prog.root().info.bound else {
+            println!("{name:<28} (unbounded)");
+            continue;
+        };
+        let (c, r) = (bound.center, bound.radius);
+        let xyz = [Tree::x(), Tree::y(), Tree::z()];
+        let Some(tree) = pool.install(|| to_tree(&prog, 0, &xyz)) else {
+            println!("{name:<28} (holds nodes the bench does not translate)");
+            continue;
+        };
+        let shape = pool.install(|| fidget::jit::JitShape::from(tree));
+        let bound_shape = fidget::shape::BoundShape::try_from(shape).expect("no variables");
+        // World [-1, 1]^3 onto the bounding sphere's cube.
+        let world_to_model = nalgebra::Matrix4::new_translation(&nalgebra::Vector3::new(
+            c.x as f32, c.y as f32, c.z as f32,
+        )) * nalgebra::Matrix4::new_scaling(r as f32);
+        let cfg = fidget::raster::voxel::RenderConfig {
+            image_size: fidget::render::VoxelSize::from(SIZE),
+            world_to_model,
+        };
+        let eval = fidget::raster::voxel::EvalConfig {
+            threads: Some(&fidget_pool),
+            ..Default::default()
+        };
+        // zeno: the same square, seen along −z from far away.
+        let fov = 5f64;
+        let distance = r / (fov.to_radians() * 0.5).tan();
+        scene.camera = Camera {
+            eye: c + DVec3::Z * distance,
+            target: c,
+            up: DVec3::Y,
+            fov_y: Some(fov),
+        };
+        let mut opts = RenderOptions::from_scene(&scene);
+        (opts.width, opts.height) = (SIZE, SIZE);
+        opts.max_distance = distance + 3.0 * r;
+        opts.aa = AaMode::None;
+        opts.threads = Some(THREADS);
+        let dark = Scene {
+            lights: Some(Vec::new()),
+            ..scene.clone()
+        };
+        let zprog = compile(&scene.root, opts.max_distance);
+        // What `zeno render` does by default.
+        opts.accel = zeno::accel::Accel::auto(&zprog);
+        let (mut f, mut z, mut zd) = (Vec::new(), Vec::new(), Vec::new());
+        let no = AtomicBool::new(false);
+        for _ in 0..RUNS {
+            let t = Instant::now();
+            let img = fidget::raster::voxel::render(bound_shape.clone(), &cfg, &eval);
+            f.push(t.elapsed().as_secs_f64());
+            assert!(img.is_some(), "not cancelled");
+            let t = Instant::now();
+            render(&scene, &zprog, &opts, &no).expect("render");
+            z.push(t.elapsed().as_secs_f64());
+            let t = Instant::now();
+            render(&dark, &zprog, &opts, &no).expect("render");
+            zd.push(t.elapsed().as_secs_f64());
+        }
+        let (f, z, zd) = (median(f), median(z), median(zd));
+        println!(
+            "{name:<28} {f:>10.3} {z:>12.3} {zd:>14.3} {:>12.2} {:>14.2}",
+            z / f,
+            zd / f
+        );
+    }
+}
