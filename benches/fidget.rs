@@ -51,12 +51,17 @@ fn node_tree(prog: &Program, i: usize, p: &Point) -> Option<Tree> {
             kid(0, &q)
         }
         Op::Transform {
-            rot_inv, t, inv_s, s,
+            rot_inv,
+            t,
+            inv_s,
+            s,
         } => {
             let d = [0, 1, 2].map(|a| p[a].clone() - t[a] as f32);
             let q = [0, 1, 2].map(|r| {
                 let row = rot_inv.row(r) * *inv_s;
-                d[0].clone() * row.x as f32 + d[1].clone() * row.y as f32 + d[2].clone() * row.z as f32
+                d[0].clone() * row.x as f32
+                    + d[1].clone() * row.y as f32
+                    + d[2].clone() * row.z as f32
             });
             Some(kid(0, &q)? * *s as f32)
         }
@@ -93,8 +98,16 @@ fn main() {
         .collect();
     if paths.is_empty() {
         paths = vec![
-            concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/nine-spheres.json").into(),
-            concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/bench/barbier2025-molecule.json").into(),
+            concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/assets/scenes/nine-spheres.json"
+            )
+            .into(),
+            concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../shared/bench/barbier2025-molecule.json"
+            )
+            .into(),
         ];
     }
     let pool = rayon::ThreadPoolBuilder::new()

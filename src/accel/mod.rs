@@ -40,6 +40,9 @@ pub const NAMES: [&str; 6] = ["bounds", "triangle", "convex", "relax", "segment"
 /// Most objects `auto` traces as a list: each step orders every object by its lower bound,
 /// so past a few dozen (the city asset: 1,700) the pruned cells are cheaper.
 const MAX_AUTO_OBJECTS: usize = 32;
+/// Programs of this many nodes are pruned by `auto` (below, the cell lookup costs more than
+/// the nodes it saves).
+const PRUNE_FROM: usize = 18;
 
 /// Over-relaxation factor of `relax`.
 pub const RELAX_OMEGA: f64 = 1.5;
@@ -87,9 +90,9 @@ impl Accel {
     /// What pays off for `prog`, from `zeno bench` and `zeno render --accel` timings on the
     /// assets (issue 6's notes):
     /// - Hart's list enhancements, all three, where the root's union has a convex object or
-    ///   at least four objects, and at most `MAX_AUTO_OBJECTS` (nine spheres: 2.4x faster,
-    ///   logo 4.2x; three smooth blends of tori gain nothing);
-    /// - pruning from 18 nodes on, and for bounded scenes with an expensive node (noise,
+    ///   at least four objects, at most `MAX_AUTO_OBJECTS`, each under `PRUNE_FROM` nodes
+    ///   (nine spheres: 2.4x faster, logo 4.2x; three smooth blends of tori gain nothing);
+    /// - pruning from `PRUNE_FROM` nodes on, and for bounded scenes with an expensive node (noise,
     ///   Bezier tubes, soft objects), where the bounding-sphere skip alone saves
     ///   evaluations; below that the cell lookup costs more than the nodes it saves
     ///   (tori-blend, 16 nodes: 26 % slower);
@@ -109,15 +112,20 @@ impl Accel {
             .code
             .iter()
             .any(|n| matches!(&*n.op, Op::SoftObjects { keys, .. } if keys.len() > 8));
+        // Objects large enough for pruning are better pruned than listed: the list march
+        // evaluates each object's whole tape at every step (trees-approx, 6 objects of up to
+        // 110 nodes, 640x480: 0.70-0.77 s pruned against 1.9-2.6 s listed and pruned).
         let list = objects::Objects::of(prog).is_some_and(|o| {
-            (o.convex_count() > 0 || o.list.len() >= 4) && o.list.len() <= MAX_AUTO_OBJECTS
+            (o.convex_count() > 0 || o.list.len() >= 4)
+                && o.list.len() <= MAX_AUTO_OBJECTS
+                && o.list.iter().all(|x| x.prog.len() < PRUNE_FROM)
         });
         Accel {
             bounds: list,
             triangle: list,
             convex: list,
             relax: false,
-            prune: prog.code.len() >= 18 || (bounded && expensive) || soft,
+            prune: prog.code.len() >= PRUNE_FROM || (bounded && expensive) || soft,
             segment: soft,
         }
     }

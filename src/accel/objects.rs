@@ -11,6 +11,8 @@ use std::sync::Arc;
 /// One object of the collection.
 pub struct Object {
     pub prog: Program,
+    /// The program's tape, which the list march evaluates.
+    pub tape: crate::eval::tape::Tape,
     /// Contains the object's surface (root space), if it is bounded.
     pub bound: Option<Bound>,
     /// For an exact convex object: the node indices from its root down to the primitive,
@@ -65,7 +67,13 @@ impl Object {
     fn new(prog: Program) -> Object {
         let bound = prog.root().info.bound;
         let chain = convex_chain(&prog);
-        Object { prog, bound, chain }
+        let tape = crate::eval::tape::Tape::of(&prog);
+        Object {
+            prog,
+            tape,
+            bound,
+            chain,
+        }
     }
 
     /// The object is an exact convex distance whose gradient [`Object::gradient`] knows.

@@ -48,7 +48,7 @@ impl<'p> ListMarch<'p> {
             evs: objects
                 .list
                 .iter()
-                .map(|o| Evaluator::new(&o.prog))
+                .map(|o| Evaluator::with_tape(&o.prog, None, &o.tape))
                 .collect(),
             lower: vec![f64::NEG_INFINITY; n],
             free_until: vec![0.0; n],
