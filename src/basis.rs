@@ -49,11 +49,20 @@ impl Lattice {
     /// The lattice gradient of integer point (i, j, k).
     #[inline]
     pub fn grad(&self, i: i64, j: i64, k: i64) -> DVec3 {
-        let m = TABLE as i64 - 1;
-        let h = self.perm[(i & m) as usize] as i64;
-        let h = self.perm[((h + j) & m) as usize] as i64;
-        let h = self.perm[((h + k) & m) as usize] as usize;
-        self.grads[h]
+        let h = self.hash(self.hash(self.hash(0, i), j), k);
+        self.gradient_at(h)
+    }
+
+    /// One step of the lattice hash: perm[(h + i) mod TABLE].
+    #[inline]
+    pub fn hash(&self, h: i64, i: i64) -> i64 {
+        self.perm[((h + i) & (TABLE as i64 - 1)) as usize] as i64
+    }
+
+    /// The gradient a full hash of (i, j, k) names.
+    #[inline]
+    pub fn gradient_at(&self, h: i64) -> DVec3 {
+        self.grads[h as usize]
     }
 
     pub fn gradients(&self) -> &[DVec3] {

@@ -13,22 +13,37 @@ pub fn c1(t: f64) -> f64 {
     (2.0 * a - 3.0) * a * a + 1.0
 }
 
+/// ⌊x⌋ without a library call (x86-64's baseline has no rounding instruction, and noise
+/// floors three coordinates per octave): exact where |x| < 2^52, where f64 holds fractions.
+#[inline]
+fn floor(x: f64) -> f64 {
+    if x.abs() < 4_503_599_627_370_496.0 {
+        let i = x as i64;
+        (i - (x < i as f64) as i64) as f64
+    } else {
+        x.floor()
+    }
+}
+
 /// One octave of gradient noise (Hart Eq. 45).
 #[allow(clippy::needless_range_loop)] // corner offsets index the weights
 pub fn noise(lat: &Lattice, p: DVec3) -> f64 {
-    let b = p.floor();
+    let b = DVec3::new(floor(p.x), floor(p.y), floor(p.z));
     let f = p - b;
     let (i, j, k) = (b.x as i64, b.y as i64, b.z as i64);
     let wx = [c1(f.x), c1(f.x - 1.0)];
     let wy = [c1(f.y), c1(f.y - 1.0)];
     let wz = [c1(f.z), c1(f.z - 1.0)];
+    // The corners share the first two steps of the lattice hash (`Lattice::grad`).
+    let hx = [lat.hash(0, i), lat.hash(0, i + 1)];
+    let hxy = [0, 1, 2, 3].map(|c| lat.hash(hx[c & 1], j + (c >> 1) as i64));
     let mut sum = 0.0;
     for dz in 0..2 {
         for dy in 0..2 {
             let wyz = wy[dy] * wz[dz];
             for dx in 0..2 {
                 let d = f - DVec3::new(dx as f64, dy as f64, dz as f64);
-                let g = lat.grad(i + dx as i64, j + dy as i64, k + dz as i64);
+                let g = lat.gradient_at(lat.hash(hxy[dx + 2 * dy], k + dz as i64));
                 sum += wx[dx] * wyz * g.dot(d);
             }
         }
