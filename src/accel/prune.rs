@@ -105,24 +105,29 @@ pub fn restrict(scene: &Program, ends: &[u32], kept: &[u32]) -> Program {
             fill[p as usize] += 1;
         }
     }
-    let mut domain = Vec::new();
     let code = kept
         .iter()
         .enumerate()
         .map(|(j, &s)| {
             let mut ins = scene.code[s as usize].clone();
             ins.kids = (start[j], start[j] + count[j]);
-            if ins.pt_in != ins.pt_out {
-                domain.push(j as u32);
-            }
             ins
         })
+        .collect();
+    assemble(code, children, scene.n_points)
+}
+
+/// A pruned program of these nodes (preorder) and children: the domain operations are the
+/// nodes whose children see another point.
+fn assemble(code: Vec<crate::compile::Instr>, children: Vec<u32>, n_points: usize) -> Program {
+    let domain = (0..code.len() as u32)
+        .filter(|&i| code[i as usize].pt_in != code[i as usize].pt_out)
         .collect();
     Program {
         nodes: Vec::new(),
         code,
         children,
-        n_points: scene.n_points,
+        n_points,
         domain,
     }
 }
@@ -260,25 +265,15 @@ impl Shape {
 
     /// The program, its nodes copied out of `src`.
     pub fn program(&self, src: &Program) -> Program {
-        let mut domain = Vec::new();
         let code = (0..self.len())
             .map(|i| {
                 let mut ins = src.code[self.origin[i] as usize].clone();
                 ins.kids = self.kids[i];
                 ins.op = self.op(src, i).clone();
-                if ins.pt_in != ins.pt_out {
-                    domain.push(i as u32);
-                }
                 ins
             })
             .collect();
-        Program {
-            nodes: Vec::new(),
-            code,
-            children: self.children.clone(),
-            n_points: src.n_points,
-            domain,
-        }
+        assemble(code, self.children.clone(), src.n_points)
     }
 }
 
