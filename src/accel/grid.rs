@@ -236,7 +236,15 @@ impl Cell {
             (parent.clone(), true)
         } else {
             // The scene's indices of the nodes kept name the program (see `Programs`).
-            let key = shape.key(from, up.origin());
+            // Locally valid programs are never shared: their nodes alone, without the
+            // soft-object key sets that naming needs (formatting 1,000 keys per cell cost
+            // the particles 20 %).
+            let key = if shape.local {
+                let origin = up.origin();
+                shape.origin.iter().map(|&o| origin[o as usize]).collect()
+            } else {
+                shape.key(from, up.origin())
+            };
             let from = (&shape, from);
             let (held, new) = programs.intern(from, key, depth <= PROGRAM_DEPTH, scene);
             (held, !new)
