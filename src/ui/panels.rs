@@ -117,11 +117,31 @@ fn duration_words(d: std::time::Duration) -> String {
     }
 }
 
-/// The status bar: where the preview stands (level or samples of the cap, the last pass's
-/// time, the time left to converge), the export's progress, messages and the document.
+/// The status bar: the export's progress and the last message, where the preview stands
+/// (level or samples of the cap, the last pass's time, the time left to converge), and the
+/// document.
 pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
     egui::Panel::bottom("status").show(ui, |ui| {
-        ui.horizontal(|ui| {
+        // Wrapped, with the export and the last message first: on a long line (the
+        // molecule's grid and timings) they ran past the window's edge.
+        ui.horizontal_wrapped(|ui| {
+            if let Some(e) = &app.export {
+                let (f, left) = e.progress();
+                ui.add(
+                    egui::ProgressBar::new(f)
+                        .desired_width(120.0)
+                        .show_percentage(),
+                );
+                if let Some(l) = left {
+                    ui.label(format!("{} left", duration_words(l)));
+                }
+                if ui.button("Cancel export").clicked() {
+                    e.cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+                }
+            }
+            if let Some(m) = &app.message {
+                ui.label(format!("{m} ·"));
+            }
             let s = app.preview_status();
             let p = s.progress;
             let times = app.prefs.timings;
@@ -187,23 +207,6 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
             }
             if let Some(e) = &s.error {
                 ui.colored_label(egui::Color32::LIGHT_RED, format!("shader error: {e}"));
-            }
-            if let Some(e) = &app.export {
-                let (f, left) = e.progress();
-                ui.add(
-                    egui::ProgressBar::new(f)
-                        .desired_width(120.0)
-                        .show_percentage(),
-                );
-                if let Some(l) = left {
-                    ui.label(format!("{} left", duration_words(l)));
-                }
-                if ui.button("Cancel export").clicked() {
-                    e.cancel.store(true, std::sync::atomic::Ordering::Relaxed);
-                }
-            }
-            if let Some(m) = &app.message {
-                ui.label(m);
             }
             ui.label(format!(
                 "· {}{}",
