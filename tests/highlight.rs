@@ -44,6 +44,13 @@ fn scene() -> Scene {
     zeno::scene::from_json_str(doc, "highlight").expect("test scene")
 }
 
+/// `scene()` and its program.
+fn scene_and_program() -> (Scene, Program) {
+    let scene = scene();
+    let prog = compile(&scene.root, scene.render.max_distance());
+    (scene, prog)
+}
+
 /// The half-open preorder range of `i`'s subtree.
 fn subtree(prog: &Program, i: usize) -> [u32; 2] {
     let mut end = i + 1;
@@ -104,8 +111,7 @@ fn upload(r: &mut Renderer, scene: &Scene, prog: &Program, code: Code, w: u32, h
 fn leaf_ids_follow_the_cpu_picking_rule() {
     let Some(ctx) = context() else { return };
     let mut r = Renderer::new(&ctx);
-    let scene = scene();
-    let prog = compile(&scene.root, scene.render.max_distance());
+    let (scene, prog) = scene_and_program();
     let (w, h) = (96, 72);
     let cam = RayCamera::new(&scene.camera, w, h);
     let cpu: Vec<Option<usize>> = (0..w * h)
@@ -224,8 +230,7 @@ fn check_range(base: &GpuFrame, lit: &GpuFrame, r: [u32; 2], accent: [f32; 3], w
 fn the_highlight_changes_exactly_its_ranges_pixels() {
     let Some(ctx) = context() else { return };
     let mut r = Renderer::new(&ctx);
-    let scene = scene();
-    let prog = compile(&scene.root, scene.render.max_distance());
+    let (scene, prog) = scene_and_program();
     // The box with its transform, and the blend with both its primitives.
     let boxed = subtree(&prog, node_of(&prog, "box") - 1);
     assert_eq!(prog.nodes[boxed[0] as usize].type_name, "transform");
@@ -293,8 +298,7 @@ fn assert_full(r: &mut Renderer, what: &str) -> GpuFrame {
 fn a_new_highlight_costs_one_present_and_no_restart() {
     let Some(ctx) = context() else { return };
     let mut r = Renderer::new(&ctx);
-    let scene = scene();
-    let prog = compile(&scene.root, scene.render.max_distance());
+    let (scene, prog) = scene_and_program();
     let boxed = subtree(&prog, node_of(&prog, "box") - 1);
     let blend = subtree(&prog, node_of(&prog, "blend"));
     let hl = [boxed[0], boxed[1], blend[0], blend[1]];
@@ -373,8 +377,7 @@ fn a_new_highlight_costs_one_present_and_no_restart() {
 fn every_selected_node_is_highlighted() {
     let Some(ctx) = context() else { return };
     let mut r = Renderer::new(&ctx);
-    let scene = scene();
-    let prog = compile(&scene.root, scene.render.max_distance());
+    let (scene, prog) = scene_and_program();
     let sphere = subtree(&prog, node_of(&prog, "sphere") - 1);
     let boxed = subtree(&prog, node_of(&prog, "box") - 1);
     let blend = subtree(&prog, node_of(&prog, "blend"));

@@ -289,7 +289,7 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
 }
 
 /// As `prune`, without copying the program out.
-pub fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> Shape {
+fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> Shape {
     thread_local! {
         static SCRATCH: std::cell::Cell<(Vec<DVec3>, Vec<f64>)> = Default::default();
     }

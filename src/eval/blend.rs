@@ -45,6 +45,14 @@ pub fn smin_polynomial(a: f64, b: f64, r: f64) -> f64 {
     a.min(b) - h * h / (4.0 * r)
 }
 
+/// `smin_polynomial` with 1/(4r) given (`quarter_over_r`): tapes precompute it, keeping a
+/// division off the chain of a fold's dependent steps.
+#[inline]
+pub fn smin_polynomial_with(a: f64, b: f64, r: f64, quarter_over_r: f64) -> f64 {
+    let h = (r - (a - b).abs()).max(0.0);
+    a.min(b) - h * h * quarter_over_r
+}
+
 /// Exponential smooth minimum −r ln(e^(−a/r) + e^(−b/r)), evaluated without overflow.
 #[inline]
 pub fn smin_exponential(a: f64, b: f64, r: f64) -> f64 {

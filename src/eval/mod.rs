@@ -52,15 +52,6 @@ pub trait Locate: Sync {
     }
 }
 
-/// A program of no nodes (for evaluators made before their program is set).
-static EMPTY: Program = Program {
-    nodes: Vec::new(),
-    code: Vec::new(),
-    children: Vec::new(),
-    n_points: 0,
-    domain: Vec::new(),
-};
-
 /// Scratch space for evaluating one program; one per thread.
 pub struct Evaluator<'p> {
     prog: &'p Program,
@@ -90,6 +81,16 @@ pub struct Evaluator<'p> {
 
 impl<'p> Evaluator<'p> {
     pub fn new(prog: &'p Program) -> Self {
+        Evaluator::with_scratch(
+            prog,
+            (vec![DVec3::ZERO; prog.n_points], vec![0.0; prog.len()]),
+        )
+    }
+
+    /// As `new`, with scratch buffers from an earlier evaluator (`into_scratch`; `run_on`
+    /// grows them as needed): pruning runs one evaluation per cell, and allocating buffers
+    /// for the scene's point slots each time cost more than the evaluation.
+    pub fn with_scratch(prog: &'p Program, (pts, vals): (Vec<DVec3>, Vec<f64>)) -> Self {
         Evaluator {
             prog,
             locate: None,
@@ -97,8 +98,8 @@ impl<'p> Evaluator<'p> {
             pinned: None,
             boxes: [None; tape::LANES],
             next_box: 0,
-            pts: vec![DVec3::ZERO; prog.n_points],
-            vals: vec![0.0; prog.len()],
+            pts,
+            vals,
             // Colours only where `eval_color` is used (pruning evaluates values alone).
             cols: Vec::new(),
             pending: Vec::new(),
@@ -106,19 +107,6 @@ impl<'p> Evaluator<'p> {
             evaluations: 0,
             node_evaluations: 0,
         }
-    }
-
-    /// As `new`, with scratch buffers from an earlier evaluator (`into_scratch`): pruning
-    /// runs one evaluation per cell, and allocating buffers for the scene's point slots each
-    /// time cost more than the evaluation.
-    pub fn with_scratch(prog: &'p Program, (pts, vals): (Vec<DVec3>, Vec<f64>)) -> Self {
-        let mut ev = Evaluator {
-            pts,
-            vals,
-            ..Evaluator::new(&EMPTY)
-        };
-        ev.prog = prog;
-        ev
     }
 
     /// The scratch buffers, for `with_scratch`.

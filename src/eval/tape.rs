@@ -407,12 +407,10 @@ impl Tape {
             };
             let v = match s.kind {
                 Kind::SphereAt => (pts[s.a as usize] - c3(s.c)).length() - k[s.c as usize + 3],
-                Kind::Sphere => pts[s.a as usize].length() - k[s.c as usize],
+                Kind::Sphere => super::prims::sd_sphere(pts[s.a as usize], k[s.c as usize]),
                 Kind::SminPoly => {
-                    let (x, y) = (a(), vals[s.b as usize]);
-                    let r = k[s.c as usize];
-                    let h = (r - (x - y).abs()).max(0.0);
-                    x.min(y) - h * h * k[s.c as usize + 1]
+                    let c = s.c as usize;
+                    blend::smin_polynomial_with(a(), vals[s.b as usize], k[c], k[c + 1])
                 }
                 Kind::Min => a().min(vals[s.b as usize]),
                 Kind::Max => a().max(vals[s.b as usize]),
@@ -479,7 +477,13 @@ impl Tape {
                 Kind::Difference => pick(-vals[b] > vals[a]),
                 Kind::SminPoly => {
                     let r = k[s.c as usize];
-                    mix((0.5 + 0.5 * (vals[b] - vals[a]) / r).clamp(0.0, 1.0))
+                    mix(blend::union_weight(
+                        BlendMode::Polynomial,
+                        vals[a],
+                        vals[b],
+                        r,
+                        0.0,
+                    ))
                 }
                 Kind::Blend => match &*self.ops[s.c as usize].0 {
                     Op::Blend {
@@ -589,10 +593,7 @@ impl Tape {
                 Kind::SminPoly => {
                     let (r, q) = (k[c], k[c + 1]);
                     let (x, y) = (&vals[a], &vals[bb]);
-                    lanes!(l => {
-                        let h = (r - (x[l] - y[l]).abs()).max(0.0);
-                        x[l].min(y[l]) - h * h * q
-                    });
+                    lanes!(l => blend::smin_polynomial_with(x[l], y[l], r, q));
                 }
                 Kind::Min => lanes!(l => vals[a][l].min(vals[bb][l])),
                 Kind::Max => lanes!(l => vals[a][l].max(vals[bb][l])),
