@@ -323,22 +323,22 @@ fn main() {
         doc.add(&[], kind).expect("add");
         let scene = doc.scene();
         let prog = compile(&scene.root, scene.render.max_distance());
+        let (mut first, mut coarse) = (None, None);
+        if !interpret {
+            // The editor builds a grid of pruned code on its grid thread, so the stand-in
+            // does not wait for it.
+            r.show_image(&stand_in(scene, &prog));
+            r.present(PresentMode::Shaded, 1.0);
+            first = Some(start.elapsed().as_secs_f64() * 1e3);
+        }
         let fin = Arc::new(SceneUpload::new(scene, &prog));
         let hash = fin.shader.topology_hash;
-        if interpret {
-            warmer.request(&fin);
-        }
-        let (mut first, mut coarse) = (None, None);
+        // The editor starts the compile once the stand-in is there.
+        warmer.request(&fin);
         if interpret {
             let quick = SceneUpload::interpreted(scene, &prog).expect("interpretable");
             let report = r.set_scene(&quick);
             assert!(!report.rebuilt, "the universal pipeline is built once");
-        } else {
-            r.show_image(&stand_in(scene, &prog));
-            r.present(PresentMode::Shaded, 1.0);
-            first = Some(start.elapsed().as_secs_f64() * 1e3);
-            // The editor starts the compile once the stand-in is there.
-            warmer.request(&fin);
         }
         let mut longest = 0.0f64;
         while !r.has_pipelines(hash) && !warmer.settled(hash) {

@@ -182,7 +182,7 @@ fn main() {
         };
         let zprog = compile(&scene.root, opts.max_distance);
         // What `zeno render` does by default.
-        opts.accel = zeno::accel::Accel::auto(&zprog);
+        opts.accel = zeno::accel::Accel::auto(&zprog, opts.width as u64 * opts.height as u64);
         let (mut f, mut z, mut zd) = (Vec::new(), Vec::new(), Vec::new());
         let no = AtomicBool::new(false);
         for _ in 0..RUNS {

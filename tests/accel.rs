@@ -294,7 +294,9 @@ fn accelerations_keep_every_asset_picture() {
         let scene = load_file(&p).expect("asset loads");
         let name = p.file_name().unwrap().to_string_lossy().to_string();
         let prog = compile(&scene.root, scene.render.max_distance());
-        let auto = Accel::auto(&prog);
+        // `auto` at the test's size and at a large one (the city: its tree alone, then the
+        // tree and the pruned cells).
+        let autos = [Accel::auto(&prog, 96 * 72), Accel::auto(&prog, 1 << 40)];
         // Hart's list enhancements order every object at every step: on the city's 1,700
         // objects only the pruned configurations (and auto, which prunes there) run.
         let all = configurations();
@@ -303,7 +305,7 @@ fn accelerations_keep_every_asset_picture() {
         } else {
             all
         };
-        for accel in configs.into_iter().chain([auto]) {
+        for accel in configs.into_iter().chain(autos) {
             same_picture(&name, &scene, accel);
         }
     }
@@ -320,6 +322,8 @@ fn configurations() -> Vec<Accel> {
         PRUNE,
         on(|a| (a.segment, a.prune) = (true, true)),
         on(|a| a.bounds = true),
+        on(|a| a.hierarchy = true),
+        on(|a| (a.hierarchy, a.prune) = (true, true)),
         on(|a| a.triangle = true),
         on(|a| a.convex = true),
         on(|a| a.relax = true),
@@ -664,5 +668,75 @@ fn batched_marches_equal_single_marches() {
             );
         }
         assert_eq!(single.take_counts(), together.take_counts(), "case {case}");
+    }
+}
+
+/// The tree of bounding boxes (`accel::hierarchy`) finds a hard union's value: exactly the
+/// program's (to the tapes' rounding) where the objects are exact, and elsewhere a value
+/// between the program's and the distance: at least the program's, of the same sign, and
+/// leaving a segment of its length free of the surface in every direction. Colours are the
+/// program's.
+#[test]
+fn the_hierarchy_finds_the_union_value() {
+    use zeno::accel::hierarchy::Hierarchy;
+    use zeno::scene::{Node, NodeId, NodeKind};
+    let mut rng = SplitMix64::new(1996);
+    for case in 0..400 {
+        let exact = case % 2 == 0;
+        let root = if exact {
+            let json = random_exact_union(&mut rng, 4 + case % 120);
+            from_json_str(
+                &format!(
+                    r#"{{"format": "zeno-scene", "version": 1, "root": {json},
+                    "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}}}"#
+                ),
+                "random.json",
+            )
+            .unwrap()
+            .root
+        } else {
+            let children = (0..2 + case % 30)
+                .map(|_| random_tree(1 + case % 12, &mut rng, &mut Ids(1)))
+                .collect();
+            Node::new(NodeId(0), NodeKind::Union { children })
+        };
+        let prog = compile(&root, 50.0);
+        let Some(tree) = Hierarchy::of(&prog, 2) else {
+            continue;
+        };
+        let mut full = Evaluator::new(&prog);
+        let mut ev = Evaluator::new(&prog).with_union(Some(&tree));
+        for _ in 0..200 {
+            let x = DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 3.0;
+            let (d, colour) = ev.eval_color(x);
+            assert_eq!(d, ev.eval(x), "case {case}: colour and value differ at {x}");
+            let (f, full_colour) = full.eval_color(x);
+            let tol = 1e-12 * (1.0 + f.abs() + x.length());
+            if exact || f <= 0.0 {
+                assert!((d - f).abs() <= tol, "case {case}: {d} against {f} at {x}");
+                if (d - f).abs() == 0.0 {
+                    assert!(
+                        (colour - full_colour).abs().max_element() < 1e-6,
+                        "case {case}: colour {colour} against {full_colour} at {x}"
+                    );
+                }
+            } else {
+                assert!(
+                    d >= f - tol,
+                    "case {case}: {d} below the program's {f} at {x}"
+                );
+            }
+            assert_eq!(d > 0.0, f > 0.0, "case {case}: sign differs at {x}");
+            if d > 0.0 && d.is_finite() {
+                let u = DVec3::new(rng.signed(), rng.signed(), rng.signed()).normalize();
+                for k in 1..=32 {
+                    let y = x + u * (d * k as f64 / 32.0 * (1.0 - 1e-9));
+                    assert!(
+                        full.eval(y) > 0.0,
+                        "case {case}: surface within the bound {d} of {x}"
+                    );
+                }
+            }
+        }
     }
 }

@@ -440,7 +440,15 @@ fn bench_writes_csv_and_plot_and_reproduces_table2() {
     assert_eq!(
         configs,
         [
-            "none", "bounds", "triangle", "convex", "relax", "prune", "segment", "auto"
+            "none",
+            "bounds",
+            "hierarchy",
+            "triangle",
+            "convex",
+            "relax",
+            "prune",
+            "segment",
+            "auto"
         ]
     );
     for r in &rows {

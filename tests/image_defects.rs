@@ -39,7 +39,9 @@ fn render_with(scene: &Scene, aa: AaMode, w: u32, h: u32, accel: &str) -> Frame 
     opts.width = w;
     opts.height = h;
     opts.aa = aa;
-    opts.accel = AccelChoice::parse(accel).unwrap().resolve(&prog);
+    opts.accel = AccelChoice::parse(accel)
+        .unwrap()
+        .resolve(&prog, w as u64 * h as u64);
     render(scene, &prog, &opts, &AtomicBool::new(false)).unwrap()
 }
 

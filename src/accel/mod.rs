@@ -8,6 +8,7 @@
 
 pub mod cells;
 pub mod grid;
+pub mod hierarchy;
 pub mod objects;
 pub mod prune;
 
@@ -19,6 +20,9 @@ use std::fmt;
 pub struct Accel {
     /// Hart Fig. 4: the root's union visited in order of bounding-sphere distance.
     pub bounds: bool,
+    /// Hart Fig. 4 over a tree of bounding boxes of the root's hard unions' objects
+    /// ([`hierarchy`]), in every evaluation of the scene's own program.
+    pub hierarchy: bool,
     /// Hart Fig. 5: objects skipped while their last distance minus the way since exceeds
     /// the nearest distance.
     pub triangle: bool,
@@ -35,11 +39,24 @@ pub struct Accel {
 }
 
 /// The names `--accel` takes.
-pub const NAMES: [&str; 6] = ["bounds", "triangle", "convex", "relax", "segment", "prune"];
+pub const NAMES: [&str; 7] = [
+    "bounds",
+    "hierarchy",
+    "triangle",
+    "convex",
+    "relax",
+    "segment",
+    "prune",
+];
 
 /// Most objects `auto` traces as a list: each step orders every object by its lower bound,
 /// so past a few dozen (the city asset: 1,700) the pruned cells are cheaper.
 const MAX_AUTO_OBJECTS: usize = 32;
+/// Below this many pixels, `auto` finds the union of more objects than `MAX_AUTO_OBJECTS`
+/// through their tree alone rather than building pruned cells (the city, 1,366 objects:
+/// at 160x120 0.33 s against 1.0 s pruned, at 480x360 2.0-2.2 s against 2.3 s, at 640x480
+/// 3.8 s against 3.4 s; the cells' building pays off over many rays).
+const TREE_BELOW_PIXELS: u64 = 250_000;
 /// Programs of this many nodes are pruned by `auto` (below, the cell lookup costs more than
 /// the nodes it saves).
 const PRUNE_FROM: usize = 18;
@@ -50,6 +67,7 @@ pub const RELAX_OMEGA: f64 = 1.5;
 impl Accel {
     pub const NONE: Accel = Accel {
         bounds: false,
+        hierarchy: false,
         triangle: false,
         convex: false,
         relax: false,
@@ -61,6 +79,7 @@ impl Accel {
     fn flag(&mut self, name: &str) -> Option<&mut bool> {
         match name {
             "bounds" => Some(&mut self.bounds),
+            "hierarchy" => Some(&mut self.hierarchy),
             "triangle" => Some(&mut self.triangle),
             "convex" => Some(&mut self.convex),
             "relax" => Some(&mut self.relax),
@@ -71,9 +90,10 @@ impl Accel {
     }
 
     /// Flags as (name, on), in `NAMES` order.
-    fn flags(&self) -> [(&'static str, bool); 6] {
+    fn flags(&self) -> [(&'static str, bool); 7] {
         [
             ("bounds", self.bounds),
+            ("hierarchy", self.hierarchy),
             ("triangle", self.triangle),
             ("convex", self.convex),
             ("relax", self.relax),
@@ -96,11 +116,13 @@ impl Accel {
     ///   Bezier tubes, soft objects), where the bounding-sphere skip alone saves
     ///   evaluations; below that the cell lookup costs more than the nodes it saves
     ///   (tori-blend, 16 nodes: 26 % slower);
-    /// - local constants wherever there are soft objects with several keys.
+    /// - local constants wherever there are soft objects with several keys;
+    /// - the tree of bounding boxes where the root's union has more objects than the list
+    ///   takes, instead of pruning below `TREE_BELOW_PIXELS` pixels (`pixels`: of the render).
     ///
     /// Never over-relaxation: where it saves steps (noise, 25 %), the bounding-sphere skip of
     /// pruning saves the same steps, and together they are no faster than pruning alone.
-    pub fn auto(prog: &Program) -> Accel {
+    pub fn auto(prog: &Program, pixels: u64) -> Accel {
         let expensive = prog.code.iter().any(|n| {
             matches!(
                 &*n.op,
@@ -115,17 +137,23 @@ impl Accel {
         // Objects large enough for pruning are better pruned than listed: the list march
         // evaluates each object's whole tape at every step (trees-approx, 6 objects of up to
         // 110 nodes, 640x480: 0.70-0.77 s pruned against 1.9-2.6 s listed and pruned).
-        let list = objects::Objects::of(prog).is_some_and(|o| {
+        let objects = objects::Objects::of(prog);
+        let list = objects.as_ref().is_some_and(|o| {
             (o.convex_count() > 0 || o.list.len() >= 4)
                 && o.list.len() <= MAX_AUTO_OBJECTS
                 && o.list.iter().all(|x| x.prog.len() < PRUNE_FROM)
         });
+        let tree = objects.as_ref().is_some_and(|o| {
+            o.list.iter().filter(|x| x.bound.is_some()).count() > MAX_AUTO_OBJECTS
+        });
+        let prune = prog.code.len() >= PRUNE_FROM || (bounded && expensive) || soft;
         Accel {
             bounds: list,
+            hierarchy: tree,
             triangle: list,
             convex: list,
             relax: false,
-            prune: prog.code.len() >= PRUNE_FROM || (bounded && expensive) || soft,
+            prune: prune && (soft || !tree || pixels >= TREE_BELOW_PIXELS),
             segment: soft,
         }
     }
@@ -174,9 +202,10 @@ impl AccelChoice {
         Ok(AccelChoice::Set(a))
     }
 
-    pub fn resolve(self, prog: &Program) -> Accel {
+    /// The accelerations for a render of `prog` at `pixels` pixels.
+    pub fn resolve(self, prog: &Program, pixels: u64) -> Accel {
         match self {
-            AccelChoice::Auto => Accel::auto(prog),
+            AccelChoice::Auto => Accel::auto(prog, pixels),
             AccelChoice::Set(a) => a,
         }
     }

@@ -35,8 +35,9 @@ pub struct Config {
     pub steps_scale: f64,
 }
 
-/// The CPU acceleration sets the sweep measures: none, each alone, and `auto`.
-pub fn cpu_sets(prog: &Program) -> Vec<(String, Accel)> {
+/// The CPU acceleration sets the sweep measures at `pixels` pixels: none, each alone, and
+/// `auto`.
+pub fn cpu_sets(prog: &Program, pixels: u64) -> Vec<(String, Accel)> {
     let one = |f: fn(&mut Accel)| {
         let mut a = Accel::NONE;
         f(&mut a);
@@ -45,6 +46,7 @@ pub fn cpu_sets(prog: &Program) -> Vec<(String, Accel)> {
     vec![
         ("none".into(), Accel::NONE),
         ("bounds".into(), one(|a| a.bounds = true)),
+        ("hierarchy".into(), one(|a| a.hierarchy = true)),
         ("triangle".into(), one(|a| a.triangle = true)),
         ("convex".into(), one(|a| a.convex = true)),
         ("relax".into(), one(|a| a.relax = true)),
@@ -53,7 +55,7 @@ pub fn cpu_sets(prog: &Program) -> Vec<(String, Accel)> {
             "segment".into(),
             one(|a| (a.segment, a.prune) = (true, true)),
         ),
-        ("auto".into(), Accel::auto(prog)),
+        ("auto".into(), Accel::auto(prog, pixels)),
     ]
 }
 

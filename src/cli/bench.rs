@@ -99,9 +99,14 @@ pub(super) fn run(a: &BenchArgs) -> Result<(), Failure> {
             let cpu: Vec<(String, crate::accel::Accel)> = match &sets {
                 Some(s) => s
                     .iter()
-                    .map(|(n, c)| (n.clone(), c.resolve(&prog)))
+                    .map(|(n, c)| {
+                        (
+                            n.clone(),
+                            c.resolve(&prog, a.width as u64 * a.height as u64),
+                        )
+                    })
                     .collect(),
-                None => bench::cpu_sets(&prog),
+                None => bench::cpu_sets(&prog, a.width as u64 * a.height as u64),
             };
             let mut configs: Vec<Config> = cpu
                 .iter()

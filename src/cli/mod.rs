@@ -101,7 +101,8 @@ struct RenderArgs {
     #[arg(long, default_value_t = 8)]
     bit_depth: u8,
     /// Accelerations: none, auto (what pays off for the scene) or a comma-separated list of
-    /// bounds (Hart Fig. 4), triangle (Fig. 5), convex (Theorem 4, Corollary 4.1), relax
+    /// bounds (Hart Fig. 4), hierarchy (Fig. 4 over a tree of bounding boxes), triangle
+    /// (Fig. 5), convex (Theorem 4, Corollary 4.1), relax
     /// (over-relaxation), prune (per-cell pruned programs and bounding-sphere skips) and
     /// segment (local Lipschitz constants of soft objects).
     #[arg(long, default_value = "auto")]

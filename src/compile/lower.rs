@@ -29,6 +29,18 @@ struct Lower {
     fallback_radius: f64,
 }
 
+/// The bound of the points where `c`'s value is below `by` (an offset's or a shell's
+/// surface). Outside `c`'s surface an exact value is the distance, so they lie within `by`
+/// of its bound; an inexact one may underestimate the distance by any factor (a twist's
+/// divides it by its Lipschitz constant), so they may lie anywhere: no bound. Shrinking
+/// (`by` <= 0) keeps the child's.
+fn grown(c: &NodeInfo, by: f64) -> Option<Bound> {
+    if by > 0.0 && !c.exact {
+        return None;
+    }
+    c.bound.map(|b| b.grow(by))
+}
+
 fn info(lipschitz: f64, exact: bool, convex: bool, bound: Option<Bound>) -> NodeInfo {
     NodeInfo {
         lipschitz,
@@ -481,19 +493,14 @@ impl Lower {
                 let exact = c.exact && *distance >= 0.0;
                 (
                     Op::Offset { d: *distance },
-                    info(
-                        1.0,
-                        exact,
-                        exact && c.convex,
-                        c.bound.map(|b| b.grow(*distance)),
-                    ),
+                    info(1.0, exact, exact && c.convex, grown(c, *distance)),
                 )
             }
             K::Shell { thickness, .. } => {
                 let c = child.unwrap();
                 (
                     Op::Shell { t: *thickness },
-                    info(1.0, false, false, c.bound.map(|b| b.grow(*thickness))),
+                    info(1.0, false, false, grown(c, *thickness)),
                 )
             }
             K::Transform {

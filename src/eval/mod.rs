@@ -52,12 +52,39 @@ pub trait Locate: Sync {
     }
 }
 
+/// The scene's root union evaluated by a faster route than its program (the tree of
+/// `accel::hierarchy`): the union's value, or a distance bound above it where the route
+/// skips inexact objects.
+pub trait Union: Sync {
+    /// The value at `p` and the node evaluations it cost (`vals`, `pts`: scratch; `hint`:
+    /// the caller's, kept from one call to the next, which the route may use to go faster).
+    fn value(
+        &self,
+        p: DVec3,
+        hint: &mut u32,
+        vals: &mut Vec<f64>,
+        pts: &mut Vec<DVec3>,
+    ) -> (f64, u64);
+    /// As `value`, with the surface colour there (as the program's without a cone);
+    /// `None` where the route has none to give.
+    fn value_color(
+        &self,
+        p: DVec3,
+        scratch: (&mut Vec<f64>, &mut Vec<DVec3>, &mut Vec<DVec3>),
+    ) -> Option<(f64, DVec3, u64)>;
+}
+
 /// Scratch space for evaluating one program; one per thread.
 pub struct Evaluator<'p> {
     prog: &'p Program,
     locate: Option<&'p dyn Locate>,
     /// The program's own tape, where the caller built one (`with_tape`).
     tape: Option<&'p tape::Tape>,
+    /// Where the program's own value comes from the tree of its union's objects
+    /// (`with_hierarchy`).
+    union: Option<&'p dyn Union>,
+    /// `Union::value`'s hint.
+    hint: u32,
     /// While set, `eval` runs this program wherever the point is (see `pin`).
     pinned: Option<Local<'p>>,
     /// The last lookups' boxes (min, max) and the programs they serve
@@ -95,6 +122,8 @@ impl<'p> Evaluator<'p> {
             prog,
             locate: None,
             tape: None,
+            union: None,
+            hint: 0,
             pinned: None,
             boxes: [None; tape::LANES],
             next_box: 0,
@@ -135,6 +164,12 @@ impl<'p> Evaluator<'p> {
         }
     }
 
+    /// This evaluator, finding the program's own value (where no `Locate` supplies a
+    /// smaller program) through `union`.
+    pub fn with_union(self, union: Option<&'p dyn Union>) -> Self {
+        Evaluator { union, ..self }
+    }
+
     pub fn program(&self) -> &'p Program {
         self.prog
     }
@@ -158,11 +193,7 @@ impl<'p> Evaluator<'p> {
                 return Ok(*local);
             }
         }
-        let own = Local {
-            prog: self.prog,
-            tape: self.tape,
-            valid_in: None,
-        };
+        let own = self.own();
         let Some(l) = self.locate else {
             return Ok(own);
         };
@@ -175,10 +206,39 @@ impl<'p> Evaluator<'p> {
         Ok(local)
     }
 
+    /// The scene's own program, where no `Locate` supplies another.
+    fn own(&self) -> Local<'p> {
+        Local {
+            prog: self.prog,
+            tape: self.tape,
+            valid_in: None,
+        }
+    }
+
+    /// The route to evaluate `local` through, where it is the scene's own program and the
+    /// evaluator has one.
+    fn tree_for(&self, local: &Local) -> Option<&'p dyn Union> {
+        let same_tape = match (local.tape, self.tape) {
+            (Some(a), Some(b)) => std::ptr::eq(a, b),
+            (a, b) => a.is_none() && b.is_none(),
+        };
+        self.union.filter(|_| {
+            same_tape && local.valid_in.is_none() && std::ptr::eq(local.prog, self.prog)
+        })
+    }
+
+    /// The union's value at `p` through `tree`.
+    fn run_tree(&mut self, tree: &dyn Union, p: DVec3) -> f64 {
+        let (v, nodes) = tree.value(p, &mut self.hint, &mut self.vals, &mut self.pts);
+        self.node_evaluations += nodes;
+        v
+    }
+
     /// The root's signed distance bound at `p`.
     pub fn eval(&mut self, p: DVec3) -> f64 {
         self.evaluations += 1;
         match self.local_at(p) {
+            Ok(local) if let Some(tree) = self.tree_for(&local) => self.run_tree(tree, p),
             Ok(local) => {
                 let v = match local.tape {
                     Some(t) => {
@@ -207,6 +267,9 @@ impl<'p> Evaluator<'p> {
         for (k, &p) in points.iter().enumerate() {
             match self.local_at(p) {
                 Err(d) => out[k] = d,
+                Ok(local) if let Some(tree) = self.tree_for(&local) => {
+                    out[k] = self.run_tree(tree, p);
+                }
                 Ok(local) if local.tape.is_some() => pending.push((k, local)),
                 Ok(local) => {
                     self.run_on(local.prog, p);
@@ -256,6 +319,9 @@ impl<'p> Evaluator<'p> {
             return self.eval(p);
         }
         self.evaluations += 1;
+        if let Some(tree) = self.union {
+            return self.run_tree(tree, p);
+        }
         if let Some(t) = self.tape {
             self.node_evaluations += t.nodes() as u64;
             return t.run(p, &mut self.vals, &mut self.pts);
@@ -295,15 +361,20 @@ impl<'p> Evaluator<'p> {
     pub fn eval_color_cone(&mut self, p: DVec3, cone: f64) -> (f64, DVec3) {
         self.evaluations += 1;
         // Colours need the node values, so a point a bound skips is evaluated in full.
+        let local = self.local_at(p).unwrap_or(self.own());
+        if let Some(tree) = self.tree_for(&local)
+            && cone <= 0.0
+            && let Some((v, c, nodes)) =
+                tree.value_color(p, (&mut self.vals, &mut self.pts, &mut self.cols))
+        {
+            self.node_evaluations += nodes;
+            return (v, c);
+        }
         let Local {
             prog,
             tape,
             valid_in,
-        } = self.local_at(p).unwrap_or(Local {
-            prog: self.prog,
-            tape: self.tape,
-            valid_in: None,
-        });
+        } = local;
         if let Some(t) = tape
             && cone <= 0.0
         {

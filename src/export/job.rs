@@ -76,7 +76,9 @@ impl ExportJob {
     pub fn run(self, cancel: &AtomicBool) -> Result<Done, JobError> {
         let prog = compile::compile(&self.scene.root, self.opts.max_distance);
         let opts = RenderOptions {
-            accel: self.accel.resolve(&prog),
+            accel: self
+                .accel
+                .resolve(&prog, self.opts.width as u64 * self.opts.height as u64),
             ..self.opts.clone()
         };
         let frame =

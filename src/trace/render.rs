@@ -9,6 +9,7 @@ use super::march::{MarchParams, Outcome};
 use super::segment_march::SegmentMarch;
 use super::shade::ShadeLight;
 use super::tracer::Tracer;
+use crate::accel::hierarchy::Hierarchy;
 use crate::accel::{Accel, RELAX_OMEGA, grid::Grid, objects::Objects};
 use crate::compile::Program;
 use crate::eval::tape::LANES;
@@ -265,8 +266,14 @@ fn render_in_pool(
         opts.accel.segment && matches!(*prog.code[0].op, crate::compile::Op::SoftObjects { .. })
     });
     let tape = crate::eval::tape::Tape::of(prog);
+    let tree = opts
+        .accel
+        .hierarchy
+        .then(|| Hierarchy::of(prog, 2))
+        .flatten();
+    let union = tree.as_ref().map(|t| t as &dyn crate::eval::Union);
     let tracer = || Tracer {
-        ev: Evaluator::with_tape(prog, locate, &tape),
+        ev: Evaluator::with_tape(prog, locate, &tape).with_union(union),
         list: objects.as_ref().map(|o| ListMarch::new(o, flags)),
         segment: segment_cells.map(SegmentMarch::new),
     };

@@ -466,13 +466,13 @@ impl App {
             let before = self.uploads.current.shader.topology_hash;
             self.uploads.update(scene, &prog);
             // A new pipeline on a software adapter: a CPU stand-in meanwhile, traced while
-            // this frame is drawn, at the viewport's size of the last frame (large scenes'
-            // looped code keeps its pipeline across most edits, and they trace slowly).
+            // this frame is drawn, at the viewport's size of the last frame, where it is
+            // quick (`standin::quick`).
             let prog = Arc::new(prog);
             if let Some((_, size)) = self.viewport_rect
                 && self.stands_in()
                 && self.uploads.current.shader.topology_hash != before
-                && prog.code.len() < crate::compile::wgsl::looped::LOOPED_MIN_NODES
+                && standin::quick(&prog)
             {
                 self.stand_in.request(
                     self.uploads.generation,

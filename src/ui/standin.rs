@@ -23,6 +23,15 @@ pub const PATIENCE: std::time::Duration = std::time::Duration::from_millis(400);
 /// follows from the viewport's size.
 const RAYS: u32 = 1024;
 
+/// Whether `prog`'s stand-in traces quickly: a program of fewer nodes than the GPU's looped
+/// code takes (large scenes' looped code keeps its pipeline across most edits), or a union of
+/// many objects, which the tree of bounding boxes evaluates in a few of them (the city,
+/// 2,767 nodes: 20-40 ms; a large blend has no such shortcut and takes seconds).
+pub fn quick(prog: &Program) -> bool {
+    prog.code.len() < crate::compile::wgsl::looped::LOOPED_MIN_NODES
+        || Accel::auto(prog, RAYS as u64).hierarchy
+}
+
 /// A stand-in to trace: the edit's generation, the scene, its program, the viewport's
 /// camera and size in pixels.
 type Job = Box<(u64, Scene, Arc<Program>, Camera, [u32; 2])>;
@@ -180,7 +189,7 @@ pub fn coarse_image(
         // (default scene at 2,000 rays: 80 ms with, 47 ms without).
         accel: Accel {
             prune: false,
-            ..Accel::auto(prog)
+            ..Accel::auto(prog, cols as u64 * rows as u64)
         },
         ..RenderOptions::from_scene(&scene)
     };
