@@ -394,29 +394,122 @@ fn structural_edits_show_a_cpu_stand_in_while_compiling() {
     frame(&mut h);
     // Liveness bounds, not timings: the stand-in (about 2,000 CPU rays) comes long before
     // lavapipe's compile (a second or two).
+    // It shows while the pipeline compiles and until the scene's own first pass has drawn
+    // over it.
     let mut stood_in = None;
     for _ in 0..3000 {
         let s = h.state().preview_status();
-        if s.stand_in_after.is_some() {
-            assert!(s.compiling, "a stand-in only while compiling");
+        if s.stand_in_after.is_some() && stood_in.is_none() {
+            assert!(s.compiling, "the stand-in came after the compile");
             stood_in = s.stand_in_after;
         }
-        if stood_in.is_some() && !s.compiling {
+        if stood_in.is_some() && !s.compiling && s.stand_in_after.is_none() {
             break;
         }
         std::thread::sleep(std::time::Duration::from_millis(20));
         frame(&mut h);
     }
     assert!(stood_in.is_some(), "the CPU stand-in was shown");
-    for _ in 0..3 {
-        frame(&mut h);
-    }
     let s = h.state().preview_status();
     assert!(!s.compiling && s.error.is_none(), "{:?}", s.error);
     assert_eq!(s.builds, 2, "the capsule's pipeline");
     assert!(
         s.stand_in_after.is_none(),
         "the scene's own frames replaced it"
+    );
+}
+
+/// A structural edit of a large union whose pipeline is already there (looped code keeps it
+/// when no new kind comes in, and the grid's and the stopgap's pipelines stay built) also
+/// gets the CPU stand-in, shown until the preview's first pass has drawn over it: that pass
+/// takes lavapipe hundreds of milliseconds on such scenes.
+#[test]
+fn structural_edits_of_large_unions_show_a_cpu_stand_in() {
+    use egui_kittest::kittest::Queryable;
+    let spheres: Vec<String> = (0..70)
+        .map(|i| {
+            let (x, z) = ((i % 10) as f64 - 4.5, (i / 10) as f64 - 3.0);
+            format!(
+                r#"{{"type": "transform", "translate": [{x}, 0, {z}], "child": {{"type": "sphere", "radius": 0.3}}}}"#
+            )
+        })
+        .collect();
+    let json = format!(
+        r#"{{"format": "zeno-scene", "version": 1,
+        "camera": {{"eye": [0, 6, 9], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 45}},
+        "root": {{"type": "union", "children": [{}]}}}}"#,
+        spheres.join(",")
+    );
+    let scene = zeno::scene::from_json_str(&json, "spheres.json").unwrap();
+    let Some(mut h) = harness_on(scene, egui::vec2(1100.0, 700.0), |_| {}) else {
+        return;
+    };
+    let frame = |h: &mut Harness<'static, App>| {
+        h.run_steps(1);
+        h.render().expect("wgpu render");
+    };
+    // Until the scene's own pipelines (and grid) are there: 20 settled frames in a row.
+    let settle = |h: &mut Harness<'static, App>| {
+        let mut settled = 0;
+        for _ in 0..3000 {
+            frame(h);
+            let s = h.state().preview_status();
+            settled = if !s.compiling && s.progress.level >= 1 {
+                settled + 1
+            } else {
+                0
+            };
+            if settled == 20 {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    };
+    settle(&mut h);
+    if !h.state().stands_in() {
+        eprintln!("a hardware adapter: the universal interpreter stands in instead");
+        return;
+    }
+    // Copies of the first sphere: no new kind. The second finds every pipeline there.
+    h.get_all_by_label("transform")
+        .next()
+        .expect("a sphere's transform row")
+        .click();
+    h.run_steps(2);
+    let mut stood_in = false;
+    for copies in [71, 72] {
+        h.get_by_label("Duplicate").click();
+        frame(&mut h);
+        assert_eq!(
+            h.state().doc.node(&[]).unwrap()["children"]
+                .as_array()
+                .map(Vec::len),
+            Some(copies),
+            "a sphere was duplicated"
+        );
+        let mut compiled = false;
+        stood_in = false;
+        for _ in 0..3000 {
+            let s = h.state().preview_status();
+            compiled |= s.compiling;
+            stood_in |= s.stand_in_after.is_some();
+            if stood_in && s.stand_in_after.is_none() {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            frame(&mut h);
+        }
+        settle(&mut h);
+        if copies == 72 {
+            assert!(!compiled, "the second copy needs no new pipeline");
+        }
+    }
+    assert!(stood_in, "the CPU stand-in was shown");
+    let s = h.state().preview_status();
+    assert!(s.error.is_none(), "{:?}", s.error);
+    assert!(
+        s.progress.level >= 1,
+        "the scene's own first pass replaced it"
     );
 }
 

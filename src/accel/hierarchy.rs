@@ -166,21 +166,24 @@ impl Hierarchy {
             found.nodes += 1;
             visit(i, lb, &mut found);
         }
-        let lower = |n: &Node| (n.lo - p).max(p - n.hi).max(DVec3::ZERO).length();
-        // Strictly farther: an object at exactly the least value is visited, for the tie.
-        let skip = |lb: f64, d: f64| lb > 0.0 && lb > d;
+        // Squared box distances, compared with the least value squared: no roots in the
+        // traversal.
+        let lower2 = |n: &Node| (n.lo - p).max(p - n.hi).max(DVec3::ZERO).length_squared();
+        // Strictly farther than the least value `d` (an object at exactly `d` is visited, for
+        // the tie), and farther than zero.
+        let skip = |lb2: f64, d: f64| lb2 > 0.0 && (d < 0.0 || lb2 > d * d);
         let mut stack = [(0u32, 0.0f64); STACK];
         let mut top = 0;
         found.nodes += 1;
-        let root = lower(&self.nodes[0]);
+        let root = lower2(&self.nodes[0]);
         if !skip(root, found.value) {
             stack[0] = (0, root);
             top = 1;
         }
         while top > 0 {
             top -= 1;
-            let (n, lb) = stack[top];
-            if skip(lb, found.value) {
+            let (n, lb2) = stack[top];
+            if skip(lb2, found.value) {
                 continue;
             }
             let node = &self.nodes[n as usize];
@@ -192,15 +195,15 @@ impl Hierarchy {
                 // The sphere inside the leaf's box is the tighter bound.
                 let lb = sphere(i).expect("tree objects are bounded");
                 found.nodes += 1;
-                if !skip(lb, found.value) {
+                if !(lb > 0.0 && lb > found.value) {
                     visit(i, lb, &mut found);
                 }
                 continue;
             }
             let (a, b) = (n + 1, node.second);
             let (la, lb) = (
-                lower(&self.nodes[a as usize]),
-                lower(&self.nodes[b as usize]),
+                lower2(&self.nodes[a as usize]),
+                lower2(&self.nodes[b as usize]),
             );
             found.nodes += 2;
             // The nearer child is visited first (pushed last).

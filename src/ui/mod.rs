@@ -467,11 +467,19 @@ impl App {
             self.uploads.update(scene, &prog);
             // A new pipeline on a software adapter: a CPU stand-in meanwhile, traced while
             // this frame is drawn, at the viewport's size of the last frame, where it is
-            // quick (`standin::quick`).
+            // quick (`standin::quick`). Also for a structural edit of a large scene whose
+            // pipeline is there: its looped code's first coarse pass takes lavapipe
+            // 250-400 ms (the city), which the stand-in covers until it is drawn.
             let prog = Arc::new(prog);
+            let new_pipeline = self.uploads.current.shader.topology_hash != before;
+            let slow_first_pass =
+                matches!(
+                    self.uploads.current.shader_code,
+                    crate::compile::wgsl::Code::Looped | crate::compile::wgsl::Code::Pruned
+                ) && !crate::compile::wgsl::pruned::same_topology(&self.program, &prog);
             if let Some((_, size)) = self.viewport_rect
                 && self.stands_in()
-                && self.uploads.current.shader.topology_hash != before
+                && (new_pipeline || slow_first_pass)
                 && standin::quick(&prog)
             {
                 self.stand_in.request(

@@ -204,6 +204,12 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
                     ),
                     None => "· compiling the scene's shader in the background".to_string(),
                 });
+            } else if let Some(t) = s.stand_in_after {
+                // Until the preview's first pass has drawn over it.
+                ui.label(format!(
+                    "· CPU preview after {:.0} ms",
+                    t.as_secs_f64() * 1e3
+                ));
             }
             if let Some(e) = &s.error {
                 ui.colored_label(egui::Color32::LIGHT_RED, format!("shader error: {e}"));

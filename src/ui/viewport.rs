@@ -546,8 +546,10 @@ impl CallbackTrait for ViewportFrame {
         res.renderer.set_highlight(self.highlight);
         res.renderer.set_more_selected(&self.more_selected);
         let waiting = res.revision != self.revision;
+        // While the pipeline compiles, or (for an edit applied at once) until the preview's
+        // first pass has drawn over it.
         if let Some(img) = &self.stand_in
-            && waiting
+            && (waiting || res.renderer.progress().level == 0)
             && res.stood_in != Some(self.revision)
             && self.mode == PresentMode::Shaded
             && img.size == [w, h]
@@ -559,8 +561,10 @@ impl CallbackTrait for ViewportFrame {
         }
         res.standing &= waiting;
         if !res.standing {
-            status.stand_in_after = None;
             status.progress = res.renderer.step(budget, self.mode, self.heat_scale);
+            if status.progress.level >= 1 {
+                status.stand_in_after = None;
+            }
         }
         res.last_step = now.elapsed();
         res.stepped += res.last_step;
