@@ -225,10 +225,11 @@ impl App {
         let prog = compile(&scene.root, scene.render.max_distance());
         let file_stamp = doc.path.as_ref().and_then(|p| files::modified(p));
         let root_uid = doc.uid(&[]);
+        let stand_in = standin::StandIn::default();
         App {
             orbit: Orbit::from_camera(&scene.camera),
-            uploads: uploads::Uploads::new(&scene, &prog, interpret),
-            stand_in: standin::StandIn::default(),
+            uploads: uploads::Uploads::new(&scene, &prog, interpret, stand_in.gate()),
+            stand_in,
             program: Arc::new(prog),
             upload_revision: doc.revision,
             export_settings: ExportSettings::for_document(&scene, &doc.suggested_path()),
@@ -464,31 +465,41 @@ impl App {
             let scene = self.doc.scene();
             let prog = compile(&scene.root, scene.render.max_distance());
             let before = self.uploads.current.shader.topology_hash;
+            // A CPU stand-in is traced for an edit on a software adapter that makes a new
+            // pipeline, or restructures a large scene whose looped code's first pass takes
+            // lavapipe 250-650 ms (the city), at the viewport's size of the last frame, where
+            // it is quick (`standin::quick`). The grid thread, which the update may start,
+            // waits for it.
+            let structural = !crate::compile::wgsl::pruned::same_topology(&self.program, &prog);
+            let viewport = self.viewport_rect.map(|(_, size)| size);
+            // (`quick` costs a few milliseconds on the city: not for value edits.)
+            let may = viewport.is_some() && self.stands_in();
+            let held = may && structural && standin::quick(&prog);
+            if held {
+                self.stand_in.hold();
+            }
             self.uploads.update(scene, &prog);
-            // A new pipeline on a software adapter: a CPU stand-in meanwhile, traced while
-            // this frame is drawn, at the viewport's size of the last frame, where it is
-            // quick (`standin::quick`). Also for a structural edit of a large scene whose
-            // pipeline is there: its looped code's first coarse pass takes lavapipe
-            // 250-400 ms (the city), which the stand-in covers until it is drawn.
             let prog = Arc::new(prog);
             let new_pipeline = self.uploads.current.shader.topology_hash != before;
-            let slow_first_pass =
-                matches!(
-                    self.uploads.current.shader_code,
-                    crate::compile::wgsl::Code::Looped | crate::compile::wgsl::Code::Pruned
-                ) && !crate::compile::wgsl::pruned::same_topology(&self.program, &prog);
-            if let Some((_, size)) = self.viewport_rect
-                && self.stands_in()
-                && (new_pipeline || slow_first_pass)
-                && standin::quick(&prog)
-            {
-                self.stand_in.request(
-                    self.uploads.generation,
-                    scene,
-                    prog.clone(),
-                    self.orbit.camera(),
-                    size,
-                );
+            let slow_first_pass = matches!(
+                self.uploads.current.shader_code,
+                crate::compile::wgsl::Code::Looped | crate::compile::wgsl::Code::Pruned
+            ) && structural;
+            match viewport {
+                Some(size)
+                    if may
+                        && (slow_first_pass || new_pipeline)
+                        && (held || standin::quick(&prog)) =>
+                {
+                    self.stand_in.request(
+                        self.uploads.generation,
+                        scene,
+                        prog.clone(),
+                        self.orbit.camera(),
+                        size,
+                    );
+                }
+                _ => self.stand_in.release(),
             }
             self.program = prog;
             self.upload_revision = self.doc.revision;

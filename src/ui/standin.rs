@@ -42,6 +42,10 @@ pub struct StandIn {
     jobs: Option<Sender<Job>>,
     done: Option<Receiver<(u64, CoarseImage)>>,
     cancel: Arc<AtomicBool>,
+    /// Closed (true) from `hold` until the stand-in is traced: the grid thread waits
+    /// meanwhile (`wait_for`), since pruning the city's grid took one of the two cores the
+    /// stand-in needs (72-170 ms to show instead of 20-40).
+    gate: Arc<AtomicBool>,
     latest: Option<(u64, Arc<CoarseImage>)>,
     /// The generation last requested, and when.
     requested: Option<(u64, std::time::Instant)>,
@@ -53,6 +57,7 @@ impl Default for StandIn {
             jobs: None,
             done: None,
             cancel: Arc::new(AtomicBool::new(false)),
+            gate: Arc::new(AtomicBool::new(false)),
             latest: None,
             requested: None,
         }
@@ -60,6 +65,21 @@ impl Default for StandIn {
 }
 
 impl StandIn {
+    /// The gate that `hold` closes, for threads that give way to the stand-in.
+    pub fn gate(&self) -> Arc<AtomicBool> {
+        self.gate.clone()
+    }
+
+    /// Closes the gate before a stand-in is requested (work that the edit starts meanwhile
+    /// waits for it); `release` opens it where none is.
+    pub fn hold(&self) {
+        self.gate.store(true, Ordering::Relaxed);
+    }
+
+    pub fn release(&self) {
+        self.gate.store(false, Ordering::Relaxed);
+    }
+
     /// Traces a stand-in of `scene` for edit `generation` (replacing any older request).
     pub fn request(
         &mut self,
@@ -86,6 +106,7 @@ impl StandIn {
         let (jobs, inbox) = channel::<Job>();
         let (outbox, done) = channel();
         let cancel = self.cancel.clone();
+        let gate = self.gate.clone();
         let started = std::thread::Builder::new()
             .name("zeno stand-in".into())
             .spawn(move || {
@@ -95,7 +116,9 @@ impl StandIn {
                     }
                     cancel.store(false, Ordering::Relaxed);
                     let (generation, scene, prog, camera, size) = *job;
-                    if let Some(img) = coarse_image(&scene, &prog, camera, size, &cancel)
+                    let img = coarse_image(&scene, &prog, camera, size, &cancel);
+                    gate.store(false, Ordering::Relaxed);
+                    if let Some(img) = img
                         && outbox.send((generation, img)).is_err()
                     {
                         return;
@@ -158,6 +181,15 @@ impl Drop for StandIn {
     fn drop(&mut self) {
         // The CPU tracer touches no driver: the thread ends with its render, unjoined.
         self.cancel.store(true, Ordering::Relaxed);
+        self.gate.store(false, Ordering::Relaxed);
+    }
+}
+
+/// Waits while `gate` is closed (a stand-in is being traced), at most [`PATIENCE`].
+pub fn wait_for(gate: &AtomicBool) {
+    let start = std::time::Instant::now();
+    while gate.load(Ordering::Relaxed) && start.elapsed() < PATIENCE {
+        std::thread::sleep(std::time::Duration::from_millis(2));
     }
 }
 

@@ -39,6 +39,8 @@ pub struct Uploads {
     /// The grid thread (started by the first scene that needs it): it builds only the
     /// newest job it has, so a slider dragged over a large scene queues no backlog.
     worker: Option<Worker>,
+    /// Closed while the CPU stand-in traces: the grid thread waits for it (`standin::gate`).
+    gate: Arc<std::sync::atomic::AtomicBool>,
     /// The program of the last update (a value edit keeps its topology).
     prog: Program,
     /// Whether edits get the universal upload: not on a software adapter, where the
@@ -50,9 +52,15 @@ pub struct Uploads {
 
 impl Uploads {
     /// The uploads of the first scene; `interpret`: whether edits get the universal upload.
-    pub fn new(scene: &Scene, prog: &Program, interpret: bool) -> Uploads {
+    /// `gate`: closed while the stand-in traces, which the grid thread waits for.
+    pub fn new(
+        scene: &Scene,
+        prog: &Program,
+        interpret: bool,
+        gate: Arc<std::sync::atomic::AtomicBool>,
+    ) -> Uploads {
         let mut worker = None;
-        let (current, quick, awaited) = plan(1, scene, prog, &mut worker, interpret);
+        let (current, quick, awaited) = plan(1, scene, prog, (&mut worker, &gate), interpret);
         Uploads {
             current,
             quick,
@@ -60,6 +68,7 @@ impl Uploads {
             edits: 1,
             awaited,
             worker,
+            gate,
             prog: prog.clone(),
             interpret,
         }
@@ -76,8 +85,13 @@ impl Uploads {
         let value_edit = wgsl::pruned::same_topology(&self.prog, prog);
         self.prog = prog.clone();
         self.edits += 1;
-        (self.current, self.quick, self.awaited) =
-            plan(self.edits, scene, prog, &mut self.worker, self.interpret);
+        (self.current, self.quick, self.awaited) = plan(
+            self.edits,
+            scene,
+            prog,
+            (&mut self.worker, &self.gate),
+            self.interpret,
+        );
         // A value edit of a grid, on a software adapter: the last grid stays until the
         // rebuilt one is there (a fraction of a second), unchanged for the viewport.
         if value_edit
@@ -120,7 +134,7 @@ fn plan(
     edit: u64,
     scene: &Scene,
     prog: &Program,
-    slot: &mut Option<Worker>,
+    (slot, gate): (&mut Option<Worker>, &Arc<std::sync::atomic::AtomicBool>),
     interpret: bool,
 ) -> (Arc<SceneUpload>, Option<Arc<SceneUpload>>, Option<u64>) {
     let quick = interpret
@@ -132,7 +146,7 @@ fn plan(
         return (current, quick, None);
     }
     let job = Box::new((edit, scene.clone(), prog.clone()));
-    if let Some(Ok(())) = worker(slot).map(|tx| tx.send(job)) {
+    if let Some(Ok(())) = worker(slot, gate).map(|tx| tx.send(job)) {
         let stopgap = match &quick {
             Some(q) => q.clone(),
             None => Arc::new(SceneUpload::with_code(
@@ -150,8 +164,12 @@ fn plan(
 }
 
 /// The grid thread's inbox, the thread started on first use.
-fn worker(slot: &mut Option<Worker>) -> Option<&Sender<Job>> {
+fn worker<'a>(
+    slot: &'a mut Option<Worker>,
+    gate: &Arc<std::sync::atomic::AtomicBool>,
+) -> Option<&'a Sender<Job>> {
     if slot.is_none() {
+        let gate = gate.clone();
         let (jobs, inbox) = channel::<Job>();
         let (outbox, done) = channel();
         std::thread::Builder::new()
@@ -166,6 +184,7 @@ fn worker(slot: &mut Option<Worker>) -> Option<&Sender<Job>> {
                         job = newer;
                     }
                     let (id, scene, prog) = *job;
+                    super::standin::wait_for(&gate);
                     let (up, layout) = match last.take() {
                         Some((p, up, l)) => SceneUpload::pruned(&scene, &prog, Some((&up, &p, l))),
                         None => SceneUpload::pruned(&scene, &prog, None),
@@ -227,7 +246,7 @@ mod tests {
     fn a_value_edit_keeps_the_last_grid_in_view_until_it_is_rebuilt() {
         let (scene, prog) = spheres(80, 0.1);
         assert_eq!(Code::for_program(&prog), Code::Pruned);
-        let mut u = Uploads::new(&scene, &prog, false);
+        let mut u = Uploads::new(&scene, &prog, false, Default::default());
         assert!(u.building());
         assert!(wait(&mut u), "the first grid");
         assert_eq!(u.current.shader_code, Code::Pruned);
