@@ -196,15 +196,21 @@ fn local_soft_object_bounds_are_distance_bounds() {
             if d <= 0.0 {
                 continue;
             }
-            let u = DVec3::new(rng.signed(), rng.signed(), rng.signed()).normalize();
-            for k in 1..=32 {
-                let y = x + u * (d * k as f64 / 32.0 * (1.0 - 1e-9));
-                assert!(
-                    full.eval(y) > 0.0,
-                    "case {case}: surface within the bound {d} of {x}"
-                );
-            }
+            assert_free_segment(&mut full, &mut rng, x, d, case);
         }
+    }
+}
+
+/// A positive bound `d` at `x` leaves the segment of length `d` from `x` in a random
+/// direction free of the surface (`full`, the scene's program, positive all along it).
+fn assert_free_segment(full: &mut Evaluator, rng: &mut SplitMix64, x: DVec3, d: f64, case: usize) {
+    let u = DVec3::new(rng.signed(), rng.signed(), rng.signed()).normalize();
+    for k in 1..=32 {
+        let y = x + u * (d * k as f64 / 32.0 * (1.0 - 1e-9));
+        assert!(
+            full.eval(y) > 0.0,
+            "case {case}: surface within the bound {d} of {x}"
+        );
     }
 }
 
@@ -728,14 +734,7 @@ fn the_hierarchy_finds_the_union_value() {
             }
             assert_eq!(d > 0.0, f > 0.0, "case {case}: sign differs at {x}");
             if d > 0.0 && d.is_finite() {
-                let u = DVec3::new(rng.signed(), rng.signed(), rng.signed()).normalize();
-                for k in 1..=32 {
-                    let y = x + u * (d * k as f64 / 32.0 * (1.0 - 1e-9));
-                    assert!(
-                        full.eval(y) > 0.0,
-                        "case {case}: surface within the bound {d} of {x}"
-                    );
-                }
+                assert_free_segment(&mut full, &mut rng, x, d, case);
             }
         }
     }

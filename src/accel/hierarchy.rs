@@ -9,7 +9,7 @@
 //! **The value** is the least over the objects of g_i = max(f_i, s_i) where the point is
 //! outside object i's bounding sphere (s_i its distance, > 0), and f_i inside. Outside the
 //! sphere the point is outside the object, whose distance is at least both f_i (a distance
-//! bound) and s_i, so g_i is a distance bound too, 1-Lipschitz and continuous (f_i > 0 = s_i
+//! bound) and s_i, so g_i is a distance bound too, 1-Lipschitz and continuous (f_i ≥ 0 = s_i
 //! on the sphere), and so is their least value. A subtree is skipped only where its box is
 //! farther than zero and than the least value found: every g_i in it is at least the box's
 //! distance, so the result does not depend on the order of the visits (nor on the hint).
@@ -160,7 +160,7 @@ impl Hierarchy {
         for &i in &self.unbounded {
             visit(i, 0.0, &mut found);
         }
-        let sphere = |i: u32| self.objects[i as usize].bound.map(|b| b.distance(p));
+        let sphere = |i: u32| Some(self.objects.get(i as usize)?.bound?.distance(p));
         let hint = hint.and_then(|h| Some((h, sphere(h)?)));
         if let Some((i, lb)) = hint {
             found.nodes += 1;

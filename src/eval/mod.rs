@@ -80,8 +80,7 @@ pub struct Evaluator<'p> {
     locate: Option<&'p dyn Locate>,
     /// The program's own tape, where the caller built one (`with_tape`).
     tape: Option<&'p tape::Tape>,
-    /// Where the program's own value comes from the tree of its union's objects
-    /// (`with_hierarchy`).
+    /// Where the program's own value comes from a faster route (`with_union`).
     union: Option<&'p dyn Union>,
     /// `Union::value`'s hint.
     hint: u32,

@@ -44,7 +44,7 @@ pub struct StandIn {
     cancel: Arc<AtomicBool>,
     /// Closed (true) from `hold` until the stand-in is traced: the grid thread waits
     /// meanwhile (`wait_for`), since pruning the city's grid took one of the two cores the
-    /// stand-in needs (72-170 ms to show instead of 20-40).
+    /// stand-in needs (its trace took 34-75 ms beside it, 22-34 ms alone).
     gate: Arc<AtomicBool>,
     latest: Option<(u64, Arc<CoarseImage>)>,
     /// The generation last requested, and when.
