@@ -419,6 +419,29 @@ fn structural_edits_show_a_cpu_stand_in_while_compiling() {
     );
 }
 
+/// The scene as opened shows a CPU stand-in while its pipeline compiles (on a software
+/// adapter), before the preview's own first pass.
+#[test]
+fn the_opened_scene_shows_a_cpu_stand_in_first() {
+    let Some(mut h) = harness() else { return };
+    let mut stood_in = false;
+    for _ in 0..3000 {
+        h.run_steps(1);
+        h.render().expect("wgpu render");
+        let s = h.state().preview_status();
+        if !h.state().stands_in() {
+            eprintln!("a hardware adapter: the universal interpreter stands in instead");
+            return;
+        }
+        stood_in |= s.stand_in_after.is_some();
+        if s.progress.level >= 1 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(stood_in, "a stand-in showed before the first pass was done");
+}
+
 /// A structural edit of a large union whose pipeline is already there (looped code keeps it
 /// when no new kind comes in, and the grid's and the stopgap's pipelines stay built) also
 /// gets the CPU stand-in, shown until the preview's first pass has drawn over it: that pass

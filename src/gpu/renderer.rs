@@ -664,7 +664,8 @@ impl Renderer {
         report
     }
 
-    /// Shows `img` (made for this image size) as the image, the accumulation (a later
+    /// Shows `img` (made for this image size, or stretched to it: the viewport may change
+    /// its size by a status bar's line while a stand-in stands) as the image, the accumulation (a later
     /// present of pixels no ray has reached keeps it) and the depth map (the viewport's grid
     /// hides behind it), with no leaf ids; the scene and its progress stay as they were, so
     /// the caller stops stepping until it sets the scene `img` shows.
@@ -672,9 +673,13 @@ impl Renderer {
         let (w, h) = (self.width, self.height);
         let blocks = (img.cols * img.rows) as usize;
         let complete = [img.color.len(), img.rgba.len(), img.depth.len()] == [blocks; 3];
-        if img.size != [w, h] || blocks == 0 || !complete {
+        if blocks == 0 || !complete || img.size.contains(&0) {
             return;
         }
+        // Pixel x of this image lies at x · size / w of the one `img` was made for.
+        let (sx, sy) = (img.size[0] as f64 / w as f64, img.size[1] as f64 / h as f64);
+        let block_x = |x: u32| (((x as f64 * sx) as u32) / img.block).min(img.cols - 1);
+        let block_y = |y: u32| (((y as f64 * sy) as u32) / img.block).min(img.rows - 1);
         // One row of pixels per row of blocks, uploaded once (about 1 MB at 1280x720), then
         // copied down each block on the device: expanding and writing whole targets from
         // here took 45-80 ms on lavapipe.
@@ -684,7 +689,7 @@ impl Renderer {
         let mut depth: Vec<f32> = Vec::with_capacity(wu * rows as usize);
         for r in 0..rows {
             for x in 0..w {
-                let k = (r * img.cols + (x / img.block).min(img.cols - 1)) as usize;
+                let k = (r * img.cols + block_x(x)) as usize;
                 let c = img.color[k];
                 image.push(img.rgba[k]);
                 acc.push([c[0], c[1], c[2], 1.0]);
@@ -725,7 +730,7 @@ impl Renderer {
             (&self.targets.hits, 8),
         ];
         for y in 0..h as u64 {
-            let r = (y / img.block as u64).min(rows as u64 - 1);
+            let r = block_y(y as u32) as u64;
             for (i, (target, bytes)) in targets.iter().enumerate() {
                 let row = w as u64 * bytes;
                 // The leaf ids are one row for all.
@@ -735,6 +740,10 @@ impl Renderer {
         }
         self.queue.submit([enc.finish()]);
         self.dirty.clear();
+        // The image is a shaded picture now: the next present covers only the rays traced
+        // since (a full present recomputes it from the accumulation, which a scene's first
+        // upload leaves empty, and the stand-in would be black until traced over).
+        self.shown = Some(self.look(PresentMode::Shaded, 1.0));
         self.image_generation += 1;
     }
 

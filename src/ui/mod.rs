@@ -156,6 +156,9 @@ pub struct App {
     title: String,
     /// The viewport's rectangle in points at the last frame, and its size in pixels.
     pub viewport_rect: Option<(egui::Rect, [u32; 2])>,
+    /// The scene as opened is to get a stand-in once the viewport's size settles (a software
+    /// adapter and a quick stand-in), and has not yet (`viewport`).
+    opening: bool,
     pub gizmo_mode: gizmo::Mode,
     pub gizmo_space: gizmo::Space,
     /// The gizmo drag under way, and whether Esc cancelled it (the button is still down).
@@ -226,6 +229,7 @@ impl App {
         let file_stamp = doc.path.as_ref().and_then(|p| files::modified(p));
         let root_uid = doc.uid(&[]);
         let stand_in = standin::StandIn::default();
+        let opening = gpu && !interpret && standin::quick(&prog);
         App {
             orbit: Orbit::from_camera(&scene.camera),
             uploads: uploads::Uploads::new(&scene, &prog, interpret, stand_in.gate()),
@@ -260,6 +264,7 @@ impl App {
             quit: false,
             title: String::new(),
             viewport_rect: None,
+            opening,
             gizmo_mode: gizmo::Mode::default(),
             gizmo_space: gizmo::Space::default(),
             drag: None,
@@ -492,7 +497,7 @@ impl App {
                         && (held || standin::quick(&prog)) =>
                 {
                     self.stand_in.request(
-                        self.uploads.generation,
+                        self.doc.revision,
                         scene,
                         prog.clone(),
                         self.orbit.camera(),
@@ -834,7 +839,22 @@ impl App {
             (rect.width() * ppp).round().max(1.0) as u32,
             (rect.height() * ppp).round().max(1.0) as u32,
         ];
+        // The scene as opened gets a stand-in while its pipeline compiles (the city's coarse
+        // pass alone takes lavapipe 20-40 s), traced in the second frame: the panels settle in
+        // the first, and a resize clears the preview's image. (A stand-in of another size is
+        // not shown, and the compile goes on once it is traced.)
+        let second = self.viewport_rect.is_some();
         self.viewport_rect = Some((rect, size));
+        if second && self.opening {
+            self.opening = false;
+            self.stand_in.request(
+                self.doc.revision,
+                self.doc.scene(),
+                self.program.clone(),
+                self.orbit.camera(),
+                size,
+            );
+        }
         let view = gizmo::View {
             cam: crate::trace::RayCamera::new(&self.orbit.camera(), size[0], size[1]),
             rect,
@@ -940,8 +960,8 @@ impl App {
             quick: self.uploads.quick.clone(),
             stand_in: self
                 .stand_in
-                .image_for(self.uploads.generation, Duration::from_millis(60)),
-            stand_in_pending: self.stand_in.pending(self.uploads.generation),
+                .image_for(self.doc.revision, Duration::from_millis(60)),
+            stand_in_pending: self.stand_in.pending(self.doc.revision) || self.opening,
             camera: self.orbit.camera(),
             origin: [
                 (rect.min.x * ppp).round().max(0.0) as u32,

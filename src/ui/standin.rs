@@ -32,7 +32,7 @@ pub fn quick(prog: &Program) -> bool {
         || Accel::auto(prog, RAYS as u64).hierarchy
 }
 
-/// A stand-in to trace: the edit's generation, the scene, its program, the viewport's
+/// A stand-in to trace: the document's revision, the scene, its program, the viewport's
 /// camera and size in pixels.
 type Job = Box<(u64, Scene, Arc<Program>, Camera, [u32; 2])>;
 
@@ -47,7 +47,7 @@ pub struct StandIn {
     /// stand-in needs (its trace took 34-75 ms beside it, 22-34 ms alone).
     gate: Arc<AtomicBool>,
     latest: Option<(u64, Arc<CoarseImage>)>,
-    /// The generation last requested, and when.
+    /// The document's revision last requested, and when.
     requested: Option<(u64, std::time::Instant)>,
 }
 
@@ -80,10 +80,10 @@ impl StandIn {
         self.gate.store(false, Ordering::Relaxed);
     }
 
-    /// Traces a stand-in of `scene` for edit `generation` (replacing any older request).
+    /// Traces a stand-in of `scene` for the document's `revision` (replacing any older request).
     pub fn request(
         &mut self,
-        generation: u64,
+        revision: u64,
         scene: &Scene,
         prog: Arc<Program>,
         camera: Camera,
@@ -93,8 +93,8 @@ impl StandIn {
             self.start();
         }
         self.cancel.store(true, Ordering::Relaxed);
-        self.requested = Some((generation, std::time::Instant::now()));
-        let job = Box::new((generation, scene.clone(), prog, camera, size));
+        self.requested = Some((revision, std::time::Instant::now()));
+        let job = Box::new((revision, scene.clone(), prog, camera, size));
         if let Some(tx) = &self.jobs
             && tx.send(job).is_err()
         {
@@ -115,11 +115,11 @@ impl StandIn {
                         job = newer;
                     }
                     cancel.store(false, Ordering::Relaxed);
-                    let (generation, scene, prog, camera, size) = *job;
+                    let (revision, scene, prog, camera, size) = *job;
                     let img = coarse_image(&scene, &prog, camera, size, &cancel);
                     gate.store(false, Ordering::Relaxed);
                     if let Some(img) = img
-                        && outbox.send((generation, img)).is_err()
+                        && outbox.send((revision, img)).is_err()
                     {
                         return;
                     }
@@ -131,21 +131,21 @@ impl StandIn {
         }
     }
 
-    /// Whether the stand-in of edit `generation` is being traced (for at most [`PATIENCE`]:
+    /// Whether the stand-in of the document's `revision` is being traced (for at most [`PATIENCE`]:
     /// a thread that died must not hold anything up). The viewport waits for it before it
     /// starts the pipeline's compile, which would take half of the two cores.
-    pub fn pending(&self, generation: u64) -> bool {
+    pub fn pending(&self, revision: u64) -> bool {
         self.requested
-            .is_some_and(|(g, at)| g == generation && at.elapsed() < PATIENCE)
-            && self.latest.as_ref().is_none_or(|(g, _)| *g != generation)
+            .is_some_and(|(g, at)| g == revision && at.elapsed() < PATIENCE)
+            && self.latest.as_ref().is_none_or(|(g, _)| *g != revision)
     }
 
-    /// The stand-in of edit `generation`, once traced; while it is [`pending`](Self::pending),
+    /// The stand-in of the document's `revision`, once traced; while it is [`pending`](Self::pending),
     /// waiting up to `wait` for it (so that it shows in the frame of the edit, not in the
     /// next: an egui frame on lavapipe takes 100 ms or more).
     pub fn image_for(
         &mut self,
-        generation: u64,
+        revision: u64,
         wait: std::time::Duration,
     ) -> Option<Arc<CoarseImage>> {
         if let Some(rx) = &self.done {
@@ -153,14 +153,14 @@ impl StandIn {
                 self.latest = Some((g, Arc::new(img)));
             }
         }
-        if self.pending(generation)
+        if self.pending(revision)
             && let Some(rx) = &self.done
         {
             let until = std::time::Instant::now() + wait;
             while let Some(left) = until.checked_duration_since(std::time::Instant::now()) {
                 match rx.recv_timeout(left) {
                     Ok((g, img)) => {
-                        let here = g == generation;
+                        let here = g == revision;
                         self.latest = Some((g, Arc::new(img)));
                         if here {
                             break;
@@ -171,7 +171,7 @@ impl StandIn {
             }
         }
         match &self.latest {
-            Some((g, img)) if *g == generation => Some(img.clone()),
+            Some((g, img)) if *g == revision => Some(img.clone()),
             _ => None,
         }
     }

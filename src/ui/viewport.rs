@@ -486,9 +486,9 @@ impl CallbackTrait for ViewportFrame {
         status.compiling = false;
         if res.revision != self.revision {
             let hash = self.upload.shader.topology_hash;
-            // At the start there is nothing else to show: build it here.
-            let ready =
-                res.renderer.has_pipelines(hash) || res.warmer.settled(hash) || res.shown.is_none();
+            // At the start, with no stand-in, there is nothing else to show: build it here.
+            let opening = res.shown.is_none() && self.stand_in.is_none() && !self.stand_in_pending;
+            let ready = res.renderer.has_pipelines(hash) || res.warmer.settled(hash) || opening;
             if ready {
                 res.apply(&self.upload, self.changed_at, &mut status);
                 res.revision = self.revision;
@@ -517,8 +517,9 @@ impl CallbackTrait for ViewportFrame {
         let [w, h] = [self.size[0].max(1), self.size[1].max(1)];
         if res.renderer.size() != (w, h) {
             res.renderer.set_size(w, h);
-            // The renderer's image buffer is new too.
+            // The renderer's image buffer is new too, and a stand-in goes up again.
             res.image = None;
+            res.stood_in = None;
         }
         if res.renderer.progress() == Default::default() {
             res.sequence_start = Instant::now();
@@ -552,7 +553,6 @@ impl CallbackTrait for ViewportFrame {
             && (waiting || res.renderer.progress().level == 0)
             && res.stood_in != Some(self.revision)
             && self.mode == PresentMode::Shaded
-            && img.size == [w, h]
         {
             res.renderer.show_image(img);
             res.stood_in = Some(self.revision);
