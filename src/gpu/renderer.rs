@@ -665,10 +665,11 @@ impl Renderer {
     }
 
     /// Shows `img` (made for this image size, or stretched to it: the viewport may change
-    /// its size by a status bar's line while a stand-in stands) as the image, the accumulation (a later
-    /// present of pixels no ray has reached keeps it) and the depth map (the viewport's grid
-    /// hides behind it), with no leaf ids; the scene and its progress stay as they were, so
-    /// the caller stops stepping until it sets the scene `img` shows.
+    /// its size by a status bar's line while a stand-in stands) as the image, the
+    /// accumulation (a later present of pixels no ray has reached keeps it) and the depth
+    /// map (the viewport's grid hides behind it), with no leaf ids; the scene and its
+    /// progress stay as they were, so the caller stops stepping until it sets the scene
+    /// `img` shows.
     pub fn show_image(&mut self, img: &CoarseImage) {
         let (w, h) = (self.width, self.height);
         let blocks = (img.cols * img.rows) as usize;
@@ -740,10 +741,6 @@ impl Renderer {
         }
         self.queue.submit([enc.finish()]);
         self.dirty.clear();
-        // The image is a shaded picture now: the next present covers only the rays traced
-        // since (a full present recomputes it from the accumulation, which a scene's first
-        // upload leaves empty, and the stand-in would be black until traced over).
-        self.shown = Some(self.look(PresentMode::Shaded, 1.0));
         self.image_generation += 1;
     }
 

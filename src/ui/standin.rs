@@ -131,18 +131,18 @@ impl StandIn {
         }
     }
 
-    /// Whether the stand-in of the document's `revision` is being traced (for at most [`PATIENCE`]:
-    /// a thread that died must not hold anything up). The viewport waits for it before it
-    /// starts the pipeline's compile, which would take half of the two cores.
+    /// Whether the stand-in of the document's `revision` is being traced (for at most
+    /// [`PATIENCE`]: a thread that died must not hold anything up). The viewport waits for
+    /// it before it starts the pipeline's compile, which would take half of the two cores.
     pub fn pending(&self, revision: u64) -> bool {
         self.requested
             .is_some_and(|(g, at)| g == revision && at.elapsed() < PATIENCE)
             && self.latest.as_ref().is_none_or(|(g, _)| *g != revision)
     }
 
-    /// The stand-in of the document's `revision`, once traced; while it is [`pending`](Self::pending),
-    /// waiting up to `wait` for it (so that it shows in the frame of the edit, not in the
-    /// next: an egui frame on lavapipe takes 100 ms or more).
+    /// The stand-in of the document's `revision`, once traced; while it is
+    /// [`pending`](Self::pending), waiting up to `wait` for it (so that it shows in the frame
+    /// of the edit, not in the next: an egui frame on lavapipe takes 100 ms or more).
     pub fn image_for(
         &mut self,
         revision: u64,
