@@ -49,10 +49,10 @@ pub struct Hierarchy {
 /// there is none: no objects reached), and the node evaluations it cost (box tests count
 /// one each).
 #[derive(Copy, Clone, Debug)]
-pub struct Found {
-    pub value: f64,
-    pub object: Option<u32>,
-    pub nodes: u64,
+struct Found {
+    value: f64,
+    object: Option<u32>,
+    nodes: u64,
 }
 
 impl Hierarchy {
@@ -73,11 +73,6 @@ impl Hierarchy {
         let mut items = bounded;
         h.build(&mut items);
         Some(h)
-    }
-
-    /// The objects, in the order of the program's union (`Found::object` indexes them).
-    pub fn objects(&self) -> &[Object] {
-        &self.objects
     }
 
     fn object_box(&self, i: u32) -> (DVec3, DVec3) {
@@ -135,7 +130,7 @@ impl Hierarchy {
     /// colours do. Object `hint` (the last one found, where the caller has it: a ray's
     /// samples mostly have the same nearest object) is evaluated first, so that the tree
     /// is entered with a small value and skips most of itself.
-    pub fn find(
+    fn find(
         &self,
         p: DVec3,
         hint: Option<u32>,

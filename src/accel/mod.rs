@@ -137,15 +137,15 @@ impl Accel {
         // Objects large enough for pruning are better pruned than listed: the list march
         // evaluates each object's whole tape at every step (trees-approx, 6 objects of up to
         // 110 nodes, 640x480: 0.70-0.77 s pruned against 1.9-2.6 s listed and pruned).
-        let objects = objects::Objects::of(prog);
-        let list = objects.as_ref().is_some_and(|o| {
-            (o.convex_count() > 0 || o.list.len() >= 4)
-                && o.list.len() <= MAX_AUTO_OBJECTS
-                && o.list.iter().all(|x| x.prog.len() < PRUNE_FROM)
-        });
-        let tree = objects.as_ref().is_some_and(|o| {
-            o.list.iter().filter(|x| x.bound.is_some()).count() > MAX_AUTO_OBJECTS
-        });
+        // The counts first: a union of more objects than the list takes (the city) needs
+        // none of them made.
+        let (count, bounded_objects) = objects::Objects::count(prog);
+        let tree = bounded_objects > MAX_AUTO_OBJECTS;
+        let list = count <= MAX_AUTO_OBJECTS
+            && objects::Objects::of(prog).is_some_and(|o| {
+                (o.convex_count() > 0 || o.list.len() >= 4)
+                    && o.list.iter().all(|x| x.prog.len() < PRUNE_FROM)
+            });
         let prune = prog.code.len() >= PRUNE_FROM || (bounded && expensive) || soft;
         Accel {
             bounds: list,

@@ -29,16 +29,8 @@ impl Objects {
     /// The root's hard unions flattened, or `None` when the root is a single object that is
     /// not convex (nothing to gain). The objects' union equals the root's value everywhere.
     pub fn of(prog: &Program) -> Option<Objects> {
-        let mut roots = Vec::new();
-        let mut stack = vec![0usize];
-        while let Some(i) = stack.pop() {
-            match &*prog.code[i].op {
-                Op::Union => stack.extend(prog.kids(i).iter().rev().map(|&k| k as usize)),
-                _ => roots.push(i),
-            }
-        }
         let mut list = Vec::new();
-        for i in roots {
+        for i in roots(prog) {
             match &*prog.code[i].op {
                 Op::BezierTube { segments, r } if segments.len() > 1 => {
                     for s in segments.iter() {
@@ -55,6 +47,27 @@ impl Objects {
             }
         }
         (list.len() > 1 || list[0].convex()).then_some(Objects { list })
+    }
+
+    /// How many objects `of` makes of `prog` and how many of them are bounded, without
+    /// making them (each object's program and tape: `auto` decides from the counts).
+    pub fn count(prog: &Program) -> (usize, usize) {
+        let (mut all, mut bounded) = (0, 0);
+        for i in roots(prog) {
+            let n = match &*prog.code[i].op {
+                // One bounded object per segment.
+                Op::BezierTube { segments, .. } if segments.len() > 1 => {
+                    bounded += segments.len();
+                    segments.len()
+                }
+                _ => {
+                    bounded += usize::from(prog.nodes[i].info.bound.is_some());
+                    1
+                }
+            };
+            all += n;
+        }
+        (all, bounded)
     }
 
     /// Objects whose gradient Theorem 4 can use.
@@ -123,6 +136,19 @@ impl Object {
         let l = g.length();
         (l > 0.0 && l.is_finite()).then(|| g / l)
     }
+}
+
+/// The roots of the objects: the root's hard unions flattened, in the union's order.
+fn roots(prog: &Program) -> Vec<usize> {
+    let mut roots = Vec::new();
+    let mut stack = vec![0usize];
+    while let Some(i) = stack.pop() {
+        match &*prog.code[i].op {
+            Op::Union => stack.extend(prog.kids(i).iter().rev().map(|&k| k as usize)),
+            _ => roots.push(i),
+        }
+    }
+    roots
 }
 
 /// The node indices from the object's root down to an exact convex primitive through
