@@ -156,7 +156,7 @@ pub struct App {
     title: String,
     /// The viewport's rectangle in points at the last frame, and its size in pixels.
     pub viewport_rect: Option<(egui::Rect, [u32; 2])>,
-    /// The scene as opened is to get a stand-in once the viewport's size settles (a software
+    /// The scene as opened is to get a stand-in in the viewport's second frame (a software
     /// adapter and a quick stand-in), and has not yet (`viewport`).
     opening: bool,
     pub gizmo_mode: gizmo::Mode,
@@ -840,9 +840,8 @@ impl App {
             (rect.height() * ppp).round().max(1.0) as u32,
         ];
         // The scene as opened gets a stand-in while its pipeline compiles (the city's coarse
-        // pass alone takes lavapipe 20-40 s), traced in the second frame: the panels settle in
-        // the first, and a resize clears the preview's image. (A stand-in of another size is
-        // not shown, and the compile goes on once it is traced.)
+        // pass alone takes lavapipe 20-40 s), traced in the second frame, once the panels
+        // have settled (a later resize stretches it: `Renderer::show_image`).
         let second = self.viewport_rect.is_some();
         self.viewport_rect = Some((rect, size));
         if second && self.opening {
