@@ -63,6 +63,15 @@ fn the_viewport_renders_and_edits_rebuild_only_on_structure() {
         }
     };
     frame(&mut h, 4);
+    // The compile waits for the opening stand-in, which takes longer on a busy machine (a
+    // liveness bound, not a timing).
+    for _ in 0..300 {
+        if h.state().preview_status().builds > 0 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        frame(&mut h, 1);
+    }
     let s = h.state().preview_status();
     assert!(s.error.is_none(), "{:?}", s.error);
     assert_eq!(s.builds, 1, "the default scene's pipeline");

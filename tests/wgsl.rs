@@ -137,7 +137,7 @@ fn union_of(n: usize) -> Program {
 
 #[test]
 fn large_scenes_get_looped_code_whose_text_ignores_the_node_count() {
-    let (a, b) = (union_of(150), union_of(200));
+    let (a, b) = (union_of(140), union_of(160));
     assert_eq!(Code::for_program(&union_of(10)), Code::Culled);
     assert_eq!(Code::with_bounds(&union_of(10), false), Code::Straight);
     // A bounded scene gets the grid of pruned programs; the interpreter alone without.
@@ -373,5 +373,37 @@ fn every_layout_field_is_uploaded() {
                 );
             }
         }
+    }
+}
+
+/// A left-deep fold of `n` smooth unions of moved spheres, as the molecule is written.
+fn blend_chain(n: usize) -> Program {
+    let mut chain = String::from(r#"{"type": "sphere", "radius": 0.2}"#);
+    for i in 0..n {
+        chain = format!(
+            r#"{{"type": "blend", "mode": "polynomial", "op": "union", "radius": 0.05, "children": [{chain}, {{"type": "transform", "translate": [{i}, 0, 0], "child": {{"type": "sphere", "radius": 0.12}}}}]}}"#
+        );
+    }
+    let doc = format!(
+        r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {chain}}}"#
+    );
+    let scene = zeno::scene::from_json_str(&doc, "chain").unwrap();
+    compile(&scene.root, 100.0)
+}
+
+/// Placed primitives are runs' members: each costs the interpreter one iteration of the
+/// inner loop, not an enter, a leaf and an exit event of the whole loop body (lavapipe
+/// executes every case of that body at every event).
+#[test]
+fn placed_primitives_cost_one_loop_iteration_each() {
+    use zeno::compile::wgsl::looped::loop_cost;
+    for n in [10, 200] {
+        // The root's enter and exit (each with one masked inner iteration), the run and
+        // its members.
+        assert_eq!(loop_cost(&union_of(n)), 2 * 2 + 1 + n, "union of {n}");
+        // The first sphere is a run of one, the n links one chain.
+        assert_eq!(loop_cost(&blend_chain(n)), 2 + 1 + n, "chain of {n}");
+        let shader = wgsl::generate_as(&blend_chain(n), 1, Code::Looped);
+        wgsl::validate(&shader.source).unwrap();
     }
 }

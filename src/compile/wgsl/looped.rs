@@ -16,7 +16,17 @@
 //! after that child (a *late* enter), so a left-deep chain of unions nests one frame deep. Stacks are private arrays; lavapipe compiles dynamic indexing into them
 //! in time superlinear in their length (a 256-deep stack took minutes), so programs whose
 //! frames nest deeper than [`MAX_FRAMES`] are not given looped code.
+//!
+//! Primitive leaves (under at most one transform) go through *runs*: one event followed by a
+//! record per member, interpreted by an inner loop whose body holds only the leaf, fold and
+//! chain-finish cases. Lavapipe executes every branch of a loop body for every lane, taken or
+//! not (it has no uniform branches), so an event costs the sum of all the body's cases; a
+//! union's child under a transform took three such events (enter, leaf, exit) and now takes
+//! one cheap iteration. A run's members are the children of one n-ary node, folded into its
+//! frame, or a *chain*: left-deep two-child nodes (`blend(blend(a, b), c)`, as generators
+//! write long folds), each folding the run so far with its second child.
 
+use super::super::layout::TRANSFORM;
 use super::exprs::{
     Site, color_step, finish_expr, finish_reads_point, fold_expr, fold_step, leaf_expr, needs_of,
     point_expr,
@@ -40,11 +50,18 @@ pub const HEADER_WORDS: usize = 4;
 const LEAF: u32 = 0;
 const ENTER: u32 = 1;
 const EXIT: u32 = 2;
+/// A run of primitive leaves ([`Ev::Run`]): its member records follow it in the list.
+const RUN: u32 = 3;
 /// Flags in word 0, above the kind.
 const SAVES: u32 = 1 << 18;
 const DOMAIN: u32 = 1 << 19;
 const TO_FRAME: u32 = 1 << 20;
 const LATE: u32 = 1 << 21;
+/// Flags of a run: its members fold into the frame on top, or chain.
+const INTO_FRAME: u32 = 1 << 22;
+const CHAIN: u32 = 1 << 23;
+/// Flag of a member record (above its leaf case): its leaf sits under a transform.
+const MOVED: u32 = 1 << 16;
 
 /// Does this program get looped code by default?
 pub fn wanted(prog: &Program) -> bool {
@@ -74,9 +91,16 @@ impl Cases {
     }
 
     fn switch(&self, out: &mut String, indent: &str, body: impl Fn(&str) -> String) {
+        self.switch_of(out, indent, |t| Some(body(t)));
+    }
+
+    /// A switch over the cases for which `body` gives code.
+    fn switch_of(&self, out: &mut String, indent: &str, body: impl Fn(&str) -> Option<String>) {
         let _ = writeln!(out, "{indent}switch cs {{");
         for (text, id) in &self.texts {
-            let _ = writeln!(out, "{indent}    case {id}u: {{ {} }}", body(text));
+            if let Some(b) = body(text) {
+                let _ = writeln!(out, "{indent}    case {id}u: {{ {b} }}");
+            }
         }
         let _ = writeln!(out, "{indent}    default: {{}}\n{indent}}}");
     }
@@ -89,6 +113,8 @@ struct NodeTexts {
     point: Option<String>,
     finish: Option<String>,
     fold: Option<String>,
+    /// A primitive leaf's colour, at this offset in its parameters: it can be a run's member.
+    member: Option<u32>,
 }
 
 fn texts(prog: &Program, i: usize) -> NodeTexts {
@@ -104,6 +130,7 @@ fn node_texts(op: &Op, leaf: bool) -> NodeTexts {
             point: None,
             finish: None,
             fold: None,
+            member: matches!(op, Op::Prim(_)).then(|| super::param_count(op, true) as u32 - 3),
         };
     }
     let fold = fold_step(op).map(|_| {
@@ -118,6 +145,7 @@ fn node_texts(op: &Op, leaf: bool) -> NodeTexts {
         point: point_expr(op, "p", s),
         finish: Some(finish_expr(op, "p", "v", s)),
         fold,
+        member: None,
     }
 }
 
@@ -136,6 +164,10 @@ pub struct Switches {
     point: Cases,
     finish: Cases,
     fold: Cases,
+    /// The leaf texts of primitives (the members of runs), with their colours' offsets.
+    members: BTreeMap<String, u32>,
+    /// The finish texts of n-ary nodes (a chain's).
+    chained: BTreeSet<String>,
     /// Per node of the program they were made from: its leaf (or point) case, finish case
     /// and fold case. The programs pruned from it copy its nodes, so their events look
     /// their cases up here by scene index instead of writing every node's WGSL text again.
@@ -148,6 +180,10 @@ struct Frames {
     saves: Vec<bool>,
     late: Vec<bool>,
     depth: usize,
+    parent: Vec<usize>,
+    /// Whether the node's value folds into its parent's frame (its events' `TO_FRAME`): the
+    /// first child of a late node hands its value to the frame its parent pushes next.
+    to_frame: Vec<bool>,
 }
 
 fn is_domain(prog: &Program, i: usize) -> bool {
@@ -162,6 +198,8 @@ impl Switches {
             point: Cases::default(),
             finish: Cases::default(),
             fold: Cases::default(),
+            members: BTreeMap::new(),
+            chained: BTreeSet::new(),
             ids: Vec::new(),
         };
         for t in all {
@@ -170,6 +208,12 @@ impl Switches {
                     c.add(x.clone());
                 }
             };
+            if let (Some(leaf), Some(at)) = (&t.leaf, t.member) {
+                l.members.insert(leaf.clone(), at);
+            }
+            if let (Some(finish), Some(_)) = (&t.finish, &t.fold) {
+                l.chained.insert(finish.clone());
+            }
             add(&mut l.leaf, &t.leaf);
             add(&mut l.point, &t.point);
             add(&mut l.finish, &t.finish);
@@ -253,6 +297,8 @@ fn frames(prog: &Program) -> Frames {
         saves: vec![false; n],
         late: vec![false; n],
         depth: 0,
+        parent: vec![usize::MAX; n],
+        to_frame: vec![false; n],
     };
     // Preorder: children follow their parent, so a reverse sweep sees them first.
     let mut moves = vec![false; n];
@@ -273,6 +319,15 @@ fn frames(prog: &Program) -> Frames {
         // push its frame after that child, holding its value: a left-deep chain of unions
         // (a fold, as generators write them) then nests one frame deep, not its length.
         f.late[i] = kids.len() > 1 && !is_domain(prog, i) && restores[kids[0] as usize];
+    }
+    for i in 0..n {
+        for &k in prog.kids(i) {
+            f.parent[k as usize] = i;
+        }
+    }
+    for i in 1..n {
+        let q = f.parent[i];
+        f.to_frame[i] = prog.kids(q).len() > 1 && !(f.late[q] && prog.kids(q)[0] as usize == i);
     }
     let mut depth = 0usize;
     walk(prog, &f.late, |kind, i| match kind {
@@ -312,6 +367,144 @@ fn walk(prog: &Program, late: &[bool], mut f: impl FnMut(u32, usize)) {
     }
 }
 
+/// One entry of the event list: a node's enter, leaf or exit event, or a run.
+enum Ev {
+    Node(u32, usize),
+    Run(Run),
+}
+
+/// Primitive leaves interpreted by one inner loop: `mode` is 0 (one member, whose value is
+/// the value), [`INTO_FRAME`] or [`CHAIN`]. `to_frame`: the chain's value then goes to the
+/// frame on top, as its last node's did.
+struct Run {
+    mode: u32,
+    to_frame: bool,
+    members: Vec<Member>,
+}
+
+/// A primitive leaf, the transform above it if any, and in a chain the two-child node of
+/// which it is the second child.
+#[derive(Clone, Copy)]
+struct Member {
+    leaf: usize,
+    moved: Option<usize>,
+    chain: Option<usize>,
+}
+
+/// The event list of `prog` (frames `f`): [`walk`]'s events, with the primitive leaves and
+/// the transforms right above them gathered into runs. Every primitive leaf is some run's
+/// member, so the loop body's own leaf case serves only the leaves with lists.
+fn stream(prog: &Program, f: &Frames) -> Vec<Ev> {
+    let n = prog.code.len();
+    let (parent, to_frame) = (&f.parent, |i: usize| f.to_frame[i]);
+    let prim = |i: usize| matches!(*prog.code[i].op, Op::Prim(_));
+    let mut flat = Vec::with_capacity(2 * n);
+    walk(prog, &f.late, |kind, i| flat.push((kind, i)));
+    // The member whose events start at flat[j]: it, the node whose value it gives, and the
+    // number of its events.
+    let member_at = |j: usize| -> Option<(Member, usize, usize)> {
+        let one = |leaf, moved| Member {
+            leaf,
+            moved,
+            chain: None,
+        };
+        match *flat.get(j)? {
+            (LEAF, l) if prim(l) => Some((one(l, None), l, 1)),
+            (ENTER, t)
+                if matches!(
+                    *prog.code[t].op,
+                    Op::Transform { .. } | Op::Translate { .. }
+                ) && is_domain(prog, t)
+                    && !f.saves[t] =>
+            {
+                let &[l] = prog.kids(t) else { return None };
+                let l = l as usize;
+                let events = flat.get(j + 1..j + 3)?;
+                (prim(l) && events == [(LEAF, l), (EXIT, t)]).then_some((one(l, Some(t)), t, 3))
+            }
+            _ => None,
+        }
+    };
+    // The chain link at flat[j]: a late two-child n-ary node whose second child is a member.
+    let link_at = |j: usize| -> Option<(Member, usize, usize)> {
+        let (ENTER, b) = *flat.get(j)? else {
+            return None;
+        };
+        let kids = prog.kids(b);
+        if kids.len() != 2 || !f.late[b] || fold_step(&prog.code[b].op).is_none() {
+            return None;
+        }
+        let (m, root, len) = member_at(j + 1)?;
+        let link = Member {
+            chain: Some(b),
+            ..m
+        };
+        (root == kids[1] as usize && flat.get(j + 1 + len) == Some(&(EXIT, b))).then_some((
+            link,
+            b,
+            len + 2,
+        ))
+    };
+    let mut out = Vec::with_capacity(flat.len());
+    let mut j = 0;
+    while j < flat.len() {
+        if let Some((first, mut b, len)) = link_at(j) {
+            // Links of one fold step: the run's fold and finish cases are its own.
+            let step = fold_step(&prog.code[b].op);
+            let mut members = vec![first];
+            j += len;
+            while let Some((m, next, len)) = link_at(j) {
+                if fold_step(&prog.code[next].op) != step || prog.kids(next)[0] as usize != b {
+                    break;
+                }
+                members.push(m);
+                b = next;
+                j += len;
+            }
+            out.push(Ev::Run(Run {
+                mode: CHAIN,
+                to_frame: to_frame(b),
+                members,
+            }));
+        } else if let Some((first, root, len)) = member_at(j) {
+            j += len;
+            let mut members = vec![first];
+            let mode = if to_frame(root) {
+                while let Some((m, next, len)) = member_at(j) {
+                    if !to_frame(next) || parent[next] != parent[root] {
+                        break;
+                    }
+                    members.push(m);
+                    j += len;
+                }
+                INTO_FRAME
+            } else {
+                0
+            };
+            out.push(Ev::Run(Run {
+                mode,
+                to_frame: false,
+                members,
+            }));
+        } else {
+            let (kind, i) = flat[j];
+            out.push(Ev::Node(kind, i));
+            j += 1;
+        }
+    }
+    out
+}
+
+/// Entries of the list: events and member records.
+fn entries(evs: &[Ev]) -> usize {
+    evs.iter()
+        .map(|e| match e {
+            Ev::Node(..) => 1,
+            Ev::Run(r) => 1 + r.members.len(),
+        })
+        .sum()
+}
+
 /// Can this program be given looped code (its frames nest at most [`MAX_FRAMES`] deep)?
 pub fn fits(prog: &Program) -> bool {
     frames(prog).depth <= MAX_FRAMES
@@ -322,11 +515,17 @@ pub fn frame_depth(prog: &Program) -> usize {
     frames(prog).depth
 }
 
-/// Number of events (twice the interior nodes plus the leaves).
+/// Entries of the event list: events and member records ([`Ev`]).
 pub fn event_count(prog: &Program) -> usize {
-    (0..prog.code.len())
-        .map(|i| if prog.kids(i).is_empty() { 1 } else { 2 })
-        .sum()
+    entries(&stream(prog, &frames(prog)))
+}
+
+/// Loop iterations of one evaluation: an iteration per event, one per member, and one more
+/// per event that is not a run (lavapipe runs the masked inner loop once there).
+pub fn loop_cost(prog: &Program) -> usize {
+    let evs = stream(prog, &frames(prog));
+    let plain = evs.iter().filter(|e| matches!(e, Ev::Node(..))).count();
+    entries(&evs) + plain
 }
 
 /// `prog` as the interpreter reads it at word `start` of the parameter buffer (a multiple of
@@ -355,26 +554,47 @@ pub fn block(
         }
     }
     let f = frames(prog);
-    let n = event_count(prog);
+    let evs = stream(prog, &f);
+    let n = entries(&evs);
     let base = (start + HEADER_WORDS + EVENT_WORDS * n) as u32;
     let origin_at = base as usize + node_params;
-    let mut parent = vec![usize::MAX; prog.code.len()];
-    for i in 0..prog.code.len() {
-        for &k in prog.kids(i) {
-            parent[k as usize] = i;
-        }
-    }
     let mut out = Vec::with_capacity(origin_at - start + prog.code.len() + 4);
     out.extend([n as f32, origin_at as f32, 0.0, 0.0]);
+    let ids = |i: usize| sw.ids[origin[i] as usize];
+    // Where node i's parameters are.
+    let at = |i: usize| match shared {
+        Some((at, scene)) if !own(i) => (at as u32) + scene[origin[i] as usize],
+        _ => base + offsets[i],
+    };
+    let mut push = |w: [u32; 4]| out.extend(w.map(|x| x as f32));
     // Nodes in the order of their enter and leaf events (the interpreter's counter).
     let mut order = Vec::with_capacity(prog.code.len());
-    walk(prog, &f.late, |kind, i| {
-        let ids = sw.ids[origin[i] as usize];
-        let ins = &prog.code[i];
-        let k = match shared {
-            Some((at, scene)) if !own(i) => (at as u32) + scene[origin[i] as usize],
-            _ => base + offsets[i],
+    for ev in &evs {
+        let (kind, i) = match ev {
+            Ev::Node(kind, i) => (*kind, *i),
+            Ev::Run(r) => {
+                let mut flags = r.mode;
+                if r.to_frame {
+                    flags |= TO_FRAME;
+                }
+                // A chain's fold and finish cases (its links share them).
+                let [_, finish, fold] = r.members[0].chain.map_or([0; 3], ids);
+                push([flags | RUN << 16 | fold, 0, r.members.len() as u32, finish]);
+                for m in &r.members {
+                    order.extend(m.chain.iter().chain(&m.moved).chain([&m.leaf]));
+                    let moved = if m.moved.is_some() { MOVED } else { 0 };
+                    push([
+                        moved | ids(m.leaf)[0],
+                        at(m.leaf),
+                        m.moved.map_or(0, at),
+                        m.chain.map_or(0, at),
+                    ]);
+                }
+                continue;
+            }
         };
+        let ins = &prog.code[i];
+        let k = at(i);
         let mut flags = 0;
         if f.saves[i] {
             flags |= SAVES;
@@ -382,12 +602,7 @@ pub fn block(
         if is_domain(prog, i) {
             flags |= DOMAIN;
         }
-        // The first child of a late node hands its value to the frame its parent pushes
-        // next.
-        let to_frame = parent[i] != usize::MAX
-            && prog.kids(parent[i]).len() > 1
-            && !(f.late[parent[i]] && prog.kids(parent[i])[0] as usize == i);
-        if to_frame && kind != ENTER {
+        if f.to_frame[i] && kind != ENTER {
             flags |= TO_FRAME;
         }
         if f.late[i] {
@@ -399,18 +614,13 @@ pub fn block(
         let w = match kind {
             LEAF => {
                 let color = k + super::param_count(&ins.op, true) as u32 - 3;
-                [ids[0], k, list_len(&ins.op), color]
+                [ids(i)[0], k, list_len(&ins.op), color]
             }
-            ENTER => [ids[0], k, 0, ids[2]],
-            _ => [ids[1], k, 0, 0],
+            ENTER => [ids(i)[0], k, 0, ids(i)[2]],
+            _ => [ids(i)[1], k, 0, 0],
         };
-        out.extend([
-            (flags | kind << 16 | w[0]) as f32,
-            w[1] as f32,
-            w[2] as f32,
-            w[3] as f32,
-        ]);
-    });
+        push([flags | kind << 16 | w[0], w[1], w[2], w[3]]);
+    }
     for i in (0..prog.code.len()).filter(|&i| own(i)) {
         super::params::one_node_params(prog, i, &mut out);
     }
@@ -440,7 +650,8 @@ pub fn functions(prog: &Program) -> Looped {
 /// ([`block`]) starts at word `ps`, with the cases of `sw` (`prog`'s) and a frame stack
 /// for `frames` nested frames.
 pub fn interpreter(prog: &Program, l: &Switches, frames: usize) -> Looped {
-    let mut needs = BTreeSet::new();
+    // Runs move their members' points by transforms.
+    let mut needs = BTreeSet::from(["map_transform"]);
     for ins in &prog.code {
         needs.extend(needs_of(&ins.op));
     }
@@ -488,7 +699,107 @@ fn scene_eval(p0: vec3<f32>, want_color: bool, ps: u32) -> vec4<f32> {{
         let cs = ev.x & 0xffffu;
         let k = ev.y;
         let cnt = ev.z;
-        if (kind == {ENTER}u) {{
+        if (kind == {RUN}u) {{
+            // A run: its members' records follow. `a`, `acol`, `an`: the value, colour and
+            // children folded so far; `fk`, `fc`: the folding node's parameters and case.
+            let chain = (ev.x & {CHAIN}u) != 0u;
+            let into = (ev.x & {INTO_FRAME}u) != 0u;
+            var a = v;
+            var acol = c;
+            var an = 1u;
+            var fk = 0u;
+            var fc = cs;
+            if (into) {{
+                a = fr[fp].v;
+                acol = fr[fp].c;
+                an = fr[fp].n;
+                fk = fr[fp].k;
+                fc = fr[fp].fold;
+            }} else if (!chain) {{
+                an = 0u;
+            }}
+            for (var j = 1u; j <= cnt; j = j + 1u) {{
+                let mb = vec4<u32>(pget4(ps + {HEADER_WORDS}u + {EVENT_WORDS}u * (e + j)));
+                if (chain) {{
+                    fk = mb.w;
+                    ni = ni + 1u;
+                }}
+                var q = p;
+                var sc = 1.0;
+                if ((mb.x & {MOVED}u) != 0u) {{
+                    q = map_transform(p, mb.z);
+                    sc = P[mb.z + {TS}u];
+                    ni = ni + 1u;
+                }}
+                var x = 0.0;
+                var co = 0u;
+                {{
+                    let p = q;
+                    let k = mb.y;
+                    let cs = mb.x & 0xffffu;
+",
+        TS = TRANSFORM::S,
+    );
+    l.leaf.switch_of(&mut s, "                    ", |t| {
+        l.members
+            .get(t)
+            .map(|at| format!("x = {t}; co = k + {at}u;"))
+    });
+    let _ = write!(
+        s,
+        "                }}
+                var cx = vec3<f32>(0.0);
+                if (want_color) {{
+                    cx = pv3(co);
+                    if (HIT_LEAF == 0xffffffffu || abs(x) < hb) {{
+                        hb = abs(x);
+                        HIT_LEAF = ni;
+                    }}
+                }}
+                ni = ni + 1u;
+                x = x * sc;
+                if (an == 0u) {{
+                    a = x;
+                    acol = cx;
+                }} else {{
+                    let k = fk;
+                    let cs = fc;
+                    let v = x;
+                    let c = cx;
+                    var r = x;
+"
+    );
+    l.fold
+        .switch(&mut s, "                    ", |t| t.to_string());
+    s.push_str(
+        "                    a = r;
+                }
+                an = an + 1u;
+                if (chain) {
+                    let k = fk;
+                    let cs = ev.w;
+                    let v = a;
+                    var r = a;
+",
+    );
+    l.finish.switch_of(&mut s, "                    ", |t| {
+        l.chained.contains(t).then(|| format!("r = {t};"))
+    });
+    let _ = write!(
+        s,
+        "                    a = r;
+                }}
+            }}
+            if (into) {{
+                fr[fp].v = a;
+                fr[fp].c = acol;
+                fr[fp].n = an;
+            }} else {{
+                v = a;
+                c = acol;
+            }}
+            e = e + cnt;
+        }} else if (kind == {ENTER}u) {{
             if ((ev.x & {SAVES}u) != 0u) {{
                 fp = fp + 1u;
                 if ((ev.x & {LATE}u) != 0u) {{
@@ -506,23 +817,29 @@ fn scene_eval(p0: vec3<f32>, want_color: bool, ps: u32) -> vec4<f32> {{
         "            }
             ni = ni + 1u;
             continue;
-        }
-        if (kind == 0u) {
 ",
     );
-    l.leaf
-        .switch(&mut s, "            ", |t| format!("v = {t};"));
-    let _ = write!(
-        s,
-        "            if (want_color) {{
+    // Leaf events: leaves with lists (the others are runs' members), where there are any.
+    if l.leaf.texts.keys().any(|t| !l.members.contains_key(t)) {
+        s.push_str("        } else if (kind == 0u) {\n");
+        l.leaf.switch_of(&mut s, "            ", |t| {
+            (!l.members.contains_key(t)).then(|| format!("v = {t};"))
+        });
+        s.push_str(
+            "            if (want_color) {
                 c = pv3(ev.w);
-                if (HIT_LEAF == 0xffffffffu || abs(v) < hb) {{
+                if (HIT_LEAF == 0xffffffffu || abs(v) < hb) {
                     hb = abs(v);
                     HIT_LEAF = ni;
-                }}
-            }}
+                }
+            }
             ni = ni + 1u;
-        }} else {{
+",
+        );
+    }
+    let _ = write!(
+        s,
+        "        }} else if (kind == {EXIT}u) {{
             if ((ev.x & {SAVES}u) != 0u) {{
                 if (fr[fp].n > 0u) {{
                     v = fr[fp].v;

@@ -132,13 +132,13 @@ pub fn params_for(prog: &Program, code: Code, grid: Option<&pruned::Grid>) -> Ve
 }
 
 /// The most loop iterations and node evaluations one `sdf` call of `prog` costs in code of
-/// the given kind: a node each (an interpreted interior node two, its enter and exit), plus
-/// the lists its leaves loop over and the octaves of its noise. The renderer divides its
-/// per-dispatch node budget by this.
+/// the given kind: a node each (interpreted: the loop's iterations, [`looped::loop_cost`]),
+/// plus the lists its leaves loop over and the octaves of its noise. The renderer divides
+/// its per-dispatch node budget by this.
 pub fn eval_cost(prog: &Program, code: Code) -> u32 {
     use crate::compile::Op;
     let nodes = if matches!(code, Code::Looped | Code::Pruned) {
-        looped::event_count(prog)
+        looped::loop_cost(prog)
     } else {
         prog.code.len()
     };
