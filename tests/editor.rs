@@ -451,6 +451,38 @@ fn the_opened_scene_shows_a_cpu_stand_in_first() {
     assert!(stood_in, "a stand-in showed before the first pass was done");
 }
 
+/// The status bar's lines come and go with its labels ("CPU preview after ...", in a narrow
+/// window on two lines): the viewport keeps its size through them. Each resize restarts
+/// the preview and puts the stand-in up again, whose label then resized it back, so the
+/// city's preview never got past its first level.
+#[test]
+fn status_bar_labels_do_not_resize_the_viewport() {
+    let Some(mut h) = harness_on(default_scene(), egui::vec2(760.0, 600.0), |_| {}) else {
+        return;
+    };
+    let (mut with_label, mut without) = (None, None);
+    for _ in 0..3000 {
+        h.run_steps(1);
+        h.render().expect("wgpu render");
+        let app = h.state();
+        if !app.stands_in() {
+            eprintln!("a hardware adapter: no stand-in, no label");
+            return;
+        }
+        let size = app.viewport_rect.map(|(r, _)| r.size());
+        let s = app.preview_status();
+        if s.stand_in_after.is_some() && !s.compiling {
+            with_label = with_label.or(size);
+        } else if with_label.is_some() && s.progress.level >= 1 {
+            without = size;
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(with_label.is_some(), "the stand-in's label showed");
+    assert_eq!(with_label, without, "the viewport's size with and without the label");
+}
+
 /// A structural edit of a large union whose pipeline is already there (looped code keeps it
 /// when no new kind comes in, and the grid's and the stopgap's pipelines stay built) also
 /// gets the CPU stand-in, shown until the preview's first pass has drawn over it: that pass

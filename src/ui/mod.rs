@@ -159,6 +159,9 @@ pub struct App {
     /// The scene as opened is to get a stand-in in the viewport's second frame (a software
     /// adapter and a quick stand-in), and has not yet (`viewport`).
     opening: bool,
+    /// The status bar's tallest height at the window's width: the bar never shrinks back,
+    /// so a line of text that comes and goes cannot resize (and so restart) the preview.
+    pub(crate) status_height: (f32, f32),
     pub gizmo_mode: gizmo::Mode,
     pub gizmo_space: gizmo::Space,
     /// The gizmo drag under way, and whether Esc cancelled it (the button is still down).
@@ -265,6 +268,7 @@ impl App {
             title: String::new(),
             viewport_rect: None,
             opening,
+            status_height: (0.0, 0.0),
             gizmo_mode: gizmo::Mode::default(),
             gizmo_space: gizmo::Space::default(),
             drag: None,

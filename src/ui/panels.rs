@@ -121,106 +121,117 @@ fn duration_words(d: std::time::Duration) -> String {
 /// (level or samples of the cap, the last pass's time, the time left to converge), and the
 /// document.
 pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
-    egui::Panel::bottom("status").show(ui, |ui| {
-        // Wrapped, with the export and the last message first: on a long line (the
-        // molecule's grid and timings) they ran past the window's edge.
-        ui.horizontal_wrapped(|ui| {
-            if let Some(e) = &app.export {
-                let (f, left) = e.progress();
-                ui.add(
-                    egui::ProgressBar::new(f)
-                        .desired_width(120.0)
-                        .show_percentage(),
-                );
-                if let Some(l) = left {
-                    ui.label(format!("{} left", duration_words(l)));
+    // Its height only grows at a given width (`App::status_height`): on the city, the "CPU
+    // preview after" label wrapped the bar to two lines and left with the first pass, and
+    // each change of height resized the viewport, which restarted the preview and put up
+    // the stand-in again, so the preview never got past its first level.
+    let width = ui.max_rect().width();
+    if app.status_height.0 != width {
+        app.status_height = (width, 0.0);
+    }
+    let shown = egui::Panel::bottom("status")
+        .min_size(app.status_height.1)
+        .show(ui, |ui| {
+            // Wrapped, with the export and the last message first: on a long line (the
+            // molecule's grid and timings) they ran past the window's edge.
+            ui.horizontal_wrapped(|ui| {
+                if let Some(e) = &app.export {
+                    let (f, left) = e.progress();
+                    ui.add(
+                        egui::ProgressBar::new(f)
+                            .desired_width(120.0)
+                            .show_percentage(),
+                    );
+                    if let Some(l) = left {
+                        ui.label(format!("{} left", duration_words(l)));
+                    }
+                    if ui.button("Cancel export").clicked() {
+                        e.cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+                    }
                 }
-                if ui.button("Cancel export").clicked() {
-                    e.cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+                if let Some(m) = &app.message {
+                    ui.label(format!("{m} ·"));
                 }
-            }
-            if let Some(m) = &app.message {
-                ui.label(format!("{m} ·"));
-            }
-            let s = app.preview_status();
-            let p = s.progress;
-            let times = app.prefs.timings;
-            let stage = if p.finished() {
-                let took = s
-                    .converged_after
-                    .filter(|_| times)
-                    .map(|d| format!(" in {}", duration_words(d)))
-                    .unwrap_or_default();
-                format!("converged: {} samples{took}", p.samples)
-            } else if p.level + 1 == crate::gpu::LEVEL_BLOCKS.len() {
-                "full resolution, first pass".to_string()
-            } else if p.level < crate::gpu::LEVEL_BLOCKS.len() {
-                format!(
-                    "level 1/{} of full resolution",
-                    crate::gpu::LEVEL_BLOCKS[p.level]
-                )
-            } else {
-                format!(
-                    "full resolution, {} of {} samples",
-                    p.samples,
-                    crate::gpu::MAX_SAMPLES
-                )
-            };
-            ui.label(stage);
-            if !p.finished() && times {
-                if let Some(ms) = s.pass_ms {
+                let s = app.preview_status();
+                let p = s.progress;
+                let times = app.prefs.timings;
+                let stage = if p.finished() {
+                    let took = s
+                        .converged_after
+                        .filter(|_| times)
+                        .map(|d| format!(" in {}", duration_words(d)))
+                        .unwrap_or_default();
+                    format!("converged: {} samples{took}", p.samples)
+                } else if p.level + 1 == crate::gpu::LEVEL_BLOCKS.len() {
+                    "full resolution, first pass".to_string()
+                } else if p.level < crate::gpu::LEVEL_BLOCKS.len() {
+                    format!(
+                        "level 1/{} of full resolution",
+                        crate::gpu::LEVEL_BLOCKS[p.level]
+                    )
+                } else {
+                    format!(
+                        "full resolution, {} of {} samples",
+                        p.samples,
+                        crate::gpu::MAX_SAMPLES
+                    )
+                };
+                ui.label(stage);
+                if !p.finished() && times {
+                    if let Some(ms) = s.pass_ms {
+                        ui.label(format!(
+                            "· pass {}",
+                            duration_words(std::time::Duration::from_secs_f64(ms / 1e3))
+                        ));
+                    }
+                    if let Some(eta) = s.eta {
+                        ui.label(format!("· converges in about {}", duration_words(eta)));
+                    }
+                }
+                if times {
                     ui.label(format!(
-                        "· pass {}",
-                        duration_words(std::time::Duration::from_secs_f64(ms / 1e3))
+                        "· preview {:.0} ms a frame · shader build {:.0} ms ({} built)",
+                        s.frame_ms, s.build_ms, s.builds
+                    ));
+                    if let Some(t) = s.updated_after {
+                        ui.label(format!("· edit to frame {:.0} ms", t.as_secs_f64() * 1e3));
+                    }
+                }
+                let up = &app.uploads.current;
+                if app.uploads.building() {
+                    ui.label("· pruning the scene's grid for the edit");
+                } else if times && let (Some(ms), Some(c)) = (up.prune_ms, &up.cells) {
+                    ui.label(format!(
+                        "· grid pruned in {ms:.0} ms ({} blocks pruned, {} kept)",
+                        c.blocks_pruned, c.blocks_kept
                     ));
                 }
-                if let Some(eta) = s.eta {
-                    ui.label(format!("· converges in about {}", duration_words(eta)));
-                }
-            }
-            if times {
-                ui.label(format!(
-                    "· preview {:.0} ms a frame · shader build {:.0} ms ({} built)",
-                    s.frame_ms, s.build_ms, s.builds
-                ));
-                if let Some(t) = s.updated_after {
-                    ui.label(format!("· edit to frame {:.0} ms", t.as_secs_f64() * 1e3));
-                }
-            }
-            let up = &app.uploads.current;
-            if app.uploads.building() {
-                ui.label("· pruning the scene's grid for the edit");
-            } else if times && let (Some(ms), Some(c)) = (up.prune_ms, &up.cells) {
-                ui.label(format!(
-                    "· grid pruned in {ms:.0} ms ({} blocks pruned, {} kept)",
-                    c.blocks_pruned, c.blocks_kept
-                ));
-            }
-            if s.compiling {
-                ui.label(match s.stand_in_after {
-                    Some(t) => format!(
-                        "· compiling the shader; CPU preview after {:.0} ms",
+                if s.compiling {
+                    ui.label(match s.stand_in_after {
+                        Some(t) => format!(
+                            "· compiling the shader; CPU preview after {:.0} ms",
+                            t.as_secs_f64() * 1e3
+                        ),
+                        None => "· compiling the scene's shader in the background".to_string(),
+                    });
+                } else if let Some(t) = s.stand_in_after {
+                    // Until the preview's first pass has drawn over it.
+                    ui.label(format!(
+                        "· CPU preview after {:.0} ms",
                         t.as_secs_f64() * 1e3
-                    ),
-                    None => "· compiling the scene's shader in the background".to_string(),
-                });
-            } else if let Some(t) = s.stand_in_after {
-                // Until the preview's first pass has drawn over it.
+                    ));
+                }
+                if let Some(e) = &s.error {
+                    ui.colored_label(egui::Color32::LIGHT_RED, format!("shader error: {e}"));
+                }
                 ui.label(format!(
-                    "· CPU preview after {:.0} ms",
-                    t.as_secs_f64() * 1e3
+                    "· {}{}",
+                    app.doc.display_name(),
+                    if app.doc.dirty { " *" } else { "" }
                 ));
-            }
-            if let Some(e) = &s.error {
-                ui.colored_label(egui::Color32::LIGHT_RED, format!("shader error: {e}"));
-            }
-            ui.label(format!(
-                "· {}{}",
-                app.doc.display_name(),
-                if app.doc.dirty { " *" } else { "" }
-            ));
+            });
         });
-    });
+    app.status_height.1 = app.status_height.1.max(shown.response.rect.height());
 }
 
 /// Adds a categorised "add node" menu; returns the chosen kind.
