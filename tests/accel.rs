@@ -739,3 +739,85 @@ fn the_hierarchy_finds_the_union_value() {
         }
     }
 }
+
+/// The list march drops the objects whose bounding spheres a ray never enters (Hart Sect.
+/// 2.5.1): a ray past every sphere ends after one step without evaluating anything, and rays
+/// that graze a sphere within the convergence threshold, either side, end as the plain march
+/// ends them.
+#[test]
+fn rays_past_every_bounding_sphere_leave_the_list_at_once() {
+    use zeno::accel::objects::Objects;
+    use zeno::trace::list_march::{ListFlags, ListMarch};
+    use zeno::trace::{MarchParams, Outcome, march};
+    let kids: Vec<String> = (0..9)
+        .map(|i| {
+            let (x, y) = ((i % 3) as f64 * 1.3 - 1.3, (i / 3) as f64 * 1.3 - 1.3);
+            format!(
+                r#"{{"type": "transform", "translate": [{x}, {y}, 0], "child": {{"type": "sphere", "radius": 0.5}}}}"#
+            )
+        })
+        .collect();
+    let scene = from_json_str(
+        &format!(
+            r#"{{"format": "zeno-scene", "version": 1, "root": {{"type": "union", "children": [{}]}},
+            "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}}}"#,
+            kids.join(",")
+        ),
+        "nine.json",
+    )
+    .unwrap();
+    let prog = compile(&scene.root, 100.0);
+    let objects = Objects::of(&prog).expect("nine objects");
+    let flags = ListFlags {
+        bounds: true,
+        ..Default::default()
+    };
+    let mut list = ListMarch::new(&objects, flags);
+    let mut plain = Evaluator::new(&prog);
+    let mp = MarchParams {
+        max_steps: 512,
+        max_distance: 40.0,
+        epsilon: 1e-3,
+        pixel_angle: 1e-3,
+        relax: 1.0,
+    };
+    let eye = DVec3::new(0.0, 0.0, 20.0);
+    // Between the spheres and outside them: no evaluation at all.
+    for target in [DVec3::new(0.65, 0.65, 0.0), DVec3::new(3.0, -2.5, 0.0)] {
+        let m = list
+            .march(eye, (target - eye).normalize(), &mp)
+            .expect("listed");
+        assert_eq!((m.outcome, m.steps), (Outcome::Miss, 1), "toward {target}");
+        assert_eq!(list.take_counts().1, 0, "no node evaluated toward {target}");
+    }
+    // Rays parallel to the axis at distance r + delta from a sphere's centre, |delta| up to
+    // 0.06: inside and beyond the growth of the bounding spheres (a pixel's footprint at the
+    // farthest distance, 0.04 here), both sides of the surface.
+    let mut rng = SplitMix64::new(251);
+    for case in 0..400 {
+        let c = DVec3::new(
+            (case % 3) as f64 * 1.3 - 1.3,
+            (case / 3 % 3) as f64 * 1.3 - 1.3,
+            0.0,
+        );
+        let a = rng.unit() * std::f64::consts::TAU;
+        let delta = rng.signed() * 0.06;
+        let origin = c + DVec3::new(a.cos(), a.sin(), 0.0) * (0.5 + delta) + DVec3::Z * 20.0;
+        let dir = -DVec3::Z;
+        let want = march(&mut plain, origin, dir, &mp);
+        let got = list.march(origin, dir, &mp).expect("listed");
+        assert_eq!(got.outcome, want.outcome, "case {case}: delta {delta}");
+        if want.outcome == Outcome::Hit {
+            // Both stop where the distance is under the threshold: along a grazing ray that
+            // holds over a chord of half-length sqrt(2 r thr) around the closest point.
+            let thr = mp.threshold(want.t.max(got.t));
+            let chord = (2.0 * 0.5 * thr).sqrt() + thr;
+            assert!(
+                (got.t - want.t).abs() <= 2.0 * chord,
+                "case {case}: {} vs {}",
+                got.t,
+                want.t
+            );
+        }
+    }
+}

@@ -480,7 +480,10 @@ fn status_bar_labels_do_not_resize_the_viewport() {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     assert!(with_label.is_some(), "the stand-in's label showed");
-    assert_eq!(with_label, without, "the viewport's size with and without the label");
+    assert_eq!(
+        with_label, without,
+        "the viewport's size with and without the label"
+    );
 }
 
 /// A structural edit of a large union whose pipeline is already there (looped code keeps it

@@ -100,6 +100,8 @@ pub fn encode_frame(
     let mut out = Vec::new();
     {
         let mut enc = ::png::Encoder::new(&mut out, width, height);
+        // fdeflate: the default (zlib's level) took 18 % of a 512x512 render's process.
+        enc.set_compression(::png::Compression::Fast);
         enc.set_color(if opts.transparent {
             ::png::ColorType::Rgba
         } else {

@@ -89,6 +89,18 @@ impl<'p> ListMarch<'p> {
         self.lower.fill(f64::NEG_INFINITY);
         self.free_until.fill(0.0);
         self.gone.fill(false);
+        if self.flags.bounds {
+            // An object whose bounding sphere the ray never enters cannot be hit: it leaves
+            // the list at once (Sect. 2.5.1). The sphere is grown by a pixel's footprint at
+            // the farthest distance, so rays that graze it within the convergence threshold
+            // or the pixel's cone (the step limit's decision) still see the object.
+            let grow = mp.max_distance * mp.pixel_angle + mp.threshold(mp.max_distance);
+            for (gone, obj) in self.gone.iter_mut().zip(&self.objects.list) {
+                if let Some(b) = &obj.bound {
+                    *gone = !ray_meets(origin, dir, b.center, b.radius + grow, mp.max_distance);
+                }
+            }
+        }
         let sorted = self.flags.bounds || self.flags.triangle;
         let mut t = 0.0;
         let mut last_t = 0.0;
@@ -185,4 +197,20 @@ impl<'p> ListMarch<'p> {
         }
         Some(result(Outcome::StepLimit, t, steps, closest))
     }
+}
+
+/// Whether the ray `origin + t dir` (`dir` of unit length) meets the ball (`center`,
+/// `radius`) for some t in [0, `max_t`].
+fn ray_meets(origin: DVec3, dir: DVec3, center: DVec3, radius: f64, max_t: f64) -> bool {
+    let oc = center - origin;
+    let along = oc.dot(dir);
+    let miss2 = oc.length_squared() - along * along;
+    if !miss2.is_finite() || !radius.is_finite() {
+        return true;
+    }
+    if miss2 > radius * radius {
+        return false;
+    }
+    let half = (radius * radius - miss2).sqrt();
+    along + half >= 0.0 && along - half <= max_t
 }
