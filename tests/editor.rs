@@ -52,6 +52,19 @@ fn sphere_scene() -> zeno::scene::Scene {
     zeno::scene::load_file(std::path::Path::new(path)).unwrap()
 }
 
+/// Frames until the scene's first pipeline is built. Its compile waits for the opening
+/// stand-in, which takes longer on a busy machine (a liveness bound, not a timing).
+fn until_first_build(h: &mut Harness<'static, App>) {
+    for _ in 0..500 {
+        if h.state().preview_status().builds > 0 {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        h.run_steps(1);
+        h.render().expect("wgpu render");
+    }
+}
+
 #[test]
 fn the_viewport_renders_and_edits_rebuild_only_on_structure() {
     let Some(mut h) = harness() else { return };
@@ -63,15 +76,7 @@ fn the_viewport_renders_and_edits_rebuild_only_on_structure() {
         }
     };
     frame(&mut h, 4);
-    // The compile waits for the opening stand-in, which takes longer on a busy machine (a
-    // liveness bound, not a timing).
-    for _ in 0..300 {
-        if h.state().preview_status().builds > 0 {
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
-        frame(&mut h, 1);
-    }
+    until_first_build(&mut h);
     let s = h.state().preview_status();
     assert!(s.error.is_none(), "{:?}", s.error);
     assert_eq!(s.builds, 1, "the default scene's pipeline");
@@ -395,6 +400,7 @@ fn structural_edits_show_a_cpu_stand_in_while_compiling() {
         eprintln!("a hardware adapter: the universal interpreter stands in instead");
         return;
     }
+    until_first_build(&mut h);
     h.get_by_label("Add").click();
     h.run_steps(2);
     h.get_by_label("Primitives").click();
@@ -451,16 +457,19 @@ fn the_opened_scene_shows_a_cpu_stand_in_first() {
     assert!(stood_in, "a stand-in showed before the first pass was done");
 }
 
-/// The status bar's lines come and go with its labels ("CPU preview after ...", in a narrow
-/// window on two lines): the viewport keeps its size through them. Each resize restarts
-/// the preview and puts the stand-in up again, whose label then resized it back, so the
-/// city's preview never got past its first level.
+/// The status bar's lines come and go with its labels ("CPU preview after ...", timings;
+/// at 1000 points the label wraps the bar to a second line): the bar never gives a line
+/// back, so the viewport never grows again at a fixed window size. Each resize restarts
+/// the preview and puts the stand-in up again, whose label then resized it back: without
+/// the rule the heights here alternate 511, 496, 511, ..., as the city's preview did, never
+/// getting past its first level.
 #[test]
-fn status_bar_labels_do_not_resize_the_viewport() {
-    let Some(mut h) = harness_on(default_scene(), egui::vec2(760.0, 600.0), |_| {}) else {
+fn status_bar_labels_do_not_resize_the_viewport_back() {
+    let Some(mut h) = harness_on(default_scene(), egui::vec2(1000.0, 600.0), |_| {}) else {
         return;
     };
-    let (mut with_label, mut without) = (None, None);
+    let mut heights: Vec<f32> = Vec::new();
+    let mut labelled = false;
     for _ in 0..3000 {
         h.run_steps(1);
         h.render().expect("wgpu render");
@@ -469,20 +478,22 @@ fn status_bar_labels_do_not_resize_the_viewport() {
             eprintln!("a hardware adapter: no stand-in, no label");
             return;
         }
-        let size = app.viewport_rect.map(|(r, _)| r.size());
+        if let Some((r, _)) = app.viewport_rect
+            && heights.last() != Some(&r.height())
+        {
+            heights.push(r.height());
+        }
         let s = app.preview_status();
-        if s.stand_in_after.is_some() && !s.compiling {
-            with_label = with_label.or(size);
-        } else if with_label.is_some() && s.progress.level >= 1 {
-            without = size;
+        labelled |= s.stand_in_after.is_some();
+        if labelled && s.stand_in_after.is_none() && s.progress.level >= 2 {
             break;
         }
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    assert!(with_label.is_some(), "the stand-in's label showed");
-    assert_eq!(
-        with_label, without,
-        "the viewport's size with and without the label"
+    assert!(labelled, "the stand-in's label showed");
+    assert!(
+        heights.windows(2).all(|w| w[1] < w[0]),
+        "the viewport's heights in turn: {heights:?}"
     );
 }
 
