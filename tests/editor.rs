@@ -497,6 +497,51 @@ fn status_bar_labels_do_not_resize_the_viewport_back() {
     );
 }
 
+/// Selecting a node whose inspector rows are wide (a box: a long path, three numbers and a
+/// remove button per row) leaves the viewport's size alone: the right panel had
+/// widened to fit them, and the resize restarted the preview.
+#[test]
+fn selecting_a_wide_node_keeps_the_viewport_size() {
+    use egui_kittest::kittest::Queryable;
+    let mut node = String::from(
+        r#"{"type": "transform", "translate": [0.1234, 0.5678, 0.9012], "child": {"type": "box", "name": "the box", "half_extents": [0.151678, 0.198712, 0.151634], "rounding": 0.0234}}"#,
+    );
+    for _ in 0..2 {
+        node = format!(
+            r#"{{"type": "union", "children": [{{"type": "sphere", "radius": 0.1}}, {node}]}}"#
+        );
+    }
+    let json = format!(
+        r#"{{"format": "zeno-scene", "version": 1,
+        "camera": {{"eye": [0, 2, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 45}},
+        "root": {node}}}"#
+    );
+    let scene = zeno::scene::from_json_str(&json, "deep.json").unwrap();
+    let Some(mut h) = harness_on(scene, egui::vec2(1100.0, 700.0), |_| {}) else {
+        return;
+    };
+    for _ in 0..6 {
+        h.run_steps(1);
+        h.render().expect("wgpu render");
+    }
+    let before = h.state().viewport_rect.map(|(r, _)| r);
+    h.get_by_label_contains("the box").click();
+    for _ in 0..4 {
+        h.run_steps(1);
+        h.render().expect("wgpu render");
+    }
+    assert!(
+        h.state().selected().len() == 3,
+        "the box is selected: {:?}",
+        h.state().selected()
+    );
+    assert_eq!(
+        h.state().viewport_rect.map(|(r, _)| r),
+        before,
+        "the viewport"
+    );
+}
+
 /// A structural edit of a large union whose pipeline is already there (looped code keeps it
 /// when no new kind comes in, and the grid's and the stopgap's pipelines stay built) also
 /// gets the CPU stand-in, shown until the preview's first pass has drawn over it: that pass

@@ -800,7 +800,12 @@ impl eframe::App for App {
             .resizable(true)
             .default_size(300.0)
             .show(ui, |ui| {
-                egui::ScrollArea::vertical().show(ui, |ui| inspector::show(self, ui));
+                // Rows wider than the panel scroll: a box's rows (its path, three numbers and
+                // a remove button) widened the panel, and the viewport's resize restarted
+                // the preview. The user's own resizing still widens it.
+                egui::ScrollArea::both()
+                    .auto_shrink([false, true])
+                    .show(ui, |ui| inspector::show(self, ui));
             });
         // Edits made above this frame (menus, tree, inspector) reach the viewport now, not
         // a frame later.
