@@ -524,7 +524,10 @@ fn selecting_a_wide_node_keeps_the_viewport_size() {
         h.run_steps(1);
         h.render().expect("wgpu render");
     }
-    let before = h.state().viewport_rect.map(|(r, _)| r);
+    // Its left and right edges: the panels beside it (the status bar below may gain a line
+    // as its timings come in).
+    let span = |h: &Harness<'static, App>| h.state().viewport_rect.map(|(r, _)| r.x_range());
+    let before = span(&h);
     h.get_by_label_contains("the box").click();
     for _ in 0..4 {
         h.run_steps(1);
@@ -535,11 +538,7 @@ fn selecting_a_wide_node_keeps_the_viewport_size() {
         "the box is selected: {:?}",
         h.state().selected()
     );
-    assert_eq!(
-        h.state().viewport_rect.map(|(r, _)| r),
-        before,
-        "the viewport"
-    );
+    assert_eq!(span(&h), before, "the viewport's left and right edges");
 }
 
 /// A structural edit of a large union whose pipeline is already there (looped code keeps it
