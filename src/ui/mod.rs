@@ -161,7 +161,7 @@ pub struct App {
     opening: bool,
     /// The status bar's tallest height at the window's width: the bar never shrinks back,
     /// so a line of text that comes and goes cannot resize (and so restart) the preview.
-    pub(crate) status_height: (f32, f32),
+    status_height: (f32, f32),
     pub gizmo_mode: gizmo::Mode,
     pub gizmo_space: gizmo::Space,
     /// The gizmo drag under way, and whether Esc cancelled it (the button is still down).

@@ -121,6 +121,11 @@ fn texts(prog: &Program, i: usize) -> NodeTexts {
     node_texts(&prog.code[i].op, prog.kids(i).is_empty())
 }
 
+/// Where a leaf's colour lies in its parameters: the last three.
+fn color_at(op: &Op) -> u32 {
+    super::param_count(op, true) as u32 - 3
+}
+
 /// The texts of a node with this op, a leaf or not.
 fn node_texts(op: &Op, leaf: bool) -> NodeTexts {
     let s = Site::Looped;
@@ -130,7 +135,7 @@ fn node_texts(op: &Op, leaf: bool) -> NodeTexts {
             point: None,
             finish: None,
             fold: None,
-            member: matches!(op, Op::Prim(_)).then(|| super::param_count(op, true) as u32 - 3),
+            member: matches!(op, Op::Prim(_)).then(|| color_at(op)),
         };
     }
     let fold = fold_step(op).map(|_| {
@@ -515,17 +520,50 @@ pub fn frame_depth(prog: &Program) -> usize {
     frames(prog).depth
 }
 
-/// Entries of the event list: events and member records ([`Ev`]).
-pub fn event_count(prog: &Program) -> usize {
-    entries(&stream(prog, &frames(prog)))
+/// A program's frames and event list, made once for everything that reads them (a grid
+/// sizes, writes and costs thousands of cell programs).
+pub struct Events {
+    f: Frames,
+    evs: Vec<Ev>,
 }
 
-/// Loop iterations of one evaluation: an iteration per event, one per member, and one more
-/// per event that is not a run (lavapipe runs the masked inner loop once there).
+impl Events {
+    pub fn of(prog: &Program) -> Events {
+        let f = frames(prog);
+        let evs = stream(prog, &f);
+        Events { f, evs }
+    }
+
+    /// Entries of the event list: events and member records ([`Ev`]).
+    pub fn entries(&self) -> usize {
+        entries(&self.evs)
+    }
+
+    /// Loop iterations of one evaluation: an iteration per event, one per member, and one
+    /// more per event that is not a run (lavapipe runs the masked inner loop once there).
+    pub fn loop_cost(&self) -> usize {
+        let plain = self
+            .evs
+            .iter()
+            .filter(|e| matches!(e, Ev::Node(..)))
+            .count();
+        self.entries() + plain
+    }
+
+    /// Deepest nesting of frames.
+    pub fn depth(&self) -> usize {
+        self.f.depth
+    }
+}
+
+/// Entries of `prog`'s event list ([`Events::entries`]).
+pub fn event_count(prog: &Program) -> usize {
+    Events::of(prog).entries()
+}
+
+/// Loop iterations of one evaluation of `prog` ([`Events::loop_cost`]).
 pub fn loop_cost(prog: &Program) -> usize {
-    let evs = stream(prog, &frames(prog));
-    let plain = evs.iter().filter(|e| matches!(e, Ev::Node(..))).count();
-    entries(&evs) + plain
+    Events::of(prog).loop_cost()
 }
 
 /// `prog` as the interpreter reads it at word `start` of the parameter buffer (a multiple of
@@ -542,6 +580,18 @@ pub fn block(
     start: usize,
     shared: Option<(usize, &[u32])>,
 ) -> Vec<f32> {
+    block_of(prog, &Events::of(prog), sw, origin, start, shared)
+}
+
+/// [`block`], with `prog`'s events made already.
+pub fn block_of(
+    prog: &Program,
+    events: &Events,
+    sw: &Switches,
+    origin: &[u32],
+    start: usize,
+    shared: Option<(usize, &[u32])>,
+) -> Vec<f32> {
     let own = |i: usize| {
         shared.is_none() || matches!(*prog.code[i].op, crate::compile::Op::SoftObjects { .. })
     };
@@ -553,9 +603,8 @@ pub fn block(
             node_params += super::param_count(&prog.code[i].op, prog.kids(i).is_empty());
         }
     }
-    let f = frames(prog);
-    let evs = stream(prog, &f);
-    let n = entries(&evs);
+    let (f, evs) = (&events.f, &events.evs);
+    let n = events.entries();
     let base = (start + HEADER_WORDS + EVENT_WORDS * n) as u32;
     let origin_at = base as usize + node_params;
     let mut out = Vec::with_capacity(origin_at - start + prog.code.len() + 4);
@@ -569,7 +618,7 @@ pub fn block(
     let mut push = |w: [u32; 4]| out.extend(w.map(|x| x as f32));
     // Nodes in the order of their enter and leaf events (the interpreter's counter).
     let mut order = Vec::with_capacity(prog.code.len());
-    for ev in &evs {
+    for ev in evs {
         let (kind, i) = match ev {
             Ev::Node(kind, i) => (*kind, *i),
             Ev::Run(r) => {
@@ -613,7 +662,7 @@ pub fn block(
         }
         let w = match kind {
             LEAF => {
-                let color = k + super::param_count(&ins.op, true) as u32 - 3;
+                let color = k + color_at(&ins.op);
                 [ids(i)[0], k, list_len(&ins.op), color]
             }
             ENTER => [ids(i)[0], k, 0, ids(i)[2]],

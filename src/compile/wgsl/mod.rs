@@ -136,12 +136,18 @@ pub fn params_for(prog: &Program, code: Code, grid: Option<&pruned::Grid>) -> Ve
 /// plus the lists its leaves loop over and the octaves of its noise. The renderer divides
 /// its per-dispatch node budget by this.
 pub fn eval_cost(prog: &Program, code: Code) -> u32 {
-    use crate::compile::Op;
     let nodes = if matches!(code, Code::Looped | Code::Pruned) {
         looped::loop_cost(prog)
     } else {
         prog.code.len()
     };
+    eval_cost_of(prog, nodes)
+}
+
+/// [`eval_cost`] of `prog` whose code takes `nodes` evaluations before its lists and
+/// octaves.
+pub(super) fn eval_cost_of(prog: &Program, nodes: usize) -> u32 {
+    use crate::compile::Op;
     let lists: usize = prog
         .code
         .iter()

@@ -195,12 +195,12 @@ fn changed_nodes(a: &Program, b: &Program) -> Option<Vec<bool>> {
 }
 
 /// Words of a program's block (as `looped::block` writes it) in a grid's buffer.
-fn block_len(p: &Program) -> usize {
+fn block_len(p: &Program, events: &looped::Events) -> usize {
     let own: usize = (0..p.code.len())
         .filter(|&i| matches!(*p.code[i].op, crate::compile::Op::SoftObjects { .. }))
         .map(|i| super::param_count(&p.code[i].op, p.kids(i).is_empty()))
         .sum();
-    (4 + 4 * looped::event_count(p) + own + p.code.len()).div_ceil(4) * 4
+    (4 + 4 * events.entries() + own + p.code.len()).div_ceil(4) * 4
 }
 
 /// Writes the buffer of `cells`: afresh, or (`before`) into the previous buffer, each new
@@ -228,7 +228,8 @@ fn write(prog: &Program, cells: Cells, before: Option<(&[f32], Layout)>) -> Opti
     free.sort_by_key(|&s| slots[s].words);
     let shared = Some((table, offsets.as_slice()));
     let mut place = |p: &Program, origin: &[u32], key: Key, out: &mut Vec<f32>| -> u32 {
-        let len = block_len(p);
+        let events = looped::Events::of(p);
+        let len = block_len(p, &events);
         let slot = match free.iter().position(|&s| slots[s].words >= len) {
             Some(f) => {
                 let s = free.remove(f);
@@ -253,15 +254,15 @@ fn write(prog: &Program, cells: Cells, before: Option<(&[f32], Layout)>) -> Opti
             }
         };
         let start = slots[slot].start;
-        let b = looped::block(p, &sw, origin, start, shared);
+        let b = looped::block_of(p, &events, &sw, origin, start, shared);
         out[start..start + b.len()].copy_from_slice(&b);
         slots[slot] = Slot {
             start,
             words: slots[slot].words,
             key,
             cost: cost(p),
-            eval: super::eval_cost(p, super::Code::Looped),
-            frames: looped::frame_depth(p),
+            eval: super::eval_cost_of(p, events.loop_cost()),
+            frames: events.depth(),
         };
         live[slot] = true;
         slot as u32
