@@ -32,6 +32,24 @@ type LastGrid = Option<(zeno::compile::Program, SceneUpload, Layout)>;
 fn refresh(r: &mut Renderer, doc: &Document, start: Instant, last: &mut LastGrid) -> [f64; 4] {
     let scene = doc.scene();
     let prog = compile(&scene.root, scene.render.max_distance());
+    // A value edit of a grid shows its patch first (`SceneUpload::patched`), as the editor
+    // does while its grid thread rebuilds the grid.
+    let mut quick = None;
+    if let Some((p, up, _)) = last.as_ref()
+        && let Some(q) = SceneUpload::patched(scene, &prog, (up, p))
+    {
+        let report = r.set_scene(&q);
+        assert!(report.error.is_none() && !report.rebuilt, "{report:?}");
+        let applied = start.elapsed().as_secs_f64() * 1e3;
+        r.step(BUDGET, PresentMode::Shaded, 1.0);
+        let first = start.elapsed().as_secs_f64() * 1e3;
+        println!(
+            "  patch: {} cells pruned again, in {:.1} ms; applied {applied:.1} ms, first frame {first:.1} ms",
+            q.cells.as_ref().map_or(0, |c| c.blocks_pruned),
+            q.prune_ms.unwrap_or(0.0)
+        );
+        quick = Some((applied, first));
+    }
     let up = if Code::for_program(&prog) == Code::Pruned {
         let (up, layout) = match last.take() {
             Some((p, up, l)) => SceneUpload::pruned(scene, &prog, Some((&up, &p, l))),
@@ -62,7 +80,8 @@ fn refresh(r: &mut Renderer, doc: &Document, start: Instant, last: &mut LastGrid
         let ms = start.elapsed().as_secs_f64() * 1e3;
         first.get_or_insert(ms);
         if p.level >= 1 {
-            return [applied, first.unwrap_or(ms), ms, report.build_ms];
+            let (applied, first) = quick.unwrap_or((applied, first.unwrap_or(ms)));
+            return [applied, first, ms, report.build_ms];
         }
     }
 }

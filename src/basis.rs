@@ -18,7 +18,7 @@ pub const NOISE_MAX: f64 = 1.0;
 const TABLE: usize = 256;
 
 /// The seeded lattice: a permutation for hashing and 256 random unit vectors.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Lattice {
     perm: Vec<u8>,
     grads: Vec<DVec3>,

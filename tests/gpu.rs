@@ -829,6 +829,95 @@ fn value_edits_rebuild_the_grid_as_a_fresh_build_would() {
     }
 }
 
+/// A ground plane and a 9x9 block of boxes and spheres on it, object 40 (the middle one)
+/// of radius `r`, moved by `dx`.
+fn town(r40: f64, dx: f64) -> Scene {
+    let kids: Vec<String> = (0..81)
+        .map(|i| {
+            let (x, z) = ((i % 9) as f64 * 0.5 - 2.0, (i / 9) as f64 * 0.5 - 2.0);
+            let (r, dx) = if i == 40 {
+                (r40, dx)
+            } else {
+                (0.1 + 0.02 * (i % 3) as f64, 0.0)
+            };
+            let shape = if i % 2 == 0 {
+                format!(r#"{{"type": "sphere", "radius": {r}}}"#)
+            } else {
+                format!(r#"{{"type": "box", "half_extents": [{r}, {r}, {r}], "rounding": 0.02}}"#)
+            };
+            format!(
+                r#"{{"type": "transform", "translate": [{}, {r}, {z}], "child": {shape}}}"#,
+                x + dx
+            )
+        })
+        .collect();
+    let doc = format!(
+        r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 2, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}},
+        "root": {{"type": "union", "children": [{{"type": "plane", "normal": [0, 1, 0], "offset": 0}},
+        {{"type": "union", "children": [{}]}}]}}}}"#,
+        kids.join(", ")
+    );
+    zeno::scene::from_json_str(&doc, "town").expect("town")
+}
+
+#[test]
+fn a_patched_grid_evaluates_the_edited_scene_with_the_same_pipeline() {
+    // A value edit of one object shows the grid before, patched (`SceneUpload::patched`):
+    // the same shader, and the edited scene's values on the GPU, near the edit and all over.
+    let scene = town(0.1, 0.0);
+    let prog = compile(&scene.root, 100.0);
+    let (up, _) = SceneUpload::pruned(&scene, &prog, None);
+    assert_eq!(up.shader_code, Code::Pruned);
+    let Some(ctx) = context() else { return };
+    let mut r = Renderer::new(&ctx);
+    assert!(r.set_scene(&up).error.is_none());
+    let mut rng = SplitMix64::new(19);
+    let pts: Vec<DVec3> = (0..3_000)
+        .map(|i| {
+            let p = DVec3::new(rng.signed(), rng.signed(), rng.signed());
+            if i % 3 == 0 { p * 0.6 } else { p * 2.5 }
+        })
+        .collect();
+    for (what, r40, dx) in [
+        ("grown", 0.4, 0.0),
+        ("shrunk", 0.03, 0.0),
+        ("moved", 0.1, 0.3),
+    ] {
+        let edited = town(r40, dx);
+        let next = compile(&edited.root, 100.0);
+        let q = SceneUpload::patched(&edited, &next, (&up, &prog)).expect("a patch");
+        assert_eq!(q.shader.source, up.shader.source, "{what}: the same shader");
+        let report = r.set_scene(&q);
+        assert!(
+            report.error.is_none() && !report.rebuilt,
+            "{what}: {report:?}"
+        );
+        let got = r.eval_points(&pts);
+        let mut ev = Evaluator::new(&next);
+        let mut near = 0;
+        for (p, g) in pts.iter().zip(&got) {
+            let (c, g) = (ev.eval(*p), *g as f64);
+            let tol = tolerance(*p, c, &next);
+            // A bound of the distance everywhere (far cells and outside the cube give such
+            // bounds, of the right sign), and exact
+            // within a tenth of the surface, where every cell has a program (a far cell's
+            // bound exceeds its half-diagonal, 0.17 here).
+            assert!(
+                g.abs() <= c.abs() + tol && (c.abs() <= tol || g * c > 0.0),
+                "{what}: {g} on the GPU no bound of {c} on the CPU at {p}"
+            );
+            if c.abs() < 0.1 {
+                near += 1;
+                assert!(
+                    (g - c).abs() <= tol,
+                    "{what}: {g} on the GPU, {c} on the CPU at {p}"
+                );
+            }
+        }
+        assert!(near > 100, "{what}: {near} points near the surface");
+    }
+}
+
 /// The preview's horizon is the reference's (`trace::yonder`): the ground fades into the
 /// background before the yonder sphere, so neighbouring rows below the horizon differ by at
 /// most the contrast over the fade's 8 rows (a quarter to spare, and 8-bit rounding).

@@ -49,6 +49,9 @@ pub struct Cells {
     /// half-diagonal (negative inside): a point p of the cell is at least |value| − |p − c|
     /// from the surface, with no evaluation (Lipschitz 1; zero elsewhere).
     pub far: Vec<f64>,
+    /// Per program cell, an upper bound on the scene's value at its centre (+inf in far
+    /// cells): a value edit's `patch` proves with it that the edited object stays behind.
+    pub upper: Vec<f64>,
     /// The distinct programs, with each node's index in the scene's program (in a rebuilt
     /// grid, the new ones only).
     pub programs: Vec<(Program, Vec<u32>)>,
@@ -99,6 +102,8 @@ pub struct Previous {
     /// Per cell its program's id, or [`FAR`]; and per far cell its bound.
     pub cell: Vec<u32>,
     pub far: Vec<f64>,
+    /// Per cell, `Cells::upper`.
+    pub upper: Vec<f64>,
     /// The id of each program the caller still holds, by key.
     pub ids: HashMap<Key, u32>,
 }
@@ -108,6 +113,7 @@ pub struct Previous {
 struct Reuse<'a> {
     cell: &'a [u32],
     far: &'a [f64],
+    upper: &'a [f64],
     ids: &'a HashMap<Key, u32>,
     changed: &'a [bool],
 }
@@ -174,6 +180,7 @@ pub fn rebuild(
     let reuse = Reuse {
         cell: &prev.cell,
         far: &prev.far,
+        upper: &prev.upper,
         ids: &prev.ids,
         changed,
     };
@@ -257,6 +264,7 @@ fn grid(
     let n = (side as usize).pow(3);
     let mut cell = vec![0u32; n];
     let mut far = vec![0.0; n];
+    let mut upper = vec![f64::INFINITY; n];
     let mut programs = Vec::new();
     let mut keys: Vec<Key> = Vec::new();
     let mut index: HashMap<Key, u32> = HashMap::new();
@@ -286,6 +294,9 @@ fn grid(
             cell[i as usize] = FAR;
             far[i as usize] = v;
         }
+        for (i, u) in part.upper {
+            upper[i as usize] = u;
+        }
     }
     if !programs.iter().all(|(p, _)| fits(p)) {
         return None;
@@ -297,6 +308,7 @@ fn grid(
         side,
         cell,
         far,
+        upper,
         programs,
         keys,
         tree,
@@ -322,6 +334,7 @@ struct Part {
     cells: Vec<(u32, u32)>,
     kept: Vec<(u32, u32)>,
     far: Vec<(u32, f64)>,
+    upper: Vec<(u32, f64)>,
     programs: Vec<(Vec<u32>, Program, Vec<u32>)>,
     index: HashMap<Vec<u32>, u32>,
     pruned: usize,
@@ -341,6 +354,11 @@ impl Part {
 }
 
 impl Geometry {
+    /// The centre of cell `xyz`.
+    fn center_of(&self, [x, y, z]: [u32; 3]) -> DVec3 {
+        self.min + (DVec3::new(x as f64, y as f64, z as f64) + 0.5) * self.cell_side
+    }
+
     fn cells(&self, at: [u32; 3], size: u32) -> impl Iterator<Item = ([u32; 3], u32)> + '_ {
         let s = self.side;
         (at[2]..at[2] + size).flat_map(move |z| {
@@ -373,9 +391,8 @@ impl Geometry {
             // The surface is farther than the ball: every cell of the block gets the bound
             // at its own centre, through the block's (at least a ball more than its
             // half-diagonal, so never a hit).
-            for ([x, y, z], i) in self.cells(at, size) {
-                let c =
-                    self.min + (DVec3::new(x as f64, y as f64, z as f64) + 0.5) * self.cell_side;
+            for (xyz, i) in self.cells(at, size) {
+                let c = self.center_of(xyz);
                 part.far
                     .push((i, v.signum() * (v.abs() - (c - center).length())));
             }
@@ -388,6 +405,13 @@ impl Geometry {
         let key = pruned.key();
         let unchanged = reuse.filter(|r| r.unchanged(&pruned.origin));
         if size == 1 || cost(&pruned.prog) <= LEAF_COST {
+            // The scene's value at a cell's centre is at most the block's plus the distance
+            // (Lipschitz 1).
+            part.upper
+                .extend(self.cells(at, size).map(|([x, y, z], i)| {
+                    let c = self.center_of([x, y, z]);
+                    (i, v + (c - center).length())
+                }));
             // A program the grid before had is named, not copied.
             match unchanged.and_then(|r| r.ids.get(key.as_slice())) {
                 Some(&id) => part.kept.extend(self.cells(at, size).map(|(_, i)| (i, id))),
@@ -408,7 +432,10 @@ impl Geometry {
                     for (_, i) in self.cells(at, size) {
                         match r.cell[i as usize] {
                             FAR => part.far.push((i, r.far[i as usize])),
-                            id => part.kept.push((i, id)),
+                            id => {
+                                part.kept.push((i, id));
+                                part.upper.push((i, r.upper[i as usize]));
+                            }
                         }
                     }
                     part.kept_blocks += 1;
@@ -452,5 +479,377 @@ pub fn subprogram(prog: &Program, kids: &[u32]) -> (Program, Vec<u32>) {
     match kids {
         [k] => super::objects::subprogram_with(prog, *k as usize, prog.kids(*k as usize)),
         _ => super::objects::subprogram_with(prog, 0, kids),
+    }
+}
+
+/// A value edit's quick grid (`patch`): the cells whose program or far bound changes.
+pub struct Patch {
+    /// The edited scene's bounded part.
+    pub bound: Bound,
+    /// (cell, index into `programs`) and (cell, far bound).
+    pub cells: Vec<(u32, u32)>,
+    pub far: Vec<(u32, f64)>,
+    pub programs: Vec<(Program, Vec<u32>)>,
+    pub keys: Vec<Key>,
+    /// Cells pruned again, and wall time in milliseconds.
+    pub pruned: usize,
+    pub ms: f64,
+}
+
+/// Cells a patch may prune again: past that, the grid's rebuild is the quicker way.
+pub const PATCH_MOST: usize = 2048;
+
+/// After a value edit (`changed`: per scene node) of the objects that hang from the root
+/// through hard unions only, the grid `prev` made exact for the new scene `prog` without
+/// pruning it again: a quick picture while the rebuild (`rebuild`) runs.
+///
+/// Write f = min(X, R): X the edited objects (children of the union spine), R the rest.
+/// - A program cell whose program holds none of X has R there, and X_old >= R in its ball
+///   (the program is exact). If X_new's lower bound over the ball is at least the value's
+///   upper bound (`Previous::upper` plus the radius), f_new = R there: the program stays.
+/// - A far cell of bound v > 0 has f_old >= v - |p - c|, and R >= f_old, so f_new >= min(v,
+///   X_new(c)) - |p - c|: far still while that exceeds two balls. One of v < 0 stays where
+///   X_old lies above f_old in its ball (then R carries the solid and still does).
+/// - Every other cell (its program holds X, or X_new comes near) is pruned again from the
+///   new scene, through its 4³ block, as `build` would.
+///
+/// `stale`: per program id of `prev`, whether its program holds a changed node. `None` where
+/// the edit is not of that form, the cube changes, or more than [`PATCH_MOST`] cells need
+/// pruning.
+pub fn patch(
+    (prog, before): (&Program, &Program),
+    prev: &Previous,
+    stale: &(dyn Fn(u32) -> bool + Sync),
+    changed: &[bool],
+) -> Option<Patch> {
+    let start = std::time::Instant::now();
+    let (bound, unbounded) = split_unbounded(prog)?;
+    if cube(bound) != (prev.center, prev.half) || changed.len() != prog.len() {
+        return None;
+    }
+    let objects = edited_objects(prog, changed, &unbounded)?;
+    let subs = |p: &Program| -> Vec<Program> {
+        objects
+            .iter()
+            .map(|&x| super::objects::subprogram_with(p, x, p.kids(x)).0)
+            .collect()
+    };
+    let (subs, subs_before) = (subs(prog), subs(before));
+    let side = 1u32 << DEPTH;
+    let g = Geometry {
+        min: prev.center - DVec3::splat(prev.half),
+        cell_side: 2.0 * prev.half / side as f64,
+        side,
+    };
+    let half_diag = 0.5 * g.cell_side * 3f64.sqrt();
+    let ball = half_diag * BALL;
+    // Per cell: Ok(None) to keep, Ok(Some(v)) a new far bound, Err(()) to prune again.
+    let n = prev.cell.len();
+    let verdicts: Vec<Result<Option<f64>, ()>> = (0..n)
+        .into_par_iter()
+        .map_init(
+            || (evaluators(&subs), evaluators(&subs_before)),
+            |(evs, evs_before), i| {
+                let at = [
+                    i as u32 % side,
+                    (i as u32 / side) % side,
+                    i as u32 / (side * side),
+                ];
+                let c = g.center_of(at);
+                let x_new = evs
+                    .iter_mut()
+                    .map(|e| e.eval(c))
+                    .fold(f64::INFINITY, f64::min);
+                match prev.cell[i] {
+                    FAR if prev.far[i] > 0.0 => {
+                        let v = prev.far[i].min(x_new);
+                        if v > 2.0 * ball {
+                            Ok((v != prev.far[i]).then_some(v))
+                        } else {
+                            Err(())
+                        }
+                    }
+                    // Inside, where the old objects lie above the old value in the ball: the
+                    // rest made the solid, and still does.
+                    FAR => {
+                        let x_old = (evs_before.iter_mut())
+                            .map(|e| e.eval(c))
+                            .fold(f64::INFINITY, f64::min);
+                        if x_old - ball > prev.far[i] + ball {
+                            Ok(None)
+                        } else {
+                            Err(())
+                        }
+                    }
+                    id if stale(id) => Err(()),
+                    _ if x_new - ball >= prev.upper[i] + ball => Ok(None),
+                    _ => Err(()),
+                }
+            },
+        )
+        .collect();
+    let again: Vec<usize> = (0..n).filter(|&i| verdicts[i].is_err()).collect();
+    if again.len() > PATCH_MOST {
+        return None;
+    }
+    let far: Vec<(u32, f64)> = (0..n)
+        .filter_map(|i| match verdicts[i] {
+            Ok(Some(v)) => Some((i as u32, v)),
+            _ => None,
+        })
+        .collect();
+    // The cells to prune again, by their 4³ block.
+    let mut blocks: HashMap<u32, Vec<u32>> = HashMap::new();
+    for &i in &again {
+        let i = i as u32;
+        let b = (i % side) / 4
+            + side / 4 * ((i / side % side) / 4 + side / 4 * (i / (side * side) / 4));
+        blocks.entry(b).or_default().push(i);
+    }
+    let parts: Vec<Part> = blocks
+        .into_par_iter()
+        .map(|(b, cells)| {
+            let q = side / 4;
+            let at = [(b % q) * 4, (b / q % q) * 4, (b / (q * q)) * 4];
+            let mut part = Part::default();
+            g.repatch(prog, at, &cells, &mut part);
+            part
+        })
+        .collect();
+    let mut out = Patch {
+        bound,
+        cells: Vec::new(),
+        far,
+        programs: Vec::new(),
+        keys: Vec::new(),
+        pruned: again.len(),
+        ms: 0.0,
+    };
+    let mut index: HashMap<Key, u32> = HashMap::new();
+    for part in parts {
+        let ids: Vec<u32> = part
+            .programs
+            .into_iter()
+            .map(|(key, p, origin)| {
+                let key: Key = key.into();
+                *index.entry(key.clone()).or_insert_with(|| {
+                    out.programs.push((p, origin));
+                    out.keys.push(key);
+                    out.programs.len() as u32 - 1
+                })
+            })
+            .collect();
+        out.cells
+            .extend(part.cells.iter().map(|&(i, id)| (i, ids[id as usize])));
+        out.far.extend(part.far);
+    }
+    out.ms = start.elapsed().as_secs_f64() * 1e3;
+    Some(out)
+}
+
+fn evaluators(progs: &[Program]) -> Vec<crate::eval::Evaluator<'_>> {
+    progs.iter().map(crate::eval::Evaluator::new).collect()
+}
+
+/// The edited objects of `changed`: for each changed node, its ancestor that hangs from the
+/// root through hard unions only. `None` where the root is no union, a changed node lies on
+/// the union spine, an object is unbounded (`unbounded`: the root's unbounded children,
+/// outside the grid), reads a moved point, or has nodes whose bounds hold only on a domain.
+fn edited_objects(prog: &Program, changed: &[bool], unbounded: &[u32]) -> Option<Vec<usize>> {
+    let mut parent = vec![usize::MAX; prog.len()];
+    for i in 0..prog.len() {
+        for &k in prog.kids(i) {
+            parent[k as usize] = i;
+        }
+    }
+    let union = |i: usize| matches!(*prog.code[i].op, Op::Union);
+    let mut objects: Vec<usize> = Vec::new();
+    for i in (0..prog.len()).filter(|&i| changed[i]) {
+        let mut chain = vec![i];
+        while let Some(&top) = chain.last()
+            && parent[top] != usize::MAX
+        {
+            chain.push(parent[top]);
+        }
+        // From the root down, the first node that is not a union.
+        let x = *chain.iter().rev().find(|&&j| !union(j))?;
+        if x == 0 || !objects.contains(&x) && objects.len() >= 8 {
+            return None;
+        }
+        if !objects.contains(&x) {
+            objects.push(x);
+        }
+    }
+    let ends = super::prune::subtree_ends(prog);
+    let ok = |x: usize| {
+        !unbounded.contains(&(x as u32))
+            && prog.code[x].pt_in == prog.code[0].pt_in
+            && (x..ends[x] as usize).all(|j| !prog.code[j].warned)
+    };
+    objects.iter().all(|&x| ok(x)).then_some(objects)
+}
+
+impl Geometry {
+    /// Prunes the cells `cells` of the 4³ block at `at` again from the scene's program,
+    /// through the block's program, into `part`.
+    fn repatch(&self, prog: &Program, at: [u32; 3], cells: &[u32], part: &mut Part) {
+        let size = 4;
+        let extent = self.cell_side * size as f64;
+        let center = self.min
+            + DVec3::new(at[0] as f64, at[1] as f64, at[2] as f64) * self.cell_side
+            + DVec3::splat(0.5 * extent);
+        let ball = 0.5 * extent * 3f64.sqrt() * BALL;
+        let block = prune(prog, center, ball, false);
+        let xyz = |i: u32| {
+            [
+                i % self.side,
+                i / self.side % self.side,
+                i / (self.side * self.side),
+            ]
+        };
+        let v = block.center_value;
+        if v.is_finite() && v.abs() > 2.0 * ball {
+            for &i in cells {
+                let c = self.center_of(xyz(i));
+                part.far
+                    .push((i, v.signum() * (v.abs() - (c - center).length())));
+            }
+            return;
+        }
+        let cell_ball = 0.5 * self.cell_side * 3f64.sqrt() * BALL;
+        for &i in cells {
+            let c = self.center_of(xyz(i));
+            let mut p = prune(&block.prog, c, cell_ball, false);
+            let v = p.center_value;
+            if v.is_finite() && v.abs() > 2.0 * cell_ball {
+                part.far.push((i, v));
+                continue;
+            }
+            for o in &mut p.origin {
+                *o = block.origin[*o as usize];
+            }
+            let key = p.key();
+            let id = part.intern(p, key);
+            part.cells.push((i, id));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compile::compile;
+    use crate::eval::Evaluator;
+
+    /// A ground plane and a 7x7 block of boxes and spheres on it; `edit` changes object 24
+    /// (the middle one): 0 none, 1 grow it, 2 shrink it, 3 move it by half a spacing.
+    fn town(edit: usize) -> Program {
+        let mut kids = Vec::new();
+        for i in 0..49 {
+            let (x, z) = ((i % 7) as f64 * 0.5 - 1.5, (i / 7) as f64 * 0.5 - 1.5);
+            let (mut r, mut dx) = (0.1 + 0.02 * (i % 3) as f64, 0.0);
+            if i == 24 {
+                match edit {
+                    1 => r = 0.45,
+                    2 => r = 0.02,
+                    3 => dx = 0.25,
+                    _ => {}
+                }
+            }
+            let shape = if i % 2 == 0 {
+                format!(r#"{{"type": "sphere", "radius": {r}}}"#)
+            } else {
+                format!(r#"{{"type": "box", "half_extents": [{r}, {r}, {r}]}}"#)
+            };
+            kids.push(format!(
+                r#"{{"type": "transform", "translate": [{}, {r}, {z}], "child": {shape}}}"#,
+                x + dx
+            ));
+        }
+        let doc = format!(
+            r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 2, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}},
+            "root": {{"type": "union", "children": [{{"type": "plane", "normal": [0, 1, 0], "offset": 0}},
+            {{"type": "union", "children": [{}]}}]}}}}"#,
+            kids.join(", ")
+        );
+        let scene = crate::scene::from_json_str(&doc, "town").expect("scene");
+        compile(&scene.root, scene.render.max_distance())
+    }
+
+    #[test]
+    fn a_patched_grid_is_exact_for_the_edited_scene() {
+        let before = town(0);
+        let (bound, _) = split_unbounded(&before).expect("bounded");
+        let c = build(&before, bound, None, |_| true).expect("grid");
+        let prev = Previous {
+            center: c.center,
+            half: c.half,
+            cell: c.cell.clone(),
+            far: c.far.clone(),
+            upper: c.upper.clone(),
+            ids: HashMap::new(),
+        };
+        let g = Geometry {
+            min: c.center - DVec3::splat(c.half),
+            cell_side: 2.0 * c.half / c.side as f64,
+            side: c.side,
+        };
+        let half_diag = 0.5 * g.cell_side * 3f64.sqrt();
+        for edit in 1..=3 {
+            let prog = town(edit);
+            let changed: Vec<bool> = (before.code.iter().zip(&prog.code))
+                .map(|(a, b)| a.op != b.op)
+                .collect();
+            assert_eq!(
+                changed.iter().filter(|&&x| x).count(),
+                1 + (edit != 3) as usize
+            );
+            let stale = |id: u32| c.keys[id as usize].iter().any(|&o| changed[o as usize]);
+            let p = patch((&prog, &before), &prev, &stale, &changed).expect("a patch");
+            assert!(
+                p.pruned > 0 && p.pruned < 2000,
+                "{edit}: {} cells",
+                p.pruned
+            );
+            // The patched grid: per cell, a program (old or new) or a far bound.
+            let mut cell: Vec<Result<&Program, f64>> = (0..c.cell.len())
+                .map(|i| match c.cell[i] {
+                    FAR => Err(c.far[i]),
+                    id => Ok(&c.programs[id as usize].0),
+                })
+                .collect();
+            for &(i, id) in &p.cells {
+                cell[i as usize] = Ok(&p.programs[id as usize].0);
+            }
+            for &(i, v) in &p.far {
+                cell[i as usize] = Err(v);
+            }
+            let mut full = Evaluator::new(&prog);
+            let mut rng = crate::util::SplitMix64::new(edit as u64);
+            for (i, entry) in cell.iter().enumerate() {
+                let s = c.side as usize;
+                let centre = g.center_of([(i % s) as u32, (i / s % s) as u32, (i / s / s) as u32]);
+                for _ in 0..3 {
+                    let off = DVec3::new(rng.unit(), rng.unit(), rng.unit());
+                    let q = centre + (off - 0.5) * g.cell_side;
+                    let f = full.eval(q);
+                    match entry {
+                        Ok(cp) => {
+                            let v = Evaluator::new(cp).eval(q);
+                            assert!((v - f).abs() < 1e-9, "{edit}: cell {i}: {v} != {f}");
+                        }
+                        Err(v) => {
+                            // Never a hit, and a bound of the distance (Lipschitz 1).
+                            let d = (q - centre).length();
+                            assert!(v.abs() > half_diag, "{edit}: cell {i}: far {v}");
+                            assert!(
+                                f * v.signum() >= v.abs() - d - 1e-9,
+                                "{edit}: cell {i}: {f} against far {v}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 }

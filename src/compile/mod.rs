@@ -78,7 +78,7 @@ pub struct NodeInfo {
     pub warning: Option<String>,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct BezierSegment {
     pub p: [DVec3; 4],
     /// The curve at t = i / BEZIER_PIECES: the chord end points of the pieces.
@@ -94,7 +94,7 @@ pub struct BezierSegment {
 
 pub const BEZIER_PIECES: usize = 8;
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct SoftKeyData {
     pub center: DVec3,
     pub radius: f64,
@@ -189,7 +189,7 @@ macro_rules! op_domain {
 pub(crate) use {op_domain, op_folds, op_leaves, op_unary};
 
 /// Evaluation data of one node. Lengths are in the node's input space.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum Op {
     /// A primitive with a fixed parameter layout (`kinds::leaf_ops!`).
     Prim(Prim),

@@ -93,6 +93,8 @@ pub struct SceneUpload {
     /// Pruned code: the time its grid took to build, and what it holds.
     pub prune_ms: Option<f64>,
     pub cells: Option<CellStats>,
+    /// Pruned code: what a value edit's quick patch of the grid reads (`patched`).
+    pub snapshot: Option<Arc<wgsl::pruned::Snapshot>>,
 }
 
 /// What a grid of pruned programs holds (pruned code).
@@ -155,7 +157,34 @@ impl SceneUpload {
             eval_cost: 1,
             prune_ms: None,
             cells: None,
+            snapshot: None,
         }
+    }
+
+    /// After a value edit from `base_prog` (the program of `base`, an upload of pruned code)
+    /// to `prog`: `base`'s grid patched for `prog` at once (`wgsl::pruned::patch`), with
+    /// `base`'s shader, to show while the grid is rebuilt. `None` where that does not apply.
+    pub fn patched(
+        scene: &Scene,
+        prog: &Program,
+        (base, base_prog): (&SceneUpload, &Program),
+    ) -> Option<SceneUpload> {
+        let snap = base.snapshot.as_ref()?;
+        let p = wgsl::pruned::patch(prog, base_prog, &base.params, snap)?;
+        let cells = base.cells.clone().map(|c| CellStats {
+            blocks_pruned: p.pruned,
+            blocks_kept: 0,
+            ..c
+        });
+        Some(SceneUpload {
+            shader: base.shader.clone(),
+            shader_code: wgsl::Code::Pruned,
+            params: p.params,
+            eval_cost: p.eval_cost,
+            prune_ms: Some(p.ms),
+            cells,
+            ..SceneUpload::frame_of(scene, prog)
+        })
     }
 
     /// As `new`, with straight-line or looped code chosen by the caller.
@@ -219,6 +248,7 @@ impl SceneUpload {
             eval_cost,
             prune_ms: Some(prune_ms),
             cells: Some(stats),
+            snapshot: Some(grid.snapshot.clone()),
             ..SceneUpload::frame_of(scene, prog)
         };
         (up, grid.layout)
@@ -1184,10 +1214,15 @@ impl Renderer {
                 .sum();
             Duration::from_secs_f64(px as f64 * r.present_ns_px * 1e-9)
         };
+        // The first frame after a restart (an edit, a camera move) traces one dispatch and
+        // presents it: the edit shows a budget sooner, and the next frames go on.
+        let fresh = self.progress == ProgressState::default() && !self.tile_open;
+        let mut dispatched = false;
         loop {
-            if self.progress.finished() || self.current.is_none() {
+            if self.progress.finished() || self.current.is_none() || (fresh && dispatched) {
                 break;
             }
+            dispatched = true;
             let (block, sample) = if self.progress.level < LEVEL_BLOCKS.len() {
                 (LEVEL_BLOCKS[self.progress.level], 0)
             } else {

@@ -43,6 +43,9 @@ pub struct Uploads {
     gate: Arc<std::sync::atomic::AtomicBool>,
     /// The program of the last update (a value edit keeps its topology).
     prog: Program,
+    /// The last grid built in full, with its program: a value edit patches it at once
+    /// (`SceneUpload::patched`) while the thread rebuilds it.
+    base: Option<(Program, Arc<SceneUpload>)>,
     /// Whether edits get the universal upload: not on a software adapter, where the
     /// interpreter is slower than waiting (lavapipe executes every case of every switch
     /// for every event, masked: 4.6 s for a 160x90 half-resolution pass of the default
@@ -61,6 +64,7 @@ impl Uploads {
     ) -> Uploads {
         let mut worker = None;
         let (current, quick, awaited) = plan(1, scene, prog, (&mut worker, &gate), interpret);
+        let base = (current.snapshot.is_some()).then(|| (prog.clone(), current.clone()));
         Uploads {
             current,
             quick,
@@ -70,6 +74,7 @@ impl Uploads {
             worker,
             gate,
             prog: prog.clone(),
+            base,
             interpret,
         }
     }
@@ -83,6 +88,11 @@ impl Uploads {
     pub fn update(&mut self, scene: &Scene, prog: &Program) {
         let shown = self.current.clone();
         let value_edit = wgsl::pruned::same_topology(&self.prog, prog);
+        if !value_edit {
+            self.base = None;
+        }
+        let patched =
+            (self.base.as_ref()).and_then(|(p, up)| SceneUpload::patched(scene, prog, (up, p)));
         self.prog = prog.clone();
         self.edits += 1;
         (self.current, self.quick, self.awaited) = plan(
@@ -92,9 +102,16 @@ impl Uploads {
             (&mut self.worker, &self.gate),
             self.interpret,
         );
-        // A value edit of a grid, on a software adapter: the last grid stays until the
-        // rebuilt one is there (a fraction of a second), unchanged for the viewport.
-        if value_edit
+        if current_is_grid(&self.current) && self.awaited.is_none() {
+            self.base = Some((prog.clone(), self.current.clone()));
+        }
+        // A value edit of a grid: its patch at once, the same shader; where there is none,
+        // on a software adapter, the last grid stays until the rebuilt one is there (a
+        // fraction of a second), unchanged for the viewport.
+        if let Some(p) = patched {
+            self.current = Arc::new(p);
+            self.generation += 1;
+        } else if value_edit
             && !self.interpret
             && self.awaited.is_some()
             && shown.shader_code == Code::Pruned
@@ -113,6 +130,9 @@ impl Uploads {
         let mut changed = false;
         while let Ok((id, up)) = done.try_recv() {
             if id == want {
+                if current_is_grid(&up) {
+                    self.base = Some((self.prog.clone(), up.clone()));
+                }
                 self.current = up;
                 self.awaited = None;
                 self.generation += 1;
@@ -126,6 +146,11 @@ impl Uploads {
     pub fn building(&self) -> bool {
         self.awaited.is_some()
     }
+}
+
+/// Whether `up` is a grid built in full, which value edits can patch.
+fn current_is_grid(up: &SceneUpload) -> bool {
+    up.snapshot.is_some() && up.shader_code == Code::Pruned
 }
 
 /// The uploads of edit number `edit`: (current, quick, the edit whose grid is awaited). A pruned scene's grid goes to the thread, and the universal upload (or the
@@ -210,6 +235,11 @@ mod tests {
 
     /// A union of `n` moved spheres (pruned code), sphere 7 at the centre of radius `r`.
     fn spheres(n: usize, r: f64) -> (Scene, Program) {
+        spheres_scaled(n, r, 1.0)
+    }
+
+    /// As `spheres`, the other spheres' radii scaled by `s`.
+    fn spheres_scaled(n: usize, r: f64, s: f64) -> (Scene, Program) {
         let kids: Vec<String> = (0..n)
             .map(|i| {
                 let a = if i == 7 { 0.0 } else { i as f64 * 0.7 };
@@ -218,7 +248,7 @@ mod tests {
                     a.sin(),
                     if i == 7 { 0.0 } else { (a * 1.3).cos() },
                     (a * 0.4).sin(),
-                    if i == 7 { r } else { 0.1 }
+                    if i == 7 { r } else { 0.1 * s }
                 )
             })
             .collect();
@@ -243,7 +273,7 @@ mod tests {
     }
 
     #[test]
-    fn a_value_edit_keeps_the_last_grid_in_view_until_it_is_rebuilt() {
+    fn a_value_edit_shows_the_patched_grid_at_once_then_the_rebuilt_one() {
         let (scene, prog) = spheres(80, 0.1);
         assert_eq!(Code::for_program(&prog), Code::Pruned);
         let mut u = Uploads::new(&scene, &prog, false, Default::default());
@@ -251,15 +281,28 @@ mod tests {
         assert!(wait(&mut u), "the first grid");
         assert_eq!(u.current.shader_code, Code::Pruned);
         let (shown, generation) = (u.current.clone(), u.generation);
-        // A value edit: the viewport keeps what it shows, then gets the rebuilt grid.
+        // A value edit of one sphere: its patch at once, with the same shader.
         let (scene, prog) = spheres(80, 0.14);
+        u.update(&scene, &prog);
+        assert!(u.generation > generation && !Arc::ptr_eq(&u.current, &shown));
+        assert_eq!(u.current.shader.source, shown.shader.source);
+        assert!(
+            u.current.snapshot.is_none(),
+            "a patch, not a grid built in full"
+        );
+        assert!(u.building());
+        assert!(wait(&mut u), "the rebuilt grid");
+        assert!(u.current.snapshot.is_some());
+        let cells = u.current.cells.clone().expect("a grid");
+        assert!(cells.blocks_kept > 0, "nothing kept: {cells:?}");
+        // An edit of every sphere is no patch's: the last grid stays in view meanwhile.
+        let (shown, generation) = (u.current.clone(), u.generation);
+        let (scene, prog) = spheres_scaled(80, 0.14, 1.1);
         u.update(&scene, &prog);
         assert!(Arc::ptr_eq(&u.current, &shown) && u.generation == generation);
         assert!(u.building());
         assert!(wait(&mut u), "the rebuilt grid");
         assert!(u.generation > generation);
-        let cells = u.current.cells.clone().expect("a grid");
-        assert!(cells.blocks_kept > 0, "nothing kept: {cells:?}");
         // A structural edit shows the looped stopgap at once, as before.
         let (scene, prog) = spheres(79, 0.14);
         let generation = u.generation;

@@ -28,6 +28,95 @@ const MAX_BYTES: usize = 128 << 20;
 pub struct Grid {
     pub params: Vec<f32>,
     pub layout: Layout,
+    /// What a value edit's quick patch of this grid reads (`patch`).
+    pub snapshot: std::sync::Arc<Snapshot>,
+}
+
+/// What [`patch`] reads of a grid: its cells (program ids being slots), each slot's key,
+/// and what its shader was written for.
+pub struct Snapshot {
+    prev: Previous,
+    keys: Vec<Key>,
+    frames: usize,
+    switches: u64,
+    eval_cost: u32,
+}
+
+/// A value edit's quick grid: the buffer, the most nodes one evaluation costs, cells pruned
+/// again, milliseconds.
+pub struct Patched {
+    pub params: Vec<f32>,
+    pub eval_cost: u32,
+    pub pruned: usize,
+    pub ms: f64,
+}
+
+/// After a value edit from `before_prog` (the program of the grid `snap`, whose buffer is
+/// `params`) to `prog`: the grid's buffer made exact for `prog` at once, the scene's
+/// parameters patched and only the cells near the edited objects pruned again
+/// (`cells::patch`), for the same shader. `None` where that does not apply; the rebuild
+/// (`rebuild`) then is the only way.
+pub fn patch(
+    prog: &Program,
+    before_prog: &Program,
+    params: &[f32],
+    snap: &Snapshot,
+) -> Option<Patched> {
+    let start = std::time::Instant::now();
+    let changed = changed_nodes(before_prog, prog)?;
+    let sw = looped::switches(prog);
+    if sw.fingerprint() != snap.switches {
+        return None;
+    }
+    let stale: Vec<bool> = (snap.keys.iter())
+        .map(|key| origin(key).any(|o| changed[o as usize]))
+        .collect();
+    let is_stale = |id: u32| stale[id as usize];
+    let p = cells::patch((prog, before_prog), &snap.prev, &is_stale, &changed)?;
+    let n = snap.prev.cell.len();
+    let table = GRID_HEADER + 2 * n;
+    let (offsets, _) = super::param_offsets(prog);
+    let mut scene = Vec::new();
+    super::params::node_params(prog, &mut scene);
+    let mut out = params.to_vec();
+    if table + scene.len() > out.len() {
+        return None;
+    }
+    out[table..table + scene.len()].copy_from_slice(&scene);
+    let shared = Some((table, offsets.as_slice()));
+    let mut eval_cost = snap.eval_cost;
+    let mut starts = Vec::with_capacity(p.programs.len());
+    for (prog, origin) in &p.programs {
+        let events = looped::Events::of(prog);
+        if events.depth() > snap.frames || !looped::fits(prog) {
+            return None;
+        }
+        let at = out.len();
+        let b = looped::block_of(prog, &events, &sw, origin, at, shared);
+        out.extend_from_slice(&b);
+        out.resize(at + block_len(prog, &events).max(b.len()), 0.0);
+        eval_cost = eval_cost.max(super::eval_cost_of(prog, events.loop_cost()));
+        starts.push(at as f32);
+    }
+    if out.len() * 4 > MAX_BYTES {
+        return None;
+    }
+    for &(i, id) in &p.cells {
+        let k = GRID_HEADER + 2 * i as usize;
+        out[k..k + 2].copy_from_slice(&[starts[id as usize], 0.0]);
+    }
+    for &(i, v) in &p.far {
+        let k = GRID_HEADER + 2 * i as usize;
+        out[k..k + 2].copy_from_slice(&[-1.0, v as f32]);
+    }
+    let c = p.bound.center;
+    out[8..12].copy_from_slice(&[c.x as f32, c.y as f32, c.z as f32, p.bound.radius as f32]);
+    Some(Patched {
+        params: out,
+        eval_cost,
+        pruned: p.pruned,
+        ms: start.elapsed().as_secs_f64() * 1e3,
+    })
 }
 
 /// One program's block in a grid's parameter buffer.
@@ -68,6 +157,25 @@ impl Layout {
             .zip(&self.live)
             .filter(|(_, l)| **l)
             .map(|(s, _)| s)
+    }
+
+    /// What a quick patch reads (ids are not needed: it keeps no program by key).
+    fn snapshot(&self) -> Snapshot {
+        let p = &self.prev;
+        Snapshot {
+            prev: Previous {
+                center: p.center,
+                half: p.half,
+                cell: p.cell.clone(),
+                far: p.far.clone(),
+                upper: p.upper.clone(),
+                ids: HashMap::new(),
+            },
+            keys: self.slots.iter().map(|s| s.key.clone()).collect(),
+            frames: self.frames(),
+            switches: self.switches,
+            eval_cost: self.eval_cost(),
+        }
     }
 
     /// The deepest frame nesting of a program in use (the shader's frame stack).
@@ -189,7 +297,7 @@ pub fn same_topology(a: &Program, b: &Program) -> bool {
 fn changed_nodes(a: &Program, b: &Program) -> Option<Vec<bool>> {
     same_topology(a, b).then(|| {
         (a.code.iter().zip(&b.code))
-            .map(|(x, y)| format!("{x:?}") != format!("{y:?}"))
+            .map(|(x, y)| x.op != y.op || x.color != y.color || x.warned != y.warned)
             .collect()
     })
 }
@@ -324,6 +432,7 @@ fn write(prog: &Program, cells: Cells, before: Option<(&[f32], Layout)>) -> Opti
             half: cells.half,
             cell: cell_slots,
             far: cells.far,
+            upper: cells.upper,
             ids,
         },
         tree: Some(cells.tree),
@@ -332,9 +441,11 @@ fn write(prog: &Program, cells: Cells, before: Option<(&[f32], Layout)>) -> Opti
         blocks_pruned: cells.blocks_pruned,
         blocks_kept: cells.blocks_kept,
     };
+    let snapshot = std::sync::Arc::new(layout.snapshot());
     Some(Grid {
         params: out,
         layout,
+        snapshot,
     })
 }
 
