@@ -135,6 +135,19 @@ pub(crate) struct Obj<'a> {
     used: Vec<&'static str>,
 }
 
+/// A finite number, or `None` (then `Cx::num` says why, at its path).
+fn finite(v: &Value) -> Option<f64> {
+    v.as_f64().filter(|x| x.is_finite())
+}
+
+/// Three finite numbers, or `None` (then `Cx::vec3_value` says why).
+fn finite_vec3(v: &Value) -> Option<DVec3> {
+    match v.as_array()?.as_slice() {
+        [x, y, z] => Some(DVec3::new(finite(x)?, finite(y)?, finite(z)?)),
+        _ => None,
+    }
+}
+
 pub(super) fn join(path: &str, key: &str) -> String {
     if path.is_empty() || path == "$" {
         key.to_string()
@@ -212,7 +225,11 @@ impl Cx {
         } else {
             self.get(o, key)?
         };
-        self.num(v, &join(&o.path, key))
+        // The path is written out only for a message.
+        match finite(v) {
+            Some(x) => Some(x),
+            None => self.num(v, &join(&o.path, key)),
+        }
     }
 
     /// A number that must satisfy `ok`, described by `rule` (e.g. "must be > 0").
@@ -279,6 +296,9 @@ impl Cx {
     }
 
     pub(super) fn vec3_value(&mut self, v: &Value, path: &str) -> Option<DVec3> {
+        if let Some(p) = finite_vec3(v) {
+            return Some(p);
+        }
         let Some(a) = v.as_array().filter(|a| a.len() == 3) else {
             self.err(path, "must be an array of 3 numbers");
             return None;
@@ -295,7 +315,10 @@ impl Cx {
         } else {
             self.get(o, key)?
         };
-        self.vec3_value(v, &join(&o.path, key))
+        match finite_vec3(v) {
+            Some(p) => Some(p),
+            None => self.vec3_value(v, &join(&o.path, key)),
+        }
     }
 
     fn color_value(&mut self, v: &Value, path: &str) -> Option<DVec3> {
@@ -315,7 +338,10 @@ impl Cx {
 
     fn color(&mut self, o: &mut Obj, key: &'static str) -> Option<DVec3> {
         let v = self.get(o, key)?;
-        self.color_value(v, &join(&o.path, key))
+        match finite_vec3(v) {
+            Some(c) if (0..3).all(|i| (0.0..=1.0).contains(&c[i])) => Some(c),
+            _ => self.color_value(v, &join(&o.path, key)),
+        }
     }
 
     fn string<'a>(
