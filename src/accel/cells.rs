@@ -496,6 +496,11 @@ pub struct Patch {
     pub ms: f64,
 }
 
+/// The blocks a patch prunes from the scene's program, in cells per side: the cells to
+/// prune again are pruned from their block's program (2: the city's patches took 14.5 ms
+/// through blocks of 4, whose programs kept most of the city).
+const PATCH_BLOCK: u32 = 2;
+
 /// Cells a patch may prune again: past that, the grid's rebuild is the quicker way.
 pub const PATCH_MOST: usize = 2048;
 
@@ -511,7 +516,7 @@ pub const PATCH_MOST: usize = 2048;
 ///   X_new(c)) - |p - c|: far still while that exceeds two balls. One of v < 0 stays where
 ///   X_old lies above f_old in its ball (then R carries the solid and still does).
 /// - Every other cell (its program holds X, or X_new comes near) is pruned again from the
-///   new scene, through its 4³ block, as `build` would.
+///   new scene, through its block (`PATCH_BLOCK`), as `build` would.
 ///
 /// `stale`: per program id of `prev`, whether its program holds a changed node. `None` where
 /// the edit is not of that form, the cube changes, or more than [`PATCH_MOST`] cells need
@@ -598,21 +603,20 @@ pub fn patch(
             _ => None,
         })
         .collect();
-    // The cells to prune again, by their 4³ block.
+    // The cells to prune again, by their block of PATCH_BLOCK³.
+    let (b, q) = (PATCH_BLOCK, side / PATCH_BLOCK);
     let mut blocks: HashMap<u32, Vec<u32>> = HashMap::new();
     for &i in &again {
         let i = i as u32;
-        let b = (i % side) / 4
-            + side / 4 * ((i / side % side) / 4 + side / 4 * (i / (side * side) / 4));
-        blocks.entry(b).or_default().push(i);
+        let k = (i % side) / b + q * ((i / side % side) / b + q * (i / (side * side) / b));
+        blocks.entry(k).or_default().push(i);
     }
     let parts: Vec<Part> = blocks
         .into_par_iter()
-        .map(|(b, cells)| {
-            let q = side / 4;
-            let at = [(b % q) * 4, (b / q % q) * 4, (b / (q * q)) * 4];
+        .map(|(k, cells)| {
+            let at = [(k % q) * b, (k / q % q) * b, (k / (q * q)) * b];
             let mut part = Part::default();
-            g.repatch(prog, at, &cells, &mut part);
+            g.repatch((prog, None), (at, b), &cells, &mut part);
             part
         })
         .collect();
@@ -690,16 +694,22 @@ fn edited_objects(prog: &Program, changed: &[bool], unbounded: &[u32]) -> Option
 }
 
 impl Geometry {
-    /// Prunes the cells `cells` of the 4³ block at `at` again from the scene's program,
-    /// through the block's program, into `part`.
-    fn repatch(&self, prog: &Program, at: [u32; 3], cells: &[u32], part: &mut Part) {
-        let size = 4;
+    /// Prunes the cells `cells` of the `size`³ block at `at` again from `parent` (a program
+    /// and, unless it is the scene's, each node's scene index), through the programs of the
+    /// sub-blocks that hold them, into `part`: as `refine` prunes, for these cells only.
+    fn repatch(
+        &self,
+        (parent, origin): (&Program, Option<&[u32]>),
+        (at, size): ([u32; 3], u32),
+        cells: &[u32],
+        part: &mut Part,
+    ) {
         let extent = self.cell_side * size as f64;
         let center = self.min
             + DVec3::new(at[0] as f64, at[1] as f64, at[2] as f64) * self.cell_side
             + DVec3::splat(0.5 * extent);
         let ball = 0.5 * extent * 3f64.sqrt() * BALL;
-        let block = prune(prog, center, ball, false);
+        let mut pruned = prune(parent, center, ball, false);
         let xyz = |i: u32| {
             [
                 i % self.side,
@@ -707,7 +717,7 @@ impl Geometry {
                 i / (self.side * self.side),
             ]
         };
-        let v = block.center_value;
+        let v = pruned.center_value;
         if v.is_finite() && v.abs() > 2.0 * ball {
             for &i in cells {
                 let c = self.center_of(xyz(i));
@@ -716,21 +726,34 @@ impl Geometry {
             }
             return;
         }
-        let cell_ball = 0.5 * self.cell_side * 3f64.sqrt() * BALL;
+        if let Some(origin) = origin {
+            for o in &mut pruned.origin {
+                *o = origin[*o as usize];
+            }
+        }
+        if size == 1 {
+            let key = pruned.key();
+            let id = part.intern(pruned, key);
+            part.cells.extend(cells.iter().map(|&i| (i, id)));
+            return;
+        }
+        let h = size / 2;
+        let mut kids: [Vec<u32>; 8] = Default::default();
         for &i in cells {
-            let c = self.center_of(xyz(i));
-            let mut p = prune(&block.prog, c, cell_ball, false);
-            let v = p.center_value;
-            if v.is_finite() && v.abs() > 2.0 * cell_ball {
-                part.far.push((i, v));
-                continue;
-            }
-            for o in &mut p.origin {
-                *o = block.origin[*o as usize];
-            }
-            let key = p.key();
-            let id = part.intern(p, key);
-            part.cells.push((i, id));
+            let c = xyz(i);
+            let k = (0..3)
+                .map(|a| (((c[a] - at[a]) >= h) as usize) << a)
+                .sum::<usize>();
+            kids[k].push(i);
+        }
+        for (k, sub) in kids.iter().enumerate().filter(|(_, s)| !s.is_empty()) {
+            let k = k as u32;
+            let sub_at = [
+                at[0] + h * (k & 1),
+                at[1] + h * ((k >> 1) & 1),
+                at[2] + h * (k >> 2),
+            ];
+            self.repatch((&pruned.prog, Some(&pruned.origin)), (sub_at, h), sub, part);
         }
     }
 }

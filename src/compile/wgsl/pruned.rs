@@ -62,48 +62,65 @@ pub fn patch(
     params: &[f32],
     snap: &Snapshot,
 ) -> Option<Patched> {
+    use rayon::prelude::*;
     let start = std::time::Instant::now();
     let changed = changed_nodes(before_prog, prog)?;
-    let sw = looped::switches(prog);
-    if sw.fingerprint() != snap.switches {
-        return None;
-    }
-    let stale: Vec<bool> = (snap.keys.iter())
+    let stale: Vec<bool> = (snap.keys.par_iter())
         .map(|key| origin(key).any(|o| changed[o as usize]))
         .collect();
     let is_stale = |id: u32| stale[id as usize];
-    let p = cells::patch((prog, before_prog), &snap.prev, &is_stale, &changed)?;
     let n = snap.prev.cell.len();
     let table = GRID_HEADER + 2 * n;
-    let (offsets, _) = super::param_offsets(prog);
-    let mut scene = Vec::new();
-    super::params::node_params(prog, &mut scene);
-    let mut out = params.to_vec();
-    if table + scene.len() > out.len() {
+    // The cells beside the buffer: its copy with the scene's parameters, and the case
+    // numbering (the same as the grid's, or no patch).
+    let ((sw, offsets, out), p) = rayon::join(
+        || {
+            let (offsets, _) = super::param_offsets(prog);
+            let mut scene = Vec::new();
+            super::params::node_params(prog, &mut scene);
+            let mut out = params.to_vec();
+            let fits = table + scene.len() <= out.len();
+            if fits {
+                out[table..table + scene.len()].copy_from_slice(&scene);
+            }
+            (looped::switches(prog), offsets, fits.then_some(out))
+        },
+        || cells::patch((prog, before_prog), &snap.prev, &is_stale, &changed),
+    );
+    let (mut out, p) = (out?, p?);
+    if sw.fingerprint() != snap.switches {
         return None;
     }
-    out[table..table + scene.len()].copy_from_slice(&scene);
-    let shared = Some((table, offsets.as_slice()));
+    // The new programs' blocks, appended.
+    let events: Vec<looped::Events> = (p.programs.par_iter())
+        .map(|(q, _)| looped::Events::of(q))
+        .collect();
+    let mut starts = Vec::with_capacity(events.len());
     let mut eval_cost = snap.eval_cost;
-    let mut starts = Vec::with_capacity(p.programs.len());
-    for (prog, origin) in &p.programs {
-        let events = looped::Events::of(prog);
-        if events.depth() > snap.frames || !looped::fits(prog) {
+    let mut at = out.len();
+    for ((q, _), e) in p.programs.iter().zip(&events) {
+        // The shader's frame stack must hold it.
+        if e.depth() > snap.frames || !looped::fits(q) {
             return None;
         }
-        let at = out.len();
-        let b = looped::block_of(prog, &events, &sw, origin, at, shared);
-        out.extend_from_slice(&b);
-        out.resize(at + block_len(prog, &events).max(b.len()), 0.0);
-        eval_cost = eval_cost.max(super::eval_cost_of(prog, events.loop_cost()));
-        starts.push(at as f32);
+        eval_cost = eval_cost.max(super::eval_cost_of(q, e.loop_cost()));
+        starts.push(at);
+        at += block_len(q, e);
     }
-    if out.len() * 4 > MAX_BYTES {
+    if at * 4 > MAX_BYTES {
         return None;
+    }
+    let shared = Some((table, offsets.as_slice()));
+    let blocks: Vec<Vec<f32>> = (p.programs.par_iter().zip(&events).zip(&starts))
+        .map(|(((q, origin), e), &s)| looped::block_of(q, e, &sw, origin, s, shared))
+        .collect();
+    out.resize(at, 0.0);
+    for (b, &s) in blocks.iter().zip(&starts) {
+        out[s..s + b.len()].copy_from_slice(b);
     }
     for &(i, id) in &p.cells {
         let k = GRID_HEADER + 2 * i as usize;
-        out[k..k + 2].copy_from_slice(&[starts[id as usize], 0.0]);
+        out[k..k + 2].copy_from_slice(&[starts[id as usize] as f32, 0.0]);
     }
     for &(i, v) in &p.far {
         let k = GRID_HEADER + 2 * i as usize;
