@@ -270,6 +270,30 @@ impl SceneUpload {
     }
 }
 
+/// The tiles of `per` x `per` rays of a pass of `block`-pixel rays over `width` x `height`:
+/// rows from the top, or with a `focus` (pixels), nearest it first (the edited object shows
+/// before the rest of the pass).
+fn tiles(width: u32, height: u32, block: u32, per: u32, focus: Option<[f32; 2]>) -> Vec<[u32; 4]> {
+    let bw = width.div_ceil(block);
+    let bh = height.div_ceil(block);
+    let mut out = Vec::new();
+    for ty in 0..bh.div_ceil(per) {
+        for tx in 0..bw.div_ceil(per) {
+            let (x0, y0) = (tx * per, ty * per);
+            out.push([x0, y0, per.min(bw - x0), per.min(bh - y0)]);
+        }
+    }
+    if let Some([fx, fy]) = focus {
+        let away = |t: &[u32; 4]| {
+            let cx = (t[0] as f32 + 0.5 * t[2] as f32) * block as f32 - fx;
+            let cy = (t[1] as f32 + 0.5 * t[3] as f32) * block as f32 - fy;
+            (cx * cx + cy * cy) as u64
+        };
+        out.sort_by_key(away);
+    }
+    out
+}
+
 /// The horizon as the shader reads it (`Frame::horizon`): the bounded content's sphere,
 /// centre and radius; radius 0 where all content is unbounded; −1 where none is (no fade).
 fn horizon_row(h: &crate::trace::yonder::Horizon) -> [f32; 4] {
@@ -395,6 +419,9 @@ pub struct Renderer {
     camera: Option<crate::scene::Camera>,
     /// Rays per side of the tiles of the current progressive pass.
     step_tile: u32,
+    /// Where the user looks (`set_focus`), and where the pass under way began its tiles.
+    focus: Option<[f32; 2]>,
+    pass_focus: Option<[f32; 2]>,
     /// Measured GPU time per ray of the last progressive tile, in nanoseconds.
     ns_per_ray: f64,
     /// The costliest tile's ns per ray in this pass and in the last: the next pass's tiles
@@ -573,6 +600,8 @@ impl Renderer {
             progress: ProgressState::default(),
             camera: None,
             step_tile: 64,
+            focus: None,
+            pass_focus: None,
             ns_per_ray: 1000.0,
             worst_ns_per_ray: [0.0; 2],
             pass_ms: 0.0,
@@ -1119,16 +1148,13 @@ impl Renderer {
 
     /// Tiles of one pass at block size `block`: (first block x, y, blocks wide, high).
     fn tiles(&self, block: u32, per: u32) -> Vec<[u32; 4]> {
-        let bw = self.width.div_ceil(block);
-        let bh = self.height.div_ceil(block);
-        let mut out = Vec::new();
-        for ty in 0..bh.div_ceil(per) {
-            for tx in 0..bw.div_ceil(per) {
-                let (x0, y0) = (tx * per, ty * per);
-                out.push([x0, y0, per.min(bw - x0), per.min(bh - y0)]);
-            }
-        }
-        out
+        tiles(self.width, self.height, block, per, self.pass_focus)
+    }
+
+    /// Where the user looks, in pixels (the edited object): each pass traces its tiles
+    /// nearest it first. Takes effect at the next pass.
+    pub fn set_focus(&mut self, focus: Option<[f32; 2]>) {
+        self.focus = focus;
     }
 
     /// One dispatch of a tile's rays: fresh ones, or (`resume`) those the last dispatch left
@@ -1228,6 +1254,9 @@ impl Renderer {
             } else {
                 (1, self.progress.samples + 1)
             };
+            if self.progress.next_tile == 0 && !self.tile_open {
+                self.pass_focus = self.focus;
+            }
             if self.progress.next_tile == 0 {
                 // A new pass: tiles that take about half the budget at the measured cost,
                 // to trace and to present (a ray covers block² pixels).
@@ -1481,5 +1510,32 @@ impl Renderer {
         let out = self.read(&self.targets.depth, n as u64 * 4);
         self.update_camera();
         bytemuck::cast_slice(&out).to_vec()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tiles;
+
+    #[test]
+    fn tiles_cover_the_image_once_and_start_at_the_focus() {
+        let (w, h, block, per) = (1280, 720, 8, 16);
+        let rows = tiles(w, h, block, per, None);
+        let near = tiles(w, h, block, per, Some([900.0, 600.0]));
+        // The same tiles, every ray once.
+        let mut a = rows.clone();
+        let mut b = near.clone();
+        a.sort();
+        b.sort();
+        assert_eq!(a, b);
+        let rays: u32 = rows.iter().map(|t| t[2] * t[3]).sum();
+        assert_eq!(rays, w.div_ceil(block) * h.div_ceil(block));
+        // Rows from the top without a focus; with one, its tile first, the far corner last.
+        assert_eq!(rows[0][..2], [0, 0]);
+        let holds = |t: &[u32; 4], [x, y]: [u32; 2]| {
+            (t[0]..t[0] + t[2]).contains(&(x / block)) && (t[1]..t[1] + t[3]).contains(&(y / block))
+        };
+        assert!(holds(&near[0], [900, 600]), "{:?}", near[0]);
+        assert!(holds(near.last().unwrap(), [0, 0]), "{:?}", near.last());
     }
 }

@@ -34,7 +34,7 @@ fn sized(app: &App) -> Option<(NodePath, &'static str, DVec3)> {
 impl App {
     /// The gizmo's frame for the selection (none for a root group: the whole scene, floor
     /// and all; a root that is one object has one).
-    fn gizmo_frame(&self, view: &View) -> Option<Frame> {
+    pub(super) fn gizmo_frame(&self, view: &View) -> Option<Frame> {
         let group = self
             .doc
             .node(&self.selected)

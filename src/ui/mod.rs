@@ -471,6 +471,8 @@ impl App {
     fn sync_upload(&mut self) {
         self.uploads.poll();
         if self.upload_revision != self.doc.revision {
+            // The edit-to-frame clock counts the compile and the upload too.
+            let edited = Instant::now();
             let scene = self.doc.scene();
             let prog = compile(&scene.root, scene.render.max_distance());
             let before = self.uploads.current.shader.topology_hash;
@@ -512,7 +514,7 @@ impl App {
             }
             self.program = prog;
             self.upload_revision = self.doc.revision;
-            self.changed_at = Instant::now();
+            self.changed_at = edited;
             self.follow_selection();
         }
     }
@@ -987,6 +989,9 @@ impl App {
             ),
             highlight: self.highlight(),
             more_selected: self.more_selected(),
+            focus: (self.gizmo_frame(&view))
+                .and_then(|f| view.project(f.center))
+                .map(|p| [(p.x - rect.min.x) * ppp, (p.y - rect.min.y) * ppp]),
             budget: Duration::from_millis(25),
             idle: self.last_input.elapsed() > Duration::from_millis(500),
             status: self.status.clone(),

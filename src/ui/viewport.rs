@@ -61,6 +61,8 @@ pub struct ViewportFrame {
     pub highlight: [u32; 4],
     /// The other selected nodes' ranges ([`Renderer::set_more_selected`]).
     pub more_selected: Vec<[u32; 2]>,
+    /// The selected node's place in the viewport, in pixels: passes trace near it first.
+    pub focus: Option<[f32; 2]>,
     /// The whole frame's budget (UI and preview work together).
     pub budget: Duration,
     /// Nobody has touched the window for a while: the preview may take as long per frame
@@ -98,7 +100,13 @@ pub struct ViewportResources {
     image: Option<(wgpu::Texture, wgpu::BindGroup, wgpu::BindGroup)>,
     /// The renderer's image generation and the grid last copied into the texture.
     copied: Option<(u64, GridUniforms)>,
+    /// The edit whose first frame is awaited (the status bar's "edit to frame").
     waiting_since: Option<Instant>,
+    /// The edit the applied upload shows: a later upload of the same edit (a value edit's
+    /// rebuilt grid after its patch) refines a picture already shown, and is not timed.
+    shown_edit: Option<Instant>,
+    /// The last view the viewport set (`camera` is the renderer's, which an upload resets).
+    view: Option<crate::scene::Camera>,
     /// When the current progressive sequence began, and how much of the time since went to
     /// preview steps (the rest is the UI's frames in between).
     sequence_start: Instant,
@@ -182,7 +190,10 @@ impl ViewportResources {
         status.error = self.renderer.last_error.clone();
         self.shown = Some(up.clone());
         self.camera = Some(up.camera.clone());
-        self.waiting_since = Some(changed_at);
+        if self.shown_edit != Some(changed_at) {
+            self.waiting_since = Some(changed_at);
+            self.shown_edit = Some(changed_at);
+        }
         self.standing = false;
     }
 
@@ -391,6 +402,8 @@ impl ViewportResources {
             image: None,
             copied: None,
             waiting_since: None,
+            shown_edit: None,
+            view: None,
             sequence_start: Instant::now(),
             stepped: Duration::ZERO,
             last_prepare: None,
@@ -510,7 +523,12 @@ impl CallbackTrait for ViewportFrame {
         if res.camera.as_ref() != Some(&self.camera) {
             res.renderer.set_camera(&self.camera);
             res.camera = Some(self.camera.clone());
-            res.waiting_since = Some(self.changed_at);
+            // A new view is timed; the view put back after an upload (which carries the
+            // scene's camera) is not.
+            if res.view.as_ref() != Some(&self.camera) {
+                res.waiting_since = Some(self.changed_at);
+                res.view = Some(self.camera.clone());
+            }
             // The stand-in was traced from the camera before.
             res.standing = false;
         }
@@ -546,6 +564,7 @@ impl CallbackTrait for ViewportFrame {
         // Before the step: a new highlight makes it present even a converged image.
         res.renderer.set_highlight(self.highlight);
         res.renderer.set_more_selected(&self.more_selected);
+        res.renderer.set_focus(self.focus);
         let waiting = res.revision != self.revision;
         // While the pipeline compiles, or (for an edit applied at once) until the preview's
         // first pass has drawn over it.
