@@ -170,7 +170,13 @@ impl SceneUpload {
         (base, base_prog): (&SceneUpload, &Program),
     ) -> Option<SceneUpload> {
         let snap = base.snapshot.as_ref()?;
-        let p = wgsl::pruned::patch(prog, base_prog, &base.params, snap)?;
+        let mut p = wgsl::pruned::patch(prog, base_prog, &base.params, snap)?;
+        // A uniform array has the length the shader declares.
+        if base.shader.uniform_params && p.params.len() > base.shader.param_len {
+            return None;
+        }
+        p.params
+            .resize(p.params.len().max(base.shader.param_len), 0.0);
         let cells = base.cells.clone().map(|c| CellStats {
             blocks_pruned: p.pruned,
             blocks_kept: 0,
