@@ -497,8 +497,8 @@ pub struct Patch {
 }
 
 /// The blocks a patch prunes from the scene's program, in cells per side: the cells to
-/// prune again are pruned from their block's program (2: the city's patches took 14.5 ms
-/// through blocks of 4, whose programs kept most of the city).
+/// prune again are pruned from their block's program (on the city, blocks of 4 kept most of
+/// the scene, and their cells pruned slower).
 const PATCH_BLOCK: u32 = 2;
 
 /// Cells a patch may prune again: past that, the grid's rebuild is the quicker way.

@@ -8,8 +8,10 @@
 //!   until it is there, `current` is the universal upload (or, for the few scenes it cannot
 //!   run, the looped interpreter's). After a value edit the thread rebuilds the grid from
 //!   its last one, pruning only the blocks whose program the edit changed
-//!   (`wgsl::pruned::rebuild`), and on a software adapter the last grid stays in view
-//!   meanwhile: there the interpreters are far slower than the wait.
+//!   (`wgsl::pruned::rebuild`). Meanwhile the viewport shows the last grid patched for the
+//!   edit (`SceneUpload::patched`: the same shader, the cells near the edited objects pruned
+//!   again, 15-30 ms on the city); where no patch applies, on a software adapter the last
+//!   grid stays in view: there the interpreters are far slower than the wait.
 
 use crate::compile::Program;
 use crate::compile::wgsl::{self, Code, pruned::Layout};
