@@ -196,6 +196,33 @@ struct Snapshot {
     ids: Ids,
 }
 
+/// A state of the history as the undo and redo stacks keep it: the document as compact
+/// JSON (the city's 2,767 nodes take 0.24 MB so, and 2.9 MB as a `Value`: 500 undo steps
+/// held 1.45 GB), and its node identities.
+struct Stored {
+    json: Box<str>,
+    ids: Ids,
+}
+
+impl Stored {
+    fn of(s: Snapshot) -> Stored {
+        Stored {
+            json: serde_json::to_string(&s.value)
+                .expect("a JSON value serialises")
+                .into(),
+            ids: s.ids,
+        }
+    }
+
+    /// The state back (numbers round-trip exactly: `float_roundtrip`).
+    fn snapshot(self) -> Snapshot {
+        Snapshot {
+            value: crate::scene::json_value(&self.json).expect("the history's own JSON parses"),
+            ids: self.ids,
+        }
+    }
+}
+
 pub struct Document {
     value: Value,
     ids: Ids,
@@ -213,8 +240,8 @@ pub struct Document {
     pub dirty: bool,
     /// The document as last opened or saved: undoing back to it leaves it clean.
     clean: Value,
-    undo: Vec<Snapshot>,
-    redo: Vec<Snapshot>,
+    undo: Vec<Stored>,
+    redo: Vec<Stored>,
     /// Continuous edits (a slider drag) with the same key coalesce into one undo step.
     last_key: Option<String>,
     /// Changes (to a value no other document had) whenever the parsed scene changes.
@@ -433,7 +460,7 @@ impl Document {
             let now = self.snapshot();
             let before = std::mem::replace(&mut self.committed, now);
             if !merge {
-                self.undo.push(before);
+                self.undo.push(Stored::of(before));
                 if self.undo.len() > UNDO_LIMIT {
                     self.undo.remove(0);
                 }
@@ -473,6 +500,7 @@ impl Document {
         }
         match self.undo.pop() {
             Some(s) => {
+                let s = s.snapshot();
                 self.committed = s.clone();
                 self.restore(s);
                 true
@@ -490,8 +518,9 @@ impl Document {
         }
         match self.undo.pop() {
             Some(s) => {
+                let s = s.snapshot();
                 let now = std::mem::replace(&mut self.committed, s.clone());
-                self.redo.push(now);
+                self.redo.push(Stored::of(now));
                 self.restore(s);
                 true
             }
@@ -502,9 +531,10 @@ impl Document {
     pub fn redo(&mut self) -> bool {
         match self.redo.pop() {
             Some(s) => {
+                let s = s.snapshot();
                 let now = std::mem::replace(&mut self.committed, s.clone());
                 if !self.is_draft() {
-                    self.undo.push(now);
+                    self.undo.push(Stored::of(now));
                 }
                 self.restore(s);
                 true
@@ -1144,6 +1174,37 @@ mod tests {
         assert!(d.redo());
         assert_eq!(d.node(&p).unwrap()["type"], "torus");
         assert!(d.delete(&[]).is_err());
+    }
+
+    /// The history keeps its states as JSON text: undo and redo bring every number back to
+    /// the bit, and the node identities with them.
+    #[test]
+    fn undo_and_redo_bring_states_back_exactly() {
+        let mut d = Document::new(crate::scene::default_scene());
+        let p = d.add(&[], "sphere").unwrap();
+        let mut states = vec![(d.value().clone(), d.uid(&p))];
+        for r in [
+            0.1 + 0.2,
+            1.0 / 3.0,
+            1e-300,
+            123456.789e-7,
+            f64::MIN_POSITIVE,
+        ] {
+            assert!(d.set_field(&p, "radius", Some(serde_json::json!(r)), None));
+            states.push((d.value().clone(), d.uid(&p)));
+        }
+        for (value, uid) in states.iter().rev().skip(1) {
+            assert!(d.undo());
+            assert_eq!(d.value(), value);
+            assert_eq!(d.uid(&p), *uid);
+        }
+        for (value, uid) in states.iter().skip(1) {
+            assert!(d.redo());
+            assert_eq!(d.value(), value);
+            assert_eq!(d.uid(&p), *uid);
+        }
+        let r = d.node(&p).unwrap()["radius"].as_f64().unwrap();
+        assert_eq!(r.to_bits(), f64::MIN_POSITIVE.to_bits());
     }
 
     /// Adding next to a union's child, again and again, keeps the tree flat (one union), as

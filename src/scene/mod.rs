@@ -10,7 +10,8 @@ pub mod random;
 mod write;
 
 pub use parse::{
-    LoadError, MAX_DEPTH, MAX_NODES, SceneError, from_json_str, from_json_value, load_file,
+    LoadError, MAX_DEPTH, MAX_NODES, SceneError, from_json_str, from_json_value, json_value,
+    load_file,
 };
 pub use write::{to_json_compact, to_json_string, to_json_value};
 

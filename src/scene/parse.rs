@@ -82,16 +82,21 @@ fn parse_document(text: &str, file: &str) -> Result<Scene, LoadError> {
             rule,
         }],
     };
-    let mut de = serde_json::Deserializer::from_str(text);
-    de.disable_recursion_limit();
-    let de = serde_stacker::Deserializer::new(&mut de);
-    let value: Value = match serde::Deserialize::deserialize(de) {
+    let value = match json_value(text) {
         Ok(v) => v,
         Err(e) => return Err(fail("$", format!("invalid JSON: {e}"))),
     };
     let scene = from_value(&value, file);
     drop(value);
     scene
+}
+
+/// JSON text as a value, however deep it nests (no recursion limit, on a growing stack).
+pub fn json_value(text: &str) -> Result<Value, serde_json::Error> {
+    let mut de = serde_json::Deserializer::from_str(text);
+    de.disable_recursion_limit();
+    let de = serde_stacker::Deserializer::new(&mut de);
+    serde::Deserialize::deserialize(de)
 }
 
 /// Validates a scene document already read as JSON (the editor's document is one); `file`
