@@ -65,7 +65,8 @@ impl Uploads {
         gate: Arc<std::sync::atomic::AtomicBool>,
     ) -> Uploads {
         let mut worker = None;
-        let (current, quick, awaited) = plan(1, scene, prog, (&mut worker, &gate), interpret);
+        let (current, quick, awaited) =
+            plan(1, scene, prog, (&mut worker, &gate), (interpret, None));
         let base = (current.snapshot.is_some()).then(|| (prog.clone(), current.clone()));
         Uploads {
             current,
@@ -93,8 +94,10 @@ impl Uploads {
         if !value_edit {
             self.base = None;
         }
-        let patched =
-            (self.base.as_ref()).and_then(|(p, up)| SceneUpload::patched(scene, prog, (up, p)));
+        let patched = (self.base.as_ref())
+            .and_then(|(p, up)| SceneUpload::patched(scene, prog, (up, p)))
+            .map(Arc::new);
+        let was_patched = patched.is_some();
         self.prog = prog.clone();
         self.edits += 1;
         (self.current, self.quick, self.awaited) = plan(
@@ -102,18 +105,16 @@ impl Uploads {
             scene,
             prog,
             (&mut self.worker, &self.gate),
-            self.interpret,
+            (self.interpret, patched),
         );
         if current_is_grid(&self.current) && self.awaited.is_none() {
             self.base = Some((prog.clone(), self.current.clone()));
         }
-        // A value edit of a grid: its patch at once, the same shader; where there is none,
-        // on a software adapter, the last grid stays until the rebuilt one is there (a
-        // fraction of a second), unchanged for the viewport.
-        if let Some(p) = patched {
-            self.current = Arc::new(p);
-            self.generation += 1;
-        } else if value_edit
+        // A value edit of a grid: its patch at once (`plan` shows it while the thread
+        // rebuilds), the same shader; where there is none, on a software adapter, the last
+        // grid stays until the rebuilt one is there, unchanged for the viewport.
+        if !was_patched
+            && value_edit
             && !self.interpret
             && self.awaited.is_some()
             && shown.shader_code == Code::Pruned
@@ -155,14 +156,15 @@ fn current_is_grid(up: &SceneUpload) -> bool {
     up.snapshot.is_some() && up.shader_code == Code::Pruned
 }
 
-/// The uploads of edit number `edit`: (current, quick, the edit whose grid is awaited). A pruned scene's grid goes to the thread, and the universal upload (or the
-/// looped one) stands in until it is back.
+/// The uploads of edit number `edit`: (current, quick, the edit whose grid is awaited). A
+/// pruned scene's grid goes to the thread, and the last grid `patched` for the edit, or the
+/// universal upload, or the looped one stands in until it is back.
 fn plan(
     edit: u64,
     scene: &Scene,
     prog: &Program,
     (slot, gate): (&mut Option<Worker>, &Arc<std::sync::atomic::AtomicBool>),
-    interpret: bool,
+    (interpret, patched): (bool, Option<Arc<SceneUpload>>),
 ) -> (Arc<SceneUpload>, Option<Arc<SceneUpload>>, Option<u64>) {
     let quick = interpret
         .then(|| SceneUpload::interpreted(scene, prog).map(Arc::new))
@@ -174,9 +176,10 @@ fn plan(
     }
     let job = Box::new((edit, scene.clone(), prog.clone()));
     if let Some(Ok(())) = worker(slot, gate).map(|tx| tx.send(job)) {
-        let stopgap = match &quick {
-            Some(q) => q.clone(),
-            None => Arc::new(SceneUpload::with_code(
+        let stopgap = match (patched, &quick) {
+            (Some(p), _) => p,
+            (None, Some(q)) => q.clone(),
+            (None, None) => Arc::new(SceneUpload::with_code(
                 scene,
                 prog,
                 Code::unpruned(prog, true),
