@@ -214,12 +214,8 @@ fn grid(
     prev: Option<(Node, Reuse<'_>)>,
 ) -> Option<Cells> {
     let start = std::time::Instant::now();
-    let side = 1u32 << DEPTH;
-    let g = Geometry {
-        min: center - DVec3::splat(half),
-        cell_side: 2.0 * half / side as f64,
-        side,
-    };
+    let g = Geometry::of(center, half);
+    let side = g.side;
     let root = Pruned {
         prog: prog.clone(),
         local: false,
@@ -353,7 +349,55 @@ impl Part {
     }
 }
 
+/// Whether a block whose root value at the centre is `v` lies farther from the surface than
+/// its ball (`ball`, the radius): then its cells need no program.
+fn far_from(v: f64, ball: f64) -> bool {
+    v.is_finite() && v.abs() > 2.0 * ball
+}
+
 impl Geometry {
+    /// The cells of the cube of centre `center` and half side `half`.
+    fn of(center: DVec3, half: f64) -> Geometry {
+        let side = 1u32 << DEPTH;
+        Geometry {
+            min: center - DVec3::splat(half),
+            cell_side: 2.0 * half / side as f64,
+            side,
+        }
+    }
+
+    /// The coordinates of cell `i` (x + side * (y + side * z)).
+    fn coords(&self, i: u32) -> [u32; 3] {
+        let s = self.side;
+        [i % s, i / s % s, i / (s * s)]
+    }
+
+    /// The centre of the block of `size`³ cells at `at`, and the radius of its pruning ball
+    /// (it encloses the block with room: `BALL`).
+    fn block(&self, at: [u32; 3], size: u32) -> (DVec3, f64) {
+        let extent = self.cell_side * size as f64;
+        let center = self.min
+            + DVec3::new(at[0] as f64, at[1] as f64, at[2] as f64) * self.cell_side
+            + DVec3::splat(0.5 * extent);
+        (center, 0.5 * extent * 3f64.sqrt() * BALL)
+    }
+
+    /// The surface is farther than the block's ball (its centre value `v`): each of `cells`
+    /// gets the bound at its own centre, through the block's (at least a ball more than
+    /// its half-diagonal, so never a hit).
+    fn far_cells(
+        &self,
+        cells: impl Iterator<Item = u32>,
+        (center, v): (DVec3, f64),
+        part: &mut Part,
+    ) {
+        for i in cells {
+            let c = self.center_of(self.coords(i));
+            part.far
+                .push((i, v.signum() * (v.abs() - (c - center).length())));
+        }
+    }
+
     /// The centre of cell `xyz`.
     fn center_of(&self, [x, y, z]: [u32; 3]) -> DVec3 {
         self.min + (DVec3::new(x as f64, y as f64, z as f64) + 0.5) * self.cell_side
@@ -379,23 +423,13 @@ impl Geometry {
         (part, tasks): (&mut Part, &mut Vec<Task>),
         reuse: Option<&Reuse<'_>>,
     ) -> Node {
-        let extent = self.cell_side * size as f64;
-        let center = self.min
-            + DVec3::new(at[0] as f64, at[1] as f64, at[2] as f64) * self.cell_side
-            + DVec3::splat(0.5 * extent);
-        let ball = 0.5 * extent * 3f64.sqrt() * BALL;
+        let (center, ball) = self.block(at, size);
         let mut pruned = prune(&parent.prog, center, ball, false);
         part.pruned += 1;
         let v = pruned.center_value;
-        if v.is_finite() && v.abs() > 2.0 * ball {
-            // The surface is farther than the ball: every cell of the block gets the bound
-            // at its own centre, through the block's (at least a ball more than its
-            // half-diagonal, so never a hit).
-            for (xyz, i) in self.cells(at, size) {
-                let c = self.center_of(xyz);
-                part.far
-                    .push((i, v.signum() * (v.abs() - (c - center).length())));
-            }
+        if far_from(v, ball) {
+            let cells = self.cells(at, size).map(|(_, i)| i);
+            self.far_cells(cells, (center, v), part);
             return Node::Done;
         }
         // Indices in the scene's program, through the parent's.
@@ -540,14 +574,8 @@ pub fn patch(
             .collect()
     };
     let (subs, subs_before) = (subs(prog), subs(before));
-    let side = 1u32 << DEPTH;
-    let g = Geometry {
-        min: prev.center - DVec3::splat(prev.half),
-        cell_side: 2.0 * prev.half / side as f64,
-        side,
-    };
-    let half_diag = 0.5 * g.cell_side * 3f64.sqrt();
-    let ball = half_diag * BALL;
+    let g = Geometry::of(prev.center, prev.half);
+    let (_, ball) = g.block([0; 3], 1);
     // Per cell: Ok(None) to keep, Ok(Some(v)) a new far bound, Err(()) to prune again.
     let n = prev.cell.len();
     let verdicts: Vec<Result<Option<f64>, ()>> = (0..n)
@@ -555,12 +583,7 @@ pub fn patch(
         .map_init(
             || (evaluators(&subs), evaluators(&subs_before)),
             |(evs, evs_before), i| {
-                let at = [
-                    i as u32 % side,
-                    (i as u32 / side) % side,
-                    i as u32 / (side * side),
-                ];
-                let c = g.center_of(at);
+                let c = g.center_of(g.coords(i as u32));
                 let x_new = evs
                     .iter_mut()
                     .map(|e| e.eval(c))
@@ -604,17 +627,15 @@ pub fn patch(
         })
         .collect();
     // The cells to prune again, by their block of PATCH_BLOCK³.
-    let (b, q) = (PATCH_BLOCK, side / PATCH_BLOCK);
-    let mut blocks: HashMap<u32, Vec<u32>> = HashMap::new();
+    let mut blocks: HashMap<[u32; 3], Vec<u32>> = HashMap::new();
     for &i in &again {
-        let i = i as u32;
-        let k = (i % side) / b + q * ((i / side % side) / b + q * (i / (side * side) / b));
-        blocks.entry(k).or_default().push(i);
+        let at = g.coords(i as u32).map(|a| a / PATCH_BLOCK * PATCH_BLOCK);
+        blocks.entry(at).or_default().push(i as u32);
     }
+    let b = PATCH_BLOCK;
     let parts: Vec<Part> = blocks
         .into_par_iter()
-        .map(|(k, cells)| {
-            let at = [(k % q) * b, (k / q % q) * b, (k / (q * q)) * b];
+        .map(|(at, cells)| {
             let mut part = Part::default();
             g.repatch((prog, None), (at, b), &cells, &mut part);
             part
@@ -704,26 +725,11 @@ impl Geometry {
         cells: &[u32],
         part: &mut Part,
     ) {
-        let extent = self.cell_side * size as f64;
-        let center = self.min
-            + DVec3::new(at[0] as f64, at[1] as f64, at[2] as f64) * self.cell_side
-            + DVec3::splat(0.5 * extent);
-        let ball = 0.5 * extent * 3f64.sqrt() * BALL;
+        let (center, ball) = self.block(at, size);
         let mut pruned = prune(parent, center, ball, false);
-        let xyz = |i: u32| {
-            [
-                i % self.side,
-                i / self.side % self.side,
-                i / (self.side * self.side),
-            ]
-        };
         let v = pruned.center_value;
-        if v.is_finite() && v.abs() > 2.0 * ball {
-            for &i in cells {
-                let c = self.center_of(xyz(i));
-                part.far
-                    .push((i, v.signum() * (v.abs() - (c - center).length())));
-            }
+        if far_from(v, ball) {
+            self.far_cells(cells.iter().copied(), (center, v), part);
             return;
         }
         if let Some(origin) = origin {
@@ -740,7 +746,7 @@ impl Geometry {
         let h = size / 2;
         let mut kids: [Vec<u32>; 8] = Default::default();
         for &i in cells {
-            let c = xyz(i);
+            let c = self.coords(i);
             let k = (0..3)
                 .map(|a| (((c[a] - at[a]) >= h) as usize) << a)
                 .sum::<usize>();
@@ -812,11 +818,7 @@ mod tests {
             upper: c.upper.clone(),
             ids: HashMap::new(),
         };
-        let g = Geometry {
-            min: c.center - DVec3::splat(c.half),
-            cell_side: 2.0 * c.half / c.side as f64,
-            side: c.side,
-        };
+        let g = Geometry::of(c.center, c.half);
         let half_diag = 0.5 * g.cell_side * 3f64.sqrt();
         for edit in 1..=3 {
             let prog = town(edit);

@@ -75,9 +75,7 @@ pub fn patch(
     // numbering (the same as the grid's, or no patch).
     let ((sw, offsets, out), p) = rayon::join(
         || {
-            let (offsets, _) = super::param_offsets(prog);
-            let mut scene = Vec::new();
-            super::params::node_params(prog, &mut scene);
+            let (offsets, scene) = scene_table(prog);
             let mut out = params.to_vec();
             let fits = table + scene.len() <= out.len();
             if fits {
@@ -119,15 +117,12 @@ pub fn patch(
         out[s..s + b.len()].copy_from_slice(b);
     }
     for &(i, id) in &p.cells {
-        let k = GRID_HEADER + 2 * i as usize;
-        out[k..k + 2].copy_from_slice(&[starts[id as usize] as f32, 0.0]);
+        put_cell(&mut out, i as usize, Ok(starts[id as usize]));
     }
     for &(i, v) in &p.far {
-        let k = GRID_HEADER + 2 * i as usize;
-        out[k..k + 2].copy_from_slice(&[-1.0, v as f32]);
+        put_cell(&mut out, i as usize, Err(v));
     }
-    let c = p.bound.center;
-    out[8..12].copy_from_slice(&[c.x as f32, c.y as f32, c.z as f32, p.bound.radius as f32]);
+    out[8..12].copy_from_slice(&sphere_words(&p.bound));
     Some(Patched {
         params: out,
         eval_cost,
@@ -328,16 +323,38 @@ fn block_len(p: &Program, events: &looped::Events) -> usize {
     (4 + 4 * events.entries() + own + p.code.len()).div_ceil(4) * 4
 }
 
+/// Each node's parameter offset, and the scene's parameter table the programs read (padded
+/// to whole vec4s).
+fn scene_table(prog: &Program) -> (Vec<u32>, Vec<f32>) {
+    let (offsets, _) = super::param_offsets(prog);
+    let mut scene = Vec::new();
+    super::params::node_params(prog, &mut scene);
+    scene.resize(scene.len().div_ceil(4) * 4, 0.0);
+    (offsets, scene)
+}
+
+/// The header's words for the bounded part's sphere (outside the cube, its distance).
+fn sphere_words(b: &Bound) -> [f32; 4] {
+    let c = b.center;
+    [c.x as f32, c.y as f32, c.z as f32, b.radius as f32]
+}
+
+/// Cell `i`'s entry in the cell table: its program's first word, or -1 and its far bound.
+fn put_cell(out: &mut [f32], i: usize, entry: Result<usize, f64>) {
+    let words = match entry {
+        Ok(start) => [start as f32, 0.0],
+        Err(far) => [-1.0, far as f32],
+    };
+    out[GRID_HEADER + 2 * i..GRID_HEADER + 2 * i + 2].copy_from_slice(&words);
+}
+
 /// Writes the buffer of `cells`: afresh, or (`before`) into the previous buffer, each new
 /// program in the smallest block no cell uses any more that holds it, or appended.
 fn write(prog: &Program, cells: Cells, before: Option<(&[f32], Layout)>) -> Option<Grid> {
     let sw = looped::switches(prog);
     let n = cells.cell.len();
     let table = GRID_HEADER + 2 * n;
-    let (offsets, _) = super::param_offsets(prog);
-    let mut scene = Vec::new();
-    super::params::node_params(prog, &mut scene);
-    scene.resize(scene.len().div_ceil(4) * 4, 0.0);
+    let (offsets, scene) = scene_table(prog);
     let (mut out, mut slots, mut ids) = match before {
         Some((params, layout)) => (params.to_vec(), layout.slots, layout.prev.ids),
         None => (vec![0.0; table + scene.len()], Vec::new(), HashMap::new()),
@@ -411,8 +428,7 @@ fn write(prog: &Program, cells: Cells, before: Option<(&[f32], Layout)>) -> Opti
     }
     let start = |s: u32| slots[s as usize].start as f32;
     let min = cells.center - glam::DVec3::splat(cells.half);
-    let c = cells.bound.center;
-    out[..GRID_HEADER].copy_from_slice(&[
+    out[..8].copy_from_slice(&[
         min.x as f32,
         min.y as f32,
         min.z as f32,
@@ -421,11 +437,8 @@ fn write(prog: &Program, cells: Cells, before: Option<(&[f32], Layout)>) -> Opti
         outside.map_or(-1.0, start),
         0.0,
         0.0,
-        c.x as f32,
-        c.y as f32,
-        c.z as f32,
-        cells.bound.radius as f32,
     ]);
+    out[8..GRID_HEADER].copy_from_slice(&sphere_words(&cells.bound));
     let mut cell_slots = Vec::with_capacity(n);
     for (i, (&id, &far)) in cells.cell.iter().zip(&cells.far).enumerate() {
         let slot = match id {
@@ -434,12 +447,11 @@ fn write(prog: &Program, cells: Cells, before: Option<(&[f32], Layout)>) -> Opti
             id => new_slot[id as usize],
         };
         cell_slots.push(slot);
-        let words = if slot == FAR {
-            [-1.0, far as f32]
-        } else {
-            [start(slot), 0.0]
+        let entry = match slot {
+            FAR => Err(far),
+            s => Ok(slots[s as usize].start),
         };
-        out[GRID_HEADER + 2 * i..GRID_HEADER + 2 * i + 2].copy_from_slice(&words);
+        put_cell(&mut out, i, entry);
     }
     let layout = Layout {
         slots,
