@@ -105,8 +105,6 @@ pub struct ViewportResources {
     /// The edit the applied upload shows: a later upload of the same edit (a value edit's
     /// rebuilt grid after its patch) refines a picture already shown, and is not timed.
     shown_edit: Option<Instant>,
-    /// The last view the viewport set (`camera` is the renderer's, which an upload resets).
-    view: Option<crate::scene::Camera>,
     /// When the current progressive sequence began, and how much of the time since went to
     /// preview steps (the rest is the UI's frames in between).
     sequence_start: Instant,
@@ -182,14 +180,21 @@ fn fs(@builtin(position) pos: vec4<f32>) -> @location(0) vec4<f32> {
 
 impl ViewportResources {
     /// Draws `up` from now on (its pipeline built, found, or failing with its error kept).
-    fn apply(&mut self, up: &Arc<SceneUpload>, changed_at: Instant, status: &mut PreviewStatus) {
+    /// Shows `up` from the viewport's `view` (an upload carries the scene's own camera).
+    fn apply(
+        &mut self,
+        up: &Arc<SceneUpload>,
+        (changed_at, view): (Instant, &Camera),
+        status: &mut PreviewStatus,
+    ) {
         let report = self.renderer.set_scene(up);
         if report.rebuilt {
             status.build_ms = report.build_ms;
         }
         status.error = self.renderer.last_error.clone();
         self.shown = Some(up.clone());
-        self.camera = Some(up.camera.clone());
+        self.renderer.set_camera(view);
+        self.camera = Some(view.clone());
         if self.shown_edit != Some(changed_at) {
             self.waiting_since = Some(changed_at);
             self.shown_edit = Some(changed_at);
@@ -403,7 +408,6 @@ impl ViewportResources {
             copied: None,
             waiting_since: None,
             shown_edit: None,
-            view: None,
             sequence_start: Instant::now(),
             stepped: Duration::ZERO,
             last_prepare: None,
@@ -503,7 +507,7 @@ impl CallbackTrait for ViewportFrame {
             let opening = res.shown.is_none() && self.stand_in.is_none() && !self.stand_in_pending;
             let ready = res.renderer.has_pipelines(hash) || res.warmer.settled(hash) || opening;
             if ready {
-                res.apply(&self.upload, self.changed_at, &mut status);
+                res.apply(&self.upload, (self.changed_at, &self.camera), &mut status);
                 res.revision = self.revision;
             } else {
                 if !self.stand_in_pending {
@@ -513,7 +517,7 @@ impl CallbackTrait for ViewportFrame {
                 if let Some(q) = &self.quick {
                     let shown = res.shown.as_ref().is_some_and(|s| Arc::ptr_eq(s, q));
                     if !shown && res.renderer.has_pipelines(q.shader.topology_hash) {
-                        res.apply(q, self.changed_at, &mut status);
+                        res.apply(q, (self.changed_at, &self.camera), &mut status);
                     }
                 }
             }
@@ -523,12 +527,7 @@ impl CallbackTrait for ViewportFrame {
         if res.camera.as_ref() != Some(&self.camera) {
             res.renderer.set_camera(&self.camera);
             res.camera = Some(self.camera.clone());
-            // A new view is timed; the view put back after an upload (which carries the
-            // scene's camera) is not.
-            if res.view.as_ref() != Some(&self.camera) {
-                res.waiting_since = Some(self.changed_at);
-                res.view = Some(self.camera.clone());
-            }
+            res.waiting_since = Some(self.changed_at);
             // The stand-in was traced from the camera before.
             res.standing = false;
         }
