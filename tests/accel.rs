@@ -121,6 +121,108 @@ fn pruned_programs_equal_the_program_in_their_ball() {
     assert!(smaller * 10 > total, "only {smaller} of {total} pruned");
 }
 
+/// A random tree of depth up to `depth` over spheres: unions, smooth unions, intersections,
+/// differences, translations and similarities.
+fn csg_of_spheres(rng: &mut SplitMix64, depth: usize) -> String {
+    let pick = rng.unit();
+    if depth == 0 || pick < 0.2 {
+        let c = DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.8;
+        return format!(
+            r#"{{"type": "transform", "translate": [{}, {}, {}], "child": {{"type": "sphere", "radius": {}}}}}"#,
+            c.x,
+            c.y,
+            c.z,
+            rng.range(0.05, 0.3)
+        );
+    }
+    if pick < 0.3 {
+        let s = rng.range(0.5, 2.0);
+        let child = csg_of_spheres(rng, depth - 1);
+        return format!(
+            r#"{{"type": "transform", "translate": [0.1, 0, 0], "scale": {s}, "child": {child}}}"#
+        );
+    }
+    let n = 2 + (rng.unit() * 4.0) as usize;
+    let kids: Vec<String> = (0..n).map(|_| csg_of_spheres(rng, depth - 1)).collect();
+    let kids = kids.join(", ");
+    match (pick * 10.0) as usize {
+        3..=5 => format!(r#"{{"type": "union", "children": [{kids}]}}"#),
+        6 | 7 => format!(
+            r#"{{"type": "blend", "mode": "polynomial", "op": "union", "radius": {}, "children": [{kids}]}}"#,
+            rng.range(0.02, 0.2)
+        ),
+        8 => format!(r#"{{"type": "intersection", "children": [{kids}]}}"#),
+        _ => format!(r#"{{"type": "difference", "children": [{kids}]}}"#),
+    }
+}
+
+/// A value edit within a pruned program's slack (no node's value moving as far as
+/// `Pruned::slack`) leaves the program exact in its ball, the edited parameters read from
+/// the new scene: random trees of CSG over spheres and chains of smooth unions, every sphere's radius moved up
+/// or down at random, scaled so that the largest change of any node is 0.9 of the slack.
+#[test]
+fn pruned_programs_stay_exact_for_edits_within_their_slack() {
+    use std::sync::Arc;
+    use zeno::compile::{Op, Prim};
+    let mut rng = SplitMix64::new(63);
+    let (mut tested, mut dropped) = (0, 0);
+    for case in 0..300 {
+        let (prog, centres) = if case % 2 == 0 {
+            let root = csg_of_spheres(&mut rng, 4);
+            let doc = format!(
+                r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {root}}}"#
+            );
+            let scene = from_json_str(&doc, "csg.json").expect("scene");
+            (compile(&scene.root, 50.0), vec![DVec3::ZERO])
+        } else {
+            let k = rng.range(0.01, 0.05);
+            blend_walk(&mut rng, 80, "polynomial", k)
+        };
+        let ends = subtree_ends(&prog);
+        // Every sphere's radius moved by `scale` times a random number in [-1, 1].
+        let signs: Vec<f64> = (0..prog.len()).map(|_| rng.signed()).collect();
+        let edit = |scale: f64| {
+            let mut p = prog.clone();
+            for (ins, s) in p.code.iter_mut().zip(&signs) {
+                if let Op::Prim(Prim::Sphere { r }) = *ins.op {
+                    ins.op = Arc::new(Op::Prim(Prim::Sphere { r: r + s * scale }));
+                }
+            }
+            p
+        };
+        let Some(unit) = zeno::accel::shift::value_shift(&prog, &edit(1.0), 0) else {
+            continue;
+        };
+        for _ in 0..4 {
+            let near = centres[(rng.unit() * centres.len() as f64) as usize];
+            let c = near + DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.5;
+            let r = rng.range(0.02, 0.3);
+            let p = prune(&prog, c, r, false);
+            if !(p.slack > 0.0 && p.slack.is_finite() && unit.most > 0.0) {
+                continue;
+            }
+            tested += 1;
+            dropped += (p.prog.len() < prog.len()) as usize;
+            let after = edit(0.9 * p.slack / unit.most);
+            let kept = restrict(&after, &ends, &p.origin);
+            let (mut full, mut ev) = (Evaluator::new(&after), Evaluator::new(&kept));
+            for _ in 0..40 {
+                let x = in_ball(&mut rng, c, r);
+                let (a, b) = (full.eval(x), ev.eval(x));
+                assert!(
+                    (a - b).abs() <= 1e-9 * (1.0 + a.abs()),
+                    "case {case}: kept {b} vs {a} at {x} (ball {c}, {r}, slack {})",
+                    p.slack
+                );
+            }
+        }
+    }
+    assert!(
+        tested > 100 && dropped * 2 > tested,
+        "{tested} tested, {dropped} pruned"
+    );
+}
+
 /// Chains of smooth unions over spheres along a random walk (the molecule's structure):
 /// pruned programs equal the chain inside their ball, and small balls keep few spheres.
 #[test]

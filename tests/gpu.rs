@@ -831,7 +831,7 @@ fn value_edits_rebuild_the_grid_as_a_fresh_build_would() {
 
 /// A ground plane and a 9x9 block of boxes and spheres on it, object 40 (the middle one)
 /// of radius `r`, moved by `dx`.
-fn town(r40: f64, dx: f64) -> Scene {
+fn town(r40: f64, dx: f64, ground: f64) -> Scene {
     let kids: Vec<String> = (0..81)
         .map(|i| {
             let (x, z) = ((i % 9) as f64 * 0.5 - 2.0, (i / 9) as f64 * 0.5 - 2.0);
@@ -853,7 +853,7 @@ fn town(r40: f64, dx: f64) -> Scene {
         .collect();
     let doc = format!(
         r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 2, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}},
-        "root": {{"type": "union", "children": [{{"type": "plane", "normal": [0, 1, 0], "offset": 0}},
+        "root": {{"type": "union", "children": [{{"type": "plane", "normal": [0, 1, 0], "offset": {ground}}},
         {{"type": "union", "children": [{}]}}]}}}}"#,
         kids.join(", ")
     );
@@ -864,7 +864,7 @@ fn town(r40: f64, dx: f64) -> Scene {
 fn a_patched_grid_evaluates_the_edited_scene_with_the_same_pipeline() {
     // A value edit of one object shows the grid before, patched (`SceneUpload::patched`):
     // the same shader, and the edited scene's values on the GPU, near the edit and all over.
-    let scene = town(0.1, 0.0);
+    let scene = town(0.1, 0.0, 0.0);
     let prog = compile(&scene.root, 100.0);
     let (up, _) = SceneUpload::pruned(&scene, &prog, None);
     assert_eq!(up.shader_code, Code::Pruned);
@@ -878,12 +878,16 @@ fn a_patched_grid_evaluates_the_edited_scene_with_the_same_pipeline() {
             if i % 3 == 0 { p * 0.6 } else { p * 2.5 }
         })
         .collect();
-    for (what, r40, dx) in [
-        ("grown", 0.4, 0.0),
-        ("shrunk", 0.03, 0.0),
-        ("moved", 0.1, 0.3),
+    // The ground raised and a sphere grown a little keep programs that hold them, which
+    // read the edited values from the scene's table.
+    for (what, r40, dx, ground) in [
+        ("ground raised", 0.1, 0.0, 0.04),
+        ("grown a little", 0.1001, 0.0, 0.0),
+        ("grown", 0.4, 0.0, 0.0),
+        ("shrunk", 0.03, 0.0, 0.0),
+        ("moved", 0.1, 0.3, 0.0),
     ] {
-        let edited = town(r40, dx);
+        let edited = town(r40, dx, ground);
         let next = compile(&edited.root, 100.0);
         let q = SceneUpload::patched(&edited, &next, (&up, &prog)).expect("a patch");
         assert_eq!(q.shader.source, up.shader.source, "{what}: the same shader");

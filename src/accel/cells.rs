@@ -52,6 +52,10 @@ pub struct Cells {
     /// Per program cell, an upper bound on the scene's value at its centre (+inf in far
     /// cells): a value edit's `patch` proves with it that the edited object stays behind.
     pub upper: Vec<f64>,
+    /// Per program cell, how far a value edit may move node values with its program still
+    /// exact there (`prune::Shape::slack`, the least over the cell's chain of blocks; 0 in
+    /// far cells): `patch` keeps such cells.
+    pub slack: Vec<f64>,
     /// The distinct programs, with each node's index in the scene's program (in a rebuilt
     /// grid, the new ones only).
     pub programs: Vec<(Program, Vec<u32>)>,
@@ -102,8 +106,9 @@ pub struct Previous {
     /// Per cell its program's id, or [`FAR`]; and per far cell its bound.
     pub cell: Vec<u32>,
     pub far: Vec<f64>,
-    /// Per cell, `Cells::upper`.
+    /// Per cell, `Cells::upper` and `Cells::slack`.
     pub upper: Vec<f64>,
+    pub slack: Vec<f64>,
     /// The id of each program the caller still holds, by key.
     pub ids: HashMap<Key, u32>,
 }
@@ -114,6 +119,7 @@ struct Reuse<'a> {
     cell: &'a [u32],
     far: &'a [f64],
     upper: &'a [f64],
+    slack: &'a [f64],
     ids: &'a HashMap<Key, u32>,
     changed: &'a [bool],
 }
@@ -181,6 +187,7 @@ pub fn rebuild(
         cell: &prev.cell,
         far: &prev.far,
         upper: &prev.upper,
+        slack: &prev.slack,
         ids: &prev.ids,
         changed,
     };
@@ -221,6 +228,7 @@ fn grid(
         local: false,
         center_value: 0.0,
         origin: (0..prog.code.len() as u32).collect(),
+        slack: f64::INFINITY,
     };
     let (old, reuse) = match prev {
         Some((tree, r)) => (Some(tree), Some(r)),
@@ -261,6 +269,7 @@ fn grid(
     let mut cell = vec![0u32; n];
     let mut far = vec![0.0; n];
     let mut upper = vec![f64::INFINITY; n];
+    let mut slack = vec![0.0; n];
     let mut programs = Vec::new();
     let mut keys: Vec<Key> = Vec::new();
     let mut index: HashMap<Key, u32> = HashMap::new();
@@ -290,8 +299,9 @@ fn grid(
             cell[i as usize] = FAR;
             far[i as usize] = v;
         }
-        for (i, u) in part.upper {
+        for (i, u, s) in part.upper {
             upper[i as usize] = u;
+            slack[i as usize] = s;
         }
     }
     if !programs.iter().all(|(p, _)| fits(p)) {
@@ -305,6 +315,7 @@ fn grid(
         cell,
         far,
         upper,
+        slack,
         programs,
         keys,
         tree,
@@ -330,7 +341,8 @@ struct Part {
     cells: Vec<(u32, u32)>,
     kept: Vec<(u32, u32)>,
     far: Vec<(u32, f64)>,
-    upper: Vec<(u32, f64)>,
+    /// Program cells: (cell, `Cells::upper`, `Cells::slack`).
+    upper: Vec<(u32, f64, f64)>,
     programs: Vec<(Vec<u32>, Program, Vec<u32>)>,
     index: HashMap<Vec<u32>, u32>,
     pruned: usize,
@@ -425,6 +437,7 @@ impl Geometry {
     ) -> Node {
         let (center, ball) = self.block(at, size);
         let mut pruned = prune(&parent.prog, center, ball, false);
+        pruned.slack = pruned.slack.min(parent.slack);
         part.pruned += 1;
         let v = pruned.center_value;
         if far_from(v, ball) {
@@ -444,7 +457,7 @@ impl Geometry {
             part.upper
                 .extend(self.cells(at, size).map(|([x, y, z], i)| {
                     let c = self.center_of([x, y, z]);
-                    (i, v + (c - center).length())
+                    (i, v + (c - center).length(), pruned.slack)
                 }));
             // A program the grid before had is named, not copied.
             match unchanged.and_then(|r| r.ids.get(key.as_slice())) {
@@ -468,7 +481,10 @@ impl Geometry {
                             FAR => part.far.push((i, r.far[i as usize])),
                             id => {
                                 part.kept.push((i, id));
-                                part.upper.push((i, r.upper[i as usize]));
+                                // The slack below this block is as before; above it,
+                                // the least of before and now.
+                                let slack = r.slack[i as usize].min(pruned.slack);
+                                part.upper.push((i, r.upper[i as usize], slack));
                             }
                         }
                     }
@@ -538,35 +554,71 @@ const PATCH_BLOCK: u32 = 2;
 /// Cells a patch may prune again: past that, the grid's rebuild is the quicker way.
 pub const PATCH_MOST: usize = 2048;
 
-/// After a value edit (`changed`: per scene node) of the objects that hang from the root
-/// through hard unions only, the grid `prev` made exact for the new scene `prog` without
-/// pruning it again: a quick picture while the rebuild (`rebuild`) runs.
+/// After a value edit (`changed`: per scene node) of objects X that hang from the root
+/// through unions and smooth unions (the spine), the grid `prev` made exact for the new
+/// scene `prog` without pruning it again: a quick picture while the rebuild (`rebuild`)
+/// runs. The cells' programs read the edited parameters from the scene's table, so a cell
+/// whose program stays exact needs nothing new.
 ///
-/// Write f = min(X, R): X the edited objects (children of the union spine), R the rest.
-/// - A program cell whose program holds none of X has R there, and X_old >= R in its ball
-///   (the program is exact). If X_new's lower bound over the ball is at least the value's
-///   upper bound (`Previous::upper` plus the radius), f_new = R there: the program stays.
-/// - A far cell of bound v > 0 has f_old >= v - |p - c|, and R >= f_old, so f_new >= min(v,
-///   X_new(c)) - |p - c|: far still while that exceeds two balls. One of v < 0 stays where
-///   X_old lies above f_old in its ball (then R carries the solid and still does).
-/// - Every other cell (its program holds X, or X_new comes near) is pruned again from the
-///   new scene, through its block (`PATCH_BLOCK`), as `build` would.
+/// - A program cell stays where no node's value moves farther than its pruning's slack
+///   (`Previous::slack`, `prune::Shape::slack`), by the edit's bound (`shift::value_shift`).
+/// - On a spine of hard unions, f = min(X, R) with R the rest. A program cell whose program
+///   holds none of X has R there, and X_old >= R in its ball. If X_new's lower bound over
+///   the ball is at least the value's upper bound (`Previous::upper` plus the radius),
+///   f_new = R there: the program stays.
+/// - On a hard spine, an edit that only lowers one object X (a sphere or a box grown, a
+///   plane raised) keeps the programs that hold all of X: every threshold of pruning is
+///   nondecreasing in the others' values there, so every child dropped stays dropped.
+/// - A far cell of bound v has f_old(c) >= v (v > 0) or <= v (v < 0). The spine is
+///   nonexpansive, so f moves at the centre by at most d, the largest change of an object
+///   there: v - d and v + d bound it anew, and it stays far while that exceeds two balls.
+///   On a hard spine also min(v, X_new(c)) (R >= f_old) and X_new(c) (f_new <= X_new), and
+///   a cell of v < 0 where X_old lies above f_old in its ball keeps v (R carries the solid).
+/// - Every other cell is pruned again from the new scene, through its block
+///   (`PATCH_BLOCK`), as `build` would.
 ///
-/// `stale`: per program id of `prev`, whether its program holds a changed node. `None` where
-/// the edit is not of that form, the cube changes, or more than [`PATCH_MOST`] cells need
+/// `keys`: per program id of `prev`, its key (the scene nodes it holds). `None` where the
+/// edit is not of that form, the cube changes, or more than [`PATCH_MOST`] cells need
 /// pruning.
 pub fn patch(
     (prog, before): (&Program, &Program),
     prev: &Previous,
-    stale: &(dyn Fn(u32) -> bool + Sync),
+    keys: &[Key],
     changed: &[bool],
 ) -> Option<Patch> {
     let start = std::time::Instant::now();
-    let (bound, unbounded) = split_unbounded(prog)?;
+    let (bound, _) = split_unbounded(prog)?;
     if cube(bound) != (prev.center, prev.half) || changed.len() != prog.len() {
         return None;
     }
-    let objects = edited_objects(prog, changed, &unbounded)?;
+    let (objects, hard) = edited_objects(prog, changed)?;
+    // How far the edit moves any node's value, anywhere (`None`: unbounded).
+    let shifts: Option<Vec<_>> = (objects.iter())
+        .map(|&x| super::shift::value_shift(before, prog, x))
+        .collect();
+    let most = shifts
+        .as_ref()
+        .map(|s| s.iter().map(|s| s.most).fold(0.0, f64::max));
+    if !hard && most.is_none() {
+        return None;
+    }
+    let slack_holds = |i: usize| most.is_some_and(|d| d < prev.slack[i]);
+    // Per program: whether it holds a changed node, and whether it may stay for an edit
+    // that only lowers the one object it holds all of.
+    let ends = super::prune::subtree_ends(prog);
+    let lowers = hard && objects.len() == 1 && shifts.as_ref().is_some_and(|s| s[0].up == 0.0);
+    let programs: Vec<(bool, bool)> = (keys.par_iter())
+        .map(|key| {
+            let origin = key.iter().take_while(|&&o| o != u32::MAX);
+            let stale = origin.clone().any(|&o| changed[o as usize]);
+            let whole = lowers && {
+                let x = objects[0] as u32;
+                let held = origin.filter(|&&o| o >= x && o < ends[x as usize]).count();
+                held == (ends[x as usize] - x) as usize
+            };
+            (stale, whole)
+        })
+        .collect();
     let subs = |p: &Program| -> Vec<Program> {
         objects
             .iter()
@@ -583,33 +635,40 @@ pub fn patch(
         .map_init(
             || (evaluators(&subs), evaluators(&subs_before)),
             |(evs, evs_before), i| {
+                if prev.cell[i] != FAR && slack_holds(i) {
+                    return Ok(None);
+                }
                 let c = g.center_of(g.coords(i as u32));
-                let x_new = evs
-                    .iter_mut()
-                    .map(|e| e.eval(c))
-                    .fold(f64::INFINITY, f64::min);
+                let (mut x_new, mut x_old, mut moved) = (f64::INFINITY, f64::INFINITY, 0.0f64);
+                for (e, e_before) in evs.iter_mut().zip(evs_before.iter_mut()) {
+                    let (a, b) = (e.eval(c), e_before.eval(c));
+                    (x_new, x_old, moved) = (x_new.min(a), x_old.min(b), moved.max((a - b).abs()));
+                }
+                let v = prev.far[i];
+                let far = |w: f64| {
+                    if w.abs() > 2.0 * ball && w.signum() == v.signum() {
+                        Ok((w != v).then_some(w))
+                    } else {
+                        Err(())
+                    }
+                };
                 match prev.cell[i] {
-                    FAR if prev.far[i] > 0.0 => {
-                        let v = prev.far[i].min(x_new);
-                        if v > 2.0 * ball {
-                            Ok((v != prev.far[i]).then_some(v))
-                        } else {
-                            Err(())
-                        }
-                    }
-                    // Inside, where the old objects lie above the old value in the ball: the
-                    // rest made the solid, and still does.
-                    FAR => {
-                        let x_old = (evs_before.iter_mut())
-                            .map(|e| e.eval(c))
-                            .fold(f64::INFINITY, f64::min);
-                        if x_old - ball > prev.far[i] + ball {
-                            Ok(None)
-                        } else {
-                            Err(())
-                        }
-                    }
-                    id if stale(id) => Err(()),
+                    FAR if v > 0.0 => far(if hard {
+                        (v - moved).max(v.min(x_new))
+                    } else {
+                        v - moved
+                    }),
+                    // Inside; on a hard spine, where the old objects lie above the old value
+                    // in the ball, the rest made the solid, and still does.
+                    FAR if hard && x_old - ball > v + ball => Ok(None),
+                    FAR => far(if hard {
+                        (v + moved).min(x_new)
+                    } else {
+                        v + moved
+                    }),
+                    _ if !hard => Err(()),
+                    id if programs[id as usize].1 => Ok(None),
+                    id if programs[id as usize].0 => Err(()),
                     _ if x_new - ball >= prev.upper[i] + ball => Ok(None),
                     _ => Err(()),
                 }
@@ -677,17 +736,29 @@ fn evaluators(progs: &[Program]) -> Vec<crate::eval::Evaluator<'_>> {
 }
 
 /// The edited objects of `changed`: for each changed node, its ancestor that hangs from the
-/// root through hard unions only. `None` where the root is no union, a changed node lies on
-/// the union spine, an object is unbounded (`unbounded`: the root's unbounded children,
-/// outside the grid), reads a moved point, or has nodes whose bounds hold only on a domain.
-fn edited_objects(prog: &Program, changed: &[bool], unbounded: &[u32]) -> Option<Vec<usize>> {
+/// root through unions and smooth unions (the spine, nonexpansive), and whether the spine
+/// above them is of hard unions only. `None` where the root is no union, a changed node lies
+/// on the spine, an object reads a moved point, or has nodes whose bounds hold only on a
+/// domain.
+fn edited_objects(prog: &Program, changed: &[bool]) -> Option<(Vec<usize>, bool)> {
     let mut parent = vec![usize::MAX; prog.len()];
     for i in 0..prog.len() {
         for &k in prog.kids(i) {
             parent[k as usize] = i;
         }
     }
-    let union = |i: usize| matches!(*prog.code[i].op, Op::Union);
+    // Nonexpansive in their children's values, and pruned by `prune::thresholds`.
+    let union = |i: usize| match &*prog.code[i].op {
+        Op::Union => true,
+        Op::Blend {
+            op: crate::scene::BlendOp::Union,
+            mode: crate::scene::BlendMode::Polynomial | crate::scene::BlendMode::Exponential,
+            inv_lip,
+            ..
+        } => *inv_lip > 0.0 && *inv_lip <= 1.0,
+        _ => false,
+    };
+    let mut hard = true;
     let mut objects: Vec<usize> = Vec::new();
     for i in (0..prog.len()).filter(|&i| changed[i]) {
         let mut chain = vec![i];
@@ -698,6 +769,11 @@ fn edited_objects(prog: &Program, changed: &[bool], unbounded: &[u32]) -> Option
         }
         // From the root down, the first node that is not a union.
         let x = *chain.iter().rev().find(|&&j| !union(j))?;
+        hard &= chain
+            .iter()
+            .skip_while(|&&j| j != x)
+            .skip(1)
+            .all(|&j| matches!(*prog.code[j].op, Op::Union));
         if x == 0 || !objects.contains(&x) && objects.len() >= 8 {
             return None;
         }
@@ -707,11 +783,10 @@ fn edited_objects(prog: &Program, changed: &[bool], unbounded: &[u32]) -> Option
     }
     let ends = super::prune::subtree_ends(prog);
     let ok = |x: usize| {
-        !unbounded.contains(&(x as u32))
-            && prog.code[x].pt_in == prog.code[0].pt_in
+        prog.code[x].pt_in == prog.code[0].pt_in
             && (x..ends[x] as usize).all(|j| !prog.code[j].warned)
     };
-    objects.iter().all(|&x| ok(x)).then_some(objects)
+    objects.iter().all(|&x| ok(x)).then_some((objects, hard))
 }
 
 impl Geometry {
@@ -771,7 +846,8 @@ mod tests {
     use crate::eval::Evaluator;
 
     /// A ground plane and a 7x7 block of boxes and spheres on it; `edit` changes object 24
-    /// (the middle one): 0 none, 1 grow it, 2 shrink it, 3 move it by half a spacing.
+    /// (the middle one): 0 none, 1 grow it, 2 shrink it, 3 move it by half a spacing; or the
+    /// plane: 4 raise it by 0.03, 5 lower it by 0.002.
     fn town(edit: usize) -> Program {
         let mut kids = Vec::new();
         for i in 0..49 {
@@ -795,86 +871,164 @@ mod tests {
                 x + dx
             ));
         }
+        let ground = [0.0, 0.0, 0.0, 0.0, 0.03, -0.002][edit];
         let doc = format!(
             r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 2, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}},
-            "root": {{"type": "union", "children": [{{"type": "plane", "normal": [0, 1, 0], "offset": 0}},
+            "root": {{"type": "union", "children": [{{"type": "plane", "normal": [0, 1, 0], "offset": {ground}}},
             {{"type": "union", "children": [{}]}}]}}}}"#,
             kids.join(", ")
         );
-        let scene = crate::scene::from_json_str(&doc, "town").expect("scene");
+        program(&doc)
+    }
+
+    fn program(doc: &str) -> Program {
+        let scene = crate::scene::from_json_str(doc, "cells").expect("scene");
         compile(&scene.root, scene.render.max_distance())
     }
 
-    #[test]
-    fn a_patched_grid_is_exact_for_the_edited_scene() {
-        let before = town(0);
-        let (bound, _) = split_unbounded(&before).expect("bounded");
-        let c = build(&before, bound, None, |_| true).expect("grid");
+    /// A left-deep chain of 60 polynomial smooth unions of spheres along a walk (the
+    /// molecule's structure); sphere 30's radius times `grow`, the sphere moved by `dx`.
+    fn chain(grow: f64, dx: f64) -> Program {
+        let mut rng = crate::util::SplitMix64::new(3);
+        let mut p = DVec3::ZERO;
+        let mut node = String::new();
+        for i in 0..60 {
+            p += DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.12;
+            let (r, x) = if i == 30 {
+                (0.05 * grow, p.x + dx)
+            } else {
+                (0.05, p.x)
+            };
+            let sphere = format!(
+                r#"{{"type": "transform", "translate": [{x}, {}, {}], "child": {{"type": "sphere", "radius": {r}}}}}"#,
+                p.y, p.z
+            );
+            node = if i == 0 {
+                sphere
+            } else {
+                format!(
+                    r#"{{"type": "blend", "mode": "polynomial", "op": "union", "radius": 0.03, "children": [{node}, {sphere}]}}"#
+                )
+            };
+        }
+        program(&format!(
+            r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 2, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {node}}}"#
+        ))
+    }
+
+    /// The grid of `before` patched for `after`: at 3 random points in each cell, a program
+    /// cell gives the new scene's value within 1e-9, a far cell a distance bound that is
+    /// never a hit. Returns the cells pruned again (`None`: no patch).
+    fn check_patch(before: &Program, after: &Program, what: &str) -> Option<usize> {
+        let (bound, _) = split_unbounded(before).expect("bounded");
+        let c = build(before, bound, None, |_| true).expect("grid");
         let prev = Previous {
             center: c.center,
             half: c.half,
             cell: c.cell.clone(),
             far: c.far.clone(),
             upper: c.upper.clone(),
+            slack: c.slack.clone(),
             ids: HashMap::new(),
         };
         let g = Geometry::of(c.center, c.half);
         let half_diag = 0.5 * g.cell_side * 3f64.sqrt();
-        for edit in 1..=3 {
-            let prog = town(edit);
-            let changed: Vec<bool> = (before.code.iter().zip(&prog.code))
-                .map(|(a, b)| a.op != b.op)
-                .collect();
-            assert_eq!(
-                changed.iter().filter(|&&x| x).count(),
-                1 + (edit != 3) as usize
-            );
-            let stale = |id: u32| c.keys[id as usize].iter().any(|&o| changed[o as usize]);
-            let p = patch((&prog, &before), &prev, &stale, &changed).expect("a patch");
-            assert!(
-                p.pruned > 0 && p.pruned < 2000,
-                "{edit}: {} cells",
-                p.pruned
-            );
-            // The patched grid: per cell, a program (old or new) or a far bound.
-            let mut cell: Vec<Result<&Program, f64>> = (0..c.cell.len())
-                .map(|i| match c.cell[i] {
-                    FAR => Err(c.far[i]),
-                    id => Ok(&c.programs[id as usize].0),
-                })
-                .collect();
-            for &(i, id) in &p.cells {
-                cell[i as usize] = Ok(&p.programs[id as usize].0);
-            }
-            for &(i, v) in &p.far {
-                cell[i as usize] = Err(v);
-            }
-            let mut full = Evaluator::new(&prog);
-            let mut rng = crate::util::SplitMix64::new(edit as u64);
-            for (i, entry) in cell.iter().enumerate() {
-                let s = c.side as usize;
-                let centre = g.center_of([(i % s) as u32, (i / s % s) as u32, (i / s / s) as u32]);
-                for _ in 0..3 {
-                    let off = DVec3::new(rng.unit(), rng.unit(), rng.unit());
-                    let q = centre + (off - 0.5) * g.cell_side;
-                    let f = full.eval(q);
-                    match entry {
-                        Ok(cp) => {
-                            let v = Evaluator::new(cp).eval(q);
-                            assert!((v - f).abs() < 1e-9, "{edit}: cell {i}: {v} != {f}");
-                        }
-                        Err(v) => {
-                            // Never a hit, and a bound of the distance (Lipschitz 1).
-                            let d = (q - centre).length();
-                            assert!(v.abs() > half_diag, "{edit}: cell {i}: far {v}");
-                            assert!(
-                                f * v.signum() >= v.abs() - d - 1e-9,
-                                "{edit}: cell {i}: {f} against far {v}"
-                            );
-                        }
+        let changed: Vec<bool> = (before.code.iter().zip(&after.code))
+            .map(|(a, b)| a.op != b.op)
+            .collect();
+        let p = patch((after, before), &prev, &c.keys, &changed)?;
+        // The patched grid: per cell, a program (old or new) or a far bound. A kept program
+        // reads the new scene's parameters, as the grid's programs read the scene's table.
+        let ends = super::super::prune::subtree_ends(after);
+        let kept: Vec<Program> = (c.programs.iter())
+            .map(|(_, origin)| super::super::prune::restrict(after, &ends, origin))
+            .collect();
+        let mut cell: Vec<Result<&Program, f64>> = (0..c.cell.len())
+            .map(|i| match c.cell[i] {
+                FAR => Err(c.far[i]),
+                id => Ok(&kept[id as usize]),
+            })
+            .collect();
+        for &(i, id) in &p.cells {
+            cell[i as usize] = Ok(&p.programs[id as usize].0);
+        }
+        for &(i, v) in &p.far {
+            cell[i as usize] = Err(v);
+        }
+        let mut full = Evaluator::new(after);
+        let mut rng = crate::util::SplitMix64::new(what.len() as u64);
+        for (i, entry) in cell.iter().enumerate() {
+            let centre = g.center_of(g.coords(i as u32));
+            for _ in 0..3 {
+                let off = DVec3::new(rng.unit(), rng.unit(), rng.unit());
+                let q = centre + (off - 0.5) * g.cell_side;
+                let f = full.eval(q);
+                match entry {
+                    Ok(cp) => {
+                        let v = Evaluator::new(cp).eval(q);
+                        assert!((v - f).abs() < 1e-9, "{what}: cell {i}: {v} != {f}");
+                    }
+                    Err(v) => {
+                        // Never a hit, and a bound of the distance (Lipschitz 1).
+                        let d = (q - centre).length();
+                        assert!(v.abs() > half_diag, "{what}: cell {i}: far {v}");
+                        assert!(
+                            f * v.signum() >= v.abs() - d - 1e-9,
+                            "{what}: cell {i}: {f} against far {v}"
+                        );
                     }
                 }
             }
         }
+        Some(p.pruned)
+    }
+
+    #[test]
+    fn a_patched_grid_is_exact_for_the_edited_scene() {
+        let before = town(0);
+        for edit in 1..=5 {
+            let pruned = check_patch(&before, &town(edit), &format!("town {edit}"));
+            let pruned = pruned.unwrap_or_else(|| panic!("{edit}: no patch"));
+            // Only an edit that lowers the plane's values keeps every cell near it.
+            assert_eq!(
+                pruned == 0,
+                edit == 4,
+                "{edit}: {pruned} cells pruned again"
+            );
+        }
+    }
+
+    /// On a chain of smooth unions, a sphere's edit within the cells' slack keeps them, and
+    /// the patch is exact either way.
+    #[test]
+    fn a_patched_chain_of_smooth_unions_is_exact() {
+        let before = chain(1.0, 0.0);
+        let (bound, _) = split_unbounded(&before).expect("bounded");
+        let c = build(&before, bound, None, |_| true).expect("grid");
+        let slack: Vec<f64> = (0..c.cell.len())
+            .filter(|&i| c.cell[i] != FAR)
+            .map(|i| c.slack[i])
+            .collect();
+        let least = slack.iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(least > 0.0, "no slack");
+        // Within every cell's slack: nothing pruned again.
+        let tiny = 1.0 + 0.5 * least / 0.05;
+        assert_eq!(check_patch(&before, &chain(tiny, 0.0), "tiny"), Some(0));
+        // Larger: some cells pruned again, and still exact (or no patch).
+        let mut patched = 0;
+        for (grow, dx) in [
+            (1.002, 0.0),
+            (0.99, 0.0),
+            (1.3, 0.0),
+            (1.0, 0.05),
+            (1.0, 0.3),
+        ] {
+            let what = format!("grow {grow}, move {dx}");
+            if let Some(pruned) = check_patch(&before, &chain(grow, dx), &what) {
+                assert!(pruned > 0, "{what}");
+                patched += 1;
+            }
+        }
+        assert!(patched >= 2, "{patched} patches");
     }
 }

@@ -11,6 +11,7 @@ pub mod grid;
 pub mod hierarchy;
 pub mod objects;
 pub mod prune;
+pub mod shift;
 
 use crate::compile::{Op, Program};
 use std::fmt;

@@ -32,6 +32,9 @@ pub struct Pruned {
     pub center_value: f64,
     /// Per node of `prog`, its index in the program pruned from.
     pub origin: Vec<u32>,
+    /// How far node values may move with the program still exact in the ball
+    /// (`Shape::slack`); a grid's blocks hold the least over their chain of parents.
+    pub slack: f64,
 }
 
 impl Pruned {
@@ -217,6 +220,13 @@ pub struct Shape {
     pub local: bool,
     /// The root's value at the ball's centre.
     pub center_value: f64,
+    /// A value edit that moves no node's value by more than this anywhere (and leaves the
+    /// tree and the union-like nodes' ops as they are) leaves the pruned program exact in
+    /// the ball: every dropped child stays above its threshold, every threshold moves at
+    /// most its sensitivity times as far (`kid_sensitivity`), and no condition that lowered
+    /// one fails. 0 where it cannot say (soft objects that lost keys, intersections and
+    /// differences that dropped children).
+    pub slack: f64,
 }
 
 impl Shape {
@@ -285,6 +295,7 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
         local: shape.local,
         center_value: shape.center_value,
         origin: shape.origin,
+        slack: shape.slack,
     }
 }
 
@@ -348,6 +359,7 @@ pub fn prune_valued(
             soft: Vec::new(),
             local: false,
             center_value: vals[0],
+            slack: f64::INFINITY,
         },
         kept: vec![(0, 0); n],
         kept_flat: Vec::new(),
@@ -359,6 +371,9 @@ pub fn prune_valued(
     // below t[i]; a child whose interval lies above its threshold is replaced by +inf, which
     // every union-like operation ignores.
     let mut t = vec![f64::INFINITY; n];
+    // Per node, how far its threshold moves per unit that node values move (`slack`).
+    let mut g = vec![0.0f64; n];
+    let mut slack = f64::INFINITY;
     // Only nodes under kept children are visited: a pruned subtree costs nothing more.
     let mut live = vec![false; n];
     live[0] = true;
@@ -367,19 +382,35 @@ pub fn prune_valued(
             continue;
         }
         let kids = prog.kids(i);
-        let union_like = thresholds(&prog.code[i].op, kids, (t[i], &iv), &mut t, &mut scratch);
+        let op = &prog.code[i].op;
+        let (union_like, taken) = thresholds(op, kids, (t[i], &iv), &mut t, &mut scratch);
+        let gk = kid_sensitivity(op, g[i]);
+        for &k in kids {
+            g[k as usize] = gk;
+        }
+        // A child's bound moves one unit, its threshold `gk`.
+        slack = slack.min(taken / (1.0 + gk));
         if kids.len() > 1 {
             let start = b.kept_flat.len();
             if union_like {
-                let relevant = kids.iter().filter(|&&k| iv(k as usize).lo <= t[k as usize]);
-                b.kept_flat.extend(relevant);
+                for &k in kids {
+                    let lo = iv(k as usize).lo;
+                    if lo <= t[k as usize] {
+                        b.kept_flat.push(k);
+                    } else {
+                        slack = slack.min((lo - t[k as usize]) / (1.0 + gk));
+                    }
+                }
                 if b.kept_flat.len() == start {
                     // Irrelevant everywhere in the ball: any one child is as good.
                     b.kept_flat.push(kids[0]);
                 }
             } else {
-                b.kept_flat
-                    .extend(keep_children(&prog.code[i].op, kids, &iv));
+                let kept = keep_children(op, kids, &iv);
+                if kept.len() < kids.len() {
+                    slack = 0.0;
+                }
+                b.kept_flat.extend(kept);
             }
             b.kept[i] = (start as u32, b.kept_flat.len() as u32);
             for &k in &b.kept_flat[start..] {
@@ -394,11 +425,27 @@ pub fn prune_valued(
             let q = point(prog.code[i].pt_in);
             if let Some(op) = prune_keys(&prog.code[i].op, q, m[i] * radius, local && spine[i]) {
                 b.soft.push((i, op));
+                slack = 0.0;
             }
         }
     }
     b.build(0);
+    b.out.slack = slack;
     b.out
+}
+
+/// How far the children's thresholds (`thresholds`) move per unit that node values move,
+/// given that node `op`'s moves `gi` per unit: a union-like node's children take the least
+/// of its threshold (over its scale) and bounds of siblings' values (which move at most one
+/// unit); a similarity's, its threshold over the scale; an offset's or a translation's, its
+/// own. Other nodes set none (their children keep +inf).
+fn kid_sensitivity(op: &Op, gi: f64) -> f64 {
+    match op {
+        Op::Union => gi.max(1.0),
+        Op::Blend { inv_lip, .. } if *inv_lip > 0.0 => (gi / inv_lip).max(1.0),
+        Op::Transform { s, .. } => gi / s,
+        _ => gi,
+    }
 }
 
 /// Sets the children's relevance thresholds from node `i`'s (`ti`); true where the node is
@@ -411,13 +458,17 @@ pub fn prune_valued(
 /// N >= smin(a, a - R) = a - R), or T_N itself where b >= T_N + R or b >= a + R in the
 /// whole ball (there N = a exactly). Each argument holds pointwise, so the least applies. A
 /// hard union is the case R = 0.
+///
+/// Also returns the least slack of the conditions that lowered a threshold (how far their
+/// sides may move before one fails; +inf if none did): a value edit must keep them, or the
+/// thresholds below would jump (`Shape::slack`).
 fn thresholds(
     op: &Op,
     kids: &[u32],
     (ti, iv): (f64, &impl Fn(usize) -> Iv),
     t: &mut [f64],
     min_hi_before: &mut Vec<f64>,
-) -> bool {
+) -> (bool, f64) {
     let (reach, scale) = match op {
         Op::Union => (0.0, 1.0),
         Op::Blend {
@@ -429,17 +480,17 @@ fn thresholds(
         } if *inv_lip > 0.0 => (blend_reach(*mode, *r), *inv_lip),
         Op::Transform { s, .. } => {
             set_all(kids, ti / s, t);
-            return false;
+            return (false, f64::INFINITY);
         }
         Op::Translate { .. } | Op::Mirror { .. } => {
             set_all(kids, ti, t);
-            return false;
+            return (false, f64::INFINITY);
         }
         Op::Offset { d } => {
             set_all(kids, ti + d, t);
-            return false;
+            return (false, f64::INFINITY);
         }
-        _ => return false,
+        _ => return (false, f64::INFINITY),
     };
     let tn = ti / scale;
     if matches!(op, Op::Union) {
@@ -457,11 +508,12 @@ fn thresholds(
             let other = if j == arg { h2 } else { h1 };
             t[k as usize] = tn.min(other);
         }
-        return true;
+        return (true, f64::INFINITY);
     }
     // A left fold acc_k = smin(acc_{k-1}, c_k); acc_0 = c_0, acc_{n-1} = N / scale.
     let far = reach;
     let mut t_acc = tn;
+    let mut taken = f64::INFINITY;
     min_hi_before.clear();
     let mut m = f64::INFINITY;
     for &k in kids {
@@ -473,21 +525,23 @@ fn thresholds(
         let first = iv(kids[0] as usize);
         let mut tc = (min_hi_before[j] + reach).min(t_acc + far);
         // acc_{j-1} >= c + R on the whole ball: acc_j = c exactly.
-        if j == 1 && (first.lo >= t_acc + far || first.lo >= c.hi + reach) {
-            tc = tc.min(t_acc);
+        if j == 1 && (first.lo >= t_acc + far || first.lo >= c.hi + reach) && t_acc < tc {
+            tc = t_acc;
+            taken = taken.min((first.lo - t_acc - far).max(first.lo - c.hi - reach));
         }
         t[kids[j] as usize] = tc;
         let mut next = (c.hi + reach).min(t_acc + far);
         // c >= acc_{j-1} + R on the whole ball (acc_{j-1} <= the least upper bound before
         // it): acc_j = acc_{j-1} exactly, so its threshold passes through unchanged. Without
         // this a chain of blends raised the threshold by R per level (the molecule).
-        if c.lo >= t_acc + far || c.lo >= min_hi_before[j] + reach {
-            next = next.min(t_acc);
+        if (c.lo >= t_acc + far || c.lo >= min_hi_before[j] + reach) && t_acc < next {
+            next = t_acc;
+            taken = taken.min((c.lo - t_acc - far).max(c.lo - min_hi_before[j] - reach));
         }
         t_acc = next;
     }
     t[kids[0] as usize] = t_acc;
-    true
+    (true, taken)
 }
 
 fn set_all(kids: &[u32], v: f64, t: &mut [f64]) {

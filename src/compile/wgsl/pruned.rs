@@ -65,10 +65,6 @@ pub fn patch(
     use rayon::prelude::*;
     let start = std::time::Instant::now();
     let changed = changed_nodes(before_prog, prog)?;
-    let stale: Vec<bool> = (snap.keys.par_iter())
-        .map(|key| origin(key).any(|o| changed[o as usize]))
-        .collect();
-    let is_stale = |id: u32| stale[id as usize];
     let n = snap.prev.cell.len();
     let table = GRID_HEADER + 2 * n;
     // The cells beside the buffer: its copy with the scene's parameters, and the case
@@ -83,7 +79,7 @@ pub fn patch(
             }
             (looped::switches(prog), offsets, fits.then_some(out))
         },
-        || cells::patch((prog, before_prog), &snap.prev, &is_stale, &changed),
+        || cells::patch((prog, before_prog), &snap.prev, &snap.keys, &changed),
     );
     let (mut out, p) = (out?, p?);
     if sw.fingerprint() != snap.switches {
@@ -181,6 +177,7 @@ impl Layout {
                 cell: p.cell.clone(),
                 far: p.far.clone(),
                 upper: p.upper.clone(),
+                slack: p.slack.clone(),
                 ids: HashMap::new(),
             },
             keys: self.slots.iter().map(|s| s.key.clone()).collect(),
@@ -462,6 +459,7 @@ fn write(prog: &Program, cells: Cells, before: Option<(&[f32], Layout)>) -> Opti
             cell: cell_slots,
             far: cells.far,
             upper: cells.upper,
+            slack: cells.slack,
             ids,
         },
         tree: Some(cells.tree),
