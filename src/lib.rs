@@ -15,6 +15,7 @@ pub mod export;
 pub mod gpu;
 mod kinds;
 pub mod linalg;
+pub mod mesh;
 pub mod scene;
 pub mod stress;
 pub mod trace;

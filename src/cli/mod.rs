@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod gpu_render;
+mod mesh;
 mod render;
 mod stress;
 use std::path::{Path, PathBuf};
@@ -48,6 +49,9 @@ enum Command {
     /// Measure run time against error: each scene under each acceleration, epsilon and step
     /// limit, CPU and GPU, against a converged reference; Hart's Table 2 with --table2.
     Bench(BenchArgs),
+    /// Export the scene's solid as a closed, manifold triangle mesh (STL, OBJ or PLY with
+    /// vertex colours), every vertex within the tolerance of the surface.
+    Mesh(MeshArgs),
     /// Validate a scene and print each node's Lipschitz bound and exactness.
     Check {
         /// Scene file (JSON).
@@ -151,6 +155,27 @@ struct GpuRenderArgs {
 }
 
 #[derive(clap::Args, Debug)]
+struct MeshArgs {
+    /// Scene file (JSON, or a PNG zeno exported).
+    scene: PathBuf,
+    /// Output mesh: .stl, .obj or .ply (by extension).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// The largest |f| at a vertex, in scene units [default: the cell side / 64].
+    #[arg(long)]
+    tolerance: Option<f64>,
+    /// Cells per side of the bounding cube [default: 128].
+    #[arg(long)]
+    resolution: Option<u32>,
+    /// At most this many triangles: the resolution is halved until the mesh fits.
+    #[arg(long)]
+    max_triangles: Option<usize>,
+    /// Also write the report as JSON.
+    #[arg(long)]
+    report: Option<PathBuf>,
+}
+
+#[derive(clap::Args, Debug)]
 struct BenchArgs {
     /// Scene files; every built-in asset scene when omitted (and --table2 is not given).
     scenes: Vec<PathBuf>,
@@ -228,6 +253,7 @@ fn run_command(c: Command) -> Result<(), Failure> {
         Command::Render(args) => render::run(&args),
         Command::GpuRender(args) => crate::cli::gpu_render::run(&args),
         Command::Check { scene } => cmd_check(&scene),
+        Command::Mesh(args) => mesh::run(&args),
         Command::Bench(args) => bench::run(&args),
         Command::Stress { json, quick } => stress::run(json.as_deref(), quick),
         Command::Edit { scene } => run_editor(Some(scene)),

@@ -1,0 +1,82 @@
+//! `zeno mesh`: the scene's solid as a closed, manifold triangle mesh, and its report.
+
+use super::{Failure, MeshArgs, bad_input, check_output, load_scene};
+use crate::mesh::{self, MAX_RESOLUTION, MeshError, Options, write::Format};
+
+pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
+    let scene = load_scene(Some(&a.scene))?;
+    let format = Format::of(&a.output)
+        .map_err(|e| bad_input(format!("{}: --output: {e}", a.output.display())))?;
+    check_output(&a.output, "--output")?;
+    if let Some(p) = &a.report {
+        check_output(p, "--report")?;
+    }
+    let resolution = a.resolution.unwrap_or(128);
+    if !(2..=MAX_RESOLUTION).contains(&resolution) {
+        return Err(bad_input(format!(
+            "--resolution: must be in [2, {MAX_RESOLUTION}] (got {resolution})"
+        )));
+    }
+    if let Some(t) = a.tolerance
+        && !(t > 0.0 && t.is_finite())
+    {
+        return Err(bad_input(format!("--tolerance: must be > 0 (got {t})")));
+    }
+    if a.max_triangles == Some(0) {
+        return Err(bad_input("--max-triangles: must be >= 1"));
+    }
+    let prog = crate::compile::compile(&scene.root, scene.render.max_distance());
+    let mut res = resolution;
+    let (m, report) = loop {
+        // The default tolerance follows the cell side.
+        let bound = prog.nodes[0].info.bound.map_or(1.0, |b| b.radius);
+        let tolerance = a
+            .tolerance
+            .unwrap_or(2.0 * bound / (res as f64 - 2.0).max(1.0) / 64.0);
+        let got = mesh::mesh(
+            &prog,
+            Options {
+                resolution: res,
+                tolerance,
+            },
+        );
+        let (m, report) = got.map_err(|MeshError::Unbounded| {
+            bad_input(format!(
+                "{}: root: the solid is unbounded (a plane or an infinite shape reaches to \
+                 infinity); a mesh needs a bounded solid",
+                a.scene.display()
+            ))
+        })?;
+        match a.max_triangles {
+            Some(most) if report.triangles > most && res > 2 => res = (res / 2).max(2),
+            _ => break (m, report),
+        }
+    };
+    if let Some(most) = a.max_triangles
+        && report.triangles > most
+    {
+        return Err(Failure {
+            code: 1,
+            message: format!(
+                "mesh: {} triangles at the coarsest resolution, over --max-triangles {most}",
+                report.triangles
+            ),
+        });
+    }
+    let bytes = mesh::write::bytes(&m, format);
+    let mut staged = crate::export::atomic::Staged::default();
+    let write = |e: std::io::Error, p: &std::path::Path| Failure {
+        code: 1,
+        message: format!("{}: cannot write: {e}", p.display()),
+    };
+    staged
+        .stage(&a.output, &bytes)
+        .map_err(|e| write(e, &a.output))?;
+    if let Some(p) = &a.report {
+        let text = serde_json::to_string_pretty(&report.json()).unwrap_or_default();
+        staged.stage(p, text.as_bytes()).map_err(|e| write(e, p))?;
+    }
+    staged.commit().map_err(|e| write(e, &a.output))?;
+    println!("{}: {}", a.output.display(), report.text());
+    Ok(())
+}

@@ -1,0 +1,158 @@
+//! Mesh export: a closed, manifold triangle mesh of a scene's solid whose vertices lie within
+//! a tolerance of its surface, with per-node colours, checked and reported.
+//!
+//! - `tets`: marching tetrahedra over a grid whose empty and full blocks the Lipschitz bound
+//!   proves and skips (`accel::prune` per block).
+//! - `check`: closedness, manifoldness, orientation, degenerate triangles, volume, genus.
+//! - `write`: STL, OBJ and PLY.
+
+pub mod check;
+pub mod tets;
+pub mod write;
+
+use crate::compile::Program;
+use glam::DVec3;
+
+/// A triangle mesh, triangles ordered outward, a colour per vertex.
+pub struct Mesh {
+    pub vertices: Vec<DVec3>,
+    pub colors: Vec<DVec3>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// What to mesh at: cells per side of the bounding cube, and the largest |f| at a vertex.
+#[derive(Copy, Clone, Debug)]
+pub struct Options {
+    pub resolution: u32,
+    pub tolerance: f64,
+}
+
+/// The most cells per side (vertex keys hold 21 bits per axis).
+pub const MAX_RESOLUTION: u32 = 4096;
+
+/// What a mesh is and what it took (printed, and as JSON with `--report`).
+#[derive(Clone, Debug)]
+pub struct Report {
+    pub triangles: usize,
+    pub vertices: usize,
+    pub checks: check::Checks,
+    /// The largest |f| at a vertex (f64, each vertex by its block's pruned program, which is
+    /// the scene's there).
+    pub max_abs_f: f64,
+    pub resolution: u32,
+    pub tolerance: f64,
+    /// Blocks meshed, and blocks the bound proved empty or full.
+    pub blocks: usize,
+    pub blocks_skipped: usize,
+    pub seconds: f64,
+    /// The process's peak resident memory, in MB (Linux; 0 elsewhere).
+    pub peak_mb: f64,
+}
+
+impl Report {
+    pub fn json(&self) -> serde_json::Value {
+        let c = &self.checks;
+        serde_json::json!({
+            "triangles": self.triangles,
+            "vertices": self.vertices,
+            "closed": c.closed,
+            "manifold": c.manifold,
+            "oriented": c.oriented,
+            "least_area_ratio": c.least_area_ratio,
+            "max_abs_f": self.max_abs_f,
+            "volume": c.volume,
+            "components": c.components,
+            "genus": c.genus,
+            "resolution": self.resolution,
+            "tolerance": self.tolerance,
+            "blocks": self.blocks,
+            "blocks_skipped": self.blocks_skipped,
+            "seconds": self.seconds,
+            "peak_mb": self.peak_mb,
+        })
+    }
+
+    pub fn text(&self) -> String {
+        let c = &self.checks;
+        format!(
+            "{} triangles, {} vertices; closed {}, manifold {}, oriented {}; largest |f| at a \
+             vertex {:.3e} (tolerance {:.3e}); volume {:.6}; {} component(s), genus {}; \
+             {} cells per side, {} blocks meshed, {} proved empty or full; {:.2} s, peak {:.0} MB",
+            self.triangles,
+            self.vertices,
+            c.closed,
+            c.manifold,
+            c.oriented,
+            self.max_abs_f,
+            self.tolerance,
+            c.volume,
+            c.components,
+            c.genus,
+            self.resolution,
+            self.blocks,
+            self.blocks_skipped,
+            self.seconds,
+            self.peak_mb
+        )
+    }
+}
+
+/// Why a scene has no mesh.
+#[derive(Debug, PartialEq)]
+pub enum MeshError {
+    /// The solid reaches to infinity (a plane, an infinite cylinder...).
+    Unbounded,
+}
+
+/// The mesh of `prog`'s solid.
+pub fn mesh(prog: &Program, opts: Options) -> Result<(Mesh, Report), MeshError> {
+    let start = std::time::Instant::now();
+    let bound = prog.nodes[0]
+        .info
+        .bound
+        .filter(|b| b.radius.is_finite())
+        .ok_or(MeshError::Unbounded)?;
+    // A cube around the bounding sphere with a cell to spare on each side, so that the
+    // surface lies strictly inside the grid (its faces are outside the solid).
+    let n = opts.resolution.clamp(2, MAX_RESOLUTION);
+    let r = bound.radius.max(1e-9);
+    let h = 2.0 * r / (n as f64 - 2.0);
+    let grid = tets::Grid {
+        min: bound.center - DVec3::splat(r + h),
+        h,
+        n: n.next_power_of_two(),
+    };
+    let s = tets::extract(prog, grid, opts.tolerance);
+    let mesh = Mesh {
+        vertices: s.vertices,
+        colors: s.colors,
+        triangles: s.triangles,
+    };
+    let checks = check::check(&mesh.vertices, &mesh.triangles);
+    let max_abs_f = s.max_abs_f;
+    let report = Report {
+        triangles: mesh.triangles.len(),
+        vertices: mesh.vertices.len(),
+        checks,
+        max_abs_f,
+        resolution: n,
+        tolerance: opts.tolerance,
+        blocks: s.blocks,
+        blocks_skipped: s.skipped,
+        seconds: start.elapsed().as_secs_f64(),
+        peak_mb: peak_mb(),
+    };
+    Ok((mesh, report))
+}
+
+/// Peak resident memory of this process in MB (`VmHWM`), 0 where unknown.
+fn peak_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+            let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+            Some(kb / 1024.0)
+        })
+        .unwrap_or(0.0)
+}

@@ -1,0 +1,324 @@
+//! Marching tetrahedra over a sparse grid: the surface's triangles, closed and manifold by
+//! construction.
+//!
+//! - **Sparse.** Blocks of `BLOCK`³ cells are found top-down, each with the program pruned
+//!   for its ball (`accel::prune`). A block whose centre value exceeds its ball's radius has
+//!   no surface in it (Lipschitz 1), nor on its faces, and is never split.
+//! - **Consistent.** Every grid corner is evaluated once (the first block in order that holds
+//!   it), so neighbouring cells see the same signs. Each cell is split into the six Kuhn
+//!   tetrahedra around its main diagonal, which triangulate shared faces alike.
+//! - **Closed and manifold.** The triangles are the zero set of the piecewise-linear field
+//!   of the signs (a value of exactly 0 counts as outside), whose level set is a closed
+//!   2-manifold inside the grid. Vertices lie strictly inside their grid edges, so no
+//!   triangle is degenerate, and each triangle stays inside its tetrahedron, so no two cross.
+//! - **On the surface.** Each vertex is placed on its edge by bisection of the scene's f64
+//!   value until |f| <= T/2, then kept at least a fraction of the edge from its ends (at
+//!   most T/2 more): |f(v)| <= T.
+//! - **Oriented.** Each triangle is ordered by its tetrahedron's orientation so that its
+//!   normal points out of the solid.
+
+use crate::accel::prune::prune;
+use crate::compile::Program;
+use crate::eval::Evaluator;
+use glam::DVec3;
+use rayon::prelude::*;
+use std::collections::HashMap;
+
+/// Cells per block side: one pruned program per block.
+const BLOCK: u32 = 4;
+
+/// Blocks near the surface: (first cell, the program pruned for the block's ball).
+type Blocks = Vec<([u32; 3], Program)>;
+
+/// The grid: `n` cells per side of `h` from `min`.
+#[derive(Copy, Clone, Debug)]
+pub struct Grid {
+    pub min: DVec3,
+    pub h: f64,
+    pub n: u32,
+}
+
+impl Grid {
+    fn point(&self, c: [u32; 3]) -> DVec3 {
+        self.min + DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * self.h
+    }
+
+    /// A corner's key: its coordinates packed (n <= 2^20).
+    fn key(c: [u32; 3]) -> u64 {
+        (c[0] as u64) | (c[1] as u64) << 21 | (c[2] as u64) << 42
+    }
+
+    fn corner(k: u64) -> [u32; 3] {
+        let m = (1u64 << 21) - 1;
+        [(k & m) as u32, (k >> 21 & m) as u32, (k >> 42 & m) as u32]
+    }
+}
+
+/// The extracted surface: vertices, triangles (outward), and each vertex's colour.
+pub struct Surface {
+    pub vertices: Vec<DVec3>,
+    pub colors: Vec<DVec3>,
+    pub triangles: Vec<[u32; 3]>,
+    /// The largest |f| at a vertex (the block's program is the scene's in its ball).
+    pub max_abs_f: f64,
+    /// Blocks that held surface, and blocks proved empty or full.
+    pub blocks: usize,
+    pub skipped: usize,
+}
+
+/// The surface of `prog` inside `grid` (which must hold the solid with room to spare),
+/// vertices within `tol` of the zero set.
+pub fn extract(prog: &Program, grid: Grid, tol: f64) -> Surface {
+    // Blocks near the surface, with their programs, in order.
+    let mut blocks = Vec::new();
+    let mut skipped = 0;
+    find_blocks(prog, grid, ([0; 3], grid.n), (&mut blocks, &mut skipped));
+    blocks.sort_by_key(|(at, _)| Grid::key(*at));
+    // Corner values: every block's lattice, the first block's value kept.
+    let lattices: Vec<Vec<(u64, f64)>> = (blocks.par_iter())
+        .map(|(at, p)| {
+            let mut ev = Evaluator::new(p);
+            let mut out = Vec::with_capacity(((BLOCK + 1) as usize).pow(3));
+            for z in 0..=BLOCK {
+                for y in 0..=BLOCK {
+                    for x in 0..=BLOCK {
+                        let c = [at[0] + x, at[1] + y, at[2] + z];
+                        out.push((Grid::key(c), ev.eval(grid.point(c))));
+                    }
+                }
+            }
+            out
+        })
+        .collect();
+    let mut value: HashMap<u64, f64> = HashMap::new();
+    for l in &lattices {
+        for &(k, v) in l {
+            value.entry(k).or_insert(v);
+        }
+    }
+    drop(lattices);
+    // Triangles per block, as edges (pairs of corner keys, inside first).
+    let per_block: Vec<Vec<[(u64, u64); 3]>> = (blocks.par_iter())
+        .map(|(at, _)| block_triangles(*at, &value))
+        .collect();
+    // One vertex per edge: the first block that uses it places it.
+    let mut index: HashMap<(u64, u64), u32> = HashMap::new();
+    let mut edges: Vec<((u64, u64), usize)> = Vec::new();
+    let mut triangles = Vec::new();
+    for (b, tris) in per_block.iter().enumerate() {
+        for t in tris {
+            let mut tri = [0u32; 3];
+            for (j, e) in t.iter().enumerate() {
+                tri[j] = *index.entry(*e).or_insert_with(|| {
+                    edges.push((*e, b));
+                    edges.len() as u32 - 1
+                });
+            }
+            triangles.push(tri);
+        }
+    }
+    let placed: Vec<(DVec3, DVec3, f64)> = (edges.par_iter())
+        .map_init(
+            || None::<(usize, Evaluator<'_>)>,
+            |ev, &((inside, outside), b)| {
+                if ev.as_ref().is_none_or(|(at, _)| *at != b) {
+                    *ev = Some((b, Evaluator::new(&blocks[b].1)));
+                }
+                let e = &mut ev.as_mut().expect("an evaluator").1;
+                let (a, o) = (
+                    grid.point(Grid::corner(inside)),
+                    grid.point(Grid::corner(outside)),
+                );
+                let v = place(e, (a, value[&inside]), (o, value[&outside]), (grid.h, tol));
+                let (f, color) = e.eval_color(v);
+                (v, color, f.abs())
+            },
+        )
+        .collect();
+    Surface {
+        vertices: placed.iter().map(|p| p.0).collect(),
+        colors: placed.iter().map(|p| p.1).collect(),
+        max_abs_f: placed.iter().map(|p| p.2).fold(0.0, f64::max),
+        triangles,
+        blocks: blocks.len(),
+        skipped,
+    }
+}
+
+/// Collects the blocks of `BLOCK`³ cells under (at, size) that may hold surface, each with
+/// its pruned program; counts the blocks proved to hold none.
+fn find_blocks(
+    parent: &Program,
+    grid: Grid,
+    (at, size): ([u32; 3], u32),
+    (out, skipped): (&mut Blocks, &mut usize),
+) {
+    let half = 0.5 * size as f64 * grid.h;
+    let centre = grid.point(at) + DVec3::splat(half);
+    let ball = half * 3f64.sqrt();
+    let p = prune(parent, centre, ball, false);
+    // No zero within the ball, faces included.
+    if p.center_value.abs() > ball * (1.0 + 1e-9) + 1e-12 {
+        *skipped += 1;
+        return;
+    }
+    if size <= BLOCK {
+        out.push((at, p.prog));
+        return;
+    }
+    let h = size / 2;
+    let kids: Vec<[u32; 3]> = (0..8u32)
+        .map(|k| {
+            [
+                at[0] + h * (k & 1),
+                at[1] + h * (k >> 1 & 1),
+                at[2] + h * (k >> 2),
+            ]
+        })
+        .collect();
+    if size >= 8 * BLOCK {
+        let parts: Vec<(Blocks, usize)> = (kids.par_iter())
+            .map(|&k| {
+                let (mut o, mut s) = (Vec::new(), 0);
+                find_blocks(&p.prog, grid, (k, h), (&mut o, &mut s));
+                (o, s)
+            })
+            .collect();
+        for (o, s) in parts {
+            out.extend(o);
+            *skipped += s;
+        }
+    } else {
+        for k in kids {
+            find_blocks(&p.prog, grid, (k, h), (out, skipped));
+        }
+    }
+}
+
+/// The six Kuhn tetrahedra of a cell, as corner bit indices (x 1, y 2, z 4): each follows
+/// one monotone path from corner 0 to corner 7.
+const TETS: [[usize; 4]; 6] = [
+    [0, 1, 3, 7],
+    [0, 1, 5, 7],
+    [0, 2, 3, 7],
+    [0, 2, 6, 7],
+    [0, 4, 5, 7],
+    [0, 4, 6, 7],
+];
+
+/// The triangles of one block's cells, each as three edges (inside corner, outside corner),
+/// ordered outward.
+fn block_triangles(at: [u32; 3], value: &HashMap<u64, f64>) -> Vec<[(u64, u64); 3]> {
+    let mut out = Vec::new();
+    for z in 0..BLOCK {
+        for y in 0..BLOCK {
+            for x in 0..BLOCK {
+                let base = [at[0] + x, at[1] + y, at[2] + z];
+                let keys: [u64; 8] = std::array::from_fn(|b| {
+                    Grid::key([
+                        base[0] + (b & 1) as u32,
+                        base[1] + (b >> 1 & 1) as u32,
+                        base[2] + (b >> 2) as u32,
+                    ])
+                });
+                let inside: [bool; 8] = std::array::from_fn(|b| value[&keys[b]] < 0.0);
+                if inside.iter().all(|&i| i) || inside.iter().all(|&i| !i) {
+                    continue;
+                }
+                for tet in TETS {
+                    tet_triangles(tet, &keys, &inside, &mut out);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The offset of corner bit index `b` in a unit cell.
+fn offset(b: usize) -> DVec3 {
+    DVec3::new((b & 1) as f64, (b >> 1 & 1) as f64, (b >> 2) as f64)
+}
+
+/// Whether the tetrahedron (a, b, c, d) of cell corners is positively oriented.
+fn positive(a: usize, b: usize, c: usize, d: usize) -> bool {
+    let (pa, pb, pc, pd) = (offset(a), offset(b), offset(c), offset(d));
+    (pb - pa).dot((pc - pa).cross(pd - pa)) > 0.0
+}
+
+/// One tetrahedron's triangles (0, 1 or 2), outward.
+fn tet_triangles(
+    tet: [usize; 4],
+    keys: &[u64; 8],
+    inside: &[bool; 8],
+    out: &mut Vec<[(u64, u64); 3]>,
+) {
+    let ins: Vec<usize> = tet.iter().copied().filter(|&b| inside[b]).collect();
+    let outs: Vec<usize> = tet.iter().copied().filter(|&b| !inside[b]).collect();
+    let e = |i: usize, o: usize| (keys[i], keys[o]);
+    match (ins.as_slice(), outs.as_slice()) {
+        // With (i, a, b, c) positive, (e_ia, e_ib, e_ic) faces away from i: out of the solid.
+        (&[i], &[mut a, mut b, c]) => {
+            if !positive(i, a, b, c) {
+                std::mem::swap(&mut a, &mut b);
+            }
+            out.push([e(i, a), e(i, b), e(i, c)]);
+        }
+        // Away from the one outside corner is into the solid: reversed.
+        (&[mut a, mut b, c], &[o]) => {
+            if !positive(o, a, b, c) {
+                std::mem::swap(&mut a, &mut b);
+            }
+            out.push([e(a, o), e(c, o), e(b, o)]);
+        }
+        // With (i1, i2, o1, o2) positive, the quad (i1o1, i1o2, i2o2, i2o1) faces out.
+        (&[i1, i2], &[mut o1, mut o2]) => {
+            if !positive(i1, i2, o1, o2) {
+                std::mem::swap(&mut o1, &mut o2);
+            }
+            let q = [e(i1, o1), e(i1, o2), e(i2, o2), e(i2, o1)];
+            out.push([q[0], q[1], q[2]]);
+            out.push([q[0], q[2], q[3]]);
+        }
+        _ => {}
+    }
+}
+
+/// The point of the segment from `a` (inside, value `fa` < 0) to `o` (outside, `fo` >= 0,
+/// `h` long) where |f| <= tol/2, by false position (Illinois: the end that stays is halved),
+/// kept at least tol/(2h) of the segment (and at most 1e-3) from its ends.
+fn place(
+    ev: &mut Evaluator<'_>,
+    (a, fa): (DVec3, f64),
+    (o, fo): (DVec3, f64),
+    (h, tol): (f64, f64),
+) -> DVec3 {
+    let (mut lo, mut hi, mut flo, mut fhi) = (0.0f64, 1.0f64, fa, fo);
+    let mut t = 0.5;
+    let mut side = 0i8;
+    for _ in 0..100 {
+        t = if fhi - flo > 0.0 {
+            (lo - flo * (hi - lo) / (fhi - flo)).clamp(lo, hi)
+        } else {
+            0.5 * (lo + hi)
+        };
+        let v = ev.eval(a.lerp(o, t));
+        if v.abs() <= 0.5 * tol || hi - lo < 1e-15 {
+            break;
+        }
+        if v < 0.0 {
+            (lo, flo) = (t, v);
+            if side == -1 {
+                fhi *= 0.5;
+            }
+            side = -1;
+        } else {
+            (hi, fhi) = (t, v);
+            if side == 1 {
+                flo *= 0.5;
+            }
+            side = 1;
+        }
+    }
+    let margin = (0.5 * tol / h).min(1e-3);
+    a.lerp(o, t.clamp(margin, 1.0 - margin))
+}

@@ -1,0 +1,266 @@
+//! Mesh export: every mesh the tests make is closed, manifold, consistently oriented, free
+//! of degenerate triangles, with every vertex within the tolerance of the surface, and of
+//! the right volume and genus; the command line writes STL, OBJ and PLY atomically and
+//! refuses bad input with exit code 2 and no file.
+
+use std::process::Command;
+use zeno::compile::compile;
+use zeno::eval::Evaluator;
+use zeno::mesh::{Options, mesh};
+
+fn program(root: &str) -> zeno::compile::Program {
+    let doc = format!(
+        r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {root}}}"#
+    );
+    let scene = zeno::scene::from_json_str(&doc, "mesh.json").expect("scene");
+    compile(&scene.root, scene.render.max_distance())
+}
+
+/// Meshes `root` at `resolution` and checks what every mesh must be; returns the volume,
+/// the grid's cell side and the largest |f| at a triangle's centre.
+fn checked(
+    what: &str,
+    root: &str,
+    resolution: u32,
+    genus: i64,
+    components: usize,
+) -> (f64, f64, f64) {
+    let prog = program(root);
+    let tolerance = 1e-5;
+    let (m, r) = mesh(
+        &prog,
+        Options {
+            resolution,
+            tolerance,
+        },
+    )
+    .expect("a bounded solid");
+    let c = &r.checks;
+    assert!(c.closed && c.manifold && c.oriented, "{what}: {c:?}");
+    assert!(c.least_area_ratio > 0.0, "{what}: a degenerate triangle");
+    assert!(
+        r.max_abs_f <= tolerance,
+        "{what}: |f| {} at a vertex",
+        r.max_abs_f
+    );
+    assert_eq!((c.genus, c.components), (genus, components), "{what}");
+    assert!(
+        r.blocks_skipped > 0,
+        "{what}: no block proved empty or full"
+    );
+    // Every vertex lies on its own grid edge: the cell side is the grid's step.
+    let bound = prog.nodes[0].info.bound.expect("bounded").radius;
+    let h = 2.0 * bound / (resolution as f64 - 2.0);
+    let mut ev = Evaluator::new(&prog);
+    // The whole scene's evaluator agrees at every vertex.
+    let worst = m
+        .vertices
+        .iter()
+        .map(|&v| ev.eval(v).abs())
+        .fold(0.0, f64::max);
+    assert!(worst <= tolerance, "{what}: |f| {worst} at a vertex");
+    let off = m
+        .triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| m.vertices[i as usize]);
+            ev.eval((a + b + c) / 3.0).abs()
+        })
+        .fold(0.0, f64::max);
+    (c.volume, h, off)
+}
+
+#[test]
+fn spheres_tori_boxes_and_csg_mesh_closed_with_the_right_volume_and_genus() {
+    use std::f64::consts::PI;
+    // A sphere: a chord's sagitta over a cell's diagonal is at most 3h²/(8r).
+    let (v, h, off) = checked("sphere", r#"{"type": "sphere", "radius": 0.8}"#, 48, 0, 1);
+    let sag = 3.0 * h * h / (8.0 * 0.8);
+    assert!(
+        off <= sag + 1e-5,
+        "sphere: {off} off the surface, sagitta {sag}"
+    );
+    let exact = 4.0 / 3.0 * PI * 0.8f64.powi(3);
+    assert!(
+        (v - exact).abs() <= 4.0 * PI * 0.64 * (sag + 1e-5),
+        "sphere: volume {v} against {exact}"
+    );
+    // A torus: genus 1.
+    let (v, h, _) = checked(
+        "torus",
+        r#"{"type": "torus", "major_radius": 0.6, "minor_radius": 0.25}"#,
+        64,
+        1,
+        1,
+    );
+    let exact = 2.0 * PI * PI * 0.6 * 0.25 * 0.25;
+    let area = 4.0 * PI * PI * 0.6 * 0.25;
+    assert!(
+        (v - exact).abs() <= area * 3f64.sqrt() * h,
+        "torus: volume {v} against {exact}"
+    );
+    // A rotated box, and two overlapping cubes (their union's volume is known).
+    let (v, h, _) = checked(
+        "rotated box",
+        r#"{"type": "transform", "rotate": [20, 35, 10], "child": {"type": "box", "half_extents": [0.5, 0.3, 0.2]}}"#,
+        64,
+        0,
+        1,
+    );
+    let (exact, area) = (8.0 * 0.5 * 0.3 * 0.2, 8.0 * (0.15 + 0.1 + 0.06));
+    assert!(
+        (v - exact).abs() <= area * 3f64.sqrt() * h,
+        "box: volume {v} against {exact}"
+    );
+    let (v, h, _) = checked(
+        "two cubes",
+        r#"{"type": "union", "children": [{"type": "box", "half_extents": [0.4, 0.4, 0.4]},
+            {"type": "transform", "translate": [0.4, 0.3, 0.2], "child": {"type": "box", "half_extents": [0.4, 0.4, 0.4]}}]}"#,
+        64,
+        0,
+        1,
+    );
+    let exact = 2.0 * 0.512 - 0.4 * 0.5 * 0.6;
+    assert!(
+        (v - exact).abs() <= 2.0 * 6.0 * 0.64 * 3f64.sqrt() * h,
+        "cubes: volume {v} against {exact}"
+    );
+    // A shell 0.02 thick (|f| - 0.01): two components, the inner one facing inward (the
+    // volume is the shell's, not the ball's); each sphere's sagitta bounds its error.
+    let (v, h, _) = checked(
+        "shell",
+        r#"{"type": "shell", "thickness": 0.01, "child": {"type": "sphere", "radius": 0.7}}"#,
+        160,
+        0,
+        2,
+    );
+    assert!(h < 0.02, "the grid must resolve the shell: {h}");
+    let exact = 4.0 / 3.0 * PI * (0.71f64.powi(3) - 0.69f64.powi(3));
+    let err: f64 = [0.71f64, 0.69]
+        .iter()
+        .map(|r| 4.0 * PI * r * r * (3.0 * h * h / (8.0 * r) + 1e-5))
+        .sum();
+    assert!(
+        (v - exact).abs() <= err,
+        "shell: volume {v} against {exact} (within {err})"
+    );
+}
+
+fn zeno(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_zeno"))
+        .args(args)
+        .output()
+        .expect("zeno runs")
+}
+
+#[test]
+fn the_command_line_writes_stl_obj_and_ply_and_refuses_bad_input() {
+    let dir = std::env::temp_dir().join(format!("zeno-mesh-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = dir.join("torus.json");
+    std::fs::write(
+        &scene,
+        r#"{"format": "zeno-scene", "version": 1, "camera": {"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40},
+        "root": {"type": "torus", "major_radius": 0.6, "minor_radius": 0.25, "color": [0.9, 0.2, 0.1]}}"#,
+    )
+    .unwrap();
+    let s = scene.to_str().unwrap();
+    let out = |name: &str| dir.join(name).to_str().unwrap().to_string();
+    let report = out("report.json");
+    let o = zeno(&[
+        "mesh",
+        s,
+        "-o",
+        &out("t.stl"),
+        "--resolution",
+        "32",
+        "--report",
+        &report,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(json["closed"], true);
+    assert_eq!(json["manifold"], true);
+    assert_eq!(json["genus"], 1);
+    // The STL reads back with as many triangles, every edge shared twice.
+    let mut f = std::fs::File::open(out("t.stl")).unwrap();
+    let stl = stl_io::read_stl(&mut f).expect("a valid STL");
+    assert_eq!(stl.faces.len() as u64, json["triangles"].as_u64().unwrap());
+    // (stl_io's own `validate` also refuses faces under an absolute f32 area, which the
+    // thinnest triangles of a fine grid are below.)
+    let mut open = std::collections::HashSet::new();
+    for f in &stl.faces {
+        for j in 0..3 {
+            let (u, v) = (f.vertices[j], f.vertices[(j + 1) % 3]);
+            if !open.remove(&(v, u)) {
+                open.insert((u, v));
+            }
+        }
+    }
+    assert!(open.is_empty(), "{} edges without their twin", open.len());
+    // OBJ and PLY with the node's colour.
+    let o = zeno(&["mesh", s, "-o", &out("t.obj"), "--resolution", "32"]);
+    assert!(o.status.success());
+    let obj = std::fs::read_to_string(out("t.obj")).unwrap();
+    assert_eq!(
+        obj.lines().filter(|l| l.starts_with("f ")).count() as u64,
+        json["triangles"].as_u64().unwrap()
+    );
+    let o = zeno(&["mesh", s, "-o", &out("t.ply"), "--resolution", "32"]);
+    assert!(o.status.success());
+    let ply = std::fs::read(out("t.ply")).unwrap();
+    let end = b"end_header\n";
+    let at = ply.windows(end.len()).position(|w| w == end).unwrap() + end.len();
+    // The first vertex's colour: bytes 12..15 after the header.
+    assert_eq!(&ply[at + 12..at + 15], &[229, 51, 26]);
+    // --max-triangles halves the resolution until the mesh fits.
+    let o = zeno(&[
+        "mesh",
+        s,
+        "-o",
+        &out("small.stl"),
+        "--resolution",
+        "64",
+        "--max-triangles",
+        "3000",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut f = std::fs::File::open(out("small.stl")).unwrap();
+    assert!(stl_io::read_stl(&mut f).unwrap().faces.len() <= 3000);
+    // Bad input: exit 2, a message naming the problem, no file.
+    let plane = dir.join("plane.json");
+    std::fs::write(
+        &plane,
+        r#"{"format": "zeno-scene", "version": 1, "camera": {"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40},
+        "root": {"type": "plane", "normal": [0, 1, 0], "offset": 0}}"#,
+    )
+    .unwrap();
+    for (args, says) in [
+        (
+            vec!["mesh", plane.to_str().unwrap(), "-o", &out("p.stl")],
+            "unbounded",
+        ),
+        (vec!["mesh", s, "-o", &out("t.xyz")], "unknown mesh format"),
+        (
+            vec!["mesh", s, "-o", &out("t.stl"), "--tolerance", "0"],
+            "--tolerance",
+        ),
+        (
+            vec!["mesh", s, "-o", &out("t.stl"), "--resolution", "1"],
+            "--resolution",
+        ),
+    ] {
+        let before = std::fs::read_dir(&dir).unwrap().count();
+        let o = zeno(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert_eq!(
+            std::fs::read_dir(&dir).unwrap().count(),
+            before,
+            "{args:?}: a file written"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
