@@ -1411,3 +1411,52 @@ fn orbiting_stops_above_the_floor() {
         "and rises again"
     );
 }
+
+/// File > Export mesh...: the mesh tab writes the file off the UI thread, and the status
+/// bar says so; the file is a closed, manifold mesh of the scene.
+#[test]
+fn the_export_dialog_writes_a_closed_mesh() {
+    use egui_kittest::kittest::Queryable;
+    let Some(mut h) = harness_on(sphere_scene(), egui::vec2(1000.0, 600.0), |_| {}) else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("zeno-editor-mesh-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("sphere.stl");
+    h.run_steps(2);
+    h.get_by_label("File").click();
+    h.run_steps(2);
+    h.get_by_label("Export mesh...").click();
+    h.run_steps(3);
+    h.get_by_role_and_label(egui::accesskit::Role::TextInput, "mesh file")
+        .click();
+    h.run_steps(2);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+    h.event(egui::Event::Text(out.display().to_string()));
+    h.run_steps(2);
+    h.get_by_label("Export the mesh").click();
+    let mut said = false;
+    for _ in 0..600 {
+        h.run_steps(1);
+        if h.query_by_label_contains("exported").is_some() {
+            said = true;
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(said, "the status bar reports the export");
+    let mut f = std::fs::File::open(&out).expect("the mesh file");
+    let stl = stl_io::read_stl(&mut f).expect("an STL");
+    let vertices: Vec<glam::DVec3> = (stl.vertices.iter())
+        .map(|v| glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
+        .collect();
+    let tris: Vec<[u32; 3]> = (stl.faces.iter())
+        .map(|f| f.vertices.map(|i| i as u32))
+        .collect();
+    let c = zeno::mesh::check::check(&vertices, &tris);
+    assert!(
+        c.closed && c.manifold && c.oriented && c.volume > 0.0,
+        "{c:?}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

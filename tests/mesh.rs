@@ -264,3 +264,29 @@ fn the_command_line_writes_stl_obj_and_ply_and_refuses_bad_input() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A mesh reports its progress to the end, and a cancelled one stops with no mesh.
+#[test]
+fn meshing_reports_progress_and_can_be_cancelled() {
+    use zeno::mesh::{MeshError, Progress, mesh_with};
+    let prog = program(r#"{"type": "torus", "major_radius": 0.6, "minor_radius": 0.25}"#);
+    let opts = Options {
+        resolution: 32,
+        tolerance: 1e-4,
+    };
+    let p = Progress::default();
+    assert!(mesh_with(&prog, opts, &p).is_ok());
+    assert_eq!(p.fraction(), 1.0);
+    let p = Progress::default();
+    p.cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+    assert_eq!(mesh_with(&prog, opts, &p).err(), Some(MeshError::Cancelled));
+    // Ground planes left out: the bounded part alone is meshed.
+    let with_ground = program(
+        r#"{"type": "union", "children": [{"type": "plane", "normal": [0, 1, 0], "offset": -2},
+            {"type": "sphere", "radius": 0.5}]}"#,
+    );
+    assert_eq!(mesh(&with_ground, opts).err(), Some(MeshError::Unbounded));
+    let part = zeno::mesh::bounded_part(&with_ground).expect("a bounded part");
+    let (_, r) = mesh(&part, opts).expect("the sphere");
+    assert!(r.checks.closed && r.checks.genus == 0 && r.checks.components == 1);
+}

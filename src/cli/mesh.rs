@@ -25,7 +25,15 @@ pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
     if a.max_triangles == Some(0) {
         return Err(bad_input("--max-triangles: must be >= 1"));
     }
-    let prog = crate::compile::compile(&scene.root, scene.render.max_distance());
+    let mut prog = crate::compile::compile(&scene.root, scene.render.max_distance());
+    if a.bounded_only {
+        prog = mesh::bounded_part(&prog).ok_or_else(|| {
+            bad_input(format!(
+                "{}: root: nothing bounded to mesh once the unbounded children are left out",
+                a.scene.display()
+            ))
+        })?;
+    }
     let mut res = resolution;
     let (m, report) = loop {
         // The default tolerance follows the cell side.
@@ -40,12 +48,17 @@ pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
                 tolerance,
             },
         );
-        let (m, report) = got.map_err(|MeshError::Unbounded| {
-            bad_input(format!(
+        let (m, report) = got.map_err(|e| match e {
+            MeshError::Unbounded => bad_input(format!(
                 "{}: root: the solid is unbounded (a plane or an infinite shape reaches to \
-                 infinity); a mesh needs a bounded solid",
+                 infinity); a mesh needs a bounded solid (--bounded-only leaves out a root \
+                 union's unbounded children, such as a ground plane)",
                 a.scene.display()
-            ))
+            )),
+            MeshError::Cancelled => Failure {
+                code: 1,
+                message: "mesh: cancelled".into(),
+            },
         })?;
         match a.max_triangles {
             Some(most) if report.triangles > most && res > 2 => res = (res / 2).max(2),

@@ -173,6 +173,9 @@ struct MeshArgs {
     /// Also write the report as JSON.
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Leave out the root union's unbounded children (ground planes).
+    #[arg(long)]
+    bounded_only: bool,
 }
 
 #[derive(clap::Args, Debug)]

@@ -102,10 +102,65 @@ impl Report {
 pub enum MeshError {
     /// The solid reaches to infinity (a plane, an infinite cylinder...).
     Unbounded,
+    /// `Progress::cancel` was set.
+    Cancelled,
+}
+
+/// A mesh's progress, for a caller on another thread, and its cancel switch.
+#[derive(Default)]
+pub struct Progress {
+    pub cancel: std::sync::atomic::AtomicBool,
+    /// Thousandths done.
+    permille: std::sync::atomic::AtomicU64,
+}
+
+impl Progress {
+    /// The fraction done, in [0, 1].
+    pub fn fraction(&self) -> f32 {
+        self.permille
+            .load(std::sync::atomic::Ordering::Relaxed)
+            .min(1000) as f32
+            / 1000.0
+    }
+
+    pub(crate) fn set(&self, f: f64) {
+        let v = (f.clamp(0.0, 1.0) * 1000.0) as u64;
+        self.permille
+            .fetch_max(v, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    pub(crate) fn cancelled(&self) -> bool {
+        self.cancel.load(std::sync::atomic::Ordering::Relaxed)
+    }
+}
+
+/// The program of `prog`'s bounded part: for a root union with unbounded children (ground
+/// planes), the union of the others; `None` where nothing bounded is left.
+pub fn bounded_part(prog: &Program) -> Option<Program> {
+    let (bound, unbounded) = crate::accel::cells::split_unbounded(prog)?;
+    if unbounded.is_empty() {
+        return Some(prog.clone());
+    }
+    let kids: Vec<u32> = (prog.kids(0).iter().copied())
+        .filter(|k| !unbounded.contains(k))
+        .collect();
+    let mut part = crate::accel::cells::subprogram(prog, &kids).0;
+    // The union of the bounded children is bounded by their merged spheres.
+    part.nodes[0].info.bound = Some(bound);
+    Some(part)
 }
 
 /// The mesh of `prog`'s solid.
 pub fn mesh(prog: &Program, opts: Options) -> Result<(Mesh, Report), MeshError> {
+    mesh_with(prog, opts, &Progress::default())
+}
+
+/// As `mesh`, reporting to and cancelled through `progress`.
+pub fn mesh_with(
+    prog: &Program,
+    opts: Options,
+    progress: &Progress,
+) -> Result<(Mesh, Report), MeshError> {
     let start = std::time::Instant::now();
     let bound = prog.nodes[0]
         .info
@@ -122,7 +177,7 @@ pub fn mesh(prog: &Program, opts: Options) -> Result<(Mesh, Report), MeshError> 
         h,
         n: n.next_power_of_two(),
     };
-    let s = tets::extract(prog, grid, opts.tolerance);
+    let s = tets::extract(prog, grid, opts.tolerance, progress).ok_or(MeshError::Cancelled)?;
     let mesh = Mesh {
         vertices: s.vertices,
         colors: s.colors,
@@ -142,6 +197,7 @@ pub fn mesh(prog: &Program, opts: Options) -> Result<(Mesh, Report), MeshError> 
         seconds: start.elapsed().as_secs_f64(),
         peak_mb: peak_mb(),
     };
+    progress.set(1.0);
     Ok((mesh, report))
 }
 

@@ -17,6 +17,7 @@
 //! - **Oriented.** Each triangle is ordered by its tetrahedron's orientation so that its
 //!   normal points out of the solid.
 
+use super::Progress;
 use crate::accel::prune::prune;
 use crate::compile::Program;
 use crate::eval::Evaluator;
@@ -67,16 +68,32 @@ pub struct Surface {
 }
 
 /// The surface of `prog` inside `grid` (which must hold the solid with room to spare),
-/// vertices within `tol` of the zero set.
-pub fn extract(prog: &Program, grid: Grid, tol: f64) -> Surface {
+/// vertices within `tol` of the zero set; `None` once `progress` is cancelled.
+pub fn extract(prog: &Program, grid: Grid, tol: f64, progress: &Progress) -> Option<Surface> {
     // Blocks near the surface, with their programs, in order.
     let mut blocks = Vec::new();
     let mut skipped = 0;
     find_blocks(prog, grid, ([0; 3], grid.n), (&mut blocks, &mut skipped));
     blocks.sort_by_key(|(at, _)| Grid::key(*at));
+    // Progress: a tenth for finding the blocks, then corners, triangles and vertices.
+    progress.set(0.1);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let tick = |share: (f64, f64), of: usize| {
+        let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        if d.is_multiple_of(64) {
+            progress.set(share.0 + share.1 * d as f64 / of.max(1) as f64);
+        }
+    };
+    if progress.cancelled() {
+        return None;
+    }
     // Corner values: every block's lattice, the first block's value kept.
     let lattices: Vec<Vec<(u64, f64)>> = (blocks.par_iter())
         .map(|(at, p)| {
+            tick((0.1, 0.4), blocks.len());
+            if progress.cancelled() {
+                return Vec::new();
+            }
             let mut ev = Evaluator::new(p);
             let mut out = Vec::with_capacity(((BLOCK + 1) as usize).pow(3));
             for z in 0..=BLOCK {
@@ -97,10 +114,21 @@ pub fn extract(prog: &Program, grid: Grid, tol: f64) -> Surface {
         }
     }
     drop(lattices);
+    if progress.cancelled() {
+        return None;
+    }
+    done.store(0, std::sync::atomic::Ordering::Relaxed);
     // Triangles per block, as edges (pairs of corner keys, inside first).
     let per_block: Vec<Vec<[(u64, u64); 3]>> = (blocks.par_iter())
-        .map(|(at, _)| block_triangles(*at, &value))
+        .map(|(at, _)| {
+            tick((0.5, 0.1), blocks.len());
+            block_triangles(*at, &value)
+        })
         .collect();
+    if progress.cancelled() {
+        return None;
+    }
+    done.store(0, std::sync::atomic::Ordering::Relaxed);
     // One vertex per edge: the first block that uses it places it.
     let mut index: HashMap<(u64, u64), u32> = HashMap::new();
     let mut edges: Vec<((u64, u64), usize)> = Vec::new();
@@ -121,6 +149,10 @@ pub fn extract(prog: &Program, grid: Grid, tol: f64) -> Surface {
         .map_init(
             || None::<(usize, Evaluator<'_>)>,
             |ev, &((inside, outside), b)| {
+                tick((0.6, 0.4), edges.len());
+                if progress.cancelled() {
+                    return (DVec3::ZERO, DVec3::ZERO, 0.0);
+                }
                 if ev.as_ref().is_none_or(|(at, _)| *at != b) {
                     *ev = Some((b, Evaluator::new(&blocks[b].1)));
                 }
@@ -135,14 +167,17 @@ pub fn extract(prog: &Program, grid: Grid, tol: f64) -> Surface {
             },
         )
         .collect();
-    Surface {
+    if progress.cancelled() {
+        return None;
+    }
+    Some(Surface {
         vertices: placed.iter().map(|p| p.0).collect(),
         colors: placed.iter().map(|p| p.1).collect(),
         max_abs_f: placed.iter().map(|p| p.2).fold(0.0, f64::max),
         triangles,
         blocks: blocks.len(),
         skipped,
-    }
+    })
 }
 
 /// Collects the blocks of `BLOCK`³ cells under (at, size) that may hold surface, each with

@@ -1,5 +1,6 @@
-//! The editor's image export: settings, the frame guide that shows in the viewport what the
-//! export will contain, and the CPU reference render running off the UI thread.
+//! The editor's exports: an image (settings, the frame guide that shows in the viewport what
+//! the export will contain, the CPU reference render) or a mesh (`crate::mesh`), each
+//! running off the UI thread with its progress and a cancel switch.
 
 use crate::export::job::{ExportJob, JobError};
 use crate::scene::{self, Camera, Scene};
@@ -45,6 +46,12 @@ pub struct ExportSettings {
     pub height: u32,
     pub aa: String,
     pub output: String,
+    /// The dialog shows the mesh tab.
+    pub mesh: bool,
+    /// The mesh's file (.stl, .obj or .ply), cells per side, and whether ground planes go.
+    pub mesh_output: String,
+    pub resolution: u32,
+    pub bounded_only: bool,
 }
 
 impl ExportSettings {
@@ -55,6 +62,10 @@ impl ExportSettings {
             height: scene.render.height(),
             aa: "cone".into(),
             output: suggested.with_extension("png").display().to_string(),
+            mesh: false,
+            mesh_output: suggested.with_extension("stl").display().to_string(),
+            resolution: 128,
+            bounded_only: true,
         }
     }
 }
@@ -83,8 +94,8 @@ pub fn export_camera(view_camera: &Camera, view: [f32; 2], export: [u32; 2]) -> 
 /// A CPU export running off the UI thread.
 pub struct Export {
     pub cancel: Arc<AtomicBool>,
-    rows: Arc<AtomicU64>,
-    height: u32,
+    /// The fraction done.
+    done: Box<dyn Fn() -> f32 + Send>,
     started: Instant,
     result: Arc<Mutex<Option<Result<String, String>>>>,
 }
@@ -121,8 +132,50 @@ impl Export {
         });
         Ok(Export {
             cancel,
-            rows,
-            height,
+            done: Box::new(move || rows.load(Ordering::Relaxed) as f32 / height.max(1) as f32),
+            started: Instant::now(),
+            result,
+        })
+    }
+
+    /// Meshes `scene` as `zeno mesh` does (`crate::mesh`) and writes the file by its
+    /// extension, atomically.
+    pub fn spawn_mesh(scene: Scene, s: &ExportSettings) -> Result<Export, String> {
+        let out = PathBuf::from(s.mesh_output.trim());
+        if out.as_os_str().is_empty() {
+            return Err("mesh export: choose an output file".into());
+        }
+        if out.is_dir() {
+            return Err(format!("{}: is a directory, not a file", out.display()));
+        }
+        let format =
+            crate::mesh::write::Format::of(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+        let mut prog = crate::compile::compile(&scene.root, scene.render.max_distance());
+        if s.bounded_only {
+            prog = crate::mesh::bounded_part(&prog)
+                .ok_or("mesh export: nothing bounded to mesh without the ground planes")?;
+        }
+        let resolution = s.resolution.clamp(8, crate::mesh::MAX_RESOLUTION);
+        let progress = Arc::new(crate::mesh::Progress::default());
+        let result = Arc::new(Mutex::new(None));
+        let (p, r) = (progress.clone(), result.clone());
+        std::thread::spawn(move || {
+            let res = write_mesh(&prog, resolution, (format, &out), &p);
+            if let Ok(mut slot) = r.lock() {
+                *slot = Some(res);
+            }
+        });
+        // The cancel switch is the mesher's own.
+        let cancel = Arc::new(AtomicBool::new(false));
+        let (c, p) = (cancel.clone(), progress.clone());
+        Ok(Export {
+            cancel,
+            done: Box::new(move || {
+                if c.load(Ordering::Relaxed) {
+                    p.cancel.store(true, Ordering::Relaxed);
+                }
+                p.fraction()
+            }),
             started: Instant::now(),
             result,
         })
@@ -135,10 +188,47 @@ impl Export {
 
     /// Fraction of rows done, and the estimated time left.
     pub fn progress(&self) -> (f32, Option<Duration>) {
-        let f = self.rows.load(Ordering::Relaxed) as f32 / self.height.max(1) as f32;
+        let f = (self.done)();
         let left = (f > 0.01).then(|| self.started.elapsed().mul_f32((1.0 - f).max(0.0) / f));
         (f.clamp(0.0, 1.0), left)
     }
+}
+
+fn write_mesh(
+    prog: &crate::compile::Program,
+    resolution: u32,
+    (format, out): (crate::mesh::write::Format, &std::path::Path),
+    progress: &crate::mesh::Progress,
+) -> Result<String, String> {
+    use crate::mesh::{MeshError, Options};
+    // A 64th of a cell, as `zeno mesh` chooses by default.
+    let r = prog.nodes[0].info.bound.map_or(1.0, |b| b.radius);
+    let tolerance = 2.0 * r / (resolution as f64 - 2.0) / 64.0;
+    let (m, report) = crate::mesh::mesh_with(
+        prog,
+        Options {
+            resolution,
+            tolerance,
+        },
+        progress,
+    )
+    .map_err(|e| match e {
+        MeshError::Cancelled => "mesh export cancelled".to_string(),
+        MeshError::Unbounded => "mesh export: the solid is unbounded (a plane or an \
+                 infinite shape); leave out the ground planes"
+            .to_string(),
+    })?;
+    let bytes = crate::mesh::write::bytes(&m, format);
+    crate::export::atomic::write(out, &bytes)
+        .map_err(|e| format!("mesh export to {} failed: {e}", out.display()))?;
+    Ok(format!(
+        "exported {}: {} triangles, closed {}, manifold {} ({:.1} s)",
+        out.display(),
+        report.triangles,
+        report.checks.closed,
+        report.checks.manifold,
+        report.seconds
+    ))
 }
 
 fn render_png(

@@ -226,6 +226,10 @@ impl App {
                 if Path::new(&self.export_settings.output) == Path::new("untitled.png") {
                     self.export_settings.output = path.with_extension("png").display().to_string();
                 }
+                if Path::new(&self.export_settings.mesh_output) == Path::new("untitled.stl") {
+                    self.export_settings.mesh_output =
+                        path.with_extension("stl").display().to_string();
+                }
                 self.doc.origin = None;
                 self.file_stamp = modified(&path);
                 self.prefs.recent.retain(|q| q != &path);

@@ -756,7 +756,12 @@ impl App {
                 [s.width, s.height],
             );
         }
-        match Export::spawn(scene, &s) {
+        let started = if s.mesh {
+            Export::spawn_mesh(scene, &s)
+        } else {
+            Export::spawn(scene, &s)
+        };
+        match started {
             Ok(e) => self.export = Some(e),
             Err(m) => self.message = Some(m),
         }
@@ -1003,7 +1008,7 @@ impl App {
         if self.prefs.heatmap {
             panels::heat_legend(self, ui, rect);
         }
-        if self.export_open || self.prefs.export_frame {
+        if self.export_open && !self.export_settings.mesh || self.prefs.export_frame {
             panels::export_frame(self, ui, rect);
         }
     }

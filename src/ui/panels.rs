@@ -53,6 +53,11 @@ pub fn menu_bar(app: &mut App, ui: &mut egui::Ui) {
                 ui.separator();
                 if ui.button("Export image...").clicked() {
                     app.export_open = true;
+                    app.export_settings.mesh = false;
+                }
+                if ui.button("Export mesh...").clicked() {
+                    app.export_open = true;
+                    app.export_settings.mesh = true;
                 }
             });
             ui.menu_button("Edit", |ui| {
@@ -791,11 +796,20 @@ pub fn dialogs(app: &mut App, ctx: &egui::Context) {
     if app.export_open {
         let mut open = true;
         // Clear of the menu bar and the tree's buttons, which a window at the top left covers.
-        egui::Window::new("Export image")
+        egui::Window::new("Export")
             .open(&mut open)
             .default_pos(ctx.content_rect().center() - egui::vec2(160.0, 120.0))
             .show(ctx, |ui| {
                 let s = &mut app.export_settings;
+                ui.horizontal(|ui| {
+                    ui.selectable_value(&mut s.mesh, false, "Image");
+                    ui.selectable_value(&mut s.mesh, true, "Mesh");
+                });
+                ui.separator();
+                if s.mesh {
+                    mesh_tab(ui, app);
+                    return;
+                }
                 ui.horizontal(|ui| {
                     let l = ui.label("width").id;
                     ui.add(egui::DragValue::new(&mut s.width).range(1..=16384))
@@ -836,5 +850,37 @@ pub fn dialogs(app: &mut App, ctx: &egui::Context) {
                 }
             });
         app.export_open = open;
+    }
+}
+
+/// The export dialog's mesh tab: file, resolution, ground planes, and the button.
+fn mesh_tab(ui: &mut egui::Ui, app: &mut App) {
+    let s = &mut app.export_settings;
+    ui.horizontal(|ui| {
+        let l = ui.label("cells per side").id;
+        ui.add(egui::DragValue::new(&mut s.resolution).range(8..=1024))
+            .labelled_by(l)
+            .on_hover_text(
+                "Cells across the solid's bounding cube: the triangle count grows with its \
+                 square, and features smaller than a cell may be missed.",
+            );
+    });
+    ui.checkbox(&mut s.bounded_only, "leave out ground planes")
+        .on_hover_text(
+            "A root union's unbounded children (planes) reach to infinity and have no mesh.",
+        );
+    ui.horizontal(|ui| {
+        let l = ui.label("mesh file").id;
+        ui.add(egui::TextEdit::singleline(&mut s.mesh_output).desired_width(320.0))
+            .labelled_by(l)
+            .on_hover_text(".stl, .obj, or .ply (with the nodes' colours)");
+    });
+    ui.label("Closed and manifold, every vertex within a 64th of a cell of the surface.");
+    let busy = app.export.is_some();
+    if ui
+        .add_enabled(!busy, egui::Button::new("Export the mesh"))
+        .clicked()
+    {
+        app.start_export();
     }
 }
