@@ -126,6 +126,7 @@ impl Export {
         let height = opts.height;
         std::thread::spawn(move || {
             let res = render_png(scene, opts, out, &c);
+            give_back_memory();
             if let Ok(mut slot) = r.lock() {
                 *slot = Some(res);
             }
@@ -161,6 +162,8 @@ impl Export {
         let (p, r) = (progress.clone(), result.clone());
         std::thread::spawn(move || {
             let res = write_mesh(&prog, resolution, (format, &out), &p);
+            drop(prog);
+            give_back_memory();
             if let Ok(mut slot) = r.lock() {
                 *slot = Some(res);
             }
@@ -194,6 +197,16 @@ impl Export {
     }
 }
 
+/// Returns the heap that a large export freed to the system: glibc keeps freed memory in
+/// its arenas (the editor held 840 MB after a cancelled mesh of 1024 cells per side).
+fn give_back_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only releases free memory at the top of glibc's heaps.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+}
+
 fn write_mesh(
     prog: &crate::compile::Program,
     resolution: u32,
@@ -221,13 +234,17 @@ fn write_mesh(
     let bytes = crate::mesh::write::bytes(&m, format);
     crate::export::atomic::write(out, &bytes)
         .map_err(|e| format!("mesh export to {} failed: {e}", out.display()))?;
+    let name = out.file_name().map_or(out.display().to_string(), |n| {
+        n.to_string_lossy().into_owned()
+    });
+    let shape = if report.checks.manifold {
+        "closed, manifold"
+    } else {
+        "NOT manifold"
+    };
     Ok(format!(
-        "exported {}: {} triangles, closed {}, manifold {} ({:.1} s)",
-        out.display(),
-        report.triangles,
-        report.checks.closed,
-        report.checks.manifold,
-        report.seconds
+        "exported {name}: {} triangles, {shape} ({:.1} s)",
+        report.triangles, report.seconds
     ))
 }
 
