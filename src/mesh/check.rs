@@ -2,7 +2,6 @@
 //! free of degenerate triangles, its volume and genus.
 
 use glam::DVec3;
-use std::collections::HashMap;
 
 /// The checks of one mesh.
 #[derive(Clone, Debug, PartialEq)]
@@ -22,42 +21,52 @@ pub struct Checks {
     pub genus: i64,
 }
 
-/// Checks the mesh `(vertices, triangles)`.
+/// Checks the mesh `(vertices, triangles)`. Sorted arrays, not hash maps: a mesh of 8 M
+/// triangles took 2.7 GB to check in maps.
 pub fn check(vertices: &[DVec3], triangles: &[[u32; 3]]) -> Checks {
-    let mut directed: HashMap<(u32, u32), u32> = HashMap::with_capacity(3 * triangles.len());
-    for t in triangles {
-        for j in 0..3 {
-            *directed.entry((t[j], t[(j + 1) % 3])).or_default() += 1;
-        }
+    use rayon::prelude::*;
+    let pack = |a: u32, b: u32| (a as u64) << 32 | b as u64;
+    // Every directed edge, sorted: oriented when each is there once and so is its reverse.
+    let mut directed: Vec<u64> = (triangles.par_iter())
+        .flat_map_iter(|t| (0..3).map(move |j| pack(t[j], t[(j + 1) % 3])))
+        .collect();
+    directed.par_sort_unstable();
+    let unique = directed.windows(2).all(|w| w[0] != w[1]);
+    let twinned =
+        (directed.par_iter()).all(|&e| directed.binary_search(&(e << 32 | e >> 32)).is_ok());
+    let oriented = unique && twinned;
+    // Every undirected edge used exactly twice.
+    let mut undirected: Vec<u64> = (directed.par_iter())
+        .map(|&e| {
+            let (a, b) = ((e >> 32) as u32, e as u32);
+            pack(a.min(b), a.max(b))
+        })
+        .collect();
+    drop(directed);
+    undirected.par_sort_unstable();
+    let mut closed = true;
+    let mut edges = 0usize;
+    for run in undirected.chunk_by(|a, b| a == b) {
+        closed &= run.len() == 2;
+        edges += 1;
     }
-    let oriented = directed
-        .iter()
-        .all(|(&(a, b), &n)| n == 1 && directed.get(&(b, a)) == Some(&1));
-    let mut undirected: HashMap<(u32, u32), u32> = HashMap::with_capacity(directed.len());
-    for (&(a, b), &n) in &directed {
-        *undirected.entry((a.min(b), a.max(b))).or_default() += n;
-    }
-    let closed = undirected.values().all(|&n| n == 2);
+    drop(undirected);
     // Around each vertex, the edges opposite it (b -> c for a triangle a, b, c) must make one
     // cycle through all its triangles.
-    let mut fans: HashMap<u32, Vec<(u32, u32)>> = HashMap::new();
-    for t in triangles {
-        for j in 0..3 {
-            fans.entry(t[j])
-                .or_default()
-                .push((t[(j + 1) % 3], t[(j + 2) % 3]));
-        }
-    }
-    let one_fan = |fan: &Vec<(u32, u32)>| {
-        let next: HashMap<u32, u32> = fan.iter().copied().collect();
-        if next.len() != fan.len() {
+    let mut fans: Vec<(u32, u32, u32)> = (triangles.par_iter())
+        .flat_map_iter(|t| (0..3).map(move |j| (t[j], t[(j + 1) % 3], t[(j + 2) % 3])))
+        .collect();
+    fans.par_sort_unstable();
+    let one_fan = |fan: &[(u32, u32, u32)]| {
+        // Sorted by the edge's start: follow next -> its start by binary search.
+        let (start, mut at, mut steps) = (fan[0].1, fan[0].2, 1);
+        if fan.windows(2).any(|w| w[0].1 == w[1].1) {
             return false;
         }
-        let (start, mut at, mut steps) = (fan[0].0, fan[0].1, 1);
         while at != start {
-            match next.get(&at) {
-                Some(&n) if steps < fan.len() => {
-                    at = n;
+            match fan.binary_search_by_key(&at, |f| f.1) {
+                Ok(i) if steps < fan.len() => {
+                    at = fan[i].2;
                     steps += 1;
                 }
                 _ => return false,
@@ -65,22 +74,28 @@ pub fn check(vertices: &[DVec3], triangles: &[[u32; 3]]) -> Checks {
         }
         steps == fan.len()
     };
-    let manifold = closed && oriented && fans.values().all(one_fan);
+    let groups: Vec<&[(u32, u32, u32)]> = fans.chunk_by(|a, b| a.0 == b.0).collect();
+    let manifold = closed && oriented && groups.par_iter().all(|g| one_fan(g));
+    drop(groups);
+    drop(fans);
     let area = |t: &[u32; 3]| {
         let [a, b, c] = t.map(|i| vertices[i as usize]);
         0.5 * (b - a).cross(c - a).length()
     };
-    let areas: Vec<f64> = triangles.iter().map(area).collect();
-    let mean = areas.iter().sum::<f64>() / areas.len().max(1) as f64;
-    let least = areas.iter().copied().fold(f64::INFINITY, f64::min);
-    let volume = triangles
-        .iter()
+    let (sum, least) = (triangles.par_iter())
+        .map(|t| {
+            let a = area(t);
+            (a, a)
+        })
+        .reduce(|| (0.0, f64::INFINITY), |x, y| (x.0 + y.0, x.1.min(y.1)));
+    let mean = sum / triangles.len().max(1) as f64;
+    let volume = (triangles.par_iter())
         .map(|t| {
             let [a, b, c] = t.map(|i| vertices[i as usize]);
             a.dot(b.cross(c)) / 6.0
         })
         .sum();
-    let (components, genus) = topology(vertices.len(), triangles, undirected.len());
+    let (components, genus) = topology(vertices.len(), triangles, edges);
     Checks {
         closed,
         manifold,
@@ -111,13 +126,18 @@ fn topology(n: usize, triangles: &[[u32; 3]], edges: usize) -> (usize, i64) {
             }
         }
     }
-    let used: std::collections::HashSet<u32> = triangles.iter().flatten().copied().collect();
-    let components = used
-        .iter()
-        .map(|&v| root(&mut parent, v))
-        .collect::<std::collections::HashSet<_>>()
-        .len();
-    let chi = used.len() as i64 - edges as i64 + triangles.len() as i64;
+    let mut used = vec![false; n];
+    for &v in triangles.iter().flatten() {
+        used[v as usize] = true;
+    }
+    let (mut components, mut count) = (0, 0);
+    for v in 0..n as u32 {
+        if used[v as usize] {
+            count += 1;
+            components += (root(&mut parent, v) == v) as usize;
+        }
+    }
+    let chi = count as i64 - edges as i64 + triangles.len() as i64;
     (components, (2 * components as i64 - chi) / 2)
 }
 

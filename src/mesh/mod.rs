@@ -183,6 +183,7 @@ pub fn mesh_with(
         colors: s.colors,
         triangles: s.triangles,
     };
+    progress.set(0.9);
     let checks = check::check(&mesh.vertices, &mesh.triangles);
     let max_abs_f = s.max_abs_f;
     let report = Report {

@@ -4,8 +4,8 @@
 //! - **Sparse.** Blocks of `BLOCK`³ cells are found top-down, each with the program pruned
 //!   for its ball (`accel::prune`). A block whose centre value exceeds its ball's radius has
 //!   no surface in it (Lipschitz 1), nor on its faces, and is never split.
-//! - **Consistent.** Every grid corner is evaluated once (the first block in order that holds
-//!   it), so neighbouring cells see the same signs. Each cell is split into the six Kuhn
+//! - **Consistent.** Every grid corner has one value: a corner on faces that blocks share
+//!   takes its owner's (`Owners::holder`), so neighbouring cells see the same signs. Each cell is split into the six Kuhn
 //!   tetrahedra around its main diagonal, which triangulate shared faces alike.
 //! - **Closed and manifold.** The triangles are the zero set of the piecewise-linear field
 //!   of the signs (a value of exactly 0 counts as outside), whose level set is a closed
@@ -44,14 +44,9 @@ impl Grid {
         self.min + DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * self.h
     }
 
-    /// A corner's key: its coordinates packed (n <= 2^20).
+    /// A block's sort key: its coordinates packed.
     fn key(c: [u32; 3]) -> u64 {
         (c[0] as u64) | (c[1] as u64) << 21 | (c[2] as u64) << 42
-    }
-
-    fn corner(k: u64) -> [u32; 3] {
-        let m = (1u64 << 21) - 1;
-        [(k & m) as u32, (k >> 21 & m) as u32, (k >> 42 & m) as u32]
     }
 }
 
@@ -87,40 +82,39 @@ pub fn extract(prog: &Program, grid: Grid, tol: f64, progress: &Progress) -> Opt
     if progress.cancelled() {
         return None;
     }
-    // Corner values: every block's lattice, the first block's value kept.
-    let lattices: Vec<Vec<(u64, f64)>> = (blocks.par_iter())
+    // Corner values per block, as f32 with their signs kept. A corner on faces that blocks
+    // share takes its owner's value (`Owners`), so every cell sees one sign.
+    let lattices: Vec<Vec<f32>> = (blocks.par_iter())
         .map(|(at, p)| {
             tick((0.1, 0.4), blocks.len());
             if progress.cancelled() {
                 return Vec::new();
             }
             let mut ev = Evaluator::new(p);
-            let mut out = Vec::with_capacity(((BLOCK + 1) as usize).pow(3));
+            let mut out = Vec::with_capacity(LATTICE);
             for z in 0..=BLOCK {
                 for y in 0..=BLOCK {
                     for x in 0..=BLOCK {
-                        let c = [at[0] + x, at[1] + y, at[2] + z];
-                        out.push((Grid::key(c), ev.eval(grid.point(c))));
+                        let v = ev.eval(grid.point([at[0] + x, at[1] + y, at[2] + z]));
+                        out.push(signed_f32(v));
                     }
                 }
             }
             out
         })
         .collect();
-    let mut value: HashMap<u64, f64> = HashMap::new();
-    for l in &lattices {
-        for &(k, v) in l {
-            value.entry(k).or_insert(v);
-        }
-    }
-    drop(lattices);
     if progress.cancelled() {
         return None;
     }
+    let owners = Owners::new(&blocks);
+    let value = |c: [u32; 3]| -> f32 {
+        let (b, at) = owners.holder([2 * c[0], 2 * c[1], 2 * c[2]]);
+        lattices[b][local(c, at)]
+    };
     done.store(0, std::sync::atomic::Ordering::Relaxed);
-    // Triangles per block, as edges (pairs of corner keys, inside first).
-    let per_block: Vec<Vec<[(u64, u64); 3]>> = (blocks.par_iter())
-        .map(|(at, _)| {
+    // Triangles, as edge keys (`edge_key`), block by block.
+    let keyed: Vec<[u64; 3]> = (blocks.par_iter())
+        .flat_map_iter(|(at, _)| {
             tick((0.5, 0.1), blocks.len());
             block_triangles(*at, &value)
         })
@@ -128,40 +122,43 @@ pub fn extract(prog: &Program, grid: Grid, tol: f64, progress: &Progress) -> Opt
     if progress.cancelled() {
         return None;
     }
-    done.store(0, std::sync::atomic::Ordering::Relaxed);
-    // One vertex per edge: the first block that uses it places it.
-    let mut index: HashMap<(u64, u64), u32> = HashMap::new();
-    let mut edges: Vec<((u64, u64), usize)> = Vec::new();
-    let mut triangles = Vec::new();
-    for (b, tris) in per_block.iter().enumerate() {
-        for t in tris {
-            let mut tri = [0u32; 3];
-            for (j, e) in t.iter().enumerate() {
-                tri[j] = *index.entry(*e).or_insert_with(|| {
-                    edges.push((*e, b));
-                    edges.len() as u32 - 1
-                });
-            }
-            triangles.push(tri);
-        }
+    // One vertex per edge: the sorted distinct keys, triangles by their places there.
+    // (Serially: rayon's flatten of arrays collected through a list of tiny vectors, 2.5 GB
+    // for 25 M keys.)
+    let mut edges: Vec<u64> = Vec::with_capacity(3 * keyed.len());
+    for t in &keyed {
+        edges.extend_from_slice(t);
     }
+    edges.par_sort_unstable();
+    edges.dedup();
+    let triangles: Vec<[u32; 3]> = (keyed.par_iter())
+        .map(|t| t.map(|e| edges.binary_search(&e).expect("an edge") as u32))
+        .collect();
+    drop(keyed);
+    done.store(0, std::sync::atomic::Ordering::Relaxed);
     let placed: Vec<(DVec3, DVec3, f64)> = (edges.par_iter())
         .map_init(
             || None::<(usize, Evaluator<'_>)>,
-            |ev, &((inside, outside), b)| {
-                tick((0.6, 0.4), edges.len());
+            |ev, &key| {
+                tick((0.6, 0.3), edges.len());
                 if progress.cancelled() {
                     return (DVec3::ZERO, DVec3::ZERO, 0.0);
                 }
+                let (c0, c1) = edge_ends(key);
+                // The program of a block that holds the edge (its midpoint) is exact on it.
+                let (b, _) = owners.holder([c0[0] + c1[0], c0[1] + c1[1], c0[2] + c1[2]]);
                 if ev.as_ref().is_none_or(|(at, _)| *at != b) {
                     *ev = Some((b, Evaluator::new(&blocks[b].1)));
                 }
                 let e = &mut ev.as_mut().expect("an evaluator").1;
-                let (a, o) = (
-                    grid.point(Grid::corner(inside)),
-                    grid.point(Grid::corner(outside)),
-                );
-                let v = place(e, (a, value[&inside]), (o, value[&outside]), (grid.h, tol));
+                let (v0, v1) = (value(c0) as f64, value(c1) as f64);
+                let (p0, p1) = (grid.point(c0), grid.point(c1));
+                let ((a, fa), (o, fo)) = if v0 < 0.0 {
+                    ((p0, v0), (p1, v1))
+                } else {
+                    ((p1, v1), (p0, v0))
+                };
+                let v = place(e, (a, fa), (o, fo), (grid.h, tol));
                 let (f, color) = e.eval_color(v);
                 (v, color, f.abs())
             },
@@ -241,27 +238,107 @@ const TETS: [[usize; 4]; 6] = [
     [0, 4, 6, 7],
 ];
 
-/// The triangles of one block's cells, each as three edges (inside corner, outside corner),
-/// ordered outward.
-fn block_triangles(at: [u32; 3], value: &HashMap<u64, f64>) -> Vec<[(u64, u64); 3]> {
+/// Corners per block lattice.
+const LATTICE: usize = ((BLOCK + 1) * (BLOCK + 1) * (BLOCK + 1)) as usize;
+
+/// `v` as f32 with its sign: a negative value too small for f32 stays negative (-0 would
+/// count as outside).
+fn signed_f32(v: f64) -> f32 {
+    let f = v as f32;
+    if v < 0.0 && f >= 0.0 {
+        -f32::MIN_POSITIVE
+    } else {
+        f
+    }
+}
+
+/// A corner's place in the lattice of the block at `at`.
+fn local(c: [u32; 3], at: [u32; 3]) -> usize {
+    let d = [c[0] - at[0], c[1] - at[1], c[2] - at[2]];
+    let s = (BLOCK + 1) as usize;
+    d[0] as usize + s * (d[1] as usize + s * d[2] as usize)
+}
+
+/// The blocks by their first cell: which one holds a point of the grid.
+struct Owners(HashMap<[u32; 3], usize>);
+
+impl Owners {
+    fn new(blocks: &Blocks) -> Owners {
+        Owners(
+            blocks
+                .iter()
+                .enumerate()
+                .map(|(i, (at, _))| (*at, i))
+                .collect(),
+        )
+    }
+
+    /// The block (index, first cell) that holds the point at half-cell coordinates `c2`:
+    /// of the blocks whose closed cube holds it, the one with the least coordinates there is.
+    fn holder(&self, c2: [u32; 3]) -> (usize, [u32; 3]) {
+        let b2 = 2 * BLOCK;
+        let choices = |a: usize| {
+            let q = c2[a] / b2;
+            if c2[a].is_multiple_of(b2) && q > 0 {
+                [Some((q - 1) * BLOCK), Some(q * BLOCK)]
+            } else {
+                [Some(q * BLOCK), None]
+            }
+        };
+        let (xs, ys, zs) = (choices(0), choices(1), choices(2));
+        for z in zs.iter().flatten() {
+            for y in ys.iter().flatten() {
+                for x in xs.iter().flatten() {
+                    if let Some(&i) = self.0.get(&[*x, *y, *z]) {
+                        return (i, [*x, *y, *z]);
+                    }
+                }
+            }
+        }
+        unreachable!("a point of a meshed cell lies in its block")
+    }
+}
+
+/// An edge of the Kuhn triangulation joins a corner c to c + d for d a nonzero 0/1 vector:
+/// its key is c's (20 bits an axis) and d's 3 bits.
+fn edge_key(c: [u32; 3], d: usize) -> u64 {
+    ((c[0] as u64) | (c[1] as u64) << 20 | (c[2] as u64) << 40) << 3 | d as u64
+}
+
+fn edge_ends(key: u64) -> ([u32; 3], [u32; 3]) {
+    let (d, k) = ((key & 7) as usize, key >> 3);
+    let m = (1u64 << 20) - 1;
+    let c = [(k & m) as u32, (k >> 20 & m) as u32, (k >> 40 & m) as u32];
+    let e = [
+        c[0] + (d & 1) as u32,
+        c[1] + (d >> 1 & 1) as u32,
+        c[2] + (d >> 2) as u32,
+    ];
+    (c, e)
+}
+
+/// The triangles of one block's cells, each as three edge keys, ordered outward.
+fn block_triangles(at: [u32; 3], value: &(impl Fn([u32; 3]) -> f32 + Sync)) -> Vec<[u64; 3]> {
     let mut out = Vec::new();
     for z in 0..BLOCK {
         for y in 0..BLOCK {
             for x in 0..BLOCK {
                 let base = [at[0] + x, at[1] + y, at[2] + z];
-                let keys: [u64; 8] = std::array::from_fn(|b| {
-                    Grid::key([
+                let corner = |b: usize| {
+                    [
                         base[0] + (b & 1) as u32,
                         base[1] + (b >> 1 & 1) as u32,
                         base[2] + (b >> 2) as u32,
-                    ])
-                });
-                let inside: [bool; 8] = std::array::from_fn(|b| value[&keys[b]] < 0.0);
+                    ]
+                };
+                let inside: [bool; 8] = std::array::from_fn(|b| value(corner(b)) < 0.0);
                 if inside.iter().all(|&i| i) || inside.iter().all(|&i| !i) {
                     continue;
                 }
+                // Corners on one tetrahedron's edge: one's bits hold the other's.
+                let e = |i: usize, o: usize| edge_key(corner(i & o), i ^ o);
                 for tet in TETS {
-                    tet_triangles(tet, &keys, &inside, &mut out);
+                    tet_triangles(tet, &e, &inside, &mut out);
                 }
             }
         }
@@ -280,16 +357,15 @@ fn positive(a: usize, b: usize, c: usize, d: usize) -> bool {
     (pb - pa).dot((pc - pa).cross(pd - pa)) > 0.0
 }
 
-/// One tetrahedron's triangles (0, 1 or 2), outward.
+/// One tetrahedron's triangles (0, 1 or 2), outward, their edges keyed by `e`.
 fn tet_triangles(
     tet: [usize; 4],
-    keys: &[u64; 8],
+    e: &impl Fn(usize, usize) -> u64,
     inside: &[bool; 8],
-    out: &mut Vec<[(u64, u64); 3]>,
+    out: &mut Vec<[u64; 3]>,
 ) {
     let ins: Vec<usize> = tet.iter().copied().filter(|&b| inside[b]).collect();
     let outs: Vec<usize> = tet.iter().copied().filter(|&b| !inside[b]).collect();
-    let e = |i: usize, o: usize| (keys[i], keys[o]);
     match (ins.as_slice(), outs.as_slice()) {
         // With (i, a, b, c) positive, (e_ia, e_ib, e_ic) faces away from i: out of the solid.
         (&[i], &[mut a, mut b, c]) => {
