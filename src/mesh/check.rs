@@ -33,7 +33,7 @@ pub fn check(vertices: &[DVec3], triangles: &[[u32; 3]]) -> Checks {
     directed.par_sort_unstable();
     let unique = directed.windows(2).all(|w| w[0] != w[1]);
     let twinned =
-        (directed.par_iter()).all(|&e| directed.binary_search(&(e << 32 | e >> 32)).is_ok());
+        (directed.par_iter()).all(|&e| directed.binary_search(&e.rotate_right(32)).is_ok());
     let oriented = unique && twinned;
     // Every undirected edge used exactly twice.
     let mut undirected: Vec<u64> = (directed.par_iter())
