@@ -290,3 +290,179 @@ fn meshing_reports_progress_and_can_be_cancelled() {
     let (_, r) = mesh(&part, opts).expect("the sphere");
     assert!(r.checks.closed && r.checks.genus == 0 && r.checks.components == 1);
 }
+
+/// No two triangles meet but along the edges and corners they share, by exact orientation
+/// predicates (Shewchuk's, through `robust`), on small meshes of each shape.
+#[test]
+fn small_meshes_have_no_self_intersections() {
+    for (what, root, res) in [
+        ("sphere", r#"{"type": "sphere", "radius": 0.8}"#, 20),
+        (
+            "torus",
+            r#"{"type": "torus", "major_radius": 0.6, "minor_radius": 0.25}"#,
+            24,
+        ),
+        (
+            "rotated box",
+            r#"{"type": "transform", "rotate": [20, 35, 10], "child": {"type": "box", "half_extents": [0.5, 0.3, 0.2]}}"#,
+            20,
+        ),
+        (
+            "two cubes",
+            r#"{"type": "union", "children": [{"type": "box", "half_extents": [0.4, 0.4, 0.4]},
+                {"type": "transform", "translate": [0.4, 0.3, 0.2], "child": {"type": "box", "half_extents": [0.4, 0.4, 0.4]}}]}"#,
+            24,
+        ),
+    ] {
+        let (m, _) = mesh(
+            &program(root),
+            Options {
+                resolution: res,
+                tolerance: 1e-4,
+            },
+        )
+        .unwrap();
+        let bad = intersecting_pairs(&m.vertices, &m.triangles);
+        assert_eq!(
+            bad,
+            0,
+            "{what}: {bad} pairs of {} triangles meet",
+            m.triangles.len()
+        );
+    }
+    // The test finds a crossing: a triangle pushed through its neighbours.
+    let v = vec![
+        glam::DVec3::new(0.0, 0.0, 0.0),
+        glam::DVec3::new(1.0, 0.0, 0.0),
+        glam::DVec3::new(0.0, 1.0, 0.0),
+        glam::DVec3::new(0.2, 0.2, -1.0),
+        glam::DVec3::new(0.3, 0.3, 1.0),
+        glam::DVec3::new(0.5, 0.1, 1.0),
+    ];
+    assert_eq!(intersecting_pairs(&v, &[[0, 1, 2], [3, 4, 5]]), 1);
+    assert_eq!(intersecting_pairs(&v, &[[0, 1, 2], [1, 2, 4]]), 0);
+}
+
+/// Pairs of triangles that meet anywhere but in what they share.
+fn intersecting_pairs(v: &[glam::DVec3], tris: &[[u32; 3]]) -> usize {
+    use robust::{Coord, Coord3D, orient2d, orient3d};
+    let c = |i: u32| {
+        let p = v[i as usize];
+        Coord3D {
+            x: p.x,
+            y: p.y,
+            z: p.z,
+        }
+    };
+    // The sign, 0 for 0 (f64::signum gives 1 for +0).
+    let sign = |x: f64| (x > 0.0) as i32 - (x < 0.0) as i32;
+    let o3 = |a: u32, b: u32, p: u32, q: u32| sign(orient3d(c(a), c(b), c(p), c(q)));
+    // Projections along the axis a triangle's normal leans on most, for coplanar cases.
+    let flat = |t: &[u32; 3], i: u32| {
+        let [a, b, d] = t.map(|i| v[i as usize]);
+        let n = (b - a).cross(d - a).abs();
+        let p = v[i as usize];
+        if n.x >= n.y && n.x >= n.z {
+            Coord { x: p.y, y: p.z }
+        } else if n.y >= n.z {
+            Coord { x: p.z, y: p.x }
+        } else {
+            Coord { x: p.x, y: p.y }
+        }
+    };
+    // Closed segment (a, b) against closed triangle t, all in 3D, or in t's plane.
+    let seg_tri = |a: u32, b: u32, t: &[u32; 3]| -> bool {
+        let (sa, sb) = (o3(t[0], t[1], t[2], a), o3(t[0], t[1], t[2], b));
+        if sa * sb > 0 {
+            return false;
+        }
+        if sa == 0 && sb == 0 {
+            let o2 = |p: u32, q: u32, r: u32| sign(orient2d(flat(t, p), flat(t, q), flat(t, r)));
+            let inside = |p: u32| {
+                let s = [o2(t[0], t[1], p), o2(t[1], t[2], p), o2(t[2], t[0], p)];
+                s.iter().all(|&x| x >= 0) || s.iter().all(|&x| x <= 0)
+            };
+            let cross = |p: u32, q: u32, r: u32, s: u32| {
+                let (a, b) = (o2(p, q, r), o2(p, q, s));
+                if a == 0 && b == 0 {
+                    // Collinear: their spans must overlap (along the line's longer axis).
+                    let f = |i: u32| {
+                        let c = flat(t, i);
+                        (c.x, c.y)
+                    };
+                    let (fp, fq, fr, fs) = (f(p), f(q), f(r), f(s));
+                    let along = |c: (f64, f64)| {
+                        if (fq.0 - fp.0).abs() >= (fq.1 - fp.1).abs() {
+                            c.0
+                        } else {
+                            c.1
+                        }
+                    };
+                    let (lo1, hi1) = (along(fp).min(along(fq)), along(fp).max(along(fq)));
+                    let (lo2, hi2) = (along(fr).min(along(fs)), along(fr).max(along(fs)));
+                    return lo1 <= hi2 && lo2 <= hi1;
+                }
+                a * b <= 0 && o2(r, s, p) * o2(r, s, q) <= 0
+            };
+            return inside(a) || inside(b) || (0..3).any(|j| cross(a, b, t[j], t[(j + 1) % 3]));
+        }
+        let s = [
+            o3(a, b, t[0], t[1]),
+            o3(a, b, t[1], t[2]),
+            o3(a, b, t[2], t[0]),
+        ];
+        s.iter().all(|&x| x >= 0) || s.iter().all(|&x| x <= 0)
+    };
+    // Sweep along x over bounding boxes.
+    let bbox = |t: &[u32; 3]| {
+        let p = t.map(|i| v[i as usize]);
+        (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]))
+    };
+    let mut order: Vec<usize> = (0..tris.len()).collect();
+    order.sort_by(|&a, &b| bbox(&tris[a]).0.x.total_cmp(&bbox(&tris[b]).0.x));
+    let mut bad = 0;
+    for (k, &i) in order.iter().enumerate() {
+        let (lo, hi) = bbox(&tris[i]);
+        for &j in &order[k + 1..] {
+            let (lo2, hi2) = bbox(&tris[j]);
+            if lo2.x > hi.x {
+                break;
+            }
+            if lo2.cmpgt(hi).any() || lo.cmpgt(hi2).any() {
+                continue;
+            }
+            let (t, u) = (&tris[i], &tris[j]);
+            let shared: Vec<u32> = t.iter().copied().filter(|x| u.contains(x)).collect();
+            let meets = match shared.len() {
+                0 => (0..3)
+                    .any(|e| seg_tri(t[e], t[(e + 1) % 3], u) || seg_tri(u[e], u[(e + 1) % 3], t)),
+                // Only the edges that do not hold the shared corner can meet the other
+                // triangle elsewhere (each other edge leaves the corner off the plane, or
+                // lies in it: then its far end must stay outside).
+                1 => {
+                    let opp = |t: &[u32; 3]| -> (u32, u32) {
+                        let r: Vec<u32> = t.iter().copied().filter(|x| *x != shared[0]).collect();
+                        (r[0], r[1])
+                    };
+                    let ((a, b), (p, q)) = (opp(t), opp(u));
+                    seg_tri(a, b, u) || seg_tri(p, q, t)
+                }
+                // Edge neighbours overlap only folded flat onto each other.
+                2 => {
+                    let (a, b) = (shared[0], shared[1]);
+                    let x = *t.iter().find(|x| !shared.contains(x)).unwrap();
+                    let y = *u.iter().find(|x| !shared.contains(x)).unwrap();
+                    o3(a, b, x, y) == 0 && {
+                        let o2 = |p: u32, q: u32, r: u32| {
+                            sign(orient2d(flat(t, p), flat(t, q), flat(t, r)))
+                        };
+                        o2(a, b, x) == o2(a, b, y)
+                    }
+                }
+                _ => true,
+            };
+            bad += meets as usize;
+        }
+    }
+    bad
+}
