@@ -207,6 +207,10 @@ fn the_command_line_writes_stl_obj_and_ply_and_refuses_bad_input() {
         obj.lines().filter(|l| l.starts_with("f ")).count() as u64,
         json["triangles"].as_u64().unwrap()
     );
+    // Its MTL beside it, with the node's colour (in 64 levels a channel).
+    assert!(obj.contains("mtllib t.mtl\n") && obj.contains("usemtl "));
+    let mtl = std::fs::read_to_string(out("t.mtl")).unwrap();
+    assert!(mtl.contains("Kd 0.9048 0.2063 0.0952"), "{mtl}");
     let o = zeno(&["mesh", s, "-o", &out("t.ply"), "--resolution", "32"]);
     assert!(o.status.success());
     let ply = std::fs::read(out("t.ply")).unwrap();

@@ -76,15 +76,14 @@ pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
             ),
         });
     }
-    let bytes = mesh::write::bytes(&m, format);
     let mut staged = crate::export::atomic::Staged::default();
     let write = |e: std::io::Error, p: &std::path::Path| Failure {
         code: 1,
         message: format!("{}: cannot write: {e}", p.display()),
     };
-    staged
-        .stage(&a.output, &bytes)
-        .map_err(|e| write(e, &a.output))?;
+    for (path, bytes) in mesh::write::files(&m, format, &a.output) {
+        staged.stage(&path, &bytes).map_err(|e| write(e, &path))?;
+    }
     if let Some(p) = &a.report {
         let text = serde_json::to_string_pretty(&report.json()).unwrap_or_default();
         staged.stage(p, text.as_bytes()).map_err(|e| write(e, p))?;

@@ -1,8 +1,10 @@
-//! Mesh files: binary STL through `stl_io`; OBJ and binary PLY (with vertex colours) by
-//! hand, being trivial. Each is built in memory and written atomically by the caller.
+//! Mesh files: binary STL through `stl_io`; OBJ (with an MTL file of the faces' colours) and
+//! binary PLY (with vertex colours) by hand, being trivial text and binary layouts. Each is
+//! built in memory and written atomically by the caller.
 
 use super::Mesh;
 use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
 
 /// The formats, by file extension.
 #[derive(Copy, Clone, Debug, PartialEq, Eq)]
@@ -34,12 +36,22 @@ impl Format {
     }
 }
 
-/// The file's bytes.
-pub fn bytes(mesh: &Mesh, format: Format) -> Vec<u8> {
+/// The files to write for `out` (OBJ's MTL beside it), with their bytes.
+pub fn files(mesh: &Mesh, format: Format, out: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     match format {
-        Format::Stl => stl(mesh),
-        Format::Obj => obj(mesh).into_bytes(),
-        Format::Ply => ply(mesh),
+        Format::Stl => vec![(out.to_path_buf(), stl(mesh))],
+        Format::Obj => {
+            let mtl = out.with_extension("mtl");
+            let name = mtl
+                .file_name()
+                .map_or("mesh.mtl".into(), |n| n.to_string_lossy());
+            let (obj, materials) = obj(mesh, &name);
+            vec![
+                (out.to_path_buf(), obj.into_bytes()),
+                (mtl, materials.into_bytes()),
+            ]
+        }
+        Format::Ply => vec![(out.to_path_buf(), ply(mesh))],
     }
 }
 
@@ -62,16 +74,41 @@ fn stl(mesh: &Mesh) -> Vec<u8> {
     out
 }
 
-fn obj(mesh: &Mesh) -> String {
+/// The OBJ text and its MTL: one material per face colour (the mean of its vertices',
+/// in 64 levels a channel, so blends give a bounded number), faces grouped by material.
+fn obj(mesh: &Mesh, mtl_name: &str) -> (String, String) {
+    let level = |c: f64| (c.clamp(0.0, 1.0) * 63.0).round() as u32;
+    let key = |t: &[u32; 3]| {
+        let c = t
+            .iter()
+            .map(|&i| mesh.colors[i as usize])
+            .sum::<glam::DVec3>()
+            / 3.0;
+        level(c.x) << 12 | level(c.y) << 6 | level(c.z)
+    };
+    let mut faces: Vec<(u32, usize)> = (mesh.triangles.iter().map(key))
+        .enumerate()
+        .map(|(i, k)| (k, i))
+        .collect();
+    faces.sort_unstable();
     let mut s = String::with_capacity(40 * (mesh.vertices.len() + mesh.triangles.len()));
-    s.push_str("# zeno mesh\n");
+    let _ = writeln!(s, "# zeno mesh\nmtllib {mtl_name}");
     for v in &mesh.vertices {
         let _ = writeln!(s, "v {} {} {}", v.x, v.y, v.z);
     }
-    for t in &mesh.triangles {
+    let mut m = String::from("# zeno mesh colours\n");
+    let mut last = None;
+    for &(k, i) in &faces {
+        if last != Some(k) {
+            let c = |shift: u32| (k >> shift & 63) as f64 / 63.0;
+            let _ = writeln!(m, "newmtl c{k}\nKd {:.4} {:.4} {:.4}", c(12), c(6), c(0));
+            let _ = writeln!(s, "usemtl c{k}");
+            last = Some(k);
+        }
+        let t = mesh.triangles[i];
         let _ = writeln!(s, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1);
     }
-    s
+    (s, m)
 }
 
 fn ply(mesh: &Mesh) -> Vec<u8> {

@@ -231,8 +231,14 @@ fn write_mesh(
                  infinite shape); leave out the ground planes"
             .to_string(),
     })?;
-    let bytes = crate::mesh::write::bytes(&m, format);
-    crate::export::atomic::write(out, &bytes)
+    let mut staged = crate::export::atomic::Staged::default();
+    for (path, bytes) in crate::mesh::write::files(&m, format, out) {
+        staged
+            .stage(&path, &bytes)
+            .map_err(|e| format!("mesh export to {} failed: {e}", path.display()))?;
+    }
+    staged
+        .commit()
         .map_err(|e| format!("mesh export to {} failed: {e}", out.display()))?;
     let name = out.file_name().map_or(out.display().to_string(), |n| {
         n.to_string_lossy().into_owned()
