@@ -218,6 +218,21 @@ fn the_command_line_writes_stl_obj_and_ply_and_refuses_bad_input() {
     let at = ply.windows(end.len()).position(|w| w == end).unwrap() + end.len();
     // The first vertex's colour: bytes 12..15 after the header.
     assert_eq!(&ply[at + 12..at + 15], &[229, 51, 26]);
+    // GLB: a valid glTF 2.0 binary (the `gltf` crate's reader validates it) with positions,
+    // colours and as many triangles.
+    let o = zeno(&["mesh", s, "-o", &out("t.glb"), "--resolution", "32"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let glb = gltf::Gltf::from_slice(&std::fs::read(out("t.glb")).unwrap()).expect("a valid GLB");
+    let prim = glb.meshes().next().unwrap().primitives().next().unwrap();
+    assert_eq!(
+        prim.indices().unwrap().count() as u64,
+        3 * json["triangles"].as_u64().unwrap()
+    );
+    assert!(prim.get(&gltf::Semantic::Colors(0)).is_some());
+    assert_eq!(
+        prim.get(&gltf::Semantic::Positions).unwrap().count() as u64,
+        json["vertices"].as_u64().unwrap()
+    );
     // --max-triangles halves the resolution until the mesh fits.
     let o = zeno(&[
         "mesh",

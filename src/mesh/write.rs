@@ -12,6 +12,7 @@ pub enum Format {
     Stl,
     Obj,
     Ply,
+    Glb,
 }
 
 impl Format {
@@ -26,11 +27,12 @@ impl Format {
             "stl" => Ok(Format::Stl),
             "obj" => Ok(Format::Obj),
             "ply" => Ok(Format::Ply),
-            "3mf" | "glb" => Err(format!(
-                "the .{ext} writer is not built yet (.stl, .obj and .ply are)"
+            "glb" => Ok(Format::Glb),
+            "3mf" => Err(format!(
+                "the .{ext} writer is not built yet (.stl, .obj, .ply and .glb are)"
             )),
             _ => Err(format!(
-                "unknown mesh format '.{ext}' (expected .stl, .obj or .ply)"
+                "unknown mesh format '.{ext}' (expected .stl, .obj, .ply or .glb)"
             )),
         }
     }
@@ -52,7 +54,142 @@ pub fn files(mesh: &Mesh, format: Format, out: &Path) -> Vec<(PathBuf, Vec<u8>)>
             ]
         }
         Format::Ply => vec![(out.to_path_buf(), ply(mesh))],
+        Format::Glb => vec![(out.to_path_buf(), glb(mesh))],
     }
+}
+
+/// Binary glTF 2.0: the document through `gltf_json`, one buffer of positions, vertex
+/// colours (COLOR_0) and indices, in the GLB container (header, JSON chunk, BIN chunk).
+fn glb(mesh: &Mesh) -> Vec<u8> {
+    use gltf_json as json;
+    use json::validation::Checked::Valid;
+    use json::validation::USize64;
+    let f32s = |v: glam::DVec3| [v.x as f32, v.y as f32, v.z as f32];
+    let mut bin: Vec<u8> = Vec::new();
+    let mut put = |words: &mut dyn Iterator<Item = [u8; 4]>| {
+        let start = bin.len();
+        for w in words {
+            bin.extend(w);
+        }
+        (start, bin.len() - start)
+    };
+    let pos = put(&mut mesh
+        .vertices
+        .iter()
+        .flat_map(|&v| f32s(v))
+        .map(f32::to_le_bytes));
+    let col = put(&mut mesh
+        .colors
+        .iter()
+        .flat_map(|&c| f32s(c.clamp(glam::DVec3::ZERO, glam::DVec3::ONE)))
+        .map(f32::to_le_bytes));
+    let idx = put(&mut mesh.triangles.iter().flatten().map(|i| i.to_le_bytes()));
+    let (lo, hi) = mesh.vertices.iter().fold(
+        (glam::DVec3::INFINITY, glam::DVec3::NEG_INFINITY),
+        |(a, b), &v| (a.min(v), b.max(v)),
+    );
+    let mut root = json::Root::default();
+    let buffer = root.push(json::Buffer {
+        byte_length: USize64::from(bin.len()),
+        uri: None,
+        extensions: None,
+        extras: Default::default(),
+    });
+    let view = |(start, len): (usize, usize), target| json::buffer::View {
+        buffer,
+        byte_length: USize64::from(len),
+        byte_offset: Some(USize64::from(start)),
+        byte_stride: None,
+        target: Some(Valid(target)),
+        extensions: None,
+        extras: Default::default(),
+    };
+    let views = [
+        view(pos, json::buffer::Target::ArrayBuffer),
+        view(col, json::buffer::Target::ArrayBuffer),
+        view(idx, json::buffer::Target::ElementArrayBuffer),
+    ];
+    let views: Vec<_> = views.into_iter().map(|v| root.push(v)).collect();
+    let accessor =
+        |view, count: usize, kind, ty, bounds: Option<(glam::DVec3, glam::DVec3)>| json::Accessor {
+            buffer_view: Some(view),
+            byte_offset: None,
+            count: USize64::from(count),
+            component_type: Valid(json::accessor::GenericComponentType(kind)),
+            extensions: None,
+            extras: Default::default(),
+            type_: Valid(ty),
+            min: bounds.map(|(a, _)| json::Value::from(f32s(a).to_vec())),
+            max: bounds.map(|(_, b)| json::Value::from(f32s(b).to_vec())),
+            normalized: false,
+            sparse: None,
+        };
+    use json::accessor::{ComponentType, Type};
+    let n = mesh.vertices.len();
+    let positions = root.push(accessor(
+        views[0],
+        n,
+        ComponentType::F32,
+        Type::Vec3,
+        Some((lo, hi)),
+    ));
+    let colors = root.push(accessor(views[1], n, ComponentType::F32, Type::Vec3, None));
+    let indices = root.push(accessor(
+        views[2],
+        3 * mesh.triangles.len(),
+        ComponentType::U32,
+        Type::Scalar,
+        None,
+    ));
+    let primitive = json::mesh::Primitive {
+        attributes: [
+            (Valid(json::mesh::Semantic::Positions), positions),
+            (Valid(json::mesh::Semantic::Colors(0)), colors),
+        ]
+        .into_iter()
+        .collect(),
+        extensions: None,
+        extras: Default::default(),
+        indices: Some(indices),
+        material: None,
+        mode: Valid(json::mesh::Mode::Triangles),
+        targets: None,
+    };
+    let m = root.push(json::Mesh {
+        extensions: None,
+        extras: Default::default(),
+        primitives: vec![primitive],
+        weights: None,
+    });
+    let node = root.push(json::Node {
+        mesh: Some(m),
+        ..Default::default()
+    });
+    let scene = root.push(json::Scene {
+        extensions: None,
+        extras: Default::default(),
+        nodes: vec![node],
+    });
+    root.scene = Some(scene);
+    let mut text = root.to_vec().expect("a glTF document serialises");
+    while text.len() % 4 != 0 {
+        text.push(b' ');
+    }
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let total = 12 + 8 + text.len() + 8 + bin.len();
+    let mut out = Vec::with_capacity(total);
+    out.extend(b"glTF");
+    out.extend(2u32.to_le_bytes());
+    out.extend((total as u32).to_le_bytes());
+    out.extend((text.len() as u32).to_le_bytes());
+    out.extend(b"JSON");
+    out.extend(text);
+    out.extend((bin.len() as u32).to_le_bytes());
+    out.extend(b"BIN\0");
+    out.extend(bin);
+    out
 }
 
 fn stl(mesh: &Mesh) -> Vec<u8> {

@@ -873,7 +873,9 @@ fn mesh_tab(ui: &mut egui::Ui, app: &mut App) {
         let l = ui.label("mesh file").id;
         ui.add(egui::TextEdit::singleline(&mut s.mesh_output).desired_width(320.0))
             .labelled_by(l)
-            .on_hover_text(".stl, .obj, or .ply (with the nodes' colours)");
+            .on_hover_text(
+                ".stl, .obj (colours in an MTL beside it), .ply or .glb (vertex colours)",
+            );
     });
     ui.label("Closed and manifold, every vertex within a 64th of a cell of the surface.");
     let busy = app.export.is_some();
