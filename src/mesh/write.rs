@@ -172,10 +172,10 @@ fn glb(mesh: &Mesh) -> Vec<u8> {
     });
     root.scene = Some(scene);
     let mut text = root.to_vec().expect("a glTF document serialises");
-    while text.len() % 4 != 0 {
+    while !text.len().is_multiple_of(4) {
         text.push(b' ');
     }
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let total = 12 + 8 + text.len() + 8 + bin.len();
