@@ -233,6 +233,15 @@ fn the_command_line_writes_stl_obj_and_ply_and_refuses_bad_input() {
         prim.get(&gltf::Semantic::Positions).unwrap().count() as u64,
         json["vertices"].as_u64().unwrap()
     );
+    // 3MF: reads back through `threemf` with as many triangles.
+    let o = zeno(&["mesh", s, "-o", &out("t.3mf"), "--resolution", "32"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let models = threemf::read(std::fs::File::open(out("t.3mf")).unwrap()).expect("a valid 3MF");
+    let object = &models[0].resources.object[0];
+    assert_eq!(
+        object.mesh.as_ref().unwrap().triangles.triangle.len() as u64,
+        json["triangles"].as_u64().unwrap()
+    );
     // --max-triangles halves the resolution until the mesh fits.
     let o = zeno(&[
         "mesh",

@@ -158,7 +158,7 @@ struct GpuRenderArgs {
 struct MeshArgs {
     /// Scene file (JSON, or a PNG zeno exported).
     scene: PathBuf,
-    /// Output mesh: .stl, .obj (with an MTL), .ply or .glb (by extension).
+    /// Output mesh: .stl, .obj (with an MTL), .ply, .glb or .3mf (by extension).
     #[arg(short, long)]
     output: PathBuf,
     /// The largest |f| at a vertex, in scene units [default: the cell side / 64].

@@ -4,7 +4,7 @@
 //! - `tets`: marching tetrahedra over a grid whose empty and full blocks the Lipschitz bound
 //!   proves and skips (`accel::prune` per block).
 //! - `check`: closedness, manifoldness, orientation, degenerate triangles, volume, genus.
-//! - `write`: STL, OBJ with MTL, PLY and GLB.
+//! - `write`: STL, OBJ with MTL, PLY, GLB and 3MF.
 
 pub mod check;
 pub mod tets;

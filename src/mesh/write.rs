@@ -13,6 +13,7 @@ pub enum Format {
     Obj,
     Ply,
     Glb,
+    ThreeMf,
 }
 
 impl Format {
@@ -28,11 +29,9 @@ impl Format {
             "obj" => Ok(Format::Obj),
             "ply" => Ok(Format::Ply),
             "glb" => Ok(Format::Glb),
-            "3mf" => Err(format!(
-                "the .{ext} writer is not built yet (.stl, .obj, .ply and .glb are)"
-            )),
+            "3mf" => Ok(Format::ThreeMf),
             _ => Err(format!(
-                "unknown mesh format '.{ext}' (expected .stl, .obj, .ply or .glb)"
+                "unknown mesh format '.{ext}' (expected .stl, .obj, .ply, .glb or .3mf)"
             )),
         }
     }
@@ -55,7 +54,39 @@ pub fn files(mesh: &Mesh, format: Format, out: &Path) -> Vec<(PathBuf, Vec<u8>)>
         }
         Format::Ply => vec![(out.to_path_buf(), ply(mesh))],
         Format::Glb => vec![(out.to_path_buf(), glb(mesh))],
+        Format::ThreeMf => vec![(out.to_path_buf(), three_mf(mesh))],
     }
+}
+
+/// 3MF through `threemf`: one object, in millimetres (a scene unit each), without colours:
+/// threemf's model has no per-triangle properties, and it writes base materials after the
+/// objects that would use them, which the specification forbids.
+fn three_mf(mesh: &Mesh) -> Vec<u8> {
+    use threemf::model::{Triangle, Triangles, Vertex, Vertices};
+    let m = threemf::Mesh {
+        vertices: Vertices {
+            vertex: (mesh.vertices.iter())
+                .map(|v| Vertex {
+                    x: v.x,
+                    y: v.y,
+                    z: v.z,
+                })
+                .collect(),
+        },
+        triangles: Triangles {
+            triangle: (mesh.triangles.iter())
+                .map(|t| Triangle {
+                    v1: t[0] as usize,
+                    v2: t[1] as usize,
+                    v3: t[2] as usize,
+                })
+                .collect(),
+        },
+    };
+    let model = threemf::model::Model::from(m);
+    let mut out = std::io::Cursor::new(Vec::new());
+    threemf::write(&mut out, model).expect("writing to memory");
+    out.into_inner()
 }
 
 /// Binary glTF 2.0: the document through `gltf_json`, one buffer of positions, vertex
