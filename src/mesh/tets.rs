@@ -68,7 +68,12 @@ pub fn extract(prog: &Program, grid: Grid, tol: f64, progress: &Progress) -> Opt
     // Blocks near the surface, with their programs, in order.
     let mut blocks = Vec::new();
     let mut skipped = 0;
-    find_blocks(prog, grid, ([0; 3], grid.n), (&mut blocks, &mut skipped));
+    find_blocks(
+        prog,
+        (grid, progress),
+        ([0; 3], grid.n),
+        (&mut blocks, &mut skipped),
+    );
     blocks.sort_by_key(|(at, _)| Grid::key(*at));
     // Progress: a tenth for finding the blocks, then corners, triangles and vertices.
     progress.set(0.1);
@@ -181,10 +186,13 @@ pub fn extract(prog: &Program, grid: Grid, tol: f64, progress: &Progress) -> Opt
 /// its pruned program; counts the blocks proved to hold none.
 fn find_blocks(
     parent: &Program,
-    grid: Grid,
+    (grid, progress): (Grid, &Progress),
     (at, size): ([u32; 3], u32),
     (out, skipped): (&mut Blocks, &mut usize),
 ) {
+    if progress.cancelled() {
+        return;
+    }
     let half = 0.5 * size as f64 * grid.h;
     let centre = grid.point(at) + DVec3::splat(half);
     let ball = half * 3f64.sqrt();
@@ -212,7 +220,7 @@ fn find_blocks(
         let parts: Vec<(Blocks, usize)> = (kids.par_iter())
             .map(|&k| {
                 let (mut o, mut s) = (Vec::new(), 0);
-                find_blocks(&p.prog, grid, (k, h), (&mut o, &mut s));
+                find_blocks(&p.prog, (grid, progress), (k, h), (&mut o, &mut s));
                 (o, s)
             })
             .collect();
@@ -222,7 +230,7 @@ fn find_blocks(
         }
     } else {
         for k in kids {
-            find_blocks(&p.prog, grid, (k, h), (out, skipped));
+            find_blocks(&p.prog, (grid, progress), (k, h), (out, skipped));
         }
     }
 }
