@@ -5,14 +5,15 @@
 //!   for its ball (`accel::prune`). A block whose centre value exceeds its ball's radius has
 //!   no surface in it (Lipschitz 1), nor on its faces, and is never split.
 //! - **Consistent.** Every grid corner has one value: a corner on faces that blocks share
-//!   takes its owner's (`Owners::holder`), so neighbouring cells see the same signs. Each cell is split into the six Kuhn
-//!   tetrahedra around its main diagonal, which triangulate shared faces alike.
+//!   takes its owner's (`Owners::holder`), so neighbouring cells see the same signs. Each
+//!   cell is split into the six Kuhn tetrahedra around its main diagonal, which triangulate
+//!   shared faces alike.
 //! - **Closed and manifold.** The triangles are the zero set of the piecewise-linear field
 //!   of the signs (a value of exactly 0 counts as outside), whose level set is a closed
 //!   2-manifold inside the grid. Vertices lie strictly inside their grid edges, so no
 //!   triangle is degenerate, and each triangle stays inside its tetrahedron, so no two cross.
-//! - **On the surface.** Each vertex is placed on its edge by bisection of the scene's f64
-//!   value until |f| <= T/2, then kept at least a fraction of the edge from its ends (at
+//! - **On the surface.** Each vertex is placed on its edge by false position on the scene's
+//!   f64 value until |f| <= T/2, then kept at least a fraction of the edge from its ends (at
 //!   most T/2 more): |f(v)| <= T.
 //! - **Oriented.** Each triangle is ordered by its tetrahedron's orientation so that its
 //!   normal points out of the solid.
