@@ -67,6 +67,12 @@ fn checked(
             ev.eval((a + b + c) / 3.0).abs()
         })
         .fold(0.0, f64::max);
+    // The report's figure at the triangles' centres is the whole scene's.
+    assert!(
+        (r.max_centre_f - off).abs() <= 1e-9,
+        "{what}: {} against {off}",
+        r.max_centre_f
+    );
     (c.volume, h, off)
 }
 

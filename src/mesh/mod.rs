@@ -39,6 +39,9 @@ pub struct Report {
     /// The largest |f| at a vertex (f64, each vertex by its block's pruned program, which is
     /// the scene's there).
     pub max_abs_f: f64,
+    /// The largest |f| at a triangle's centre: how far the flat triangles leave the
+    /// surface, sampled (a finer grid brings it down as the cell side squared).
+    pub max_centre_f: f64,
     pub resolution: u32,
     pub tolerance: f64,
     /// Blocks meshed, and blocks the bound proved empty or full.
@@ -60,6 +63,7 @@ impl Report {
             "oriented": c.oriented,
             "least_area_ratio": c.least_area_ratio,
             "max_abs_f": self.max_abs_f,
+            "max_centre_f": self.max_centre_f,
             "volume": c.volume,
             "components": c.components,
             "genus": c.genus,
@@ -76,7 +80,8 @@ impl Report {
         let c = &self.checks;
         format!(
             "{} triangles, {} vertices; closed {}, manifold {}, oriented {}; largest |f| at a \
-             vertex {:.3e} (tolerance {:.3e}); volume {:.6}; {} component(s), genus {}; \
+             vertex {:.3e} (tolerance {:.3e}), at a triangle's centre {:.3e}; volume {:.6}; \
+             {} component(s), genus {}; \
              {} cells per side, {} blocks meshed, {} proved empty or full; {:.2} s, peak {:.0} MB",
             self.triangles,
             self.vertices,
@@ -85,6 +90,7 @@ impl Report {
             c.oriented,
             self.max_abs_f,
             self.tolerance,
+            self.max_centre_f,
             c.volume,
             c.components,
             c.genus,
@@ -185,12 +191,13 @@ pub fn mesh_with(
     };
     progress.set(0.9);
     let checks = check::check(&mesh.vertices, &mesh.triangles);
-    let max_abs_f = s.max_abs_f;
+    let (max_abs_f, max_centre_f) = (s.max_abs_f, s.max_centre_f);
     let report = Report {
         triangles: mesh.triangles.len(),
         vertices: mesh.vertices.len(),
         checks,
         max_abs_f,
+        max_centre_f,
         resolution: n,
         tolerance: opts.tolerance,
         blocks: s.blocks,

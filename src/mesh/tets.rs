@@ -56,8 +56,10 @@ pub struct Surface {
     pub vertices: Vec<DVec3>,
     pub colors: Vec<DVec3>,
     pub triangles: Vec<[u32; 3]>,
-    /// The largest |f| at a vertex (the block's program is the scene's in its ball).
+    /// The largest |f| at a vertex (the block's program is the scene's in its ball), and at
+    /// a triangle's centre.
     pub max_abs_f: f64,
+    pub max_centre_f: f64,
     /// Blocks that held surface, and blocks proved empty or full.
     pub blocks: usize,
     pub skipped: usize,
@@ -173,10 +175,30 @@ pub fn extract(prog: &Program, grid: Grid, tol: f64, progress: &Progress) -> Opt
     if progress.cancelled() {
         return None;
     }
+    // How far the flat triangles leave the surface at their centres (each in its cell's
+    // block, whose program is the scene's there).
+    let max_centre_f = (triangles.par_iter())
+        .map_init(
+            || None::<(usize, Evaluator<'_>)>,
+            |ev, t| {
+                let c = t.iter().map(|&i| placed[i as usize].0).sum::<DVec3>() / 3.0;
+                let q = ((c - grid.min) / grid.h).floor().max(DVec3::ZERO);
+                let cell = [q.x as u32, q.y as u32, q.z as u32].map(|a| a.min(grid.n - 1));
+                let Some((b, _)) = owners.find(cell.map(|a| 2 * a + 1)) else {
+                    return 0.0;
+                };
+                if ev.as_ref().is_none_or(|(at, _)| *at != b) {
+                    *ev = Some((b, Evaluator::new(&blocks[b].1)));
+                }
+                ev.as_mut().expect("an evaluator").1.eval(c).abs()
+            },
+        )
+        .reduce(|| 0.0, f64::max);
     Some(Surface {
         vertices: placed.iter().map(|p| p.0).collect(),
         colors: placed.iter().map(|p| p.1).collect(),
         max_abs_f: placed.iter().map(|p| p.2).fold(0.0, f64::max),
+        max_centre_f,
         triangles,
         blocks: blocks.len(),
         skipped,
@@ -285,6 +307,12 @@ impl Owners {
     /// The block (index, first cell) that holds the point at half-cell coordinates `c2`:
     /// of the blocks whose closed cube holds it, the one with the least coordinates there is.
     fn holder(&self, c2: [u32; 3]) -> (usize, [u32; 3]) {
+        self.find(c2)
+            .expect("a point of a meshed cell lies in its block")
+    }
+
+    /// As `holder`, `None` where no meshed block holds the point.
+    fn find(&self, c2: [u32; 3]) -> Option<(usize, [u32; 3])> {
         let b2 = 2 * BLOCK;
         let choices = |a: usize| {
             let q = c2[a] / b2;
@@ -299,12 +327,12 @@ impl Owners {
             for y in ys.iter().flatten() {
                 for x in xs.iter().flatten() {
                     if let Some(&i) = self.0.get(&[*x, *y, *z]) {
-                        return (i, [*x, *y, *z]);
+                        return Some((i, [*x, *y, *z]));
                     }
                 }
             }
         }
-        unreachable!("a point of a meshed cell lies in its block")
+        None
     }
 }
 
