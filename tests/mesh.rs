@@ -248,6 +248,22 @@ fn the_command_line_writes_stl_obj_and_ply_and_refuses_bad_input() {
         object.mesh.as_ref().unwrap().triangles.triangle.len() as u64,
         json["triangles"].as_u64().unwrap()
     );
+    // --tolerance alone refines the grid until the triangles' centres lie within it.
+    let o = zeno(&[
+        "mesh",
+        s,
+        "-o",
+        &out("fine.stl"),
+        "--tolerance",
+        "3e-4",
+        "--report",
+        &report,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let fine: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert!(fine["max_centre_f"].as_f64().unwrap() <= 3e-4, "{fine}");
+    assert!(fine["resolution"].as_u64().unwrap() > 64, "{fine}");
     // --max-triangles halves the resolution until the mesh fits.
     let o = zeno(&[
         "mesh",

@@ -3,6 +3,10 @@
 use super::{Failure, MeshArgs, bad_input, check_output, load_scene};
 use crate::mesh::{self, MAX_RESOLUTION, MeshError, Options, write::Format};
 
+/// The grids `--tolerance` alone refines through: from 64 cells per side, doubling, to 1024.
+const REFINE_FROM: u32 = 64;
+const REFINE_TO: u32 = 1024;
+
 pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
     let scene = load_scene(Some(&a.scene))?;
     let format = Format::of(&a.output)
@@ -34,7 +38,10 @@ pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
             ))
         })?;
     }
-    let mut res = resolution;
+    // With a tolerance alone, the grid is refined until the triangles' centres lie within it.
+    let refine = a.tolerance.is_some() && a.resolution.is_none();
+    let mut res = if refine { REFINE_FROM } else { resolution };
+    let mut shrinking = false;
     let (m, report) = loop {
         // The default tolerance follows the cell side.
         let bound = prog.nodes[0].info.bound.map_or(1.0, |b| b.radius);
@@ -61,7 +68,13 @@ pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
             },
         })?;
         match a.max_triangles {
-            Some(most) if report.triangles > most && res > 2 => res = (res / 2).max(2),
+            Some(most) if report.triangles > most && res > 2 => {
+                res = (res / 2).max(2);
+                shrinking = true;
+            }
+            _ if refine && !shrinking && report.max_centre_f > tolerance && res < REFINE_TO => {
+                res *= 2
+            }
             _ => break (m, report),
         }
     };
@@ -90,5 +103,12 @@ pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
     }
     staged.commit().map_err(|e| write(e, &a.output))?;
     println!("{}: {}", a.output.display(), report.text());
+    if refine && report.max_centre_f > report.tolerance {
+        println!(
+            "(the triangles' centres are within {:.3e}, over --tolerance, at {} cells per side: \
+             --max-triangles or the {REFINE_TO}-cell limit stopped the refinement)",
+            report.max_centre_f, report.resolution
+        );
+    }
     Ok(())
 }

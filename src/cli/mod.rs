@@ -161,7 +161,9 @@ struct MeshArgs {
     /// Output mesh: .stl, .obj (with an MTL), .ply, .glb or .3mf (by extension).
     #[arg(short, long)]
     output: PathBuf,
-    /// The largest |f| at a vertex, in scene units [default: the cell side / 64].
+    /// The largest |f| at a vertex, in scene units [default: the cell side / 64]. Given
+    /// alone, the grid is also refined (64 cells per side, doubling, up to 1024) until |f| at
+    /// every triangle's centre is within it.
     #[arg(long)]
     tolerance: Option<f64>,
     /// Cells per side of the bounding cube [default: 128].
