@@ -239,7 +239,8 @@ fn the_command_line_writes_stl_obj_and_ply_and_refuses_bad_input() {
         prim.get(&gltf::Semantic::Positions).unwrap().count() as u64,
         json["vertices"].as_u64().unwrap()
     );
-    // 3MF: reads back through `threemf` with as many triangles.
+    // 3MF: reads back through `threemf` with as many triangles; its colour group holds the
+    // node's colour.
     let o = zeno(&["mesh", s, "-o", &out("t.3mf"), "--resolution", "32"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let models = threemf::read(std::fs::File::open(out("t.3mf")).unwrap()).expect("a valid 3MF");
@@ -248,6 +249,16 @@ fn the_command_line_writes_stl_obj_and_ply_and_refuses_bad_input() {
         object.mesh.as_ref().unwrap().triangles.triangle.len() as u64,
         json["triangles"].as_u64().unwrap()
     );
+    let zip = std::fs::read(out("t.3mf")).unwrap();
+    let mut archive = zip::ZipArchive::new(std::io::Cursor::new(zip)).unwrap();
+    let mut model = String::new();
+    let mut entry = archive.by_name("3D/3dmodel.model").unwrap();
+    std::io::Read::read_to_string(&mut entry, &mut model).unwrap();
+    assert!(
+        model.contains("<m:color color=\"#E5331A\"/>"),
+        "no colour group"
+    );
+    assert!(model.contains(" p1=\""), "no per-corner colours");
     // --tolerance alone refines the grid until the triangles' centres lie within it.
     let o = zeno(&[
         "mesh",

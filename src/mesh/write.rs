@@ -58,35 +58,77 @@ pub fn files(mesh: &Mesh, format: Format, out: &Path) -> Vec<(PathBuf, Vec<u8>)>
     }
 }
 
-/// 3MF through `threemf`: one object, in millimetres (a scene unit each), without colours:
-/// threemf's model has no per-triangle properties, and it writes base materials after the
-/// objects that would use them, which the specification forbids.
+/// 3MF: the zip package (`zip`) with the core model and the materials extension's colour
+/// group, one colour per distinct vertex colour (8 bits a channel), each triangle's corners
+/// naming theirs (p1, p2, p3). Written here: `threemf` has no per-triangle properties, and
+/// writes base materials after the objects that use them, which the specification forbids.
 fn three_mf(mesh: &Mesh) -> Vec<u8> {
-    use threemf::model::{Triangle, Triangles, Vertex, Vertices};
-    let m = threemf::Mesh {
-        vertices: Vertices {
-            vertex: (mesh.vertices.iter())
-                .map(|v| Vertex {
-                    x: v.x,
-                    y: v.y,
-                    z: v.z,
-                })
-                .collect(),
-        },
-        triangles: Triangles {
-            triangle: (mesh.triangles.iter())
-                .map(|t| Triangle {
-                    v1: t[0] as usize,
-                    v2: t[1] as usize,
-                    v3: t[2] as usize,
-                })
-                .collect(),
-        },
-    };
-    let model = threemf::model::Model::from(m);
-    let mut out = std::io::Cursor::new(Vec::new());
-    threemf::write(&mut out, model).expect("writing to memory");
-    out.into_inner()
+    use std::io::Write as _;
+    let byte = |c: f64| (c.clamp(0.0, 1.0) * 255.0).round() as u32;
+    let mut palette: std::collections::HashMap<u32, u32> = Default::default();
+    let mut colours = String::new();
+    let index: Vec<u32> = (mesh.colors.iter())
+        .map(|c| {
+            let rgb = byte(c.x) << 16 | byte(c.y) << 8 | byte(c.z);
+            let next = palette.len() as u32;
+            *palette.entry(rgb).or_insert_with(|| {
+                let _ = writeln!(colours, "   <m:color color=\"#{rgb:06X}\"/>");
+                next
+            })
+        })
+        .collect();
+    let mut xml = String::with_capacity(80 * (mesh.vertices.len() + mesh.triangles.len()));
+    xml.push_str(
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<model unit=\"millimeter\" \
+         xml:lang=\"en-US\" xmlns=\"http://schemas.microsoft.com/3dmanufacturing/core/2015/02\" \
+         xmlns:m=\"http://schemas.microsoft.com/3dmanufacturing/material/2015/02\">\n \
+         <resources>\n  <m:colorgroup id=\"1\">\n",
+    );
+    xml.push_str(&colours);
+    xml.push_str(
+        "  </m:colorgroup>\n  <object id=\"2\" type=\"model\" pid=\"1\" pindex=\"0\">\n   \
+         <mesh>\n    <vertices>\n",
+    );
+    for v in &mesh.vertices {
+        let _ = writeln!(
+            xml,
+            "     <vertex x=\"{}\" y=\"{}\" z=\"{}\"/>",
+            v.x, v.y, v.z
+        );
+    }
+    xml.push_str("    </vertices>\n    <triangles>\n");
+    for t in &mesh.triangles {
+        let p = t.map(|i| index[i as usize]);
+        let _ = writeln!(
+            xml,
+            "     <triangle v1=\"{}\" v2=\"{}\" v3=\"{}\" pid=\"1\" p1=\"{}\" p2=\"{}\" p3=\"{}\"/>",
+            t[0], t[1], t[2], p[0], p[1], p[2]
+        );
+    }
+    xml.push_str(
+        "    </triangles>\n   </mesh>\n  </object>\n </resources>\n <build>\n  \
+         <item objectid=\"2\"/>\n </build>\n</model>\n",
+    );
+    let content_types = "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<Types \
+        xmlns=\"http://schemas.openxmlformats.org/package/2006/content-types\">\n <Default \
+        Extension=\"rels\" ContentType=\"application/vnd.openxmlformats-package.relationships+xml\"/>\n \
+        <Default Extension=\"model\" \
+        ContentType=\"application/vnd.ms-package.3dmanufacturing-3dmodel+xml\"/>\n</Types>\n";
+    let rels = "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<Relationships \
+        xmlns=\"http://schemas.openxmlformats.org/package/2006/relationships\">\n \
+        <Relationship Target=\"/3D/3dmodel.model\" Id=\"rel0\" \
+        Type=\"http://schemas.microsoft.com/3dmanufacturing/2013/01/3dmodel\"/>\n</Relationships>\n";
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let opts = zip::write::SimpleFileOptions::default();
+    for (name, text) in [
+        ("[Content_Types].xml", content_types),
+        ("_rels/.rels", rels),
+        ("3D/3dmodel.model", xml.as_str()),
+    ] {
+        zip.start_file(name, opts).expect("a zip entry in memory");
+        zip.write_all(text.as_bytes()).expect("writing to memory");
+    }
+    zip.finish().expect("writing to memory").into_inner()
 }
 
 /// Binary glTF 2.0: the document through `gltf_json`, one buffer of positions, vertex

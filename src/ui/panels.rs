@@ -874,7 +874,7 @@ fn mesh_tab(ui: &mut egui::Ui, app: &mut App) {
         ui.add(egui::TextEdit::singleline(&mut s.mesh_output).desired_width(320.0))
             .labelled_by(l)
             .on_hover_text(
-                ".stl, .obj (colours in an MTL beside it), .ply or .glb (vertex colours), .3mf (geometry only)",
+                ".stl, .obj (colours in an MTL beside it), .ply, .glb or .3mf (vertex colours)",
             );
     });
     ui.label("Closed and manifold, every vertex within a 64th of a cell of the surface.");
