@@ -266,6 +266,55 @@ mod tests {
         (scene, prog)
     }
 
+    /// A left-deep chain of `n` smooth unions of moved spheres (the molecule's structure),
+    /// sphere `n / 2` of radius `r`.
+    fn chain(n: usize, r: f64) -> (Scene, Program) {
+        let mut node = String::new();
+        for i in 0..n {
+            let a = i as f64 * 0.7;
+            let sphere = format!(
+                r#"{{"type": "transform", "translate": [{:.3}, {:.3}, {:.3}], "child": {{"type": "sphere", "radius": {}}}}}"#,
+                a.sin(),
+                (a * 1.3).cos(),
+                (a * 0.4).sin(),
+                if i == n / 2 { r } else { 0.1 }
+            );
+            node = if i == 0 {
+                sphere
+            } else {
+                format!(
+                    r#"{{"type": "blend", "mode": "polynomial", "op": "union", "radius": 0.03, "children": [{node}, {sphere}]}}"#
+                )
+            };
+        }
+        let doc = format!(
+            r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {node}}}"#
+        );
+        let scene = crate::scene::from_json_str(&doc, "chain").expect("scene");
+        let prog = compile(&scene.root, scene.render.max_distance());
+        (scene, prog)
+    }
+
+    /// A sphere of a smooth-union chain edited by a hair shows the patched grid at once
+    /// (every cell's slack covers the edit), then the rebuilt one.
+    #[test]
+    fn a_value_edit_of_a_smooth_chain_shows_a_patch_at_once() {
+        let (scene, prog) = chain(60, 0.1);
+        assert_eq!(Code::for_program(&prog), Code::Pruned);
+        let mut u = Uploads::new(&scene, &prog, false, Default::default());
+        assert!(wait(&mut u), "the first grid");
+        let generation = u.generation;
+        let (scene, prog) = chain(60, 0.1 + 1e-9);
+        u.update(&scene, &prog);
+        assert!(u.generation > generation, "shown at once");
+        assert!(
+            u.current.snapshot.is_none(),
+            "a patch, not a grid built in full"
+        );
+        assert!(wait(&mut u), "the rebuilt grid");
+        assert!(u.current.snapshot.is_some());
+    }
+
     fn wait(u: &mut Uploads) -> bool {
         let start = Instant::now();
         while start.elapsed() < Duration::from_secs(30) {
