@@ -173,19 +173,13 @@ fn the_command_line_writes_stl_obj_and_ply_and_refuses_bad_input() {
     let s = scene.to_str().unwrap();
     let out = |name: &str| dir.join(name).to_str().unwrap().to_string();
     let report = out("report.json");
-    let o = zeno(&[
-        "mesh",
-        s,
-        "-o",
-        &out("t.stl"),
-        "--resolution",
-        "32",
-        "--report",
-        &report,
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    // Runs `zeno mesh` with `args` and the report, and reads the report.
+    let reported = |args: &[&str]| -> serde_json::Value {
+        let o = zeno(&[args, &["--report", &report]].concat());
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap()
+    };
+    let json = reported(&["mesh", s, "-o", &out("t.stl"), "--resolution", "32"]);
     assert_eq!(json["closed"], true);
     assert_eq!(json["manifold"], true);
     assert_eq!(json["genus"], 1);
@@ -260,19 +254,7 @@ fn the_command_line_writes_stl_obj_and_ply_and_refuses_bad_input() {
     );
     assert!(model.contains(" p1=\""), "no per-corner colours");
     // --tolerance alone refines the grid until the triangles' centres lie within it.
-    let o = zeno(&[
-        "mesh",
-        s,
-        "-o",
-        &out("fine.stl"),
-        "--tolerance",
-        "3e-4",
-        "--report",
-        &report,
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let fine: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let fine = reported(&["mesh", s, "-o", &out("fine.stl"), "--tolerance", "3e-4"]);
     assert!(fine["max_centre_f"].as_f64().unwrap() <= 3e-4, "{fine}");
     assert!(fine["resolution"].as_u64().unwrap() > 64, "{fine}");
     // --max-triangles halves the resolution until the mesh fits.

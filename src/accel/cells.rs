@@ -603,10 +603,11 @@ pub fn patch(
         return None;
     }
     let slack_holds = |i: usize| most.is_some_and(|d| d < prev.slack[i]);
-    // Per program: whether it holds a changed node, and whether it may stay for an edit
-    // that only lowers the one object it holds all of.
+    // Per program (the hard spine's rules only): whether it holds a changed node, and
+    // whether it may stay for an edit that only lowers the one object it holds all of.
     let ends = super::prune::subtree_ends(prog);
-    let lowers = hard && objects.len() == 1 && shifts.as_ref().is_some_and(|s| s[0].up == 0.0);
+    let lowers = objects.len() == 1 && shifts.as_ref().is_some_and(|s| s[0].up == 0.0);
+    let keys = if hard { keys } else { &[] };
     let programs: Vec<(bool, bool)> = (keys.par_iter())
         .map(|key| {
             let origin = key.iter().take_while(|&&o| o != u32::MAX);

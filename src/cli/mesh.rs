@@ -44,17 +44,12 @@ pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
     let mut shrinking = false;
     let (m, report) = loop {
         // The default tolerance follows the cell side.
-        let bound = prog.nodes[0].info.bound.map_or(1.0, |b| b.radius);
-        let tolerance = a
-            .tolerance
-            .unwrap_or(2.0 * bound / (res as f64 - 2.0).max(1.0) / 64.0);
-        let got = mesh::mesh(
-            &prog,
-            Options {
-                resolution: res,
-                tolerance,
-            },
-        );
+        let mut opts = Options::at(&prog, res);
+        if let Some(t) = a.tolerance {
+            opts.tolerance = t;
+        }
+        let tolerance = opts.tolerance;
+        let got = mesh::mesh(&prog, opts);
         let (m, report) = got.map_err(|e| match e {
             MeshError::Unbounded => bad_input(format!(
                 "{}: root: the solid is unbounded (a plane or an infinite shape reaches to \
@@ -94,9 +89,7 @@ pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
         code: 1,
         message: format!("{}: cannot write: {e}", p.display()),
     };
-    for (path, bytes) in mesh::write::files(&m, format, &a.output) {
-        staged.stage(&path, &bytes).map_err(|e| write(e, &path))?;
-    }
+    mesh::write::stage(&m, format, &a.output, &mut staged).map_err(|(p, e)| write(e, &p))?;
     if let Some(p) = &a.report {
         let text = serde_json::to_string_pretty(&report.json()).unwrap_or_default();
         staged.stage(p, text.as_bytes()).map_err(|e| write(e, p))?;

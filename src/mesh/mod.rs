@@ -112,15 +112,24 @@ pub enum MeshError {
     Cancelled,
 }
 
-/// A mesh's progress, for a caller on another thread, and its cancel switch.
+/// A mesh's progress, for a caller on another thread, and its cancel switch (shared with
+/// whoever offers the cancel: `Progress::cancelled_by`).
 #[derive(Default)]
 pub struct Progress {
-    pub cancel: std::sync::atomic::AtomicBool,
+    pub cancel: std::sync::Arc<std::sync::atomic::AtomicBool>,
     /// Thousandths done.
     permille: std::sync::atomic::AtomicU64,
 }
 
 impl Progress {
+    /// A progress that stops once `cancel` is set.
+    pub fn cancelled_by(cancel: std::sync::Arc<std::sync::atomic::AtomicBool>) -> Progress {
+        Progress {
+            cancel,
+            ..Default::default()
+        }
+    }
+
     /// The fraction done, in [0, 1].
     pub fn fraction(&self) -> f32 {
         self.permille
@@ -156,6 +165,23 @@ pub fn bounded_part(prog: &Program) -> Option<Program> {
     Some(part)
 }
 
+/// The grid's cell side for a bounding radius `r` at `n` cells per side (a cell to spare
+/// on each side of the sphere).
+fn cell_side(r: f64, n: u32) -> f64 {
+    2.0 * r / (n.max(3) as f64 - 2.0)
+}
+
+impl Options {
+    /// At `resolution` cells per side, the default tolerance: a 64th of a cell.
+    pub fn at(prog: &Program, resolution: u32) -> Options {
+        let r = prog.nodes[0].info.bound.map_or(1.0, |b| b.radius);
+        Options {
+            resolution,
+            tolerance: cell_side(r, resolution) / 64.0,
+        }
+    }
+}
+
 /// The mesh of `prog`'s solid.
 pub fn mesh(prog: &Program, opts: Options) -> Result<(Mesh, Report), MeshError> {
     mesh_with(prog, opts, &Progress::default())
@@ -177,7 +203,7 @@ pub fn mesh_with(
     // surface lies strictly inside the grid (its faces are outside the solid).
     let n = opts.resolution.clamp(2, MAX_RESOLUTION);
     let r = bound.radius.max(1e-9);
-    let h = 2.0 * r / (n as f64 - 2.0);
+    let h = cell_side(r, n);
     let grid = tets::Grid {
         min: bound.center - DVec3::splat(r + h),
         h,

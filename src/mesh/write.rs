@@ -37,6 +37,20 @@ impl Format {
     }
 }
 
+/// Stages the files of `mesh` for `out` (`files`) in `staged`; `Err` names the file that
+/// could not be written.
+pub fn stage(
+    mesh: &Mesh,
+    format: Format,
+    out: &Path,
+    staged: &mut crate::export::atomic::Staged,
+) -> Result<(), (PathBuf, std::io::Error)> {
+    for (path, bytes) in files(mesh, format, out) {
+        staged.stage(&path, &bytes).map_err(|e| (path, e))?;
+    }
+    Ok(())
+}
+
 /// The files to write for `out` (OBJ's MTL beside it), with their bytes.
 pub fn files(mesh: &Mesh, format: Format, out: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     match format {

@@ -48,7 +48,8 @@ pub struct ExportSettings {
     pub output: String,
     /// The dialog shows the mesh tab.
     pub mesh: bool,
-    /// The mesh's file (.stl, .obj or .ply), cells per side, and whether ground planes go.
+    /// The mesh's file (by extension: `mesh::write::Format`), cells per side, and whether
+    /// ground planes go.
     pub mesh_output: String,
     pub resolution: u32,
     pub bounded_only: bool,
@@ -157,7 +158,9 @@ impl Export {
                 .ok_or("mesh export: nothing bounded to mesh without the ground planes")?;
         }
         let resolution = s.resolution.clamp(8, crate::mesh::MAX_RESOLUTION);
-        let progress = Arc::new(crate::mesh::Progress::default());
+        // The status bar's cancel is the mesher's own switch.
+        let cancel = Arc::new(AtomicBool::new(false));
+        let progress = Arc::new(crate::mesh::Progress::cancelled_by(cancel.clone()));
         let result = Arc::new(Mutex::new(None));
         let (p, r) = (progress.clone(), result.clone());
         std::thread::spawn(move || {
@@ -168,17 +171,9 @@ impl Export {
                 *slot = Some(res);
             }
         });
-        // The cancel switch is the mesher's own.
-        let cancel = Arc::new(AtomicBool::new(false));
-        let (c, p) = (cancel.clone(), progress.clone());
         Ok(Export {
             cancel,
-            done: Box::new(move || {
-                if c.load(Ordering::Relaxed) {
-                    p.cancel.store(true, Ordering::Relaxed);
-                }
-                p.fraction()
-            }),
+            done: Box::new(move || progress.fraction()),
             started: Instant::now(),
             result,
         })
@@ -214,29 +209,17 @@ fn write_mesh(
     progress: &crate::mesh::Progress,
 ) -> Result<String, String> {
     use crate::mesh::{MeshError, Options};
-    // A 64th of a cell, as `zeno mesh` chooses by default.
-    let r = prog.nodes[0].info.bound.map_or(1.0, |b| b.radius);
-    let tolerance = 2.0 * r / (resolution as f64 - 2.0) / 64.0;
-    let (m, report) = crate::mesh::mesh_with(
-        prog,
-        Options {
-            resolution,
-            tolerance,
-        },
-        progress,
-    )
-    .map_err(|e| match e {
-        MeshError::Cancelled => "mesh export cancelled".to_string(),
-        MeshError::Unbounded => "mesh export: the solid is unbounded (a plane or an \
+    // The tolerance `zeno mesh` chooses by default.
+    let (m, report) = crate::mesh::mesh_with(prog, Options::at(prog, resolution), progress)
+        .map_err(|e| match e {
+            MeshError::Cancelled => "mesh export cancelled".to_string(),
+            MeshError::Unbounded => "mesh export: the solid is unbounded (a plane or an \
                  infinite shape); leave out the ground planes"
-            .to_string(),
-    })?;
+                .to_string(),
+        })?;
     let mut staged = crate::export::atomic::Staged::default();
-    for (path, bytes) in crate::mesh::write::files(&m, format, out) {
-        staged
-            .stage(&path, &bytes)
-            .map_err(|e| format!("mesh export to {} failed: {e}", path.display()))?;
-    }
+    crate::mesh::write::stage(&m, format, out, &mut staged)
+        .map_err(|(p, e)| format!("mesh export to {} failed: {e}", p.display()))?;
     staged
         .commit()
         .map_err(|e| format!("mesh export to {} failed: {e}", out.display()))?;
