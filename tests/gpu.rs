@@ -754,10 +754,12 @@ fn blend_chain(moved: (usize, [f64; 3], f64), k: f64) -> Scene {
 }
 
 #[test]
-fn value_edits_rebuild_the_grid_as_a_fresh_build_would() {
+fn value_edits_rebuild_the_grid_exact_for_the_edited_scene() {
     use zeno::compile::wgsl::pruned;
-    // Pruning is deterministic: a rebuild that keeps the blocks whose program did not change
-    // gives, cell for cell, the programs and far bounds of a build afresh, pruning fewer.
+    // A rebuild keeps the blocks whose program stays exact (their parent's program as before
+    // and the edit within their slack), so it may keep a program a build afresh prunes
+    // further, or a far bound moved by the edit's bound: it prunes fewer blocks, and its
+    // buffer evaluates as the scene does wherever a fresh one does.
     let scene = blend_chain((40, [0.0; 3], 0.12), 0.05);
     let mut prog = compile(&scene.root, 100.0);
     let (mut up, layout) = SceneUpload::pruned(&scene, &prog, None);
@@ -776,10 +778,6 @@ fn value_edits_rebuild_the_grid_as_a_fresh_build_would() {
         let (u, l) = SceneUpload::pruned(&scene, &next, Some((&up, &prog, layout)));
         let l = l.expect("a grid");
         let fresh = pruned::grid_of(&next).expect("a grid");
-        assert!(
-            l.cells() == fresh.layout.cells(),
-            "{what}: the rebuilt grid differs from a fresh one"
-        );
         let stats = u.cells.clone().expect("grid stats");
         assert!(
             stats.blocks_kept > 0 && stats.blocks_pruned < fresh.layout.blocks_pruned,
@@ -791,9 +789,9 @@ fn value_edits_rebuild_the_grid_as_a_fresh_build_would() {
         (up, prog, layout) = (u, next, l);
         rebuilt.push((what, up.params.clone(), up.shader.clone(), prog.clone()));
     }
-    // The patched buffers (programs where a block fell free, or appended) evaluate exactly
-    // as a fresh upload does, near the edit and everywhere, and where a cell has a program
-    // as the scene does.
+    // The patched buffers (programs where a block fell free, or appended) evaluate as the
+    // scene does wherever a fresh upload does, near the edit and everywhere, and elsewhere
+    // give a bound of the distance that is never nearer than the surface.
     let Some(ctx) = context() else { return };
     let mut r = Renderer::new(&ctx);
     let mut rng = SplitMix64::new(16);
@@ -817,15 +815,23 @@ fn value_edits_rebuild_the_grid_as_a_fresh_build_would() {
         assert!(r.set_scene(&up).error.is_none());
         let got = r.eval_points(&pts);
         let mut ev = Evaluator::new(&prog);
-        let mut exact = 0;
+        let (mut exact, mut exact_fresh) = (0, 0);
         for ((p, g), w) in pts.iter().zip(&got).zip(&want) {
-            assert_eq!(g.to_bits(), w.to_bits(), "{what}: {g} vs {w} afresh at {p}");
-            let c = ev.eval(*p);
-            if (*g as f64 - c).abs() <= tolerance(*p, c, &prog) {
-                exact += 1;
-            }
+            let (c, g, w) = (ev.eval(*p), *g as f64, *w as f64);
+            let tol = tolerance(*p, c, &prog);
+            let is_exact = (g - c).abs() <= tol;
+            exact += is_exact as usize;
+            exact_fresh += ((w - c).abs() <= tol) as usize;
+            assert!(
+                is_exact || (g * c.signum() > 0.0 && g.abs() <= c.abs() + tol),
+                "{what}: {g} at {p}, the scene {c} (afresh {w})"
+            );
         }
         assert!(exact * 3 > pts.len(), "{what}: {exact} exact values");
+        assert!(
+            exact * 100 >= exact_fresh * 99,
+            "{what}: {exact} exact values, afresh {exact_fresh}"
+        );
     }
 }
 

@@ -77,12 +77,21 @@ pub struct Cells {
 /// soft objects (hashed). Programs pruned from one scene with equal keys are equal.
 pub type Key = Arc<[u32]>;
 
-/// A block of the grid as a build left it: what a rebuild compares against.
+/// A block of the grid as a build left it: what a rebuild compares against. The slacks are
+/// the block's own pruning's (`prune::Shape::slack`, less what edits since have used up):
+/// a rebuild keeps a block without pruning it where its parent's program is as before and
+/// the edit moves that program's values by less.
 pub enum Node {
-    /// Far from the surface, or one program for the whole block: nothing below to keep.
-    Done,
+    /// Farther from the surface than its ball: `v` bounds the scene's value at its centre.
+    Far { v: f64 },
+    /// One program, `key`, for the whole block.
+    Leaf { key: Key, slack: f64 },
     /// Refined into eight sub-blocks (in `Geometry::refine`'s order) from the program `key`.
-    Split { key: Key, kids: Box<[Node]> },
+    Split {
+        key: Key,
+        slack: f64,
+        kids: Box<[Node]>,
+    },
     /// A sub-block handed to a parallel task, replaced by its result.
     Task(usize),
 }
@@ -91,9 +100,9 @@ impl Node {
     /// Puts the tasks' results in their places.
     fn fill(&mut self, done: &mut [Option<Node>]) {
         match self {
-            Node::Task(i) => *self = done[*i].take().unwrap_or(Node::Done),
+            Node::Task(i) => *self = done[*i].take().unwrap_or(Node::Far { v: f64::NAN }),
             Node::Split { kids, .. } => kids.iter_mut().for_each(|k| k.fill(done)),
-            Node::Done => {}
+            Node::Far { .. } | Node::Leaf { .. } => {}
         }
     }
 }
@@ -113,21 +122,75 @@ pub struct Previous {
     pub ids: HashMap<Key, u32>,
 }
 
-/// A rebuild's view of the grid before it: cells and programs to keep, and which scene
-/// nodes the edit changed (a program holding one of them is pruned again).
+/// A rebuild's view of the grid before it: cells and programs to keep, which scene nodes
+/// the edit changed, and how far it moves any node's value (`edit_shift`; +inf where it
+/// cannot say).
 struct Reuse<'a> {
-    cell: &'a [u32],
     far: &'a [f64],
     upper: &'a [f64],
-    slack: &'a [f64],
     ids: &'a HashMap<Key, u32>,
     changed: &'a [bool],
+    shift: f64,
+    /// The edited scene and its subtrees' ends, to restrict kept programs from (`restrict`).
+    scene: &'a Program,
+    ends: Vec<u32>,
 }
 
 impl Reuse<'_> {
     fn unchanged(&self, origin: &[u32]) -> bool {
         !origin.iter().any(|&o| self.changed[o as usize])
     }
+}
+
+/// A block's parent as `refine` sees it: its program (pruned now, or, for a block a rebuild
+/// kept without pruning, restricted from the scene by its key when a sub-block needs it),
+/// the least slack over its chain of blocks, and for a rebuild whether its program is the
+/// one the grid before had there and how far the edit moves that program's values (0 where
+/// it holds no changed node).
+#[derive(Clone)]
+struct Up {
+    pruned: std::cell::OnceCell<Arc<Pruned>>,
+    key: Option<Key>,
+    slack: f64,
+    same: bool,
+    shift: f64,
+}
+
+impl Up {
+    fn of(pruned: Arc<Pruned>, slack: f64, (same, shift): (bool, f64)) -> Up {
+        Up {
+            pruned: pruned.into(),
+            key: None,
+            slack,
+            same,
+            shift,
+        }
+    }
+
+    fn program(&self, reuse: Option<&Reuse<'_>>) -> &Arc<Pruned> {
+        self.pruned.get_or_init(|| {
+            // Only kept blocks lack a program, and only rebuilds keep blocks.
+            let (r, key) = (reuse.expect("a rebuild"), self.key.as_ref().expect("a key"));
+            let origin: Vec<u32> = origin_of(key).collect();
+            Arc::new(Pruned {
+                prog: super::prune::restrict(r.scene, &r.ends, &origin),
+                local: false,
+                center_value: f64::NAN,
+                origin,
+                slack: self.slack,
+            })
+        })
+    }
+}
+
+/// The scene indices of a key's program (the soft-object hashes follow a `u32::MAX`).
+pub fn origin_of(key: &Key) -> impl Iterator<Item = u32> + Clone + '_ {
+    key.iter().copied().take_while(|&o| o != u32::MAX)
+}
+
+/// Far bound `v` after an edit that moves values by at most `d`: nearer the surface by `d`.
+fn shrink(v: f64, d: f64) -> f64 {
+    v - v.signum() * d
 }
 
 /// Where the bounded part is and what is outside it: the root's bound, or, for a root union
@@ -164,17 +227,21 @@ pub fn build(
     grid(prog, (bound, center, half), outside, fits, None)
 }
 
-/// After a value edit (`changed`: per scene node, whether the edit changed it; the scene's
-/// topology is the same) from the grid `prev` left with its block tree `tree`: the grid of
-/// `prog`, pruning again only the blocks whose parent's
-/// program changed. Pruning is deterministic, so a block whose new program equals its old
-/// one, holding no changed node, gets its old sub-blocks and cells back unchanged; the other
-/// blocks are pruned as in `build`. Cells whose program the grid before already had name it
-/// (`KEPT`). `None` where `build` would give none, or would choose another cube.
+/// After a value edit from `before` to `prog` (`changed`: per scene node, whether the edit
+/// changed it; the scene's topology is the same) from the grid `prev` left with its block
+/// tree `tree`: the grid of `prog`, pruning again only the blocks it must.
+///
+/// Pruning is deterministic, so a block whose parent's program is as before gives the same
+/// program where the values it was pruned with are the same (its parent holds no changed
+/// node), and a program that stays exact where they moved by less than its pruning's slack
+/// (`prune::Shape::slack`; the edit's bound is `edit_shift`). Such a block keeps its program
+/// (or far bound, moved by the edit's bound) and its sub-blocks are looked at in turn; the
+/// other blocks are pruned as in `build`. So the grid may keep a program a build afresh
+/// would prune further, exact all the same. Cells whose program the grid before already had
+/// name it (`KEPT`). `None` where `build` would give none, or would choose another cube.
 pub fn rebuild(
-    prog: &Program,
-    bound: Bound,
-    outside: Option<(Program, Vec<u32>)>,
+    (prog, before): (&Program, &Program),
+    (bound, outside): (Bound, Option<(Program, Vec<u32>)>),
     fits: impl Fn(&Program) -> bool,
     (prev, tree): (&Previous, Node),
     changed: &[bool],
@@ -184,12 +251,13 @@ pub fn rebuild(
         return None;
     }
     let reuse = Reuse {
-        cell: &prev.cell,
         far: &prev.far,
         upper: &prev.upper,
-        slack: &prev.slack,
         ids: &prev.ids,
         changed,
+        shift: edit_shift((prog, before), changed).unwrap_or(f64::INFINITY),
+        scene: prog,
+        ends: super::prune::subtree_ends(prog),
     };
     grid(
         prog,
@@ -198,6 +266,16 @@ pub fn rebuild(
         fits,
         Some((tree, reuse)),
     )
+}
+
+/// How far a value edit from `before` to `prog` moves any node's value, anywhere: the most
+/// of `shift::value_shift` over its edited objects (`edited_objects`; the spine above them
+/// is nonexpansive). `None` where it cannot say.
+pub fn edit_shift((prog, before): (&Program, &Program), changed: &[bool]) -> Option<f64> {
+    let (objects, _) = edited_objects(prog, changed)?;
+    objects.iter().try_fold(0.0f64, |most, &x| {
+        Some(most.max(super::shift::value_shift(before, prog, x)?.most))
+    })
 }
 
 /// The grid's cube for the sphere `bound`: centre and half side on a lattice (1/16 and 1/8
@@ -235,12 +313,18 @@ fn grid(
         None => (None, None),
     };
     let reuse = reuse.as_ref();
+    // The scene's program is as before but for the edit's values.
+    let root = Up::of(
+        Arc::new(root),
+        f64::INFINITY,
+        (reuse.is_some(), reuse.map_or(0.0, |r| r.shift)),
+    );
     // The top two levels in order, then their blocks in parallel, each interning its own
     // programs; the parts merge into one table.
     let mut top = Part::default();
     let mut tasks = Vec::new();
     let mut tree = g.refine(
-        (&Arc::new(root), old),
+        (&root, old),
         ([0, 0, 0], side, side / 4),
         (&mut top, &mut tasks),
         reuse,
@@ -424,33 +508,44 @@ impl Geometry {
         })
     }
 
-    /// Fills the block of `size`³ cells at `at` (cell coordinates) from `parent`, the program
-    /// pruned for a ball around the enclosing block, and returns how it was refined. Blocks
-    /// of `split` cells are not refined here but handed to `tasks` (with their parent's
-    /// program and old node). With `reuse`, `old` is the block as the grid before left it.
+    /// Fills the block of `size`³ cells at `at` (cell coordinates) from `up`, its parent
+    /// (the program pruned for a ball around the enclosing block), and returns how it was
+    /// refined. Blocks of `split` cells are not refined here but handed to `tasks` (with
+    /// their parent and old node). With `reuse`, `old` is the block as the grid before left
+    /// it.
     fn refine(
         &self,
-        (parent, old): (&Pruned, Option<Node>),
+        (up, old): (&Up, Option<Node>),
         (at, size, split): ([u32; 3], u32, u32),
         (part, tasks): (&mut Part, &mut Vec<Task>),
         reuse: Option<&Reuse<'_>>,
     ) -> Node {
         let (center, ball) = self.block(at, size);
+        let old = match (reuse, old) {
+            (Some(r), Some(old)) if up.same => {
+                match self.keep(up, old, (at, size, split), (part, tasks), r) {
+                    Ok(node) => return node,
+                    Err(old) => Some(old),
+                }
+            }
+            (_, old) => old,
+        };
+        let parent = up.program(reuse);
         let mut pruned = prune(&parent.prog, center, ball, false);
-        pruned.slack = pruned.slack.min(parent.slack);
+        let own = pruned.slack;
+        pruned.slack = own.min(up.slack);
         part.pruned += 1;
         let v = pruned.center_value;
         if far_from(v, ball) {
             let cells = self.cells(at, size).map(|(_, i)| i);
             self.far_cells(cells, (center, v), part);
-            return Node::Done;
+            return Node::Far { v };
         }
         // Indices in the scene's program, through the parent's.
         for o in &mut pruned.origin {
             *o = parent.origin[*o as usize];
         }
-        let key = pruned.key();
-        let unchanged = reuse.filter(|r| r.unchanged(&pruned.origin));
+        let key: Key = pruned.key().into();
         if size == 1 || cost(&pruned.prog) <= LEAF_COST {
             // The scene's value at a cell's centre is at most the block's plus the distance
             // (Lipschitz 1).
@@ -460,44 +555,49 @@ impl Geometry {
                     (i, v + (c - center).length(), pruned.slack)
                 }));
             // A program the grid before had is named, not copied.
-            match unchanged.and_then(|r| r.ids.get(key.as_slice())) {
+            match reuse.and_then(|r| r.ids.get(&key)) {
                 Some(&id) => part.kept.extend(self.cells(at, size).map(|(_, i)| (i, id))),
                 None => {
-                    let id = part.intern(pruned, key);
+                    let id = part.intern(pruned, key.to_vec());
                     part.cells
                         .extend(self.cells(at, size).map(|(_, i)| (i, id)));
                 }
             }
-            return Node::Done;
+            return Node::Leaf { key, slack: own };
         }
-        let old_kids = match old {
-            Some(Node::Split { key: old_key, kids }) => {
-                if let Some(r) = unchanged
-                    && *old_key == *key
-                {
-                    // The same program as before: the same sub-blocks and cells.
-                    for (_, i) in self.cells(at, size) {
-                        match r.cell[i as usize] {
-                            FAR => part.far.push((i, r.far[i as usize])),
-                            id => {
-                                part.kept.push((i, id));
-                                // The slack below this block is as before; above it,
-                                // the least of before and now.
-                                let slack = r.slack[i as usize].min(pruned.slack);
-                                part.upper.push((i, r.upper[i as usize], slack));
-                            }
-                        }
-                    }
-                    part.kept_blocks += 1;
-                    return Node::Split { key: old_key, kids };
-                }
-                kids.into_vec()
-            }
-            _ => Vec::new(),
+        // The sub-blocks are pruned from this program: where it is the one before, they may
+        // keep theirs.
+        let (old_kids, same) = match old {
+            Some(Node::Split {
+                key: old_key, kids, ..
+            }) if old_key == key => (kids.into_vec(), true),
+            Some(Node::Split { kids, .. }) => (kids.into_vec(), false),
+            _ => (Vec::new(), false),
         };
+        let shift = match reuse {
+            Some(r) if !r.unchanged(&pruned.origin) => r.shift,
+            _ => 0.0,
+        };
+        let slack = pruned.slack;
+        let me = Up::of(Arc::new(pruned), slack, (same, shift));
+        let kids = self.sub_blocks((&me, old_kids), (at, size, split), (part, tasks), reuse);
+        Node::Split {
+            key,
+            slack: own,
+            kids,
+        }
+    }
+
+    /// The eight sub-blocks of the block `at` of `size` from its program `up`.
+    fn sub_blocks(
+        &self,
+        (up, old_kids): (&Up, Vec<Node>),
+        (at, size, split): ([u32; 3], u32, u32),
+        (part, tasks): (&mut Part, &mut Vec<Task>),
+        reuse: Option<&Reuse<'_>>,
+    ) -> Box<[Node]> {
         let mut old_kids = old_kids.into_iter();
         let h = size / 2;
-        let pruned = Arc::new(pruned);
         let mut kids = Vec::with_capacity(8);
         for k in 0..8u32 {
             let sub = [
@@ -507,21 +607,81 @@ impl Geometry {
             ];
             let old = old_kids.next();
             kids.push(if h == split {
-                tasks.push((pruned.clone(), sub, h, old));
+                tasks.push((up.clone(), sub, h, old));
                 Node::Task(tasks.len() - 1)
             } else {
-                self.refine((&pruned, old), (sub, h, split), (part, tasks), reuse)
+                self.refine((up, old), (sub, h, split), (part, tasks), reuse)
             });
         }
-        Node::Split {
-            key: key.into(),
-            kids: kids.into_boxed_slice(),
+        kids.into_boxed_slice()
+    }
+
+    /// A rebuild's block whose parent's program `up` is the one before: the block as `old`
+    /// left it, without pruning, where the edit moves the parent's values by less than its
+    /// slack (or, far, by less than its bound's margin); `old` back where it must be pruned.
+    fn keep(
+        &self,
+        up: &Up,
+        old: Node,
+        (at, size, split): ([u32; 3], u32, u32),
+        (part, tasks): (&mut Part, &mut Vec<Task>),
+        r: &Reuse<'_>,
+    ) -> Result<Node, Node> {
+        let d = up.shift;
+        let (_, ball) = self.block(at, size);
+        let holds = |slack: f64| d == 0.0 || d < slack;
+        match old {
+            Node::Far { v } if far_from(shrink(v, d), ball) => {
+                for (_, i) in self.cells(at, size) {
+                    part.far.push((i, shrink(r.far[i as usize], d)));
+                }
+                Ok(Node::Far { v: shrink(v, d) })
+            }
+            Node::Leaf { key, slack } if holds(slack) && r.ids.contains_key(&key) => {
+                let (id, chain) = (r.ids[&key], up.slack.min(slack - d));
+                for (_, i) in self.cells(at, size) {
+                    part.kept.push((i, id));
+                    part.upper.push((i, r.upper[i as usize] + d, chain));
+                }
+                part.kept_blocks += 1;
+                Ok(Node::Leaf {
+                    key,
+                    slack: slack - d,
+                })
+            }
+            Node::Split { key, slack, kids } if holds(slack) => {
+                part.kept_blocks += 1;
+                let shift = if origin_of(&key).any(|o| r.changed[o as usize]) {
+                    d
+                } else {
+                    0.0
+                };
+                let me = Up {
+                    pruned: Default::default(),
+                    key: Some(key.clone()),
+                    slack: up.slack.min(slack - d),
+                    same: true,
+                    shift,
+                };
+                let kids = self.sub_blocks(
+                    (&me, kids.into_vec()),
+                    (at, size, split),
+                    (part, tasks),
+                    Some(r),
+                );
+                Ok(Node::Split {
+                    key,
+                    slack: slack - d,
+                    kids,
+                })
+            }
+            old => Err(old),
         }
     }
 }
 
-/// A block for a parallel task: its parent's program, place, size and old node.
-type Task = (Arc<Pruned>, [u32; 3], u32, Option<Node>);
+/// A block for a parallel task: its parent, place, size and old node.
+type Task = (Up, [u32; 3], u32, Option<Node>);
 
 /// The program of the root union's children `kids` of `prog` (their union, or the one child),
 /// with each node's index in `prog`.
@@ -1031,5 +1191,144 @@ mod tests {
             }
         }
         assert!(patched >= 2, "{patched} patches");
+    }
+
+    /// A grid's cells as a rebuild reads them, ids numbering the keys of `table` (which
+    /// takes the grid's new programs).
+    fn previous(c: &Cells, table: &mut Vec<Key>) -> Previous {
+        let ids: Vec<u32> = (c.keys.iter())
+            .map(|k| {
+                table.push(k.clone());
+                table.len() as u32 - 1
+            })
+            .collect();
+        let cell = (c.cell.iter())
+            .map(|&e| match e {
+                FAR => FAR,
+                e if e & KEPT != 0 => e & !KEPT,
+                e => ids[e as usize],
+            })
+            .collect();
+        Previous {
+            center: c.center,
+            half: c.half,
+            cell,
+            far: c.far.clone(),
+            upper: c.upper.clone(),
+            slack: c.slack.clone(),
+            ids: (table.iter().enumerate())
+                .map(|(i, k)| (k.clone(), i as u32))
+                .collect(),
+        }
+    }
+
+    /// At 3 random points of each cell of `prev` (a grid of `prog`): a program cell (its key
+    /// in `table`, restricted from `prog`, as the GPU reads kept programs with the scene's
+    /// parameters) gives the scene's value within 1e-9; a far cell a distance bound that is
+    /// never a hit.
+    fn check_cells(prog: &Program, prev: &Previous, table: &[Key], what: &str) {
+        let g = Geometry::of(prev.center, prev.half);
+        let half_diag = 0.5 * g.cell_side * 3f64.sqrt();
+        let ends = super::super::prune::subtree_ends(prog);
+        let mut full = Evaluator::new(prog);
+        let mut rng = crate::util::SplitMix64::new(what.len() as u64);
+        for (i, &e) in prev.cell.iter().enumerate() {
+            let centre = g.center_of(g.coords(i as u32));
+            let cp = (e != FAR).then(|| {
+                let origin: Vec<u32> = origin_of(&table[e as usize]).collect();
+                super::super::prune::restrict(prog, &ends, &origin)
+            });
+            for _ in 0..3 {
+                let off = DVec3::new(rng.unit(), rng.unit(), rng.unit());
+                let q = centre + (off - 0.5) * g.cell_side;
+                let f = full.eval(q);
+                match &cp {
+                    Some(cp) => {
+                        let v = Evaluator::new(cp).eval(q);
+                        assert!((v - f).abs() < 1e-9, "{what}: cell {i}: {v} != {f}");
+                    }
+                    None => {
+                        let (v, d) = (prev.far[i], (q - centre).length());
+                        assert!(v.abs() > half_diag, "{what}: cell {i}: far {v}");
+                        assert!(
+                            f * v.signum() >= v.abs() - d - 1e-9,
+                            "{what}: cell {i}: {f} against far {v}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// A sequence of value edits, each rebuilt from the grid before: every grid is exact for
+    /// its scene, and edits within the blocks' slack prune few blocks again (the slack each
+    /// used up is carried on, so going back and forth ends in pruning).
+    #[test]
+    fn rebuilt_grids_are_exact_and_keep_the_blocks_within_their_slack() {
+        for (name, edits) in [
+            (
+                "chain",
+                [
+                    (1.0, 0.0),
+                    (1.002, 0.0),
+                    (1.0, 0.0),
+                    (0.99, 0.0),
+                    (1.0, 0.05),
+                    (1.3, 0.0),
+                ]
+                .map(|(g, dx)| chain(g, dx))
+                .to_vec(),
+            ),
+            ("town", (0..6).map(town).collect()),
+        ] {
+            let (bound, _) = split_unbounded(&edits[0]).expect("bounded");
+            let mut c = build(&edits[0], bound, None, |_| true).expect("grid");
+            let fresh_blocks = c.blocks_pruned;
+            let mut table = Vec::new();
+            let mut prev = previous(&c, &mut table);
+            check_cells(&edits[0], &prev, &table, name);
+            let mut kept = 0;
+            for (k, pair) in edits.windows(2).enumerate() {
+                let (before, after) = (&pair[0], &pair[1]);
+                let what = format!("{name} edit {k}");
+                let changed: Vec<bool> = (before.code.iter().zip(&after.code))
+                    .map(|(a, b)| a.op != b.op)
+                    .collect();
+                let (bound, _) = split_unbounded(after).expect("bounded");
+                c = rebuild(
+                    (after, before),
+                    (bound, None),
+                    |_| true,
+                    (&prev, c.tree),
+                    &changed,
+                )
+                .expect("the same cube");
+                prev = previous(&c, &mut table);
+                check_cells(after, &prev, &table, &what);
+                assert!(
+                    c.blocks_pruned < fresh_blocks,
+                    "{what}: {}",
+                    c.blocks_pruned
+                );
+                kept += c.blocks_kept;
+            }
+            assert!(kept > 0, "{name}: no block kept");
+        }
+        // The chain's smallest edit (a radius +0.2 %) keeps most blocks unpruned.
+        let (a, b) = (chain(1.0, 0.0), chain(1.002, 0.0));
+        let (bound, _) = split_unbounded(&a).expect("bounded");
+        let c = build(&a, bound, None, |_| true).expect("grid");
+        let fresh = c.blocks_pruned;
+        let prev = previous(&c, &mut Vec::new());
+        let changed: Vec<bool> = (a.code.iter().zip(&b.code))
+            .map(|(x, y)| x.op != y.op)
+            .collect();
+        let r =
+            rebuild((&b, &a), (bound, None), |_| true, (&prev, c.tree), &changed).expect("grid");
+        assert!(
+            r.blocks_pruned * 4 < fresh,
+            "pruned {} of {fresh}",
+            r.blocks_pruned
+        );
     }
 }

@@ -266,27 +266,28 @@ pub fn rebuild(prog: &Program, before_prog: &Program, before: (&[f32], Layout)) 
     if looped::switches(prog).fingerprint() != layout.switches {
         return None;
     }
-    // Programs holding a changed node are stale: none may be kept.
+    // Programs read the scene's parameters from its table, but for soft objects, which hold
+    // their own: a program holding a changed one is stale.
+    let soft = |o: u32| {
+        matches!(
+            *prog.code[o as usize].op,
+            crate::compile::Op::SoftObjects { .. }
+        )
+    };
     layout
         .prev
         .ids
-        .retain(|k, _| !origin(k).any(|o| changed[o as usize]));
+        .retain(|k, _| !cells::origin_of(k).any(|o| changed[o as usize] && soft(o)));
     let (bound, outside) = parts(prog)?;
     let tree = layout.tree.take()?;
     let c = cells::rebuild(
-        prog,
-        bound,
-        outside,
+        (prog, before_prog),
+        (bound, outside),
         looped::fits,
         (&layout.prev, tree),
         &changed,
     )?;
     write(prog, c, Some((params, layout)))
-}
-
-/// The scene indices of a key's program (the soft-object hashes follow a `u32::MAX`).
-fn origin(key: &Key) -> impl Iterator<Item = u32> + '_ {
-    key.iter().copied().take_while(|&o| o != u32::MAX)
 }
 
 /// Whether `a` and `b` differ in values only (an edit of one is a value edit).
