@@ -9,7 +9,7 @@
 //! orbiting re-prunes nothing, and the rays of a workgroup, being neighbours, mostly stand in
 //! the same cell.
 
-use super::prune::{Pruned, cost, prune};
+use super::prune::{Pruned, Shape, prune, prune_shape};
 use crate::compile::{Bound, Op, Program};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -77,23 +77,46 @@ pub struct Cells {
 /// soft objects (hashed). Programs pruned from one scene with equal keys are equal.
 pub type Key = Arc<[u32]>;
 
-/// A block of the grid as a build left it: what a rebuild compares against. The slacks are
-/// the block's own pruning's (`prune::Shape::slack`, less what edits since have used up):
-/// a rebuild keeps a block without pruning it where its parent's program is as before and
-/// the edit moves that program's values by less.
+/// A block of the grid as a build left it: what a rebuild compares against.
 pub enum Node {
     /// Farther from the surface than its ball: `v` bounds the scene's value at its centre.
     Far { v: f64 },
     /// One program, `key`, for the whole block.
-    Leaf { key: Key, slack: f64 },
+    Leaf { key: Key, m: Margins },
     /// Refined into eight sub-blocks (in `Geometry::refine`'s order) from the program `key`.
     Split {
         key: Key,
-        slack: f64,
+        m: Margins,
         kids: Box<[Node]>,
     },
     /// A sub-block handed to a parallel task, replaced by its result.
     Task(usize),
+}
+
+/// What a block's own pruning tells of the edits that keep its program exact
+/// (`prune::Shape::slack` and `Shape::clean`, less what edits since have used up; the
+/// scene indices of `Shape::unclean`): a rebuild keeps a block without pruning it where its
+/// parent's program is as before and the edit moves that program's values by less than the
+/// slack, or moves only clean dropped children, by less than `clean` (`Geometry::keep`).
+pub struct Margins {
+    pub slack: f64,
+    pub kept_slack: f64,
+    pub clean: f64,
+    pub tight: Box<[(u32, f64)]>,
+    pub unclean: Box<[u32]>,
+}
+
+impl Margins {
+    /// After an edit that moved values by at most `d`.
+    fn used(self, d: f64) -> Margins {
+        Margins {
+            slack: self.slack - d,
+            kept_slack: self.kept_slack - d,
+            clean: self.clean - d,
+            tight: self.tight.iter().map(|&(u, m)| (u, m - d)).collect(),
+            unclean: self.unclean,
+        }
+    }
 }
 
 impl Node {
@@ -131,14 +154,68 @@ struct Reuse<'a> {
     ids: &'a HashMap<Key, u32>,
     changed: &'a [bool],
     shift: f64,
+    /// The edited objects (`edited_objects`) and how far the edit moves each one's nodes.
+    objects: Vec<(u32, f64)>,
     /// The edited scene and its subtrees' ends, to restrict kept programs from (`restrict`).
     scene: &'a Program,
     ends: Vec<u32>,
+    /// Whether no key holds soft-object hashes after its nodes.
+    plain: bool,
 }
 
 impl Reuse<'_> {
-    fn unchanged(&self, origin: &[u32]) -> bool {
-        !origin.iter().any(|&o| self.changed[o as usize])
+    fn unchanged(&self, mut origin: impl Iterator<Item = u32>) -> bool {
+        !origin.any(|o| self.changed[o as usize])
+    }
+
+    /// Whether the program `key` holds a node of object `x` (keys list nodes in order).
+    fn holds(&self, key: &Key, x: u32) -> bool {
+        let nodes = match self.plain {
+            true => &key[..],
+            false => &key[..origin_of(key).count()],
+        };
+        let at = nodes.partition_point(|&o| o < x);
+        at < nodes.len() && nodes[at] < self.ends[x as usize]
+    }
+
+    /// Whether a block (program `key`, margins `m`) whose parent's program `parent` (`None`:
+    /// the scene's) is as before stays exact for the edit, where the parent's values move by
+    /// at most `d` (0: it holds no changed node): by less than the block's slack; or where
+    /// the block keeps every edited object the parent holds, by less than `kept_slack`; or
+    /// where each lies in a clean dropped child and moves by less than its margin.
+    fn keeps(&self, (parent, d): (Option<&Key>, f64), key: &Key, m: &Margins) -> bool {
+        if d == 0.0 || d < m.slack {
+            return true;
+        }
+        let ends = &self.ends;
+        let (mut kept, mut clean) = (0, 0);
+        for &(x, dx) in &self.objects {
+            if parent.is_some_and(|p| !self.holds(p, x)) {
+                continue;
+            }
+            if self.holds(key, x) {
+                kept += 1;
+                continue;
+            }
+            if m.unclean.iter().any(|&u| u <= x && x < ends[u as usize]) {
+                return false;
+            }
+            // The clean child that holds x: its own margin if named.
+            let margin = (m.tight.iter())
+                .find(|&&(u, _)| u <= x && x < ends[u as usize])
+                .map_or(m.clean, |&(_, mu)| mu);
+            if dx >= margin {
+                return false;
+            }
+            clean += 1;
+        }
+        // An edit of no known objects (a node on the spine) is neither.
+        match (kept, clean) {
+            (0, 0) => false,
+            (_, 0) => d < m.kept_slack,
+            (0, _) => true,
+            _ => false,
+        }
     }
 }
 
@@ -150,6 +227,9 @@ impl Reuse<'_> {
 #[derive(Clone)]
 struct Up {
     pruned: std::cell::OnceCell<Arc<Pruned>>,
+    /// Where it was pruned now: its shape and the program pruned from.
+    shape: Option<Arc<(Shape, Arc<Pruned>)>>,
+    /// The program's key (`None`: the scene's own program).
     key: Option<Key>,
     slack: f64,
     same: bool,
@@ -157,10 +237,11 @@ struct Up {
 }
 
 impl Up {
-    fn of(pruned: Arc<Pruned>, slack: f64, (same, shift): (bool, f64)) -> Up {
+    fn of(pruned: Arc<Pruned>, key: Option<Key>, slack: f64, (same, shift): (bool, f64)) -> Up {
         Up {
             pruned: pruned.into(),
-            key: None,
+            shape: None,
+            key,
             slack,
             same,
             shift,
@@ -169,7 +250,10 @@ impl Up {
 
     fn program(&self, reuse: Option<&Reuse<'_>>) -> &Arc<Pruned> {
         self.pruned.get_or_init(|| {
-            // Only kept blocks lack a program, and only rebuilds keep blocks.
+            if let Some((shape, parent)) = self.shape.as_deref() {
+                return Arc::new(materialize(shape, parent));
+            }
+            // Only kept blocks lack both, and only rebuilds keep blocks.
             let (r, key) = (reuse.expect("a rebuild"), self.key.as_ref().expect("a key"));
             let origin: Vec<u32> = origin_of(key).collect();
             Arc::new(Pruned {
@@ -178,8 +262,29 @@ impl Up {
                 center_value: f64::NAN,
                 origin,
                 slack: self.slack,
+                clean: f64::INFINITY,
+                tight: Vec::new(),
+                unclean: Vec::new(),
             })
         })
+    }
+}
+
+/// The program `shape` pruned from `parent`, its nodes named by their scene indices.
+fn materialize(shape: &Shape, parent: &Pruned) -> Pruned {
+    Pruned {
+        prog: shape.program(&parent.prog),
+        local: shape.local,
+        center_value: shape.center_value,
+        origin: shape
+            .origin
+            .iter()
+            .map(|&o| parent.origin[o as usize])
+            .collect(),
+        slack: shape.slack.min(parent.slack),
+        clean: f64::INFINITY,
+        tight: Vec::new(),
+        unclean: Vec::new(),
     }
 }
 
@@ -250,14 +355,19 @@ pub fn rebuild(
     if center != prev.center || half != prev.half || changed.len() != prog.code.len() {
         return None;
     }
+    let objects = edit_shifts((prog, before), changed);
     let reuse = Reuse {
         far: &prev.far,
         upper: &prev.upper,
         ids: &prev.ids,
         changed,
-        shift: edit_shift((prog, before), changed).unwrap_or(f64::INFINITY),
+        shift: objects.as_ref().map_or(f64::INFINITY, |o| {
+            o.iter().map(|&(_, d)| d).fold(0.0, f64::max)
+        }),
+        objects: objects.unwrap_or_default(),
         scene: prog,
         ends: super::prune::subtree_ends(prog),
+        plain: !(prog.code.iter()).any(|n| matches!(*n.op, Op::SoftObjects { .. })),
     };
     grid(
         prog,
@@ -268,14 +378,14 @@ pub fn rebuild(
     )
 }
 
-/// How far a value edit from `before` to `prog` moves any node's value, anywhere: the most
-/// of `shift::value_shift` over its edited objects (`edited_objects`; the spine above them
-/// is nonexpansive). `None` where it cannot say.
-pub fn edit_shift((prog, before): (&Program, &Program), changed: &[bool]) -> Option<f64> {
+/// A value edit's objects (`edited_objects`) from `before` to `prog`, each with how far it
+/// moves any node's value of its subtree, anywhere (`shift::value_shift`; the spine above
+/// them is nonexpansive, so no node moves farther). `None` where it cannot say.
+fn edit_shifts((prog, before): (&Program, &Program), changed: &[bool]) -> Option<Vec<(u32, f64)>> {
     let (objects, _) = edited_objects(prog, changed)?;
-    objects.iter().try_fold(0.0f64, |most, &x| {
-        Some(most.max(super::shift::value_shift(before, prog, x)?.most))
-    })
+    (objects.iter())
+        .map(|&x| Some((x as u32, super::shift::value_shift(before, prog, x)?.most)))
+        .collect()
 }
 
 /// The grid's cube for the sphere `bound`: centre and half side on a lattice (1/16 and 1/8
@@ -307,6 +417,9 @@ fn grid(
         center_value: 0.0,
         origin: (0..prog.code.len() as u32).collect(),
         slack: f64::INFINITY,
+        clean: f64::INFINITY,
+        tight: Vec::new(),
+        unclean: Vec::new(),
     };
     let (old, reuse) = match prev {
         Some((tree, r)) => (Some(tree), Some(r)),
@@ -316,6 +429,7 @@ fn grid(
     // The scene's program is as before but for the edit's values.
     let root = Up::of(
         Arc::new(root),
+        None,
         f64::INFINITY,
         (reuse.is_some(), reuse.map_or(0.0, |r| r.shift)),
     );
@@ -531,39 +645,43 @@ impl Geometry {
             (_, old) => old,
         };
         let parent = up.program(reuse);
-        let mut pruned = prune(&parent.prog, center, ball, false);
-        let own = pruned.slack;
-        pruned.slack = own.min(up.slack);
+        let shape = prune_shape(&parent.prog, center, ball, false);
+        let chain = shape.slack.min(up.slack);
         part.pruned += 1;
-        let v = pruned.center_value;
+        let v = shape.center_value;
         if far_from(v, ball) {
             let cells = self.cells(at, size).map(|(_, i)| i);
             self.far_cells(cells, (center, v), part);
             return Node::Far { v };
         }
         // Indices in the scene's program, through the parent's.
-        for o in &mut pruned.origin {
-            *o = parent.origin[*o as usize];
-        }
-        let key: Key = pruned.key().into();
-        if size == 1 || cost(&pruned.prog) <= LEAF_COST {
+        let scene = |u: u32| parent.origin[u as usize];
+        let m = Margins {
+            slack: shape.slack,
+            kept_slack: shape.kept_slack,
+            clean: shape.clean,
+            tight: shape.tight.iter().map(|&(u, mu)| (scene(u), mu)).collect(),
+            unclean: shape.unclean.iter().map(|&u| scene(u)).collect(),
+        };
+        let key: Key = shape.key(&parent.prog, &parent.origin).into();
+        if size == 1 || shape.cost(&parent.prog) <= LEAF_COST {
             // The scene's value at a cell's centre is at most the block's plus the distance
             // (Lipschitz 1).
             part.upper
                 .extend(self.cells(at, size).map(|([x, y, z], i)| {
                     let c = self.center_of([x, y, z]);
-                    (i, v + (c - center).length(), pruned.slack)
+                    (i, v + (c - center).length(), chain)
                 }));
             // A program the grid before had is named, not copied.
             match reuse.and_then(|r| r.ids.get(&key)) {
                 Some(&id) => part.kept.extend(self.cells(at, size).map(|(_, i)| (i, id))),
                 None => {
-                    let id = part.intern(pruned, key.to_vec());
+                    let id = part.intern(materialize(&shape, parent), key.to_vec());
                     part.cells
                         .extend(self.cells(at, size).map(|(_, i)| (i, id)));
                 }
             }
-            return Node::Leaf { key, slack: own };
+            return Node::Leaf { key, m };
         }
         // The sub-blocks are pruned from this program: where it is the one before, they may
         // keep theirs.
@@ -575,17 +693,20 @@ impl Geometry {
             _ => (Vec::new(), false),
         };
         let shift = match reuse {
-            Some(r) if !r.unchanged(&pruned.origin) => r.shift,
+            Some(r) if !r.unchanged(origin_of(&key)) => r.shift,
             _ => 0.0,
         };
-        let slack = pruned.slack;
-        let me = Up::of(Arc::new(pruned), slack, (same, shift));
+        // The program is copied out only where a sub-block is pruned from it.
+        let me = Up {
+            pruned: Default::default(),
+            shape: Some(Arc::new((shape, parent.clone()))),
+            key: Some(key.clone()),
+            slack: chain,
+            same,
+            shift,
+        };
         let kids = self.sub_blocks((&me, old_kids), (at, size, split), (part, tasks), reuse);
-        Node::Split {
-            key,
-            slack: own,
-            kids,
-        }
+        Node::Split { key, m, kids }
     }
 
     /// The eight sub-blocks of the block `at` of `size` from its program `up`.
@@ -617,8 +738,8 @@ impl Geometry {
     }
 
     /// A rebuild's block whose parent's program `up` is the one before: the block as `old`
-    /// left it, without pruning, where the edit moves the parent's values by less than its
-    /// slack (or, far, by less than its bound's margin); `old` back where it must be pruned.
+    /// left it, without pruning, where it stays exact for the edit (`Reuse::keeps`; far,
+    /// where it stays far by the edit's bound); `old` back where it must be pruned.
     fn keep(
         &self,
         up: &Up,
@@ -629,7 +750,7 @@ impl Geometry {
     ) -> Result<Node, Node> {
         let d = up.shift;
         let (_, ball) = self.block(at, size);
-        let holds = |slack: f64| d == 0.0 || d < slack;
+        let keeps = |key: &Key, m: &Margins| r.keeps((up.key.as_ref(), d), key, m);
         match old {
             Node::Far { v } if far_from(shrink(v, d), ball) => {
                 for (_, i) in self.cells(at, size) {
@@ -637,29 +758,23 @@ impl Geometry {
                 }
                 Ok(Node::Far { v: shrink(v, d) })
             }
-            Node::Leaf { key, slack } if holds(slack) && r.ids.contains_key(&key) => {
-                let (id, chain) = (r.ids[&key], up.slack.min(slack - d));
+            Node::Leaf { key, m } if r.ids.contains_key(&key) && keeps(&key, &m) => {
+                let (id, chain) = (r.ids[&key], up.slack.min(m.slack - d));
                 for (_, i) in self.cells(at, size) {
                     part.kept.push((i, id));
                     part.upper.push((i, r.upper[i as usize] + d, chain));
                 }
                 part.kept_blocks += 1;
-                Ok(Node::Leaf {
-                    key,
-                    slack: slack - d,
-                })
+                Ok(Node::Leaf { key, m: m.used(d) })
             }
-            Node::Split { key, slack, kids } if holds(slack) => {
+            Node::Split { key, m, kids } if keeps(&key, &m) => {
                 part.kept_blocks += 1;
-                let shift = if origin_of(&key).any(|o| r.changed[o as usize]) {
-                    d
-                } else {
-                    0.0
-                };
+                let shift = if r.unchanged(origin_of(&key)) { 0.0 } else { d };
                 let me = Up {
                     pruned: Default::default(),
+                    shape: None,
                     key: Some(key.clone()),
-                    slack: up.slack.min(slack - d),
+                    slack: up.slack.min(m.slack - d),
                     same: true,
                     shift,
                 };
@@ -671,7 +786,7 @@ impl Geometry {
                 );
                 Ok(Node::Split {
                     key,
-                    slack: slack - d,
+                    m: m.used(d),
                     kids,
                 })
             }
@@ -909,16 +1024,7 @@ fn edited_objects(prog: &Program, changed: &[bool]) -> Option<(Vec<usize>, bool)
         }
     }
     // Nonexpansive in their children's values, and pruned by `prune::thresholds`.
-    let union = |i: usize| match &*prog.code[i].op {
-        Op::Union => true,
-        Op::Blend {
-            op: crate::scene::BlendOp::Union,
-            mode: crate::scene::BlendMode::Polynomial | crate::scene::BlendMode::Exponential,
-            inv_lip,
-            ..
-        } => *inv_lip > 0.0 && *inv_lip <= 1.0,
-        _ => false,
-    };
+    let union = |i: usize| super::prune::spine_union(&prog.code[i].op);
     let mut hard = true;
     let mut objects: Vec<usize> = Vec::new();
     for i in (0..prog.len()).filter(|&i| changed[i]) {
@@ -1050,6 +1156,11 @@ mod tests {
     /// A left-deep chain of 60 polynomial smooth unions of spheres along a walk (the
     /// molecule's structure); sphere 30's radius times `grow`, the sphere moved by `dx`.
     fn chain(grow: f64, dx: f64) -> Program {
+        chain_blended(grow, dx, 0.03)
+    }
+
+    /// `chain` with blends of radius `k`.
+    fn chain_blended(grow: f64, dx: f64, k: f64) -> Program {
         let mut rng = crate::util::SplitMix64::new(3);
         let mut p = DVec3::ZERO;
         let mut node = String::new();
@@ -1068,7 +1179,7 @@ mod tests {
                 sphere
             } else {
                 format!(
-                    r#"{{"type": "blend", "mode": "polynomial", "op": "union", "radius": 0.03, "children": [{node}, {sphere}]}}"#
+                    r#"{{"type": "blend", "mode": "polynomial", "op": "union", "radius": {k}, "children": [{node}, {sphere}]}}"#
                 )
             };
         }
@@ -1269,14 +1380,16 @@ mod tests {
             (
                 "chain",
                 [
-                    (1.0, 0.0),
-                    (1.002, 0.0),
-                    (1.0, 0.0),
-                    (0.99, 0.0),
-                    (1.0, 0.05),
-                    (1.3, 0.0),
+                    (1.0, 0.0, 0.03),
+                    (1.002, 0.0, 0.03),
+                    (1.0, 0.0, 0.03),
+                    (0.99, 0.0, 0.03),
+                    (1.0, 0.05, 0.03),
+                    (1.3, 0.0, 0.03),
+                    // The spine's own values: no bound, every block pruned again.
+                    (1.3, 0.0, 0.034),
                 ]
-                .map(|(g, dx)| chain(g, dx))
+                .map(|(g, dx, k)| chain_blended(g, dx, k))
                 .to_vec(),
             ),
             ("town", (0..6).map(town).collect()),
@@ -1305,6 +1418,11 @@ mod tests {
                 .expect("the same cube");
                 prev = previous(&c, &mut table);
                 check_cells(after, &prev, &table, &what);
+                // An edit of the spine's own values (the chain's last) has no bound.
+                if name == "chain" && k == edits.len() - 2 {
+                    assert_eq!(c.blocks_kept, 0, "{what}");
+                    continue;
+                }
                 assert!(
                     c.blocks_pruned < fresh_blocks,
                     "{what}: {}",

@@ -35,6 +35,10 @@ pub struct Pruned {
     /// How far node values may move with the program still exact in the ball
     /// (`Shape::slack`); a grid's blocks hold the least over their chain of parents.
     pub slack: f64,
+    /// `Shape::clean`, `Shape::tight` and `Shape::unclean`.
+    pub clean: f64,
+    pub tight: Vec<(u32, f64)>,
+    pub unclean: Vec<u32>,
 }
 
 impl Pruned {
@@ -166,6 +170,25 @@ fn point_lipschitz(op: &Op) -> f64 {
     }
 }
 
+/// A union or smooth union whose value moves no farther than its children's: the spine
+/// of a value edit's objects (`cells::edited_objects`) is made of these.
+pub fn spine_union(op: &Op) -> bool {
+    match op {
+        Op::Union => true,
+        Op::Blend {
+            op: BlendOp::Union,
+            mode: BlendMode::Polynomial | BlendMode::Exponential,
+            inv_lip,
+            ..
+        } => *inv_lip > 0.0 && *inv_lip <= 1.0,
+        _ => false,
+    }
+}
+
+/// Clean dropped children a pruning names with their margins (`Shape::tight`): an edit
+/// inside one of them may use its own margin, not the least of all.
+pub const TIGHT: usize = 4;
+
 /// Where scaling a child's value by a positive factor changes neither the zero set nor the
 /// validity of the parent's bound.
 fn passes_scale(op: &Op) -> bool {
@@ -227,6 +250,20 @@ pub struct Shape {
     /// one fails. 0 where it cannot say (soft objects that lost keys, intersections and
     /// differences that dropped children).
     pub slack: f64,
+    /// A value edit inside a dropped child of a union-like node that is *clean* (`unclean`
+    /// does not name it) and moves its values by less than its margin leaves the program
+    /// exact in the ball, whatever the slack: the node's value is that of its other children
+    /// on the whole ball, and no threshold is set by a bound of the child's, while it moves
+    /// by less (`thresholds`); nothing outside the child changes. `tight`: the [`TIGHT`]
+    /// clean children of least margin (program nodes of the program pruned from) with their
+    /// margins; `clean`: the least margin of the others. `unclean`: the dropped children
+    /// that are not clean.
+    pub clean: f64,
+    pub tight: Vec<(u32, f64)>,
+    pub unclean: Vec<u32>,
+    /// As `slack`, for value edits that move only kept nodes (every edited object is kept
+    /// whole): a dropped child's bound then stays, and only its threshold moves.
+    pub kept_slack: f64,
 }
 
 impl Shape {
@@ -296,11 +333,14 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
         center_value: shape.center_value,
         origin: shape.origin,
         slack: shape.slack,
+        clean: shape.clean,
+        tight: shape.tight,
+        unclean: shape.unclean,
     }
 }
 
 /// As `prune`, without copying the program out.
-fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> Shape {
+pub fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> Shape {
     thread_local! {
         static SCRATCH: std::cell::Cell<(Vec<DVec3>, Vec<f64>)> = Default::default();
     }
@@ -360,55 +400,82 @@ pub fn prune_valued(
             local: false,
             center_value: vals[0],
             slack: f64::INFINITY,
+            clean: f64::INFINITY,
+            tight: Vec::new(),
+            unclean: Vec::new(),
+            kept_slack: f64::INFINITY,
         },
         kept: vec![(0, 0); n],
-        kept_flat: Vec::new(),
+        kept_flat: Vec::with_capacity(n),
         soft: Vec::new(),
     };
     // Scratch for `thresholds`, reused across nodes.
-    let mut scratch = Vec::new();
+    let (mut scratch, mut clean) = (Vec::new(), Vec::new());
+    // The clean dropped children, with their margins.
+    let mut cleans: Vec<(u32, f64)> = Vec::new();
     // Relevance thresholds (top-down): a node's value matters to the root only where it is
     // below t[i]; a child whose interval lies above its threshold is replaced by +inf, which
     // every union-like operation ignores.
     let mut t = vec![f64::INFINITY; n];
     // Per node, how far its threshold moves per unit that node values move (`slack`).
     let mut g = vec![0.0f64; n];
-    let mut slack = f64::INFINITY;
+    let (mut slack, mut kept_slack) = (f64::INFINITY, f64::INFINITY);
     // Only nodes under kept children are visited: a pruned subtree costs nothing more.
     let mut live = vec![false; n];
     live[0] = true;
+    // Nodes reached from the root through nonexpansive unions only (`spine_union`).
+    let mut spine_u = vec![false; n];
+    spine_u[0] = true;
     for i in 0..n {
         if !live[i] {
             continue;
         }
         let kids = prog.kids(i);
         let op = &prog.code[i].op;
-        let (union_like, taken) = thresholds(op, kids, (t[i], &iv), &mut t, &mut scratch);
+        let (union_like, taken) =
+            thresholds(op, kids, (t[i], &iv), &mut t, (&mut scratch, &mut clean));
         let gk = kid_sensitivity(op, g[i]);
+        let su = spine_u[i] && spine_union(op);
         for &k in kids {
             g[k as usize] = gk;
+            spine_u[k as usize] = su;
         }
         // A child's bound moves one unit, its threshold `gk`.
         slack = slack.min(taken / (1.0 + gk));
+        kept_slack = kept_slack.min(taken / (1.0 + gk));
         if kids.len() > 1 {
             let start = b.kept_flat.len();
             if union_like {
-                for &k in kids {
+                for (j, &k) in kids.iter().enumerate() {
                     let lo = iv(k as usize).lo;
                     if lo <= t[k as usize] {
                         b.kept_flat.push(k);
                     } else {
                         slack = slack.min((lo - t[k as usize]) / (1.0 + gk));
+                        // A child of the spine dropped stays where the edited objects are
+                        // kept: its own values stay, only its threshold moves.
+                        let moves = if spine_u[i] { gk } else { 1.0 + gk };
+                        kept_slack = kept_slack.min((lo - t[k as usize]) / moves);
+                        // Dropped: clean, or an edit inside it needs the slack.
+                        match clean[j].min(lo - t[k as usize]) {
+                            m if m > 0.0 => cleans.push((k, m)),
+                            _ => b.out.unclean.push(k),
+                        }
                     }
                 }
                 if b.kept_flat.len() == start {
                     // Irrelevant everywhere in the ball: any one child is as good.
                     b.kept_flat.push(kids[0]);
+                    b.out.unclean.retain(|&u| u != kids[0]);
+                    cleans.retain(|&(u, _)| u != kids[0]);
                 }
             } else {
                 let kept = keep_children(op, kids, &iv);
                 if kept.len() < kids.len() {
-                    slack = 0.0;
+                    (slack, kept_slack) = (0.0, 0.0);
+                    b.out
+                        .unclean
+                        .extend(kids.iter().filter(|k| !kept.contains(k)));
                 }
                 b.kept_flat.extend(kept);
             }
@@ -425,12 +492,22 @@ pub fn prune_valued(
             let q = point(prog.code[i].pt_in);
             if let Some(op) = prune_keys(&prog.code[i].op, q, m[i] * radius, local && spine[i]) {
                 b.soft.push((i, op));
-                slack = 0.0;
+                (slack, kept_slack) = (0.0, 0.0);
             }
         }
     }
     b.build(0);
-    b.out.slack = slack;
+    (b.out.slack, b.out.kept_slack) = (slack, kept_slack);
+    // The tightest clean children by name, the others by their least margin.
+    if cleans.len() > TIGHT {
+        cleans.select_nth_unstable_by(TIGHT, |a, b| a.1.total_cmp(&b.1));
+        b.out.clean = cleans[TIGHT..]
+            .iter()
+            .map(|c| c.1)
+            .fold(f64::INFINITY, f64::min);
+        cleans.truncate(TIGHT);
+    }
+    b.out.tight = cleans;
     b.out
 }
 
@@ -467,8 +544,10 @@ fn thresholds(
     kids: &[u32],
     (ti, iv): (f64, &impl Fn(usize) -> Iv),
     t: &mut [f64],
-    min_hi_before: &mut Vec<f64>,
+    (min_hi_before, clean): (&mut Vec<f64>, &mut Vec<f64>),
 ) -> (bool, f64) {
+    clean.clear();
+    clean.resize(kids.len(), f64::NEG_INFINITY);
     let (reach, scale) = match op {
         Op::Union => (0.0, 1.0),
         Op::Blend {
@@ -495,18 +574,30 @@ fn thresholds(
     let tn = ti / scale;
     if matches!(op, Op::Union) {
         // Commutative: every other child bounds the minimum.
-        let (mut h1, mut h2, mut arg) = (f64::INFINITY, f64::INFINITY, usize::MAX);
+        let (mut h, mut arg) = ([f64::INFINITY; 3], [usize::MAX; 2]);
         for (j, &k) in kids.iter().enumerate() {
-            let h = iv(k as usize).hi;
-            if h < h1 {
-                (h2, h1, arg) = (h1, h, j);
-            } else if h < h2 {
-                h2 = h;
+            let x = iv(k as usize).hi;
+            if x < h[0] {
+                (h, arg) = ([x, h[0], h[1]], [j, arg[0]]);
+            } else if x < h[1] {
+                (h, arg) = ([h[0], x, h[1]], [arg[0], j]);
+            } else if x < h[2] {
+                h[2] = x;
             }
         }
         for (j, &k) in kids.iter().enumerate() {
-            let other = if j == arg { h2 } else { h1 };
+            let other = if j == arg[0] { h[1] } else { h[0] };
             t[k as usize] = tn.min(other);
+            // Clean (`Shape::clean`): above the others' least upper bound (g1) on the whole
+            // ball, the child never gives the minimum; and its upper bound is no other
+            // child's `other` while it stays above the second least of theirs (g2).
+            let (g1, g2) = match j {
+                _ if j == arg[0] => (h[1], h[2]),
+                _ if j == arg[1] => (h[0], h[2]),
+                _ => (h[0], h[1]),
+            };
+            let x = iv(k as usize);
+            clean[j] = (x.lo - g1).min(x.hi - tn.min(g2));
         }
         return (true, f64::INFINITY);
     }
@@ -524,6 +615,12 @@ fn thresholds(
         let c = iv(kids[j] as usize);
         let first = iv(kids[0] as usize);
         let mut tc = (min_hi_before[j] + reach).min(t_acc + far);
+        if j == 1 {
+            // Clean (`Shape::clean`) for the first child: acc_1 = c exactly on the whole
+            // ball, and its upper bound (min_hi_before[1]) sets no threshold: the one below
+            // passes through.
+            clean[0] = (first.lo - c.hi - reach).min(tc - t_acc);
+        }
         // acc_{j-1} >= c + R on the whole ball: acc_j = c exactly.
         if j == 1 && (first.lo >= t_acc + far || first.lo >= c.hi + reach) && t_acc < tc {
             tc = t_acc;
@@ -531,6 +628,10 @@ fn thresholds(
         }
         t[kids[j] as usize] = tc;
         let mut next = (c.hi + reach).min(t_acc + far);
+        // Clean for c: acc_j = acc_{j-1} exactly on the whole ball, and the threshold below
+        // passes through, set by no bound of c's. Its upper bound is then no least one
+        // before a later child (it lies above min_hi_before[j]).
+        clean[j] = (c.lo - min_hi_before[j] - reach).min(next - t_acc);
         // c >= acc_{j-1} + R on the whole ball (acc_{j-1} <= the least upper bound before
         // it): acc_j = acc_{j-1} exactly, so its threshold passes through unchanged. Without
         // this a chain of blends raised the threshold by R per level (the molecule).
@@ -684,10 +785,20 @@ struct Builder<'a> {
 impl Builder<'_> {
     /// Copies node `i` (or the one child it collapses into) and returns its new index.
     fn build(&mut self, i: usize) -> u32 {
-        stacker::maybe_grow(64 * 1024, 16 << 20, || self.build_inner(i))
+        self.build_at(i, 0)
     }
 
-    fn build_inner(&mut self, i: usize) -> u32 {
+    /// `build` at recursion depth `depth`: the stack is looked at every 32 levels (a chain
+    /// of a thousand blends nests as deep).
+    fn build_at(&mut self, i: usize, depth: u32) -> u32 {
+        if depth.is_multiple_of(32) {
+            stacker::maybe_grow(64 * 1024, 16 << 20, || self.build_inner(i, depth))
+        } else {
+            self.build_inner(i, depth)
+        }
+    }
+
+    fn build_inner(&mut self, i: usize, depth: u32) -> u32 {
         let src = self.src;
         let all = src.kids(i);
         // The children kept: n-ary nodes keep a range of `kept_flat`, others all of theirs.
@@ -710,7 +821,7 @@ impl Builder<'_> {
             _ => false,
         };
         if all.len() > 1 && n_kids == 1 && passes {
-            return self.build(kid(self, 0) as usize);
+            return self.build_at(kid(self, 0) as usize, depth + 1);
         }
         let idx = self.out.origin.len() as u32;
         if !self.soft.is_empty()
@@ -727,7 +838,7 @@ impl Builder<'_> {
         let a = self.out.children.len();
         self.out.children.resize(a + n_kids, 0);
         for j in 0..n_kids {
-            let built = self.build(kid(self, j) as usize);
+            let built = self.build_at(kid(self, j) as usize, depth + 1);
             self.out.children[a + j] = built;
         }
         self.out.kids[idx as usize] = (a as u32, (a + n_kids) as u32);

@@ -268,16 +268,11 @@ pub fn rebuild(prog: &Program, before_prog: &Program, before: (&[f32], Layout)) 
     }
     // Programs read the scene's parameters from its table, but for soft objects, which hold
     // their own: a program holding a changed one is stale.
-    let soft = |o: u32| {
-        matches!(
-            *prog.code[o as usize].op,
-            crate::compile::Op::SoftObjects { .. }
-        )
-    };
-    layout
-        .prev
-        .ids
-        .retain(|k, _| !cells::origin_of(k).any(|o| changed[o as usize] && soft(o)));
+    let soft = |o: usize| matches!(*prog.code[o].op, crate::compile::Op::SoftObjects { .. });
+    if (0..prog.len()).any(|o| changed[o] && soft(o)) {
+        let stale = |k: &Key| cells::origin_of(k).any(|o| changed[o as usize] && soft(o as usize));
+        layout.prev.ids.retain(|k, _| !stale(k));
+    }
     let (bound, outside) = parts(prog)?;
     let tree = layout.tree.take()?;
     let c = cells::rebuild(
