@@ -223,6 +223,105 @@ fn pruned_programs_stay_exact_for_edits_within_their_slack() {
     );
 }
 
+/// A value edit of one object of the spine (a child of nonexpansive unions from the root)
+/// keeps the pruned program exact, with the edited values, where the object is kept whole
+/// and moves by less than `kept_slack`, or lies in a clean dropped child and moves by less
+/// than that child's margin (`tight`, else `clean`), whatever the slack. On random CSG
+/// trees and blend chains, each object's spheres move by 0.9 of that bound, up or down
+/// (at 3 times it fails in both cases).
+#[test]
+fn pruned_programs_stay_exact_for_edits_of_kept_or_cleanly_dropped_objects() {
+    use std::sync::Arc;
+    use zeno::accel::prune::spine_union;
+    use zeno::compile::{Op, Prim};
+    let mut rng = SplitMix64::new(64);
+    let (mut kept, mut clean) = (0, 0);
+    for case in 0..200 {
+        let (prog, centres) = if case % 2 == 0 {
+            let root = csg_of_spheres(&mut rng, 4);
+            let doc = format!(
+                r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {root}}}"#
+            );
+            let scene = from_json_str(&doc, "csg.json").expect("scene");
+            (compile(&scene.root, 50.0), vec![DVec3::ZERO])
+        } else {
+            let k = rng.range(0.01, 0.05);
+            blend_walk(&mut rng, 60, "polynomial", k)
+        };
+        let ends = subtree_ends(&prog);
+        // The spine's objects: the first nodes below the root that are no such union.
+        let mut spine = vec![false; prog.len()];
+        let mut objects = Vec::new();
+        spine[0] = spine_union(&prog.code[0].op);
+        for i in 0..prog.len() {
+            for &k in prog.kids(i) {
+                let k = k as usize;
+                spine[k] = spine[i] && spine_union(&prog.code[k].op);
+                if spine[i] && !spine[k] {
+                    objects.push(k);
+                }
+            }
+        }
+        let signs: Vec<f64> = (0..prog.len()).map(|_| rng.signed()).collect();
+        // Object x's spheres moved by `scale` times a random number in [-1, 1].
+        let edit = |x: usize, scale: f64| {
+            let mut p = prog.clone();
+            for j in x..ends[x] as usize {
+                if let Op::Prim(Prim::Sphere { r }) = *p.code[j].op {
+                    p.code[j].op = Arc::new(Op::Prim(Prim::Sphere {
+                        r: r + signs[j] * scale,
+                    }));
+                }
+            }
+            p
+        };
+        for _ in 0..3 {
+            let near = centres[(rng.unit() * centres.len() as f64) as usize];
+            let c = near + DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.5;
+            let r = rng.range(0.02, 0.3);
+            let p = prune(&prog, c, r, false);
+            if p.origin.len() == prog.len() {
+                continue;
+            }
+            for &x in &objects {
+                let Some(unit) = zeno::accel::shift::value_shift(&prog, &edit(x, 1.0), x) else {
+                    continue;
+                };
+                let inside = |u: u32| u as usize <= x && x < ends[u as usize] as usize;
+                let held = p.origin.iter().any(|&o| o as usize >= x && o < ends[x]);
+                let bound = if held {
+                    p.kept_slack
+                } else if p.unclean.iter().any(|&u| inside(u)) {
+                    continue;
+                } else {
+                    (p.tight.iter().find(|t| inside(t.0))).map_or(p.clean, |t| t.1)
+                };
+                if !(bound > 0.0 && bound.is_finite() && unit.most > 0.0) {
+                    continue;
+                }
+                if held {
+                    kept += 1
+                } else {
+                    clean += 1
+                }
+                let after = edit(x, 0.9 * bound / unit.most);
+                let program = restrict(&after, &ends, &p.origin);
+                let (mut full, mut ev) = (Evaluator::new(&after), Evaluator::new(&program));
+                for _ in 0..30 {
+                    let q = in_ball(&mut rng, c, r);
+                    let (a, b) = (full.eval(q), ev.eval(q));
+                    assert!(
+                        (a - b).abs() <= 1e-9 * (1.0 + a.abs()),
+                        "case {case}: object {x} ({}): {b} vs {a} at {q} (ball {c}, {r}, bound {bound})",
+                        if held { "kept" } else { "clean" }
+                    );
+                }
+            }
+        }
+    }
+    assert!(kept > 100 && clean > 100, "{kept} kept, {clean} clean");
+}
+
 /// Chains of smooth unions over spheres along a random walk (the molecule's structure):
 /// pruned programs equal the chain inside their ball, and small balls keep few spheres.
 #[test]

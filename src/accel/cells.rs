@@ -265,6 +265,7 @@ impl Up {
                 clean: f64::INFINITY,
                 tight: Vec::new(),
                 unclean: Vec::new(),
+                kept_slack: f64::INFINITY,
             })
         })
     }
@@ -285,6 +286,7 @@ fn materialize(shape: &Shape, parent: &Pruned) -> Pruned {
         clean: f64::INFINITY,
         tight: Vec::new(),
         unclean: Vec::new(),
+        kept_slack: f64::INFINITY,
     }
 }
 
@@ -420,6 +422,7 @@ fn grid(
         clean: f64::INFINITY,
         tight: Vec::new(),
         unclean: Vec::new(),
+        kept_slack: f64::INFINITY,
     };
     let (old, reuse) = match prev {
         Some((tree, r)) => (Some(tree), Some(r)),

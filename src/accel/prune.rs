@@ -35,10 +35,11 @@ pub struct Pruned {
     /// How far node values may move with the program still exact in the ball
     /// (`Shape::slack`); a grid's blocks hold the least over their chain of parents.
     pub slack: f64,
-    /// `Shape::clean`, `Shape::tight` and `Shape::unclean`.
+    /// `Shape::clean`, `Shape::tight`, `Shape::unclean` and `Shape::kept_slack`.
     pub clean: f64,
     pub tight: Vec<(u32, f64)>,
     pub unclean: Vec<u32>,
+    pub kept_slack: f64,
 }
 
 impl Pruned {
@@ -336,6 +337,7 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
         clean: shape.clean,
         tight: shape.tight,
         unclean: shape.unclean,
+        kept_slack: shape.kept_slack,
     }
 }
 
