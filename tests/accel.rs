@@ -266,11 +266,10 @@ fn pruned_programs_stay_exact_for_edits_of_kept_or_cleanly_dropped_objects() {
         // Object x's spheres moved by `scale` times a random number in [-1, 1].
         let edit = |x: usize, scale: f64| {
             let mut p = prog.clone();
-            for j in x..ends[x] as usize {
-                if let Op::Prim(Prim::Sphere { r }) = *p.code[j].op {
-                    p.code[j].op = Arc::new(Op::Prim(Prim::Sphere {
-                        r: r + signs[j] * scale,
-                    }));
+            let span = x..ends[x] as usize;
+            for (ins, s) in p.code[span.clone()].iter_mut().zip(&signs[span]) {
+                if let Op::Prim(Prim::Sphere { r }) = *ins.op {
+                    ins.op = Arc::new(Op::Prim(Prim::Sphere { r: r + s * scale }));
                 }
             }
             p

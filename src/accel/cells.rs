@@ -251,22 +251,29 @@ impl Up {
     fn program(&self, reuse: Option<&Reuse<'_>>) -> &Arc<Pruned> {
         self.pruned.get_or_init(|| {
             if let Some((shape, parent)) = self.shape.as_deref() {
+                // Nothing dropped (the top blocks of a large scene): the parent's program.
+                if shape.len() == parent.prog.len() && !shape.altered() {
+                    return parent.clone();
+                }
                 return Arc::new(materialize(shape, parent));
             }
             // Only kept blocks lack both, and only rebuilds keep blocks.
             let (r, key) = (reuse.expect("a rebuild"), self.key.as_ref().expect("a key"));
             let origin: Vec<u32> = origin_of(key).collect();
-            Arc::new(Pruned {
-                prog: super::prune::restrict(r.scene, &r.ends, &origin),
-                local: false,
-                center_value: f64::NAN,
-                origin,
-                slack: self.slack,
-                clean: f64::INFINITY,
-                tight: Vec::new(),
-                unclean: Vec::new(),
-                kept_slack: f64::INFINITY,
-            })
+            let restricted = |origin: Vec<u32>| {
+                Arc::new(Pruned {
+                    prog: super::prune::restrict(r.scene, &r.ends, &origin),
+                    local: false,
+                    center_value: f64::NAN,
+                    origin,
+                    slack: f64::INFINITY,
+                    clean: f64::INFINITY,
+                    tight: Vec::new(),
+                    unclean: Vec::new(),
+                    kept_slack: f64::INFINITY,
+                })
+            };
+            restricted(origin)
         })
     }
 }

@@ -361,10 +361,14 @@ pub fn prune_valued(
     radius: f64,
     local: bool,
 ) -> Shape {
+    thread_local! {
+        static SCRATCH: std::cell::Cell<Scratch> = Default::default();
+    }
+    let mut sc = SCRATCH.take();
     let n = prog.code.len();
     // Point-map Lipschitz factor and spine flag, top-down (preorder: parents first).
-    let mut m = vec![1.0f64; n];
-    let mut spine = vec![false; n];
+    let mut m = reset(&mut sc.m, n, 1.0f64);
+    let mut spine = reset(&mut sc.spine, n, false);
     spine[0] = true;
     for i in 0..n {
         if prog.code[i].warned {
@@ -395,9 +399,9 @@ pub fn prune_valued(
     let mut b = Builder {
         src: prog,
         out: Shape {
-            origin: Vec::new(),
-            kids: Vec::new(),
-            children: Vec::new(),
+            origin: reset(&mut sc.origin, 0, 0),
+            kids: reset(&mut sc.kids, 0, (0, 0)),
+            children: reset(&mut sc.children, 0, 0),
             soft: Vec::new(),
             local: false,
             center_value: vals[0],
@@ -407,26 +411,29 @@ pub fn prune_valued(
             unclean: Vec::new(),
             kept_slack: f64::INFINITY,
         },
-        kept: vec![(0, 0); n],
-        kept_flat: Vec::with_capacity(n),
+        kept: reset(&mut sc.kept, n, (0, 0)),
+        kept_flat: reset(&mut sc.kept_flat, 0, 0),
         soft: Vec::new(),
     };
     // Scratch for `thresholds`, reused across nodes.
-    let (mut scratch, mut clean) = (Vec::new(), Vec::new());
+    let (mut scratch, mut clean) = (
+        std::mem::take(&mut sc.min_hi),
+        std::mem::take(&mut sc.clean),
+    );
     // The clean dropped children, with their margins.
-    let mut cleans: Vec<(u32, f64)> = Vec::new();
+    let mut cleans = reset(&mut sc.cleans, 0, (0, 0.0));
     // Relevance thresholds (top-down): a node's value matters to the root only where it is
     // below t[i]; a child whose interval lies above its threshold is replaced by +inf, which
     // every union-like operation ignores.
-    let mut t = vec![f64::INFINITY; n];
+    let mut t = reset(&mut sc.t, n, f64::INFINITY);
     // Per node, how far its threshold moves per unit that node values move (`slack`).
-    let mut g = vec![0.0f64; n];
+    let mut g = reset(&mut sc.g, n, 0.0f64);
     let (mut slack, mut kept_slack) = (f64::INFINITY, f64::INFINITY);
     // Only nodes under kept children are visited: a pruned subtree costs nothing more.
-    let mut live = vec![false; n];
+    let mut live = reset(&mut sc.live, n, false);
     live[0] = true;
     // Nodes reached from the root through nonexpansive unions only (`spine_union`).
-    let mut spine_u = vec![false; n];
+    let mut spine_u = reset(&mut sc.spine_u, n, false);
     spine_u[0] = true;
     for i in 0..n {
         if !live[i] {
@@ -509,8 +516,50 @@ pub fn prune_valued(
             .fold(f64::INFINITY, f64::min);
         cleans.truncate(TIGHT);
     }
-    b.out.tight = cleans;
-    b.out
+    b.out.tight = cleans.clone();
+    // The shape in vectors of its size; the scratch back for the next pruning.
+    let mut out = b.out;
+    let (origin, kids, children) = (
+        out.origin.to_vec(),
+        out.kids.to_vec(),
+        out.children.to_vec(),
+    );
+    sc.origin = std::mem::replace(&mut out.origin, origin);
+    sc.kids = std::mem::replace(&mut out.kids, kids);
+    sc.children = std::mem::replace(&mut out.children, children);
+    (sc.kept, sc.kept_flat) = (b.kept, b.kept_flat);
+    (sc.m, sc.spine, sc.t, sc.g, sc.live, sc.spine_u) = (m, spine, t, g, live, spine_u);
+    (sc.min_hi, sc.clean, sc.cleans) = (scratch, clean, cleans);
+    SCRATCH.set(sc);
+    out
+}
+
+/// `prune_valued`'s working vectors, kept per thread: a grid's thousands of prunings
+/// allocated (and faulted in) their own before.
+#[derive(Default)]
+struct Scratch {
+    m: Vec<f64>,
+    spine: Vec<bool>,
+    t: Vec<f64>,
+    g: Vec<f64>,
+    live: Vec<bool>,
+    spine_u: Vec<bool>,
+    kept: Vec<(u32, u32)>,
+    kept_flat: Vec<u32>,
+    origin: Vec<u32>,
+    kids: Vec<(u32, u32)>,
+    children: Vec<u32>,
+    min_hi: Vec<f64>,
+    clean: Vec<f64>,
+    cleans: Vec<(u32, f64)>,
+}
+
+/// `v` emptied, then `n` times `x`: taken out of the scratch.
+fn reset<T: Clone>(v: &mut Vec<T>, n: usize, x: T) -> Vec<T> {
+    let mut out = std::mem::take(v);
+    out.clear();
+    out.resize(n, x);
+    out
 }
 
 /// How far the children's thresholds (`thresholds`) move per unit that node values move,
