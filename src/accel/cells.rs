@@ -916,6 +916,9 @@ pub fn patch(
     let (_, ball) = g.block([0; 3], 1);
     // Per cell: Ok(None) to keep, Ok(Some(v)) a new far bound, Err(()) to prune again.
     let n = prev.cell.len();
+    // Past PATCH_MOST cells to prune again there is no patch: the others need no verdict
+    // (the molecule's edits, whose rebuild keeps the most).
+    let failed = std::sync::atomic::AtomicUsize::new(0);
     let verdicts: Vec<Result<Option<f64>, ()>> = (0..n)
         .into_par_iter()
         .map_init(
@@ -923,6 +926,9 @@ pub fn patch(
             |(evs, evs_before), i| {
                 if prev.cell[i] != FAR && slack_holds(i) {
                     return Ok(None);
+                }
+                if failed.load(std::sync::atomic::Ordering::Relaxed) > PATCH_MOST {
+                    return Err(());
                 }
                 let c = g.center_of(g.coords(i as u32));
                 let (mut x_new, mut x_old, mut moved) = (f64::INFINITY, f64::INFINITY, 0.0f64);
@@ -958,6 +964,9 @@ pub fn patch(
                     _ if x_new - ball >= prev.upper[i] + ball => Ok(None),
                     _ => Err(()),
                 }
+                .inspect_err(|_| {
+                    failed.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                })
             },
         )
         .collect();

@@ -100,6 +100,16 @@ pub fn child_steps(v: &Value) -> Vec<(Step, &Value)> {
     }
 }
 
+/// Nodes in the subtree of `v`, itself included.
+fn subtree_len(v: &Value) -> usize {
+    let (mut n, mut stack) = (0, vec![v]);
+    while let Some(v) = stack.pop() {
+        n += 1;
+        stack.extend(child_steps(v).into_iter().map(|(_, k)| k));
+    }
+    n
+}
+
 /// JSON path of a node in the format's error notation (`root.children[2].child`).
 pub fn json_path(path: &[Step]) -> String {
     let mut s = String::from("root");
@@ -391,27 +401,64 @@ impl Document {
         Some(v)
     }
 
-    /// Every node's path in preorder (the order of `NodeId`s the parser assigns).
+    /// Every node's path in preorder (the order of `NodeId`s the parser assigns). Their total
+    /// length grows with depth times nodes (a chain of a thousand blends): per-frame code
+    /// asks `index_of` or `path_of` instead.
     pub fn paths(&self) -> Vec<NodePath> {
         let mut out = Vec::new();
-        let mut stack: Vec<NodePath> = vec![vec![]];
-        while let Some(p) = stack.pop() {
-            if let Some(v) = self.node(&p) {
-                let kids = child_steps(v);
-                for (st, _) in kids.into_iter().rev() {
-                    let mut q = p.clone();
-                    q.push(st);
-                    stack.push(q);
-                }
+        let mut stack: Vec<(NodePath, &Value)> = vec![(vec![], self.root())];
+        while let Some((p, v)) = stack.pop() {
+            for (st, kid) in child_steps(v).into_iter().rev() {
+                let mut q = p.clone();
+                q.push(st);
+                stack.push((q, kid));
             }
             out.push(p);
         }
         out
     }
 
-    /// Path of the node the parser numbered `id`.
+    /// The preorder index (the parser's `NodeId`) of the node at `path`: one walk down the
+    /// path, counting the subtrees before each step.
+    pub fn index_of(&self, path: &[Step]) -> Option<usize> {
+        let mut v = self.root();
+        let mut index = 0;
+        for st in path {
+            index += 1;
+            let kids = child_steps(v);
+            let at = kids.iter().position(|(s, _)| s == st)?;
+            index += kids[..at]
+                .iter()
+                .map(|(_, k)| subtree_len(k))
+                .sum::<usize>();
+            v = kids[at].1;
+        }
+        Some(index)
+    }
+
+    /// Path of the node the parser numbered `id`: preorder up to it, keeping only the
+    /// current path.
     pub fn path_of(&self, id: NodeId) -> Option<NodePath> {
-        self.paths().into_iter().nth(id.0 as usize)
+        let mut path = Vec::new();
+        let mut stack: Vec<(usize, Option<Step>, &Value)> = vec![(0, None, self.root())];
+        let mut index = 0;
+        while let Some((depth, step, v)) = stack.pop() {
+            path.truncate(depth);
+            path.extend(step);
+            if index == id.0 as usize {
+                return Some(path);
+            }
+            index += 1;
+            for (st, kid) in child_steps(v).into_iter().rev() {
+                stack.push((path.len(), Some(st), kid));
+            }
+        }
+        None
+    }
+
+    /// Nodes in the subtree at `path` (itself included); 0 where there is none.
+    pub fn subtree_len(&self, path: &[Step]) -> usize {
+        self.node(path).map_or(0, subtree_len)
     }
 
     pub fn can_undo(&self) -> bool {
@@ -1289,6 +1336,34 @@ mod tests {
             .unwrap();
         assert_eq!(d.root()["children"][1]["children"][0]["type"], "box");
         assert!(d.problem.is_none());
+    }
+
+    /// `index_of`, `path_of` and `subtree_len` agree with `paths`, on the default scene and
+    /// on a chain of blends nested 300 deep (whose paths' total length is why they exist).
+    #[test]
+    fn node_lookups_agree_with_the_preorder_of_paths() {
+        let mut chain = r#"{"type": "sphere", "radius": 0.1}"#.to_string();
+        for i in 0..300 {
+            chain = format!(
+                r#"{{"type": "blend", "mode": "polynomial", "op": "union", "radius": 0.01, "children": [{chain}, {{"type": "transform", "translate": [{}, 0, 0], "child": {{"type": "sphere", "radius": 0.1}}}}]}}"#,
+                i as f64 * 0.05
+            );
+        }
+        let doc = format!(
+            r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {chain}}}"#
+        );
+        let deep = Document::new(scene::from_json_str(&doc, "chain").expect("chain"));
+        for d in [Document::new(scene::default_scene()), deep] {
+            let paths = d.paths();
+            for (i, p) in paths.iter().enumerate() {
+                assert_eq!(d.index_of(p), Some(i), "{p:?}");
+                assert_eq!(d.path_of(NodeId(i as u64)).as_ref(), Some(p), "{i}");
+                let under = paths[i..].iter().take_while(|q| q.starts_with(p)).count();
+                assert_eq!(d.subtree_len(p), under, "{p:?}");
+            }
+            assert_eq!(d.path_of(NodeId(paths.len() as u64)), None);
+            assert_eq!(d.index_of(&[Step::Children(9)]), None);
+        }
     }
 
     #[test]

@@ -261,11 +261,7 @@ pub fn show(app: &mut App, ui: &mut egui::Ui) {
     ui.label(format!("{kind} at {}", crate::document::json_path(&path)));
     // What the compiler proved about this node.
     let prog = app.program();
-    let info = app
-        .doc
-        .paths()
-        .iter()
-        .position(|p| *p == path)
+    let info = (app.doc.index_of(&path))
         .and_then(|i| prog.nodes.get(i))
         .map(|n| &n.info);
     if let Some(i) = info {

@@ -62,10 +62,7 @@ impl App {
             }
             None => self.selected.clone(),
         };
-        let paths = self.doc.paths();
-        paths
-            .iter()
-            .position(|p| *p == placed)
+        (self.doc.index_of(&placed))
             .and_then(|i| self.program.nodes.get(i))
             .and_then(|n| n.info.bound)
             .map_or(DVec3::ZERO, |b| b.center)

@@ -364,12 +364,10 @@ impl App {
     pub fn combine(&mut self, kind: &str, op: Option<&str>) {
         let sel = self.selection();
         let radius = op.map(|_| {
-            let paths = self.doc.paths();
             let smallest = sel
                 .iter()
                 .filter_map(|p| {
-                    let c = crate::document::carrier(p);
-                    let i = paths.iter().position(|q| *q == c)?;
+                    let i = self.doc.index_of(&crate::document::carrier(p))?;
                     self.program.nodes.get(i)?.info.bound.map(|b| b.radius)
                 })
                 .fold(f64::INFINITY, f64::min);
@@ -595,8 +593,7 @@ impl App {
     /// Points the view at the selected node's bounding sphere (F).
     pub fn frame_selection(&mut self) {
         let prog = self.program.clone();
-        let paths = self.doc.paths();
-        let idx = paths.iter().position(|p| *p == self.selected).unwrap_or(0);
+        let idx = self.doc.index_of(&self.selected).unwrap_or(0);
         let bound = prog.nodes.get(idx).and_then(|n| n.info.bound);
         // Bounds are in the node's own space; ancestors' transforms are approximated by the
         // root's bound when the node is transformed.
@@ -640,16 +637,11 @@ impl App {
         let Some(path) = uid.and_then(|u| self.doc.path_of_uid(u)) else {
             return [0, 0];
         };
-        let paths = self.doc.paths();
-        let Some(first) = paths.iter().position(|p| *p == path) else {
+        let Some(first) = self.doc.index_of(&path) else {
             return [0, 0];
         };
-        // Preorder: the subtree is the run of paths under it.
-        let end = first
-            + paths[first..]
-                .iter()
-                .take_while(|p| p.starts_with(&path))
-                .count();
+        // Preorder: the subtree is the run of nodes from it.
+        let end = first + self.doc.subtree_len(&path);
         let inside = |i: &usize| (first..end).contains(&(self.program.nodes[*i].id.0 as usize));
         let n = self.program.nodes.len();
         match ((0..n).find(inside), (0..n).rev().find(inside)) {

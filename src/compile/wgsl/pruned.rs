@@ -69,19 +69,20 @@ pub fn patch(
     let table = GRID_HEADER + 2 * n;
     // The cells beside the buffer: its copy with the scene's parameters, and the case
     // numbering (the same as the grid's, or no patch).
-    let ((sw, offsets, out), p) = rayon::join(
+    // The buffer is copied only for a patch (the molecule's edits get none: 30 MB).
+    let ((sw, offsets, scene), p) = rayon::join(
         || {
             let (offsets, scene) = scene_table(prog);
-            let mut out = params.to_vec();
-            let fits = table + scene.len() <= out.len();
-            if fits {
-                out[table..table + scene.len()].copy_from_slice(&scene);
-            }
-            (looped::switches(prog), offsets, fits.then_some(out))
+            (looped::switches(prog), offsets, scene)
         },
         || cells::patch((prog, before_prog), &snap.prev, &snap.keys, &changed),
     );
-    let (mut out, p) = (out?, p?);
+    let p = p?;
+    if table + scene.len() > params.len() {
+        return None;
+    }
+    let mut out = params.to_vec();
+    out[table..table + scene.len()].copy_from_slice(&scene);
     if sw.fingerprint() != snap.switches {
         return None;
     }
