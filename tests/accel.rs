@@ -321,6 +321,67 @@ fn pruned_programs_stay_exact_for_edits_of_kept_or_cleanly_dropped_objects() {
     assert!(kept > 100 && clean > 100, "{kept} kept, {clean} clean");
 }
 
+/// A polynomial blend's radius moved by r on the spine moves values by at most r/4 and its
+/// children's thresholds by r: within a pruned program's slack at twice that, the program
+/// stays exact (the bound `cells::rebuild` keeps blocks by; it fails at 50 times).
+#[test]
+fn pruned_chains_stay_exact_for_blend_radius_edits_within_their_slack() {
+    use std::sync::Arc;
+    use zeno::compile::Op;
+    let mut rng = SplitMix64::new(65);
+    let mut tested = 0;
+    for case in 0..80 {
+        let k = rng.range(0.01, 0.05);
+        let (prog, centres) = blend_walk(&mut rng, 60, "polynomial", k);
+        let ends = subtree_ends(&prog);
+        let blends: Vec<usize> = (0..prog.len())
+            .filter(|&i| matches!(*prog.code[i].op, Op::Blend { .. }))
+            .collect();
+        for _ in 0..4 {
+            let near = centres[(rng.unit() * centres.len() as f64) as usize];
+            let c = near + DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.1;
+            let r = rng.range(0.02, 0.3);
+            let p = prune(&prog, c, r, false);
+            let b = blends[(rng.unit() * blends.len() as f64) as usize];
+            if !(p.slack > 0.0 && p.slack.is_finite()) {
+                continue;
+            }
+            tested += 1;
+            let mut after = prog.clone();
+            let Op::Blend {
+                r: k0,
+                mode,
+                degree,
+                op,
+                inv_lip,
+            } = *prog.code[b].op
+            else {
+                unreachable!()
+            };
+            let dr = 0.9 * p.slack / 2.0 * if rng.unit() < 0.5 { -1.0 } else { 1.0 };
+            after.code[b].op = Arc::new(Op::Blend {
+                r: k0 + dr,
+                mode,
+                degree,
+                op,
+                inv_lip,
+            });
+            let kept = restrict(&after, &ends, &p.origin);
+            let (mut full, mut ev) = (Evaluator::new(&after), Evaluator::new(&kept));
+            for _ in 0..30 {
+                let q = in_ball(&mut rng, c, r);
+                let (a, v) = (full.eval(q), ev.eval(q));
+                assert!(
+                    (a - v).abs() <= 1e-9 * (1.0 + a.abs()),
+                    "case {case}: blend {b} by {dr}: {v} vs {a} at {q} (ball {c}, {r}, slack {})",
+                    p.slack
+                );
+            }
+        }
+    }
+    assert!(tested > 100, "{tested} tested");
+}
+
 /// Chains of smooth unions over spheres along a random walk (the molecule's structure):
 /// pruned programs equal the chain inside their ball, and small balls keep few spheres.
 #[test]

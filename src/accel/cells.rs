@@ -11,6 +11,7 @@
 
 use super::prune::{Pruned, Shape, prune, prune_shape};
 use crate::compile::{Bound, Op, Program};
+use crate::scene::{BlendMode, BlendOp};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -302,9 +303,14 @@ pub fn origin_of(key: &Key) -> impl Iterator<Item = u32> + Clone + '_ {
     key.iter().copied().take_while(|&o| o != u32::MAX)
 }
 
-/// Far bound `v` after an edit that moves values by at most `d`: nearer the surface by `d`.
+/// Far bound `v` after an edit that moves values by at most `d`: nearer the surface by `d`,
+/// on the same side of it (NaN, no bound, where `d` reaches across).
 fn shrink(v: f64, d: f64) -> f64 {
-    v - v.signum() * d
+    if v.abs() > d {
+        v - v.signum() * d
+    } else {
+        f64::NAN
+    }
 }
 
 /// Where the bounded part is and what is outside it: the root's bound, or, for a root union
@@ -364,16 +370,23 @@ pub fn rebuild(
     if center != prev.center || half != prev.half || changed.len() != prog.code.len() {
         return None;
     }
-    let objects = edit_shifts((prog, before), changed);
+    let (objects, shift) = match edit_shifts((prog, before), changed) {
+        Some(o) => {
+            let most = o.iter().map(|&(_, d)| d).fold(0.0, f64::max);
+            (o, most)
+        }
+        None => (
+            Vec::new(),
+            (spine_radius_shift((prog, before), changed)).unwrap_or(f64::INFINITY),
+        ),
+    };
     let reuse = Reuse {
         far: &prev.far,
         upper: &prev.upper,
         ids: &prev.ids,
         changed,
-        shift: objects.as_ref().map_or(f64::INFINITY, |o| {
-            o.iter().map(|&(_, d)| d).fold(0.0, f64::max)
-        }),
-        objects: objects.unwrap_or_default(),
+        shift,
+        objects,
         scene: prog,
         ends: super::prune::subtree_ends(prog),
         plain: !(prog.code.iter()).any(|n| matches!(*n.op, Op::SoftObjects { .. })),
@@ -385,6 +398,58 @@ pub fn rebuild(
         fits,
         Some((tree, reuse)),
     )
+}
+
+/// For an edit of the radii of polynomial smooth unions on the spine alone (the molecule's
+/// blends): a bound that covers it as a value edit's would (`prune::Shape::slack`). A
+/// blend's value moves by at most a quarter of its radius's change per fold step (the
+/// derivative of h²/4r in r, h <= r), which its ancestors pass on, and its children's
+/// thresholds move by the change itself (their reach), as if the siblings' bounds had moved
+/// that far; twice the larger, summed over the blends edited (nested ones add up). `None`
+/// for any other edit.
+fn spine_radius_shift((prog, before): (&Program, &Program), changed: &[bool]) -> Option<f64> {
+    let mut parent = vec![usize::MAX; prog.len()];
+    for i in 0..prog.len() {
+        for &k in prog.kids(i) {
+            parent[k as usize] = i;
+        }
+    }
+    let mut sum = 0.0f64;
+    for i in (0..prog.len()).filter(|&i| changed[i]) {
+        let (
+            Op::Blend {
+                r: r0,
+                mode: BlendMode::Polynomial,
+                op: BlendOp::Union,
+                degree: p0,
+                inv_lip: l0,
+            },
+            Op::Blend {
+                r: r1,
+                mode: BlendMode::Polynomial,
+                op: BlendOp::Union,
+                degree: p1,
+                inv_lip: l1,
+            },
+        ) = (&*before.code[i].op, &*prog.code[i].op)
+        else {
+            return None;
+        };
+        let mut up = i;
+        while up != usize::MAX {
+            if !super::prune::spine_union(&prog.code[up].op) {
+                return None;
+            }
+            up = parent[up];
+        }
+        let same = p0 == p1 && l0 == l1 && *l1 == 1.0 && before.code[i].color == prog.code[i].color;
+        if !same || prog.code[i].warned != before.code[i].warned {
+            return None;
+        }
+        let steps = prog.kids(i).len().saturating_sub(1) as f64;
+        sum += 2.0 * (r1 - r0).abs() * (0.25 * steps).max(1.0);
+    }
+    Some(sum)
 }
 
 /// A value edit's objects (`edited_objects`) from `before` to `prog`, each with how far it
@@ -1175,11 +1240,11 @@ mod tests {
     /// A left-deep chain of 60 polynomial smooth unions of spheres along a walk (the
     /// molecule's structure); sphere 30's radius times `grow`, the sphere moved by `dx`.
     fn chain(grow: f64, dx: f64) -> Program {
-        chain_blended(grow, dx, 0.03)
+        chain_blended(grow, dx, [0.03; 2])
     }
 
-    /// `chain` with blends of radius `k`.
-    fn chain_blended(grow: f64, dx: f64, k: f64) -> Program {
+    /// `chain` with blends of radius `k[0]`, the root's `k[1]`.
+    fn chain_blended(grow: f64, dx: f64, k: [f64; 2]) -> Program {
         let mut rng = crate::util::SplitMix64::new(3);
         let mut p = DVec3::ZERO;
         let mut node = String::new();
@@ -1198,7 +1263,8 @@ mod tests {
                 sphere
             } else {
                 format!(
-                    r#"{{"type": "blend", "mode": "polynomial", "op": "union", "radius": {k}, "children": [{node}, {sphere}]}}"#
+                    r#"{{"type": "blend", "mode": "polynomial", "op": "union", "radius": {}, "children": [{node}, {sphere}]}}"#,
+                    k[(i == 59) as usize]
                 )
             };
         }
@@ -1399,14 +1465,16 @@ mod tests {
             (
                 "chain",
                 [
-                    (1.0, 0.0, 0.03),
-                    (1.002, 0.0, 0.03),
-                    (1.0, 0.0, 0.03),
-                    (0.99, 0.0, 0.03),
-                    (1.0, 0.05, 0.03),
-                    (1.3, 0.0, 0.03),
-                    // The spine's own values: no bound, every block pruned again.
-                    (1.3, 0.0, 0.034),
+                    (1.0, 0.0, [0.03; 2]),
+                    (1.002, 0.0, [0.03; 2]),
+                    (1.0, 0.0, [0.03; 2]),
+                    (0.99, 0.0, [0.03; 2]),
+                    (1.0, 0.05, [0.03; 2]),
+                    (1.3, 0.0, [0.03; 2]),
+                    // The root blend's radius (`spine_radius_shift`).
+                    (1.3, 0.0, [0.03, 0.0301]),
+                    // Every blend's: nested, their bounds add up.
+                    (1.3, 0.0, [0.034, 0.034]),
                 ]
                 .map(|(g, dx, k)| chain_blended(g, dx, k))
                 .to_vec(),
@@ -1437,9 +1505,14 @@ mod tests {
                 .expect("the same cube");
                 prev = previous(&c, &mut table);
                 check_cells(after, &prev, &table, &what);
-                // An edit of the spine's own values (the chain's last) has no bound.
+                // Every blend's radius: a bound 59 times the root's, which keeps only the
+                // blocks that hold no blend.
                 if name == "chain" && k == edits.len() - 2 {
-                    assert_eq!(c.blocks_kept, 0, "{what}");
+                    assert!(
+                        c.blocks_pruned * 10 > fresh_blocks * 9,
+                        "{what}: {}",
+                        c.blocks_pruned
+                    );
                     continue;
                 }
                 assert!(
