@@ -156,6 +156,22 @@ fn csg_of_spheres(rng: &mut SplitMix64, depth: usize) -> String {
     }
 }
 
+/// A random tree of CSG over spheres (centred at the origin), or a chain of `n` polynomial
+/// smooth unions along a random walk; with the places to prune at.
+fn csg_or_chain(rng: &mut SplitMix64, csg: bool, n: usize) -> (Program, Vec<DVec3>) {
+    if csg {
+        let root = csg_of_spheres(rng, 4);
+        let doc = format!(
+            r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {root}}}"#
+        );
+        let scene = from_json_str(&doc, "csg.json").expect("scene");
+        (compile(&scene.root, 50.0), vec![DVec3::ZERO])
+    } else {
+        let k = rng.range(0.01, 0.05);
+        blend_walk(rng, n, "polynomial", k)
+    }
+}
+
 /// A value edit within a pruned program's slack (no node's value moving as far as
 /// `Pruned::slack`) leaves the program exact in its ball, the edited parameters read from
 /// the new scene: random trees of CSG over spheres and chains of smooth unions, every sphere's radius moved up
@@ -167,17 +183,7 @@ fn pruned_programs_stay_exact_for_edits_within_their_slack() {
     let mut rng = SplitMix64::new(63);
     let (mut tested, mut dropped) = (0, 0);
     for case in 0..300 {
-        let (prog, centres) = if case % 2 == 0 {
-            let root = csg_of_spheres(&mut rng, 4);
-            let doc = format!(
-                r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {root}}}"#
-            );
-            let scene = from_json_str(&doc, "csg.json").expect("scene");
-            (compile(&scene.root, 50.0), vec![DVec3::ZERO])
-        } else {
-            let k = rng.range(0.01, 0.05);
-            blend_walk(&mut rng, 80, "polynomial", k)
-        };
+        let (prog, centres) = csg_or_chain(&mut rng, case % 2 == 0, 80);
         let ends = subtree_ends(&prog);
         // Every sphere's radius moved by `scale` times a random number in [-1, 1].
         let signs: Vec<f64> = (0..prog.len()).map(|_| rng.signed()).collect();
@@ -237,17 +243,7 @@ fn pruned_programs_stay_exact_for_edits_of_kept_or_cleanly_dropped_objects() {
     let mut rng = SplitMix64::new(64);
     let (mut kept, mut clean) = (0, 0);
     for case in 0..200 {
-        let (prog, centres) = if case % 2 == 0 {
-            let root = csg_of_spheres(&mut rng, 4);
-            let doc = format!(
-                r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {root}}}"#
-            );
-            let scene = from_json_str(&doc, "csg.json").expect("scene");
-            (compile(&scene.root, 50.0), vec![DVec3::ZERO])
-        } else {
-            let k = rng.range(0.01, 0.05);
-            blend_walk(&mut rng, 60, "polynomial", k)
-        };
+        let (prog, centres) = csg_or_chain(&mut rng, case % 2 == 0, 60);
         let ends = subtree_ends(&prog);
         // The spine's objects: the first nodes below the root that are no such union.
         let mut spine = vec![false; prog.len()];
