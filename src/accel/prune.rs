@@ -834,46 +834,72 @@ struct Builder<'a> {
 }
 
 impl Builder<'_> {
-    /// Copies node `i` (or the one child it collapses into) and returns its new index.
+    /// Copies node `i` (or the one child it collapses into) and its kept subtree, in
+    /// preorder, and returns its new index. Iterative: a chain of a thousand blends nests as
+    /// deep.
     fn build(&mut self, i: usize) -> u32 {
-        self.build_at(i, 0)
+        let (root, n) = self.emit(i);
+        // Per open node: its first child slot, children so far, children in all, source node.
+        let mut open = vec![(root, 0usize, n, self.resolve(i))];
+        while let Some(top) = open.last_mut() {
+            let (idx, j, n, src) = *top;
+            if j == n {
+                open.pop();
+                continue;
+            }
+            top.1 += 1;
+            let k = self.kid(src, j) as usize;
+            let (built, kn) = self.emit(k);
+            let a = self.out.kids[idx as usize].0 as usize;
+            self.out.children[a + j] = built;
+            open.push((built, 0, kn, self.resolve(k)));
+        }
+        root
     }
 
-    /// `build` at recursion depth `depth`: the stack is looked at every 32 levels (a chain
-    /// of a thousand blends nests as deep).
-    fn build_at(&mut self, i: usize, depth: u32) -> u32 {
-        if depth.is_multiple_of(32) {
-            stacker::maybe_grow(64 * 1024, 16 << 20, || self.build_inner(i, depth))
+    /// Child `j` of node `i` among those it keeps (n-ary nodes keep a range of `kept_flat`,
+    /// others all of theirs).
+    fn kid(&self, i: usize, j: usize) -> u32 {
+        let all = self.src.kids(i);
+        if all.len() > 1 {
+            self.kept_flat[self.kept[i].0 as usize + j]
         } else {
-            self.build_inner(i, depth)
+            all[j]
         }
     }
 
-    fn build_inner(&mut self, i: usize, depth: u32) -> u32 {
-        let src = self.src;
-        let all = src.kids(i);
-        // The children kept: n-ary nodes keep a range of `kept_flat`, others all of theirs.
+    /// How many children node `i` keeps.
+    fn kept_kids(&self, i: usize) -> usize {
+        let all = self.src.kids(i);
         let (from, to) = self.kept[i];
-        let n_kids = if all.len() > 1 {
+        if all.len() > 1 {
             (to - from) as usize
         } else {
             all.len()
-        };
-        let kid = |b: &Self, j: usize| {
-            if all.len() > 1 {
-                b.kept_flat[from as usize + j]
-            } else {
-                all[j]
-            }
-        };
-        let passes = match &*src.code[i].op {
-            Op::Union | Op::Intersection | Op::Difference => true,
-            Op::Blend { inv_lip, .. } => *inv_lip == 1.0,
-            _ => false,
-        };
-        if all.len() > 1 && n_kids == 1 && passes {
-            return self.build_at(kid(self, 0) as usize, depth + 1);
         }
+    }
+
+    /// The node `i` is copied as: itself, or the one child an n-ary node that passes its
+    /// child's value on collapses into, in turn.
+    fn resolve(&self, mut i: usize) -> usize {
+        loop {
+            let passes = match &*self.src.code[i].op {
+                Op::Union | Op::Intersection | Op::Difference => true,
+                Op::Blend { inv_lip, .. } => *inv_lip == 1.0,
+                _ => false,
+            };
+            if !(self.src.kids(i).len() > 1 && self.kept_kids(i) == 1 && passes) {
+                return i;
+            }
+            i = self.kid(i, 0) as usize;
+        }
+    }
+
+    /// Appends the node `i` resolves to, with consecutive slots for its children (filled as
+    /// their subtrees are built, which append their own after them): its new index and how
+    /// many children it keeps.
+    fn emit(&mut self, i: usize) -> (u32, usize) {
+        let i = self.resolve(i);
         let idx = self.out.origin.len() as u32;
         if !self.soft.is_empty()
             && let Some(at) = self.soft.iter().position(|(j, _)| *j == i)
@@ -882,18 +908,12 @@ impl Builder<'_> {
             self.out.local |= local;
             self.out.soft.push((idx, Arc::new(op)));
         }
-        self.out.origin.push(i as u32);
-        self.out.kids.push((0, 0));
-        // The node's children take consecutive slots, filled as their subtrees are built
-        // (which append their own children after them).
+        let n = self.kept_kids(i);
         let a = self.out.children.len();
-        self.out.children.resize(a + n_kids, 0);
-        for j in 0..n_kids {
-            let built = self.build_at(kid(self, j) as usize, depth + 1);
-            self.out.children[a + j] = built;
-        }
-        self.out.kids[idx as usize] = (a as u32, (a + n_kids) as u32);
-        idx
+        self.out.origin.push(i as u32);
+        self.out.kids.push((a as u32, (a + n) as u32));
+        self.out.children.resize(a + n, 0);
+        (idx, n)
     }
 }
 
