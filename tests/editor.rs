@@ -1460,3 +1460,27 @@ fn the_export_dialog_writes_a_closed_mesh() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// F frames the selection where it is in the world: the ring of the default scene sits in a
+/// transform 1.08 above the origin, its own bound centred in its own space.
+#[test]
+fn frame_selection_looks_at_the_node_where_its_transforms_place_it() {
+    use egui_kittest::kittest::Queryable;
+    let Some(mut h) = harness() else { return };
+    h.run_steps(2);
+    h.get_by_label("ring (torus)").click();
+    h.run_steps(2);
+    h.key_press(egui::Key::F);
+    h.run_steps(2);
+    let app = h.state();
+    assert_eq!(app.doc.node(app.selected()).unwrap()["name"], "ring");
+    let target = app.orbit.target;
+    assert!(
+        (target - glam::DVec3::new(0.0, 1.08, 0.0)).length() < 1e-9,
+        "framed at {target}"
+    );
+    // The ring's bound (major plus minor radius) fills the view's height.
+    let half = (app.orbit.fov_y.unwrap_or(40.0).to_radians() * 0.5).sin();
+    let radius = app.orbit.distance * half / 1.1;
+    assert!((radius - 0.89).abs() < 1e-9, "framed a radius of {radius}");
+}

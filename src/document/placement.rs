@@ -111,15 +111,28 @@ impl Document {
             .map(Placement::read)
             .unwrap_or_default();
         let above = at.as_deref().unwrap_or(path);
+        (own, self.world_of(above))
+    }
+
+    /// The map from the space of the node at `path` to the world: the transforms above it,
+    /// in one walk down the path (other deformations above are not affine and are left out).
+    pub fn world_of(&self, path: &[Step]) -> DAffine3 {
         let mut world = DAffine3::IDENTITY;
-        for n in 0..above.len() {
-            if let Some(v) = self.node(&above[..n])
-                && kind_of(v) == "transform"
-            {
+        let Some(mut v) = self.node(&[]) else {
+            return world;
+        };
+        for st in path {
+            if kind_of(v) == "transform" {
                 world *= Placement::read(v).affine();
             }
+            let next = match st {
+                Step::Child => v.get("child"),
+                Step::Children(i) => v.get("children").and_then(|c| c.get(*i)),
+            };
+            let Some(next) = next else { break };
+            v = next;
         }
-        (own, world)
+        world
     }
 
     /// Sets the placement of the node at `path`, inserting a transform above it when none

@@ -594,14 +594,22 @@ impl App {
     pub fn frame_selection(&mut self) {
         let prog = self.program.clone();
         let idx = self.doc.index_of(&self.selected).unwrap_or(0);
-        let bound = prog.nodes.get(idx).and_then(|n| n.info.bound);
-        // Bounds are in the node's own space; ancestors' transforms are approximated by the
-        // root's bound when the node is transformed.
-        let bound = bound.or(prog.root().info.bound);
-        if let Some(b) = bound {
-            self.orbit.target = b.center;
+        // Bounds are in the node's own space: the transforms above it place it in the world
+        // (the largest axis scale for the radius).
+        let world = self.doc.world_of(&self.selected);
+        let own = prog.nodes.get(idx).and_then(|n| n.info.bound);
+        let bound = own.map(|b| {
+            let m = world.matrix3;
+            let scale = (m.x_axis.length())
+                .max(m.y_axis.length())
+                .max(m.z_axis.length());
+            (world.transform_point3(b.center), b.radius * scale)
+        });
+        let bound = bound.or(prog.root().info.bound.map(|b| (b.center, b.radius)));
+        if let Some((center, radius)) = bound {
+            self.orbit.target = center;
             let half = (self.orbit.fov_y.unwrap_or(40.0).to_radians() * 0.5).sin();
-            self.orbit.distance = (b.radius / half.max(0.05)).max(1e-3) * 1.1;
+            self.orbit.distance = (radius / half.max(0.05)).max(1e-3) * 1.1;
             self.changed_at = Instant::now();
         }
     }
