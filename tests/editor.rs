@@ -1479,8 +1479,8 @@ fn frame_selection_looks_at_the_node_where_its_transforms_place_it() {
         (target - glam::DVec3::new(0.0, 1.08, 0.0)).length() < 1e-9,
         "framed at {target}"
     );
-    // The ring's bound (major plus minor radius) fills the view's height.
+    // The ring's bound (major plus minor radius) fills two thirds of the view's height.
     let half = (app.orbit.fov_y.unwrap_or(40.0).to_radians() * 0.5).sin();
-    let radius = app.orbit.distance * half / 1.1;
+    let radius = app.orbit.distance * half / zeno::ui::FRAME_MARGIN;
     assert!((radius - 0.89).abs() < 1e-9, "framed a radius of {radius}");
 }

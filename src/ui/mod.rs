@@ -182,6 +182,11 @@ pub struct App {
     more_selected_cache: Option<(MoreSelectedKey, Vec<[u32; 2]>)>,
 }
 
+/// How far Frame selection (F) backs off beyond the distance at which the selection's
+/// bounding sphere just fills the view's height (at 1.1 a sphere filled the viewport and
+/// was clipped at its top).
+pub const FRAME_MARGIN: f64 = 1.5;
+
 impl App {
     /// The editor on `doc`; `cc` brings the wgpu render state and stored preferences.
     pub fn new(cc: &eframe::CreationContext<'_>, doc: Document) -> App {
@@ -609,7 +614,8 @@ impl App {
         if let Some((center, radius)) = bound {
             self.orbit.target = center;
             let half = (self.orbit.fov_y.unwrap_or(40.0).to_radians() * 0.5).sin();
-            self.orbit.distance = (radius / half.max(0.05)).max(1e-3) * 1.1;
+            // The bound fills two thirds of the view's height: room around it.
+            self.orbit.distance = (radius / half.max(0.05)).max(1e-3) * FRAME_MARGIN;
             self.changed_at = Instant::now();
         }
     }

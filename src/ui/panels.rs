@@ -45,9 +45,12 @@ pub fn menu_bar(app: &mut App, ui: &mut egui::Ui) {
                 if ui.button("Save as... (Ctrl+Shift+S)").clicked() {
                     app.ask_path(true);
                 }
-                if let Some(p) = super::autosave_path().filter(|p| p.exists())
-                    && ui.button("Recover autosave").clicked()
-                {
+                // Always there (greyed out without an autosave), so the items below stay
+                // put when saving removes the autosave.
+                let autosave = super::autosave_path().filter(|p| p.exists());
+                let recover =
+                    ui.add_enabled(autosave.is_some(), egui::Button::new("Recover autosave"));
+                if let Some(p) = autosave.filter(|_| recover.clicked()) {
                     app.request(Pending::Recover(p));
                 }
                 ui.separator();
