@@ -1484,3 +1484,30 @@ fn frame_selection_looks_at_the_node_where_its_transforms_place_it() {
     let radius = app.orbit.distance * half / zeno::ui::FRAME_MARGIN;
     assert!((radius - 0.89).abs() < 1e-9, "framed a radius of {radius}");
 }
+
+/// File > Open recent: the newest first, once each however it was spelled, ten at most.
+#[test]
+fn recent_files_keep_the_newest_first_once_each() {
+    let dir = std::env::temp_dir().join(format!("zeno-recent-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let files: Vec<_> = (0..12)
+        .map(|i| {
+            let p = dir.join(format!("s{i}.json"));
+            std::fs::write(&p, "{}").unwrap();
+            p
+        })
+        .collect();
+    let mut prefs = zeno::ui::Prefs::default();
+    for p in &files {
+        prefs.remember(p);
+    }
+    // The same file again, spelled through its folder's parent.
+    let name = dir.file_name().unwrap();
+    prefs.remember(&dir.join("..").join(name).join("s5.json"));
+    let canon = |i: usize| files[i].canonicalize().unwrap();
+    assert_eq!(prefs.recent.len(), 10);
+    assert_eq!(prefs.recent[0], canon(5));
+    assert_eq!(prefs.recent[1], canon(11));
+    assert_eq!(prefs.recent.iter().filter(|p| **p == canon(5)).count(), 1);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -130,9 +130,7 @@ impl App {
 
     pub(super) fn set_doc(&mut self, doc: Document) {
         if let Some(p) = &doc.path {
-            self.prefs.recent.retain(|q| q != p);
-            self.prefs.recent.insert(0, p.clone());
-            self.prefs.recent.truncate(10);
+            self.prefs.remember(p);
         }
         let prefs = self.prefs.clone();
         let (gpu, prompts_only, watch) = (self.gpu, self.prompts_only, self.watch.take());
@@ -232,8 +230,7 @@ impl App {
                 }
                 self.doc.origin = None;
                 self.file_stamp = modified(&path);
-                self.prefs.recent.retain(|q| q != &path);
-                self.prefs.recent.insert(0, path);
+                self.prefs.remember(&path);
                 remove_autosave();
                 if let Some(p) = self.after_save.take() {
                     self.run_pending(p);

@@ -53,6 +53,16 @@ fn yes() -> bool {
     true
 }
 
+impl Prefs {
+    /// Puts `path` first in File > Open recent (at most ten).
+    pub fn remember(&mut self, path: &std::path::Path) {
+        let path = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
+        self.recent.retain(|q| *q != path);
+        self.recent.insert(0, path);
+        self.recent.truncate(10);
+    }
+}
+
 impl Default for Prefs {
     fn default() -> Prefs {
         Prefs {
@@ -215,10 +225,14 @@ impl App {
             }
             None => false,
         };
-        let prefs: Prefs = cc
+        let mut prefs: Prefs = cc
             .storage
             .and_then(|s| eframe::get_value(s, PREFS_KEY))
             .unwrap_or_default();
+        // A file opened from the command line is as recent as one opened here.
+        if let Some(p) = &doc.path {
+            prefs.remember(p);
+        }
         let mut app = App::with_doc(doc, prefs, gpu, interpret);
         if autosave_path().is_some_and(|p| p.exists()) {
             app.message =
