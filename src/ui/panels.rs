@@ -209,10 +209,14 @@ pub fn status_bar(app: &mut App, ui: &mut egui::Ui) {
                 if app.uploads.building() {
                     ui.label("· pruning the scene's grid for the edit");
                 } else if times && let (Some(ms), Some(c)) = (up.prune_ms, &up.cells) {
-                    ui.label(format!(
-                        "· grid pruned in {ms:.0} ms ({} blocks pruned, {} kept)",
-                        c.blocks_pruned, c.blocks_kept
-                    ));
+                    // A build afresh keeps nothing: "0 kept" read as if work were lost.
+                    ui.label(match c.blocks_kept {
+                        0 => format!("· grid pruned in {ms:.0} ms ({} blocks)", c.blocks_pruned),
+                        kept => format!(
+                            "· grid rebuilt in {ms:.0} ms ({} blocks pruned again, {kept} kept)",
+                            c.blocks_pruned
+                        ),
+                    });
                 }
                 if s.compiling {
                     ui.label(match s.stand_in_after {
