@@ -963,12 +963,16 @@ impl App {
                     };
                     self.toggle_select(p);
                 } else {
-                    // Alt reaches the primitive itself in one click.
+                    // Alt reaches the primitive itself in one click; a click that stops
+                    // above it says so (deep scenes take a click per level).
                     let p = if m.alt {
-                        hit
+                        hit.clone()
                     } else {
                         click_level(&hit, &self.selected)
                     };
+                    if p != hit {
+                        self.message = Some("Alt+click selects the primitive itself".into());
+                    }
                     self.select(p);
                 }
                 self.reveal = true;
