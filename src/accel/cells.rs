@@ -261,40 +261,20 @@ impl Up {
             // Only kept blocks lack both, and only rebuilds keep blocks.
             let (r, key) = (reuse.expect("a rebuild"), self.key.as_ref().expect("a key"));
             let origin: Vec<u32> = origin_of(key).collect();
-            let restricted = |origin: Vec<u32>| {
-                Arc::new(Pruned {
-                    prog: super::prune::restrict(r.scene, &r.ends, &origin),
-                    local: false,
-                    center_value: f64::NAN,
-                    origin,
-                    slack: f64::INFINITY,
-                    clean: f64::INFINITY,
-                    tight: Vec::new(),
-                    unclean: Vec::new(),
-                    kept_slack: f64::INFINITY,
-                })
-            };
-            restricted(origin)
+            let prog = super::prune::restrict(r.scene, &r.ends, &origin);
+            Arc::new(Pruned::whole(prog, origin))
         })
     }
 }
 
 /// The program `shape` pruned from `parent`, its nodes named by their scene indices.
 fn materialize(shape: &Shape, parent: &Pruned) -> Pruned {
+    let origin = shape.origin.iter().map(|&o| parent.origin[o as usize]);
     Pruned {
-        prog: shape.program(&parent.prog),
         local: shape.local,
         center_value: shape.center_value,
-        origin: shape
-            .origin
-            .iter()
-            .map(|&o| parent.origin[o as usize])
-            .collect(),
         slack: shape.slack.min(parent.slack),
-        clean: f64::INFINITY,
-        tight: Vec::new(),
-        unclean: Vec::new(),
-        kept_slack: f64::INFINITY,
+        ..Pruned::whole(shape.program(&parent.prog), origin.collect())
     }
 }
 
@@ -485,17 +465,7 @@ fn grid(
     let start = std::time::Instant::now();
     let g = Geometry::of(center, half);
     let side = g.side;
-    let root = Pruned {
-        prog: prog.clone(),
-        local: false,
-        center_value: 0.0,
-        origin: (0..prog.code.len() as u32).collect(),
-        slack: f64::INFINITY,
-        clean: f64::INFINITY,
-        tight: Vec::new(),
-        unclean: Vec::new(),
-        kept_slack: f64::INFINITY,
-    };
+    let root = Pruned::whole(prog.clone(), (0..prog.code.len() as u32).collect());
     let (old, reuse) = match prev {
         Some((tree, r)) => (Some(tree), Some(r)),
         None => (None, None),

@@ -43,6 +43,22 @@ pub struct Pruned {
 }
 
 impl Pruned {
+    /// `prog` used as it is, its nodes being `origin`: nothing pruned for a ball, so nothing
+    /// proven about edits (no slack or margins to use up).
+    pub fn whole(prog: Program, origin: Vec<u32>) -> Pruned {
+        Pruned {
+            prog,
+            local: false,
+            center_value: f64::NAN,
+            origin,
+            slack: f64::INFINITY,
+            clean: f64::INFINITY,
+            tight: Vec::new(),
+            unclean: Vec::new(),
+            kept_slack: f64::INFINITY,
+        }
+    }
+
     /// The program's identity among programs pruned from one scene, once `origin` holds
     /// scene indices: the kept nodes name the tree (each node's parent is its nearest kept
     /// ancestor, its ops are the scene's), and soft objects may have lost keys, so their
@@ -838,9 +854,9 @@ impl Builder<'_> {
     /// preorder, and returns its new index. Iterative: a chain of a thousand blends nests as
     /// deep.
     fn build(&mut self, i: usize) -> u32 {
-        let (root, n) = self.emit(i);
-        // Per open node: its first child slot, children so far, children in all, source node.
-        let mut open = vec![(root, 0usize, n, self.resolve(i))];
+        let (root, n, src) = self.emit(i);
+        // Per open node: its new index, children so far, children in all, source node.
+        let mut open = vec![(root, 0usize, n, src)];
         while let Some(top) = open.last_mut() {
             let (idx, j, n, src) = *top;
             if j == n {
@@ -849,10 +865,10 @@ impl Builder<'_> {
             }
             top.1 += 1;
             let k = self.kid(src, j) as usize;
-            let (built, kn) = self.emit(k);
+            let (built, kn, ks) = self.emit(k);
             let a = self.out.kids[idx as usize].0 as usize;
             self.out.children[a + j] = built;
-            open.push((built, 0, kn, self.resolve(k)));
+            open.push((built, 0, kn, ks));
         }
         root
     }
@@ -896,9 +912,9 @@ impl Builder<'_> {
     }
 
     /// Appends the node `i` resolves to, with consecutive slots for its children (filled as
-    /// their subtrees are built, which append their own after them): its new index and how
-    /// many children it keeps.
-    fn emit(&mut self, i: usize) -> (u32, usize) {
+    /// their subtrees are built, which append their own after them): its new index, how
+    /// many children it keeps, and the node it resolved to.
+    fn emit(&mut self, i: usize) -> (u32, usize, usize) {
         let i = self.resolve(i);
         let idx = self.out.origin.len() as u32;
         if !self.soft.is_empty()
@@ -913,7 +929,7 @@ impl Builder<'_> {
         self.out.origin.push(i as u32);
         self.out.kids.push((a as u32, (a + n) as u32));
         self.out.children.resize(a + n, 0);
-        (idx, n)
+        (idx, n, i)
     }
 }
 

@@ -100,6 +100,14 @@ pub fn child_steps(v: &Value) -> Vec<(Step, &Value)> {
     }
 }
 
+/// The child of node `v` that step `st` leads to.
+fn child_at<'v>(v: &'v Value, st: &Step) -> Option<&'v Value> {
+    match st {
+        Step::Child => v.get("child"),
+        Step::Children(i) => v.get("children")?.get(*i),
+    }
+}
+
 /// Nodes in the subtree of `v`, itself included.
 fn subtree_len(v: &Value) -> usize {
     let (mut n, mut stack) = (0, vec![v]);
@@ -382,10 +390,7 @@ impl Document {
     pub fn node(&self, path: &[Step]) -> Option<&Value> {
         let mut v = self.value.get("root")?;
         for st in path {
-            v = match st {
-                Step::Child => v.get("child")?,
-                Step::Children(i) => v.get("children")?.get(*i)?,
-            };
+            v = child_at(v, st)?;
         }
         Some(v)
     }

@@ -125,11 +125,9 @@ impl Document {
             if kind_of(v) == "transform" {
                 world *= Placement::read(v).affine();
             }
-            let next = match st {
-                Step::Child => v.get("child"),
-                Step::Children(i) => v.get("children").and_then(|c| c.get(*i)),
+            let Some(next) = super::child_at(v, st) else {
+                break;
             };
-            let Some(next) = next else { break };
             v = next;
         }
         world
