@@ -2,7 +2,7 @@
 //! JSON (with its rule and error paths), written back, and offered to the editor. The generated
 //! parser, writer and templates (`scene::kind_table!`) call only these.
 
-use super::parse::{Cx, MAX_LIST, Obj, join};
+use super::parse::{Cx, JsonPath, MAX_LIST, Obj};
 use super::*;
 use serde_json::json;
 
@@ -131,7 +131,7 @@ pub(crate) use choice_enum;
 /// A value of a field's type: read with its rule, written back exactly.
 pub(crate) trait FieldValue: Sized {
     const CHOICES: &'static [&'static str] = &[];
-    fn parse(cx: &mut Cx, v: &Value, path: &str, rule: &Rule) -> Option<Self>;
+    fn parse(cx: &mut Cx, v: &Value, path: &JsonPath, rule: &Rule) -> Option<Self>;
     fn write(&self) -> Value;
 }
 
@@ -156,7 +156,7 @@ macro_rules! slots {
             const CHOICES: &'static [&'static str] = <$t as FieldValue>::CHOICES;
             fn read(cx: &mut Cx, o: &mut Obj, key: &'static str, rule: &Rule, _: usize) -> Option<Self> {
                 let v = cx.req(o, key)?;
-                <$t as FieldValue>::parse(cx, v, &join(&o.path, key), rule)
+                <$t as FieldValue>::parse(cx, v, &o.path.key(key), rule)
             }
             fn write(&self) -> Option<Value> {
                 Some(FieldValue::write(self))
@@ -168,7 +168,7 @@ macro_rules! slots {
             fn read(cx: &mut Cx, o: &mut Obj, key: &'static str, rule: &Rule, _: usize) -> Option<Self> {
                 match cx.get(o, key) {
                     None => Some(None),
-                    Some(v) => <$t as FieldValue>::parse(cx, v, &join(&o.path, key), rule).map(Some),
+                    Some(v) => <$t as FieldValue>::parse(cx, v, &o.path.key(key), rule).map(Some),
                 }
             }
             fn write(&self) -> Option<Value> {
@@ -236,7 +236,7 @@ fn v3(v: DVec3) -> Value {
 }
 
 impl FieldValue for f64 {
-    fn parse(cx: &mut Cx, v: &Value, path: &str, rule: &Rule) -> Option<f64> {
+    fn parse(cx: &mut Cx, v: &Value, path: &JsonPath, rule: &Rule) -> Option<f64> {
         let x = cx.num(v, path)?;
         if let Rule::Num(ok, msg) = rule
             && !ok(x)
@@ -252,7 +252,7 @@ impl FieldValue for f64 {
 }
 
 impl FieldValue for DVec3 {
-    fn parse(cx: &mut Cx, v: &Value, path: &str, rule: &Rule) -> Option<DVec3> {
+    fn parse(cx: &mut Cx, v: &Value, path: &JsonPath, rule: &Rule) -> Option<DVec3> {
         let x = cx.vec3_value(v, path)?;
         match rule {
             Rule::NonZero(msg) if !(x.length() > 0.0 && x.length().is_finite()) => {
@@ -263,7 +263,7 @@ impl FieldValue for DVec3 {
                 let mut good = true;
                 for i in 0..3 {
                     if !ok(x[i]) {
-                        cx.err(format!("{path}[{i}]"), format!("{msg} (got {})", x[i]));
+                        cx.err(path.index(i), format!("{msg} (got {})", x[i]));
                         good = false;
                     }
                 }
@@ -278,7 +278,7 @@ impl FieldValue for DVec3 {
 }
 
 /// An integer field: a range, or a short list of allowed values.
-fn integer(cx: &mut Cx, v: &Value, path: &str, rule: &Rule) -> Option<i64> {
+fn integer(cx: &mut Cx, v: &Value, path: &JsonPath, rule: &Rule) -> Option<i64> {
     match rule {
         Rule::OneOf(list, msg) => match v.as_f64() {
             Some(b) if list.iter().any(|&n| n as f64 == b) => Some(b as i64),
@@ -293,7 +293,7 @@ fn integer(cx: &mut Cx, v: &Value, path: &str, rule: &Rule) -> Option<i64> {
 }
 
 impl FieldValue for u32 {
-    fn parse(cx: &mut Cx, v: &Value, path: &str, rule: &Rule) -> Option<u32> {
+    fn parse(cx: &mut Cx, v: &Value, path: &JsonPath, rule: &Rule) -> Option<u32> {
         let n = integer(cx, v, path, rule)?;
         match u32::try_from(n) {
             Ok(n) => Some(n),
@@ -309,7 +309,7 @@ impl FieldValue for u32 {
 }
 
 impl FieldValue for i64 {
-    fn parse(cx: &mut Cx, v: &Value, path: &str, rule: &Rule) -> Option<i64> {
+    fn parse(cx: &mut Cx, v: &Value, path: &JsonPath, rule: &Rule) -> Option<i64> {
         integer(cx, v, path, rule)
     }
     fn write(&self) -> Value {
@@ -317,7 +317,7 @@ impl FieldValue for i64 {
     }
 }
 
-fn choice<T: Choice>(cx: &mut Cx, v: &Value, path: &str) -> Option<T> {
+fn choice<T: Choice>(cx: &mut Cx, v: &Value, path: &JsonPath) -> Option<T> {
     let Some(s) = v.as_str() else {
         cx.err(path, "must be a string");
         return None;
@@ -339,7 +339,7 @@ macro_rules! choice_fields {
     ($($t:ty),*) => {$(
         impl FieldValue for $t {
             const CHOICES: &'static [&'static str] = <$t as Choice>::NAMES;
-            fn parse(cx: &mut Cx, v: &Value, path: &str, _: &Rule) -> Option<Self> {
+            fn parse(cx: &mut Cx, v: &Value, path: &JsonPath, _: &Rule) -> Option<Self> {
                 choice(cx, v, path)
             }
             fn write(&self) -> Value {
@@ -352,13 +352,13 @@ macro_rules! choice_fields {
 choice_fields!(Axis, Falloff, BlendMode, BlendOp);
 
 impl FieldValue for Vec<DVec3> {
-    fn parse(cx: &mut Cx, v: &Value, path: &str, _: &Rule) -> Option<Self> {
+    fn parse(cx: &mut Cx, v: &Value, path: &JsonPath, _: &Rule) -> Option<Self> {
         match v.as_array() {
             Some(a) if a.len() >= 4 && (a.len() - 1) % 3 == 0 && a.len() <= MAX_LIST => {
                 let pts: Vec<_> = a
                     .iter()
                     .enumerate()
-                    .filter_map(|(i, p)| cx.vec3_value(p, &format!("{path}[{i}]")))
+                    .filter_map(|(i, p)| cx.vec3_value(p, &path.index(i)))
                     .collect();
                 (pts.len() == a.len()).then_some(pts)
             }
@@ -379,7 +379,7 @@ impl FieldValue for Vec<DVec3> {
 }
 
 impl FieldValue for Vec<SoftKey> {
-    fn parse(cx: &mut Cx, v: &Value, path: &str, _: &Rule) -> Option<Self> {
+    fn parse(cx: &mut Cx, v: &Value, path: &JsonPath, _: &Rule) -> Option<Self> {
         let Some(arr) = v
             .as_array()
             .filter(|a| !a.is_empty() && a.len() <= MAX_LIST)
@@ -392,7 +392,7 @@ impl FieldValue for Vec<SoftKey> {
         };
         let mut out = Vec::with_capacity(arr.len());
         for (i, k) in arr.iter().enumerate() {
-            let p = format!("{path}[{i}]");
+            let p = path.index(i);
             let Some(mut o) = cx.obj(k, &p, "a soft-object key") else {
                 continue;
             };
@@ -420,7 +420,7 @@ impl FieldValue for Vec<SoftKey> {
 }
 
 impl FieldValue for [DVec3; 3] {
-    fn parse(cx: &mut Cx, v: &Value, path: &str, _: &Rule) -> Option<Self> {
+    fn parse(cx: &mut Cx, v: &Value, path: &JsonPath, _: &Rule) -> Option<Self> {
         let Some(rows) = v.as_array().filter(|a| a.len() == 3) else {
             cx.err(path, "must be 3 rows of 3 numbers (row-major)");
             return None;
@@ -428,7 +428,7 @@ impl FieldValue for [DVec3; 3] {
         let r: Vec<Option<DVec3>> = rows
             .iter()
             .enumerate()
-            .map(|(i, row)| cx.vec3_value(row, &format!("{path}[{i}]")))
+            .map(|(i, row)| cx.vec3_value(row, &path.index(i)))
             .collect();
         let m = [r[0]?, r[1]?, r[2]?];
         let sv = crate::linalg::singular_values(crate::linalg::from_rows(&m));
@@ -447,7 +447,7 @@ impl FieldValue for [DVec3; 3] {
 }
 
 impl FieldValue for RepeatCount {
-    fn parse(cx: &mut Cx, v: &Value, path: &str, _: &Rule) -> Option<Self> {
+    fn parse(cx: &mut Cx, v: &Value, path: &JsonPath, _: &Rule) -> Option<Self> {
         if v.is_array() {
             let Some(a) = v.as_array().filter(|a| a.len() == 3) else {
                 cx.err(path, "must be an integer or 3 integers, each >= 1");
@@ -455,7 +455,7 @@ impl FieldValue for RepeatCount {
             };
             let mut out = [0u32; 3];
             for i in 0..3 {
-                out[i] = cx.int_value(&a[i], &format!("{path}[{i}]"), 1, 1_000_000)? as u32;
+                out[i] = cx.int_value(&a[i], &path.index(i), 1, 1_000_000)? as u32;
             }
             Some(RepeatCount::PerAxis(out))
         } else {
@@ -472,7 +472,7 @@ impl FieldValue for RepeatCount {
 }
 
 impl FieldValue for Vec<Axis> {
-    fn parse(cx: &mut Cx, v: &Value, path: &str, _: &Rule) -> Option<Self> {
+    fn parse(cx: &mut Cx, v: &Value, path: &JsonPath, _: &Rule) -> Option<Self> {
         let Some(arr) = v.as_array() else {
             cx.err(
                 path,
@@ -482,7 +482,7 @@ impl FieldValue for Vec<Axis> {
         };
         let mut out: Vec<Axis> = Vec::new();
         for (i, a) in arr.iter().enumerate() {
-            let p = format!("{path}[{i}]");
+            let p = path.index(i);
             let ax: Axis = choice(cx, a, &p)?;
             if out.contains(&ax) {
                 cx.err(p, "each axis may appear once");

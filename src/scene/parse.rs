@@ -136,7 +136,7 @@ pub(crate) struct Cx {
 /// A JSON object being read: remembers which keys were consumed so unknown ones are reported.
 pub(crate) struct Obj<'a> {
     map: &'a Map<String, Value>,
-    pub(super) path: String,
+    pub(super) path: JsonPath,
     used: Vec<&'static str>,
 }
 
@@ -153,29 +153,78 @@ fn finite_vec3(v: &Value) -> Option<DVec3> {
     }
 }
 
-pub(super) fn join(path: &str, key: &str) -> String {
-    if path.is_empty() || path == "$" {
-        key.to_string()
-    } else {
-        format!("{path}.{key}")
+/// A JSON path kept as a chain of steps, and written out only for a message: in a chain of
+/// nodes nested a thousand deep (the molecule), writing out every node's and field's path
+/// made each parse quadratic, 11-15 ms of every edit. The empty path is the document (`$`).
+#[derive(Clone, Default)]
+pub(crate) struct JsonPath(Option<std::rc::Rc<PathStep>>);
+
+struct PathStep {
+    up: JsonPath,
+    part: PathPart,
+}
+
+enum PathPart {
+    Key(std::borrow::Cow<'static, str>),
+    Index(usize),
+}
+
+impl JsonPath {
+    fn push(&self, part: PathPart) -> JsonPath {
+        JsonPath(Some(std::rc::Rc::new(PathStep {
+            up: self.clone(),
+            part,
+        })))
+    }
+
+    /// The path of field `key` of the object here.
+    pub(crate) fn key(&self, key: impl Into<std::borrow::Cow<'static, str>>) -> JsonPath {
+        self.push(PathPart::Key(key.into()))
+    }
+
+    /// The path of item `i` of the array here.
+    pub(crate) fn index(&self, i: usize) -> JsonPath {
+        self.push(PathPart::Index(i))
+    }
+}
+
+impl fmt::Display for JsonPath {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let mut parts = Vec::new();
+        let mut at = &self.0;
+        while let Some(step) = at {
+            parts.push(&step.part);
+            at = &step.up.0;
+        }
+        if parts.is_empty() {
+            return f.write_str("$");
+        }
+        for (i, part) in parts.iter().rev().enumerate() {
+            match part {
+                PathPart::Key(k) if i == 0 => f.write_str(k)?,
+                PathPart::Key(k) => write!(f, ".{k}")?,
+                PathPart::Index(n) => write!(f, "[{n}]")?,
+            }
+        }
+        Ok(())
     }
 }
 
 impl Cx {
-    pub(super) fn err(&mut self, path: impl Into<String>, rule: impl Into<String>) {
+    pub(super) fn err(&mut self, path: impl ToString, rule: impl Into<String>) {
         if self.errors.len() < 100 {
             self.errors.push(SceneError {
-                path: path.into(),
+                path: path.to_string(),
                 rule: rule.into(),
             });
         }
     }
 
-    pub(super) fn obj<'a>(&mut self, v: &'a Value, path: &str, what: &str) -> Option<Obj<'a>> {
+    pub(super) fn obj<'a>(&mut self, v: &'a Value, path: &JsonPath, what: &str) -> Option<Obj<'a>> {
         match v.as_object() {
             Some(map) => Some(Obj {
                 map,
-                path: path.to_string(),
+                path: path.clone(),
                 used: Vec::new(),
             }),
             None => {
@@ -190,7 +239,7 @@ impl Cx {
         for k in o.map.keys() {
             if !o.used.contains(&k.as_str()) {
                 self.err(
-                    join(&o.path, k),
+                    o.path.key(k.clone()),
                     format!("unknown field \"{k}\" (allowed here: {allowed})"),
                 );
             }
@@ -205,12 +254,12 @@ impl Cx {
     pub(super) fn req<'a>(&mut self, o: &mut Obj<'a>, key: &'static str) -> Option<&'a Value> {
         let v = self.get(o, key);
         if v.is_none() {
-            self.err(join(&o.path, key), "required field is missing");
+            self.err(o.path.key(key), "required field is missing");
         }
         v
     }
 
-    pub(super) fn num(&mut self, v: &Value, path: &str) -> Option<f64> {
+    pub(super) fn num(&mut self, v: &Value, path: &JsonPath) -> Option<f64> {
         match v.as_f64() {
             Some(x) if x.is_finite() => Some(x),
             Some(_) => {
@@ -233,7 +282,7 @@ impl Cx {
         // The path is written out only for a message.
         match finite(v) {
             Some(x) => Some(x),
-            None => self.num(v, &join(&o.path, key)),
+            None => self.num(v, &o.path.key(key)),
         }
     }
 
@@ -250,7 +299,7 @@ impl Cx {
         if ok(x) {
             Some(x)
         } else {
-            self.err(join(&o.path, key), format!("{rule} (got {x})"));
+            self.err(o.path.key(key), format!("{rule} (got {x})"));
             None
         }
     }
@@ -259,7 +308,13 @@ impl Cx {
         self.f64_rule(o, key, required, |x| x > 0.0, "must be > 0")
     }
 
-    pub(super) fn int_value(&mut self, v: &Value, path: &str, min: i64, max: i64) -> Option<i64> {
+    pub(super) fn int_value(
+        &mut self,
+        v: &Value,
+        path: &JsonPath,
+        min: i64,
+        max: i64,
+    ) -> Option<i64> {
         let n = match v {
             Value::Number(n) => n.as_i64().or_else(|| {
                 n.as_f64()
@@ -297,10 +352,10 @@ impl Cx {
         } else {
             self.get(o, key)?
         };
-        self.int_value(v, &join(&o.path, key), min, max)
+        self.int_value(v, &o.path.key(key), min, max)
     }
 
-    pub(super) fn vec3_value(&mut self, v: &Value, path: &str) -> Option<DVec3> {
+    pub(super) fn vec3_value(&mut self, v: &Value, path: &JsonPath) -> Option<DVec3> {
         if let Some(p) = finite_vec3(v) {
             return Some(p);
         }
@@ -308,9 +363,9 @@ impl Cx {
             self.err(path, "must be an array of 3 numbers");
             return None;
         };
-        let x = self.num(&a[0], &format!("{path}[0]"));
-        let y = self.num(&a[1], &format!("{path}[1]"));
-        let z = self.num(&a[2], &format!("{path}[2]"));
+        let x = self.num(&a[0], &path.index(0));
+        let y = self.num(&a[1], &path.index(1));
+        let z = self.num(&a[2], &path.index(2));
         Some(DVec3::new(x?, y?, z?))
     }
 
@@ -322,17 +377,17 @@ impl Cx {
         };
         match finite_vec3(v) {
             Some(p) => Some(p),
-            None => self.vec3_value(v, &join(&o.path, key)),
+            None => self.vec3_value(v, &o.path.key(key)),
         }
     }
 
-    fn color_value(&mut self, v: &Value, path: &str) -> Option<DVec3> {
+    fn color_value(&mut self, v: &Value, path: &JsonPath) -> Option<DVec3> {
         let c = self.vec3_value(v, path)?;
         let mut ok = true;
         for i in 0..3 {
             if !(0.0..=1.0).contains(&c[i]) {
                 self.err(
-                    format!("{path}[{i}]"),
+                    path.index(i),
                     format!("colour components are linear RGB in [0, 1] (got {})", c[i]),
                 );
                 ok = false;
@@ -345,7 +400,7 @@ impl Cx {
         let v = self.get(o, key)?;
         match finite_vec3(v) {
             Some(c) if (0..3).all(|i| (0.0..=1.0).contains(&c[i])) => Some(c),
-            _ => self.color_value(v, &join(&o.path, key)),
+            _ => self.color_value(v, &o.path.key(key)),
         }
     }
 
@@ -363,7 +418,7 @@ impl Cx {
         match v.as_str() {
             Some(s) => Some(s),
             None => {
-                self.err(join(&o.path, key), "must be a string");
+                self.err(o.path.key(key), "must be a string");
                 None
             }
         }
@@ -374,15 +429,14 @@ impl Cx {
         match v.as_object() {
             Some(m) => Some(m.clone()),
             None => {
-                self.err(join(&o.path, key), "\"extra\" must be a JSON object");
+                self.err(o.path.key(key), "\"extra\" must be a JSON object");
                 None
             }
         }
     }
 
     fn document(&mut self, v: &Value) -> Option<Scene> {
-        let mut o = self.obj(v, "$", "a scene document")?;
-        o.path.clear();
+        let mut o = self.obj(v, &JsonPath::default(), "a scene document")?;
         match self.req(&mut o, "format") {
             Some(Value::String(s)) if s == "zeno-scene" => {}
             Some(_) => self.err("format", "must be \"zeno-scene\""),
@@ -406,7 +460,7 @@ impl Cx {
         let extra = self.extra(&mut o, "extra");
         let root = self
             .req(&mut o, "root")
-            .and_then(|v| self.node(v, "root".into(), 1));
+            .and_then(|v| self.node(v, o.path.key("root"), 1));
         self.finish(
             &o,
             "format, version, camera, background, lights, render, root, extra",
@@ -422,7 +476,7 @@ impl Cx {
     }
 
     fn camera(&mut self, v: &Value) -> Option<Camera> {
-        let mut o = self.obj(v, "camera", "the camera")?;
+        let mut o = self.obj(v, &JsonPath::default().key("camera"), "the camera")?;
         let eye = self.vec3(&mut o, "eye", true);
         let target = self.vec3(&mut o, "target", true);
         let up = self.vec3(&mut o, "up", true);
@@ -463,14 +517,14 @@ impl Cx {
         };
         let mut out = Vec::new();
         for (i, l) in arr.iter().enumerate() {
-            if let Some(l) = self.light(l, &format!("lights[{i}]")) {
+            if let Some(l) = self.light(l, &JsonPath::default().key("lights").index(i)) {
                 out.push(l);
             }
         }
         (out.len() == arr.len()).then_some(out)
     }
 
-    fn light(&mut self, v: &Value, path: &str) -> Option<Light> {
+    fn light(&mut self, v: &Value, path: &JsonPath) -> Option<Light> {
         let mut o = self.obj(v, path, "a light")?;
         let ty = self.string(&mut o, "type", true);
         let kind = match ty {
@@ -481,7 +535,7 @@ impl Cx {
                         Some(LightKind::Directional { direction: d })
                     }
                     Some(_) => {
-                        self.err(join(path, "direction"), "direction must be non-zero");
+                        self.err(path.key("direction"), "direction must be non-zero");
                         None
                     }
                     None => None,
@@ -492,7 +546,7 @@ impl Cx {
                 .map(|position| LightKind::Point { position }),
             Some(other) => {
                 self.err(
-                    join(path, "type"),
+                    path.key("type"),
                     format!("must be \"directional\" or \"point\" (got \"{other}\")"),
                 );
                 None
@@ -522,7 +576,7 @@ impl Cx {
     }
 
     fn render(&mut self, v: &Value) -> Option<RenderSettings> {
-        let mut o = self.obj(v, "render", "the render settings")?;
+        let mut o = self.obj(v, &JsonPath::default().key("render"), "the render settings")?;
         let side = MAX_IMAGE_SIDE as i64;
         let width = self
             .int_field(&mut o, "width", false, 1, side)
@@ -563,16 +617,16 @@ impl Cx {
     pub(super) fn child(&mut self, o: &mut Obj, depth: usize) -> Option<std::boxed::Box<Node>> {
         let v = self.req(o, "child")?;
         if v.is_array() {
-            self.err(join(&o.path, "child"), "\"child\" is one node, not a list");
+            self.err(o.path.key("child"), "\"child\" is one node, not a list");
             return None;
         }
-        let path = join(&o.path, "child");
-        self.node(v, path, depth + 1).map(std::boxed::Box::new)
+        self.node(v, o.path.key("child"), depth + 1)
+            .map(std::boxed::Box::new)
     }
 
     pub(super) fn children(&mut self, o: &mut Obj, depth: usize) -> Option<Vec<Node>> {
         let v = self.req(o, "children")?;
-        let path = join(&o.path, "children");
+        let path = o.path.key("children");
         let Some(arr) = v.as_array() else {
             self.err(path, "\"children\" must be a list of nodes");
             return None;
@@ -583,14 +637,14 @@ impl Cx {
         }
         let mut out = Vec::with_capacity(arr.len());
         for (i, c) in arr.iter().enumerate() {
-            if let Some(n) = self.node(c, format!("{path}[{i}]"), depth + 1) {
+            if let Some(n) = self.node(c, path.index(i), depth + 1) {
                 out.push(n);
             }
         }
         (out.len() == arr.len()).then_some(out)
     }
 
-    fn node(&mut self, v: &Value, path: String, depth: usize) -> Option<Node> {
+    fn node(&mut self, v: &Value, path: JsonPath, depth: usize) -> Option<Node> {
         if depth > MAX_DEPTH {
             self.err(path, format!("nodes may nest at most {MAX_DEPTH} deep"));
             return None;
@@ -605,7 +659,7 @@ impl Cx {
         stacker::maybe_grow(64 * 1024, 16 << 20, || self.node_inner(v, path, depth))
     }
 
-    fn node_inner(&mut self, v: &Value, path: String, depth: usize) -> Option<Node> {
+    fn node_inner(&mut self, v: &Value, path: JsonPath, depth: usize) -> Option<Node> {
         let mut o = self.obj(v, &path, "a node")?;
         let id = NodeId(self.next_id);
         self.next_id += 1;
@@ -616,7 +670,7 @@ impl Cx {
         let Some(kind) = NodeKind::parse_fields(self, ty, &mut o, depth) else {
             let known: Vec<&str> = all_types().collect();
             self.err(
-                join(&path, "type"),
+                path.key("type"),
                 format!(
                     "unknown node type \"{other}\" (known: {})",
                     known.join(", "),
@@ -641,7 +695,7 @@ impl Cx {
     }
 
     /// Rules between fields of one node (each field's own rule is the registry's).
-    fn cross_field_rules(&mut self, kind: &NodeKind, path: &str) -> bool {
+    fn cross_field_rules(&mut self, kind: &NodeKind, path: &JsonPath) -> bool {
         if let NodeKind::Box {
             half_extents: h,
             rounding: Some(r),
@@ -649,7 +703,7 @@ impl Cx {
             && *r > h.min_element()
         {
             self.err(
-                join(path, "rounding"),
+                path.key("rounding"),
                 format!(
                     "rounding must not exceed the smallest half extent {} (got {r})",
                     h.min_element()
