@@ -238,26 +238,13 @@ fn pruned_programs_stay_exact_for_edits_within_their_slack() {
 #[test]
 fn pruned_programs_stay_exact_for_edits_of_kept_or_cleanly_dropped_objects() {
     use std::sync::Arc;
-    use zeno::accel::prune::spine_union;
     use zeno::compile::{Op, Prim};
     let mut rng = SplitMix64::new(64);
     let (mut kept, mut clean) = (0, 0);
     for case in 0..200 {
         let (prog, centres) = csg_or_chain(&mut rng, case % 2 == 0, 60);
         let ends = subtree_ends(&prog);
-        // The spine's objects: the first nodes below the root that are no such union.
-        let mut spine = vec![false; prog.len()];
-        let mut objects = Vec::new();
-        spine[0] = spine_union(&prog.code[0].op);
-        for i in 0..prog.len() {
-            for &k in prog.kids(i) {
-                let k = k as usize;
-                spine[k] = spine[i] && spine_union(&prog.code[k].op);
-                if spine[i] && !spine[k] {
-                    objects.push(k);
-                }
-            }
-        }
+        let objects = spine_objects(&prog);
         let signs: Vec<f64> = (0..prog.len()).map(|_| rng.signed()).collect();
         // Object x's spheres moved by `scale` times a random number in [-1, 1].
         let edit = |x: usize, scale: f64| {
@@ -315,6 +302,120 @@ fn pruned_programs_stay_exact_for_edits_of_kept_or_cleanly_dropped_objects() {
         }
     }
     assert!(kept > 100 && clean > 100, "{kept} kept, {clean} clean");
+}
+
+/// The spine's objects: the first nodes below the root that are no nonexpansive union.
+fn spine_objects(prog: &Program) -> Vec<usize> {
+    use zeno::accel::prune::spine_union;
+    let mut spine = vec![false; prog.len()];
+    let mut objects = Vec::new();
+    spine[0] = spine_union(&prog.code[0].op);
+    for i in 0..prog.len() {
+        for &k in prog.kids(i) {
+            let k = k as usize;
+            spine[k] = spine[i] && spine_union(&prog.code[k].op);
+            if spine[i] && !spine[k] {
+                objects.push(k);
+            }
+        }
+    }
+    objects
+}
+
+/// A pruning proven robust for an object (`prune_shape_robust`: its value lowered by up to
+/// `fall`, on top of the widened pruning's slack either way) stays exact for edits within
+/// that: on random CSG trees and blend chains, each object's spheres grown or shrunk at
+/// random, scaled so that the object's fall, rise and inner moves reach 0.9 of what the
+/// proof allows (at 3 times the proof, cases fail).
+#[test]
+fn pruned_programs_stay_exact_for_edits_within_their_hot_proof() {
+    use std::sync::Arc;
+    use zeno::accel::prune::prune_shape_robust;
+    use zeno::compile::{Op, Prim};
+    let mut rng = SplitMix64::new(66);
+    let (mut tested, mut falls) = (0, 0);
+    for case in 0..200 {
+        let (prog, centres) = csg_or_chain(&mut rng, case % 2 == 0, 60);
+        let ends = subtree_ends(&prog);
+        let objects = spine_objects(&prog);
+        if objects.is_empty() {
+            continue;
+        }
+        let signs: Vec<f64> = (0..prog.len()).map(|_| rng.signed()).collect();
+        let edit = |x: usize, scale: f64| {
+            let mut p = prog.clone();
+            let span = x..ends[x] as usize;
+            for (ins, s) in p.code[span.clone()].iter_mut().zip(&signs[span]) {
+                if let Op::Prim(Prim::Sphere { r }) = *ins.op {
+                    ins.op = Arc::new(Op::Prim(Prim::Sphere { r: r + s * scale }));
+                }
+            }
+            p
+        };
+        for _ in 0..3 {
+            let near = centres[(rng.unit() * centres.len() as f64) as usize];
+            let c = near + DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.5;
+            let r = rng.range(0.02, 0.3);
+            let x = objects[(rng.unit() * objects.len() as f64) as usize];
+            let moved: Vec<bool> = (0..prog.len())
+                .map(|o| o <= x && x < ends[o] as usize)
+                .collect();
+            let inside: Vec<bool> = (0..prog.len())
+                .map(|o| x < o && o < ends[x] as usize)
+                .collect();
+            let (shape, proof) =
+                prune_shape_robust(&prog, c, r, (&moved, &inside, rng.range(0.001, 0.05)));
+            let Some((fall, slack)) = proof else {
+                continue;
+            };
+            let Some(unit) = zeno::accel::shift::value_shift(&prog, &edit(x, 1.0), x) else {
+                continue;
+            };
+            if shape.origin.len() == prog.len() || unit.most == 0.0 {
+                continue;
+            }
+            // The largest scale within the proof: the object falls by less than fall +
+            // slack, rises by less than slack, and its inner nodes move by less than fall +
+            // slack (`cells::Hot::holds`); both signs of the edit.
+            let reach = fall + slack;
+            let within = |down: f64, up: f64| {
+                let lim = |bound: f64, by: f64| if by > 0.0 { bound / by } else { f64::INFINITY };
+                lim(reach, down)
+                    .min(lim(slack, up))
+                    .min(lim(reach, unit.most))
+            };
+            for sign in [1.0, -1.0] {
+                let (down, up) = if sign > 0.0 {
+                    (unit.down, unit.up)
+                } else {
+                    (unit.up, unit.down)
+                };
+                let scale = 0.9 * within(down, up);
+                if !(scale > 0.0 && scale.is_finite()) {
+                    continue;
+                }
+                tested += 1;
+                falls += (down > slack) as usize;
+                let after = edit(x, sign * scale);
+                let kept = restrict(&after, &ends, &shape.origin);
+                let (mut full, mut ev) = (Evaluator::new(&after), Evaluator::new(&kept));
+                for _ in 0..30 {
+                    let q = in_ball(&mut rng, c, r);
+                    let (a, b) = (full.eval(q), ev.eval(q));
+                    assert!(
+                        (a - b).abs() <= 1e-9 * (1.0 + a.abs()),
+                        "case {case}: object {x} by {}: {b} vs {a} at {q} (ball {c}, {r}, fall {fall}, slack {slack})",
+                        sign * scale
+                    );
+                }
+            }
+        }
+    }
+    // The proof must be tested where it says more than the slack: falls beyond it.
+    assert!(
+        tested > 100 && falls > 50,
+        "{tested} tested, {falls} beyond the slack"
+    );
 }
 
 /// A polynomial blend's radius moved by r on the spine moves values by at most r/4 and its

@@ -9,7 +9,7 @@
 //! orbiting re-prunes nothing, and the rays of a workgroup, being neighbours, mostly stand in
 //! the same cell.
 
-use super::prune::{Pruned, Shape, prune, prune_shape};
+use super::prune::{Pruned, Shape, prune, prune_shape, prune_shape_robust};
 use crate::compile::{Bound, Op, Program};
 use crate::scene::{BlendMode, BlendOp};
 use glam::DVec3;
@@ -105,18 +105,63 @@ pub struct Margins {
     pub clean: f64,
     pub tight: Box<[(u32, f64)]>,
     pub unclean: Box<[u32]>,
+    /// For a block a rebuild pruned again: edits of the objects edited then that stay
+    /// within its reach of the values they had then keep its program exact. A user edits
+    /// one object many times over (a drag, typed values, undo), and the slack of a block that
+    /// holds it, the least over a thousand dropped spheres, is often below one step.
+    pub hot: Option<Box<Hot>>,
 }
 
+/// A block's proof for edits of a few objects (`prune::prune_shape_robust`): relative to the
+/// scene's program when it was pruned, each object's value may fall by less than
+/// `fall + slack` and rise by less than `slack`, and its inner nodes move by less than
+/// `fall + slack` (every other object as it was then). Measured from that program, so an
+/// edit and its undo, or a drag back, cost nothing.
+pub struct Hot {
+    pub reference: Arc<Program>,
+    pub objects: Box<[u32]>,
+    pub fall: f64,
+    pub slack: f64,
+}
+
+/// How far, in multiples of the edit's own bound, a rebuild proves the blocks it prunes
+/// again (`Margins::hot`): the next edits of the same objects, and their undo, keep them.
+/// (A second try at 1.5 kept almost none more, at the cost of a third pass.)
+const HOT: f64 = 8.0;
+
 impl Margins {
-    /// After an edit that moved values by at most `d`.
-    fn used(self, d: f64) -> Margins {
+    /// After an edit of `edited` (`Reuse::objects`; none where it is not known) that moved
+    /// the block's values by at most `d`: an edit of other objects ends the hot proof, which
+    /// knows only its own objects' moves.
+    fn used(self, d: f64, edited: &[(u32, f64)]) -> Margins {
+        let hot = self
+            .hot
+            .filter(|h| d == 0.0 || Hot::covers_objects(h, edited));
         Margins {
             slack: self.slack - d,
             kept_slack: self.kept_slack - d,
             clean: self.clean - d,
             tight: self.tight.iter().map(|&(u, m)| (u, m - d)).collect(),
             unclean: self.unclean,
+            hot,
         }
+    }
+}
+
+impl Hot {
+    fn covers_objects(&self, edited: &[(u32, f64)]) -> bool {
+        !edited.is_empty() && edited.iter().all(|(x, _)| self.objects.contains(x))
+    }
+
+    /// Whether the scene `now` (after an edit of `edited`) is within the proof's reach.
+    fn holds(&self, now: &Program, edited: &[(u32, f64)]) -> bool {
+        self.covers_objects(edited)
+            && self.objects.iter().all(|&x| {
+                super::shift::value_shift(&self.reference, now, x as usize).is_some_and(|m| {
+                    let reach = self.fall + self.slack;
+                    m.down < reach && m.up < self.slack && m.most < reach
+                })
+            })
     }
 }
 
@@ -160,11 +205,33 @@ struct Reuse<'a> {
     /// The edited scene and its subtrees' ends, to restrict kept programs from (`restrict`).
     scene: &'a Program,
     ends: Vec<u32>,
+    /// The edited scene's program, shared by the hot proofs of the blocks pruned again for
+    /// an edit of known objects (`Hot::reference`).
+    reference: Option<Arc<Program>>,
     /// Whether no key holds soft-object hashes after its nodes.
     plain: bool,
 }
 
 impl Reuse<'_> {
+    /// For a block pruned from `parent` for an edit of known objects the parent holds
+    /// (`prune::prune_shape_robust`): per node of the parent, whether it is an edited
+    /// object's root or an ancestor of one, and whether it lies inside one; and the scene's
+    /// program, which its hot proof is measured from.
+    fn moved(&self, parent: &Pruned) -> Option<(Vec<bool>, Vec<bool>, Arc<Program>)> {
+        let reference = self.reference.as_ref()?;
+        if !(self.shift > 0.0 && self.shift.is_finite()) {
+            return None;
+        }
+        let ends = &self.ends;
+        let inside = |o: u32| (self.objects.iter()).any(|&(x, _)| x < o && o < ends[x as usize]);
+        let root_or_above =
+            |o: u32| (self.objects.iter()).any(|&(x, _)| o <= x && x < ends[o as usize]);
+        let moved: Vec<bool> = parent.origin.iter().map(|&o| root_or_above(o)).collect();
+        let inside: Vec<bool> = parent.origin.iter().map(|&o| inside(o)).collect();
+        let holds = |x: u32| parent.origin.binary_search(&x).is_ok();
+        (self.objects.iter().any(|&(x, _)| holds(x))).then(|| (moved, inside, reference.clone()))
+    }
+
     fn unchanged(&self, mut origin: impl Iterator<Item = u32>) -> bool {
         !origin.any(|o| self.changed[o as usize])
     }
@@ -186,6 +253,12 @@ impl Reuse<'_> {
     /// where each lies in a clean dropped child and moves by less than its margin.
     fn keeps(&self, (parent, d): (Option<&Key>, f64), key: &Key, m: &Margins) -> bool {
         if d == 0.0 || d < m.slack {
+            return true;
+        }
+        if m.hot
+            .as_ref()
+            .is_some_and(|h| h.holds(self.scene, &self.objects))
+        {
             return true;
         }
         let ends = &self.ends;
@@ -366,6 +439,7 @@ pub fn rebuild(
         ids: &prev.ids,
         changed,
         shift,
+        reference: (!objects.is_empty()).then(|| Arc::new(prog.clone())),
         objects,
         scene: prog,
         ends: super::prune::subtree_ends(prog),
@@ -690,7 +764,23 @@ impl Geometry {
             (_, old) => old,
         };
         let parent = up.program(reuse);
-        let shape = prune_shape(&parent.prog, center, ball, false);
+        let (shape, hot) = match reuse.and_then(|r| Some((r, r.moved(parent)?))) {
+            Some((r, (moved, inside, reference))) => {
+                let fall = HOT * r.shift;
+                let (shape, proof) =
+                    prune_shape_robust(&parent.prog, center, ball, (&moved, &inside, fall));
+                let hot = proof.map(|(fall, slack)| {
+                    Box::new(Hot {
+                        reference,
+                        objects: r.objects.iter().map(|&(x, _)| x).collect(),
+                        fall,
+                        slack,
+                    })
+                });
+                (shape, hot)
+            }
+            None => (prune_shape(&parent.prog, center, ball, false), None),
+        };
         let chain = shape.slack.min(up.slack);
         part.pruned += 1;
         let v = shape.center_value;
@@ -707,6 +797,7 @@ impl Geometry {
             clean: shape.clean,
             tight: shape.tight.iter().map(|&(u, mu)| (scene(u), mu)).collect(),
             unclean: shape.unclean.iter().map(|&u| scene(u)).collect(),
+            hot,
         };
         let key: Key = shape.key(&parent.prog, &parent.origin).into();
         if size == 1 || shape.cost(&parent.prog) <= LEAF_COST {
@@ -810,7 +901,10 @@ impl Geometry {
                     part.upper.push((i, r.upper[i as usize] + d, chain));
                 }
                 part.kept_blocks += 1;
-                Ok(Node::Leaf { key, m: m.used(d) })
+                Ok(Node::Leaf {
+                    key,
+                    m: m.used(d, &r.objects),
+                })
             }
             Node::Split { key, m, kids } if keeps(&key, &m) => {
                 part.kept_blocks += 1;
@@ -831,7 +925,7 @@ impl Geometry {
                 );
                 Ok(Node::Split {
                     key,
-                    m: m.used(d),
+                    m: m.used(d, &r.objects),
                     kids,
                 })
             }
@@ -1424,6 +1518,44 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Edits of one sphere of the chain back and forth, growing on, then a jump: every grid
+    /// is exact for its scene, and the blocks an edit prunes again are proven for the next
+    /// edits of the same sphere (`Hot`): its repeat prunes fewer blocks than its first time,
+    /// and so does its undo, measured from the values the proof was made at.
+    #[test]
+    fn blocks_pruned_again_for_an_object_keep_for_its_next_edits() {
+        let grows = [1.0, 1.01, 1.0, 1.01, 1.0, 1.02, 1.03, 1.04, 1.5, 1.0];
+        let edits: Vec<Program> = grows.iter().map(|&g| chain(g, 0.0)).collect();
+        let (bound, _) = split_unbounded(&edits[0]).expect("bounded");
+        let mut c = build(&edits[0], bound, None, |_| true).expect("grid");
+        let mut table = Vec::new();
+        let mut prev = previous(&c, &mut table);
+        let mut pruned = Vec::new();
+        for (k, pair) in edits.windows(2).enumerate() {
+            let (before, after) = (&pair[0], &pair[1]);
+            let what = format!("grow {} to {}", grows[k], grows[k + 1]);
+            let changed: Vec<bool> = (before.code.iter().zip(&after.code))
+                .map(|(a, b)| a.op != b.op)
+                .collect();
+            c = rebuild(
+                (after, before),
+                (bound, None),
+                |_| true,
+                (&prev, c.tree),
+                &changed,
+            )
+            .expect("the same cube");
+            prev = previous(&c, &mut table);
+            check_cells(after, &prev, &table, &what);
+            pruned.push(c.blocks_pruned);
+        }
+        // 1 -> 1.01 again, and back again: each the second time.
+        assert!(pruned[2] < pruned[0], "{pruned:?}");
+        assert!(pruned[3] < pruned[1], "{pruned:?}");
+        // The jump to 1.5 lies beyond every proof: at least as many as the first edit.
+        assert!(pruned[7] >= pruned[0], "{pruned:?}");
     }
 
     /// A sequence of value edits, each rebuilt from the grid before: every grid is exact for

@@ -369,6 +369,53 @@ pub fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> S
     shape
 }
 
+/// As `prune_shape`, and whether the pruning stays the same for an edit that lowers the
+/// values of the nodes `moved` marks (edited objects and their ancestors) by up to `s`
+/// anywhere in the ball, and moves those of `inside` (the objects' inner nodes) by up to
+/// `s` either way, all other values as they are. It does where pruning with those
+/// intervals widened so drops the same children: the rules are monotone (narrower
+/// intervals drop as much or more, since thresholds only fall), and a pruning is exact for
+/// any values its intervals hold. Then `Some` of `s` and the widened pruning's own slack,
+/// which any edit may use on top (`cells::Hot`).
+///
+/// Only a lowering: a raised value raises the thresholds of everything it bounds, and on the
+/// molecule 8 edits' worth of raising kept a tenth of the blocks, of lowering almost all.
+pub fn prune_shape_robust(
+    prog: &Program,
+    center: DVec3,
+    radius: f64,
+    (moved, inside, s): (&[bool], &[bool], f64),
+) -> (Shape, Option<(f64, f64)>) {
+    thread_local! {
+        static SCRATCH: std::cell::Cell<(Vec<DVec3>, Vec<f64>)> = Default::default();
+    }
+    let mut ev = Evaluator::with_scratch(prog, SCRATCH.take());
+    ev.eval(center);
+    let point = |k| ev.point(k);
+    let shape = prune_with(prog, (ev.node_values(), &point), radius, false, None);
+    let robust = || {
+        let widen = |i: usize| match (moved[i], inside[i]) {
+            (_, true) => (s, s),
+            (true, _) => (s, 0.0),
+            _ => (0.0, 0.0),
+        };
+        let wide = prune_with(
+            prog,
+            (ev.node_values(), &point),
+            radius,
+            false,
+            Some(&widen),
+        );
+        (!wide.altered() && wide.origin == shape.origin).then_some((s, wide.slack))
+    };
+    let proof = match shape.altered() {
+        true => None,
+        false => robust(),
+    };
+    SCRATCH.set(ev.into_scratch());
+    (shape, proof)
+}
+
 /// As `prune_shape`, given every node's value at the ball's centre and the point slots there
 /// (a soft-object node's point is read): the octree has them from the parent's tape.
 pub fn prune_valued(
@@ -376,6 +423,17 @@ pub fn prune_valued(
     (vals, point): (&[f64], &dyn Fn(u32) -> DVec3),
     radius: f64,
     local: bool,
+) -> Shape {
+    prune_with(prog, (vals, point), radius, local, None)
+}
+
+/// `prune_valued`, each node's interval widened by `widen` (down, up).
+fn prune_with(
+    prog: &Program,
+    (vals, point): (&[f64], &dyn Fn(u32) -> DVec3),
+    radius: f64,
+    local: bool,
+    widen: Option<&dyn Fn(usize) -> (f64, f64)>,
 ) -> Shape {
     thread_local! {
         static SCRATCH: std::cell::Cell<Scratch> = Default::default();
@@ -399,11 +457,12 @@ pub fn prune_valued(
     }
     let iv = |i: usize| {
         let w = m[i] * radius;
+        let (down, up) = widen.map_or((0.0, 0.0), |f| f(i));
         let v = vals[i];
         if w.is_finite() && v.is_finite() {
             Iv {
-                lo: v - w,
-                hi: v + w,
+                lo: v - w - down,
+                hi: v + w + up,
             }
         } else {
             Iv {
