@@ -439,7 +439,16 @@ pub fn rebuild(
         ids: &prev.ids,
         changed,
         shift,
-        reference: (!objects.is_empty()).then(|| Arc::new(prog.clone())),
+        // Without the compiler's per-node facts: about 45 bytes a node (ops are shared).
+        reference: (!objects.is_empty()).then(|| {
+            Arc::new(Program {
+                nodes: Vec::new(),
+                code: prog.code.clone(),
+                children: prog.children.clone(),
+                n_points: prog.n_points,
+                domain: prog.domain.clone(),
+            })
+        }),
         objects,
         scene: prog,
         ends: super::prune::subtree_ends(prog),
