@@ -322,20 +322,28 @@ fn spine_objects(prog: &Program) -> Vec<usize> {
     objects
 }
 
-/// A pruning proven robust for an object (`prune_shape_robust`: its value lowered by up to
-/// `fall`, on top of the widened pruning's slack either way) stays exact for edits within
-/// that: on random CSG trees and blend chains, each object's spheres grown or shrunk at
-/// random, scaled so that the object's fall, rise and inner moves reach 0.9 of what the
-/// proof allows (at 3 times the proof, cases fail).
+/// A pruning proven robust for an object (`prune_shape_robust`: its value lowered by up to a
+/// reach and raised by up to another, on top of the widened pruning's slack either way)
+/// stays exact for edits within that: on random CSG trees and blend chains, each object's
+/// spheres grown or shrunk at random, scaled so that the object's moves reach 0.9 of what
+/// the proof allows (at 3 times it, cases fail; without the rise's widening too).
 #[test]
 fn pruned_programs_stay_exact_for_edits_within_their_hot_proof() {
     use std::sync::Arc;
     use zeno::accel::prune::prune_shape_robust;
     use zeno::compile::{Op, Prim};
     let mut rng = SplitMix64::new(66);
-    let (mut tested, mut falls) = (0, 0);
-    for case in 0..200 {
-        let (prog, centres) = csg_or_chain(&mut rng, case % 2 == 0, 60);
+    let (mut tested, mut beyond) = (0, 0);
+    for case in 0..600 {
+        // Chains of wide blends, a third of them: a rise within a blend's reach of the
+        // others changes the blend, beyond it nothing (`rise_reaches`).
+        let (prog, centres) = match case % 3 {
+            2 => {
+                let k = rng.range(0.05, 0.2);
+                blend_walk(&mut rng, 60, "polynomial", k)
+            }
+            c => csg_or_chain(&mut rng, c == 0, 60),
+        };
         let ends = subtree_ends(&prog);
         let objects = spine_objects(&prog);
         if objects.is_empty() {
@@ -356,7 +364,16 @@ fn pruned_programs_stay_exact_for_edits_within_their_hot_proof() {
             let near = centres[(rng.unit() * centres.len() as f64) as usize];
             let c = near + DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.5;
             let r = rng.range(0.02, 0.3);
-            let x = objects[(rng.unit() * objects.len() as f64) as usize];
+            // Half the time an object the pruning keeps: raising it raises thresholds.
+            let kept: Vec<usize> = match rng.unit() < 0.5 {
+                true => (objects.iter().copied())
+                    .filter(|&x| prune(&prog, c, r, false).origin.contains(&(x as u32)))
+                    .collect(),
+                false => objects.clone(),
+            };
+            let Some(&x) = kept.get((rng.unit() * kept.len() as f64) as usize) else {
+                continue;
+            };
             let moved: Vec<bool> = (0..prog.len())
                 .map(|o| o <= x && x < ends[o] as usize)
                 .collect();
@@ -364,8 +381,8 @@ fn pruned_programs_stay_exact_for_edits_within_their_hot_proof() {
                 .map(|o| x < o && o < ends[x] as usize)
                 .collect();
             let (shape, proof) =
-                prune_shape_robust(&prog, c, r, (&moved, &inside, rng.range(0.001, 0.05)));
-            let Some((fall, slack)) = proof else {
+                prune_shape_robust(&prog, c, r, (&moved, &inside, rng.range(0.005, 0.2)));
+            let Some((reach, up_reach, slack)) = proof else {
                 continue;
             };
             let Some(unit) = zeno::accel::shift::value_shift(&prog, &edit(x, 1.0), x) else {
@@ -374,28 +391,26 @@ fn pruned_programs_stay_exact_for_edits_within_their_hot_proof() {
             if shape.origin.len() == prog.len() || unit.most == 0.0 {
                 continue;
             }
-            // The largest scale within the proof: the object falls by less than fall +
-            // slack, rises by less than slack, and its inner nodes move by less than fall +
-            // slack (`cells::Hot::holds`); both signs of the edit.
-            let reach = fall + slack;
+            // The largest scale within the proof (`cells::Hot::holds`): the object falls by
+            // less than reach + slack, rises by less than up_reach + slack, and its inner
+            // nodes move by less than reach + slack; both signs of the edit.
             let within = |down: f64, up: f64| {
                 let lim = |bound: f64, by: f64| if by > 0.0 { bound / by } else { f64::INFINITY };
-                lim(reach, down)
-                    .min(lim(slack, up))
-                    .min(lim(reach, unit.most))
+                (lim(reach + slack, down).min(lim(up_reach + slack, up)))
+                    .min(lim(reach + slack, unit.most))
             };
             for sign in [1.0, -1.0] {
-                let (down, up) = if sign > 0.0 {
-                    (unit.down, unit.up)
-                } else {
-                    (unit.up, unit.down)
+                let (down, up) = match sign > 0.0 {
+                    true => (unit.down, unit.up),
+                    false => (unit.up, unit.down),
                 };
                 let scale = 0.9 * within(down, up);
+                let most = down.max(up).max(unit.most);
                 if !(scale > 0.0 && scale.is_finite()) {
                     continue;
                 }
                 tested += 1;
-                falls += (down > slack) as usize;
+                beyond += (scale * most > slack) as usize;
                 let after = edit(x, sign * scale);
                 let kept = restrict(&after, &ends, &shape.origin);
                 let (mut full, mut ev) = (Evaluator::new(&after), Evaluator::new(&kept));
@@ -404,17 +419,17 @@ fn pruned_programs_stay_exact_for_edits_within_their_hot_proof() {
                     let (a, b) = (full.eval(q), ev.eval(q));
                     assert!(
                         (a - b).abs() <= 1e-9 * (1.0 + a.abs()),
-                        "case {case}: object {x} by {}: {b} vs {a} at {q} (ball {c}, {r}, fall {fall}, slack {slack})",
+                        "case {case}: object {x} by {}: {b} vs {a} at {q} (ball {c}, {r}, reach {reach}, slack {slack})",
                         sign * scale
                     );
                 }
             }
         }
     }
-    // The proof must be tested where it says more than the slack: falls beyond it.
+    // The proof must be tested where it says more than the slack.
     assert!(
-        tested > 100 && falls > 50,
-        "{tested} tested, {falls} beyond the slack"
+        tested > 100 && beyond > 50,
+        "{tested} tested, {beyond} beyond the slack"
     );
 }
 

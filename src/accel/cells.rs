@@ -114,13 +114,14 @@ pub struct Margins {
 
 /// A block's proof for edits of a few objects (`prune::prune_shape_robust`): relative to the
 /// scene's program when it was pruned, each object's value may fall by less than
-/// `fall + slack` and rise by less than `slack`, and its inner nodes move by less than
-/// `fall + slack` (every other object as it was then). Measured from that program, so an
+/// `down + slack` and rise by less than `up + slack`, and its inner nodes move by less than
+/// `down + slack` (every other object as it was then). Measured from that program, so an
 /// edit and its undo, or a drag back, cost nothing.
 pub struct Hot {
     pub reference: Arc<Program>,
     pub objects: Box<[u32]>,
-    pub fall: f64,
+    pub down: f64,
+    pub up: f64,
     pub slack: f64,
 }
 
@@ -158,8 +159,8 @@ impl Hot {
         self.covers_objects(edited)
             && self.objects.iter().all(|&x| {
                 super::shift::value_shift(&self.reference, now, x as usize).is_some_and(|m| {
-                    let reach = self.fall + self.slack;
-                    m.down < reach && m.up < self.slack && m.most < reach
+                    let down = self.down + self.slack;
+                    m.down < down && m.up < self.up + self.slack && m.most < down
                 })
             })
     }
@@ -775,14 +776,15 @@ impl Geometry {
         let parent = up.program(reuse);
         let (shape, hot) = match reuse.and_then(|r| Some((r, r.moved(parent)?))) {
             Some((r, (moved, inside, reference))) => {
-                let fall = HOT * r.shift;
+                let reach = HOT * r.shift;
                 let (shape, proof) =
-                    prune_shape_robust(&parent.prog, center, ball, (&moved, &inside, fall));
-                let hot = proof.map(|(fall, slack)| {
+                    prune_shape_robust(&parent.prog, center, ball, (&moved, &inside, reach));
+                let hot = proof.map(|(down, up, slack)| {
                     Box::new(Hot {
                         reference,
                         objects: r.objects.iter().map(|&(x, _)| x).collect(),
-                        fall,
+                        down,
+                        up,
                         slack,
                     })
                 });

@@ -369,23 +369,25 @@ pub fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> S
     shape
 }
 
-/// As `prune_shape`, and whether the pruning stays the same for an edit that lowers the
-/// values of the nodes `moved` marks (edited objects and their ancestors) by up to `s`
-/// anywhere in the ball, and moves those of `inside` (the objects' inner nodes) by up to
-/// `s` either way, all other values as they are. It does where pruning with those
-/// intervals widened so drops the same children: the rules are monotone (narrower
-/// intervals drop as much or more, since thresholds only fall), and a pruning is exact for
-/// any values its intervals hold. Then `Some` of `s` and the widened pruning's own slack,
-/// which any edit may use on top (`cells::Hot`).
+/// As `prune_shape`, and whether the pruning stays the same for an edit that moves the
+/// values of the nodes `moved` marks (edited objects and their ancestors) down by up to `s`
+/// and up by up to `up` anywhere in the ball (a rise only as far up the tree as it reaches,
+/// `rise_reaches`), and those of `inside` (the objects' inner nodes) by up to `s` either
+/// way, all other values as they are. It does where pruning with those intervals widened
+/// so drops the same children: the rules are monotone (narrower intervals drop as much or
+/// more, since thresholds only fall), and a pruning is exact for any values its intervals
+/// hold. Then `Some` of (`s`, `up`) and the widened pruning's own slack, which any edit may
+/// use on top (`cells::Hot`): `up` is `s` where that holds, else 0.
 ///
-/// Only a lowering: a raised value raises the thresholds of everything it bounds, and on the
-/// molecule 8 edits' worth of raising kept a tenth of the blocks, of lowering almost all.
+/// A rise raises the thresholds of everything it bounds: on the molecule, 8 edits' worth of
+/// raising, widened all the way up the tree, kept a fifth of the blocks; of lowering almost
+/// all. Where the proof both ways fails, the one for lowering often holds.
 pub fn prune_shape_robust(
     prog: &Program,
     center: DVec3,
     radius: f64,
     (moved, inside, s): (&[bool], &[bool], f64),
-) -> (Shape, Option<(f64, f64)>) {
+) -> (Shape, Option<(f64, f64, f64)>) {
     thread_local! {
         static SCRATCH: std::cell::Cell<(Vec<DVec3>, Vec<f64>)> = Default::default();
     }
@@ -393,27 +395,77 @@ pub fn prune_shape_robust(
     ev.eval(center);
     let point = |k| ev.point(k);
     let shape = prune_with(prog, (ev.node_values(), &point), radius, false, None);
-    let robust = || {
+    let rising = rise_reaches(prog, ev.node_values(), moved);
+    // Either way, else lowered only (`up` 0).
+    let robust = |up: f64| {
         let widen = |i: usize| match (moved[i], inside[i]) {
             (_, true) => (s, s),
-            (true, _) => (s, 0.0),
+            (true, _) => (s, if rising[i] { up } else { 0.0 }),
             _ => (0.0, 0.0),
         };
-        let wide = prune_with(
-            prog,
-            (ev.node_values(), &point),
-            radius,
-            false,
-            Some(&widen),
-        );
-        (!wide.altered() && wide.origin == shape.origin).then_some((s, wide.slack))
+        let values = (ev.node_values(), &point as &dyn Fn(u32) -> DVec3);
+        let wide = prune_with(prog, values, radius, false, Some(&widen));
+        (!wide.altered() && wide.origin == shape.origin).then_some((s, up, wide.slack))
     };
     let proof = match shape.altered() {
         true => None,
-        false => robust(),
+        false => robust(s).or_else(|| robust(0.0)),
     };
     SCRATCH.set(ev.into_scratch());
     (shape, proof)
+}
+
+/// Per node of `moved` (edited objects' roots and their ancestors, all nonexpansive unions
+/// on the spine), whether raising the objects' values can change its value at the ball's
+/// centre, `vals` being the values there. A smooth union's operand at least the blend's
+/// reach above the running minimum leaves it unchanged however far it rises (a hard union's
+/// at or above another operand), and then so are the nodes above: their intervals (the
+/// centre's value, widened by the Lipschitz bound) stay as they are.
+fn rise_reaches(prog: &Program, vals: &[f64], moved: &[bool]) -> Vec<bool> {
+    let mut rises = vec![false; prog.len()];
+    for i in (0..prog.len()).rev() {
+        if !moved[i] {
+            continue;
+        }
+        let kids = prog.kids(i);
+        if !kids.iter().any(|&k| moved[k as usize]) {
+            rises[i] = true;
+            continue;
+        }
+        let reach = match &*prog.code[i].op {
+            Op::Union => 0.0,
+            Op::Blend {
+                r,
+                mode: mode @ (BlendMode::Polynomial | BlendMode::Exponential),
+                op: BlendOp::Union,
+                ..
+            } => blend_reach(*mode, *r),
+            // No rule: as if it reached.
+            _ => f64::NEG_INFINITY,
+        };
+        let v = |j: usize| vals[kids[j] as usize];
+        rises[i] = (0..kids.len()).any(|j| {
+            if !rises[kids[j] as usize] {
+                return false;
+            }
+            // The least operand before it (the first: the second's, acc_1 = smin(c_0, c_1)).
+            let below = match j {
+                0 if kids.len() > 1 => v(1),
+                0 => f64::INFINITY,
+                _ => (0..j).map(v).fold(f64::INFINITY, f64::min),
+            };
+            let below = match &*prog.code[i].op {
+                // Commutative: every other operand.
+                Op::Union => (0..kids.len())
+                    .filter(|&o| o != j)
+                    .map(v)
+                    .fold(f64::INFINITY, f64::min),
+                _ => below,
+            };
+            v(j) < below + reach || v(j).is_nan()
+        });
+    }
+    rises
 }
 
 /// As `prune_shape`, given every node's value at the ball's centre and the point slots there
