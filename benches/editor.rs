@@ -253,6 +253,22 @@ fn main() {
         targets.push(("value leaf", t));
     }
     for (what, target) in targets {
+        // Selecting the node first, as the editor's user does: the grid thread proves the
+        // grid for its edits meanwhile (`wgsl::pruned::prepare`, `Uploads::selected`).
+        if let Some((p, _, layout)) = last.as_mut()
+            && let Some(i) = doc.index_of(&target.0)
+            && let Some(node) = p.nodes.iter().position(|n| n.id.0 == i as u64)
+            && let Some(bound) = p.nodes[node].info.bound
+        {
+            let t = Instant::now();
+            let pruned =
+                zeno::compile::wgsl::pruned::prepare(p, layout, (node, 0.01 * bound.radius));
+            println!(
+                "  selected: {} blocks proven for its edits in {:.1} ms (on the grid thread)",
+                pruned.map_or("no".to_string(), |n| n.to_string()),
+                t.elapsed().as_secs_f64() * 1e3
+            );
+        }
         for i in 0..5 {
             let start = Instant::now();
             let v = doc.node(&target.0).unwrap()[&target.1].as_f64().unwrap();

@@ -201,6 +201,10 @@ struct Reuse<'a> {
     ids: &'a HashMap<Key, u32>,
     changed: &'a [bool],
     shift: f64,
+    /// How far a block pruned again is proven for further edits of the objects (`Hot`).
+    reach: f64,
+    /// Only proving (`prepare`): nothing changed, and nothing is used up.
+    prepare: bool,
     /// The edited objects (`edited_objects`) and how far the edit moves each one's nodes.
     objects: Vec<(u32, f64)>,
     /// The edited scene and its subtrees' ends, to restrict kept programs from (`restrict`).
@@ -440,16 +444,9 @@ pub fn rebuild(
         ids: &prev.ids,
         changed,
         shift,
-        // Without the compiler's per-node facts: about 45 bytes a node (ops are shared).
-        reference: (!objects.is_empty()).then(|| {
-            Arc::new(Program {
-                nodes: Vec::new(),
-                code: prog.code.clone(),
-                children: prog.children.clone(),
-                n_points: prog.n_points,
-                domain: prog.domain.clone(),
-            })
-        }),
+        reach: HOT * shift,
+        prepare: false,
+        reference: (!objects.is_empty()).then(|| reference(prog)),
         objects,
         scene: prog,
         ends: super::prune::subtree_ends(prog),
@@ -462,6 +459,73 @@ pub fn rebuild(
         fits,
         Some((tree, reuse)),
     )
+}
+
+/// The grid `prev` (its block tree `tree`) of `prog` as it is, its blocks proven for edits of
+/// the object that holds node `node` (the selection) by up to `HOT` times `step` (`Hot`), as
+/// far as their slack does not cover that already: the blocks that hold the object are
+/// pruned again, with the same programs, and nothing is used up. The editor does it when a
+/// node is selected, so that its first edit finds the proofs there. The tree back where the
+/// node lies in no object of the spine (`edited_objects`) or the cube differs (`None` where
+/// `grid` fails, which it does only for programs the grid lacks).
+pub fn prepare(
+    prog: &Program,
+    (bound, outside): (Bound, Option<(Program, Vec<u32>)>),
+    fits: impl Fn(&Program) -> bool,
+    (prev, tree): (&Previous, Node),
+    (node, step): (usize, f64),
+) -> Result<Cells, Option<Node>> {
+    let (center, half) = cube(bound);
+    let step_ok = step.is_finite() && step > 0.0;
+    if center != prev.center || half != prev.half || node >= prog.len() || !step_ok {
+        return Err(Some(tree));
+    }
+    let mut changed = vec![false; prog.len()];
+    changed[node] = true;
+    let Some((objects, _)) = edited_objects(prog, &changed) else {
+        return Err(Some(tree));
+    };
+    let ends = super::prune::subtree_ends(prog);
+    for &x in &objects {
+        changed[x..ends[x] as usize]
+            .iter_mut()
+            .for_each(|c| *c = true);
+    }
+    let reach = HOT * step;
+    let reuse = Reuse {
+        far: &prev.far,
+        upper: &prev.upper,
+        ids: &prev.ids,
+        changed: &changed,
+        shift: reach,
+        reach,
+        prepare: true,
+        reference: Some(reference(prog)),
+        objects: objects.iter().map(|&x| (x as u32, reach)).collect(),
+        scene: prog,
+        ends,
+        plain: !(prog.code.iter()).any(|n| matches!(*n.op, Op::SoftObjects { .. })),
+    };
+    let cells = grid(
+        prog,
+        (bound, center, half),
+        outside,
+        fits,
+        Some((tree, reuse)),
+    );
+    cells.ok_or(None)
+}
+
+/// `prog` as hot proofs keep it (`Hot::reference`): without the compiler's per-node facts,
+/// about 45 bytes a node (the ops are shared).
+fn reference(prog: &Program) -> Arc<Program> {
+    Arc::new(Program {
+        nodes: Vec::new(),
+        code: prog.code.clone(),
+        children: prog.children.clone(),
+        n_points: prog.n_points,
+        domain: prog.domain.clone(),
+    })
 }
 
 /// For an edit of the radii of polynomial smooth unions on the spine alone (the molecule's
@@ -776,7 +840,7 @@ impl Geometry {
         let parent = up.program(reuse);
         let (shape, hot) = match reuse.and_then(|r| Some((r, r.moved(parent)?))) {
             Some((r, (moved, inside, reference))) => {
-                let reach = HOT * r.shift;
+                let reach = r.reach;
                 let (shape, proof) =
                     prune_shape_robust(&parent.prog, center, ball, (&moved, &inside, reach));
                 let hot = proof.map(|(down, up, slack)| {
@@ -895,9 +959,12 @@ impl Geometry {
         (part, tasks): (&mut Part, &mut Vec<Task>),
         r: &Reuse<'_>,
     ) -> Result<Node, Node> {
-        let d = up.shift;
+        // The bound the decisions are made for (the sub-blocks' too); what the edit uses up
+        // (nothing, where it only prepares the proofs: `prepare`).
+        let bound = up.shift;
+        let d = if r.prepare { 0.0 } else { bound };
         let (_, ball) = self.block(at, size);
-        let keeps = |key: &Key, m: &Margins| r.keeps((up.key.as_ref(), d), key, m);
+        let keeps = |key: &Key, m: &Margins| r.keeps((up.key.as_ref(), bound), key, m);
         match old {
             Node::Far { v } if far_from(shrink(v, d), ball) => {
                 for (_, i) in self.cells(at, size) {
@@ -919,7 +986,11 @@ impl Geometry {
             }
             Node::Split { key, m, kids } if keeps(&key, &m) => {
                 part.kept_blocks += 1;
-                let shift = if r.unchanged(origin_of(&key)) { 0.0 } else { d };
+                let shift = if r.unchanged(origin_of(&key)) {
+                    0.0
+                } else {
+                    bound
+                };
                 let me = Up {
                     pruned: Default::default(),
                     shape: None,
@@ -1529,6 +1600,49 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A grid proven for edits of the selected sphere (`prepare`) keeps its programs, and
+    /// its first edit prunes fewer blocks again than that edit of the grid unprepared; every
+    /// grid is exact for its scene.
+    #[test]
+    fn a_grid_prepared_for_a_selection_keeps_its_blocks_for_its_first_edit() {
+        let (a, b) = (chain(1.0, 0.0), chain(1.01, 0.0));
+        let (bound, _) = split_unbounded(&a).expect("bounded");
+        let changed: Vec<bool> = (a.code.iter().zip(&b.code))
+            .map(|(x, y)| x.op != y.op)
+            .collect();
+        // The sphere that `chain` edits, as the editor's selection.
+        let sphere = changed.iter().position(|&c| c).expect("an edit");
+        assert!(
+            matches!(*a.code[sphere].op, Op::Prim(_)),
+            "the edit is the sphere's"
+        );
+        let mut pruned = Vec::new();
+        for prepared in [false, true] {
+            let c = build(&a, bound, None, |_| true).expect("grid");
+            let mut table = Vec::new();
+            let prev = previous(&c, &mut table);
+            let c = match prepared {
+                false => c,
+                true => {
+                    let p = prepare(&a, (bound, None), |_| true, (&prev, c.tree), (sphere, 5e-4))
+                        .ok()
+                        .expect("prepared");
+                    assert!(p.programs.is_empty(), "the programs as they were");
+                    assert!(p.blocks_pruned > 0, "nothing proven");
+                    assert_eq!(previous(&p, &mut table).cell, prev.cell, "the same cells");
+                    p
+                }
+            };
+            let prev = previous(&c, &mut table);
+            check_cells(&a, &prev, &table, "prepared");
+            let r = rebuild((&b, &a), (bound, None), |_| true, (&prev, c.tree), &changed)
+                .expect("the same cube");
+            check_cells(&b, &previous(&r, &mut table), &table, "edited");
+            pruned.push(r.blocks_pruned);
+        }
+        assert!(pruned[1] * 2 < pruned[0], "{pruned:?}");
     }
 
     /// Edits of one sphere of the chain back and forth, growing on, then a jump: every grid

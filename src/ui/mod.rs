@@ -137,6 +137,10 @@ pub struct App {
     /// The compiled program of the last valid scene (revision `upload_revision`).
     program: Arc<crate::compile::Program>,
     upload_revision: u64,
+    /// Structural edits so far, and the selection (with that count) whose edits the grid
+    /// was last proven for (`Uploads::selected`).
+    structure: u64,
+    prepared: Option<(NodePath, u64)>,
     status: Arc<Mutex<PreviewStatus>>,
     changed_at: Instant,
     gpu: bool,
@@ -258,6 +262,8 @@ impl App {
             stand_in,
             program: Arc::new(prog),
             upload_revision: doc.revision,
+            structure: 0,
+            prepared: None,
             export_settings: ExportSettings::for_document(&scene, &doc.suggested_path()),
             doc,
             selected: vec![],
@@ -532,7 +538,19 @@ impl App {
             self.program = prog;
             self.upload_revision = self.doc.revision;
             self.changed_at = edited;
+            self.structure += structural as u64;
             self.follow_selection();
+        }
+        // A new selection: the grid thread proves the grid for its edits meanwhile, so that
+        // the first one is as quick as the next.
+        let want = (self.selected.clone(), self.structure);
+        if self.prepared.as_ref() != Some(&want) {
+            let id = self.doc.index_of(&self.selected).map(|i| i as u64);
+            let nodes = &self.program.nodes;
+            if let Some(node) = id.and_then(|id| nodes.iter().position(|n| n.id.0 == id)) {
+                self.uploads.selected(node);
+            }
+            self.prepared = Some(want);
         }
     }
 

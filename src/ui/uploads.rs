@@ -20,10 +20,25 @@ use crate::scene::Scene;
 use std::sync::Arc;
 use std::sync::mpsc::{Receiver, Sender, channel};
 
-/// A grid to build: the edit's number, its scene and program.
-type Job = Box<(u64, Scene, Program)>;
+/// The grid thread's work.
+enum Job {
+    /// A grid to build: the edit's number, its scene and program.
+    Build(Box<(u64, Scene, Program)>),
+    /// The last grid's blocks proven for edits of node `usize` (the selection) of its
+    /// program by steps of `f64` (`wgsl::pruned::prepare`): the first edit is as quick as
+    /// the next ones. Nothing is sent back, and the grid in view stays.
+    Prepare(Box<Program>, usize, f64),
+}
 /// The grid thread's inbox and outbox.
-type Worker = (Sender<Job>, Receiver<(u64, Arc<SceneUpload>)>);
+type Worker = (Sender<Job>, Receiver<Done>);
+
+/// What the grid thread sends back.
+enum Done {
+    /// The grid of edit number `u64`.
+    Grid(u64, Arc<SceneUpload>),
+    /// The proofs for a selection (`Job::Prepare`): the blocks pruned again, if any.
+    Proven(Option<usize>),
+}
 
 pub struct Uploads {
     /// What the viewport applies: the final upload, or while that is being built the
@@ -34,6 +49,9 @@ pub struct Uploads {
     pub quick: Option<Arc<SceneUpload>>,
     /// Changes whenever `current` does.
     pub generation: u64,
+    /// Selections the grid thread has proven the grid for (`selected`), and the blocks the
+    /// last one pruned again.
+    pub proven: (u64, Option<usize>),
     /// Edits so far: the grid thread's jobs are numbered by them.
     edits: u64,
     /// The edit whose grid is awaited, if any.
@@ -72,6 +90,7 @@ impl Uploads {
             current,
             quick,
             generation: 1,
+            proven: (0, None),
             edits: 1,
             awaited,
             worker,
@@ -127,12 +146,19 @@ impl Uploads {
 
     /// Takes the awaited grid once the thread has built it: true when `current` changed.
     pub fn poll(&mut self) -> bool {
-        let (Some(want), Some((_, done))) = (self.awaited, &self.worker) else {
+        let Some((_, done)) = &self.worker else {
             return false;
         };
         let mut changed = false;
-        while let Ok((id, up)) = done.try_recv() {
-            if id == want {
+        while let Ok(msg) = done.try_recv() {
+            let (id, up) = match msg {
+                Done::Grid(id, up) => (id, up),
+                Done::Proven(blocks) => {
+                    self.proven = (self.proven.0 + 1, blocks);
+                    continue;
+                }
+            };
+            if Some(id) == self.awaited {
                 if current_is_grid(&up) {
                     self.base = Some((self.prog.clone(), up.clone()));
                 }
@@ -145,10 +171,30 @@ impl Uploads {
         changed
     }
 
+    /// Node `node` of the scene's program was selected: the grid thread proves its grid's
+    /// blocks for edits of the node's object by steps of a hundredth of the node's bounding
+    /// radius (`wgsl::pruned::prepare`), once the grid in view is the scene's.
+    pub fn selected(&mut self, node: usize) {
+        let step = (self.prog.nodes.get(node))
+            .and_then(|n| n.info.bound)
+            .map(|b| 0.01 * b.radius);
+        let (Some(step), Some((tx, _))) = (step, &self.worker) else {
+            return;
+        };
+        if current_is_grid(&self.current) || self.awaited.is_some() {
+            let _ = tx.send(Job::Prepare(Box::new(self.prog.clone()), node, step));
+        }
+    }
+
     /// Whether a grid is still being built.
     pub fn building(&self) -> bool {
         self.awaited.is_some()
     }
+}
+
+/// Whether `a` and `b` are the same program (a selection's proofs are for the grid's).
+fn same_program(a: &Program, b: &Program) -> bool {
+    wgsl::pruned::same_topology(a, b) && (a.code.iter().zip(&b.code)).all(|(x, y)| x.op == y.op)
 }
 
 /// Whether `up` is a grid built in full, which value edits can patch.
@@ -174,7 +220,7 @@ fn plan(
         let current = Arc::new(SceneUpload::with_code(scene, prog, code));
         return (current, quick, None);
     }
-    let job = Box::new((edit, scene.clone(), prog.clone()));
+    let job = Job::Build(Box::new((edit, scene.clone(), prog.clone())));
     if let Some(Ok(())) = worker(slot, gate).map(|tx| tx.send(job)) {
         let stopgap = match (patched, &quick) {
             (Some(p), _) => p,
@@ -208,21 +254,38 @@ fn worker<'a>(
                 // The last grid built, with its program and layout: the next value edit
                 // rebuilds it.
                 let mut last: Option<(Program, Arc<SceneUpload>, Layout)> = None;
-                while let Ok(mut job) = inbox.recv() {
-                    // Only the newest edit matters.
-                    while let Ok(newer) = inbox.try_recv() {
-                        job = newer;
+                while let Ok(job) = inbox.recv() {
+                    // Only the newest edit matters, and the selection since.
+                    let (mut build, mut prepare) = (None, None);
+                    for job in std::iter::once(job).chain(inbox.try_iter()) {
+                        match job {
+                            Job::Build(b) => (build, prepare) = (Some(b), None),
+                            p @ Job::Prepare(..) => prepare = Some(p),
+                        }
                     }
-                    let (id, scene, prog) = *job;
                     super::standin::wait_for(&gate);
-                    let (up, layout) = match last.take() {
-                        Some((p, up, l)) => SceneUpload::pruned(&scene, &prog, Some((&up, &p, l))),
-                        None => SceneUpload::pruned(&scene, &prog, None),
-                    };
-                    let up = Arc::new(up);
-                    last = layout.map(|l| (prog, up.clone(), l));
-                    if outbox.send((id, up)).is_err() {
-                        return;
+                    if let Some(b) = build {
+                        let (id, scene, prog) = *b;
+                        let (up, layout) = match last.take() {
+                            Some((p, up, l)) => {
+                                SceneUpload::pruned(&scene, &prog, Some((&up, &p, l)))
+                            }
+                            None => SceneUpload::pruned(&scene, &prog, None),
+                        };
+                        let up = Arc::new(up);
+                        last = layout.map(|l| (prog, up.clone(), l));
+                        if outbox.send(Done::Grid(id, up)).is_err() {
+                            return;
+                        }
+                    }
+                    if let (Some(Job::Prepare(prog, node, step)), Some((p, _, layout))) =
+                        (prepare, last.as_mut())
+                        && same_program(p, &prog)
+                    {
+                        let blocks = wgsl::pruned::prepare(p, layout, (node, step));
+                        if outbox.send(Done::Proven(blocks)).is_err() {
+                            return;
+                        }
                     }
                 }
             })
@@ -313,6 +376,36 @@ mod tests {
         );
         assert!(wait(&mut u), "the rebuilt grid");
         assert!(u.current.snapshot.is_some());
+    }
+
+    /// Selecting a sphere of a smooth-union chain has the grid thread prove the grid for its
+    /// edits (`Uploads::selected`): its first edit then prunes fewer blocks again than the
+    /// same edit without the selection.
+    #[test]
+    fn a_selection_proves_the_grid_for_its_first_edit() {
+        let (scene, prog) = chain(60, 0.1);
+        let (edited, next) = chain(60, 0.103);
+        let sphere = (prog.code.iter().zip(&next.code))
+            .position(|(a, b)| a.op != b.op)
+            .expect("an edit");
+        let mut pruned = Vec::new();
+        for select in [false, true] {
+            let mut u = Uploads::new(&scene, &prog, false, Default::default());
+            assert!(wait(&mut u), "the first grid");
+            if select {
+                u.selected(sphere);
+                let start = Instant::now();
+                while u.proven.0 == 0 && start.elapsed() < Duration::from_secs(30) {
+                    u.poll();
+                    std::thread::sleep(Duration::from_millis(2));
+                }
+                assert!(u.proven.1.is_some_and(|n| n > 0), "{:?}", u.proven);
+            }
+            u.update(&edited, &next);
+            assert!(wait(&mut u), "the rebuilt grid");
+            pruned.push(u.current.cells.clone().expect("a grid").blocks_pruned);
+        }
+        assert!(pruned[1] * 2 < pruned[0], "{pruned:?}");
     }
 
     fn wait(u: &mut Uploads) -> bool {

@@ -286,6 +286,34 @@ pub fn rebuild(prog: &Program, before_prog: &Program, before: (&[f32], Layout)) 
     write(prog, c, Some((params, layout)))
 }
 
+/// Proves `layout`'s blocks (the grid of `prog`, unchanged) for edits of the object that
+/// holds node `node` by steps of `step` (`cells::prepare`): its first edit then finds them
+/// proven. The buffer and the cells stay as they are; only the block tree changes. Returns
+/// the blocks pruned again, or `None` where nothing was proven (the tree as before; where the
+/// pruning found a program the grid lacks, the new tree, whose blocks of that program a
+/// rebuild prunes again, as it does any block whose program the grid lacks).
+pub fn prepare(prog: &Program, layout: &mut Layout, (node, step): (usize, f64)) -> Option<usize> {
+    let (bound, outside) = parts(prog)?;
+    let tree = layout.tree.take()?;
+    let c = cells::prepare(
+        prog,
+        (bound, outside),
+        looped::fits,
+        (&layout.prev, tree),
+        (node, step),
+    );
+    match c {
+        Ok(c) => {
+            layout.tree = Some(c.tree);
+            c.programs.is_empty().then_some(c.blocks_pruned)
+        }
+        Err(tree) => {
+            layout.tree = tree;
+            None
+        }
+    }
+}
+
 /// Whether `a` and `b` differ in values only (an edit of one is a value edit).
 pub fn same_topology(a: &Program, b: &Program) -> bool {
     a.code.len() == b.code.len()
