@@ -200,9 +200,7 @@ fn pruned_programs_stay_exact_for_edits_within_their_slack() {
             continue;
         };
         for _ in 0..4 {
-            let near = centres[(rng.unit() * centres.len() as f64) as usize];
-            let c = near + DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.5;
-            let r = rng.range(0.02, 0.3);
+            let (c, r) = ball_near(&mut rng, &centres);
             let p = prune(&prog, c, r, false);
             if !(p.slack > 0.0 && p.slack.is_finite() && unit.most > 0.0) {
                 continue;
@@ -237,8 +235,6 @@ fn pruned_programs_stay_exact_for_edits_within_their_slack() {
 /// (at 3 times it fails in both cases).
 #[test]
 fn pruned_programs_stay_exact_for_edits_of_kept_or_cleanly_dropped_objects() {
-    use std::sync::Arc;
-    use zeno::compile::{Op, Prim};
     let mut rng = SplitMix64::new(64);
     let (mut kept, mut clean) = (0, 0);
     for case in 0..200 {
@@ -247,20 +243,9 @@ fn pruned_programs_stay_exact_for_edits_of_kept_or_cleanly_dropped_objects() {
         let objects = spine_objects(&prog);
         let signs: Vec<f64> = (0..prog.len()).map(|_| rng.signed()).collect();
         // Object x's spheres moved by `scale` times a random number in [-1, 1].
-        let edit = |x: usize, scale: f64| {
-            let mut p = prog.clone();
-            let span = x..ends[x] as usize;
-            for (ins, s) in p.code[span.clone()].iter_mut().zip(&signs[span]) {
-                if let Op::Prim(Prim::Sphere { r }) = *ins.op {
-                    ins.op = Arc::new(Op::Prim(Prim::Sphere { r: r + s * scale }));
-                }
-            }
-            p
-        };
+        let edit = |x: usize, scale: f64| object_spheres_moved(&prog, (&ends, &signs), (x, scale));
         for _ in 0..3 {
-            let near = centres[(rng.unit() * centres.len() as f64) as usize];
-            let c = near + DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.5;
-            let r = rng.range(0.02, 0.3);
+            let (c, r) = ball_near(&mut rng, &centres);
             let p = prune(&prog, c, r, false);
             if p.origin.len() == prog.len() {
                 continue;
@@ -304,6 +289,32 @@ fn pruned_programs_stay_exact_for_edits_of_kept_or_cleanly_dropped_objects() {
     assert!(kept > 100 && clean > 100, "{kept} kept, {clean} clean");
 }
 
+/// `prog` with object `x`'s spheres' radii moved by `scale` times `signs` (per node, in
+/// [-1, 1]), `ends` being its subtrees' ends.
+fn object_spheres_moved(
+    prog: &Program,
+    (ends, signs): (&[u32], &[f64]),
+    (x, scale): (usize, f64),
+) -> Program {
+    use std::sync::Arc;
+    use zeno::compile::{Op, Prim};
+    let mut p = prog.clone();
+    let span = x..ends[x] as usize;
+    for (ins, s) in p.code[span.clone()].iter_mut().zip(&signs[span]) {
+        if let Op::Prim(Prim::Sphere { r }) = *ins.op {
+            ins.op = Arc::new(Op::Prim(Prim::Sphere { r: r + s * scale }));
+        }
+    }
+    p
+}
+
+/// A ball to prune for: near one of `centres`, of radius 0.02 to 0.3.
+fn ball_near(rng: &mut SplitMix64, centres: &[DVec3]) -> (DVec3, f64) {
+    let near = centres[(rng.unit() * centres.len() as f64) as usize];
+    let c = near + DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.5;
+    (c, rng.range(0.02, 0.3))
+}
+
 /// The spine's objects: the first nodes below the root that are no nonexpansive union.
 fn spine_objects(prog: &Program) -> Vec<usize> {
     use zeno::accel::prune::spine_union;
@@ -329,9 +340,7 @@ fn spine_objects(prog: &Program) -> Vec<usize> {
 /// the proof allows (at 3 times it, cases fail; without the rise's widening too).
 #[test]
 fn pruned_programs_stay_exact_for_edits_within_their_hot_proof() {
-    use std::sync::Arc;
     use zeno::accel::prune::prune_shape_robust;
-    use zeno::compile::{Op, Prim};
     let mut rng = SplitMix64::new(66);
     let (mut tested, mut beyond) = (0, 0);
     for case in 0..600 {
@@ -350,20 +359,9 @@ fn pruned_programs_stay_exact_for_edits_within_their_hot_proof() {
             continue;
         }
         let signs: Vec<f64> = (0..prog.len()).map(|_| rng.signed()).collect();
-        let edit = |x: usize, scale: f64| {
-            let mut p = prog.clone();
-            let span = x..ends[x] as usize;
-            for (ins, s) in p.code[span.clone()].iter_mut().zip(&signs[span]) {
-                if let Op::Prim(Prim::Sphere { r }) = *ins.op {
-                    ins.op = Arc::new(Op::Prim(Prim::Sphere { r: r + s * scale }));
-                }
-            }
-            p
-        };
+        let edit = |x: usize, scale: f64| object_spheres_moved(&prog, (&ends, &signs), (x, scale));
         for _ in 0..3 {
-            let near = centres[(rng.unit() * centres.len() as f64) as usize];
-            let c = near + DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.5;
-            let r = rng.range(0.02, 0.3);
+            let (c, r) = ball_near(&mut rng, &centres);
             // Half the time an object the pruning keeps: raising it raises thresholds.
             let kept: Vec<usize> = match rng.unit() < 0.5 {
                 true => (objects.iter().copied())

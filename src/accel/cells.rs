@@ -1602,6 +1602,22 @@ mod tests {
         }
     }
 
+    /// The grid `prev` (its tree `tree`) of `before` rebuilt for `after`.
+    fn rebuilt((before, after): (&Program, &Program), (prev, tree): (&Previous, Node)) -> Cells {
+        let changed: Vec<bool> = (before.code.iter().zip(&after.code))
+            .map(|(a, b)| a.op != b.op)
+            .collect();
+        let (bound, _) = split_unbounded(after).expect("bounded");
+        rebuild(
+            (after, before),
+            (bound, None),
+            |_| true,
+            (prev, tree),
+            &changed,
+        )
+        .expect("the same cube")
+    }
+
     /// A grid proven for edits of the selected sphere (`prepare`) keeps its programs, and
     /// its first edit prunes fewer blocks again than that edit of the grid unprepared; every
     /// grid is exact for its scene.
@@ -1661,17 +1677,7 @@ mod tests {
         for (k, pair) in edits.windows(2).enumerate() {
             let (before, after) = (&pair[0], &pair[1]);
             let what = format!("grow {} to {}", grows[k], grows[k + 1]);
-            let changed: Vec<bool> = (before.code.iter().zip(&after.code))
-                .map(|(a, b)| a.op != b.op)
-                .collect();
-            c = rebuild(
-                (after, before),
-                (bound, None),
-                |_| true,
-                (&prev, c.tree),
-                &changed,
-            )
-            .expect("the same cube");
+            c = rebuilt((before, after), (&prev, c.tree));
             prev = previous(&c, &mut table);
             check_cells(after, &prev, &table, &what);
             pruned.push(c.blocks_pruned);
@@ -1718,18 +1724,7 @@ mod tests {
             for (k, pair) in edits.windows(2).enumerate() {
                 let (before, after) = (&pair[0], &pair[1]);
                 let what = format!("{name} edit {k}");
-                let changed: Vec<bool> = (before.code.iter().zip(&after.code))
-                    .map(|(a, b)| a.op != b.op)
-                    .collect();
-                let (bound, _) = split_unbounded(after).expect("bounded");
-                c = rebuild(
-                    (after, before),
-                    (bound, None),
-                    |_| true,
-                    (&prev, c.tree),
-                    &changed,
-                )
-                .expect("the same cube");
+                c = rebuilt((before, after), (&prev, c.tree));
                 prev = previous(&c, &mut table);
                 check_cells(after, &prev, &table, &what);
                 // Every blend's radius: a bound 59 times the root's, which keeps only the
