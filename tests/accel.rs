@@ -340,7 +340,7 @@ fn spine_objects(prog: &Program) -> Vec<usize> {
 /// the proof allows (at 3 times it, cases fail; without the rise's widening too).
 #[test]
 fn pruned_programs_stay_exact_for_edits_within_their_hot_proof() {
-    use zeno::accel::prune::prune_shape_robust;
+    use zeno::accel::prune::{Moves, prune_shape_robust};
     let mut rng = SplitMix64::new(66);
     let (mut tested, mut beyond) = (0, 0);
     for case in 0..600 {
@@ -378,8 +378,15 @@ fn pruned_programs_stay_exact_for_edits_within_their_hot_proof() {
             let inside: Vec<bool> = (0..prog.len())
                 .map(|o| x < o && o < ends[x] as usize)
                 .collect();
-            let (shape, proof) =
-                prune_shape_robust(&prog, c, r, (&moved, &inside, rng.range(0.005, 0.2)));
+            let none = vec![false; prog.len()];
+            let moves = Moves {
+                moved: &moved,
+                inside: &inside,
+                blends: &none,
+                s: rng.range(0.005, 0.2),
+                grow: 0.0,
+            };
+            let (shape, proof) = prune_shape_robust(&prog, c, r, &moves);
             let Some((reach, up_reach, slack)) = proof else {
                 continue;
             };
@@ -429,6 +436,91 @@ fn pruned_programs_stay_exact_for_edits_within_their_hot_proof() {
         tested > 100 && beyond > 50,
         "{tested} tested, {beyond} beyond the slack"
     );
+}
+
+/// A pruning of a blend chain proven robust for a blend's radius (`prune_shape_robust` with
+/// the blend's radius grown: the radius moved by less than the growth, the values it moves
+/// by so, 2 dr max(1, steps / 4), within the proof) stays exact for such edits: random
+/// blends of random chains, their radii moved up or down by 0.9 of what the proof allows.
+/// The bound is as conservative as the slack's for radii (which fails at 50 times): at 100
+/// times it, cases fail.
+#[test]
+fn pruned_chains_stay_exact_for_blend_radius_edits_within_their_hot_proof() {
+    use std::sync::Arc;
+    use zeno::accel::prune::{Moves, prune_shape_robust};
+    use zeno::compile::Op;
+    let mut rng = SplitMix64::new(67);
+    let mut tested = 0;
+    for case in 0..300 {
+        let k = rng.range(0.02, 0.2);
+        let (prog, centres) = blend_walk(&mut rng, 60, "polynomial", k);
+        let ends = subtree_ends(&prog);
+        let blends: Vec<usize> = (0..prog.len())
+            .filter(|&i| matches!(*prog.code[i].op, Op::Blend { .. }))
+            .collect();
+        let b = blends[(rng.unit() * blends.len() as f64) as usize];
+        let (c, r) = ball_near(&mut rng, &centres);
+        let grow = rng.range(0.01, 0.3) * k;
+        let steps = prog.kids(b).len().saturating_sub(1) as f64;
+        let per = 2.0 * (0.25 * steps).max(1.0);
+        let moved: Vec<bool> = (0..prog.len())
+            .map(|o| o <= b && b < ends[o] as usize)
+            .collect();
+        let none = vec![false; prog.len()];
+        let only: Vec<bool> = (0..prog.len()).map(|o| o == b).collect();
+        let moves = Moves {
+            moved: &moved,
+            inside: &none,
+            blends: &only,
+            s: per * grow,
+            grow,
+        };
+        let (shape, proof) = prune_shape_robust(&prog, c, r, &moves);
+        let Some((down, up, slack)) = proof else {
+            continue;
+        };
+        if shape.origin.len() == prog.len() {
+            continue;
+        }
+        let Op::Blend {
+            r: k0,
+            mode,
+            degree,
+            op,
+            inv_lip,
+        } = *prog.code[b].op
+        else {
+            unreachable!()
+        };
+        for sign in [1.0, -1.0] {
+            // `cells::Hot::holds`: dr < grow, and its value bound below both ways' reach.
+            let dr = 0.9 * grow.min((down.min(up) + slack) / per);
+            if dr.is_nan() || dr <= 0.0 || k0 - dr <= 0.0 {
+                continue;
+            }
+            tested += 1;
+            let mut after = prog.clone();
+            after.code[b].op = Arc::new(Op::Blend {
+                r: k0 + sign * dr,
+                mode,
+                degree,
+                op,
+                inv_lip,
+            });
+            let kept = restrict(&after, &ends, &shape.origin);
+            let (mut full, mut ev) = (Evaluator::new(&after), Evaluator::new(&kept));
+            for _ in 0..30 {
+                let q = in_ball(&mut rng, c, r);
+                let (a, v) = (full.eval(q), ev.eval(q));
+                assert!(
+                    (a - v).abs() <= 1e-9 * (1.0 + a.abs()),
+                    "case {case}: blend {b} by {}: {v} vs {a} at {q} (ball {c}, {r}, grow {grow})",
+                    sign * dr
+                );
+            }
+        }
+    }
+    assert!(tested > 100, "{tested} tested");
 }
 
 /// A polynomial blend's radius moved by r on the spine moves values by at most r/4 and its

@@ -9,7 +9,7 @@
 //! orbiting re-prunes nothing, and the rays of a workgroup, being neighbours, mostly stand in
 //! the same cell.
 
-use super::prune::{Pruned, Shape, prune, prune_shape, prune_shape_robust};
+use super::prune::{Moves, Pruned, Shape, prune, prune_shape, prune_shape_robust};
 use crate::compile::{Bound, Op, Program};
 use crate::scene::{BlendMode, BlendOp};
 use glam::DVec3;
@@ -112,17 +112,21 @@ pub struct Margins {
     pub hot: Option<Box<Hot>>,
 }
 
-/// A block's proof for edits of a few objects (`prune::prune_shape_robust`): relative to the
-/// scene's program when it was pruned, each object's value may fall by less than
-/// `down + slack` and rise by less than `up + slack`, and its inner nodes move by less than
-/// `down + slack` (every other object as it was then). Measured from that program, so an
-/// edit and its undo, or a drag back, cost nothing.
+/// A block's proof for edits of a few objects, or of the radii of a few blends of the spine
+/// (`prune::prune_shape_robust`): relative to the scene's program when it was pruned, each
+/// object's value may fall by less than `down + slack` and rise by less than `up + slack`,
+/// and its inner nodes move by less than `down + slack`; or each blend's radius may move by
+/// less than `grow`, and the values it moves by so (`radius_shift`) stay within those
+/// bounds. Every other node as it was then. Measured from that program, so an edit and its
+/// undo, or a drag back, cost nothing.
 pub struct Hot {
     pub reference: Arc<Program>,
+    /// Objects, or (`grow` > 0) blends.
     pub objects: Box<[u32]>,
     pub down: f64,
     pub up: f64,
     pub slack: f64,
+    pub grow: f64,
 }
 
 /// How far, in multiples of the edit's own bound, a rebuild proves the blocks it prunes
@@ -131,13 +135,11 @@ pub struct Hot {
 const HOT: f64 = 8.0;
 
 impl Margins {
-    /// After an edit of `edited` (`Reuse::objects`; none where it is not known) that moved
-    /// the block's values by at most `d`: an edit of other objects ends the hot proof, which
-    /// knows only its own objects' moves.
-    fn used(self, d: f64, edited: &[(u32, f64)]) -> Margins {
-        let hot = self
-            .hot
-            .filter(|h| d == 0.0 || Hot::covers_objects(h, edited));
+    /// After an edit (`edit`: its objects, or its blends; neither where it is not known)
+    /// that moved the block's values by at most `d`: an edit of other nodes ends the hot
+    /// proof, which knows only its own nodes' moves.
+    fn used(self, d: f64, edit: &Edit<'_>) -> Margins {
+        let hot = self.hot.filter(|h| d == 0.0 || h.covers(edit));
         Margins {
             slack: self.slack - d,
             kept_slack: self.kept_slack - d,
@@ -149,20 +151,48 @@ impl Margins {
     }
 }
 
+/// An edit as a hot proof sees it: its objects, or the blends of the spine whose radii it
+/// changed (each with how far it moves).
+pub struct Edit<'a> {
+    objects: &'a [(u32, f64)],
+    blends: &'a [(u32, f64)],
+}
+
 impl Hot {
-    fn covers_objects(&self, edited: &[(u32, f64)]) -> bool {
-        !edited.is_empty() && edited.iter().all(|(x, _)| self.objects.contains(x))
+    /// Whether the edit changes nothing but the proof's objects (or blends).
+    fn covers(&self, edit: &Edit<'_>) -> bool {
+        let of = |list: &[(u32, f64)]| {
+            !list.is_empty() && list.iter().all(|(x, _)| self.objects.contains(x))
+        };
+        match self.grow > 0.0 {
+            false => edit.blends.is_empty() && of(edit.objects),
+            true => edit.objects.is_empty() && of(edit.blends),
+        }
     }
 
-    /// Whether the scene `now` (after an edit of `edited`) is within the proof's reach.
-    fn holds(&self, now: &Program, edited: &[(u32, f64)]) -> bool {
-        self.covers_objects(edited)
-            && self.objects.iter().all(|&x| {
-                super::shift::value_shift(&self.reference, now, x as usize).is_some_and(|m| {
-                    let down = self.down + self.slack;
-                    m.down < down && m.up < self.up + self.slack && m.most < down
-                })
+    /// Whether the scene `now` (after `edit`) is within the proof's reach.
+    fn holds(&self, now: &Program, edit: &Edit<'_>) -> bool {
+        if !self.covers(edit) {
+            return false;
+        }
+        if self.grow > 0.0 {
+            let mut moved = Vec::with_capacity(self.objects.len());
+            for &b in &self.objects {
+                let b = b as usize;
+                match radius_change(&self.reference.code[b], &now.code[b]) {
+                    Some(dr) if dr < self.grow => moved.push((b as u32, dr)),
+                    _ => return false,
+                }
+            }
+            let v = radius_shift(now, &moved);
+            return v < self.down + self.slack && v < self.up + self.slack;
+        }
+        self.objects.iter().all(|&x| {
+            super::shift::value_shift(&self.reference, now, x as usize).is_some_and(|m| {
+                let down = self.down + self.slack;
+                m.down < down && m.up < self.up + self.slack && m.most < down
             })
+        })
     }
 }
 
@@ -201,10 +231,15 @@ struct Reuse<'a> {
     ids: &'a HashMap<Key, u32>,
     changed: &'a [bool],
     shift: f64,
-    /// How far a block pruned again is proven for further edits of the objects (`Hot`).
+    /// How far a block pruned again is proven for further edits of the objects (`Hot`), in
+    /// values, and in the edited blends' radii.
     reach: f64,
+    grow: f64,
     /// Only proving (`prepare`): nothing changed, and nothing is used up.
     prepare: bool,
+    /// The edited blends of the spine, with their radii's change (`spine_radius_edits`),
+    /// where the edit is theirs.
+    blends: Vec<(u32, f64)>,
     /// The edited objects (`edited_objects`) and how far the edit moves each one's nodes.
     objects: Vec<(u32, f64)>,
     /// The edited scene and its subtrees' ends, to restrict kept programs from (`restrict`).
@@ -218,23 +253,37 @@ struct Reuse<'a> {
 }
 
 impl Reuse<'_> {
-    /// For a block pruned from `parent` for an edit of known objects the parent holds
-    /// (`prune::prune_shape_robust`): per node of the parent, whether it is an edited
-    /// object's root or an ancestor of one, and whether it lies inside one; and the scene's
+    /// The edit as hot proofs see it.
+    fn edit(&self) -> Edit<'_> {
+        Edit {
+            objects: &self.objects,
+            blends: &self.blends,
+        }
+    }
+
+    /// For a block pruned from `parent` for an edit of known objects (or blends) the parent
+    /// holds (`prune::prune_shape_robust`): per node of the parent, whether it is an edited
+    /// object's root or an ancestor of one (or of an edited blend, or one itself), whether
+    /// it lies inside an edited object, and whether it is an edited blend; and the scene's
     /// program, which its hot proof is measured from.
-    fn moved(&self, parent: &Pruned) -> Option<(Vec<bool>, Vec<bool>, Arc<Program>)> {
+    fn moved(&self, parent: &Pruned) -> Option<(Masks, Arc<Program>)> {
         let reference = self.reference.as_ref()?;
         if !(self.shift > 0.0 && self.shift.is_finite()) {
             return None;
         }
         let ends = &self.ends;
+        let edited = match self.objects.is_empty() {
+            true => &self.blends,
+            false => &self.objects,
+        };
         let inside = |o: u32| (self.objects.iter()).any(|&(x, _)| x < o && o < ends[x as usize]);
-        let root_or_above =
-            |o: u32| (self.objects.iter()).any(|&(x, _)| o <= x && x < ends[o as usize]);
-        let moved: Vec<bool> = parent.origin.iter().map(|&o| root_or_above(o)).collect();
-        let inside: Vec<bool> = parent.origin.iter().map(|&o| inside(o)).collect();
+        let root_or_above = |o: u32| (edited.iter()).any(|&(x, _)| o <= x && x < ends[o as usize]);
+        let blend = |o: u32| self.blends.iter().any(|&(b, _)| b == o);
+        let map = |f: &dyn Fn(u32) -> bool| parent.origin.iter().map(|&o| f(o)).collect();
+        let (moved, inside, blends) = (map(&root_or_above), map(&inside), map(&blend));
         let holds = |x: u32| parent.origin.binary_search(&x).is_ok();
-        (self.objects.iter().any(|&(x, _)| holds(x))).then(|| (moved, inside, reference.clone()))
+        (edited.iter().any(|&(x, _)| holds(x)))
+            .then(|| ((moved, inside, blends), reference.clone()))
     }
 
     fn unchanged(&self, mut origin: impl Iterator<Item = u32>) -> bool {
@@ -262,7 +311,7 @@ impl Reuse<'_> {
         }
         if m.hot
             .as_ref()
-            .is_some_and(|h| h.holds(self.scene, &self.objects))
+            .is_some_and(|h| h.holds(self.scene, &self.edit()))
         {
             return true;
         }
@@ -428,16 +477,20 @@ pub fn rebuild(
     if center != prev.center || half != prev.half || changed.len() != prog.code.len() {
         return None;
     }
-    let (objects, shift) = match edit_shifts((prog, before), changed) {
+    let (objects, blends, shift) = match edit_shifts((prog, before), changed) {
         Some(o) => {
             let most = o.iter().map(|&(_, d)| d).fold(0.0, f64::max);
-            (o, most)
+            (o, Vec::new(), most)
         }
-        None => (
-            Vec::new(),
-            (spine_radius_shift((prog, before), changed)).unwrap_or(f64::INFINITY),
-        ),
+        None => match spine_radius_edits((prog, before), changed) {
+            Some(b) => {
+                let shift = radius_shift(prog, &b);
+                (Vec::new(), b, shift)
+            }
+            None => (Vec::new(), Vec::new(), f64::INFINITY),
+        },
     };
+    let grow = HOT * blends.iter().map(|&(_, dr)| dr).fold(0.0, f64::max);
     let reuse = Reuse {
         far: &prev.far,
         upper: &prev.upper,
@@ -445,8 +498,10 @@ pub fn rebuild(
         changed,
         shift,
         reach: HOT * shift,
+        grow,
         prepare: false,
-        reference: (!objects.is_empty()).then(|| reference(prog)),
+        reference: (!objects.is_empty() || !blends.is_empty()).then(|| reference(prog)),
+        blends,
         objects,
         scene: prog,
         ends: super::prune::subtree_ends(prog),
@@ -462,11 +517,13 @@ pub fn rebuild(
 }
 
 /// The grid `prev` (its block tree `tree`) of `prog` as it is, its blocks proven for edits of
-/// the object that holds node `node` (the selection) by up to `HOT` times `step` (`Hot`), as
-/// far as their slack does not cover that already: the blocks that hold the object are
+/// the object that holds node `node` (the selection) by up to `HOT` times `step`, or of the
+/// radius of the blend of the spine it is by up to `HOT` hundredths (`Hot`), as far as
+/// their slack does not cover that already: the blocks that hold the object are
 /// pruned again, with the same programs, and nothing is used up. The editor does it when a
 /// node is selected, so that its first edit finds the proofs there. The tree back where the
-/// node lies in no object of the spine (`edited_objects`) or the cube differs (`None` where
+/// node is neither in an object of the spine (`edited_objects`) nor such a blend, or the cube
+/// differs (`None` where
 /// `grid` fails, which it does only for programs the grid lacks).
 pub fn prepare(
     prog: &Program,
@@ -482,16 +539,37 @@ pub fn prepare(
     }
     let mut changed = vec![false; prog.len()];
     changed[node] = true;
-    let Some((objects, _)) = edited_objects(prog, &changed) else {
-        return Err(Some(tree));
-    };
     let ends = super::prune::subtree_ends(prog);
-    for &x in &objects {
-        changed[x..ends[x] as usize]
-            .iter_mut()
-            .for_each(|c| *c = true);
-    }
-    let reach = HOT * step;
+    // An object of the spine, by steps of `step`; or a blend of the spine, by steps of a
+    // hundredth of its radius.
+    let (objects, blends, reach, grow) = match edited_objects(prog, &changed) {
+        Some((objects, _)) => {
+            for &x in &objects {
+                changed[x..ends[x] as usize]
+                    .iter_mut()
+                    .for_each(|c| *c = true);
+            }
+            let reach = HOT * step;
+            let objects = objects.iter().map(|&x| (x as u32, reach)).collect();
+            (objects, Vec::new(), reach, 0.0)
+        }
+        None => match (
+            spine_radius_edits((prog, prog), &changed),
+            &*prog.code[node].op,
+        ) {
+            (Some(_), Op::Blend { r, .. }) if *r > 0.0 => {
+                let grow = HOT * 0.01 * r;
+                let blends = vec![(node as u32, grow)];
+                (
+                    Vec::new(),
+                    blends.clone(),
+                    radius_shift(prog, &blends),
+                    grow,
+                )
+            }
+            _ => return Err(Some(tree)),
+        },
+    };
     let reuse = Reuse {
         far: &prev.far,
         upper: &prev.upper,
@@ -499,9 +577,11 @@ pub fn prepare(
         changed: &changed,
         shift: reach,
         reach,
+        grow,
         prepare: true,
         reference: Some(reference(prog)),
-        objects: objects.iter().map(|&x| (x as u32, reach)).collect(),
+        blends,
+        objects,
         scene: prog,
         ends,
         plain: !(prog.code.iter()).any(|n| matches!(*n.op, Op::SoftObjects { .. })),
@@ -529,40 +609,20 @@ fn reference(prog: &Program) -> Arc<Program> {
 }
 
 /// For an edit of the radii of polynomial smooth unions on the spine alone (the molecule's
-/// blends): a bound that covers it as a value edit's would (`prune::Shape::slack`). A
-/// blend's value moves by at most a quarter of its radius's change per fold step (the
-/// derivative of h²/4r in r, h <= r), which its ancestors pass on, and its children's
-/// thresholds move by the change itself (their reach), as if the siblings' bounds had moved
-/// that far; twice the larger, summed over the blends edited (nested ones add up). `None`
-/// for any other edit.
-fn spine_radius_shift((prog, before): (&Program, &Program), changed: &[bool]) -> Option<f64> {
+/// blends): each blend with its radius's change. `None` for any other edit.
+fn spine_radius_edits(
+    (prog, before): (&Program, &Program),
+    changed: &[bool],
+) -> Option<Vec<(u32, f64)>> {
     let mut parent = vec![usize::MAX; prog.len()];
     for i in 0..prog.len() {
         for &k in prog.kids(i) {
             parent[k as usize] = i;
         }
     }
-    let mut sum = 0.0f64;
+    let mut edits = Vec::new();
     for i in (0..prog.len()).filter(|&i| changed[i]) {
-        let (
-            Op::Blend {
-                r: r0,
-                mode: BlendMode::Polynomial,
-                op: BlendOp::Union,
-                degree: p0,
-                inv_lip: l0,
-            },
-            Op::Blend {
-                r: r1,
-                mode: BlendMode::Polynomial,
-                op: BlendOp::Union,
-                degree: p1,
-                inv_lip: l1,
-            },
-        ) = (&*before.code[i].op, &*prog.code[i].op)
-        else {
-            return None;
-        };
+        let dr = radius_change(&before.code[i], &prog.code[i])?;
         let mut up = i;
         while up != usize::MAX {
             if !super::prune::spine_union(&prog.code[up].op) {
@@ -570,14 +630,50 @@ fn spine_radius_shift((prog, before): (&Program, &Program), changed: &[bool]) ->
             }
             up = parent[up];
         }
-        let same = p0 == p1 && l0 == l1 && *l1 == 1.0 && before.code[i].color == prog.code[i].color;
-        if !same || prog.code[i].warned != before.code[i].warned {
-            return None;
-        }
-        let steps = prog.kids(i).len().saturating_sub(1) as f64;
-        sum += 2.0 * (r1 - r0).abs() * (0.25 * steps).max(1.0);
+        edits.push((i as u32, dr));
     }
-    Some(sum)
+    Some(edits)
+}
+
+/// How far a polynomial smooth union's radius moved from `a` to `b`, where nothing else of
+/// it did (and it is nonexpansive: `inv_lip` 1); `None` otherwise.
+fn radius_change(a: &crate::compile::Instr, b: &crate::compile::Instr) -> Option<f64> {
+    let (
+        Op::Blend {
+            r: r0,
+            mode: BlendMode::Polynomial,
+            op: BlendOp::Union,
+            degree: p0,
+            inv_lip: l0,
+        },
+        Op::Blend {
+            r: r1,
+            mode: BlendMode::Polynomial,
+            op: BlendOp::Union,
+            degree: p1,
+            inv_lip: l1,
+        },
+    ) = (&*a.op, &*b.op)
+    else {
+        return None;
+    };
+    let same = p0 == p1 && l0 == l1 && *l1 == 1.0 && a.color == b.color && a.warned == b.warned;
+    same.then(|| (r1 - r0).abs())
+}
+
+/// A bound that covers an edit of blends' radii (`spine_radius_edits`) as a value edit's
+/// would (`prune::Shape::slack`). A blend's value moves by at most a quarter of its radius's
+/// change per fold step (the derivative of h²/4r in r, h <= r), which its ancestors pass
+/// on, and its children's thresholds move by the change itself (their reach), as if the
+/// siblings' bounds had moved that far; twice the larger, summed over the blends edited
+/// (nested ones add up).
+fn radius_shift(prog: &Program, edits: &[(u32, f64)]) -> f64 {
+    (edits.iter())
+        .map(|&(b, dr)| {
+            let steps = prog.kids(b as usize).len().saturating_sub(1) as f64;
+            2.0 * dr * (0.25 * steps).max(1.0)
+        })
+        .sum()
 }
 
 /// A value edit's objects (`edited_objects`) from `before` to `prog`, each with how far it
@@ -839,17 +935,28 @@ impl Geometry {
         };
         let parent = up.program(reuse);
         let (shape, hot) = match reuse.and_then(|r| Some((r, r.moved(parent)?))) {
-            Some((r, (moved, inside, reference))) => {
-                let reach = r.reach;
-                let (shape, proof) =
-                    prune_shape_robust(&parent.prog, center, ball, (&moved, &inside, reach));
+            Some((r, ((moved, inside, blends), reference))) => {
+                let moves = Moves {
+                    moved: &moved,
+                    inside: &inside,
+                    blends: &blends,
+                    s: r.reach,
+                    grow: r.grow,
+                };
+                let (shape, proof) = prune_shape_robust(&parent.prog, center, ball, &moves);
+                let edited = if r.objects.is_empty() {
+                    &r.blends
+                } else {
+                    &r.objects
+                };
                 let hot = proof.map(|(down, up, slack)| {
                     Box::new(Hot {
                         reference,
-                        objects: r.objects.iter().map(|&(x, _)| x).collect(),
+                        objects: edited.iter().map(|&(x, _)| x).collect(),
                         down,
                         up,
                         slack,
+                        grow: r.grow,
                     })
                 });
                 (shape, hot)
@@ -981,7 +1088,7 @@ impl Geometry {
                 part.kept_blocks += 1;
                 Ok(Node::Leaf {
                     key,
-                    m: m.used(d, &r.objects),
+                    m: m.used(d, &r.edit()),
                 })
             }
             Node::Split { key, m, kids } if keeps(&key, &m) => {
@@ -1007,7 +1114,7 @@ impl Geometry {
                 );
                 Ok(Node::Split {
                     key,
-                    m: m.used(d, &r.objects),
+                    m: m.used(d, &r.edit()),
                     kids,
                 })
             }
@@ -1015,6 +1122,10 @@ impl Geometry {
         }
     }
 }
+
+/// Per node of a program, whether an edit moves it, whether it lies inside an edited object,
+/// and whether it is an edited blend (`prune::Moves`).
+type Masks = (Vec<bool>, Vec<bool>, Vec<bool>);
 
 /// A block for a parallel task: its parent, place, size and old node.
 type Task = (Up, [u32; 3], u32, Option<Node>);
@@ -1661,6 +1772,52 @@ mod tests {
         assert!(pruned[1] * 2 < pruned[0], "{pruned:?}");
     }
 
+    /// The root blend's radius of the chain edited back and forth, the grid prepared for it
+    /// first or not: every grid exact; prepared, the first edit prunes fewer blocks again;
+    /// unprepared, the edit's repeat does (`Hot` for blends).
+    #[test]
+    fn blend_radius_edits_keep_the_blocks_their_proofs_cover() {
+        let radii = [0.03, 0.0303, 0.03, 0.0303];
+        let edits: Vec<Program> = radii
+            .iter()
+            .map(|&k| chain_blended(1.0, 0.0, [0.03, k]))
+            .collect();
+        let (bound, _) = split_unbounded(&edits[0]).expect("bounded");
+        let mut pruned = Vec::new();
+        for prepared in [false, true] {
+            let mut c = build(&edits[0], bound, None, |_| true).expect("grid");
+            let mut table = Vec::new();
+            let mut prev = previous(&c, &mut table);
+            if prepared {
+                c = prepare(
+                    &edits[0],
+                    (bound, None),
+                    |_| true,
+                    (&prev, c.tree),
+                    (0, 1e-3),
+                )
+                .ok()
+                .expect("prepared");
+                assert!(
+                    c.programs.is_empty() && c.blocks_pruned > 0,
+                    "nothing proven"
+                );
+                prev = previous(&c, &mut table);
+            }
+            let mut counts = Vec::new();
+            for (k, pair) in edits.windows(2).enumerate() {
+                c = rebuilt((&pair[0], &pair[1]), (&prev, c.tree));
+                prev = previous(&c, &mut table);
+                check_cells(&pair[1], &prev, &table, &format!("root radius edit {k}"));
+                counts.push(c.blocks_pruned);
+            }
+            pruned.push(counts);
+        }
+        let (plain, prepared) = (&pruned[0], &pruned[1]);
+        assert!(plain[2] < plain[0], "{pruned:?}");
+        assert!(prepared[0] * 2 < plain[0], "{pruned:?}");
+    }
+
     /// Edits of one sphere of the chain back and forth, growing on, then a jump: every grid
     /// is exact for its scene, and the blocks an edit prunes again are proven for the next
     /// edits of the same sphere (`Hot`): its repeat prunes fewer blocks than its first time,
@@ -1704,7 +1861,7 @@ mod tests {
                     (0.99, 0.0, [0.03; 2]),
                     (1.0, 0.05, [0.03; 2]),
                     (1.3, 0.0, [0.03; 2]),
-                    // The root blend's radius (`spine_radius_shift`).
+                    // The root blend's radius (`spine_radius_edits`).
                     (1.3, 0.0, [0.03, 0.0301]),
                     // Every blend's: nested, their bounds add up.
                     (1.3, 0.0, [0.034, 0.034]),

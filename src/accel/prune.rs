@@ -369,15 +369,28 @@ pub fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> S
     shape
 }
 
-/// As `prune_shape`, and whether the pruning stays the same for an edit that moves the
-/// values of the nodes `moved` marks (edited objects and their ancestors) down by up to `s`
-/// and up by up to `up` anywhere in the ball (a rise only as far up the tree as it reaches,
-/// `rise_reaches`), and those of `inside` (the objects' inner nodes) by up to `s` either
-/// way, all other values as they are. It does where pruning with those intervals widened
-/// so drops the same children: the rules are monotone (narrower intervals drop as much or
-/// more, since thresholds only fall), and a pruning is exact for any values its intervals
-/// hold. Then `Some` of (`s`, `up`) and the widened pruning's own slack, which any edit may
-/// use on top (`cells::Hot`): `up` is `s` where that holds, else 0.
+/// What an edit may move, for `prune_shape_robust`: per node of the program pruned, whether
+/// it is an edited object's root or an ancestor of one (or of an edited blend, or one
+/// itself), whether it lies inside an edited object, and whether it is an edited blend; how
+/// far their values move down (and, tried first, as far up), and how far the blends'
+/// radii may grow or shrink.
+pub struct Moves<'a> {
+    pub moved: &'a [bool],
+    pub inside: &'a [bool],
+    pub blends: &'a [bool],
+    pub s: f64,
+    pub grow: f64,
+}
+
+/// As `prune_shape`, and whether the pruning stays the same for an edit of `moves`: the
+/// values of its `moved` nodes lowered by up to `s` and raised by up to `up` anywhere in the
+/// ball (a rise only as far up the tree as it reaches, `rise_reaches`), those `inside` moved
+/// by up to `s` either way, and the blends' radii by up to `grow`, all other values as they
+/// are. It does where pruning with those intervals widened, and the radii grown, drops the
+/// same children: the rules are monotone (narrower intervals and smaller radii drop as much
+/// or more, since thresholds only fall), and a pruning is exact for any values its
+/// intervals hold. Then `Some` of (`s`, `up`) and the widened pruning's own slack, which any
+/// edit may use on top (`cells::Hot`): `up` is `s` where that holds, else 0.
 ///
 /// A rise raises the thresholds of everything it bounds: on the molecule, 8 edits' worth of
 /// raising, widened all the way up the tree, kept a fifth of the blocks; of lowering almost
@@ -386,7 +399,7 @@ pub fn prune_shape_robust(
     prog: &Program,
     center: DVec3,
     radius: f64,
-    (moved, inside, s): (&[bool], &[bool], f64),
+    moves: &Moves<'_>,
 ) -> (Shape, Option<(f64, f64, f64)>) {
     thread_local! {
         static SCRATCH: std::cell::Cell<(Vec<DVec3>, Vec<f64>)> = Default::default();
@@ -394,8 +407,22 @@ pub fn prune_shape_robust(
     let mut ev = Evaluator::with_scratch(prog, SCRATCH.take());
     ev.eval(center);
     let point = |k| ev.point(k);
-    let shape = prune_with(prog, (ev.node_values(), &point), radius, false, None);
-    let rising = rise_reaches(prog, ev.node_values(), moved);
+    let shape = prune_with(
+        prog,
+        (ev.node_values(), &point),
+        radius,
+        false,
+        (None, None),
+    );
+    let Moves {
+        moved,
+        inside,
+        blends,
+        s,
+        grow,
+    } = *moves;
+    let grown = |i: usize| if blends[i] { grow } else { 0.0 };
+    let rising = rise_reaches(prog, ev.node_values(), (moved, &grown));
     // Either way, else lowered only (`up` 0).
     let robust = |up: f64| {
         let widen = |i: usize| match (moved[i], inside[i]) {
@@ -404,7 +431,7 @@ pub fn prune_shape_robust(
             _ => (0.0, 0.0),
         };
         let values = (ev.node_values(), &point as &dyn Fn(u32) -> DVec3);
-        let wide = prune_with(prog, values, radius, false, Some(&widen));
+        let wide = prune_with(prog, values, radius, false, (Some(&widen), Some(&grown)));
         (!wide.altered() && wide.origin == shape.origin).then_some((s, up, wide.slack))
     };
     let proof = match shape.altered() {
@@ -421,7 +448,11 @@ pub fn prune_shape_robust(
 /// reach above the running minimum leaves it unchanged however far it rises (a hard union's
 /// at or above another operand), and then so are the nodes above: their intervals (the
 /// centre's value, widened by the Lipschitz bound) stay as they are.
-fn rise_reaches(prog: &Program, vals: &[f64], moved: &[bool]) -> Vec<bool> {
+fn rise_reaches(
+    prog: &Program,
+    vals: &[f64],
+    (moved, grow): (&[bool], &dyn Fn(usize) -> f64),
+) -> Vec<bool> {
     let mut rises = vec![false; prog.len()];
     for i in (0..prog.len()).rev() {
         if !moved[i] {
@@ -439,7 +470,7 @@ fn rise_reaches(prog: &Program, vals: &[f64], moved: &[bool]) -> Vec<bool> {
                 mode: mode @ (BlendMode::Polynomial | BlendMode::Exponential),
                 op: BlendOp::Union,
                 ..
-            } => blend_reach(*mode, *r),
+            } => blend_reach(*mode, *r + grow(i)),
             // No rule: as if it reached.
             _ => f64::NEG_INFINITY,
         };
@@ -476,17 +507,24 @@ pub fn prune_valued(
     radius: f64,
     local: bool,
 ) -> Shape {
-    prune_with(prog, (vals, point), radius, local, None)
+    prune_with(prog, (vals, point), radius, local, (None, None))
 }
 
-/// `prune_valued`, each node's interval widened by `widen` (down, up).
+/// Per node, how far its interval is widened (down, up).
+type Widen<'a> = &'a dyn Fn(usize) -> (f64, f64);
+/// Per node, how far a blend's radius is grown.
+type Grow<'a> = &'a dyn Fn(usize) -> f64;
+
+/// `prune_valued`, each node's interval widened by `widen` (down, up), and each blend's
+/// radius grown by `grow` where given.
 fn prune_with(
     prog: &Program,
     (vals, point): (&[f64], &dyn Fn(u32) -> DVec3),
     radius: f64,
     local: bool,
-    widen: Option<&dyn Fn(usize) -> (f64, f64)>,
+    (widen, grow): (Option<Widen<'_>>, Option<Grow<'_>>),
 ) -> Shape {
+    let grown = |i: usize| grow.map_or(0.0, |g| g(i));
     thread_local! {
         static SCRATCH: std::cell::Cell<Scratch> = Default::default();
     }
@@ -568,8 +606,13 @@ fn prune_with(
         }
         let kids = prog.kids(i);
         let op = &prog.code[i].op;
-        let (union_like, taken) =
-            thresholds(op, kids, (t[i], &iv), &mut t, (&mut scratch, &mut clean));
+        let (union_like, taken) = thresholds(
+            (op, grown(i)),
+            kids,
+            (t[i], &iv),
+            &mut t,
+            (&mut scratch, &mut clean),
+        );
         let gk = kid_sensitivity(op, g[i]);
         let su = spine_u[i] && spine_union(op);
         for &k in kids {
@@ -718,7 +761,7 @@ fn kid_sensitivity(op: &Op, gi: f64) -> f64 {
 /// sides may move before one fails; +inf if none did): a value edit must keep them, or the
 /// thresholds below would jump (`Shape::slack`).
 fn thresholds(
-    op: &Op,
+    (op, grow): (&Op, f64),
     kids: &[u32],
     (ti, iv): (f64, &impl Fn(usize) -> Iv),
     t: &mut [f64],
@@ -734,7 +777,7 @@ fn thresholds(
             op: BlendOp::Union,
             inv_lip,
             ..
-        } if *inv_lip > 0.0 => (blend_reach(*mode, *r), *inv_lip),
+        } if *inv_lip > 0.0 => (blend_reach(*mode, *r + grow), *inv_lip),
         Op::Transform { s, .. } => {
             set_all(kids, ti / s, t);
             return (false, f64::INFINITY);
