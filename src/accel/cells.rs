@@ -519,12 +519,11 @@ pub fn rebuild(
 /// The grid `prev` (its block tree `tree`) of `prog` as it is, its blocks proven for edits of
 /// the object that holds node `node` (the selection) by up to `HOT` times `step`, or of the
 /// radius of the blend of the spine it is by up to `HOT` hundredths (`Hot`), as far as
-/// their slack does not cover that already: the blocks that hold the object are
-/// pruned again, with the same programs, and nothing is used up. The editor does it when a
-/// node is selected, so that its first edit finds the proofs there. The tree back where the
-/// node is neither in an object of the spine (`edited_objects`) nor such a blend, or the cube
-/// differs (`None` where
-/// `grid` fails, which it does only for programs the grid lacks).
+/// their slack does not cover that already: the blocks that hold the object are pruned
+/// again, with the same programs, and nothing is used up. The editor does it when a node is
+/// selected, so that its first edit finds the proofs there. The tree back where the node is
+/// neither in an object of the spine (`edited_objects`) nor such a blend, or the cube
+/// differs (`None` where `grid` fails, which it does only for programs the grid lacks).
 pub fn prepare(
     prog: &Program,
     (bound, outside): (Bound, Option<(Program, Vec<u32>)>),

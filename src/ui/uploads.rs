@@ -26,7 +26,8 @@ enum Job {
     Build(Box<(u64, Scene, Program)>),
     /// The last grid's blocks proven for edits of node `usize` (the selection) of its
     /// program by steps of `f64` (`wgsl::pruned::prepare`): the first edit is as quick as
-    /// the next ones. Nothing is sent back, and the grid in view stays.
+    /// the next ones. The grid in view stays; only the count comes back (`Done::Proven`).
+    /// A build sent after it drops it (the edit does not wait for it).
     Prepare(Box<Program>, usize, f64),
 }
 /// The grid thread's inbox and outbox.
@@ -173,7 +174,8 @@ impl Uploads {
 
     /// Node `node` of the scene's program was selected: the grid thread proves its grid's
     /// blocks for edits of the node's object by steps of a hundredth of the node's bounding
-    /// radius (`wgsl::pruned::prepare`), once the grid in view is the scene's.
+    /// radius, or of a blend of the spine's radius by hundredths of it
+    /// (`wgsl::pruned::prepare`), once the grid is there.
     pub fn selected(&mut self, node: usize) {
         let step = (self.prog.nodes.get(node))
             .and_then(|n| n.info.bound)

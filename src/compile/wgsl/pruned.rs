@@ -287,8 +287,8 @@ pub fn rebuild(prog: &Program, before_prog: &Program, before: (&[f32], Layout)) 
 }
 
 /// Proves `layout`'s blocks (the grid of `prog`, unchanged) for edits of the object that
-/// holds node `node` by steps of `step` (`cells::prepare`): its first edit then finds them
-/// proven. The buffer and the cells stay as they are; only the block tree changes. Returns
+/// holds node `node` by steps of `step`, or of the radius of the spine blend it is
+/// (`cells::prepare`): its first edit then finds them proven. The buffer and the cells stay as they are; only the block tree changes. Returns
 /// the blocks pruned again, or `None` where nothing was proven (the tree as before; where the
 /// pruning found a program the grid lacks, the new tree, whose blocks of that program a
 /// rebuild prunes again, as it does any block whose program the grid lacks).
