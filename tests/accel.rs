@@ -438,6 +438,48 @@ fn pruned_programs_stay_exact_for_edits_within_their_hot_proof() {
     );
 }
 
+/// `prog` with blend `b`'s radius moved by `dr`.
+fn blend_radius_moved(prog: &Program, b: usize, dr: f64) -> Program {
+    use zeno::compile::Op;
+    let Op::Blend {
+        r,
+        mode,
+        degree,
+        op,
+        inv_lip,
+    } = *prog.code[b].op
+    else {
+        panic!("node {b} is no blend")
+    };
+    let mut after = prog.clone();
+    after.code[b].op = std::sync::Arc::new(Op::Blend {
+        r: r + dr,
+        mode,
+        degree,
+        op,
+        inv_lip,
+    });
+    after
+}
+
+/// `full` and `kept` agree at 30 random points of the ball (`c`, `r`), to 1e-9.
+fn assert_equal_in_ball(
+    rng: &mut SplitMix64,
+    (full, kept): (&Program, &Program),
+    (c, r): (DVec3, f64),
+    what: &str,
+) {
+    let (mut full, mut ev) = (Evaluator::new(full), Evaluator::new(kept));
+    for _ in 0..30 {
+        let q = in_ball(rng, c, r);
+        let (a, v) = (full.eval(q), ev.eval(q));
+        assert!(
+            (a - v).abs() <= 1e-9 * (1.0 + a.abs()),
+            "{what}: {v} vs {a} at {q} (ball {c}, {r})"
+        );
+    }
+}
+
 /// A pruning of a blend chain proven robust for a blend's radius (`prune_shape_robust` with
 /// the blend's radius grown: the radius moved by less than the growth, the values it moves
 /// by so, 2 dr max(1, steps / 4), within the proof) stays exact for such edits: random
@@ -446,7 +488,6 @@ fn pruned_programs_stay_exact_for_edits_within_their_hot_proof() {
 /// times it, cases fail.
 #[test]
 fn pruned_chains_stay_exact_for_blend_radius_edits_within_their_hot_proof() {
-    use std::sync::Arc;
     use zeno::accel::prune::{Moves, prune_shape_robust};
     use zeno::compile::Op;
     let mut rng = SplitMix64::new(67);
@@ -482,14 +523,7 @@ fn pruned_chains_stay_exact_for_blend_radius_edits_within_their_hot_proof() {
         if shape.origin.len() == prog.len() {
             continue;
         }
-        let Op::Blend {
-            r: k0,
-            mode,
-            degree,
-            op,
-            inv_lip,
-        } = *prog.code[b].op
-        else {
+        let Op::Blend { r: k0, .. } = *prog.code[b].op else {
             unreachable!()
         };
         for sign in [1.0, -1.0] {
@@ -499,25 +533,10 @@ fn pruned_chains_stay_exact_for_blend_radius_edits_within_their_hot_proof() {
                 continue;
             }
             tested += 1;
-            let mut after = prog.clone();
-            after.code[b].op = Arc::new(Op::Blend {
-                r: k0 + sign * dr,
-                mode,
-                degree,
-                op,
-                inv_lip,
-            });
+            let after = blend_radius_moved(&prog, b, sign * dr);
             let kept = restrict(&after, &ends, &shape.origin);
-            let (mut full, mut ev) = (Evaluator::new(&after), Evaluator::new(&kept));
-            for _ in 0..30 {
-                let q = in_ball(&mut rng, c, r);
-                let (a, v) = (full.eval(q), ev.eval(q));
-                assert!(
-                    (a - v).abs() <= 1e-9 * (1.0 + a.abs()),
-                    "case {case}: blend {b} by {}: {v} vs {a} at {q} (ball {c}, {r}, grow {grow})",
-                    sign * dr
-                );
-            }
+            let what = format!("case {case}: blend {b} by {} (grow {grow})", sign * dr);
+            assert_equal_in_ball(&mut rng, (&after, &kept), (c, r), &what);
         }
     }
     assert!(tested > 100, "{tested} tested");
@@ -528,7 +547,6 @@ fn pruned_chains_stay_exact_for_blend_radius_edits_within_their_hot_proof() {
 /// stays exact (the bound `cells::rebuild` keeps blocks by; it fails at 50 times).
 #[test]
 fn pruned_chains_stay_exact_for_blend_radius_edits_within_their_slack() {
-    use std::sync::Arc;
     use zeno::compile::Op;
     let mut rng = SplitMix64::new(65);
     let mut tested = 0;
@@ -549,36 +567,11 @@ fn pruned_chains_stay_exact_for_blend_radius_edits_within_their_slack() {
                 continue;
             }
             tested += 1;
-            let mut after = prog.clone();
-            let Op::Blend {
-                r: k0,
-                mode,
-                degree,
-                op,
-                inv_lip,
-            } = *prog.code[b].op
-            else {
-                unreachable!()
-            };
             let dr = 0.9 * p.slack / 2.0 * if rng.unit() < 0.5 { -1.0 } else { 1.0 };
-            after.code[b].op = Arc::new(Op::Blend {
-                r: k0 + dr,
-                mode,
-                degree,
-                op,
-                inv_lip,
-            });
+            let after = blend_radius_moved(&prog, b, dr);
             let kept = restrict(&after, &ends, &p.origin);
-            let (mut full, mut ev) = (Evaluator::new(&after), Evaluator::new(&kept));
-            for _ in 0..30 {
-                let q = in_ball(&mut rng, c, r);
-                let (a, v) = (full.eval(q), ev.eval(q));
-                assert!(
-                    (a - v).abs() <= 1e-9 * (1.0 + a.abs()),
-                    "case {case}: blend {b} by {dr}: {v} vs {a} at {q} (ball {c}, {r}, slack {})",
-                    p.slack
-                );
-            }
+            let what = format!("case {case}: blend {b} by {dr} (slack {})", p.slack);
+            assert_equal_in_ball(&mut rng, (&after, &kept), (c, r), &what);
         }
     }
     assert!(tested > 100, "{tested} tested");
