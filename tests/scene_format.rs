@@ -712,3 +712,35 @@ fn peer_benchmark_scenes_load() {
         }
     }
 }
+
+/// Pretty-printed documents (saves, autosaves, the clipboard) indent at most
+/// `INDENT_LEVELS` deep: a scene of shallow nesting comes out as serde_json's pretty text
+/// byte for byte, and one nested 1,000 blends deep like the molecule stays within 8 times its
+/// compact size (the molecule: 1.2 MB, where its full indentation made 60 MB) and reads back
+/// the same.
+#[test]
+fn pretty_documents_indent_a_bounded_depth() {
+    let shallow = base();
+    assert_eq!(
+        scene::pretty(&shallow),
+        serde_json::to_string_pretty(&shallow).expect("serialises")
+    );
+    // The molecule's shape: blends nested 1,000 deep.
+    let mut node = json!({"type": "sphere", "radius": 0.1});
+    for i in 0..1000 {
+        let sphere = json!({"type": "sphere", "radius": 0.1 + i as f64 * 1e-3});
+        node = json!({"type": "blend", "radius": 0.02, "children": [node, sphere]});
+    }
+    let mut deep = base();
+    deep["root"] = node;
+    let (pretty, compact) = (scene::pretty(&deep), serde_json::to_string(&deep).unwrap());
+    let widest = pretty.lines().map(|l| l.len() - l.trim_start().len()).max();
+    assert_eq!(widest, Some(2 * scene::INDENT_LEVELS));
+    assert!(
+        pretty.len() < 8 * compact.len(),
+        "{} vs {}",
+        pretty.len(),
+        compact.len()
+    );
+    assert_eq!(zeno::scene::json_value(&pretty).expect("reads back"), deep);
+}

@@ -362,7 +362,7 @@ impl Document {
         } else {
             &self.value
         };
-        let text = serde_json::to_string_pretty(value).map_err(std::io::Error::other)?;
+        let text = crate::scene::pretty(value);
         crate::export::atomic::write(path, format!("{text}\n").as_bytes())?;
         self.path = Some(path.to_path_buf());
         self.dirty = draft;
@@ -785,7 +785,7 @@ impl Document {
 
     /// The node at `path` as pretty-printed JSON (what Copy puts on the clipboard).
     pub fn node_text(&self, path: &[Step]) -> Option<String> {
-        serde_json::to_string_pretty(self.node(path)?).ok()
+        Some(crate::scene::pretty(self.node(path)?))
     }
 
     /// Pastes `text` (a node's JSON, or a whole scene document, whose root is taken) after

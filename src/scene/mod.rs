@@ -13,7 +13,7 @@ pub use parse::{
     LoadError, MAX_DEPTH, MAX_NODES, SceneError, from_json_str, from_json_value, json_value,
     load_file,
 };
-pub use write::{to_json_compact, to_json_string, to_json_value};
+pub use write::{INDENT_LEVELS, pretty, to_json_compact, to_json_string, to_json_value};
 
 pub use fields::{
     ANY, Arity, Choice, EACH_POSITIVE, FieldInfo, Group, KindInfo, NON_NEGATIVE, POSITIVE, Rule,

@@ -7,14 +7,106 @@ fn v3(v: DVec3) -> Value {
     json!([v.x, v.y, v.z])
 }
 
-/// Serialises a scene as pretty-printed JSON text.
+/// Serialises a scene as pretty-printed JSON text (`pretty`).
 pub fn to_json_string(scene: &Scene) -> String {
     stacker::grow(256 << 20, || {
         let v = to_json_value(scene);
-        let s = serde_json::to_string_pretty(&v).unwrap_or_default();
+        let s = pretty(&v);
         drop(v);
         s + "\n"
     })
+}
+
+/// Levels of nesting that pretty-printed JSON indents; deeper ones stay at this indent.
+pub const INDENT_LEVELS: usize = 16;
+
+/// `value` as serde_json's pretty-printed text, two spaces a level, but indented at most
+/// [`INDENT_LEVELS`] deep: the molecule nests 1,000 blends, and its indentation alone made a
+/// saved file (and each autosave, every 10 s of editing) 60 MB, 0.3-0.5 s on the window's
+/// thread. Documents less deep come out byte for byte as `serde_json::to_string_pretty`'s.
+pub fn pretty(value: &Value) -> String {
+    use serde::Serialize;
+    let mut out = Vec::new();
+    let mut ser = serde_json::Serializer::with_formatter(&mut out, Capped::default());
+    // Serialising recurses as deep as the document nests.
+    let written = stacker::maybe_grow(32 << 20, 64 << 20, || value.serialize(&mut ser));
+    match written {
+        Ok(()) => String::from_utf8(out).unwrap_or_default(),
+        Err(_) => String::new(),
+    }
+}
+
+/// serde_json's pretty formatter, with the indent capped at [`INDENT_LEVELS`].
+#[derive(Default)]
+struct Capped {
+    depth: usize,
+    has_value: bool,
+}
+
+impl Capped {
+    fn indent<W: ?Sized + std::io::Write>(&self, w: &mut W) -> std::io::Result<()> {
+        (0..self.depth.min(INDENT_LEVELS)).try_for_each(|_| w.write_all(b"  "))
+    }
+
+    fn open<W: ?Sized + std::io::Write>(&mut self, w: &mut W, c: &[u8]) -> std::io::Result<()> {
+        self.depth += 1;
+        self.has_value = false;
+        w.write_all(c)
+    }
+
+    fn close<W: ?Sized + std::io::Write>(&mut self, w: &mut W, c: &[u8]) -> std::io::Result<()> {
+        self.depth -= 1;
+        if self.has_value {
+            w.write_all(b"\n")?;
+            self.indent(w)?;
+        }
+        w.write_all(c)
+    }
+
+    fn item<W: ?Sized + std::io::Write>(&mut self, w: &mut W, first: bool) -> std::io::Result<()> {
+        w.write_all(if first { b"\n" } else { b",\n" })?;
+        self.indent(w)
+    }
+}
+
+impl serde_json::ser::Formatter for Capped {
+    fn begin_array<W: ?Sized + std::io::Write>(&mut self, w: &mut W) -> std::io::Result<()> {
+        self.open(w, b"[")
+    }
+    fn end_array<W: ?Sized + std::io::Write>(&mut self, w: &mut W) -> std::io::Result<()> {
+        self.close(w, b"]")
+    }
+    fn begin_array_value<W: ?Sized + std::io::Write>(
+        &mut self,
+        w: &mut W,
+        first: bool,
+    ) -> std::io::Result<()> {
+        self.item(w, first)
+    }
+    fn end_array_value<W: ?Sized + std::io::Write>(&mut self, _: &mut W) -> std::io::Result<()> {
+        self.has_value = true;
+        Ok(())
+    }
+    fn begin_object<W: ?Sized + std::io::Write>(&mut self, w: &mut W) -> std::io::Result<()> {
+        self.open(w, b"{")
+    }
+    fn end_object<W: ?Sized + std::io::Write>(&mut self, w: &mut W) -> std::io::Result<()> {
+        self.close(w, b"}")
+    }
+    fn begin_object_key<W: ?Sized + std::io::Write>(
+        &mut self,
+        w: &mut W,
+        first: bool,
+    ) -> std::io::Result<()> {
+        self.item(w, first)
+    }
+    fn begin_object_value<W: ?Sized + std::io::Write>(&mut self, w: &mut W) -> std::io::Result<()> {
+        w.write_all(b": ")
+    }
+    fn end_object_value<W: ?Sized + std::io::Write>(&mut self, _: &mut W) -> std::io::Result<()> {
+        self.has_value = true;
+        Ok(())
+    }
 }
 
 /// Serialises a scene as minified JSON (the copy a PNG carries: pretty-printed, a 1,000-deep

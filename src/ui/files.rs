@@ -341,9 +341,7 @@ fn origin_path() -> Option<PathBuf> {
 
 fn write_autosave(doc: &Document) {
     let Some(p) = autosave_path() else { return };
-    let Ok(text) = serde_json::to_string_pretty(doc.value()) else {
-        return;
-    };
+    let text = crate::scene::pretty(doc.value());
     let _ = std::fs::create_dir_all(p.parent().unwrap_or(&p));
     let _ = crate::export::atomic::write(&p, text.as_bytes());
     if let Some(o) = origin_path() {
