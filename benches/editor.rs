@@ -261,8 +261,12 @@ fn main() {
             && let Some(bound) = p.nodes[node].info.bound
         {
             let t = Instant::now();
-            let pruned =
-                zeno::compile::wgsl::pruned::prepare(p, layout, (node, 0.01 * bound.radius));
+            let pruned = zeno::compile::wgsl::pruned::prepare(
+                p,
+                layout,
+                (node, 0.01 * bound.radius),
+                &|| false,
+            );
             println!(
                 "  selected: {} blocks proven for its edits in {:.1} ms (on the grid thread)",
                 pruned.map_or("no".to_string(), |n| n.to_string()),

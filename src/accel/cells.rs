@@ -237,6 +237,8 @@ struct Reuse<'a> {
     grow: f64,
     /// Only proving (`prepare`): nothing changed, and nothing is used up.
     prepare: bool,
+    /// Where it says so, proving stops: every block not reached yet is kept as it is.
+    stop: Option<&'a (dyn Fn() -> bool + Sync)>,
     /// The edited blends of the spine, with their radii's change (`spine_radius_edits`),
     /// where the edit is theirs.
     blends: Vec<(u32, f64)>,
@@ -306,7 +308,7 @@ impl Reuse<'_> {
     /// the block keeps every edited object the parent holds, by less than `kept_slack`; or
     /// where each lies in a clean dropped child and moves by less than its margin.
     fn keeps(&self, (parent, d): (Option<&Key>, f64), key: &Key, m: &Margins) -> bool {
-        if d == 0.0 || d < m.slack {
+        if d == 0.0 || d < m.slack || self.stop.is_some_and(|stop| stop()) {
             return true;
         }
         if m.hot
@@ -500,6 +502,7 @@ pub fn rebuild(
         reach: HOT * shift,
         grow,
         prepare: false,
+        stop: None,
         reference: (!objects.is_empty() || !blends.is_empty()).then(|| reference(prog)),
         blends,
         objects,
@@ -521,7 +524,8 @@ pub fn rebuild(
 /// radius of the blend of the spine it is by up to `HOT` hundredths (`Hot`), as far as
 /// their slack does not cover that already: the blocks that hold the object are pruned
 /// again, with the same programs, and nothing is used up. The editor does it when a node is
-/// selected, so that its first edit finds the proofs there. The tree back where the node is
+/// selected, so that its first edit finds the proofs there; `stop` ends it early (an edit is
+/// waiting), the blocks not reached yet kept as they are. The tree back where the node is
 /// neither in an object of the spine (`edited_objects`) nor such a blend, or the cube
 /// differs (`None` where `grid` fails, which it does only for programs the grid lacks).
 pub fn prepare(
@@ -529,7 +533,7 @@ pub fn prepare(
     (bound, outside): (Bound, Option<(Program, Vec<u32>)>),
     fits: impl Fn(&Program) -> bool,
     (prev, tree): (&Previous, Node),
-    (node, step): (usize, f64),
+    ((node, step), stop): ((usize, f64), &(dyn Fn() -> bool + Sync)),
 ) -> Result<Cells, Option<Node>> {
     let (center, half) = cube(bound);
     let step_ok = step.is_finite() && step > 0.0;
@@ -578,6 +582,7 @@ pub fn prepare(
         reach,
         grow,
         prepare: true,
+        stop: Some(stop),
         reference: Some(reference(prog)),
         blends,
         objects,
@@ -1752,11 +1757,29 @@ mod tests {
             let c = match prepared {
                 false => c,
                 true => {
-                    let p = prepare(&a, (bound, None), |_| true, (&prev, c.tree), (sphere, 5e-4))
-                        .ok()
-                        .expect("prepared");
+                    let p = prepare(
+                        &a,
+                        (bound, None),
+                        |_| true,
+                        (&prev, c.tree),
+                        ((sphere, 5e-4), &|| false),
+                    )
+                    .ok()
+                    .expect("prepared");
                     assert!(p.programs.is_empty(), "the programs as they were");
                     assert!(p.blocks_pruned > 0, "nothing proven");
+                    // Stopped (an edit waits): it prunes nothing, and the grid stays exact.
+                    let q = prepare(
+                        &a,
+                        (bound, None),
+                        |_| true,
+                        (&prev, p.tree),
+                        ((sphere, 5e-4), &|| true),
+                    )
+                    .ok()
+                    .expect("stopped");
+                    assert_eq!(q.blocks_pruned, 0, "stopped at once");
+                    let p = Cells { tree: q.tree, ..p };
                     assert_eq!(previous(&p, &mut table).cell, prev.cell, "the same cells");
                     p
                 }
@@ -1793,7 +1816,7 @@ mod tests {
                     (bound, None),
                     |_| true,
                     (&prev, c.tree),
-                    (0, 1e-3),
+                    ((0, 1e-3), &|| false),
                 )
                 .ok()
                 .expect("prepared");

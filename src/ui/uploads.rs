@@ -18,6 +18,7 @@ use crate::compile::wgsl::{self, Code, pruned::Layout};
 use crate::gpu::SceneUpload;
 use crate::scene::Scene;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 
 /// The grid thread's work.
@@ -30,8 +31,9 @@ enum Job {
     /// A build sent after it drops it (the edit does not wait for it).
     Prepare(Box<Program>, usize, f64),
 }
-/// The grid thread's inbox and outbox.
-type Worker = (Sender<Job>, Receiver<Done>);
+/// The grid thread's inbox and outbox, and the number of the newest edit sent to it (a
+/// selection's proofs give way to it).
+type Worker = (Sender<Job>, Receiver<Done>, Arc<AtomicU64>);
 
 /// What the grid thread sends back.
 enum Done {
@@ -147,7 +149,7 @@ impl Uploads {
 
     /// Takes the awaited grid once the thread has built it: true when `current` changed.
     pub fn poll(&mut self) -> bool {
-        let Some((_, done)) = &self.worker else {
+        let Some((_, done, _)) = &self.worker else {
             return false;
         };
         let mut changed = false;
@@ -180,7 +182,7 @@ impl Uploads {
         let step = (self.prog.nodes.get(node))
             .and_then(|n| n.info.bound)
             .map(|b| 0.01 * b.radius);
-        let (Some(step), Some((tx, _))) = (step, &self.worker) else {
+        let (Some(step), Some((tx, ..))) = (step, &self.worker) else {
             return;
         };
         if current_is_grid(&self.current) || self.awaited.is_some() {
@@ -223,7 +225,11 @@ fn plan(
         return (current, quick, None);
     }
     let job = Job::Build(Box::new((edit, scene.clone(), prog.clone())));
-    if let Some(Ok(())) = worker(slot, gate).map(|tx| tx.send(job)) {
+    let sent = worker(slot, gate).map(|(tx, _, newest)| {
+        newest.store(edit, Ordering::Relaxed);
+        tx.send(job)
+    });
+    if let Some(Ok(())) = sent {
         let stopgap = match (patched, &quick) {
             (Some(p), _) => p,
             (None, Some(q)) => q.clone(),
@@ -245,17 +251,21 @@ fn plan(
 fn worker<'a>(
     slot: &'a mut Option<Worker>,
     gate: &Arc<std::sync::atomic::AtomicBool>,
-) -> Option<&'a Sender<Job>> {
+) -> Option<&'a Worker> {
     if slot.is_none() {
         let gate = gate.clone();
         let (jobs, inbox) = channel::<Job>();
         let (outbox, done) = channel();
+        let newest = Arc::new(AtomicU64::new(0));
+        let edits = newest.clone();
         std::thread::Builder::new()
             .name("zeno grid".into())
             .spawn(move || {
                 // The last grid built, with its program and layout: the next value edit
                 // rebuilds it.
                 let mut last: Option<(Program, Arc<SceneUpload>, Layout)> = None;
+                // The edit of the last grid built.
+                let mut built = 0;
                 while let Ok(job) = inbox.recv() {
                     // Only the newest edit matters, and the selection since.
                     let (mut build, mut prepare) = (None, None);
@@ -268,6 +278,7 @@ fn worker<'a>(
                     super::standin::wait_for(&gate);
                     if let Some(b) = build {
                         let (id, scene, prog) = *b;
+                        built = id;
                         let (up, layout) = match last.take() {
                             Some((p, up, l)) => {
                                 SceneUpload::pruned(&scene, &prog, Some((&up, &p, l)))
@@ -284,7 +295,10 @@ fn worker<'a>(
                         (prepare, last.as_mut())
                         && same_program(p, &prog)
                     {
-                        let blocks = wgsl::pruned::prepare(p, layout, (node, step));
+                        // An edit sent meanwhile stops it: the blocks not reached yet
+                        // stay as they are.
+                        let stop = || edits.load(Ordering::Relaxed) != built;
+                        let blocks = wgsl::pruned::prepare(p, layout, (node, step), &stop);
                         if outbox.send(Done::Proven(blocks)).is_err() {
                             return;
                         }
@@ -292,9 +306,9 @@ fn worker<'a>(
                 }
             })
             .ok()?;
-        *slot = Some((jobs, done));
+        *slot = Some((jobs, done, newest));
     }
-    slot.as_ref().map(|(tx, _)| tx)
+    slot.as_ref()
 }
 
 #[cfg(test)]

@@ -292,7 +292,12 @@ pub fn rebuild(prog: &Program, before_prog: &Program, before: (&[f32], Layout)) 
 /// the blocks pruned again, or `None` where nothing was proven (the tree as before; where the
 /// pruning found a program the grid lacks, the new tree, whose blocks of that program a
 /// rebuild prunes again, as it does any block whose program the grid lacks).
-pub fn prepare(prog: &Program, layout: &mut Layout, (node, step): (usize, f64)) -> Option<usize> {
+pub fn prepare(
+    prog: &Program,
+    layout: &mut Layout,
+    (node, step): (usize, f64),
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Option<usize> {
     let (bound, outside) = parts(prog)?;
     let tree = layout.tree.take()?;
     let c = cells::prepare(
@@ -300,7 +305,7 @@ pub fn prepare(prog: &Program, layout: &mut Layout, (node, step): (usize, f64)) 
         (bound, outside),
         looped::fits,
         (&layout.prev, tree),
-        (node, step),
+        ((node, step), stop),
     );
     match c {
         Ok(c) => {
