@@ -359,14 +359,26 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
 
 /// As `prune`, without copying the program out.
 pub fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> Shape {
+    at_centre(prog, center, |values| {
+        prune_valued(prog, values, radius, local)
+    })
+}
+
+/// `f` of every node's value at `center` and the point slots there, evaluated with this
+/// thread's working vectors.
+fn at_centre<R>(
+    prog: &Program,
+    center: DVec3,
+    f: impl FnOnce((&[f64], &dyn Fn(u32) -> DVec3)) -> R,
+) -> R {
     thread_local! {
         static SCRATCH: std::cell::Cell<(Vec<DVec3>, Vec<f64>)> = Default::default();
     }
     let mut ev = Evaluator::with_scratch(prog, SCRATCH.take());
     ev.eval(center);
-    let shape = prune_valued(prog, (ev.node_values(), &|k| ev.point(k)), radius, local);
+    let out = f((ev.node_values(), &|k| ev.point(k)));
     SCRATCH.set(ev.into_scratch());
-    shape
+    out
 }
 
 /// What an edit may move, for `prune_shape_robust`: per node of the program pruned, whether
@@ -401,19 +413,6 @@ pub fn prune_shape_robust(
     radius: f64,
     moves: &Moves<'_>,
 ) -> (Shape, Option<(f64, f64, f64)>) {
-    thread_local! {
-        static SCRATCH: std::cell::Cell<(Vec<DVec3>, Vec<f64>)> = Default::default();
-    }
-    let mut ev = Evaluator::with_scratch(prog, SCRATCH.take());
-    ev.eval(center);
-    let point = |k| ev.point(k);
-    let shape = prune_with(
-        prog,
-        (ev.node_values(), &point),
-        radius,
-        false,
-        (None, None),
-    );
     let Moves {
         moved,
         inside,
@@ -421,25 +420,26 @@ pub fn prune_shape_robust(
         s,
         grow,
     } = *moves;
-    let grown = |i: usize| if blends[i] { grow } else { 0.0 };
-    let rising = rise_reaches(prog, ev.node_values(), (moved, &grown));
-    // Either way, else lowered only (`up` 0).
-    let robust = |up: f64| {
-        let widen = |i: usize| match (moved[i], inside[i]) {
-            (_, true) => (s, s),
-            (true, _) => (s, if rising[i] { up } else { 0.0 }),
-            _ => (0.0, 0.0),
+    at_centre(prog, center, |values| {
+        let shape = prune_with(prog, values, radius, false, (None, None));
+        let grown = |i: usize| if blends[i] { grow } else { 0.0 };
+        let rising = rise_reaches(prog, values.0, (moved, &grown));
+        // Either way, else lowered only (`up` 0).
+        let robust = |up: f64| {
+            let widen = |i: usize| match (moved[i], inside[i]) {
+                (_, true) => (s, s),
+                (true, _) => (s, if rising[i] { up } else { 0.0 }),
+                _ => (0.0, 0.0),
+            };
+            let wide = prune_with(prog, values, radius, false, (Some(&widen), Some(&grown)));
+            (!wide.altered() && wide.origin == shape.origin).then_some((s, up, wide.slack))
         };
-        let values = (ev.node_values(), &point as &dyn Fn(u32) -> DVec3);
-        let wide = prune_with(prog, values, radius, false, (Some(&widen), Some(&grown)));
-        (!wide.altered() && wide.origin == shape.origin).then_some((s, up, wide.slack))
-    };
-    let proof = match shape.altered() {
-        true => None,
-        false => robust(s).or_else(|| robust(0.0)),
-    };
-    SCRATCH.set(ev.into_scratch());
-    (shape, proof)
+        let proof = match shape.altered() {
+            true => None,
+            false => robust(s).or_else(|| robust(0.0)),
+        };
+        (shape, proof)
+    })
 }
 
 /// Per node of `moved` (edited objects' roots and their ancestors, all nonexpansive unions

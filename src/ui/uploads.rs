@@ -25,11 +25,12 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 enum Job {
     /// A grid to build: the edit's number, its scene and program.
     Build(Box<(u64, Scene, Program)>),
-    /// The last grid's blocks proven for edits of node `usize` (the selection) of its
-    /// program by steps of `f64` (`wgsl::pruned::prepare`): the first edit is as quick as
-    /// the next ones. The grid in view stays; only the count comes back (`Done::Proven`).
-    /// A build sent after it drops it (the edit does not wait for it).
-    Prepare(Box<Program>, usize, f64),
+    /// The grid of edit number `u64` proven for edits of its node `usize` (the selection)
+    /// by steps of `f64` (`wgsl::pruned::prepare`), where it is the last grid built: the
+    /// first edit is as quick as the next ones. The grid in view stays; only the count
+    /// comes back (`Done::Proven`). A build sent after it drops it, and an edit sent while
+    /// it runs stops it (the edit does not wait for it).
+    Prepare(u64, usize, f64),
 }
 /// The grid thread's inbox and outbox, and the number of the newest edit sent to it (a
 /// selection's proofs give way to it).
@@ -186,7 +187,7 @@ impl Uploads {
             return;
         };
         if current_is_grid(&self.current) || self.awaited.is_some() {
-            let _ = tx.send(Job::Prepare(Box::new(self.prog.clone()), node, step));
+            let _ = tx.send(Job::Prepare(self.edits, node, step));
         }
     }
 
@@ -194,11 +195,6 @@ impl Uploads {
     pub fn building(&self) -> bool {
         self.awaited.is_some()
     }
-}
-
-/// Whether `a` and `b` are the same program (a selection's proofs are for the grid's).
-fn same_program(a: &Program, b: &Program) -> bool {
-    wgsl::pruned::same_topology(a, b) && (a.code.iter().zip(&b.code)).all(|(x, y)| x.op == y.op)
 }
 
 /// Whether `up` is a grid built in full, which value edits can patch.
@@ -291,9 +287,9 @@ fn worker<'a>(
                             return;
                         }
                     }
-                    if let (Some(Job::Prepare(prog, node, step)), Some((p, _, layout))) =
+                    if let (Some(Job::Prepare(edit, node, step)), Some((p, _, layout))) =
                         (prepare, last.as_mut())
-                        && same_program(p, &prog)
+                        && edit == built
                     {
                         // An edit sent meanwhile stops it: the blocks not reached yet
                         // stay as they are.
