@@ -14,6 +14,7 @@ use crate::compile::{Bound, Op, Program};
 use crate::scene::{BlendMode, BlendOp};
 use glam::DVec3;
 use rayon::prelude::*;
+use crate::util::WordMap;
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -219,7 +220,7 @@ pub struct Previous {
     pub upper: Vec<f64>,
     pub slack: Vec<f64>,
     /// The id of each program the caller still holds, by key.
-    pub ids: HashMap<Key, u32>,
+    pub ids: WordMap<Key, u32>,
 }
 
 /// A rebuild's view of the grid before it: cells and programs to keep, which scene nodes
@@ -228,7 +229,7 @@ pub struct Previous {
 struct Reuse<'a> {
     far: &'a [f64],
     upper: &'a [f64],
-    ids: &'a HashMap<Key, u32>,
+    ids: &'a WordMap<Key, u32>,
     changed: &'a [bool],
     shift: f64,
     /// How far a block pruned again is proven for further edits of the objects (`Hot`), in
@@ -763,7 +764,7 @@ fn grid(
     let mut slack = vec![0.0; n];
     let mut programs = Vec::new();
     let mut keys: Vec<Key> = Vec::new();
-    let mut index: HashMap<Key, u32> = HashMap::new();
+    let mut index: WordMap<Key, u32> = WordMap::default();
     let (mut blocks_pruned, mut blocks_kept) = (0, 0);
     for part in parts {
         blocks_pruned += part.pruned;
@@ -835,7 +836,7 @@ struct Part {
     /// Program cells: (cell, `Cells::upper`, `Cells::slack`).
     upper: Vec<(u32, f64, f64)>,
     programs: Vec<(Vec<u32>, Program, Vec<u32>)>,
-    index: HashMap<Vec<u32>, u32>,
+    index: WordMap<Vec<u32>, u32>,
     pruned: usize,
     kept_blocks: usize,
 }
@@ -1076,6 +1077,11 @@ impl Geometry {
         let d = if r.prepare { 0.0 } else { bound };
         let (_, ball) = self.block(at, size);
         let keeps = |key: &Key, m: &Margins| r.keeps((up.key.as_ref(), bound), key, m);
+        // A leaf is kept only with its program in the grid (one lookup of its key).
+        let slot = match &old {
+            Node::Leaf { key, .. } => r.ids.get(key).copied(),
+            _ => None,
+        };
         match old {
             Node::Far { v } if far_from(shrink(v, d), ball) => {
                 for (_, i) in self.cells(at, size) {
@@ -1083,8 +1089,8 @@ impl Geometry {
                 }
                 Ok(Node::Far { v: shrink(v, d) })
             }
-            Node::Leaf { key, m } if r.ids.contains_key(&key) && keeps(&key, &m) => {
-                let (id, chain) = (r.ids[&key], up.slack.min(m.slack - d));
+            Node::Leaf { key, m } if slot.is_some() && keeps(&key, &m) => {
+                let (id, chain) = (slot.unwrap_or_default(), up.slack.min(m.slack - d));
                 for (_, i) in self.cells(at, size) {
                     part.kept.push((i, id));
                     part.upper.push((i, r.upper[i as usize] + d, chain));
@@ -1330,7 +1336,7 @@ pub fn patch(
         pruned: again.len(),
         ms: 0.0,
     };
-    let mut index: HashMap<Key, u32> = HashMap::new();
+    let mut index: WordMap<Key, u32> = WordMap::default();
     for part in parts {
         let ids: Vec<u32> = part
             .programs
@@ -1547,7 +1553,7 @@ mod tests {
             far: c.far.clone(),
             upper: c.upper.clone(),
             slack: c.slack.clone(),
-            ids: HashMap::new(),
+            ids: WordMap::default(),
         };
         let g = Geometry::of(c.center, c.half);
         let half_diag = 0.5 * g.cell_side * 3f64.sqrt();

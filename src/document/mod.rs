@@ -6,10 +6,13 @@
 //! so [`Document::paths`] (also preorder) maps a `NodeId` (from a viewport pick) to a path.
 
 mod combine;
+mod history;
 mod placement;
 
 pub use combine::{COMBINE, carrier};
 pub use placement::{Placement, euler_of};
+
+use history::{Snapshot, Stored};
 
 use crate::scene::{self, LoadError, NodeId, Scene};
 use serde_json::{Map, Value, json};
@@ -207,40 +210,6 @@ fn find_path(ids: &Ids, v: &Value, id: u64, path: &mut NodePath) -> bool {
     false
 }
 
-/// One state of the history: the document and its node identities.
-#[derive(Clone, Debug)]
-struct Snapshot {
-    value: Value,
-    ids: Ids,
-}
-
-/// A state of the history as the undo and redo stacks keep it: the document as compact
-/// JSON (the city's 2,767 nodes take 0.24 MB so, and 2.9 MB as a `Value`: 500 undo steps
-/// held 1.45 GB), and its node identities.
-struct Stored {
-    json: Box<str>,
-    ids: Ids,
-}
-
-impl Stored {
-    fn of(s: Snapshot) -> Stored {
-        Stored {
-            json: serde_json::to_string(&s.value)
-                .expect("a JSON value serialises")
-                .into(),
-            ids: s.ids,
-        }
-    }
-
-    /// The state back (numbers round-trip exactly: `float_roundtrip`).
-    fn snapshot(self) -> Snapshot {
-        Snapshot {
-            value: crate::scene::json_value(&self.json).expect("the history's own JSON parses"),
-            ids: self.ids,
-        }
-    }
-}
-
 pub struct Document {
     value: Value,
     ids: Ids,
@@ -272,9 +241,6 @@ fn next_revision() -> u64 {
     static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
     NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
-
-/// Most undo steps kept.
-const UNDO_LIMIT: usize = 500;
 
 impl Document {
     pub fn new(scene: Scene) -> Document {
@@ -466,143 +432,6 @@ impl Document {
         self.node(path).map_or(0, subtree_len)
     }
 
-    pub fn can_undo(&self) -> bool {
-        !self.undo.is_empty()
-    }
-
-    /// Steps that undo can take back.
-    pub fn history_len(&self) -> usize {
-        self.undo.len()
-    }
-
-    pub fn can_redo(&self) -> bool {
-        !self.redo.is_empty()
-    }
-
-    /// Applies `f` to a copy of the whole document; keeps it and re-parses. Returns false
-    /// when `f` declined (returned false). See [`Document::edit_tree`].
-    pub fn edit(&mut self, key: Option<&str>, f: impl FnOnce(&mut Value) -> bool) -> bool {
-        self.edit_tree(key, |v, _| f(v))
-    }
-
-    /// Applies `f` to a copy of the document and its node identities (so structural edits say
-    /// where each node went). A result that parses becomes one undo step, or merges into the
-    /// last one when `key` repeats the previous continuous edit (a drag); one that does not is
-    /// shown as a draft with the parser's message and never enters the history: undo discards
-    /// it, and the viewport keeps the last valid scene.
-    pub fn edit_tree(
-        &mut self,
-        key: Option<&str>,
-        f: impl FnOnce(&mut Value, &mut Ids) -> bool,
-    ) -> bool {
-        let mut next = self.value.clone();
-        let mut ids = self.ids.clone();
-        if !f(&mut next, &mut ids) {
-            return false;
-        }
-        if let Some(root) = next.get("root") {
-            ids.conform(root);
-        }
-        self.value = next;
-        self.ids = ids;
-        self.redo.clear();
-        self.dirty = true;
-        if self.reparse() {
-            let merge = key.is_some() && key.map(String::from) == self.last_key;
-            let now = self.snapshot();
-            let before = std::mem::replace(&mut self.committed, now);
-            if !merge {
-                self.undo.push(Stored::of(before));
-                if self.undo.len() > UNDO_LIMIT {
-                    self.undo.remove(0);
-                }
-            }
-            self.last_key = key.map(String::from);
-        }
-        true
-    }
-
-    fn snapshot(&self) -> Snapshot {
-        Snapshot {
-            value: self.value.clone(),
-            ids: self.ids.clone(),
-        }
-    }
-
-    /// Whether an invalid edit is being shown (the history holds the state before it).
-    pub fn is_draft(&self) -> bool {
-        self.problem.is_some()
-    }
-
-    /// Ends a continuous edit, so the next one starts a new undo step.
-    pub fn end_continuous(&mut self) {
-        self.last_key = None;
-    }
-
-    /// Cancels the continuous edit under way (a drag, Esc): back to the state before its
-    /// first step, which leaves the history (no redo). Returns false when none is under way.
-    pub fn revert_continuous(&mut self) -> bool {
-        let under_way = self.last_key.take().is_some();
-        let draft = self.is_draft();
-        if draft {
-            self.restore(self.committed.clone());
-        }
-        if !under_way {
-            return draft;
-        }
-        match self.undo.pop() {
-            Some(s) => {
-                let s = s.snapshot();
-                self.committed = s.clone();
-                self.restore(s);
-                true
-            }
-            None => false,
-        }
-    }
-
-    /// Back to the state before the last committed edit; an invalid draft is discarded first,
-    /// as the one step it is.
-    pub fn undo(&mut self) -> bool {
-        if self.is_draft() {
-            self.restore(self.committed.clone());
-            return true;
-        }
-        match self.undo.pop() {
-            Some(s) => {
-                let s = s.snapshot();
-                let now = std::mem::replace(&mut self.committed, s.clone());
-                self.redo.push(Stored::of(now));
-                self.restore(s);
-                true
-            }
-            None => false,
-        }
-    }
-
-    pub fn redo(&mut self) -> bool {
-        match self.redo.pop() {
-            Some(s) => {
-                let s = s.snapshot();
-                let now = std::mem::replace(&mut self.committed, s.clone());
-                if !self.is_draft() {
-                    self.undo.push(Stored::of(now));
-                }
-                self.restore(s);
-                true
-            }
-            None => false,
-        }
-    }
-
-    fn restore(&mut self, s: Snapshot) {
-        self.value = s.value;
-        self.ids = s.ids;
-        self.last_key = None;
-        self.dirty = self.value != self.clean;
-        self.reparse();
-    }
-
     /// Re-validates the document; true when it parses (and the scene is updated).
     fn reparse(&mut self) -> bool {
         let name = self
@@ -676,10 +505,16 @@ impl Document {
         value: Option<Value>,
         key: Option<&str>,
     ) -> bool {
-        self.edit(key, |doc| {
-            let Some(Value::Object(m)) = Self::node_mut(doc, path) else {
-                return false;
-            };
+        if field == "child" || field == "children" {
+            return self.edit(key, |doc| {
+                let Some(Value::Object(m)) = Self::node_mut(doc, path) else {
+                    return false;
+                };
+                put(m, field, value);
+                true
+            });
+        }
+        self.edit_fields(Some(path), key, |m| {
             put(m, field, value);
             true
         })
@@ -687,10 +522,16 @@ impl Document {
 
     /// Sets a top-level section (`camera`, `render`, `lights`, `background`).
     pub fn set_section(&mut self, section: &str, value: Option<Value>, key: Option<&str>) -> bool {
-        self.edit(key, |doc| {
-            let Some(m) = doc.as_object_mut() else {
-                return false;
-            };
+        if section == "root" {
+            return self.edit(key, |doc| {
+                let Some(m) = doc.as_object_mut() else {
+                    return false;
+                };
+                put(m, section, value);
+                true
+            });
+        }
+        self.edit_fields(None, key, |m| {
             put(m, section, value);
             true
         })

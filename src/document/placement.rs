@@ -137,6 +137,13 @@ impl Document {
     /// places it; `key` merges a drag's edits into one undo step (the insertion included).
     pub fn set_placement(&mut self, path: &[Step], p: Placement, key: Option<&str>) -> bool {
         let at = self.placing_transform(path);
+        if let Some(t) = &at {
+            // Only the transform's own fields change (every step of a drag but the first).
+            return self.edit_fields(Some(t), key, |m| {
+                p.write(m);
+                true
+            });
+        }
         let path = path.to_vec();
         self.edit_tree(key, |doc, all| {
             let target = match &at {

@@ -281,9 +281,11 @@ impl Switches {
 
 pub fn switches(prog: &Program) -> Switches {
     let all: Vec<NodeTexts> = (0..prog.code.len()).map(|i| texts(prog, i)).collect();
-    Switches::of_texts(&all)
-        .with_ids(prog)
-        .expect("a program's own switches have every case it uses")
+    let mut sw = Switches::of_texts(&all);
+    sw.ids = (all.iter().map(|t| sw.ids_of(t)))
+        .collect::<Option<_>>()
+        .expect("a program's own switches have every case it uses");
+    sw
 }
 
 /// The switches of a catalogue of ops (leaf or not), without node ids (see

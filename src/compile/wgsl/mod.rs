@@ -197,7 +197,7 @@ pub fn generate_for(
     let (functions, needs, param_len, uniform_params) = if let (Code::Pruned, Some(g)) =
         (code, grid)
     {
-        let l = pruned::functions(prog, &g.layout);
+        let l = pruned::functions(prog, g);
         let len = g.params.len();
         (l.functions, l.needs, len, len <= UNIFORM_PARAMS_MAX)
     } else if code == Code::Looped {

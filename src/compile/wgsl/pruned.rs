@@ -15,7 +15,7 @@ use super::looped::{self, Looped};
 use crate::accel::cells::{self, Cells, FAR, KEPT, Key, Node, Previous};
 use crate::accel::prune::cost;
 use crate::compile::{Bound, Program};
-use std::collections::HashMap;
+use crate::util::WordMap;
 
 /// Words of the grid header.
 const GRID_HEADER: usize = 12;
@@ -30,6 +30,9 @@ pub struct Grid {
     pub layout: Layout,
     /// What a value edit's quick patch of this grid reads (`patch`).
     pub snapshot: std::sync::Arc<Snapshot>,
+    /// The case numbering its blocks were written with, which its shader's switches are
+    /// written from (made once per grid: the texts of every node's WGSL).
+    pub switches: looped::Switches,
 }
 
 /// What [`patch`] reads of a grid: its cells (program ids being slots), each slot's key,
@@ -179,7 +182,7 @@ impl Layout {
                 far: p.far.clone(),
                 upper: p.upper.clone(),
                 slack: p.slack.clone(),
-                ids: HashMap::new(),
+                ids: WordMap::default(),
             },
             keys: self.slots.iter().map(|s| s.key.clone()).collect(),
             frames: self.frames(),
@@ -240,7 +243,7 @@ pub fn grid_for(prog: &Program, code: super::Code) -> Option<Grid> {
 pub fn grid_of(prog: &Program) -> Option<Grid> {
     let (bound, outside) = parts(prog)?;
     let c = cells::build(prog, bound, outside, looped::fits)?;
-    write(prog, c, None)
+    write((prog, looped::switches(prog)), c, None)
 }
 
 /// A program with each node's index in the scene's program.
@@ -264,7 +267,8 @@ fn parts(prog: &Program) -> Option<(Bound, Option<Sub>)> {
 pub fn rebuild(prog: &Program, before_prog: &Program, before: (&[f32], Layout)) -> Option<Grid> {
     let (params, mut layout) = before;
     let changed = changed_nodes(before_prog, prog)?;
-    if looped::switches(prog).fingerprint() != layout.switches {
+    let sw = looped::switches(prog);
+    if sw.fingerprint() != layout.switches {
         return None;
     }
     // Programs read the scene's parameters from its table, but for soft objects, which hold
@@ -283,7 +287,7 @@ pub fn rebuild(prog: &Program, before_prog: &Program, before: (&[f32], Layout)) 
         (&layout.prev, tree),
         &changed,
     )?;
-    write(prog, c, Some((params, layout)))
+    write((prog, sw), c, Some((params, layout)))
 }
 
 /// Proves `layout`'s blocks (the grid of `prog`, unchanged) for edits of the object that
@@ -377,14 +381,17 @@ fn put_cell(out: &mut [f32], i: usize, entry: Result<usize, f64>) {
 
 /// Writes the buffer of `cells`: afresh, or (`before`) into the previous buffer, each new
 /// program in the smallest block no cell uses any more that holds it, or appended.
-fn write(prog: &Program, cells: Cells, before: Option<(&[f32], Layout)>) -> Option<Grid> {
-    let sw = looped::switches(prog);
+fn write(
+    (prog, sw): (&Program, looped::Switches),
+    cells: Cells,
+    before: Option<(&[f32], Layout)>,
+) -> Option<Grid> {
     let n = cells.cell.len();
     let table = GRID_HEADER + 2 * n;
     let (offsets, scene) = scene_table(prog);
     let (mut out, mut slots, mut ids) = match before {
         Some((params, layout)) => (params.to_vec(), layout.slots, layout.prev.ids),
-        None => (vec![0.0; table + scene.len()], Vec::new(), HashMap::new()),
+        None => (vec![0.0; table + scene.len()], Vec::new(), WordMap::default()),
     };
     out[table..table + scene.len()].copy_from_slice(&scene);
     let mut live = vec![false; slots.len()];
@@ -503,13 +510,14 @@ fn write(prog: &Program, cells: Cells, before: Option<(&[f32], Layout)>) -> Opti
         params: out,
         layout,
         snapshot,
+        switches: sw,
     })
 }
 
-/// The scene functions: locate the cell, interpret its program.
-pub fn functions(prog: &Program, layout: &Layout) -> Looped {
-    let frames = layout.frames();
-    let mut l = looped::interpreter(prog, &looped::switches(prog), frames);
+/// The scene functions of `grid`: locate the cell, interpret its program.
+pub fn functions(prog: &Program, grid: &Grid) -> Looped {
+    let frames = grid.layout.frames();
+    let mut l = looped::interpreter(prog, &grid.switches, frames);
     l.functions.push_str(&format!(
         "// The program for p: its cell's (x), or outside the cube the unbounded part's, or none
 // (x < 0), with a bound that stands for the rest (y): +inf in a cell with a program, the
