@@ -23,8 +23,9 @@ use zeno::gpu::{GpuContext, PresentMode, Renderer, SceneUpload, Warmer};
 const BUDGET: Duration = Duration::from_millis(25);
 
 /// The last grid of pruned code, with its program and layout: a value edit rebuilds it, as
-/// the editor's grid thread does.
-type LastGrid = Option<(zeno::compile::Program, SceneUpload, Layout)>;
+/// the editor's grid thread does, into the buffer of the grid before (which the window has
+/// let go of by then).
+type LastGrid = Option<(zeno::compile::Program, SceneUpload, Layout, Vec<f32>)>;
 
 /// Applies the document's current scene and runs frames until the 1/8 level is complete:
 /// (ms until the upload is applied, ms to the first presented frame, ms to the complete
@@ -35,7 +36,7 @@ fn refresh(r: &mut Renderer, doc: &Document, start: Instant, last: &mut LastGrid
     // A value edit of a grid shows its patch first (`SceneUpload::patched`), as the editor
     // does while its grid thread rebuilds the grid.
     let mut quick = None;
-    if let Some((p, up, _)) = last.as_ref()
+    if let Some((p, up, ..)) = last.as_ref()
         && let Some(q) = SceneUpload::patched(scene, &prog, (up, p))
     {
         let report = r.set_scene(&q);
@@ -51,9 +52,16 @@ fn refresh(r: &mut Renderer, doc: &Document, start: Instant, last: &mut LastGrid
         quick = Some((applied, first));
     }
     let up = if Code::for_program(&prog) == Code::Pruned {
-        let (up, layout) = match last.take() {
-            Some((p, up, l)) => SceneUpload::pruned(scene, &prog, Some((&up, &p, l))),
-            None => SceneUpload::pruned(scene, &prog, None),
+        let (up, layout, spare) = match last.take() {
+            Some((p, up, l, spare)) => {
+                let (new, l) = SceneUpload::pruned(scene, &prog, Some((&up, &p, l, spare)));
+                (new, l, up.params)
+            }
+            None => {
+                let (new, l) = SceneUpload::pruned(scene, &prog, None);
+                let spare = new.spare();
+                (new, l, spare)
+            }
         };
         if let (Some(c), Some(ms)) = (&up.cells, up.prune_ms) {
             println!(
@@ -65,7 +73,7 @@ fn refresh(r: &mut Renderer, doc: &Document, start: Instant, last: &mut LastGrid
         }
         let report = r.set_scene(&up);
         if let Some(l) = layout {
-            *last = Some((prog, up, l));
+            *last = Some((prog, up, l, spare));
         }
         report
     } else {
@@ -255,7 +263,7 @@ fn main() {
     for (what, target) in targets {
         // Selecting the node first, as the editor's user does: the grid thread proves the
         // grid for its edits meanwhile (`wgsl::pruned::prepare`, `Uploads::selected`).
-        if let Some((p, _, layout)) = last.as_mut()
+        if let Some((p, _, layout, _)) = last.as_mut()
             && let Some(i) = doc.index_of(&target.0)
             && let Some(node) = p.nodes.iter().position(|n| n.id.0 == i as u64)
             && let Some(bound) = p.nodes[node].info.bound

@@ -775,7 +775,7 @@ fn value_edits_rebuild_the_grid_exact_for_the_edited_scene() {
     for (what, moved, k) in edits {
         let scene = blend_chain(moved, k);
         let next = compile(&scene.root, 100.0);
-        let (u, l) = SceneUpload::pruned(&scene, &next, Some((&up, &prog, layout)));
+        let (u, l) = SceneUpload::pruned(&scene, &next, Some((&up, &prog, layout, Vec::new())));
         let l = l.expect("a grid");
         let fresh = pruned::grid_of(&next).expect("a grid");
         let stats = u.cells.clone().expect("grid stats");

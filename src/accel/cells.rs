@@ -12,9 +12,9 @@
 use super::prune::{Moves, Pruned, Shape, prune, prune_shape, prune_shape_robust};
 use crate::compile::{Bound, Op, Program};
 use crate::scene::{BlendMode, BlendOp};
+use crate::util::WordMap;
 use glam::DVec3;
 use rayon::prelude::*;
-use crate::util::WordMap;
 use std::collections::HashMap;
 use std::sync::Arc;
 

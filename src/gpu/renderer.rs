@@ -204,15 +204,17 @@ impl SceneUpload {
     /// Pruned code: the upload of `prog`'s grid, rebuilt from the grid of the upload
     /// `before` (of `before.1`, the program before a value edit, with its layout) where
     /// that is possible (`wgsl::pruned::rebuild`), else built afresh; and the new grid's
-    /// layout, for the next rebuild. Falls back to `Code::unpruned`'s code without a grid.
+    /// layout, for the next rebuild. `before.3` is a buffer no upload uses any more (or an
+    /// empty one), which a rebuild writes into. Falls back to `Code::unpruned`'s code
+    /// without a grid.
     pub fn pruned(
         scene: &Scene,
         prog: &Program,
-        before: Option<(&SceneUpload, &Program, wgsl::pruned::Layout)>,
+        before: Option<(&SceneUpload, &Program, wgsl::pruned::Layout, Vec<f32>)>,
     ) -> (SceneUpload, Option<wgsl::pruned::Layout>) {
-        let rebuilt = before.and_then(|(up, p, layout)| {
+        let rebuilt = before.and_then(|(up, p, layout, spare)| {
             (up.shader_code == wgsl::Code::Pruned)
-                .then(|| wgsl::pruned::rebuild(prog, p, (&up.params, layout)))
+                .then(|| wgsl::pruned::rebuild(prog, p, (&up.params, layout), spare))
                 .flatten()
         });
         match rebuilt.or_else(|| wgsl::pruned::grid_of(prog)) {
@@ -225,6 +227,17 @@ impl SceneUpload {
                 (SceneUpload::unpruned(scene, prog, code), None)
             }
         }
+    }
+
+    /// A buffer for the next rebuild of this grid to write into (`pruned`), its pages in
+    /// memory already (written once): a fresh one faults them in, on the molecule 9 ms of
+    /// its first edit. An eighth larger, for the programs rebuilds append.
+    pub fn spare(&self) -> Vec<f32> {
+        let n = self.params.len() + self.params.len() / 8;
+        // Written, not `vec![0.0; n]`: zeroed memory comes as pages not yet faulted in.
+        let mut v = Vec::with_capacity(n);
+        v.resize(n, 0.0);
+        v
     }
 
     fn of_grid(
@@ -950,8 +963,21 @@ impl Renderer {
         let uniform_max = (wgsl::UNIFORM_PARAMS_MAX * 4) as u64;
         let too_large = up.shader.uniform_params && self.params.size() > uniform_max;
         if needed > self.params.size() || too_large {
+            // A storage buffer gets an eighth more room: a grid's rebuilds append their new
+            // programs, and a new 30 MB buffer (the molecule's) cost its first edit's frame
+            // 8 ms more.
+            let limits = self.device.limits();
+            let most = limits
+                .max_storage_buffer_binding_size
+                .min(limits.max_buffer_size);
+            let size = match up.shader.uniform_params {
+                true => needed,
+                false => ((needed + needed / 8).div_ceil(16) * 16)
+                    .min(most)
+                    .max(needed),
+            };
             let usage = wgpu::BufferUsages::UNIFORM;
-            self.params = storage(&self.device, "zeno params", needed, usage);
+            self.params = storage(&self.device, "zeno params", size, usage);
             self.bind_group = None;
         }
         if !params_bytes.is_empty() {

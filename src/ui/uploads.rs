@@ -262,6 +262,11 @@ fn worker<'a>(
                 let mut last: Option<(Program, Arc<SceneUpload>, Layout)> = None;
                 // The edit of the last grid built.
                 let mut built = 0;
+                // Grids built before the last: a rebuild writes into the buffer of one the
+                // window has let go of, or into `spare`, made ready after a grid is built
+                // afresh (so the first edit's buffer is in memory too).
+                let mut sent: Vec<Arc<SceneUpload>> = Vec::new();
+                let mut spare: Vec<f32> = Vec::new();
                 while let Ok(job) = inbox.recv() {
                     // Only the newest edit matters, and the selection since.
                     let (mut build, mut prepare) = (None, None);
@@ -275,16 +280,26 @@ fn worker<'a>(
                     if let Some(b) = build {
                         let (id, scene, prog) = *b;
                         built = id;
-                        let (up, layout) = match last.take() {
+                        let (fresh, (up, layout)) = match last.take() {
                             Some((p, up, l)) => {
-                                SceneUpload::pruned(&scene, &prog, Some((&up, &p, l)))
+                                if spare.capacity() < up.params.len() {
+                                    spare = reclaim(&mut sent);
+                                }
+                                let into = std::mem::take(&mut spare);
+                                let r =
+                                    SceneUpload::pruned(&scene, &prog, Some((&up, &p, l, into)));
+                                sent.push(up);
+                                (false, r)
                             }
-                            None => SceneUpload::pruned(&scene, &prog, None),
+                            None => (true, SceneUpload::pruned(&scene, &prog, None)),
                         };
                         let up = Arc::new(up);
                         last = layout.map(|l| (prog, up.clone(), l));
                         if outbox.send(Done::Grid(id, up)).is_err() {
                             return;
+                        }
+                        if let (true, Some((_, up, _))) = (fresh, &last) {
+                            spare = up.spare();
                         }
                     }
                     if let (Some(Job::Prepare(edit, node, step)), Some((p, _, layout))) =
@@ -305,6 +320,22 @@ fn worker<'a>(
         *slot = Some((jobs, done, newest));
     }
     slot.as_ref()
+}
+
+/// The buffer of a grid in `sent` that nothing else holds any more (its pages are in
+/// memory already), or an empty one; keeps the two newest of the others.
+fn reclaim(sent: &mut Vec<Arc<SceneUpload>>) -> Vec<f32> {
+    let mut spare = Vec::new();
+    for up in std::mem::take(sent) {
+        match Arc::try_unwrap(up) {
+            Ok(up) if spare.is_empty() => spare = up.params,
+            Ok(_) => {}
+            Err(up) => sent.push(up),
+        }
+    }
+    let extra = sent.len().saturating_sub(2);
+    sent.drain(..extra);
+    spare
 }
 
 #[cfg(test)]
@@ -368,6 +399,32 @@ mod tests {
         let scene = crate::scene::from_json_str(&doc, "chain").expect("scene");
         let prog = compile(&scene.root, scene.render.max_distance());
         (scene, prog)
+    }
+
+    /// A rebuild writes into the buffer of a grid only the grid thread still holds; the
+    /// grids the window shows stay, the two newest kept for later.
+    #[test]
+    fn a_grid_the_window_let_go_of_gives_its_buffer_to_the_next_rebuild() {
+        let (scene, prog) = spheres(12, 0.2);
+        let grid = |words: usize| {
+            let mut up = SceneUpload::new(&scene, &prog);
+            up.params = vec![1.0; words];
+            Arc::new(up)
+        };
+        let (shown, held) = (grid(3), grid(5));
+        let window = held.clone();
+        let mut sent = vec![grid(7), shown.clone(), held];
+        drop(shown);
+        // The oldest one nobody else holds gives its buffer; the next, let go of too, is
+        // dropped rather than kept.
+        let spare = reclaim(&mut sent);
+        assert_eq!(spare.len(), 7);
+        assert_eq!(sent.len(), 1, "only the grid the window holds stays");
+        assert!(Arc::ptr_eq(&sent[0], &window));
+        assert!(reclaim(&mut sent).is_empty(), "nothing let go of");
+        drop(window);
+        assert_eq!(reclaim(&mut sent).len(), 5);
+        assert!(sent.is_empty());
     }
 
     /// A sphere of a smooth-union chain edited by a hair shows the patched grid at once

@@ -263,8 +263,15 @@ fn parts(prog: &Program) -> Option<(Bound, Option<Sub>)> {
 /// from `before`'s (`cells::rebuild`: only blocks whose program changed are pruned again)
 /// and its buffer, `before`'s parameters patched. `None` where the edit changed the
 /// topology, the case numbering or the cube, or the buffer would outgrow its limit: build
-/// afresh then.
-pub fn rebuild(prog: &Program, before_prog: &Program, before: (&[f32], Layout)) -> Option<Grid> {
+/// afresh then. The new buffer is written into `spare` (a buffer no longer used, or an
+/// empty one): a fresh allocation of the molecule's 30 MB faults its pages in, 9 ms more
+/// than the copy into pages already there (1.4 ms).
+pub fn rebuild(
+    prog: &Program,
+    before_prog: &Program,
+    before: (&[f32], Layout),
+    spare: Vec<f32>,
+) -> Option<Grid> {
     let (params, mut layout) = before;
     let changed = changed_nodes(before_prog, prog)?;
     let sw = looped::switches(prog);
@@ -287,7 +294,7 @@ pub fn rebuild(prog: &Program, before_prog: &Program, before: (&[f32], Layout)) 
         (&layout.prev, tree),
         &changed,
     )?;
-    write((prog, sw), c, Some((params, layout)))
+    write((prog, sw), c, Some((params, layout, spare)))
 }
 
 /// Proves `layout`'s blocks (the grid of `prog`, unchanged) for edits of the object that
@@ -379,19 +386,28 @@ fn put_cell(out: &mut [f32], i: usize, entry: Result<usize, f64>) {
     out[GRID_HEADER + 2 * i..GRID_HEADER + 2 * i + 2].copy_from_slice(&words);
 }
 
-/// Writes the buffer of `cells`: afresh, or (`before`) into the previous buffer, each new
-/// program in the smallest block no cell uses any more that holds it, or appended.
+/// Writes the buffer of `cells`: afresh, or (`before`) into a copy of the previous buffer
+/// (made in the spare buffer given), each new program in the smallest block no cell uses
+/// any more that holds it, or appended.
 fn write(
     (prog, sw): (&Program, looped::Switches),
     cells: Cells,
-    before: Option<(&[f32], Layout)>,
+    before: Option<(&[f32], Layout, Vec<f32>)>,
 ) -> Option<Grid> {
     let n = cells.cell.len();
     let table = GRID_HEADER + 2 * n;
     let (offsets, scene) = scene_table(prog);
     let (mut out, mut slots, mut ids) = match before {
-        Some((params, layout)) => (params.to_vec(), layout.slots, layout.prev.ids),
-        None => (vec![0.0; table + scene.len()], Vec::new(), WordMap::default()),
+        Some((params, layout, mut out)) => {
+            out.clear();
+            out.extend_from_slice(params);
+            (out, layout.slots, layout.prev.ids)
+        }
+        None => (
+            vec![0.0; table + scene.len()],
+            Vec::new(),
+            WordMap::default(),
+        ),
     };
     out[table..table + scene.len()].copy_from_slice(&scene);
     let mut live = vec![false; slots.len()];
