@@ -837,6 +837,7 @@ impl eframe::App for App {
         self.poll_native();
         self.background_file_work();
         self.watch_file(&ctx);
+        self.uploads.wake_with(&ctx);
         self.sync_upload();
         panels::menu_bar(self, ui);
         panels::status_bar(self, ui);
@@ -862,11 +863,14 @@ impl eframe::App for App {
         // Refine while the progressive sequence runs; once it has converged, frames come
         // only from input (and the file watcher, the export's progress, a pending autosave).
         let s = self.preview_status();
-        if !s.progress.finished() || s.compiling {
+        // While the last grid is held for a rebuild, the grid thread wakes the window.
+        let held = self.uploads.holds();
+        if (!s.progress.finished() || s.compiling) && !held {
             ctx.request_repaint();
         }
         if self.uploads.building() {
-            ctx.request_repaint_after(Duration::from_millis(30));
+            let poll = if held { 100 } else { 30 };
+            ctx.request_repaint_after(Duration::from_millis(poll));
         }
         if self.export.is_some() || self.native.is_some() {
             ctx.request_repaint_after(Duration::from_millis(100));
@@ -1041,6 +1045,7 @@ impl App {
                 .map(|p| [(p.x - rect.min.x) * ppp, (p.y - rect.min.y) * ppp]),
             budget: Duration::from_millis(25),
             idle: self.last_input.elapsed() > Duration::from_millis(500),
+            hold: self.uploads.holds(),
             status: self.status.clone(),
             changed_at: self.changed_at,
         };

@@ -36,6 +36,14 @@ enum Job {
 /// selection's proofs give way to it).
 type Worker = (Sender<Job>, Receiver<Done>, Arc<AtomicU64>);
 
+/// The window to wake when a grid is done (set once the window has drawn a frame): while
+/// its last grid stays in view for a value edit it draws nothing, so the grid thread has the
+/// cores to itself, and its next frame comes as the grid does.
+type Wake = Arc<std::sync::OnceLock<eframe::egui::Context>>;
+
+/// How long the last grid stays in view, unrefined, for a value edit's rebuild.
+const HOLD_AT_MOST: std::time::Duration = std::time::Duration::from_secs(2);
+
 /// What the grid thread sends back.
 enum Done {
     /// The grid of edit number `u64`.
@@ -65,6 +73,10 @@ pub struct Uploads {
     worker: Option<Worker>,
     /// Closed while the CPU stand-in traces: the grid thread waits for it (`standin::gate`).
     gate: Arc<std::sync::atomic::AtomicBool>,
+    wake: Wake,
+    /// Since when `current` is the last grid kept in view for a value edit whose rebuild
+    /// is awaited (`holds`).
+    held: Option<std::time::Instant>,
     /// The program of the last update (a value edit keeps its topology).
     prog: Program,
     /// The last grid built in full, with its program: a value edit patches it at once
@@ -87,8 +99,14 @@ impl Uploads {
         gate: Arc<std::sync::atomic::AtomicBool>,
     ) -> Uploads {
         let mut worker = None;
-        let (current, quick, awaited) =
-            plan(1, scene, prog, (&mut worker, &gate), (interpret, None));
+        let wake = Wake::default();
+        let (current, quick, awaited) = plan(
+            1,
+            scene,
+            prog,
+            (&mut worker, (&gate, &wake)),
+            (interpret, None),
+        );
         let base = (current.snapshot.is_some()).then(|| (prog.clone(), current.clone()));
         Uploads {
             current,
@@ -99,6 +117,8 @@ impl Uploads {
             awaited,
             worker,
             gate,
+            wake,
+            held: None,
             prog: prog.clone(),
             base,
             interpret,
@@ -127,7 +147,7 @@ impl Uploads {
             self.edits,
             scene,
             prog,
-            (&mut self.worker, &self.gate),
+            (&mut self.worker, (&self.gate, &self.wake)),
             (self.interpret, patched),
         );
         if current_is_grid(&self.current) && self.awaited.is_none() {
@@ -143,8 +163,10 @@ impl Uploads {
             && shown.shader_code == Code::Pruned
         {
             self.current = shown;
+            self.held.get_or_insert_with(std::time::Instant::now);
         } else {
             self.generation += 1;
+            self.held = None;
         }
     }
 
@@ -163,6 +185,7 @@ impl Uploads {
                 }
             };
             if Some(id) == self.awaited {
+                self.held = None;
                 if current_is_grid(&up) {
                     self.base = Some((self.prog.clone(), up.clone()));
                 }
@@ -195,6 +218,21 @@ impl Uploads {
     pub fn building(&self) -> bool {
         self.awaited.is_some()
     }
+
+    /// Whether the last grid is kept in view for a value edit whose rebuild is awaited (on
+    /// a software adapter, for up to 2 s): refining it is work for a picture about to be
+    /// replaced, on the cores the rebuild needs (lavapipe's too), so the viewport waits;
+    /// the grid thread wakes the window (`wake_with`).
+    pub fn holds(&self) -> bool {
+        self.held.is_some_and(|t| t.elapsed() < HOLD_AT_MOST)
+    }
+
+    /// The window the grid thread wakes when a grid is done.
+    pub fn wake_with(&self, ctx: &eframe::egui::Context) {
+        if self.wake.get().is_none() {
+            let _ = self.wake.set(ctx.clone());
+        }
+    }
 }
 
 /// Whether `up` is a grid built in full, which value edits can patch.
@@ -209,7 +247,10 @@ fn plan(
     edit: u64,
     scene: &Scene,
     prog: &Program,
-    (slot, gate): (&mut Option<Worker>, &Arc<std::sync::atomic::AtomicBool>),
+    (slot, shared): (
+        &mut Option<Worker>,
+        (&Arc<std::sync::atomic::AtomicBool>, &Wake),
+    ),
     (interpret, patched): (bool, Option<Arc<SceneUpload>>),
 ) -> (Arc<SceneUpload>, Option<Arc<SceneUpload>>, Option<u64>) {
     let quick = interpret
@@ -221,7 +262,7 @@ fn plan(
         return (current, quick, None);
     }
     let job = Job::Build(Box::new((edit, scene.clone(), prog.clone())));
-    let sent = worker(slot, gate).map(|(tx, _, newest)| {
+    let sent = worker(slot, shared).map(|(tx, _, newest)| {
         newest.store(edit, Ordering::Relaxed);
         tx.send(job)
     });
@@ -246,10 +287,10 @@ fn plan(
 /// The grid thread's inbox, the thread started on first use.
 fn worker<'a>(
     slot: &'a mut Option<Worker>,
-    gate: &Arc<std::sync::atomic::AtomicBool>,
+    (gate, wake): (&Arc<std::sync::atomic::AtomicBool>, &Wake),
 ) -> Option<&'a Worker> {
     if slot.is_none() {
-        let gate = gate.clone();
+        let (gate, wake) = (gate.clone(), wake.clone());
         let (jobs, inbox) = channel::<Job>();
         let (outbox, done) = channel();
         let newest = Arc::new(AtomicU64::new(0));
@@ -297,6 +338,9 @@ fn worker<'a>(
                         last = layout.map(|l| (prog, up.clone(), l));
                         if outbox.send(Done::Grid(id, up)).is_err() {
                             return;
+                        }
+                        if let Some(ctx) = wake.get() {
+                            ctx.request_repaint();
                         }
                         if let (true, Some((_, up, _))) = (fresh, &last) {
                             spare = up.spare();
@@ -507,6 +551,7 @@ mod tests {
             "a patch, not a grid built in full"
         );
         assert!(u.building());
+        assert!(!u.holds(), "a patch is refined as it comes");
         assert!(wait(&mut u), "the rebuilt grid");
         assert!(u.current.snapshot.is_some());
         let cells = u.current.cells.clone().expect("a grid");
@@ -517,8 +562,10 @@ mod tests {
         u.update(&scene, &prog);
         assert!(Arc::ptr_eq(&u.current, &shown) && u.generation == generation);
         assert!(u.building());
+        assert!(u.holds(), "the viewport does not refine a grid about to go");
         assert!(wait(&mut u), "the rebuilt grid");
         assert!(u.generation > generation);
+        assert!(!u.holds());
         // A structural edit shows the looped stopgap at once, as before.
         let (scene, prog) = spheres(79, 0.14);
         let generation = u.generation;

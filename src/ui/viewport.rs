@@ -68,6 +68,9 @@ pub struct ViewportFrame {
     /// Nobody has touched the window for a while: the preview may take as long per frame
     /// as the UI does (half the wall time) instead of what the budget leaves it.
     pub idle: bool,
+    /// The upload is a grid kept in view while a value edit's rebuild is awaited
+    /// (`Uploads::holds`): no refining it meanwhile.
+    pub hold: bool,
     pub status: Arc<Mutex<PreviewStatus>>,
     pub changed_at: Instant,
 }
@@ -578,7 +581,7 @@ impl CallbackTrait for ViewportFrame {
             status.stand_in_after = Some(self.changed_at.elapsed());
         }
         res.standing &= waiting;
-        if !res.standing {
+        if !res.standing && !self.hold {
             status.progress = res.renderer.step(budget, self.mode, self.heat_scale);
             if status.progress.level >= 1 {
                 status.stand_in_after = None;
