@@ -16,27 +16,24 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use zeno::compile::compile;
 use zeno::compile::wgsl::Code;
-use zeno::compile::wgsl::pruned::Layout;
 use zeno::document::Document;
 use zeno::gpu::{GpuContext, PresentMode, Renderer, SceneUpload, Warmer};
+use zeno::ui::uploads::Grids;
 
 const BUDGET: Duration = Duration::from_millis(25);
-
-/// The last grid of pruned code, with its program and layout: a value edit rebuilds it, as
-/// the editor's grid thread does, into the buffer of the grid before (which the window has
-/// let go of by then).
-type LastGrid = Option<(zeno::compile::Program, SceneUpload, Layout, Vec<f32>)>;
 
 /// Applies the document's current scene and runs frames until the 1/8 level is complete:
 /// (ms until the upload is applied, ms to the first presented frame, ms to the complete
 /// coarse frame, shader build ms).
-fn refresh(r: &mut Renderer, doc: &Document, start: Instant, last: &mut LastGrid) -> [f64; 4] {
+/// The grids are the editor's grid thread's (`ui::uploads::Grids`), built here on this
+/// thread: a value edit rebuilds the last one, a drag's undo takes the one before the drag.
+fn refresh(r: &mut Renderer, doc: &Document, start: Instant, grids: &mut Grids) -> [f64; 4] {
     let scene = doc.scene();
     let prog = compile(&scene.root, scene.render.max_distance());
     // A value edit of a grid shows its patch first (`SceneUpload::patched`), as the editor
     // does while its grid thread rebuilds the grid.
     let mut quick = None;
-    if let Some((p, up, ..)) = last.as_ref()
+    if let Some((p, up)) = grids.last()
         && let Some(q) = SceneUpload::patched(scene, &prog, (up, p))
     {
         let report = r.set_scene(&q);
@@ -52,17 +49,7 @@ fn refresh(r: &mut Renderer, doc: &Document, start: Instant, last: &mut LastGrid
         quick = Some((applied, first));
     }
     let up = if Code::for_program(&prog) == Code::Pruned {
-        let (up, layout, spare) = match last.take() {
-            Some((p, up, l, spare)) => {
-                let (new, l) = SceneUpload::pruned(scene, &prog, Some((&up, &p, l, spare)));
-                (new, l, up.params)
-            }
-            None => {
-                let (new, l) = SceneUpload::pruned(scene, &prog, None);
-                let spare = new.spare();
-                (new, l, spare)
-            }
-        };
+        let up = grids.build(scene.clone(), prog, doc.continuing());
         if let (Some(c), Some(ms)) = (&up.cells, up.prune_ms) {
             println!(
                 "  grid: pruned {} blocks, kept {} whole, in {ms:.1} ms; built in {:.1} ms",
@@ -72,9 +59,7 @@ fn refresh(r: &mut Renderer, doc: &Document, start: Instant, last: &mut LastGrid
             );
         }
         let report = r.set_scene(&up);
-        if let Some(l) = layout {
-            *last = Some((prog, up, l, spare));
-        }
+        grids.ready_spare();
         report
     } else {
         r.set_scene(&SceneUpload::new(scene, &prog))
@@ -229,8 +214,8 @@ fn main() {
     };
     let mut r = Renderer::new(&ctx);
     r.set_size(1280, 720);
-    let mut last: LastGrid = None;
-    let t = refresh(&mut r, &doc, Instant::now(), &mut last);
+    let mut grids = Grids::default();
+    let t = refresh(&mut r, &doc, Instant::now(), &mut grids);
     println!(
         "open: 1/8 frame after {:.1} ms (shader build {:.1} ms)",
         t[2], t[3]
@@ -255,26 +240,22 @@ fn main() {
     let paths = doc.paths();
     let first = paths.iter().find_map(numeric).expect("a numeric field");
     let mut targets = vec![("value", first)];
-    if last.is_some()
+    if grids.last().is_some()
         && let Some(t) = paths[paths.len() / 2..].iter().find_map(numeric)
     {
         targets.push(("value leaf", t));
     }
+    let targets_last = targets.last().map(|(_, t)| t.clone());
     for (what, target) in targets {
         // Selecting the node first, as the editor's user does: the grid thread proves the
         // grid for its edits meanwhile (`wgsl::pruned::prepare`, `Uploads::selected`).
-        if let Some((p, _, layout, _)) = last.as_mut()
+        if let Some((p, _)) = grids.last()
             && let Some(i) = doc.index_of(&target.0)
             && let Some(node) = p.nodes.iter().position(|n| n.id.0 == i as u64)
             && let Some(bound) = p.nodes[node].info.bound
         {
             let t = Instant::now();
-            let pruned = zeno::compile::wgsl::pruned::prepare(
-                p,
-                layout,
-                (node, 0.01 * bound.radius),
-                &|| false,
-            );
+            let pruned = grids.prepare((node, 0.01 * bound.radius), &|| false);
             println!(
                 "  selected: {} blocks proven for its edits in {:.1} ms (on the grid thread)",
                 pruned.map_or("no".to_string(), |n| n.to_string()),
@@ -286,7 +267,31 @@ fn main() {
             let v = doc.node(&target.0).unwrap()[&target.1].as_f64().unwrap();
             let next = serde_json::json!(v * if i % 2 == 0 { 1.01 } else { 1.0 / 1.01 });
             doc.set_field(&target.0, &target.1, Some(next), None);
-            row(what, refresh(&mut r, &doc, start, &mut last));
+            row(what, refresh(&mut r, &doc, start, &mut grids));
+        }
+    }
+    // A drag of the last target's object (its transform, as the gizmo moves it): steps of a
+    // quarter of its bounding radius, one continuous edit.
+    let dragged = grids.last().and_then(|(p, _)| {
+        let (path, _) = targets_last.as_ref()?;
+        let i = doc.index_of(path)?;
+        let node = p.nodes.iter().position(|n| n.id.0 == i as u64)?;
+        Some((path.clone(), p.nodes[node].info.bound?.radius))
+    });
+    if let Some((path, radius)) = dragged {
+        let (mut place, _) = doc.placement(&path);
+        for _ in 0..12 {
+            let start = Instant::now();
+            place.translate.x += 0.25 * radius;
+            doc.set_placement(&path, place, Some("drag"));
+            row("drag", refresh(&mut r, &doc, start, &mut grids));
+        }
+        doc.end_continuous();
+        // Its undo, and redo: the grid from before the drag, and the drag's last one.
+        for (what, undo) in [("undo drag", true), ("redo drag", false)] {
+            let start = Instant::now();
+            assert!(if undo { doc.undo() } else { doc.redo() });
+            row(what, refresh(&mut r, &doc, start, &mut grids));
         }
     }
     // Structural edits: each adds a node of a kind the scene had not combined this way, so
@@ -294,7 +299,10 @@ fn main() {
     for kind in ["torus", "capsule", "cone", "ellipsoid", "cylinder"] {
         let start = Instant::now();
         doc.add(&[], kind).expect("add");
-        row(&format!("+{kind}"), refresh(&mut r, &doc, start, &mut last));
+        row(
+            &format!("+{kind}"),
+            refresh(&mut r, &doc, start, &mut grids),
+        );
     }
     // As the editor does them: the scene's own pipeline compiles on the warmer's thread
     // (`gpu::Warmer`; on a software adapter on a device of its own, as the viewport

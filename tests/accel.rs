@@ -337,7 +337,9 @@ fn spine_objects(prog: &Program) -> Vec<usize> {
 /// reach and raised by up to another, on top of the widened pruning's slack either way)
 /// stays exact for edits within that: on random CSG trees and blend chains, each object's
 /// spheres grown or shrunk at random, scaled so that the object's moves reach 0.9 of what
-/// the proof allows (at 3 times it, cases fail; without the rise's widening too).
+/// the proof allows (at 3 times it, cases fail; without the rise's widening too). Half the
+/// prunings are a drag's (`Moves::wide`), whose widened program is proven where the exact
+/// one is not.
 #[test]
 fn pruned_programs_stay_exact_for_edits_within_their_hot_proof() {
     use zeno::accel::prune::{Moves, prune_shape_robust};
@@ -385,6 +387,9 @@ fn pruned_programs_stay_exact_for_edits_within_their_hot_proof() {
                 blends: &none,
                 s: rng.range(0.005, 0.2),
                 grow: 0.0,
+                // A drag's step half the time: the widened program where the exact one
+                // has no proof.
+                wide: rng.unit() < 0.5,
             };
             let (shape, proof) = prune_shape_robust(&prog, c, r, &moves);
             let Some((reach, up_reach, slack)) = proof else {
@@ -515,6 +520,7 @@ fn pruned_chains_stay_exact_for_blend_radius_edits_within_their_hot_proof() {
             blends: &only,
             s: per * grow,
             grow,
+            wide: rng.unit() < 0.5,
         };
         let (shape, proof) = prune_shape_robust(&prog, c, r, &moves);
         let Some((down, up, slack)) = proof else {

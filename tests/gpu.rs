@@ -762,7 +762,7 @@ fn value_edits_rebuild_the_grid_exact_for_the_edited_scene() {
     // buffer evaluates as the scene does wherever a fresh one does.
     let scene = blend_chain((40, [0.0; 3], 0.12), 0.05);
     let mut prog = compile(&scene.root, 100.0);
-    let (mut up, layout) = SceneUpload::pruned(&scene, &prog, None);
+    let (mut up, layout) = SceneUpload::pruned(&scene, &prog, None, false);
     assert_eq!(up.shader_code, Code::Pruned);
     let mut layout = layout.expect("a grid");
     let edits = [
@@ -775,7 +775,8 @@ fn value_edits_rebuild_the_grid_exact_for_the_edited_scene() {
     for (what, moved, k) in edits {
         let scene = blend_chain(moved, k);
         let next = compile(&scene.root, 100.0);
-        let (u, l) = SceneUpload::pruned(&scene, &next, Some((&up, &prog, layout, Vec::new())));
+        let (u, l) =
+            SceneUpload::pruned(&scene, &next, Some((&up, &prog, layout, Vec::new())), false);
         let l = l.expect("a grid");
         let fresh = pruned::grid_of(&next).expect("a grid");
         let stats = u.cells.clone().expect("grid stats");
@@ -872,7 +873,7 @@ fn a_patched_grid_evaluates_the_edited_scene_with_the_same_pipeline() {
     // the same shader, and the edited scene's values on the GPU, near the edit and all over.
     let scene = town(0.1, 0.0, 0.0);
     let prog = compile(&scene.root, 100.0);
-    let (up, _) = SceneUpload::pruned(&scene, &prog, None);
+    let (up, _) = SceneUpload::pruned(&scene, &prog, None, false);
     assert_eq!(up.shader_code, Code::Pruned);
     let Some(ctx) = context() else { return };
     let mut r = Renderer::new(&ctx);

@@ -80,6 +80,7 @@ pub struct Cells {
 pub type Key = Arc<[u32]>;
 
 /// A block of the grid as a build left it: what a rebuild compares against.
+#[derive(Clone)]
 pub enum Node {
     /// Farther from the surface than its ball: `v` bounds the scene's value at its centre.
     Far { v: f64 },
@@ -100,6 +101,7 @@ pub enum Node {
 /// scene indices of `Shape::unclean`): a rebuild keeps a block without pruning it where its
 /// parent's program is as before and the edit moves that program's values by less than the
 /// slack, or moves only clean dropped children, by less than `clean` (`Geometry::keep`).
+#[derive(Clone)]
 pub struct Margins {
     pub slack: f64,
     pub kept_slack: f64,
@@ -120,6 +122,7 @@ pub struct Margins {
 /// less than `grow`, and the values it moves by so (`radius_shift`) stay within those
 /// bounds. Every other node as it was then. Measured from that program, so an edit and its
 /// undo, or a drag back, cost nothing.
+#[derive(Clone)]
 pub struct Hot {
     pub reference: Arc<Program>,
     /// Objects, or (`grow` > 0) blends.
@@ -134,6 +137,15 @@ pub struct Hot {
 /// again (`Margins::hot`): the next edits of the same objects, and their undo, keep them.
 /// (A second try at 1.5 kept almost none more, at the cost of a third pass.)
 const HOT: f64 = 8.0;
+
+/// As `HOT`, for the steps of a continuous edit (a drag): each of its re-pruned blocks gets
+/// the widened program itself where the proof for the exact one fails
+/// (`prune::Moves::wide`), so a drag re-prunes a block once every so many steps, not at
+/// each. Dragging a molecule atom by quarters of its radius (editor bench): the first step
+/// 665 ms, the next eleven 83-108 ms; with 8, 69-93 ms but 636 ms again at the tenth; with
+/// 32, 80-125 ms and a first step of 930 ms; without wide programs 497 ms, then 140-230,
+/// and 540 at the tenth.
+const HOT_DRAG: f64 = 16.0;
 
 impl Margins {
     /// After an edit (`edit`: its objects, or its blends; neither where it is not known)
@@ -210,6 +222,7 @@ impl Node {
 
 /// What a rebuild reads of the grid before it: its cube and cells, with program ids in the
 /// caller's numbering (`KEPT` cells of the rebuilt grid carry them).
+#[derive(Clone)]
 pub struct Previous {
     pub center: DVec3,
     pub half: f64,
@@ -236,6 +249,9 @@ struct Reuse<'a> {
     /// values, and in the edited blends' radii.
     reach: f64,
     grow: f64,
+    /// A step of a continuous edit: a block pruned again takes the program widened for the
+    /// reach where the exact one has no proof (`prune::Moves::wide`).
+    wide: bool,
     /// Only proving (`prepare`): nothing changed, and nothing is used up.
     prepare: bool,
     /// Where it says so, proving stops: every block not reached yet is kept as it is.
@@ -474,7 +490,7 @@ pub fn rebuild(
     (bound, outside): (Bound, Option<(Program, Vec<u32>)>),
     fits: impl Fn(&Program) -> bool,
     (prev, tree): (&Previous, Node),
-    changed: &[bool],
+    (changed, drag): (&[bool], bool),
 ) -> Option<Cells> {
     let (center, half) = cube(bound);
     if center != prev.center || half != prev.half || changed.len() != prog.code.len() {
@@ -493,15 +509,17 @@ pub fn rebuild(
             None => (Vec::new(), Vec::new(), f64::INFINITY),
         },
     };
-    let grow = HOT * blends.iter().map(|&(_, dr)| dr).fold(0.0, f64::max);
+    let hot = if drag { HOT_DRAG } else { HOT };
+    let grow = hot * blends.iter().map(|&(_, dr)| dr).fold(0.0, f64::max);
     let reuse = Reuse {
         far: &prev.far,
         upper: &prev.upper,
         ids: &prev.ids,
         changed,
         shift,
-        reach: HOT * shift,
+        reach: hot * shift,
         grow,
+        wide: drag,
         prepare: false,
         stop: None,
         reference: (!objects.is_empty() || !blends.is_empty()).then(|| reference(prog)),
@@ -582,6 +600,7 @@ pub fn prepare(
         shift: reach,
         reach,
         grow,
+        wide: false,
         prepare: true,
         stop: Some(stop),
         reference: Some(reference(prog)),
@@ -947,6 +966,7 @@ impl Geometry {
                     blends: &blends,
                     s: r.reach,
                     grow: r.grow,
+                    wide: r.wide,
                 };
                 let (shape, proof) = prune_shape_robust(&parent.prog, center, ball, &moves);
                 let edited = if r.objects.is_empty() {
@@ -1725,6 +1745,15 @@ mod tests {
 
     /// The grid `prev` (its tree `tree`) of `before` rebuilt for `after`.
     fn rebuilt((before, after): (&Program, &Program), (prev, tree): (&Previous, Node)) -> Cells {
+        rebuilt_as((before, after), (prev, tree), false)
+    }
+
+    /// As `rebuilt`; `drag`: the edit is a step of a continuous one.
+    fn rebuilt_as(
+        (before, after): (&Program, &Program),
+        (prev, tree): (&Previous, Node),
+        drag: bool,
+    ) -> Cells {
         let changed: Vec<bool> = (before.code.iter().zip(&after.code))
             .map(|(a, b)| a.op != b.op)
             .collect();
@@ -1734,7 +1763,7 @@ mod tests {
             (bound, None),
             |_| true,
             (prev, tree),
-            &changed,
+            (&changed, drag),
         )
         .expect("the same cube")
     }
@@ -1792,8 +1821,14 @@ mod tests {
             };
             let prev = previous(&c, &mut table);
             check_cells(&a, &prev, &table, "prepared");
-            let r = rebuild((&b, &a), (bound, None), |_| true, (&prev, c.tree), &changed)
-                .expect("the same cube");
+            let r = rebuild(
+                (&b, &a),
+                (bound, None),
+                |_| true,
+                (&prev, c.tree),
+                (&changed, false),
+            )
+            .expect("the same cube");
             check_cells(&b, &previous(&r, &mut table), &table, "edited");
             pruned.push(r.blocks_pruned);
         }
@@ -1874,6 +1909,33 @@ mod tests {
         assert!(pruned[7] >= pruned[0], "{pruned:?}");
     }
 
+    /// A drag of one sphere of the chain, step by step: every grid is exact for its scene,
+    /// and as a continuous edit (the widened programs, `prune::Moves::wide`) its steps after
+    /// the first prune fewer blocks again than the same steps as separate edits do.
+    #[test]
+    fn a_drags_steps_keep_the_blocks_its_first_step_pruned_again() {
+        let steps: Vec<Program> = (0..7).map(|k| chain(1.0, 0.01 * k as f64)).collect();
+        let (bound, _) = split_unbounded(&steps[0]).expect("bounded");
+        let mut later = Vec::new();
+        for drag in [false, true] {
+            let mut c = build(&steps[0], bound, None, |_| true).expect("grid");
+            let mut table = Vec::new();
+            let mut prev = previous(&c, &mut table);
+            let mut pruned = Vec::new();
+            for (k, pair) in steps.windows(2).enumerate() {
+                c = rebuilt_as((&pair[0], &pair[1]), (&prev, c.tree), drag);
+                prev = previous(&c, &mut table);
+                check_cells(&pair[1], &prev, &table, &format!("drag {drag}, step {k}"));
+                pruned.push(c.blocks_pruned);
+            }
+            later.push(pruned[1..].iter().sum::<usize>());
+        }
+        // Here 5,246 against 7,140 (molecule drags in the editor bench: 83-108 ms a step
+        // against 140-230 ms); the blocks kept by their margins at the first step are pruned
+        // again as the margins run out, either way.
+        assert!(later[1] < later[0], "{later:?}");
+    }
+
     /// A sequence of value edits, each rebuilt from the grid before: every grid is exact for
     /// its scene, and edits within the blocks' slack prune few blocks again (the slack each
     /// used up is carried on, so going back and forth ends in pruning).
@@ -1940,8 +2002,14 @@ mod tests {
         let changed: Vec<bool> = (a.code.iter().zip(&b.code))
             .map(|(x, y)| x.op != y.op)
             .collect();
-        let r =
-            rebuild((&b, &a), (bound, None), |_| true, (&prev, c.tree), &changed).expect("grid");
+        let r = rebuild(
+            (&b, &a),
+            (bound, None),
+            |_| true,
+            (&prev, c.tree),
+            (&changed, false),
+        )
+        .expect("grid");
         assert!(
             r.blocks_pruned * 4 < fresh,
             "pruned {} of {fresh}",

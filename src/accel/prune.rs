@@ -392,6 +392,12 @@ pub struct Moves<'a> {
     pub blends: &'a [bool],
     pub s: f64,
     pub grow: f64,
+    /// Where the proof for the exact pruning fails both ways: give the pruning widened both
+    /// ways instead, exact for the values now as for any in its intervals, and proven for
+    /// the same reach (a continuous edit's step, whose next steps then keep the block). On
+    /// the molecule's drags, for split blocks too: restricted to leaves, the split blocks
+    /// above them were pruned again at every step, and a step took twice as long.
+    pub wide: bool,
 }
 
 /// As `prune_shape`, and whether the pruning stays the same for an edit of `moves`: the
@@ -419,25 +425,36 @@ pub fn prune_shape_robust(
         blends,
         s,
         grow,
+        wide,
     } = *moves;
     at_centre(prog, center, |values| {
         let shape = prune_with(prog, values, radius, false, (None, None));
         let grown = |i: usize| if blends[i] { grow } else { 0.0 };
         let rising = rise_reaches(prog, values.0, (moved, &grown));
-        // Either way, else lowered only (`up` 0).
-        let robust = |up: f64| {
+        let widened = |up: f64| {
             let widen = |i: usize| match (moved[i], inside[i]) {
                 (_, true) => (s, s),
                 (true, _) => (s, if rising[i] { up } else { 0.0 }),
                 _ => (0.0, 0.0),
             };
-            let wide = prune_with(prog, values, radius, false, (Some(&widen), Some(&grown)));
-            (!wide.altered() && wide.origin == shape.origin).then_some((s, up, wide.slack))
+            prune_with(prog, values, radius, false, (Some(&widen), Some(&grown)))
         };
-        let proof = match shape.altered() {
-            true => None,
-            false => robust(s).or_else(|| robust(0.0)),
-        };
+        if shape.altered() {
+            return (shape, None);
+        }
+        // Either way, else (`wide`) the widened pruning itself, else lowered only (`up` 0).
+        let both = widened(s);
+        if !both.altered() && both.origin == shape.origin {
+            let slack = both.slack;
+            return (shape, Some((s, s, slack)));
+        }
+        if wide && !both.altered() {
+            let slack = both.slack;
+            return (both, Some((s, s, slack)));
+        }
+        let down = widened(0.0);
+        let proof =
+            (!down.altered() && down.origin == shape.origin).then_some((s, 0.0, down.slack));
         (shape, proof)
     })
 }

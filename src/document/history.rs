@@ -240,6 +240,11 @@ impl Document {
         self.problem.is_some()
     }
 
+    /// Whether the last edit is a step of a continuous one under way (a drag).
+    pub fn continuing(&self) -> bool {
+        self.last_key.is_some()
+    }
+
     /// Ends a continuous edit, so the next one starts a new undo step.
     pub fn end_continuous(&mut self) {
         self.last_key = None;

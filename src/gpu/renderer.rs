@@ -205,16 +205,17 @@ impl SceneUpload {
     /// `before` (of `before.1`, the program before a value edit, with its layout) where
     /// that is possible (`wgsl::pruned::rebuild`), else built afresh; and the new grid's
     /// layout, for the next rebuild. `before.3` is a buffer no upload uses any more (or an
-    /// empty one), which a rebuild writes into. Falls back to `Code::unpruned`'s code
-    /// without a grid.
+    /// empty one), which a rebuild writes into; `drag`: the edit is a step of a continuous
+    /// one (`cells::HOT_DRAG`). Falls back to `Code::unpruned`'s code without a grid.
     pub fn pruned(
         scene: &Scene,
         prog: &Program,
         before: Option<(&SceneUpload, &Program, wgsl::pruned::Layout, Vec<f32>)>,
+        drag: bool,
     ) -> (SceneUpload, Option<wgsl::pruned::Layout>) {
         let rebuilt = before.and_then(|(up, p, layout, spare)| {
             (up.shader_code == wgsl::Code::Pruned)
-                .then(|| wgsl::pruned::rebuild(prog, p, (&up.params, layout), spare))
+                .then(|| wgsl::pruned::rebuild(prog, p, (&up.params, layout), (spare, drag)))
                 .flatten()
         });
         match rebuilt.or_else(|| wgsl::pruned::grid_of(prog)) {

@@ -12,7 +12,7 @@ mod manipulate;
 pub mod orbit;
 mod panels;
 pub mod standin;
-mod uploads;
+pub mod uploads;
 pub mod viewport;
 
 use crate::compile::compile;
@@ -512,7 +512,7 @@ impl App {
             if held {
                 self.stand_in.hold();
             }
-            self.uploads.update(scene, &prog);
+            self.uploads.update(scene, &prog, self.doc.continuing());
             let prog = Arc::new(prog);
             let new_pipeline = self.uploads.current.shader.topology_hash != before;
             let slow_first_pass = matches!(

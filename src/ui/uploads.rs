@@ -23,8 +23,9 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 
 /// The grid thread's work.
 enum Job {
-    /// A grid to build: the edit's number, its scene and program.
-    Build(Box<(u64, Scene, Program)>),
+    /// A grid to build: the edit's number, its scene and program, and whether the edit is
+    /// a step of a continuous one (a drag).
+    Build(Box<(u64, Scene, Program, bool)>),
     /// The grid of edit number `u64` proven for edits of its node `usize` (the selection)
     /// by steps of `f64` (`wgsl::pruned::prepare`), where it is the last grid built: the
     /// first edit is as quick as the next ones. The grid in view stays; only the count
@@ -101,7 +102,7 @@ impl Uploads {
         let mut worker = None;
         let wake = Wake::default();
         let (current, quick, awaited) = plan(
-            1,
+            (1, false),
             scene,
             prog,
             (&mut worker, (&gate, &wake)),
@@ -130,8 +131,8 @@ impl Uploads {
         self.interpret
     }
 
-    /// The scene changed (`prog` is its program).
-    pub fn update(&mut self, scene: &Scene, prog: &Program) {
+    /// The scene changed (`prog` is its program); `drag`: by a step of a continuous edit.
+    pub fn update(&mut self, scene: &Scene, prog: &Program, drag: bool) {
         let shown = self.current.clone();
         let value_edit = wgsl::pruned::same_topology(&self.prog, prog);
         if !value_edit {
@@ -144,7 +145,7 @@ impl Uploads {
         self.prog = prog.clone();
         self.edits += 1;
         (self.current, self.quick, self.awaited) = plan(
-            self.edits,
+            (self.edits, drag),
             scene,
             prog,
             (&mut self.worker, (&self.gate, &self.wake)),
@@ -244,7 +245,7 @@ fn current_is_grid(up: &SceneUpload) -> bool {
 /// pruned scene's grid goes to the thread, and the last grid `patched` for the edit, or the
 /// universal upload, or the looped one stands in until it is back.
 fn plan(
-    edit: u64,
+    (edit, drag): (u64, bool),
     scene: &Scene,
     prog: &Program,
     (slot, shared): (
@@ -261,7 +262,7 @@ fn plan(
         let current = Arc::new(SceneUpload::with_code(scene, prog, code));
         return (current, quick, None);
     }
-    let job = Job::Build(Box::new((edit, scene.clone(), prog.clone())));
+    let job = Job::Build(Box::new((edit, scene.clone(), prog.clone(), drag)));
     let sent = worker(slot, shared).map(|(tx, _, newest)| {
         newest.store(edit, Ordering::Relaxed);
         tx.send(job)
@@ -298,16 +299,9 @@ fn worker<'a>(
         std::thread::Builder::new()
             .name("zeno grid".into())
             .spawn(move || {
-                // The last grid built, with its program and layout: the next value edit
-                // rebuilds it.
-                let mut last: Option<(Program, Arc<SceneUpload>, Layout)> = None;
+                let mut grids = Grids::default();
                 // The edit of the last grid built.
                 let mut built = 0;
-                // Grids built before the last: a rebuild writes into the buffer of one the
-                // window has let go of, or into `spare`, made ready after a grid is built
-                // afresh (so the first edit's buffer is in memory too).
-                let mut sent: Vec<Arc<SceneUpload>> = Vec::new();
-                let mut spare: Vec<f32> = Vec::new();
                 while let Ok(job) = inbox.recv() {
                     // Only the newest edit matters, and the selection since.
                     let (mut build, mut prepare) = (None, None);
@@ -319,41 +313,25 @@ fn worker<'a>(
                     }
                     super::standin::wait_for(&gate);
                     if let Some(b) = build {
-                        let (id, scene, prog) = *b;
+                        let (id, scene, prog, drag) = *b;
                         built = id;
-                        let (fresh, (up, layout)) = match last.take() {
-                            Some((p, up, l)) => {
-                                if spare.capacity() < up.params.len() {
-                                    spare = reclaim(&mut sent);
-                                }
-                                let into = std::mem::take(&mut spare);
-                                let r =
-                                    SceneUpload::pruned(&scene, &prog, Some((&up, &p, l, into)));
-                                sent.push(up);
-                                (false, r)
-                            }
-                            None => (true, SceneUpload::pruned(&scene, &prog, None)),
-                        };
-                        let up = Arc::new(up);
-                        last = layout.map(|l| (prog, up.clone(), l));
+                        let up = grids.build(scene, prog, drag);
                         if outbox.send(Done::Grid(id, up)).is_err() {
                             return;
                         }
                         if let Some(ctx) = wake.get() {
                             ctx.request_repaint();
                         }
-                        if let (true, Some((_, up, _))) = (fresh, &last) {
-                            spare = up.spare();
-                        }
+                        grids.ready_spare();
                     }
-                    if let (Some(Job::Prepare(edit, node, step)), Some((p, _, layout))) =
-                        (prepare, last.as_mut())
+                    if let Some(Job::Prepare(edit, node, step)) = prepare
                         && edit == built
+                        && grids.last.is_some()
                     {
                         // An edit sent meanwhile stops it: the blocks not reached yet
                         // stay as they are.
                         let stop = || edits.load(Ordering::Relaxed) != built;
-                        let blocks = wgsl::pruned::prepare(p, layout, (node, step), &stop);
+                        let blocks = grids.prepare((node, step), &stop);
                         if outbox.send(Done::Proven(blocks)).is_err() {
                             return;
                         }
@@ -364,6 +342,107 @@ fn worker<'a>(
         *slot = Some((jobs, done, newest));
     }
     slot.as_ref()
+}
+
+/// A grid as the grid thread keeps it: its scene, program, upload and layout.
+#[derive(Clone)]
+struct Built {
+    scene: Scene,
+    prog: Program,
+    up: Arc<SceneUpload>,
+    layout: Layout,
+}
+
+/// The grid thread's grids and buffers (the editor bench builds with them too).
+#[derive(Default)]
+pub struct Grids {
+    /// The last grid built: the next value edit rebuilds it.
+    last: Option<Built>,
+    /// The grid as it was before the drag under way or last ended began (or the one an
+    /// undo of it left): the drag's undo, and then its redo, take it as it is instead of
+    /// pruning the blocks of every step again (on the molecule 4,700 blocks, 500 ms).
+    rest: Option<Built>,
+    /// Whether the last grid built was a drag's step.
+    dragging: bool,
+    /// Grids built before the last: a rebuild writes into the buffer of one the window has
+    /// let go of, or into `spare`, made ready after a grid is built afresh (so the first
+    /// edit's buffer is in memory too).
+    sent: Vec<Arc<SceneUpload>>,
+    spare: Vec<f32>,
+    /// Whether the last grid was built afresh (its spare buffer is not made yet).
+    fresh: bool,
+}
+
+impl Grids {
+    /// The upload of `scene` (program `prog`; `drag`: a step of a continuous edit): the grid
+    /// at rest where that is its scene's, else its grid rebuilt from the last one where it
+    /// can be, else built afresh (or the code without a grid, for scenes that have none).
+    pub fn build(&mut self, scene: Scene, prog: Program, drag: bool) -> Arc<SceneUpload> {
+        if let Some(rest) = self
+            .rest
+            .take_if(|r| r.scene == scene && same_values(&r.prog, &prog))
+        {
+            let up = rest.up.clone();
+            self.rest = self.last.replace(rest);
+            self.dragging = false;
+            return up;
+        }
+        if drag && !self.dragging {
+            self.rest = self.last.clone();
+        }
+        self.dragging = drag;
+        let (fresh, (up, layout)) = match self.last.take() {
+            Some(b) => {
+                if self.spare.capacity() < b.up.params.len() {
+                    self.spare = reclaim(&mut self.sent);
+                }
+                let into = std::mem::take(&mut self.spare);
+                let before = Some((&*b.up, &b.prog, b.layout, into));
+                let r = SceneUpload::pruned(&scene, &prog, before, drag);
+                self.sent.push(b.up);
+                (false, r)
+            }
+            None => (true, SceneUpload::pruned(&scene, &prog, None, false)),
+        };
+        let up = Arc::new(up);
+        self.fresh = fresh;
+        self.last = layout.map(|layout| Built {
+            scene,
+            prog,
+            up: up.clone(),
+            layout,
+        });
+        up
+    }
+
+    /// After a grid built afresh: its spare buffer (`SceneUpload::spare`), for the first
+    /// edit's rebuild.
+    pub fn ready_spare(&mut self) {
+        if let (true, Some(b)) = (std::mem::take(&mut self.fresh), &self.last) {
+            self.spare = b.up.spare();
+        }
+    }
+
+    /// The last grid built, and its program: what a value edit's patch starts from.
+    pub fn last(&self) -> Option<(&Program, &Arc<SceneUpload>)> {
+        self.last.as_ref().map(|b| (&b.prog, &b.up))
+    }
+
+    /// Proves the last grid for edits of node `node` by steps of `step`
+    /// (`wgsl::pruned::prepare`; `stop` ends it early): the blocks pruned again, if any.
+    pub fn prepare(
+        &mut self,
+        (node, step): (usize, f64),
+        stop: &(dyn Fn() -> bool + Sync),
+    ) -> Option<usize> {
+        let b = self.last.as_mut()?;
+        wgsl::pruned::prepare(&b.prog, &mut b.layout, (node, step), stop)
+    }
+}
+
+/// Whether `a` and `b` are the same program, values included.
+fn same_values(a: &Program, b: &Program) -> bool {
+    wgsl::pruned::same_topology(a, b) && (a.code.iter().zip(&b.code)).all(|(x, y)| x.op == y.op)
 }
 
 /// The buffer of a grid in `sent` that nothing else holds any more (its pages are in
@@ -445,6 +524,37 @@ mod tests {
         (scene, prog)
     }
 
+    /// A drag's steps rebuild the grid; its undo takes the grid from before the drag as it
+    /// was, and its redo the drag's last one, with nothing pruned again; an edit after
+    /// that rebuilds from the grid the undo brought back.
+    #[test]
+    fn a_drags_undo_and_redo_take_the_grids_they_return_to() {
+        let mut g = Grids::default();
+        let (scene, prog) = chain(60, 0.1);
+        let before = g.build(scene.clone(), prog.clone(), false);
+        assert!(before.cells.is_some(), "a grid");
+        let mut after = before.clone();
+        for r in [0.104, 0.108, 0.112] {
+            let (s, p) = chain(60, r);
+            after = g.build(s, p, true);
+            assert!(!Arc::ptr_eq(&after, &before));
+        }
+        let (last_scene, last_prog) = chain(60, 0.112);
+        assert!(Arc::ptr_eq(
+            &g.build(scene.clone(), prog.clone(), false),
+            &before
+        ));
+        assert!(Arc::ptr_eq(&g.build(last_scene, last_prog, false), &after));
+        assert!(Arc::ptr_eq(&g.build(scene, prog, false), &before));
+        let (s, p) = chain(60, 0.101);
+        let next = g.build(s, p, false);
+        let cells = next.cells.clone().expect("a grid");
+        assert!(
+            cells.blocks_kept > 0,
+            "rebuilt from the grid brought back: {cells:?}"
+        );
+    }
+
     /// A rebuild writes into the buffer of a grid only the grid thread still holds; the
     /// grids the window shows stay, the two newest kept for later.
     #[test]
@@ -481,7 +591,7 @@ mod tests {
         assert!(wait(&mut u), "the first grid");
         let generation = u.generation;
         let (scene, prog) = chain(60, 0.1 + 1e-9);
-        u.update(&scene, &prog);
+        u.update(&scene, &prog, false);
         assert!(u.generation > generation, "shown at once");
         assert!(
             u.current.snapshot.is_none(),
@@ -514,7 +624,7 @@ mod tests {
                 }
                 assert!(u.proven.1.is_some_and(|n| n > 0), "{:?}", u.proven);
             }
-            u.update(&edited, &next);
+            u.update(&edited, &next, false);
             assert!(wait(&mut u), "the rebuilt grid");
             pruned.push(u.current.cells.clone().expect("a grid").blocks_pruned);
         }
@@ -543,7 +653,7 @@ mod tests {
         let (shown, generation) = (u.current.clone(), u.generation);
         // A value edit of one sphere: its patch at once, with the same shader.
         let (scene, prog) = spheres(80, 0.14);
-        u.update(&scene, &prog);
+        u.update(&scene, &prog, false);
         assert!(u.generation > generation && !Arc::ptr_eq(&u.current, &shown));
         assert_eq!(u.current.shader.source, shown.shader.source);
         assert!(
@@ -559,7 +669,7 @@ mod tests {
         // An edit of every sphere is no patch's: the last grid stays in view meanwhile.
         let (shown, generation) = (u.current.clone(), u.generation);
         let (scene, prog) = spheres_scaled(80, 0.14, 1.1);
-        u.update(&scene, &prog);
+        u.update(&scene, &prog, false);
         assert!(Arc::ptr_eq(&u.current, &shown) && u.generation == generation);
         assert!(u.building());
         assert!(u.holds(), "the viewport does not refine a grid about to go");
@@ -569,7 +679,7 @@ mod tests {
         // A structural edit shows the looped stopgap at once, as before.
         let (scene, prog) = spheres(79, 0.14);
         let generation = u.generation;
-        u.update(&scene, &prog);
+        u.update(&scene, &prog, false);
         assert!(u.generation > generation);
         assert_ne!(u.current.shader_code, Code::Pruned);
         assert!(wait(&mut u), "the new grid");

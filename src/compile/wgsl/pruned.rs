@@ -132,6 +132,7 @@ pub fn patch(
 }
 
 /// One program's block in a grid's parameter buffer.
+#[derive(Clone)]
 struct Slot {
     start: usize,
     /// Words the slot spans (a rewritten slot keeps its span, its new block may be shorter).
@@ -147,6 +148,7 @@ struct Slot {
 /// edit needs of the grid (`rebuild`): a rebuild writes only the programs it pruned anew,
 /// into blocks no cell uses any more or at the end, and points the other cells at the
 /// blocks already there.
+#[derive(Clone)]
 pub struct Layout {
     slots: Vec<Slot>,
     /// Per slot, whether a cell or the outside uses it.
@@ -270,7 +272,7 @@ pub fn rebuild(
     prog: &Program,
     before_prog: &Program,
     before: (&[f32], Layout),
-    spare: Vec<f32>,
+    (spare, drag): (Vec<f32>, bool),
 ) -> Option<Grid> {
     let (params, mut layout) = before;
     let changed = changed_nodes(before_prog, prog)?;
@@ -292,7 +294,7 @@ pub fn rebuild(
         (bound, outside),
         looped::fits,
         (&layout.prev, tree),
-        &changed,
+        (&changed, drag),
     )?;
     write((prog, sw), c, Some((params, layout, spare)))
 }
