@@ -1821,14 +1821,7 @@ mod tests {
             };
             let prev = previous(&c, &mut table);
             check_cells(&a, &prev, &table, "prepared");
-            let r = rebuild(
-                (&b, &a),
-                (bound, None),
-                |_| true,
-                (&prev, c.tree),
-                (&changed, false),
-            )
-            .expect("the same cube");
+            let r = rebuilt((&a, &b), (&prev, c.tree));
             check_cells(&b, &previous(&r, &mut table), &table, "edited");
             pruned.push(r.blocks_pruned);
         }
@@ -1999,17 +1992,7 @@ mod tests {
         let c = build(&a, bound, None, |_| true).expect("grid");
         let fresh = c.blocks_pruned;
         let prev = previous(&c, &mut Vec::new());
-        let changed: Vec<bool> = (a.code.iter().zip(&b.code))
-            .map(|(x, y)| x.op != y.op)
-            .collect();
-        let r = rebuild(
-            (&b, &a),
-            (bound, None),
-            |_| true,
-            (&prev, c.tree),
-            (&changed, false),
-        )
-        .expect("grid");
+        let r = rebuilt((&a, &b), (&prev, c.tree));
         assert!(
             r.blocks_pruned * 4 < fresh,
             "pruned {} of {fresh}",
