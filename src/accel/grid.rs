@@ -541,13 +541,15 @@ impl Locate for Grid {
             cell = parent.kids[o].get().expect("set above");
         }
         if let Some(v) = cell.far {
-            // |v| > 2 ball > |p − centre|: the bound keeps the centre's sign.
+            // |v| > 2 ball > |p − centre|: the bound keeps the centre's sign, in all the
+            // cell (a leaf).
             let r = (p - cell.center).length();
-            return (Err(if v > 0.0 { v - r } else { v + r }), None);
+            let cached = (lo, side, Some((cell.center, v)));
+            return (Err(crate::eval::far_bound(v, r)), Some(cached));
         }
         (
             Ok(Some(cell.local(colours))),
-            cell.leaf.then_some((lo, side)),
+            cell.leaf.then_some((lo, side, None)),
         )
     }
 }

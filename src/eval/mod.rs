@@ -32,8 +32,38 @@ pub struct Local<'p> {
 /// distance bound proved without evaluating (`Err`).
 pub type Located<'a> = Result<Option<Local<'a>>, f64>;
 
-/// A cell's box: its min corner and side.
-pub type CellBox = (DVec3, f64);
+/// A cell's box: its min corner and side, and for a cell far from the surface its centre
+/// and the value there, which bound the value anywhere in it (`far_bound`).
+pub type CellBox = (DVec3, f64, Option<(DVec3, f64)>);
+
+/// The bound at distance `r` from a point of value `v` far from the surface (|v| > r): it
+/// keeps `v`'s sign (Lipschitz 1).
+pub fn far_bound(v: f64, r: f64) -> f64 {
+    if v > 0.0 { v - r } else { v + r }
+}
+
+/// A box (min and max corners) and what every lookup in it answers: a cell's program, or a
+/// far cell's centre and the value there (`far_bound`).
+pub type Answer<'a> = (DVec3, DVec3, Result<Local<'a>, (DVec3, f64)>);
+
+/// What a lookup (`Locate::locate_in_box`) that found `found` answers in all of `cell`,
+/// where it has a box.
+pub fn answer<'a>(found: &Located<'a>, cell: Option<CellBox>) -> Option<Answer<'a>> {
+    let (lo, side, far) = cell?;
+    let hi = lo + DVec3::splat(side);
+    match (far, found) {
+        (Some(far), _) => Some((lo, hi, Err(far))),
+        (None, Ok(Some(local))) => Some((lo, hi, Ok(*local))),
+        _ => None,
+    }
+}
+
+/// `a`'s answer at `p`, where `p` lies in its box.
+pub fn answer_at<'a>(a: &Answer<'a>, p: DVec3) -> Option<Result<Local<'a>, f64>> {
+    let (lo, hi, found) = a;
+    (p.cmpge(*lo).all() && p.cmplt(*hi).all())
+        .then(|| found.map_err(|(c, v)| far_bound(v, (p - c).length())))
+}
 
 /// Where a spatial acceleration supplies smaller programs than the scene's own (see
 /// `crate::accel`). Lookups must be cheap: they happen once per distance evaluation.
@@ -44,9 +74,9 @@ pub trait Locate: Sync {
     fn locate(&self, p: DVec3) -> Result<Option<Local<'_>>, f64>;
 
     /// As [`Locate::locate`], with the box (min corner, side) of points that the same answer
-    /// serves for as long as this acceleration lives, where it has one: consecutive samples
-    /// of a ray mostly fall in one cell, so the evaluator keeps the last box and skips the
-    /// lookup inside it.
+    /// serves for as long as this acceleration lives, where it has one (for a far cell, the
+    /// same bound's centre and value): consecutive samples of a ray mostly fall in one
+    /// cell, so the evaluator keeps the last box and skips the lookup inside it.
     fn locate_in_box(&self, p: DVec3) -> (Located<'_>, Option<CellBox>) {
         (self.locate(p), None)
     }
@@ -86,10 +116,12 @@ pub struct Evaluator<'p> {
     hint: u32,
     /// While set, `eval` runs this program wherever the point is (see `pin`).
     pinned: Option<Local<'p>>,
-    /// The last lookups' boxes (min, max) and the programs they serve
-    /// (`Locate::locate_in_box`), replaced in turn: a ray's consecutive samples mostly fall
-    /// in one cell, and rays marched together (`eval_many`) each in their own.
-    boxes: [Option<(DVec3, DVec3, Local<'p>)>; tape::LANES],
+    /// The last lookups' boxes (min, max) and the programs they serve, or the far cells'
+    /// centre values (`Locate::locate_in_box`), replaced in turn: a ray's consecutive
+    /// samples mostly fall in one cell, and rays marched together (`eval_many`) each in
+    /// their own. Far cells count: segment tracing through the particles' empty space
+    /// walked the octree from its root at every step (30 % of the render).
+    boxes: [Option<Answer<'p>>; tape::LANES],
     /// The entry of `boxes` the next lookup replaces.
     next_box: usize,
     pts: Vec<DVec3>,
@@ -187,22 +219,19 @@ impl<'p> Evaluator<'p> {
         if let Some(local) = self.pinned {
             return Ok(local);
         }
-        for (lo, hi, local) in self.boxes.iter().flatten() {
-            if p.cmpge(*lo).all() && p.cmplt(*hi).all() {
-                return Ok(*local);
-            }
+        if let Some(found) = self.boxes.iter().flatten().find_map(|a| answer_at(a, p)) {
+            return found;
         }
         let own = self.own();
         let Some(l) = self.locate else {
             return Ok(own);
         };
         let (found, cell) = l.locate_in_box(p);
-        let local = found?.unwrap_or(own);
-        if let Some((lo, side)) = cell {
-            self.boxes[self.next_box] = Some((lo, lo + DVec3::splat(side), local));
+        if let Some(a) = answer(&found, cell) {
+            self.boxes[self.next_box] = Some(a);
             self.next_box = (self.next_box + 1) % tape::LANES;
         }
-        Ok(local)
+        found.map(|f| f.unwrap_or(own))
     }
 
     /// The scene's own program, where no `Locate` supplies another.
@@ -291,10 +320,12 @@ impl<'p> Evaluator<'p> {
                 }
                 !same
             });
-            if n >= tape::LANES / 2 {
+            // A batch computes only its lanes: from two on it beats one by one (the
+            // molecule at 160x120, whose tiles' rays spread over many cells: 0.48 s against
+            // 0.50 s with batches from four lanes on); a lone point keeps `run`'s register.
+            if n >= 2 {
                 tape.run_batch(&lanes[..n], &mut self.batch, &mut vals);
             } else {
-                // A batch computes all its lanes: a few points go one by one.
                 for l in 0..n {
                     vals[l] = tape.run(lanes[l], &mut self.vals, &mut self.pts);
                 }

@@ -10,8 +10,8 @@
 
 use super::march::{Closest, March, MarchParams, Outcome};
 use crate::compile::{Op, SoftKeyData};
-use crate::eval::Locate;
 use crate::eval::prims::{CUBIC_LIP_TIMES_R, WYVILL_LIP_TIMES_R, falloff_cubic, falloff_wyvill};
+use crate::eval::{Answer, Locate, Located, answer, answer_at};
 use crate::scene::Falloff;
 use glam::DVec3;
 
@@ -156,11 +156,24 @@ impl<'p> SegmentMarch<'p> {
             closest,
             limited: outcome == Outcome::StepLimit,
         };
+        // The last cell's box and what it answers (`Locate::locate_in_box`): a ray's steps
+        // mostly stay in one cell, and walking the octree from its root at each step was a
+        // third of the particles' render.
+        let cells = self.cells;
+        let mut last: Option<Answer<'p>> = None;
+        let mut locate = |p: DVec3| -> Located<'p> {
+            if let Some(found) = last.as_ref().and_then(|a| answer_at(a, p)) {
+                return found.map(Some);
+            }
+            let (found, cell) = cells.locate_in_box(p);
+            last = answer(&found, cell);
+            found
+        };
         while steps < max_steps {
             let p = origin + dir * t;
             steps += 1;
             self.evaluations += 1;
-            let step = match self.cells.locate(p) {
+            let step = match locate(p) {
                 Err(d) if d >= 0.0 => d,
                 Err(_) | Ok(None) => return None,
                 Ok(Some(local)) => {
