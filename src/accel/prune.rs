@@ -408,7 +408,9 @@ pub struct Moves<'a> {
 /// same children: the rules are monotone (narrower intervals and smaller radii drop as much
 /// or more, since thresholds only fall), and a pruning is exact for any values its
 /// intervals hold. Then `Some` of (`s`, `up`) and the widened pruning's own slack, which any
-/// edit may use on top (`cells::Hot`): `up` is `s` where that holds, else 0.
+/// edit may use on top (`cells::Hot`): `up` is `s` where that holds, else 0. With
+/// `moves.wide`, where it fails both ways, the widened pruning itself comes back instead,
+/// proven both ways (it is exact now too, the values now lying in its intervals).
 ///
 /// A rise raises the thresholds of everything it bounds: on the molecule, 8 edits' worth of
 /// raising, widened all the way up the tree, kept a fifth of the blocks; of lowering almost
