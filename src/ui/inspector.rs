@@ -258,7 +258,7 @@ pub fn show(app: &mut App, ui: &mut egui::Ui) {
         .and_then(Value::as_str)
         .unwrap_or("")
         .to_string();
-    ui.label(format!("{kind} at {}", crate::document::json_path(&path)));
+    ui.label(format!("{kind} at {}", short_path(&path)));
     // What the compiler proved about this node.
     let prog = app.program();
     let info = (app.doc.index_of(&path))
@@ -370,5 +370,44 @@ pub fn show(app: &mut App, ui: &mut egui::Ui) {
     // A gizmo drag is a continuous edit too: only the gizmo ends it.
     if !any_drag && app.drag.is_none() {
         app.doc.end_continuous();
+    }
+}
+
+/// The node's JSON path as the inspector shows it: in full up to `SHOWN_STEPS` steps, else
+/// its depth and last steps (a molecule sphere's full path is 12 KB, which filled the
+/// inspector and pushed its fields out of the window).
+fn short_path(path: &[crate::document::Step]) -> String {
+    const SHOWN_STEPS: usize = 6;
+    if path.len() <= SHOWN_STEPS {
+        return crate::document::json_path(path);
+    }
+    let tail = crate::document::json_path(&path[path.len() - SHOWN_STEPS..]);
+    let tail = tail.strip_prefix("root").unwrap_or(&tail);
+    format!("depth {}: root…{tail}", path.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::short_path;
+    use crate::document::{Step, json_path};
+
+    /// Short paths are shown whole; deep ones by their depth and last six steps.
+    #[test]
+    fn deep_paths_show_their_depth_and_last_steps() {
+        let short = vec![Step::Children(1), Step::Child];
+        assert_eq!(short_path(&short), json_path(&short));
+        let mut deep = vec![Step::Children(0); 994];
+        deep.extend([
+            Step::Children(1),
+            Step::Child,
+            Step::Children(1),
+            Step::Child,
+        ]);
+        deep.extend([Step::Children(0), Step::Children(1)]);
+        let shown = short_path(&deep);
+        assert_eq!(
+            shown,
+            "depth 1000: root….children[1].child.children[1].child.children[0].children[1]"
+        );
     }
 }

@@ -845,6 +845,7 @@ impl eframe::App for App {
         egui::Panel::right("inspector")
             .resizable(true)
             .default_size(300.0)
+            .min_size(200.0)
             .show(ui, |ui| {
                 // Rows wider than the panel scroll: a box's rows (its path, three numbers and
                 // a remove button) widened the panel, and the viewport's resize restarted

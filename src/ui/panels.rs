@@ -268,9 +268,14 @@ pub fn kind_menu(ui: &mut egui::Ui, label: &str, filter: impl Fn(&str) -> bool) 
 }
 
 pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
+    // At most under half the window: a deep node revealed (the molecule's spheres nest a
+    // thousand blends deep) widened the panel with its indentation until it covered the
+    // viewport and pushed the inspector off the window, a layout the next session restored.
+    let most = (0.45 * ui.available_width()).max(240.0);
     egui::Panel::left("tree")
         .resizable(true)
         .default_size(240.0)
+        .max_size(most)
         .show(ui, |ui| {
             ui.horizontal_wrapped(|ui| {
                 let sel = app.selected.clone();
@@ -352,9 +357,12 @@ pub fn tree_panel(app: &mut App, ui: &mut egui::Ui) {
                 rename_start: None,
                 rename_done: None,
             };
-            egui::ScrollArea::vertical().show(ui, |ui| {
-                node_row(&mut cx, ui, app.doc.root(), app.doc.ids(), vec![]);
-            });
+            // Rows deeper than the panel is wide scroll sideways.
+            egui::ScrollArea::both()
+                .auto_shrink([false, true])
+                .show(ui, |ui| {
+                    node_row(&mut cx, ui, app.doc.root(), app.doc.ids(), vec![]);
+                });
             app.hovered_uid = cx.hovered.and_then(|p| app.doc.uid(&p));
             if let Some((p, m)) = cx.clicked {
                 if m.shift {
