@@ -251,6 +251,11 @@ impl App {
             self.autosaved_revision = Some(self.doc.revision);
             write_autosave(&self.doc);
         }
+        if !self.doc.dirty && self.autosaved_revision.take().is_some() {
+            // Undone back to the file as saved: the autosave of this session's edits would
+            // offer the next one work nobody wants.
+            remove_autosave();
+        }
         if self.last_file_check.elapsed() < WATCH_EVERY {
             return;
         }
