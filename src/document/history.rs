@@ -150,7 +150,7 @@ impl Document {
         }
         self.value = next;
         self.ids = ids;
-        self.redo.clear();
+        self.drop_redo(key);
         self.dirty = true;
         if self.reparse() {
             // A whole step merges into a whole step only: a field step would not undo it.
@@ -193,7 +193,7 @@ impl Document {
         if after == before {
             return true;
         }
-        self.redo.clear();
+        self.drop_redo(key);
         self.dirty = true;
         if self.reparse() {
             if let Some(c) = object_at(&mut self.committed.value, &place) {
@@ -219,6 +219,21 @@ impl Document {
     /// Whether an edit with `key` continues the last one (the same drag).
     fn continues(&self, key: Option<&str>) -> bool {
         key.is_some() && key == self.last_key.as_deref()
+    }
+
+    /// An edit ends the redo history; the first step of a continuous one (`key`) sets it
+    /// aside instead, until the edit ends, so that cancelling it (Esc) leaves redo as it was.
+    fn drop_redo(&mut self, key: Option<&str>) {
+        match key {
+            Some(_) if self.parked.is_none() && !self.continues(key) => {
+                self.parked = Some(std::mem::take(&mut self.redo));
+            }
+            Some(_) => self.redo.clear(),
+            None => {
+                self.redo.clear();
+                self.parked = None;
+            }
+        }
     }
 
     fn push_undo(&mut self, s: Stored) {
@@ -248,26 +263,26 @@ impl Document {
     /// Ends a continuous edit, so the next one starts a new undo step.
     pub fn end_continuous(&mut self) {
         self.last_key = None;
+        self.parked = None;
     }
 
     /// Cancels the continuous edit under way (a drag, Esc): back to the state before its
     /// first step, which leaves the history (no redo). Returns false when none is under way.
     pub fn revert_continuous(&mut self) -> bool {
         let under_way = self.last_key.take().is_some();
+        let parked = self.parked.take();
         let draft = self.is_draft();
         if draft {
             self.restore(self.committed.clone());
         }
-        if !under_way {
-            return draft;
+        let reverted = match under_way {
+            false => draft,
+            true => self.undo.pop().map(|s| self.apply(s)).is_some(),
+        };
+        if let Some(redo) = parked {
+            self.redo = redo;
         }
-        match self.undo.pop() {
-            Some(s) => {
-                self.apply(s);
-                true
-            }
-            None => false,
-        }
+        reverted
     }
 
     /// Back to the state before the last committed edit; an invalid draft is discarded first,
@@ -323,6 +338,7 @@ impl Document {
             }
         };
         self.last_key = None;
+        self.parked = None;
         self.dirty = self.value != self.clean;
         self.reparse();
         inverse
@@ -409,6 +425,30 @@ mod tests {
             assert_eq!(text(&d), *s);
         }
         assert!(!d.redo());
+    }
+
+    /// Esc during a drag leaves redo as it was before the drag; a drag that ends, or any
+    /// other edit, ends it.
+    #[test]
+    fn a_cancelled_drag_keeps_the_redo_steps() {
+        let mut d = Document::new(scene::default_scene());
+        let p = d.add(&[], "sphere").unwrap();
+        assert!(d.set_field(&p, "radius", Some(json!(0.3)), None));
+        assert!(d.undo());
+        let before = text(&d);
+        for r in [0.6, 0.7] {
+            assert!(d.set_field(&p, "radius", Some(json!(r)), Some("r")));
+        }
+        assert!(!d.can_redo(), "a drag under way has no redo");
+        assert!(d.revert_continuous());
+        assert_eq!(text(&d), before);
+        assert!(d.redo(), "the redo step is back");
+        assert_eq!(d.node(&p).unwrap()["radius"], 0.3);
+        assert!(d.undo());
+        assert!(d.set_field(&p, "radius", Some(json!(0.6)), Some("r")));
+        d.end_continuous();
+        assert!(!d.revert_continuous());
+        assert!(!d.can_redo(), "a finished drag ends redo");
     }
 
     /// Esc during a drag of field steps puts the fields back, with no redo; a field edit

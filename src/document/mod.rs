@@ -229,6 +229,8 @@ pub struct Document {
     clean: Value,
     undo: Vec<Stored>,
     redo: Vec<Stored>,
+    /// The redo steps a continuous edit under way set aside: cancelling it brings them back.
+    parked: Option<Vec<Stored>>,
     /// Continuous edits (a slider drag) with the same key coalesce into one undo step.
     last_key: Option<String>,
     /// Changes (to a value no other document had) whenever the parsed scene changes.
@@ -261,6 +263,7 @@ impl Document {
             value,
             undo: Vec::new(),
             redo: Vec::new(),
+            parked: None,
             last_key: None,
             revision: next_revision(),
         }
