@@ -150,11 +150,20 @@ fn value_widget(
             for (c, x) in rgb.iter_mut().zip(a.iter()) {
                 *c = x.as_f64().unwrap_or(0.0) as f32;
             }
+            // The picker's popup, as egui names it (`color_edit_button_hsva`): a press held in
+            // it is one continuous edit, one undo step (each move across its hue bar was one).
+            let popup = ui.auto_id_with("popup");
+            let before = rgb;
             let r = egui::color_picker::color_edit_button_rgb(ui, &mut rgb).labelled_by(label);
-            if r.changed() {
+            // Opening the picker reports a change of the last bits (its round trip through
+            // HSV in f32): an invisible undo step and a dirty document, so not a change.
+            let moved = rgb.iter().zip(before).any(|(a, b)| (a - b).abs() > 1e-4);
+            if r.changed() && moved {
                 *v = json!(rgb.map(|c| c as f64));
                 changed = true;
             }
+            dragging =
+                egui::Popup::is_id_open(ui.ctx(), popup) && ui.input(|i| i.pointer.primary_down());
         }
         Value::Array(a) if a.iter().all(Value::is_number) => {
             ui.horizontal(|ui| {
