@@ -541,6 +541,59 @@ fn selecting_a_wide_node_keeps_the_viewport_size() {
     assert_eq!(span(&h), before, "the viewport's left and right edges");
 }
 
+/// The node tree never covers the viewport: a primitive 60 unions deep, picked with Alt in
+/// the viewport, is revealed in the tree (every ancestor opened) without the indentation
+/// widening the panel (the molecule's spheres, 1,000 blends deep, pushed the viewport and
+/// the inspector out of the window so): its rows scroll sideways.
+#[test]
+fn revealing_a_deep_node_leaves_the_viewport_its_room() {
+    let mut node = String::from(r#"{"type": "sphere", "radius": 0.8}"#);
+    for k in 0..60 {
+        node = format!(
+            r#"{{"type": "union", "children": [{node}, {{"type": "transform", "translate": [{}, 5, 0], "child": {{"type": "sphere", "radius": 0.01}}}}]}}"#,
+            k as f64 * 0.1
+        );
+    }
+    let json = format!(
+        r#"{{"format": "zeno-scene", "version": 1,
+        "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 45}},
+        "root": {node}}}"#
+    );
+    let scene = zeno::scene::from_json_str(&json, "deep.json").unwrap();
+    let width = 1100.0;
+    let Some(mut h) = harness_on(scene, egui::vec2(width, 700.0), |_| {}) else {
+        return;
+    };
+    h.run_steps(2);
+    let (rect, _) = h.state().viewport_rect.expect("a viewport");
+    let centre = rect.center();
+    h.hover_at(centre);
+    h.run_steps(1);
+    for pressed in [true, false] {
+        h.event(egui::Event::PointerButton {
+            pos: centre,
+            button: egui::PointerButton::Primary,
+            pressed,
+            modifiers: egui::Modifiers::ALT,
+        });
+    }
+    for _ in 0..4 {
+        h.run_steps(1);
+        h.render().expect("wgpu render");
+    }
+    assert_eq!(
+        h.state().selected().len(),
+        60,
+        "the deep sphere is selected"
+    );
+    let (after, _) = h.state().viewport_rect.expect("a viewport");
+    assert!(
+        after.min.x <= 0.45 * width + 20.0 && after.width() > 0.25 * width,
+        "the viewport spans {:?} of a {width}-wide window",
+        after.x_range()
+    );
+}
+
 /// A structural edit of a large union whose pipeline is already there (looped code keeps it
 /// when no new kind comes in, and the grid's and the stopgap's pipelines stay built) also
 /// gets the CPU stand-in, shown until the preview's first pass has drawn over it: that pass
