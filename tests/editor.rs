@@ -566,17 +566,7 @@ fn revealing_a_deep_node_leaves_the_viewport_its_room() {
     };
     h.run_steps(2);
     let (rect, _) = h.state().viewport_rect.expect("a viewport");
-    let centre = rect.center();
-    h.hover_at(centre);
-    h.run_steps(1);
-    for pressed in [true, false] {
-        h.event(egui::Event::PointerButton {
-            pos: centre,
-            button: egui::PointerButton::Primary,
-            pressed,
-            modifiers: egui::Modifiers::ALT,
-        });
-    }
+    click_with(&mut h, rect.center(), egui::Modifiers::ALT);
     for _ in 0..4 {
         h.run_steps(1);
         h.render().expect("wgpu render");

@@ -1792,27 +1792,21 @@ mod tests {
             let c = match prepared {
                 false => c,
                 true => {
-                    let p = prepare(
-                        &a,
-                        (bound, None),
-                        |_| true,
-                        (&prev, c.tree),
-                        ((sphere, 5e-4), &|| false),
-                    )
-                    .ok()
-                    .expect("prepared");
+                    let prepared = |tree, stop: &(dyn Fn() -> bool + Sync)| {
+                        prepare(
+                            &a,
+                            (bound, None),
+                            |_| true,
+                            (&prev, tree),
+                            ((sphere, 5e-4), stop),
+                        )
+                        .ok()
+                    };
+                    let p = prepared(c.tree, &|| false).expect("prepared");
                     assert!(p.programs.is_empty(), "the programs as they were");
                     assert!(p.blocks_pruned > 0, "nothing proven");
                     // Stopped (an edit waits): it prunes nothing, and the grid stays exact.
-                    let q = prepare(
-                        &a,
-                        (bound, None),
-                        |_| true,
-                        (&prev, p.tree),
-                        ((sphere, 5e-4), &|| true),
-                    )
-                    .ok()
-                    .expect("stopped");
+                    let q = prepared(p.tree, &|| true).expect("stopped");
                     assert_eq!(q.blocks_pruned, 0, "stopped at once");
                     let p = Cells { tree: q.tree, ..p };
                     assert_eq!(previous(&p, &mut table).cell, prev.cell, "the same cells");
