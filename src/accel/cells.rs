@@ -1109,8 +1109,11 @@ impl Geometry {
                 }
                 Ok(Node::Far { v: shrink(v, d) })
             }
-            Node::Leaf { key, m } if slot.is_some() && keeps(&key, &m) => {
-                let (id, chain) = (slot.unwrap_or_default(), up.slack.min(m.slack - d));
+            Node::Leaf { key, m }
+                if let Some(id) = slot
+                    && keeps(&key, &m) =>
+            {
+                let chain = up.slack.min(m.slack - d);
                 for (_, i) in self.cells(at, size) {
                     part.kept.push((i, id));
                     part.upper.push((i, r.upper[i as usize] + d, chain));
