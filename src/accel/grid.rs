@@ -21,9 +21,15 @@ use std::sync::{Arc, Mutex, OnceLock};
 const LEAF_COST: usize = 6;
 /// Deepest level of a bounded scene's cube: 2^10 cells along each side.
 const MAX_DEPTH: u32 = 10;
-/// Pruning balls enclose their cell with this much room (relative to the half-diagonal), so
-/// a locally valid program's cap never drops below a third of the cell's size.
+/// Pruning balls of a grid with local constants enclose their cell with this much room
+/// (relative to the half-diagonal), so a locally valid program's cap never drops below a
+/// third of the cell's size.
 const BALL: f64 = 1.5;
+/// Other grids' balls are the cells' own circumscribed spheres (to rounding): a cell's
+/// program serves only points in its box, and every kept child costs pruning work at each
+/// level below. The molecule at 160x120 pruned 16.5 M nodes in 9,055 cells with 1.5 and 8.1 M
+/// in 7,856 with this (0.47 s against 0.31 s).
+const BALL_EXACT: f64 = 1.0 + 1e-9;
 /// Bytes that all cells may hold together, their programs included: past this, rays use the
 /// deepest cell already built. Bounds memory and build time on scenes whose pruning
 /// saturates (the molecule reaches it at 512x512; the assets stay far below).
@@ -184,7 +190,7 @@ impl Cell {
         (local, charge): (bool, &mut usize),
     ) -> Cell {
         let (center, side) = at;
-        let ball = side * 0.5 * 3f64.sqrt() * BALL;
+        let ball = side * 0.5 * 3f64.sqrt() * if local { BALL } else { BALL_EXACT };
         let up = parent;
         thread_local! {
             static SCRATCH: std::cell::Cell<(Vec<f64>, Vec<DVec3>, Vec<f64>)> =
