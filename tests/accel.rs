@@ -5,7 +5,7 @@
 use glam::DVec3;
 use std::sync::atomic::AtomicBool;
 use zeno::accel::Accel;
-use zeno::accel::prune::{prune, restrict, subtree_ends};
+use zeno::accel::prune::{prune, prune_shape_for_lookups, restrict, subtree_ends};
 use zeno::compile::{Program, compile};
 use zeno::eval::Evaluator;
 use zeno::scene::random::{Ids, random_tree};
@@ -93,6 +93,11 @@ fn pruned_programs_equal_the_program_in_their_ball() {
             let r = rng.range(0.02, 1.0);
             let p = prune(&prog, c, r, false);
             assert!(!p.local);
+            // The octree prunes without the edit margins: the same nodes.
+            let lean = prune_shape_for_lookups(&prog, c, r, false);
+            assert_eq!(lean.origin, p.origin, "case {case}");
+            assert_eq!(lean.program(&prog).children, p.prog.children, "case {case}");
+            assert_eq!((lean.slack, lean.kept_slack, lean.clean), (0.0, 0.0, 0.0));
             // The octree rebuilds cell programs from the nodes they keep.
             let rebuilt = restrict(&prog, &subtree_ends(&prog), &p.origin);
             assert_eq!(rebuilt.children, p.prog.children, "case {case}");
@@ -637,6 +642,13 @@ fn local_soft_object_bounds_are_distance_bounds() {
         let c = DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 2.0;
         let r = rng.range(0.2, 1.0);
         let p = prune(&prog, c, r, true);
+        let lean = prune_shape_for_lookups(&prog, c, r, true);
+        assert_eq!(
+            (&lean.origin, lean.local),
+            (&p.origin, p.local),
+            "case {case}"
+        );
+        assert_eq!(lean.program(&prog).code.len(), p.prog.code.len());
         let local = zeno::eval::Local {
             prog: &p.prog,
             tape: None,

@@ -6,7 +6,7 @@
 //! evaluating anything (Hart Sect. 2.5.2).
 
 use super::Accel;
-use super::prune::{Shape, ShapeOf, cost, prune_valued, restrict, subtree_ends};
+use super::prune::{Shape, ShapeOf, cost, prune_for_lookups, restrict, subtree_ends};
 use crate::compile::{Bound, Op, Program};
 use crate::eval::tape::{Pool, Tape};
 use crate::eval::{CellBox, Local, Locate, Located};
@@ -220,7 +220,7 @@ impl Cell {
         let (from, slots, rebuilt) = up.for_children(scene);
         *charge += rebuilt;
         Tape::node_values(from, slots, &steps, &mut vals);
-        let shape = prune_valued(from, (&vals, &|k| pts[k as usize]), ball, local);
+        let shape = prune_for_lookups(from, (&vals, &|k| pts[k as usize]), ball, local);
         SCRATCH.set((steps, pts, vals));
         let clear = empty_soft_clearance(&scene.prog, shape.op(from, 0), center);
         let c = shape.cost(from);

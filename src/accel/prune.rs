@@ -357,6 +357,13 @@ pub fn prune(prog: &Program, center: DVec3, radius: f64, local: bool) -> Pruned 
     }
 }
 
+/// As `prune_shape`, without the margins (`prune_for_lookups`).
+pub fn prune_shape_for_lookups(prog: &Program, center: DVec3, radius: f64, local: bool) -> Shape {
+    at_centre(prog, center, |values| {
+        prune_for_lookups(prog, values, radius, local)
+    })
+}
+
 /// As `prune`, without copying the program out.
 pub fn prune_shape(prog: &Program, center: DVec3, radius: f64, local: bool) -> Shape {
     at_centre(prog, center, |values| {
@@ -430,7 +437,7 @@ pub fn prune_shape_robust(
         wide,
     } = *moves;
     at_centre(prog, center, |values| {
-        let shape = prune_with(prog, values, radius, false, (None, None));
+        let shape = prune_with(prog, values, radius, false, (None, None), false);
         let grown = |i: usize| if blends[i] { grow } else { 0.0 };
         let rising = rise_reaches(prog, values.0, (moved, &grown));
         let widened = |up: f64| {
@@ -439,7 +446,14 @@ pub fn prune_shape_robust(
                 (true, _) => (s, if rising[i] { up } else { 0.0 }),
                 _ => (0.0, 0.0),
             };
-            prune_with(prog, values, radius, false, (Some(&widen), Some(&grown)))
+            prune_with(
+                prog,
+                values,
+                radius,
+                false,
+                (Some(&widen), Some(&grown)),
+                false,
+            )
         };
         if shape.altered() {
             return (shape, None);
@@ -526,7 +540,20 @@ pub fn prune_valued(
     radius: f64,
     local: bool,
 ) -> Shape {
-    prune_with(prog, (vals, point), radius, local, (None, None))
+    prune_with(prog, (vals, point), radius, local, (None, None), false)
+}
+
+/// As `prune_valued`, for a program that only serves lookups: the same nodes, without the
+/// margins a value edit reads (`Shape::slack`, `kept_slack` and `clean` are 0, `tight` and
+/// `unclean` empty). The render octree prunes thousands of cells and needs nothing else;
+/// the margins were a fifth of its pruning.
+pub fn prune_for_lookups(
+    prog: &Program,
+    (vals, point): (&[f64], &dyn Fn(u32) -> DVec3),
+    radius: f64,
+    local: bool,
+) -> Shape {
+    prune_with(prog, (vals, point), radius, local, (None, None), true)
 }
 
 /// Per node, how far its interval is widened (down, up).
@@ -535,13 +562,15 @@ type Widen<'a> = &'a dyn Fn(usize) -> (f64, f64);
 type Grow<'a> = &'a dyn Fn(usize) -> f64;
 
 /// `prune_valued`, each node's interval widened by `widen` (down, up), and each blend's
-/// radius grown by `grow` where given.
+/// radius grown by `grow` where given; `lean`: without the edit margins
+/// (`prune_for_lookups`).
 fn prune_with(
     prog: &Program,
     (vals, point): (&[f64], &dyn Fn(u32) -> DVec3),
     radius: f64,
     local: bool,
     (widen, grow): (Option<Widen<'_>>, Option<Grow<'_>>),
+    lean: bool,
 ) -> Shape {
     let grown = |i: usize| grow.map_or(0.0, |g| g(i));
     thread_local! {
@@ -630,17 +659,20 @@ fn prune_with(
             kids,
             (t[i], &iv),
             &mut t,
-            (&mut scratch, &mut clean),
+            (&mut scratch, (!lean).then_some(&mut clean)),
         );
-        let gk = kid_sensitivity(op, g[i]);
-        let su = spine_u[i] && spine_union(op);
-        for &k in kids {
-            g[k as usize] = gk;
-            spine_u[k as usize] = su;
+        let mut gk = 0.0;
+        if !lean {
+            gk = kid_sensitivity(op, g[i]);
+            let su = spine_u[i] && spine_union(op);
+            for &k in kids {
+                g[k as usize] = gk;
+                spine_u[k as usize] = su;
+            }
+            // A child's bound moves one unit, its threshold `gk`.
+            slack = slack.min(taken / (1.0 + gk));
+            kept_slack = kept_slack.min(taken / (1.0 + gk));
         }
-        // A child's bound moves one unit, its threshold `gk`.
-        slack = slack.min(taken / (1.0 + gk));
-        kept_slack = kept_slack.min(taken / (1.0 + gk));
         if kids.len() > 1 {
             let start = b.kept_flat.len();
             if union_like {
@@ -648,7 +680,7 @@ fn prune_with(
                     let lo = iv(k as usize).lo;
                     if lo <= t[k as usize] {
                         b.kept_flat.push(k);
-                    } else {
+                    } else if !lean {
                         slack = slack.min((lo - t[k as usize]) / (1.0 + gk));
                         // A child of the spine dropped stays where the edited objects are
                         // kept: its own values stay, only its threshold moves.
@@ -696,6 +728,10 @@ fn prune_with(
     }
     b.build(0);
     (b.out.slack, b.out.kept_slack) = (slack, kept_slack);
+    if lean {
+        // Margins not worked out promise nothing.
+        (b.out.slack, b.out.kept_slack, b.out.clean) = (0.0, 0.0, 0.0);
+    }
     // The tightest clean children by name, the others by their least margin.
     if cleans.len() > TIGHT {
         cleans.select_nth_unstable_by(TIGHT, |a, b| a.1.total_cmp(&b.1));
@@ -784,10 +820,12 @@ fn thresholds(
     kids: &[u32],
     (ti, iv): (f64, &impl Fn(usize) -> Iv),
     t: &mut [f64],
-    (min_hi_before, clean): (&mut Vec<f64>, &mut Vec<f64>),
+    (min_hi_before, mut clean): (&mut Vec<f64>, Option<&mut Vec<f64>>),
 ) -> (bool, f64) {
-    clean.clear();
-    clean.resize(kids.len(), f64::NEG_INFINITY);
+    if let Some(c) = clean.as_deref_mut() {
+        c.clear();
+        c.resize(kids.len(), f64::NEG_INFINITY);
+    }
     let (reach, scale) = match op {
         Op::Union => (0.0, 1.0),
         Op::Blend {
@@ -837,7 +875,9 @@ fn thresholds(
                 _ => (h[0], h[1]),
             };
             let x = iv(k as usize);
-            clean[j] = (x.lo - g1).min(x.hi - tn.min(g2));
+            if let Some(c) = clean.as_deref_mut() {
+                c[j] = (x.lo - g1).min(x.hi - tn.min(g2));
+            }
         }
         return (true, f64::INFINITY);
     }
@@ -859,7 +899,9 @@ fn thresholds(
             // Clean (`Shape::clean`) for the first child: acc_1 = c exactly on the whole
             // ball, and its upper bound (min_hi_before[1]) sets no threshold: the one below
             // passes through.
-            clean[0] = (first.lo - c.hi - reach).min(tc - t_acc);
+            if let Some(cl) = clean.as_deref_mut() {
+                cl[0] = (first.lo - c.hi - reach).min(tc - t_acc);
+            }
         }
         // acc_{j-1} >= c + R on the whole ball: acc_j = c exactly.
         if j == 1 && (first.lo >= t_acc + far || first.lo >= c.hi + reach) && t_acc < tc {
@@ -871,7 +913,9 @@ fn thresholds(
         // Clean for c: acc_j = acc_{j-1} exactly on the whole ball, and the threshold below
         // passes through, set by no bound of c's. Its upper bound is then no least one
         // before a later child (it lies above min_hi_before[j]).
-        clean[j] = (c.lo - min_hi_before[j] - reach).min(next - t_acc);
+        if let Some(cl) = clean.as_deref_mut() {
+            cl[j] = (c.lo - min_hi_before[j] - reach).min(next - t_acc);
+        }
         // c >= acc_{j-1} + R on the whole ball (acc_{j-1} <= the least upper bound before
         // it): acc_j = acc_{j-1} exactly, so its threshold passes through unchanged. Without
         // this a chain of blends raised the threshold by R per level (the molecule).
