@@ -578,22 +578,15 @@ fn prune_with(
     }
     let mut sc = SCRATCH.take();
     let n = prog.code.len();
-    // Point-map Lipschitz factor and spine flag, top-down (preorder: parents first).
+    // Point-map Lipschitz factor and spine flag, set top-down for the children of each node
+    // visited (preorder: parents first), so a pruned subtree costs nothing.
     let mut m = reset(&mut sc.m, n, 1.0f64);
     let mut spine = reset(&mut sc.spine, n, false);
     spine[0] = true;
-    for i in 0..n {
-        if prog.code[i].warned {
-            m[i] = f64::INFINITY;
-        }
-        let f = m[i] * point_lipschitz(&prog.code[i].op);
-        let s = spine[i] && passes_scale(&prog.code[i].op);
-        for &k in prog.kids(i) {
-            m[k as usize] = f;
-            spine[k as usize] = s;
-        }
+    if prog.code[0].warned {
+        m[0] = f64::INFINITY;
     }
-    let iv = |i: usize| {
+    let interval = |m: &[f64], i: usize| {
         let w = m[i] * radius;
         let (down, up) = widen.map_or((0.0, 0.0), |f| f(i));
         let v = vals[i];
@@ -654,6 +647,18 @@ fn prune_with(
         }
         let kids = prog.kids(i);
         let op = &prog.code[i].op;
+        let f = m[i] * point_lipschitz(op);
+        let s = spine[i] && passes_scale(op);
+        for &k in kids {
+            let k = k as usize;
+            m[k] = if prog.code[k].warned {
+                f64::INFINITY
+            } else {
+                f
+            };
+            spine[k] = s;
+        }
+        let iv = |i: usize| interval(&m, i);
         let (union_like, taken) = thresholds(
             (op, grown(i)),
             kids,
