@@ -1295,3 +1295,98 @@ fn rays_past_every_bounding_sphere_leave_the_list_at_once() {
         }
     }
 }
+
+/// Hard shadow rays through the object list (`ListMarch::blocked`: objects whose bounding
+/// spheres the ray misses never enter, convex objects it leaves drop out) are blocked where
+/// the plain shadow march (`shade::shadow`) is, on a ground plane with spheres and boxes
+/// above it, from points on the plane and on the objects. They may differ only for rays that
+/// pass within the threshold of the surface, where either march may or may not sample a
+/// distance under it: a dense scan of the exact distance along the ray (spacing eps / 2, so
+/// it overestimates the closest approach by at most eps / 4) finds such rays.
+#[test]
+fn hard_shadows_through_the_object_list_are_the_plain_march_s() {
+    use zeno::accel::objects::Objects;
+    use zeno::trace::list_march::{ListFlags, ListMarch};
+    use zeno::trace::shade::shadow;
+    let mut rng = SplitMix64::new(907);
+    let (mut blocked, mut lit, mut grazing) = (0, 0, 0);
+    for case in 0..30 {
+        let kids: Vec<String> = (0..6)
+            .map(|k| {
+                let c = [rng.signed() * 2.0, rng.range(0.3, 1.5), rng.signed() * 2.0];
+                let s = rng.range(0.2, 0.6);
+                let prim = if k % 2 == 0 {
+                    format!(r#"{{"type": "sphere", "radius": {s}}}"#)
+                } else {
+                    format!(
+                        r#"{{"type": "box", "half_extents": [{s}, {}, {s}]}}"#,
+                        s * 0.7
+                    )
+                };
+                format!(
+                    r#"{{"type": "transform", "translate": [{}, {}, {}], "child": {prim}}}"#,
+                    c[0], c[1], c[2]
+                )
+            })
+            .collect();
+        let scene = from_json_str(
+            &format!(
+                r#"{{"format": "zeno-scene", "version": 1, "root": {{"type": "union", "children": [
+                {{"type": "plane", "normal": [0, 1, 0], "offset": 0}}, {}]}},
+                "camera": {{"eye": [0, 2, 6], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}}}"#,
+                kids.join(",")
+            ),
+            "shadows.json",
+        )
+        .unwrap();
+        let prog = compile(&scene.root, 100.0);
+        let objects = Objects::of(&prog).expect("seven objects");
+        assert!(objects.convex_count() >= 1, "the plane is convex");
+        let flags = ListFlags {
+            bounds: true,
+            triangle: true,
+            convex: true,
+        };
+        let mut list = ListMarch::new(&objects, flags);
+        let mut plain = Evaluator::new(&prog);
+        let mut exact = Evaluator::new(&prog);
+        let eps = 1e-3;
+        for _ in 0..40 {
+            // A point just above the plane or on an object, as shading offsets it, and a
+            // light direction above the horizon.
+            let on = DVec3::new(rng.signed() * 3.0, 0.0, rng.signed() * 3.0);
+            let origin = on + DVec3::Y * 4.0 * eps;
+            let to_light = DVec3::new(rng.signed(), rng.range(0.15, 1.0), rng.signed()).normalize();
+            let max_t = 50.0;
+            let want = shadow(&mut plain, origin, to_light, max_t, eps, 0.0, 4096) == 0.0;
+            // Starting inside a solid (under an object standing on the plane), the shader
+            // takes the plain march.
+            let Some(got) = list.blocked(origin, to_light, max_t, eps, 4096) else {
+                assert!(exact.eval(origin) < 0.0, "case {case}: not listed outside");
+                continue;
+            };
+            if got == want {
+                if want {
+                    blocked += 1
+                } else {
+                    lit += 1
+                }
+                continue;
+            }
+            let mut t = 0.0f64;
+            let mut closest = f64::INFINITY;
+            while t < 12.0 {
+                closest = closest.min(exact.eval(origin + to_light * t));
+                t += eps / 2.0;
+            }
+            assert!(
+                closest < 2.0 * eps,
+                "case {case}: list {got}, plain {want}, closest approach {closest}"
+            );
+            grazing += 1;
+        }
+    }
+    // Both outcomes exercised, and disagreements rare.
+    assert!(blocked > 50 && lit > 50, "blocked {blocked}, lit {lit}");
+    assert!(grazing * 50 <= blocked + lit, "{grazing} grazing rays");
+}

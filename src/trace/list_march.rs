@@ -85,19 +85,53 @@ impl<'p> ListMarch<'p> {
         mp: &MarchParams,
         on_step: &mut impl FnMut(f64),
     ) -> Option<March> {
+        // Bounding spheres are grown by a pixel's footprint at the farthest distance, so
+        // rays that graze them within the convergence threshold or the pixel's cone (the
+        // step limit's decision) still see their objects.
+        let grow = mp.max_distance * mp.pixel_angle + mp.threshold(mp.max_distance);
+        let reach = (mp.max_steps, mp.max_distance, grow);
+        self.trace(origin, dir, reach, &|t| mp.threshold(t), on_step)
+    }
+
+    /// A hard shadow ray: whether it meets the surface (a distance below `eps`) before
+    /// `max_t`, as `shade::shadow` decides it, or `None` where the list march does not
+    /// apply. Leaving a convex object, the ray drops it at its first step (Corollary 4.1),
+    /// and objects whose bounding spheres it misses never enter the list: a shadow ray
+    /// from a ground plane past objects it misses ends at once, where the plain march
+    /// crept away from the plane in geometrically growing steps.
+    pub fn blocked(
+        &mut self,
+        origin: DVec3,
+        dir: DVec3,
+        max_t: f64,
+        eps: f64,
+        max_steps: u32,
+    ) -> Option<bool> {
+        let m = self.trace(origin, dir, (max_steps, max_t, eps), &|_| eps, &mut |_| {})?;
+        Some(m.outcome == Outcome::Hit)
+    }
+
+    /// The march up to `max_distance` (`reach`: the step limit, that distance, and how far
+    /// bounding spheres are grown for the ray to see their objects), converged where the
+    /// nearest distance falls below `converged(t)`.
+    fn trace(
+        &mut self,
+        origin: DVec3,
+        dir: DVec3,
+        (max_steps, max_distance, grow): (u32, f64, f64),
+        converged: &dyn Fn(f64) -> f64,
+        on_step: &mut impl FnMut(f64),
+    ) -> Option<March> {
         let n = self.objects.list.len();
         self.lower.fill(f64::NEG_INFINITY);
         self.free_until.fill(0.0);
         self.gone.fill(false);
         if self.flags.bounds {
             // An object whose bounding sphere the ray never enters cannot be hit: it leaves
-            // the list at once (Sect. 2.5.1). The sphere is grown by a pixel's footprint at
-            // the farthest distance, so rays that graze it within the convergence threshold
-            // or the pixel's cone (the step limit's decision) still see the object.
-            let grow = mp.max_distance * mp.pixel_angle + mp.threshold(mp.max_distance);
+            // the list at once (Sect. 2.5.1).
             for (gone, obj) in self.gone.iter_mut().zip(&self.objects.list) {
                 if let Some(b) = &obj.bound {
-                    *gone = !ray_meets(origin, dir, b.center, b.radius + grow, mp.max_distance);
+                    *gone = !ray_meets(origin, dir, b.center, b.radius + grow, max_distance);
                 }
             }
         }
@@ -114,7 +148,7 @@ impl<'p> ListMarch<'p> {
             closest,
             limited: outcome == Outcome::StepLimit,
         };
-        while steps < mp.max_steps {
+        while steps < max_steps {
             let p = origin + dir * t;
             steps += 1;
             self.evaluations += 1;
@@ -139,7 +173,7 @@ impl<'p> ListMarch<'p> {
             }
             if self.order.is_empty() {
                 // Every object is behind the ray (Corollary 4.1).
-                return Some(result(Outcome::Miss, mp.max_distance, steps, closest));
+                return Some(result(Outcome::Miss, max_distance, steps, closest));
             }
             if sorted {
                 self.order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
@@ -179,7 +213,7 @@ impl<'p> ListMarch<'p> {
                 self.free_until[k] = t + free;
                 step = step.min(free);
             }
-            if nearest < mp.threshold(t) {
+            if nearest < converged(t) {
                 return Some(result(Outcome::Hit, t, steps, closest));
             }
             closest.see(t, nearest);
@@ -191,7 +225,7 @@ impl<'p> ListMarch<'p> {
             last_t = t;
             on_step(step);
             t += step;
-            if t > mp.max_distance {
+            if t > max_distance {
                 return Some(result(Outcome::Miss, t, steps, closest));
             }
         }

@@ -4,6 +4,7 @@
 
 use super::cone_shadow::{Bundle, cone_shadow};
 use super::golden::golden_min;
+use super::list_march::ListMarch;
 use super::march::MarchParams;
 use super::segment_march::SegmentMarch;
 use super::tracer::Tracer;
@@ -64,7 +65,7 @@ pub struct Shaded {
 }
 
 /// Shades the hit at `p` (ray parameter `t`, direction `dir`). Hard shadow rays take the
-/// tracer's segment tracing where it applies.
+/// tracer's segment tracing or its object-list march where they apply.
 pub fn shade(
     tr: &mut Tracer,
     p: DVec3,
@@ -74,14 +75,33 @@ pub fn shade(
     mp: &MarchParams,
     lights: &[ShadeLight],
 ) -> Shaded {
-    shade_with(
-        &mut tr.ev,
-        tr.segment.as_mut(),
-        (p, dir, t, inside),
-        mp,
-        lights,
-        None,
-    )
+    let route = match (tr.segment.as_mut(), tr.list.as_mut()) {
+        (Some(seg), _) => Some(HardRoute::Segment(seg)),
+        (None, Some(list)) => Some(HardRoute::List(list)),
+        (None, None) => None,
+    };
+    shade_with(&mut tr.ev, route, (p, dir, t, inside), mp, lights, None)
+}
+
+/// A faster route than the evaluator's march for hard shadow rays.
+enum HardRoute<'a, 'p> {
+    Segment(&'a mut SegmentMarch<'p>),
+    List(&'a mut ListMarch<'p>),
+}
+
+impl HardRoute<'_, '_> {
+    /// Whether the shadow ray is blocked, or `None` where the route does not apply.
+    fn blocked(
+        &mut self,
+        (origin, dir, max_t): (DVec3, DVec3, f64),
+        eps: f64,
+        steps: u32,
+    ) -> Option<bool> {
+        match self {
+            HardRoute::Segment(seg) => seg.blocked(origin, dir, max_t, eps, steps),
+            HardRoute::List(list) => list.blocked(origin, dir, max_t, eps, steps),
+        }
+    }
 }
 
 /// A pixel's footprint at a hit: its cone's radius and its square's half sides there.
@@ -122,7 +142,7 @@ pub fn shade_cone(
 
 fn shade_with(
     ev: &mut Evaluator,
-    mut segment: Option<&mut SegmentMarch>,
+    mut route: Option<HardRoute>,
     (p, dir, t, inside): (DVec3, DVec3, f64, bool),
     mp: &MarchParams,
     lights: &[ShadeLight],
@@ -155,10 +175,8 @@ fn shade_with(
         if ndl <= 0.0 {
             continue;
         }
-        let hard = match segment.as_deref_mut() {
-            Some(seg) if l.softness <= 0.0 => {
-                seg.blocked(origin, to_light, dist, eps, mp.max_steps)
-            }
+        let hard = match route.as_mut() {
+            Some(r) if l.softness <= 0.0 => r.blocked((origin, to_light, dist), eps, mp.max_steps),
             _ => None,
         };
         let point = matches!(l.kind, LightKind::Point { .. });
