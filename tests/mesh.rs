@@ -32,6 +32,7 @@ fn checked(
         Options {
             resolution,
             tolerance,
+            simplify: false,
         },
     )
     .expect("a bounded solid");
@@ -316,6 +317,7 @@ fn meshing_reports_progress_and_can_be_cancelled() {
     let opts = Options {
         resolution: 32,
         tolerance: 1e-4,
+        simplify: true,
     };
     let p = Progress::default();
     assert!(mesh_with(&prog, opts, &p).is_ok());
@@ -357,21 +359,24 @@ fn small_meshes_have_no_self_intersections() {
             24,
         ),
     ] {
-        let (m, _) = mesh(
-            &program(root),
-            Options {
-                resolution: res,
-                tolerance: 1e-4,
-            },
-        )
-        .unwrap();
-        let bad = intersecting_pairs(&m.vertices, &m.triangles);
-        assert_eq!(
-            bad,
-            0,
-            "{what}: {bad} pairs of {} triangles meet",
-            m.triangles.len()
-        );
+        for simplify in [false, true] {
+            let (m, _) = mesh(
+                &program(root),
+                Options {
+                    resolution: res,
+                    tolerance: 1e-4,
+                    simplify,
+                },
+            )
+            .unwrap();
+            let bad = intersecting_pairs(&m.vertices, &m.triangles);
+            assert_eq!(
+                bad,
+                0,
+                "{what} (simplified: {simplify}): {bad} pairs of {} triangles meet",
+                m.triangles.len()
+            );
+        }
     }
     // The test finds a crossing: a triangle pushed through its neighbours.
     let v = vec![
@@ -508,4 +513,115 @@ fn intersecting_pairs(v: &[glam::DVec3], tris: &[[u32; 3]]) -> usize {
         }
     }
     bad
+}
+
+/// The samples simplification checks on a triangle: its centre, its edges' midpoints and
+/// halfway from the centre to each corner.
+fn samples(t: [glam::DVec3; 3]) -> [glam::DVec3; 7] {
+    let c = (t[0] + t[1] + t[2]) / 3.0;
+    [
+        c,
+        0.5 * (t[0] + t[1]),
+        0.5 * (t[1] + t[2]),
+        0.5 * (t[2] + t[0]),
+        0.5 * (c + t[0]),
+        0.5 * (c + t[1]),
+        0.5 * (c + t[2]),
+    ]
+}
+
+/// Simplified meshes keep every guarantee of the uniform one: closed, manifold, oriented,
+/// no degenerate triangle, the same components and genus, every vertex within the
+/// tolerance; no triangle's samples farther from the surface than the tolerance or the
+/// farthest sample of the uniform mesh (a collapse may leave a chamfer across a crease no
+/// worse than it was); so the volume within the mesh's area times that distance, twice
+/// (both meshes lie within it). And they have fewer triangles: at most a third on solids
+/// of flat faces and on the sphere, whose uniform triangles are marching tetrahedra's.
+#[test]
+fn simplified_meshes_keep_every_guarantee_with_fewer_triangles() {
+    let tolerance = 1e-4;
+    for (what, root, res, at_most) in [
+        ("sphere", r#"{"type": "sphere", "radius": 0.8}"#, 48, 3.0),
+        (
+            "torus",
+            r#"{"type": "torus", "major_radius": 0.6, "minor_radius": 0.25}"#,
+            48,
+            1.5,
+        ),
+        (
+            "rotated box",
+            r#"{"type": "transform", "rotate": [20, 35, 10], "child": {"type": "box", "half_extents": [0.5, 0.3, 0.2]}}"#,
+            48,
+            3.0,
+        ),
+        (
+            "two cubes",
+            r#"{"type": "union", "children": [{"type": "box", "half_extents": [0.4, 0.4, 0.4]},
+                {"type": "transform", "translate": [0.4, 0.3, 0.2], "child": {"type": "box", "half_extents": [0.4, 0.4, 0.4]}}]}"#,
+            48,
+            3.0,
+        ),
+        (
+            "shell",
+            r#"{"type": "shell", "thickness": 0.01, "child": {"type": "sphere", "radius": 0.7}}"#,
+            128,
+            1.5,
+        ),
+    ] {
+        let prog = program(root);
+        let mut ev = Evaluator::new(&prog);
+        let tri = |mesh: &zeno::mesh::Mesh, t: &[u32; 3]| t.map(|i| mesh.vertices[i as usize]);
+        let opts = Options {
+            resolution: res,
+            tolerance,
+            simplify: false,
+        };
+        let (u, ru) = mesh(&prog, opts).expect("bounded");
+        // At equal distance: the simplified mesh may lie as far from the surface as the
+        // uniform one does (its flat triangles' sagitta), and no farther.
+        let uniform_far = (u.triangles.iter())
+            .flat_map(|t| samples(tri(&u, t)))
+            .fold(0.0f64, |w, q| w.max(ev.eval(q).abs()));
+        let tol = tolerance.max(uniform_far);
+        let opts = Options {
+            simplify: true,
+            ..opts
+        };
+        let (m, r) = mesh(&prog, opts).expect("bounded");
+        let c = &r.checks;
+        assert!(c.closed && c.manifold && c.oriented, "{what}: {c:?}");
+        assert!(c.least_area_ratio > 0.0, "{what}: a degenerate triangle");
+        let cu = &ru.checks;
+        assert_eq!((c.genus, c.components), (cu.genus, cu.components), "{what}");
+        let worst = (m.vertices.iter()).fold(0.0f64, |w, &v| w.max(ev.eval(v).abs()));
+        assert!(worst <= tolerance, "{what}: |f| {worst} at a vertex");
+        let bound = tol;
+        let far = (m.triangles.iter())
+            .flat_map(|t| samples(tri(&m, t)))
+            .fold(0.0f64, |w, q| w.max(ev.eval(q).abs()));
+        assert!(
+            far <= bound + 1e-12,
+            "{what}: a sample {far} off, bound {bound}"
+        );
+        assert_eq!(r.triangles_uniform, ru.triangles, "{what}");
+        let area: f64 = (u.triangles.iter())
+            .map(|t| {
+                let [a, b, c] = tri(&u, t);
+                0.5 * (b - a).cross(c - a).length()
+            })
+            .sum();
+        let dv = (c.volume - cu.volume).abs();
+        assert!(
+            dv <= 2.0 * area * bound,
+            "{what}: volume {} against {}",
+            c.volume,
+            cu.volume
+        );
+        assert!(
+            r.triangles as f64 * at_most <= ru.triangles as f64,
+            "{what}: {} triangles of {}",
+            r.triangles,
+            ru.triangles
+        );
+    }
 }

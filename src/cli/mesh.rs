@@ -48,6 +48,7 @@ pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
         if let Some(t) = a.tolerance {
             opts.tolerance = t;
         }
+        opts.simplify = a.simplify;
         let tolerance = opts.tolerance;
         let got = mesh::mesh(&prog, opts);
         let (m, report) = got.map_err(|e| match e {

@@ -3,14 +3,18 @@
 //!
 //! - `tets`: marching tetrahedra over a grid whose empty and full blocks the Lipschitz bound
 //!   proves and skips (`accel::prune` per block).
+//! - `simplify`: edge collapses that keep the mesh closed and manifold, its vertices and
+//!   triangles within the tolerance, and its triangles off the creases.
 //! - `check`: closedness, manifoldness, orientation, degenerate triangles, volume, genus.
 //! - `write`: STL, OBJ with MTL, PLY, GLB and 3MF.
 
 pub mod check;
+pub mod simplify;
 pub mod tets;
 pub mod write;
 
 use crate::compile::Program;
+use crate::eval::Evaluator;
 use glam::DVec3;
 
 /// A triangle mesh, triangles ordered outward, a colour per vertex.
@@ -25,7 +29,13 @@ pub struct Mesh {
 pub struct Options {
     pub resolution: u32,
     pub tolerance: f64,
+    /// Collapse edges where the checks allow (`simplify`): several times fewer triangles
+    /// on smooth and flat parts, at several times the meshing time (single-threaded).
+    pub simplify: bool,
 }
+
+/// Programs of more nodes than this are simplified through the octree (`mesh_with`).
+const SIMPLIFY_THROUGH_GRID: usize = 64;
 
 /// The most cells per side (vertex keys hold 21 bits per axis).
 pub const MAX_RESOLUTION: u32 = 4096;
@@ -42,6 +52,8 @@ pub struct Report {
     /// The largest |f| at a triangle's centre: how far the flat triangles leave the
     /// surface, sampled (a finer grid brings it down as the cell side squared).
     pub max_centre_f: f64,
+    /// Triangles of the uniform mesh before simplification.
+    pub triangles_uniform: usize,
     pub resolution: u32,
     pub tolerance: f64,
     /// Blocks meshed, and blocks the bound proved empty or full.
@@ -57,6 +69,7 @@ impl Report {
         let c = &self.checks;
         serde_json::json!({
             "triangles": self.triangles,
+            "triangles_uniform": self.triangles_uniform,
             "vertices": self.vertices,
             "closed": c.closed,
             "manifold": c.manifold,
@@ -79,11 +92,12 @@ impl Report {
     pub fn text(&self) -> String {
         let c = &self.checks;
         format!(
-            "{} triangles, {} vertices; closed {}, manifold {}, oriented {}; largest |f| at a \
-             vertex {:.3e} (tolerance {:.3e}), at a triangle's centre {:.3e}; volume {:.6}; \
-             {} component(s), genus {}; \
+            "{} triangles ({} before simplification), {} vertices; closed {}, manifold {}, \
+             oriented {}; largest |f| at a vertex {:.3e} (tolerance {:.3e}), at a triangle's \
+             centre {:.3e}; volume {:.6}; {} component(s), genus {}; \
              {} cells per side, {} blocks meshed, {} proved empty or full; {:.2} s, peak {:.0} MB",
             self.triangles,
+            self.triangles_uniform,
             self.vertices,
             c.closed,
             c.manifold,
@@ -178,6 +192,7 @@ impl Options {
         Options {
             resolution,
             tolerance: cell_side(r, resolution) / 64.0,
+            simplify: false,
         }
     }
 }
@@ -210,20 +225,42 @@ pub fn mesh_with(
         n: n.next_power_of_two(),
     };
     let s = tets::extract(prog, grid, opts.tolerance, progress).ok_or(MeshError::Cancelled)?;
-    let mesh = Mesh {
+    let mut mesh = Mesh {
         vertices: s.vertices,
         colors: s.colors,
         triangles: s.triangles,
     };
     progress.set(0.9);
+    let (mut max_abs_f, mut max_centre_f) = (s.max_abs_f, s.max_centre_f);
+    let triangles_uniform = mesh.triangles.len();
+    if opts.simplify {
+        // A large program evaluates through the octree's small cell programs (tori-blend's
+        // 20 nodes took twice as long that way, the molecule's 3,002 far less). Its far
+        // cells answer lower bounds of |f| no smaller than their balls, so they serve the
+        // checks (|f| <= tolerance) only where the finest cell's ball exceeds the tolerance.
+        let tape = crate::eval::tape::Tape::of(prog);
+        let grid = crate::accel::grid::Grid::new(prog, (bound.center, r), r, false);
+        let exact = grid.finest_side() * 0.5 * 3f64.sqrt() <= opts.tolerance;
+        let large = prog.code.len() > SIMPLIFY_THROUGH_GRID;
+        let locate: Option<&dyn crate::eval::Locate> =
+            (large && !exact).then_some(&grid as &dyn crate::eval::Locate);
+        let mut ev = Evaluator::with_tape(prog, locate, &tape);
+        let stop = || progress.cancelled();
+        simplify::simplify(&mut mesh, &mut ev, opts.tolerance, &stop);
+        if progress.cancelled() {
+            return Err(MeshError::Cancelled);
+        }
+        (max_abs_f, max_centre_f) = largest_f(&mesh, &mut ev);
+    }
+    progress.set(0.95);
     let checks = check::check(&mesh.vertices, &mesh.triangles);
-    let (max_abs_f, max_centre_f) = (s.max_abs_f, s.max_centre_f);
     let report = Report {
         triangles: mesh.triangles.len(),
         vertices: mesh.vertices.len(),
         checks,
         max_abs_f,
         max_centre_f,
+        triangles_uniform,
         resolution: n,
         tolerance: opts.tolerance,
         blocks: s.blocks,
@@ -233,6 +270,16 @@ pub fn mesh_with(
     };
     progress.set(1.0);
     Ok((mesh, report))
+}
+
+/// The largest |f| at a vertex and at a triangle's centre, with the scene's evaluator.
+fn largest_f(mesh: &Mesh, ev: &mut Evaluator) -> (f64, f64) {
+    let at_vertex = (mesh.vertices.iter()).fold(0.0f64, |m, &v| m.max(ev.eval(v).abs()));
+    let at_centre = mesh.triangles.iter().fold(0.0f64, |m, t| {
+        let c = t.iter().map(|&i| mesh.vertices[i as usize]).sum::<DVec3>() / 3.0;
+        m.max(ev.eval(c).abs())
+    });
+    (at_vertex, at_centre)
 }
 
 /// Peak resident memory of this process in MB (`VmHWM`), 0 where unknown.

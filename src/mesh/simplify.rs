@@ -1,0 +1,362 @@
+//! Edge-collapse simplification of a closed, manifold mesh, each collapse checked against
+//! the scene: marching tetrahedra cut every cell into six tetrahedra, so a flat face of a
+//! box or a gently curved patch comes out as hundreds of slivers where a few triangles
+//! would lie as close to the surface.
+//!
+//! An edge collapses into one vertex on the surface (the edge's midpoint or an end, pulled
+//! onto f = 0 by Newton steps along the gradient) only if the mesh stays what the mesher
+//! promises and the checks measure:
+//! - manifold and closed: the link condition (the ends share exactly the two neighbours of
+//!   the edge's triangles), so no edge gains a third face and no fold closes up;
+//! - the new vertex within the tolerance, |f| <= T (the f64 evaluator, exact for exact
+//!   scenes);
+//! - every changed triangle within the tolerance, or as far as the mesh's farthest triangle
+//!   came from the mesher, at its centre, its edges' midpoints and halfway from the centre
+//!   to each corner, and its normal within `MAX_TURN` of the
+//!   surface's gradient at its centre (so no triangle spans a crease: at a box edge the
+//!   gradient turns by the dihedral angle, and a triangle across it would face between);
+//! - no triangle turned over or degenerate: each keeps its side (its normal within 60
+//!   degrees of its old one) and a quality of at least `MIN_QUALITY`.
+
+use super::Mesh;
+use crate::eval::Evaluator;
+use glam::DVec3;
+
+/// The largest angle between a changed triangle's normal and the surface's gradient at its
+/// centre (cosine): 20 degrees.
+const MAX_TURN: f64 = 0.9397;
+/// The least triangle quality 4√3 A / Σ l² (1 for equilateral) a collapse may leave.
+const MIN_QUALITY: f64 = 0.15;
+/// Passes over the edges, shortest first; later passes see the longer edges the earlier
+/// collapses made.
+const PASSES: usize = 8;
+
+/// What a simplification did.
+#[derive(Copy, Clone, Debug, Default)]
+pub struct Simplified {
+    pub collapses: usize,
+    pub triangles_before: usize,
+}
+
+/// Simplifies `mesh` in place (see the module's documentation): every new vertex within
+/// `tolerance` of the surface of `ev`'s scene, and every changed triangle's samples within
+/// the tolerance or the farthest sample of the mesh as it came (its flat triangles'
+/// sagitta): at equal distance from the surface, fewer triangles. `stop`: polled between
+/// collapses; true ends the work early, leaving a valid mesh.
+pub fn simplify(
+    mesh: &mut Mesh,
+    ev: &mut Evaluator,
+    tolerance: f64,
+    stop: &dyn Fn() -> bool,
+) -> Simplified {
+    let far = (mesh.triangles.iter())
+        .map(|t| largest_sample(ev, t.map(|i| mesh.vertices[i as usize]), f64::INFINITY))
+        .fold(0.0, f64::max);
+    let tols = (tolerance, tolerance.max(far));
+    let before = mesh.triangles.len();
+    let mut s = State::new(mesh);
+    let mut collapses = 0;
+    for pass in 0..PASSES {
+        let mut edges = s.edges();
+        edges.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        let mut done = 0;
+        for &(_, u, v) in &edges {
+            if stop() {
+                break;
+            }
+            // An edge that failed in the last pass fails again unless a collapse since
+            // changed a triangle it would move (all of them have a corner in its rings).
+            let recent = |w: u32| s.touched[w as usize] + 1 >= pass as u32;
+            if pass > 0 && !recent(u) && !recent(v) {
+                continue;
+            }
+            if s.try_collapse(u, v, ev, tols, pass as u32) {
+                done += 1;
+            }
+        }
+        collapses += done;
+        if done == 0 || stop() {
+            break;
+        }
+    }
+    s.finish(mesh);
+    Simplified {
+        collapses,
+        triangles_before: before,
+    }
+}
+
+/// The mesh under simplification: triangles by vertex, dead ones marked.
+struct State {
+    pos: Vec<DVec3>,
+    colors: Vec<DVec3>,
+    tris: Vec<[u32; 3]>,
+    tri_alive: Vec<bool>,
+    /// Per vertex, its live triangles.
+    around: Vec<Vec<u32>>,
+    vert_alive: Vec<bool>,
+    /// Per vertex, the last pass in which a collapse moved it or one of its neighbours.
+    touched: Vec<u32>,
+}
+
+impl State {
+    fn new(mesh: &Mesh) -> State {
+        let mut around = vec![Vec::new(); mesh.vertices.len()];
+        for (i, t) in mesh.triangles.iter().enumerate() {
+            for &v in t {
+                around[v as usize].push(i as u32);
+            }
+        }
+        State {
+            pos: mesh.vertices.clone(),
+            colors: mesh.colors.clone(),
+            tris: mesh.triangles.clone(),
+            tri_alive: vec![true; mesh.triangles.len()],
+            vert_alive: around.iter().map(|a| !a.is_empty()).collect(),
+            touched: vec![0; around.len()],
+            around,
+        }
+    }
+
+    /// Every live edge once (u < v), with its length.
+    fn edges(&self) -> Vec<(f64, u32, u32)> {
+        let mut out = Vec::new();
+        for (t, alive) in self.tris.iter().zip(&self.tri_alive) {
+            if !alive {
+                continue;
+            }
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                if a < b {
+                    let l = (self.pos[a as usize] - self.pos[b as usize]).length();
+                    out.push((l, a, b));
+                }
+            }
+        }
+        out
+    }
+
+    /// The vertices sharing a live triangle with `v`, sorted, without `v`.
+    fn ring(&self, v: u32) -> Vec<u32> {
+        let mut r: Vec<u32> = self.around[v as usize]
+            .iter()
+            .flat_map(|&t| self.tris[t as usize])
+            .filter(|&w| w != v)
+            .collect();
+        r.sort_unstable();
+        r.dedup();
+        r
+    }
+
+    /// Collapses edge (u, v) into u, moved onto the surface, where every check holds.
+    /// `(tol, surface)`: the vertices' tolerance and the triangles' (`simplify`).
+    fn try_collapse(
+        &mut self,
+        u: u32,
+        v: u32,
+        ev: &mut Evaluator,
+        (tol, surface): (f64, f64),
+        pass: u32,
+    ) -> bool {
+        if !(self.vert_alive[u as usize] && self.vert_alive[v as usize]) {
+            return false;
+        }
+        let (tu, tv) = (&self.around[u as usize], &self.around[v as usize]);
+        let shared: Vec<u32> = tu.iter().copied().filter(|t| tv.contains(t)).collect();
+        if shared.len() != 2 {
+            return false;
+        }
+        // The link condition: the ends' common neighbours are the shared triangles' third
+        // corners alone.
+        let opposite: Vec<u32> = shared
+            .iter()
+            .map(|&t| {
+                let tri = self.tris[t as usize];
+                tri.into_iter().find(|&w| w != u && w != v).unwrap_or(u)
+            })
+            .collect();
+        let (ru, rv) = (self.ring(u), self.ring(v));
+        let common = ru.iter().filter(|w| rv.binary_search(w).is_ok()).count();
+        if common != 2 || opposite[0] == opposite[1] || ru.len() + rv.len() <= 6 {
+            return false;
+        }
+        // The triangles that stay, with u or v replaced by the new vertex.
+        let changed: Vec<u32> = tu
+            .iter()
+            .chain(tv.iter())
+            .copied()
+            .filter(|t| !shared.contains(t))
+            .collect();
+        let (pu, pv) = (self.pos[u as usize], self.pos[v as usize]);
+        for start in [0.5 * (pu + pv), pu, pv] {
+            let Some(p) = onto_surface(ev, start, tol) else {
+                continue;
+            };
+            // The geometric checks first: they cost no evaluation.
+            if changed.iter().all(|&t| self.keeps_shape(t, (u, v), p))
+                && (changed.iter()).all(|&t| self.keeps_surface(t, (u, v), p, ev, (tol, surface)))
+            {
+                self.apply((u, v), p, &shared, &changed);
+                for w in ru.iter().chain(&rv).chain([&u]) {
+                    self.touched[*w as usize] = pass;
+                }
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Triangle `t` before and with u or v moved to `p`.
+    fn moved(&self, t: u32, (u, v): (u32, u32), p: DVec3) -> ([DVec3; 3], [DVec3; 3]) {
+        let tri = self.tris[t as usize];
+        let old = tri.map(|w| self.pos[w as usize]);
+        let new = tri.map(|w| {
+            if w == u || w == v {
+                p
+            } else {
+                self.pos[w as usize]
+            }
+        });
+        (old, new)
+    }
+
+    /// Whether triangle `t`, with u or v moved to `p`, keeps its side and its shape: a
+    /// sliver the mesher left may stay one, but no triangle becomes one.
+    fn keeps_shape(&self, t: u32, uv: (u32, u32), p: DVec3) -> bool {
+        let (old, new) = self.moved(t, uv, p);
+        let (n_old, n_new) = (raw_normal(old), raw_normal(new));
+        n_new.length() > 0.0
+            && n_new.normalize().dot(n_old.normalize_or_zero()) >= 0.5
+            && quality(new) >= MIN_QUALITY.min(quality(old))
+    }
+
+    /// Whether triangle `t`, with u or v moved to `p`, stays within the tolerance of the
+    /// surface and faces as it does. A triangle the mesher left outside a bound (a chamfer
+    /// across a crease) may change as long as it gets no worse there.
+    /// `tol` sets the gradient's step, `surface` the distance allowed.
+    fn keeps_surface(
+        &self,
+        t: u32,
+        uv: (u32, u32),
+        p: DVec3,
+        ev: &mut Evaluator,
+        (tol, surface): (f64, f64),
+    ) -> bool {
+        let (old, new) = self.moved(t, uv, p);
+        let turn = |ev: &mut Evaluator, tri: [DVec3; 3]| {
+            let c = (tri[0] + tri[1] + tri[2]) / 3.0;
+            let g = crate::eval::gradient(ev, c, 0.25 * tol).normalize_or_zero();
+            raw_normal(tri).normalize_or_zero().dot(g)
+        };
+        if largest_sample(ev, new, surface) > surface
+            && largest_sample(ev, new, f64::INFINITY) > largest_sample(ev, old, f64::INFINITY)
+        {
+            return false;
+        }
+        let t_new = turn(ev, new);
+        t_new >= MAX_TURN || t_new >= turn(ev, old)
+    }
+
+    fn apply(&mut self, (u, v): (u32, u32), p: DVec3, shared: &[u32], changed: &[u32]) {
+        self.pos[u as usize] = p;
+        for &t in shared {
+            self.tri_alive[t as usize] = false;
+            for w in self.tris[t as usize] {
+                self.around[w as usize].retain(|&x| x != t);
+            }
+        }
+        for &t in changed {
+            for w in &mut self.tris[t as usize] {
+                if *w == v {
+                    *w = u;
+                }
+            }
+        }
+        let mut kept: Vec<u32> = changed.to_vec();
+        kept.sort_unstable();
+        kept.dedup();
+        self.around[u as usize] = kept;
+        self.around[v as usize].clear();
+        self.vert_alive[v as usize] = false;
+    }
+
+    /// Writes the live vertices and triangles back, renumbered.
+    fn finish(self, mesh: &mut Mesh) {
+        let mut index = vec![u32::MAX; self.pos.len()];
+        mesh.vertices.clear();
+        mesh.colors.clear();
+        for (i, alive) in self.vert_alive.iter().enumerate() {
+            if *alive {
+                index[i] = mesh.vertices.len() as u32;
+                mesh.vertices.push(self.pos[i]);
+                mesh.colors.push(self.colors[i]);
+            }
+        }
+        mesh.triangles = (self.tris.iter().zip(&self.tri_alive))
+            .filter(|(_, a)| **a)
+            .map(|(t, _)| t.map(|w| index[w as usize]))
+            .collect();
+    }
+}
+
+/// 4√3 A / Σ l²: 1 for an equilateral triangle, 0 for a degenerate one.
+fn quality(t: [DVec3; 3]) -> f64 {
+    let sum_l2: f64 = (0..3)
+        .map(|k| (t[k] - t[(k + 1) % 3]).length_squared())
+        .sum();
+    let a2 = raw_normal(t).length();
+    if sum_l2 > 0.0 {
+        2.0 * 3f64.sqrt() * a2 / sum_l2
+    } else {
+        0.0
+    }
+}
+
+/// The largest |f| at the triangle's samples: its centre, its edges' midpoints and halfway
+/// from the centre to each corner; the first over `stop` ends the search.
+fn largest_sample(ev: &mut Evaluator, t: [DVec3; 3], stop: f64) -> f64 {
+    let c = (t[0] + t[1] + t[2]) / 3.0;
+    let samples = [
+        c,
+        0.5 * (t[0] + t[1]),
+        0.5 * (t[1] + t[2]),
+        0.5 * (t[2] + t[0]),
+        0.5 * (c + t[0]),
+        0.5 * (c + t[1]),
+        0.5 * (c + t[2]),
+    ];
+    let mut most = 0.0f64;
+    for q in samples {
+        most = most.max(ev.eval(q).abs());
+        if most > stop {
+            break;
+        }
+    }
+    most
+}
+
+/// The triangle's normal times twice its area.
+fn raw_normal(t: [DVec3; 3]) -> DVec3 {
+    (t[1] - t[0]).cross(t[2] - t[0])
+}
+
+/// `p` moved onto the surface by Newton steps along the gradient, or `None` where they do
+/// not bring |f| within `tol` / 4 (a quarter, so the triangles around it have room).
+fn onto_surface(ev: &mut Evaluator, mut p: DVec3, tol: f64) -> Option<DVec3> {
+    for _ in 0..4 {
+        let f = ev.eval(p);
+        if !f.is_finite() {
+            return None;
+        }
+        if f.abs() <= 0.25 * tol {
+            return Some(p);
+        }
+        let g = crate::eval::gradient(ev, p, 0.25 * tol);
+        let g2 = g.length_squared();
+        if g2.is_nan() || g2 <= 1e-12 {
+            return None;
+        }
+        p -= g * (f / g2);
+    }
+    (ev.eval(p).abs() <= 0.25 * tol).then_some(p)
+}
