@@ -1501,6 +1501,43 @@ fn the_export_dialog_writes_a_closed_mesh() {
         c.closed && c.manifold && c.oriented && c.volume > 0.0,
         "{c:?}"
     );
+    // Ticked, the simplification writes a closed mesh of fewer triangles, and the status
+    // bar says of how many.
+    let simplified = dir.join("sphere-simplified.stl");
+    h.get_by_label("fewer triangles (simplify)").click();
+    h.get_by_role_and_label(egui::accesskit::Role::TextInput, "mesh file")
+        .click();
+    h.run_steps(2);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+    h.event(egui::Event::Text(simplified.display().to_string()));
+    h.run_steps(2);
+    h.get_by_label("Export the mesh").click();
+    let mut said = false;
+    for _ in 0..1500 {
+        h.run_steps(1);
+        if h.query_by_label_contains("before simplifying").is_some() {
+            said = true;
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(said, "the status bar reports the simplified export");
+    let mut f = std::fs::File::open(&simplified).expect("the simplified mesh file");
+    let fewer = stl_io::read_stl(&mut f).expect("an STL");
+    let vs: Vec<glam::DVec3> = (fewer.vertices.iter())
+        .map(|v| glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
+        .collect();
+    let ts: Vec<[u32; 3]> = (fewer.faces.iter())
+        .map(|f| f.vertices.map(|i| i as u32))
+        .collect();
+    let cs = zeno::mesh::check::check(&vs, &ts);
+    assert!(cs.closed && cs.manifold && cs.oriented, "{cs:?}");
+    assert!(
+        2 * ts.len() <= tris.len(),
+        "{} triangles simplified from {}",
+        ts.len(),
+        tris.len()
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -34,6 +34,10 @@ pub struct Options {
     pub simplify: bool,
 }
 
+/// The share of a simplified mesh's progress that extraction takes: simplifying took 3 to
+/// 30 times as long on the assets.
+const EXTRACT_SHARE: f64 = 0.2;
+
 /// Programs of more nodes than this are simplified through the octree (`mesh_with`).
 const SIMPLIFY_THROUGH_GRID: usize = 64;
 
@@ -133,6 +137,8 @@ pub struct Progress {
     pub cancel: std::sync::Arc<std::sync::atomic::AtomicBool>,
     /// Thousandths done.
     permille: std::sync::atomic::AtomicU64,
+    /// Thousandths of the whole that the stage now reporting spans (0: all of it).
+    span: std::sync::atomic::AtomicU64,
 }
 
 impl Progress {
@@ -153,7 +159,11 @@ impl Progress {
     }
 
     pub(crate) fn set(&self, f: f64) {
-        let v = (f.clamp(0.0, 1.0) * 1000.0) as u64;
+        let span = match self.span.load(std::sync::atomic::Ordering::Relaxed) {
+            0 => 1.0,
+            s => s as f64 / 1000.0,
+        };
+        let v = (f.clamp(0.0, 1.0) * span * 1000.0) as u64;
         self.permille
             .fetch_max(v, std::sync::atomic::Ordering::Relaxed);
     }
@@ -224,6 +234,13 @@ pub fn mesh_with(
         h,
         n: n.next_power_of_two(),
     };
+    if opts.simplify {
+        // Extraction reports 0.9 at its end: scaled, it spans its share.
+        let span = (EXTRACT_SHARE / 0.9 * 1000.0) as u64;
+        progress
+            .span
+            .store(span, std::sync::atomic::Ordering::Relaxed);
+    }
     let s = tets::extract(prog, grid, opts.tolerance, progress).ok_or(MeshError::Cancelled)?;
     let mut mesh = Mesh {
         vertices: s.vertices,
@@ -231,6 +248,7 @@ pub fn mesh_with(
         triangles: s.triangles,
     };
     progress.set(0.9);
+    progress.span.store(0, std::sync::atomic::Ordering::Relaxed);
     let (mut max_abs_f, mut max_centre_f) = (s.max_abs_f, s.max_centre_f);
     let triangles_uniform = mesh.triangles.len();
     if opts.simplify {
@@ -245,7 +263,10 @@ pub fn mesh_with(
         let locate: Option<&dyn crate::eval::Locate> =
             (large && !exact).then_some(&grid as &dyn crate::eval::Locate);
         let mut ev = Evaluator::with_tape(prog, locate, &tape);
-        let stop = || progress.cancelled();
+        let stop = |done: f64| {
+            progress.set(EXTRACT_SHARE + (0.95 - EXTRACT_SHARE) * done);
+            progress.cancelled()
+        };
         simplify::simplify(&mut mesh, &mut ev, opts.tolerance, &stop);
         if progress.cancelled() {
             return Err(MeshError::Cancelled);

@@ -41,13 +41,13 @@ pub struct Simplified {
 /// Simplifies `mesh` in place (see the module's documentation): every new vertex within
 /// `tolerance` of the surface of `ev`'s scene, and every changed triangle's samples within
 /// the tolerance or the farthest sample of the mesh as it came (its flat triangles'
-/// sagitta): at equal distance from the surface, fewer triangles. `stop`: polled between
-/// collapses; true ends the work early, leaving a valid mesh.
+/// sagitta): at equal distance from the surface, fewer triangles. `stop`: told the
+/// fraction done between collapses; true ends the work early, leaving a valid mesh.
 pub fn simplify(
     mesh: &mut Mesh,
     ev: &mut Evaluator,
     tolerance: f64,
-    stop: &dyn Fn() -> bool,
+    stop: &dyn Fn(f64) -> bool,
 ) -> Simplified {
     let far = (mesh.triangles.iter())
         .map(|t| largest_sample(ev, t.map(|i| mesh.vertices[i as usize]), f64::INFINITY))
@@ -60,8 +60,12 @@ pub fn simplify(
         let mut edges = s.edges();
         edges.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
         let mut done = 0;
-        for &(_, u, v) in &edges {
-            if stop() {
+        let mut stopped = false;
+        for (i, &(_, u, v)) in edges.iter().enumerate() {
+            // Each pass about half the work of the one before.
+            if i % 1024 == 0 && stop(1.0 - 0.5f64.powf(pass as f64 + i as f64 / edges.len() as f64))
+            {
+                stopped = true;
                 break;
             }
             // An edge that failed in the last pass fails again unless a collapse since
@@ -75,7 +79,7 @@ pub fn simplify(
             }
         }
         collapses += done;
-        if done == 0 || stop() {
+        if done == 0 || stopped {
             break;
         }
     }

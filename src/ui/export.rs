@@ -48,11 +48,12 @@ pub struct ExportSettings {
     pub output: String,
     /// The dialog shows the mesh tab.
     pub mesh: bool,
-    /// The mesh's file (by extension: `mesh::write::Format`), cells per side, and whether
-    /// ground planes go.
+    /// The mesh's file (by extension: `mesh::write::Format`), cells per side, whether
+    /// ground planes go, and whether edges collapse (`mesh::simplify`).
     pub mesh_output: String,
     pub resolution: u32,
     pub bounded_only: bool,
+    pub simplify: bool,
 }
 
 impl ExportSettings {
@@ -67,6 +68,7 @@ impl ExportSettings {
             mesh_output: suggested.with_extension("stl").display().to_string(),
             resolution: 128,
             bounded_only: true,
+            simplify: false,
         }
     }
 }
@@ -163,8 +165,13 @@ impl Export {
         let progress = Arc::new(crate::mesh::Progress::cancelled_by(cancel.clone()));
         let result = Arc::new(Mutex::new(None));
         let (p, r) = (progress.clone(), result.clone());
+        let opts = crate::mesh::Options {
+            simplify: s.simplify,
+            // The tolerance `zeno mesh` chooses by default.
+            ..crate::mesh::Options::at(&prog, resolution)
+        };
         std::thread::spawn(move || {
-            let res = write_mesh(&prog, resolution, (format, &out), &p);
+            let res = write_mesh(&prog, opts, (format, &out), &p);
             drop(prog);
             give_back_memory();
             if let Ok(mut slot) = r.lock() {
@@ -204,19 +211,17 @@ fn give_back_memory() {
 
 fn write_mesh(
     prog: &crate::compile::Program,
-    resolution: u32,
+    opts: crate::mesh::Options,
     (format, out): (crate::mesh::write::Format, &std::path::Path),
     progress: &crate::mesh::Progress,
 ) -> Result<String, String> {
-    use crate::mesh::{MeshError, Options};
-    // The tolerance `zeno mesh` chooses by default.
-    let (m, report) = crate::mesh::mesh_with(prog, Options::at(prog, resolution), progress)
-        .map_err(|e| match e {
-            MeshError::Cancelled => "mesh export cancelled".to_string(),
-            MeshError::Unbounded => "mesh export: the solid is unbounded (a plane or an \
+    use crate::mesh::MeshError;
+    let (m, report) = crate::mesh::mesh_with(prog, opts, progress).map_err(|e| match e {
+        MeshError::Cancelled => "mesh export cancelled".to_string(),
+        MeshError::Unbounded => "mesh export: the solid is unbounded (a plane or an \
                  infinite shape); leave out the ground planes"
-                .to_string(),
-        })?;
+            .to_string(),
+    })?;
     let mut staged = crate::export::atomic::Staged::default();
     crate::mesh::write::stage(&m, format, out, &mut staged)
         .map_err(|(p, e)| format!("mesh export to {} failed: {e}", p.display()))?;
@@ -231,8 +236,13 @@ fn write_mesh(
     } else {
         "NOT manifold"
     };
+    let before = if report.triangles < report.triangles_uniform {
+        format!(" (of {} before simplifying)", report.triangles_uniform)
+    } else {
+        String::new()
+    };
     Ok(format!(
-        "exported {name}: {} triangles, {shape} ({:.1} s)",
+        "exported {name}: {} triangles{before}, {shape} ({:.1} s)",
         report.triangles, report.seconds
     ))
 }

@@ -884,6 +884,12 @@ fn mesh_tab(ui: &mut egui::Ui, app: &mut App) {
         .on_hover_text(
             "A root union's unbounded children (planes) reach to infinity and have no mesh.",
         );
+    ui.checkbox(&mut s.simplify, "fewer triangles (simplify)")
+        .on_hover_text(
+            "Collapses edges wherever the mesh stays closed and manifold, within the \
+             tolerance of the surface and off its creases: several times fewer triangles on \
+             smooth and flat parts, at several times the time.",
+        );
     ui.horizontal(|ui| {
         let l = ui.label("mesh file").id;
         ui.add(egui::TextEdit::singleline(&mut s.mesh_output).desired_width(320.0))
