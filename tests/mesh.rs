@@ -535,8 +535,10 @@ fn samples(t: [glam::DVec3; 3]) -> [glam::DVec3; 7] {
 /// tolerance; no triangle's samples farther from the surface than the tolerance or the
 /// farthest sample of the uniform mesh (a collapse may leave a chamfer across a crease no
 /// worse than it was); so the volume within the mesh's area times that distance, twice
-/// (both meshes lie within it). And they have fewer triangles: at most a third on solids
-/// of flat faces and on the sphere, whose uniform triangles are marching tetrahedra's.
+/// (both meshes lie within it). At equal tolerance, the uniform mesh's own distance from
+/// the surface (its flat triangles' sagitta), they have fewer triangles: at most a third on
+/// solids of flat faces and on the sphere, whose uniform triangles are marching
+/// tetrahedra's.
 #[test]
 fn simplified_meshes_keep_every_guarantee_with_fewer_triangles() {
     let tolerance = 1e-4;
@@ -576,12 +578,17 @@ fn simplified_meshes_keep_every_guarantee_with_fewer_triangles() {
             tolerance,
             simplify: false,
         };
+        let (u, _) = mesh(&prog, opts).expect("bounded");
+        let far = |ev: &mut Evaluator, m: &zeno::mesh::Mesh| {
+            (m.triangles.iter())
+                .flat_map(|t| samples(tri(m, t)))
+                .fold(0.0f64, |w, q| w.max(ev.eval(q).abs()))
+        };
+        // At equal tolerance: the one the uniform mesh keeps anyway.
+        let tolerance = tolerance.max(far(&mut ev, &u));
+        let opts = Options { tolerance, ..opts };
         let (u, ru) = mesh(&prog, opts).expect("bounded");
-        // At equal distance: the simplified mesh may lie as far from the surface as the
-        // uniform one does (its flat triangles' sagitta), and no farther.
-        let uniform_far = (u.triangles.iter())
-            .flat_map(|t| samples(tri(&u, t)))
-            .fold(0.0f64, |w, q| w.max(ev.eval(q).abs()));
+        let uniform_far = far(&mut ev, &u);
         let tol = tolerance.max(uniform_far);
         let opts = Options {
             simplify: true,

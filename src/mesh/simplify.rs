@@ -10,9 +10,9 @@
 //!   the edge's triangles), so no edge gains a third face and no fold closes up;
 //! - the new vertex within the tolerance, |f| <= T (the f64 evaluator, exact for exact
 //!   scenes);
-//! - every changed triangle within the tolerance, or as far as the mesh's farthest triangle
-//!   came from the mesher, at its centre, its edges' midpoints and halfway from the centre
-//!   to each corner, and its normal within `MAX_TURN` of the
+//! - every changed triangle within the tolerance, or no farther than it was, at its centre,
+//!   its edges' midpoints and halfway from the centre to each corner, and its normal within
+//!   `MAX_TURN` of the
 //!   surface's gradient at its centre (so no triangle spans a crease: at a box edge the
 //!   gradient turns by the dihedral angle, and a triangle across it would face between);
 //! - no triangle turned over or degenerate: each keeps its side (its normal within 60
@@ -40,19 +40,17 @@ pub struct Simplified {
 
 /// Simplifies `mesh` in place (see the module's documentation): every new vertex within
 /// `tolerance` of the surface of `ev`'s scene, and every changed triangle's samples within
-/// the tolerance or the farthest sample of the mesh as it came (its flat triangles'
-/// sagitta): at equal distance from the surface, fewer triangles. `stop`: told the
-/// fraction done between collapses; true ends the work early, leaving a valid mesh.
+/// it or no farther than the triangle's were (the mesher's chamfers across creases lie
+/// farther; a bound of the whole mesh's farthest triangle let the default scene's carved
+/// cube coarsen everything, 121,396 triangles to 2,250 and 6 % of its volume). `stop`: told
+/// the fraction done between collapses; true ends the work early, leaving a valid mesh.
 pub fn simplify(
     mesh: &mut Mesh,
     ev: &mut Evaluator,
     tolerance: f64,
     stop: &dyn Fn(f64) -> bool,
 ) -> Simplified {
-    let far = (mesh.triangles.iter())
-        .map(|t| largest_sample(ev, t.map(|i| mesh.vertices[i as usize]), f64::INFINITY))
-        .fold(0.0, f64::max);
-    let tols = (tolerance, tolerance.max(far));
+    let tols = (tolerance, tolerance);
     let before = mesh.triangles.len();
     let mut s = State::new(mesh);
     let mut collapses = 0;
