@@ -1455,8 +1455,22 @@ fn orbiting_stops_above_the_floor() {
     );
 }
 
+/// An STL file's vertices and triangles.
+fn read_stl(path: &std::path::Path) -> (Vec<glam::DVec3>, Vec<[u32; 3]>) {
+    let mut f = std::fs::File::open(path).expect("the mesh file");
+    let stl = stl_io::read_stl(&mut f).expect("an STL");
+    let vertices = (stl.vertices.iter())
+        .map(|v| glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
+        .collect();
+    let tris = (stl.faces.iter())
+        .map(|f| f.vertices.map(|i| i as u32))
+        .collect();
+    (vertices, tris)
+}
+
 /// File > Export mesh...: the mesh tab writes the file off the UI thread, and the status
-/// bar says so; the file is a closed, manifold mesh of the scene.
+/// bar says so; the file is a closed, manifold mesh of the scene, and with "fewer triangles"
+/// ticked one of at most half the triangles.
 #[test]
 fn the_export_dialog_writes_a_closed_mesh() {
     use egui_kittest::kittest::Queryable;
@@ -1488,14 +1502,7 @@ fn the_export_dialog_writes_a_closed_mesh() {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     assert!(said, "the status bar reports the export");
-    let mut f = std::fs::File::open(&out).expect("the mesh file");
-    let stl = stl_io::read_stl(&mut f).expect("an STL");
-    let vertices: Vec<glam::DVec3> = (stl.vertices.iter())
-        .map(|v| glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
-        .collect();
-    let tris: Vec<[u32; 3]> = (stl.faces.iter())
-        .map(|f| f.vertices.map(|i| i as u32))
-        .collect();
+    let (vertices, tris) = read_stl(&out);
     let c = zeno::mesh::check::check(&vertices, &tris);
     assert!(
         c.closed && c.manifold && c.oriented && c.volume > 0.0,
@@ -1522,14 +1529,7 @@ fn the_export_dialog_writes_a_closed_mesh() {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     assert!(said, "the status bar reports the simplified export");
-    let mut f = std::fs::File::open(&simplified).expect("the simplified mesh file");
-    let fewer = stl_io::read_stl(&mut f).expect("an STL");
-    let vs: Vec<glam::DVec3> = (fewer.vertices.iter())
-        .map(|v| glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
-        .collect();
-    let ts: Vec<[u32; 3]> = (fewer.faces.iter())
-        .map(|f| f.vertices.map(|i| i as u32))
-        .collect();
+    let (vs, ts) = read_stl(&simplified);
     let cs = zeno::mesh::check::check(&vs, &ts);
     assert!(cs.closed && cs.manifold && cs.oriented, "{cs:?}");
     assert!(
