@@ -388,13 +388,6 @@ impl Grid {
         SPLIT_AFTER << spent.saturating_sub(2).min(4)
     }
 
-    /// The side of the deepest cells. A far cell answers a lower bound of |f| that is at
-    /// least its ball (the circumscribed sphere of a cube this size or larger), so a bound
-    /// under a value below that ball is the scene's value.
-    pub fn finest_side(&self) -> f64 {
-        self.side / f64::from(1u32 << self.max_depth.min(30))
-    }
-
     /// Bytes the cells built so far hold (the root's program, the scene's, not counted).
     pub fn bytes_held(&self) -> usize {
         self.held.load(Ordering::Relaxed)

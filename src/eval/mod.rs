@@ -284,6 +284,16 @@ impl<'p> Evaluator<'p> {
         }
     }
 
+    /// The root's value at `p`, not a bound: a cell's program where the `Locate` gives one
+    /// (the scene's own value there, for a grid without local constants), else the scene's
+    /// program, where a bound proved without evaluating (a far cell's) would be `eval`'s.
+    pub fn eval_value(&mut self, p: DVec3) -> f64 {
+        match self.local_at(p) {
+            Err(_) => self.eval_scene(p),
+            Ok(_) => self.eval(p),
+        }
+    }
+
     /// `eval` at each of `points`, into `out`: points that one tape serves (rays in one cell)
     /// are evaluated together (`tape::Tape::run_batch`), with the same values and counts.
     pub fn eval_many(&mut self, points: &[DVec3], out: &mut Vec<f64>) {

@@ -253,25 +253,25 @@ pub fn mesh_with(
     let triangles_uniform = mesh.triangles.len();
     if opts.simplify {
         // A large program evaluates through the octree's small cell programs (tori-blend's
-        // 20 nodes took twice as long that way, the molecule's 3,002 far less). Its far
-        // cells answer lower bounds of |f| no smaller than their balls, so they serve the
-        // checks (|f| <= tolerance) only where the finest cell's ball exceeds the tolerance.
+        // 20 nodes took twice as long that way; the molecule's 3,002 nodes took 140 s at
+        // 64 cells through its whole tape). Where it would answer a far cell's bound, the
+        // whole program answers (`simplify::Field`).
         let tape = crate::eval::tape::Tape::of(prog);
         let grid = crate::accel::grid::Grid::new(prog, (bound.center, r), r, false);
-        let exact = grid.finest_side() * 0.5 * 3f64.sqrt() <= opts.tolerance;
         let large = prog.code.len() > SIMPLIFY_THROUGH_GRID;
         let locate: Option<&dyn crate::eval::Locate> =
-            (large && !exact).then_some(&grid as &dyn crate::eval::Locate);
+            large.then_some(&grid as &dyn crate::eval::Locate);
         let mut ev = Evaluator::with_tape(prog, locate, &tape);
+        let mut field = simplify::Field { ev: &mut ev };
         let stop = |done: f64| {
             progress.set(EXTRACT_SHARE + (0.95 - EXTRACT_SHARE) * done);
             progress.cancelled()
         };
-        simplify::simplify(&mut mesh, &mut ev, opts.tolerance, &stop);
+        simplify::simplify(&mut mesh, &mut field, opts.tolerance, &stop);
         if progress.cancelled() {
             return Err(MeshError::Cancelled);
         }
-        (max_abs_f, max_centre_f) = largest_f(&mesh, &mut ev);
+        (max_abs_f, max_centre_f) = largest_f(&mesh, &mut field);
     }
     progress.set(0.95);
     let checks = check::check(&mesh.vertices, &mesh.triangles);
@@ -294,11 +294,11 @@ pub fn mesh_with(
 }
 
 /// The largest |f| at a vertex and at a triangle's centre, with the scene's evaluator.
-fn largest_f(mesh: &Mesh, ev: &mut Evaluator) -> (f64, f64) {
-    let at_vertex = (mesh.vertices.iter()).fold(0.0f64, |m, &v| m.max(ev.eval(v).abs()));
+fn largest_f(mesh: &Mesh, field: &mut simplify::Field) -> (f64, f64) {
+    let at_vertex = (mesh.vertices.iter()).fold(0.0f64, |m, &v| m.max(field.value(v).abs()));
     let at_centre = mesh.triangles.iter().fold(0.0f64, |m, t| {
         let c = t.iter().map(|&i| mesh.vertices[i as usize]).sum::<DVec3>() / 3.0;
-        m.max(ev.eval(c).abs())
+        m.max(field.value(c).abs())
     });
     (at_vertex, at_centre)
 }

@@ -31,6 +31,26 @@ const MIN_QUALITY: f64 = 0.15;
 /// collapses made.
 const PASSES: usize = 8;
 
+/// The scene's values through an evaluator whose octree (`accel::grid`, without local
+/// constants) gives small cell programs, equal to the scene's in their cells; where it
+/// would answer a far cell's bound, the scene's own program does (`Evaluator::eval_value`),
+/// so every value the checks compare with a tolerance is the scene's.
+pub struct Field<'a, 'p> {
+    pub ev: &'a mut Evaluator<'p>,
+}
+
+impl Field<'_, '_> {
+    pub fn value(&mut self, p: DVec3) -> f64 {
+        self.ev.eval_value(p)
+    }
+
+    /// The central-difference gradient (`eval::gradient`: the samples take the program at
+    /// `p`, which near the surface is a cell's, exact there).
+    fn gradient(&mut self, p: DVec3, h: f64) -> DVec3 {
+        crate::eval::gradient(self.ev, p, h)
+    }
+}
+
 /// What a simplification did.
 #[derive(Copy, Clone, Debug, Default)]
 pub struct Simplified {
@@ -46,7 +66,7 @@ pub struct Simplified {
 /// the fraction done between collapses; true ends the work early, leaving a valid mesh.
 pub fn simplify(
     mesh: &mut Mesh,
-    ev: &mut Evaluator,
+    field: &mut Field,
     tolerance: f64,
     stop: &dyn Fn(f64) -> bool,
 ) -> Simplified {
@@ -72,7 +92,7 @@ pub fn simplify(
             if pass > 0 && !recent(u) && !recent(v) {
                 continue;
             }
-            if s.try_collapse(u, v, ev, tols, pass as u32) {
+            if s.try_collapse(u, v, field, tols, pass as u32) {
                 done += 1;
             }
         }
@@ -156,7 +176,7 @@ impl State {
         &mut self,
         u: u32,
         v: u32,
-        ev: &mut Evaluator,
+        field: &mut Field,
         (tol, surface): (f64, f64),
         pass: u32,
     ) -> bool {
@@ -191,12 +211,13 @@ impl State {
             .collect();
         let (pu, pv) = (self.pos[u as usize], self.pos[v as usize]);
         for start in [0.5 * (pu + pv), pu, pv] {
-            let Some(p) = onto_surface(ev, start, tol) else {
+            let Some(p) = onto_surface(field, start, tol) else {
                 continue;
             };
             // The geometric checks first: they cost no evaluation.
             if changed.iter().all(|&t| self.keeps_shape(t, (u, v), p))
-                && (changed.iter()).all(|&t| self.keeps_surface(t, (u, v), p, ev, (tol, surface)))
+                && (changed.iter())
+                    .all(|&t| self.keeps_surface(t, (u, v), p, field, (tol, surface)))
             {
                 self.apply((u, v), p, &shared, &changed);
                 for w in ru.iter().chain(&rv).chain([&u]) {
@@ -241,22 +262,22 @@ impl State {
         t: u32,
         uv: (u32, u32),
         p: DVec3,
-        ev: &mut Evaluator,
+        field: &mut Field,
         (tol, surface): (f64, f64),
     ) -> bool {
         let (old, new) = self.moved(t, uv, p);
-        let turn = |ev: &mut Evaluator, tri: [DVec3; 3]| {
+        let turn = |field: &mut Field, tri: [DVec3; 3]| {
             let c = (tri[0] + tri[1] + tri[2]) / 3.0;
-            let g = crate::eval::gradient(ev, c, 0.25 * tol).normalize_or_zero();
+            let g = field.gradient(c, 0.25 * tol).normalize_or_zero();
             raw_normal(tri).normalize_or_zero().dot(g)
         };
-        if largest_sample(ev, new, surface) > surface
-            && largest_sample(ev, new, f64::INFINITY) > largest_sample(ev, old, f64::INFINITY)
+        if largest_sample(field, new, surface) > surface
+            && largest_sample(field, new, f64::INFINITY) > largest_sample(field, old, f64::INFINITY)
         {
             return false;
         }
-        let t_new = turn(ev, new);
-        t_new >= MAX_TURN || t_new >= turn(ev, old)
+        let t_new = turn(field, new);
+        t_new >= MAX_TURN || t_new >= turn(field, old)
     }
 
     fn apply(&mut self, (u, v): (u32, u32), p: DVec3, shared: &[u32], changed: &[u32]) {
@@ -316,7 +337,7 @@ fn quality(t: [DVec3; 3]) -> f64 {
 
 /// The largest |f| at the triangle's samples: its centre, its edges' midpoints and halfway
 /// from the centre to each corner; the first over `stop` ends the search.
-fn largest_sample(ev: &mut Evaluator, t: [DVec3; 3], stop: f64) -> f64 {
+fn largest_sample(field: &mut Field, t: [DVec3; 3], stop: f64) -> f64 {
     let c = (t[0] + t[1] + t[2]) / 3.0;
     let samples = [
         c,
@@ -329,7 +350,7 @@ fn largest_sample(ev: &mut Evaluator, t: [DVec3; 3], stop: f64) -> f64 {
     ];
     let mut most = 0.0f64;
     for q in samples {
-        most = most.max(ev.eval(q).abs());
+        most = most.max(field.value(q).abs());
         if most > stop {
             break;
         }
@@ -344,21 +365,21 @@ fn raw_normal(t: [DVec3; 3]) -> DVec3 {
 
 /// `p` moved onto the surface by Newton steps along the gradient, or `None` where they do
 /// not bring |f| within `tol` / 4 (a quarter, so the triangles around it have room).
-fn onto_surface(ev: &mut Evaluator, mut p: DVec3, tol: f64) -> Option<DVec3> {
+fn onto_surface(field: &mut Field, mut p: DVec3, tol: f64) -> Option<DVec3> {
     for _ in 0..4 {
-        let f = ev.eval(p);
+        let f = field.value(p);
         if !f.is_finite() {
             return None;
         }
         if f.abs() <= 0.25 * tol {
             return Some(p);
         }
-        let g = crate::eval::gradient(ev, p, 0.25 * tol);
+        let g = field.gradient(p, 0.25 * tol);
         let g2 = g.length_squared();
         if g2.is_nan() || g2 <= 1e-12 {
             return None;
         }
         p -= g * (f / g2);
     }
-    (ev.eval(p).abs() <= 0.25 * tol).then_some(p)
+    (field.value(p).abs() <= 0.25 * tol).then_some(p)
 }
