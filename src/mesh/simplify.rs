@@ -12,11 +12,12 @@
 //!   scenes);
 //! - every changed triangle within the tolerance, or no farther than it was, at its centre,
 //!   its edges' midpoints and halfway from the centre to each corner, and its normal within
-//!   `MAX_TURN` of the
-//!   surface's gradient at its centre (so no triangle spans a crease: at a box edge the
-//!   gradient turns by the dihedral angle, and a triangle across it would face between);
+//!   `MAX_TURN` of the surface's gradient at its centre, or no farther off than it was (so
+//!   no triangle comes to span a crease: at a box edge the gradient turns by the dihedral
+//!   angle, and a triangle across it would face between);
 //! - no triangle turned over or degenerate: each keeps its side (its normal within 60
-//!   degrees of its old one) and a quality of at least `MIN_QUALITY`.
+//!   degrees of its old one) and a quality of at least `MIN_QUALITY`, or no lower than it
+//!   was (the mesher's slivers).
 
 use super::Mesh;
 use crate::eval::Evaluator;
@@ -59,7 +60,7 @@ pub struct Simplified {
 }
 
 /// Simplifies `mesh` in place (see the module's documentation): every new vertex within
-/// `tolerance` of the surface of `ev`'s scene, and every changed triangle's samples within
+/// `tolerance` of the surface of `field`'s scene, and every changed triangle's samples within
 /// it or no farther than the triangle's were (the mesher's chamfers across creases lie
 /// farther; a bound of the whole mesh's farthest triangle let the default scene's carved
 /// cube coarsen everything, 121,396 triangles to 2,250 and 6 % of its volume). `stop`: told
@@ -70,7 +71,6 @@ pub fn simplify(
     tolerance: f64,
     stop: &dyn Fn(f64) -> bool,
 ) -> Simplified {
-    let tols = (tolerance, tolerance);
     let before = mesh.triangles.len();
     let mut s = State::new(mesh);
     let mut collapses = 0;
@@ -92,7 +92,7 @@ pub fn simplify(
             if pass > 0 && !recent(u) && !recent(v) {
                 continue;
             }
-            if s.try_collapse(u, v, field, tols, pass as u32) {
+            if s.try_collapse(u, v, field, tolerance, pass as u32) {
                 done += 1;
             }
         }
@@ -171,15 +171,7 @@ impl State {
     }
 
     /// Collapses edge (u, v) into u, moved onto the surface, where every check holds.
-    /// `(tol, surface)`: the vertices' tolerance and the triangles' (`simplify`).
-    fn try_collapse(
-        &mut self,
-        u: u32,
-        v: u32,
-        field: &mut Field,
-        (tol, surface): (f64, f64),
-        pass: u32,
-    ) -> bool {
+    fn try_collapse(&mut self, u: u32, v: u32, field: &mut Field, tol: f64, pass: u32) -> bool {
         if !(self.vert_alive[u as usize] && self.vert_alive[v as usize]) {
             return false;
         }
@@ -216,8 +208,7 @@ impl State {
             };
             // The geometric checks first: they cost no evaluation.
             if changed.iter().all(|&t| self.keeps_shape(t, (u, v), p))
-                && (changed.iter())
-                    .all(|&t| self.keeps_surface(t, (u, v), p, field, (tol, surface)))
+                && (changed.iter()).all(|&t| self.keeps_surface(t, (u, v), p, field, tol))
             {
                 self.apply((u, v), p, &shared, &changed);
                 for w in ru.iter().chain(&rv).chain([&u]) {
@@ -256,22 +247,14 @@ impl State {
     /// Whether triangle `t`, with u or v moved to `p`, stays within the tolerance of the
     /// surface and faces as it does. A triangle the mesher left outside a bound (a chamfer
     /// across a crease) may change as long as it gets no worse there.
-    /// `tol` sets the gradient's step, `surface` the distance allowed.
-    fn keeps_surface(
-        &self,
-        t: u32,
-        uv: (u32, u32),
-        p: DVec3,
-        field: &mut Field,
-        (tol, surface): (f64, f64),
-    ) -> bool {
+    fn keeps_surface(&self, t: u32, uv: (u32, u32), p: DVec3, field: &mut Field, tol: f64) -> bool {
         let (old, new) = self.moved(t, uv, p);
         let turn = |field: &mut Field, tri: [DVec3; 3]| {
             let c = (tri[0] + tri[1] + tri[2]) / 3.0;
             let g = field.gradient(c, 0.25 * tol).normalize_or_zero();
             raw_normal(tri).normalize_or_zero().dot(g)
         };
-        if largest_sample(field, new, surface) > surface
+        if largest_sample(field, new, tol) > tol
             && largest_sample(field, new, f64::INFINITY) > largest_sample(field, old, f64::INFINITY)
         {
             return false;
