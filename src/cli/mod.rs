@@ -178,9 +178,10 @@ struct MeshArgs {
     /// Leave out the root union's unbounded children (ground planes).
     #[arg(long)]
     bounded_only: bool,
-    /// Collapse edges wherever the mesh stays closed and manifold, its vertices and
-    /// triangles within the tolerance and off the creases: several times fewer triangles
-    /// on smooth and flat parts, at several times the time.
+    /// Collapse edges wherever the mesh stays closed and manifold, its vertices within the
+    /// tolerance, its triangles within it (or no farther than they were) and off the
+    /// creases: several times fewer triangles on smooth and flat parts, at several times
+    /// the time.
     #[arg(long)]
     simplify: bool,
 }
