@@ -1468,6 +1468,32 @@ fn read_stl(path: &std::path::Path) -> (Vec<glam::DVec3>, Vec<[u32; 3]>) {
     (vertices, tris)
 }
 
+/// In the open mesh tab: types `out` as the mesh file, exports, and waits up to `tries`
+/// frames (20 ms apart) for the status bar to say `says`.
+fn export_mesh_to(
+    h: &mut Harness<'static, App>,
+    out: &std::path::Path,
+    says: &str,
+    tries: u32,
+) -> bool {
+    use egui_kittest::kittest::Queryable;
+    h.get_by_role_and_label(egui::accesskit::Role::TextInput, "mesh file")
+        .click();
+    h.run_steps(2);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+    h.event(egui::Event::Text(out.display().to_string()));
+    h.run_steps(2);
+    h.get_by_label("Export the mesh").click();
+    for _ in 0..tries {
+        h.run_steps(1);
+        if h.query_by_label_contains(says).is_some() {
+            return true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    false
+}
+
 /// File > Export mesh...: the mesh tab writes the file off the UI thread, and the status
 /// bar says so; the file is a closed, manifold mesh of the scene, and with "fewer triangles"
 /// ticked one of at most half the triangles.
@@ -1485,23 +1511,10 @@ fn the_export_dialog_writes_a_closed_mesh() {
     h.run_steps(2);
     h.get_by_label("Export mesh...").click();
     h.run_steps(3);
-    h.get_by_role_and_label(egui::accesskit::Role::TextInput, "mesh file")
-        .click();
-    h.run_steps(2);
-    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
-    h.event(egui::Event::Text(out.display().to_string()));
-    h.run_steps(2);
-    h.get_by_label("Export the mesh").click();
-    let mut said = false;
-    for _ in 0..600 {
-        h.run_steps(1);
-        if h.query_by_label_contains("exported").is_some() {
-            said = true;
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    assert!(said, "the status bar reports the export");
+    assert!(
+        export_mesh_to(&mut h, &out, "exported", 600),
+        "the status bar reports the export"
+    );
     let (vertices, tris) = read_stl(&out);
     let c = zeno::mesh::check::check(&vertices, &tris);
     assert!(
@@ -1512,23 +1525,10 @@ fn the_export_dialog_writes_a_closed_mesh() {
     // bar says of how many.
     let simplified = dir.join("sphere-simplified.stl");
     h.get_by_label("fewer triangles (simplify)").click();
-    h.get_by_role_and_label(egui::accesskit::Role::TextInput, "mesh file")
-        .click();
-    h.run_steps(2);
-    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
-    h.event(egui::Event::Text(simplified.display().to_string()));
-    h.run_steps(2);
-    h.get_by_label("Export the mesh").click();
-    let mut said = false;
-    for _ in 0..1500 {
-        h.run_steps(1);
-        if h.query_by_label_contains("before simplifying").is_some() {
-            said = true;
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    assert!(said, "the status bar reports the simplified export");
+    assert!(
+        export_mesh_to(&mut h, &simplified, "before simplifying", 1500),
+        "the status bar reports the simplified export"
+    );
     let (vs, ts) = read_stl(&simplified);
     let cs = zeno::mesh::check::check(&vs, &ts);
     assert!(cs.closed && cs.manifold && cs.oriented, "{cs:?}");

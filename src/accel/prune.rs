@@ -734,7 +734,7 @@ fn prune_with(
     b.build(0);
     (b.out.slack, b.out.kept_slack) = (slack, kept_slack);
     if lean {
-        // Margins not worked out promise nothing.
+        // Margins not worked out promise nothing (`slack` and `kept_slack` never left +inf).
         (b.out.slack, b.out.kept_slack, b.out.clean) = (0.0, 0.0, 0.0);
     }
     // The tightest clean children by name, the others by their least margin.

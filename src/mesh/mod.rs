@@ -3,8 +3,9 @@
 //!
 //! - `tets`: marching tetrahedra over a grid whose empty and full blocks the Lipschitz bound
 //!   proves and skips (`accel::prune` per block).
-//! - `simplify`: edge collapses that keep the mesh closed and manifold, its vertices and
-//!   triangles within the tolerance, and its triangles off the creases.
+//! - `simplify`: edge collapses that keep the mesh closed and manifold, its vertices within
+//!   the tolerance, its triangles within it (or no farther than they were) and off the
+//!   creases.
 //! - `check`: closedness, manifoldness, orientation, degenerate triangles, volume, genus.
 //! - `write`: STL, OBJ with MTL, PLY, GLB and 3MF.
 
@@ -91,6 +92,11 @@ impl Report {
             "seconds": self.seconds,
             "peak_mb": self.peak_mb,
         })
+    }
+
+    /// The uniform mesh's triangles, where simplification removed some.
+    pub fn simplified_from(&self) -> Option<usize> {
+        (self.triangles < self.triangles_uniform).then_some(self.triangles_uniform)
     }
 
     pub fn text(&self) -> String {
@@ -257,10 +263,9 @@ pub fn mesh_with(
         // 64 cells through its whole tape). Where it would answer a far cell's bound, the
         // whole program answers (`simplify::Field`).
         let tape = crate::eval::tape::Tape::of(prog);
-        let grid = crate::accel::grid::Grid::new(prog, (bound.center, r), r, false);
-        let large = prog.code.len() > SIMPLIFY_THROUGH_GRID;
-        let locate: Option<&dyn crate::eval::Locate> =
-            large.then_some(&grid as &dyn crate::eval::Locate);
+        let grid = (prog.code.len() > SIMPLIFY_THROUGH_GRID)
+            .then(|| crate::accel::grid::Grid::new(prog, (bound.center, r), r, false));
+        let locate = grid.as_ref().map(|g| g as &dyn crate::eval::Locate);
         let mut ev = Evaluator::with_tape(prog, locate, &tape);
         let mut field = simplify::Field { ev: &mut ev };
         let stop = |done: f64| {

@@ -52,28 +52,14 @@ impl Field<'_, '_> {
     }
 }
 
-/// What a simplification did.
-#[derive(Copy, Clone, Debug, Default)]
-pub struct Simplified {
-    pub collapses: usize,
-    pub triangles_before: usize,
-}
-
 /// Simplifies `mesh` in place (see the module's documentation): every new vertex within
 /// `tolerance` of the surface of `field`'s scene, and every changed triangle's samples within
 /// it or no farther than the triangle's were (the mesher's chamfers across creases lie
 /// farther; a bound of the whole mesh's farthest triangle let the default scene's carved
 /// cube coarsen everything, 121,396 triangles to 2,250 and 6 % of its volume). `stop`: told
 /// the fraction done between collapses; true ends the work early, leaving a valid mesh.
-pub fn simplify(
-    mesh: &mut Mesh,
-    field: &mut Field,
-    tolerance: f64,
-    stop: &dyn Fn(f64) -> bool,
-) -> Simplified {
-    let before = mesh.triangles.len();
+pub fn simplify(mesh: &mut Mesh, field: &mut Field, tolerance: f64, stop: &dyn Fn(f64) -> bool) {
     let mut s = State::new(mesh);
-    let mut collapses = 0;
     for pass in 0..PASSES {
         let mut edges = s.edges();
         edges.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
@@ -96,16 +82,11 @@ pub fn simplify(
                 done += 1;
             }
         }
-        collapses += done;
         if done == 0 || stopped {
             break;
         }
     }
     s.finish(mesh);
-    Simplified {
-        collapses,
-        triangles_before: before,
-    }
 }
 
 /// The mesh under simplification: triangles by vertex, dead ones marked.

@@ -90,7 +90,7 @@ impl<'p> ListMarch<'p> {
         // step limit's decision) still see their objects.
         let grow = mp.max_distance * mp.pixel_angle + mp.threshold(mp.max_distance);
         let reach = (mp.max_steps, mp.max_distance, grow);
-        self.trace(origin, dir, reach, &|t| mp.threshold(t), on_step)
+        self.trace(origin, dir, reach, |t| mp.threshold(t), on_step)
     }
 
     /// A hard shadow ray: whether it meets the surface (a distance below `eps`) before
@@ -107,7 +107,7 @@ impl<'p> ListMarch<'p> {
         eps: f64,
         max_steps: u32,
     ) -> Option<bool> {
-        let m = self.trace(origin, dir, (max_steps, max_t, eps), &|_| eps, &mut |_| {})?;
+        let m = self.trace(origin, dir, (max_steps, max_t, eps), |_| eps, &mut |_| {})?;
         Some(m.outcome == Outcome::Hit)
     }
 
@@ -119,7 +119,7 @@ impl<'p> ListMarch<'p> {
         origin: DVec3,
         dir: DVec3,
         (max_steps, max_distance, grow): (u32, f64, f64),
-        converged: &dyn Fn(f64) -> f64,
+        converged: impl Fn(f64) -> f64,
         on_step: &mut impl FnMut(f64),
     ) -> Option<March> {
         let n = self.objects.list.len();

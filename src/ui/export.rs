@@ -236,11 +236,8 @@ fn write_mesh(
     } else {
         "NOT manifold"
     };
-    let before = if report.triangles < report.triangles_uniform {
-        format!(" (of {} before simplifying)", report.triangles_uniform)
-    } else {
-        String::new()
-    };
+    let before = (report.simplified_from())
+        .map_or(String::new(), |n| format!(" (of {n} before simplifying)"));
     Ok(format!(
         "exported {name}: {} triangles{before}, {shape} ({:.1} s)",
         report.triangles, report.seconds
