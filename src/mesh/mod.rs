@@ -101,13 +101,14 @@ impl Report {
 
     pub fn text(&self) -> String {
         let c = &self.checks;
+        let before = (self.simplified_from())
+            .map_or(String::new(), |n| format!(" ({n} before simplification)"));
         format!(
-            "{} triangles ({} before simplification), {} vertices; closed {}, manifold {}, \
-             oriented {}; largest |f| at a vertex {:.3e} (tolerance {:.3e}), at a triangle's \
-             centre {:.3e}; volume {:.6}; {} component(s), genus {}; \
+            "{} triangles{before}, {} vertices; closed {}, manifold {}, oriented {}; largest |f| \
+             at a vertex {:.3e} (tolerance {:.3e}), at a triangle's centre {:.3e}; volume {:.6}; \
+             {} component(s), genus {}; \
              {} cells per side, {} blocks meshed, {} proved empty or full; {:.2} s, peak {:.0} MB",
             self.triangles,
-            self.triangles_uniform,
             self.vertices,
             c.closed,
             c.manifold,
