@@ -1390,3 +1390,173 @@ fn hard_shadows_through_the_object_list_are_the_plain_march_s() {
     assert!(blocked > 50 && lit > 50, "blocked {blocked}, lit {lit}");
     assert!(grazing * 50 <= blocked + lit, "{grazing} grazing rays");
 }
+
+/// The object list's normals and colours at the hits it shades are the scene's: central
+/// differences over the objects that can be nearest within the spacing h of the point (an
+/// object more than 2h above the nearest value cannot undercut it there, values being
+/// 1-Lipschitz) take the same minimum at every sample, so the gradient agrees to rounding
+/// over 2h; where one exact convex object remains, its analytic gradient differs from
+/// central differences by their truncation error, at most about h²/ρ² for a surface whose
+/// radius of curvature is at least ρ (spheres and boxes rounded by at least 0.1 here). The
+/// colour is the first nearest object's, as a union picks it. A tube segment's capped value
+/// is min(value, cap).
+#[test]
+fn the_object_list_s_normals_colours_and_capped_segments_are_the_scene_s() {
+    use zeno::accel::objects::Objects;
+    use zeno::eval::{gradient, sd_bezier_segment_below};
+    use zeno::trace::list_march::{ListFlags, ListMarch};
+    let mut rng = SplitMix64::new(4242);
+    let (mut analytic, mut sampled, mut capped, mut creases) = (0, 0, 0, 0);
+    for case in 0..12 {
+        let mut kids = vec![
+            r#"{"type": "plane", "normal": [0, 1, 0], "offset": 0, "color": [0.5, 0.5, 0.5]}"#
+                .to_string(),
+        ];
+        for k in 0..4 {
+            let c = [rng.signed() * 2.0, rng.range(0.3, 1.5), rng.signed() * 2.0];
+            let s = rng.range(0.25, 0.6);
+            let col = [rng.range(0.0, 1.0), rng.range(0.0, 1.0), k as f64 / 4.0];
+            let prim = if k % 2 == 0 {
+                format!(r#"{{"type": "sphere", "radius": {s}, "color": {col:?}}}"#)
+            } else {
+                format!(
+                    r#"{{"type": "box", "half_extents": [{s}, {}, {s}], "rounding": 0.1, "color": {col:?}}}"#,
+                    s * 0.8
+                )
+            };
+            kids.push(format!(
+                r#"{{"type": "transform", "translate": {c:?}, "rotate": [{}, {}, 0], "child": {prim}}}"#,
+                rng.range(0.0, 90.0),
+                rng.range(0.0, 90.0)
+            ));
+        }
+        // A tube of three segments (one object each) and a smooth union (not exact: always
+        // a candidate).
+        let pts: Vec<[f64; 3]> = (0..10)
+            .map(|i| {
+                [
+                    i as f64 * 0.4 - 2.0,
+                    0.8 + rng.signed() * 0.4,
+                    rng.signed() * 0.8,
+                ]
+            })
+            .collect();
+        kids.push(format!(
+            r#"{{"type": "bezier_tube", "radius": 0.12, "points": {pts:?}, "color": [0.9, 0.7, 0.2]}}"#
+        ));
+        kids.push(format!(
+            r#"{{"type": "blend", "radius": 0.3, "children": [
+                {{"type": "transform", "translate": [{}, 1, 1], "child": {{"type": "sphere", "radius": 0.3, "color": [0, 1, 0]}}}},
+                {{"type": "transform", "translate": [{}, 1.2, 1], "child": {{"type": "sphere", "radius": 0.25, "color": [0, 0, 1]}}}}]}}"#,
+            rng.signed(),
+            rng.signed()
+        ));
+        let scene = from_json_str(
+            &format!(
+                r#"{{"format": "zeno-scene", "version": 1, "root": {{"type": "union", "children": [{}]}},
+                "camera": {{"eye": [0, 2, 6], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}}}"#,
+                kids.join(",")
+            ),
+            "list.json",
+        )
+        .unwrap();
+        let prog = compile(&scene.root, 100.0);
+        let objects = Objects::of(&prog).expect("objects");
+        let segments: Vec<_> = objects
+            .list
+            .iter()
+            .filter_map(|o| o.segment.clone())
+            .collect();
+        assert_eq!(
+            segments.len(),
+            3,
+            "case {case}: one object per tube segment"
+        );
+        let flags = ListFlags {
+            bounds: true,
+            triangle: true,
+            convex: true,
+        };
+        let mut list = ListMarch::new(&objects, flags);
+        let mut ev = Evaluator::new(&prog);
+        let h = 1e-4;
+        let mut found = 0;
+        while found < 300 {
+            let p = DVec3::new(rng.signed() * 3.0, rng.range(0.0, 2.5), rng.signed() * 3.0);
+            let d = ev.eval(p);
+            if !(d > 0.0 && d < 0.02) {
+                continue;
+            }
+            found += 1;
+            let want = gradient(&mut ev, p, h).normalize();
+            let got = list.gradient(p, h).normalize();
+            let err = (got - want).length();
+            if err < 1e-9 {
+                sampled += 1;
+            } else {
+                analytic += 1;
+            }
+            assert!(
+                err < 1e-5,
+                "case {case}: normal {got} against {want} at {p}"
+            );
+            // A wide spacing puts more points within 2h of a second object (a crease):
+            // there the differences must see every object the scene's minimum sees.
+            let wide = 0.01;
+            let values: Vec<f64> = objects
+                .list
+                .iter()
+                .map(|o| Evaluator::new(&o.prog).eval(p))
+                .collect();
+            let least = values.iter().copied().fold(f64::INFINITY, f64::min);
+            let near: Vec<usize> = (0..values.len())
+                .filter(|&k| values[k] <= least + 2.0 * wide)
+                .collect();
+            if !(near.len() == 1 && objects.list[near[0]].convex()) {
+                let want = gradient(&mut ev, p, wide).normalize();
+                let got = list.gradient(p, wide).normalize();
+                assert!(
+                    (got - want).length() < 1e-8,
+                    "case {case}: normal {got} against {want} at {p} (spacing {wide})"
+                );
+                creases += usize::from(near.len() > 1);
+            }
+            let (_, colour) = ev.eval_color(p);
+            assert_eq!(list.color(p), Some(colour), "case {case}: colour at {p}");
+            // Capped segments: min(value, cap) for caps below and above the value.
+            let (s, r) = &segments[found % 3];
+            let one = from_json_str(
+                &format!(
+                    r#"{{"format": "zeno-scene", "version": 1, "root": {{"type": "bezier_tube", "radius": {r}, "points": {:?}}},
+                    "camera": {{"eye": [0, 2, 6], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}}}"#,
+                    s.p.map(|q| q.to_array())
+                ),
+                "segment.json",
+            )
+            .unwrap();
+            let one = compile(&one.root, 100.0);
+            let exact = Evaluator::new(&one).eval(p);
+            for cap in [
+                exact - 0.05,
+                exact * 0.5,
+                exact + 1e-6,
+                exact + 0.3,
+                f64::INFINITY,
+            ] {
+                let below = sd_bezier_segment_below(p, s, *r, cap);
+                assert!(
+                    (below - exact.min(cap)).abs() <= 1e-12 * (1.0 + exact.abs()),
+                    "case {case}: capped {below} against min({exact}, {cap})"
+                );
+                capped += 1;
+            }
+        }
+    }
+    // Both routes of the gradient exercised.
+    assert!(
+        analytic > 100 && sampled > 100,
+        "analytic {analytic}, sampled {sampled}"
+    );
+    assert!(creases > 30, "{creases} points near creases");
+    assert!(capped > 0);
+}

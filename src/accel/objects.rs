@@ -4,7 +4,7 @@
 //! Corollary 4.1 need. A Bezier tube of several segments is one object per segment, as in
 //! Hart's logo (Table 2).
 
-use crate::compile::{Bound, Instr, Op, PNode, Prim, Program};
+use crate::compile::{BezierSegment, Bound, Instr, Op, PNode, Prim, Program};
 use glam::{DMat3, DVec3};
 use std::sync::Arc;
 
@@ -18,6 +18,9 @@ pub struct Object {
     /// For an exact convex object: the node indices from its root down to the primitive,
     /// found once here rather than at every step that needs a gradient.
     chain: Option<Vec<usize>>,
+    /// Where the object is one segment of a Bezier tube and nothing else: the segment and
+    /// the radius, which the list march evaluates capped (`sd_bezier_segment_below`).
+    pub segment: Option<(BezierSegment, f64)>,
 }
 
 /// The objects whose union is the scene.
@@ -81,11 +84,18 @@ impl Object {
         let bound = prog.root().info.bound;
         let chain = convex_chain(&prog);
         let tape = crate::eval::tape::Tape::of(&prog);
+        let segment = match &*prog.code[0].op {
+            Op::BezierTube { segments, r } if prog.len() == 1 && segments.len() == 1 => {
+                Some((segments[0].clone(), *r))
+            }
+            _ => None,
+        };
         Object {
             prog,
             tape,
             bound,
             chain,
+            segment,
         }
     }
 

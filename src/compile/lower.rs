@@ -323,11 +323,23 @@ impl Lower {
                             std::array::from_fn(|i| samples[i + 1] - samples[i]);
                         BezierSegment {
                             p,
+                            coef: [
+                                p[0],
+                                3.0 * (p[1] - p[0]),
+                                3.0 * (p[2] - 2.0 * p[1] + p[0]),
+                                p[3] - 3.0 * p[2] + 3.0 * p[1] - p[0],
+                            ],
                             samples,
                             chords,
                             inv_chord_len2: chords.map(|c| {
                                 let l2 = c.length_squared();
                                 if l2 > 0.0 { 1.0 / l2 } else { 0.0 }
+                            }),
+                            starts_soa: std::array::from_fn(|k| {
+                                std::array::from_fn(|i| samples[i][k])
+                            }),
+                            chords_soa: std::array::from_fn(|k| {
+                                std::array::from_fn(|i| chords[i][k])
                             }),
                             hull: points_bound(&p),
                             chord_error: 0.75 * m / (n * n),

@@ -10,6 +10,7 @@ mod shapes;
 pub mod tape;
 
 pub use shapes::bezier as bezier_point;
+pub use shapes::sd_bezier_segment_below;
 
 use crate::compile::{Op, Program};
 use glam::DVec3;
@@ -508,7 +509,11 @@ pub fn gradient(ev: &mut Evaluator, p: DVec3, h: f64) -> DVec3 {
 
 /// The root's normalised gradient; `fallback` where it vanishes or is not finite.
 pub fn normal(ev: &mut Evaluator, p: DVec3, h: f64, fallback: DVec3) -> DVec3 {
-    let g = gradient(ev, p, h);
+    unit_or(gradient(ev, p, h), fallback)
+}
+
+/// `g` normalised; `fallback` where it vanishes or is not finite.
+pub fn unit_or(g: DVec3, fallback: DVec3) -> DVec3 {
     let l = g.length();
     if l.is_finite() && l > 0.0 {
         g / l

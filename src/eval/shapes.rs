@@ -41,15 +41,13 @@ pub fn primitive(op: &Op, p: DVec3) -> f64 {
 
 pub use crate::basis::bezier;
 
+/// The curve, its first and its second derivative at `t`, by Horner in the power basis.
 #[inline]
-fn bezier_d1(p: &[DVec3; 4], t: f64) -> DVec3 {
-    let u = 1.0 - t;
-    (p[1] - p[0]) * (3.0 * u * u) + (p[2] - p[1]) * (6.0 * u * t) + (p[3] - p[2]) * (3.0 * t * t)
-}
-
-#[inline]
-fn bezier_d2(p: &[DVec3; 4], t: f64) -> DVec3 {
-    (p[2] - 2.0 * p[1] + p[0]) * (6.0 * (1.0 - t)) + (p[3] - 2.0 * p[2] + p[1]) * (6.0 * t)
+fn bezier_jet(c: &[DVec3; 4], t: f64) -> (DVec3, DVec3, DVec3) {
+    let b = ((c[3] * t + c[2]) * t + c[1]) * t + c[0];
+    let d1 = (c[3] * (3.0 * t) + c[2] * 2.0) * t + c[1];
+    let d2 = c[3] * (6.0 * t) + c[2] * 2.0;
+    (b, d1, d2)
 }
 
 /// Distance from `x` to the piece [t0, t1] of a segment: Newton on (B(t) − x)·B'(t) = 0
@@ -63,22 +61,24 @@ fn refine_piece(s: &BezierSegment, x: DVec3, t0: f64, t1: f64, a: DVec3, b: DVec
         0.0
     };
     let mut t = t0 + (t1 - t0) * u;
+    let mut at = bezier_jet(&s.coef, t);
     for _ in 0..6 {
-        let d = bezier(&s.p, t) - x;
-        let d1 = bezier_d1(&s.p, t);
+        let (p, d1, d2) = at;
+        let d = p - x;
         let g = d.dot(d1);
-        let h = d1.length_squared() + d.dot(bezier_d2(&s.p, t));
+        let h = d1.length_squared() + d.dot(d2);
         if h <= 0.0 {
             break;
         }
         let next = (t - g / h).clamp(t0, t1);
         let done = (next - t).abs() < 1e-12;
         t = next;
+        at = bezier_jet(&s.coef, t);
         if done {
             break;
         }
     }
-    let d = (bezier(&s.p, t) - x).length();
+    let d = (at.0 - x).length();
     d.min((a - x).length()).min((b - x).length())
 }
 
@@ -86,47 +86,70 @@ fn refine_piece(s: &BezierSegment, x: DVec3, t0: f64, t1: f64, a: DVec3, b: DVec
 /// minus the radius. Each segment is split into pieces whose chords lie within a proven error
 /// of the curve; only pieces whose lower bound beats the best distance so far are refined.
 pub fn sd_bezier_tube(x: DVec3, segments: &[BezierSegment], r: f64) -> f64 {
+    if let [s] = segments {
+        // The object list's case: one object per segment.
+        return segment_distance(s, x, f64::INFINITY) - r;
+    }
     let mut best = f64::INFINITY;
-    // Visit segments nearest hull first; a hull farther than the best distance is skipped.
     for chunk in segments.chunks(32) {
-        let mut order = [(0.0f64, 0usize); 32];
-        for (slot, (i, s)) in order.iter_mut().zip(chunk.iter().enumerate()) {
-            *slot = (s.hull.distance(x), i);
-        }
-        let order = &mut order[..chunk.len()];
-        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-        for &(hull_distance, i) in order.iter() {
-            if hull_distance >= best {
-                break;
+        let mut hull = [0.0f64; 32];
+        let mut nearest = 0;
+        for (i, s) in chunk.iter().enumerate() {
+            hull[i] = s.hull.distance(x);
+            if hull[i] < hull[nearest] {
+                nearest = i;
             }
-            best = segment_distance(&chunk[i], x, best);
+        }
+        // The nearest hull's segment first gives a tight best distance; then only segments
+        // whose hull is nearer than it can lower it (no sort: most are skipped at once).
+        if hull[nearest] < best {
+            best = segment_distance(&chunk[nearest], x, best);
+        }
+        for (i, s) in chunk.iter().enumerate() {
+            if i != nearest && hull[i] < best {
+                best = segment_distance(s, x, best);
+            }
         }
     }
     best - r
+}
+
+/// A one-segment tube's value at `x` where it is below `cap`, else `cap`, a lower bound of
+/// it: min(value, cap), without refining pieces that cannot come below `cap`. The object
+/// list asks for an object's value only where it could undercut the nearest one.
+pub fn sd_bezier_segment_below(x: DVec3, s: &BezierSegment, r: f64, cap: f64) -> f64 {
+    let best = cap + r;
+    let d = segment_distance(s, x, best);
+    // (cap + r) − r may round below cap: a value not below it answers cap itself.
+    if d >= best { cap } else { (d - r).min(cap) }
 }
 
 /// Distance from `x` to one segment, or at least `best` when the segment cannot beat it.
 fn segment_distance(s: &BezierSegment, x: DVec3, mut best: f64) -> f64 {
     let n = BEZIER_PIECES;
     let pts = &s.samples;
-    let mut lower = [0.0f64; BEZIER_PIECES];
+    // Squared distances to the chords, all pieces at once (structure of arrays); the
+    // nearest piece's bound, sqrt(d²) − chord error, is taken only when it is needed.
+    let [sx, sy, sz] = &s.starts_soa;
+    let [cx, cy, cz] = &s.chords_soa;
+    let mut d2 = [0.0f64; BEZIER_PIECES];
     for i in 0..n {
-        let a = pts[i];
-        let ab = s.chords[i];
-        let t = ((x - a).dot(ab) * s.inv_chord_len2[i]).clamp(0.0, 1.0);
-        lower[i] = (x - a - ab * t).length() - s.chord_error;
+        let (ax, ay, az) = (x.x - sx[i], x.y - sy[i], x.z - sz[i]);
+        let t = ((ax * cx[i] + ay * cy[i] + az * cz[i]) * s.inv_chord_len2[i]).clamp(0.0, 1.0);
+        let (ex, ey, ez) = (ax - cx[i] * t, ay - cy[i] * t, az - cz[i] * t);
+        d2[i] = ex * ex + ey * ey + ez * ez;
     }
     loop {
-        let (i, lb) = lower
-            .iter()
-            .copied()
-            .enumerate()
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .unwrap_or((0, f64::INFINITY));
-        if lb >= best {
+        let mut i = 0;
+        for k in 1..n {
+            if d2[k] < d2[i] {
+                i = k;
+            }
+        }
+        if d2[i].sqrt() - s.chord_error >= best {
             return best;
         }
-        lower[i] = f64::INFINITY;
+        d2[i] = f64::INFINITY;
         let d = refine_piece(
             s,
             x,

@@ -35,6 +35,8 @@ pub struct ListMarch<'p> {
     /// Corollary 4.1 removed the object for this ray.
     gone: Vec<bool>,
     order: Vec<(f64, u32)>,
+    /// The objects `near` found, in the list's order, with their values there.
+    near: Vec<(u32, f64)>,
     pub evaluations: u64,
     pub node_evaluations: u64,
 }
@@ -54,6 +56,7 @@ impl<'p> ListMarch<'p> {
             free_until: vec![0.0; n],
             gone: vec![false; n],
             order: Vec::with_capacity(n),
+            near: Vec::with_capacity(n),
             evaluations: 0,
             node_evaluations: 0,
         }
@@ -109,6 +112,89 @@ impl<'p> ListMarch<'p> {
     ) -> Option<bool> {
         let m = self.trace(origin, dir, (max_steps, max_t, eps), |_| eps, &mut |_| {})?;
         Some(m.outcome == Outcome::Hit)
+    }
+
+    /// Object `k`'s value at `p` where it is below `cap`, else a lower bound of it no
+    /// smaller than `cap`.
+    fn value_below(&mut self, k: usize, p: DVec3, cap: f64) -> f64 {
+        match &self.objects.list[k].segment {
+            Some((s, r)) => {
+                self.node_evaluations += 1;
+                crate::eval::sd_bezier_segment_below(p, s, *r, cap)
+            }
+            None => self.evs[k].eval(p),
+        }
+    }
+
+    /// The union's value at `p`, keeping in `near` every object whose value can be within
+    /// `slack` of it: the others are exact objects whose bounding sphere lies farther than
+    /// the value plus `slack` (outside its sphere, an exact object's value is its distance,
+    /// at least the sphere's). Values are exact up to the nearest plus `exact_within`,
+    /// capped there above it.
+    fn near(&mut self, p: DVec3, slack: f64, exact_within: f64) -> f64 {
+        self.evaluations += 1;
+        self.order.clear();
+        for (k, obj) in self.objects.list.iter().enumerate() {
+            let lb = match &obj.bound {
+                Some(b) if obj.prog.root().info.exact => b.distance(p),
+                _ => f64::NEG_INFINITY,
+            };
+            self.order.push((lb, k as u32));
+        }
+        self.order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        self.near.clear();
+        let mut nearest = f64::INFINITY;
+        for i in 0..self.order.len() {
+            let (lb, k) = self.order[i];
+            if lb > 0.0 && lb > nearest + slack {
+                break;
+            }
+            let d = self.value_below(k as usize, p, nearest + exact_within);
+            nearest = nearest.min(d);
+            self.near.push((k, d));
+        }
+        self.near
+            .retain(|&(_, d)| d <= nearest + slack || d.is_nan());
+        self.near.sort_unstable_by_key(|&(k, _)| k);
+        nearest
+    }
+
+    /// The union's gradient at `p` by central differences of spacing `h`, as
+    /// `eval::gradient` takes them from the scene, evaluating at each sample only the
+    /// objects that can be nearest within `h` of `p` (values are 1-Lipschitz: an object
+    /// more than 2h above the nearest value at `p` stays above the union there). Where one
+    /// exact convex object remains, its analytic gradient.
+    pub fn gradient(&mut self, p: DVec3, h: f64) -> DVec3 {
+        self.near(p, 2.0 * h, 2.0 * h);
+        if let [(k, _)] = self.near[..]
+            && let Some(g) = self.objects.list[k as usize].gradient(p)
+        {
+            return g;
+        }
+        let near = std::mem::take(&mut self.near);
+        let mut d = |o: DVec3| {
+            let mut lo = f64::INFINITY;
+            let mut hi = f64::INFINITY;
+            for &(k, _) in &near {
+                let ev = &mut self.evs[k as usize];
+                hi = hi.min(ev.eval(p + o));
+                lo = lo.min(ev.eval(p - o));
+            }
+            self.evaluations += 2;
+            hi - lo
+        };
+        let g = DVec3::new(d(DVec3::X * h), d(DVec3::Y * h), d(DVec3::Z * h)) / (2.0 * h);
+        self.near = near;
+        g
+    }
+
+    /// The union's colour at `p` (`Evaluator::eval_color` with no cone): the colour of the
+    /// first object in the list's order whose value is the union's, as a union picks it.
+    pub fn color(&mut self, p: DVec3) -> Option<DVec3> {
+        // Exact values: a capped one would tie with the nearest.
+        let nearest = self.near(p, 0.0, f64::INFINITY);
+        let &(k, _) = self.near.iter().find(|&&(_, d)| d == nearest)?;
+        Some(self.evs[k as usize].eval_color(p).1)
     }
 
     /// The march up to `max_distance` (`reach`: the step limit, that distance, and how far
@@ -179,7 +265,8 @@ impl<'p> ListMarch<'p> {
                 self.order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
             }
             let (mut nearest, mut step) = (f64::INFINITY, f64::INFINITY);
-            for &(lb, k) in &self.order {
+            for i in 0..self.order.len() {
+                let (lb, k) = self.order[i];
                 let k = k as usize;
                 if lb > nearest {
                     // Skipped: farther than the nearest content (Figs. 4 and 5).
@@ -189,7 +276,9 @@ impl<'p> ListMarch<'p> {
                     }
                 }
                 let obj = &self.objects.list[k];
-                let d = self.evs[k].eval(p);
+                // A value at or above both the nearest one and the step so far changes
+                // neither: a tube segment is evaluated only as far as it could.
+                let d = self.value_below(k, p, nearest.max(step));
                 if steps == 1 && d < 0.0 || !d.is_finite() {
                     return None;
                 }

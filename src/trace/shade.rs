@@ -8,7 +8,7 @@ use super::list_march::ListMarch;
 use super::march::MarchParams;
 use super::segment_march::SegmentMarch;
 use super::tracer::Tracer;
-use crate::eval::{Evaluator, normal};
+use crate::eval::{Evaluator, gradient, unit_or};
 use crate::scene::{Light, LightKind};
 use glam::DVec3;
 
@@ -102,6 +102,15 @@ impl HardRoute<'_, '_> {
             HardRoute::List(list) => list.blocked(origin, dir, max_t, eps, steps),
         }
     }
+
+    /// The scene's gradient (central differences of spacing `h`) and colour at `p`, where
+    /// the route finds them faster than the scene's evaluator.
+    fn gradient_and_color(&mut self, p: DVec3, h: f64) -> Option<(DVec3, DVec3)> {
+        match self {
+            HardRoute::Segment(_) => None,
+            HardRoute::List(list) => Some((list.gradient(p, h), list.color(p)?)),
+        }
+    }
 }
 
 /// A pixel's footprint at a hit: its cone's radius and its square's half sides there.
@@ -150,12 +159,16 @@ fn shade_with(
 ) -> Shaded {
     let cone = footprint.map_or(0.0, |f| f.radius);
     let h = mp.gradient_step(t, p);
-    let mut n = normal(ev, p, h, -dir);
+    let fast = match route.as_mut() {
+        Some(r) if cone <= 0.0 => r.gradient_and_color(p, h),
+        _ => None,
+    };
+    let (g, albedo) = fast.unwrap_or_else(|| (gradient(ev, p, h), ev.eval_color_cone(p, cone).1));
+    let mut n = unit_or(g, -dir);
     if inside {
         n = -n;
     }
     let n = facing(n, dir);
-    let (_, albedo) = ev.eval_color_cone(p, cone);
     let eps = mp.threshold(t);
     let origin = p + n * (4.0 * eps).max(2.0 * h);
     let mut color = albedo * (AMBIENT * (0.5 + 0.5 * n.y));
