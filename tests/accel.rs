@@ -1399,14 +1399,15 @@ fn hard_shadows_through_the_object_list_are_the_plain_march_s() {
 /// central differences by their truncation error, at most about h²/ρ² for a surface whose
 /// radius of curvature is at least ρ (spheres and boxes rounded by at least 0.1 here). The
 /// colour is the first nearest object's, as a union picks it. A tube segment's capped value
-/// is min(value, cap).
+/// is min(value, cap), or where exactness is not asked, a lower bound within its proven
+/// chord error.
 #[test]
 fn the_object_list_s_normals_colours_and_capped_segments_are_the_scene_s() {
     use zeno::accel::objects::Objects;
-    use zeno::eval::{gradient, sd_bezier_segment_below};
+    use zeno::eval::{gradient, sd_bezier_segment_bound};
     use zeno::trace::list_march::{ListFlags, ListMarch};
     let mut rng = SplitMix64::new(4242);
-    let (mut analytic, mut sampled, mut capped, mut creases) = (0, 0, 0, 0);
+    let (mut analytic, mut sampled, mut capped, mut creases, mut loose) = (0, 0, 0, 0, 0);
     for case in 0..12 {
         let mut kids = vec![
             r#"{"type": "plane", "normal": [0, 1, 0], "offset": 0, "color": [0.5, 0.5, 0.5]}"#
@@ -1543,11 +1544,32 @@ fn the_object_list_s_normals_colours_and_capped_segments_are_the_scene_s() {
                 exact + 0.3,
                 f64::INFINITY,
             ] {
-                let below = sd_bezier_segment_below(p, s, *r, cap);
+                let want = exact.min(cap);
+                let tol = 1e-12 * (1.0 + exact.abs());
+                let below = sd_bezier_segment_bound(p, s, *r, cap, f64::INFINITY);
                 assert!(
-                    (below - exact.min(cap)).abs() <= 1e-12 * (1.0 + exact.abs()),
+                    (below - want).abs() <= tol,
                     "case {case}: capped {below} against min({exact}, {cap})"
                 );
+                // With a threshold of exactness: min(value, cap) below it, else a lower
+                // bound short of it by at most twice the chord error and an eighth.
+                for exact_below in [exact * 0.5, exact - 1e-9, exact + 1e-9, exact * 2.0] {
+                    let got = sd_bezier_segment_bound(p, s, *r, cap, exact_below);
+                    if exact < exact_below {
+                        assert!((got - want).abs() <= tol, "case {case}: {got} not exact");
+                    } else {
+                        // Short only where the value is at least 16 chord errors.
+                        let short = 2.0 * s.chord_error;
+                        assert!(
+                            got <= want + tol
+                                && got >= want - short - tol
+                                && (got >= want - tol || exact >= 16.0 * s.chord_error),
+                            "case {case}: bound {got} against {want} (chord error {})",
+                            s.chord_error
+                        );
+                        loose += usize::from(got < want - tol);
+                    }
+                }
                 capped += 1;
             }
         }
@@ -1558,5 +1580,5 @@ fn the_object_list_s_normals_colours_and_capped_segments_are_the_scene_s() {
         "analytic {analytic}, sampled {sampled}"
     );
     assert!(creases > 30, "{creases} points near creases");
-    assert!(capped > 0);
+    assert!(capped > 0 && loose > 0, "{loose} chord bounds of {capped}");
 }

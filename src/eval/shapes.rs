@@ -88,7 +88,7 @@ fn refine_piece(s: &BezierSegment, x: DVec3, t0: f64, t1: f64, a: DVec3, b: DVec
 pub fn sd_bezier_tube(x: DVec3, segments: &[BezierSegment], r: f64) -> f64 {
     if let [s] = segments {
         // The object list's case: one object per segment.
-        return segment_distance(s, x, f64::INFINITY) - r;
+        return segment_distance(s, x, f64::INFINITY, f64::INFINITY) - r;
     }
     let mut best = f64::INFINITY;
     for chunk in segments.chunks(32) {
@@ -103,29 +103,41 @@ pub fn sd_bezier_tube(x: DVec3, segments: &[BezierSegment], r: f64) -> f64 {
         // The nearest hull's segment first gives a tight best distance; then only segments
         // whose hull is nearer than it can lower it (no sort: most are skipped at once).
         if hull[nearest] < best {
-            best = segment_distance(&chunk[nearest], x, best);
+            best = segment_distance(&chunk[nearest], x, best, f64::INFINITY);
         }
         for (i, s) in chunk.iter().enumerate() {
             if i != nearest && hull[i] < best {
-                best = segment_distance(s, x, best);
+                best = segment_distance(s, x, best, f64::INFINITY);
             }
         }
     }
     best - r
 }
 
-/// A one-segment tube's value at `x` where it is below `cap`, else `cap`, a lower bound of
-/// it: min(value, cap), without refining pieces that cannot come below `cap`. The object
-/// list asks for an object's value only where it could undercut the nearest one.
-pub fn sd_bezier_segment_below(x: DVec3, s: &BezierSegment, r: f64, cap: f64) -> f64 {
+/// A lower bound of a one-segment tube's value at `x`: min(value, cap) wherever the value
+/// is below `exact_below`; elsewhere it may be the nearest piece's chord bound, short of
+/// the value by at most twice the chord error and taken only where that is at most an
+/// eighth of it. The object list marches on lower bounds, and needs exact values only
+/// where one could undercut the nearest value or the step (`cap`) and come below the
+/// convergence threshold (`exact_below`); Newton's refinement is the bulk of the cost.
+pub fn sd_bezier_segment_bound(
+    x: DVec3,
+    s: &BezierSegment,
+    r: f64,
+    cap: f64,
+    exact_below: f64,
+) -> f64 {
     let best = cap + r;
-    let d = segment_distance(s, x, best);
+    let loose = exact_below.max(16.0 * s.chord_error) + r;
+    let d = segment_distance(s, x, best, loose);
     // (cap + r) − r may round below cap: a value not below it answers cap itself.
     if d >= best { cap } else { (d - r).min(cap) }
 }
 
 /// Distance from `x` to one segment, or at least `best` when the segment cannot beat it.
-fn segment_distance(s: &BezierSegment, x: DVec3, mut best: f64) -> f64 {
+///
+/// Where even the nearest piece's bound is at least `loose`, that bound is the answer.
+fn segment_distance(s: &BezierSegment, x: DVec3, mut best: f64, loose: f64) -> f64 {
     let n = BEZIER_PIECES;
     let pts = &s.samples;
     // Squared distances to the chords, all pieces at once (structure of arrays); the
@@ -146,8 +158,12 @@ fn segment_distance(s: &BezierSegment, x: DVec3, mut best: f64) -> f64 {
                 i = k;
             }
         }
-        if d2[i].sqrt() - s.chord_error >= best {
+        let bound = d2[i].sqrt() - s.chord_error;
+        if bound >= best {
             return best;
+        }
+        if bound >= loose {
+            return bound;
         }
         d2[i] = f64::INFINITY;
         let d = refine_piece(

@@ -116,11 +116,11 @@ impl<'p> ListMarch<'p> {
 
     /// Object `k`'s value at `p` where it is below `cap`, else a lower bound of it no
     /// smaller than `cap`.
-    fn value_below(&mut self, k: usize, p: DVec3, cap: f64) -> f64 {
+    fn value_below(&mut self, k: usize, p: DVec3, cap: f64, exact_below: f64) -> f64 {
         match &self.objects.list[k].segment {
             Some((s, r)) => {
                 self.node_evaluations += 1;
-                crate::eval::sd_bezier_segment_below(p, s, *r, cap)
+                crate::eval::sd_bezier_segment_bound(p, s, *r, cap, exact_below)
             }
             None => self.evs[k].eval(p),
         }
@@ -149,7 +149,7 @@ impl<'p> ListMarch<'p> {
             if lb > 0.0 && lb > nearest + slack {
                 break;
             }
-            let d = self.value_below(k as usize, p, nearest + exact_within);
+            let d = self.value_below(k as usize, p, nearest + exact_within, f64::INFINITY);
             nearest = nearest.min(d);
             self.near.push((k, d));
         }
@@ -278,7 +278,7 @@ impl<'p> ListMarch<'p> {
                 let obj = &self.objects.list[k];
                 // A value at or above both the nearest one and the step so far changes
                 // neither: a tube segment is evaluated only as far as it could.
-                let d = self.value_below(k, p, nearest.max(step));
+                let d = self.value_below(k, p, nearest.max(step), converged(t));
                 if steps == 1 && d < 0.0 || !d.is_finite() {
                     return None;
                 }
