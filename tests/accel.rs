@@ -1400,7 +1400,8 @@ fn hard_shadows_through_the_object_list_are_the_plain_march_s() {
 /// radius of curvature is at least ρ (spheres and boxes rounded by at least 0.1 here). The
 /// colour is the first nearest object's, as a union picks it. A tube segment's capped value
 /// is min(value, cap), or where exactness is not asked, a lower bound within its proven
-/// chord error.
+/// chord error. A convex chain's own walk gives its program's value (to rounding) and its
+/// gradient.
 #[test]
 fn the_object_list_s_normals_colours_and_capped_segments_are_the_scene_s() {
     use zeno::accel::objects::Objects;
@@ -1408,6 +1409,7 @@ fn the_object_list_s_normals_colours_and_capped_segments_are_the_scene_s() {
     use zeno::trace::list_march::{ListFlags, ListMarch};
     let mut rng = SplitMix64::new(4242);
     let (mut analytic, mut sampled, mut capped, mut creases, mut loose) = (0, 0, 0, 0, 0);
+    let mut chains = 0;
     for case in 0..12 {
         let mut kids = vec![
             r#"{"type": "plane", "normal": [0, 1, 0], "offset": 0, "color": [0.5, 0.5, 0.5]}"#
@@ -1425,11 +1427,24 @@ fn the_object_list_s_normals_colours_and_capped_segments_are_the_scene_s() {
                     s * 0.8
                 )
             };
-            kids.push(format!(
-                r#"{{"type": "transform", "translate": {c:?}, "rotate": [{}, {}, 0], "child": {prim}}}"#,
+            // Convex chains of every kind: similarities with scale, and offsets above and
+            // below them.
+            let prim = if k == 2 {
+                format!(r#"{{"type": "offset", "distance": 0.05, "child": {prim}}}"#)
+            } else {
+                prim
+            };
+            let placed = format!(
+                r#"{{"type": "transform", "translate": {c:?}, "rotate": [{}, {}, 0], "scale": {}, "child": {prim}}}"#,
                 rng.range(0.0, 90.0),
-                rng.range(0.0, 90.0)
-            ));
+                rng.range(0.0, 90.0),
+                rng.range(0.7, 1.3)
+            );
+            kids.push(if k == 3 {
+                format!(r#"{{"type": "offset", "distance": 0.03, "child": {placed}}}"#)
+            } else {
+                placed
+            });
         }
         // A tube of three segments (one object each) and a smooth union (not exact: always
         // a candidate).
@@ -1489,6 +1504,18 @@ fn the_object_list_s_normals_colours_and_capped_segments_are_the_scene_s() {
                 continue;
             }
             found += 1;
+            // A convex chain's own walk: its program's value to rounding, and the same
+            // gradient.
+            for o in objects.list.iter().filter(|o| o.convex()) {
+                let (v, g) = o.value_gradient(p).expect("a convex chain");
+                let want = Evaluator::new(&o.prog).eval(p);
+                assert!(
+                    (v - want).abs() <= 1e-12 * (1.0 + want.abs()),
+                    "case {case}: chain value {v} against {want}"
+                );
+                assert_eq!(g, o.gradient(p), "case {case}: chain gradient");
+                chains += 1;
+            }
             let want = gradient(&mut ev, p, h).normalize();
             let got = list.gradient(p, h).normalize();
             let err = (got - want).length();
@@ -1580,5 +1607,6 @@ fn the_object_list_s_normals_colours_and_capped_segments_are_the_scene_s() {
         "analytic {analytic}, sampled {sampled}"
     );
     assert!(creases > 30, "{creases} points near creases");
+    assert!(chains > 1000, "{chains} convex chains");
     assert!(capped > 0 && loose > 0, "{loose} chord bounds of {capped}");
 }

@@ -18,6 +18,8 @@ pub struct Object {
     /// For an exact convex object: the node indices from its root down to the primitive,
     /// found once here rather than at every step that needs a gradient.
     chain: Option<Vec<usize>>,
+    /// The same chain flattened for `value_gradient`.
+    convex: Option<Convex>,
     /// Where the object is one segment of a Bezier tube and nothing else: the segment and
     /// the radius, which the list march evaluates capped (`sd_bezier_segment_below`).
     pub segment: Option<(BezierSegment, f64)>,
@@ -90,11 +92,13 @@ impl Object {
             }
             _ => None,
         };
+        let convex = chain.as_deref().and_then(|c| Convex::of(&prog, c));
         Object {
             prog,
             tape,
             bound,
             chain,
+            convex,
             segment,
         }
     }
@@ -102,6 +106,25 @@ impl Object {
     /// The object is an exact convex distance whose gradient [`Object::gradient`] knows.
     pub fn convex(&self) -> bool {
         self.chain.is_some()
+    }
+
+    /// The value at `p` (the object's program's, to rounding) and the unit gradient there,
+    /// from one walk of the convex chain: what a convex step needs, without the
+    /// interpreter's dispatch. `None` for objects that are not such chains.
+    #[inline]
+    pub fn value_gradient(&self, p: DVec3) -> Option<(f64, Option<DVec3>)> {
+        let c = self.convex.as_ref()?;
+        let mut q = p;
+        for m in &c.maps {
+            q = match m {
+                Map::Translate(t) => q - *t,
+                Map::Similarity { rot_inv, t, inv_s } => *rot_inv * (q - *t) * *inv_s,
+            };
+        }
+        let v = c.scale * crate::eval::prim_value(&c.leaf, q) + c.shift;
+        let g = c.back * leaf_gradient(&c.leaf, q)?;
+        let l = g.length();
+        Some((v, (l > 0.0 && l.is_finite()).then(|| g / l)))
     }
 
     /// Unit gradient of the object's distance at `p` outside it (Theorem 4's ∇f), for
@@ -128,6 +151,73 @@ impl Object {
         let Op::Prim(leaf) = &*self.prog.code[leaf].op else {
             return None;
         };
+        let g = back * leaf_gradient(leaf, q)?;
+        let l = g.length();
+        (l > 0.0 && l.is_finite()).then(|| g / l)
+    }
+}
+
+/// An exact convex chain flattened: the point maps from the object's root down, the
+/// primitive, its value's scale and shift back up (value = scale · leaf + shift), and the
+/// rotation that brings the leaf's gradient up.
+struct Convex {
+    maps: Vec<Map>,
+    leaf: Prim,
+    scale: f64,
+    shift: f64,
+    back: DMat3,
+}
+
+enum Map {
+    Translate(DVec3),
+    Similarity {
+        rot_inv: DMat3,
+        t: DVec3,
+        inv_s: f64,
+    },
+}
+
+impl Convex {
+    fn of(prog: &Program, chain: &[usize]) -> Option<Convex> {
+        let (mut maps, mut scale, mut shift, mut back) = (Vec::new(), 1.0, 0.0, DMat3::IDENTITY);
+        for &i in &chain[..chain.len() - 1] {
+            match &*prog.code[i].op {
+                Op::Translate { t } => maps.push(Map::Translate(*t)),
+                Op::Transform {
+                    rot_inv,
+                    t,
+                    s,
+                    inv_s,
+                } => {
+                    maps.push(Map::Similarity {
+                        rot_inv: *rot_inv,
+                        t: *t,
+                        inv_s: *inv_s,
+                    });
+                    back *= rot_inv.transpose();
+                    scale *= s;
+                }
+                // The parent's value is the child's minus d.
+                Op::Offset { d } => shift -= scale * d,
+                _ => return None,
+            }
+        }
+        let Op::Prim(leaf) = &*prog.code[*chain.last()?].op else {
+            return None;
+        };
+        Some(Convex {
+            maps,
+            leaf: leaf.clone(),
+            scale,
+            shift,
+            back,
+        })
+    }
+}
+
+/// The (unnormalised) gradient of an exact convex primitive at `q` outside it.
+fn leaf_gradient(leaf: &Prim, q: DVec3) -> Option<DVec3> {
+    {
         let g = match leaf {
             Prim::Sphere { .. } => q,
             Prim::Plane { n, .. } => *n,
@@ -142,9 +232,7 @@ impl Object {
             }
             _ => return None,
         };
-        let g = back * g;
-        let l = g.length();
-        (l > 0.0 && l.is_finite()).then(|| g / l)
+        Some(g)
     }
 }
 

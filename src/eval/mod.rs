@@ -10,6 +10,7 @@ mod shapes;
 pub mod tape;
 
 pub use shapes::bezier as bezier_point;
+pub use shapes::prim as prim_value;
 pub use shapes::sd_bezier_segment_bound;
 
 use crate::compile::{Op, Program};

@@ -1,6 +1,7 @@
 //! PNG encoding of linear-RGB frames (sRGB transfer, 8 bits).
 
 use image::{ImageEncoder, codecs::png::PngEncoder};
+use rayon::prelude::*;
 
 /// The sRGB transfer function of a linear value in [0, 1].
 pub fn srgb_encode(x: f32) -> f32 {
@@ -70,33 +71,44 @@ pub fn encode_frame(
 ) -> Result<Vec<u8>, String> {
     let channels = if opts.transparent { 4 } else { 3 };
     let wide = opts.bit_depth == 16;
-    let mut data = Vec::with_capacity(color.len() * channels * if wide { 2 } else { 1 });
-    for (i, (c, &a)) in color.iter().zip(alpha).enumerate() {
-        let mut px = [c[0], c[1], c[2], 1.0];
-        if opts.transparent {
-            // The colour is composited over the background; take the background back out.
-            for ch in 0..3 {
-                px[ch] = if a > 0.0 {
-                    (c[ch] - (1.0 - a) * background[ch]) / a
-                } else {
-                    0.0
-                };
+    let bytes = channels * if wide { 2 } else { 1 };
+    // Rows in parallel: the transfer function per channel was a seventh of a small render.
+    let row = (width as usize).max(1);
+    let mut data = vec![0u8; color.len() * bytes];
+    data.par_chunks_mut(row * bytes)
+        .enumerate()
+        .for_each(|(y, out)| {
+            for (x, px_out) in out.chunks_exact_mut(bytes).enumerate() {
+                let i = y * row + x;
+                let (c, a) = (color[i], alpha[i]);
+                let mut px = [c[0], c[1], c[2], 1.0];
+                if opts.transparent {
+                    // The colour is composited over the background; take the background
+                    // back out.
+                    for ch in 0..3 {
+                        px[ch] = if a > 0.0 {
+                            (c[ch] - (1.0 - a) * background[ch]) / a
+                        } else {
+                            0.0
+                        };
+                    }
+                    px[3] = a;
+                }
+                for (ch, &v) in px.iter().enumerate().take(channels) {
+                    let e = if ch == 3 {
+                        v.clamp(0.0, 1.0)
+                    } else {
+                        srgb_encode(v)
+                    };
+                    if wide {
+                        let b = ((e * 65535.0 + 0.5) as u16).to_be_bytes();
+                        px_out[2 * ch..2 * ch + 2].copy_from_slice(&b);
+                    } else {
+                        px_out[ch] = (e * 255.0 + dither(i, ch)).floor().clamp(0.0, 255.0) as u8;
+                    }
+                }
             }
-            px[3] = a;
-        }
-        for (ch, &v) in px.iter().enumerate().take(channels) {
-            let e = if ch == 3 {
-                v.clamp(0.0, 1.0)
-            } else {
-                srgb_encode(v)
-            };
-            if wide {
-                data.extend_from_slice(&((e * 65535.0 + 0.5) as u16).to_be_bytes());
-            } else {
-                data.push((e * 255.0 + dither(i, ch)).floor().clamp(0.0, 255.0) as u8);
-            }
-        }
-    }
+        });
     let mut out = Vec::new();
     {
         let mut enc = ::png::Encoder::new(&mut out, width, height);

@@ -117,13 +117,16 @@ impl<'p> ListMarch<'p> {
     /// Object `k`'s value at `p` where it is below `cap`, else a lower bound of it no
     /// smaller than `cap`.
     fn value_below(&mut self, k: usize, p: DVec3, cap: f64, exact_below: f64) -> f64 {
-        match &self.objects.list[k].segment {
-            Some((s, r)) => {
-                self.node_evaluations += 1;
-                crate::eval::sd_bezier_segment_bound(p, s, *r, cap, exact_below)
-            }
-            None => self.evs[k].eval(p),
+        let obj = &self.objects.list[k];
+        if let Some((s, r)) = &obj.segment {
+            self.node_evaluations += 1;
+            return crate::eval::sd_bezier_segment_bound(p, s, *r, cap, exact_below);
         }
+        if let Some((v, _)) = obj.value_gradient(p) {
+            self.node_evaluations += obj.tape.nodes() as u64;
+            return v;
+        }
+        self.evs[k].eval(p)
     }
 
     /// The union's value at `p`, keeping in `near` every object whose value can be within
@@ -249,7 +252,9 @@ impl<'p> ListMarch<'p> {
                 } else {
                     f64::NEG_INFINITY
                 };
+                // One object is evaluated whatever its bound (only the order reads it).
                 if self.flags.bounds
+                    && n > 1
                     && let Some(b) = &self.objects.list[k].bound
                 {
                     lb = lb.max(b.distance(p));
@@ -276,9 +281,19 @@ impl<'p> ListMarch<'p> {
                     }
                 }
                 let obj = &self.objects.list[k];
-                // A value at or above both the nearest one and the step so far changes
+                // A convex object's value and gradient come from one walk of its chain;
+                // a value at or above both the nearest one and the step so far changes
                 // neither: a tube segment is evaluated only as far as it could.
-                let d = self.value_below(k, p, nearest.max(step), converged(t));
+                let (d, g) = match obj.value_gradient(p).filter(|_| self.flags.convex) {
+                    Some(vg) => {
+                        self.node_evaluations += obj.tape.nodes() as u64;
+                        vg
+                    }
+                    None => (
+                        self.value_below(k, p, nearest.max(step), converged(t)),
+                        None,
+                    ),
+                };
                 if steps == 1 && d < 0.0 || !d.is_finite() {
                     return None;
                 }
@@ -288,7 +303,7 @@ impl<'p> ListMarch<'p> {
                 if self.flags.convex
                     && obj.convex()
                     && d > 0.0
-                    && let Some(g) = obj.gradient(p)
+                    && let Some(g) = g.or_else(|| obj.gradient(p))
                 {
                     let toward = -dir.dot(g);
                     if toward <= 0.0 {
