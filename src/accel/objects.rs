@@ -20,6 +20,9 @@ pub struct Object {
     chain: Option<Vec<usize>>,
     /// The same chain flattened for `value_gradient`.
     convex: Option<Convex>,
+    /// The object's colour where it is the same everywhere: a program of one leaf, whose
+    /// colour every node above keeps (`blend::combine_color`).
+    pub flat_color: Option<DVec3>,
     /// Where the object is one segment of a Bezier tube and nothing else: the segment and
     /// the radius, which the list march evaluates capped (`sd_bezier_segment_below`).
     pub segment: Option<(BezierSegment, f64)>,
@@ -93,12 +96,18 @@ impl Object {
             _ => None,
         };
         let convex = chain.as_deref().and_then(|c| Convex::of(&prog, c));
+        let mut leaves = (0..prog.len()).filter(|&i| prog.kids(i).is_empty());
+        let flat_color = match (leaves.next(), leaves.next()) {
+            (Some(i), None) => Some(prog.code[i].color.as_dvec3()),
+            _ => None,
+        };
         Object {
             prog,
             tape,
             bound,
             chain,
             convex,
+            flat_color,
             segment,
         }
     }

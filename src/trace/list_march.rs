@@ -194,10 +194,20 @@ impl<'p> ListMarch<'p> {
     /// The union's colour at `p` (`Evaluator::eval_color` with no cone): the colour of the
     /// first object in the list's order whose value is the union's, as a union picks it.
     pub fn color(&mut self, p: DVec3) -> Option<DVec3> {
-        // Exact values: a capped one would tie with the nearest.
-        let nearest = self.near(p, 0.0, f64::INFINITY);
-        let &(k, _) = self.near.iter().find(|&&(_, d)| d == nearest)?;
-        Some(self.evs[k as usize].eval_color(p).1)
+        let objects = self.objects;
+        let k = match &objects.list[..] {
+            // The only object is the nearest: its value is not needed.
+            [_] => 0,
+            _ => {
+                // Exact values: a capped one would tie with the nearest.
+                let nearest = self.near(p, 0.0, f64::INFINITY);
+                self.near.iter().find(|&&(_, d)| d == nearest)?.0 as usize
+            }
+        };
+        match objects.list[k].flat_color {
+            Some(c) => Some(c),
+            None => Some(self.evs[k].eval_color(p).1),
+        }
     }
 
     /// The march up to `max_distance` (`reach`: the step limit, that distance, and how far
@@ -215,18 +225,24 @@ impl<'p> ListMarch<'p> {
         self.lower.fill(f64::NEG_INFINITY);
         self.free_until.fill(0.0);
         self.gone.fill(false);
+        // Where the march starts: nothing can be met before the first bounding sphere the
+        // ray enters.
+        let mut start = f64::INFINITY;
         if self.flags.bounds {
             // An object whose bounding sphere the ray never enters cannot be hit: it leaves
             // the list at once (Sect. 2.5.1).
             for (gone, obj) in self.gone.iter_mut().zip(&self.objects.list) {
-                if let Some(b) = &obj.bound {
-                    *gone = !ray_meets(origin, dir, b.center, b.radius + grow, max_distance);
-                }
+                let entry = match &obj.bound {
+                    Some(b) => ray_entry(origin, dir, b.center, b.radius + grow, max_distance),
+                    None => Some(0.0),
+                };
+                *gone = entry.is_none();
+                start = start.min(entry.unwrap_or(f64::INFINITY));
             }
         }
         let sorted = self.flags.bounds || self.flags.triangle;
-        let mut t = 0.0;
-        let mut last_t = 0.0;
+        let mut t = if start.is_finite() { start } else { 0.0 };
+        let mut last_t = t;
         let mut steps = 0;
         let mut closest = Closest::NONE;
         let result = |outcome, t, steps, closest| March {
@@ -337,18 +353,18 @@ impl<'p> ListMarch<'p> {
     }
 }
 
-/// Whether the ray `origin + t dir` (`dir` of unit length) meets the ball (`center`,
-/// `radius`) for some t in [0, `max_t`].
-fn ray_meets(origin: DVec3, dir: DVec3, center: DVec3, radius: f64, max_t: f64) -> bool {
+/// Where the ray `origin + t dir` (`dir` of unit length) first meets the ball (`center`,
+/// `radius`) for t in [0, `max_t`], or `None` if it does not.
+fn ray_entry(origin: DVec3, dir: DVec3, center: DVec3, radius: f64, max_t: f64) -> Option<f64> {
     let oc = center - origin;
     let along = oc.dot(dir);
     let miss2 = oc.length_squared() - along * along;
     if !miss2.is_finite() || !radius.is_finite() {
-        return true;
+        return Some(0.0);
     }
     if miss2 > radius * radius {
-        return false;
+        return None;
     }
     let half = (radius * radius - miss2).sqrt();
-    along + half >= 0.0 && along - half <= max_t
+    (along + half >= 0.0 && along - half <= max_t).then_some((along - half).max(0.0))
 }
