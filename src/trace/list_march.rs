@@ -168,6 +168,12 @@ impl<'p> ListMarch<'p> {
     /// more than 2h above the nearest value at `p` stays above the union there). Where one
     /// exact convex object remains, its analytic gradient.
     pub fn gradient(&mut self, p: DVec3, h: f64) -> DVec3 {
+        if let [only] = &self.objects.list[..]
+            && let Some(g) = only.gradient(p)
+        {
+            // The only object is the nearest everywhere: no value is needed.
+            return g;
+        }
         self.near(p, 2.0 * h, 2.0 * h);
         if let [(k, _)] = self.near[..]
             && let Some(g) = self.objects.list[k as usize].gradient(p)
