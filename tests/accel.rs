@@ -1504,8 +1504,8 @@ fn the_object_list_s_normals_colours_and_capped_segments_are_the_scene_s() {
                 continue;
             }
             found += 1;
-            // A convex chain's own walk: its program's value to rounding, and the same
-            // gradient.
+            // A convex chain's own walk: its program's value to rounding, and a vector
+            // along the same gradient.
             for o in objects.list.iter().filter(|o| o.convex()) {
                 let (v, g) = o.value_gradient(p).expect("a convex chain");
                 let want = Evaluator::new(&o.prog).eval(p);
@@ -1513,7 +1513,15 @@ fn the_object_list_s_normals_colours_and_capped_segments_are_the_scene_s() {
                     (v - want).abs() <= 1e-12 * (1.0 + want.abs()),
                     "case {case}: chain value {v} against {want}"
                 );
-                assert_eq!(g, o.gradient(p), "case {case}: chain gradient");
+                match (g.map(|g| g.normalize()), o.gradient(p)) {
+                    (Some(a), Some(b)) => {
+                        assert!(
+                            (a - b).length() < 1e-14,
+                            "case {case}: gradient {a} against {b}"
+                        )
+                    }
+                    (a, b) => assert_eq!(a, b, "case {case}: chain gradient"),
+                }
                 chains += 1;
             }
             let want = gradient(&mut ev, p, h).normalize();

@@ -117,8 +117,9 @@ impl Object {
         self.chain.is_some()
     }
 
-    /// The value at `p` (the object's program's, to rounding) and the unit gradient there,
-    /// from one walk of the convex chain: what a convex step needs, without the
+    /// The value at `p` (the object's program's, to rounding) and a vector along the
+    /// gradient there (not of unit length: a convex step folds the length into its one
+    /// division), from one walk of the convex chain: what a convex step needs, without the
     /// interpreter's dispatch. `None` for objects that are not such chains.
     #[inline]
     pub fn value_gradient(&self, p: DVec3) -> Option<(f64, Option<DVec3>)> {
@@ -131,9 +132,8 @@ impl Object {
             };
         }
         let v = c.scale * crate::eval::prim_value(&c.leaf, q) + c.shift;
-        let g = c.back * leaf_gradient(&c.leaf, q)?;
-        let l = g.length();
-        Some((v, (l > 0.0 && l.is_finite()).then(|| g / l)))
+        let g = leaf_gradient(&c.leaf, q).map(|g| c.back.map_or(g, |b| b * g));
+        Some((v, g.filter(|g| g.length_squared() > 0.0 && g.is_finite())))
     }
 
     /// Unit gradient of the object's distance at `p` outside it (Theorem 4's ∇f), for
@@ -168,13 +168,13 @@ impl Object {
 
 /// An exact convex chain flattened: the point maps from the object's root down, the
 /// primitive, its value's scale and shift back up (value = scale · leaf + shift), and the
-/// rotation that brings the leaf's gradient up.
+/// rotation that brings the leaf's gradient up (none for a chain without rotations).
 struct Convex {
     maps: Vec<Map>,
     leaf: Prim,
     scale: f64,
     shift: f64,
-    back: DMat3,
+    back: Option<DMat3>,
 }
 
 enum Map {
@@ -219,7 +219,7 @@ impl Convex {
             leaf: leaf.clone(),
             scale,
             shift,
-            back,
+            back: (back != DMat3::IDENTITY).then_some(back),
         })
     }
 }

@@ -322,18 +322,18 @@ impl<'p> ListMarch<'p> {
                 self.lower[k] = d;
                 nearest = nearest.min(d);
                 let mut free = d;
-                if self.flags.convex
-                    && obj.convex()
-                    && d > 0.0
-                    && let Some(g) = g.or_else(|| obj.gradient(p))
+                if d > 0.0
+                    && let Some(g) = g
                 {
+                    // Along the gradient g (not of unit length): the ray approaches the
+                    // tangent plane at the rate (−dir · g) / |g|.
                     let toward = -dir.dot(g);
                     if toward <= 0.0 {
                         // Corollary 4.1: the ray never meets this object again.
                         self.gone[k] = true;
                         free = f64::INFINITY;
                     } else {
-                        free = d / toward;
+                        free = d * g.length() / toward;
                     }
                 }
                 self.free_until[k] = t + free;
