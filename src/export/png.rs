@@ -104,7 +104,9 @@ pub fn encode_frame(
                         let b = ((e * 65535.0 + 0.5) as u16).to_be_bytes();
                         px_out[2 * ch..2 * ch + 2].copy_from_slice(&b);
                     } else {
-                        px_out[ch] = (e * 255.0 + dither(i, ch)).floor().clamp(0.0, 255.0) as u8;
+                        // e in [0, 1] and the dither in [0, 1): the cast's truncation is
+                        // the floor, and it saturates at 255.
+                        px_out[ch] = (e * 255.0 + dither(i, ch)) as u8;
                     }
                 }
             }
