@@ -78,6 +78,9 @@ pub fn encode_frame(
     data.par_chunks_mut(row * bytes)
         .enumerate()
         .for_each(|(y, out)| {
+            // The last pixel's values and their encodings: a background or a flat surface
+            // repeats them, and the transfer function was most of an empty frame's encoding.
+            let mut memo = ([f32::NAN; 4], [0.0f32; 4]);
             for (x, px_out) in out.chunks_exact_mut(bytes).enumerate() {
                 let i = y * row + x;
                 let (c, a) = (color[i], alpha[i]);
@@ -94,12 +97,11 @@ pub fn encode_frame(
                     }
                     px[3] = a;
                 }
-                for (ch, &v) in px.iter().enumerate().take(channels) {
-                    let e = if ch == 3 {
-                        v.clamp(0.0, 1.0)
-                    } else {
-                        srgb_encode(v)
-                    };
+                if px != memo.0 {
+                    let e = [0, 1, 2].map(|ch| srgb_encode(px[ch]));
+                    memo = (px, [e[0], e[1], e[2], px[3].clamp(0.0, 1.0)]);
+                }
+                for (ch, &e) in memo.1.iter().enumerate().take(channels) {
                     if wide {
                         let b = ((e * 65535.0 + 0.5) as u16).to_be_bytes();
                         px_out[2 * ch..2 * ch + 2].copy_from_slice(&b);
