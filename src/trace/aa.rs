@@ -16,6 +16,7 @@ use super::march::{Closest, MarchParams, Outcome};
 use super::shade::{Footprint, ShadeLight, shade, shade_cone};
 use super::tracer::Tracer;
 use crate::eval::blend::disk_coverage;
+use crate::eval::tape::LANES;
 use crate::eval::{Evaluator, gradient};
 use glam::DVec3;
 use std::fmt;
@@ -118,15 +119,26 @@ pub fn plain_pixel(cx: &PixelCtx, tr: &mut Tracer, i: u32, j: u32) -> PixelOut {
     shade_pixel(cx, tr, dir, m)
 }
 
-/// `plain_pixel` of each of `pixels`, their primary rays marched together
-/// (`Tracer::primaries`).
-pub fn plain_pixels(cx: &PixelCtx, tr: &mut Tracer, pixels: &[(u32, u32)]) -> Vec<PixelOut> {
-    let dirs: Vec<DVec3> = pixels.iter().map(|&(i, j)| cx.cam.ray(i, j)).collect();
-    let marches = tr.primaries(cx.cam.eye, &dirs, &cx.mp);
-    dirs.iter()
-        .zip(marches)
-        .map(|(&dir, m)| shade_pixel(cx, tr, dir, m))
-        .collect()
+/// `plain_pixel` of each of `pixels` (at most `LANES`), into `out`: their primary rays
+/// marched together (`Tracer::primaries`).
+pub fn plain_pixels(
+    cx: &PixelCtx,
+    tr: &mut Tracer,
+    pixels: &[(u32, u32)],
+    out: &mut Vec<PixelOut>,
+) {
+    let mut dirs = [DVec3::ZERO; LANES];
+    let dirs = &mut dirs[..pixels.len()];
+    for (d, &(i, j)) in dirs.iter_mut().zip(pixels) {
+        *d = cx.cam.ray(i, j);
+    }
+    let marches = tr.primaries(cx.cam.eye, dirs, &cx.mp);
+    out.clear();
+    out.extend(
+        dirs.iter()
+            .zip(marches)
+            .map(|(&dir, m)| shade_pixel(cx, tr, dir, m)),
+    );
 }
 
 /// The pixel that the primary march `m` along `dir` shows.

@@ -307,10 +307,19 @@ fn render_in_pool(
                 return;
             }
             let c_len = c.len();
-            let y0 = band * BAND;
-            let at = |k: usize| ((k % w) as u32, (y0 + k / w) as u32);
-            // Without antialiasing, neighbouring pixels' primary rays march together.
-            let mut plain: Vec<PixelOut> = Vec::new();
+            // Pixel (i, j) of the band's k-th, stepped along (no divisions per pixel).
+            let (mut i, mut j) = (0u32, (band * BAND) as u32);
+            let next = |(i, j): (u32, u32)| {
+                if i as usize + 1 == w {
+                    (0, j + 1)
+                } else {
+                    (i + 1, j)
+                }
+            };
+            // Without antialiasing, neighbouring pixels' primary rays march together, into
+            // buffers kept for the band.
+            let mut plain: Vec<PixelOut> = Vec::with_capacity(LANES);
+            let mut group = [(0u32, 0u32); LANES];
             for (k, row) in c
                 .iter_mut()
                 .zip(a.iter_mut())
@@ -319,14 +328,17 @@ fn render_in_pool(
                 .zip(nm.iter_mut())
                 .enumerate()
             {
-                let (i, j) = at(k);
                 let px = match opts.aa {
                     AaMode::None => {
                         let lane = k % LANES;
                         if lane == 0 {
-                            let group: Vec<(u32, u32)> =
-                                (k..(k + LANES).min(c_len)).map(at).collect();
-                            plain = plain_pixels(&cx, ev, &group);
+                            let m = LANES.min(c_len - k);
+                            let mut at = (i, j);
+                            for g in &mut group[..m] {
+                                *g = at;
+                                at = next(at);
+                            }
+                            plain_pixels(&cx, ev, &group[..m], &mut plain);
                         }
                         plain[lane].clone()
                     }
@@ -344,6 +356,7 @@ fn render_in_pool(
                 }
                 let ((((c, a), d), s), nm) = row;
                 store((c, a, d, s, nm), &px);
+                (i, j) = next((i, j));
             }
             count(ev);
             let rows = (c.len() / w.max(1)) as u64;
