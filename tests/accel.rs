@@ -64,6 +64,21 @@ fn soft_scene(keys: &[String], case: usize, eye: &str) -> Scene {
     from_json_str(&json, "soft.json").expect("valid scene")
 }
 
+/// A scene of `root` (a node's JSON) seen from `eye` towards the origin.
+fn scene_of(root: &str, eye: &str, file: &str) -> Scene {
+    let json = format!(
+        r#"{{"format": "zeno-scene", "version": 1, "root": {root},
+           "camera": {{"eye": {eye}, "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}}}"#
+    );
+    from_json_str(&json, file).expect("valid scene")
+}
+
+/// The union of `kids` (nodes' JSON) seen from `eye` towards the origin.
+fn union_of(kids: &[String], eye: &str, file: &str) -> Scene {
+    let root = format!(r#"{{"type": "union", "children": [{}]}}"#, kids.join(","));
+    scene_of(&root, eye, file)
+}
+
 /// Pixel `k` of a `w` x `h` image has a 4-neighbour on the other side of `hit`.
 fn at_silhouette(hit: impl Fn(usize) -> bool, k: usize, w: usize, h: usize) -> bool {
     let (i, j) = ((k % w) as i64, (k / w) as i64);
@@ -1231,15 +1246,7 @@ fn rays_past_every_bounding_sphere_leave_the_list_at_once() {
             )
         })
         .collect();
-    let scene = from_json_str(
-        &format!(
-            r#"{{"format": "zeno-scene", "version": 1, "root": {{"type": "union", "children": [{}]}},
-            "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}}}"#,
-            kids.join(",")
-        ),
-        "nine.json",
-    )
-    .unwrap();
+    let scene = union_of(&kids, "[0, 0, 5]", "nine.json");
     let prog = compile(&scene.root, 100.0);
     let objects = Objects::of(&prog).expect("nine objects");
     let flags = ListFlags {
@@ -1329,16 +1336,12 @@ fn hard_shadows_through_the_object_list_are_the_plain_march_s() {
                 )
             })
             .collect();
-        let scene = from_json_str(
-            &format!(
-                r#"{{"format": "zeno-scene", "version": 1, "root": {{"type": "union", "children": [
-                {{"type": "plane", "normal": [0, 1, 0], "offset": 0}}, {}]}},
-                "camera": {{"eye": [0, 2, 6], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}}}"#,
-                kids.join(",")
-            ),
-            "shadows.json",
-        )
-        .unwrap();
+        let mut kids = kids;
+        kids.insert(
+            0,
+            r#"{"type": "plane", "normal": [0, 1, 0], "offset": 0}"#.into(),
+        );
+        let scene = union_of(&kids, "[0, 2, 6]", "shadows.json");
         let prog = compile(&scene.root, 100.0);
         let objects = Objects::of(&prog).expect("seven objects");
         assert!(objects.convex_count() >= 1, "the plane is convex");
@@ -1467,15 +1470,7 @@ fn the_object_list_s_normals_colours_and_capped_segments_are_the_scene_s() {
             rng.signed(),
             rng.signed()
         ));
-        let scene = from_json_str(
-            &format!(
-                r#"{{"format": "zeno-scene", "version": 1, "root": {{"type": "union", "children": [{}]}},
-                "camera": {{"eye": [0, 2, 6], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}}}"#,
-                kids.join(",")
-            ),
-            "list.json",
-        )
-        .unwrap();
+        let scene = union_of(&kids, "[0, 2, 6]", "list.json");
         let prog = compile(&scene.root, 100.0);
         let objects = Objects::of(&prog).expect("objects");
         let segments: Vec<_> = objects
@@ -1561,15 +1556,11 @@ fn the_object_list_s_normals_colours_and_capped_segments_are_the_scene_s() {
             assert_eq!(list.color(p), Some(colour), "case {case}: colour at {p}");
             // Capped segments: min(value, cap) for caps below and above the value.
             let (s, r) = &segments[found % 3];
-            let one = from_json_str(
-                &format!(
-                    r#"{{"format": "zeno-scene", "version": 1, "root": {{"type": "bezier_tube", "radius": {r}, "points": {:?}}},
-                    "camera": {{"eye": [0, 2, 6], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}}}"#,
-                    s.p.map(|q| q.to_array())
-                ),
-                "segment.json",
-            )
-            .unwrap();
+            let tube = format!(
+                r#"{{"type": "bezier_tube", "radius": {r}, "points": {:?}}}"#,
+                s.p.map(|q| q.to_array())
+            );
+            let one = scene_of(&tube, "[0, 2, 6]", "segment.json");
             let one = compile(&one.root, 100.0);
             let exact = Evaluator::new(&one).eval(p);
             for cap in [
