@@ -260,7 +260,9 @@ pub fn main() -> i32 {
 }
 
 fn run_command(c: Command) -> Result<(), Failure> {
-    grow_heaps_in_large_steps();
+    if !matches!(c, Command::Edit { .. }) {
+        grow_heaps_in_large_steps();
+    }
     match c {
         Command::Render(args) => render::run(&args),
         Command::GpuRender(args) => crate::cli::gpu_render::run(&args),
