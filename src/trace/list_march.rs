@@ -231,15 +231,23 @@ impl<'p> ListMarch<'p> {
         self.lower.fill(f64::NEG_INFINITY);
         self.free_until.fill(0.0);
         self.gone.fill(false);
-        // Where the march starts: nothing can be met before the first bounding sphere the
-        // ray enters.
+        // Where the march starts: nothing can be met before the ray first comes within the
+        // convergence threshold of a bounding sphere (the threshold grows with t, so its
+        // largest value serves all the way), or where it grazes one only within `grow`,
+        // the first such sphere's entry (its closest approach still seen).
         let mut start = f64::INFINITY;
+        let near_grow = converged(max_distance).min(grow);
         if self.flags.bounds {
             // An object whose bounding sphere the ray never enters cannot be hit: it leaves
             // the list at once (Sect. 2.5.1).
             for (gone, obj) in self.gone.iter_mut().zip(&self.objects.list) {
                 let entry = match &obj.bound {
-                    Some(b) => ray_entry(origin, dir, b.center, b.radius + grow, max_distance),
+                    Some(b) => {
+                        ray_entry(origin, dir, b.center, b.radius + grow, max_distance).map(|far| {
+                            let r = b.radius + near_grow;
+                            ray_entry(origin, dir, b.center, r, max_distance).unwrap_or(far)
+                        })
+                    }
                     None => Some(0.0),
                 };
                 *gone = entry.is_none();
