@@ -515,21 +515,6 @@ fn intersecting_pairs(v: &[glam::DVec3], tris: &[[u32; 3]]) -> usize {
     bad
 }
 
-/// The samples simplification checks on a triangle: its centre, its edges' midpoints and
-/// halfway from the centre to each corner.
-fn samples(t: [glam::DVec3; 3]) -> [glam::DVec3; 7] {
-    let c = (t[0] + t[1] + t[2]) / 3.0;
-    [
-        c,
-        0.5 * (t[0] + t[1]),
-        0.5 * (t[1] + t[2]),
-        0.5 * (t[2] + t[0]),
-        0.5 * (c + t[0]),
-        0.5 * (c + t[1]),
-        0.5 * (c + t[2]),
-    ]
-}
-
 /// Simplified meshes keep every guarantee of the uniform one: closed, manifold, oriented,
 /// no degenerate triangle, the same components and genus, every vertex within the
 /// tolerance; no triangle's samples farther from the surface than the tolerance or the
@@ -581,7 +566,7 @@ fn simplified_meshes_keep_every_guarantee_with_fewer_triangles() {
         let (u, _) = mesh(&prog, opts).expect("bounded");
         let far = |ev: &mut Evaluator, m: &zeno::mesh::Mesh| {
             (m.triangles.iter())
-                .flat_map(|t| samples(tri(m, t)))
+                .flat_map(|t| zeno::mesh::simplify::triangle_samples(tri(m, t)))
                 .fold(0.0f64, |w, q| w.max(ev.eval(q).abs()))
         };
         // At equal tolerance: the one the uniform mesh keeps anyway.
@@ -604,7 +589,7 @@ fn simplified_meshes_keep_every_guarantee_with_fewer_triangles() {
         assert!(worst <= tolerance, "{what}: |f| {worst} at a vertex");
         let bound = tol;
         let far = (m.triangles.iter())
-            .flat_map(|t| samples(tri(&m, t)))
+            .flat_map(|t| zeno::mesh::simplify::triangle_samples(tri(&m, t)))
             .fold(0.0f64, |w, q| w.max(ev.eval(q).abs()));
         assert!(
             far <= bound + 1e-12,

@@ -15,16 +15,14 @@ pub struct Object {
     pub tape: crate::eval::tape::Tape,
     /// Contains the object's surface (root space), if it is bounded.
     pub bound: Option<Bound>,
-    /// For an exact convex object: the node indices from its root down to the primitive,
-    /// found once here rather than at every step that needs a gradient.
-    chain: Option<Vec<usize>>,
-    /// The same chain flattened for `value_gradient`.
+    /// For an exact convex object, its chain from the root down to the primitive,
+    /// flattened once here rather than walked at every step that needs a gradient.
     convex: Option<Convex>,
     /// The object's colour where it is the same everywhere: a program of one leaf, whose
     /// colour every node above keeps (`blend::combine_color`).
     pub flat_color: Option<DVec3>,
     /// Where the object is one segment of a Bezier tube and nothing else: the segment and
-    /// the radius, which the list march evaluates capped (`sd_bezier_segment_below`).
+    /// the radius, which the list march evaluates capped (`sd_bezier_segment_bound`).
     pub segment: Option<(BezierSegment, f64)>,
 }
 
@@ -87,7 +85,7 @@ impl Objects {
 impl Object {
     fn new(prog: Program) -> Object {
         let bound = prog.root().info.bound;
-        let chain = convex_chain(&prog);
+        let convex = convex_chain(&prog).and_then(|c| Convex::of(&prog, &c));
         let tape = crate::eval::tape::Tape::of(&prog);
         let segment = match &*prog.code[0].op {
             Op::BezierTube { segments, r } if prog.len() == 1 && segments.len() == 1 => {
@@ -95,7 +93,6 @@ impl Object {
             }
             _ => None,
         };
-        let convex = chain.as_deref().and_then(|c| Convex::of(&prog, c));
         let mut leaves = (0..prog.len()).filter(|&i| prog.kids(i).is_empty());
         let flat_color = match (leaves.next(), leaves.next()) {
             (Some(i), None) => Some(prog.code[i].color.as_dvec3()),
@@ -105,7 +102,6 @@ impl Object {
             prog,
             tape,
             bound,
-            chain,
             convex,
             flat_color,
             segment,
@@ -114,7 +110,7 @@ impl Object {
 
     /// The object is an exact convex distance whose gradient [`Object::gradient`] knows.
     pub fn convex(&self) -> bool {
-        self.chain.is_some()
+        self.convex.is_some()
     }
 
     /// The value at `p` (the object's program's, to rounding) and a vector along the
@@ -139,30 +135,8 @@ impl Object {
     /// Unit gradient of the object's distance at `p` outside it (Theorem 4's ∇f), for
     /// `convex` objects; `None` otherwise or where it is undefined.
     pub fn gradient(&self, p: DVec3) -> Option<DVec3> {
-        let chain = self.chain.as_deref()?;
-        // Map p down the chain, remembering the rotations to bring the gradient back up
-        // (a similarity's inverse rotation is its transpose; scales do not turn normals).
-        let mut q = p;
-        let mut back = DMat3::IDENTITY;
-        for &i in &chain[..chain.len() - 1] {
-            match &*self.prog.code[i].op {
-                Op::Translate { t } => q -= *t,
-                Op::Transform {
-                    rot_inv, t, inv_s, ..
-                } => {
-                    q = *rot_inv * (q - *t) * *inv_s;
-                    back *= rot_inv.transpose();
-                }
-                _ => {}
-            }
-        }
-        let leaf = *chain.last()?;
-        let Op::Prim(leaf) = &*self.prog.code[leaf].op else {
-            return None;
-        };
-        let g = back * leaf_gradient(leaf, q)?;
-        let l = g.length();
-        (l > 0.0 && l.is_finite()).then(|| g / l)
+        let g = self.value_gradient(p)?.1?;
+        Some(g / g.length())
     }
 }
 

@@ -330,7 +330,6 @@ impl Lower {
                                 p[3] - 3.0 * p[2] + 3.0 * p[1] - p[0],
                             ],
                             samples,
-                            chords,
                             inv_chord_len2: chords.map(|c| {
                                 let l2 = c.length_squared();
                                 if l2 > 0.0 { 1.0 / l2 } else { 0.0 }

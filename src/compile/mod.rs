@@ -86,13 +86,13 @@ pub struct BezierSegment {
     pub coef: [DVec3; 4],
     /// The curve at t = i / BEZIER_PIECES: the chord end points of the pieces.
     pub samples: [DVec3; BEZIER_PIECES + 1],
-    /// samples[i + 1] − samples[i], and 1 / its squared length (0 for a degenerate chord).
-    pub chords: [DVec3; BEZIER_PIECES],
-    pub inv_chord_len2: [f64; BEZIER_PIECES],
-    /// `samples` and `chords` by coordinate (x, y, z rows of all pieces), so that the
-    /// pieces' bounds are computed together in vector registers.
+    /// The pieces' chords by coordinate (x, y, z rows of all pieces: their starts, the
+    /// `samples`, and samples[i + 1] − samples[i]), so that their bounds are computed
+    /// together in vector registers; and 1 / each chord's squared length (0 for a
+    /// degenerate one).
     pub starts_soa: [[f64; BEZIER_PIECES]; 3],
     pub chords_soa: [[f64; BEZIER_PIECES]; 3],
+    pub inv_chord_len2: [f64; BEZIER_PIECES],
     /// Bounding sphere of the control polygon (contains the segment).
     pub hull: Bound,
     /// Chord-error bound of each of the `BEZIER_PIECES` pieces: (3/4) M / N².

@@ -508,11 +508,6 @@ pub fn gradient(ev: &mut Evaluator, p: DVec3, h: f64) -> DVec3 {
     g
 }
 
-/// The root's normalised gradient; `fallback` where it vanishes or is not finite.
-pub fn normal(ev: &mut Evaluator, p: DVec3, h: f64, fallback: DVec3) -> DVec3 {
-    unit_or(gradient(ev, p, h), fallback)
-}
-
 /// `g` normalised; `fallback` where it vanishes or is not finite.
 pub fn unit_or(g: DVec3, fallback: DVec3) -> DVec3 {
     let l = g.length();

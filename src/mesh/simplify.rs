@@ -299,11 +299,11 @@ fn quality(t: [DVec3; 3]) -> f64 {
     }
 }
 
-/// The largest |f| at the triangle's samples: its centre, its edges' midpoints and halfway
-/// from the centre to each corner; the first over `stop` ends the search.
-fn largest_sample(field: &mut Field, t: [DVec3; 3], stop: f64) -> f64 {
+/// The points of a triangle the checks sample: its centre, its edges' midpoints and
+/// halfway from the centre to each corner.
+pub fn triangle_samples(t: [DVec3; 3]) -> [DVec3; 7] {
     let c = (t[0] + t[1] + t[2]) / 3.0;
-    let samples = [
+    [
         c,
         0.5 * (t[0] + t[1]),
         0.5 * (t[1] + t[2]),
@@ -311,9 +311,14 @@ fn largest_sample(field: &mut Field, t: [DVec3; 3], stop: f64) -> f64 {
         0.5 * (c + t[0]),
         0.5 * (c + t[1]),
         0.5 * (c + t[2]),
-    ];
+    ]
+}
+
+/// The largest |f| at the triangle's samples (`triangle_samples`); the first over `stop`
+/// ends the search.
+fn largest_sample(field: &mut Field, t: [DVec3; 3], stop: f64) -> f64 {
     let mut most = 0.0f64;
-    for q in samples {
+    for q in triangle_samples(t) {
         most = most.max(field.value(q).abs());
         if most > stop {
             break;

@@ -76,20 +76,21 @@ pub fn shade(
     lights: &[ShadeLight],
 ) -> Shaded {
     let route = match (tr.segment.as_mut(), tr.list.as_mut()) {
-        (Some(seg), _) => Some(HardRoute::Segment(seg)),
-        (None, Some(list)) => Some(HardRoute::List(list)),
+        (Some(seg), _) => Some(Route::Segment(seg)),
+        (None, Some(list)) => Some(Route::List(list)),
         (None, None) => None,
     };
     shade_with(&mut tr.ev, route, (p, dir, t, inside), mp, lights, None)
 }
 
-/// A faster route than the evaluator's march for hard shadow rays.
-enum HardRoute<'a, 'p> {
+/// A faster route than the scene's evaluator: for hard shadow rays (segment tracing or the
+/// object list), and through the object list for a hit's normal and colour.
+enum Route<'a, 'p> {
     Segment(&'a mut SegmentMarch<'p>),
     List(&'a mut ListMarch<'p>),
 }
 
-impl HardRoute<'_, '_> {
+impl Route<'_, '_> {
     /// Whether the shadow ray is blocked, or `None` where the route does not apply.
     fn blocked(
         &mut self,
@@ -98,8 +99,8 @@ impl HardRoute<'_, '_> {
         steps: u32,
     ) -> Option<bool> {
         match self {
-            HardRoute::Segment(seg) => seg.blocked(origin, dir, max_t, eps, steps),
-            HardRoute::List(list) => list.blocked(origin, dir, max_t, eps, steps),
+            Route::Segment(seg) => seg.blocked(origin, dir, max_t, eps, steps),
+            Route::List(list) => list.blocked(origin, dir, max_t, eps, steps),
         }
     }
 
@@ -107,8 +108,8 @@ impl HardRoute<'_, '_> {
     /// the route finds them faster than the scene's evaluator.
     fn gradient_and_color(&mut self, p: DVec3, h: f64) -> Option<(DVec3, DVec3)> {
         match self {
-            HardRoute::Segment(_) => None,
-            HardRoute::List(list) => Some((list.gradient(p, h), list.color(p)?)),
+            Route::Segment(_) => None,
+            Route::List(list) => Some((list.gradient(p, h), list.color(p)?)),
         }
     }
 }
@@ -151,7 +152,7 @@ pub fn shade_cone(
 
 fn shade_with(
     ev: &mut Evaluator,
-    mut route: Option<HardRoute>,
+    mut route: Option<Route>,
     (p, dir, t, inside): (DVec3, DVec3, f64, bool),
     mp: &MarchParams,
     lights: &[ShadeLight],
