@@ -891,6 +891,7 @@ fn accelerations_keep_random_tree_pictures() {
 #[test]
 fn segment_tracing_keeps_soft_object_pictures() {
     let mut rng = SplitMix64::new(11);
+    let mut beside = 0;
     for case in 0..6 {
         let keys = soft_keys(&mut rng, 40, 2.5, (0.6, 1.4), |rng| {
             if rng.unit() < 0.15 {
@@ -913,9 +914,27 @@ fn segment_tracing_keeps_soft_object_pictures() {
         let cam = RayCamera::new(&scene.camera, w, h);
         let (w, h) = (w as usize, h as usize);
         let hit = |f: &zeno::trace::Frame, k: usize| f.depth[k].is_finite();
+        let bound = prog.root().info.bound.expect("soft objects are bounded");
         let mut errs = Vec::new();
         for k in 0..w * h {
             let (i, j) = (k % w, k / w);
+            // A ray that passes the sphere holding the surface (by more than the largest
+            // threshold) meets nothing and is not stepped at all (Hart Sect. 2.5.1).
+            let ray = cam.ray(i as u32, j as u32);
+            let threshold = (o.max_distance * cam.pixel_angle * 100.0 * o.epsilon).max(MIN_EPSILON);
+            if zeno::trace::march::ray_span(cam.eye, ray, bound.center, bound.radius + threshold)
+                .is_none()
+            {
+                assert!(
+                    !hit(&reference, k),
+                    "soft objects {case}: {i},{j} hit beside the bound"
+                );
+                assert_eq!(
+                    b.steps[k], 0,
+                    "soft objects {case}: {i},{j} stepped beside the bound"
+                );
+                beside += 1;
+            }
             // A reference ray that ran out of steps grazes the surface: either answer holds,
             // and its depth is its closest approach (`trace::decide`), not a crossing.
             let unconverged = reference.steps[k] >= o.max_steps;
@@ -949,6 +968,7 @@ fn segment_tracing_keeps_soft_object_pictures() {
         );
         assert!(b.stats.nonconverged_rays <= (w * h / 1000) as u64);
     }
+    assert!(beside > 100, "{beside} rays beside the bounds");
 }
 
 /// A chain of `n` smooth unions (`mode`, radius `k`) of small spheres along a random walk

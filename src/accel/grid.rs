@@ -464,6 +464,11 @@ impl Locate for Grid {
         self.locate_in_box(p).0
     }
 
+    /// The root's bounding sphere, where the scene has one (the whole surface is inside).
+    fn bound(&self) -> Option<Bound> {
+        self.bound
+    }
+
     /// A leaf cell's program serves its whole box for good (leaves are never split), so
     /// its box is returned; cells still serving lookups before their split, and cells far
     /// from the surface (whose bound depends on p), return none.

@@ -82,6 +82,12 @@ pub trait Locate: Sync {
     fn locate_in_box(&self, p: DVec3) -> (Located<'_>, Option<CellBox>) {
         (self.locate(p), None)
     }
+
+    /// A sphere that holds all of the surface, where this acceleration knows one: a ray that
+    /// never comes near it meets nothing (Hart Sect. 2.5.1).
+    fn bound(&self) -> Option<crate::compile::Bound> {
+        None
+    }
 }
 
 /// The scene's root union evaluated by a faster route than its program (the tree of

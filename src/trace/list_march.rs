@@ -10,7 +10,7 @@
 //! The hit test sees the same nearest distance as the plain march (skipped objects are
 //! provably farther), so only steps change.
 
-use super::march::{Closest, March, MarchParams, Outcome};
+use super::march::{Closest, March, MarchParams, Outcome, ray_span};
 use crate::accel::objects::Objects;
 use crate::eval::Evaluator;
 use glam::DVec3;
@@ -370,15 +370,6 @@ impl<'p> ListMarch<'p> {
 /// Where the ray `origin + t dir` (`dir` of unit length) first meets the ball (`center`,
 /// `radius`) for t in [0, `max_t`], or `None` if it does not.
 fn ray_entry(origin: DVec3, dir: DVec3, center: DVec3, radius: f64, max_t: f64) -> Option<f64> {
-    let oc = center - origin;
-    let along = oc.dot(dir);
-    let miss2 = oc.length_squared() - along * along;
-    if !miss2.is_finite() || !radius.is_finite() {
-        return Some(0.0);
-    }
-    if miss2 > radius * radius {
-        return None;
-    }
-    let half = (radius * radius - miss2).sqrt();
-    (along + half >= 0.0 && along - half <= max_t).then_some((along - half).max(0.0))
+    let (enter, leave) = ray_span(origin, dir, center, radius)?;
+    (leave >= 0.0 && enter <= max_t).then_some(enter.max(0.0))
 }

@@ -286,3 +286,20 @@ pub fn march_batch(
         .map(|m| m.expect("every ray ends"))
         .collect()
 }
+
+/// Where the ray `origin + t dir` (`dir` of unit length) enters and leaves the sphere of
+/// `center` and `radius` (either may be negative, behind the origin); `None` if it misses.
+/// A sphere or ray that is not finite spans the whole ray.
+pub fn ray_span(origin: DVec3, dir: DVec3, center: DVec3, radius: f64) -> Option<(f64, f64)> {
+    let oc = center - origin;
+    let along = oc.dot(dir);
+    let miss2 = oc.length_squared() - along * along;
+    if !miss2.is_finite() || !radius.is_finite() {
+        return Some((f64::NEG_INFINITY, f64::INFINITY));
+    }
+    if miss2 > radius * radius {
+        return None;
+    }
+    let half = (radius * radius - miss2).sqrt();
+    Some((along - half, along + half))
+}

@@ -8,7 +8,7 @@
 //! segment never leaves, so keys outside it cannot matter. The segment grows by `KAPPA`
 //! after each step and shrinks to the step taken, as in the paper.
 
-use super::march::{Closest, March, MarchParams, Outcome};
+use super::march::{Closest, March, MarchParams, Outcome, ray_span};
 use crate::compile::{Op, SoftKeyData};
 use crate::eval::prims::{CUBIC_LIP_TIMES_R, WYVILL_LIP_TIMES_R, falloff_cubic, falloff_wyvill};
 use crate::eval::{Answer, Locate, Located, answer, answer_at};
@@ -144,7 +144,6 @@ impl<'p> SegmentMarch<'p> {
         (max_steps, max_distance): (u32, f64),
         converged: impl Fn(f64) -> f64,
     ) -> Option<March> {
-        let mut t = 0.0;
         let mut seg = f64::INFINITY;
         let mut steps = 0;
         let mut closest = Closest::NONE;
@@ -155,6 +154,19 @@ impl<'p> SegmentMarch<'p> {
             inside: false,
             closest,
             limited: outcome == Outcome::StepLimit,
+        };
+        // Nothing can be met before the ray comes within the convergence threshold of the
+        // sphere that holds the surface, nor after it leaves (Hart Sect. 2.5.1): most of the
+        // particles' rays pass beside the cluster, and stepping by the sphere's distance
+        // took them 2 to 5 steps each, half of all the evaluations.
+        let (mut t, leave) = match self.cells.bound() {
+            Some(b) => match ray_span(origin, dir, b.center, b.radius + converged(max_distance)) {
+                Some((enter, leave)) if leave >= 0.0 && enter <= max_distance => {
+                    (enter.max(0.0), leave)
+                }
+                _ => return Some(done(Outcome::Miss, max_distance, 0, closest)),
+            },
+            None => (0.0, f64::INFINITY),
         };
         // The last cell's box and what it answers (`Locate::locate_in_box`): a ray's steps
         // mostly stay in one cell, and walking the octree from its root at each step was a
@@ -216,7 +228,7 @@ impl<'p> SegmentMarch<'p> {
                 return None;
             }
             t += step;
-            if t > max_distance {
+            if t > max_distance || t > leave {
                 return Some(done(Outcome::Miss, t, steps, closest));
             }
         }
