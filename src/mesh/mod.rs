@@ -3,6 +3,8 @@
 //!
 //! - `tets`: marching tetrahedra over a grid whose empty and full blocks the Lipschitz bound
 //!   proves and skips (`accel::prune` per block).
+//! - `sharpen`: a vertex on the crease or corner in each cell the surface bends sharply
+//!   through, and edges flipped along the creases (after Kobbelt et al. 2001).
 //! - `simplify`: edge collapses that keep the mesh closed and manifold, its vertices within
 //!   the tolerance, its triangles within it (or no farther than they were) and off the
 //!   creases.
@@ -10,6 +12,7 @@
 //! - `write`: STL, OBJ with MTL, PLY, GLB and 3MF.
 
 pub mod check;
+pub mod sharpen;
 pub mod simplify;
 pub mod tets;
 pub mod write;
@@ -61,6 +64,10 @@ pub struct Report {
     pub triangles_uniform: usize,
     pub resolution: u32,
     pub tolerance: f64,
+    /// Cells given a vertex on their crease or corner, and edges flipped to run along a
+    /// crease (`sharpen`).
+    pub sharpened: usize,
+    pub flips: usize,
     /// Blocks meshed, and blocks the bound proved empty or full.
     pub blocks: usize,
     pub blocks_skipped: usize,
@@ -87,6 +94,8 @@ impl Report {
             "genus": c.genus,
             "resolution": self.resolution,
             "tolerance": self.tolerance,
+            "sharpened_cells": self.sharpened,
+            "crease_flips": self.flips,
             "blocks": self.blocks,
             "blocks_skipped": self.blocks_skipped,
             "seconds": self.seconds,
@@ -106,7 +115,7 @@ impl Report {
         format!(
             "{} triangles{before}, {} vertices; closed {}, manifold {}, oriented {}; largest |f| \
              at a vertex {:.3e} (tolerance {:.3e}), at a triangle's centre {:.3e}; volume {:.6}; \
-             {} component(s), genus {}; \
+             {} component(s), genus {}; {} cells sharpened, {} edges flipped along creases; \
              {} cells per side, {} blocks meshed, {} proved empty or full; {:.2} s, peak {:.0} MB",
             self.triangles,
             self.vertices,
@@ -119,6 +128,8 @@ impl Report {
             c.volume,
             c.components,
             c.genus,
+            self.sharpened,
+            self.flips,
             self.resolution,
             self.blocks,
             self.blocks_skipped,
@@ -254,31 +265,46 @@ pub fn mesh_with(
         colors: s.colors,
         triangles: s.triangles,
     };
+    let known = (s.vertex_f, s.centre_f);
     progress.set(0.9);
     progress.span.store(0, std::sync::atomic::Ordering::Relaxed);
-    let (mut max_abs_f, mut max_centre_f) = (s.max_abs_f, s.max_centre_f);
+    // A large program evaluates through the octree's small cell programs (tori-blend's 20
+    // nodes took twice as long that way; the molecule's 3,002 nodes took 140 s at 64 cells
+    // through its whole tape). Where it would answer a far cell's bound, the whole program
+    // answers (`simplify::Field`).
+    let tape = crate::eval::tape::Tape::of(prog);
+    let octree = (prog.code.len() > SIMPLIFY_THROUGH_GRID)
+        .then(|| crate::accel::grid::Grid::new(prog, (bound.center, r), r, false));
+    let locate = octree.as_ref().map(|g| g as &dyn crate::eval::Locate);
+    let make = || Evaluator::with_tape(prog, locate, &tape);
+    let sharp = sharpen::sharpen(&mut mesh, grid, opts.tolerance, make, known);
+    if progress.cancelled() {
+        return Err(MeshError::Cancelled);
+    }
     let triangles_uniform = mesh.triangles.len();
     if opts.simplify {
-        // A large program evaluates through the octree's small cell programs (tori-blend's
-        // 20 nodes took twice as long that way; the molecule's 3,002 nodes took 140 s at
-        // 64 cells through its whole tape). Where it would answer a far cell's bound, the
-        // whole program answers (`simplify::Field`).
-        let tape = crate::eval::tape::Tape::of(prog);
-        let grid = (prog.code.len() > SIMPLIFY_THROUGH_GRID)
-            .then(|| crate::accel::grid::Grid::new(prog, (bound.center, r), r, false));
-        let locate = grid.as_ref().map(|g| g as &dyn crate::eval::Locate);
-        let mut ev = Evaluator::with_tape(prog, locate, &tape);
+        let mut ev = make();
         let mut field = simplify::Field { ev: &mut ev };
         let stop = |done: f64| {
             progress.set(EXTRACT_SHARE + (0.95 - EXTRACT_SHARE) * done);
             progress.cancelled()
         };
-        simplify::simplify(&mut mesh, &mut field, opts.tolerance, &stop);
+        simplify::simplify(
+            &mut mesh,
+            &mut field,
+            opts.tolerance,
+            &sharp.features,
+            &stop,
+        );
         if progress.cancelled() {
             return Err(MeshError::Cancelled);
         }
-        (max_abs_f, max_centre_f) = largest_f(&mesh, &mut field);
     }
+    let (max_abs_f, max_centre_f) = if opts.simplify {
+        largest_f(&mesh, &make)
+    } else {
+        (sharp.max_abs_f, sharp.max_centre_f)
+    };
     progress.set(0.95);
     let checks = check::check(&mesh.vertices, &mesh.triangles);
     let report = Report {
@@ -290,6 +316,8 @@ pub fn mesh_with(
         triangles_uniform,
         resolution: n,
         tolerance: opts.tolerance,
+        sharpened: sharp.cells,
+        flips: sharp.flips,
         blocks: s.blocks,
         blocks_skipped: s.skipped,
         seconds: start.elapsed().as_secs_f64(),
@@ -299,13 +327,19 @@ pub fn mesh_with(
     Ok((mesh, report))
 }
 
-/// The largest |f| at a vertex and at a triangle's centre, with the scene's evaluator.
-fn largest_f(mesh: &Mesh, field: &mut simplify::Field) -> (f64, f64) {
-    let at_vertex = (mesh.vertices.iter()).fold(0.0f64, |m, &v| m.max(field.value(v).abs()));
-    let at_centre = mesh.triangles.iter().fold(0.0f64, |m, t| {
-        let c = t.iter().map(|&i| mesh.vertices[i as usize]).sum::<DVec3>() / 3.0;
-        m.max(field.value(c).abs())
-    });
+/// The largest |f| at a vertex and at a triangle's centre, with an evaluator of the scene
+/// per thread from `make`.
+fn largest_f<'p>(mesh: &Mesh, make: &(impl Fn() -> Evaluator<'p> + Sync)) -> (f64, f64) {
+    use rayon::prelude::*;
+    let at_vertex = (mesh.vertices.par_iter())
+        .map_init(make, |ev, &v| ev.eval_value(v).abs())
+        .reduce(|| 0.0, f64::max);
+    let at_centre = (mesh.triangles.par_iter())
+        .map_init(make, |ev, t| {
+            let c = t.iter().map(|&i| mesh.vertices[i as usize]).sum::<DVec3>() / 3.0;
+            ev.eval_value(c).abs()
+        })
+        .reduce(|| 0.0, f64::max);
     (at_vertex, at_centre)
 }
 

@@ -58,8 +58,15 @@ impl Field<'_, '_> {
 /// farther; a bound of the whole mesh's farthest triangle let the default scene's carved
 /// cube coarsen everything, 121,396 triangles to 2,250 and 6 % of its volume). `stop`: told
 /// the fraction done between collapses; true ends the work early, leaving a valid mesh.
-pub fn simplify(mesh: &mut Mesh, field: &mut Field, tolerance: f64, stop: &dyn Fn(f64) -> bool) {
+pub fn simplify(
+    mesh: &mut Mesh,
+    field: &mut Field,
+    tolerance: f64,
+    pinned: &[bool],
+    stop: &dyn Fn(f64) -> bool,
+) {
     let mut s = State::new(mesh);
+    let pinned = |w: u32| pinned.get(w as usize).copied().unwrap_or(false);
     for pass in 0..PASSES {
         let mut edges = s.edges();
         edges.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
@@ -78,7 +85,13 @@ pub fn simplify(mesh: &mut Mesh, field: &mut Field, tolerance: f64, stop: &dyn F
             if pass > 0 && !recent(u) && !recent(v) {
                 continue;
             }
-            if s.try_collapse(u, v, field, tolerance, pass as u32) {
+            // A crease's or corner's vertex (`sharpen`) stays where it is: an edge from one
+            // collapses into it, an edge between two does not collapse.
+            let (u, v) = if pinned(v) { (v, u) } else { (u, v) };
+            if pinned(v) {
+                continue;
+            }
+            if s.try_collapse((u, v, pinned(u)), field, tolerance, pass as u32) {
                 done += 1;
             }
         }
@@ -152,7 +165,14 @@ impl State {
     }
 
     /// Collapses edge (u, v) into u, moved onto the surface, where every check holds.
-    fn try_collapse(&mut self, u: u32, v: u32, field: &mut Field, tol: f64, pass: u32) -> bool {
+    /// `keep_u`: u stays where it is.
+    fn try_collapse(
+        &mut self,
+        (u, v, keep_u): (u32, u32, bool),
+        field: &mut Field,
+        tol: f64,
+        pass: u32,
+    ) -> bool {
         if !(self.vert_alive[u as usize] && self.vert_alive[v as usize]) {
             return false;
         }
@@ -183,8 +203,17 @@ impl State {
             .filter(|t| !shared.contains(t))
             .collect();
         let (pu, pv) = (self.pos[u as usize], self.pos[v as usize]);
-        for start in [0.5 * (pu + pv), pu, pv] {
-            let Some(p) = onto_surface(field, start, tol) else {
+        let starts = if keep_u {
+            &[pu][..]
+        } else {
+            &[0.5 * (pu + pv), pu, pv][..]
+        };
+        for &start in starts {
+            let Some(p) = (if keep_u {
+                Some(pu)
+            } else {
+                onto_surface(field, start, tol)
+            }) else {
                 continue;
             };
             // The geometric checks first: they cost no evaluation.

@@ -56,10 +56,10 @@ pub struct Surface {
     pub vertices: Vec<DVec3>,
     pub colors: Vec<DVec3>,
     pub triangles: Vec<[u32; 3]>,
-    /// The largest |f| at a vertex (the block's program is the scene's in its ball), and at
-    /// a triangle's centre.
-    pub max_abs_f: f64,
-    pub max_centre_f: f64,
+    /// |f| at each vertex (the block's program is the scene's in its ball), and at each
+    /// triangle's centre.
+    pub vertex_f: Vec<f64>,
+    pub centre_f: Vec<f64>,
     /// Blocks that held surface, and blocks proved empty or full.
     pub blocks: usize,
     pub skipped: usize,
@@ -177,7 +177,7 @@ pub fn extract(prog: &Program, grid: Grid, tol: f64, progress: &Progress) -> Opt
     }
     // How far the flat triangles leave the surface at their centres (each in its cell's
     // block, whose program is the scene's there).
-    let max_centre_f = (triangles.par_iter())
+    let centre_f: Vec<f64> = (triangles.par_iter())
         .map_init(
             || None::<(usize, Evaluator<'_>)>,
             |ev, t| {
@@ -193,12 +193,12 @@ pub fn extract(prog: &Program, grid: Grid, tol: f64, progress: &Progress) -> Opt
                 ev.as_mut().expect("an evaluator").1.eval(c).abs()
             },
         )
-        .reduce(|| 0.0, f64::max);
+        .collect();
     Some(Surface {
         vertices: placed.iter().map(|p| p.0).collect(),
         colors: placed.iter().map(|p| p.1).collect(),
-        max_abs_f: placed.iter().map(|p| p.2).fold(0.0, f64::max),
-        max_centre_f,
+        vertex_f: placed.iter().map(|p| p.2).collect(),
+        centre_f,
         triangles,
         blocks: blocks.len(),
         skipped,

@@ -1,0 +1,735 @@
+//! Sharp creases and corners on the marching-tetrahedra mesh (after Kobbelt et al. 2001,
+//! "Feature sensitive surface extraction from volume data"): a grid cell whose surface
+//! bends through a crease gets one vertex on it, and edges between such vertices are
+//! flipped to run along it.
+//!
+//! - **Where.** A cell's triangles that form one disk, whose vertices' normals (the
+//!   scene's gradients) spread by more than `FEATURE`, hold a feature.
+//! - **The vertex.** The point the vertices' tangent planes agree on best (a QEF solved
+//!   with small eigenvalues dropped, Ju et al. 2002, about the vertices' mean): on a crease
+//!   line or at a corner. It must lie inside the cell and within the tolerance of the
+//!   surface, |f| <= T.
+//! - **The fan.** The disk's triangles become a fan from that vertex to the disk's boundary
+//!   loop. The loop and its orientation stay, so the mesh stays closed, manifold and
+//!   oriented; each fan triangle must face the surface's gradient within `FACING`, and meet
+//!   no other triangle but in what it shares (`overlap`, against the cell's neighbours).
+//! - **The flips.** Two triangles whose third corners are features of two cells span the
+//!   crease between them; the edge between those features replaces their shared edge where
+//!   both new triangles face the gradient better and meet no other triangle.
+//!
+//! Feature vertices are returned marked, so that simplification keeps them in place.
+
+use super::Mesh;
+use super::tets::Grid;
+use crate::eval::{Evaluator, gradient};
+use glam::DVec3;
+use rayon::prelude::*;
+use std::collections::HashMap;
+
+/// Normals (cosine) this far apart mark a feature: 25 degrees. Flat and gently curved
+/// cells stay as they are.
+const FEATURE: f64 = 0.94;
+/// A fan or flipped triangle faces the gradient at its centre within this (cosine): 30
+/// degrees. The fan's triangles lie on one side of the crease each, so they face far
+/// better; a fan that does not is a wrong guess of the crease.
+const FACING: f64 = 0.866;
+/// A cell's farthest triangle facing within this of the surface (cosine; 10 degrees) lies
+/// on a curved patch, not across a crease.
+const SMOOTH: f64 = 0.996;
+/// Eigenvalues of the QEF below this share of the largest are dropped.
+const TRUNCATE: f64 = 0.1;
+
+/// What sharpening did: which vertices are features, cells fanned, edges flipped, and the
+/// largest |f| at a vertex and at a triangle's centre of the mesh it leaves.
+pub struct Sharpened {
+    pub features: Vec<bool>,
+    pub cells: usize,
+    pub flips: usize,
+    pub max_abs_f: f64,
+    pub max_centre_f: f64,
+}
+
+/// The scene's normal at a mesh vertex.
+type VertexNormal<'a> = dyn Fn(u32) -> DVec3 + 'a;
+
+/// A cell's fan: its old triangles, the boundary loop's directed edges, the new vertex.
+struct Fan {
+    key: u64,
+    old: Vec<u32>,
+    rim: Vec<(u32, u32)>,
+    at: DVec3,
+    color: DVec3,
+    /// |f| at `at`.
+    f: f64,
+}
+
+/// Sharpens `mesh` (the marching-tetrahedra mesh of `grid`, with |f| at each vertex and
+/// at each triangle's centre in `vertex_f` and `centre_f`) in place; `make` gives an
+/// evaluator of the scene per thread, `tol` the largest |f| a new vertex may have.
+pub fn sharpen<'p, F>(
+    mesh: &mut Mesh,
+    grid: Grid,
+    tol: f64,
+    make: F,
+    (mut vertex_f, mut centre_f): (Vec<f64>, Vec<f64>),
+) -> Sharpened
+where
+    F: Fn() -> Evaluator<'p> + Sync,
+{
+    let cell_of = |t: &[u32; 3]| cell_key(grid, centroid(&mesh.vertices, t));
+    let mut order: Vec<(u64, u32)> = (mesh.triangles.par_iter().enumerate())
+        .map(|(i, t)| (cell_of(t), i as u32))
+        .collect();
+    order.par_sort_unstable();
+    let mut groups = Vec::new();
+    let mut s = 0;
+    for i in 1..=order.len() {
+        if i == order.len() || order[i].0 != order[s].0 {
+            groups.push(s..i);
+            s = i;
+        }
+    }
+    let hg = 0.25 * tol;
+    let fans: Vec<Fan> = (groups.par_iter())
+        .map_init(&make, |ev, g| {
+            let tris: Vec<u32> = order[g.clone()].iter().map(|&(_, t)| t).collect();
+            // A crease that a chamfer cuts off shows in how far the chamfer's centres lie
+            // from the surface, and in how its normal leaves the surface's there (the
+            // chamfer's triangles' normals agree with each other). A cell whose farthest
+            // centre is within the tolerance, or whose farthest triangle faces as the
+            // surface does (a curved patch), is left alone.
+            let worst = *tris.iter().max_by(|a, b| {
+                centre_f[**a as usize].total_cmp(&centre_f[**b as usize])
+            })?;
+            if centre_f[worst as usize] <= tol {
+                return None;
+            }
+            let p = mesh.triangles[worst as usize].map(|i| mesh.vertices[i as usize]);
+            let n = gradient(ev, (p[0] + p[1] + p[2]) / 3.0, hg).normalize_or_zero();
+            if raw_normal(p).normalize_or_zero().dot(n) >= SMOOTH {
+                return None;
+            }
+            fan_of(ev, mesh, (grid, order[g.start].0), &tris, (tol, hg))
+        })
+        .flatten()
+        .collect();
+    if fans.is_empty() {
+        let max_abs_f = vertex_f.iter().fold(0.0f64, |m, f| m.max(*f));
+        let max_centre_f = centre_f.iter().fold(0.0f64, |m, f| m.max(*f));
+        return Sharpened {
+            features: vec![false; mesh.vertices.len()],
+            cells: 0,
+            flips: 0,
+            max_abs_f,
+            max_centre_f,
+        };
+    }
+    // Triangles per cell, for the neighbours' overlap tests.
+    let mut by_cell: HashMap<u64, Vec<u32>> = HashMap::new();
+    for &(k, t) in &order {
+        by_cell.entry(k).or_default().push(t);
+    }
+    let mut alive = vec![true; mesh.triangles.len()];
+    let mut features = vec![false; mesh.vertices.len()];
+    let mut cells = 0;
+    for fan in fans {
+        let x = mesh.vertices.len() as u32;
+        let new: Vec<[u32; 3]> = fan.rim.iter().map(|&(a, b)| [x, a, b]).collect();
+        let pos = |t: &[u32; 3]| {
+            t.map(|i| {
+                if i == x {
+                    fan.at
+                } else {
+                    mesh.vertices[i as usize]
+                }
+            })
+        };
+        let clear = neighbours(&by_cell, fan.key, 2).all(|t| {
+            !alive[t as usize]
+                || fan.old.contains(&t)
+                || new
+                    .iter()
+                    .all(|n| !overlap(pos(n), pos(&mesh.triangles[t as usize])))
+        });
+        if !clear {
+            continue;
+        }
+        mesh.vertices.push(fan.at);
+        mesh.colors.push(fan.color);
+        vertex_f.push(fan.f);
+        features.push(true);
+        for &t in &fan.old {
+            alive[t as usize] = false;
+        }
+        let list = by_cell.entry(fan.key).or_default();
+        list.clear();
+        for n in new {
+            list.push(mesh.triangles.len() as u32);
+            mesh.triangles.push(n);
+            centre_f.push(f64::NAN);
+            alive.push(true);
+        }
+        cells += 1;
+    }
+    let flips = flip_along_creases(
+        mesh,
+        (&mut alive, &features, &mut centre_f),
+        &mut by_cell,
+        (grid, hg),
+        &make,
+    );
+    // The new triangles' centres (NaN so far) are evaluated; every other value stands.
+    let todo: Vec<usize> = (0..mesh.triangles.len())
+        .filter(|&t| alive[t] && centre_f[t].is_nan())
+        .collect();
+    let values: Vec<f64> = (todo.par_iter())
+        .map_init(&make, |ev, &t| {
+            ev.eval_value(centroid(&mesh.vertices, &mesh.triangles[t]))
+                .abs()
+        })
+        .collect();
+    for (&t, v) in todo.iter().zip(values) {
+        centre_f[t] = v;
+    }
+    let max_centre_f = (centre_f.iter().zip(&alive))
+        .filter(|(_, a)| **a)
+        .fold(0.0f64, |m, (f, _)| m.max(*f));
+    // The fanned disks' inner vertices are gone: keep only the vertices still used.
+    let mut used = vec![u32::MAX; mesh.vertices.len()];
+    let mut tris = Vec::with_capacity(mesh.triangles.len());
+    let (mut vertices, mut colors, mut feats) = (Vec::new(), Vec::new(), Vec::new());
+    for (t, _) in mesh.triangles.iter().zip(&alive).filter(|(_, a)| **a) {
+        tris.push(t.map(|v| {
+            if used[v as usize] == u32::MAX {
+                used[v as usize] = vertices.len() as u32;
+                vertices.push(mesh.vertices[v as usize]);
+                colors.push(mesh.colors[v as usize]);
+                feats.push(features[v as usize]);
+            }
+            used[v as usize]
+        }));
+    }
+    let max_abs_f = (used.iter().zip(&vertex_f))
+        .filter(|(u, _)| **u != u32::MAX)
+        .fold(0.0f64, |m, (_, f)| m.max(*f));
+    *mesh = Mesh {
+        vertices,
+        colors,
+        triangles: tris,
+    };
+    Sharpened {
+        features: feats,
+        cells,
+        flips,
+        max_abs_f,
+        max_centre_f,
+    }
+}
+
+/// The fan of one cell's triangles `tris`, where they hold a feature and a fan is valid.
+fn fan_of(
+    ev: &mut Evaluator,
+    mesh: &Mesh,
+    (grid, key): (Grid, u64),
+    tris: &[u32],
+    (tol, hg): (f64, f64),
+) -> Option<Fan> {
+    if tris.len() < 2 {
+        return None;
+    }
+    let v = &mesh.vertices;
+    let corners = |t: u32| mesh.triangles[t as usize];
+    // One disk: every directed edge used once, the unpaired ones (the rim) one loop, and
+    // V − E + F = 1.
+    let mut directed: HashMap<(u32, u32), u32> = HashMap::new();
+    for &t in tris {
+        let c = corners(t);
+        for k in 0..3 {
+            if directed.insert((c[k], c[(k + 1) % 3]), t).is_some() {
+                return None;
+            }
+        }
+    }
+    let mut next: HashMap<u32, u32> = HashMap::new();
+    for &(a, b) in directed.keys() {
+        if !directed.contains_key(&(b, a)) && next.insert(a, b).is_some() {
+            return None;
+        }
+    }
+    let first = *next.keys().min()?;
+    let mut rim = Vec::with_capacity(next.len());
+    let mut a = first;
+    loop {
+        let b = next[&a];
+        rim.push((a, b));
+        a = b;
+        if a == first || rim.len() > next.len() {
+            break;
+        }
+    }
+    let mut verts: Vec<u32> = tris.iter().flat_map(|&t| corners(t)).collect();
+    verts.sort_unstable();
+    verts.dedup();
+    let edges = (3 * tris.len() + rim.len()) / 2;
+    if a != first
+        || rim.len() != next.len()
+        || verts.len() + tris.len() != edges + 1
+        || !connected(tris, &directed, corners)
+    {
+        return None;
+    }
+    // The feature test, by the scene's normals at the vertices.
+    let normals: Vec<DVec3> = (verts.iter())
+        .map(|&i| gradient(ev, v[i as usize], hg).normalize_or_zero())
+        .collect();
+    let spread = normals
+        .iter()
+        .enumerate()
+        .any(|(i, n)| normals[i + 1..].iter().any(|m| n.dot(*m) < FEATURE));
+    if !spread {
+        return None;
+    }
+    let points: Vec<DVec3> = verts.iter().map(|&i| v[i as usize]).collect();
+    let (at, along) = qef(&points, &normals)?;
+    let (lo, side) = cell_box(grid, key);
+    // On a crease (one direction dropped), the crease's point nearest the vertices' mean
+    // may lie beyond the cell while the crease passes through it: slid along the crease
+    // into the cell, the fan's triangles stay on their sides.
+    let slid = along.and_then(|d| {
+        let (t0, t1) = (0..3).fold((f64::NEG_INFINITY, f64::INFINITY), |(t0, t1), a| {
+            if d[a].abs() < 1e-12 {
+                return (t0, t1);
+            }
+            let (p, q) = ((lo[a] - at[a]) / d[a], (lo[a] + side - at[a]) / d[a]);
+            (t0.max(p.min(q)), t1.min(p.max(q)))
+        });
+        if t0 >= t1 || t0.is_nan() || (t0 <= 0.0 && 0.0 <= t1) {
+            return None;
+        }
+        // Just inside the cell, by a hundredth of the crease's stretch in it.
+        let s = if t1 < 0.0 { t1 } else { t0 };
+        Some(at + d * (s + 0.01 * (t1 - t0) * s.signum()))
+    });
+    let fan = [Some(at), slid].into_iter().flatten().find_map(|at| {
+        let normal = |i: u32| normals[verts.binary_search(&i).expect("a vertex of the cell")];
+        fan_at(ev, (v, &rim, &normal), (lo, side), at, (tol, hg))
+    })?;
+    Some(Fan {
+        key,
+        old: tris.to_vec(),
+        rim,
+        at: fan.0,
+        color: fan.1,
+        f: fan.2,
+    })
+}
+
+/// The fan's vertex `at` and its colour, where the fan from it to `rim` is valid: `at`
+/// within a cell of the cell (`lo`, `side`) and within `tol` of the surface, every fan
+/// triangle proper and facing out (the gradient at its centre, or where its rim edge
+/// crosses the crease and the gradient there is one side's, its rim ends' mean normal
+/// `normal`), and no two overlapping.
+fn fan_at(
+    ev: &mut Evaluator,
+    (v, rim, normal): (&[DVec3], &[(u32, u32)], &VertexNormal),
+    (lo, side): (DVec3, f64),
+    at: DVec3,
+    (tol, hg): (f64, f64),
+) -> Option<(DVec3, DVec3, f64)> {
+    // The crease may pass just outside the cell whose chamfer cuts it off: the vertex may
+    // lie as far as the neighbouring cells (the overlap tests then reach two cells out).
+    let (lo, hi) = (lo - DVec3::splat(side), lo + DVec3::splat(2.0 * side));
+    let margin = 1e-6 * side;
+    if (at - lo).min_element() <= margin || (hi - at).min_element() <= margin {
+        return None;
+    }
+    let (f, color) = ev.eval_color(at);
+    if f.abs().is_nan() || f.abs() > tol {
+        return None;
+    }
+    let fan: Vec<[DVec3; 3]> = rim
+        .iter()
+        .map(|&(a, b)| [at, v[a as usize], v[b as usize]])
+        .collect();
+    for (t, &(a, b)) in fan.iter().zip(rim) {
+        let n = raw_normal(*t);
+        if n.length() <= 1e-9 * side * side {
+            return None;
+        }
+        let g = gradient(ev, (t[0] + t[1] + t[2]) / 3.0, hg).normalize_or_zero();
+        if n.dot(g) <= 0.0 && n.dot(normal(a) + normal(b)) <= 0.0 {
+            return None;
+        }
+    }
+    for i in 0..fan.len() {
+        for j in i + 1..fan.len() {
+            if overlap(fan[i], fan[j]) {
+                return None;
+            }
+        }
+    }
+    Some((at, color, f.abs()))
+}
+
+/// Whether the triangles are one piece through their shared edges.
+fn connected(
+    tris: &[u32],
+    directed: &HashMap<(u32, u32), u32>,
+    corners: impl Fn(u32) -> [u32; 3],
+) -> bool {
+    let mut seen = vec![tris[0]];
+    let mut stack = vec![tris[0]];
+    while let Some(t) = stack.pop() {
+        let c = corners(t);
+        for k in 0..3 {
+            if let Some(&o) = directed.get(&(c[(k + 1) % 3], c[k]))
+                && !seen.contains(&o)
+            {
+                seen.push(o);
+                stack.push(o);
+            }
+        }
+    }
+    seen.len() == tris.len()
+}
+
+/// Flips edges whose two triangles' third corners are features of different cells, where
+/// both new triangles face the gradient better than the old pair and meet nothing else.
+fn flip_along_creases<'p, F>(
+    mesh: &mut Mesh,
+    (alive, features, centre_f): (&mut [bool], &[bool], &mut [f64]),
+    by_cell: &mut HashMap<u64, Vec<u32>>,
+    (grid, hg): (Grid, f64),
+    make: &F,
+) -> usize
+where
+    F: Fn() -> Evaluator<'p> + Sync,
+{
+    // Both triangles of a flip hold a feature, and so does any edge between features:
+    // the triangles with a feature corner are all that the flips look up.
+    let featured = |t: &[u32; 3]| t.iter().any(|&w| features[w as usize]);
+    let candidates: Vec<usize> = (0..mesh.triangles.len())
+        .filter(|&i| alive[i] && featured(&mesh.triangles[i]))
+        .collect();
+    let mut edge: HashMap<(u32, u32), u32> = HashMap::new();
+    for &i in &candidates {
+        let t = mesh.triangles[i];
+        for k in 0..3 {
+            edge.insert((t[k], t[(k + 1) % 3]), i as u32);
+        }
+    }
+    let third = |t: [u32; 3], a: u32, b: u32| t.into_iter().find(|&w| w != a && w != b);
+    let mut ev = make();
+    let mut flips = 0;
+    for &i in &candidates {
+        for k in 0..3 {
+            if !alive[i] {
+                break;
+            }
+            let t = mesh.triangles[i];
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            let Some(&j) = edge.get(&(b, a)) else {
+                continue;
+            };
+            let (Some(f1), Some(f2)) = (third(t, a, b), third(mesh.triangles[j as usize], a, b))
+            else {
+                continue;
+            };
+            if !(features[f1 as usize] && features[f2 as usize])
+                || f1 == f2
+                || edge.contains_key(&(f1, f2))
+                || edge.contains_key(&(f2, f1))
+            {
+                continue;
+            }
+            let v = &mesh.vertices;
+            let p = |t: [u32; 3]| t.map(|w| v[w as usize]);
+            let new = [[a, f2, f1], [f2, b, f1]];
+            let old = [t, mesh.triangles[j as usize]];
+            let side = grid.h;
+            let facing = |ev: &mut Evaluator, t: [DVec3; 3]| {
+                let n = raw_normal(t);
+                if n.length() <= 1e-9 * side * side {
+                    return -1.0;
+                }
+                let g = gradient(ev, (t[0] + t[1] + t[2]) / 3.0, hg).normalize_or_zero();
+                n.normalize().dot(g)
+            };
+            let worst_new = facing(&mut ev, p(new[0])).min(facing(&mut ev, p(new[1])));
+            let worst_old = facing(&mut ev, p(old[0])).min(facing(&mut ev, p(old[1])));
+            if worst_new < FACING || worst_new <= worst_old {
+                continue;
+            }
+            let keys = [
+                cell_key(grid, centroid(v, &t)),
+                cell_key(grid, centroid(v, &old[1])),
+            ];
+            let clear = keys.iter().all(|&key| {
+                neighbours(by_cell, key, 2).all(|o| {
+                    !alive[o as usize]
+                        || o as usize == i
+                        || o == j
+                        || new
+                            .iter()
+                            .all(|n| !overlap(p(*n), p(mesh.triangles[o as usize])))
+                })
+            });
+            if !clear {
+                continue;
+            }
+            for (slot, n) in [(i, new[0]), (j as usize, new[1])] {
+                let o = mesh.triangles[slot];
+                for k in 0..3 {
+                    edge.remove(&(o[k], o[(k + 1) % 3]));
+                }
+                mesh.triangles[slot] = n;
+                centre_f[slot] = f64::NAN;
+            }
+            for (slot, n) in [(i, new[0]), (j as usize, new[1])] {
+                for k in 0..3 {
+                    edge.insert((n[k], n[(k + 1) % 3]), slot as u32);
+                }
+                let key = cell_key(grid, centroid(&mesh.vertices, &n));
+                let list = by_cell.entry(key).or_default();
+                if !list.contains(&(slot as u32)) {
+                    list.push(slot as u32);
+                }
+            }
+            flips += 1;
+        }
+    }
+    flips
+}
+
+/// The triangles listed in the cells within `reach` cells of `key` (along each axis): a
+/// triangle lies within one cell of the cell it is listed in (fans whose vertex is in a
+/// neighbour, flips across a face), so two cells out holds all that could meet one of the
+/// cell's own (a triangle may be listed more than once after flips).
+fn neighbours(
+    by_cell: &HashMap<u64, Vec<u32>>,
+    key: u64,
+    reach: i64,
+) -> impl Iterator<Item = u32> + '_ {
+    let c = unpack(key);
+    let w = 2 * reach + 1;
+    (0..w * w * w).flat_map(move |n| {
+        let d = [n % w, n / w % w, n / (w * w)].map(|x| x - reach);
+        let q = [0, 1, 2].map(|a| c[a] as i64 + d[a]);
+        let list = (q.iter().all(|&x| (0..1 << 21).contains(&x)))
+            .then(|| by_cell.get(&pack(q.map(|x| x as u32))))
+            .flatten();
+        list.into_iter().flatten().copied()
+    })
+}
+
+fn centroid(v: &[DVec3], t: &[u32; 3]) -> DVec3 {
+    (v[t[0] as usize] + v[t[1] as usize] + v[t[2] as usize]) / 3.0
+}
+
+/// The cell holding `p`: a triangle of marching tetrahedra lies inside its tetrahedron,
+/// so its centre lies inside its cell.
+fn cell_key(grid: Grid, p: DVec3) -> u64 {
+    let q = ((p - grid.min) / grid.h).floor().max(DVec3::ZERO);
+    pack([q.x as u32, q.y as u32, q.z as u32].map(|a| a.min(grid.n - 1)))
+}
+
+fn pack(c: [u32; 3]) -> u64 {
+    (c[0] as u64) | (c[1] as u64) << 21 | (c[2] as u64) << 42
+}
+
+fn unpack(k: u64) -> [u32; 3] {
+    [0, 21, 42].map(|s| ((k >> s) & ((1 << 21) - 1)) as u32)
+}
+
+/// A cell's min corner and side.
+fn cell_box(grid: Grid, key: u64) -> (DVec3, f64) {
+    let c = unpack(key);
+    let lo = grid.min + DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * grid.h;
+    (lo, grid.h)
+}
+
+/// The point whose distances to the tangent planes (`points[i]`, `normals[i]`) have the
+/// least sum of squares, in the span of the eigenvectors that are not small, from the
+/// points' mean (so a flat patch gives a point on its plane near the mean, a crease a point
+/// on the crease line), and the crease's direction where exactly one was dropped.
+fn qef(points: &[DVec3], normals: &[DVec3]) -> Option<(DVec3, Option<DVec3>)> {
+    let m = points.iter().sum::<DVec3>() / points.len() as f64;
+    let mut a = [[0.0; 3]; 3];
+    let mut b = DVec3::ZERO;
+    for (p, n) in points.iter().zip(normals) {
+        for (i, row) in a.iter_mut().enumerate() {
+            for (j, x) in row.iter_mut().enumerate() {
+                *x += n[i] * n[j];
+            }
+        }
+        b += *n * n.dot(*p - m);
+    }
+    let (values, vectors) = symmetric_eigen(a);
+    let top = values.iter().fold(0.0f64, |x, &y| x.max(y));
+    if top.is_nan() || top <= 0.0 {
+        return None;
+    }
+    let mut x = m;
+    let mut dropped = Vec::new();
+    for k in 0..3 {
+        if values[k] > TRUNCATE * top {
+            x += vectors[k] * (vectors[k].dot(b) / values[k]);
+        } else {
+            dropped.push(vectors[k]);
+        }
+    }
+    let along = (dropped.len() == 1).then(|| dropped[0]);
+    x.is_finite().then_some((x, along))
+}
+
+/// Eigenvalues and unit eigenvectors of a symmetric 3x3 matrix (cyclic Jacobi rotations).
+fn symmetric_eigen(mut a: [[f64; 3]; 3]) -> ([f64; 3], [DVec3; 3]) {
+    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    for _ in 0..32 {
+        let off = a[0][1].powi(2) + a[0][2].powi(2) + a[1][2].powi(2);
+        if off <= 1e-30 * (a[0][0].powi(2) + a[1][1].powi(2) + a[2][2].powi(2)) {
+            break;
+        }
+        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
+            if a[p][q] == 0.0 {
+                continue;
+            }
+            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            // A ← Jᵀ A J, V ← V J, with J the rotation in the (p, q) plane.
+            for row in &mut a {
+                let (akp, akq) = (row[p], row[q]);
+                row[p] = c * akp - s * akq;
+                row[q] = s * akp + c * akq;
+            }
+            let (rp, rq) = (a[p], a[q]);
+            for k in 0..3 {
+                a[p][k] = c * rp[k] - s * rq[k];
+                a[q][k] = s * rp[k] + c * rq[k];
+            }
+            for row in &mut v {
+                let (vp, vq) = (row[p], row[q]);
+                row[p] = c * vp - s * vq;
+                row[q] = s * vp + c * vq;
+            }
+        }
+    }
+    let col = |k: usize| DVec3::new(v[0][k], v[1][k], v[2][k]);
+    ([a[0][0], a[1][1], a[2][2]], [col(0), col(1), col(2)])
+}
+
+fn raw_normal(t: [DVec3; 3]) -> DVec3 {
+    (t[1] - t[0]).cross(t[2] - t[0])
+}
+
+/// Whether two triangles meet anywhere but in the corners and edges they share: each is
+/// shrunk towards its centre by a millionth of its size, so that what they share no longer
+/// touches, and tested for a separating axis (the two normals, the nine cross products of
+/// edges, and each triangle's in-plane edge normals for triangles in one plane).
+pub fn overlap(s: [DVec3; 3], t: [DVec3; 3]) -> bool {
+    let shrink = |t: [DVec3; 3]| {
+        let c = (t[0] + t[1] + t[2]) / 3.0;
+        t.map(|p| c + (p - c) * (1.0 - 1e-6))
+    };
+    let (s, t) = (shrink(s), shrink(t));
+    let (lo_s, hi_s) = (s[0].min(s[1]).min(s[2]), s[0].max(s[1]).max(s[2]));
+    let (lo_t, hi_t) = (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]));
+    if (lo_s.cmpgt(hi_t) | lo_t.cmpgt(hi_s)).any() {
+        return false;
+    }
+    let es = [s[1] - s[0], s[2] - s[1], s[0] - s[2]];
+    let et = [t[1] - t[0], t[2] - t[1], t[0] - t[2]];
+    let (ns, nt) = (es[0].cross(es[1]), et[0].cross(et[1]));
+    let mut axes = vec![ns, nt];
+    for a in es {
+        for b in et {
+            axes.push(a.cross(b));
+        }
+    }
+    // In-plane axes too, which separate triangles lying in one plane.
+    axes.extend(es.map(|e| ns.cross(e)));
+    axes.extend(et.map(|e| nt.cross(e)));
+    let scale = (hi_s - lo_s).max(hi_t - lo_t).max_element();
+    !axes.iter().any(|&axis| {
+        if axis.length_squared() <= 1e-24 * scale.powi(4) {
+            return false;
+        }
+        let (mut a0, mut a1) = (f64::INFINITY, f64::NEG_INFINITY);
+        let (mut b0, mut b1) = (f64::INFINITY, f64::NEG_INFINITY);
+        for p in s {
+            let d = axis.dot(p);
+            (a0, a1) = (a0.min(d), a1.max(d));
+        }
+        for p in t {
+            let d = axis.dot(p);
+            (b0, b1) = (b0.min(d), b1.max(d));
+        }
+        a1 < b0 || b1 < a0
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_qef_finds_a_crease_and_a_corner() {
+        // Two faces of the unit cube meeting along the edge x = 1, y = 1.
+        let pts = [
+            DVec3::new(1.0, 0.7, 0.2),
+            DVec3::new(1.0, 0.9, 0.6),
+            DVec3::new(0.8, 1.0, 0.3),
+            DVec3::new(0.6, 1.0, 0.5),
+        ];
+        let ns = [DVec3::X, DVec3::X, DVec3::Y, DVec3::Y];
+        let (x, along) = qef(&pts, &ns).unwrap();
+        assert!(
+            (x.x - 1.0).abs() < 1e-12 && (x.y - 1.0).abs() < 1e-12,
+            "{x}"
+        );
+        assert!(
+            (x.z - 0.4).abs() < 1e-12,
+            "{x}: along the crease at the mean"
+        );
+        assert!(along.unwrap().cross(DVec3::Z).length() < 1e-12);
+        let pts = [pts[0], pts[2], DVec3::new(0.9, 0.8, 1.0)];
+        let (x, along) = qef(&pts, &[DVec3::X, DVec3::Y, DVec3::Z]).unwrap();
+        assert!((x - DVec3::ONE).length() < 1e-12 && along.is_none(), "{x}");
+    }
+
+    #[test]
+    fn overlap_finds_crossings_but_not_shared_corners_or_edges() {
+        let p = |x: f64, y: f64, z: f64| DVec3::new(x, y, z);
+        let a = [p(0.0, 0.0, 0.0), p(1.0, 0.0, 0.0), p(0.0, 1.0, 0.0)];
+        // Pierced through its inside.
+        assert!(overlap(
+            a,
+            [p(0.2, 0.2, -1.0), p(0.3, 0.3, 1.0), p(0.5, 0.1, 1.0)]
+        ));
+        // Sharing an edge, folded up; sharing a corner; far away.
+        assert!(!overlap(
+            a,
+            [p(1.0, 0.0, 0.0), p(0.0, 1.0, 0.0), p(0.5, 0.5, 1.0)]
+        ));
+        assert!(!overlap(
+            a,
+            [p(1.0, 0.0, 0.0), p(2.0, 0.0, 0.0), p(1.5, 1.0, 0.0)]
+        ));
+        assert!(!overlap(
+            a,
+            [p(5.0, 5.0, 5.0), p(6.0, 5.0, 5.0), p(5.0, 6.0, 5.0)]
+        ));
+        // Sharing an edge, folded back onto it: they overlap in a strip; in one plane on
+        // either side of it, they do not.
+        assert!(overlap(
+            a,
+            [p(1.0, 0.0, 0.0), p(0.0, 1.0, 0.0), p(0.2, 0.2, 0.0)]
+        ));
+        assert!(!overlap(
+            a,
+            [p(1.0, 0.0, 0.0), p(0.0, 1.0, 0.0), p(1.0, 1.0, 0.0)]
+        ));
+    }
+}
