@@ -617,3 +617,86 @@ fn simplified_meshes_keep_every_guarantee_with_fewer_triangles() {
         );
     }
 }
+
+/// Box edges and CSG creases stay sharp (`mesh::sharpen`). Marching tetrahedra alone cut
+/// every crease off by a chamfer about a cell wide, whose triangles face between the two
+/// sides: a band of area (crease length) x h, all of it more than 5 degrees off the
+/// surface's normal. With a vertex on the crease in each cell and the edges between them
+/// flipped in, the triangles on either side lie in their own face: at most a fiftieth of
+/// that band stays more than 5 degrees off where the creases run along the grid's axes, and
+/// a fifth on a box turned against them. The volume is the solid's to within the mesh's
+/// area times the largest |f| at its triangles' centres, and every other guarantee holds.
+#[test]
+fn creases_stay_sharp() {
+    // (what, scene, total crease length, surface area, volume, share of the band)
+    for (what, root, length, area, volume, share) in [
+        (
+            "box off the grid's planes",
+            r#"{"type": "transform", "translate": [0.0123, 0.0234, 0.0345], "child": {"type": "box", "half_extents": [0.5, 0.3, 0.2]}}"#,
+            8.0,
+            2.48,
+            0.24,
+            50.0,
+        ),
+        (
+            "rotated box",
+            r#"{"type": "transform", "rotate": [20, 35, 10], "child": {"type": "box", "half_extents": [0.5, 0.3, 0.2]}}"#,
+            8.0,
+            2.48,
+            0.24,
+            5.0,
+        ),
+        (
+            // Two cubes of side 0.8 overlapping in a box 0.4 x 0.5 x 0.6: 12 edges each,
+            // less the parts inside the other, plus the concave creases where they meet.
+            "two cubes",
+            r#"{"type": "union", "children": [{"type": "box", "half_extents": [0.4, 0.4, 0.4]},
+                {"type": "transform", "translate": [0.4, 0.3, 0.2], "child": {"type": "box", "half_extents": [0.4, 0.4, 0.4]}}]}"#,
+            2.0 * 9.6 - 2.0 * 1.5,
+            2.0 * 3.84 - 2.0 * (0.4 * 0.5 + 0.5 * 0.6 + 0.4 * 0.6),
+            2.0 * 0.512 - 0.4 * 0.5 * 0.6,
+            50.0,
+        ),
+    ] {
+        let prog = program(root);
+        let resolution = 48;
+        let opts = Options::at(&prog, resolution);
+        let (m, r) = mesh(&prog, opts).expect("bounded");
+        let c = &r.checks;
+        assert!(c.closed && c.manifold && c.oriented, "{what}: {c:?}");
+        assert!(c.least_area_ratio > 0.0, "{what}: a degenerate triangle");
+        assert_eq!((c.genus, c.components), (0, 1), "{what}");
+        assert!(r.max_abs_f <= opts.tolerance, "{what}: |f| {}", r.max_abs_f);
+        assert!(r.sharpened > 0 && r.flips > 0, "{what}: nothing sharpened");
+        let bound = prog.nodes[0].info.bound.expect("bounded").radius;
+        let h = 2.0 * bound / (resolution as f64 - 2.0);
+        let mut ev = Evaluator::new(&prog);
+        let (mut total, mut off) = (0.0, 0.0);
+        for t in &m.triangles {
+            let [a, b, c] = t.map(|i| m.vertices[i as usize]);
+            let n = (b - a).cross(c - a);
+            let g = zeno::eval::gradient(&mut ev, (a + b + c) / 3.0, 1e-6).normalize();
+            let turn = n.normalize().dot(g).clamp(-1.0, 1.0).acos().to_degrees();
+            total += 0.5 * n.length();
+            if turn > 5.0 {
+                off += 0.5 * n.length();
+            }
+        }
+        let band = length * h / area;
+        assert!(
+            off / total <= band / share,
+            "{what}: {:.4} of the area more than 5 degrees off, the chamfers' band {band:.4}",
+            off / total
+        );
+        assert!(
+            (c.volume - volume).abs() <= total * r.max_centre_f,
+            "{what}: volume {} against {volume}",
+            c.volume
+        );
+        eprintln!(
+            "{what}: {:.5} of the area more than 5 degrees off (band {band:.4}); volume {} of {volume}",
+            off / total,
+            c.volume
+        );
+    }
+}

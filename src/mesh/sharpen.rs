@@ -33,6 +33,8 @@ const FEATURE: f64 = 0.94;
 /// degrees. The fan's triangles lie on one side of the crease each, so they face far
 /// better; a fan that does not is a wrong guess of the crease.
 const FACING: f64 = 0.866;
+/// Rounds of fans: the first where the chamfers show, then across the last round's rims.
+const ROUNDS: usize = 4;
 /// A cell's farthest triangle facing within this of the surface (cosine; 10 degrees) lies
 /// on a curved patch, not across a crease.
 const SMOOTH: f64 = 0.996;
@@ -98,9 +100,9 @@ where
             // chamfer's triangles' normals agree with each other). A cell whose farthest
             // centre is within the tolerance, or whose farthest triangle faces as the
             // surface does (a curved patch), is left alone.
-            let worst = *tris.iter().max_by(|a, b| {
-                centre_f[**a as usize].total_cmp(&centre_f[**b as usize])
-            })?;
+            let worst = *tris
+                .iter()
+                .max_by(|a, b| centre_f[**a as usize].total_cmp(&centre_f[**b as usize]))?;
             if centre_f[worst as usize] <= tol {
                 return None;
             }
@@ -124,52 +126,92 @@ where
             max_centre_f,
         };
     }
-    // Triangles per cell, for the neighbours' overlap tests.
+    // Triangles per cell, for the neighbours' overlap tests, and each triangle's cell.
     let mut by_cell: HashMap<u64, Vec<u32>> = HashMap::new();
+    let mut cell_of_tri = vec![0u64; mesh.triangles.len()];
     for &(k, t) in &order {
         by_cell.entry(k).or_default().push(t);
+        cell_of_tri[t as usize] = k;
     }
     let mut alive = vec![true; mesh.triangles.len()];
     let mut features = vec![false; mesh.vertices.len()];
+    // Each directed edge's triangle, for the cells across the fans' rims.
+    let mut edge: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut indexed = 0;
+    let mut examined: std::collections::HashSet<u64> = fans.iter().map(|f| f.key).collect();
     let mut cells = 0;
-    for fan in fans {
-        let x = mesh.vertices.len() as u32;
-        let new: Vec<[u32; 3]> = fan.rim.iter().map(|&(a, b)| [x, a, b]).collect();
-        let pos = |t: &[u32; 3]| {
-            t.map(|i| {
-                if i == x {
-                    fan.at
-                } else {
-                    mesh.vertices[i as usize]
-                }
+    let mut round = fans;
+    for _ in 0..ROUNDS {
+        let mut made = Vec::new();
+        for fan in round {
+            let x = mesh.vertices.len() as u32;
+            let new: Vec<[u32; 3]> = fan.rim.iter().map(|&(a, b)| [x, a, b]).collect();
+            let pos = |t: &[u32; 3]| {
+                t.map(|i| {
+                    if i == x {
+                        fan.at
+                    } else {
+                        mesh.vertices[i as usize]
+                    }
+                })
+            };
+            let clear = neighbours(&by_cell, fan.key, 2).all(|t| {
+                !alive[t as usize]
+                    || fan.old.contains(&t)
+                    || new
+                        .iter()
+                        .all(|n| !overlap(pos(n), pos(&mesh.triangles[t as usize])))
+            });
+            if !clear {
+                continue;
+            }
+            mesh.vertices.push(fan.at);
+            mesh.colors.push(fan.color);
+            vertex_f.push(fan.f);
+            features.push(true);
+            for &t in &fan.old {
+                alive[t as usize] = false;
+            }
+            let list = by_cell.entry(fan.key).or_default();
+            list.clear();
+            for n in new {
+                list.push(mesh.triangles.len() as u32);
+                mesh.triangles.push(n);
+                cell_of_tri.push(fan.key);
+                centre_f.push(f64::NAN);
+                alive.push(true);
+            }
+            cells += 1;
+            made.push(fan.rim);
+        }
+        if made.is_empty() {
+            break;
+        }
+        // A crease leaving a fanned cell enters a cell across its rim, whose chamfer may
+        // be too small for the first test: those cells are examined without it.
+        // (Dead triangles' edges stay in the map; the lookups skip them.)
+        for (i, t) in mesh.triangles.iter().enumerate().skip(indexed) {
+            for k in 0..3 {
+                edge.insert((t[k], t[(k + 1) % 3]), i as u32);
+            }
+        }
+        indexed = mesh.triangles.len();
+        let next: Vec<u64> = (made.iter().flatten())
+            .filter_map(|&(a, b)| {
+                let &t = edge.get(&(b, a))?;
+                let key = cell_of_tri[t as usize];
+                (alive[t as usize] && examined.insert(key)).then_some(key)
             })
-        };
-        let clear = neighbours(&by_cell, fan.key, 2).all(|t| {
-            !alive[t as usize]
-                || fan.old.contains(&t)
-                || new
-                    .iter()
-                    .all(|n| !overlap(pos(n), pos(&mesh.triangles[t as usize])))
-        });
-        if !clear {
-            continue;
-        }
-        mesh.vertices.push(fan.at);
-        mesh.colors.push(fan.color);
-        vertex_f.push(fan.f);
-        features.push(true);
-        for &t in &fan.old {
-            alive[t as usize] = false;
-        }
-        let list = by_cell.entry(fan.key).or_default();
-        list.clear();
-        for n in new {
-            list.push(mesh.triangles.len() as u32);
-            mesh.triangles.push(n);
-            centre_f.push(f64::NAN);
-            alive.push(true);
-        }
-        cells += 1;
+            .collect();
+        round = (next.par_iter())
+            .map_init(&make, |ev, &key| {
+                let tris: Vec<u32> = (by_cell[&key].iter().copied())
+                    .filter(|&t| alive[t as usize])
+                    .collect();
+                fan_of(ev, mesh, (grid, key), &tris, (tol, hg))
+            })
+            .flatten()
+            .collect();
     }
     let flips = flip_along_creases(
         mesh,
@@ -412,10 +454,11 @@ where
         .filter(|&i| alive[i] && featured(&mesh.triangles[i]))
         .collect();
     let mut edge: HashMap<(u32, u32), u32> = HashMap::new();
-    for &i in &candidates {
-        let t = mesh.triangles[i];
-        for k in 0..3 {
-            edge.insert((t[k], t[(k + 1) % 3]), i as u32);
+    for (i, t) in mesh.triangles.iter().enumerate() {
+        if alive[i] {
+            for k in 0..3 {
+                edge.insert((t[k], t[(k + 1) % 3]), i as u32);
+            }
         }
     }
     let third = |t: [u32; 3], a: u32, b: u32| t.into_iter().find(|&w| w != a && w != b);
@@ -435,7 +478,8 @@ where
             else {
                 continue;
             };
-            if !(features[f1 as usize] && features[f2 as usize])
+            let both = features[f1 as usize] && features[f2 as usize];
+            if !(features[f1 as usize] || features[f2 as usize])
                 || f1 == f2
                 || edge.contains_key(&(f1, f2))
                 || edge.contains_key(&(f2, f1))
@@ -457,7 +501,15 @@ where
             };
             let worst_new = facing(&mut ev, p(new[0])).min(facing(&mut ev, p(new[1])));
             let worst_old = facing(&mut ev, p(old[0])).min(facing(&mut ev, p(old[1])));
-            if worst_new < FACING || worst_new <= worst_old {
+            // Between two crease vertices the new edge runs along the crease: both sides
+            // must face well. From one, a flip is taken where it makes the pair face better
+            // (a crease vertex whose neighbour across the crease could not be fanned).
+            let good = if both {
+                worst_new >= FACING && worst_new > worst_old
+            } else {
+                worst_new > 0.0 && worst_new > worst_old + 0.05
+            };
+            if !good {
                 continue;
             }
             let keys = [
