@@ -4,8 +4,11 @@
 //! from far away), shaded with shadows and with no lights. Both get a pool of two threads
 //! and run in alternation; medians of five runs and their ratio are printed.
 //!
+//! With `--mesh`, the two meshers side by side instead (`meshes`).
+//!
 //! Fidget's crate is built only for this bench (CI does not build it):
-//! `cargo bench --features fidget-bench --bench fidget [-- SCENE.json ...]`
+//! `cargo bench --features fidget-bench --bench fidget [-- SCENE.json ...]`,
+//! `cargo bench --features fidget-bench --bench fidget -- --mesh`
 //! (default: the nine spheres of the Hart asset without its floor, and Barbier's molecule).
 //! Scenes may hold spheres, translations, rigid transforms, hard CSG and polynomial smooth
 //! unions: the nodes both engines have.
@@ -65,6 +68,19 @@ fn node_tree(prog: &Program, i: usize, p: &Point) -> Option<Tree> {
             });
             Some(kid(0, &q)? * *s as f32)
         }
+        Op::Prim(Prim::Box { h, r }) => {
+            let q = [0, 1, 2].map(|a| p[a].clone().abs() - (h[a] - r) as f32);
+            let out = [0, 1, 2].map(|a| q[a].clone().max(0.0));
+            let [ox, oy, oz] = out;
+            let inside = q[0].clone().max(q[1].clone()).max(q[2].clone()).min(0.0);
+            Some((ox.square() + oy.square() + oz.square()).sqrt() + inside - *r as f32)
+        }
+        Op::Prim(Prim::Torus { major, minor }) => {
+            let [x, y, z] = p.clone();
+            let ring = (x.square() + z.square()).sqrt() - *major as f32;
+            Some((ring.square() + y.square()).sqrt() - *minor as f32)
+        }
+        Op::Shell { t } => Some(kid(0, p)?.abs() - *t as f32),
         Op::Union => fold(&|a, b| a.min(b)),
         Op::Intersection => fold(&|a, b| a.max(b)),
         Op::Difference => fold(&|a, b| a.max(-b)),
@@ -92,6 +108,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
+    if std::env::args().any(|a| a == "--mesh") {
+        return meshes();
+    }
     let mut paths: Vec<String> = std::env::args()
         .skip(1)
         .filter(|a| !a.starts_with('-'))
@@ -203,5 +222,130 @@ fn main() {
             z / f,
             zd / f
         );
+    }
+}
+
+/// The shapes of issue 19's mesh targets that both engines have.
+const MESH_SHAPES: [(&str, &str); 5] = [
+    ("sphere", r#"{"type": "sphere", "radius": 0.8}"#),
+    (
+        "rotated box",
+        r#"{"type": "transform", "rotate": [20, 35, 10], "child": {"type": "box", "half_extents": [0.5, 0.3, 0.2]}}"#,
+    ),
+    (
+        "torus",
+        r#"{"type": "torus", "major_radius": 0.6, "minor_radius": 0.25}"#,
+    ),
+    (
+        "two cubes",
+        r#"{"type": "union", "children": [{"type": "box", "half_extents": [0.4, 0.4, 0.4]}, {"type": "transform", "translate": [0.4, 0.3, 0.2], "child": {"type": "box", "half_extents": [0.4, 0.4, 0.4]}}]}"#,
+    ),
+    (
+        "shell 0.02",
+        r#"{"type": "shell", "thickness": 0.01, "child": {"type": "sphere", "radius": 0.7}}"#,
+    ),
+];
+
+/// What a mesh is, by zeno's checks (`mesh::check`), its largest |f| at a vertex (zeno's
+/// f64 evaluator), and the share of its area whose normal is more than 5 degrees off the
+/// surface's at the triangle's centre.
+fn judged(prog: &Program, v: &[DVec3], t: &[[u32; 3]]) -> String {
+    let c = zeno::mesh::check::check(v, t);
+    let mut ev = zeno::eval::Evaluator::new(prog);
+    let worst = v.iter().fold(0.0f64, |m, &p| m.max(ev.eval(p).abs()));
+    let (mut area, mut off) = (0.0, 0.0);
+    for tri in t {
+        let [a, b, c] = tri.map(|i| v[i as usize]);
+        let n = (b - a).cross(c - a);
+        let g = zeno::eval::gradient(&mut ev, (a + b + c) / 3.0, 1e-6).normalize_or_zero();
+        area += 0.5 * n.length();
+        if n.normalize_or_zero().dot(g) < 5f64.to_radians().cos() {
+            off += 0.5 * n.length();
+        }
+    }
+    format!(
+        "closed {} manifold {} oriented {} volume {:.5} genus {} max|f| {:.1e} >5deg {:.4}",
+        c.closed,
+        c.manifold,
+        c.oriented,
+        c.volume,
+        c.genus,
+        worst,
+        off / area.max(1e-300)
+    )
+}
+
+/// zeno's mesher beside Fidget's (Manifold Dual Contouring over its octree) on the same
+/// shapes: a grid of 2^depth cells per side over the bounding cube for both (zeno's has a
+/// cell to spare on each side), two threads each, medians of `RUNS` alternating runs; the
+/// triangles, time, and zeno's checks applied to both meshes.
+fn meshes() {
+    let fidget_pool = fidget::render::ThreadPool::Custom(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(THREADS)
+            .build()
+            .expect("thread pool"),
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(THREADS)
+        .build()
+        .expect("thread pool");
+    for (name, root) in MESH_SHAPES {
+        let doc = format!(
+            r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {root}}}"#
+        );
+        let scene = zeno::scene::from_json_str(&doc, "bench.json").expect("scene");
+        let prog = compile(&scene.root, 1e3);
+        let bound = prog.root().info.bound.expect("bounded");
+        let (c, r) = (bound.center, bound.radius);
+        let xyz = [Tree::x(), Tree::y(), Tree::z()];
+        let tree = to_tree(&prog, 0, &xyz).expect("translated");
+        let shape = fidget::jit::JitShape::from(tree);
+        let bound_shape = fidget::shape::BoundShape::try_from(shape).expect("no variables");
+        for depth in [6u8, 7] {
+            let settings = fidget::mesh::Settings {
+                depth,
+                world_to_model: nalgebra::Matrix4::new_translation(&nalgebra::Vector3::new(
+                    c.x as f32, c.y as f32, c.z as f32,
+                )) * nalgebra::Matrix4::new_scaling(r as f32),
+                threads: Some(&fidget_pool),
+                ..Default::default()
+            };
+            let opts = zeno::mesh::Options::at(&prog, 1 << depth);
+            let (mut ft, mut zt) = (Vec::new(), Vec::new());
+            let (mut fm, mut zm) = (None, None);
+            for _ in 0..RUNS {
+                let t = Instant::now();
+                let o = fidget::mesh::Octree::build(&bound_shape, &settings).expect("built");
+                fm = Some(o.walk_dual());
+                ft.push(t.elapsed().as_secs_f64());
+                let t = Instant::now();
+                zm = Some(
+                    pool.install(|| zeno::mesh::mesh(&prog, opts))
+                        .expect("bounded"),
+                );
+                zt.push(t.elapsed().as_secs_f64());
+            }
+            let (fm, (zm, zr)) = (fm.expect("run"), zm.expect("run"));
+            let fv: Vec<DVec3> = (fm.vertices.iter())
+                .map(|p| DVec3::new(p.x as f64, p.y as f64, p.z as f64))
+                .collect();
+            let ftri: Vec<[u32; 3]> = (fm.triangles.iter())
+                .map(|t| [t.x as u32, t.y as u32, t.z as u32])
+                .collect();
+            println!(
+                "{name:<12} 2^{depth}  fidget {:>8} tris {:>7.3} s  {}",
+                ftri.len(),
+                median(ft),
+                judged(&prog, &fv, &ftri)
+            );
+            println!(
+                "{name:<12} 2^{depth}  zeno   {:>8} tris {:>7.3} s  {}  (uniform marching cubes {})",
+                zm.triangles.len(),
+                median(zt),
+                judged(&prog, &zm.vertices, &zm.triangles),
+                zr.triangles_marching_cubes
+            );
+        }
     }
 }

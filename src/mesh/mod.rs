@@ -62,6 +62,9 @@ pub struct Report {
     pub max_centre_f: f64,
     /// Triangles of the uniform mesh before simplification.
     pub triangles_uniform: usize,
+    /// Triangles uniform marching cubes would make on the same grid (its table's count
+    /// from the same corner values): the usual measure of a mesher's economy.
+    pub triangles_marching_cubes: usize,
     pub resolution: u32,
     pub tolerance: f64,
     /// Cells given a vertex on their crease or corner, and edges flipped to run along a
@@ -82,6 +85,7 @@ impl Report {
         serde_json::json!({
             "triangles": self.triangles,
             "triangles_uniform": self.triangles_uniform,
+            "triangles_marching_cubes": self.triangles_marching_cubes,
             "vertices": self.vertices,
             "closed": c.closed,
             "manifold": c.manifold,
@@ -112,6 +116,10 @@ impl Report {
         let c = &self.checks;
         let before = (self.simplified_from())
             .map_or(String::new(), |n| format!(" ({n} before simplification)"));
+        let before = format!(
+            "{before} (uniform marching cubes: {})",
+            self.triangles_marching_cubes
+        );
         format!(
             "{} triangles{before}, {} vertices; closed {}, manifold {}, oriented {}; largest |f| \
              at a vertex {:.3e} (tolerance {:.3e}), at a triangle's centre {:.3e}; volume {:.6}; \
@@ -314,6 +322,7 @@ pub fn mesh_with(
         max_abs_f,
         max_centre_f,
         triangles_uniform,
+        triangles_marching_cubes: s.cubes_triangles,
         resolution: n,
         tolerance: opts.tolerance,
         sharpened: sharp.cells,

@@ -56,6 +56,8 @@ pub struct Surface {
     pub vertices: Vec<DVec3>,
     pub colors: Vec<DVec3>,
     pub triangles: Vec<[u32; 3]>,
+    /// Triangles uniform marching cubes would make from the same corner values.
+    pub cubes_triangles: usize,
     /// |f| at each vertex (the block's program is the scene's in its ball), and at each
     /// triangle's centre.
     pub vertex_f: Vec<f64>,
@@ -120,6 +122,9 @@ pub fn extract(prog: &Program, grid: Grid, tol: f64, progress: &Progress) -> Opt
         lattices[b][local(c, at)]
     };
     done.store(0, std::sync::atomic::Ordering::Relaxed);
+    let cubes_triangles = (blocks.par_iter())
+        .map(|(at, _)| block_cubes_triangles(*at, &value))
+        .sum();
     // Triangles, as edge keys (`edge_key`), block by block.
     let keyed: Vec<[u64; 3]> = (blocks.par_iter())
         .flat_map_iter(|(at, _)| {
@@ -197,6 +202,7 @@ pub fn extract(prog: &Program, grid: Grid, tol: f64, progress: &Progress) -> Opt
     Some(Surface {
         vertices: placed.iter().map(|p| p.0).collect(),
         colors: placed.iter().map(|p| p.1).collect(),
+        cubes_triangles,
         vertex_f: placed.iter().map(|p| p.2).collect(),
         centre_f,
         triangles,
@@ -354,9 +360,13 @@ fn edge_ends(key: u64) -> ([u32; 3], [u32; 3]) {
     (c, e)
 }
 
-/// The triangles of one block's cells, each as three edge keys, ordered outward.
-fn block_triangles(at: [u32; 3], value: &(impl Fn([u32; 3]) -> f32 + Sync)) -> Vec<[u64; 3]> {
-    let mut out = Vec::new();
+/// Calls `f` with each cell of the block at `at` that the surface crosses: a function of
+/// its corners' grid points (bit index `b`: x, y, z in bits 0, 1, 2) and which are inside.
+fn crossed_cells(
+    at: [u32; 3],
+    value: &(impl Fn([u32; 3]) -> f32 + Sync),
+    mut f: impl FnMut(&dyn Fn(usize) -> [u32; 3], [bool; 8]),
+) {
     for z in 0..BLOCK {
         for y in 0..BLOCK {
             for x in 0..BLOCK {
@@ -369,18 +379,66 @@ fn block_triangles(at: [u32; 3], value: &(impl Fn([u32; 3]) -> f32 + Sync)) -> V
                     ]
                 };
                 let inside: [bool; 8] = std::array::from_fn(|b| value(corner(b)) < 0.0);
-                if inside.iter().all(|&i| i) || inside.iter().all(|&i| !i) {
-                    continue;
-                }
-                // Corners on one tetrahedron's edge: one's bits hold the other's.
-                let e = |i: usize, o: usize| edge_key(corner(i & o), i ^ o);
-                for tet in TETS {
-                    tet_triangles(tet, &e, &inside, &mut out);
+                if inside.iter().any(|&i| i) && inside.iter().any(|&i| !i) {
+                    f(&corner, inside);
                 }
             }
         }
     }
+}
+
+/// The triangles of one block's cells, each as three edge keys, ordered outward.
+fn block_triangles(at: [u32; 3], value: &(impl Fn([u32; 3]) -> f32 + Sync)) -> Vec<[u64; 3]> {
+    let mut out = Vec::new();
+    crossed_cells(at, value, |corner, inside| {
+        // Corners on one tetrahedron's edge: one's bits hold the other's.
+        let e = |i: usize, o: usize| edge_key(corner(i & o), i ^ o);
+        for tet in TETS {
+            tet_triangles(tet, &e, &inside, &mut out);
+        }
+    });
     out
+}
+
+/// The triangles uniform marching cubes (Lorensen and Cline's table) would make in one
+/// block's cells, for comparison.
+fn block_cubes_triangles(at: [u32; 3], value: &(impl Fn([u32; 3]) -> f32 + Sync)) -> usize {
+    let mut n = 0;
+    crossed_cells(at, value, |_, inside| n += cube_triangles(inside));
+    n
+}
+
+/// Marching cubes' triangles in a cell whose corners `inside` are: one polygon for each
+/// group of the four or fewer corners on one side (the inside, or the outside where more
+/// are inside) joined by cube edges, with a vertex on each cube edge leaving the group,
+/// fanned into that many less two triangles. That is the table's count in all fifteen of
+/// its cases, corners of a face that meet only diagonally kept apart as the table keeps
+/// them.
+pub fn cube_triangles(inside: [bool; 8]) -> usize {
+    let count = inside.iter().filter(|&&i| i).count();
+    let side: [bool; 8] = std::array::from_fn(|b| inside[b] == (count <= 4));
+    let mut seen = [false; 8];
+    let mut triangles = 0;
+    for start in 0..8 {
+        if !side[start] || seen[start] {
+            continue;
+        }
+        let (mut stack, mut cut) = (vec![start], 0);
+        seen[start] = true;
+        while let Some(b) = stack.pop() {
+            for axis in 0..3 {
+                let o = b ^ (1 << axis);
+                if !side[o] {
+                    cut += 1;
+                } else if !seen[o] {
+                    seen[o] = true;
+                    stack.push(o);
+                }
+            }
+        }
+        triangles += cut - 2;
+    }
+    triangles
 }
 
 /// The offset of corner bit index `b` in a unit cell.
@@ -469,4 +527,47 @@ fn place(
     }
     let margin = (0.5 * tol / h).min(1e-3);
     a.lerp(o, t.clamp(margin, 1.0 - margin))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::cube_triangles;
+
+    fn corners(of: &[usize]) -> [bool; 8] {
+        std::array::from_fn(|b| of.contains(&b))
+    }
+
+    /// The fifteen cases of Lorensen and Cline's table (corner b at x, y, z = bits 0, 1, 2),
+    /// and every configuration counted as its complement is.
+    #[test]
+    fn marching_cubes_counts_match_the_table() {
+        for (case, of, n) in [
+            (0, &[][..], 0),
+            (1, &[0][..], 1),
+            (2, &[0, 1][..], 2),
+            (3, &[0, 3][..], 2),
+            (4, &[0, 7][..], 2),
+            (5, &[0, 1, 2][..], 3),
+            (6, &[0, 1, 7][..], 3),
+            (7, &[1, 2, 4][..], 3),
+            (8, &[0, 1, 2, 3][..], 2),
+            (9, &[0, 1, 2, 4][..], 4),
+            (10, &[0, 1, 6, 7][..], 4),
+            (11, &[0, 1, 3, 7][..], 4),
+            (12, &[1, 2, 3, 4][..], 4),
+            (13, &[0, 3, 5, 6][..], 4),
+            (14, &[0, 1, 3, 6][..], 4),
+        ] {
+            assert_eq!(cube_triangles(corners(of)), n, "case {case}");
+        }
+        for mask in 0..256usize {
+            let inside: [bool; 8] = std::array::from_fn(|b| mask >> b & 1 == 1);
+            let outside = inside.map(|i| !i);
+            assert_eq!(
+                cube_triangles(inside),
+                cube_triangles(outside),
+                "mask {mask}"
+            );
+        }
+    }
 }
