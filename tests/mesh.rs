@@ -619,9 +619,10 @@ fn simplified_meshes_keep_every_guarantee_with_fewer_triangles() {
 }
 
 /// Box edges and CSG creases stay sharp (`mesh::sharpen`). Marching tetrahedra alone cut
-/// every crease off by a chamfer about a cell wide, whose triangles face between the two
-/// sides: a band of area (crease length) x h, all of it more than 5 degrees off the
-/// surface's normal. With a vertex on the crease in each cell and the edges between them
+/// every crease off by a chamfer up to a cell wide, whose triangles face between the two
+/// sides: a band of area at most (crease length) x h, all of it more than 5 degrees off
+/// the surface's normal (at 64 cells, 5.6 % of the two cubes' area and 4.8 % of the
+/// rotated box's). With a vertex on the crease in each cell and the edges between them
 /// flipped in, the triangles on either side lie in their own face: at most a fiftieth of
 /// that band stays more than 5 degrees off where the creases run along the grid's axes, and
 /// a fifth on a box turned against them. The volume is the solid's to within the mesh's
