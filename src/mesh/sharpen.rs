@@ -3,19 +3,25 @@
 //! bends through a crease gets one vertex on it, and edges between such vertices are
 //! flipped to run along it.
 //!
-//! - **Where.** A cell's triangles that form one disk, whose vertices' normals (the
-//!   scene's gradients) spread by more than `FEATURE`, hold a feature.
+//! - **Where.** Marching tetrahedra cut a crease off by a flat chamfer: a cell whose
+//!   farthest triangle centre lies more than T off the surface and faces more than
+//!   `SMOOTH` off it is examined (every other cell costs no evaluation), and holds a
+//!   feature where its triangles form one disk whose vertices' normals (the scene's
+//!   gradients) spread by more than `FEATURE`. Cells across the rim of a cell just fanned,
+//!   which a crease leaving it enters, are examined without the chamfer test (`ROUNDS`).
 //! - **The vertex.** The point the vertices' tangent planes agree on best (a QEF solved
 //!   with small eigenvalues dropped, Ju et al. 2002, about the vertices' mean): on a crease
-//!   line or at a corner. It must lie inside the cell and within the tolerance of the
-//!   surface, |f| <= T.
+//!   line or at a corner; or that point slid along the crease into the cell. It must lie
+//!   within a cell of the cell and within the tolerance of the surface, |f| <= T.
 //! - **The fan.** The disk's triangles become a fan from that vertex to the disk's boundary
 //!   loop. The loop and its orientation stay, so the mesh stays closed, manifold and
-//!   oriented; each fan triangle must face the surface's gradient within `FACING`, and meet
-//!   no other triangle but in what it shares (`overlap`, against the cell's neighbours).
+//!   oriented; each fan triangle must be proper, face out, and meet no other triangle but
+//!   in what it shares (`overlap`, against the triangles within two cells).
 //! - **The flips.** Two triangles whose third corners are features of two cells span the
 //!   crease between them; the edge between those features replaces their shared edge where
-//!   both new triangles face the gradient better and meet no other triangle.
+//!   both new triangles face the gradient within `FACING`, better than the old pair, and
+//!   meet no other triangle. From one feature, a flip is taken where it makes the pair face
+//!   clearly better.
 //!
 //! Feature vertices are returned marked, so that simplification keeps them in place.
 
@@ -26,17 +32,17 @@ use glam::DVec3;
 use rayon::prelude::*;
 use std::collections::HashMap;
 
-/// Normals (cosine) this far apart mark a feature: 25 degrees. Flat and gently curved
+/// Normals (cosine) this far apart mark a feature: 20 degrees. Flat and gently curved
 /// cells stay as they are.
 const FEATURE: f64 = 0.94;
-/// A fan or flipped triangle faces the gradient at its centre within this (cosine): 30
-/// degrees. The fan's triangles lie on one side of the crease each, so they face far
-/// better; a fan that does not is a wrong guess of the crease.
+/// A flip between two crease vertices leaves triangles facing the gradient at their centres
+/// within this (cosine): 30 degrees. On either side of the crease they lie in their face.
 const FACING: f64 = 0.866;
 /// Rounds of fans: the first where the chamfers show, then across the last round's rims.
 const ROUNDS: usize = 4;
-/// A cell's farthest triangle facing within this of the surface (cosine; 10 degrees) lies
-/// on a curved patch, not across a crease.
+/// A cell's farthest triangle facing within this of the surface (cosine; 5 degrees) lies on
+/// a curved patch, not across a crease (where 10 degrees let two cubes at 64 cells keep 137
+/// chamfered cells of 614).
 const SMOOTH: f64 = 0.996;
 /// Eigenvalues of the QEF below this share of the largest are dropped.
 const TRUNCATE: f64 = 0.1;
