@@ -22,6 +22,9 @@
 //!   both new triangles face the gradient within `FACING`, better than the old pair, and
 //!   meet no other triangle. From one feature, a flip is taken where it makes the pair face
 //!   clearly better.
+//! - **The splits.** A fan triangle still across the crease (its neighbour could not be
+//!   fanned, or the flip failed) has its far edge split at the crease
+//!   (`split_across_creases`).
 //!
 //! Feature vertices are returned marked, so that simplification keeps them in place.
 
@@ -226,6 +229,13 @@ where
         (grid, hg),
         &make,
     );
+    let splits = split_across_creases(
+        mesh,
+        (&mut alive, &mut features, &mut centre_f, &mut vertex_f),
+        &mut by_cell,
+        (grid, hg, tol),
+        &make,
+    );
     // The new triangles' centres (NaN so far) are evaluated; every other value stands.
     let todo: Vec<usize> = (0..mesh.triangles.len())
         .filter(|&t| alive[t] && centre_f[t].is_nan())
@@ -268,7 +278,7 @@ where
     Sharpened {
         features: feats,
         cells,
-        flips,
+        flips: flips + splits,
         max_abs_f,
         max_centre_f,
     }
@@ -557,6 +567,149 @@ where
         }
     }
     flips
+}
+
+/// Splits the edge that a fan triangle (x, a, b) keeps across a crease where no flip took
+/// it away (the cell across could not be fanned, or the flip failed): a vertex m on the crease between a and b
+/// (where their tangent planes meet, nearest the edge's middle and within a cell of it;
+/// |f| <= T) joins x, a, b
+/// and the third corner c of the triangle across, so that x–m runs along the crease. The
+/// two triangles become four (the edge split keeps the mesh closed, manifold and
+/// oriented); x's two must face the gradient within `FACING`, all four must be proper,
+/// face out and meet no other triangle. Returns the edges split.
+fn split_across_creases<'p, F>(
+    mesh: &mut Mesh,
+    (alive, features, centre_f, vertex_f): (
+        &mut Vec<bool>,
+        &mut Vec<bool>,
+        &mut Vec<f64>,
+        &mut Vec<f64>,
+    ),
+    by_cell: &mut HashMap<u64, Vec<u32>>,
+    (grid, hg, tol): (Grid, f64, f64),
+    make: &F,
+) -> usize
+where
+    F: Fn() -> Evaluator<'p> + Sync,
+{
+    let mut edge: HashMap<(u32, u32), u32> = HashMap::new();
+    for (i, t) in mesh.triangles.iter().enumerate() {
+        if alive[i] {
+            for k in 0..3 {
+                edge.insert((t[k], t[(k + 1) % 3]), i as u32);
+            }
+        }
+    }
+    let mut ev = make();
+    let side = grid.h;
+    let mut splits = 0;
+    for i in 0..mesh.triangles.len() {
+        let t = mesh.triangles[i];
+        let feats: Vec<usize> = (0..3).filter(|&k| features[t[k] as usize]).collect();
+        if !alive[i] || feats.len() != 1 {
+            continue;
+        }
+        let k = feats[0];
+        let (x, a, b) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+        let v = &mesh.vertices;
+        let (pa, pb) = (v[a as usize], v[b as usize]);
+        let na = gradient(&mut ev, pa, hg).normalize_or_zero();
+        let nb = gradient(&mut ev, pb, hg).normalize_or_zero();
+        if na.dot(nb) >= FEATURE {
+            continue;
+        }
+        let Some(&j) = edge.get(&(b, a)) else {
+            continue;
+        };
+        let o = mesh.triangles[j as usize];
+        let Some(c) = o.into_iter().find(|&w| w != a && w != b) else {
+            continue;
+        };
+        let Some((m, _)) = qef(&[pa, pb], &[na, nb]) else {
+            continue;
+        };
+        if (m - 0.5 * (pa + pb)).length() > side {
+            continue;
+        }
+        let (f, color) = ev.eval_color(m);
+        if f.is_nan() || f.abs() > tol {
+            continue;
+        }
+        let mi = mesh.vertices.len() as u32;
+        let new = [[x, a, mi], [x, mi, b], [mi, a, c], [b, mi, c]];
+        let pos = |w: u32| if w == mi { m } else { v[w as usize] };
+        let tri = |t: [u32; 3]| t.map(pos);
+        let mut good = true;
+        for (n, t) in new.iter().enumerate() {
+            let p = tri(*t);
+            let nrm = raw_normal(p);
+            if nrm.length() <= 1e-9 * side * side {
+                good = false;
+                break;
+            }
+            let g = gradient(&mut ev, (p[0] + p[1] + p[2]) / 3.0, hg).normalize_or_zero();
+            let facing = nrm.normalize().dot(g);
+            if facing <= 0.0 || (n < 2 && facing < FACING) {
+                good = false;
+                break;
+            }
+        }
+        if !good {
+            continue;
+        }
+        let keys = [
+            cell_key(grid, centroid(v, &t)),
+            cell_key(grid, centroid(v, &o)),
+        ];
+        let clear = keys.iter().all(|&key| {
+            neighbours(by_cell, key, 2).all(|q| {
+                !alive[q as usize]
+                    || q as usize == i
+                    || q == j
+                    || new
+                        .iter()
+                        .all(|n| !overlap(tri(*n), tri(mesh.triangles[q as usize])))
+            })
+        });
+        if !clear {
+            continue;
+        }
+        mesh.vertices.push(m);
+        mesh.colors.push(color);
+        vertex_f.push(f.abs());
+        features.push(true);
+        for old in [t, o] {
+            for k in 0..3 {
+                edge.remove(&(old[k], old[(k + 1) % 3]));
+            }
+        }
+        let slots = [
+            i,
+            j as usize,
+            mesh.triangles.len(),
+            mesh.triangles.len() + 1,
+        ];
+        for (slot, n) in slots.into_iter().zip(new) {
+            if slot < mesh.triangles.len() {
+                mesh.triangles[slot] = n;
+                centre_f[slot] = f64::NAN;
+            } else {
+                mesh.triangles.push(n);
+                centre_f.push(f64::NAN);
+                alive.push(true);
+            }
+            for k in 0..3 {
+                edge.insert((n[k], n[(k + 1) % 3]), slot as u32);
+            }
+            let key = cell_key(grid, centroid(&mesh.vertices, &n));
+            let list = by_cell.entry(key).or_default();
+            if !list.contains(&(slot as u32)) {
+                list.push(slot as u32);
+            }
+        }
+        splits += 1;
+    }
+    splits
 }
 
 /// The triangles listed in the cells within `reach` cells of `key` (along each axis): a
