@@ -285,7 +285,11 @@ pub fn mesh_with(
         .then(|| crate::accel::grid::Grid::new(prog, (bound.center, r), r, false));
     let locate = octree.as_ref().map(|g| g as &dyn crate::eval::Locate);
     let make = || Evaluator::with_tape(prog, locate, &tape);
-    let sharp = sharpen::sharpen(&mut mesh, grid, opts.tolerance, make, known);
+    let sharp = if sharpen::may_crease(prog) {
+        sharpen::sharpen(&mut mesh, grid, opts.tolerance, make, known)
+    } else {
+        sharpen::unchanged(&mesh, known)
+    };
     if progress.cancelled() {
         return Err(MeshError::Cancelled);
     }

@@ -30,7 +30,9 @@
 
 use super::Mesh;
 use super::tets::Grid;
+use crate::compile::{Op, Prim, Program};
 use crate::eval::{Evaluator, gradient};
+use crate::scene::BlendMode;
 use glam::DVec3;
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -72,6 +74,40 @@ struct Fan {
     color: DVec3,
     /// |f| at `at`.
     f: f64,
+}
+
+/// Whether `prog`'s surface can have a crease or a corner: some node makes one (hard CSG, a
+/// shape with edges, a pseudonorm blend, a repetition's folds). Smooth shapes under
+/// smooth blends, offsets, shells and maps have none, and meshes of them are not examined
+/// (at 128 cells the necks of the molecule's 1,000 smooth unions bend sharply enough to
+/// pass the tests, and examining them cost 6 s where the mesh took 3).
+pub fn may_crease(prog: &Program) -> bool {
+    prog.code.iter().enumerate().any(|(i, n)| match &*n.op {
+        Op::Prim(p) => !matches!(
+            p,
+            Prim::Sphere { .. }
+                | Prim::Torus { .. }
+                | Prim::Capsule { .. }
+                | Prim::Ellipsoid { .. }
+                | Prim::Plane { .. }
+                | Prim::CylinderInf { .. }
+        ),
+        Op::Union | Op::Intersection | Op::Difference => prog.kids(i).len() > 1,
+        Op::Blend { mode, .. } => *mode == BlendMode::Pseudonorm,
+        Op::Repeat { .. } | Op::Mirror { .. } => true,
+        _ => false,
+    })
+}
+
+/// What `sharpen` returns for a mesh it leaves as it is.
+pub fn unchanged(mesh: &Mesh, (vertex_f, centre_f): (Vec<f64>, Vec<f64>)) -> Sharpened {
+    Sharpened {
+        features: vec![false; mesh.vertices.len()],
+        cells: 0,
+        flips: 0,
+        max_abs_f: vertex_f.iter().fold(0.0f64, |m, f| m.max(*f)),
+        max_centre_f: centre_f.iter().fold(0.0f64, |m, f| m.max(*f)),
+    }
 }
 
 /// Sharpens `mesh` (the marching-tetrahedra mesh of `grid`, with |f| at each vertex and
@@ -125,15 +161,7 @@ where
         .flatten()
         .collect();
     if fans.is_empty() {
-        let max_abs_f = vertex_f.iter().fold(0.0f64, |m, f| m.max(*f));
-        let max_centre_f = centre_f.iter().fold(0.0f64, |m, f| m.max(*f));
-        return Sharpened {
-            features: vec![false; mesh.vertices.len()],
-            cells: 0,
-            flips: 0,
-            max_abs_f,
-            max_centre_f,
-        };
+        return unchanged(mesh, (vertex_f, centre_f));
     }
     // Triangles per cell, for the neighbours' overlap tests, and each triangle's cell.
     let mut by_cell: HashMap<u64, Vec<u32>> = HashMap::new();
@@ -233,7 +261,7 @@ where
         mesh,
         (&mut alive, &mut features, &mut centre_f, &mut vertex_f),
         &mut by_cell,
-        (grid, hg, tol),
+        (grid, hg, tol, 2 * cells),
         &make,
     );
     // The new triangles' centres (NaN so far) are evaluated; every other value stands.
@@ -515,11 +543,17 @@ where
                 let g = gradient(ev, (t[0] + t[1] + t[2]) / 3.0, hg).normalize_or_zero();
                 n.normalize().dot(g)
             };
-            let worst_new = facing(&mut ev, p(new[0])).min(facing(&mut ev, p(new[1])));
-            let worst_old = facing(&mut ev, p(old[0])).min(facing(&mut ev, p(old[1])));
             // Between two crease vertices the new edge runs along the crease: both sides
-            // must face well. From one, a flip is taken where it makes the pair face better
-            // (a crease vertex whose neighbour across the crease could not be fanned).
+            // must face well. From one, a flip is taken only where the pair lies across
+            // the crease (faces worse than `FACING`) and the flip makes it face better (a
+            // crease vertex whose neighbour across the crease could not be fanned): on the
+            // smooth necks of the molecule's blends, flipping wherever facing improved
+            // made 39,045 flips at 128 cells and took 14.5 s against 3 s.
+            let worst_old = facing(&mut ev, p(old[0])).min(facing(&mut ev, p(old[1])));
+            if !both && worst_old >= FACING {
+                continue;
+            }
+            let worst_new = facing(&mut ev, p(new[0])).min(facing(&mut ev, p(new[1])));
             let good = if both {
                 worst_new >= FACING && worst_new > worst_old
             } else {
@@ -576,7 +610,10 @@ where
 /// and the third corner c of the triangle across, so that x–m runs along the crease. The
 /// two triangles become four (the edge split keeps the mesh closed, manifold and
 /// oriented); x's two must face the gradient within `FACING`, all four must be proper,
-/// face out and meet no other triangle. Returns the edges split.
+/// face out and meet no other triangle. At most `most` splits (a fan has two triangles
+/// across its crease): on smooth but sharply bent surfaces, splits may chain (the
+/// molecule's blend necks at 128 cells chained 18,000 from 1,927 fans). Returns the edges
+/// split.
 fn split_across_creases<'p, F>(
     mesh: &mut Mesh,
     (alive, features, centre_f, vertex_f): (
@@ -586,7 +623,7 @@ fn split_across_creases<'p, F>(
         &mut Vec<f64>,
     ),
     by_cell: &mut HashMap<u64, Vec<u32>>,
-    (grid, hg, tol): (Grid, f64, f64),
+    (grid, hg, tol, most): (Grid, f64, f64, usize),
     make: &F,
 ) -> usize
 where
@@ -604,6 +641,9 @@ where
     let side = grid.h;
     let mut splits = 0;
     for i in 0..mesh.triangles.len() {
+        if splits >= most {
+            break;
+        }
         let t = mesh.triangles[i];
         let feats: Vec<usize> = (0..3).filter(|&k| features[t[k] as usize]).collect();
         if !alive[i] || feats.len() != 1 {
@@ -884,6 +924,31 @@ pub fn overlap(s: [DVec3; 3], t: [DVec3; 3]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_scenes_that_can_crease_are_examined() {
+        let prog = |root: &str| {
+            let doc = format!(
+                r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {root}}}"#
+            );
+            let scene = crate::scene::from_json_str(&doc, "t.json").expect("scene");
+            crate::compile::compile(&scene.root, 100.0)
+        };
+        let sphere = r#"{"type": "sphere", "radius": 0.5}"#;
+        let moved = r#"{"type": "transform", "translate": [0.6, 0, 0], "child": {"type": "sphere", "radius": 0.5}}"#;
+        let smooth = format!(
+            r#"{{"type": "blend", "mode": "polynomial", "radius": 0.1, "children": [{sphere}, {moved}]}}"#
+        );
+        assert!(!may_crease(&prog(&smooth)));
+        assert!(!may_crease(&prog(sphere)));
+        // Two spheres' hard union meets in a circle; a box has edges.
+        assert!(may_crease(&prog(&format!(
+            r#"{{"type": "union", "children": [{sphere}, {moved}]}}"#
+        ))));
+        assert!(may_crease(&prog(
+            r#"{"type": "box", "half_extents": [0.5, 0.3, 0.2]}"#
+        )));
+    }
 
     #[test]
     fn the_qef_finds_a_crease_and_a_corner() {
