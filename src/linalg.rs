@@ -1,18 +1,28 @@
-//! Small dense linear algebra the scene needs: singular values of 3x3 matrices (for the
-//! Lipschitz constant of `linear`, Hart Appendix E) and the Euler rotation of `transform`.
+//! Small dense linear algebra the scene needs: eigen- and singular values of 3x3 matrices
+//! (for the Lipschitz constant of `linear`, Hart Appendix E, and the mesher's QEF) and the
+//! Euler rotation of `transform`.
 
 use glam::{DMat3, DVec3};
 
-/// Singular values of `m`, largest first, from the eigenvalues of mᵀm by cyclic Jacobi sweeps
-/// (exact to rounding for symmetric 3x3 matrices; Hart suggests the power method instead).
-#[allow(clippy::needless_range_loop)] // Jacobi rotations read as index arithmetic
+/// Singular values of `m`, largest first, from the eigenvalues of mᵀm (`symmetric_eigen`;
+/// Hart suggests the power method instead).
 pub fn singular_values(m: DMat3) -> [f64; 3] {
     let s = m.transpose() * m;
-    let mut a = [
+    let a = [
         [s.x_axis.x, s.y_axis.x, s.z_axis.x],
         [s.x_axis.y, s.y_axis.y, s.z_axis.y],
         [s.x_axis.z, s.y_axis.z, s.z_axis.z],
     ];
+    let mut ev = symmetric_eigen(a).0.map(|e| e.max(0.0));
+    ev.sort_by(|x, y| y.total_cmp(x));
+    ev.map(f64::sqrt)
+}
+
+/// Eigenvalues and unit eigenvectors (the i-th vector the i-th value's) of a symmetric 3x3
+/// matrix, by cyclic Jacobi rotations: exact to rounding (the mesher's QEF and `linear`'s
+/// Lipschitz constant use it).
+pub fn symmetric_eigen(mut a: [[f64; 3]; 3]) -> ([f64; 3], [DVec3; 3]) {
+    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     for _ in 0..64 {
         let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
         let diag = a[0][0].abs() + a[1][1].abs() + a[2][2].abs();
@@ -25,27 +35,28 @@ pub fn singular_values(m: DMat3) -> [f64; 3] {
             }
             let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
             let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-            let t = if theta == 0.0 { 1.0 } else { t };
             let c = 1.0 / (t * t + 1.0).sqrt();
-            let sn = t * c;
-            // a <- Jᵀ a J with the rotation J in the (p, q) plane.
-            for k in 0..3 {
-                let akp = a[k][p];
-                let akq = a[k][q];
-                a[k][p] = c * akp - sn * akq;
-                a[k][q] = sn * akp + c * akq;
+            let s = t * c;
+            // A ← Jᵀ A J, V ← V J, with J the rotation in the (p, q) plane.
+            for row in &mut a {
+                let (akp, akq) = (row[p], row[q]);
+                row[p] = c * akp - s * akq;
+                row[q] = s * akp + c * akq;
             }
+            let (rp, rq) = (a[p], a[q]);
             for k in 0..3 {
-                let apk = a[p][k];
-                let aqk = a[q][k];
-                a[p][k] = c * apk - sn * aqk;
-                a[q][k] = sn * apk + c * aqk;
+                a[p][k] = c * rp[k] - s * rq[k];
+                a[q][k] = s * rp[k] + c * rq[k];
+            }
+            for row in &mut v {
+                let (vp, vq) = (row[p], row[q]);
+                row[p] = c * vp - s * vq;
+                row[q] = s * vp + c * vq;
             }
         }
     }
-    let mut ev = [a[0][0].max(0.0), a[1][1].max(0.0), a[2][2].max(0.0)];
-    ev.sort_by(|x, y| y.total_cmp(x));
-    ev.map(f64::sqrt)
+    let col = |k: usize| DVec3::new(v[0][k], v[1][k], v[2][k]);
+    ([a[0][0], a[1][1], a[2][2]], [col(0), col(1), col(2)])
 }
 
 /// `R = Rz(rz) Ry(ry) Rx(rx)` for Euler angles in degrees (SCENE_FORMAT.md, `transform`).

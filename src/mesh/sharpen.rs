@@ -32,6 +32,7 @@ use super::Mesh;
 use super::tets::Grid;
 use crate::compile::{Op, Prim, Program};
 use crate::eval::{Evaluator, gradient};
+use crate::linalg::symmetric_eigen;
 use crate::scene::BlendMode;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -579,23 +580,13 @@ where
             if !clear {
                 continue;
             }
-            for (slot, n) in [(i, new[0]), (j as usize, new[1])] {
-                let o = mesh.triangles[slot];
-                for k in 0..3 {
-                    edge.remove(&(o[k], o[(k + 1) % 3]));
-                }
-                mesh.triangles[slot] = n;
-                centre_f[slot] = f64::NAN;
+            for old in old {
+                unindex(&mut edge, old);
             }
             for (slot, n) in [(i, new[0]), (j as usize, new[1])] {
-                for k in 0..3 {
-                    edge.insert((n[k], n[(k + 1) % 3]), slot as u32);
-                }
-                let key = cell_key(grid, centroid(&mesh.vertices, &n));
-                let list = by_cell.entry(key).or_default();
-                if !list.contains(&(slot as u32)) {
-                    list.push(slot as u32);
-                }
+                mesh.triangles[slot] = n;
+                centre_f[slot] = f64::NAN;
+                index(mesh, (&mut edge, &mut *by_cell), grid, slot);
             }
             flips += 1;
         }
@@ -604,10 +595,10 @@ where
 }
 
 /// Splits the edge that a fan triangle (x, a, b) keeps across a crease where no flip took
-/// it away (the cell across could not be fanned, or the flip failed): a vertex m on the crease between a and b
-/// (where their tangent planes meet, nearest the edge's middle and within a cell of it;
-/// |f| <= T) joins x, a, b
-/// and the third corner c of the triangle across, so that x–m runs along the crease. The
+/// it away (the cell across could not be fanned, or the flip failed): a vertex m on the
+/// crease between a and b (where their tangent planes meet, nearest the edge's middle and
+/// within a cell of it; |f| <= T) joins x, a, b and the third corner c of the triangle
+/// across, so that x–m runs along the crease. The
 /// two triangles become four (the edge split keeps the mesh closed, manifold and
 /// oriented); x's two must face the gradient within `FACING`, all four must be proper,
 /// face out and meet no other triangle. At most `most` splits (a fan has two triangles
@@ -719,9 +710,7 @@ where
         vertex_f.push(f.abs());
         features.push(true);
         for old in [t, o] {
-            for k in 0..3 {
-                edge.remove(&(old[k], old[(k + 1) % 3]));
-            }
+            unindex(&mut edge, old);
         }
         let slots = [
             i,
@@ -738,18 +727,40 @@ where
                 centre_f.push(f64::NAN);
                 alive.push(true);
             }
-            for k in 0..3 {
-                edge.insert((n[k], n[(k + 1) % 3]), slot as u32);
-            }
-            let key = cell_key(grid, centroid(&mesh.vertices, &n));
-            let list = by_cell.entry(key).or_default();
-            if !list.contains(&(slot as u32)) {
-                list.push(slot as u32);
-            }
+            index(mesh, (&mut edge, &mut *by_cell), grid, slot);
         }
         splits += 1;
     }
     splits
+}
+
+/// Each directed edge's triangle.
+type EdgeMap = HashMap<(u32, u32), u32>;
+
+/// Drops triangle `t`'s directed edges from `edge`.
+fn unindex(edge: &mut EdgeMap, t: [u32; 3]) {
+    for k in 0..3 {
+        edge.remove(&(t[k], t[(k + 1) % 3]));
+    }
+}
+
+/// Enters the triangle in `slot` (changed or new) in `edge` and in its cell's list.
+fn index(
+    mesh: &Mesh,
+    (edge, by_cell): (&mut EdgeMap, &mut HashMap<u64, Vec<u32>>),
+    grid: Grid,
+    slot: usize,
+) {
+    let n = mesh.triangles[slot];
+    for k in 0..3 {
+        edge.insert((n[k], n[(k + 1) % 3]), slot as u32);
+    }
+    let list = by_cell
+        .entry(cell_key(grid, centroid(&mesh.vertices, &n)))
+        .or_default();
+    if !list.contains(&(slot as u32)) {
+        list.push(slot as u32);
+    }
 }
 
 /// The triangles listed in the cells within `reach` cells of `key` (along each axis): a
@@ -831,44 +842,6 @@ fn qef(points: &[DVec3], normals: &[DVec3]) -> Option<(DVec3, Option<DVec3>)> {
     }
     let along = (dropped.len() == 1).then(|| dropped[0]);
     x.is_finite().then_some((x, along))
-}
-
-/// Eigenvalues and unit eigenvectors of a symmetric 3x3 matrix (cyclic Jacobi rotations).
-fn symmetric_eigen(mut a: [[f64; 3]; 3]) -> ([f64; 3], [DVec3; 3]) {
-    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    for _ in 0..32 {
-        let off = a[0][1].powi(2) + a[0][2].powi(2) + a[1][2].powi(2);
-        if off <= 1e-30 * (a[0][0].powi(2) + a[1][1].powi(2) + a[2][2].powi(2)) {
-            break;
-        }
-        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
-            if a[p][q] == 0.0 {
-                continue;
-            }
-            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-            let c = 1.0 / (t * t + 1.0).sqrt();
-            let s = t * c;
-            // A ← Jᵀ A J, V ← V J, with J the rotation in the (p, q) plane.
-            for row in &mut a {
-                let (akp, akq) = (row[p], row[q]);
-                row[p] = c * akp - s * akq;
-                row[q] = s * akp + c * akq;
-            }
-            let (rp, rq) = (a[p], a[q]);
-            for k in 0..3 {
-                a[p][k] = c * rp[k] - s * rq[k];
-                a[q][k] = s * rp[k] + c * rq[k];
-            }
-            for row in &mut v {
-                let (vp, vq) = (row[p], row[q]);
-                row[p] = c * vp - s * vq;
-                row[q] = s * vp + c * vq;
-            }
-        }
-    }
-    let col = |k: usize| DVec3::new(v[0][k], v[1][k], v[2][k]);
-    ([a[0][0], a[1][1], a[2][2]], [col(0), col(1), col(2)])
 }
 
 fn raw_normal(t: [DVec3; 3]) -> DVec3 {
