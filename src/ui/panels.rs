@@ -898,7 +898,10 @@ fn mesh_tab(ui: &mut egui::Ui, app: &mut App) {
                 ".stl, .obj (colours in an MTL beside it), .ply, .glb or .3mf (vertex colours)",
             );
     });
-    ui.label("Closed and manifold, every vertex within a 64th of a cell of the surface.");
+    ui.label(
+        "Closed and manifold, every vertex within a 64th of a cell of the surface; edges and \
+         corners kept sharp.",
+    );
     let busy = app.export.is_some();
     if ui
         .add_enabled(!busy, egui::Button::new("Export the mesh"))
