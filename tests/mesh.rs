@@ -625,7 +625,7 @@ fn simplified_meshes_keep_every_guarantee_with_fewer_triangles() {
 /// rotated box's). With a vertex on the crease in each cell and the edges between them
 /// flipped in, the triangles on either side lie in their own face: at most a fiftieth of
 /// that band stays more than 5 degrees off where the creases run along the grid's axes, and
-/// a fifth on a box turned against them. The volume is the solid's to within the mesh's
+/// a twentieth on a box turned against them. The volume is the solid's to within the mesh's
 /// area times the largest |f| at its triangles' centres, and every other guarantee holds.
 #[test]
 fn creases_stay_sharp() {
@@ -645,7 +645,7 @@ fn creases_stay_sharp() {
             8.0,
             2.48,
             0.24,
-            5.0,
+            20.0,
         ),
         (
             // Two cubes of side 0.8 overlapping in a box 0.4 x 0.5 x 0.6: 12 edges each,

@@ -631,7 +631,10 @@ where
     let mut ev = make();
     let side = grid.h;
     let mut splits = 0;
-    for i in 0..mesh.triangles.len() {
+    // A split's triangles on the far side may lie across the crease in turn: they are
+    // examined again, so that the splits follow the crease.
+    let mut queue: Vec<usize> = (0..mesh.triangles.len()).rev().collect();
+    while let Some(i) = queue.pop() {
         if splits >= most {
             break;
         }
@@ -728,6 +731,7 @@ where
                 alive.push(true);
             }
             index(mesh, (&mut edge, &mut *by_cell), grid, slot);
+            queue.push(slot);
         }
         splits += 1;
     }
