@@ -49,8 +49,9 @@ enum Command {
     /// Measure run time against error: each scene under each acceleration, epsilon and step
     /// limit, CPU and GPU, against a converged reference; Hart's Table 2 with --table2.
     Bench(BenchArgs),
-    /// Export the scene's solid as a closed, manifold triangle mesh (STL, OBJ or PLY with
-    /// vertex colours), every vertex within the tolerance of the surface.
+    /// Export the scene's solid as a closed, manifold triangle mesh (STL, OBJ, PLY, GLB or
+    /// 3MF, with colours), every vertex within the tolerance of the surface, edges and
+    /// corners kept sharp.
     Mesh(MeshArgs),
     /// Validate a scene and print each node's Lipschitz bound and exactness.
     Check {
