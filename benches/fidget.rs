@@ -253,25 +253,10 @@ fn judged(prog: &Program, v: &[DVec3], t: &[[u32; 3]]) -> String {
     let c = zeno::mesh::check::check(v, t);
     let mut ev = zeno::eval::Evaluator::new(prog);
     let worst = v.iter().fold(0.0f64, |m, &p| m.max(ev.eval(p).abs()));
-    let (mut area, mut off) = (0.0, 0.0);
-    for tri in t {
-        let [a, b, c] = tri.map(|i| v[i as usize]);
-        let n = (b - a).cross(c - a);
-        let g = zeno::eval::gradient(&mut ev, (a + b + c) / 3.0, 1e-6).normalize_or_zero();
-        area += 0.5 * n.length();
-        if n.normalize_or_zero().dot(g) < 5f64.to_radians().cos() {
-            off += 0.5 * n.length();
-        }
-    }
+    let off = zeno::mesh::geometry::area_off_normal(&mut ev, (v, t), 5.0, 1e-6);
     format!(
         "closed {} manifold {} oriented {} volume {:.5} genus {} max|f| {:.1e} >5deg {:.4}",
-        c.closed,
-        c.manifold,
-        c.oriented,
-        c.volume,
-        c.genus,
-        worst,
-        off / area.max(1e-300)
+        c.closed, c.manifold, c.oriented, c.volume, c.genus, worst, off
     )
 }
 

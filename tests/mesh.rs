@@ -672,22 +672,18 @@ fn creases_stay_sharp() {
         let bound = prog.nodes[0].info.bound.expect("bounded").radius;
         let h = 2.0 * bound / (resolution as f64 - 2.0);
         let mut ev = Evaluator::new(&prog);
-        let (mut total, mut off) = (0.0, 0.0);
-        for t in &m.triangles {
-            let [a, b, c] = t.map(|i| m.vertices[i as usize]);
-            let n = (b - a).cross(c - a);
-            let g = zeno::eval::gradient(&mut ev, (a + b + c) / 3.0, 1e-6).normalize();
-            let turn = n.normalize().dot(g).clamp(-1.0, 1.0).acos().to_degrees();
-            total += 0.5 * n.length();
-            if turn > 5.0 {
-                off += 0.5 * n.length();
-            }
-        }
+        let off =
+            zeno::mesh::geometry::area_off_normal(&mut ev, (&m.vertices, &m.triangles), 5.0, 1e-6);
+        let total: f64 = (m.triangles.iter())
+            .map(|t| {
+                let [a, b, c] = t.map(|i| m.vertices[i as usize]);
+                0.5 * (b - a).cross(c - a).length()
+            })
+            .sum();
         let band = length * h / area;
         assert!(
-            off / total <= band / share,
-            "{what}: {:.4} of the area more than 5 degrees off, the chamfers' band {band:.4}",
-            off / total
+            off <= band / share,
+            "{what}: {off:.4} of the area more than 5 degrees off, the chamfers' band {band:.4}"
         );
         assert!(
             (c.volume - volume).abs() <= total * r.max_centre_f,
@@ -695,8 +691,7 @@ fn creases_stay_sharp() {
             c.volume
         );
         eprintln!(
-            "{what}: {:.5} of the area more than 5 degrees off (band {band:.4}); volume {} of {volume}",
-            off / total,
+            "{what}: {off:.5} of the area more than 5 degrees off (band {band:.4}); volume {} of {volume}",
             c.volume
         );
     }

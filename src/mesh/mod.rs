@@ -8,10 +8,13 @@
 //! - `simplify`: edge collapses that keep the mesh closed and manifold, its vertices within
 //!   the tolerance, its triangles within it (or no farther than they were) and off the
 //!   creases.
+//! - `geometry`: triangle normals, quality, overlap and facing, and the QEF, which the
+//!   passes share.
 //! - `check`: closedness, manifoldness, orientation, degenerate triangles, volume, genus.
 //! - `write`: STL, OBJ with MTL, PLY, GLB and 3MF.
 
 pub mod check;
+pub mod geometry;
 pub mod sharpen;
 pub mod simplify;
 pub mod tets;

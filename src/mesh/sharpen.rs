@@ -29,10 +29,10 @@
 //! Feature vertices are returned marked, so that simplification keeps them in place.
 
 use super::Mesh;
+use super::geometry::{facing, overlap, qef, raw_normal};
 use super::tets::Grid;
 use crate::compile::{Op, Prim, Program};
 use crate::eval::{Evaluator, gradient};
-use crate::linalg::symmetric_eigen;
 use crate::scene::BlendMode;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -50,8 +50,6 @@ const ROUNDS: usize = 4;
 /// a curved patch, not across a crease (where 10 degrees let two cubes at 64 cells keep 137
 /// chamfered cells of 614).
 const SMOOTH: f64 = 0.996;
-/// Eigenvalues of the QEF below this share of the largest are dropped.
-const TRUNCATE: f64 = 0.1;
 
 /// What sharpening did: which vertices are features, cells fanned, edges flipped, and the
 /// largest |f| at a vertex and at a triangle's centre of the mesh it leaves.
@@ -153,8 +151,7 @@ where
                 return None;
             }
             let p = mesh.triangles[worst as usize].map(|i| mesh.vertices[i as usize]);
-            let n = gradient(ev, (p[0] + p[1] + p[2]) / 3.0, hg).normalize_or_zero();
-            if raw_normal(p).normalize_or_zero().dot(n) >= SMOOTH {
+            if facing(ev, p, hg, grid.h).is_some_and(|f| f >= SMOOTH) {
                 return None;
             }
             fan_of(ev, mesh, (grid, order[g.start].0), &tris, (tol, hg))
@@ -439,12 +436,7 @@ fn fan_at(
         .map(|&(a, b)| [at, v[a as usize], v[b as usize]])
         .collect();
     for (t, &(a, b)) in fan.iter().zip(rim) {
-        let n = raw_normal(*t);
-        if n.length() <= 1e-9 * side * side {
-            return None;
-        }
-        let g = gradient(ev, (t[0] + t[1] + t[2]) / 3.0, hg).normalize_or_zero();
-        if n.dot(g) <= 0.0 && n.dot(normal(a) + normal(b)) <= 0.0 {
+        if facing(ev, *t, hg, side)? <= 0.0 && raw_normal(*t).dot(normal(a) + normal(b)) <= 0.0 {
             return None;
         }
     }
@@ -535,15 +527,7 @@ where
             let p = |t: [u32; 3]| t.map(|w| v[w as usize]);
             let new = [[a, f2, f1], [f2, b, f1]];
             let old = [t, mesh.triangles[j as usize]];
-            let side = grid.h;
-            let facing = |ev: &mut Evaluator, t: [DVec3; 3]| {
-                let n = raw_normal(t);
-                if n.length() <= 1e-9 * side * side {
-                    return -1.0;
-                }
-                let g = gradient(ev, (t[0] + t[1] + t[2]) / 3.0, hg).normalize_or_zero();
-                n.normalize().dot(g)
-            };
+            let facing = |ev: &mut Evaluator, t| facing(ev, t, hg, grid.h).unwrap_or(-1.0);
             // Between two crease vertices the new edge runs along the crease: both sides
             // must face well. From one, a flip is taken only where the pair lies across
             // the crease (faces worse than `FACING`) and the flip makes it face better (a
@@ -563,21 +547,7 @@ where
             if !good {
                 continue;
             }
-            let keys = [
-                cell_key(grid, centroid(v, &t)),
-                cell_key(grid, centroid(v, &old[1])),
-            ];
-            let clear = keys.iter().all(|&key| {
-                neighbours(by_cell, key, 2).all(|o| {
-                    !alive[o as usize]
-                        || o as usize == i
-                        || o == j
-                        || new
-                            .iter()
-                            .all(|n| !overlap(p(*n), p(mesh.triangles[o as usize])))
-                })
-            });
-            if !clear {
+            if !clear_of(mesh, (by_cell, alive), grid, (i, j as usize), &new.map(p)) {
                 continue;
             }
             for old in old {
@@ -673,39 +643,13 @@ where
         let new = [[x, a, mi], [x, mi, b], [mi, a, c], [b, mi, c]];
         let pos = |w: u32| if w == mi { m } else { v[w as usize] };
         let tri = |t: [u32; 3]| t.map(pos);
-        let mut good = true;
-        for (n, t) in new.iter().enumerate() {
-            let p = tri(*t);
-            let nrm = raw_normal(p);
-            if nrm.length() <= 1e-9 * side * side {
-                good = false;
-                break;
-            }
-            let g = gradient(&mut ev, (p[0] + p[1] + p[2]) / 3.0, hg).normalize_or_zero();
-            let facing = nrm.normalize().dot(g);
-            if facing <= 0.0 || (n < 2 && facing < FACING) {
-                good = false;
-                break;
-            }
-        }
+        let good = new.iter().enumerate().all(|(n, t)| {
+            facing(&mut ev, tri(*t), hg, side).is_some_and(|f| f > 0.0 && (n >= 2 || f >= FACING))
+        });
         if !good {
             continue;
         }
-        let keys = [
-            cell_key(grid, centroid(v, &t)),
-            cell_key(grid, centroid(v, &o)),
-        ];
-        let clear = keys.iter().all(|&key| {
-            neighbours(by_cell, key, 2).all(|q| {
-                !alive[q as usize]
-                    || q as usize == i
-                    || q == j
-                    || new
-                        .iter()
-                        .all(|n| !overlap(tri(*n), tri(mesh.triangles[q as usize])))
-            })
-        });
-        if !clear {
+        if !clear_of(mesh, (by_cell, alive), grid, (i, j as usize), &new.map(tri)) {
             continue;
         }
         mesh.vertices.push(m);
@@ -736,6 +680,26 @@ where
         splits += 1;
     }
     splits
+}
+
+/// Whether the triangles `new` (positions), which replace the pair in slots `i` and `j`,
+/// meet no live triangle within two cells of that pair's cells but in what they share.
+fn clear_of(
+    mesh: &Mesh,
+    (by_cell, alive): (&HashMap<u64, Vec<u32>>, &[bool]),
+    grid: Grid,
+    (i, j): (usize, usize),
+    new: &[[DVec3; 3]],
+) -> bool {
+    let v = &mesh.vertices;
+    let keys = [i, j].map(|s| cell_key(grid, centroid(v, &mesh.triangles[s])));
+    keys.iter().all(|&key| {
+        neighbours(by_cell, key, 2).all(|q| {
+            let q = q as usize;
+            let other = mesh.triangles[q].map(|w| v[w as usize]);
+            !alive[q] || q == i || q == j || new.iter().all(|n| !overlap(*n, other))
+        })
+    })
 }
 
 /// Each directed edge's triangle.
@@ -814,90 +778,6 @@ fn cell_box(grid: Grid, key: u64) -> (DVec3, f64) {
     (lo, grid.h)
 }
 
-/// The point whose distances to the tangent planes (`points[i]`, `normals[i]`) have the
-/// least sum of squares, in the span of the eigenvectors that are not small, from the
-/// points' mean (so a flat patch gives a point on its plane near the mean, a crease a point
-/// on the crease line), and the crease's direction where exactly one was dropped.
-fn qef(points: &[DVec3], normals: &[DVec3]) -> Option<(DVec3, Option<DVec3>)> {
-    let m = points.iter().sum::<DVec3>() / points.len() as f64;
-    let mut a = [[0.0; 3]; 3];
-    let mut b = DVec3::ZERO;
-    for (p, n) in points.iter().zip(normals) {
-        for (i, row) in a.iter_mut().enumerate() {
-            for (j, x) in row.iter_mut().enumerate() {
-                *x += n[i] * n[j];
-            }
-        }
-        b += *n * n.dot(*p - m);
-    }
-    let (values, vectors) = symmetric_eigen(a);
-    let top = values.iter().fold(0.0f64, |x, &y| x.max(y));
-    if top.is_nan() || top <= 0.0 {
-        return None;
-    }
-    let mut x = m;
-    let mut dropped = Vec::new();
-    for k in 0..3 {
-        if values[k] > TRUNCATE * top {
-            x += vectors[k] * (vectors[k].dot(b) / values[k]);
-        } else {
-            dropped.push(vectors[k]);
-        }
-    }
-    let along = (dropped.len() == 1).then(|| dropped[0]);
-    x.is_finite().then_some((x, along))
-}
-
-fn raw_normal(t: [DVec3; 3]) -> DVec3 {
-    (t[1] - t[0]).cross(t[2] - t[0])
-}
-
-/// Whether two triangles meet anywhere but in the corners and edges they share: each is
-/// shrunk towards its centre by a millionth of its size, so that what they share no longer
-/// touches, and tested for a separating axis (the two normals, the nine cross products of
-/// edges, and each triangle's in-plane edge normals for triangles in one plane).
-pub fn overlap(s: [DVec3; 3], t: [DVec3; 3]) -> bool {
-    let shrink = |t: [DVec3; 3]| {
-        let c = (t[0] + t[1] + t[2]) / 3.0;
-        t.map(|p| c + (p - c) * (1.0 - 1e-6))
-    };
-    let (s, t) = (shrink(s), shrink(t));
-    let (lo_s, hi_s) = (s[0].min(s[1]).min(s[2]), s[0].max(s[1]).max(s[2]));
-    let (lo_t, hi_t) = (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]));
-    if (lo_s.cmpgt(hi_t) | lo_t.cmpgt(hi_s)).any() {
-        return false;
-    }
-    let es = [s[1] - s[0], s[2] - s[1], s[0] - s[2]];
-    let et = [t[1] - t[0], t[2] - t[1], t[0] - t[2]];
-    let (ns, nt) = (es[0].cross(es[1]), et[0].cross(et[1]));
-    let mut axes = vec![ns, nt];
-    for a in es {
-        for b in et {
-            axes.push(a.cross(b));
-        }
-    }
-    // In-plane axes too, which separate triangles lying in one plane.
-    axes.extend(es.map(|e| ns.cross(e)));
-    axes.extend(et.map(|e| nt.cross(e)));
-    let scale = (hi_s - lo_s).max(hi_t - lo_t).max_element();
-    !axes.iter().any(|&axis| {
-        if axis.length_squared() <= 1e-24 * scale.powi(4) {
-            return false;
-        }
-        let (mut a0, mut a1) = (f64::INFINITY, f64::NEG_INFINITY);
-        let (mut b0, mut b1) = (f64::INFINITY, f64::NEG_INFINITY);
-        for p in s {
-            let d = axis.dot(p);
-            (a0, a1) = (a0.min(d), a1.max(d));
-        }
-        for p in t {
-            let d = axis.dot(p);
-            (b0, b1) = (b0.min(d), b1.max(d));
-        }
-        a1 < b0 || b1 < a0
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -925,64 +805,5 @@ mod tests {
         assert!(may_crease(&prog(
             r#"{"type": "box", "half_extents": [0.5, 0.3, 0.2]}"#
         )));
-    }
-
-    #[test]
-    fn the_qef_finds_a_crease_and_a_corner() {
-        // Two faces of the unit cube meeting along the edge x = 1, y = 1.
-        let pts = [
-            DVec3::new(1.0, 0.7, 0.2),
-            DVec3::new(1.0, 0.9, 0.6),
-            DVec3::new(0.8, 1.0, 0.3),
-            DVec3::new(0.6, 1.0, 0.5),
-        ];
-        let ns = [DVec3::X, DVec3::X, DVec3::Y, DVec3::Y];
-        let (x, along) = qef(&pts, &ns).unwrap();
-        assert!(
-            (x.x - 1.0).abs() < 1e-12 && (x.y - 1.0).abs() < 1e-12,
-            "{x}"
-        );
-        assert!(
-            (x.z - 0.4).abs() < 1e-12,
-            "{x}: along the crease at the mean"
-        );
-        assert!(along.unwrap().cross(DVec3::Z).length() < 1e-12);
-        let pts = [pts[0], pts[2], DVec3::new(0.9, 0.8, 1.0)];
-        let (x, along) = qef(&pts, &[DVec3::X, DVec3::Y, DVec3::Z]).unwrap();
-        assert!((x - DVec3::ONE).length() < 1e-12 && along.is_none(), "{x}");
-    }
-
-    #[test]
-    fn overlap_finds_crossings_but_not_shared_corners_or_edges() {
-        let p = |x: f64, y: f64, z: f64| DVec3::new(x, y, z);
-        let a = [p(0.0, 0.0, 0.0), p(1.0, 0.0, 0.0), p(0.0, 1.0, 0.0)];
-        // Pierced through its inside.
-        assert!(overlap(
-            a,
-            [p(0.2, 0.2, -1.0), p(0.3, 0.3, 1.0), p(0.5, 0.1, 1.0)]
-        ));
-        // Sharing an edge, folded up; sharing a corner; far away.
-        assert!(!overlap(
-            a,
-            [p(1.0, 0.0, 0.0), p(0.0, 1.0, 0.0), p(0.5, 0.5, 1.0)]
-        ));
-        assert!(!overlap(
-            a,
-            [p(1.0, 0.0, 0.0), p(2.0, 0.0, 0.0), p(1.5, 1.0, 0.0)]
-        ));
-        assert!(!overlap(
-            a,
-            [p(5.0, 5.0, 5.0), p(6.0, 5.0, 5.0), p(5.0, 6.0, 5.0)]
-        ));
-        // Sharing an edge, folded back onto it: they overlap in a strip; in one plane on
-        // either side of it, they do not.
-        assert!(overlap(
-            a,
-            [p(1.0, 0.0, 0.0), p(0.0, 1.0, 0.0), p(0.2, 0.2, 0.0)]
-        ));
-        assert!(!overlap(
-            a,
-            [p(1.0, 0.0, 0.0), p(0.0, 1.0, 0.0), p(1.0, 1.0, 0.0)]
-        ));
     }
 }

@@ -20,6 +20,7 @@
 //!   was (the mesher's slivers).
 
 use super::Mesh;
+use super::geometry::{quality, raw_normal};
 use crate::eval::Evaluator;
 use glam::DVec3;
 
@@ -203,18 +204,21 @@ impl State {
             .filter(|t| !shared.contains(t))
             .collect();
         let (pu, pv) = (self.pos[u as usize], self.pos[v as usize]);
+        // Where the new vertex may go: u itself where it stays, else the edge's midpoint
+        // or an end, pulled onto the surface.
         let starts = if keep_u {
             &[pu][..]
         } else {
             &[0.5 * (pu + pv), pu, pv][..]
         };
         for &start in starts {
-            let Some(p) = (if keep_u {
-                Some(pu)
+            let p = if keep_u {
+                start
             } else {
-                onto_surface(field, start, tol)
-            }) else {
-                continue;
+                match onto_surface(field, start, tol) {
+                    Some(p) => p,
+                    None => continue,
+                }
             };
             // The geometric checks first: they cost no evaluation.
             if changed.iter().all(|&t| self.keeps_shape(t, (u, v), p))
@@ -315,19 +319,6 @@ impl State {
     }
 }
 
-/// 4√3 A / Σ l²: 1 for an equilateral triangle, 0 for a degenerate one.
-fn quality(t: [DVec3; 3]) -> f64 {
-    let sum_l2: f64 = (0..3)
-        .map(|k| (t[k] - t[(k + 1) % 3]).length_squared())
-        .sum();
-    let a2 = raw_normal(t).length();
-    if sum_l2 > 0.0 {
-        2.0 * 3f64.sqrt() * a2 / sum_l2
-    } else {
-        0.0
-    }
-}
-
 /// The points of a triangle the checks sample: its centre, its edges' midpoints and
 /// halfway from the centre to each corner.
 pub fn triangle_samples(t: [DVec3; 3]) -> [DVec3; 7] {
@@ -354,11 +345,6 @@ fn largest_sample(field: &mut Field, t: [DVec3; 3], stop: f64) -> f64 {
         }
     }
     most
-}
-
-/// The triangle's normal times twice its area.
-fn raw_normal(t: [DVec3; 3]) -> DVec3 {
-    (t[1] - t[0]).cross(t[2] - t[0])
 }
 
 /// `p` moved onto the surface by Newton steps along the gradient, or `None` where they do
