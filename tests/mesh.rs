@@ -33,6 +33,7 @@ fn checked(
             resolution,
             tolerance,
             simplify: false,
+            coarsest: resolution,
         },
     )
     .expect("a bounded solid");
@@ -318,6 +319,7 @@ fn meshing_reports_progress_and_can_be_cancelled() {
         resolution: 32,
         tolerance: 1e-4,
         simplify: true,
+        coarsest: 32,
     };
     let p = Progress::default();
     assert!(mesh_with(&prog, opts, &p).is_ok());
@@ -366,6 +368,7 @@ fn small_meshes_have_no_self_intersections() {
                     resolution: res,
                     tolerance: 1e-4,
                     simplify,
+                    coarsest: res,
                 },
             )
             .unwrap();
@@ -562,6 +565,7 @@ fn simplified_meshes_keep_every_guarantee_with_fewer_triangles() {
             resolution: res,
             tolerance,
             simplify: false,
+            coarsest: res,
         };
         let (u, _) = mesh(&prog, opts).expect("bounded");
         let far = |ev: &mut Evaluator, m: &zeno::mesh::Mesh| {

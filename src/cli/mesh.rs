@@ -49,6 +49,9 @@ pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
             opts.tolerance = t;
         }
         opts.simplify = a.simplify;
+        if let Some(c) = a.coarsest {
+            opts.coarsest = c.min(res);
+        }
         let tolerance = opts.tolerance;
         let got = mesh::mesh(&prog, opts);
         let (m, report) = got.map_err(|e| match e {

@@ -170,6 +170,12 @@ struct MeshArgs {
     /// Cells per side of the bounding cube [default: 128].
     #[arg(long)]
     resolution: Option<u32>,
+    /// Adaptive: the coarsest cells per side where the surface passes (which sets the
+    /// smallest feature caught); finer cells, down to --resolution's, only where the flat
+    /// triangles would leave the surface by more than the tolerance [default: the
+    /// resolution, a uniform grid].
+    #[arg(long)]
+    coarsest: Option<u32>,
     /// At most this many triangles: the resolution is halved until the mesh fits.
     #[arg(long)]
     max_triangles: Option<usize>,

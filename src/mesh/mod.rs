@@ -1,6 +1,8 @@
 //! Mesh export: a closed, manifold triangle mesh of a scene's solid whose vertices lie within
 //! a tolerance of its surface, with per-node colours, checked and reported.
 //!
+//! - `bisect`: marching tetrahedra on a conforming bisection hierarchy of the grid, fine
+//!   only where flat triangles would leave the surface by more than the tolerance.
 //! - `tets`: marching tetrahedra over a grid whose empty and full blocks the Lipschitz bound
 //!   proves and skips (`accel::prune` per block).
 //! - `sharpen`: a vertex on the crease or corner in each cell the surface bends sharply
@@ -13,6 +15,7 @@
 //! - `check`: closedness, manifoldness, orientation, degenerate triangles, volume, genus.
 //! - `write`: STL, OBJ with MTL, PLY, GLB and 3MF.
 
+pub mod bisect;
 pub mod check;
 pub mod geometry;
 pub mod sharpen;
@@ -39,6 +42,10 @@ pub struct Options {
     /// Collapse edges where the checks allow (`simplify`): several times fewer triangles
     /// on smooth and flat parts, at several times the meshing time (single-threaded).
     pub simplify: bool,
+    /// The coarsest grid (cells per side) the mesh may use where the surface passes: below
+    /// `resolution`, cells are refined only where the flat triangles would leave the
+    /// surface by more than the tolerance (`bisect`); at it, the grid is uniform (`tets`).
+    pub coarsest: u32,
 }
 
 /// The share of a simplified mesh's progress that extraction takes: simplifying took 3 to
@@ -232,6 +239,7 @@ impl Options {
             resolution,
             tolerance: cell_side(r, resolution) / 64.0,
             simplify: false,
+            coarsest: resolution,
         }
     }
 }
@@ -270,15 +278,6 @@ pub fn mesh_with(
             .span
             .store(span, std::sync::atomic::Ordering::Relaxed);
     }
-    let s = tets::extract(prog, grid, opts.tolerance, progress).ok_or(MeshError::Cancelled)?;
-    let mut mesh = Mesh {
-        vertices: s.vertices,
-        colors: s.colors,
-        triangles: s.triangles,
-    };
-    let known = (s.vertex_f, s.centre_f);
-    progress.set(0.9);
-    progress.span.store(0, std::sync::atomic::Ordering::Relaxed);
     // A large program evaluates through the octree's small cell programs (tori-blend's 20
     // nodes took twice as long that way; the molecule's 3,002 nodes took 140 s at 64 cells
     // through its whole tape). Where it would answer a far cell's bound, the whole program
@@ -288,6 +287,20 @@ pub fn mesh_with(
         .then(|| crate::accel::grid::Grid::new(prog, (bound.center, r), r, false));
     let locate = octree.as_ref().map(|g| g as &dyn crate::eval::Locate);
     let make = || Evaluator::with_tape(prog, locate, &tape);
+    let s = if opts.coarsest < n {
+        bisect::extract(grid, (opts.coarsest, opts.tolerance), &make, progress)
+    } else {
+        tets::extract(prog, grid, opts.tolerance, progress)
+    };
+    let s = s.ok_or(MeshError::Cancelled)?;
+    let mut mesh = Mesh {
+        vertices: s.vertices,
+        colors: s.colors,
+        triangles: s.triangles,
+    };
+    let known = (s.vertex_f, s.centre_f);
+    progress.set(0.9);
+    progress.span.store(0, std::sync::atomic::Ordering::Relaxed);
     let sharp = if sharpen::may_crease(prog) {
         sharpen::sharpen(&mut mesh, grid, opts.tolerance, make, known)
     } else {

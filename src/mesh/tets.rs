@@ -41,7 +41,7 @@ pub struct Grid {
 }
 
 impl Grid {
-    fn point(&self, c: [u32; 3]) -> DVec3 {
+    pub(super) fn point(&self, c: [u32; 3]) -> DVec3 {
         self.min + DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * self.h
     }
 
@@ -492,7 +492,7 @@ fn tet_triangles(
 /// The point of the segment from `a` (inside, value `fa` < 0) to `o` (outside, `fo` >= 0,
 /// `h` long) where |f| <= tol/2, by false position (Illinois: the end that stays is halved),
 /// kept at least tol/(2h) of the segment (and at most 1e-3) from its ends.
-fn place(
+pub(super) fn place(
     ev: &mut Evaluator<'_>,
     (a, fa): (DVec3, f64),
     (o, fo): (DVec3, f64),

@@ -1,0 +1,516 @@
+//! Adaptive marching tetrahedra on a conforming bisection hierarchy: fine tetrahedra only
+//! where the flat triangles would leave the surface by more than the tolerance.
+//!
+//! - **The hierarchy.** The grid's cube is cut into six tetrahedra around its main
+//!   diagonal; a tetrahedron is split at the midpoint of its longest edge (which is unique:
+//!   a cube's diagonal, then a face's diagonal, then a cube's edge, after which the halves
+//!   are the six tetrahedra of the cube's eighths). All tetrahedra that share a longest edge
+//!   (a *diamond*, named by the edge's midpoint) are split together, and a diamond is split
+//!   only after the diamonds whose splits make its tetrahedra (`parents`, computed from the
+//!   midpoint's coordinates alone). The leaves are then a conforming mesh: two leaves meet
+//!   in a whole face, edge or corner or not at all (Maubach 1995; Gregorski et al. 2002).
+//! - **Closed and manifold.** Marching tetrahedra on a conforming mesh give the zero set of
+//!   one piecewise-linear field, as on the uniform grid (`tets`), so the same guarantees
+//!   hold: closed, manifold, oriented, no degenerate or crossing triangles.
+//! - **What is split.** A tetrahedron whose corners and centre the Lipschitz bound proves
+//!   empty or full (a ball about a point of value |f| holds no zero) is never split. Every
+//!   other one is split down to the coarsest level (`coarsest` cells per side, which sets
+//!   the smallest feature that is caught); below it, one the surface crosses is split while
+//!   its flat triangles' centres lie more than the tolerance off the surface, or its
+//!   longest edge's midpoint departs from the straight line between its ends by more, down
+//!   to the grid's cells.
+
+use super::Progress;
+use super::tets::{Grid, Surface, place};
+use crate::eval::Evaluator;
+use glam::DVec3;
+use rayon::prelude::*;
+use std::collections::{HashMap, HashSet};
+
+/// A tetrahedron by its corners' lattice points (grid corners, 0..=n per axis), positively
+/// oriented; splits keep the orientation.
+type Tet = [[u32; 3]; 4];
+
+/// A lattice point's key: 21 bits per axis.
+fn key(c: [u32; 3]) -> u64 {
+    (c[0] as u64) | (c[1] as u64) << 21 | (c[2] as u64) << 42
+}
+
+fn unkey(k: u64) -> [u32; 3] {
+    [0, 21, 42].map(|s| ((k >> s) & ((1 << 21) - 1)) as u32)
+}
+
+/// The longest edge's ends (indices into the tetrahedron).
+fn longest(t: &Tet) -> (usize, usize) {
+    let len = |i: usize, j: usize| {
+        (0..3)
+            .map(|a| (t[i][a] as i64 - t[j][a] as i64).pow(2))
+            .sum::<i64>()
+    };
+    let mut best = (0, 1);
+    for (i, j) in [(0, 2), (0, 3), (1, 2), (1, 3), (2, 3)] {
+        if len(i, j) > len(best.0, best.1) {
+            best = (i, j);
+        }
+    }
+    best
+}
+
+/// The midpoint of the longest edge, `None` where it is not a lattice point (the
+/// tetrahedron lies in one grid cell: the finest there is).
+fn midpoint(t: &Tet) -> Option<[u32; 3]> {
+    let (i, j) = longest(t);
+    let s = [0, 1, 2].map(|a| t[i][a] + t[j][a]);
+    s.iter().all(|x| x % 2 == 0).then(|| s.map(|x| x / 2))
+}
+
+/// The two halves of `t` at the midpoint `m` of its longest edge (each end replaced by `m`
+/// in place, which keeps the orientation).
+fn children(t: &Tet, m: [u32; 3]) -> [Tet; 2] {
+    let (i, j) = longest(t);
+    let (mut a, mut b) = (*t, *t);
+    a[j] = m;
+    b[i] = m;
+    [a, b]
+}
+
+/// The diamonds that must be split before the diamond at `m` (its tetrahedra are their
+/// halves), in a grid of `n` cells per side. With t/2 the least power of two among m's
+/// nonzero coordinates and k the number of coordinates that are odd multiples of it: k = 3,
+/// m is a t-cube's centre, made by splitting the three edges of the 2t-cube at its corner
+/// that is a multiple of 2t; k = 2, a t-cube face's centre, made by splitting the two cubes
+/// beside it; k = 1, a t-cube edge's midpoint, made by splitting the four faces around it.
+fn parents(m: [u32; 3], n: u32) -> Vec<[u32; 3]> {
+    let low = |x: u32| {
+        if x == 0 {
+            u32::MAX
+        } else {
+            x & x.wrapping_neg()
+        }
+    };
+    let b = m.iter().map(|&x| low(x)).min().unwrap_or(u32::MAX);
+    let odd = m.map(|x| low(x) == b);
+    let mut out = Vec::with_capacity(4);
+    let mut push = |p: [u32; 3], a: usize, d: i64| {
+        let x = p[a] as i64 + d;
+        if (0..=n as i64).contains(&x) {
+            let mut q = p;
+            q[a] = x as u32;
+            out.push(q);
+        }
+    };
+    match odd.iter().filter(|&&o| o).count() {
+        3 if 2 * b < n => {
+            let t = 2 * b;
+            let p = m.map(|x| {
+                if (x - b).is_multiple_of(2 * t) {
+                    x - b
+                } else {
+                    x + b
+                }
+            });
+            for a in 0..3 {
+                push(p, a, 2 * m[a] as i64 - 2 * p[a] as i64);
+            }
+        }
+        2 => {
+            let a = (0..3).find(|&a| !odd[a]).expect("an even axis");
+            push(m, a, -(b as i64));
+            push(m, a, b as i64);
+        }
+        1 => {
+            let a = (0..3).find(|&a| odd[a]).expect("an odd axis");
+            for c in (0..3).filter(|&c| c != a) {
+                push(m, c, -(b as i64));
+                push(m, c, b as i64);
+            }
+        }
+        _ => {}
+    }
+    out
+}
+
+/// Marks the diamond at `m` split, after the diamonds it needs (`parents`).
+fn split(m: [u32; 3], n: u32, done: &mut HashSet<u64>) {
+    let mut stack = vec![m];
+    while let Some(&d) = stack.last() {
+        if done.contains(&key(d)) {
+            stack.pop();
+            continue;
+        }
+        let todo: Vec<[u32; 3]> = (parents(d, n).into_iter())
+            .filter(|p| !done.contains(&key(*p)))
+            .collect();
+        if todo.is_empty() {
+            done.insert(key(d));
+            stack.pop();
+        } else {
+            stack.extend(todo);
+        }
+    }
+}
+
+/// The six tetrahedra of the cube of `n` cells around its diagonal from the origin,
+/// positively oriented.
+fn roots(n: u32) -> Vec<Tet> {
+    let corner = |b: usize| [0, 1, 2].map(|a| n * (b >> a & 1) as u32);
+    let paths = [
+        [0, 1, 3, 7],
+        [0, 1, 5, 7],
+        [0, 2, 3, 7],
+        [0, 2, 6, 7],
+        [0, 4, 5, 7],
+        [0, 4, 6, 7],
+    ];
+    paths
+        .iter()
+        .map(|p| {
+            let mut t: Tet = p.map(corner);
+            if volume6(&t) < 0 {
+                t.swap(1, 2);
+            }
+            t
+        })
+        .collect()
+}
+
+/// Six times the signed volume.
+fn volume6(t: &Tet) -> i64 {
+    let d = |i: usize| [0, 1, 2].map(|a| t[i][a] as i64 - t[0][a] as i64);
+    let (a, b, c) = (d(1), d(2), d(3));
+    a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+        + a[2] * (b[0] * c[1] - b[1] * c[0])
+}
+
+/// The cube side of the level `t` is on (its longest edge is that cube's diagonal, a face's
+/// diagonal or an edge).
+fn scale(t: &Tet) -> u32 {
+    let (i, j) = longest(t);
+    (0..3).map(|a| t[i][a].abs_diff(t[j][a])).max().unwrap_or(0)
+}
+
+/// The refinement so far: the split diamonds, the leaves, the corners' values, and how
+/// many leaves the bound proved empty or full.
+struct Hierarchy {
+    n: u32,
+    done: HashSet<u64>,
+    leaves: Vec<Tet>,
+    values: HashMap<u64, f64>,
+    proved: usize,
+}
+
+impl Hierarchy {
+    fn new(n: u32) -> Hierarchy {
+        Hierarchy {
+            n,
+            done: HashSet::new(),
+            leaves: Vec::new(),
+            values: HashMap::new(),
+            proved: 0,
+        }
+    }
+
+    /// Splits the diamonds at `mids` (with the diamonds they need) and replaces every leaf
+    /// so split by the leaves under it, which are returned for examining.
+    fn split_all(&mut self, mids: impl IntoIterator<Item = [u32; 3]>) -> Vec<Tet> {
+        for m in mids {
+            split(m, self.n, &mut self.done);
+        }
+        let mut next = Vec::new();
+        let mut kept = Vec::with_capacity(self.leaves.len());
+        for t in self.leaves.drain(..) {
+            if is_split(&t, &self.done) {
+                descend(t, &self.done, &mut next);
+            } else {
+                kept.push(t);
+            }
+        }
+        self.leaves = kept;
+        next
+    }
+
+    /// Examines `work` and what its splits make, until every tetrahedron is a leaf: no
+    /// coarser than `coarsest` cells per side where the surface may pass, finer where the
+    /// flat triangles would leave the surface by more than `tol` (`verdict`).
+    fn refine<'p>(
+        &mut self,
+        mut work: Vec<Tet>,
+        grid: Grid,
+        (coarsest, tol): (u32, f64),
+        make: &(impl Fn() -> Evaluator<'p> + Sync),
+        progress: &Progress,
+    ) -> Option<()> {
+        let n = self.n;
+        let base = (n / coarsest.clamp(1, n).next_power_of_two()).max(1);
+        let world = |c: [u32; 3]| grid.point(c);
+        while !work.is_empty() {
+            if progress.cancelled() {
+                return None;
+            }
+            // The corners' values, new ones evaluated together.
+            let mut fresh: Vec<u64> = (work.iter().flatten().map(|&c| key(c)))
+                .filter(|k| !self.values.contains_key(k))
+                .collect();
+            fresh.par_sort_unstable();
+            fresh.dedup();
+            let got: Vec<f64> = (fresh.par_iter())
+                .map_init(make, |ev, &k| ev.eval(world(unkey(k))))
+                .collect();
+            self.values.extend(fresh.into_iter().zip(got));
+            let vals = &self.values;
+            let verdicts: Vec<u8> = (work.par_iter())
+                .map_init(make, |ev, t| verdict(ev, t, (vals, world), (base, tol)))
+                .collect();
+            let mids = (work.iter().zip(&verdicts))
+                .filter(|(_, v)| **v == SPLIT)
+                .map(|(t, _)| midpoint(t).expect("a split has a midpoint"));
+            // Every tetrahedron whose diamond is now split (its own or through a
+            // neighbour's closure) is replaced by its halves, which the next round examines.
+            let mut next = self.split_all(mids.collect::<Vec<_>>());
+            for (t, v) in work.into_iter().zip(verdicts) {
+                if is_split(&t, &self.done) {
+                    descend(t, &self.done, &mut next);
+                } else {
+                    self.proved += (v == PROVED) as usize;
+                    self.leaves.push(t);
+                }
+            }
+            work = next;
+        }
+        Some(())
+    }
+}
+
+/// A verdict on a tetrahedron: a leaf, a leaf the bound proved empty or full, or split.
+const LEAF: u8 = 0;
+const PROVED: u8 = 1;
+const SPLIT: u8 = 2;
+
+fn is_split(t: &Tet, done: &HashSet<u64>) -> bool {
+    midpoint(t).is_some_and(|m| done.contains(&key(m)))
+}
+
+/// Pushes the leaves under `t` (through the diamonds split in `done`) onto `out`.
+fn descend(t: Tet, done: &HashSet<u64>, out: &mut Vec<Tet>) {
+    let mut stack = vec![t];
+    while let Some(t) = stack.pop() {
+        match midpoint(&t) {
+            Some(m) if done.contains(&key(m)) => stack.extend(children(&t, m)),
+            _ => out.push(t),
+        }
+    }
+}
+
+/// Whether `t` is split: see the module's doc. `base` is the coarsest level's cube side in
+/// cells.
+fn verdict(
+    ev: &mut Evaluator,
+    t: &Tet,
+    (values, world): (&HashMap<u64, f64>, impl Fn([u32; 3]) -> DVec3),
+    (base, tol): (u32, f64),
+) -> u8 {
+    let Some(m) = midpoint(t) else {
+        return LEAF;
+    };
+    let f: [f64; 4] = std::array::from_fn(|i| values[&key(t[i])]);
+    let p: [DVec3; 4] = std::array::from_fn(|i| world(t[i]));
+    let inside = f.map(|v| v < 0.0);
+    let coarse = scale(t) > base;
+    if inside.iter().all(|&i| i) || inside.iter().all(|&i| !i) {
+        // A ball about a corner or the centre, of radius its |f|, that holds the whole
+        // tetrahedron holds no zero (Lipschitz 1).
+        let reach = |q: DVec3| p.iter().map(|c| c.distance(q)).fold(0.0, f64::max);
+        if (0..4).any(|i| f[i].abs() > reach(p[i])) {
+            return PROVED;
+        }
+        let c = p.iter().sum::<DVec3>() / 4.0;
+        if ev.eval(c).abs() > reach(c) {
+            return PROVED;
+        }
+        return if coarse { SPLIT } else { LEAF };
+    }
+    if coarse {
+        return SPLIT;
+    }
+    // The longest edge's midpoint on the other side than the straight line between its
+    // ends puts it, by more than the tolerance: the surface there is not what the corners
+    // show (a bump or a fold crosses the edge).
+    let (i, j) = longest(t);
+    let (fm, line) = (ev.eval(world(m)), 0.5 * (f[i] + f[j]));
+    if (fm < 0.0) != (line < 0.0) && (fm - line).abs() > tol {
+        return SPLIT;
+    }
+    // The flat triangles' centres, their corners where the straight lines cross zero.
+    let cross = |a: usize, b: usize| p[a].lerp(p[b], f[a] / (f[a] - f[b]));
+    let ins: Vec<usize> = (0..4).filter(|&k| inside[k]).collect();
+    let outs: Vec<usize> = (0..4).filter(|&k| !inside[k]).collect();
+    let centres: Vec<DVec3> = match (ins.as_slice(), outs.as_slice()) {
+        (&[a], o) | (o, &[a]) if o.len() == 3 => {
+            vec![(cross(a, o[0]) + cross(a, o[1]) + cross(a, o[2])) / 3.0]
+        }
+        (&[a, b], &[c, d]) => {
+            let q = [cross(a, c), cross(a, d), cross(b, d), cross(b, c)];
+            vec![(q[0] + q[1] + q[2]) / 3.0, (q[0] + q[2] + q[3]) / 3.0]
+        }
+        _ => Vec::new(),
+    };
+    if centres.iter().any(|&c| ev.eval(c).abs() > tol) {
+        SPLIT
+    } else {
+        LEAF
+    }
+}
+
+/// Whether the permutation `p` of 0..4 is even: the tetrahedron with its corners in that
+/// order is positively oriented as the leaf is.
+fn even(p: [usize; 4]) -> bool {
+    let mut inversions = 0;
+    for i in 0..4 {
+        for j in i + 1..4 {
+            inversions += (p[i] > p[j]) as u32;
+        }
+    }
+    inversions % 2 == 0
+}
+
+/// An edge's key: its ends' keys, the lesser first.
+fn edge_key(a: u64, b: u64) -> u128 {
+    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+    (lo as u128) << 64 | hi as u128
+}
+
+/// One leaf's triangles (0, 1 or 2), outward, as edge keys; as `tets::tet_triangles` but
+/// for a positively oriented tetrahedron of any shape.
+fn leaf_triangles(t: &Tet, values: &HashMap<u64, f64>, out: &mut Vec<[u128; 3]>) {
+    let k = t.map(key);
+    let inside = k.map(|c| values[&c] < 0.0);
+    let e = |i: usize, o: usize| edge_key(k[i], k[o]);
+    let ins: Vec<usize> = (0..4).filter(|&i| inside[i]).collect();
+    let outs: Vec<usize> = (0..4).filter(|&i| !inside[i]).collect();
+    match (ins.as_slice(), outs.as_slice()) {
+        (&[i], &[mut a, mut b, c]) => {
+            if !even([i, a, b, c]) {
+                std::mem::swap(&mut a, &mut b);
+            }
+            out.push([e(i, a), e(i, b), e(i, c)]);
+        }
+        (&[mut a, mut b, c], &[o]) => {
+            if !even([o, a, b, c]) {
+                std::mem::swap(&mut a, &mut b);
+            }
+            out.push([e(a, o), e(c, o), e(b, o)]);
+        }
+        (&[i1, i2], &[mut o1, mut o2]) => {
+            if !even([i1, i2, o1, o2]) {
+                std::mem::swap(&mut o1, &mut o2);
+            }
+            let q = [e(i1, o1), e(i1, o2), e(i2, o2), e(i2, o1)];
+            out.push([q[0], q[1], q[2]]);
+            out.push([q[0], q[2], q[3]]);
+        }
+        _ => {}
+    }
+}
+
+/// Rounds of meshing, finding the triangles whose centres lie farther than the tolerance
+/// off the surface (where the straight lines of `verdict`'s estimate misplaced their
+/// corners) and splitting their leaves.
+const CHECKS: usize = 4;
+
+/// A placed vertex: where, its colour, and its |f|.
+type Placed = (DVec3, DVec3, f64);
+
+/// The surface of the scene that `make` evaluates, inside `grid` (which must hold the
+/// solid with room to spare), on the bisection hierarchy refined for `tol` from
+/// `coarsest` cells per side down to the grid's; `None` once `progress` is cancelled.
+pub fn extract<'p>(
+    grid: Grid,
+    (coarsest, tol): (u32, f64),
+    make: &(impl Fn() -> Evaluator<'p> + Sync),
+    progress: &Progress,
+) -> Option<Surface> {
+    let mut h = Hierarchy::new(grid.n);
+    h.refine(roots(grid.n), grid, (coarsest, tol), make, progress)?;
+    let mut placed: HashMap<u128, Placed> = HashMap::new();
+    for check in 1..=CHECKS {
+        progress.set(0.2 * check as f64);
+        // Triangles as edge keys, with their leaves.
+        let values = &h.values;
+        let keyed: Vec<(u32, [u128; 3])> = (h.leaves.par_iter().enumerate())
+            .fold(Vec::new, |mut out, (i, t)| {
+                let mut tris = Vec::new();
+                leaf_triangles(t, values, &mut tris);
+                out.extend(tris.into_iter().map(|k| (i as u32, k)));
+                out
+            })
+            .flatten()
+            .collect();
+        let mut edges: Vec<u128> = keyed.iter().flat_map(|(_, t)| *t).collect();
+        edges.par_sort_unstable();
+        edges.dedup();
+        let fresh: Vec<u128> = (edges.iter().copied())
+            .filter(|e| !placed.contains_key(e))
+            .collect();
+        let got: Vec<Placed> = (fresh.par_iter())
+            .map_init(make, |ev, &e| place_edge(ev, e, (grid, tol), values))
+            .collect();
+        placed.extend(fresh.into_iter().zip(got));
+        if progress.cancelled() {
+            return None;
+        }
+        let at = |e: &u128| placed[e].0;
+        let centre_f: Vec<f64> = (keyed.par_iter())
+            .map_init(make, |ev, (_, t)| {
+                ev.eval_value(t.iter().map(at).sum::<DVec3>() / 3.0).abs()
+            })
+            .collect();
+        let mut far: Vec<[u32; 3]> = (keyed.iter().zip(&centre_f))
+            .filter(|(_, f)| **f > tol)
+            .filter_map(|((leaf, _), _)| midpoint(&h.leaves[*leaf as usize]))
+            .collect();
+        far.sort_unstable();
+        far.dedup();
+        if far.is_empty() || check == CHECKS {
+            let triangles: Vec<[u32; 3]> = (keyed.par_iter())
+                .map(|(_, t)| t.map(|e| edges.binary_search(&e).expect("an edge") as u32))
+                .collect();
+            let crossed = (keyed.iter().map(|(l, _)| *l))
+                .collect::<HashSet<u32>>()
+                .len();
+            let placed: Vec<Placed> = edges.iter().map(|e| placed[e]).collect();
+            return Some(Surface {
+                vertices: placed.iter().map(|p| p.0).collect(),
+                colors: placed.iter().map(|p| p.1).collect(),
+                cubes_triangles: 0,
+                vertex_f: placed.iter().map(|p| p.2).collect(),
+                centre_f,
+                triangles,
+                blocks: crossed,
+                skipped: h.proved,
+            });
+        }
+        let work = h.split_all(far);
+        h.refine(work, grid, (coarsest, tol), make, progress)?;
+    }
+    None
+}
+
+/// The vertex on the edge `e` (its ends' keys), by false position (`tets::place`).
+fn place_edge(
+    ev: &mut Evaluator,
+    e: u128,
+    (grid, tol): (Grid, f64),
+    values: &HashMap<u64, f64>,
+) -> Placed {
+    let (k0, k1) = ((e >> 64) as u64, e as u64);
+    let (v0, v1) = (values[&k0], values[&k1]);
+    let (p0, p1) = (grid.point(unkey(k0)), grid.point(unkey(k1)));
+    let ((a, fa), (o, fo)) = if v0 < 0.0 {
+        ((p0, v0), (p1, v1))
+    } else {
+        ((p1, v1), (p0, v0))
+    };
+    let v = place(ev, (a, fa), (o, fo), (a.distance(o), tol));
+    let (f, color) = ev.eval_color(v);
+    (v, color, f.abs())
+}
