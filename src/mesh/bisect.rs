@@ -15,10 +15,13 @@
 //! - **What is split.** A tetrahedron whose corners and centre the Lipschitz bound proves
 //!   empty or full (a ball about a point of value |f| holds no zero) is never split. Every
 //!   other one is split down to the coarsest level (`coarsest` cells per side, which sets
-//!   the smallest feature that is caught); below it, one the surface crosses is split while
-//!   its flat triangles' centres lie more than the tolerance off the surface, or its
-//!   longest edge's midpoint departs from the straight line between its ends by more, down
-//!   to the grid's cells.
+//!   the smallest feature that is always caught). Below it, one the surface crosses is
+//!   split while its flat triangles' centres lie more than the tolerance off the surface,
+//!   or its longest edge's midpoint lies on the other side than the line between its ends
+//!   puts it; one the surface passes beside, while its centre's value dips below its
+//!   corners' mean by more than the tolerance (a thin part between the corners); down to
+//!   the grid's cells. After the vertices are placed, the leaves of triangles whose centres
+//!   still lie too far off are split again (`CHECKS`).
 
 use super::Progress;
 use super::tets::{Grid, Surface, place};
@@ -324,10 +327,20 @@ fn verdict(
             return PROVED;
         }
         let c = p.iter().sum::<DVec3>() / 4.0;
-        if ev.eval(c).abs() > reach(c) {
+        let fc = ev.eval(c);
+        if fc.abs() > reach(c) {
             return PROVED;
         }
-        return if coarse { SPLIT } else { LEAF };
+        // Below the coarsest level, a tetrahedron the surface passes beside is left whole
+        // while its centre's value follows its corners' (a surface's distance is nearly
+        // linear beside it); a dip toward zero by more than the tolerance is a thin part
+        // or a fold passing through it between the corners.
+        let mean = f.iter().sum::<f64>() / 4.0;
+        return if coarse || fc.abs() < mean.abs() - tol {
+            SPLIT
+        } else {
+            LEAF
+        };
     }
     if coarse {
         return SPLIT;

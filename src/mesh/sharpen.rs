@@ -136,9 +136,13 @@ where
         }
     }
     let hg = 0.25 * tol;
+    let big = Big::new(mesh, grid);
     let fans: Vec<Fan> = (groups.par_iter())
         .map_init(&make, |ev, g| {
             let tris: Vec<u32> = order[g.clone()].iter().map(|&(_, t)| t).collect();
+            if tris.iter().any(|&t| big.is(t as usize)) {
+                return None;
+            }
             // A crease that a chamfer cuts off shows in how far the chamfer's centres lie
             // from the surface, and in how its normal leaves the surface's there (the
             // chamfer's triangles' normals agree with each other). A cell whose farthest
@@ -190,7 +194,7 @@ where
                     }
                 })
             };
-            let clear = neighbours(&by_cell, fan.key, 2).all(|t| {
+            let clear = (neighbours(&by_cell, fan.key, 2).chain(big.near(fan.key, 2))).all(|t| {
                 !alive[t as usize]
                     || fan.old.contains(&t)
                     || new
@@ -243,6 +247,9 @@ where
                 let tris: Vec<u32> = (by_cell[&key].iter().copied())
                     .filter(|&t| alive[t as usize])
                     .collect();
+                if tris.iter().any(|&t| big.is(t as usize)) {
+                    return None;
+                }
                 fan_of(ev, mesh, (grid, key), &tris, (tol, hg))
             })
             .flatten()
@@ -251,14 +258,14 @@ where
     let flips = flip_along_creases(
         mesh,
         (&mut alive, &features, &mut centre_f),
-        &mut by_cell,
+        (&mut by_cell, &big),
         (grid, hg),
         &make,
     );
     let splits = split_across_creases(
         mesh,
         (&mut alive, &mut features, &mut centre_f, &mut vertex_f),
-        &mut by_cell,
+        (&mut by_cell, &big),
         (grid, hg, tol, 2 * cells),
         &make,
     );
@@ -477,7 +484,7 @@ fn connected(
 fn flip_along_creases<'p, F>(
     mesh: &mut Mesh,
     (alive, features, centre_f): (&mut [bool], &[bool], &mut [f64]),
-    by_cell: &mut HashMap<u64, Vec<u32>>,
+    (by_cell, big): (&mut HashMap<u64, Vec<u32>>, &Big),
     (grid, hg): (Grid, f64),
     make: &F,
 ) -> usize
@@ -511,6 +518,9 @@ where
             let Some(&j) = edge.get(&(b, a)) else {
                 continue;
             };
+            if big.is(i) || big.is(j as usize) {
+                continue;
+            }
             let (Some(f1), Some(f2)) = (third(t, a, b), third(mesh.triangles[j as usize], a, b))
             else {
                 continue;
@@ -547,7 +557,13 @@ where
             if !good {
                 continue;
             }
-            if !clear_of(mesh, (by_cell, alive), grid, (i, j as usize), &new.map(p)) {
+            if !clear_of(
+                mesh,
+                (by_cell, big, alive),
+                grid,
+                (i, j as usize),
+                &new.map(p),
+            ) {
                 continue;
             }
             for old in old {
@@ -583,7 +599,7 @@ fn split_across_creases<'p, F>(
         &mut Vec<f64>,
         &mut Vec<f64>,
     ),
-    by_cell: &mut HashMap<u64, Vec<u32>>,
+    (by_cell, big): (&mut HashMap<u64, Vec<u32>>, &Big),
     (grid, hg, tol, most): (Grid, f64, f64, usize),
     make: &F,
 ) -> usize
@@ -625,6 +641,9 @@ where
         let Some(&j) = edge.get(&(b, a)) else {
             continue;
         };
+        if big.is(i) || big.is(j as usize) {
+            continue;
+        }
         let o = mesh.triangles[j as usize];
         let Some(c) = o.into_iter().find(|&w| w != a && w != b) else {
             continue;
@@ -649,7 +668,13 @@ where
         if !good {
             continue;
         }
-        if !clear_of(mesh, (by_cell, alive), grid, (i, j as usize), &new.map(tri)) {
+        if !clear_of(
+            mesh,
+            (by_cell, big, alive),
+            grid,
+            (i, j as usize),
+            &new.map(tri),
+        ) {
             continue;
         }
         mesh.vertices.push(m);
@@ -686,7 +711,7 @@ where
 /// meet no live triangle within two cells of that pair's cells but in what they share.
 fn clear_of(
     mesh: &Mesh,
-    (by_cell, alive): (&HashMap<u64, Vec<u32>>, &[bool]),
+    (by_cell, big, alive): (&HashMap<u64, Vec<u32>>, &Big, &[bool]),
     grid: Grid,
     (i, j): (usize, usize),
     new: &[[DVec3; 3]],
@@ -694,7 +719,7 @@ fn clear_of(
     let v = &mesh.vertices;
     let keys = [i, j].map(|s| cell_key(grid, centroid(v, &mesh.triangles[s])));
     keys.iter().all(|&key| {
-        neighbours(by_cell, key, 2).all(|q| {
+        (neighbours(by_cell, key, 2).chain(big.near(key, 2))).all(|q| {
             let q = q as usize;
             let other = mesh.triangles[q].map(|w| v[w as usize]);
             !alive[q] || q == i || q == j || new.iter().all(|n| !overlap(*n, other))
@@ -805,5 +830,66 @@ mod tests {
         assert!(may_crease(&prog(
             r#"{"type": "box", "half_extents": [0.5, 0.3, 0.2]}"#
         )));
+    }
+}
+
+/// The triangles larger than a cell (of an adaptive mesh's coarser leaves, `bisect`): never
+/// fanned, flipped or split, and found for the overlap tests through every cell of `side`
+/// grid cells that their boxes meet (a coarse triangle's centre may lie far from where it
+/// passes a fan).
+struct Big {
+    side: u32,
+    cells: HashMap<u64, Vec<u32>>,
+    of: Vec<bool>,
+}
+
+impl Big {
+    fn new(mesh: &Mesh, grid: Grid) -> Big {
+        let v = &mesh.vertices;
+        let boxes: Vec<(DVec3, DVec3)> = (mesh.triangles.iter())
+            .map(|t| {
+                let p = t.map(|i| v[i as usize]);
+                (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]))
+            })
+            .collect();
+        let of: Vec<bool> = (boxes.iter())
+            .map(|(lo, hi)| (*hi - *lo).max_element() > grid.h * (1.0 + 1e-9))
+            .collect();
+        let most = (boxes.iter().zip(&of))
+            .filter(|(_, b)| **b)
+            .map(|((lo, hi), _)| ((*hi - *lo).max_element() / grid.h).ceil() as u32)
+            .max()
+            .unwrap_or(1);
+        let side = most.next_power_of_two();
+        let mut cells: HashMap<u64, Vec<u32>> = HashMap::new();
+        for (t, ((lo, hi), _)) in boxes.iter().zip(&of).enumerate().filter(|(_, (_, b))| **b) {
+            let [a, b] = [lo, hi].map(|p| unpack(cell_key(grid, *p)).map(|c| c / side));
+            for z in a[2]..=b[2] {
+                for y in a[1]..=b[1] {
+                    for x in a[0]..=b[0] {
+                        cells.entry(pack([x, y, z])).or_default().push(t as u32);
+                    }
+                }
+            }
+        }
+        Big { side, cells, of }
+    }
+
+    fn is(&self, t: usize) -> bool {
+        self.of.get(t).copied().unwrap_or(false)
+    }
+
+    /// The large triangles whose boxes may meet the cells within `reach` of `key`.
+    fn near(&self, key: u64, reach: u32) -> impl Iterator<Item = u32> + '_ {
+        let c = unpack(key);
+        let lo = c.map(|a| a.saturating_sub(reach) / self.side);
+        let hi = c.map(|a| (a + reach) / self.side);
+        let empty = self.cells.is_empty();
+        (lo[2]..=hi[2])
+            .flat_map(move |z| {
+                (lo[1]..=hi[1]).flat_map(move |y| (lo[0]..=hi[0]).map(move |x| [x, y, z]))
+            })
+            .filter(move |_| !empty)
+            .flat_map(move |q| self.cells.get(&pack(q)).into_iter().flatten().copied())
     }
 }
