@@ -803,36 +803,6 @@ fn cell_box(grid: Grid, key: u64) -> (DVec3, f64) {
     (lo, grid.h)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn only_scenes_that_can_crease_are_examined() {
-        let prog = |root: &str| {
-            let doc = format!(
-                r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {root}}}"#
-            );
-            let scene = crate::scene::from_json_str(&doc, "t.json").expect("scene");
-            crate::compile::compile(&scene.root, 100.0)
-        };
-        let sphere = r#"{"type": "sphere", "radius": 0.5}"#;
-        let moved = r#"{"type": "transform", "translate": [0.6, 0, 0], "child": {"type": "sphere", "radius": 0.5}}"#;
-        let smooth = format!(
-            r#"{{"type": "blend", "mode": "polynomial", "radius": 0.1, "children": [{sphere}, {moved}]}}"#
-        );
-        assert!(!may_crease(&prog(&smooth)));
-        assert!(!may_crease(&prog(sphere)));
-        // Two spheres' hard union meets in a circle; a box has edges.
-        assert!(may_crease(&prog(&format!(
-            r#"{{"type": "union", "children": [{sphere}, {moved}]}}"#
-        ))));
-        assert!(may_crease(&prog(
-            r#"{"type": "box", "half_extents": [0.5, 0.3, 0.2]}"#
-        )));
-    }
-}
-
 /// The triangles larger than a cell (of an adaptive mesh's coarser leaves, `bisect`): never
 /// fanned, flipped or split, and found for the overlap tests through every cell of `side`
 /// grid cells that their boxes meet (a coarse triangle's centre may lie far from where it
@@ -891,5 +861,35 @@ impl Big {
             })
             .filter(move |_| !empty)
             .flat_map(move |q| self.cells.get(&pack(q)).into_iter().flatten().copied())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_scenes_that_can_crease_are_examined() {
+        let prog = |root: &str| {
+            let doc = format!(
+                r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {root}}}"#
+            );
+            let scene = crate::scene::from_json_str(&doc, "t.json").expect("scene");
+            crate::compile::compile(&scene.root, 100.0)
+        };
+        let sphere = r#"{"type": "sphere", "radius": 0.5}"#;
+        let moved = r#"{"type": "transform", "translate": [0.6, 0, 0], "child": {"type": "sphere", "radius": 0.5}}"#;
+        let smooth = format!(
+            r#"{{"type": "blend", "mode": "polynomial", "radius": 0.1, "children": [{sphere}, {moved}]}}"#
+        );
+        assert!(!may_crease(&prog(&smooth)));
+        assert!(!may_crease(&prog(sphere)));
+        // Two spheres' hard union meets in a circle; a box has edges.
+        assert!(may_crease(&prog(&format!(
+            r#"{{"type": "union", "children": [{sphere}, {moved}]}}"#
+        ))));
+        assert!(may_crease(&prog(
+            r#"{"type": "box", "half_extents": [0.5, 0.3, 0.2]}"#
+        )));
     }
 }
