@@ -329,7 +329,35 @@ fn meshes() {
                 zm.triangles.len(),
                 median(zt),
                 judged(&prog, &zm.vertices, &zm.triangles),
-                zr.triangles_marching_cubes
+                zr.triangles_marching_cubes.unwrap_or(0)
+            );
+            // Adaptive, from a grid a quarter as fine, at the uniform mesh's own tolerance
+            // (the farthest of its triangles' centres): equal tolerance, fewer triangles.
+            let adaptive = zeno::mesh::Options {
+                tolerance: zr.max_centre_f.max(opts.tolerance),
+                coarsest: 1 << (depth - 2),
+                ..opts
+            };
+            let mut at = Vec::new();
+            let mut am = None;
+            for _ in 0..RUNS {
+                let t = Instant::now();
+                am = Some(
+                    pool.install(|| zeno::mesh::mesh(&prog, adaptive))
+                        .expect("bounded"),
+                );
+                at.push(t.elapsed().as_secs_f64());
+            }
+            let (am, ar) = am.expect("run");
+            println!(
+                "{name:<12} 2^{depth}  zeno adaptive from 2^{} {:>8} tris {:>7.3} s  {}  (tolerance {:.1e}, centres within {:.1e}; {:.2} of uniform marching cubes)",
+                depth - 2,
+                am.triangles.len(),
+                median(at),
+                judged(&prog, &am.vertices, &am.triangles),
+                adaptive.tolerance,
+                ar.max_centre_f,
+                am.triangles.len() as f64 / zr.triangles_marching_cubes.unwrap_or(1) as f64
             );
         }
     }

@@ -361,14 +361,19 @@ fn small_meshes_have_no_self_intersections() {
             24,
         ),
     ] {
-        for simplify in [false, true] {
+        // Uniform, and adaptive (twice as fine, from a grid half as fine).
+        for ((resolution, coarsest, tolerance), simplify) in
+            [(res, res, 1e-4), (2 * res, res / 2, 1e-3)]
+                .into_iter()
+                .flat_map(|g| [(g, false), (g, true)])
+        {
             let (m, _) = mesh(
                 &program(root),
                 Options {
-                    resolution: res,
-                    tolerance: 1e-4,
+                    resolution,
+                    tolerance,
                     simplify,
-                    coarsest: res,
+                    coarsest,
                 },
             )
             .unwrap();
@@ -376,7 +381,8 @@ fn small_meshes_have_no_self_intersections() {
             assert_eq!(
                 bad,
                 0,
-                "{what} (simplified: {simplify}): {bad} pairs of {} triangles meet",
+                "{what} (from {coarsest} to {resolution} cells, simplified: {simplify}): \
+                 {bad} pairs of {} triangles meet",
                 m.triangles.len()
             );
         }
@@ -697,6 +703,137 @@ fn creases_stay_sharp() {
         eprintln!(
             "{what}: {off:.5} of the area more than 5 degrees off (band {band:.4}); volume {} of {volume}",
             c.volume
+        );
+    }
+}
+
+#[test]
+fn adaptive_meshes_keep_every_guarantee_with_fewer_triangles() {
+    use std::f64::consts::PI;
+    let tolerance = 1e-3;
+    // (what, scene, genus, components, exact volume, has creases)
+    for (what, root, genus, components, volume, creased) in [
+        (
+            "sphere",
+            r#"{"type": "sphere", "radius": 0.8}"#,
+            0,
+            1,
+            4.0 / 3.0 * PI * 0.512,
+            false,
+        ),
+        (
+            "torus",
+            r#"{"type": "torus", "major_radius": 0.6, "minor_radius": 0.25}"#,
+            1,
+            1,
+            2.0 * PI * PI * 0.6 * 0.0625,
+            false,
+        ),
+        (
+            "rotated box",
+            r#"{"type": "transform", "rotate": [20, 35, 10], "child": {"type": "box", "half_extents": [0.5, 0.3, 0.2]}}"#,
+            0,
+            1,
+            0.24,
+            true,
+        ),
+        (
+            "two cubes",
+            r#"{"type": "union", "children": [{"type": "box", "half_extents": [0.4, 0.4, 0.4]},
+                {"type": "transform", "translate": [0.4, 0.3, 0.2], "child": {"type": "box", "half_extents": [0.4, 0.4, 0.4]}}]}"#,
+            0,
+            1,
+            2.0 * 0.512 - 0.4 * 0.5 * 0.6,
+            true,
+        ),
+        (
+            // Thinner than a cell of the coarsest grid: caught by the centre's dip.
+            "shell 0.02",
+            r#"{"type": "shell", "thickness": 0.01, "child": {"type": "sphere", "radius": 0.7}}"#,
+            0,
+            2,
+            4.0 / 3.0 * PI * (0.71f64.powi(3) - 0.69f64.powi(3)),
+            false,
+        ),
+    ] {
+        let prog = program(root);
+        // The shell needs cells finer than its thickness where it is meshed.
+        let fine = if what.starts_with("shell") { 160 } else { 96 };
+        let at = |coarsest: u32| {
+            let opts = Options {
+                tolerance,
+                coarsest,
+                ..Options::at(&prog, fine)
+            };
+            mesh(&prog, opts).expect("bounded")
+        };
+        let (uniform, u) = at(fine);
+        let (m, r) = at(12);
+        let c = &r.checks;
+        assert!(c.closed && c.manifold && c.oriented, "{what}: {c:?}");
+        assert!(c.least_area_ratio > 0.0, "{what}: a degenerate triangle");
+        assert_eq!((c.genus, c.components), (genus, components), "{what}");
+        let mut ev = Evaluator::new(&prog);
+        let worst = (m.vertices.iter())
+            .map(|&v| ev.eval(v).abs())
+            .fold(0.0, f64::max);
+        assert!(worst <= tolerance, "{what}: |f| {worst} at a vertex");
+        let off = (m.triangles.iter())
+            .map(|t| {
+                let [a, b, c] = t.map(|i| m.vertices[i as usize]);
+                ev.eval((a + b + c) / 3.0).abs()
+            })
+            .fold(0.0, f64::max);
+        assert!(
+            (r.max_centre_f - off).abs() <= 1e-9,
+            "{what}: the report's centre |f|"
+        );
+        // Smooth surfaces: every centre within the tolerance (the checks split the leaves
+        // of those that were not); creased ones only where sharpening left a chamfer.
+        if !creased {
+            assert!(off <= tolerance, "{what}: a centre {off} off");
+        }
+        let area: f64 = (m.triangles.iter())
+            .map(|t| {
+                let [a, b, c] = t.map(|i| m.vertices[i as usize]);
+                0.5 * (b - a).cross(c - a).length()
+            })
+            .sum();
+        // Each flat triangle lies within about its centre's |f| of the surface (twice it
+        // for the sagitta's peak away from the centre).
+        assert!(
+            (c.volume - volume).abs() <= 2.0 * area * off.max(tolerance),
+            "{what}: volume {} against {volume}",
+            c.volume
+        );
+        let most = if what.starts_with("shell") { 1.0 } else { 0.5 };
+        assert!(
+            (r.triangles as f64) <= most * u.triangles as f64,
+            "{what}: {} triangles, uniform {}",
+            r.triangles,
+            u.triangles
+        );
+        if creased {
+            let mut share = |m: &zeno::mesh::Mesh| {
+                zeno::mesh::geometry::area_off_normal(
+                    &mut ev,
+                    (&m.vertices, &m.triangles),
+                    5.0,
+                    1e-6,
+                )
+            };
+            let (a, b) = (share(&m), share(&uniform));
+            assert!(r.sharpened > 0, "{what}: nothing sharpened");
+            // The creases refine to the grid's cells and are sharpened there, as on the
+            // uniform grid; what lies beside them may be coarser.
+            assert!(
+                a <= 3.0 * b + 1e-3,
+                "{what}: {a:.4} of the area more than 5 degrees off, uniform {b:.4}"
+            );
+        }
+        eprintln!(
+            "{what}: {} triangles against {} uniform ({:?} marching cubes), centre |f| {off:.2e}, volume {:.5} of {volume:.5}",
+            r.triangles, u.triangles, u.triangles_marching_cubes, c.volume
         );
     }
 }

@@ -494,7 +494,7 @@ pub fn extract<'p>(
             return Some(Surface {
                 vertices: placed.iter().map(|p| p.0).collect(),
                 colors: placed.iter().map(|p| p.1).collect(),
-                cubes_triangles: 0,
+                cubes_triangles: None,
                 vertex_f: placed.iter().map(|p| p.2).collect(),
                 centre_f,
                 triangles,
@@ -526,4 +526,160 @@ fn place_edge(
     let v = place(ev, (a, fa), (o, fo), (a.distance(o), tol));
     let (f, color) = ev.eval_color(v);
     (v, color, f.abs())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every face of a leaf is another leaf's, reversed, or on the cube's boundary; the
+    /// leaves are positively oriented and fill the cube.
+    fn assert_conforming(n: u32, leaves: &[Tet]) {
+        let mut faces: HashMap<[u64; 3], usize> = HashMap::new();
+        let mut volume = 0;
+        for t in leaves {
+            let v = volume6(t);
+            assert!(v > 0, "{t:?} is not positively oriented");
+            volume += v;
+            for skip in 0..4 {
+                let mut f: Vec<u64> = (0..4).filter(|&i| i != skip).map(|i| key(t[i])).collect();
+                f.sort_unstable();
+                *faces.entry([f[0], f[1], f[2]]).or_default() += 1;
+            }
+        }
+        assert_eq!(volume, 6 * (n as i64).pow(3), "the leaves fill the cube");
+        for (f, count) in faces {
+            let c = f.map(unkey);
+            let on_boundary = (0..3).any(|a| {
+                let x = c[0][a];
+                (x == 0 || x == n) && c.iter().all(|p| p[a] == x)
+            });
+            let expected = if on_boundary { 1 } else { 2 };
+            assert_eq!(count, expected, "face {c:?}: a hanging vertex");
+        }
+    }
+
+    #[test]
+    fn refining_one_point_anywhere_keeps_the_mesh_conforming() {
+        let n = 8;
+        // Split every tetrahedron holding a lattice point down to the cells around it:
+        // the closure must split whatever its neighbours need.
+        let mut rng = 12345u64;
+        for _ in 0..40 {
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let p = [0, 1, 2].map(|a| ((rng >> (20 + 8 * a)) % (n as u64 + 1)) as u32);
+            let mut h = Hierarchy::new(n);
+            let mut work = roots(n);
+            while !work.is_empty() {
+                let mids: Vec<[u32; 3]> = (work.iter())
+                    .filter(|t| {
+                        let lo = [0, 1, 2].map(|a| t.iter().map(|c| c[a]).min().unwrap_or(0));
+                        let hi = [0, 1, 2].map(|a| t.iter().map(|c| c[a]).max().unwrap_or(0));
+                        (0..3).all(|a| lo[a] <= p[a] && p[a] <= hi[a])
+                    })
+                    .filter_map(midpoint)
+                    .collect();
+                let mut next = h.split_all(mids.clone());
+                for t in work {
+                    if is_split(&t, &h.done) {
+                        descend(t, &h.done, &mut next);
+                    } else {
+                        h.leaves.push(t);
+                    }
+                }
+                work = next;
+            }
+            assert_conforming(n, &h.leaves);
+            // Graded: the finest leaves are at p, the coarsest far from it.
+            let finest = h.leaves.iter().filter(|t| midpoint(t).is_none()).count();
+            assert!(finest >= 6, "{p:?}: {finest} leaves in single cells");
+            assert!(h.leaves.len() < 6 * 8 * 8 * 8, "{p:?}: refined everywhere");
+        }
+    }
+
+    #[test]
+    fn uniform_refinement_makes_six_tetrahedra_per_cell() {
+        let n = 4;
+        // Every diamond down to the cells: each leaf lies in one cell, six to a cell.
+        let mut h = Hierarchy::new(n);
+        let mut work = roots(n);
+        while !work.is_empty() {
+            let mids: Vec<[u32; 3]> = work.iter().filter_map(midpoint).collect();
+            let next = h.split_all(mids.clone());
+            let mut more = next;
+            for t in work {
+                if is_split(&t, &h.done) {
+                    descend(t, &h.done, &mut more);
+                } else {
+                    h.leaves.push(t);
+                }
+            }
+            work = more;
+        }
+        assert_eq!(h.leaves.len(), 6 * 64);
+        assert!(h.leaves.iter().all(|t| midpoint(t).is_none()));
+        assert!(h.leaves.iter().all(|t| scale(t) == 1));
+        assert_conforming(n, &h.leaves);
+    }
+
+    #[test]
+    fn a_diamonds_parents_are_the_splits_that_make_its_tetrahedra() {
+        // Through the levels of an 8-cell cube: every half's diamond lists its parent's.
+        let n = 8;
+        let mut stack = roots(n);
+        let mut checked = 0;
+        while let Some(t) = stack.pop() {
+            let Some(m) = midpoint(&t) else { continue };
+            for c in children(&t, m) {
+                if let Some(cm) = midpoint(&c) {
+                    assert!(
+                        parents(cm, n).contains(&m),
+                        "{c:?} (diamond {cm:?}) is a half of {m:?}, not in {:?}",
+                        parents(cm, n)
+                    );
+                    checked += 1;
+                }
+                stack.push(c);
+            }
+        }
+        assert!(checked > 1000);
+        // The root has none; a cube's centre three, a face's two, an edge's four.
+        assert!(parents([4, 4, 4], 8).is_empty());
+        assert_eq!(parents([2, 2, 2], 8).len(), 3);
+        assert_eq!(parents([4, 2, 2], 8).len(), 2);
+        assert_eq!(parents([4, 4, 2], 8).len(), 4);
+        // An edge on the cube's face x = 0 has three faces around it.
+        assert_eq!(parents([0, 4, 2], 8).len(), 3);
+    }
+
+    #[test]
+    fn leaf_triangles_face_out_of_the_solid() {
+        // One corner inside: the triangle's normal points away from it, whatever the
+        // order of the corners.
+        let t: Tet = [[0, 0, 0], [2, 0, 0], [2, 2, 0], [2, 2, 2]];
+        assert!(volume6(&t) > 0);
+        for inside in 0..4 {
+            let values: HashMap<u64, f64> = (0..4)
+                .map(|i| (key(t[i]), if i == inside { -1.0 } else { 1.0 }))
+                .collect();
+            let mut out = Vec::new();
+            leaf_triangles(&t, &values, &mut out);
+            assert_eq!(out.len(), 1);
+            let mid = |e: u128| {
+                let (a, b) = (unkey((e >> 64) as u64), unkey(e as u64));
+                DVec3::new(
+                    (a[0] + b[0]) as f64,
+                    (a[1] + b[1]) as f64,
+                    (a[2] + b[2]) as f64,
+                ) / 2.0
+            };
+            let [a, b, c] = out[0].map(mid);
+            let normal = (b - a).cross(c - a);
+            let from = t[inside].map(|x| x as f64);
+            let away = (a - DVec3::new(from[0], from[1], from[2])).dot(normal);
+            assert!(away > 0.0, "corner {inside}: the triangle faces the inside");
+        }
+    }
 }

@@ -137,13 +137,42 @@ pub fn overlap(s: [DVec3; 3], t: [DVec3; 3]) -> bool {
             let d = axis.dot(p);
             (b0, b1) = (b0.min(d), b1.max(d));
         }
-        a1 < b0 || b1 < a0
+        // Separated by more than rounding: triangles folded onto each other lie in one
+        // plane only to within it, which must not separate them along their normal.
+        let gap = 1e-10 * axis.length() * scale;
+        a1 + gap < b0 || b1 + gap < a0
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn triangles_folded_onto_each_other_overlap() {
+        // Two triangles on an edge, one folded back over the other: they lie in one plane
+        // only to within rounding (an adaptive mesh's split at a corner made these).
+        let p = |x: f64, y: f64, z: f64| DVec3::new(x, y, z);
+        let (a, b) = (
+            p(0.3997418096036726, -0.10097701653502877, 0.4),
+            p(
+                0.40914751377919034,
+                -0.10000000000000002,
+                0.3928065192908665,
+            ),
+        );
+        let t = [p(0.3673180110233524, -0.10097701653502877, 0.4), a, b];
+        let u = [
+            a,
+            p(0.3997418096036726, -0.10000000000000002, 0.3928065192908665),
+            b,
+        ];
+        assert!(raw_normal(t).normalize().dot(raw_normal(u).normalize()) < -0.999);
+        assert!(overlap(t, u));
+        // Unfolded (the third corner mirrored across the edge), they only share the edge.
+        let m = a + b - u[1];
+        assert!(!overlap(t, [a, b, m]));
+    }
 
     #[test]
     fn the_qef_finds_a_crease_and_a_corner() {

@@ -73,15 +73,19 @@ pub struct Report {
     /// Triangles of the uniform mesh before simplification.
     pub triangles_uniform: usize,
     /// Triangles uniform marching cubes would make on the same grid (its table's count
-    /// from the same corner values): the usual measure of a mesher's economy.
-    pub triangles_marching_cubes: usize,
+    /// from the same corner values): the usual measure of a mesher's economy. Counted on
+    /// uniform grids only (an adaptive mesh never evaluates the whole fine grid).
+    pub triangles_marching_cubes: Option<usize>,
     pub resolution: u32,
+    /// The coarsest grid where the surface passes: `resolution` for a uniform mesh.
+    pub coarsest: u32,
     pub tolerance: f64,
     /// Cells given a vertex on their crease or corner, and edges flipped to run along a
     /// crease (`sharpen`).
     pub sharpened: usize,
     pub flips: usize,
-    /// Blocks meshed, and blocks the bound proved empty or full.
+    /// Blocks meshed (leaf tetrahedra the surface crosses, adaptively), and blocks (leaves)
+    /// the bound proved empty or full.
     pub blocks: usize,
     pub blocks_skipped: usize,
     pub seconds: f64,
@@ -107,6 +111,7 @@ impl Report {
             "components": c.components,
             "genus": c.genus,
             "resolution": self.resolution,
+            "coarsest": self.coarsest,
             "tolerance": self.tolerance,
             "sharpened_cells": self.sharpened,
             "crease_flips": self.flips,
@@ -126,15 +131,24 @@ impl Report {
         let c = &self.checks;
         let before = (self.simplified_from())
             .map_or(String::new(), |n| format!(" ({n} before simplification)"));
-        let before = format!(
-            "{before} (uniform marching cubes: {})",
-            self.triangles_marching_cubes
-        );
+        let before = match self.triangles_marching_cubes {
+            Some(n) => format!("{before} (uniform marching cubes: {n})"),
+            None => before,
+        };
+        let (grid, blocks) = if self.coarsest < self.resolution {
+            (
+                format!("from {} to {}", self.coarsest, self.resolution),
+                "tetrahedra",
+            )
+        } else {
+            (self.resolution.to_string(), "blocks")
+        };
         format!(
             "{} triangles{before}, {} vertices; closed {}, manifold {}, oriented {}; largest |f| \
              at a vertex {:.3e} (tolerance {:.3e}), at a triangle's centre {:.3e}; volume {:.6}; \
              {} component(s), genus {}; {} cells sharpened, {} edges flipped along creases; \
-             {} cells per side, {} blocks meshed, {} proved empty or full; {:.2} s, peak {:.0} MB",
+             {grid} cells per side, {} {blocks} meshed, {} proved empty or full; {:.2} s, peak \
+             {:.0} MB",
             self.triangles,
             self.vertices,
             c.closed,
@@ -148,7 +162,6 @@ impl Report {
             c.genus,
             self.sharpened,
             self.flips,
-            self.resolution,
             self.blocks,
             self.blocks_skipped,
             self.seconds,
@@ -344,6 +357,7 @@ pub fn mesh_with(
         triangles_uniform,
         triangles_marching_cubes: s.cubes_triangles,
         resolution: n,
+        coarsest: opts.coarsest.clamp(2, n),
         tolerance: opts.tolerance,
         sharpened: sharp.cells,
         flips: sharp.flips,

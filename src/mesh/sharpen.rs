@@ -194,7 +194,9 @@ where
                     }
                 })
             };
-            let clear = (neighbours(&by_cell, fan.key, 2).chain(big.near(fan.key, 2))).all(|t| {
+            let clear = (neighbours(&by_cell, fan.key, big.reach)
+                .chain(big.near(fan.key, big.reach)))
+            .all(|t| {
                 !alive[t as usize]
                     || fan.old.contains(&t)
                     || new
@@ -708,7 +710,8 @@ where
 }
 
 /// Whether the triangles `new` (positions), which replace the pair in slots `i` and `j`,
-/// meet no live triangle within two cells of that pair's cells but in what they share.
+/// meet neither each other nor any live triangle near that pair's cells but in what they
+/// share.
 fn clear_of(
     mesh: &Mesh,
     (by_cell, big, alive): (&HashMap<u64, Vec<u32>>, &Big, &[bool]),
@@ -717,9 +720,15 @@ fn clear_of(
     new: &[[DVec3; 3]],
 ) -> bool {
     let v = &mesh.vertices;
+    // Nor one another (folded onto each other across a shared edge).
+    for (a, n) in new.iter().enumerate() {
+        if new[a + 1..].iter().any(|m| overlap(*n, *m)) {
+            return false;
+        }
+    }
     let keys = [i, j].map(|s| cell_key(grid, centroid(v, &mesh.triangles[s])));
     keys.iter().all(|&key| {
-        (neighbours(by_cell, key, 2).chain(big.near(key, 2))).all(|q| {
+        (neighbours(by_cell, key, big.reach).chain(big.near(key, big.reach))).all(|q| {
             let q = q as usize;
             let other = mesh.triangles[q].map(|w| v[w as usize]);
             !alive[q] || q == i || q == j || new.iter().all(|n| !overlap(*n, other))
@@ -808,6 +817,9 @@ fn cell_box(grid: Grid, key: u64) -> (DVec3, f64) {
 /// grid cells that their boxes meet (a coarse triangle's centre may lie far from where it
 /// passes a fan).
 struct Big {
+    /// How many cells out the overlap tests look: two where every triangle lies in its
+    /// centre's cell (the uniform grid's), three where some reach a cell beyond.
+    reach: i64,
     side: u32,
     cells: HashMap<u64, Vec<u32>>,
     of: Vec<bool>,
@@ -842,7 +854,19 @@ impl Big {
                 }
             }
         }
-        Big { side, cells, of }
+        let inside = (mesh.triangles.iter().zip(&boxes)).all(|(t, (lo, hi))| {
+            let (cell, _) = cell_box(grid, cell_key(grid, centroid(v, t)));
+            let slack = 1e-9 * grid.h;
+            (*lo - cell).min_element() >= -slack
+                && (cell + DVec3::splat(grid.h) - *hi).min_element() >= -slack
+        });
+        let reach = if inside { 2 } else { 3 };
+        Big {
+            reach,
+            side,
+            cells,
+            of,
+        }
     }
 
     fn is(&self, t: usize) -> bool {
@@ -850,8 +874,9 @@ impl Big {
     }
 
     /// The large triangles whose boxes may meet the cells within `reach` of `key`.
-    fn near(&self, key: u64, reach: u32) -> impl Iterator<Item = u32> + '_ {
+    fn near(&self, key: u64, reach: i64) -> impl Iterator<Item = u32> + '_ {
         let c = unpack(key);
+        let reach = reach as u32;
         let lo = c.map(|a| a.saturating_sub(reach) / self.side);
         let hi = c.map(|a| (a + reach) / self.side);
         let empty = self.cells.is_empty();

@@ -57,7 +57,7 @@ pub struct Surface {
     pub colors: Vec<DVec3>,
     pub triangles: Vec<[u32; 3]>,
     /// Triangles uniform marching cubes would make from the same corner values.
-    pub cubes_triangles: usize,
+    pub cubes_triangles: Option<usize>,
     /// |f| at each vertex (the block's program is the scene's in its ball), and at each
     /// triangle's centre.
     pub vertex_f: Vec<f64>,
@@ -202,7 +202,7 @@ pub fn extract(prog: &Program, grid: Grid, tol: f64, progress: &Progress) -> Opt
     Some(Surface {
         vertices: placed.iter().map(|p| p.0).collect(),
         colors: placed.iter().map(|p| p.1).collect(),
-        cubes_triangles,
+        cubes_triangles: Some(cubes_triangles),
         vertex_f: placed.iter().map(|p| p.2).collect(),
         centre_f,
         triangles,
