@@ -1495,8 +1495,9 @@ fn export_mesh_to(
 }
 
 /// File > Export mesh...: the mesh tab writes the file off the UI thread, and the status
-/// bar says so; the file is a closed, manifold mesh of the scene, and with "fewer triangles"
-/// ticked one of at most half the triangles.
+/// bar says so; the file is a closed, manifold mesh of the scene, adaptive by default (at
+/// most half the triangles of the uniform grid), and with "fewer triangles" ticked one of at
+/// most half the triangles.
 #[test]
 fn the_export_dialog_writes_a_closed_mesh() {
     use egui_kittest::kittest::Queryable;
@@ -1520,6 +1521,28 @@ fn the_export_dialog_writes_a_closed_mesh() {
     assert!(
         c.closed && c.manifold && c.oriented && c.volume > 0.0,
         "{c:?}"
+    );
+    assert!(
+        h.query_by_label_contains("adaptive, 16 to 128 cells")
+            .is_some(),
+        "the status bar says the mesh is adaptive"
+    );
+    let adaptive = tris.len();
+    // Unticked, the grid is uniform: more triangles, as closed.
+    let out = dir.join("sphere-uniform.stl");
+    h.get_by_label("adaptive (fine cells only where needed)")
+        .click();
+    assert!(
+        export_mesh_to(&mut h, &out, "manifold, 128 cells", 600),
+        "the status bar reports the uniform export"
+    );
+    let (vertices, tris) = read_stl(&out);
+    let c = zeno::mesh::check::check(&vertices, &tris);
+    assert!(c.closed && c.manifold && c.oriented, "{c:?}");
+    assert!(
+        2 * adaptive <= tris.len(),
+        "{adaptive} triangles adaptive, {} uniform",
+        tris.len()
     );
     // Ticked, the simplification writes a closed mesh of fewer triangles, and the status
     // bar says of how many.

@@ -3,8 +3,11 @@
 use super::{Failure, MeshArgs, bad_input, check_output, load_scene};
 use crate::mesh::{self, MAX_RESOLUTION, MeshError, Options, write::Format};
 
-/// The grids `--tolerance` alone refines through: from 64 cells per side, doubling, to 1024.
-const REFINE_FROM: u32 = 64;
+/// `--tolerance` alone meshes adaptively (`mesh::bisect`) from 32 cells per side to 1024:
+/// the finer cells only where the triangles need them. (Uniform grids refined by doubling
+/// from 64 took three passes and 1.16 M triangles for the molecule where the adaptive mesh
+/// takes one and 311 k; a box's creases drove them to 1024 everywhere.)
+const COARSEST: u32 = 32;
 const REFINE_TO: u32 = 1024;
 
 pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
@@ -38,10 +41,9 @@ pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
             ))
         })?;
     }
-    // With a tolerance alone, the grid is refined until the triangles' centres lie within it.
+    // With a tolerance alone, the mesh is refined until the triangles' centres lie within it.
     let refine = a.tolerance.is_some() && a.resolution.is_none();
-    let mut res = if refine { REFINE_FROM } else { resolution };
-    let mut shrinking = false;
+    let mut res = if refine { REFINE_TO } else { resolution };
     let (m, report) = loop {
         // The default tolerance follows the cell side.
         let mut opts = Options::at(&prog, res);
@@ -49,10 +51,9 @@ pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
             opts.tolerance = t;
         }
         opts.simplify = a.simplify;
-        if let Some(c) = a.coarsest {
-            opts.coarsest = c.min(res);
+        if let Some(c) = a.coarsest.or(refine.then_some(COARSEST)) {
+            opts.coarsest = c.clamp(2, res);
         }
-        let tolerance = opts.tolerance;
         let got = mesh::mesh(&prog, opts);
         let (m, report) = got.map_err(|e| match e {
             MeshError::Unbounded => bad_input(format!(
@@ -67,13 +68,7 @@ pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
             },
         })?;
         match a.max_triangles {
-            Some(most) if report.triangles > most && res > 2 => {
-                res = (res / 2).max(2);
-                shrinking = true;
-            }
-            _ if refine && !shrinking && report.max_centre_f > tolerance && res < REFINE_TO => {
-                res *= 2
-            }
+            Some(most) if report.triangles > most && res > 2 => res = (res / 2).max(2),
             _ => break (m, report),
         }
     };
@@ -103,7 +98,8 @@ pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
     if refine && report.max_centre_f > report.tolerance {
         println!(
             "(the triangles' centres are within {:.3e}, over --tolerance, at {} cells per side: \
-             --max-triangles or the {REFINE_TO}-cell limit stopped the refinement)",
+             --max-triangles or the {REFINE_TO}-cell limit stopped the refinement; sharpened \
+             creases may keep a chamfer)",
             report.max_centre_f, report.resolution
         );
     }

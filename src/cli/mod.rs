@@ -163,17 +163,17 @@ struct MeshArgs {
     #[arg(short, long)]
     output: PathBuf,
     /// The largest |f| at a vertex, in scene units [default: the cell side / 64]. Given
-    /// alone, the grid is also refined (64 cells per side, doubling, up to 1024) until |f| at
-    /// every triangle's centre is within it.
+    /// alone, the mesh is adaptive, from 32 cells per side down to 1024 where needed, until
+    /// |f| at every triangle's centre is within it.
     #[arg(long)]
     tolerance: Option<f64>,
     /// Cells per side of the bounding cube [default: 128].
     #[arg(long)]
     resolution: Option<u32>,
     /// Adaptive: the coarsest cells per side where the surface passes (which sets the
-    /// smallest feature caught); finer cells, down to --resolution's, only where the flat
-    /// triangles would leave the surface by more than the tolerance [default: the
-    /// resolution, a uniform grid].
+    /// smallest feature always caught); finer cells, down to --resolution's, only where the
+    /// flat triangles would leave the surface by more than the tolerance [default: 32 with
+    /// --tolerance alone, else the resolution: a uniform grid].
     #[arg(long)]
     coarsest: Option<u32>,
     /// At most this many triangles: the resolution is halved until the mesh fits.

@@ -49,11 +49,14 @@ pub struct ExportSettings {
     /// The dialog shows the mesh tab.
     pub mesh: bool,
     /// The mesh's file (by extension: `mesh::write::Format`), cells per side, whether
-    /// ground planes go, and whether edges collapse (`mesh::simplify`).
+    /// ground planes go, whether edges collapse (`mesh::simplify`), and whether cells are
+    /// finer only where the triangles need it (`mesh::bisect`, from an eighth as many per
+    /// side).
     pub mesh_output: String,
     pub resolution: u32,
     pub bounded_only: bool,
     pub simplify: bool,
+    pub adaptive: bool,
 }
 
 impl ExportSettings {
@@ -69,6 +72,7 @@ impl ExportSettings {
             resolution: 128,
             bounded_only: true,
             simplify: false,
+            adaptive: true,
         }
     }
 }
@@ -167,6 +171,11 @@ impl Export {
         let (p, r) = (progress.clone(), result.clone());
         let opts = crate::mesh::Options {
             simplify: s.simplify,
+            coarsest: if s.adaptive {
+                (resolution / 8).max(8)
+            } else {
+                resolution
+            },
             // The tolerance `zeno mesh` chooses by default.
             ..crate::mesh::Options::at(&prog, resolution)
         };
@@ -238,8 +247,16 @@ fn write_mesh(
     };
     let before = (report.simplified_from())
         .map_or(String::new(), |n| format!(" (of {n} before simplifying)"));
+    let grid = if report.coarsest < report.resolution {
+        format!(
+            "adaptive, {} to {} cells",
+            report.coarsest, report.resolution
+        )
+    } else {
+        format!("{} cells", report.resolution)
+    };
     Ok(format!(
-        "exported {name}: {} triangles{before}, {shape} ({:.1} s)",
+        "exported {name}: {} triangles{before}, {shape}, {grid} ({:.1} s)",
         report.triangles, report.seconds
     ))
 }

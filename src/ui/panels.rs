@@ -868,7 +868,8 @@ pub fn dialogs(app: &mut App, ctx: &egui::Context) {
     }
 }
 
-/// The export dialog's mesh tab: file, resolution, ground planes, and the button.
+/// The export dialog's mesh tab: file, resolution, adaptivity, ground planes,
+/// simplification, and the button.
 fn mesh_tab(ui: &mut egui::Ui, app: &mut App) {
     let s = &mut app.export_settings;
     ui.horizontal(|ui| {
@@ -880,6 +881,12 @@ fn mesh_tab(ui: &mut egui::Ui, app: &mut App) {
                  square, and features smaller than a cell may be missed.",
             );
     });
+    ui.checkbox(&mut s.adaptive, "adaptive (fine cells only where needed)")
+        .on_hover_text(
+            "From an eighth as many cells per side, split finer only where the flat \
+             triangles would leave the surface by more than the tolerance: far fewer \
+             triangles on flat and gently curved parts, the same guarantees.",
+        );
     ui.checkbox(&mut s.bounded_only, "leave out ground planes")
         .on_hover_text(
             "A root union's unbounded children (planes) reach to infinity and have no mesh.",
@@ -899,8 +906,9 @@ fn mesh_tab(ui: &mut egui::Ui, app: &mut App) {
             );
     });
     ui.label(
-        "Closed and manifold, every vertex within a 64th of a cell of the surface; edges and \
-         corners kept sharp.",
+        "Closed and manifold, every vertex within a 64th of a cell of the surface (adaptive: \
+         every triangle's centre too, where the finest cells allow); edges and corners kept \
+         sharp.",
     );
     let busy = app.export.is_some();
     if ui
