@@ -51,6 +51,21 @@ impl Field<'_, '_> {
     fn gradient(&mut self, p: DVec3, h: f64) -> DVec3 {
         crate::eval::gradient(self.ev, p, h)
     }
+
+    /// The forward-difference gradient at `p`, whose value `f` is known: three evaluations
+    /// where the central difference takes six (for a triangle's facing, which tolerates
+    /// an error of the step times the curvature).
+    fn forward_gradient(&mut self, p: DVec3, f: f64, h: f64) -> DVec3 {
+        // The program at `p` serves the steps (as `eval::gradient` pins it).
+        self.ev.pin(p);
+        let g = DVec3::new(
+            self.ev.eval(p + DVec3::X * h) - f,
+            self.ev.eval(p + DVec3::Y * h) - f,
+            self.ev.eval(p + DVec3::Z * h) - f,
+        ) / h;
+        self.ev.unpin();
+        g
+    }
 }
 
 /// Simplifies `mesh` in place (see the module's documentation): every new vertex within
@@ -114,6 +129,11 @@ struct State {
     vert_alive: Vec<bool>,
     /// Per vertex, the last pass in which a collapse moved it or one of its neighbours.
     touched: Vec<u32>,
+    /// Per triangle as it stands, its samples' largest |f| and how it faces the gradient
+    /// (NaN until measured; a collapse that changes it forgets them): the checks compare
+    /// each changed triangle with what it was, and most collapses tried fail.
+    farthest: Vec<f64>,
+    facing: Vec<f64>,
 }
 
 impl State {
@@ -131,6 +151,8 @@ impl State {
             tri_alive: vec![true; mesh.triangles.len()],
             vert_alive: around.iter().map(|a| !a.is_empty()).collect(),
             touched: vec![0; around.len()],
+            farthest: vec![f64::NAN; mesh.triangles.len()],
+            facing: vec![f64::NAN; mesh.triangles.len()],
             around,
         }
     }
@@ -261,20 +283,55 @@ impl State {
     /// Whether triangle `t`, with u or v moved to `p`, stays within the tolerance of the
     /// surface and faces as it does. A triangle the mesher left outside a bound (a chamfer
     /// across a crease) may change as long as it gets no worse there.
-    fn keeps_surface(&self, t: u32, uv: (u32, u32), p: DVec3, field: &mut Field, tol: f64) -> bool {
+    fn keeps_surface(
+        &mut self,
+        t: u32,
+        uv: (u32, u32),
+        p: DVec3,
+        field: &mut Field,
+        tol: f64,
+    ) -> bool {
         let (old, new) = self.moved(t, uv, p);
-        let turn = |field: &mut Field, tri: [DVec3; 3]| {
+        let k = t as usize;
+        // The new triangle's samples, until one is over the tolerance; then all of them,
+        // against the old triangle's farthest.
+        let mut values = triangle_samples(new).map(|q| (q, f64::NAN));
+        let mut over = false;
+        for v in values.iter_mut() {
+            v.1 = field.value(v.0);
+            if v.1.abs() > tol {
+                over = true;
+                break;
+            }
+        }
+        if over {
+            for v in values.iter_mut().filter(|v| v.1.is_nan()) {
+                v.1 = field.value(v.0);
+            }
+            let most = values.iter().fold(0.0f64, |m, v| m.max(v.1.abs()));
+            if self.farthest[k].is_nan() {
+                self.farthest[k] = largest_sample(field, old, f64::INFINITY);
+            }
+            if most > self.farthest[k] {
+                return false;
+            }
+        }
+        // The centre is the first sample: its value starts the gradient.
+        let turn = |field: &mut Field, tri: [DVec3; 3], f: f64| {
             let c = (tri[0] + tri[1] + tri[2]) / 3.0;
-            let g = field.gradient(c, 0.25 * tol).normalize_or_zero();
+            let g = field.forward_gradient(c, f, 0.25 * tol).normalize_or_zero();
             raw_normal(tri).normalize_or_zero().dot(g)
         };
-        if largest_sample(field, new, tol) > tol
-            && largest_sample(field, new, f64::INFINITY) > largest_sample(field, old, f64::INFINITY)
-        {
-            return false;
+        let t_new = turn(field, new, values[0].1);
+        if t_new >= MAX_TURN {
+            return true;
         }
-        let t_new = turn(field, new);
-        t_new >= MAX_TURN || t_new >= turn(field, old)
+        if self.facing[k].is_nan() {
+            let c = (old[0] + old[1] + old[2]) / 3.0;
+            let f = field.value(c);
+            self.facing[k] = turn(field, old, f);
+        }
+        t_new >= self.facing[k]
     }
 
     fn apply(&mut self, (u, v): (u32, u32), p: DVec3, shared: &[u32], changed: &[u32]) {
@@ -291,6 +348,8 @@ impl State {
                     *w = u;
                 }
             }
+            self.farthest[t as usize] = f64::NAN;
+            self.facing[t as usize] = f64::NAN;
         }
         let mut kept: Vec<u32> = changed.to_vec();
         kept.sort_unstable();
