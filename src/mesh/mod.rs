@@ -314,7 +314,10 @@ pub fn mesh_with(
     let known = (s.vertex_f, s.centre_f);
     progress.set(0.9);
     progress.span.store(0, std::sync::atomic::Ordering::Relaxed);
-    let sharp = if sharpen::may_crease(prog) {
+    let levels = (n / opts.coarsest.clamp(2, n)).ilog2();
+    let sharp = if sharpen::may_crease(prog) && levels > 0 {
+        sharpen::sharpen_levels(&mut mesh, (grid, levels), opts.tolerance, make, known)
+    } else if sharpen::may_crease(prog) {
         sharpen::sharpen(&mut mesh, grid, opts.tolerance, make, known)
     } else {
         sharpen::unchanged(&mesh, known)

@@ -59,6 +59,10 @@ pub struct Sharpened {
     pub flips: usize,
     pub max_abs_f: f64,
     pub max_centre_f: f64,
+    /// |f| at each vertex and at each triangle's centre of the sharpened mesh (for another
+    /// pass at a coarser scale).
+    pub vertex_f: Vec<f64>,
+    pub centre_f: Vec<f64>,
 }
 
 /// The scene's normal at a mesh vertex.
@@ -106,7 +110,45 @@ pub fn unchanged(mesh: &Mesh, (vertex_f, centre_f): (Vec<f64>, Vec<f64>)) -> Sha
         flips: 0,
         max_abs_f: vertex_f.iter().fold(0.0f64, |m, f| m.max(*f)),
         max_centre_f: centre_f.iter().fold(0.0f64, |m, f| m.max(*f)),
+        vertex_f,
+        centre_f,
     }
+}
+
+/// Sharpens an adaptive mesh (`bisect`) whose cells range from `grid`'s to `levels`
+/// doublings coarser: a crease's triangles are as fine as its chamfer needed, so each
+/// scale's pass fans the cells of its size (`sharpen`), leaving the features earlier
+/// passes made where they are.
+pub fn sharpen_levels<'p, F>(
+    mesh: &mut Mesh,
+    (grid, levels): (Grid, u32),
+    tol: f64,
+    make: F,
+    known: (Vec<f64>, Vec<f64>),
+) -> Sharpened
+where
+    F: Fn() -> Evaluator<'p> + Sync,
+{
+    let mut done = unchanged(mesh, known);
+    for k in 0..=levels {
+        let g = Grid {
+            min: grid.min,
+            h: grid.h * (1u64 << k) as f64,
+            n: (grid.n >> k).max(1),
+        };
+        let fixed = std::mem::take(&mut done.features);
+        let known = (
+            std::mem::take(&mut done.vertex_f),
+            std::mem::take(&mut done.centre_f),
+        );
+        let next = sharpen_from(mesh, g, tol, &make, known, fixed);
+        done = Sharpened {
+            cells: done.cells + next.cells,
+            flips: done.flips + next.flips,
+            ..next
+        };
+    }
+    done
 }
 
 /// Sharpens `mesh` (the marching-tetrahedra mesh of `grid`, with |f| at each vertex and
@@ -117,7 +159,24 @@ pub fn sharpen<'p, F>(
     grid: Grid,
     tol: f64,
     make: F,
+    known: (Vec<f64>, Vec<f64>),
+) -> Sharpened
+where
+    F: Fn() -> Evaluator<'p> + Sync,
+{
+    let fixed = vec![false; mesh.vertices.len()];
+    sharpen_from(mesh, grid, tol, &make, known, fixed)
+}
+
+/// As `sharpen`, with the vertices `fixed` already features (of a finer pass): cells that
+/// hold one are left alone.
+fn sharpen_from<'p, F>(
+    mesh: &mut Mesh,
+    grid: Grid,
+    tol: f64,
+    make: &F,
     (mut vertex_f, mut centre_f): (Vec<f64>, Vec<f64>),
+    fixed: Vec<bool>,
 ) -> Sharpened
 where
     F: Fn() -> Evaluator<'p> + Sync,
@@ -140,30 +199,48 @@ where
     let fans: Vec<Fan> = (groups.par_iter())
         .map_init(&make, |ev, g| {
             let tris: Vec<u32> = order[g.clone()].iter().map(|&(_, t)| t).collect();
-            if tris.iter().any(|&t| big.is(t as usize)) {
+            let held = |t: &u32| {
+                mesh.triangles[*t as usize]
+                    .iter()
+                    .any(|&w| fixed[w as usize])
+            };
+            if tris.iter().any(|&t| big.is(t as usize)) || tris.iter().any(held) {
                 return None;
             }
             // A crease that a chamfer cuts off shows in how far the chamfer's centres lie
             // from the surface, and in how its normal leaves the surface's there (the
             // chamfer's triangles' normals agree with each other). A cell whose farthest
-            // centre is within the tolerance, or whose farthest triangle faces as the
-            // surface does (a curved patch), is left alone.
+            // centre is within the tolerance and a sixteenth of a cell (a chamfer's centre
+            // lies about a quarter of a cell off: on an adaptive mesh refined for a loose
+            // tolerance, the creases' cells may be so fine that their chamfers lie within
+            // it, yet face 45 degrees off), or whose farthest triangle faces as the surface
+            // does (a curved patch), is left alone.
             let worst = *tris
                 .iter()
                 .max_by(|a, b| centre_f[**a as usize].total_cmp(&centre_f[**b as usize]))?;
-            if centre_f[worst as usize] <= tol {
+            if centre_f[worst as usize] <= tol.min(grid.h / 16.0) {
                 return None;
             }
             let p = mesh.triangles[worst as usize].map(|i| mesh.vertices[i as usize]);
             if facing(ev, p, hg, grid.h).is_some_and(|f| f >= SMOOTH) {
                 return None;
             }
-            fan_of(ev, mesh, (grid, order[g.start].0), &tris, (tol, hg))
+            let limit = tol.max(grid.h / 16.0).max(centre_f[worst as usize]);
+            fan_of(
+                ev,
+                mesh,
+                (grid, order[g.start].0),
+                (&tris, limit),
+                (tol, hg),
+            )
         })
         .flatten()
         .collect();
     if fans.is_empty() {
-        return unchanged(mesh, (vertex_f, centre_f));
+        return Sharpened {
+            features: fixed,
+            ..unchanged(mesh, (vertex_f, centre_f))
+        };
     }
     // Triangles per cell, for the neighbours' overlap tests, and each triangle's cell.
     let mut by_cell: HashMap<u64, Vec<u32>> = HashMap::new();
@@ -173,7 +250,7 @@ where
         cell_of_tri[t as usize] = k;
     }
     let mut alive = vec![true; mesh.triangles.len()];
-    let mut features = vec![false; mesh.vertices.len()];
+    let mut features = fixed;
     // Each directed edge's triangle, for the cells across the fans' rims.
     let mut edge: HashMap<(u32, u32), u32> = HashMap::new();
     let mut indexed = 0;
@@ -249,10 +326,15 @@ where
                 let tris: Vec<u32> = (by_cell[&key].iter().copied())
                     .filter(|&t| alive[t as usize])
                     .collect();
-                if tris.iter().any(|&t| big.is(t as usize)) {
+                let held =
+                    |t: &u32| (mesh.triangles[*t as usize].iter()).any(|&w| features[w as usize]);
+                if tris.iter().any(|&t| big.is(t as usize)) || tris.iter().any(held) {
                     return None;
                 }
-                fan_of(ev, mesh, (grid, key), &tris, (tol, hg))
+                let limit = (tris.iter().map(|&t| centre_f[t as usize]))
+                    .filter(|f| !f.is_nan())
+                    .fold(tol.max(grid.h / 16.0), f64::max);
+                fan_of(ev, mesh, (grid, key), (&tris, limit), (tol, hg))
             })
             .flatten()
             .collect();
@@ -261,7 +343,7 @@ where
         mesh,
         (&mut alive, &features, &mut centre_f),
         (&mut by_cell, &big),
-        (grid, hg),
+        (grid, hg, tol),
         &make,
     );
     let splits = split_across_creases(
@@ -305,6 +387,16 @@ where
     let max_abs_f = (used.iter().zip(&vertex_f))
         .filter(|(u, _)| **u != u32::MAX)
         .fold(0.0f64, |m, (_, f)| m.max(*f));
+    let mut kept_f = vec![0.0; vertices.len()];
+    for (&u, &f) in used.iter().zip(&vertex_f) {
+        if u != u32::MAX {
+            kept_f[u as usize] = f;
+        }
+    }
+    let kept_centre: Vec<f64> = (centre_f.iter().zip(&alive))
+        .filter(|(_, a)| **a)
+        .map(|(f, _)| *f)
+        .collect();
     *mesh = Mesh {
         vertices,
         colors,
@@ -316,6 +408,8 @@ where
         flips: flips + splits,
         max_abs_f,
         max_centre_f,
+        vertex_f: kept_f,
+        centre_f: kept_centre,
     }
 }
 
@@ -324,7 +418,7 @@ fn fan_of(
     ev: &mut Evaluator,
     mesh: &Mesh,
     (grid, key): (Grid, u64),
-    tris: &[u32],
+    (tris, limit): (&[u32], f64),
     (tol, hg): (f64, f64),
 ) -> Option<Fan> {
     if tris.len() < 2 {
@@ -405,7 +499,7 @@ fn fan_of(
     });
     let fan = [Some(at), slid].into_iter().flatten().find_map(|at| {
         let normal = |i: u32| normals[verts.binary_search(&i).expect("a vertex of the cell")];
-        fan_at(ev, (v, &rim, &normal), (lo, side), at, (tol, hg))
+        fan_at(ev, (v, &rim, &normal), (lo, side), at, (tol, hg, limit))
     })?;
     Some(Fan {
         key,
@@ -427,7 +521,7 @@ fn fan_at(
     (v, rim, normal): (&[DVec3], &[(u32, u32)], &VertexNormal),
     (lo, side): (DVec3, f64),
     at: DVec3,
-    (tol, hg): (f64, f64),
+    (tol, hg, limit): (f64, f64, f64),
 ) -> Option<(DVec3, DVec3, f64)> {
     // The crease may pass just outside the cell whose chamfer cuts it off: the vertex may
     // lie as far as the neighbouring cells (the overlap tests then reach two cells out).
@@ -455,6 +549,9 @@ fn fan_at(
                 return None;
             }
         }
+    }
+    if !centres_within(ev, &fan, limit) {
+        return None;
     }
     Some((at, color, f.abs()))
 }
@@ -487,7 +584,7 @@ fn flip_along_creases<'p, F>(
     mesh: &mut Mesh,
     (alive, features, centre_f): (&mut [bool], &[bool], &mut [f64]),
     (by_cell, big): (&mut HashMap<u64, Vec<u32>>, &Big),
-    (grid, hg): (Grid, f64),
+    (grid, hg, tol): (Grid, f64, f64),
     make: &F,
 ) -> usize
 where
@@ -556,7 +653,12 @@ where
             } else {
                 worst_new > 0.0 && worst_new > worst_old + 0.05
             };
-            if !good {
+            let limit = [i, j as usize]
+                .map(|s| centre_f[s])
+                .into_iter()
+                .filter(|f| !f.is_nan())
+                .fold(tol.max(grid.h / 16.0), f64::max);
+            if !good || !centres_within(&mut ev, &new.map(p), limit) {
                 continue;
             }
             if !clear_of(
@@ -667,6 +769,9 @@ where
         let good = new.iter().enumerate().all(|(n, t)| {
             facing(&mut ev, tri(*t), hg, side).is_some_and(|f| f > 0.0 && (n >= 2 || f >= FACING))
         });
+        // (No centre limit here: a split's far-side triangles reach to the crease from
+        // a corner beyond it, and limiting them left the rotated box at 48 cells with 0.53 %
+        // of its area more than 5 degrees off, against 0.26 %.)
         if !good {
             continue;
         }
@@ -784,6 +889,15 @@ fn neighbours(
             .flatten();
         list.into_iter().flatten().copied()
     })
+}
+
+/// Whether every triangle's centre lies within `limit` of the surface: a fan or flip
+/// leaves no centre farther off than the triangles it replaces, the tolerance, or a
+/// sixteenth of a cell (a chamfer's centres lie about a quarter of a cell off): a mesh
+/// refined for its tolerance keeps every centre within it.
+fn centres_within(ev: &mut Evaluator, tris: &[[DVec3; 3]], limit: f64) -> bool {
+    tris.iter()
+        .all(|t| ev.eval_value((t[0] + t[1] + t[2]) / 3.0).abs() <= limit)
 }
 
 fn centroid(v: &[DVec3], t: &[u32; 3]) -> DVec3 {

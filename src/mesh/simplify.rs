@@ -10,8 +10,9 @@
 //!   the edge's triangles), so no edge gains a third face and no fold closes up;
 //! - the new vertex within the tolerance, |f| <= T (the f64 evaluator, exact for exact
 //!   scenes);
-//! - every changed triangle within the tolerance, or no farther than it was, at its centre,
-//!   its edges' midpoints and halfway from the centre to each corner, and its normal within
+//! - every changed triangle within the tolerance at its centre, its edges' midpoints and
+//!   halfway from the centre to each corner, or, where its centre was already farther (a
+//!   chamfer across a crease), no farther than it was; and its normal within
 //!   `MAX_TURN` of the surface's gradient at its centre, or no farther off than it was (so
 //!   no triangle comes to span a crease: at a box edge the gradient turns by the dihedral
 //!   angle, and a triangle across it would face between);
@@ -70,8 +71,8 @@ impl Field<'_, '_> {
 
 /// Simplifies `mesh` in place (see the module's documentation): every new vertex within
 /// `tolerance` of the surface of `field`'s scene, and every changed triangle's samples within
-/// it or no farther than the triangle's were (the mesher's chamfers across creases lie
-/// farther; a bound of the whole mesh's farthest triangle let the default scene's carved
+/// it or, for a triangle whose centre was already off, no farther than the triangle's were
+/// (the mesher's chamfers across creases lie farther; a bound of the whole mesh's farthest triangle let the default scene's carved
 /// cube coarsen everything, 121,396 triangles to 2,250 and 6 % of its volume). `stop`: told
 /// the fraction done between collapses; true ends the work early, leaving a valid mesh.
 pub fn simplify(
@@ -312,7 +313,11 @@ impl State {
             if self.farthest[k].is_nan() {
                 self.farthest[k] = largest_sample(field, old, f64::INFINITY);
             }
-            if most > self.farthest[k] {
+            // Only a triangle already off at its centre (a chamfer across a crease) may
+            // stay off: elsewhere every centre stays within the tolerance, as the mesher
+            // left it.
+            let centre = (old[0] + old[1] + old[2]) / 3.0;
+            if most > self.farthest[k] || field.value(centre).abs() <= tol {
                 return false;
             }
         }
