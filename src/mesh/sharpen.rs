@@ -181,6 +181,8 @@ fn sharpen_from<'p, F>(
 where
     F: Fn() -> Evaluator<'p> + Sync,
 {
+    // The vertices from here on are this pass's.
+    let fresh = mesh.vertices.len() as u32;
     let cell_of = |t: &[u32; 3]| cell_key(grid, centroid(&mesh.vertices, t));
     let mut order: Vec<(u64, u32)> = (mesh.triangles.par_iter().enumerate())
         .map(|(i, t)| (cell_of(t), i as u32))
@@ -271,14 +273,16 @@ where
                     }
                 })
             };
+            let placed: Vec<[DVec3; 3]> = new.iter().map(pos).collect();
+            let region = bounds(&placed);
             let clear = (neighbours(&by_cell, fan.key, big.reach)
                 .chain(big.near(fan.key, big.reach)))
             .all(|t| {
+                let other = pos(&mesh.triangles[t as usize]);
                 !alive[t as usize]
+                    || !meets(region, bounds(&[other]))
                     || fan.old.contains(&t)
-                    || new
-                        .iter()
-                        .all(|n| !overlap(pos(n), pos(&mesh.triangles[t as usize])))
+                    || placed.iter().all(|n| !overlap(*n, other))
             });
             if !clear {
                 continue;
@@ -343,14 +347,14 @@ where
         mesh,
         (&mut alive, &features, &mut centre_f),
         (&mut by_cell, &big),
-        (grid, hg, tol),
+        (grid, hg, tol, fresh),
         &make,
     );
     let splits = split_across_creases(
         mesh,
         (&mut alive, &mut features, &mut centre_f, &mut vertex_f),
         (&mut by_cell, &big),
-        (grid, hg, tol, 2 * cells),
+        (grid, hg, tol, 2 * cells, fresh),
         &make,
     );
     // The new triangles' centres (NaN so far) are evaluated; every other value stands.
@@ -584,15 +588,16 @@ fn flip_along_creases<'p, F>(
     mesh: &mut Mesh,
     (alive, features, centre_f): (&mut [bool], &[bool], &mut [f64]),
     (by_cell, big): (&mut HashMap<u64, Vec<u32>>, &Big),
-    (grid, hg, tol): (Grid, f64, f64),
+    (grid, hg, tol, fresh): (Grid, f64, f64, u32),
     make: &F,
 ) -> usize
 where
     F: Fn() -> Evaluator<'p> + Sync,
 {
     // Both triangles of a flip hold a feature, and so does any edge between features:
-    // the triangles with a feature corner are all that the flips look up.
-    let featured = |t: &[u32; 3]| t.iter().any(|&w| features[w as usize]);
+    // the triangles with a feature corner are all that the flips look up (one of this
+    // pass's: an adaptive mesh's coarser passes leave the finer ones' flips alone).
+    let featured = |t: &[u32; 3]| t.iter().any(|&w| features[w as usize] && w >= fresh);
     let candidates: Vec<usize> = (0..mesh.triangles.len())
         .filter(|&i| alive[i] && featured(&mesh.triangles[i]))
         .collect();
@@ -704,7 +709,7 @@ fn split_across_creases<'p, F>(
         &mut Vec<f64>,
     ),
     (by_cell, big): (&mut HashMap<u64, Vec<u32>>, &Big),
-    (grid, hg, tol, most): (Grid, f64, f64, usize),
+    (grid, hg, tol, most, fresh): (Grid, f64, f64, usize, u32),
     make: &F,
 ) -> usize
 where
@@ -730,7 +735,7 @@ where
         }
         let t = mesh.triangles[i];
         let feats: Vec<usize> = (0..3).filter(|&k| features[t[k] as usize]).collect();
-        if !alive[i] || feats.len() != 1 {
+        if !alive[i] || feats.len() != 1 || t[feats[0]] < fresh {
             continue;
         }
         let k = feats[0];
@@ -831,12 +836,17 @@ fn clear_of(
             return false;
         }
     }
+    let region = bounds(new);
     let keys = [i, j].map(|s| cell_key(grid, centroid(v, &mesh.triangles[s])));
     keys.iter().all(|&key| {
         (neighbours(by_cell, key, big.reach).chain(big.near(key, big.reach))).all(|q| {
             let q = q as usize;
             let other = mesh.triangles[q].map(|w| v[w as usize]);
-            !alive[q] || q == i || q == j || new.iter().all(|n| !overlap(*n, other))
+            !alive[q]
+                || q == i
+                || q == j
+                || !meets(region, bounds(&[other]))
+                || new.iter().all(|n| !overlap(*n, other))
         })
     })
 }
@@ -900,6 +910,18 @@ fn centres_within(ev: &mut Evaluator, tris: &[[DVec3; 3]], limit: f64) -> bool {
         .all(|t| ev.eval_value((t[0] + t[1] + t[2]) / 3.0).abs() <= limit)
 }
 
+/// The box of some triangles: the overlap tests' cheap first cut.
+fn bounds(tris: &[[DVec3; 3]]) -> (DVec3, DVec3) {
+    (tris.iter().flatten()).fold(
+        (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+    )
+}
+
+fn meets((lo, hi): (DVec3, DVec3), (lo2, hi2): (DVec3, DVec3)) -> bool {
+    !(lo.cmpgt(hi2) | lo2.cmpgt(hi)).any()
+}
+
 fn centroid(v: &[DVec3], t: &[u32; 3]) -> DVec3 {
     (v[t[0] as usize] + v[t[1] as usize] + v[t[2] as usize]) / 3.0
 }
@@ -927,15 +949,16 @@ fn cell_box(grid: Grid, key: u64) -> (DVec3, f64) {
 }
 
 /// The triangles larger than a cell (of an adaptive mesh's coarser leaves, `bisect`): never
-/// fanned, flipped or split, and found for the overlap tests through every cell of `side`
-/// grid cells that their boxes meet (a coarse triangle's centre may lie far from where it
-/// passes a fan).
+/// fanned, flipped or split, and found for the overlap tests through the cells their boxes
+/// meet, at a scale of their own size (a power of two of grid cells at least their box's
+/// side, so each meets at most eight): a coarse triangle's centre may lie far from where it
+/// passes a fan, and one scale for all let the city's walls crowd every lookup.
 struct Big {
     /// How many cells out the overlap tests look: two where every triangle lies in its
     /// centre's cell (the uniform grid's), three where some reach a cell beyond.
     reach: i64,
-    side: u32,
-    cells: HashMap<u64, Vec<u32>>,
+    /// Per scale (cells per side of its cells), the large triangles by cell.
+    scales: Vec<(u32, HashMap<u64, Vec<u32>>)>,
     of: Vec<bool>,
 }
 
@@ -951,14 +974,17 @@ impl Big {
         let of: Vec<bool> = (boxes.iter())
             .map(|(lo, hi)| (*hi - *lo).max_element() > grid.h * (1.0 + 1e-9))
             .collect();
-        let most = (boxes.iter().zip(&of))
-            .filter(|(_, b)| **b)
-            .map(|((lo, hi), _)| ((*hi - *lo).max_element() / grid.h).ceil() as u32)
-            .max()
-            .unwrap_or(1);
-        let side = most.next_power_of_two();
-        let mut cells: HashMap<u64, Vec<u32>> = HashMap::new();
+        let mut scales: Vec<(u32, HashMap<u64, Vec<u32>>)> = Vec::new();
         for (t, ((lo, hi), _)) in boxes.iter().zip(&of).enumerate().filter(|(_, (_, b))| **b) {
+            let side = (((*hi - *lo).max_element() / grid.h).ceil() as u32).next_power_of_two();
+            let slot = match scales.iter().position(|(s, _)| *s == side) {
+                Some(i) => i,
+                None => {
+                    scales.push((side, HashMap::new()));
+                    scales.len() - 1
+                }
+            };
+            let cells = &mut scales[slot].1;
             let [a, b] = [lo, hi].map(|p| unpack(cell_key(grid, *p)).map(|c| c / side));
             for z in a[2]..=b[2] {
                 for y in a[1]..=b[1] {
@@ -975,12 +1001,7 @@ impl Big {
                 && (cell + DVec3::splat(grid.h) - *hi).min_element() >= -slack
         });
         let reach = if inside { 2 } else { 3 };
-        Big {
-            reach,
-            side,
-            cells,
-            of,
-        }
+        Big { reach, scales, of }
     }
 
     fn is(&self, t: usize) -> bool {
@@ -991,15 +1012,15 @@ impl Big {
     fn near(&self, key: u64, reach: i64) -> impl Iterator<Item = u32> + '_ {
         let c = unpack(key);
         let reach = reach as u32;
-        let lo = c.map(|a| a.saturating_sub(reach) / self.side);
-        let hi = c.map(|a| (a + reach) / self.side);
-        let empty = self.cells.is_empty();
-        (lo[2]..=hi[2])
-            .flat_map(move |z| {
-                (lo[1]..=hi[1]).flat_map(move |y| (lo[0]..=hi[0]).map(move |x| [x, y, z]))
-            })
-            .filter(move |_| !empty)
-            .flat_map(move |q| self.cells.get(&pack(q)).into_iter().flatten().copied())
+        self.scales.iter().flat_map(move |(side, cells)| {
+            let lo = c.map(|a| a.saturating_sub(reach) / side);
+            let hi = c.map(|a| (a + reach) / side);
+            (lo[2]..=hi[2])
+                .flat_map(move |z| {
+                    (lo[1]..=hi[1]).flat_map(move |y| (lo[0]..=hi[0]).map(move |x| [x, y, z]))
+                })
+                .flat_map(move |q| cells.get(&pack(q)).into_iter().flatten().copied())
+        })
     }
 }
 
