@@ -16,6 +16,20 @@ fn program(root: &str) -> zeno::compile::Program {
     compile(&scene.root, scene.render.max_distance())
 }
 
+/// The largest |f| at a vertex and at a triangle's centre, by the whole scene's evaluator.
+fn farthest(ev: &mut Evaluator, m: &zeno::mesh::Mesh) -> (f64, f64) {
+    let at_vertex = (m.vertices.iter())
+        .map(|&v| ev.eval(v).abs())
+        .fold(0.0, f64::max);
+    let at_centre = (m.triangles.iter())
+        .map(|t| {
+            let [a, b, c] = t.map(|i| m.vertices[i as usize]);
+            ev.eval((a + b + c) / 3.0).abs()
+        })
+        .fold(0.0, f64::max);
+    (at_vertex, at_centre)
+}
+
 /// Meshes `root` at `resolution` and checks what every mesh must be; returns the volume,
 /// the grid's cell side and the largest |f| at a triangle's centre.
 fn checked(
@@ -55,20 +69,8 @@ fn checked(
     let h = 2.0 * bound / (resolution as f64 - 2.0);
     let mut ev = Evaluator::new(&prog);
     // The whole scene's evaluator agrees at every vertex.
-    let worst = m
-        .vertices
-        .iter()
-        .map(|&v| ev.eval(v).abs())
-        .fold(0.0, f64::max);
+    let (worst, off) = farthest(&mut ev, &m);
     assert!(worst <= tolerance, "{what}: |f| {worst} at a vertex");
-    let off = m
-        .triangles
-        .iter()
-        .map(|t| {
-            let [a, b, c] = t.map(|i| m.vertices[i as usize]);
-            ev.eval((a + b + c) / 3.0).abs()
-        })
-        .fold(0.0, f64::max);
     // The report's figure at the triangles' centres is the whole scene's.
     assert!(
         (r.max_centre_f - off).abs() <= 1e-9,
@@ -774,16 +776,8 @@ fn adaptive_meshes_keep_every_guarantee_with_fewer_triangles() {
         assert!(c.least_area_ratio > 0.0, "{what}: a degenerate triangle");
         assert_eq!((c.genus, c.components), (genus, components), "{what}");
         let mut ev = Evaluator::new(&prog);
-        let worst = (m.vertices.iter())
-            .map(|&v| ev.eval(v).abs())
-            .fold(0.0, f64::max);
+        let (worst, off) = farthest(&mut ev, &m);
         assert!(worst <= tolerance, "{what}: |f| {worst} at a vertex");
-        let off = (m.triangles.iter())
-            .map(|t| {
-                let [a, b, c] = t.map(|i| m.vertices[i as usize]);
-                ev.eval((a + b + c) / 3.0).abs()
-            })
-            .fold(0.0, f64::max);
         assert!(
             (r.max_centre_f - off).abs() <= 1e-9,
             "{what}: the report's centre |f|"

@@ -157,15 +157,8 @@ fn split(m: [u32; 3], n: u32, done: &mut HashSet<u64>) {
 /// positively oriented.
 fn roots(n: u32) -> Vec<Tet> {
     let corner = |b: usize| [0, 1, 2].map(|a| n * (b >> a & 1) as u32);
-    let paths = [
-        [0, 1, 3, 7],
-        [0, 1, 5, 7],
-        [0, 2, 3, 7],
-        [0, 2, 6, 7],
-        [0, 4, 5, 7],
-        [0, 4, 6, 7],
-    ];
-    paths
+    // The uniform grid's six Kuhn tetrahedra of a cell, on the whole cube.
+    super::tets::TETS
         .iter()
         .map(|p| {
             let mut t: Tet = p.map(corner);

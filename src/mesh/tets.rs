@@ -266,7 +266,7 @@ fn find_blocks(
 
 /// The six Kuhn tetrahedra of a cell, as corner bit indices (x 1, y 2, z 4): each follows
 /// one monotone path from corner 0 to corner 7.
-const TETS: [[usize; 4]; 6] = [
+pub(super) const TETS: [[usize; 4]; 6] = [
     [0, 1, 3, 7],
     [0, 1, 5, 7],
     [0, 2, 3, 7],
