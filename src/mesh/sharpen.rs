@@ -141,7 +141,7 @@ where
             std::mem::take(&mut done.vertex_f),
             std::mem::take(&mut done.centre_f),
         );
-        let next = sharpen_from(mesh, g, tol, &make, known, fixed);
+        let next = sharpen_from(mesh, g, (tol, true), &make, known, fixed);
         done = Sharpened {
             cells: done.cells + next.cells,
             flips: done.flips + next.flips,
@@ -165,15 +165,17 @@ where
     F: Fn() -> Evaluator<'p> + Sync,
 {
     let fixed = vec![false; mesh.vertices.len()];
-    sharpen_from(mesh, grid, tol, &make, known, fixed)
+    sharpen_from(mesh, grid, (tol, false), &make, known, fixed)
 }
 
 /// As `sharpen`, with the vertices `fixed` already features (of a finer pass): cells that
-/// hold one are left alone.
+/// hold one are left alone. `strict`: splits too leave no centre farther off than the
+/// tolerance, a sixteenth of a cell or what they replace (for adaptive meshes, refined
+/// until their centres met the tolerance).
 fn sharpen_from<'p, F>(
     mesh: &mut Mesh,
     grid: Grid,
-    tol: f64,
+    (tol, strict): (f64, bool),
     make: &F,
     (mut vertex_f, mut centre_f): (Vec<f64>, Vec<f64>),
     fixed: Vec<bool>,
@@ -354,7 +356,7 @@ where
         mesh,
         (&mut alive, &mut features, &mut centre_f, &mut vertex_f),
         (&mut by_cell, &big),
-        (grid, hg, tol, 2 * cells, fresh),
+        (grid, (hg, tol, strict), 2 * cells, fresh),
         &make,
     );
     // The new triangles' centres (NaN so far) are evaluated; every other value stands.
@@ -709,7 +711,7 @@ fn split_across_creases<'p, F>(
         &mut Vec<f64>,
     ),
     (by_cell, big): (&mut HashMap<u64, Vec<u32>>, &Big),
-    (grid, hg, tol, most, fresh): (Grid, f64, f64, usize, u32),
+    (grid, (hg, tol, strict), most, fresh): (Grid, (f64, f64, bool), usize, u32),
     make: &F,
 ) -> usize
 where
@@ -774,10 +776,15 @@ where
         let good = new.iter().enumerate().all(|(n, t)| {
             facing(&mut ev, tri(*t), hg, side).is_some_and(|f| f > 0.0 && (n >= 2 || f >= FACING))
         });
-        // (No centre limit here: a split's far-side triangles reach to the crease from
-        // a corner beyond it, and limiting them left the rotated box at 48 cells with 0.53 %
-        // of its area more than 5 degrees off, against 0.26 %.)
-        if !good {
+        // On a uniform mesh, no centre limit: a split's far-side triangles reach to the
+        // crease from a corner beyond it, and limiting them left the rotated box at 48
+        // cells with 0.53 % of its area more than 5 degrees off, against 0.26 %.
+        let limit = [i, j as usize]
+            .map(|s| centre_f[s])
+            .into_iter()
+            .filter(|f| !f.is_nan())
+            .fold(tol.max(side / 16.0), f64::max);
+        if !good || (strict && !centres_within(&mut ev, &new.map(tri), limit)) {
             continue;
         }
         if !clear_of(
