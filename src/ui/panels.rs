@@ -877,8 +877,9 @@ fn mesh_tab(ui: &mut egui::Ui, app: &mut App) {
         ui.add(egui::DragValue::new(&mut s.resolution).range(8..=1024))
             .labelled_by(l)
             .on_hover_text(
-                "Cells across the solid's bounding cube: the triangle count grows with its \
-                 square, and features smaller than a cell may be missed.",
+                "Cells across the solid's bounding cube (the finest, when adaptive): the \
+                 triangle count grows with its square where the surface needs them, and \
+                 features smaller than a cell (adaptive: of an eighth as many) may be missed.",
             );
     });
     ui.checkbox(&mut s.adaptive, "adaptive (fine cells only where needed)")
