@@ -464,6 +464,8 @@ pub fn extract<'p>(
         if progress.cancelled() {
             return None;
         }
+        // (Every centre again each round: keeping the last round's by triangle took the
+        // molecule's peak from 224 to 253 MB and saved no time.)
         let at = |e: &u128| placed[e].0;
         let centre_f: Vec<f64> = (keyed.par_iter())
             .map_init(make, |ev, (_, t)| {
@@ -525,6 +527,30 @@ fn place_edge(
 mod tests {
     use super::*;
 
+    /// The hierarchy of an `n`-cell cube with every tetrahedron that `want`s it split (and
+    /// whatever the closure needs), down to the cells.
+    fn refined_where(n: u32, want: impl Fn(&Tet) -> bool) -> Hierarchy {
+        let mut h = Hierarchy::new(n);
+        let mut work = roots(n);
+        while !work.is_empty() {
+            let mids: Vec<[u32; 3]> = work
+                .iter()
+                .filter(|t| want(t))
+                .filter_map(midpoint)
+                .collect();
+            let mut next = h.split_all(mids);
+            for t in work {
+                if is_split(&t, &h.done) {
+                    descend(t, &h.done, &mut next);
+                } else {
+                    h.leaves.push(t);
+                }
+            }
+            work = next;
+        }
+        h
+    }
+
     /// Every face of a leaf is another leaf's, reversed, or on the cube's boundary; the
     /// leaves are positively oriented and fill the cube.
     fn assert_conforming(n: u32, leaves: &[Tet]) {
@@ -563,27 +589,11 @@ mod tests {
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             let p = [0, 1, 2].map(|a| ((rng >> (20 + 8 * a)) % (n as u64 + 1)) as u32);
-            let mut h = Hierarchy::new(n);
-            let mut work = roots(n);
-            while !work.is_empty() {
-                let mids: Vec<[u32; 3]> = (work.iter())
-                    .filter(|t| {
-                        let lo = [0, 1, 2].map(|a| t.iter().map(|c| c[a]).min().unwrap_or(0));
-                        let hi = [0, 1, 2].map(|a| t.iter().map(|c| c[a]).max().unwrap_or(0));
-                        (0..3).all(|a| lo[a] <= p[a] && p[a] <= hi[a])
-                    })
-                    .filter_map(midpoint)
-                    .collect();
-                let mut next = h.split_all(mids.clone());
-                for t in work {
-                    if is_split(&t, &h.done) {
-                        descend(t, &h.done, &mut next);
-                    } else {
-                        h.leaves.push(t);
-                    }
-                }
-                work = next;
-            }
+            let h = refined_where(n, |t| {
+                let lo = [0, 1, 2].map(|a| t.iter().map(|c| c[a]).min().unwrap_or(0));
+                let hi = [0, 1, 2].map(|a| t.iter().map(|c| c[a]).max().unwrap_or(0));
+                (0..3).all(|a| lo[a] <= p[a] && p[a] <= hi[a])
+            });
             assert_conforming(n, &h.leaves);
             // Graded: the finest leaves are at p, the coarsest far from it.
             let finest = h.leaves.iter().filter(|t| midpoint(t).is_none()).count();
@@ -596,21 +606,7 @@ mod tests {
     fn uniform_refinement_makes_six_tetrahedra_per_cell() {
         let n = 4;
         // Every diamond down to the cells: each leaf lies in one cell, six to a cell.
-        let mut h = Hierarchy::new(n);
-        let mut work = roots(n);
-        while !work.is_empty() {
-            let mids: Vec<[u32; 3]> = work.iter().filter_map(midpoint).collect();
-            let next = h.split_all(mids.clone());
-            let mut more = next;
-            for t in work {
-                if is_split(&t, &h.done) {
-                    descend(t, &h.done, &mut more);
-                } else {
-                    h.leaves.push(t);
-                }
-            }
-            work = more;
-        }
+        let h = refined_where(n, |_| true);
         assert_eq!(h.leaves.len(), 6 * 64);
         assert!(h.leaves.iter().all(|t| midpoint(t).is_none()));
         assert!(h.leaves.iter().all(|t| scale(t) == 1));

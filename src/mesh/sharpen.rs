@@ -229,7 +229,7 @@ where
             if facing(ev, p, hg, grid.h).is_some_and(|f| f >= SMOOTH) {
                 return None;
             }
-            let limit = tol.max(grid.h / 16.0).max(centre_f[worst as usize]);
+            let limit = centre_limit(&centre_f, &tris, (tol, grid.h));
             fan_of(
                 ev,
                 mesh,
@@ -337,9 +337,7 @@ where
                 if tris.iter().any(|&t| big.is(t as usize)) || tris.iter().any(held) {
                     return None;
                 }
-                let limit = (tris.iter().map(|&t| centre_f[t as usize]))
-                    .filter(|f| !f.is_nan())
-                    .fold(tol.max(grid.h / 16.0), f64::max);
+                let limit = centre_limit(&centre_f, &tris, (tol, grid.h));
                 fan_of(ev, mesh, (grid, key), (&tris, limit), (tol, hg))
             })
             .flatten()
@@ -660,11 +658,7 @@ where
             } else {
                 worst_new > 0.0 && worst_new > worst_old + 0.05
             };
-            let limit = [i, j as usize]
-                .map(|s| centre_f[s])
-                .into_iter()
-                .filter(|f| !f.is_nan())
-                .fold(tol.max(grid.h / 16.0), f64::max);
+            let limit = centre_limit(centre_f, &[i as u32, j], (tol, grid.h));
             if !good || !centres_within(&mut ev, &new.map(p), limit) {
                 continue;
             }
@@ -779,12 +773,8 @@ where
         // On a uniform mesh, no centre limit: a split's far-side triangles reach to the
         // crease from a corner beyond it, and limiting them left the rotated box at 48
         // cells with 0.53 % of its area more than 5 degrees off, against 0.26 %.
-        let limit = [i, j as usize]
-            .map(|s| centre_f[s])
-            .into_iter()
-            .filter(|f| !f.is_nan())
-            .fold(tol.max(side / 16.0), f64::max);
-        if !good || (strict && !centres_within(&mut ev, &new.map(tri), limit)) {
+        let limit = || centre_limit(centre_f, &[i as u32, j], (tol, side));
+        if !good || (strict && !centres_within(&mut ev, &new.map(tri), limit())) {
             continue;
         }
         if !clear_of(
@@ -906,6 +896,15 @@ fn neighbours(
             .flatten();
         list.into_iter().flatten().copied()
     })
+}
+
+/// How far off a fan, flip or split may leave a centre that replaces the triangles `old`
+/// (|f| at their centres in `centre_f`, NaN where not yet known): the tolerance, a
+/// sixteenth of a cell of side `h`, or their farthest.
+fn centre_limit(centre_f: &[f64], old: &[u32], (tol, h): (f64, f64)) -> f64 {
+    (old.iter().map(|&t| centre_f[t as usize]))
+        .filter(|f| !f.is_nan())
+        .fold(tol.max(h / 16.0), f64::max)
 }
 
 /// Whether every triangle's centre lies within `limit` of the surface: a fan or flip
