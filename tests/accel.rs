@@ -823,6 +823,7 @@ fn configurations() -> Vec<Accel> {
         on(|a| a.convex = true),
         on(|a| a.relax = true),
         on(|a| (a.bounds, a.triangle, a.convex) = (true, true, true)),
+        on(|a| a.tiles = true),
         on(|a| {
             (a.bounds, a.triangle, a.convex, a.relax) = (true, true, true, true);
             (a.segment, a.prune) = (true, true);
@@ -879,6 +880,108 @@ fn accelerations_keep_random_tree_pictures() {
             same_picture(&format!("random union {case}"), &scene, accel);
         }
     }
+}
+
+/// The soft-object grid of segment tracing: every region it gives holds the point asked
+/// about and lists every key whose support meets the region's box, or, where it lists none,
+/// no key of positive weight meets the box (the field is at most zero there, no surface);
+/// the box a region says it serves lies inside its box with room to spare (for a cell,
+/// every point of it gets the same region); and its normals' central differences over a
+/// cell's keys are the scene's own.
+#[test]
+fn the_soft_grid_lists_every_key_that_reaches_a_region() {
+    use zeno::accel::soft::SoftGrid;
+    use zeno::compile::Op;
+    let mut rng = SplitMix64::new(19);
+    let (mut listed, mut empty, mut outside, mut normals) = (0, 0, 0, 0);
+    for case in 0..12 {
+        let keys = soft_keys(&mut rng, 50, 2.5, (0.4, 1.4), |rng| {
+            if rng.unit() < 0.2 {
+                -rng.range(0.2, 0.6)
+            } else {
+                rng.range(0.4, 1.2)
+            }
+        });
+        let scene = soft_scene(&keys, case, "[1, 2, 9]");
+        let prog = compile(&scene.root, 50.0);
+        let grid = SoftGrid::of(&prog).expect("a soft-object root with a positive threshold");
+        let Op::SoftObjects { keys: all, .. } = &*prog.code[0].op else {
+            unreachable!("the root is the soft-object node")
+        };
+        let meets = |k: &zeno::compile::SoftKeyData, lo: DVec3, hi: DVec3| {
+            (k.center.clamp(lo, hi) - k.center).length() < k.radius
+        };
+        let mut full = Evaluator::new(&prog);
+        for _ in 0..3000 {
+            let p = DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 4.5;
+            let Some(r) = grid.region(p) else {
+                assert!(
+                    all.iter()
+                        .all(|k| k.weight <= 0.0 || (p - k.center).length() >= k.radius),
+                    "case {case}: no region at {p}, inside a positive key"
+                );
+                outside += 1;
+                continue;
+            };
+            assert!(
+                p.cmpge(r.lo).all() && p.cmple(r.hi).all(),
+                "case {case}: {p} outside its region's box"
+            );
+            for (i, k) in all.iter().enumerate() {
+                if !meets(k, r.lo, r.hi) {
+                    continue;
+                }
+                if r.keys.is_empty() {
+                    assert!(
+                        k.weight <= 0.0,
+                        "case {case}: empty box at {p} meets key {i}"
+                    );
+                } else {
+                    assert!(
+                        r.keys.index.contains(&(i as u32)),
+                        "case {case}: key {i} meets the box at {p} but is not listed"
+                    );
+                }
+            }
+            if r.keys.is_empty() {
+                empty += 1;
+            } else {
+                listed += 1;
+            }
+            assert!(
+                (r.same_lo - r.lo).min_element() > 0.0 && (r.hi - r.same_hi).min_element() > 0.0,
+                "case {case}: the box {p}'s region serves reaches its faces"
+            );
+            if !r.keys.is_empty() {
+                let size = r.same_hi - r.same_lo;
+                let u = DVec3::new(rng.unit(), rng.unit(), rng.unit());
+                let q = r.same_lo + size * u * 0.999_999;
+                let again = grid.region(q).expect("a cell lies in the grid");
+                assert_eq!(
+                    (again.lo, again.hi, again.keys.index),
+                    (r.lo, r.hi, r.keys.index),
+                    "case {case}: {q} in the cell of {p}"
+                );
+            }
+            // Normals: near the surface, the cell's central differences are the scene's.
+            let v = full.eval(p);
+            if !r.keys.is_empty() && v.abs() < 0.05 {
+                let h = 1e-4;
+                if let Some((g, _)) = grid.gradient(p, h) {
+                    let want = zeno::eval::gradient(&mut full, p, h);
+                    assert!(
+                        (g - want).length() <= 1e-9 * want.length().max(1e-6),
+                        "case {case}: gradient {g} against the scene's {want} at {p}"
+                    );
+                    normals += 1;
+                }
+            }
+        }
+    }
+    assert!(
+        listed > 5000 && empty > 500 && outside > 500 && normals > 50,
+        "{listed} listed, {empty} empty, {outside} outside, {normals} normals"
+    );
 }
 
 /// Segment tracing (a soft-object root under `segment`) against a converged plain trace

@@ -448,6 +448,7 @@ fn bench_writes_csv_and_plot_and_reproduces_table2() {
             "relax",
             "prune",
             "segment",
+            "tiles",
             "auto"
         ]
     );

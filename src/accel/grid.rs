@@ -6,6 +6,7 @@
 //! evaluating anything (Hart Sect. 2.5.2).
 
 use super::Accel;
+use super::frustum::Frustum;
 use super::prune::{Shape, ShapeOf, cost, prune_for_lookups, restrict, subtree_ends};
 use crate::compile::{Bound, Op, Program};
 use crate::eval::tape::{Pool, Tape};
@@ -180,7 +181,8 @@ struct Cell {
 }
 
 impl Cell {
-    /// The cell at `at` (centre, side), pruned from `parent`'s program of cost `parent_cost`.
+    /// The cell at `at` (the centre and radius of a ball around it), pruned from `parent`'s
+    /// program of cost `parent_cost`.
     /// Adds to `charge` the bytes of the parent's program if it had to be rebuilt.
     fn new(
         (parent, parent_cost): (&Arc<CellProgram>, usize),
@@ -189,8 +191,8 @@ impl Cell {
         (depth, max_depth): (u32, u32),
         (local, charge): (bool, &mut usize),
     ) -> Cell {
-        let (center, side) = at;
-        let ball = side * 0.5 * 3f64.sqrt() * if local { BALL } else { BALL_EXACT };
+        let (center, radius) = at;
+        let ball = radius * if local { BALL } else { BALL_EXACT };
         let up = parent;
         thread_local! {
             static SCRATCH: std::cell::Cell<(Vec<f64>, Vec<DVec3>, Vec<f64>)> =
@@ -289,9 +291,49 @@ impl Cell {
     }
 }
 
+/// The space a grid's octree divides, as a unit cube.
+enum Space {
+    /// A cube of the world (minimum corner, side).
+    Cube { min: DVec3, side: f64 },
+    /// The camera's view frustum: cells are tiles of the picture and slabs of depth.
+    View(Frustum),
+}
+
+impl Space {
+    /// `p` in unit-cube coordinates, or `None` outside.
+    #[inline]
+    fn unit(&self, p: DVec3) -> Option<DVec3> {
+        match self {
+            Space::Cube { min, side } => {
+                let rel = (p - *min) / *side;
+                (rel.min_element() >= 0.0 && rel.max_element() < 1.0).then_some(rel)
+            }
+            Space::View(f) => f.unit(p),
+        }
+    }
+
+    /// The centre and radius of a ball around the cell `lo .. lo + side` (unit coordinates).
+    fn ball(&self, lo: DVec3, side: f64) -> (DVec3, f64) {
+        match self {
+            Space::Cube { min, side: s } => (
+                *min + (lo + DVec3::splat(0.5 * side)) * *s,
+                side * s * 0.5 * 3f64.sqrt(),
+            ),
+            Space::View(f) => f.ball(lo, side),
+        }
+    }
+
+    /// The cell as a box of the world (minimum corner, side), where it is one.
+    fn world_box(&self, lo: DVec3, side: f64) -> Option<(DVec3, f64)> {
+        match self {
+            Space::Cube { min, side: s } => Some((*min + lo * *s, side * s)),
+            Space::View(_) => None,
+        }
+    }
+}
+
 pub struct Grid {
-    min: DVec3,
-    side: f64,
+    space: Space,
     root: Cell,
     bound: Option<Bound>,
     local: bool,
@@ -317,7 +359,7 @@ impl Grid {
         max_distance: f64,
         accel: Accel,
     ) -> Option<Grid> {
-        (accel.prune || accel.segment).then(|| {
+        (accel.prune || accel.segment || accel.tiles).then(|| {
             let near = 2.0 * (camera.eye - camera.target).length();
             let reach = max_distance.clamp(near, 1e6);
             Grid::new(prog, (camera.eye, reach), near, accel.segment)
@@ -349,7 +391,21 @@ impl Grid {
                 (fallback.0, half, MAX_DEPTH + extra)
             }
         };
-        let side = 2.0 * half;
+        let space = Space::Cube {
+            min: center - DVec3::splat(half),
+            side: 2.0 * half,
+        };
+        Grid::over(prog, space, (local, max_depth), bytes)
+    }
+
+    /// The octree over the view frustum `f` (tiles of the picture, slabs of depth), holding
+    /// at most `bytes` in cells. Points outside the frustum are not its (see `Grid::holds`).
+    pub fn for_view(prog: &Program, f: Frustum, bytes: usize) -> Grid {
+        Grid::over(prog, Space::View(f), (false, MAX_DEPTH), bytes)
+    }
+
+    fn over(prog: &Program, space: Space, (local, max_depth): (bool, u32), bytes: usize) -> Grid {
+        let bound = prog.root().info.bound.filter(|b| b.radius.is_finite());
         let programs = Programs::default();
         let scene = Scene {
             prog: prog.clone(),
@@ -357,16 +413,16 @@ impl Grid {
             ends: subtree_ends(prog),
         };
         let whole = Arc::new(CellProgram::whole(&scene));
+        let root = Cell::new(
+            (&whole, cost(prog)),
+            (&scene, &programs),
+            space.ball(DVec3::ZERO, 1.0),
+            (0, max_depth),
+            (local, &mut 0),
+        );
         Grid {
-            min: center - DVec3::splat(half),
-            side,
-            root: Cell::new(
-                (&whole, cost(prog)),
-                (&scene, &programs),
-                (center, side),
-                (0, max_depth),
-                (local, &mut 0),
-            ),
+            space,
+            root,
             bound,
             local,
             max_depth,
@@ -376,6 +432,11 @@ impl Grid {
             bytes,
             full: AtomicBool::new(false),
         }
+    }
+
+    /// Whether `p` lies in the space the cells divide.
+    pub fn holds(&self, p: DVec3) -> bool {
+        self.space.unit(p).is_some()
     }
 
     /// Lookups a cell serves before it is refined: `SPLIT_AFTER` while a quarter of the
@@ -391,6 +452,30 @@ impl Grid {
     /// Bytes the cells built so far hold (the root's program, the scene's, not counted).
     pub fn bytes_held(&self) -> usize {
         self.held.load(Ordering::Relaxed)
+    }
+}
+
+/// The view's octree for the points it holds, the world's for the rest (shadow rays leave
+/// the view), or the bounding sphere's distance where there is none.
+pub struct ViewFirst<'a> {
+    pub view: &'a Grid,
+    pub rest: Option<&'a Grid>,
+}
+
+impl Locate for ViewFirst<'_> {
+    fn locate(&self, p: DVec3) -> Result<Option<Local<'_>>, f64> {
+        self.locate_in_box(p).0
+    }
+
+    fn bound(&self) -> Option<Bound> {
+        self.view.bound
+    }
+
+    fn locate_in_box(&self, p: DVec3) -> (Located<'_>, Option<CellBox>) {
+        match self.rest {
+            Some(rest) if !self.view.holds(p) => rest.locate_in_box(p),
+            _ => self.view.locate_in_box(p),
+        }
     }
 }
 
@@ -473,8 +558,7 @@ impl Locate for Grid {
     /// its box is returned; cells still serving lookups before their split, and cells far
     /// from the surface (whose bound depends on p), return none.
     fn locate_in_box(&self, p: DVec3) -> (Located<'_>, Option<CellBox>) {
-        let rel = (p - self.min) / self.side;
-        if !(rel.min_element() >= 0.0 && rel.max_element() < 1.0) {
+        let Some(rel) = self.space.unit(p) else {
             return (
                 match self.bound {
                     Some(b) => Err(b.distance(p)),
@@ -482,13 +566,14 @@ impl Locate for Grid {
                 },
                 None,
             );
-        }
+        };
         let split_after = self.split_after();
         let mut cell = &self.root;
         // The deepest program held on the way down: colours of cells that hold none.
         let mut colours = &self.scene.prog;
-        let mut lo = self.min;
-        let mut side = self.side;
+        // The cell's corner and side in unit coordinates.
+        let mut lo = DVec3::ZERO;
+        let mut side = 1.0;
         let mut depth = 0;
         while !cell.leaf {
             if let Some(prog) = &cell.pruned.prog {
@@ -503,7 +588,7 @@ impl Locate for Grid {
             side *= 0.5;
             depth += 1;
             let mid = lo + DVec3::splat(side);
-            let (bx, by, bz) = (p.x >= mid.x, p.y >= mid.y, p.z >= mid.z);
+            let (bx, by, bz) = (rel.x >= mid.x, rel.y >= mid.y, rel.z >= mid.z);
             let o = bx as usize | (by as usize) << 1 | (bz as usize) << 2;
             lo = DVec3::new(
                 if bx { mid.x } else { lo.x },
@@ -522,14 +607,13 @@ impl Locate for Grid {
             if self.full.load(Ordering::Relaxed) {
                 break;
             }
-            let c = lo + DVec3::splat(side * 0.5);
             // The parent's program, if rebuilt for this child, is charged with it (if the
             // child does not fit, it stays with the parent uncharged: one per thread).
             let mut rebuilt = 0;
             let kid = Cell::new(
                 (&parent.pruned, parent.cost),
                 (&self.scene, &self.programs),
-                (c, side),
+                self.space.ball(lo, side),
                 (depth, self.max_depth),
                 (local, &mut rebuilt),
             );
@@ -555,12 +639,16 @@ impl Locate for Grid {
             // |v| > 2 ball > |p − centre|: the bound keeps the centre's sign, in all the
             // cell (a leaf).
             let r = (p - cell.center).length();
-            let cached = (lo, side, Some((cell.center, v)));
-            return (Err(crate::eval::far_bound(v, r)), Some(cached));
+            let cached = self
+                .space
+                .world_box(lo, side)
+                .map(|(lo, side)| (lo, side, Some((cell.center, v))));
+            return (Err(crate::eval::far_bound(v, r)), cached);
         }
-        (
-            Ok(Some(cell.local(colours))),
-            cell.leaf.then_some((lo, side, None)),
-        )
+        let cached = self
+            .space
+            .world_box(lo, side)
+            .map(|(lo, side)| (lo, side, None));
+        (Ok(Some(cell.local(colours))), cached.filter(|_| cell.leaf))
     }
 }

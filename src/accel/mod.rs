@@ -7,11 +7,13 @@
 //! change the picture beyond the tracer's epsilon; `auto` picks per scene what pays off.
 
 pub mod cells;
+pub mod frustum;
 pub mod grid;
 pub mod hierarchy;
 pub mod objects;
 pub mod prune;
 pub mod shift;
+pub mod soft;
 
 use crate::compile::{Op, Program};
 use std::fmt;
@@ -37,10 +39,14 @@ pub struct Accel {
     /// Per-cell pruned programs (Barbier et al. 2025), and outside the cells the distance to
     /// the root's bounding sphere instead of an evaluation (Hart Sect. 2.5.2).
     pub prune: bool,
+    /// Pruning per tile of the picture and slab of depth along the view (Keeter 2020), in an
+    /// octree over the view frustum (`frustum`), with `prune`'s cells for the points outside
+    /// it (shadow rays).
+    pub tiles: bool,
 }
 
 /// The names `--accel` takes.
-pub const NAMES: [&str; 7] = [
+pub const NAMES: [&str; 8] = [
     "bounds",
     "hierarchy",
     "triangle",
@@ -48,6 +54,7 @@ pub const NAMES: [&str; 7] = [
     "relax",
     "segment",
     "prune",
+    "tiles",
 ];
 
 /// Most objects `auto` traces as a list: each step orders every object by its lower bound,
@@ -74,6 +81,7 @@ impl Accel {
         relax: false,
         segment: false,
         prune: false,
+        tiles: false,
     };
 
     /// The flag called `name` (one of `NAMES`).
@@ -86,12 +94,13 @@ impl Accel {
             "relax" => Some(&mut self.relax),
             "segment" => Some(&mut self.segment),
             "prune" => Some(&mut self.prune),
+            "tiles" => Some(&mut self.tiles),
             _ => None,
         }
     }
 
     /// Flags as (name, on), in `NAMES` order.
-    fn flags(&self) -> [(&'static str, bool); 7] {
+    fn flags(&self) -> [(&'static str, bool); 8] {
         [
             ("bounds", self.bounds),
             ("hierarchy", self.hierarchy),
@@ -100,6 +109,7 @@ impl Accel {
             ("relax", self.relax),
             ("segment", self.segment),
             ("prune", self.prune),
+            ("tiles", self.tiles),
         ]
     }
 
@@ -156,6 +166,7 @@ impl Accel {
             relax: false,
             prune: prune && (soft || !tree || pixels >= TREE_BELOW_PIXELS),
             segment: soft,
+            tiles: false,
         }
     }
 }

@@ -55,6 +55,7 @@ pub fn cpu_sets(prog: &Program, pixels: u64) -> Vec<(String, Accel)> {
             "segment".into(),
             one(|a| (a.segment, a.prune) = (true, true)),
         ),
+        ("tiles".into(), one(|a| a.tiles = true)),
         ("auto".into(), Accel::auto(prog, pixels)),
     ]
 }

@@ -108,8 +108,9 @@ struct RenderArgs {
     /// Accelerations: none, auto (what pays off for the scene) or a comma-separated list of
     /// bounds (Hart Fig. 4), hierarchy (Fig. 4 over a tree of bounding boxes), triangle
     /// (Fig. 5), convex (Theorem 4, Corollary 4.1), relax
-    /// (over-relaxation), prune (per-cell pruned programs and bounding-sphere skips) and
-    /// segment (local Lipschitz constants of soft objects).
+    /// (over-relaxation), prune (per-cell pruned programs and bounding-sphere skips),
+    /// segment (local Lipschitz constants of soft objects) and tiles (programs pruned per
+    /// tile of the picture and slab of depth).
     #[arg(long, default_value = "auto")]
     accel: String,
 }

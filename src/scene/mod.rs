@@ -60,6 +60,20 @@ impl Camera {
     pub fn fov_y_deg(&self) -> f64 {
         self.fov_y.unwrap_or(40.0)
     }
+
+    /// The view's unit forward, right and up vectors and tan(fov_y / 2), as SCENE_FORMAT.md
+    /// defines them.
+    pub fn basis(&self) -> (DVec3, DVec3, DVec3, f64) {
+        let forward = (self.target - self.eye).normalize();
+        let right = forward.cross(self.up).normalize();
+        let up = right.cross(forward);
+        (
+            forward,
+            right,
+            up,
+            (self.fov_y_deg().to_radians() * 0.5).tan(),
+        )
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Default)]

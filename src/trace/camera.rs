@@ -20,10 +20,7 @@ pub struct RayCamera {
 
 impl RayCamera {
     pub fn new(c: &Camera, width: u32, height: u32) -> RayCamera {
-        let forward = (c.target - c.eye).normalize();
-        let right = forward.cross(c.up).normalize();
-        let up = right.cross(forward);
-        let h = (c.fov_y_deg().to_radians() * 0.5).tan();
+        let (forward, right, up, h) = c.basis();
         RayCamera {
             eye: c.eye,
             forward,

@@ -9,8 +9,10 @@ use super::march::{MarchParams, Outcome};
 use super::segment_march::SegmentMarch;
 use super::shade::ShadeLight;
 use super::tracer::Tracer;
+use crate::accel::frustum::Frustum;
+use crate::accel::grid::{Grid, ViewFirst};
 use crate::accel::hierarchy::Hierarchy;
-use crate::accel::{Accel, RELAX_OMEGA, grid::Grid, objects::Objects};
+use crate::accel::{Accel, RELAX_OMEGA, objects::Objects};
 use crate::compile::Program;
 use crate::eval::tape::LANES;
 use crate::eval::{Evaluator, Locate};
@@ -250,7 +252,24 @@ fn render_in_pool(
         stats: RenderStats::default(),
     };
     let grid = Grid::for_render(prog, &scene.camera, opts.max_distance, opts.accel);
-    let locate: Option<&dyn Locate> = grid.as_ref().map(|g| g as &dyn Locate);
+    let view = opts
+        .accel
+        .tiles
+        .then(|| {
+            let aspect = opts.width as f64 / opts.height.max(1) as f64;
+            let bound = prog.root().info.bound;
+            Frustum::of(&scene.camera, aspect, bound, opts.max_distance)
+        })
+        .flatten()
+        .map(|f| Grid::for_view(prog, f, crate::accel::grid::BYTE_BUDGET));
+    let view_first = view.as_ref().map(|view| ViewFirst {
+        view,
+        rest: grid.as_ref(),
+    });
+    let locate: Option<&dyn Locate> = match &view_first {
+        Some(v) => Some(v as &dyn Locate),
+        None => grid.as_ref().map(|g| g as &dyn Locate),
+    };
     let objects = if opts.accel.list() {
         Objects::of(prog)
     } else {
@@ -261,10 +280,12 @@ fn render_in_pool(
         triangle: opts.accel.triangle,
         convex: opts.accel.convex,
     };
-    // Segment tracing needs the cells' key lists and a scene that is one soft-object node.
-    let segment_cells = locate.filter(|_| {
-        opts.accel.segment && matches!(*prog.code[0].op, crate::compile::Op::SoftObjects { .. })
-    });
+    // Segment tracing needs a scene that is one soft-object node, and the grid of its keys.
+    let soft = opts
+        .accel
+        .segment
+        .then(|| crate::accel::soft::SoftGrid::of(prog))
+        .flatten();
     let tape = crate::eval::tape::Tape::of(prog);
     let tree = opts
         .accel
@@ -275,7 +296,7 @@ fn render_in_pool(
     let tracer = || Tracer {
         ev: Evaluator::with_tape(prog, locate, &tape).with_union(union),
         list: objects.as_ref().map(|o| ListMarch::new(o, flags)),
-        segment: segment_cells.map(SegmentMarch::new),
+        segment: soft.as_ref().map(SegmentMarch::new),
     };
     let evaluations = AtomicU64::new(0);
     let node_evaluations = AtomicU64::new(0);

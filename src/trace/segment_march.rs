@@ -3,15 +3,15 @@
 //! Lipschitz constant over all space. For each key the slope of its falloff is bounded over
 //! the range of distances the segment spans (the slope rises to one peak and falls, so the
 //! bound is the peak where the range contains it and the larger end value otherwise), and
-//! only the part of the segment where the key can raise the field counts. The keys
-//! come from the octree cell around the segment's start (`accel::grid`), whose ball the
-//! segment never leaves, so keys outside it cannot matter. The segment grows by `KAPPA`
-//! after each step and shrinks to the step taken, as in the paper.
+//! only the part of the segment where the key can raise the field counts. The keys come
+//! from the grid cell around the segment's start (`accel::soft`), whose grown box the
+//! segment never leaves, so keys outside it cannot matter; empty stretches of the grid are
+//! crossed in one step each. The segment grows by `KAPPA` after each step and shrinks to the
+//! step taken, as in the paper.
 
 use super::march::{Closest, March, MarchParams, Outcome, ray_span};
-use crate::compile::{Op, SoftKeyData};
+use crate::accel::soft::{KeyList, Region, SoftGrid, slabs};
 use crate::eval::prims::{CUBIC_LIP_TIMES_R, WYVILL_LIP_TIMES_R, falloff_cubic, falloff_wyvill};
-use crate::eval::{Answer, Locate, Located, answer, answer_at};
 use crate::scene::Falloff;
 use glam::DVec3;
 
@@ -42,10 +42,10 @@ fn peak(f: Falloff) -> (f64, f64) {
 /// weight raises F only while the ray approaches it (r' < 0, before its closest point t0)
 /// and one of negative weight only while the ray recedes. Over that part |C'| is bounded on
 /// its range of distances and |r'| by its value at the part's far end from t0.
-fn field_and_rise(keys: &[SoftKeyData], f: Falloff, a: DVec3, v: DVec3, len: f64) -> (f64, f64) {
+fn field_and_rise(keys: KeyList, f: Falloff, a: DVec3, v: DVec3, len: f64) -> (f64, f64) {
     let (s_peak, l_peak) = peak(f);
     let (mut field, mut lip) = (0.0, 0.0);
-    for k in keys {
+    for k in keys.iter() {
         let ac = a - k.center;
         let d2 = ac.length_squared();
         if d2 < k.radius2 {
@@ -95,18 +95,27 @@ fn field_and_rise(keys: &[SoftKeyData], f: Falloff, a: DVec3, v: DVec3, len: f64
 
 /// Per-thread state of segment tracing (counts only).
 pub struct SegmentMarch<'p> {
-    cells: &'p dyn Locate,
+    grid: &'p SoftGrid,
     pub evaluations: u64,
     pub node_evaluations: u64,
 }
 
 impl<'p> SegmentMarch<'p> {
-    pub fn new(cells: &'p dyn Locate) -> SegmentMarch<'p> {
+    pub fn new(grid: &'p SoftGrid) -> SegmentMarch<'p> {
         SegmentMarch {
-            cells,
+            grid,
             evaluations: 0,
             node_evaluations: 0,
         }
+    }
+
+    /// The scene's gradient (central differences of spacing `h`) and colour at a hit `p`,
+    /// from the keys of its grid cell: `None` where the samples leave the cell's box.
+    pub fn gradient_and_color(&mut self, p: DVec3, h: f64) -> Option<(DVec3, DVec3)> {
+        let (g, keys) = self.grid.gradient(p, h)?;
+        self.evaluations += 6;
+        self.node_evaluations += 6 * keys as u64;
+        Some((g, self.grid.color))
     }
 
     pub fn take_counts(&mut self) -> (u64, u64) {
@@ -115,8 +124,8 @@ impl<'p> SegmentMarch<'p> {
         c
     }
 
-    /// Traces the ray; `None` where segment tracing does not apply (a cell without a
-    /// soft-object root or its ball, or a ray that starts inside), left to the plain march.
+    /// Traces the ray; `None` where segment tracing does not apply (a ray that starts
+    /// inside), left to the plain march.
     pub fn march(&mut self, origin: DVec3, dir: DVec3, mp: &MarchParams) -> Option<March> {
         self.trace(origin, dir, (mp.max_steps, mp.max_distance), |t| {
             mp.threshold(t)
@@ -144,6 +153,7 @@ impl<'p> SegmentMarch<'p> {
         (max_steps, max_distance): (u32, f64),
         converged: impl Fn(f64) -> f64,
     ) -> Option<March> {
+        let grid = self.grid;
         let mut seg = f64::INFINITY;
         let mut steps = 0;
         let mut closest = Closest::NONE;
@@ -155,78 +165,70 @@ impl<'p> SegmentMarch<'p> {
             closest,
             limited: outcome == Outcome::StepLimit,
         };
-        // Nothing can be met before the ray comes within the convergence threshold of the
-        // sphere that holds the surface, nor after it leaves (Hart Sect. 2.5.1): most of the
-        // particles' rays pass beside the cluster, and stepping by the sphere's distance
-        // took them 2 to 5 steps each, half of all the evaluations.
-        let (mut t, leave) = match self.cells.bound() {
-            Some(b) => match ray_span(origin, dir, b.center, b.radius + converged(max_distance)) {
-                Some((enter, leave)) if leave >= 0.0 && enter <= max_distance => {
-                    (enter.max(0.0), leave)
-                }
-                _ => return Some(done(Outcome::Miss, max_distance, 0, closest)),
-            },
-            None => (0.0, f64::INFINITY),
-        };
-        // The last cell's box and what it answers (`Locate::locate_in_box`): a ray's steps
-        // mostly stay in one cell, and walking the octree from its root at each step was a
-        // third of the particles' render.
-        let cells = self.cells;
-        let mut last: Option<Answer<'p>> = None;
-        let mut locate = |p: DVec3| -> Located<'p> {
-            if let Some(found) = last.as_ref().and_then(|a| answer_at(a, p)) {
-                return found.map(Some);
+        // Nothing can be met outside the sphere that holds the surface, nor outside the
+        // grid's box (Hart Sect. 2.5.1): most of the particles' rays pass beside the cluster
+        // and take no step.
+        let sphere = grid.bound();
+        let span = ray_span(
+            origin,
+            dir,
+            sphere.center,
+            sphere.radius + converged(max_distance),
+        )
+        .zip(grid.span(origin, dir))
+        .map(|((a, b), (c, d))| (a.max(c), b.min(d)));
+        let (mut t, leave) = match span {
+            Some((enter, leave)) if leave >= 0.0 && enter <= leave && enter <= max_distance => {
+                (enter.max(0.0), leave)
             }
-            let (found, cell) = cells.locate_in_box(p);
-            last = answer(&found, cell);
-            found
+            _ => return Some(done(Outcome::Miss, max_distance, 0, closest)),
         };
+        let mut last: Option<Region> = None;
         while steps < max_steps {
             let p = origin + dir * t;
+            // Consecutive steps mostly stay in one cell: its answer serves again.
+            let region = match last.take() {
+                Some(r) if r.serves(p) => r,
+                _ => match grid.region(p) {
+                    Some(r) => r,
+                    None => return Some(done(Outcome::Miss, t, steps, closest)),
+                },
+            };
             steps += 1;
             self.evaluations += 1;
-            let step = match locate(p) {
-                Err(d) if d >= 0.0 => d,
-                Err(_) | Ok(None) => return None,
-                Ok(Some(local)) => {
-                    let Op::SoftObjects {
-                        keys,
-                        threshold,
-                        falloff,
-                        bound,
-                        ..
-                    } = &*local.prog.code[0].op
-                    else {
+            // How far the ray stays in the region's box.
+            let room = slabs(p, dir, region.lo, region.hi).1.max(0.0);
+            let step = if region.keys.is_empty() {
+                // No positive key reaches the box: the field is at most zero, below the
+                // threshold, all the way through it.
+                closest.see(t, room);
+                room
+            } else {
+                self.node_evaluations += region.keys.len() as u64;
+                let len = seg.min(room);
+                let (field, lip) = field_and_rise(region.keys, grid.falloff, p, dir, len);
+                let g = grid.threshold - field;
+                if g <= 0.0 {
+                    if steps == 1 {
                         return None;
-                    };
-                    let (c, r) = local.valid_in?;
-                    self.node_evaluations += keys.len() as u64;
-                    let room = r - (p - c).length();
-                    let len = seg.min(room).max(0.0);
-                    let (field, lip) = field_and_rise(keys, *falloff, p, dir, len);
-                    let g = threshold - field;
-                    if g <= 0.0 {
-                        if steps == 1 {
-                            return None;
-                        }
-                        // A step never crosses the surface; land on it within rounding.
-                        return Some(done(Outcome::Hit, t, steps, closest));
                     }
-                    let free = if lip > 0.0 { g / lip } else { f64::INFINITY };
-                    // The keys' bounding sphere proves a free stretch too, but only inside the
-                    // ball: keys outside the cell's list may lie beyond it.
-                    let step = free.min(len).max(bound.distance(p).min(room));
-                    if free < converged(t) {
-                        return Some(done(Outcome::Hit, t, steps, closest));
-                    }
-                    closest.see(t, free);
-                    seg = KAPPA * step;
-                    step
+                    // A step never crosses the surface; land on it within rounding.
+                    return Some(done(Outcome::Hit, t, steps, closest));
                 }
+                let free = if lip > 0.0 { g / lip } else { f64::INFINITY };
+                if free < converged(t) {
+                    return Some(done(Outcome::Hit, t, steps, closest));
+                }
+                closest.see(t, free);
+                free.min(len)
             };
+            seg = KAPPA * step;
+            last = Some(region);
             if !step.is_finite() {
                 return None;
             }
+            // A step to the box's face ends a margin inside the next cell, whose keys the
+            // next lookup finds.
             t += step;
             if t > max_distance || t > leave {
                 return Some(done(Outcome::Miss, t, steps, closest));

@@ -84,7 +84,7 @@ pub fn shade(
 }
 
 /// A faster route than the scene's evaluator: for hard shadow rays (segment tracing or the
-/// object list), and through the object list for a hit's normal and colour.
+/// object list), and for a hit's normal and colour (the soft grid's keys or the object list).
 enum Route<'a, 'p> {
     Segment(&'a mut SegmentMarch<'p>),
     List(&'a mut ListMarch<'p>),
@@ -108,7 +108,7 @@ impl Route<'_, '_> {
     /// the route finds them faster than the scene's evaluator.
     fn gradient_and_color(&mut self, p: DVec3, h: f64) -> Option<(DVec3, DVec3)> {
         match self {
-            Route::Segment(_) => None,
+            Route::Segment(seg) => seg.gradient_and_color(p, h),
             Route::List(list) => Some((list.gradient(p, h), list.color(p)?)),
         }
     }
