@@ -1176,6 +1176,80 @@ fn the_octree_keeps_its_byte_budget_and_its_values() {
     }
 }
 
+/// The octree over the view frustum (`--accel tiles`): along the camera's rays its cells'
+/// programs give the scene's values, or bounds with their sign (far cells), alone and in
+/// batches, and outside the frustum the world's octree answers.
+#[test]
+fn the_view_octree_gives_the_scene_s_values() {
+    use zeno::accel::frustum::Frustum;
+    use zeno::accel::grid::{BYTE_BUDGET, Grid, ViewFirst};
+    let mut rng = SplitMix64::new(64);
+    let (prog, centres) = blend_walk(&mut rng, 300, "polynomial", 0.02);
+    let bound = prog.root().info.bound.expect("spheres are bounded");
+    let mid = centres.iter().copied().sum::<DVec3>() / centres.len() as f64;
+    let camera = zeno::scene::Camera {
+        eye: mid + DVec3::new(0.4, 0.3, 1.2) * (3.0 * bound.radius),
+        target: mid,
+        up: DVec3::Y,
+        // Narrow: the view holds part of the walk, the world's octree the rest.
+        fov_y: Some(12.0),
+    };
+    let (w, h) = (64, 48);
+    let f = Frustum::of(&camera, w as f64 / h as f64, Some(bound), 1e3).expect("a frustum");
+    let view = Grid::for_view(&prog, f, BYTE_BUDGET);
+    let world = Grid::new(&prog, (DVec3::ZERO, 1.0), 1.0, false);
+    let both = ViewFirst {
+        view: &view,
+        rest: Some(&world),
+    };
+    let cam = RayCamera::new(&camera, w, h);
+    let mut full = Evaluator::new(&prog);
+    let mut ev = Evaluator::with_locate(&prog, Some(&both));
+    let mut batched = Evaluator::with_locate(&prog, Some(&both));
+    let (mut exact, mut bounds, mut outside) = (0, 0, 0);
+    let mut many = Vec::new();
+    for i in 0..20_000 {
+        // Points near the walk seen through random pixels, and near the walk itself.
+        let c = centres[i % centres.len()];
+        let x = if i % 4 == 0 {
+            c + DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.05
+        } else {
+            let d = (c - cam.eye).normalize();
+            let t = (c - cam.eye).length() + rng.signed() * 0.1;
+            cam.eye + (d + DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.01) * t
+        };
+        if !view.holds(x) {
+            outside += 1;
+        }
+        let points = [x, x + DVec3::splat(0.01), x - DVec3::splat(0.01), c];
+        batched.eval_many(&points, &mut many);
+        for (k, &p) in points.iter().enumerate() {
+            let a = full.eval(p);
+            let tol = 1e-9 * (1.0 + a.abs());
+            for b in [ev.eval(p), many[k]] {
+                if (a - b).abs() <= tol {
+                    exact += 1;
+                } else {
+                    assert!(
+                        a * b > 0.0 && b.abs() <= a.abs() + tol,
+                        "{b} at {p}, the scene's value {a}"
+                    );
+                    bounds += 1;
+                }
+            }
+        }
+    }
+    assert!(view.bytes_held() > 0, "the view's cells were refined");
+    assert!(
+        world.bytes_held() > 0,
+        "points beside the view refined the world's"
+    );
+    assert!(
+        exact > 100_000 && outside >= 2_000,
+        "{exact} exact, {bounds} bounds, {outside} outside the view"
+    );
+}
+
 /// A tape (the octree cells' compact form of a program) evaluates as its program does, on
 /// random trees of every node kind, on programs pruned from them and on every asset. The
 /// fused spheres differ by rounding alone: |p − t| − s r against s (|R⁻¹ (p − t) / s| − r),

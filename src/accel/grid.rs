@@ -323,11 +323,16 @@ impl Space {
         }
     }
 
-    /// The cell as a box of the world (minimum corner, side), where it is one.
-    fn world_box(&self, lo: DVec3, side: f64) -> Option<(DVec3, f64)> {
+    /// A box of the world (minimum corner, side) where the cell's answer holds: the cell
+    /// itself in a cube, and for a piece of the frustum (not a box) the cube inscribed in
+    /// the ball its program was pruned for, which that program serves as well.
+    fn answer_box(&self, lo: DVec3, side: f64, cell: &Cell) -> (DVec3, f64) {
         match self {
-            Space::Cube { min, side: s } => Some((*min + lo * *s, side * s)),
-            Space::View(_) => None,
+            Space::Cube { min, side: s } => (*min + lo * *s, side * s),
+            Space::View(_) => {
+                let half = cell.ball / 3f64.sqrt() * (1.0 - 1e-9);
+                (cell.center - DVec3::splat(half), 2.0 * half)
+            }
         }
     }
 }
@@ -639,16 +644,16 @@ impl Locate for Grid {
             // |v| > 2 ball > |p − centre|: the bound keeps the centre's sign, in all the
             // cell (a leaf).
             let r = (p - cell.center).length();
-            let cached = self
-                .space
-                .world_box(lo, side)
-                .map(|(lo, side)| (lo, side, Some((cell.center, v))));
-            return (Err(crate::eval::far_bound(v, r)), cached);
+            let (lo, side) = self.space.answer_box(lo, side, cell);
+            return (
+                Err(crate::eval::far_bound(v, r)),
+                Some((lo, side, Some((cell.center, v)))),
+            );
         }
-        let cached = self
-            .space
-            .world_box(lo, side)
-            .map(|(lo, side)| (lo, side, None));
-        (Ok(Some(cell.local(colours))), cached.filter(|_| cell.leaf))
+        let (lo, side) = self.space.answer_box(lo, side, cell);
+        (
+            Ok(Some(cell.local(colours))),
+            cell.leaf.then_some((lo, side, None)),
+        )
     }
 }
