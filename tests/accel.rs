@@ -47,6 +47,18 @@ fn soft_keys(
         .collect()
 }
 
+/// Key weights of which the fraction `negative` take away (-0.6 to -0.2), the rest add
+/// (0.4 to 1.2).
+fn some_negative(negative: f64) -> impl Fn(&mut SplitMix64) -> f64 {
+    move |rng| {
+        if rng.unit() < negative {
+            -rng.range(0.2, 0.6)
+        } else {
+            rng.range(0.4, 1.2)
+        }
+    }
+}
+
 /// A scene that is one soft-object node (threshold 0.4; Wyvill falloff in even cases,
 /// cubic in odd ones) seen from `eye` towards the origin.
 fn soft_scene(keys: &[String], case: usize, eye: &str) -> Scene {
@@ -895,13 +907,7 @@ fn the_soft_grid_lists_every_key_that_reaches_a_region() {
     let mut rng = SplitMix64::new(19);
     let (mut listed, mut empty, mut outside, mut normals) = (0, 0, 0, 0);
     for case in 0..12 {
-        let keys = soft_keys(&mut rng, 50, 2.5, (0.4, 1.4), |rng| {
-            if rng.unit() < 0.2 {
-                -rng.range(0.2, 0.6)
-            } else {
-                rng.range(0.4, 1.2)
-            }
-        });
+        let keys = soft_keys(&mut rng, 50, 2.5, (0.4, 1.4), some_negative(0.2));
         let scene = soft_scene(&keys, case, "[1, 2, 9]");
         let prog = compile(&scene.root, 50.0);
         let grid = SoftGrid::of(&prog).expect("a soft-object root with a positive threshold");
@@ -996,13 +1002,7 @@ fn segment_tracing_keeps_soft_object_pictures() {
     let mut rng = SplitMix64::new(11);
     let mut beside = 0;
     for case in 0..6 {
-        let keys = soft_keys(&mut rng, 40, 2.5, (0.6, 1.4), |rng| {
-            if rng.unit() < 0.15 {
-                -rng.range(0.2, 0.6)
-            } else {
-                rng.range(0.4, 1.2)
-            }
-        });
+        let keys = soft_keys(&mut rng, 40, 2.5, (0.6, 1.4), some_negative(0.15));
         let scene = soft_scene(&keys, case, "[1, 2, 9]");
         let prog = compile(&scene.root, scene.render.max_distance());
         let (w, h) = (96, 72);
