@@ -12,6 +12,8 @@ use glam::DVec3;
 /// The picture's half-extents are grown by this factor, so that rays through the edge
 /// pixels (and antialiasing samples) stay inside.
 const SPARE: f64 = 1.002;
+/// Most unit cubes the frustum is deep.
+const MAX_SLABS: f64 = 64.0;
 
 #[derive(Copy, Clone, Debug)]
 pub struct Frustum {
@@ -23,8 +25,10 @@ pub struct Frustum {
     half_x: f64,
     half_y: f64,
     near: f64,
-    /// ln(far / near).
-    log_depth: f64,
+    /// ln(far / near) over `slabs`: the unit cube's z is one slab, and the frustum `slabs`
+    /// cubes deep, so that cells are about as deep as they are wide.
+    log_step: f64,
+    slabs: usize,
 }
 
 impl Frustum {
@@ -49,19 +53,35 @@ impl Frustum {
         };
         let far = far.min(max_distance);
         let ok = near.is_finite() && far.is_finite() && near > 0.0 && far > near;
+        let (half_x, half_y) = (h * aspect * SPARE, h * SPARE);
+        // A cell of side s spans s ln(far / near) / slabs of log depth and 2 s half of the
+        // picture: as many slabs as make those alike (an unbounded scene's frustum, a
+        // thousandth of the target's distance to the yonder sphere, is 9 to 14 units of log
+        // depth deep, and one cube of that had cells 10x deeper than wide).
+        let log_depth = (far / near).ln();
+        let slabs = (log_depth / (2.0 * half_x.min(half_y)))
+            .ceil()
+            .clamp(1.0, MAX_SLABS);
         ok.then(|| Frustum {
             eye,
             right,
             up,
             forward,
-            half_x: h * aspect * SPARE,
-            half_y: h * SPARE,
+            half_x,
+            half_y,
             near,
-            log_depth: (far / near).ln(),
+            log_step: log_depth / slabs,
+            slabs: slabs as usize,
         })
     }
 
-    /// `p` in the unit cube's coordinates, or `None` outside the frustum.
+    /// How many unit cubes deep the frustum is.
+    pub fn slabs(&self) -> usize {
+        self.slabs
+    }
+
+    /// `p` in cube coordinates (x and y in [0, 1), z in [0, slabs)), or `None` outside the
+    /// frustum.
     #[inline]
     pub fn unit(&self, p: DVec3) -> Option<DVec3> {
         let d = p - self.eye;
@@ -72,14 +92,15 @@ impl Frustum {
         let q = DVec3::new(
             0.5 + 0.5 * d.dot(self.right) / (z * self.half_x),
             0.5 + 0.5 * d.dot(self.up) / (z * self.half_y),
-            (z / self.near).ln() / self.log_depth,
+            (z / self.near).ln() / self.log_step,
         );
-        (q.min_element() >= 0.0 && q.max_element() < 1.0).then_some(q)
+        let inside = q.min_element() >= 0.0 && q.x < 1.0 && q.y < 1.0;
+        (inside && q.z < self.slabs as f64).then_some(q)
     }
 
-    /// The world point at unit-cube coordinates `q`.
+    /// The world point at cube coordinates `q`.
     pub fn world(&self, q: DVec3) -> DVec3 {
-        let z = self.near * (q.z * self.log_depth).exp();
+        let z = self.near * (q.z * self.log_step).exp();
         let x = (2.0 * q.x - 1.0) * self.half_x * z;
         let y = (2.0 * q.y - 1.0) * self.half_y * z;
         self.eye + self.right * x + self.up * y + self.forward * z
@@ -125,11 +146,16 @@ mod tests {
             center: DVec3::ZERO,
             radius: 3.5,
         };
+        let unbounded = Frustum::of(&camera, 1.5, None, 100.0).expect("a frustum");
+        assert!(unbounded.slabs() > 4, "{} slabs", unbounded.slabs());
         let f = Frustum::of(&camera, 1.5, Some(bound), 100.0).expect("a frustum");
         let mut rng = SplitMix64::new(3);
-        for _ in 0..2000 {
+        for k in 0..4000 {
+            let f = if k % 2 == 0 { f } else { unbounded };
             let side = 0.5f64.powi((rng.unit() * 8.0) as i32);
-            let lo = DVec3::new(rng.unit(), rng.unit(), rng.unit()) * (1.0 - side);
+            let slab = (rng.unit() * f.slabs() as f64).floor();
+            let lo =
+                DVec3::new(rng.unit(), rng.unit(), rng.unit()) * (1.0 - side) + DVec3::Z * slab;
             let (c, r) = f.ball(lo, side);
             let u = DVec3::new(rng.unit(), rng.unit(), rng.unit());
             let q = lo + u * side;

@@ -300,26 +300,38 @@ enum Space {
 }
 
 impl Space {
-    /// `p` in unit-cube coordinates, or `None` outside.
-    #[inline]
-    fn unit(&self, p: DVec3) -> Option<DVec3> {
+    /// The unit cubes the space is made of (the roots of the octrees).
+    fn roots(&self) -> usize {
         match self {
-            Space::Cube { min, side } => {
-                let rel = (p - *min) / *side;
-                (rel.min_element() >= 0.0 && rel.max_element() < 1.0).then_some(rel)
-            }
-            Space::View(f) => f.unit(p),
+            Space::Cube { .. } => 1,
+            Space::View(f) => f.slabs(),
         }
     }
 
-    /// The centre and radius of a ball around the cell `lo .. lo + side` (unit coordinates).
-    fn ball(&self, lo: DVec3, side: f64) -> (DVec3, f64) {
+    /// `p` as its root and its coordinates in that root's unit cube, or `None` outside.
+    #[inline]
+    fn unit(&self, p: DVec3) -> Option<(usize, DVec3)> {
+        match self {
+            Space::Cube { min, side } => {
+                let rel = (p - *min) / *side;
+                (rel.min_element() >= 0.0 && rel.max_element() < 1.0).then_some((0, rel))
+            }
+            Space::View(f) => {
+                let q = f.unit(p)?;
+                let slab = (q.z as usize).min(f.slabs() - 1);
+                Some((slab, q - DVec3::Z * slab as f64))
+            }
+        }
+    }
+
+    /// The centre and radius of a ball around the cell `lo .. lo + side` of root `root`.
+    fn ball(&self, root: usize, lo: DVec3, side: f64) -> (DVec3, f64) {
         match self {
             Space::Cube { min, side: s } => (
                 *min + (lo + DVec3::splat(0.5 * side)) * *s,
                 side * s * 0.5 * 3f64.sqrt(),
             ),
-            Space::View(f) => f.ball(lo, side),
+            Space::View(f) => f.ball(lo + DVec3::Z * root as f64, side),
         }
     }
 
@@ -339,7 +351,8 @@ impl Space {
 
 pub struct Grid {
     space: Space,
-    root: Cell,
+    /// One octree per unit cube of the space.
+    roots: Vec<Cell>,
     bound: Option<Bound>,
     local: bool,
     max_depth: u32,
@@ -418,16 +431,20 @@ impl Grid {
             ends: subtree_ends(prog),
         };
         let whole = Arc::new(CellProgram::whole(&scene));
-        let root = Cell::new(
-            (&whole, cost(prog)),
-            (&scene, &programs),
-            space.ball(DVec3::ZERO, 1.0),
-            (0, max_depth),
-            (local, &mut 0),
-        );
+        let roots = (0..space.roots())
+            .map(|i| {
+                Cell::new(
+                    (&whole, cost(prog)),
+                    (&scene, &programs),
+                    space.ball(i, DVec3::ZERO, 1.0),
+                    (0, max_depth),
+                    (local, &mut 0),
+                )
+            })
+            .collect();
         Grid {
             space,
-            root,
+            roots,
             bound,
             local,
             max_depth,
@@ -563,7 +580,7 @@ impl Locate for Grid {
     /// its box is returned; cells still serving lookups before their split, and cells far
     /// from the surface (whose bound depends on p), return none.
     fn locate_in_box(&self, p: DVec3) -> (Located<'_>, Option<CellBox>) {
-        let Some(rel) = self.space.unit(p) else {
+        let Some((root, rel)) = self.space.unit(p) else {
             return (
                 match self.bound {
                     Some(b) => Err(b.distance(p)),
@@ -573,7 +590,7 @@ impl Locate for Grid {
             );
         };
         let split_after = self.split_after();
-        let mut cell = &self.root;
+        let mut cell = &self.roots[root];
         // The deepest program held on the way down: colours of cells that hold none.
         let mut colours = &self.scene.prog;
         // The cell's corner and side in unit coordinates.
@@ -618,7 +635,7 @@ impl Locate for Grid {
             let kid = Cell::new(
                 (&parent.pruned, parent.cost),
                 (&self.scene, &self.programs),
-                self.space.ball(lo, side),
+                self.space.ball(root, lo, side),
                 (depth, self.max_depth),
                 (local, &mut rebuilt),
             );
