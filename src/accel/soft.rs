@@ -81,6 +81,11 @@ pub struct SoftGrid {
     /// 0 where a positive key reaches the cell's grown box; else k: every cell within
     /// chessboard distance k − 1 is empty too (capped at 255).
     empty: Vec<u8>,
+    /// What lookups compare with, kept: the range of cell coordinates they accept (the
+    /// grid grown by half a margin), the last cell's coordinates and the grid's top corner.
+    look: (DVec3, DVec3),
+    last: DVec3,
+    top: DVec3,
     pub threshold: f64,
     pub falloff: Falloff,
     /// The node's scale of values (its global Lipschitz constant's inverse), bounding
@@ -211,7 +216,12 @@ impl SoftGrid {
         }
         // Cells that only negative keys reach hold no surface either: they count as empty.
         chessboard_distance(&mut empty, dims);
+        let cells = DVec3::new(dims[0] as f64, dims[1] as f64, dims[2] as f64);
+        let slack = DVec3::splat(0.5 * MARGIN);
         SoftGrid {
+            look: (-slack, cells + slack),
+            last: cells - DVec3::ONE,
+            top: lo + cells * side,
             min: lo,
             side,
             inv_side: 1.0 / side,
@@ -237,18 +247,14 @@ impl SoftGrid {
     pub fn region(&self, p: DVec3) -> Option<Region<'_>> {
         let f = (p - self.min) * self.inv_side;
         // Points a hair outside (a step that ended on the grid's face) belong to its edge
-        // cells, whose grown boxes reach past it.
-        let slack = 0.5 * self.margin * self.inv_side;
-        let d = self.dims;
-        let top = DVec3::new(d[0] as f64, d[1] as f64, d[2] as f64) + DVec3::splat(slack);
-        // (NaN coordinates fail both.)
-        if !(f.cmpge(DVec3::splat(-slack)).all() && f.cmplt(top).all()) {
+        // cells, whose grown boxes reach past it. (NaN coordinates fail both tests.)
+        if !(f.cmpge(self.look.0).all() && f.cmplt(self.look.1).all()) {
             return None;
         }
-        let at = |v: f64, n: usize| (v.max(0.0) as usize).min(n - 1);
-        let (i, j, k) = (at(f.x, d[0]), at(f.y, d[1]), at(f.z, d[2]));
-        let c = i + d[0] * (j + d[1] * k);
-        let corner = self.min + DVec3::new(i as f64, j as f64, k as f64) * self.side;
+        let cell = f.floor().clamp(DVec3::ZERO, self.last);
+        let (i, j, k) = (cell.x as usize, cell.y as usize, cell.z as usize);
+        let c = i + self.dims[0] * (j + self.dims[1] * k);
+        let corner = self.min + cell * self.side;
         let e = self.empty[c];
         if e > 0 {
             let cube = (e - 1) as f64 * self.side;
@@ -263,7 +269,7 @@ impl SoftGrid {
                 // The cube's cells past the grid's faces are empty too, but lookups there
                 // answer `None`.
                 same_lo: (corner - DVec3::splat(cube)).max(self.min),
-                same_hi: (corner + DVec3::splat(self.side + cube)).min(self.max_corner()),
+                same_hi: (corner + DVec3::splat(self.side + cube)).min(self.top),
             });
         }
         let (a, b) = (self.starts[c] as usize, self.starts[c + 1] as usize);
@@ -311,20 +317,11 @@ impl SoftGrid {
         Some((g, r.keys.len()))
     }
 
-    fn max_corner(&self) -> DVec3 {
-        self.min
-            + DVec3::new(
-                self.dims[0] as f64,
-                self.dims[1] as f64,
-                self.dims[2] as f64,
-            ) * self.side
-    }
-
     /// Where the ray `origin + t dir` is within the grid's box (grown by the lookup slack):
     /// `None` if it never is.
     pub fn span(&self, origin: DVec3, dir: DVec3) -> Option<(f64, f64)> {
         let grow = DVec3::splat(0.25 * self.margin);
-        let (t0, t1) = slabs(origin, dir, self.min - grow, self.max_corner() + grow);
+        let (t0, t1) = slabs(origin, dir, self.min - grow, self.top + grow);
         (t0 <= t1).then_some((t0, t1))
     }
 
