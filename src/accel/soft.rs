@@ -128,6 +128,10 @@ impl SoftGrid {
             return None;
         }
         let extent = hi - lo;
+        // Keys so far apart that their box overflows have no grid (plain tracing serves).
+        if !extent.max_element().is_finite() {
+            return None;
+        }
         let mut side = (r_min * CELL_PER_RADIUS).max(extent.max_element() / 1024.0);
         loop {
             let dims = extent / side;
