@@ -576,9 +576,10 @@ impl Locate for Grid {
         self.bound
     }
 
-    /// A leaf cell's program serves its whole box for good (leaves are never split), so
-    /// its box is returned; cells still serving lookups before their split, and cells far
-    /// from the surface (whose bound depends on p), return none.
+    /// A leaf cell's program serves its whole box for good (leaves are never split), and so
+    /// does every cell once the budget is spent (nothing is split any more), so its box is
+    /// returned (for a far cell, with its centre value); cells still serving lookups before
+    /// their split return none.
     fn locate_in_box(&self, p: DVec3) -> (Located<'_>, Option<CellBox>) {
         let Some((root, rel)) = self.space.unit(p) else {
             return (
@@ -667,10 +668,14 @@ impl Locate for Grid {
                 Some((lo, side, Some((cell.center, v)))),
             );
         }
+        // Once the budget is spent no cell is refined again: every cell's answer is final,
+        // and the evaluator may keep its box too (the molecule's mesh, whose octree fills
+        // the budget, walked from the root at every sample).
+        let settled = cell.leaf || self.full.load(Ordering::Relaxed);
         let (lo, side) = self.space.answer_box(lo, side, cell);
         (
             Ok(Some(cell.local(colours))),
-            cell.leaf.then_some((lo, side, None)),
+            settled.then_some((lo, side, None)),
         )
     }
 }

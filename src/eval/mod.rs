@@ -274,31 +274,41 @@ impl<'p> Evaluator<'p> {
     pub fn eval(&mut self, p: DVec3) -> f64 {
         self.evaluations += 1;
         match self.local_at(p) {
-            Ok(local) if let Some(tree) = self.tree_for(&local) => self.run_tree(tree, p),
-            Ok(local) => {
-                let v = match local.tape {
-                    Some(t) => {
-                        self.node_evaluations += t.nodes() as u64;
-                        t.run(p, &mut self.vals, &mut self.pts)
-                    }
-                    None => {
-                        self.run_on(local.prog, p);
-                        self.vals[0]
-                    }
-                };
-                cap(v, local.valid_in, p)
-            }
+            Ok(local) => self.run_local(local, p),
             Err(d) => d,
         }
+    }
+
+    /// `local`'s value at `p` (through the union's tree where it is the scene's own).
+    fn run_local(&mut self, local: Local<'p>, p: DVec3) -> f64 {
+        if let Some(tree) = self.tree_for(&local) {
+            return self.run_tree(tree, p);
+        }
+        let v = match local.tape {
+            Some(t) => {
+                self.node_evaluations += t.nodes() as u64;
+                t.run(p, &mut self.vals, &mut self.pts)
+            }
+            None => {
+                self.run_on(local.prog, p);
+                self.vals[0]
+            }
+        };
+        cap(v, local.valid_in, p)
     }
 
     /// The root's value at `p`, not a bound: a cell's program where the `Locate` gives one
     /// (the scene's own value there, for a grid without local constants), else the scene's
     /// program, where a bound proved without evaluating (a far cell's) would be `eval`'s.
+    /// One lookup: a second would walk the octree again wherever its cell is still being
+    /// refined, and count as a second use of the cell.
     pub fn eval_value(&mut self, p: DVec3) -> f64 {
         match self.local_at(p) {
             Err(_) => self.eval_scene(p),
-            Ok(_) => self.eval(p),
+            Ok(local) => {
+                self.evaluations += 1;
+                self.run_local(local, p)
+            }
         }
     }
 

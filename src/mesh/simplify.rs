@@ -85,8 +85,7 @@ pub fn simplify(
     let mut s = State::new(mesh);
     let pinned = |w: u32| pinned.get(w as usize).copied().unwrap_or(false);
     for pass in 0..PASSES {
-        let mut edges = s.edges();
-        edges.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        let edges = s.edges_in_order();
         let mut done = 0;
         let mut stopped = false;
         for (i, &(_, u, v)) in edges.iter().enumerate() {
@@ -174,6 +173,34 @@ impl State {
             }
         }
         out
+    }
+
+    /// Every live edge once, shortest first by classes of lengths a factor 2^(1/4) apart,
+    /// and within a class along a Z-order curve of their midpoints: consecutive tries then
+    /// sample nearby points, which the evaluator's cached cells serve. In plain length
+    /// order they jumped across the mesh, and walking the octree from its root at each
+    /// sample was a fifth of the molecule's simplification.
+    fn edges_in_order(&self) -> Vec<(f64, u32, u32)> {
+        let edges = self.edges();
+        let (mut lo, mut hi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
+        for (p, alive) in self.pos.iter().zip(&self.vert_alive) {
+            if *alive {
+                lo = lo.min(*p);
+                hi = hi.max(*p);
+            }
+        }
+        let scale = (1u64 << 20) as f64 / (hi - lo).max_element().max(1e-300);
+        let mut keyed: Vec<(i64, u64, (f64, u32, u32))> = edges
+            .into_iter()
+            .map(|e| {
+                let m = 0.5 * (self.pos[e.1 as usize] + self.pos[e.2 as usize]);
+                let q = ((m - lo) * scale).max(DVec3::ZERO);
+                let class = (4.0 * e.0.max(1e-300).log2()).floor() as i64;
+                (class, morton(q.x as u64, q.y as u64, q.z as u64), e)
+            })
+            .collect();
+        keyed.sort_unstable_by_key(|&(class, z, _)| (class, z));
+        keyed.into_iter().map(|(_, _, e)| e).collect()
     }
 
     /// The vertices sharing a live triangle with `v`, sorted, without `v`.
@@ -381,6 +408,19 @@ impl State {
             .map(|(t, _)| t.map(|w| index[w as usize]))
             .collect();
     }
+}
+
+/// Interleaves the low 21 bits of x, y and z (a Z-order curve's index).
+fn morton(x: u64, y: u64, z: u64) -> u64 {
+    let spread = |mut v: u64| {
+        v &= (1 << 21) - 1;
+        v = (v | v << 32) & 0x1f00000000ffff;
+        v = (v | v << 16) & 0x1f0000ff0000ff;
+        v = (v | v << 8) & 0x100f00f00f00f00f;
+        v = (v | v << 4) & 0x10c30c30c30c30c3;
+        (v | v << 2) & 0x1249249249249249
+    };
+    spread(x) | spread(y) << 1 | spread(z) << 2
 }
 
 /// The points of a triangle the checks sample: its centre, its edges' midpoints and
