@@ -12,7 +12,7 @@ use crate::eval::prims::{falloff_cubic, falloff_wyvill};
 use crate::scene::Falloff;
 use glam::DVec3;
 
-/// Most cells a grid may have (8 bytes each with their key range and distance).
+/// Most cells a grid may have (5 bytes each: the offset of their keys and their distance).
 const MAX_CELLS: usize = 1 << 21;
 /// Most key entries over all cells (4 bytes each): past this the grid's cells are coarsened.
 const MAX_ENTRIES: usize = 1 << 24;
@@ -137,7 +137,7 @@ impl SoftGrid {
             let dims = extent / side;
             let n =
                 (dims.x.ceil().max(1.0) * dims.y.ceil().max(1.0) * dims.z.ceil().max(1.0)) as usize;
-            // Each key meets about (2R / side + 2)^3 cells.
+            // Each key meets about (2R / side + 2 + 2 margin)^3 cells.
             let per_key = keys
                 .iter()
                 .map(|k| ((2.0 * k.radius / side + 2.0 + 2.0 * MARGIN).powi(3)) as usize)
