@@ -327,19 +327,11 @@ pub fn mesh_with(
     }
     let triangles_uniform = mesh.triangles.len();
     if opts.simplify {
-        let mut ev = make();
-        let mut field = simplify::Field { ev: &mut ev };
         let stop = |done: f64| {
             progress.set(EXTRACT_SHARE + (0.95 - EXTRACT_SHARE) * done);
             progress.cancelled()
         };
-        simplify::simplify(
-            &mut mesh,
-            &mut field,
-            opts.tolerance,
-            &sharp.features,
-            &stop,
-        );
+        simplify::simplify(&mut mesh, make, opts.tolerance, &sharp.features, &stop);
         if progress.cancelled() {
             return Err(MeshError::Cancelled);
         }

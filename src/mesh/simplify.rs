@@ -19,6 +19,10 @@
 //! - no triangle turned over or degenerate: each keeps its side (its normal within 60
 //!   degrees of its old one) and a quality of at least `MIN_QUALITY`, or no lower than it
 //!   was (the mesher's slivers).
+//!
+//! Collapses are planned in batches on every core against the mesh as it stands, then
+//! applied in order, each planned again first where an earlier one of its batch touched
+//! what it read: the result does not depend on the threads' timing.
 
 use super::Mesh;
 use super::geometry::{quality, raw_normal};
@@ -75,40 +79,67 @@ impl Field<'_, '_> {
 /// (the mesher's chamfers across creases lie farther; a bound of the whole mesh's farthest triangle let the default scene's carved
 /// cube coarsen everything, 121,396 triangles to 2,250 and 6 % of its volume). `stop`: told
 /// the fraction done between collapses; true ends the work early, leaving a valid mesh.
-pub fn simplify(
+pub fn simplify<'p, F>(
     mesh: &mut Mesh,
-    field: &mut Field,
+    make: F,
     tolerance: f64,
     pinned: &[bool],
     stop: &dyn Fn(f64) -> bool,
-) {
+) where
+    F: Fn() -> Evaluator<'p> + Sync,
+{
+    use rayon::prelude::*;
     let mut s = State::new(mesh);
     let pinned = |w: u32| pinned.get(w as usize).copied().unwrap_or(false);
+    let mut ev = make();
+    let mut field = Field { ev: &mut ev };
+    // Per vertex, the last batch whose collapses moved it or its ring (numbered from 1).
+    let mut dirty = vec![0u32; s.pos.len()];
+    let mut batch_id = 0u32;
     for pass in 0..PASSES {
         let edges = s.edges_in_order();
+        // An edge that failed in the last pass fails again unless a collapse since changed
+        // a triangle it would move (all of them have a corner in its rings). A crease's or
+        // corner's vertex (`sharpen`) stays where it is: an edge from one collapses into
+        // it, an edge between two does not collapse.
+        let recent = |w: u32| s.touched[w as usize] + 1 >= pass as u32;
+        let tries: Vec<(u32, u32, bool)> = edges
+            .iter()
+            .filter(|&&(_, u, v)| pass == 0 || recent(u) || recent(v))
+            .map(|&(_, u, v)| if pinned(v) { (v, u) } else { (u, v) })
+            .filter(|&(_, v)| !pinned(v))
+            .map(|(u, v)| (u, v, pinned(u)))
+            .collect();
         let mut done = 0;
         let mut stopped = false;
-        for (i, &(_, u, v)) in edges.iter().enumerate() {
+        for (b, batch) in tries.chunks(BATCH).enumerate() {
             // Each pass about half the work of the one before.
-            if i % 1024 == 0 && stop(1.0 - 0.5f64.powf(pass as f64 + i as f64 / edges.len() as f64))
-            {
+            let at = (b * BATCH) as f64 / tries.len().max(1) as f64;
+            if stop(1.0 - 0.5f64.powf(pass as f64 + at)) {
                 stopped = true;
                 break;
             }
-            // An edge that failed in the last pass fails again unless a collapse since
-            // changed a triangle it would move (all of them have a corner in its rings).
-            let recent = |w: u32| s.touched[w as usize] + 1 >= pass as u32;
-            if pass > 0 && !recent(u) && !recent(v) {
-                continue;
-            }
-            // A crease's or corner's vertex (`sharpen`) stays where it is: an edge from one
-            // collapses into it, an edge between two does not collapse.
-            let (u, v) = if pinned(v) { (v, u) } else { (u, v) };
-            if pinned(v) {
-                continue;
-            }
-            if s.try_collapse((u, v, pinned(u)), field, tolerance, pass as u32) {
-                done += 1;
+            // The batch's collapses are planned on the mesh as it stands, on every core,
+            // then applied in order; a plan that read a vertex an earlier collapse of the
+            // batch moved (or whose ring it changed) is planned again first, so every
+            // collapse applied was checked against the mesh it changes.
+            let plans: Vec<Plan> = batch
+                .par_iter()
+                .map_init(&make, |ev, &edge| {
+                    s.plan(edge, &mut Field { ev }, tolerance)
+                })
+                .collect();
+            batch_id += 1;
+            for (&edge, plan) in batch.iter().zip(plans) {
+                let stale = plan.read.iter().any(|&w| dirty[w as usize] == batch_id);
+                let plan = if stale {
+                    s.plan(edge, &mut field, tolerance)
+                } else {
+                    plan
+                };
+                if s.commit(plan, pass as u32, (&mut dirty, batch_id)) {
+                    done += 1;
+                }
             }
         }
         if done == 0 || stopped {
@@ -116,6 +147,31 @@ pub fn simplify(
         }
     }
     s.finish(mesh);
+}
+
+/// Collapses planned together before any is applied: enough to keep both cores busy, few
+/// enough that a collapse rarely lands in the ring of another of its batch.
+const BATCH: usize = 256;
+
+/// Edge (u, v) collapsed into u at the new vertex, with the triangles removed (the two on
+/// the edge) and those changed (the rest around its ends).
+struct Collapse {
+    uv: (u32, u32),
+    at: DVec3,
+    shared: Vec<u32>,
+    changed: Vec<u32>,
+}
+
+/// A collapse planned on the mesh as it stood, and what planning it measured.
+struct Plan {
+    /// Where the checks passed, the collapse.
+    collapse: Option<Collapse>,
+    /// The vertices the plan read: the edge's ends and their rings. It holds while no
+    /// collapse has moved any of them or changed their triangles.
+    read: Vec<u32>,
+    /// The farthest sample and facing of unchanged triangles, measured on the way
+    /// (NaN: not measured), kept for the checks of later collapses.
+    measured: Vec<(u32, f64, f64)>,
 }
 
 /// The mesh under simplification: triangles by vertex, dead ones marked.
@@ -215,22 +271,23 @@ impl State {
         r
     }
 
-    /// Collapses edge (u, v) into u, moved onto the surface, where every check holds.
-    /// `keep_u`: u stays where it is.
-    fn try_collapse(
-        &mut self,
-        (u, v, keep_u): (u32, u32, bool),
-        field: &mut Field,
-        tol: f64,
-        pass: u32,
-    ) -> bool {
+    /// Plans the collapse of edge (u, v) into u, moved onto the surface, where every check
+    /// holds. `keep_u`: u stays where it is.
+    fn plan(&self, (u, v, keep_u): (u32, u32, bool), field: &mut Field, tol: f64) -> Plan {
+        let mut plan = Plan {
+            collapse: None,
+            read: Vec::new(),
+            measured: Vec::new(),
+        };
         if !(self.vert_alive[u as usize] && self.vert_alive[v as usize]) {
-            return false;
+            return plan;
         }
+        let (ru, rv) = (self.ring(u), self.ring(v));
+        plan.read = ru.iter().chain(&rv).copied().chain([u, v]).collect();
         let (tu, tv) = (&self.around[u as usize], &self.around[v as usize]);
         let shared: Vec<u32> = tu.iter().copied().filter(|t| tv.contains(t)).collect();
         if shared.len() != 2 {
-            return false;
+            return plan;
         }
         // The link condition: the ends' common neighbours are the shared triangles' third
         // corners alone.
@@ -241,10 +298,9 @@ impl State {
                 tri.into_iter().find(|&w| w != u && w != v).unwrap_or(u)
             })
             .collect();
-        let (ru, rv) = (self.ring(u), self.ring(v));
         let common = ru.iter().filter(|w| rv.binary_search(w).is_ok()).count();
         if common != 2 || opposite[0] == opposite[1] || ru.len() + rv.len() <= 6 {
-            return false;
+            return plan;
         }
         // The triangles that stay, with u or v replaced by the new vertex.
         let changed: Vec<u32> = tu
@@ -272,16 +328,42 @@ impl State {
             };
             // The geometric checks first: they cost no evaluation.
             if changed.iter().all(|&t| self.keeps_shape(t, (u, v), p))
-                && (changed.iter()).all(|&t| self.keeps_surface(t, (u, v), p, field, tol))
+                && (changed.iter())
+                    .all(|&t| self.keeps_surface(t, (u, v), p, (field, &mut plan.measured), tol))
             {
-                self.apply((u, v), p, &shared, &changed);
-                for w in ru.iter().chain(&rv).chain([&u]) {
-                    self.touched[*w as usize] = pass;
-                }
-                return true;
+                plan.collapse = Some(Collapse {
+                    uv: (u, v),
+                    at: p,
+                    shared,
+                    changed,
+                });
+                return plan;
             }
         }
-        false
+        plan
+    }
+
+    /// Applies `plan` where it found a collapse, and keeps what it measured; `dirty`
+    /// marks the vertices a collapse touched with the batch's number.
+    fn commit(&mut self, plan: Plan, pass: u32, (dirty, batch): (&mut [u32], u32)) -> bool {
+        for &(t, far, facing) in &plan.measured {
+            let k = t as usize;
+            if far.is_finite() && self.farthest[k].is_nan() {
+                self.farthest[k] = far;
+            }
+            if facing.is_finite() && self.facing[k].is_nan() {
+                self.facing[k] = facing;
+            }
+        }
+        let Some(c) = plan.collapse else {
+            return false;
+        };
+        self.apply(c.uv, c.at, &c.shared, &c.changed);
+        for &w in &plan.read {
+            self.touched[w as usize] = pass;
+            dirty[w as usize] = batch;
+        }
+        true
     }
 
     /// Triangle `t` before and with u or v moved to `p`.
@@ -311,16 +393,25 @@ impl State {
     /// Whether triangle `t`, with u or v moved to `p`, stays within the tolerance of the
     /// surface and faces as it does. A triangle the mesher left outside a bound (a chamfer
     /// across a crease) may change as long as it gets no worse there.
+    /// What it measures of the unchanged triangle `t` goes into `measured` (the triangle's
+    /// own fields are the mesh's, shared by the batch's plans).
     fn keeps_surface(
-        &mut self,
+        &self,
         t: u32,
         uv: (u32, u32),
         p: DVec3,
-        field: &mut Field,
+        (field, measured): (&mut Field, &mut Vec<(u32, f64, f64)>),
         tol: f64,
     ) -> bool {
         let (old, new) = self.moved(t, uv, p);
         let k = t as usize;
+        let slot = match measured.iter().position(|m| m.0 == t) {
+            Some(i) => i,
+            None => {
+                measured.push((t, self.farthest[k], self.facing[k]));
+                measured.len() - 1
+            }
+        };
         // The new triangle's samples, until one is over the tolerance; then all of them,
         // against the old triangle's farthest.
         let mut values = triangle_samples(new).map(|q| (q, f64::NAN));
@@ -337,14 +428,14 @@ impl State {
                 v.1 = field.value(v.0);
             }
             let most = values.iter().fold(0.0f64, |m, v| m.max(v.1.abs()));
-            if self.farthest[k].is_nan() {
-                self.farthest[k] = largest_sample(field, old, f64::INFINITY);
+            if measured[slot].1.is_nan() {
+                measured[slot].1 = largest_sample(field, old, f64::INFINITY);
             }
             // Only a triangle already off at its centre (a chamfer across a crease) may
             // stay off: elsewhere every centre stays within the tolerance, as the mesher
             // left it.
             let centre = (old[0] + old[1] + old[2]) / 3.0;
-            if most > self.farthest[k] || field.value(centre).abs() <= tol {
+            if most > measured[slot].1 || field.value(centre).abs() <= tol {
                 return false;
             }
         }
@@ -358,12 +449,12 @@ impl State {
         if t_new >= MAX_TURN {
             return true;
         }
-        if self.facing[k].is_nan() {
+        if measured[slot].2.is_nan() {
             let c = (old[0] + old[1] + old[2]) / 3.0;
             let f = field.value(c);
-            self.facing[k] = turn(field, old, f);
+            measured[slot].2 = turn(field, old, f);
         }
-        t_new >= self.facing[k]
+        t_new >= measured[slot].2
     }
 
     fn apply(&mut self, (u, v): (u32, u32), p: DVec3, shared: &[u32], changed: &[u32]) {
