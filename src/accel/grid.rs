@@ -35,6 +35,16 @@ const BALL_EXACT: f64 = 1.0 + 1e-9;
 /// deepest cell already built. Bounds memory and build time on scenes whose pruning
 /// saturates (the molecule reaches it at 512x512; the assets stay far below).
 pub const BYTE_BUDGET: usize = 256 << 20;
+/// The bytes each of a render's octrees may hold: `tiles` has two (the view's and the
+/// world's), which share `BYTE_BUDGET`.
+pub fn budget(accel: Accel) -> usize {
+    if accel.tiles {
+        BYTE_BUDGET / 2
+    } else {
+        BYTE_BUDGET
+    }
+}
+
 /// Programs of at least this many nodes are shared by the cells that do not prune them to a
 /// quarter; smaller ones by the cells that prune nothing. Small programs cost little memory
 /// and their nodes may be expensive (noise counts one node): the default scene took 1.3 s
@@ -380,7 +390,8 @@ impl Grid {
         (accel.prune || accel.segment || accel.tiles).then(|| {
             let near = 2.0 * (camera.eye - camera.target).length();
             let reach = max_distance.clamp(near, 1e6);
-            Grid::new(prog, (camera.eye, reach), near, accel.segment)
+            let fallback = ((camera.eye, reach), near);
+            Grid::with_budget(prog, fallback, accel.segment, budget(accel))
         })
     }
 

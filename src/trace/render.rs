@@ -261,7 +261,7 @@ fn render_in_pool(
             Frustum::of(&scene.camera, aspect, bound, opts.max_distance)
         })
         .flatten()
-        .map(|f| Grid::for_view(prog, f, crate::accel::grid::BYTE_BUDGET));
+        .map(|f| Grid::for_view(prog, f, crate::accel::grid::budget(opts.accel)));
     let view_first = view.as_ref().map(|view| ViewFirst {
         view,
         rest: grid.as_ref(),
