@@ -505,10 +505,10 @@ impl Locate for ViewFirst<'_> {
     }
 
     fn locate_in_box(&self, p: DVec3) -> (Located<'_>, Option<CellBox>) {
-        match self.rest {
-            Some(rest) if !self.view.holds(p) => rest.locate_in_box(p),
-            _ => self.view.locate_in_box(p),
-        }
+        self.view.lookup(p).unwrap_or_else(|| match self.rest {
+            Some(rest) => rest.locate_in_box(p),
+            None => (self.view.outside(p), None),
+        })
     }
 }
 
@@ -587,20 +587,20 @@ impl Locate for Grid {
         self.bound
     }
 
-    /// A leaf cell's program serves its whole box for good (leaves are never split), and so
-    /// does every cell once the budget is spent (nothing is split any more), so its box is
-    /// returned (for a far cell, with its centre value); cells still serving lookups before
-    /// their split return none.
+    /// As `Grid::lookup`; outside the grid's space, the root's bounding sphere's distance.
     fn locate_in_box(&self, p: DVec3) -> (Located<'_>, Option<CellBox>) {
-        let Some((root, rel)) = self.space.unit(p) else {
-            return (
-                match self.bound {
-                    Some(b) => Err(b.distance(p)),
-                    None => Ok(None),
-                },
-                None,
-            );
-        };
+        self.lookup(p).unwrap_or_else(|| (self.outside(p), None))
+    }
+}
+
+impl Grid {
+    /// The cell at `p` (built on the way down where it is due), or `None` outside the
+    /// grid's space. A leaf cell's program serves its whole box for good (leaves are never
+    /// split), and so does every cell once the budget is spent (nothing is split any more),
+    /// so its box is returned (for a far cell, with its centre value); cells still serving
+    /// lookups before their split return none.
+    pub fn lookup(&self, p: DVec3) -> Option<(Located<'_>, Option<CellBox>)> {
+        let (root, rel) = self.space.unit(p)?;
         let split_after = self.split_after();
         let mut cell = &self.roots[root];
         // The deepest program held on the way down: colours of cells that hold none.
@@ -674,19 +674,28 @@ impl Locate for Grid {
             // cell (a leaf).
             let r = (p - cell.center).length();
             let (lo, side) = self.space.answer_box(lo, side, cell);
-            return (
+            return Some((
                 Err(crate::eval::far_bound(v, r)),
                 Some((lo, side, Some((cell.center, v)))),
-            );
+            ));
         }
         // Once the budget is spent no cell is refined again: every cell's answer is final,
         // and the evaluator may keep its box too (the molecule's mesh, whose octree fills
         // the budget, walked from the root at every sample).
         let settled = cell.leaf || self.full.load(Ordering::Relaxed);
         let (lo, side) = self.space.answer_box(lo, side, cell);
-        (
+        Some((
             Ok(Some(cell.local(colours))),
             settled.then_some((lo, side, None)),
-        )
+        ))
+    }
+
+    /// What a lookup outside the grid's space answers: the root's bounding sphere's
+    /// distance, or the scene's own program.
+    fn outside(&self, p: DVec3) -> Located<'_> {
+        match self.bound {
+            Some(b) => Err(b.distance(p)),
+            None => Ok(None),
+        }
     }
 }

@@ -8,7 +8,7 @@
 //! of the particles' render.
 
 use crate::compile::{Bound, Op, Program, SoftKeyData};
-use crate::eval::prims::{falloff_cubic, falloff_wyvill};
+use crate::eval::sd_soft_objects_raw;
 use crate::scene::Falloff;
 use glam::DVec3;
 
@@ -292,18 +292,8 @@ impl SoftGrid {
     /// The scene's value at `p` from the keys of `region` (which must hold `p` within its
     /// grown box): the soft-object node's own, `max((T − F) / L, bound distance)`.
     pub fn value_in(&self, keys: KeyList, p: DVec3) -> f64 {
-        let mut sum = 0.0;
-        for k in keys.iter() {
-            let r2 = (p - k.center).length_squared();
-            if r2 < k.radius2 {
-                sum += k.weight
-                    * match self.falloff {
-                        Falloff::Cubic => falloff_cubic(r2.sqrt(), k.radius),
-                        Falloff::Wyvill => falloff_wyvill(r2, k.radius2),
-                    };
-            }
-        }
-        ((self.threshold - sum) * self.inv_lip).max(self.bound.distance(p))
+        let raw = sd_soft_objects_raw(p, keys.iter(), self.threshold, self.falloff);
+        (raw * self.inv_lip).max(self.bound.distance(p))
     }
 
     /// The scene's gradient at `p` by central differences of spacing `h`, as
@@ -332,11 +322,6 @@ impl SoftGrid {
     /// The sphere that holds every positive key's support, hence the surface.
     pub fn bound(&self) -> Bound {
         self.bound
-    }
-
-    /// Key entries over all cells, and cells (for the tests and the statistics).
-    pub fn sizes(&self) -> (usize, usize) {
-        (self.index.len(), self.empty.len())
     }
 }
 

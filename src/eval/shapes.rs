@@ -34,7 +34,8 @@ pub fn primitive(op: &Op, p: DVec3) -> f64 {
             falloff,
             inv_lip,
             bound,
-        } => (sd_soft_objects_raw(p, keys, *threshold, *falloff) * inv_lip).max(bound.distance(p)),
+        } => (sd_soft_objects_raw(p, keys.iter(), *threshold, *falloff) * inv_lip)
+            .max(bound.distance(p)),
         op_folds!() | op_unary!() | op_domain!() | Op::Displace { .. } => f64::NAN,
     }
 }
@@ -178,19 +179,30 @@ fn segment_distance(s: &BezierSegment, x: DVec3, mut best: f64, loose: f64) -> f
     }
 }
 
-/// Soft objects, raw: T − Σ w_i C_{R_i}(|x − p_i|) (Hart Eq. 32).
-pub fn sd_soft_objects_raw(x: DVec3, keys: &[SoftKeyData], threshold: f64, f: Falloff) -> f64 {
-    let mut sum = 0.0;
-    for k in keys {
-        let r2 = (x - k.center).length_squared();
-        if r2 >= k.radius2 {
-            continue;
-        }
-        sum += k.weight
-            * match f {
-                Falloff::Cubic => falloff_cubic(r2.sqrt(), k.radius),
-                Falloff::Wyvill => falloff_wyvill(r2, k.radius2),
-            };
-    }
+/// Soft objects, raw: T − Σ w_i C_{R_i}(|x − p_i|) (Hart Eq. 32), over `keys` (the node's,
+/// or the few of a grid cell that can reach `x`).
+pub fn sd_soft_objects_raw<'a>(
+    x: DVec3,
+    keys: impl IntoIterator<Item = &'a SoftKeyData>,
+    threshold: f64,
+    f: Falloff,
+) -> f64 {
+    let sum: f64 = keys
+        .into_iter()
+        .map(|k| soft_key_value(k, (x - k.center).length_squared(), f))
+        .sum();
     threshold - sum
+}
+
+/// One key's term w C_R(r) of the field, at squared distance `r2` from its centre.
+#[inline]
+pub fn soft_key_value(k: &SoftKeyData, r2: f64, f: Falloff) -> f64 {
+    if r2 >= k.radius2 {
+        return 0.0;
+    }
+    k.weight
+        * match f {
+            Falloff::Cubic => falloff_cubic(r2.sqrt(), k.radius),
+            Falloff::Wyvill => falloff_wyvill(r2, k.radius2),
+        }
 }

@@ -11,7 +11,8 @@
 
 use super::march::{Closest, March, MarchParams, Outcome, ray_span};
 use crate::accel::soft::{KeyList, Region, SoftGrid, slabs};
-use crate::eval::prims::{CUBIC_LIP_TIMES_R, WYVILL_LIP_TIMES_R, falloff_cubic, falloff_wyvill};
+use crate::eval::prims::{CUBIC_LIP_TIMES_R, WYVILL_LIP_TIMES_R};
+use crate::eval::soft_key_value;
 use crate::scene::Falloff;
 use glam::DVec3;
 
@@ -48,13 +49,7 @@ fn field_and_rise(keys: KeyList, f: Falloff, a: DVec3, v: DVec3, len: f64) -> (f
     for k in keys.iter() {
         let ac = a - k.center;
         let d2 = ac.length_squared();
-        if d2 < k.radius2 {
-            field += k.weight
-                * match f {
-                    Falloff::Cubic => falloff_cubic(d2.sqrt(), k.radius),
-                    Falloff::Wyvill => falloff_wyvill(d2, k.radius2),
-                };
-        }
+        field += soft_key_value(k, d2, f);
         let t0 = -ac.dot(v);
         // Squared distance of the key from the ray's line: no part nearer than that.
         let h2 = (d2 - t0 * t0).max(0.0);
