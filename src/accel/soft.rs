@@ -8,7 +8,7 @@
 //! of the particles' render.
 
 use crate::compile::{Bound, Op, Program, SoftKeyData};
-use crate::eval::sd_soft_objects_raw;
+use crate::eval::soft_field;
 use crate::scene::Falloff;
 use glam::DVec3;
 
@@ -292,7 +292,7 @@ impl SoftGrid {
     /// The scene's value at `p` from the keys of `region` (which must hold `p` within its
     /// grown box): the soft-object node's own, `max((T − F) / L, bound distance)`.
     pub fn value_in(&self, keys: KeyList, p: DVec3) -> f64 {
-        let raw = sd_soft_objects_raw(p, keys.iter(), self.threshold, self.falloff);
+        let raw = self.threshold - soft_field(p, keys.iter(), self.falloff);
         (raw * self.inv_lip).max(self.bound.distance(p))
     }
 

@@ -12,7 +12,7 @@ pub mod tape;
 pub use shapes::bezier as bezier_point;
 pub use shapes::prim as prim_value;
 pub use shapes::sd_bezier_segment_bound;
-pub use shapes::{sd_soft_objects_raw, soft_key_value};
+pub use shapes::{soft_field, soft_key_value};
 
 use crate::compile::{Op, Program};
 use glam::DVec3;

@@ -34,8 +34,7 @@ pub fn primitive(op: &Op, p: DVec3) -> f64 {
             falloff,
             inv_lip,
             bound,
-        } => (sd_soft_objects_raw(p, keys.iter(), *threshold, *falloff) * inv_lip)
-            .max(bound.distance(p)),
+        } => (sd_soft_objects_raw(p, keys, *threshold, *falloff) * inv_lip).max(bound.distance(p)),
         op_folds!() | op_unary!() | op_domain!() | Op::Displace { .. } => f64::NAN,
     }
 }
@@ -179,19 +178,16 @@ fn segment_distance(s: &BezierSegment, x: DVec3, mut best: f64, loose: f64) -> f
     }
 }
 
-/// Soft objects, raw: T − Σ w_i C_{R_i}(|x − p_i|) (Hart Eq. 32), over `keys` (the node's,
-/// or the few of a grid cell that can reach `x`).
-pub fn sd_soft_objects_raw<'a>(
-    x: DVec3,
-    keys: impl IntoIterator<Item = &'a SoftKeyData>,
-    threshold: f64,
-    f: Falloff,
-) -> f64 {
-    let sum: f64 = keys
-        .into_iter()
-        .map(|k| soft_key_value(k, (x - k.center).length_squared(), f))
-        .sum();
-    threshold - sum
+/// Soft objects, raw: T − Σ w_i C_{R_i}(|x − p_i|) (Hart Eq. 32).
+pub fn sd_soft_objects_raw(x: DVec3, keys: &[SoftKeyData], threshold: f64, f: Falloff) -> f64 {
+    threshold - soft_field(x, keys.iter(), f)
+}
+
+/// The field Σ w_i C_{R_i}(|x − p_i|) of `keys` (the node's, or the few of a grid cell that
+/// can reach `x`).
+pub fn soft_field<'a>(x: DVec3, keys: impl Iterator<Item = &'a SoftKeyData>, f: Falloff) -> f64 {
+    keys.map(|k| soft_key_value(k, (x - k.center).length_squared(), f))
+        .sum()
 }
 
 /// One key's term w C_R(r) of the field, at squared distance `r2` from its centre.
