@@ -742,6 +742,12 @@ fn same_picture(name: &str, scene: &Scene, accel: Accel) {
     };
     let a = frame(scene, &prog, Accel::NONE, w, h);
     let b = frame(scene, &prog, accel, w, h);
+    same_frames(&format!("{name} ({accel})"), scene, &a, &b);
+}
+
+/// `same_picture`'s test of frame `b` against the reference `a`.
+fn same_frames(name: &str, scene: &Scene, a: &zeno::trace::Frame, b: &zeno::trace::Frame) {
+    let (w, h) = (a.width, a.height);
     let cam = RayCamera::new(&scene.camera, w, h);
     let hit = |f: &zeno::trace::Frame, k: usize| f.depth[k].is_finite();
     let (w, h) = (w as usize, h as usize);
@@ -754,14 +760,11 @@ fn same_picture(name: &str, scene: &Scene, accel: Accel) {
         if unconverged {
             continue;
         }
-        if hit(&a, k) != hit(&b, k) {
+        if hit(a, k) != hit(b, k) {
             let (i, j) = (k % w, k / w);
-            let edge = at_silhouette(|q| hit(&a, q), k, w, h);
-            assert!(
-                edge,
-                "{name} ({accel}): pixel {i},{j} flips away from a silhouette"
-            );
-        } else if hit(&a, k) && hit(&b, k) {
+            let edge = at_silhouette(|q| hit(a, q), k, w, h);
+            assert!(edge, "{name}: pixel {i},{j} flips away from a silhouette");
+        } else if hit(a, k) && hit(b, k) {
             // Both hits lie in the shell where the bound is below the threshold: for exact
             // distances that shell is thr / |cos| deep along the ray, wherever the steps end.
             let (i, j) = ((k % w) as u32, (k / w) as u32);
@@ -778,12 +781,12 @@ fn same_picture(name: &str, scene: &Scene, accel: Accel) {
     if let Some(p99) = errs.get(errs.len() * 99 / 100) {
         assert!(
             *p99 <= 1.0,
-            "{name} ({accel}): p99 depth error {p99} of the allowance"
+            "{name}: p99 depth error {p99} of the allowance"
         );
     }
     assert!(
         b.stats.nonconverged_rays <= a.stats.nonconverged_rays + (w * h / 1000) as u64,
-        "{name} ({accel}): {} rays hit the step limit, {} without",
+        "{name}: {} rays hit the step limit, {} without",
         b.stats.nonconverged_rays,
         a.stats.nonconverged_rays
     );
@@ -1077,6 +1080,12 @@ fn segment_tracing_keeps_soft_object_pictures() {
 /// A chain of `n` smooth unions (`mode`, radius `k`) of small spheres along a random walk
 /// (the molecule's structure), with the sphere centres.
 fn blend_walk(rng: &mut SplitMix64, n: usize, mode: &str, k: f64) -> (Program, Vec<DVec3>) {
+    let (scene, centres) = blend_walk_scene(rng, n, mode, k);
+    (compile(&scene.root, 50.0), centres)
+}
+
+/// As `blend_walk`, the scene itself (seen from +z at distance 5).
+fn blend_walk_scene(rng: &mut SplitMix64, n: usize, mode: &str, k: f64) -> (Scene, Vec<DVec3>) {
     let mut c = DVec3::ZERO;
     let mut text = String::new();
     let mut centres = Vec::new();
@@ -1102,7 +1111,7 @@ fn blend_walk(rng: &mut SplitMix64, n: usize, mode: &str, k: f64) -> (Program, V
         "walk.json",
     )
     .unwrap();
-    (compile(&scene.root, 50.0), centres)
+    (scene, centres)
 }
 
 /// The octree of pruned cells holds no more than its byte budget, refines a cell only after
@@ -1174,6 +1183,141 @@ fn the_octree_keeps_its_byte_budget_and_its_values() {
             grid.bytes_held()
         );
     }
+}
+
+/// Past its budget the octree evicts: `evict` drops the cells whose latest lookup is the
+/// oldest (a band of rows earlier) down to 5/8 of the budget and keeps those of the latest,
+/// refinement goes on afterwards, and values stay the scene's or bounds with its sign.
+#[test]
+fn the_octree_evicts_the_cells_used_longest_ago() {
+    use zeno::accel::grid::Grid;
+    use zeno::eval::Locate;
+    let mut rng = SplitMix64::new(64);
+    let (prog, centres) = blend_walk(&mut rng, 300, "polynomial", 0.02);
+    let mut full = Evaluator::new(&prog);
+    // Points near the first and the last hundred spheres: two regions of the walk.
+    let mut near = |range: std::ops::Range<usize>, n: usize| -> Vec<DVec3> {
+        (0..n)
+            .map(|i| {
+                let c = centres[range.start + i % range.len()];
+                c + DVec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.1
+            })
+            .collect()
+    };
+    let (a, b) = (near(0..100, 200), near(200..300, 200));
+    // Looks `points` up until the octree built nothing for `QUIET` rounds, checking the
+    // values; returns the rounds that built. A round looks each point up 32 times, so
+    // that even a cell needing 512 lookups before its split (`Grid::split_after` at a
+    // full budget) is split within those rounds.
+    const QUIET: usize = 16;
+    let saturate = |grid: &Grid, points: &[DVec3], full: &mut Evaluator| {
+        let mut ev = Evaluator::with_locate(&prog, Some(grid));
+        let (mut built, mut quiet) = (0, 0);
+        while quiet < QUIET {
+            let before = grid.bytes_held();
+            for &x in points {
+                let (want, got) = (full.eval(x), ev.eval(x));
+                let tol = 1e-9 * (1.0 + want.abs());
+                assert!(
+                    (want - got).abs() <= tol
+                        || (want * got > 0.0 && got.abs() <= want.abs() + tol),
+                    "{got} at {x}, the scene's value {want}"
+                );
+                for _ in 1..32 {
+                    ev.eval(x);
+                }
+            }
+            if grid.bytes_held() == before {
+                quiet += 1;
+            } else {
+                (built, quiet) = (built + 1, 0);
+                assert!(built < 1000, "1,000 rounds of lookups kept refining");
+            }
+        }
+        built
+    };
+    // What the two regions' cells hold together, with room to spare.
+    let mut roomy = Grid::with_budget(&prog, ((DVec3::ZERO, 1.0), 1.0), false, 64 << 20);
+    roomy.next_band();
+    saturate(&roomy, &a, &mut full);
+    roomy.next_band();
+    saturate(&roomy, &b, &mut full);
+    let both = roomy.bytes_held();
+    assert_eq!(roomy.evict(), 0, "nothing to evict below the budget");
+    let alone = Grid::with_budget(&prog, ((DVec3::ZERO, 1.0), 1.0), false, 64 << 20);
+    saturate(&alone, &b, &mut full);
+    let b_alone = alone.bytes_held();
+    // A budget the two regions fill past 7/8 without overflowing it.
+    let budget = both * 11 / 10;
+    let mut grid = Grid::with_budget(&prog, ((DVec3::ZERO, 1.0), 1.0), false, budget);
+    grid.next_band();
+    assert!(saturate(&grid, &a, &mut full) > 0);
+    let after_a = grid.bytes_held();
+    assert!(
+        after_a < budget * 7 / 8,
+        "region a alone holds {after_a} of {budget}"
+    );
+    assert_eq!(
+        grid.evict(),
+        0,
+        "{after_a} of {budget} bytes is no reason to evict"
+    );
+    grid.next_band();
+    saturate(&grid, &b, &mut full);
+    // The same cells as with room to spare; the bytes of a program rebuilt for its
+    // children are charged to the child that needed it first, which the order of the
+    // splits (later at a fuller budget, `Grid::split_after`) may change.
+    let same = |held: usize| held.abs_diff(both) <= both / 100 && held <= budget;
+    assert!(
+        same(grid.bytes_held()),
+        "{} bytes, {both} with room",
+        grid.bytes_held()
+    );
+    let dropped = grid.evict();
+    let kept = grid.bytes_held();
+    assert!(dropped > 0, "an octree past 7/8 of its budget evicts");
+    // Down to 5/8 of the budget, but never below the latest band's cells: region b's.
+    assert!(
+        kept <= (budget * 5 / 8).max(b_alone + b_alone / 100) && kept < both,
+        "{kept} bytes kept of {budget} after dropping {dropped} cells (region b: {b_alone})"
+    );
+    // Region b's cells are the latest: looking its points up again builds nothing (every
+    // cell on their paths is there), where region a's are built again, to the same cells.
+    grid.next_band();
+    assert_eq!(
+        saturate(&grid, &b, &mut full),
+        0,
+        "region b's cells were kept"
+    );
+    assert!(saturate(&grid, &a, &mut full) > 0, "region a refined again");
+    let again = grid.bytes_held();
+    assert!(
+        same(again),
+        "{again} bytes after refining region a again, {both} the first time"
+    );
+    assert_eq!(grid.evicted(), dropped);
+}
+
+/// A render whose octree is far over its budget evicts between waves of bands and still
+/// makes the picture of the unaccelerated tracer.
+#[test]
+fn a_render_over_its_octree_budget_keeps_its_picture() {
+    let mut rng = SplitMix64::new(65);
+    let (scene, _) = blend_walk_scene(&mut rng, 300, "polynomial", 0.02);
+    let prog = compile(&scene.root, scene.render.max_distance());
+    // Three waves of bands (16 of 8 rows each).
+    let (w, h) = (48, 300);
+    let reference = frame(&scene, &prog, Accel::NONE, w, h);
+    let mut o = RenderOptions::from_scene(&scene);
+    (o.width, o.height, o.accel, o.octree_bytes) = (w, h, PRUNE, 64 << 10);
+    let small = render(&scene, &prog, &o, &AtomicBool::new(false)).expect("not cancelled");
+    assert!(
+        small.stats.evicted_cells > 0,
+        "a 64 KiB octree evicted nothing"
+    );
+    same_frames("64 KiB octree", &scene, &reference, &small);
+    let roomy = frame(&scene, &prog, PRUNE, w, h);
+    assert_eq!(roomy.stats.evicted_cells, 0, "256 MiB is room enough here");
 }
 
 /// The octree over the view frustum (`--accel tiles`): along the camera's rays its cells'

@@ -32,17 +32,17 @@ const BALL: f64 = 1.5;
 /// in 7,856 with this (0.47 s against 0.31 s).
 const BALL_EXACT: f64 = 1.0 + 1e-9;
 /// Bytes that all cells may hold together, their programs included: past this, rays use the
-/// deepest cell already built. Bounds memory and build time on scenes whose pruning
-/// saturates (the molecule reaches it at 512x512; the assets stay far below).
+/// deepest cell already built until the renderer's next pause, where `Grid::evict` drops the
+/// cells used longest ago. Bounds memory and build time on scenes whose pruning saturates
+/// (the molecule reaches it past 512x512; the assets stay far below).
 pub const BYTE_BUDGET: usize = 256 << 20;
-/// The bytes each of a render's octrees may hold: `tiles` has two (the view's and the
-/// world's), which share `BYTE_BUDGET`.
-pub fn budget(accel: Accel) -> usize {
-    if accel.tiles {
-        BYTE_BUDGET / 2
-    } else {
-        BYTE_BUDGET
-    }
+/// What an eviction brings the cells down to, as a fraction of the budget: room for the
+/// next rows' cells without evicting again at every pause.
+const EVICT_TO: (usize, usize) = (5, 8);
+/// The bytes each of a render's octrees may hold, of `total` for all: `tiles` has two (the
+/// view's and the world's), which share it.
+pub fn budget(accel: Accel, total: usize) -> usize {
+    if accel.tiles { total / 2 } else { total }
 }
 
 /// Programs of at least this many nodes are shared by the cells that do not prune them to a
@@ -147,6 +147,13 @@ impl CellProgram {
         (prog, &r.slots, made)
     }
 
+    /// The bytes `for_children` made, once it has run.
+    fn rebuilt_bytes(&self) -> usize {
+        self.rebuilt.get().map_or(0, |r| {
+            r.prog.as_ref().map_or(0, program_bytes) + r.slots.len() * 4
+        })
+    }
+
     fn bytes(&self) -> usize {
         use std::mem::size_of;
         size_of::<CellProgram>()
@@ -187,6 +194,9 @@ struct Cell {
     far: Option<f64>,
     /// Lookups served so far, counted up to `SPLIT_AFTER`.
     uses: AtomicU32,
+    /// `Grid::clock` at the latest lookup this cell served (at the latest in its subtree,
+    /// after an eviction): what `Grid::evict` keeps the most recent of.
+    last: AtomicU32,
     kids: [OnceLock<Box<Cell>>; 8],
 }
 
@@ -225,6 +235,7 @@ impl Cell {
                     shared: true,
                     far: Some(v),
                     uses: AtomicU32::new(0),
+                    last: AtomicU32::new(0),
                     kids: Default::default(),
                 };
             }
@@ -286,6 +297,7 @@ impl Cell {
             shared,
             far,
             uses: AtomicU32::new(0),
+            last: AtomicU32::new(0),
             kids: Default::default(),
         }
     }
@@ -373,6 +385,11 @@ pub struct Grid {
     held: AtomicUsize,
     bytes: usize,
     full: AtomicBool,
+    /// Advanced by the renderer as each band of rows starts (`Grid::next_band`); cells keep
+    /// its value at their latest lookup (`Cell::last`).
+    clock: AtomicU32,
+    /// Cells `evict` dropped so far.
+    evicted: usize,
 }
 
 impl Grid {
@@ -386,12 +403,13 @@ impl Grid {
         camera: &Camera,
         max_distance: f64,
         accel: Accel,
+        bytes: usize,
     ) -> Option<Grid> {
         (accel.prune || accel.segment || accel.tiles).then(|| {
             let near = 2.0 * (camera.eye - camera.target).length();
             let reach = max_distance.clamp(near, 1e6);
             let fallback = ((camera.eye, reach), near);
-            Grid::with_budget(prog, fallback, accel.segment, budget(accel))
+            Grid::with_budget(prog, fallback, accel.segment, bytes)
         })
     }
 
@@ -464,6 +482,8 @@ impl Grid {
             held: AtomicUsize::new(0),
             bytes,
             full: AtomicBool::new(false),
+            clock: AtomicU32::new(0),
+            evicted: 0,
         }
     }
 
@@ -482,10 +502,139 @@ impl Grid {
         SPLIT_AFTER << spent.saturating_sub(2).min(4)
     }
 
-    /// Bytes the cells built so far hold (the root's program, the scene's, not counted).
+    /// Bytes the cells built so far hold (the roots and their programs not counted).
     pub fn bytes_held(&self) -> usize {
         self.held.load(Ordering::Relaxed)
     }
+
+    /// Cells `evict` has dropped so far.
+    pub fn evicted(&self) -> usize {
+        self.evicted
+    }
+
+    /// Starts a new band of rows: the lookups from now on are the most recent.
+    pub fn next_band(&self) {
+        self.clock.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Where the budget is full (or nearly), drops the subtrees whose latest lookup is the
+    /// oldest until the cells hold at most `EVICT_TO` of it (or only the latest band's
+    /// are left), and lets refinement go on
+    /// where the rays are now. It takes the grid exclusively, so no lookup holds a cell:
+    /// the renderer calls it between waves of bands, which is what makes the octree's
+    /// memory a budget with eviction and not a cap on refinement. Returns the cells dropped.
+    pub fn evict(&mut self) -> usize {
+        let held = *self.held.get_mut();
+        if !*self.full.get_mut() && 8 * held < 7 * self.bytes {
+            return 0;
+        }
+        // Each cell's stamp becomes the latest in its subtree (a cell is kept while any of
+        // its descendants is); `freed[s]`: the bytes of the cells whose subtree's is `s`.
+        let mut freed = vec![0usize; *self.clock.get_mut() as usize + 1];
+        for root in &mut self.roots {
+            latest_in_subtree(root, &mut freed);
+        }
+        // The latest band's cells are never dropped: the next rows need them most. Where
+        // they alone fill the budget, rays use the deepest cells built until the next pause.
+        let target = self.bytes / EVICT_TO.1 * EVICT_TO.0;
+        let (mut left, mut oldest_kept) = (held, 0);
+        for (s, &b) in freed[..freed.len() - 1].iter().enumerate() {
+            if left <= target {
+                break;
+            }
+            left = left.saturating_sub(b);
+            oldest_kept = s as u32 + 1;
+        }
+        let mut dropped = 0;
+        if oldest_kept > 0 {
+            for root in &mut self.roots {
+                dropped += drop_older(root, oldest_kept);
+            }
+        }
+        // Programs no cell holds any more leave the table of shared ones, and the bytes
+        // are counted again exactly (the estimate above charged shared programs once each).
+        self.programs
+            .by_key
+            .get_mut()
+            .unwrap_or_else(|e| e.into_inner())
+            .retain(|_, p| Arc::strong_count(p) > 1);
+        let now = self.count_bytes();
+        *self.held.get_mut() = now;
+        *self.full.get_mut() = now >= self.bytes;
+        self.evicted += dropped;
+        dropped
+    }
+
+    /// The bytes of every cell below the roots and of every program they hold (each once),
+    /// with the parents' programs rebuilt for their children, as `lookup` charges them.
+    fn count_bytes(&self) -> usize {
+        let mut seen = std::collections::HashSet::new();
+        let mut total = 0;
+        // The roots and their programs are not charged, but what was rebuilt from those is.
+        for root in &self.roots {
+            if seen.insert(Arc::as_ptr(&root.pruned)) {
+                total += root.pruned.rebuilt_bytes();
+            }
+        }
+        for root in &self.roots {
+            for kid in root.kids.iter().filter_map(OnceLock::get) {
+                total += subtree_bytes(kid, &mut seen);
+            }
+        }
+        total
+    }
+}
+
+/// Sets every cell's `last` below and at `cell` to the latest in its subtree, adding each
+/// cell's own bytes (its programs' where it holds its own) under that stamp in `freed`, the
+/// roots' excepted. Returns `cell`'s.
+fn latest_in_subtree(cell: &mut Cell, freed: &mut [usize]) -> u32 {
+    let mut latest = *cell.last.get_mut();
+    for kid in cell.kids.iter_mut().filter_map(OnceLock::get_mut) {
+        let s = latest_in_subtree(kid, freed);
+        let own = std::mem::size_of::<Cell>() + if kid.shared { 0 } else { kid.pruned.bytes() };
+        freed[(s as usize).min(freed.len() - 1)] += own;
+        latest = latest.max(s);
+    }
+    *cell.last.get_mut() = latest;
+    latest
+}
+
+/// Drops every subtree below `cell` whose latest lookup came before `oldest_kept`; returns
+/// the cells dropped.
+fn drop_older(cell: &mut Cell, oldest_kept: u32) -> usize {
+    let mut dropped = 0;
+    for slot in &mut cell.kids {
+        let Some(kid) = slot.get_mut() else { continue };
+        if *kid.last.get_mut() < oldest_kept {
+            dropped += cells_in(kid);
+            slot.take();
+        } else {
+            dropped += drop_older(kid, oldest_kept);
+        }
+    }
+    dropped
+}
+
+fn cells_in(cell: &Cell) -> usize {
+    1 + cell
+        .kids
+        .iter()
+        .filter_map(OnceLock::get)
+        .map(|k| cells_in(k))
+        .sum::<usize>()
+}
+
+/// The bytes of `cell` and its subtree, counting each program not yet `seen` once.
+fn subtree_bytes(cell: &Cell, seen: &mut std::collections::HashSet<*const CellProgram>) -> usize {
+    let mut total = std::mem::size_of::<Cell>();
+    if seen.insert(Arc::as_ptr(&cell.pruned)) {
+        total += cell.pruned.bytes() + cell.pruned.rebuilt_bytes();
+    }
+    for kid in cell.kids.iter().filter_map(OnceLock::get) {
+        total += subtree_bytes(kid, seen);
+    }
+    total
 }
 
 /// The view's octree for the points it holds, the world's for the rest (shadow rays leave
@@ -668,6 +817,13 @@ impl Grid {
                 self.held.fetch_sub(bytes, Ordering::Relaxed);
             }
             cell = parent.kids[o].get().expect("set above");
+        }
+        // The clock is read and the stamp written only when it moved: lookups share the
+        // upper cells, and a store to each at every lookup would bounce their cache lines
+        // between cores.
+        let now = self.clock.load(Ordering::Relaxed);
+        if cell.last.load(Ordering::Relaxed) != now {
+            cell.last.store(now, Ordering::Relaxed);
         }
         if let Some(v) = cell.far {
             // |v| > 2 ball > |p − centre|: the bound keeps the centre's sign, in all the

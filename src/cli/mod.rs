@@ -79,6 +79,10 @@ struct RenderArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Memory in MiB the octrees of pruned programs (--accel prune, segment, tiles) may
+    /// hold; past it they evict the cells used longest ago. Default 256.
+    #[arg(long)]
+    octree_mb: Option<usize>,
     /// Depth map (.npy, float32, +inf for misses).
     #[arg(long)]
     depth: Option<PathBuf>,

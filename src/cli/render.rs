@@ -33,6 +33,14 @@ pub(super) fn run(a: &RenderArgs) -> Result<(), Failure> {
     if a.threads == Some(0) {
         return Err(bad_input("--threads: must be >= 1"));
     }
+    if let Some(mb) = a.octree_mb {
+        if !(1..=1 << 20).contains(&mb) {
+            return Err(bad_input(format!(
+                "--octree-mb: must be in 1 ..= 1048576 (got {mb})"
+            )));
+        }
+        opts.octree_bytes = mb << 20;
+    }
     if let Some(aa) = &a.aa {
         opts.aa = aa
             .parse()
@@ -83,7 +91,7 @@ pub(super) fn run(a: &RenderArgs) -> Result<(), Failure> {
     let s = &frame.stats;
     eprintln!(
         "zeno: wrote {} ({}x{}, {:.3} s, mean steps {:.1}, hit fraction {:.3}, accel {}, \
-         {:.0} node evaluations per pixel)",
+         {:.0} node evaluations per pixel{})",
         a.output.display(),
         s.width,
         s.height,
@@ -91,7 +99,12 @@ pub(super) fn run(a: &RenderArgs) -> Result<(), Failure> {
         s.mean_steps,
         s.hit_fraction,
         accel,
-        s.node_evaluations as f64 / s.primary_rays.max(1) as f64
+        s.node_evaluations as f64 / s.primary_rays.max(1) as f64,
+        if s.evicted_cells > 0 {
+            format!(", {} octree cells evicted", s.evicted_cells)
+        } else {
+            String::new()
+        }
     );
     Ok(())
 }

@@ -149,6 +149,7 @@ pub fn stats_json(f: &Frame) -> String {
         "nonconverged_rays": s.nonconverged_rays,
         "undecided_rays": s.undecided_rays,
         "supersampled_pixels": s.supersampled_pixels,
+        "evicted_cells": s.evicted_cells,
     });
     serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
 }

@@ -23,6 +23,9 @@ use std::time::{Duration, Instant};
 
 /// Rows per parallel work item.
 const BAND: usize = 8;
+/// Bands per wave where an octree may evict between waves: each wave ends in a pause that
+/// waits for its slowest band.
+const WAVE: usize = 16;
 
 #[derive(Clone, Debug)]
 pub struct RenderOptions {
@@ -40,6 +43,9 @@ pub struct RenderOptions {
     pub rows_done: Option<std::sync::Arc<AtomicU64>>,
     /// Accelerations (resolved: `auto` already decided).
     pub accel: Accel,
+    /// Bytes the octrees of pruned programs may hold (`accel::grid::BYTE_BUDGET`), past
+    /// which they evict the cells used longest ago.
+    pub octree_bytes: usize,
 }
 
 /// The document-level `"extra"` key under which zeno records how an image was rendered
@@ -69,6 +75,7 @@ impl RenderOptions {
             progress: false,
             rows_done: None,
             accel: Accel::NONE,
+            octree_bytes: crate::accel::grid::BYTE_BUDGET,
         }
     }
 }
@@ -114,6 +121,8 @@ pub struct RenderStats {
     pub undecided_rays: u64,
     /// Pixels supersampled by adaptive antialiasing.
     pub supersampled_pixels: u64,
+    /// Octree cells dropped to keep within `RenderOptions::octree_bytes`.
+    pub evicted_cells: u64,
 }
 
 /// A rendered image and its auxiliary outputs, row-major with row 0 at the top.
@@ -216,6 +225,37 @@ fn store(frame_row: (&mut [f32; 3], &mut f32, &mut f32, &mut u32, &mut [f32; 3])
     *n = px.normal.as_vec3().to_array();
 }
 
+/// What every tracer of a render shares but the octrees, which they borrow for a wave of
+/// bands at most (see `render_in_pool`).
+struct TracerParts<'p> {
+    prog: &'p Program,
+    tape: &'p crate::eval::tape::Tape,
+    union: Option<&'p dyn crate::eval::Union>,
+    list: Option<(&'p Objects, ListFlags)>,
+    soft: Option<&'p crate::accel::soft::SoftGrid>,
+}
+
+impl TracerParts<'_> {
+    fn tracer<'a>(&'a self, locate: Option<&'a dyn Locate>) -> Tracer<'a> {
+        Tracer {
+            ev: Evaluator::with_tape(self.prog, locate, self.tape).with_union(self.union),
+            list: self.list.map(|(o, flags)| ListMarch::new(o, flags)),
+            segment: self.soft.map(SegmentMarch::new),
+        }
+    }
+}
+
+/// What the evaluators look cells up in: the view's octree first where there is one.
+fn locate_of<'a>(
+    view: Option<&'a ViewFirst<'a>>,
+    grid: Option<&'a Grid>,
+) -> Option<&'a dyn Locate> {
+    match view {
+        Some(v) => Some(v as &dyn Locate),
+        None => grid.map(|g| g as &dyn Locate),
+    }
+}
+
 fn render_in_pool(
     scene: &Scene,
     prog: &Program,
@@ -251,8 +291,9 @@ fn render_in_pool(
         normal: vec![[0.0; 3]; n],
         stats: RenderStats::default(),
     };
-    let grid = Grid::for_render(prog, &scene.camera, opts.max_distance, opts.accel);
-    let view = opts
+    let budget = crate::accel::grid::budget(opts.accel, opts.octree_bytes);
+    let mut grid = Grid::for_render(prog, &scene.camera, opts.max_distance, opts.accel, budget);
+    let mut view = opts
         .accel
         .tiles
         .then(|| {
@@ -261,15 +302,7 @@ fn render_in_pool(
             Frustum::of(&scene.camera, aspect, bound, opts.max_distance)
         })
         .flatten()
-        .map(|f| Grid::for_view(prog, f, crate::accel::grid::budget(opts.accel)));
-    let view_first = view.as_ref().map(|view| ViewFirst {
-        view,
-        rest: grid.as_ref(),
-    });
-    let locate: Option<&dyn Locate> = match &view_first {
-        Some(v) => Some(v as &dyn Locate),
-        None => grid.as_ref().map(|g| g as &dyn Locate),
-    };
+        .map(|f| Grid::for_view(prog, f, budget));
     let objects = if opts.accel.list() {
         Objects::of(prog)
     } else {
@@ -293,16 +326,17 @@ fn render_in_pool(
         .then(|| Hierarchy::of(prog, 2))
         .flatten();
     let union = tree.as_ref().map(|t| t as &dyn crate::eval::Union);
-    let tracer = || Tracer {
-        ev: Evaluator::with_tape(prog, locate, &tape).with_union(union),
-        list: objects.as_ref().map(|o| ListMarch::new(o, flags)),
-        segment: soft.as_ref().map(SegmentMarch::new),
+    let parts = TracerParts {
+        prog,
+        tape: &tape,
+        union,
+        list: objects.as_ref().map(|o| (o, flags)),
+        soft: soft.as_ref(),
     };
     let evaluations = AtomicU64::new(0);
     let node_evaluations = AtomicU64::new(0);
     // Tracers are reused across work items: each item hands over what it counted.
-    let count = |tr: &mut Tracer| {
-        let (e, n) = tr.take_counts();
+    let count = |(e, n): (u64, u64)| {
         evaluations.fetch_add(e, Ordering::Relaxed);
         node_evaluations.fetch_add(n, Ordering::Relaxed);
     };
@@ -315,77 +349,114 @@ fn render_in_pool(
     };
     let progress = Progress::new(h as u64, opts.progress);
     let chunk = BAND * w;
-    frame
+    // With an octree, bands are traced in waves: between two, nothing borrows the octrees,
+    // which then evict their oldest cells if their budget is full (`Grid::evict`).
+    let wave = if grid.is_some() { WAVE * chunk } else { n };
+    let mut evicted = 0;
+    for (k, ((((color, alpha), depth), steps), normal)) in frame
         .color
-        .par_chunks_mut(chunk)
-        .zip(frame.alpha.par_chunks_mut(chunk))
-        .zip(frame.depth.par_chunks_mut(chunk))
-        .zip(frame.steps.par_chunks_mut(chunk))
-        .zip(frame.normal.par_chunks_mut(chunk))
+        .chunks_mut(wave.max(1))
+        .zip(frame.alpha.chunks_mut(wave.max(1)))
+        .zip(frame.depth.chunks_mut(wave.max(1)))
+        .zip(frame.steps.chunks_mut(wave.max(1)))
+        .zip(frame.normal.chunks_mut(wave.max(1)))
         .enumerate()
-        .for_each_init(tracer, |ev, (band, ((((c, a), d), s), nm))| {
-            if cancel.load(Ordering::Relaxed) {
-                return;
+    {
+        if k > 0 {
+            for g in grid.iter_mut().chain(view.iter_mut()) {
+                evicted += g.evict();
             }
-            let c_len = c.len();
-            // Pixel (i, j) of the band's k-th, stepped along (no divisions per pixel).
-            let (mut i, mut j) = (0u32, (band * BAND) as u32);
-            let next = |(i, j): (u32, u32)| {
-                if i as usize + 1 == w {
-                    (0, j + 1)
-                } else {
-                    (i + 1, j)
-                }
-            };
-            // Without antialiasing, neighbouring pixels' primary rays march together, into
-            // buffers kept for the band.
-            let mut plain: Vec<PixelOut> = Vec::with_capacity(LANES);
-            let mut group = [(0u32, 0u32); LANES];
-            for (k, row) in c
-                .iter_mut()
-                .zip(a.iter_mut())
-                .zip(d.iter_mut())
-                .zip(s.iter_mut())
-                .zip(nm.iter_mut())
-                .enumerate()
-            {
-                let px = match opts.aa {
-                    AaMode::None => {
-                        let lane = k % LANES;
-                        if lane == 0 {
-                            let m = LANES.min(c_len - k);
-                            let mut at = (i, j);
-                            for g in &mut group[..m] {
-                                *g = at;
-                                at = next(at);
-                            }
-                            plain_pixels(&cx, ev, &group[..m], &mut plain);
-                        }
-                        plain[lane].clone()
-                    }
-                    AaMode::Cone | AaMode::Adaptive(_) => cone_pixel(&cx, ev, i, j),
-                    AaMode::Supersample(n) => supersample_pixel(&cx, ev, i, j, n),
-                };
-                if px.primary.limited {
-                    nonconverged.fetch_add(1, Ordering::Relaxed);
-                }
-                if px.primary.outcome == Outcome::StepLimit {
-                    undecided.fetch_add(1, Ordering::Relaxed);
-                }
-                if px.edge && !edges.is_empty() {
-                    edges[j as usize * w + i as usize].store(true, Ordering::Relaxed);
-                }
-                let ((((c, a), d), s), nm) = row;
-                store((c, a, d, s, nm), &px);
-                (i, j) = next((i, j));
-            }
-            count(ev);
-            let rows = (c.len() / w.max(1)) as u64;
-            progress.tick(rows);
-            if let Some(done) = &opts.rows_done {
-                done.fetch_add(rows, Ordering::Relaxed);
-            }
+        }
+        let first_band = k * wave / chunk;
+        let view_first = view.as_ref().map(|view| ViewFirst {
+            view,
+            rest: grid.as_ref(),
         });
+        color
+            .par_chunks_mut(chunk)
+            .zip(alpha.par_chunks_mut(chunk))
+            .zip(depth.par_chunks_mut(chunk))
+            .zip(steps.par_chunks_mut(chunk))
+            .zip(normal.par_chunks_mut(chunk))
+            .enumerate()
+            .for_each_init(
+                || parts.tracer(locate_of(view_first.as_ref(), grid.as_ref())),
+                |ev, (band, ((((c, a), d), s), nm))| {
+                    if cancel.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let band = first_band + band;
+                    for g in grid.iter().chain(view.iter()) {
+                        g.next_band();
+                    }
+                    let c_len = c.len();
+                    // Pixel (i, j) of the band's k-th, stepped along (no divisions per pixel).
+                    let (mut i, mut j) = (0u32, (band * BAND) as u32);
+                    let next = |(i, j): (u32, u32)| {
+                        if i as usize + 1 == w {
+                            (0, j + 1)
+                        } else {
+                            (i + 1, j)
+                        }
+                    };
+                    // Without antialiasing, neighbouring pixels' primary rays march together, into
+                    // buffers kept for the band.
+                    let mut plain: Vec<PixelOut> = Vec::with_capacity(LANES);
+                    let mut group = [(0u32, 0u32); LANES];
+                    for (k, row) in c
+                        .iter_mut()
+                        .zip(a.iter_mut())
+                        .zip(d.iter_mut())
+                        .zip(s.iter_mut())
+                        .zip(nm.iter_mut())
+                        .enumerate()
+                    {
+                        let px = match opts.aa {
+                            AaMode::None => {
+                                let lane = k % LANES;
+                                if lane == 0 {
+                                    let m = LANES.min(c_len - k);
+                                    let mut at = (i, j);
+                                    for g in &mut group[..m] {
+                                        *g = at;
+                                        at = next(at);
+                                    }
+                                    plain_pixels(&cx, ev, &group[..m], &mut plain);
+                                }
+                                plain[lane].clone()
+                            }
+                            AaMode::Cone | AaMode::Adaptive(_) => cone_pixel(&cx, ev, i, j),
+                            AaMode::Supersample(n) => supersample_pixel(&cx, ev, i, j, n),
+                        };
+                        if px.primary.limited {
+                            nonconverged.fetch_add(1, Ordering::Relaxed);
+                        }
+                        if px.primary.outcome == Outcome::StepLimit {
+                            undecided.fetch_add(1, Ordering::Relaxed);
+                        }
+                        if px.edge && !edges.is_empty() {
+                            edges[j as usize * w + i as usize].store(true, Ordering::Relaxed);
+                        }
+                        let ((((c, a), d), s), nm) = row;
+                        store((c, a, d, s, nm), &px);
+                        (i, j) = next((i, j));
+                    }
+                    count(ev.take_counts());
+                    let rows = (c.len() / w.max(1)) as u64;
+                    progress.tick(rows);
+                    if let Some(done) = &opts.rows_done {
+                        done.fetch_add(rows, Ordering::Relaxed);
+                    }
+                },
+            );
+    }
+    for g in grid.iter_mut().chain(view.iter_mut()) {
+        evicted += g.evict();
+    }
+    let view_first = view.as_ref().map(|view| ViewFirst {
+        view,
+        rest: grid.as_ref(),
+    });
     let mut supersampled = 0u64;
     if let AaMode::Adaptive(ns) = opts.aa {
         // Edges: what the cone test flagged, pixels whose neighbours disagree on hit/miss, and
@@ -411,11 +482,14 @@ fn render_in_pool(
         supersampled = flagged.len() as u64;
         let results: Vec<(usize, PixelOut)> = flagged
             .par_iter()
-            .map_init(tracer, |ev, &k| {
-                let px = supersample_pixel(&cx, ev, (k % w) as u32, (k / w) as u32, ns);
-                count(ev);
-                (k, px)
-            })
+            .map_init(
+                || parts.tracer(locate_of(view_first.as_ref(), grid.as_ref())),
+                |ev, &k| {
+                    let px = supersample_pixel(&cx, ev, (k % w) as u32, (k / w) as u32, ns);
+                    count(ev.take_counts());
+                    (k, px)
+                },
+            )
             .collect();
         for (k, px) in results {
             frame.color[k] = px.color.as_vec3().to_array();
@@ -441,6 +515,7 @@ fn render_in_pool(
         nonconverged_rays: nonconverged.load(Ordering::Relaxed),
         undecided_rays: undecided.load(Ordering::Relaxed),
         supersampled_pixels: supersampled,
+        evicted_cells: evicted as u64,
     };
     Ok(frame)
 }
