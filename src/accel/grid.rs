@@ -512,6 +512,11 @@ impl Grid {
         self.evicted
     }
 
+    /// Whether the budget is full or nearly (past 7/8): what `evict` acts on.
+    pub fn wants_eviction(&self) -> bool {
+        self.full.load(Ordering::Relaxed) || 8 * self.bytes_held() >= 7 * self.bytes
+    }
+
     /// Starts a new band of rows: the lookups from now on are the most recent.
     pub fn next_band(&self) {
         self.clock.fetch_add(1, Ordering::Relaxed);
@@ -525,7 +530,7 @@ impl Grid {
     /// memory a budget with eviction and not a cap on refinement. Returns the cells dropped.
     pub fn evict(&mut self) -> usize {
         let held = *self.held.get_mut();
-        if !*self.full.get_mut() && 8 * held < 7 * self.bytes {
+        if !self.wants_eviction() {
             return 0;
         }
         // Each cell's stamp becomes the latest in its subtree (a cell is kept while any of

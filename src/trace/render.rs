@@ -23,9 +23,20 @@ use std::time::{Duration, Instant};
 
 /// Rows per parallel work item.
 const BAND: usize = 8;
-/// Bands per wave where an octree may evict between waves: each wave ends in a pause that
-/// waits for its slowest band.
-const WAVE: usize = 16;
+
+/// A band of rows of the frame (colour, alpha, depth, steps, normals), and whether it has
+/// been traced.
+struct Band<'f> {
+    index: usize,
+    rows: (
+        &'f mut [[f32; 3]],
+        &'f mut [f32],
+        &'f mut [f32],
+        &'f mut [u32],
+        &'f mut [[f32; 3]],
+    ),
+    done: bool,
+}
 
 #[derive(Clone, Debug)]
 pub struct RenderOptions {
@@ -349,107 +360,115 @@ fn render_in_pool(
     };
     let progress = Progress::new(h as u64, opts.progress);
     let chunk = BAND * w;
-    // With an octree, bands are traced in waves: between two, nothing borrows the octrees,
-    // which then evict their oldest cells if their budget is full (`Grid::evict`).
-    let wave = if grid.is_some() { WAVE * chunk } else { n };
-    let mut evicted = 0;
-    for (k, ((((color, alpha), depth), steps), normal)) in frame
+    // Bands are traced in waves. A wave ends early once an octree's budget fills (bands not
+    // yet started wait for the next); between two waves nothing borrows the octrees, which
+    // then drop their oldest cells (`Grid::evict`). Without that pressure the picture is
+    // one wave: 16 bands a wave made the muscle 1.23x slower at 640x480 (each wave waits for
+    // its slowest band).
+    let mut bands: Vec<Band> = frame
         .color
-        .chunks_mut(wave.max(1))
-        .zip(frame.alpha.chunks_mut(wave.max(1)))
-        .zip(frame.depth.chunks_mut(wave.max(1)))
-        .zip(frame.steps.chunks_mut(wave.max(1)))
-        .zip(frame.normal.chunks_mut(wave.max(1)))
+        .chunks_mut(chunk)
+        .zip(frame.alpha.chunks_mut(chunk))
+        .zip(frame.depth.chunks_mut(chunk))
+        .zip(frame.steps.chunks_mut(chunk))
+        .zip(frame.normal.chunks_mut(chunk))
         .enumerate()
-    {
-        if k > 0 {
-            for g in grid.iter_mut().chain(view.iter_mut()) {
-                evicted += g.evict();
-            }
-        }
-        let first_band = k * wave / chunk;
+        .map(|(index, ((((color, alpha), depth), steps), normal))| Band {
+            index,
+            rows: (color, alpha, depth, steps, normal),
+            done: false,
+        })
+        .collect();
+    let mut evicted = 0;
+    loop {
+        // Where eviction could not relieve an octree, the wave runs to the end.
+        let pressed = |g: &Grid| g.wants_eviction();
+        let relieved = !grid.iter().chain(view.iter()).any(pressed);
         let view_first = view.as_ref().map(|view| ViewFirst {
             view,
             rest: grid.as_ref(),
         });
-        color
-            .par_chunks_mut(chunk)
-            .zip(alpha.par_chunks_mut(chunk))
-            .zip(depth.par_chunks_mut(chunk))
-            .zip(steps.par_chunks_mut(chunk))
-            .zip(normal.par_chunks_mut(chunk))
-            .enumerate()
-            .for_each_init(
-                || parts.tracer(locate_of(view_first.as_ref(), grid.as_ref())),
-                |ev, (band, ((((c, a), d), s), nm))| {
-                    if cancel.load(Ordering::Relaxed) {
-                        return;
+        bands.par_iter_mut().filter(|b| !b.done).for_each_init(
+            || parts.tracer(locate_of(view_first.as_ref(), grid.as_ref())),
+            |ev, b| {
+                if cancel.load(Ordering::Relaxed)
+                    || relieved && grid.iter().chain(view.iter()).any(pressed)
+                {
+                    return;
+                }
+                b.done = true;
+                let (band, (c, a, d, s, nm)) = (b.index, &mut b.rows);
+                for g in grid.iter().chain(view.iter()) {
+                    g.next_band();
+                }
+                let c_len = c.len();
+                // Pixel (i, j) of the band's k-th, stepped along (no divisions per pixel).
+                let (mut i, mut j) = (0u32, (band * BAND) as u32);
+                let next = |(i, j): (u32, u32)| {
+                    if i as usize + 1 == w {
+                        (0, j + 1)
+                    } else {
+                        (i + 1, j)
                     }
-                    let band = first_band + band;
-                    for g in grid.iter().chain(view.iter()) {
-                        g.next_band();
-                    }
-                    let c_len = c.len();
-                    // Pixel (i, j) of the band's k-th, stepped along (no divisions per pixel).
-                    let (mut i, mut j) = (0u32, (band * BAND) as u32);
-                    let next = |(i, j): (u32, u32)| {
-                        if i as usize + 1 == w {
-                            (0, j + 1)
-                        } else {
-                            (i + 1, j)
-                        }
-                    };
-                    // Without antialiasing, neighbouring pixels' primary rays march together, into
-                    // buffers kept for the band.
-                    let mut plain: Vec<PixelOut> = Vec::with_capacity(LANES);
-                    let mut group = [(0u32, 0u32); LANES];
-                    for (k, row) in c
-                        .iter_mut()
-                        .zip(a.iter_mut())
-                        .zip(d.iter_mut())
-                        .zip(s.iter_mut())
-                        .zip(nm.iter_mut())
-                        .enumerate()
-                    {
-                        let px = match opts.aa {
-                            AaMode::None => {
-                                let lane = k % LANES;
-                                if lane == 0 {
-                                    let m = LANES.min(c_len - k);
-                                    let mut at = (i, j);
-                                    for g in &mut group[..m] {
-                                        *g = at;
-                                        at = next(at);
-                                    }
-                                    plain_pixels(&cx, ev, &group[..m], &mut plain);
+                };
+                // Without antialiasing, neighbouring pixels' primary rays march together, into
+                // buffers kept for the band.
+                let mut plain: Vec<PixelOut> = Vec::with_capacity(LANES);
+                let mut group = [(0u32, 0u32); LANES];
+                for (k, row) in c
+                    .iter_mut()
+                    .zip(a.iter_mut())
+                    .zip(d.iter_mut())
+                    .zip(s.iter_mut())
+                    .zip(nm.iter_mut())
+                    .enumerate()
+                {
+                    let px = match opts.aa {
+                        AaMode::None => {
+                            let lane = k % LANES;
+                            if lane == 0 {
+                                let m = LANES.min(c_len - k);
+                                let mut at = (i, j);
+                                for g in &mut group[..m] {
+                                    *g = at;
+                                    at = next(at);
                                 }
-                                plain[lane].clone()
+                                plain_pixels(&cx, ev, &group[..m], &mut plain);
                             }
-                            AaMode::Cone | AaMode::Adaptive(_) => cone_pixel(&cx, ev, i, j),
-                            AaMode::Supersample(n) => supersample_pixel(&cx, ev, i, j, n),
-                        };
-                        if px.primary.limited {
-                            nonconverged.fetch_add(1, Ordering::Relaxed);
+                            plain[lane].clone()
                         }
-                        if px.primary.outcome == Outcome::StepLimit {
-                            undecided.fetch_add(1, Ordering::Relaxed);
-                        }
-                        if px.edge && !edges.is_empty() {
-                            edges[j as usize * w + i as usize].store(true, Ordering::Relaxed);
-                        }
-                        let ((((c, a), d), s), nm) = row;
-                        store((c, a, d, s, nm), &px);
-                        (i, j) = next((i, j));
+                        AaMode::Cone | AaMode::Adaptive(_) => cone_pixel(&cx, ev, i, j),
+                        AaMode::Supersample(n) => supersample_pixel(&cx, ev, i, j, n),
+                    };
+                    if px.primary.limited {
+                        nonconverged.fetch_add(1, Ordering::Relaxed);
                     }
-                    count(ev.take_counts());
-                    let rows = (c.len() / w.max(1)) as u64;
-                    progress.tick(rows);
-                    if let Some(done) = &opts.rows_done {
-                        done.fetch_add(rows, Ordering::Relaxed);
+                    if px.primary.outcome == Outcome::StepLimit {
+                        undecided.fetch_add(1, Ordering::Relaxed);
                     }
-                },
-            );
+                    if px.edge && !edges.is_empty() {
+                        edges[j as usize * w + i as usize].store(true, Ordering::Relaxed);
+                    }
+                    let ((((c, a), d), s), nm) = row;
+                    store((c, a, d, s, nm), &px);
+                    (i, j) = next((i, j));
+                }
+                count(ev.take_counts());
+                let rows = (c.len() / w.max(1)) as u64;
+                progress.tick(rows);
+                if let Some(done) = &opts.rows_done {
+                    done.fetch_add(rows, Ordering::Relaxed);
+                }
+            },
+        );
+        if cancel.load(Ordering::Relaxed) || bands.iter().all(|b| b.done) {
+            break;
+        }
+        for g in grid.iter_mut().chain(view.iter_mut()) {
+            evicted += g.evict();
+        }
     }
+    drop(bands);
     for g in grid.iter_mut().chain(view.iter_mut()) {
         evicted += g.evict();
     }
