@@ -248,16 +248,18 @@ impl Cell {
         let clear = empty_soft_clearance(&scene.prog, shape.op(from, 0), center);
         let c = shape.cost(from);
         let center_value = shape.center_value;
-        // A cell whose pruning did not cut its parent's program to a quarter shares the
+        // A cell whose pruning did not cut its parent's program to a half shares the
         // parent's, where that program is large (`SHARE_FROM`): memory goes to the programs
-        // that pay for it. The molecule's cells shrink
-        // by less than half per level until deep down, so programs of 500-2,000 nodes at
-        // every middle level filled the budget. Molecule at 512x512 within 256 MB: 38.2 s
-        // with a program per cell, 42.6 s sharing until a half, 29.5 s until a quarter,
-        // 33.6 s until an eighth.
+        // that pay for it, and the children prune from the smaller program. The molecule's
+        // cells shrink by less than half per level until deep down. Sharing until a quarter
+        // kept its octree within 256 MB when refinement was eager; since refinement waits
+        // for `SPLIT_AFTER` lookups, sharing until a half prunes less from the large
+        // programs: molecule 160x120 0.29-0.33 s against 0.33-0.40 s, 512x512 (framed as
+        // Fidget's) 1.18-1.35 s against 1.34-1.51 s, peak 176 MB against 136 MB; until
+        // three quarters, no faster and 215 MB.
         let shared = shape.local == up.local
             && if parent_cost >= SHARE_FROM {
-                4 * c > parent_cost
+                2 * c > parent_cost
             } else {
                 c == parent_cost
             };
