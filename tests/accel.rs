@@ -1191,7 +1191,6 @@ fn the_octree_keeps_its_byte_budget_and_its_values() {
 #[test]
 fn the_octree_evicts_the_cells_used_longest_ago() {
     use zeno::accel::grid::Grid;
-    use zeno::eval::Locate;
     let mut rng = SplitMix64::new(64);
     let (prog, centres) = blend_walk(&mut rng, 300, "polynomial", 0.02);
     let mut full = Evaluator::new(&prog);

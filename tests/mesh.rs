@@ -706,6 +706,42 @@ fn creases_stay_sharp() {
             "{what}: {off:.5} of the area more than 5 degrees off (band {band:.4}); volume {} of {volume}",
             c.volume
         );
+        // Simplified, the creases stay as sharp: edges between two crease vertices collapse
+        // only along the crease, into one of their ends.
+        let (s, rs) = mesh(
+            &prog,
+            Options {
+                simplify: true,
+                ..opts
+            },
+        )
+        .expect("bounded");
+        let cs = &rs.checks;
+        assert!(cs.closed && cs.manifold && cs.oriented, "{what}: {cs:?}");
+        assert_eq!((cs.genus, cs.components), (0, 1), "{what}");
+        let off_s =
+            zeno::mesh::geometry::area_off_normal(&mut ev, (&s.vertices, &s.triangles), 5.0, 1e-6);
+        eprintln!(
+            "{what}, simplified: {} triangles of {}, {off_s:.5} of the area more than 5 degrees off",
+            rs.triangles, r.triangles
+        );
+        assert!(
+            off_s <= band / share,
+            "{what}, simplified: {off_s:.4} of the area more than 5 degrees off, the band {band:.4}"
+        );
+        assert!(
+            rs.triangles * 8 <= r.triangles,
+            "{what}: {} triangles simplified of {}",
+            rs.triangles,
+            r.triangles
+        );
+        // An axis-aligned box (its faces parallel to the grid's planes) comes down to about its 12 triangles
+        // (682 when crease vertices could not merge).
+        assert!(
+            !what.starts_with("box off") || rs.triangles <= 24,
+            "{what}: {} triangles simplified",
+            rs.triangles
+        );
     }
 }
 

@@ -100,15 +100,19 @@ pub fn simplify<'p, F>(
         let edges = s.edges_in_order();
         // An edge that failed in the last pass fails again unless a collapse since changed
         // a triangle it would move (all of them have a corner in its rings). A crease's or
-        // corner's vertex (`sharpen`) stays where it is: an edge from one collapses into
-        // it, an edge between two does not collapse.
+        // corner's vertex (`sharpen`) stays on the crease: an edge from one collapses into
+        // it, an edge between two into one of its ends (along a straight crease, the
+        // checks pass; across a corner, they fail).
         let recent = |w: u32| s.touched[w as usize] + 1 >= pass as u32;
-        let tries: Vec<(u32, u32, bool)> = edges
+        let tries: Vec<(u32, u32, Ends)> = edges
             .iter()
             .filter(|&&(_, u, v)| pass == 0 || recent(u) || recent(v))
-            .map(|&(_, u, v)| if pinned(v) { (v, u) } else { (u, v) })
-            .filter(|&(_, v)| !pinned(v))
-            .map(|(u, v)| (u, v, pinned(u)))
+            .map(|&(_, u, v)| match (pinned(u), pinned(v)) {
+                (false, false) => (u, v, Ends::Free),
+                (true, false) => (u, v, Ends::KeepU),
+                (false, true) => (v, u, Ends::KeepU),
+                (true, true) => (u, v, Ends::Either),
+            })
             .collect();
         let mut done = 0;
         let mut stopped = false;
@@ -147,6 +151,15 @@ pub fn simplify<'p, F>(
         }
     }
     s.finish(mesh);
+}
+
+/// Where an edge may collapse to: anywhere on the surface near it, only its end u (v is
+/// free, u on a crease), or either end (both on a crease).
+#[derive(Clone, Copy)]
+enum Ends {
+    Free,
+    KeepU,
+    Either,
 }
 
 /// Collapses planned together before any is applied: enough to keep both cores busy, few
@@ -272,8 +285,8 @@ impl State {
     }
 
     /// Plans the collapse of edge (u, v) into u, moved onto the surface, where every check
-    /// holds. `keep_u`: u stays where it is.
-    fn plan(&self, (u, v, keep_u): (u32, u32, bool), field: &mut Field, tol: f64) -> Plan {
+    /// holds. `ends`: where the merged vertex may go.
+    fn plan(&self, (u, v, ends): (u32, u32, Ends), field: &mut Field, tol: f64) -> Plan {
         let mut plan = Plan {
             collapse: None,
             read: Vec::new(),
@@ -310,21 +323,20 @@ impl State {
             .filter(|t| !shared.contains(t))
             .collect();
         let (pu, pv) = (self.pos[u as usize], self.pos[v as usize]);
-        // Where the new vertex may go: u itself where it stays, else the edge's midpoint
-        // or an end, pulled onto the surface.
-        let starts = if keep_u {
-            &[pu][..]
-        } else {
-            &[0.5 * (pu + pv), pu, pv][..]
+        // Where the new vertex may go: an end that stays on its crease, else the edge's
+        // midpoint or an end, pulled onto the surface.
+        let starts = match ends {
+            Ends::KeepU => &[pu][..],
+            Ends::Either => &[pu, pv][..],
+            Ends::Free => &[0.5 * (pu + pv), pu, pv][..],
         };
         for &start in starts {
-            let p = if keep_u {
-                start
-            } else {
-                match onto_surface(field, start, tol) {
+            let p = match ends {
+                Ends::KeepU | Ends::Either => start,
+                Ends::Free => match onto_surface(field, start, tol) {
                     Some(p) => p,
                     None => continue,
-                }
+                },
             };
             // The geometric checks first: they cost no evaluation.
             if changed.iter().all(|&t| self.keeps_shape(t, (u, v), p))
