@@ -1125,24 +1125,21 @@ fn the_octree_keeps_its_byte_budget_and_its_values() {
     let mut rng = SplitMix64::new(63);
     let (prog, centres) = blend_walk(&mut rng, 300, "polynomial", 0.02);
     let mut full = Evaluator::new(&prog);
-    // Lending lookups with their boxes (as the mesher's octree does) changes which cells
-    // answer, not the values.
-    for (budget, lease) in [(0, 1), (64 << 10, 1), (4 << 20, 1), (4 << 20, 64)] {
-        let grid =
-            Grid::with_budget(&prog, ((DVec3::ZERO, 1.0), 1.0), false, budget).lending(lease);
+    for budget in [0, 64 << 10, 4 << 20] {
+        let grid = Grid::with_budget(&prog, ((DVec3::ZERO, 1.0), 1.0), false, budget);
         let at = centres[150];
         for k in 0..=SPLIT_AFTER {
             assert_eq!(
                 grid.bytes_held(),
                 0,
-                "budget {budget}, lease {lease}: built before lookup {k}"
+                "budget {budget}: built before lookup {k}"
             );
             let _ = grid.locate(at);
         }
         assert_eq!(
             grid.bytes_held() > 0,
             budget > 0,
-            "budget {budget}, lease {lease}: lookups past SPLIT_AFTER refine"
+            "budget {budget}: lookups past SPLIT_AFTER refine"
         );
         let mut ev = Evaluator::with_locate(&prog, Some(&grid));
         // Points evaluated together (`eval_many`, as batched marches do) give such values too.
@@ -1171,18 +1168,18 @@ fn the_octree_keeps_its_byte_budget_and_its_values() {
                 // A bound: the same side of the surface, no farther from it.
                 assert!(
                     a * b > 0.0 && b.abs() <= a.abs() + tol,
-                    "budget {budget}, lease {lease}: {b} at {x}, the scene's value {a}"
+                    "budget {budget}: {b} at {x}, the scene's value {a}"
                 );
                 bounds += 1;
             }
         }
         assert!(
             exact > 10_000,
-            "budget {budget}, lease {lease}: {exact} exact, {bounds} bounds"
+            "budget {budget}: {exact} exact, {bounds} bounds"
         );
         assert!(
             grid.bytes_held() <= budget,
-            "budget {budget}, lease {lease}: {} bytes held",
+            "budget {budget}: {} bytes held",
             grid.bytes_held()
         );
     }

@@ -392,8 +392,6 @@ pub struct Grid {
     clock: AtomicU32,
     /// Cells `evict` dropped so far.
     evicted: usize,
-    /// Lookups a cell still serving before its split lends at once (`Grid::lending`).
-    lease: u32,
 }
 
 impl Grid {
@@ -488,20 +486,7 @@ impl Grid {
             full: AtomicBool::new(false),
             clock: AtomicU32::new(0),
             evicted: 0,
-            lease: 1,
         }
-    }
-
-    /// This grid, its cells still serving lookups before their split lending `lease` of
-    /// them at once with their box: an evaluator then answers that many from the box it
-    /// keeps instead of walking the octree from its root each time. The mesher's samples
-    /// crowd into few cells (73 % of the molecule's mesh's lookups ended in such cells;
-    /// `mesh::LEASE`). A render's rays spread over more cells, and the uses lent but not
-    /// made split cells sooner than they pay: lending 16 made the molecule at 160x120 take
-    /// 1.34x as long, so renders lend none.
-    pub fn lending(mut self, lease: u32) -> Grid {
-        self.lease = lease.max(1);
-        self
     }
 
     /// Whether `p` lies in the space the cells divide.
@@ -668,13 +653,7 @@ pub struct ViewFirst<'a> {
 
 impl Locate for ViewFirst<'_> {
     fn locate(&self, p: DVec3) -> Result<Option<Local<'_>>, f64> {
-        match self.view.lookup_leasing(p, 1) {
-            Some((found, _)) => found,
-            None => match self.rest {
-                Some(rest) => rest.locate_once(p),
-                None => self.view.outside(p),
-            },
-        }
+        self.locate_in_box(p).0
     }
 
     fn bound(&self) -> Option<Bound> {
@@ -756,7 +735,7 @@ impl Programs {
 
 impl Locate for Grid {
     fn locate(&self, p: DVec3) -> Result<Option<Local<'_>>, f64> {
-        self.locate_once(p)
+        self.locate_in_box(p).0
     }
 
     /// The root's bounding sphere, where the scene has one (the whole surface is inside).
@@ -771,26 +750,12 @@ impl Locate for Grid {
 }
 
 impl Grid {
-    /// A single lookup at `p` (no box kept): it counts as one use of its cell.
-    pub fn locate_once(&self, p: DVec3) -> Located<'_> {
-        self.lookup_leasing(p, 1)
-            .map_or_else(|| self.outside(p), |(found, _)| found)
-    }
-}
-
-impl Grid {
     /// The cell at `p` (built on the way down where it is due), or `None` outside the
     /// grid's space. A leaf cell's program serves its whole box for good (leaves are never
     /// split), and so does every cell once the budget is spent (nothing is split any more),
-    /// so its box is returned (for a far cell, with its centre value); a cell still serving
-    /// lookups before its split returns its box for the lookups it lends (`Grid::lending`).
+    /// so its box is returned (for a far cell, with its centre value); cells still serving
+    /// lookups before their split return none.
     pub fn lookup(&self, p: DVec3) -> Option<(Located<'_>, Option<CellBox>)> {
-        self.lookup_leasing(p, self.lease)
-    }
-
-    /// As `lookup`; a cell still serving lookups before its split lends up to `lease` of
-    /// them at once, with its box, which the caller may use for the rest.
-    fn lookup_leasing(&self, p: DVec3, lease: u32) -> Option<(Located<'_>, Option<CellBox>)> {
         let (root, rel) = self.space.unit(p)?;
         let split_after = self.split_after();
         let mut cell = &self.roots[root];
@@ -800,19 +765,14 @@ impl Grid {
         let mut lo = DVec3::ZERO;
         let mut side = 1.0;
         let mut depth = 0;
-        // Further lookups the cell ended in lends with its box (`lease`).
-        let mut lent = 0;
         while !cell.leaf {
             if let Some(prog) = &cell.pruned.prog {
                 colours = prog;
             }
             // A cell serves its first lookups itself (its program is valid in its ball,
             // which holds the whole cell), and is refined once they would pay for it.
-            let used = cell.uses.load(Ordering::Relaxed);
-            if used < split_after {
-                let k = (split_after - used).min(lease);
-                cell.uses.fetch_add(k, Ordering::Relaxed);
-                lent = k - 1;
+            if cell.uses.load(Ordering::Relaxed) < split_after {
+                cell.uses.fetch_add(1, Ordering::Relaxed);
                 break;
             }
             side *= 0.5;
@@ -879,7 +839,7 @@ impl Grid {
             let (lo, side) = self.space.answer_box(lo, side, cell);
             return Some((
                 Err(crate::eval::far_bound(v, r)),
-                Some((lo, side, Some((cell.center, v)), u32::MAX)),
+                Some((lo, side, Some((cell.center, v)))),
             ));
         }
         // Once the budget is spent no cell is refined again: every cell's answer is final,
@@ -887,10 +847,9 @@ impl Grid {
         // the budget, walked from the root at every sample).
         let settled = cell.leaf || self.full.load(Ordering::Relaxed);
         let (lo, side) = self.space.answer_box(lo, side, cell);
-        let serves = if settled { u32::MAX } else { lent };
         Some((
             Ok(Some(cell.local(colours))),
-            (serves > 0).then_some((lo, side, None, serves)),
+            settled.then_some((lo, side, None)),
         ))
     }
 

@@ -35,11 +35,9 @@ pub struct Local<'p> {
 /// distance bound proved without evaluating (`Err`).
 pub type Located<'a> = Result<Option<Local<'a>>, f64>;
 
-/// A cell's box: its min corner and side, for a cell far from the surface its centre and
-/// the value there, which bound the value anywhere in it (`far_bound`), and how many more
-/// lookups the answer may serve (`u32::MAX`: for as long as the acceleration lives; fewer
-/// where the cell is to be refined once it has served them).
-pub type CellBox = (DVec3, f64, Option<(DVec3, f64)>, u32);
+/// A cell's box: its min corner and side, and for a cell far from the surface its centre
+/// and the value there, which bound the value anywhere in it (`far_bound`).
+pub type CellBox = (DVec3, f64, Option<(DVec3, f64)>);
 
 /// The bound at distance `r` from a point of value `v` far from the surface (|v| > r): it
 /// keeps `v`'s sign (Lipschitz 1).
@@ -53,13 +51,12 @@ pub type Answer<'a> = (DVec3, DVec3, Result<Local<'a>, (DVec3, f64)>);
 
 /// What a lookup (`Locate::locate_in_box`) that found `found` answers in all of `cell`,
 /// where it has a box.
-/// With the lookups it may serve.
-pub fn answer<'a>(found: &Located<'a>, cell: Option<CellBox>) -> Option<(Answer<'a>, u32)> {
-    let (lo, side, far, left) = cell?;
+pub fn answer<'a>(found: &Located<'a>, cell: Option<CellBox>) -> Option<Answer<'a>> {
+    let (lo, side, far) = cell?;
     let hi = lo + DVec3::splat(side);
     match (far, found) {
-        (Some(far), _) => Some(((lo, hi, Err(far)), left)),
-        (None, Ok(Some(local))) => Some(((lo, hi, Ok(*local)), left)),
+        (Some(far), _) => Some((lo, hi, Err(far))),
+        (None, Ok(Some(local))) => Some((lo, hi, Ok(*local))),
         _ => None,
     }
 }
@@ -133,8 +130,7 @@ pub struct Evaluator<'p> {
     /// samples mostly fall in one cell, and rays marched together (`eval_many`) each in
     /// their own. Far cells count: segment tracing through the particles' empty space
     /// walked the octree from its root at every step (30 % of the render).
-    /// With the lookups each may still serve (`CellBox`).
-    boxes: [Option<(Answer<'p>, u32)>; tape::LANES],
+    boxes: [Option<Answer<'p>>; tape::LANES],
     /// The entry of `boxes` the next lookup replaces.
     next_box: usize,
     pts: Vec<DVec3>,
@@ -232,19 +228,8 @@ impl<'p> Evaluator<'p> {
         if let Some(local) = self.pinned {
             return Ok(local);
         }
-        for slot in &mut self.boxes {
-            let Some((a, left)) = slot else { continue };
-            let Some(found) = answer_at(a, p) else {
-                continue;
-            };
-            match *left {
-                0 => *slot = None,
-                u32::MAX => return found,
-                _ => {
-                    *left -= 1;
-                    return found;
-                }
-            }
+        if let Some(found) = self.boxes.iter().flatten().find_map(|a| answer_at(a, p)) {
+            return found;
         }
         let own = self.own();
         let Some(l) = self.locate else {

@@ -54,11 +54,6 @@ const EXTRACT_SHARE: f64 = 0.2;
 
 /// Programs of more nodes than this are simplified through the octree (`mesh_with`).
 const SIMPLIFY_THROUGH_GRID: usize = 64;
-/// Lookups the octree's cells lend at once to the mesher's evaluators (`Grid::lending`):
-/// its samples crowd into few cells. The molecule with `--simplify` at 1e-3 of its size
-/// (six alternating pairs): 11.7-12.5 s lending 64, 13.4-15.4 s lending none; 512 took
-/// 13.2-14.4 s, and 410 MB against 355 MB.
-const LEASE: u32 = 64;
 
 /// The most cells per side (vertex keys hold 21 bits per axis).
 pub const MAX_RESOLUTION: u32 = 4096;
@@ -302,7 +297,7 @@ pub fn mesh_with(
     // answers (`simplify::Field`).
     let tape = crate::eval::tape::Tape::of(prog);
     let octree = (prog.code.len() > SIMPLIFY_THROUGH_GRID)
-        .then(|| crate::accel::grid::Grid::new(prog, (bound.center, r), r, false).lending(LEASE));
+        .then(|| crate::accel::grid::Grid::new(prog, (bound.center, r), r, false));
     let locate = octree.as_ref().map(|g| g as &dyn crate::eval::Locate);
     let make = || Evaluator::with_tape(prog, locate, &tape);
     let s = if opts.coarsest < n {
