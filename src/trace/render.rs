@@ -28,13 +28,11 @@ const BAND: usize = 8;
 /// been traced.
 struct Band<'f> {
     index: usize,
-    rows: (
-        &'f mut [[f32; 3]],
-        &'f mut [f32],
-        &'f mut [f32],
-        &'f mut [u32],
-        &'f mut [[f32; 3]],
-    ),
+    color: &'f mut [[f32; 3]],
+    alpha: &'f mut [f32],
+    depth: &'f mut [f32],
+    steps: &'f mut [u32],
+    normal: &'f mut [[f32; 3]],
     done: bool,
 }
 
@@ -375,7 +373,11 @@ fn render_in_pool(
         .enumerate()
         .map(|(index, ((((color, alpha), depth), steps), normal))| Band {
             index,
-            rows: (color, alpha, depth, steps, normal),
+            color,
+            alpha,
+            depth,
+            steps,
+            normal,
             done: false,
         })
         .collect();
@@ -397,7 +399,16 @@ fn render_in_pool(
                     return;
                 }
                 b.done = true;
-                let (band, (c, a, d, s, nm)) = (b.index, &mut b.rows);
+                let Band {
+                    index: band,
+                    color: c,
+                    alpha: a,
+                    depth: d,
+                    steps: s,
+                    normal: nm,
+                    ..
+                } = b;
+                let band = *band;
                 for g in grid.iter().chain(view.iter()) {
                     g.next_band();
                 }
