@@ -34,7 +34,8 @@ const BALL_EXACT: f64 = 1.0 + 1e-9;
 /// Bytes that all cells may hold together, their programs included: past this, rays use the
 /// deepest cell already built until the renderer's next pause, where `Grid::evict` drops the
 /// cells used longest ago. Bounds memory and build time on scenes whose pruning saturates
-/// (the molecule reaches it past 512x512; the assets stay far below).
+/// (the molecule, framed as Fidget's, stays below it even at 2048x2048: `--octree-mb`
+/// lowers it).
 pub const BYTE_BUDGET: usize = 256 << 20;
 /// What an eviction brings the cells down to, as a fraction of the budget: room for the
 /// next rows' cells without evicting again at every pause.
@@ -525,16 +526,16 @@ impl Grid {
     }
 
     /// Where the budget is full (or nearly), drops the subtrees whose latest lookup is the
-    /// oldest until the cells hold at most `EVICT_TO` of it (or only the latest band's
-    /// are left), and lets refinement go on
-    /// where the rays are now. It takes the grid exclusively, so no lookup holds a cell:
-    /// the renderer calls it between waves of bands, which is what makes the octree's
-    /// memory a budget with eviction and not a cap on refinement. Returns the cells dropped.
+    /// oldest until the cells hold at most `EVICT_TO` of it (or only the latest band's are
+    /// left), and lets refinement go on where the rays are now. It takes the grid
+    /// exclusively, so no lookup holds a cell: the renderer calls it between waves of
+    /// bands, which makes the octree's memory a budget with eviction rather than a cap on
+    /// refinement. Returns the cells dropped.
     pub fn evict(&mut self) -> usize {
-        let held = *self.held.get_mut();
         if !self.wants_eviction() {
             return 0;
         }
+        let held = *self.held.get_mut();
         // Each cell's stamp becomes the latest in its subtree (a cell is kept while any of
         // its descendants is); `freed[s]`: the bytes of the cells whose subtree's is `s`.
         let mut freed = vec![0usize; *self.clock.get_mut() as usize + 1];
