@@ -527,7 +527,7 @@ impl Grid {
 
     /// Where the budget is full (or nearly), drops the subtrees whose latest lookup is the
     /// oldest until the cells hold at most `EVICT_TO` of it (or only the latest band's are
-    /// left), and lets refinement go on where the rays are now. It takes the grid
+    /// left, where those fit), and lets refinement go on where the rays are now. It takes the grid
     /// exclusively, so no lookup holds a cell: the renderer calls it between waves of
     /// bands, which makes the octree's memory a budget with eviction rather than a cap on
     /// refinement. Returns the cells dropped.
@@ -542,8 +542,11 @@ impl Grid {
         for root in &mut self.roots {
             latest_in_subtree(root, &mut freed);
         }
-        // The latest band's cells are never dropped: the next rows need them most. Where
-        // they alone fill the budget, rays use the deepest cells built until the next pause.
+        // The latest band's cells are dropped last, only where they alone would keep the
+        // octree past 7/8 of its budget: the next rows need them most, but keeping them
+        // then would stop refinement for the rest of the picture (molecule 512x512 with
+        // 16 MB: 5.4-5.5 s keeping them, 3.4-3.7 s dropping them; with 32 MB, where they
+        // fit, 2.1-2.3 s keeping them, 2.5-2.8 s dropping them).
         let target = self.bytes / EVICT_TO.1 * EVICT_TO.0;
         let (mut left, mut oldest_kept) = (held, 0);
         for (s, &b) in freed[..freed.len() - 1].iter().enumerate() {
@@ -552,6 +555,9 @@ impl Grid {
             }
             left = left.saturating_sub(b);
             oldest_kept = s as u32 + 1;
+        }
+        if 8 * left >= 7 * self.bytes {
+            oldest_kept = freed.len() as u32;
         }
         let mut dropped = 0;
         if oldest_kept > 0 {
