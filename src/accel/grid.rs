@@ -47,7 +47,7 @@ pub fn budget(accel: Accel, total: usize) -> usize {
 }
 
 /// Programs of at least this many nodes are shared by the cells that do not prune them to a
-/// quarter; smaller ones by the cells that prune nothing. Small programs cost little memory
+/// half; smaller ones by the cells that prune nothing. Small programs cost little memory
 /// and their nodes may be expensive (noise counts one node): the default scene took 1.3 s
 /// against 0.8 s at 320x240 when its cells shared at a quarter.
 const SHARE_FROM: usize = 64;

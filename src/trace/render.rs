@@ -254,14 +254,118 @@ impl TracerParts<'_> {
     }
 }
 
+/// A render's octrees of pruned programs: the world's and, with `tiles`, the view's.
+struct Octrees {
+    world: Option<Grid>,
+    view: Option<Grid>,
+}
+
+impl Octrees {
+    fn all(&self) -> impl Iterator<Item = &Grid> {
+        self.world.iter().chain(&self.view)
+    }
+
+    /// Whether one of them wants eviction (bands not yet started then wait).
+    fn pressed(&self) -> bool {
+        self.all().any(Grid::wants_eviction)
+    }
+
+    fn next_band(&self) {
+        self.all().for_each(Grid::next_band);
+    }
+
+    /// `Grid::evict` on each, while nothing borrows them; the cells dropped.
+    fn evict(&mut self) -> usize {
+        self.world
+            .iter_mut()
+            .chain(&mut self.view)
+            .map(Grid::evict)
+            .sum()
+    }
+
+    /// The view's octree, with the world's for the points outside it.
+    fn view_first(&self) -> Option<ViewFirst<'_>> {
+        self.view.as_ref().map(|view| ViewFirst {
+            view,
+            rest: self.world.as_ref(),
+        })
+    }
+}
+
+/// What the bands count as they are traced.
+struct Tallies {
+    /// Primary rays stopped by the step limit (`RenderStats::nonconverged_rays`).
+    nonconverged: AtomicU64,
+    /// Those of them left undecided (`RenderStats::undecided_rays`).
+    undecided: AtomicU64,
+    /// Per pixel, whether the cone test flagged an edge (adaptive antialiasing only).
+    edges: Vec<AtomicBool>,
+}
+
+/// Traces every pixel of band `b` with `ev` into the band's rows.
+fn trace_band(cx: &PixelCtx, ev: &mut Tracer, b: &mut Band, aa: AaMode, tallies: &Tallies) {
+    let w = cx.cam.width as usize;
+    let c_len = b.color.len();
+    // Pixel (i, j) of the band's k-th, stepped along (no divisions per pixel).
+    let (mut i, mut j) = (0u32, (b.index * BAND) as u32);
+    let next = |(i, j): (u32, u32)| {
+        if i as usize + 1 == w {
+            (0, j + 1)
+        } else {
+            (i + 1, j)
+        }
+    };
+    // Without antialiasing, neighbouring pixels' primary rays march together, into buffers
+    // kept for the band.
+    let mut plain: Vec<PixelOut> = Vec::with_capacity(LANES);
+    let mut group = [(0u32, 0u32); LANES];
+    for (k, row) in (b.color.iter_mut())
+        .zip(b.alpha.iter_mut())
+        .zip(b.depth.iter_mut())
+        .zip(b.steps.iter_mut())
+        .zip(b.normal.iter_mut())
+        .enumerate()
+    {
+        let px = match aa {
+            AaMode::None => {
+                let lane = k % LANES;
+                if lane == 0 {
+                    let m = LANES.min(c_len - k);
+                    let mut at = (i, j);
+                    for g in &mut group[..m] {
+                        *g = at;
+                        at = next(at);
+                    }
+                    plain_pixels(cx, ev, &group[..m], &mut plain);
+                }
+                plain[lane].clone()
+            }
+            AaMode::Cone | AaMode::Adaptive(_) => cone_pixel(cx, ev, i, j),
+            AaMode::Supersample(n) => supersample_pixel(cx, ev, i, j, n),
+        };
+        if px.primary.limited {
+            tallies.nonconverged.fetch_add(1, Ordering::Relaxed);
+        }
+        if px.primary.outcome == Outcome::StepLimit {
+            tallies.undecided.fetch_add(1, Ordering::Relaxed);
+        }
+        if px.edge && !tallies.edges.is_empty() {
+            tallies.edges[j as usize * w + i as usize].store(true, Ordering::Relaxed);
+        }
+        let ((((c, a), d), s), nm) = row;
+        store((c, a, d, s, nm), &px);
+        (i, j) = next((i, j));
+    }
+}
+
 /// What the evaluators look cells up in: the view's octree first where there is one.
 fn locate_of<'a>(
     view: Option<&'a ViewFirst<'a>>,
-    grid: Option<&'a Grid>,
+    world: Option<&'a Grid>,
 ) -> Option<&'a dyn Locate> {
     match view {
         Some(v) => Some(v as &dyn Locate),
-        None => grid.map(|g| g as &dyn Locate),
+        None => world.map(|g| g as &dyn Locate),
     }
 }
 
@@ -301,17 +405,19 @@ fn render_in_pool(
         stats: RenderStats::default(),
     };
     let budget = crate::accel::grid::budget(opts.accel, opts.octree_bytes);
-    let mut grid = Grid::for_render(prog, &scene.camera, opts.max_distance, opts.accel, budget);
-    let mut view = opts
-        .accel
-        .tiles
-        .then(|| {
-            let aspect = opts.width as f64 / opts.height.max(1) as f64;
-            let bound = prog.root().info.bound;
-            Frustum::of(&scene.camera, aspect, bound, opts.max_distance)
-        })
-        .flatten()
-        .map(|f| Grid::for_view(prog, f, budget));
+    let mut octrees = Octrees {
+        world: Grid::for_render(prog, &scene.camera, opts.max_distance, opts.accel, budget),
+        view: opts
+            .accel
+            .tiles
+            .then(|| {
+                let aspect = opts.width as f64 / opts.height.max(1) as f64;
+                let bound = prog.root().info.bound;
+                Frustum::of(&scene.camera, aspect, bound, opts.max_distance)
+            })
+            .flatten()
+            .map(|f| Grid::for_view(prog, f, budget)),
+    };
     let objects = if opts.accel.list() {
         Objects::of(prog)
     } else {
@@ -349,12 +455,14 @@ fn render_in_pool(
         evaluations.fetch_add(e, Ordering::Relaxed);
         node_evaluations.fetch_add(n, Ordering::Relaxed);
     };
-    let nonconverged = AtomicU64::new(0);
-    let undecided = AtomicU64::new(0);
-    let edges: Vec<AtomicBool> = if matches!(opts.aa, AaMode::Adaptive(_)) {
-        (0..n).map(|_| AtomicBool::new(false)).collect()
-    } else {
-        Vec::new()
+    let tallies = Tallies {
+        nonconverged: AtomicU64::new(0),
+        undecided: AtomicU64::new(0),
+        edges: if matches!(opts.aa, AaMode::Adaptive(_)) {
+            (0..n).map(|_| AtomicBool::new(false)).collect()
+        } else {
+            Vec::new()
+        },
     };
     let progress = Progress::new(h as u64, opts.progress);
     let chunk = BAND * w;
@@ -384,88 +492,19 @@ fn render_in_pool(
     let mut evicted = 0;
     loop {
         // Where eviction could not relieve an octree, the wave runs to the end.
-        let pressed = |g: &Grid| g.wants_eviction();
-        let relieved = !grid.iter().chain(view.iter()).any(pressed);
-        let view_first = view.as_ref().map(|view| ViewFirst {
-            view,
-            rest: grid.as_ref(),
-        });
+        let relieved = !octrees.pressed();
+        let view_first = octrees.view_first();
         bands.par_iter_mut().filter(|b| !b.done).for_each_init(
-            || parts.tracer(locate_of(view_first.as_ref(), grid.as_ref())),
+            || parts.tracer(locate_of(view_first.as_ref(), octrees.world.as_ref())),
             |ev, b| {
-                if cancel.load(Ordering::Relaxed)
-                    || relieved && grid.iter().chain(view.iter()).any(pressed)
-                {
+                if cancel.load(Ordering::Relaxed) || relieved && octrees.pressed() {
                     return;
                 }
                 b.done = true;
-                let Band {
-                    index: band,
-                    color: c,
-                    alpha: a,
-                    depth: d,
-                    steps: s,
-                    normal: nm,
-                    ..
-                } = b;
-                let band = *band;
-                for g in grid.iter().chain(view.iter()) {
-                    g.next_band();
-                }
-                let c_len = c.len();
-                // Pixel (i, j) of the band's k-th, stepped along (no divisions per pixel).
-                let (mut i, mut j) = (0u32, (band * BAND) as u32);
-                let next = |(i, j): (u32, u32)| {
-                    if i as usize + 1 == w {
-                        (0, j + 1)
-                    } else {
-                        (i + 1, j)
-                    }
-                };
-                // Without antialiasing, neighbouring pixels' primary rays march together, into
-                // buffers kept for the band.
-                let mut plain: Vec<PixelOut> = Vec::with_capacity(LANES);
-                let mut group = [(0u32, 0u32); LANES];
-                for (k, row) in c
-                    .iter_mut()
-                    .zip(a.iter_mut())
-                    .zip(d.iter_mut())
-                    .zip(s.iter_mut())
-                    .zip(nm.iter_mut())
-                    .enumerate()
-                {
-                    let px = match opts.aa {
-                        AaMode::None => {
-                            let lane = k % LANES;
-                            if lane == 0 {
-                                let m = LANES.min(c_len - k);
-                                let mut at = (i, j);
-                                for g in &mut group[..m] {
-                                    *g = at;
-                                    at = next(at);
-                                }
-                                plain_pixels(&cx, ev, &group[..m], &mut plain);
-                            }
-                            plain[lane].clone()
-                        }
-                        AaMode::Cone | AaMode::Adaptive(_) => cone_pixel(&cx, ev, i, j),
-                        AaMode::Supersample(n) => supersample_pixel(&cx, ev, i, j, n),
-                    };
-                    if px.primary.limited {
-                        nonconverged.fetch_add(1, Ordering::Relaxed);
-                    }
-                    if px.primary.outcome == Outcome::StepLimit {
-                        undecided.fetch_add(1, Ordering::Relaxed);
-                    }
-                    if px.edge && !edges.is_empty() {
-                        edges[j as usize * w + i as usize].store(true, Ordering::Relaxed);
-                    }
-                    let ((((c, a), d), s), nm) = row;
-                    store((c, a, d, s, nm), &px);
-                    (i, j) = next((i, j));
-                }
+                octrees.next_band();
+                trace_band(&cx, ev, b, opts.aa, &tallies);
                 count(ev.take_counts());
-                let rows = (c.len() / w.max(1)) as u64;
+                let rows = (b.color.len() / w.max(1)) as u64;
                 progress.tick(rows);
                 if let Some(done) = &opts.rows_done {
                     done.fetch_add(rows, Ordering::Relaxed);
@@ -475,18 +514,11 @@ fn render_in_pool(
         if cancel.load(Ordering::Relaxed) || bands.iter().all(|b| b.done) {
             break;
         }
-        for g in grid.iter_mut().chain(view.iter_mut()) {
-            evicted += g.evict();
-        }
+        evicted += octrees.evict();
     }
     drop(bands);
-    for g in grid.iter_mut().chain(view.iter_mut()) {
-        evicted += g.evict();
-    }
-    let view_first = view.as_ref().map(|view| ViewFirst {
-        view,
-        rest: grid.as_ref(),
-    });
+    evicted += octrees.evict();
+    let view_first = octrees.view_first();
     let mut supersampled = 0u64;
     if let AaMode::Adaptive(ns) = opts.aa {
         // Edges: what the cone test flagged, pixels whose neighbours disagree on hit/miss, and
@@ -502,7 +534,7 @@ fn render_in_pool(
         let flagged: Vec<usize> = (0..n)
             .filter(|&k| {
                 let (i, j) = (k % w, k / w);
-                edges[k].load(Ordering::Relaxed)
+                tallies.edges[k].load(Ordering::Relaxed)
                     || (i > 0 && differs(k - 1, k))
                     || (i + 1 < w && differs(k + 1, k))
                     || (j > 0 && differs(k - w, k))
@@ -513,7 +545,7 @@ fn render_in_pool(
         let results: Vec<(usize, PixelOut)> = flagged
             .par_iter()
             .map_init(
-                || parts.tracer(locate_of(view_first.as_ref(), grid.as_ref())),
+                || parts.tracer(locate_of(view_first.as_ref(), octrees.world.as_ref())),
                 |ev, &k| {
                     let px = supersample_pixel(&cx, ev, (k % w) as u32, (k / w) as u32, ns);
                     count(ev.take_counts());
@@ -542,8 +574,8 @@ fn render_in_pool(
         mean_steps: total_steps as f64 / n.max(1) as f64,
         max_steps: frame.steps.iter().copied().max().unwrap_or(0),
         hit_fraction: hits as f64 / n.max(1) as f64,
-        nonconverged_rays: nonconverged.load(Ordering::Relaxed),
-        undecided_rays: undecided.load(Ordering::Relaxed),
+        nonconverged_rays: tallies.nonconverged.load(Ordering::Relaxed),
+        undecided_rays: tallies.undecided.load(Ordering::Relaxed),
         supersampled_pixels: supersampled,
         evicted_cells: evicted as u64,
     };
