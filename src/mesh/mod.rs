@@ -40,7 +40,7 @@ pub struct Options {
     pub resolution: u32,
     pub tolerance: f64,
     /// Collapse edges where the checks allow (`simplify`): several times fewer triangles
-    /// on smooth and flat parts, at several times the meshing time (single-threaded).
+    /// on smooth and flat parts, at a few times the meshing time.
     pub simplify: bool,
     /// The coarsest grid (cells per side) the mesh may use where the surface passes: below
     /// `resolution`, cells are refined only where the flat triangles would leave the
@@ -331,7 +331,13 @@ pub fn mesh_with(
             progress.set(EXTRACT_SHARE + (0.95 - EXTRACT_SHARE) * done);
             progress.cancelled()
         };
-        simplify::simplify(&mut mesh, make, opts.tolerance, &sharp.features, &stop);
+        simplify::simplify(
+            &mut mesh,
+            make,
+            opts.tolerance,
+            (&sharp.features, &sharp.centre_f),
+            &stop,
+        );
         if progress.cancelled() {
             return Err(MeshError::Cancelled);
         }

@@ -21,8 +21,9 @@
 //!   was (the mesher's slivers).
 //!
 //! Collapses are planned in batches on every core against the mesh as it stands, then
-//! applied in order, each planned again first where an earlier one of its batch touched
-//! what it read: the result does not depend on the threads' timing.
+//! applied in order. A batch's edges are far enough apart that no collapse changes what
+//! another's plan read (their ends and rings are disjoint), so every plan holds when it is
+//! applied and the result does not depend on the threads' timing.
 
 use super::Mesh;
 use super::geometry::{quality, raw_normal};
@@ -83,19 +84,14 @@ pub fn simplify<'p, F>(
     mesh: &mut Mesh,
     make: F,
     tolerance: f64,
-    pinned: &[bool],
+    (pinned, centre_f): (&[bool], &[f64]),
     stop: &dyn Fn(f64) -> bool,
 ) where
     F: Fn() -> Evaluator<'p> + Sync,
 {
     use rayon::prelude::*;
-    let mut s = State::new(mesh);
+    let mut s = State::new(mesh, centre_f);
     let pinned = |w: u32| pinned.get(w as usize).copied().unwrap_or(false);
-    let mut ev = make();
-    let mut field = Field { ev: &mut ev };
-    // Per vertex, the last batch whose collapses moved it or its ring (numbered from 1).
-    let mut dirty = vec![0u32; s.pos.len()];
-    let mut batch_id = 0u32;
     for pass in 0..PASSES {
         let edges = s.edges_in_order();
         // An edge that failed in the last pass fails again unless a collapse since changed
@@ -104,7 +100,7 @@ pub fn simplify<'p, F>(
         // it, an edge between two into one of its ends (along a straight crease, the
         // checks pass; across a corner, they fail).
         let recent = |w: u32| s.touched[w as usize] + 1 >= pass as u32;
-        let tries: Vec<(u32, u32, Ends)> = edges
+        let tries: Vec<Try> = edges
             .iter()
             .filter(|&&(_, u, v)| pass == 0 || recent(u) || recent(v))
             .map(|&(_, u, v)| match (pinned(u), pinned(v)) {
@@ -116,32 +112,26 @@ pub fn simplify<'p, F>(
             .collect();
         let mut done = 0;
         let mut stopped = false;
-        for (b, batch) in tries.chunks(BATCH).enumerate() {
+        // Batches of edges whose plans read disjoint vertices (`Batches`): no collapse of
+        // a batch changes what another of its plans read, so every plan holds when it is
+        // applied, and the batch still comes from one stretch of the Z-order.
+        let mut batches = Batches::new(&tries);
+        let mut claimed = vec![0u32; s.pos.len()];
+        while let Some(batch) = batches.next(&s, &mut claimed) {
             // Each pass about half the work of the one before.
-            let at = (b * BATCH) as f64 / tries.len().max(1) as f64;
+            let at = batches.taken as f64 / tries.len().max(1) as f64;
             if stop(1.0 - 0.5f64.powf(pass as f64 + at)) {
                 stopped = true;
                 break;
             }
-            // The batch's collapses are planned on the mesh as it stands, on every core,
-            // then applied in order; a plan that read a vertex an earlier collapse of the
-            // batch moved (or whose ring it changed) is planned again first, so every
-            // collapse applied was checked against the mesh it changes.
             let plans: Vec<Plan> = batch
                 .par_iter()
                 .map_init(&make, |ev, &edge| {
                     s.plan(edge, &mut Field { ev }, tolerance)
                 })
                 .collect();
-            batch_id += 1;
-            for (&edge, plan) in batch.iter().zip(plans) {
-                let stale = plan.read.iter().any(|&w| dirty[w as usize] == batch_id);
-                let plan = if stale {
-                    s.plan(edge, &mut field, tolerance)
-                } else {
-                    plan
-                };
-                if s.commit(plan, pass as u32, (&mut dirty, batch_id)) {
+            for plan in plans {
+                if s.commit(plan, pass as u32) {
                     done += 1;
                 }
             }
@@ -153,6 +143,73 @@ pub fn simplify<'p, F>(
     s.finish(mesh);
 }
 
+/// A pass's tries in batches: each edge in its order, except that an edge whose ends or
+/// rings meet those of an edge already in the batch waits for a later batch (ahead of the
+/// edges not yet taken). At most `BATCH` edges, and the search for them ends after
+/// `BATCH` edges have been made to wait.
+struct Batches<'a> {
+    tries: &'a [Try],
+    /// Tries taken from `tries` so far.
+    taken: usize,
+    waiting: Vec<Try>,
+    /// The batch being gathered (the stamp of `claimed`).
+    number: u32,
+}
+
+type Try = (u32, u32, Ends);
+
+impl<'a> Batches<'a> {
+    fn new(tries: &'a [Try]) -> Self {
+        Batches {
+            tries,
+            taken: 0,
+            waiting: Vec::new(),
+            number: 0,
+        }
+    }
+
+    /// The next batch; `claimed`: per vertex, the batch that reads it.
+    fn next(&mut self, s: &State, claimed: &mut [u32]) -> Option<Vec<Try>> {
+        self.number += 1;
+        let number = self.number;
+        let mut batch = Vec::new();
+        let mut wait = Vec::new();
+        let mut claim = |e: Try| -> bool {
+            let (u, v, _) = e;
+            // The ends and their rings: the corners of their triangles.
+            let reads = || {
+                (s.around[u as usize].iter())
+                    .chain(&s.around[v as usize])
+                    .flat_map(|&t| s.tris[t as usize])
+                    .chain([u, v])
+            };
+            if reads().any(|w| claimed[w as usize] == number) {
+                return false;
+            }
+            reads().for_each(|w| claimed[w as usize] = number);
+            true
+        };
+        for e in std::mem::take(&mut self.waiting) {
+            if batch.len() < BATCH && claim(e) {
+                batch.push(e);
+            } else {
+                wait.push(e);
+            }
+        }
+        while batch.len() < BATCH && wait.len() < BATCH && self.taken < self.tries.len() {
+            let e = self.tries[self.taken];
+            self.taken += 1;
+            if claim(e) {
+                batch.push(e);
+            } else {
+                wait.push(e);
+            }
+        }
+        self.waiting = wait;
+        (!batch.is_empty()).then_some(batch)
+    }
+}
+
 /// Where an edge may collapse to: anywhere on the surface near it, only its end u (v is
 /// free, u on a crease), or either end (both on a crease).
 #[derive(Clone, Copy)]
@@ -162,8 +219,8 @@ enum Ends {
     Either,
 }
 
-/// Collapses planned together before any is applied: enough to keep both cores busy, few
-/// enough that a collapse rarely lands in the ring of another of its batch.
+/// Collapses planned together before any is applied: enough to keep every core busy, and
+/// gathered from a short stretch of the Z-order, so that nearby samples share cells.
 const BATCH: usize = 256;
 
 /// Edge (u, v) collapsed into u at the new vertex, with the triangles removed (the two on
@@ -173,6 +230,18 @@ struct Collapse {
     at: DVec3,
     shared: Vec<u32>,
     changed: Vec<u32>,
+    /// |f| at each changed triangle's new centre (its first sample).
+    centres: Vec<f64>,
+}
+
+/// What a plan measured of a triangle as it stands (NaN: not measured): its samples'
+/// largest |f|, its facing and |f| at its centre.
+#[derive(Clone, Copy)]
+struct Measured {
+    t: u32,
+    farthest: f64,
+    facing: f64,
+    centre: f64,
 }
 
 /// A collapse planned on the mesh as it stood, and what planning it measured.
@@ -182,9 +251,8 @@ struct Plan {
     /// The vertices the plan read: the edge's ends and their rings. It holds while no
     /// collapse has moved any of them or changed their triangles.
     read: Vec<u32>,
-    /// The farthest sample and facing of unchanged triangles, measured on the way
-    /// (NaN: not measured), kept for the checks of later collapses.
-    measured: Vec<(u32, f64, f64)>,
+    /// What the checks measured of triangles as they stand, kept for later collapses'.
+    measured: Vec<Measured>,
 }
 
 /// The mesh under simplification: triangles by vertex, dead ones marked.
@@ -203,10 +271,13 @@ struct State {
     /// each changed triangle with what it was, and most collapses tried fail.
     farthest: Vec<f64>,
     facing: Vec<f64>,
+    /// Per triangle, |f| at its centre (NaN until measured): a triangle whose centre is
+    /// within the tolerance must stay within it, so a sample over it ends the check.
+    centre: Vec<f64>,
 }
 
 impl State {
-    fn new(mesh: &Mesh) -> State {
+    fn new(mesh: &Mesh, centre_f: &[f64]) -> State {
         let mut around = vec![Vec::new(); mesh.vertices.len()];
         for (i, t) in mesh.triangles.iter().enumerate() {
             for &v in t {
@@ -222,6 +293,9 @@ impl State {
             touched: vec![0; around.len()],
             farthest: vec![f64::NAN; mesh.triangles.len()],
             facing: vec![f64::NAN; mesh.triangles.len()],
+            centre: (0..mesh.triangles.len())
+                .map(|t| centre_f.get(t).copied().unwrap_or(f64::NAN))
+                .collect(),
             around,
         }
     }
@@ -339,15 +413,18 @@ impl State {
                 },
             };
             // The geometric checks first: they cost no evaluation.
-            if changed.iter().all(|&t| self.keeps_shape(t, (u, v), p))
-                && (changed.iter())
-                    .all(|&t| self.keeps_surface(t, (u, v), p, (field, &mut plan.measured), tol))
-            {
+            let shape = changed.iter().all(|&t| self.keeps_shape(t, (u, v), p));
+            if !shape {
+                continue;
+            }
+            let centres = self.keeps_surface(&changed, (u, v), p, (field, &mut plan.measured), tol);
+            if let Some(centres) = centres {
                 plan.collapse = Some(Collapse {
                     uv: (u, v),
                     at: p,
                     shared,
                     changed,
+                    centres,
                 });
                 return plan;
             }
@@ -355,25 +432,28 @@ impl State {
         plan
     }
 
-    /// Applies `plan` where it found a collapse, and keeps what it measured; `dirty`
-    /// marks the vertices a collapse touched with the batch's number.
-    fn commit(&mut self, plan: Plan, pass: u32, (dirty, batch): (&mut [u32], u32)) -> bool {
-        for &(t, far, facing) in &plan.measured {
-            let k = t as usize;
-            if far.is_finite() && self.farthest[k].is_nan() {
-                self.farthest[k] = far;
-            }
-            if facing.is_finite() && self.facing[k].is_nan() {
-                self.facing[k] = facing;
-            }
+    /// Applies `plan` where it found a collapse, and keeps what it measured.
+    fn commit(&mut self, plan: Plan, pass: u32) -> bool {
+        for m in &plan.measured {
+            let k = m.t as usize;
+            let keep = |known: &mut f64, new: f64| {
+                if new.is_finite() && known.is_nan() {
+                    *known = new;
+                }
+            };
+            keep(&mut self.farthest[k], m.farthest);
+            keep(&mut self.facing[k], m.facing);
+            keep(&mut self.centre[k], m.centre);
         }
         let Some(c) = plan.collapse else {
             return false;
         };
         self.apply(c.uv, c.at, &c.shared, &c.changed);
+        for (&t, &f) in c.changed.iter().zip(&c.centres) {
+            self.centre[t as usize] = f;
+        }
         for &w in &plan.read {
             self.touched[w as usize] = pass;
-            dirty[w as usize] = batch;
         }
         true
     }
@@ -402,71 +482,107 @@ impl State {
             && quality(new) >= MIN_QUALITY.min(quality(old))
     }
 
-    /// Whether triangle `t`, with u or v moved to `p`, stays within the tolerance of the
-    /// surface and faces as it does. A triangle the mesher left outside a bound (a chamfer
-    /// across a crease) may change as long as it gets no worse there.
-    /// What it measures of the unchanged triangle `t` goes into `measured` (the triangle's
-    /// own fields are the mesh's, shared by the batch's plans).
+    /// Whether the triangles `changed`, with u or v moved to `p`, stay within the tolerance
+    /// of the surface and face as they do: |f| at their new centres where they do. A
+    /// triangle the mesher left outside the tolerance (a chamfer across a crease) may change
+    /// as long as it gets no worse. The fan is checked in stages, the test that fails most
+    /// often per evaluation first: every centre (a flat triangle's farthest point from a
+    /// curved surface), then every facing, then the other samples; the outcome is each
+    /// triangle's checks in any order. What it measures of triangles as they stand goes
+    /// into `measured` (the triangles' own fields are the mesh's, shared by the batch's
+    /// plans).
     fn keeps_surface(
         &self,
-        t: u32,
+        changed: &[u32],
         uv: (u32, u32),
         p: DVec3,
-        (field, measured): (&mut Field, &mut Vec<(u32, f64, f64)>),
+        (field, measured): (&mut Field, &mut Vec<Measured>),
         tol: f64,
-    ) -> bool {
-        let (old, new) = self.moved(t, uv, p);
-        let k = t as usize;
-        let slot = match measured.iter().position(|m| m.0 == t) {
-            Some(i) => i,
-            None => {
-                measured.push((t, self.farthest[k], self.facing[k]));
-                measured.len() - 1
+    ) -> Option<Vec<f64>> {
+        let fan: Vec<(usize, [DVec3; 3], [DVec3; 3])> = (changed.iter())
+            .map(|&t| {
+                let (old, new) = self.moved(t, uv, p);
+                (self.slot(t, measured), old, new)
+            })
+            .collect();
+        // Only a triangle already off at its centre may stay off: elsewhere every centre
+        // stays within the tolerance, as the mesher left it. Known for most triangles.
+        let was_off = |field: &mut Field, m: &mut Measured, old: [DVec3; 3]| {
+            if m.centre.is_nan() {
+                m.centre = field.value(centroid(old)).abs();
             }
+            m.centre > tol
         };
-        // The new triangle's samples, until one is over the tolerance; then all of them,
-        // against the old triangle's farthest.
-        let mut values = triangle_samples(new).map(|q| (q, f64::NAN));
-        let mut over = false;
-        for v in values.iter_mut() {
-            v.1 = field.value(v.0);
-            if v.1.abs() > tol {
-                over = true;
-                break;
+        let mut centres = Vec::with_capacity(fan.len());
+        for &(slot, old, new) in &fan {
+            let f = field.value(centroid(new));
+            if f.abs() > tol && !was_off(field, &mut measured[slot], old) {
+                return None;
             }
+            centres.push(f);
         }
-        if over {
-            for v in values.iter_mut().filter(|v| v.1.is_nan()) {
-                v.1 = field.value(v.0);
-            }
-            let most = values.iter().fold(0.0f64, |m, v| m.max(v.1.abs()));
-            if measured[slot].1.is_nan() {
-                measured[slot].1 = largest_sample(field, old, f64::INFINITY);
-            }
-            // Only a triangle already off at its centre (a chamfer across a crease) may
-            // stay off: elsewhere every centre stays within the tolerance, as the mesher
-            // left it.
-            let centre = (old[0] + old[1] + old[2]) / 3.0;
-            if most > measured[slot].1 || field.value(centre).abs() <= tol {
-                return false;
-            }
-        }
-        // The centre is the first sample: its value starts the gradient.
+        // The facing: within `MAX_TURN` of the gradient, or no farther off than it was.
         let turn = |field: &mut Field, tri: [DVec3; 3], f: f64| {
-            let c = (tri[0] + tri[1] + tri[2]) / 3.0;
-            let g = field.forward_gradient(c, f, 0.25 * tol).normalize_or_zero();
+            let g = (field.forward_gradient(centroid(tri), f, 0.25 * tol)).normalize_or_zero();
             raw_normal(tri).normalize_or_zero().dot(g)
         };
-        let t_new = turn(field, new, values[0].1);
-        if t_new >= MAX_TURN {
-            return true;
+        for (&(slot, old, new), &f) in fan.iter().zip(&centres) {
+            let t_new = turn(field, new, f);
+            if t_new >= MAX_TURN {
+                continue;
+            }
+            let m = &mut measured[slot];
+            if m.facing.is_nan() {
+                let f = field.value(centroid(old));
+                m.centre = f.abs();
+                m.facing = turn(field, old, f);
+            }
+            if t_new < m.facing {
+                return None;
+            }
         }
-        if measured[slot].2.is_nan() {
-            let c = (old[0] + old[1] + old[2]) / 3.0;
-            let f = field.value(c);
-            measured[slot].2 = turn(field, old, f);
+        // The other samples, until one is over the tolerance; then, for a triangle that
+        // may stay off, all of them against the old triangle's farthest.
+        for (&(slot, old, new), &f) in fan.iter().zip(&centres) {
+            let samples = triangle_samples(new);
+            let mut over = f.abs() > tol;
+            let mut most = f.abs();
+            for &q in &samples[1..] {
+                let v = field.value(q).abs();
+                most = most.max(v);
+                if v > tol && !over {
+                    if !was_off(field, &mut measured[slot], old) {
+                        return None;
+                    }
+                    over = true;
+                }
+            }
+            if over {
+                let m = &mut measured[slot];
+                if m.farthest.is_nan() {
+                    m.farthest = largest_sample(field, old, f64::INFINITY);
+                }
+                if most > m.farthest {
+                    return None;
+                }
+            }
         }
-        t_new >= measured[slot].2
+        Some(centres.iter().map(|f| f.abs()).collect())
+    }
+
+    /// The entry of `measured` for triangle `t`, added with what the mesh knows of it.
+    fn slot(&self, t: u32, measured: &mut Vec<Measured>) -> usize {
+        if let Some(i) = measured.iter().position(|m| m.t == t) {
+            return i;
+        }
+        let k = t as usize;
+        measured.push(Measured {
+            t,
+            farthest: self.farthest[k],
+            facing: self.facing[k],
+            centre: self.centre[k],
+        });
+        measured.len() - 1
     }
 
     fn apply(&mut self, (u, v): (u32, u32), p: DVec3, shared: &[u32], changed: &[u32]) {
@@ -511,6 +627,10 @@ impl State {
             .map(|(t, _)| t.map(|w| index[w as usize]))
             .collect();
     }
+}
+
+fn centroid(t: [DVec3; 3]) -> DVec3 {
+    (t[0] + t[1] + t[2]) / 3.0
 }
 
 /// Interleaves the low 21 bits of x, y and z (a Z-order curve's index).
