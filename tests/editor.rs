@@ -1476,7 +1476,7 @@ fn export_mesh_to(
     says: &str,
     tries: u32,
 ) -> bool {
-    use egui_kittest::kittest::Queryable;
+    use egui_kittest::kittest::{NodeT, Queryable};
     h.get_by_role_and_label(egui::accesskit::Role::TextInput, "mesh file")
         .click();
     h.run_steps(2);
@@ -1484,9 +1484,14 @@ fn export_mesh_to(
     h.event(egui::Event::Text(out.display().to_string()));
     h.run_steps(2);
     h.get_by_label("Export the mesh").click();
+    let name = out.file_name().unwrap().to_string_lossy();
     for _ in 0..tries {
         h.run_steps(1);
-        if h.query_by_label_contains(says).is_some() {
+        // The status bar names this export's file: an earlier export's words do not count.
+        let status = h
+            .query_by_label_contains(&format!("exported {name}:"))
+            .and_then(|n| n.accesskit_node().value());
+        if status.is_some_and(|s| s.contains(says)) {
             return true;
         }
         std::thread::sleep(std::time::Duration::from_millis(20));
@@ -1495,9 +1500,9 @@ fn export_mesh_to(
 }
 
 /// File > Export mesh...: the mesh tab writes the file off the UI thread, and the status
-/// bar says so; the file is a closed, manifold mesh of the scene, adaptive by default (at
-/// most half the triangles of the uniform grid), and with "fewer triangles" ticked one of at
-/// most half the triangles.
+/// bar says so; the file is a closed, manifold mesh of the scene, adaptive and simplified by
+/// default; with "fewer triangles" unticked at least twice the triangles, and with
+/// "adaptive" unticked too at least twice that again.
 #[test]
 fn the_export_dialog_writes_a_closed_mesh() {
     use egui_kittest::kittest::Queryable;
@@ -1512,8 +1517,9 @@ fn the_export_dialog_writes_a_closed_mesh() {
     h.run_steps(2);
     h.get_by_label("Export mesh...").click();
     h.run_steps(3);
+    // By default adaptive and simplified: the status bar says from how many triangles.
     assert!(
-        export_mesh_to(&mut h, &out, "exported", 600),
+        export_mesh_to(&mut h, &out, "before simplifying", 1500),
         "the status bar reports the export"
     );
     let (vertices, tris) = read_stl(&out);
@@ -1527,8 +1533,28 @@ fn the_export_dialog_writes_a_closed_mesh() {
             .is_some(),
         "the status bar says the mesh is adaptive"
     );
+    let simplified = tris.len();
+    // Unticked, the mesher's own triangles: at least twice as many, as closed.
+    let out = dir.join("sphere-adaptive.stl");
+    h.get_by_label("fewer triangles (simplify)").click();
+    assert!(
+        export_mesh_to(&mut h, &out, "adaptive, 16 to 128 cells", 600),
+        "the status bar reports the unsimplified export"
+    );
+    assert!(
+        h.query_by_label_contains("before simplifying").is_none(),
+        "the status bar says nothing of simplifying"
+    );
+    let (vertices, tris) = read_stl(&out);
+    let c = zeno::mesh::check::check(&vertices, &tris);
+    assert!(c.closed && c.manifold && c.oriented, "{c:?}");
+    assert!(
+        2 * simplified <= tris.len(),
+        "{simplified} triangles simplified, {} not",
+        tris.len()
+    );
     let adaptive = tris.len();
-    // Unticked, the grid is uniform: more triangles, as closed.
+    // Adaptive unticked too, the grid is uniform: more triangles, as closed.
     let out = dir.join("sphere-uniform.stl");
     h.get_by_label("adaptive (fine cells only where needed)")
         .click();
@@ -1542,23 +1568,6 @@ fn the_export_dialog_writes_a_closed_mesh() {
     assert!(
         2 * adaptive <= tris.len(),
         "{adaptive} triangles adaptive, {} uniform",
-        tris.len()
-    );
-    // Ticked, the simplification writes a closed mesh of fewer triangles, and the status
-    // bar says of how many.
-    let simplified = dir.join("sphere-simplified.stl");
-    h.get_by_label("fewer triangles (simplify)").click();
-    assert!(
-        export_mesh_to(&mut h, &simplified, "before simplifying", 1500),
-        "the status bar reports the simplified export"
-    );
-    let (vs, ts) = read_stl(&simplified);
-    let cs = zeno::mesh::check::check(&vs, &ts);
-    assert!(cs.closed && cs.manifold && cs.oriented, "{cs:?}");
-    assert!(
-        2 * ts.len() <= tris.len(),
-        "{} triangles simplified from {}",
-        ts.len(),
         tris.len()
     );
     std::fs::remove_dir_all(&dir).ok();

@@ -187,6 +187,26 @@ fn the_command_line_writes_stl_obj_and_ply_and_refuses_bad_input() {
     assert_eq!(json["closed"], true);
     assert_eq!(json["manifold"], true);
     assert_eq!(json["genus"], 1);
+    // Simplified by default; `--no-simplify` keeps the mesher's triangles, the count the
+    // default reports it simplified from (the last of the two flags given holds).
+    let kept = reported(&[
+        "mesh",
+        s,
+        "-o",
+        &out("k.stl"),
+        "--resolution",
+        "32",
+        "--no-simplify",
+    ]);
+    assert_eq!(kept["closed"], true);
+    assert_eq!(kept["triangles"], json["triangles_uniform"]);
+    assert!(
+        2 * json["triangles"].as_u64().unwrap() <= kept["triangles"].as_u64().unwrap(),
+        "{json} {kept}"
+    );
+    let last = ["--resolution", "32", "--no-simplify", "--simplify"];
+    let again = reported(&[&["mesh", s, "-o", &out("k.stl")][..], &last].concat());
+    assert_eq!(again["triangles"], json["triangles"]);
     // The STL reads back with as many triangles, every edge shared twice.
     let mut f = std::fs::File::open(out("t.stl")).unwrap();
     let stl = stl_io::read_stl(&mut f).expect("a valid STL");

@@ -50,7 +50,8 @@ pub(super) fn run(a: &MeshArgs) -> Result<(), Failure> {
         if let Some(t) = a.tolerance {
             opts.tolerance = t;
         }
-        opts.simplify = a.simplify;
+        // `--simplify` and `--no-simplify` override each other: the last one given holds.
+        opts.simplify = a.simplify || !a.no_simplify;
         if let Some(c) = a.coarsest.or(refine.then_some(COARSEST)) {
             opts.coarsest = c.clamp(2, res);
         }

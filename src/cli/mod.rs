@@ -192,10 +192,13 @@ struct MeshArgs {
     bounded_only: bool,
     /// Collapse edges wherever the mesh stays closed and manifold, its vertices within the
     /// tolerance, its triangles within it (or no farther than they were) and off the
-    /// creases: several times fewer triangles on smooth and flat parts, at several times
-    /// the time.
-    #[arg(long)]
+    /// creases: several times fewer triangles on smooth and flat parts [default].
+    #[arg(long, overrides_with = "no_simplify")]
     simplify: bool,
+    /// Keep marching tetrahedra's triangles as they are (sharpened, not simplified): a few
+    /// times faster, several times the triangles.
+    #[arg(long)]
+    no_simplify: bool,
 }
 
 #[derive(clap::Args, Debug)]

@@ -71,7 +71,7 @@ impl ExportSettings {
             mesh_output: suggested.with_extension("stl").display().to_string(),
             resolution: 128,
             bounded_only: true,
-            simplify: false,
+            simplify: true,
             adaptive: true,
         }
     }

@@ -896,7 +896,8 @@ fn mesh_tab(ui: &mut egui::Ui, app: &mut App) {
         .on_hover_text(
             "Collapses edges wherever the mesh stays closed and manifold, within the \
              tolerance of the surface and off its creases: several times fewer triangles on \
-             smooth and flat parts, at several times the time.",
+             smooth and flat parts. Unticked: marching tetrahedra's triangles, a few times \
+             faster.",
         );
     ui.horizontal(|ui| {
         let l = ui.label("mesh file").id;
