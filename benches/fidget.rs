@@ -13,8 +13,12 @@
 //! Scenes may hold spheres, translations, rigid transforms, hard CSG and polynomial smooth
 //! unions: the nodes both engines have.
 
+#[path = "common/mesh_shapes.rs"]
+mod mesh_shapes;
+
 use fidget::context::Tree;
 use glam::DVec3;
+use mesh_shapes::{MESH_SHAPES, scene_of};
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 use zeno::compile::{Op, Prim, Program, compile};
@@ -225,27 +229,6 @@ fn main() {
     }
 }
 
-/// The shapes of issue 19's mesh targets that both engines have.
-const MESH_SHAPES: [(&str, &str); 5] = [
-    ("sphere", r#"{"type": "sphere", "radius": 0.8}"#),
-    (
-        "rotated box",
-        r#"{"type": "transform", "rotate": [20, 35, 10], "child": {"type": "box", "half_extents": [0.5, 0.3, 0.2]}}"#,
-    ),
-    (
-        "torus",
-        r#"{"type": "torus", "major_radius": 0.6, "minor_radius": 0.25}"#,
-    ),
-    (
-        "two cubes",
-        r#"{"type": "union", "children": [{"type": "box", "half_extents": [0.4, 0.4, 0.4]}, {"type": "transform", "translate": [0.4, 0.3, 0.2], "child": {"type": "box", "half_extents": [0.4, 0.4, 0.4]}}]}"#,
-    ),
-    (
-        "shell 0.02",
-        r#"{"type": "shell", "thickness": 0.01, "child": {"type": "sphere", "radius": 0.7}}"#,
-    ),
-];
-
 /// What a mesh is, by zeno's checks (`mesh::check`), its largest |f| at a vertex (zeno's
 /// f64 evaluator), and the share of its area whose normal is more than 5 degrees off the
 /// surface's at the triangle's centre.
@@ -275,11 +258,8 @@ fn meshes() {
         .num_threads(THREADS)
         .build()
         .expect("thread pool");
-    for (name, root) in MESH_SHAPES {
-        let doc = format!(
-            r#"{{"format": "zeno-scene", "version": 1, "camera": {{"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40}}, "root": {root}}}"#
-        );
-        let scene = zeno::scene::from_json_str(&doc, "bench.json").expect("scene");
+    for (name, root, _, _) in MESH_SHAPES {
+        let scene = zeno::scene::from_json_str(&scene_of(root), "bench.json").expect("scene");
         let prog = compile(&scene.root, 1e3);
         let bound = prog.root().info.bound.expect("bounded");
         let (c, r) = (bound.center, bound.radius);

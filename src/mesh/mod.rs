@@ -257,6 +257,19 @@ impl Options {
     }
 }
 
+/// The grid of `n` cells per side (rounded up to a power of two) that meshes a solid in
+/// `bound`: a cube around the bounding sphere with a cell to spare on each side, so that the
+/// surface lies strictly inside the grid (its faces are outside the solid).
+pub fn grid_around(bound: crate::compile::Bound, n: u32) -> tets::Grid {
+    let r = bound.radius.max(1e-9);
+    let h = cell_side(r, n);
+    tets::Grid {
+        min: bound.center - DVec3::splat(r + h),
+        h,
+        n: n.next_power_of_two(),
+    }
+}
+
 /// The mesh of `prog`'s solid.
 pub fn mesh(prog: &Program, opts: Options) -> Result<(Mesh, Report), MeshError> {
     mesh_with(prog, opts, &Progress::default())
@@ -274,16 +287,9 @@ pub fn mesh_with(
         .bound
         .filter(|b| b.radius.is_finite())
         .ok_or(MeshError::Unbounded)?;
-    // A cube around the bounding sphere with a cell to spare on each side, so that the
-    // surface lies strictly inside the grid (its faces are outside the solid).
     let n = opts.resolution.clamp(2, MAX_RESOLUTION);
+    let grid = grid_around(bound, n);
     let r = bound.radius.max(1e-9);
-    let h = cell_side(r, n);
-    let grid = tets::Grid {
-        min: bound.center - DVec3::splat(r + h),
-        h,
-        n: n.next_power_of_two(),
-    };
     if opts.simplify {
         // Extraction reports 0.9 at its end: scaled, it spans its share.
         let span = (EXTRACT_SHARE / 0.9 * 1000.0) as u64;
