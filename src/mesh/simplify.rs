@@ -13,9 +13,9 @@
 //! - every changed triangle within the tolerance at its centre, its edges' midpoints and
 //!   halfway from the centre to each corner, or, where its centre was already farther (a
 //!   chamfer across a crease), no farther than it was; and its normal within
-//!   `MAX_TURN` of the surface's gradient at its centre, or no farther off than it was (so
-//!   no triangle comes to span a crease: at a box edge the gradient turns by the dihedral
-//!   angle, and a triangle across it would face between);
+//!   `MAX_TURN` (`CREASE_TURN` at a crease) of the surface's gradient at its centre, or no
+//!   farther off than it was (so no triangle comes to span a crease: at a box edge the
+//!   gradient turns by the dihedral angle, and a triangle across it would face between);
 //! - no triangle turned over or degenerate: each keeps its side (its normal within 60
 //!   degrees of its old one) and a quality of at least `MIN_QUALITY`, or no lower than it
 //!   was (the mesher's slivers).
@@ -33,6 +33,12 @@ use glam::DVec3;
 /// The largest angle between a changed triangle's normal and the surface's gradient at its
 /// centre (cosine): 20 degrees.
 const MAX_TURN: f64 = 0.9397;
+/// The same for a triangle with a corner on a crease or a corner (`sharpen`), whose face is
+/// flat: 5 degrees, so that the creases stay as sharp as the issue asks. One the mesher left
+/// farther off may still go to `MAX_TURN` (two cubes at 1e-3 of their size: 0.89 % of the
+/// area more than 5 degrees off with `MAX_TURN` alone, 0.18 % this way, for 9 % more
+/// triangles; a rotated box 0.30 % and 0.33 %, whose mesh starts at 1.6 %).
+const CREASE_TURN: f64 = 0.99619;
 /// The least triangle quality 4√3 A / Σ l² (1 for equilateral) a collapse may leave.
 const MIN_QUALITY: f64 = 0.15;
 /// Passes over the edges, shortest first; later passes see the longer edges the earlier
@@ -90,8 +96,7 @@ pub fn simplify<'p, F>(
     F: Fn() -> Evaluator<'p> + Sync,
 {
     use rayon::prelude::*;
-    let mut s = State::new(mesh, centre_f);
-    let pinned = |w: u32| pinned.get(w as usize).copied().unwrap_or(false);
+    let mut s = State::new(mesh, (pinned, centre_f));
     for pass in 0..PASSES {
         let edges = s.edges_in_order();
         // An edge that failed in the last pass fails again unless a collapse since changed
@@ -103,12 +108,14 @@ pub fn simplify<'p, F>(
         let tries: Vec<Try> = edges
             .iter()
             .filter(|&&(_, u, v)| pass == 0 || recent(u) || recent(v))
-            .map(|&(_, u, v)| match (pinned(u), pinned(v)) {
-                (false, false) => (u, v, Ends::Free),
-                (true, false) => (u, v, Ends::KeepU),
-                (false, true) => (v, u, Ends::KeepU),
-                (true, true) => (u, v, Ends::Either),
-            })
+            .map(
+                |&(_, u, v)| match (s.crease[u as usize], s.crease[v as usize]) {
+                    (false, false) => (u, v, Ends::Free),
+                    (true, false) => (u, v, Ends::KeepU),
+                    (false, true) => (v, u, Ends::KeepU),
+                    (true, true) => (u, v, Ends::Either),
+                },
+            )
             .collect();
         let mut done = 0;
         let mut stopped = false;
@@ -274,10 +281,12 @@ struct State {
     /// Per triangle, |f| at its centre (NaN until measured): a triangle whose centre is
     /// within the tolerance must stay within it, so a sample over it ends the check.
     centre: Vec<f64>,
+    /// Per vertex, whether sharpening put it on a crease or a corner.
+    crease: Vec<bool>,
 }
 
 impl State {
-    fn new(mesh: &Mesh, centre_f: &[f64]) -> State {
+    fn new(mesh: &Mesh, (crease, centre_f): (&[bool], &[f64])) -> State {
         let mut around = vec![Vec::new(); mesh.vertices.len()];
         for (i, t) in mesh.triangles.iter().enumerate() {
             for &v in t {
@@ -295,6 +304,9 @@ impl State {
             facing: vec![f64::NAN; mesh.triangles.len()],
             centre: (0..mesh.triangles.len())
                 .map(|t| centre_f.get(t).copied().unwrap_or(f64::NAN))
+                .collect(),
+            crease: (0..mesh.vertices.len())
+                .map(|w| crease.get(w).copied().unwrap_or(false))
                 .collect(),
             around,
         }
@@ -526,9 +538,12 @@ impl State {
             let g = (field.forward_gradient(centroid(tri), f, 0.25 * tol)).normalize_or_zero();
             raw_normal(tri).normalize_or_zero().dot(g)
         };
-        for (&(slot, old, new), &f) in fan.iter().zip(&centres) {
+        for ((&(slot, old, new), &f), &t) in fan.iter().zip(&centres).zip(changed) {
             let t_new = turn(field, new, f);
-            if t_new >= MAX_TURN {
+            let at_crease = self.tris[t as usize]
+                .iter()
+                .any(|&w| self.crease[w as usize]);
+            if t_new >= if at_crease { CREASE_TURN } else { MAX_TURN } {
                 continue;
             }
             let m = &mut measured[slot];
@@ -537,7 +552,9 @@ impl State {
                 m.centre = f.abs();
                 m.facing = turn(field, old, f);
             }
-            if t_new < m.facing {
+            // A crease's triangle already more than `CREASE_TURN` off may go to `MAX_TURN`.
+            let was_sharp = m.facing >= CREASE_TURN;
+            if t_new < m.facing && (was_sharp || !at_crease || t_new < MAX_TURN) {
                 return None;
             }
         }
