@@ -554,7 +554,21 @@ fn fan_at(
             }
         }
     }
-    if !centres_within(ev, &fan, limit) {
+    // A fan triangle whose rim edge crosses a crease (its ends' normals apart) spans it
+    // as the chamfer did, until the flips along the crease: its centre may lie as far off
+    // as a chamfer's, a quarter of a cell. (With vertices placed loosely, the old
+    // triangles' own centres lay off by as much and let such fans pass; at T/32 the
+    // corners of an axis-aligned box kept their chamfers.)
+    let spans = |(a, b): (u32, u32)| normal(a).dot(normal(b)) < FEATURE;
+    let within = fan.iter().zip(rim).all(|(t, &e)| {
+        let most = if spans(e) {
+            limit.max(0.25 * side)
+        } else {
+            limit
+        };
+        ev.eval_value((t[0] + t[1] + t[2]) / 3.0).abs() <= most
+    });
+    if !within {
         return None;
     }
     Some((at, color, f.abs()))

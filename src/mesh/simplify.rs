@@ -35,9 +35,9 @@ use glam::DVec3;
 const MAX_TURN: f64 = 0.9397;
 /// The same for a triangle with a corner on a crease or a corner (`sharpen`), whose face is
 /// flat: 5 degrees, so that the creases stay as sharp as the issue asks. One the mesher left
-/// farther off may still go to `MAX_TURN` (two cubes at 1e-3 of their size: 0.89 % of the
-/// area more than 5 degrees off with `MAX_TURN` alone, 0.18 % this way, for 9 % more
-/// triangles; a rotated box 0.30 % and 0.33 %, whose mesh starts at 1.6 %).
+/// farther off may still go to `MAX_TURN` (two cubes at 1e-3 of their size, vertices placed
+/// to T/2: 0.89 % of the area more than 5 degrees off with `MAX_TURN` alone, 0.18 % this
+/// way, for 9 % more triangles; a rotated box 0.30 % and 0.33 %).
 const CREASE_TURN: f64 = 0.99619;
 /// The least triangle quality 4√3 A / Σ l² (1 for equilateral) a collapse may leave.
 const MIN_QUALITY: f64 = 0.15;

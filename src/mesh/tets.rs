@@ -13,8 +13,8 @@
 //!   2-manifold inside the grid. Vertices lie strictly inside their grid edges, so no
 //!   triangle is degenerate, and each triangle stays inside its tetrahedron, so no two cross.
 //! - **On the surface.** Each vertex is placed on its edge by false position on the scene's
-//!   f64 value until |f| <= T/2, then kept at least a fraction of the edge from its ends (at
-//!   most T/2 more): |f(v)| <= T.
+//!   f64 value until |f| <= T/32, then kept at least a fraction of the edge from its ends
+//!   (at most T/2 more): |f(v)| <= T.
 //! - **Oriented.** Each triangle is ordered by its tetrahedron's orientation so that its
 //!   normal points out of the solid.
 
@@ -489,8 +489,16 @@ fn tet_triangles(
     }
 }
 
+/// How near the surface false position places a vertex, as a share of the tolerance: a
+/// thirty-second. At a half, a small triangle beside a crease could tilt by several degrees
+/// between vertices on either side of its face (at 1e-3 of their size, simplified: two cubes
+/// 0.18 % of the area more than 5 degrees off and 1,940 triangles at a half, 0.012 % and
+/// 1,190 at a thirty-second; a rotated box 0.33 % and 2,052, 0.15 % and 1,116; the molecule
+/// 49,718 and 43,742 triangles, in about 5 % more time). Near a plane one step lands there.
+const PLACED: f64 = 1.0 / 32.0;
+
 /// The point of the segment from `a` (inside, value `fa` < 0) to `o` (outside, `fo` >= 0,
-/// `h` long) where |f| <= tol/2, by false position (Illinois: the end that stays is halved),
+/// `h` long) where |f| <= tol/32 (`PLACED`), by false position (Illinois: the end that stays is halved),
 /// kept at least tol/(2h) of the segment (and at most 1e-3) from its ends.
 pub(super) fn place(
     ev: &mut Evaluator<'_>,
@@ -508,7 +516,7 @@ pub(super) fn place(
             0.5 * (lo + hi)
         };
         let v = ev.eval(a.lerp(o, t));
-        if v.abs() <= 0.5 * tol || hi - lo < 1e-15 {
+        if v.abs() <= PLACED * tol || hi - lo < 1e-15 {
             break;
         }
         if v < 0.0 {
