@@ -62,7 +62,12 @@ fn shapes() -> Vec<Shape> {
         };
         let prog = compile(&scene.root, scene.render.max_distance());
         // The city stands on a ground plane: its bounded part, as `--bounded-only`.
-        let prog = zeno::mesh::bounded_part(&prog).expect("something bounded");
+        let bounded = prog.root().info.bound.is_some_and(|b| b.radius.is_finite());
+        let prog = if bounded {
+            prog
+        } else {
+            zeno::mesh::bounded_part(&prog).expect("something bounded")
+        };
         out.push(Shape {
             name: name.into(),
             prog,
