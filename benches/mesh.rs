@@ -186,19 +186,16 @@ fn main() {
             format!("over {mc} (at {n} cells the centres are still over T)")
         };
         println!("{} (T = {t:.3e}): uniform marching cubes {mc_text}", s.name);
-        println!(
-            "  zeno --tolerance T        {:>9} triangles {:>7.2} s  {:.3} of marching cubes  {}",
-            ms.triangles.len(),
-            ts,
-            ms.triangles.len() as f64 / mc as f64,
-            judged(&s, &ms, &rs)
-        );
-        println!(
-            "  zeno --no-simplify        {:>9} triangles {:>7.2} s  {:.3} of marching cubes  {}",
-            mp.triangles.len(),
-            tp,
-            mp.triangles.len() as f64 / mc as f64,
-            judged(&s, &mp, &rp)
-        );
+        for (what, seconds, (m, r)) in [
+            ("--tolerance T", ts, (&ms, &rs)),
+            ("--no-simplify", tp, (&mp, &rp)),
+        ] {
+            println!(
+                "  zeno {what:<20} {:>9} triangles {seconds:>7.2} s  {:.3} of marching cubes  {}",
+                m.triangles.len(),
+                m.triangles.len() as f64 / mc as f64,
+                judged(&s, m, r)
+            );
+        }
     }
 }

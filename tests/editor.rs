@@ -1455,6 +1455,18 @@ fn orbiting_stops_above_the_floor() {
     );
 }
 
+/// The triangles of the STL at `path`, which must be a closed, manifold, outward mesh.
+fn closed_triangles(path: &std::path::Path) -> usize {
+    let (vertices, tris) = read_stl(path);
+    let c = zeno::mesh::check::check(&vertices, &tris);
+    assert!(
+        c.closed && c.manifold && c.oriented && c.volume > 0.0,
+        "{}: {c:?}",
+        path.display()
+    );
+    tris.len()
+}
+
 /// An STL file's vertices and triangles.
 fn read_stl(path: &std::path::Path) -> (Vec<glam::DVec3>, Vec<[u32; 3]>) {
     let mut f = std::fs::File::open(path).expect("the mesh file");
@@ -1522,18 +1534,12 @@ fn the_export_dialog_writes_a_closed_mesh() {
         export_mesh_to(&mut h, &out, "before simplifying", 1500),
         "the status bar reports the export"
     );
-    let (vertices, tris) = read_stl(&out);
-    let c = zeno::mesh::check::check(&vertices, &tris);
-    assert!(
-        c.closed && c.manifold && c.oriented && c.volume > 0.0,
-        "{c:?}"
-    );
+    let simplified = closed_triangles(&out);
     assert!(
         h.query_by_label_contains("adaptive, 16 to 128 cells")
             .is_some(),
         "the status bar says the mesh is adaptive"
     );
-    let simplified = tris.len();
     // Unticked, the mesher's own triangles: at least twice as many, as closed.
     let out = dir.join("sphere-adaptive.stl");
     h.get_by_label("fewer triangles (simplify)").click();
@@ -1545,15 +1551,11 @@ fn the_export_dialog_writes_a_closed_mesh() {
         h.query_by_label_contains("before simplifying").is_none(),
         "the status bar says nothing of simplifying"
     );
-    let (vertices, tris) = read_stl(&out);
-    let c = zeno::mesh::check::check(&vertices, &tris);
-    assert!(c.closed && c.manifold && c.oriented, "{c:?}");
+    let adaptive = closed_triangles(&out);
     assert!(
-        2 * simplified <= tris.len(),
-        "{simplified} triangles simplified, {} not",
-        tris.len()
+        2 * simplified <= adaptive,
+        "{simplified} triangles simplified, {adaptive} not"
     );
-    let adaptive = tris.len();
     // Adaptive unticked too, the grid is uniform: more triangles, as closed.
     let out = dir.join("sphere-uniform.stl");
     h.get_by_label("adaptive (fine cells only where needed)")
@@ -1562,13 +1564,10 @@ fn the_export_dialog_writes_a_closed_mesh() {
         export_mesh_to(&mut h, &out, "manifold, 128 cells", 600),
         "the status bar reports the uniform export"
     );
-    let (vertices, tris) = read_stl(&out);
-    let c = zeno::mesh::check::check(&vertices, &tris);
-    assert!(c.closed && c.manifold && c.oriented, "{c:?}");
+    let uniform = closed_triangles(&out);
     assert!(
-        2 * adaptive <= tris.len(),
-        "{adaptive} triangles adaptive, {} uniform",
-        tris.len()
+        2 * adaptive <= uniform,
+        "{adaptive} triangles adaptive, {uniform} uniform"
     );
     std::fs::remove_dir_all(&dir).ok();
 }
