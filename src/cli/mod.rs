@@ -301,8 +301,22 @@ fn grow_heaps_in_large_steps() {
     }
 }
 
+/// The editor's exports run on fresh threads beside the preview's and the GPU driver's, and
+/// glibc gave each a heap of its own (up to eight per core) that kept what the mesher freed
+/// in pieces too small to return: resident memory grew by about 45 MB with every mesh
+/// export of the default scene (192 MB to 632 MB after nine, with `malloc_trim`). Two heaps
+/// share that work and stay at 219 MB after five; the exports take as long.
+fn keep_few_heaps() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets a tunable of glibc's allocator, before any thread starts.
+    unsafe {
+        libc::mallopt(libc::M_ARENA_MAX, 2);
+    }
+}
+
 /// Opens the editor; a scene that does not load is bad input (exit 2) before any window.
 fn run_editor(scene: Option<PathBuf>) -> Result<(), Failure> {
+    keep_few_heaps();
     if let Some(p) = &scene {
         load_scene(Some(p))?;
     }
