@@ -305,7 +305,7 @@ fn grow_heaps_in_large_steps() {
 /// glibc gave each a heap of its own (up to eight per core) that kept what the mesher freed
 /// in pieces too small to return: resident memory grew by about 45 MB with every mesh
 /// export of the default scene (192 MB to 632 MB after nine, with `malloc_trim`). Two heaps
-/// share that work and stay at 219 MB after five; the exports take as long.
+/// share that work: 184 MB at start, 231 MB after six exports; the exports take as long.
 fn keep_few_heaps() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only sets a tunable of glibc's allocator, before any thread starts.

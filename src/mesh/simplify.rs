@@ -81,22 +81,25 @@ impl Field<'_, '_> {
 }
 
 /// Simplifies `mesh` in place (see the module's documentation): every new vertex within
-/// `tolerance` of the surface of `field`'s scene, and every changed triangle's samples within
-/// it or, for a triangle whose centre was already off, no farther than the triangle's were
-/// (the mesher's chamfers across creases lie farther; a bound of the whole mesh's farthest triangle let the default scene's carved
-/// cube coarsen everything, 121,396 triangles to 2,250 and 6 % of its volume). `stop`: told
-/// the fraction done between collapses; true ends the work early, leaving a valid mesh.
+/// `tolerance` of the surface of the scene `make`'s evaluators see, and every changed
+/// triangle's samples within it or, for a triangle whose centre was already off, no farther
+/// than the triangle's were (the mesher's chamfers across creases lie farther; a bound of the
+/// whole mesh's farthest triangle let the default scene's carved cube coarsen everything,
+/// 121,396 triangles to 2,250 and 6 % of its volume). `crease`: per vertex, whether
+/// sharpening put it on a crease or a corner; `centre_f`: |f| at each triangle's centre, as
+/// the mesher measured it. `stop`: told the fraction done between collapses; true ends the
+/// work early, leaving a valid mesh.
 pub fn simplify<'p, F>(
     mesh: &mut Mesh,
     make: F,
     tolerance: f64,
-    (pinned, centre_f): (&[bool], &[f64]),
+    (crease, centre_f): (&[bool], &[f64]),
     stop: &dyn Fn(f64) -> bool,
 ) where
     F: Fn() -> Evaluator<'p> + Sync,
 {
     use rayon::prelude::*;
-    let mut s = State::new(mesh, (pinned, centre_f));
+    let mut s = State::new(mesh, (crease, centre_f));
     for pass in 0..PASSES {
         let edges = s.edges_in_order();
         // An edge that failed in the last pass fails again unless a collapse since changed
@@ -183,17 +186,10 @@ impl<'a> Batches<'a> {
         let mut wait = Vec::new();
         let mut claim = |e: Try| -> bool {
             let (u, v, _) = e;
-            // The ends and their rings: the corners of their triangles.
-            let reads = || {
-                (s.around[u as usize].iter())
-                    .chain(&s.around[v as usize])
-                    .flat_map(|&t| s.tris[t as usize])
-                    .chain([u, v])
-            };
-            if reads().any(|w| claimed[w as usize] == number) {
+            if s.reads(u, v).any(|w| claimed[w as usize] == number) {
                 return false;
             }
-            reads().for_each(|w| claimed[w as usize] = number);
+            s.reads(u, v).for_each(|w| claimed[w as usize] = number);
             true
         };
         for e in std::mem::take(&mut self.waiting) {
@@ -255,9 +251,6 @@ struct Measured {
 struct Plan {
     /// Where the checks passed, the collapse.
     collapse: Option<Collapse>,
-    /// The vertices the plan read: the edge's ends and their rings. It holds while no
-    /// collapse has moved any of them or changed their triangles.
-    read: Vec<u32>,
     /// What the checks measured of triangles as they stand, kept for later collapses'.
     measured: Vec<Measured>,
 }
@@ -358,6 +351,15 @@ impl State {
         keyed.into_iter().map(|(_, _, e)| e).collect()
     }
 
+    /// What a plan of edge (u, v) reads: its ends and their rings (the corners of their
+    /// triangles, some more than once).
+    fn reads(&self, u: u32, v: u32) -> impl Iterator<Item = u32> + '_ {
+        (self.around[u as usize].iter())
+            .chain(&self.around[v as usize])
+            .flat_map(|&t| self.tris[t as usize])
+            .chain([u, v])
+    }
+
     /// The vertices sharing a live triangle with `v`, sorted, without `v`.
     fn ring(&self, v: u32) -> Vec<u32> {
         let mut r: Vec<u32> = self.around[v as usize]
@@ -375,14 +377,12 @@ impl State {
     fn plan(&self, (u, v, ends): (u32, u32, Ends), field: &mut Field, tol: f64) -> Plan {
         let mut plan = Plan {
             collapse: None,
-            read: Vec::new(),
             measured: Vec::new(),
         };
         if !(self.vert_alive[u as usize] && self.vert_alive[v as usize]) {
             return plan;
         }
         let (ru, rv) = (self.ring(u), self.ring(v));
-        plan.read = ru.iter().chain(&rv).copied().chain([u, v]).collect();
         let (tu, tv) = (&self.around[u as usize], &self.around[v as usize]);
         let shared: Vec<u32> = tu.iter().copied().filter(|t| tv.contains(t)).collect();
         if shared.len() != 2 {
@@ -425,12 +425,11 @@ impl State {
                 },
             };
             // The geometric checks first: they cost no evaluation.
-            let shape = changed.iter().all(|&t| self.keeps_shape(t, (u, v), p));
-            if !shape {
+            if !changed.iter().all(|&t| self.keeps_shape(t, (u, v), p)) {
                 continue;
             }
-            let centres = self.keeps_surface(&changed, (u, v), p, (field, &mut plan.measured), tol);
-            if let Some(centres) = centres {
+            let measured = (&mut *field, &mut plan.measured);
+            if let Some(centres) = self.keeps_surface(&changed, (u, v), p, measured, tol) {
                 plan.collapse = Some(Collapse {
                     uv: (u, v),
                     at: p,
@@ -464,7 +463,9 @@ impl State {
         for (&t, &f) in c.changed.iter().zip(&c.centres) {
             self.centre[t as usize] = f;
         }
-        for &w in &plan.read {
+        // The merged vertex's ring is the two ends' rings of before.
+        let (u, v) = c.uv;
+        for w in self.reads(u, v).collect::<Vec<_>>() {
             self.touched[w as usize] = pass;
         }
         true
