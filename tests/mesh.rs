@@ -887,3 +887,51 @@ fn adaptive_meshes_keep_every_guarantee_with_fewer_triangles() {
         );
     }
 }
+
+/// Features down to the tolerance thick are caught whole: a shell and a free plate exactly
+/// T thick, on a grid whose cells are finer than T but whose coarsest tetrahedra are many
+/// times thicker, mesh closed with the right components and genus 0 (not perforated where
+/// a tetrahedron's edge crosses the sheet between two corners outside it).
+#[test]
+fn sheets_as_thin_as_the_tolerance_come_out_whole() {
+    let t = 0.02;
+    for (what, root, components) in [
+        (
+            "shell",
+            format!(
+                r#"{{"type": "shell", "thickness": {}, "child": {{"type": "sphere", "radius": 0.7}}}}"#,
+                t / 2.0
+            ),
+            2,
+        ),
+        (
+            "plate",
+            format!(
+                r#"{{"type": "transform", "rotate": [13, 27, 5], "child": {{"type": "box", "half_extents": [0.6, {}, 0.4]}}}}"#,
+                t / 2.0
+            ),
+            1,
+        ),
+    ] {
+        let prog = program(&root);
+        let opts = Options {
+            tolerance: t,
+            coarsest: 8,
+            ..Options::at(&prog, 128)
+        };
+        let bound = prog.nodes[0].info.bound.expect("bounded").radius;
+        let h = 2.0 * bound / (128.0 - 2.0);
+        assert!(
+            h < 0.6 * t,
+            "{what}: cells {h} must be finer than the sheet"
+        );
+        let (m, r) = mesh(&prog, opts).expect("bounded");
+        let c = &r.checks;
+        assert!(c.closed && c.manifold && c.oriented, "{what}: {c:?}");
+        assert!(c.least_area_ratio > 0.0, "{what}: a degenerate triangle");
+        assert_eq!((c.genus, c.components), (0, components), "{what}");
+        let (worst, _) = farthest(&mut Evaluator::new(&prog), &m);
+        assert!(worst <= t, "{what}: |f| {worst} at a vertex");
+        eprintln!("{what}: {} triangles", r.triangles);
+    }
+}

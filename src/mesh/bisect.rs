@@ -20,15 +20,18 @@
 //!   or its longest edge's midpoint lies on the other side than the line between its ends
 //!   puts it; one the surface passes beside, while its centre's value dips below its
 //!   corners' mean by more than the tolerance (a thin part between the corners); down to
-//!   the grid's cells. After the vertices are placed, the leaves of triangles whose centres
-//!   still lie too far off are split again (`CHECKS`).
+//!   the grid's cells. A leaf is also split where an edge between corners of one sign
+//!   crosses a part of the other sign at least the tolerance thick, which sampling the edge
+//!   finds wherever the ends' balls leave room for it (`thin_between`): flat triangles
+//!   would perforate such a sheet there, or miss it. After the vertices are placed, the
+//!   leaves of triangles whose centres still lie too far off are split again (`CHECKS`).
 
 use super::Progress;
 use super::tets::{Grid, Surface, place};
 use crate::eval::Evaluator;
 use glam::DVec3;
 use rayon::prelude::*;
-use std::collections::{HashMap, HashSet};
+use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
 
 /// A tetrahedron by its corners' lattice points (grid corners, 0..=n per axis), positively
 /// oriented; splits keep the orientation.
@@ -193,16 +196,20 @@ struct Hierarchy {
     leaves: Vec<Tet>,
     values: HashMap<u64, f64>,
     proved: usize,
+    /// Same-signed edges the ends' bound does not clear of a thin part, by whether one
+    /// crosses them (`thin_between`).
+    thin: HashMap<u128, bool>,
 }
 
 impl Hierarchy {
     fn new(n: u32) -> Hierarchy {
         Hierarchy {
             n,
-            done: HashSet::new(),
+            done: HashSet::default(),
             leaves: Vec::new(),
-            values: HashMap::new(),
+            values: HashMap::default(),
             proved: 0,
+            thin: HashMap::default(),
         }
     }
 
@@ -254,9 +261,10 @@ impl Hierarchy {
                 .collect();
             self.values.extend(fresh.into_iter().zip(got));
             let vals = &self.values;
-            let verdicts: Vec<u8> = (work.par_iter())
+            let mut verdicts: Vec<u8> = (work.par_iter())
                 .map_init(make, |ev, t| verdict(ev, t, (vals, world), (base, tol)))
                 .collect();
+            self.split_thin(&work, &mut verdicts, (grid, tol), make);
             let mids = (work.iter().zip(&verdicts))
                 .filter(|(_, v)| **v == SPLIT)
                 .map(|(t, _)| midpoint(t).expect("a split has a midpoint"));
@@ -275,6 +283,81 @@ impl Hierarchy {
         }
         Some(())
     }
+}
+
+impl Hierarchy {
+    /// Turns to `SPLIT` the verdict on each leaf of `work` that a part of the other sign
+    /// crosses between the ends of one of its edges (`thin_between`): a sheet thinner than
+    /// the leaf's corners are apart, which flat triangles would perforate or miss.
+    fn split_thin<'p>(
+        &mut self,
+        work: &[Tet],
+        verdicts: &mut [u8],
+        (grid, tol): (Grid, f64),
+        make: &(impl Fn() -> Evaluator<'p> + Sync),
+    ) {
+        let (vals, known) = (&self.values, &self.thin);
+        let splittable = |t: &Tet, v: u8| v == LEAF && midpoint(t).is_some();
+        // The edges whose ends share a sign and whose balls leave room for a part that thick.
+        let doubtful = |t: Tet| {
+            let f = t.map(|c| vals[&key(c)]);
+            EDGES.into_iter().filter_map(move |(i, j)| {
+                let room = grid.point(t[i]).distance(grid.point(t[j]));
+                ((f[i] < 0.0) == (f[j] < 0.0) && f[i].abs() + f[j].abs() + tol <= room)
+                    .then(|| edge_key(key(t[i]), key(t[j])))
+            })
+        };
+        let mut fresh: Vec<u128> = (work.par_iter().zip(verdicts.par_iter()))
+            .filter(|(t, v)| splittable(t, **v))
+            .flat_map_iter(|(t, _)| doubtful(*t))
+            .filter(|e| !known.contains_key(e))
+            .collect();
+        fresh.par_sort_unstable();
+        fresh.dedup();
+        let end = |k: u64| (grid.point(unkey(k)), vals[&k]);
+        let found: Vec<bool> = (fresh.par_iter())
+            .map_init(make, |ev, &e| {
+                thin_between(ev, end((e >> 64) as u64), end(e as u64), tol)
+            })
+            .collect();
+        self.thin.extend(fresh.into_iter().zip(found));
+        let thin = &self.thin;
+        (verdicts.par_iter_mut().zip(work.par_iter())).for_each(|(v, t)| {
+            let crossed =
+                |(i, j): (usize, usize)| thin.get(&edge_key(key(t[i]), key(t[j]))) == Some(&true);
+            if splittable(t, *v) && EDGES.into_iter().any(crossed) {
+                *v = SPLIT;
+            }
+        });
+    }
+}
+
+/// A tetrahedron's six edges, by their ends' indices.
+const EDGES: [(usize, usize); 6] = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)];
+
+/// Whether the segment between `a` and `b`, of values of one sign, passes through a part of
+/// the other sign at least `tol` thick. With g the value times the ends' sign, such a part
+/// holds a point where g <= -tol/2 (its core), which the ends' balls (Lipschitz 1) keep off
+/// a segment when g(a) + g(b) + tol exceeds its length; otherwise the midpoint is sampled
+/// and each half checked in turn, until a sample lies tol/4 deep on the other side (as one
+/// within tol/4 of the core does), so a part that thick is found wherever it crosses, and
+/// one thinner than tol/2 never is.
+fn thin_between(ev: &mut Evaluator, a: (DVec3, f64), b: (DVec3, f64), tol: f64) -> bool {
+    let sign = if a.1 < 0.0 { -1.0 } else { 1.0 };
+    let mut stack = vec![((a.0, a.1 * sign), (b.0, b.1 * sign))];
+    while let Some(((pa, ga), (pb, gb))) = stack.pop() {
+        if ga + gb + tol > pa.distance(pb) {
+            continue;
+        }
+        let m = pa.midpoint(pb);
+        let gm = ev.eval(m) * sign;
+        if gm <= -0.25 * tol {
+            return true;
+        }
+        stack.push(((pa, ga), (m, gm)));
+        stack.push(((m, gm), (pb, gb)));
+    }
+    false
 }
 
 /// A verdict on a tetrahedron: a leaf, a leaf the bound proved empty or full, or split.
@@ -437,7 +520,7 @@ pub fn extract<'p>(
 ) -> Option<Surface> {
     let mut h = Hierarchy::new(grid.n);
     h.refine(roots(grid.n), grid, (coarsest, tol), make, progress)?;
-    let mut placed: HashMap<u128, Placed> = HashMap::new();
+    let mut placed: HashMap<u128, Placed> = HashMap::default();
     for check in 1..=CHECKS {
         progress.set(0.2 * check as f64);
         // Triangles as edge keys, with their leaves.
@@ -554,7 +637,7 @@ mod tests {
     /// Every face of a leaf is another leaf's, reversed, or on the cube's boundary; the
     /// leaves are positively oriented and fill the cube.
     fn assert_conforming(n: u32, leaves: &[Tet]) {
-        let mut faces: HashMap<[u64; 3], usize> = HashMap::new();
+        let mut faces: HashMap<[u64; 3], usize> = HashMap::default();
         let mut volume = 0;
         for t in leaves {
             let v = volume6(t);

@@ -62,6 +62,12 @@ pub fn quality(t: [DVec3; 3]) -> f64 {
 /// on the crease line), and the crease's direction where exactly one was dropped.
 pub fn qef(points: &[DVec3], normals: &[DVec3]) -> Option<(DVec3, Option<DVec3>)> {
     let m = points.iter().sum::<DVec3>() / points.len() as f64;
+    qef_about(points, normals, m)
+}
+
+/// As `qef`, from `m` instead of the points' mean: along a crease or on a plane, the point
+/// nearest `m`.
+pub fn qef_about(points: &[DVec3], normals: &[DVec3], m: DVec3) -> Option<(DVec3, Option<DVec3>)> {
     let mut a = [[0.0; 3]; 3];
     let mut b = DVec3::ZERO;
     for (p, n) in points.iter().zip(normals) {

@@ -321,7 +321,7 @@ pub fn mesh_with(
     progress.set(0.9);
     progress.span.store(0, std::sync::atomic::Ordering::Relaxed);
     let levels = (n / opts.coarsest.clamp(2, n)).ilog2();
-    let sharp = if sharpen::may_crease(prog) && levels > 0 {
+    let mut sharp = if sharpen::may_crease(prog) && levels > 0 {
         sharpen::sharpen_levels(&mut mesh, (grid, levels), opts.tolerance, make, known)
     } else if sharpen::may_crease(prog) {
         sharpen::sharpen(&mut mesh, grid, opts.tolerance, make, known)
@@ -330,6 +330,12 @@ pub fn mesh_with(
     };
     if progress.cancelled() {
         return Err(MeshError::Cancelled);
+    }
+    // Edges across creases split at them (simplification does so again at its end).
+    let polished = sharp.features.contains(&true);
+    if polished {
+        let known = (&sharp.features[..], &sharp.centre_f[..]);
+        (sharp.features, sharp.centre_f) = simplify::polish(&mut mesh, make, opts.tolerance, known);
     }
     let triangles_uniform = mesh.triangles.len();
     if opts.simplify {
@@ -348,7 +354,7 @@ pub fn mesh_with(
             return Err(MeshError::Cancelled);
         }
     }
-    let (max_abs_f, max_centre_f) = if opts.simplify {
+    let (max_abs_f, max_centre_f) = if opts.simplify || polished {
         largest_f(&mesh, &make)
     } else {
         (sharp.max_abs_f, sharp.max_centre_f)

@@ -36,7 +36,7 @@ use crate::eval::{Evaluator, gradient};
 use crate::scene::BlendMode;
 use glam::DVec3;
 use rayon::prelude::*;
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 /// Normals (cosine) this far apart mark a feature: 20 degrees. Flat and gently curved
 /// cells stay as they are.
@@ -247,7 +247,7 @@ where
         };
     }
     // Triangles per cell, for the neighbours' overlap tests, and each triangle's cell.
-    let mut by_cell: HashMap<u64, Vec<u32>> = HashMap::new();
+    let mut by_cell: HashMap<u64, Vec<u32>> = HashMap::default();
     let mut cell_of_tri = vec![0u64; mesh.triangles.len()];
     for &(k, t) in &order {
         by_cell.entry(k).or_default().push(t);
@@ -256,9 +256,9 @@ where
     let mut alive = vec![true; mesh.triangles.len()];
     let mut features = fixed;
     // Each directed edge's triangle, for the cells across the fans' rims.
-    let mut edge: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut edge: HashMap<(u32, u32), u32> = HashMap::default();
     let mut indexed = 0;
-    let mut examined: std::collections::HashSet<u64> = fans.iter().map(|f| f.key).collect();
+    let mut examined: rustc_hash::FxHashSet<u64> = fans.iter().map(|f| f.key).collect();
     let mut cells = 0;
     let mut round = fans;
     for _ in 0..ROUNDS {
@@ -432,7 +432,7 @@ fn fan_of(
     let corners = |t: u32| mesh.triangles[t as usize];
     // One disk: every directed edge used once, the unpaired ones (the rim) one loop, and
     // V − E + F = 1.
-    let mut directed: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut directed: HashMap<(u32, u32), u32> = HashMap::default();
     for &t in tris {
         let c = corners(t);
         for k in 0..3 {
@@ -441,7 +441,7 @@ fn fan_of(
             }
         }
     }
-    let mut next: HashMap<u32, u32> = HashMap::new();
+    let mut next: HashMap<u32, u32> = HashMap::default();
     for &(a, b) in directed.keys() {
         if !directed.contains_key(&(b, a)) && next.insert(a, b).is_some() {
             return None;
@@ -615,7 +615,7 @@ where
     let candidates: Vec<usize> = (0..mesh.triangles.len())
         .filter(|&i| alive[i] && featured(&mesh.triangles[i]))
         .collect();
-    let mut edge: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut edge: HashMap<(u32, u32), u32> = HashMap::default();
     for (i, t) in mesh.triangles.iter().enumerate() {
         if alive[i] {
             for k in 0..3 {
@@ -725,7 +725,7 @@ fn split_across_creases<'p, F>(
 where
     F: Fn() -> Evaluator<'p> + Sync,
 {
-    let mut edge: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut edge: HashMap<(u32, u32), u32> = HashMap::default();
     for (i, t) in mesh.triangles.iter().enumerate() {
         if alive[i] {
             for k in 0..3 {
@@ -1000,7 +1000,7 @@ impl Big {
             let slot = match scales.iter().position(|(s, _)| *s == side) {
                 Some(i) => i,
                 None => {
-                    scales.push((side, HashMap::new()));
+                    scales.push((side, HashMap::default()));
                     scales.len() - 1
                 }
             };

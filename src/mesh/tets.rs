@@ -24,7 +24,7 @@ use crate::compile::Program;
 use crate::eval::Evaluator;
 use glam::DVec3;
 use rayon::prelude::*;
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 /// Cells per block side: one pruned program per block.
 const BLOCK: u32 = 4;
