@@ -18,6 +18,7 @@
 pub mod bisect;
 pub mod check;
 pub mod geometry;
+pub mod polish;
 pub mod sharpen;
 pub mod simplify;
 pub mod tets;
@@ -335,7 +336,7 @@ pub fn mesh_with(
     let polished = sharp.features.contains(&true);
     if polished {
         let known = (&sharp.features[..], &sharp.centre_f[..]);
-        (sharp.features, sharp.centre_f) = simplify::polish(&mut mesh, make, opts.tolerance, known);
+        (sharp.features, sharp.centre_f) = polish::polish(&mut mesh, make, opts.tolerance, known);
     }
     let triangles_uniform = mesh.triangles.len();
     if opts.simplify {
