@@ -73,18 +73,14 @@ fn off(tri: [DVec3; 3], cos: f64) -> f64 {
 }
 
 impl State {
-    /// Splits each edge that runs across a crease, between triangles facing more than
-    /// `CREASE_TURN` off the surface, at the crease (`sharpen` does so on the mesher's fans;
-    /// simplification leaves more: a vertex a fraction of a cell beside a crease, whose
-    /// triangles to the far face span it). The edge's ends lie on two faces (their
-    /// gradients more than 20 degrees apart, neither end on a crease); the new vertex is
-    /// where their tangent planes meet nearest the edge's midpoint, within T/4 of the
-    /// surface, and the edge's two triangles become four, kept only where they halve the
-    /// area so far off, each keeps its side, its shape and its samples within the
-    /// tolerance (or no farther than its parent's), and none folds onto another. The new
-    /// vertex is on the crease: a triangle between it and an end still across the crease
-    /// is split again in the next round. Splits are planned in parallel, then applied
-    /// unless an earlier one of the round changed a triangle the plan read.
+    /// Settles crease vertices onto their faces (`settle`), then splits each edge of a
+    /// triangle facing more than `CREASE_TURN` off the surface that runs across a crease,
+    /// at the crease (`sharpen` does so on the mesher's fans; simplification leaves more: a
+    /// vertex a fraction of a cell beside a crease, whose triangles to the far face span
+    /// it). See `plan_split` for where and when. The new vertex is on the crease: a
+    /// triangle between it and an end still across the crease is split again in the next
+    /// round. Splits are planned in parallel, then applied unless an earlier one of the
+    /// round changed a triangle the plan read.
     pub(super) fn polish<'p>(&mut self, make: &(impl Fn() -> Evaluator<'p> + Sync), tol: f64) {
         use rayon::prelude::*;
         let h = tol / 64.0;
@@ -211,8 +207,12 @@ impl State {
         self.tris[t as usize].map(|w| self.pos[w as usize])
     }
 
-    /// The split of edge (u, v) at the crease its ends' faces meet in, where every check of
-    /// `polish` holds; `facing`: the cosine each triangle as it stands faces the gradient.
+    /// The split of edge (u, v) at the crease its ends' faces meet in: the ends lie on two
+    /// faces (gradients more than 20 degrees apart); the new vertex is where their tangent
+    /// planes meet nearest the edge's midpoint (else nearest where the edge passes from one
+    /// plane to the other), within T/4 of the surface; the edge's two triangles become
+    /// four, kept where `split_holds`. `facing`: the cosine each triangle as it stands
+    /// faces the gradient.
     fn plan_split(
         &self,
         (u, v): (u32, u32),
