@@ -332,6 +332,11 @@ impl Hierarchy {
     }
 }
 
+/// How deep a sample of a thin part must lie, in tolerances (`thin_between`): at a quarter,
+/// a shell 0.6 T thick (under a cell) drove the refinement to the finest cells everywhere,
+/// 7.8 M triangles in 98 s, and stayed in 24,181 pieces.
+const DEEP: f64 = 0.45;
+
 /// A tetrahedron's six edges, by their ends' indices.
 const EDGES: [(usize, usize); 6] = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)];
 
@@ -339,9 +344,11 @@ const EDGES: [(usize, usize); 6] = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 
 /// the other sign at least `tol` thick. With g the value times the ends' sign, such a part
 /// holds a point where g <= -tol/2 (its core), which the ends' balls (Lipschitz 1) keep off
 /// a segment when g(a) + g(b) + tol exceeds its length; otherwise the midpoint is sampled
-/// and each half checked in turn, until a sample lies tol/4 deep on the other side (as one
-/// within tol/4 of the core does), so a part that thick is found wherever it crosses, and
-/// one thinner than tol/2 never is.
+/// and each half checked in turn (a segment through the core never clears), until a sample
+/// lies `DEEP` x tol deep on the other side, as one within a twentieth of tol of the core
+/// does. So a part that thick is found wherever it crosses, and one thinner than
+/// 2 `DEEP` x tol never is (refining for it to the finest cells would be wasted where they
+/// cannot hold it).
 fn thin_between(ev: &mut Evaluator, a: (DVec3, f64), b: (DVec3, f64), tol: f64) -> bool {
     let sign = if a.1 < 0.0 { -1.0 } else { 1.0 };
     let mut stack = vec![((a.0, a.1 * sign), (b.0, b.1 * sign))];
@@ -351,7 +358,7 @@ fn thin_between(ev: &mut Evaluator, a: (DVec3, f64), b: (DVec3, f64), tol: f64) 
         }
         let m = pa.midpoint(pb);
         let gm = ev.eval(m) * sign;
-        if gm <= -0.25 * tol {
+        if gm <= -DEEP * tol {
             return true;
         }
         stack.push(((pa, ga), (m, gm)));
