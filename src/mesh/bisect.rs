@@ -353,13 +353,19 @@ fn thin_between(ev: &mut Evaluator, a: (DVec3, f64), b: (DVec3, f64), tol: f64) 
     let sign = if a.1 < 0.0 { -1.0 } else { 1.0 };
     let mut stack = vec![((a.0, a.1 * sign), (b.0, b.1 * sign))];
     while let Some(((pa, ga), (pb, gb))) = stack.pop() {
-        if ga + gb + tol > pa.distance(pb) {
+        // A segment shorter than a twentieth of tol through the core would have an end
+        // sampled within a fortieth of it, deep enough: no need to look inside.
+        let length = pa.distance(pb);
+        if ga + gb + tol > length || length < 0.05 * tol {
             continue;
         }
         let m = pa.midpoint(pb);
         let gm = ev.eval(m) * sign;
         if gm <= -DEEP * tol {
             return true;
+        }
+        if gm.is_nan() {
+            continue;
         }
         stack.push(((pa, ga), (m, gm)));
         stack.push(((m, gm), (pb, gb)));
