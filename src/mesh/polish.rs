@@ -1,6 +1,6 @@
 //! Creases made sharp after meshing and after simplification: an edge whose ends lie on
-//! two faces of a crease is flipped to the crease vertices beside it or split where the
-//! faces meet, and a crease vertex a little off a face is settled onto it.
+//! two faces of a crease is split where the faces meet, and a crease vertex a little off a
+//! face is settled onto it.
 //!
 //! Marching tetrahedra leave vertices a fraction of a cell beside a crease, and
 //! sharpening's vertices (where tangent planes agree, within T) a little off a face;
@@ -46,12 +46,12 @@ const SPLIT_BEND: f64 = 0.94;
 const SPLIT_QUALITY: f64 = 0.01;
 
 /// A split `State::polish` planned: the edge's two triangles, the four that replace them
-/// (`u32::MAX` for the new vertex), and the new vertex; or a flip of the edge.
+/// (`u32::MAX` for the new vertex), and the new vertex's position and colour.
 struct Split {
     parents: [u32; 2],
     children: Vec<[u32; 3]>,
-    /// The new vertex's position and colour; `None` for a flip (two children, no vertex).
-    at: Option<(DVec3, DVec3)>,
+    at: DVec3,
+    color: DVec3,
 }
 
 /// The cosine between triangle `tri`'s normal and the gradient at its centre (forward
@@ -123,9 +123,7 @@ impl State {
                     continue;
                 }
                 corners.for_each(|w| claimed[w as usize] = true);
-                if split.at.is_some() {
-                    claimed.push(true);
-                }
+                claimed.push(true);
                 dirty.extend(self.apply_split(split));
             }
             if dirty.is_empty() {
@@ -209,8 +207,7 @@ impl State {
         self.tris[t as usize].map(|w| self.pos[w as usize])
     }
 
-    /// The flip of edge (u, v) (`plan_flip`), else its split at the crease its ends' faces
-    /// meet in: the ends lie on two
+    /// The split of edge (u, v) at the crease its ends' faces meet in: the ends lie on two
     /// faces (gradients more than 20 degrees apart); the new vertex is where their tangent
     /// planes meet nearest the edge's midpoint (else nearest where the edge passes from one
     /// plane to the other), within T/4 of the surface; the edge's two triangles become
@@ -228,10 +225,6 @@ impl State {
         let &[t1, t2] = parents.as_slice() else {
             return None;
         };
-        let before = off(self.corners(t1), facing(t1)) + off(self.corners(t2), facing(t2));
-        if let Some(flip) = self.plan_flip((u, v), [t1, t2], (field, (tol, h)), before) {
-            return Some(flip);
-        }
         let (pu, pv) = (self.pos[u as usize], self.pos[v as usize]);
         let (gu, gv) = (field.gradient(pu, h), field.gradient(pv, h));
         // An end on a crease has no face of its own: sharpening's vertices, unless the
@@ -252,6 +245,7 @@ impl State {
         let (a, b) = (nu.dot(pv - pu), nv.dot(pv - pu));
         let cross = b / (b - a);
         let bases = [Some(0.5), (0.05..=0.95).contains(&cross).then_some(cross)];
+        let before = off(self.corners(t1), facing(t1)) + off(self.corners(t2), facing(t2));
         let parents = [t1, t2];
         (bases.into_iter().flatten()).find_map(|s| {
             let base = pu.lerp(pv, s);
@@ -284,49 +278,10 @@ impl State {
                 .then_some(Split {
                     parents,
                     children,
-                    at: Some((m, color)),
+                    at: m,
+                    color,
                 })
         })
-    }
-
-    /// The flip of edge (u, v) to the edge between its triangles' third corners, where both
-    /// are on a crease (so the new edge runs along it) and the pair passes `split_holds`.
-    fn plan_flip(
-        &self,
-        (u, v): (u32, u32),
-        [t1, t2]: [u32; 2],
-        (field, (tol, h)): (&mut Field, (f64, f64)),
-        before: f64,
-    ) -> Option<Split> {
-        // Each triangle turned so that it starts with its directed edge along (u, v).
-        let from = |t: u32, (p, q): (u32, u32)| {
-            let tri = self.tris[t as usize];
-            (0..3)
-                .map(|k| [tri[k], tri[(k + 1) % 3], tri[(k + 2) % 3]])
-                .find(|r| r[0] == p && r[1] == q)
-        };
-        let (first, second) = match (from(t1, (u, v)), from(t2, (v, u))) {
-            (Some(a), Some(b)) => (a, b),
-            _ => (from(t2, (u, v))?, from(t1, (v, u))?),
-        };
-        let (a, b) = (first[2], second[2]);
-        let shared = self.around[a as usize]
-            .iter()
-            .any(|t| self.around[b as usize].contains(t));
-        if !(self.crease[a as usize] && self.crease[b as usize]) || a == b || shared {
-            return None;
-        }
-        // (u, v, a) and (v, u, b) become (a, u, b) and (b, v, a): the same boundary.
-        let children = vec![[a, u, b], [b, v, a]];
-        let shapes: Vec<[DVec3; 3]> = (children.iter())
-            .map(|c| c.map(|w| self.pos[w as usize]))
-            .collect();
-        self.split_holds(&shapes, [t1, t2], (field, (tol, h)), before)
-            .then_some(Split {
-                parents: [t1, t2],
-                children,
-                at: None,
-            })
     }
 
     /// Whether a split's children (`shapes`, two per parent) pass `polish`'s checks:
@@ -361,18 +316,10 @@ impl State {
                 return false;
             }
         }
-        // A split's child against its own parent (two each); a flip's against the farther.
-        let per = shapes.len() / parents.len();
         shapes.iter().enumerate().all(|(k, shape)| {
             let most = largest_sample(field, *shape, tol);
-            let from = if per == 1 {
-                &parents[..]
-            } else {
-                &parents[k / per..=k / per]
-            };
             most <= tol
-                || (from.iter())
-                    .any(|&t| most <= largest_sample(field, self.corners(t), f64::INFINITY))
+                || most <= largest_sample(field, self.corners(parents[k / 2]), f64::INFINITY)
         })
     }
 
@@ -380,14 +327,12 @@ impl State {
     /// children; returns the children.
     fn apply_split(&mut self, split: Split) -> Vec<u32> {
         let m = self.pos.len() as u32;
-        if let Some((at, color)) = split.at {
-            self.pos.push(at);
-            self.colors.push(color);
-            self.around.push(Vec::new());
-            self.vert_alive.push(true);
-            self.touched.push(0);
-            self.crease.push(true);
-        }
+        self.pos.push(split.at);
+        self.colors.push(split.color);
+        self.around.push(Vec::new());
+        self.vert_alive.push(true);
+        self.touched.push(0);
+        self.crease.push(true);
         for t in split.parents {
             self.tri_alive[t as usize] = false;
             for w in self.tris[t as usize] {
