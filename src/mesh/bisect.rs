@@ -283,9 +283,7 @@ impl Hierarchy {
         }
         Some(())
     }
-}
 
-impl Hierarchy {
     /// Turns to `SPLIT` the verdict on each leaf of `work` that a part of the other sign
     /// crosses between the ends of one of its edges (`thin_between`): a sheet thinner than
     /// the leaf's corners are apart, which flat triangles would perforate or miss.

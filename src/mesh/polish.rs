@@ -13,7 +13,7 @@
 
 use super::Mesh;
 use super::geometry::{quality, raw_normal};
-use super::simplify::{CREASE_TURN, Field, State, centroid, largest_sample};
+use super::simplify::{CREASE_TURN, Field, State, centroid, facing_of, largest_sample, newton};
 use crate::eval::Evaluator;
 use glam::DVec3;
 
@@ -57,10 +57,8 @@ struct Split {
 /// The cosine between triangle `tri`'s normal and the gradient at its centre (forward
 /// differences of spacing `h`).
 fn turn_at(field: &mut Field, tri: [DVec3; 3], h: f64) -> f64 {
-    let c = centroid(tri);
-    let f = field.value(c);
-    let g = field.forward_gradient(c, f, h).normalize_or_zero();
-    raw_normal(tri).normalize_or_zero().dot(g)
+    let f = field.value(centroid(tri));
+    facing_of(field, tri, f, h)
 }
 
 /// Triangle `tri`'s area where it faces more than `CREASE_TURN` off (cosine `cos`).
@@ -145,27 +143,13 @@ impl State {
         let moves: Vec<(u32, DVec3, Vec<f64>)> = (candidates.par_iter())
             .map_init(make, |ev, &v| {
                 let field = &mut Field { ev };
-                let mut p = self.pos[v as usize];
-                if field.value(p).abs() <= tol / 16.0 {
+                let from = self.pos[v as usize];
+                if field.value(from).abs() <= tol / 16.0 {
                     return None;
                 }
-                for _ in 0..4 {
-                    let f = field.value(p);
-                    if f.abs() <= tol / 64.0 {
-                        break;
-                    }
-                    let g = field.gradient(p, h);
-                    if g.is_nan() || g.length_squared() <= 1e-12 {
-                        return None;
-                    }
-                    p -= g * (f / g.length_squared());
-                }
+                let p = newton(field, from, h, (tol / 64.0, tol / 16.0))?;
                 let around = &self.around[v as usize];
-                let settled = field.value(p);
-                if settled.is_nan()
-                    || settled.abs() > tol / 16.0
-                    || !around.iter().all(|&t| self.keeps_shape(t, (v, v), p))
-                {
+                if !around.iter().all(|&t| self.keeps_shape(t, (v, v), p)) {
                     return None;
                 }
                 let offs = |field: &mut Field, at: DVec3| -> f64 {

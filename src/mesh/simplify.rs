@@ -542,10 +542,8 @@ impl State {
             centres.push(f);
         }
         // The facing: within `MAX_TURN` of the gradient, or no farther off than it was.
-        let turn = |field: &mut Field, tri: [DVec3; 3], f: f64| {
-            let g = (field.forward_gradient(centroid(tri), f, 0.25 * tol)).normalize_or_zero();
-            raw_normal(tri).normalize_or_zero().dot(g)
-        };
+        let turn =
+            |field: &mut Field, tri: [DVec3; 3], f: f64| facing_of(field, tri, f, 0.25 * tol);
         for ((&(slot, old, new), &f), &t) in fan.iter().zip(&centres).zip(changed) {
             let t_new = turn(field, new, f);
             let at_crease = self.tris[t as usize]
@@ -706,21 +704,41 @@ pub(super) fn largest_sample(field: &mut Field, t: [DVec3; 3], stop: f64) -> f64
 
 /// `p` moved onto the surface by Newton steps along the gradient, or `None` where they do
 /// not bring |f| within `tol` / 4 (a quarter, so the triangles around it have room).
-fn onto_surface(field: &mut Field, mut p: DVec3, tol: f64) -> Option<DVec3> {
+fn onto_surface(field: &mut Field, p: DVec3, tol: f64) -> Option<DVec3> {
+    newton(field, p, 0.25 * tol, (0.25 * tol, 0.25 * tol))
+}
+
+/// Up to four Newton steps along the gradient (central differences of spacing `h`) from
+/// `p`, until |f| <= `aim`; the point reached where |f| <= `accept` there.
+pub(super) fn newton(
+    field: &mut Field,
+    mut p: DVec3,
+    h: f64,
+    (aim, accept): (f64, f64),
+) -> Option<DVec3> {
     for _ in 0..4 {
         let f = field.value(p);
         if !f.is_finite() {
             return None;
         }
-        if f.abs() <= 0.25 * tol {
-            return Some(p);
+        if f.abs() <= aim {
+            return (f.abs() <= accept).then_some(p);
         }
-        let g = field.gradient(p, 0.25 * tol);
+        let g = field.gradient(p, h);
         let g2 = g.length_squared();
         if g2.is_nan() || g2 <= 1e-12 {
             return None;
         }
         p -= g * (f / g2);
     }
-    (field.value(p).abs() <= 0.25 * tol).then_some(p)
+    (field.value(p).abs() <= accept).then_some(p)
+}
+
+/// The cosine between triangle `tri`'s normal and the gradient at its centre, where the
+/// value is `f` (forward differences of spacing `h`).
+pub(super) fn facing_of(field: &mut Field, tri: [DVec3; 3], f: f64, h: f64) -> f64 {
+    let g = field
+        .forward_gradient(centroid(tri), f, h)
+        .normalize_or_zero();
+    raw_normal(tri).normalize_or_zero().dot(g)
 }
