@@ -344,7 +344,7 @@ pub fn mesh_with(
             progress.set(EXTRACT_SHARE + (0.95 - EXTRACT_SHARE) * done);
             progress.cancelled()
         };
-        simplify::simplify(
+        let known = simplify::simplify(
             &mut mesh,
             make,
             opts.tolerance,
@@ -353,6 +353,11 @@ pub fn mesh_with(
         );
         if progress.cancelled() {
             return Err(MeshError::Cancelled);
+        }
+        // The creases sharpened again: the collapses keep vertices beside a crease whose
+        // triangles span it.
+        if known.0.contains(&true) {
+            polish::polish(&mut mesh, make, opts.tolerance, (&known.0, &known.1));
         }
     }
     let (max_abs_f, max_centre_f) = if opts.simplify || polished {

@@ -79,7 +79,7 @@ impl State {
     /// triangle between it and an end still across the crease is split again in the next
     /// round. Splits are planned in parallel, then applied unless an earlier one of the
     /// round changed a triangle the plan read.
-    pub(super) fn polish<'p>(&mut self, make: &(impl Fn() -> Evaluator<'p> + Sync), tol: f64) {
+    fn polish<'p>(&mut self, make: &(impl Fn() -> Evaluator<'p> + Sync), tol: f64) {
         use rayon::prelude::*;
         let h = tol / 64.0;
         self.settle(make, (tol, h));

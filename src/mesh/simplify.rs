@@ -20,9 +20,6 @@
 //!   degrees of its old one) and a quality of at least `MIN_QUALITY`, or no lower than it
 //!   was (the mesher's slivers).
 //!
-//! At the end the creases are sharpened again (`polish`): the collapses keep vertices
-//! beside a crease whose triangles span it.
-//!
 //! Collapses are planned in batches on every core against the mesh as it stands, then
 //! applied in order. A batch's edges are far enough apart that no collapse changes what
 //! another's plan read (their ends and rings are disjoint), so every plan holds when it is
@@ -91,14 +88,16 @@ impl Field<'_, '_> {
 /// 121,396 triangles to 2,250 and 6 % of its volume). `crease`: per vertex, whether
 /// sharpening put it on a crease or a corner; `centre_f`: |f| at each triangle's centre, as
 /// the mesher measured it. `stop`: told the fraction done between collapses; true ends the
-/// work early, leaving a valid mesh.
+/// work early, leaving a valid mesh. Returns, for the simplified mesh, whether each vertex
+/// is on a crease and |f| at each triangle's centre (NaN where not measured).
 pub fn simplify<'p, F>(
     mesh: &mut Mesh,
     make: F,
     tolerance: f64,
     (crease, centre_f): (&[bool], &[f64]),
     stop: &dyn Fn(f64) -> bool,
-) where
+) -> (Vec<bool>, Vec<f64>)
+where
     F: Fn() -> Evaluator<'p> + Sync,
 {
     use rayon::prelude::*;
@@ -153,11 +152,7 @@ pub fn simplify<'p, F>(
             break;
         }
     }
-    // The creases sharpened again (`polish`): simplification keeps vertices beside them.
-    if s.crease.contains(&true) {
-        s.polish(&make, tolerance);
-    }
-    s.finish(mesh);
+    s.finish(mesh)
 }
 
 /// A pass's tries in batches: each edge in its order, except that an edge whose ends or
